@@ -1,0 +1,58 @@
+"""The ``cdci-gen`` command line: one module per subcommand.
+
+Each subcommand module defines ``HELP`` (one line), ``configure(parser)`` to
+add its arguments and ``run(args) -> int``; it imports its heavy machinery
+inside ``run`` so that ``cdci-gen --help`` stays fast. A :class:`CdciError`
+escaping a subcommand becomes exit status 2 and one line on stderr, with no
+traceback: those are the user's mistakes, reported by name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from cdci_gen._version import __version__
+from cdci_gen.errors import CdciError
+
+COMMANDS = {
+    "generate": "cdci_gen.cli.generate",
+    "observe": "cdci_gen.cli.observe",
+    "demo": "cdci_gen.cli.demo",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser, every subcommand configured."""
+    parser = argparse.ArgumentParser(
+        prog="cdci-gen",
+        description="Continuous-discrete confidence interval observers.",
+    )
+    parser.add_argument("--version", action="version", version=f"cdci-gen {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        command_parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.configure(command_parser)
+        command_parser.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cdci-gen`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except CdciError as error:
+        print(f"cdci-gen {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cdci-gen {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
