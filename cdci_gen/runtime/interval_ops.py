@@ -1,0 +1,510 @@
+"""Interval operations, written once over a tiny array backend.
+
+Every operation takes intervals as ``(lo, hi)`` pairs of arrays (or scalars)
+and returns a pair ``(lo, hi)`` that encloses the exact range of the
+operation over the box: for every point ``a`` in ``[al, ah]`` (and ``b`` in
+``[bl, bh]``) the exact real result ``f(a, b)`` lies in ``[lo, hi]``. Two
+instances exist:
+
+- :class:`NumpyOps`: numpy arrays of any common (broadcastable) batch shape,
+  python floats too. Used by ``bounds_rhs`` and the fallback integrator.
+- :class:`CasadiOps`: CasADi ``SX`` scalars, to build a CasADi Function of a
+  generated module's ``bounds`` (the compiled path).
+
+Exactness
+    Up to the outward widening below, each result is the exact range:
+    monotone functions at their endpoints; ``sin`` and ``cos`` take the
+    endpoint values and add +-1 where an extremum lies inside, located by
+    floor arithmetic on ``(x - pi/2) / (2 pi)`` (resp. ``x / (2 pi)``,
+    ``(x - pi) / (2 pi)``); ``tan`` is monotone between its poles;
+    ``pow_int`` treats even, odd and negative exponents; ``abs``, ``min2``,
+    ``max2`` and ``hull`` are exact. A rounding error in the floor test can
+    only misplace an extremum lying within ~1e-16 * |x| of an endpoint, where
+    the endpoint value differs from +-1 by the square of that distance, far
+    below the widening.
+
+Floating point (outward widening)
+    Results of correctly rounded operations (``+ - * /``, ``sqrt``, squares)
+    are widened by one ulp in numpy (``np.nextafter``) and by a relative
+    ``2**-50`` (about four ulps) in CasADi, which has no ``nextafter``.
+    Results of libm functions (``exp log sin cos tan atan asin acos`` and
+    ``pow``), whose error is a few ulps (glibc documents at most 1-2, numpy's
+    SIMD kernels at most 4), are widened by a relative ``2**-49`` (about
+    eight ulps) and, in numpy, one more ulp. Known limit: a result that
+    underflows to a subnormal is widened only by the numpy ulp step.
+    Exact operations (``neg abs min2 max2 hull``) are not widened. Ranges are
+    clamped to the function's true range where that is sound (``sin, cos`` to
+    [-1, 1], ``exp`` and even powers to >= 0).
+
+Where a function is undefined on part of a box
+    Errors (numpy: :class:`cdci_gen.errors.BoundingError` naming the
+    function and the first offending interval; CasADi: NaN results, and the
+    condition is recorded in :meth:`CasadiOps.undefined_flag`):
+
+    - ``sqrt`` of an interval reaching below 0; ``log`` of one reaching
+      below 0 (``log`` of an interval starting at exactly 0 gives a lower
+      bound of -inf, which is sound);
+    - ``div`` by an interval holding 0 (endpoints included);
+    - ``tan`` over an interval holding a pole (pi/2 + k pi);
+    - ``pow_real`` of an interval reaching below 0, or holding 0 for a
+      negative exponent; ``pow_int`` with a negative exponent of an interval
+      holding 0.
+
+    Sound clipping: ``asin`` and ``acos`` of an interval overlapping
+    [-1, 1] only partly are evaluated on the overlap. The true argument of a
+    well-defined model lies in [-1, 1], so the range over the overlap still
+    encloses the true value; such arguments arise from the overestimation of
+    inverse measurement maps (the railway's slope from an acceleration,
+    paper eqs. 30-32). An interval disjoint from [-1, 1] is an error.
+
+Point functions are under ``iv.f`` (``iv.f.sin(x)``, ``iv.f.atan2(y, x)``,
+...), with ``iv.where(cond, a, b)``, ``iv.fmin``, ``iv.fmax`` and the
+constants ``iv.pi`` and ``iv.inf``.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.errors import BoundingError
+
+Interval = tuple[Any, Any]
+
+_REL_EXACT = 2.0**-50
+_REL_LIBM = 2.0**-49
+_TWO_PI = 2.0 * math.pi
+_HALF_PI = 0.5 * math.pi
+
+
+def _quiet(fn: Any) -> Any:
+    """``fn`` without numpy's warnings for inf arguments (sin(inf)) and log(0)."""
+
+    def quiet(x: Any) -> Any:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return fn(x)
+
+    return quiet
+
+
+class _NumpyBackend:
+    """Array primitives over numpy; undefined operations raise."""
+
+    name = "numpy"
+
+    def __init__(self) -> None:
+        self.f = SimpleNamespace(
+            sin=_quiet(np.sin),
+            cos=_quiet(np.cos),
+            tan=np.tan,
+            atan=np.arctan,
+            asin=np.arcsin,
+            acos=np.arccos,
+            atan2=np.arctan2,
+            exp=np.exp,
+            log=_quiet(np.log),
+            sqrt=np.sqrt,
+            abs=np.abs,
+            floor=np.floor,
+            power=np.power,
+            logical_and=np.logical_and,
+            logical_or=np.logical_or,
+            logical_not=np.logical_not,
+        )
+
+    def where(self, cond: Any, a: Any, b: Any) -> Any:
+        return np.where(cond, a, b)
+
+    def fmin(self, a: Any, b: Any) -> Any:
+        return np.minimum(a, b)
+
+    def fmax(self, a: Any, b: Any) -> Any:
+        return np.maximum(a, b)
+
+    def mul(self, a: Any, b: Any) -> Any:
+        with np.errstate(invalid="ignore"):
+            p = np.multiply(a, b)
+        # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0}).
+        return np.where(np.isnan(p), 0.0, p)
+
+    def down_exact(self, x: Any) -> Any:
+        return np.nextafter(x, -np.inf)
+
+    def up_exact(self, x: Any) -> Any:
+        return np.nextafter(x, np.inf)
+
+    def down_libm(self, x: Any) -> Any:
+        return np.nextafter(np.minimum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)), -np.inf)
+
+    def up_libm(self, x: Any) -> Any:
+        return np.nextafter(np.maximum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)), np.inf)
+
+    def guard(self, bad: Any, name: str, lo: Any, hi: Any, reason: str) -> Any:
+        bad = np.asarray(bad)
+        if bad.any():
+            shape = np.broadcast_shapes(bad.shape, np.shape(lo), np.shape(hi))
+            k = int(np.flatnonzero(np.broadcast_to(bad, shape))[0])
+            a = float(np.broadcast_to(lo, shape).flat[k])
+            b = float(np.broadcast_to(hi, shape).flat[k])
+            raise BoundingError(f"{name} is undefined on the interval [{a!r}, {b!r}]: {reason}")
+        return None
+
+    def poison(self, token: Any, lo: Any, hi: Any) -> Interval:
+        return lo, hi
+
+
+class _CasadiBackend:
+    """Array primitives over CasADi SX; undefined operations yield NaN."""
+
+    name = "casadi"
+
+    def __init__(self) -> None:
+        import casadi
+
+        self._ca = casadi
+        self.flags: list[Any] = []
+        self.f = SimpleNamespace(
+            sin=casadi.sin,
+            cos=casadi.cos,
+            tan=casadi.tan,
+            atan=casadi.atan,
+            asin=casadi.asin,
+            acos=casadi.acos,
+            atan2=casadi.atan2,
+            exp=casadi.exp,
+            log=casadi.log,
+            sqrt=casadi.sqrt,
+            abs=casadi.fabs,
+            floor=casadi.floor,
+            power=lambda x, p: x**p,
+            logical_and=casadi.logic_and,
+            logical_or=casadi.logic_or,
+            logical_not=casadi.logic_not,
+        )
+
+    def where(self, cond: Any, a: Any, b: Any) -> Any:
+        return self._ca.if_else(self._ca.SX(cond), a, b)
+
+    def fmin(self, a: Any, b: Any) -> Any:
+        return self._ca.fmin(a, b)
+
+    def fmax(self, a: Any, b: Any) -> Any:
+        return self._ca.fmax(a, b)
+
+    def mul(self, a: Any, b: Any) -> Any:
+        return a * b
+
+    def _down(self, x: Any, rel: float) -> Any:
+        return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel))
+
+    def _up(self, x: Any, rel: float) -> Any:
+        return self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel))
+
+    def down_exact(self, x: Any) -> Any:
+        return self._down(x, _REL_EXACT)
+
+    def up_exact(self, x: Any) -> Any:
+        return self._up(x, _REL_EXACT)
+
+    def down_libm(self, x: Any) -> Any:
+        return self._down(x, _REL_LIBM)
+
+    def up_libm(self, x: Any) -> Any:
+        return self._up(x, _REL_LIBM)
+
+    def guard(self, bad: Any, name: str, lo: Any, hi: Any, reason: str) -> Any:
+        token = self._ca.SX(bad)
+        self.flags.append(token)
+        return token
+
+    def poison(self, token: Any, lo: Any, hi: Any) -> Interval:
+        nan = float("nan")
+        return self._ca.if_else(token, nan, lo), self._ca.if_else(token, nan, hi)
+
+
+class IntervalOps:
+    """Interval operations over a backend (see the module docstring).
+
+    Parameters
+    ----------
+    backend : object
+        The array primitives (``_NumpyBackend`` or ``_CasadiBackend``).
+    """
+
+    pi = math.pi
+    inf = math.inf
+
+    def __init__(self, backend: Any) -> None:
+        self._b = backend
+        self.f = backend.f
+        self.backend = backend.name
+
+    # -- point helpers -------------------------------------------------
+    def where(self, cond: Any, a: Any, b: Any) -> Any:
+        """Point-wise ``a`` where ``cond`` holds, else ``b``."""
+        return self._b.where(cond, a, b)
+
+    def fmin(self, a: Any, b: Any) -> Any:
+        """Point-wise minimum."""
+        return self._b.fmin(a, b)
+
+    def fmax(self, a: Any, b: Any) -> Any:
+        """Point-wise maximum."""
+        return self._b.fmax(a, b)
+
+    def _min4(self, p: Any, q: Any, r: Any, s: Any) -> Any:
+        b = self._b
+        return b.fmin(b.fmin(p, q), b.fmin(r, s))
+
+    def _max4(self, p: Any, q: Any, r: Any, s: Any) -> Any:
+        b = self._b
+        return b.fmax(b.fmax(p, q), b.fmax(r, s))
+
+    # -- arithmetic ----------------------------------------------------
+    def add(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``[al, ah] + [bl, bh]``."""
+        return self._b.down_exact(al + bl), self._b.up_exact(ah + bh)
+
+    def sub(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``[al, ah] - [bl, bh]``."""
+        return self._b.down_exact(al - bh), self._b.up_exact(ah - bl)
+
+    def neg(self, al: Any, ah: Any) -> Interval:
+        """``-[al, ah]`` (exact)."""
+        return -ah, -al
+
+    def mul(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``[al, ah] * [bl, bh]`` (0 times an infinite end counts as 0)."""
+        b = self._b
+        p, q, r, s = b.mul(al, bl), b.mul(al, bh), b.mul(ah, bl), b.mul(ah, bh)
+        return b.down_exact(self._min4(p, q, r, s)), b.up_exact(self._max4(p, q, r, s))
+
+    def div(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``[al, ah] / [bl, bh]``; an error where ``[bl, bh]`` holds 0."""
+        b = self._b
+        holds_zero = b.f.logical_and(bl <= 0, bh >= 0)
+        token = b.guard(holds_zero, "division", bl, bh, "the divisor holds 0")
+        p, q, r, s = al / bl, al / bh, ah / bl, ah / bh
+        lo = b.down_exact(self._min4(p, q, r, s))
+        hi = b.up_exact(self._max4(p, q, r, s))
+        return b.poison(token, lo, hi)
+
+    def pow_int(self, al: Any, ah: Any, n: int) -> Interval:
+        """``[al, ah] ** n`` for an integer ``n`` (negative: an error where 0 is inside)."""
+        n = int(n)
+        b = self._b
+        if n == 0:
+            return 1.0, 1.0
+        if n < 0:
+            lo, hi = self.pow_int(al, ah, -n)
+            return self.div(1.0, 1.0, lo, hi)
+        if n == 1:
+            return al, ah
+        down, up = (b.down_exact, b.up_exact) if n == 2 else (b.down_libm, b.up_libm)
+        pl, ph = b.f.power(al, n), b.f.power(ah, n)
+        if n % 2 == 1:
+            return down(pl), up(ph)
+        zero_inside = b.f.logical_and(al < 0, ah > 0)
+        lo = b.where(zero_inside, 0.0, b.fmax(down(b.fmin(pl, ph)), 0.0))
+        return lo, up(b.fmax(pl, ph))
+
+    def pow_real(self, al: Any, ah: Any, p: float) -> Interval:
+        """``[al, ah] ** p`` for a real constant ``p``, defined for x >= 0 (x > 0 if p < 0)."""
+        p = float(p)
+        if p.is_integer():
+            return self.pow_int(al, ah, int(p))
+        b = self._b
+        if p > 0:
+            token = b.guard(al < 0, "pow", al, ah, f"a real power ({p!r}) of a negative number")
+        else:
+            token = b.guard(al <= 0, "pow", al, ah, f"a negative power ({p!r}) of 0 or below")
+        xl, xh = b.fmax(al, 0.0), b.fmax(ah, 0.0)
+        pl, ph = b.f.power(xl, p), b.f.power(xh, p)
+        if p < 0:
+            pl, ph = ph, pl
+        return b.poison(token, b.fmax(b.down_libm(pl), 0.0), b.up_libm(ph))
+
+    def sqrt(self, al: Any, ah: Any) -> Interval:
+        """``sqrt([al, ah])``; an error where the interval reaches below 0."""
+        b = self._b
+        token = b.guard(al < 0, "sqrt", al, ah, "the argument reaches below 0")
+        lo = b.fmax(b.down_exact(b.f.sqrt(b.fmax(al, 0.0))), 0.0)
+        hi = b.up_exact(b.f.sqrt(b.fmax(ah, 0.0)))
+        return b.poison(token, lo, hi)
+
+    def exp(self, al: Any, ah: Any) -> Interval:
+        """``exp([al, ah])``."""
+        b = self._b
+        return b.fmax(b.down_libm(b.f.exp(al)), 0.0), b.up_libm(b.f.exp(ah))
+
+    def log(self, al: Any, ah: Any) -> Interval:
+        """``log([al, ah])``; an error where the interval reaches below 0."""
+        b = self._b
+        token = b.guard(al < 0, "log", al, ah, "the argument reaches below 0")
+        lo = b.down_libm(b.f.log(b.fmax(al, 0.0)))
+        hi = b.up_libm(b.f.log(b.fmax(ah, 0.0)))
+        return b.poison(token, lo, hi)
+
+    # -- trigonometry --------------------------------------------------
+    def _periodic(self, al: Any, ah: Any, fl: Any, fh: Any, k_max: Any, k_min: Any) -> Interval:
+        """Range of sin or cos from endpoint values and the period indices of extrema.
+
+        ``k_max(x)`` (``k_min(x)``) is the real period index of x relative to
+        the maxima (minima): an extremum lies in ``[al, ah]`` iff
+        ``floor(k(ah)) > floor(k(al))`` or ``k(al)`` is an integer.
+        """
+        b = self._b
+        f = b.f
+        wide = (ah - al) >= _TWO_PI
+        kal, kah = k_max(al), k_max(ah)
+        has_max = f.logical_or(f.floor(kah) > f.floor(kal), f.floor(kal) == kal)
+        kal, kah = k_min(al), k_min(ah)
+        has_min = f.logical_or(f.floor(kah) > f.floor(kal), f.floor(kal) == kal)
+        lo = b.fmax(b.down_libm(b.fmin(fl, fh)), -1.0)
+        hi = b.fmin(b.up_libm(b.fmax(fl, fh)), 1.0)
+        lo = b.where(f.logical_or(wide, has_min), -1.0, lo)
+        hi = b.where(f.logical_or(wide, has_max), 1.0, hi)
+        return lo, hi
+
+    def sin(self, al: Any, ah: Any) -> Interval:
+        """``sin([al, ah])``, extrema at pi/2 + 2k pi (max) and -pi/2 + 2k pi (min)."""
+        f = self._b.f
+        return self._periodic(
+            al,
+            ah,
+            f.sin(al),
+            f.sin(ah),
+            lambda x: (x - _HALF_PI) / _TWO_PI,
+            lambda x: (x + _HALF_PI) / _TWO_PI,
+        )
+
+    def cos(self, al: Any, ah: Any) -> Interval:
+        """``cos([al, ah])``, extrema at 2k pi (max) and pi + 2k pi (min)."""
+        f = self._b.f
+        return self._periodic(
+            al,
+            ah,
+            f.cos(al),
+            f.cos(ah),
+            lambda x: x / _TWO_PI,
+            lambda x: (x - math.pi) / _TWO_PI,
+        )
+
+    def tan(self, al: Any, ah: Any) -> Interval:
+        """``tan([al, ah])``; an error where the interval holds a pole pi/2 + k pi."""
+        b = self._b
+        f = b.f
+        tl, th = f.tan(al), f.tan(ah)
+        k_lo = f.floor((al - _HALF_PI) / math.pi)
+        k_hi = f.floor((ah - _HALF_PI) / math.pi)
+        # Either test alone can miss a pole through rounding; tan is increasing
+        # between poles, so a decrease between the ends also reveals one.
+        pole = f.logical_or(f.logical_or((ah - al) >= math.pi, k_hi != k_lo), tl > th)
+        token = b.guard(pole, "tan", al, ah, "the interval holds a pole pi/2 + k pi")
+        return b.poison(token, b.down_libm(tl), b.up_libm(th))
+
+    def atan(self, al: Any, ah: Any) -> Interval:
+        """``atan([al, ah])``."""
+        b = self._b
+        return b.down_libm(b.f.atan(al)), b.up_libm(b.f.atan(ah))
+
+    def _unit_clip(self, name: str, al: Any, ah: Any) -> tuple[Any, Any, Any]:
+        b = self._b
+        disjoint = b.f.logical_or(al > 1.0, ah < -1.0)
+        token = b.guard(disjoint, name, al, ah, "the interval lies outside [-1, 1]")
+        return token, b.fmin(b.fmax(al, -1.0), 1.0), b.fmin(b.fmax(ah, -1.0), 1.0)
+
+    def asin(self, al: Any, ah: Any) -> Interval:
+        """``asin([al, ah] & [-1, 1])``; an error where the interval misses [-1, 1]."""
+        b = self._b
+        token, xl, xh = self._unit_clip("asin", al, ah)
+        return b.poison(token, b.down_libm(b.f.asin(xl)), b.up_libm(b.f.asin(xh)))
+
+    def acos(self, al: Any, ah: Any) -> Interval:
+        """``acos([al, ah] & [-1, 1])``; an error where the interval misses [-1, 1]."""
+        b = self._b
+        token, xl, xh = self._unit_clip("acos", al, ah)
+        lo = b.fmax(b.down_libm(b.f.acos(xh)), 0.0)
+        return b.poison(token, lo, b.up_libm(b.f.acos(xl)))
+
+    # -- exact lattice operations --------------------------------------
+    def abs(self, al: Any, ah: Any) -> Interval:
+        """``|[al, ah]|`` (exact)."""
+        b = self._b
+        lo = b.where(al >= 0, al, b.where(ah <= 0, -ah, 0.0))
+        hi = b.fmax(b.f.abs(al), b.f.abs(ah))
+        return lo, hi
+
+    def min2(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``min([al, ah], [bl, bh])`` (exact)."""
+        return self._b.fmin(al, bl), self._b.fmin(ah, bh)
+
+    def max2(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """``max([al, ah], [bl, bh])`` (exact)."""
+        return self._b.fmax(al, bl), self._b.fmax(ah, bh)
+
+    def hull(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """Convex hull of two intervals (exact)."""
+        return self._b.fmin(al, bl), self._b.fmax(ah, bh)
+
+
+class NumpyOps(IntervalOps):
+    """Interval operations on numpy arrays (any batch shape) and floats.
+
+    Undefined operations raise :class:`cdci_gen.errors.BoundingError`.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(_NumpyBackend())
+
+    def minimize(self, fn: Any, z_lo: Any, z_hi: Any, **options: Any) -> Any:
+        """Certified lower bound of the global minimum of ``fn`` over a box.
+
+        See :func:`cdci_gen.runtime.optimize.minimize`.
+        """
+        from cdci_gen.runtime.optimize import minimize
+
+        return minimize(fn, z_lo, z_hi, **options)
+
+    def maximize(self, fn: Any, z_lo: Any, z_hi: Any, **options: Any) -> Any:
+        """Certified upper bound of the global maximum of ``fn`` over a box.
+
+        See :func:`cdci_gen.runtime.optimize.maximize`.
+        """
+        from cdci_gen.runtime.optimize import maximize
+
+        return maximize(fn, z_lo, z_hi, **options)
+
+
+class CasadiOps(IntervalOps):
+    """Interval operations on CasADi SX scalars.
+
+    Undefined operations yield NaN; the conditions under which they do are
+    collected and returned, or-ed, by :meth:`undefined_flag`.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(_CasadiBackend())
+
+    def undefined_flag(self) -> Any:
+        """SX scalar, nonzero where some operation built so far is undefined."""
+        import casadi
+
+        flag = casadi.SX(0)
+        for token in self._b.flags:
+            flag = casadi.logic_or(flag, token)
+        return flag
+
+    def minimize(self, fn: Any, z_lo: Any, z_hi: Any, **options: Any) -> Any:
+        """Not available: run-time branch-and-bound cannot be compiled."""
+        from cdci_gen.errors import GenerationError
+
+        raise GenerationError(
+            "iv.minimize (run-time branch-and-bound) is not compilable; "
+            "the generated module must set COMPILABLE = False"
+        )
+
+    maximize = minimize
