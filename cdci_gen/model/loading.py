@@ -1,0 +1,65 @@
+"""Running a model file: plain Python that defines ``model``."""
+
+from __future__ import annotations
+
+import runpy
+import traceback
+from pathlib import Path
+from typing import Any
+
+from cdci_gen.errors import CdciError, InputFileError, ModelError
+from cdci_gen.model.model import Model
+
+
+def load_model_file(path: str | Path) -> dict[str, Any]:
+    """Run a model file and return its namespace.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A Python file defining ``model`` (a :class:`Model`) and, optionally,
+        ``scenario``.
+
+    Returns
+    -------
+    dict
+        The file's global namespace; ``namespace["model"]`` is a ``Model``.
+
+    Raises
+    ------
+    InputFileError
+        If the file is missing, has a syntax error or fails while running
+        (the message names the file and the line).
+    ModelError
+        If the file defines no ``model`` or ``model`` is not a ``Model``, or
+        the model is ill-formed.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(str(path), "no such model file")
+    try:
+        namespace = runpy.run_path(str(path), run_name=f"cdci_gen_model_{path.stem}")
+    except SyntaxError as error:
+        raise InputFileError(str(path), f"syntax error: {error.msg}", line=error.lineno) from error
+    except CdciError:
+        raise
+    except Exception as error:
+        line = _line_in(path, error)
+        raise InputFileError(
+            str(path), f"{type(error).__name__}: {error}", line=line
+        ) from error
+    model = namespace.get("model")
+    if model is None:
+        raise ModelError(f"model file {path} defines no 'model'")
+    if not isinstance(model, Model):
+        raise ModelError(f"'model' in {path} is a {type(model).__name__}, not a cdci_gen Model")
+    return namespace
+
+
+def _line_in(path: Path, error: BaseException) -> int | None:
+    """The last line of ``path`` in the error's traceback, if any."""
+    line = None
+    for frame in traceback.extract_tb(error.__traceback__):
+        if Path(frame.filename).resolve() == path.resolve():
+            line = frame.lineno
+    return line
