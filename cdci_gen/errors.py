@@ -38,6 +38,15 @@ class ObjectiveUnreachable(CdciError):
     """No combination of confidence intervals reaches the integrity objective."""
 
 
+class ConfidenceError(CdciError):
+    """A confidence interval or an objective is ill-formed.
+
+    A bound that is not finite, a lower bound above the upper one, a
+    confidence outside (0, 1] or an objective outside (0, 1); the message
+    names the value and the field.
+    """
+
+
 class ScenarioError(CdciError):
     """An observer scenario is ill-formed (unknown state, bad objective, ...)."""
 

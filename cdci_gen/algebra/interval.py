@@ -1,0 +1,328 @@
+"""Confidence intervals and the two-operand rules of the paper (eqs. 7-12).
+
+A confidence interval ``[lower, upper]`` holds the true value with probability
+at least ``confidence``. Near confidence 1 all the information is in the risk
+``1 - confidence`` (a union of five 1e-4 intervals has risk 1e-20, which no
+float confidence can represent), so :class:`CI` stores the *risk* and derives
+the confidence from it. Every rule below is computed in risk space with no
+subtraction of nearly equal numbers:
+
+=========================  ==============================  =========================
+operation                  risk of the result               paper
+=========================  ==============================  =========================
+``a & b`` (independent)    ``r1 + r2 * (1 - r1)``           (9)  ``b >= b1 b2``
+``a | b`` (independent)    ``r1 * r2``                      (10) ``b >= b1 + b2 - b1 b2``
+``intersect_dependent``    ``min(1, r1 + r2)``              (11) ``b >= b1 + b2 - 1``
+``union_dependent``        ``min(r1, r2)``                  (12) ``b >= max(b1, b2)``
+=========================  ==============================  =========================
+
+Each result is rounded to nearest once per operation (relative error at most
+one half unit in the last place of the risk). A product of positive risks
+that underflows is kept at the smallest positive float instead of 0, so a
+risk is never rounded to zero.
+
+A union is the convex hull of its operands (paper section 2: ``[2, 3] | [4,
+5]`` is ``[2, 5]``). An intersection of disjoint operands is the explicit
+empty interval (:meth:`CI.empty`), never an inverted one; an operation with an
+empty operand is empty too, as an empty intersection discards the whole
+combination (paper section 3.2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.errors import ConfidenceError
+
+__all__ = [
+    "CI",
+    "and_risk",
+    "intersect_dependent",
+    "joint_risk_dependent",
+    "joint_risk_independent",
+    "or_risk",
+    "union_dependent",
+]
+
+_TINY = math.ulp(0.0)
+
+
+def and_risk(r1: float, r2: float) -> float:
+    """Risk of the intersection of two independent intervals (eq. 9).
+
+    ``1 - (1 - r1)(1 - r2)`` rewritten as ``r1 + r2 (1 - r1)``: a sum of two
+    non-negative terms, so risks of 1e-15 and below keep full precision.
+    """
+    return r1 + r2 * (1.0 - r1)
+
+
+def or_risk(r1: float, r2: float) -> float:
+    """Risk of the union (hull) of two independent intervals (eq. 10): ``r1 r2``.
+
+    A product of positive risks that underflows to 0 is returned as the
+    smallest positive float, an upper bound of the true product.
+    """
+    r = r1 * r2
+    if r == 0.0 and r1 > 0.0 and r2 > 0.0:
+        return _TINY
+    return r
+
+
+def joint_risk_independent(risks: Iterable[float]) -> float:
+    """Risk that at least one of several independent intervals misses its truth.
+
+    The joint confidence of independent components is the product of their
+    confidences (Corollary 3.1); its risk ``1 - prod(1 - r_i)`` is computed as
+    ``-expm1(sum(log1p(-r_i)))``, without cancellation.
+
+    Parameters
+    ----------
+    risks : iterable of float
+        The risks ``1 - confidence`` of the components, each in [0, 1].
+
+    Returns
+    -------
+    float
+        The joint risk, in [0, 1]; 0 for no components.
+    """
+    checked = [_checked_risk(r, "risks") for r in risks]
+    logs = [math.log1p(-r) if r < 1.0 else -math.inf for r in checked]
+    return -math.expm1(math.fsum(logs)) if logs else 0.0
+
+
+def joint_risk_dependent(risks: Iterable[float]) -> float:
+    """Risk that at least one of several intervals, however correlated, misses.
+
+    The Bonferroni bound of eq. (11) applied to the components (Remark 4.2:
+    the railway's corrected slope depends on the corrected speed):
+    ``min(1, sum(r_i))``, summed exactly with :func:`math.fsum`.
+
+    Parameters
+    ----------
+    risks : iterable of float
+        The risks of the components, each in [0, 1].
+
+    Returns
+    -------
+    float
+        The joint risk bound, in [0, 1].
+    """
+    return min(1.0, math.fsum(_checked_risk(r, "risks") for r in risks))
+
+
+def _checked_risk(risk: Any, field: str) -> float:
+    try:
+        r = float(risk)
+    except (TypeError, ValueError):
+        raise ConfidenceError(f"{field}: {risk!r} is not a number") from None
+    if not 0.0 <= r <= 1.0:
+        raise ConfidenceError(f"{field}: risk {r!r} is outside [0, 1]")
+    return r
+
+
+class CI:
+    """A confidence interval: ``P(lower <= truth <= upper) >= confidence``.
+
+    Parameters
+    ----------
+    lower, upper : float
+        Finite bounds, ``lower <= upper``, in the unit of the quantity.
+    confidence : float
+        In (0, 1]; 1 is a guaranteed interval. Stored as the risk
+        ``1 - confidence``, which is exact for confidences of at least 0.5.
+
+    Attributes
+    ----------
+    lower, upper : float
+        The bounds; NaN for the empty interval.
+    risk : float
+        ``1 - confidence``, the probability bound of missing the truth, in
+        [0, 1]. Results of operations may carry risk 1 (a vacuous claim,
+        e.g. a dependent intersection of two 0.5 intervals); a user cannot
+        construct one.
+    confidence : float
+        ``1 - risk``, rounded: read :attr:`risk` for anything close to 1.
+    width : float
+        ``upper - lower``; 0 for the empty interval.
+    is_empty : bool
+        True only for the explicit empty result of :meth:`empty`.
+
+    Notes
+    -----
+    ``a & b`` and ``a | b`` are the independent rules (9), (10);
+    :func:`intersect_dependent` and :func:`union_dependent` the dependent
+    ones (11), (12). Instances are immutable and hashable.
+    """
+
+    __slots__ = ("_lower", "_upper", "_risk", "_empty")
+
+    def __init__(self, lower: float, upper: float, confidence: float) -> None:
+        c = _number(confidence, "confidence")
+        if not 0.0 < c <= 1.0:
+            raise ConfidenceError(f"CI: confidence={c!r} is outside (0, 1]")
+        self._set(_bound(lower, "lower"), _bound(upper, "upper"), 1.0 - c)
+
+    @classmethod
+    def from_risk(cls, lower: float, upper: float, risk: float) -> CI:
+        """Build an interval from its risk ``1 - confidence``, in [0, 1).
+
+        Use this for confidences closer to 1 than a float can hold
+        (``CI.from_risk(0, 1, 1e-20)``).
+        """
+        r = _number(risk, "risk")
+        if not 0.0 <= r < 1.0:
+            raise ConfidenceError(f"CI: risk={r!r} is outside [0, 1)")
+        self = object.__new__(cls)
+        self._set(_bound(lower, "lower"), _bound(upper, "upper"), r)
+        return self
+
+    @classmethod
+    def empty(cls, risk: float) -> CI:
+        """The explicit empty interval: disjoint operands were intersected.
+
+        It holds no value. ``risk`` (in [0, 1]) is the a-priori bound of the
+        rule that produced it, so the event it reveals (an operand missed
+        its truth) is on record with its probability.
+        """
+        self = object.__new__(cls)
+        self._lower = math.nan
+        self._upper = math.nan
+        self._risk = _checked_risk(risk, "CI.empty")
+        self._empty = True
+        return self
+
+    @classmethod
+    def _unchecked(cls, lower: float, upper: float, risk: float) -> CI:
+        self = object.__new__(cls)
+        self._lower = lower
+        self._upper = upper
+        self._risk = risk
+        self._empty = False
+        return self
+
+    def _set(self, lower: float, upper: float, risk: float) -> None:
+        if not lower <= upper:
+            raise ConfidenceError(f"CI: lower={lower!r} is above upper={upper!r}")
+        self._lower = lower
+        self._upper = upper
+        self._risk = risk
+        self._empty = False
+
+    lower = property(lambda self: self._lower, doc="Lower bound (NaN when empty).")
+    upper = property(lambda self: self._upper, doc="Upper bound (NaN when empty).")
+    risk = property(lambda self: self._risk, doc="Risk ``1 - confidence``, in [0, 1].")
+    is_empty = property(lambda self: self._empty, doc="True for the explicit empty interval.")
+
+    @property
+    def confidence(self) -> float:
+        """Confidence ``1 - risk`` (rounded; read :attr:`risk` near 1)."""
+        return 1.0 - self._risk
+
+    @property
+    def width(self) -> float:
+        """``upper - lower``; 0 for the empty interval."""
+        return 0.0 if self._empty else self._upper - self._lower
+
+    def contains(self, x: Any) -> Any:
+        """Whether ``x`` lies in the closed interval.
+
+        Parameters
+        ----------
+        x : float or array_like
+            A value, or an array of values (compared elementwise).
+
+        Returns
+        -------
+        bool or numpy.ndarray of bool
+            Of the shape of ``x``; always False for the empty interval.
+        """
+        if isinstance(x, (int, float)):
+            return (not self._empty) and self._lower <= x <= self._upper
+        values = np.asarray(x, dtype=float)
+        if self._empty:
+            return np.zeros(values.shape, dtype=bool)
+        return (values >= self._lower) & (values <= self._upper)
+
+    def __and__(self, other: CI) -> CI:
+        """Intersection of independent intervals (eq. 9)."""
+        return _intersect(self, _ci(other), and_risk(self._risk, other._risk))
+
+    def __or__(self, other: CI) -> CI:
+        """Union (convex hull) of independent intervals (eq. 10)."""
+        return _hull(self, _ci(other), or_risk(self._risk, other._risk))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CI):
+            return NotImplemented
+        if self._empty or other._empty:
+            return self._empty and other._empty and self._risk == other._risk
+        return (self._lower, self._upper, self._risk) == (other._lower, other._upper, other._risk)
+
+    def __hash__(self) -> int:
+        if self._empty:
+            return hash(("empty", self._risk))
+        return hash((self._lower, self._upper, self._risk))
+
+    def __repr__(self) -> str:
+        if self._empty:
+            return f"CI.empty(risk={self._risk!r})"
+        return f"CI.from_risk({self._lower!r}, {self._upper!r}, risk={self._risk!r})"
+
+
+def intersect_dependent(a: CI, b: CI) -> CI:
+    """Intersection of two intervals whatever their dependence (eq. 11).
+
+    Risk ``min(1, r1 + r2)`` (Bonferroni): sound for any correlation between
+    the events "a holds the truth" and "b holds the truth".
+    """
+    a, b = _ci(a), _ci(b)
+    return _intersect(a, b, min(1.0, a._risk + b._risk))
+
+
+def union_dependent(a: CI, b: CI) -> CI:
+    """Union (convex hull) of two intervals whatever their dependence (eq. 12).
+
+    Risk ``min(r1, r2)``: the hull holds the truth whenever either operand does.
+    """
+    a, b = _ci(a), _ci(b)
+    return _hull(a, b, min(a._risk, b._risk))
+
+
+def _intersect(a: CI, b: CI, risk: float) -> CI:
+    if a._empty or b._empty:
+        return CI.empty(risk)
+    lo = max(a._lower, b._lower)
+    hi = min(a._upper, b._upper)
+    if lo > hi:
+        return CI.empty(risk)
+    return CI._unchecked(lo, hi, risk)
+
+
+def _hull(a: CI, b: CI, risk: float) -> CI:
+    if a._empty or b._empty:
+        return CI.empty(risk)
+    return CI._unchecked(min(a._lower, b._lower), max(a._upper, b._upper), risk)
+
+
+def _ci(value: Any) -> CI:
+    if not isinstance(value, CI):
+        raise ConfidenceError(f"expected a CI operand, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _number(value: Any, field: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfidenceError(f"CI: {field}={value!r} is not a number") from None
+
+
+def _bound(value: Any, field: str) -> float:
+    v = _number(value, field)
+    if not math.isfinite(v):
+        raise ConfidenceError(f"CI: {field}={v!r} is not finite")
+    return v

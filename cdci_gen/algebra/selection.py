@@ -1,0 +1,130 @@
+"""Selection-aware confidence for the correction search, and its outlier policy.
+
+The paper's search picks the narrowest candidate *using the data*, and narrow
+candidates are those whose inputs agree, failing inputs included: the chosen
+interval does not inherit its candidate's confidence (three 0.95 sensors,
+objective 0.997: the selected pair union misses 0.35 % of the time, not the
+0.25 % claimed; see ``docs/correction.md``).
+
+Sound alternative. Fix, before looking at the bounds, a family ``E`` of
+candidates. Whatever member the data make us choose, it misses the truth only
+if some member's failure event occurs, so
+
+    P(chosen misses) <= P(union of the failure events of E),
+
+computed exactly under independence by summing the probabilities of the
+``2^n`` miss patterns of the inputs under which some member fails. The family
+is the largest one *by candidate risk* (every candidate whose risk is at most
+a level, ties kept together) whose joint failure probability meets the
+objective: it depends on the inputs' risks only, never on their bounds.
+
+Within the family any member may be chosen by any data-dependent rule
+without weakening the bound; :func:`consensus_choice` is the rule used to
+survive outliers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["consensus_choice", "eligible_family", "outvoted"]
+
+
+def eligible_family(
+    candidate_risks: np.ndarray, fails: np.ndarray, probabilities: np.ndarray, threshold: float
+) -> tuple[np.ndarray, float]:
+    """The largest family of candidates, by risk, whose joint failure meets a threshold.
+
+    Parameters
+    ----------
+    candidate_risks : numpy.ndarray, shape (C,)
+        Risk of each candidate on its own.
+    fails : numpy.ndarray of bool, shape (C, P)
+        ``fails[c, p]``: the failure event of candidate ``c`` occurs under
+        miss pattern ``p``.
+    probabilities : numpy.ndarray, shape (P,)
+        Probability of each miss pattern.
+    threshold : float
+        Largest acceptable joint failure probability (the objective's risk,
+        with its rounding allowance).
+
+    Returns
+    -------
+    members : numpy.ndarray of bool, shape (C,)
+        The family; all False when even the lowest-risk candidates miss the
+        threshold together.
+    joint_risk : float
+        Probability that some member fails (for an empty family: that some
+        lowest-risk candidate fails, the best reachable).
+    """
+    levels, level_of = np.unique(candidate_risks, return_inverse=True)
+    never = len(levels)
+    first_level = np.where(fails, level_of[:, None], never).min(axis=0)
+    by_level = np.bincount(first_level, weights=probabilities, minlength=never + 1)[:never]
+    joint = np.cumsum(by_level)
+    reachable = np.flatnonzero(joint <= threshold)
+    if reachable.size == 0:
+        return np.zeros(len(candidate_risks), dtype=bool), float(joint[0])
+    top = int(reachable[-1])
+    return level_of <= top, float(joint[top])
+
+
+def outvoted(lowers: Sequence[float], uppers: Sequence[float]) -> list[bool]:
+    """Which inputs are outvoted: the inputs disjoint from it outnumber its supporters.
+
+    Input ``i`` is outvoted when the number of inputs disjoint from it
+    exceeds the number of inputs meeting it, itself included. Two disjoint
+    inputs outvote neither; two agreeing inputs outvote a third disjoint
+    from both.
+    """
+    n = len(lowers)
+    out = []
+    for i in range(n):
+        against = sum(
+            1 for j in range(n) if j != i and (uppers[j] < lowers[i] or uppers[i] < lowers[j])
+        )
+        out.append(against > n - against)
+    return out
+
+
+def consensus_choice(
+    bounds: Sequence[tuple[float, float] | None],
+    lowers: Sequence[float],
+    uppers: Sequence[float],
+) -> int:
+    """Index of the member to report, among family members in preference order.
+
+    The rule: the narrowest non-empty member that meets (intersects) every
+    input not :func:`outvoted`; ties go to the earliest. When inputs
+    contradict each other and none is outvoted (a prediction and a disjoint
+    GPS reading: one of them is wrong, we cannot tell which) this covers
+    them all; an outvoted input (one accelerometer against two that agree)
+    no longer pulls the result towards itself. Should no member qualify, the
+    first non-empty member (the lowest-risk one) is reported.
+
+    Parameters
+    ----------
+    bounds : sequence of (lo, hi) or None
+        The family members' intervals, in preference order (lowest risk
+        first); None for an empty one.
+    lowers, uppers : sequence of float
+        The input intervals.
+
+    Returns
+    -------
+    int
+        Position in ``bounds``.
+    """
+    keep = [i for i, v in enumerate(outvoted(lowers, uppers)) if not v]
+    best, best_width, fallback = -1, float("inf"), -1
+    for pos, b in enumerate(bounds):
+        if b is None:
+            continue
+        if fallback < 0:
+            fallback = pos
+        lo, hi = b
+        if hi - lo < best_width and all(lo <= uppers[i] and lowers[i] <= hi for i in keep):
+            best, best_width = pos, hi - lo
+    return best if best >= 0 else fallback
