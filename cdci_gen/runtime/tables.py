@@ -130,16 +130,19 @@ class Table:
                 f"[{self.x[0]!r}, {self.x[-1]!r}] (no extrapolation)"
             )
 
-    def _segment(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Segment index k (x_k <= x <= x_{k+1}) and the interpolated value."""
-        k = np.clip(np.searchsorted(self.x, x, side="right") - 1, 0, self.n - 2)
+    def _segment(self, x: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Interpolated value at x on segment k (x_k <= x <= x_{k+1})."""
         x0, x1 = self.x[k], self.x[k + 1]
         y0, y1 = self.y[k], self.y[k + 1]
-        return k, y0 + (y1 - y0) * ((x - x0) / (x1 - x0))
+        return y0 + (y1 - y0) * ((x - x0) / (x1 - x0))
 
-    def _enclose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Interpolated value at x and an enclosure of the exact one."""
-        k, v = self._segment(x)
+    def _seg_index(self, first_above: np.ndarray) -> np.ndarray:
+        """Segment index from a searchsorted position (clipped to the last segment)."""
+        return np.clip(first_above - 1, 0, self.n - 2)
+
+    def _enclose(self, x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Interpolated value at x on segment k and an enclosure of the exact one."""
+        v = self._segment(x, k)
         y0, y1 = self.y[k], self.y[k + 1]
         slack = _REL * (np.abs(y0) + np.abs(y1))
         lo = np.maximum(np.nextafter(v - slack, -np.inf), np.minimum(y0, y1))
@@ -194,11 +197,13 @@ class Table:
         """
         lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=np.float64), np.asarray(hi, np.float64))
         self._check(lo, hi)
-        at_lo, lo_lo, lo_hi = self._enclose(lo)
-        at_hi, hi_lo, hi_hi = self._enclose(hi)
-        rlo, rhi = np.minimum(lo_lo, hi_lo), np.maximum(lo_hi, hi_hi)
+        # i: first breakpoint above lo; j: last breakpoint below hi. The
+        # segment holding hi is then [x_j, x_{j+1}] (hi may equal x_{j+1}).
         i = np.searchsorted(self.x, lo, side="right")
         j = np.searchsorted(self.x, hi, side="left") - 1
+        at_lo, lo_lo, lo_hi = self._enclose(lo, self._seg_index(i))
+        at_hi, hi_lo, hi_hi = self._enclose(hi, self._seg_index(j + 1))
+        rlo, rhi = np.minimum(lo_lo, hi_lo), np.maximum(lo_hi, hi_hi)
         inner = i <= j
         ii, jj = np.where(inner, i, 0), np.where(inner, j, 0)
         mn, mx = self._run(ii, jj)
@@ -227,4 +232,4 @@ class Table:
         """
         x = np.asarray(x, dtype=np.float64)
         self._check(x, x)
-        return self._segment(x)[1]
+        return self._segment(x, self._seg_index(np.searchsorted(self.x, x, side="right")))
