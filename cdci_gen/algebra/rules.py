@@ -121,7 +121,8 @@ def parse(text: str) -> Expr:
     while pos < len(text):
         m = _TOKEN.match(text, pos)
         if m is None:
-            raise ConfidenceError(f"expression {text!r}: unexpected text at column {pos + 1}")
+            col = len(text) - len(text[pos:].lstrip()) + 1
+            raise ConfidenceError(f"expression {text!r}: unexpected text at column {col}")
         kind = ("leaf", "at_least", "int", "punct")[m.lastindex - 1]
         tokens.append((kind, m.group(m.lastindex), m.start(m.lastindex)))
         pos = m.end()
