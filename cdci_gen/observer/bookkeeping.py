@@ -1,0 +1,193 @@
+"""Confidence bookkeeping: joint risks, and what a corrected interval depends on.
+
+Every interval the observer holds comes with three facts:
+
+- its *risk* ``r``: an upper bound of the probability that it misses the truth;
+- its *support*: the set of base events (an initial component, a parameter,
+  an input row, one sensor reading, or ``"past"`` for every reading before the
+  current instant) its failure can depend on;
+- its *fresh risk* ``q``: an upper bound of the probability that it misses
+  even when everything in the past has failed, that is, the probability of
+  an event made of the current instant's readings alone that contains its
+  failure (1 when it leans on the past).
+
+Two rules follow (docs/observer.md states and proves them):
+
+- the joint risk of several intervals groups them by overlapping support:
+  within a group the dependent rule (eq. 11, risks add), across groups the
+  independent rule (eq. 9, confidences multiply, Corollary 3.1);
+- an interval may enter the independent algebra together with the current
+  prediction with risk ``q``: its failure lies inside an event of fresh
+  readings, independent of the prediction, of probability ``q``.
+
+The support and fresh risk of a correction come from the failure functions of
+the candidates the correction rule may select (the algebra's candidate table:
+``a & b`` fails when either operand fails, ``a | b`` when both do), each a
+truth table over the ``2**n`` miss patterns of the inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
+
+import numpy as np
+
+from cdci_gen.algebra import candidate_table, objective_threshold
+from cdci_gen.algebra.rules import pattern_probabilities
+from cdci_gen.algebra.selection import eligible_family
+
+PAST = "past"
+"""The support tag of everything observed before the current instant."""
+
+MAX_EXACT_INPUTS = 6
+"""Above this many inputs the candidate truth tables are not evaluated and a
+correction is taken to depend on all its inputs (sound, coarser)."""
+
+
+def joint_risk(risks: Sequence[float], supports: Sequence[frozenset[str]]) -> float:
+    """Risk that at least one of several intervals misses the truth.
+
+    Intervals whose supports overlap (directly or through a chain) form a
+    group whose risk is the sum of its members' risks (dependent rule,
+    eq. 11); groups have disjoint supports, hence independent failures, and
+    combine as ``1 - prod(1 - r_group)`` (eq. 9).
+
+    Parameters
+    ----------
+    risks : sequence of float
+        Each interval's risk in [0, 1].
+    supports : sequence of frozenset of str
+        Each interval's support; an interval of risk 0 is certain and ignored.
+
+    Returns
+    -------
+    float
+        The joint risk, in [0, 1], never rounded to 0 when a risk is positive.
+    """
+    groups: list[tuple[set[str], float]] = []
+    for risk, support in zip(risks, supports, strict=True):
+        if risk <= 0.0:
+            continue
+        tags = set(support)
+        total = float(risk)
+        kept = []
+        for group_tags, group_risk in groups:
+            if group_tags & tags:
+                tags |= group_tags
+                total += group_risk
+            else:
+                kept.append((group_tags, group_risk))
+        kept.append((tags, total))
+        groups = kept
+    return independent_risk(min(risk, 1.0) for _, risk in groups)
+
+
+def independent_risk(risks: Iterable[float]) -> float:
+    """``1 - prod(1 - r)`` computed without cancellation (eq. 9 in risk space)."""
+    log_keep = 0.0
+    largest = 0.0
+    for risk in risks:
+        if risk >= 1.0:
+            return 1.0
+        if risk > 0.0:
+            log_keep += math.log1p(-risk)
+            largest = max(largest, risk)
+    return max(-math.expm1(log_keep), largest)
+
+
+def family_failure(
+    risks: Sequence[float], objective: float, selection: str
+) -> np.ndarray | None:
+    """Failure truth table of "some candidate the rule may select fails".
+
+    For ``selection="aware"`` the family is the algebra's eligible family
+    (:func:`cdci_gen.algebra.selection.eligible_family`); for ``"paper"`` it
+    is every candidate whose own risk reaches the objective, among which the
+    paper's rule picks by width. Whichever member the data select, its
+    failure lies inside the returned event.
+
+    Parameters
+    ----------
+    risks : sequence of float
+        The inputs' risks, as given to ``best_combination`` (independent).
+    objective : float
+        The integrity objective (a confidence).
+    selection : {"aware", "paper"}
+        The rule.
+
+    Returns
+    -------
+    ndarray of bool, shape (2**n,), or None
+        Indexed by miss pattern (bit ``j`` set: input ``j`` misses); None
+        for more than :data:`MAX_EXACT_INPUTS` inputs (unknown).
+    """
+    n = len(risks)
+    if n > MAX_EXACT_INPUTS:
+        return None
+    return _family_failure(tuple(float(r) for r in risks), float(objective), selection)
+
+
+@lru_cache(maxsize=4096)
+def _family_failure(risks: tuple[float, ...], objective: float, selection: str) -> np.ndarray:
+    table = candidate_table(len(risks), "paper")
+    own = table.risks(risks)
+    threshold = objective_threshold(objective)
+    if selection == "aware":
+        members, _ = eligible_family(own, table.fails, pattern_probabilities(risks), threshold)
+    else:
+        members = own <= threshold
+    failure = table.fails[members].any(axis=0)
+    failure.setflags(write=False)
+    return failure
+
+
+def all_fail(n: int) -> np.ndarray:
+    """Failure truth table of the union of all `n` inputs (fails only if all do)."""
+    table = np.zeros(2**n, dtype=bool)
+    table[-1] = True
+    return table
+
+
+def any_fails(n: int) -> np.ndarray:
+    """Failure truth table of the intersection of all `n` inputs (fails if any does)."""
+    table = np.ones(2**n, dtype=bool)
+    table[0] = False
+    return table
+
+
+def essential_inputs(failure: np.ndarray | None, n: int) -> list[int]:
+    """Indices of the inputs the failure event actually depends on (all when unknown)."""
+    if failure is None:
+        return list(range(n))
+    patterns = np.arange(2**n)
+    return [
+        j for j in range(n)
+        if bool(np.any(failure != failure[patterns ^ (1 << j)]))
+    ]
+
+
+def fresh_risk(failure: np.ndarray | None, fresh: Sequence[float], past: Sequence[bool]) -> float:
+    """Probability of the failure event once every past-leaning input is taken as failed.
+
+    Parameters
+    ----------
+    failure : ndarray of bool, shape (2**n,), or None
+        The failure truth table (None: unknown, the answer is 1).
+    fresh : sequence of float
+        Each input's fresh risk ``q`` (its failure lies in an event of
+        current readings of that probability).
+    past : sequence of bool
+        True for inputs that lean on the past (``q`` taken as 1).
+
+    Returns
+    -------
+    float
+        An upper bound of the probability of an event of current readings
+        alone that contains the failure.
+    """
+    if failure is None:
+        return 1.0
+    risks = [1.0 if leans else float(q) for q, leans in zip(fresh, past, strict=True)]
+    return min(1.0, float(failure @ pattern_probabilities(risks)))

@@ -1,0 +1,676 @@
+"""The continuous-discrete confidence interval observer: prediction and correction.
+
+Between readings the generated predictor integrates Müller's bound dynamics
+(paper eqs. 13-19) with each input held as the log says; at a time where
+readings arrive, every measured state is corrected by the correction search
+over its prediction and its readings (section 3.2), derived measurements
+first combined at their own objective and turned into an interval of their
+target state by the model's inverse map (the railway's eqs. 30-32).
+
+Two ways to drive it give identical results, because they are one code path:
+
+- streaming, for on-board use: :meth:`Observer.push` one reading at a time
+  (it returns the estimate of the previous instant once a later reading
+  shows that instant complete) and :meth:`Observer.flush` at the end;
+- batch: :meth:`Observer.run` over a whole log.
+
+The confidence bookkeeping is in :mod:`cdci_gen.observer.bookkeeping` and
+stated in docs/observer.md. A result condition (bounds that diverge, an empty
+intersection under the ``"intersection"`` rule, a bound that cannot be
+evaluated) stops the estimate and is reported as :class:`Condition`, never as
+NaN or infinite bounds.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import reduce
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.algebra import CI, best_combination, objective_threshold
+from cdci_gen.errors import (
+    BoundingError,
+    DivergenceError,
+    InputFileError,
+    ObjectiveUnreachable,
+    ScenarioError,
+    TableError,
+)
+from cdci_gen.observer.bookkeeping import (
+    PAST,
+    all_fail,
+    any_fails,
+    essential_inputs,
+    family_failure,
+    fresh_risk,
+    independent_risk,
+    joint_risk,
+)
+from cdci_gen.observer.logs import Reading
+from cdci_gen.observer.scenario import Scenario
+
+PREDICTION = "pred"
+"""How estimates name the prediction in their expression column."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A result condition that ended the estimate.
+
+    Attributes
+    ----------
+    kind : {"diverged", "empty_intersection", "bounding_failed"}
+        ``diverged``: the predicted bounds became infinite or NaN (a long
+        gap, a wrong model); ``empty_intersection``: under the
+        ``"intersection"`` rule the intervals of one quantity do not meet (the
+        guaranteed observer's failure); ``bounding_failed``: a bound could not
+        be evaluated on the box (a table queried beyond its breakpoints...).
+    time : float
+        When it happened (s).
+    state : str or None
+        The state (or derived quantity) concerned, when known.
+    message : str
+        What happened, in words.
+    """
+
+    kind: str
+    time: float
+    state: str | None
+    message: str
+
+    def __str__(self) -> str:
+        where = f" in '{self.state}'" if self.state else ""
+        return f"{self.kind} at t={self.time!r}{where}: {self.message}"
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The corrected state at one time where readings arrived.
+
+    Attributes
+    ----------
+    time : float
+        Seconds.
+    lower, upper : ndarray, shape (n,)
+        The interval of each state, in model order (finite).
+    risk : ndarray, shape (n,)
+        Each state's risk: the probability that the true state lies outside
+        its interval is at most this (marginal, per component).
+    expression : tuple of str
+        How each interval was obtained, e.g. ``"(pred | gps)"``.
+    objective_met : tuple of bool or None
+        Whether each state's risk reaches its objective (None: no objective).
+    """
+
+    time: float
+    lower: np.ndarray
+    upper: np.ndarray
+    risk: np.ndarray
+    expression: tuple[str, ...]
+    objective_met: tuple[bool | None, ...]
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """``1 - risk`` (rounds to 1 below 1e-16: use `risk`)."""
+        return 1.0 - self.risk
+
+
+@dataclass
+class ObserverResult:
+    """The estimates of a run, one row per time where readings arrived.
+
+    Attributes
+    ----------
+    states : tuple of str
+        State names, the column order of the arrays.
+    times : ndarray, shape (K,)
+    lower, upper, risk : ndarray, shape (K, n)
+    expressions : list of tuple of str, length K
+    objective_met : list of tuple of (bool or None), length K
+    condition : Condition or None
+        Why the estimate stopped early, if it did.
+    """
+
+    states: tuple[str, ...]
+    times: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    risk: np.ndarray
+    expressions: list[tuple[str, ...]] = field(default_factory=list)
+    objective_met: list[tuple[bool | None, ...]] = field(default_factory=list)
+    condition: Condition | None = None
+
+    @classmethod
+    def collect(
+        cls, states: Sequence[str], estimates: Sequence[Estimate], condition: Condition | None
+    ) -> ObserverResult:
+        """Stack estimates into arrays."""
+        n = len(states)
+        return cls(
+            states=tuple(states),
+            times=np.array([e.time for e in estimates], dtype=float),
+            lower=np.array([e.lower for e in estimates], dtype=float).reshape(-1, n),
+            upper=np.array([e.upper for e in estimates], dtype=float).reshape(-1, n),
+            risk=np.array([e.risk for e in estimates], dtype=float).reshape(-1, n),
+            expressions=[e.expression for e in estimates],
+            objective_met=[e.objective_met for e in estimates],
+            condition=condition,
+        )
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """``1 - risk``, shape (K, n) (rounds to 1 below 1e-16: use `risk`)."""
+        return 1.0 - self.risk
+
+    def rows(self) -> list[tuple[float, str, float, float, float, str, bool | None]]:
+        """Rows for :func:`cdci_gen.observer.logs.write_estimates`, time-major."""
+        out = []
+        for k, time in enumerate(self.times):
+            for i, state in enumerate(self.states):
+                out.append((
+                    float(time), state, float(self.lower[k, i]), float(self.upper[k, i]),
+                    float(self.risk[k, i]), self.expressions[k][i], self.objective_met[k][i],
+                ))
+        return out
+
+
+@dataclass
+class _Piece:
+    """An interval with its bookkeeping (see :mod:`cdci_gen.observer.bookkeeping`)."""
+
+    lower: float
+    upper: float
+    risk: float
+    fresh: float
+    support: frozenset[str]
+    label: str
+
+    @property
+    def leans_on_past(self) -> bool:
+        return self.fresh >= 1.0
+
+    def ci(self, risk: float | None = None) -> CI:
+        return CI.from_risk(self.lower, self.upper, self.risk if risk is None else risk)
+
+
+def _name_expression(expression: str, labels: Sequence[str]) -> str:
+    return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
+
+
+class Observer:
+    """A confidence interval observer for one generated predictor and scenario.
+
+    Parameters
+    ----------
+    predictor : cdci_gen.runtime.predictor.Predictor
+        From ``cdci_gen.load_predictor``; its names must match the scenario's.
+    scenario : Scenario
+        Sensors, inputs, priors, objectives and the correction rule.
+    tables : mapping name -> Table or (breakpoints, values), optional
+        Data of the model's tables (prepared ``Table`` objects are used as
+        they are, so preprocessing happens once).
+    source : str, optional
+        The log's file name, for error messages.
+
+    Notes
+    -----
+    The initial box holds at the time of the first reading. Every input must
+    have a row at or before the first time it is needed. Readings must come
+    in non-decreasing time; readings with equal times form one instant.
+    """
+
+    def __init__(
+        self,
+        predictor: Any,
+        scenario: Scenario,
+        *,
+        tables: Mapping[str, Any] | None = None,
+        source: str = "<stream>",
+    ) -> None:
+        self.predictor = predictor
+        self.scenario = scenario
+        self.source = source
+        names = scenario.names
+        self.states = tuple(predictor.states)
+        for kind, ours, theirs in (
+            ("states", names.states, tuple(predictor.states)),
+            ("inputs", names.inputs, tuple(predictor.inputs)),
+            ("parameters", names.parameters, tuple(predictor.parameters)),
+        ):
+            if tuple(ours) != tuple(theirs):
+                raise ScenarioError(
+                    f"scenario {kind} {list(ours)} do not match the predictor's {list(theirs)}"
+                )
+        derived_names = tuple(getattr(predictor, "derived_names", ()))
+        for name in scenario.measured_derived:
+            if name not in derived_names:
+                raise ScenarioError(f"derived measurement '{name}' is not in the predictor")
+        given = dict(tables or {})
+        for name in predictor.tables:
+            if name not in given:
+                raise TableError(f"table '{name}' has no data: pass it (--table {name}=FILE)")
+        unknown = sorted(set(given) - set(predictor.tables))
+        if unknown:
+            raise TableError(f"table '{unknown[0]}' is not a table of the model")
+        self._tables = given or None
+        self._index = {state: i for i, state in enumerate(self.states)}
+        self._channels: dict[str, tuple[str, Any]] = {}
+        for sensor in scenario.sensors:
+            if sensor.state is not None:
+                self._channels[sensor.name] = ("state", self._index[sensor.state])
+            else:
+                self._channels[sensor.name] = ("derived", sensor.derived)
+        for j, name in enumerate(predictor.inputs):
+            self._channels[name] = ("input", j)
+        domain_lo, domain_hi = predictor.state_domain
+        self._domain_lo = np.asarray(domain_lo, dtype=float)
+        self._domain_hi = np.asarray(domain_hi, dtype=float)
+        self._theta_lo = np.array([scenario.parameters[q].lower for q in predictor.parameters])
+        self._theta_hi = np.array([scenario.parameters[q].upper for q in predictor.parameters])
+        self._priors = [
+            (scenario.parameters[q].risk, self._prior_tag(q)) for q in predictor.parameters
+        ]
+        m = len(predictor.inputs)
+        self._u_lo = np.full(m, math.nan)
+        self._u_hi = np.full(m, math.nan)
+        self._u_risk = [0.0] * m
+        self._u_line = [0] * m
+        self._objective = {name: float(level) for name, level in scenario.objectives.items()}
+        self._corrected = set(scenario.corrected_states)
+        self._time: float | None = None
+        self._pending: list[Reading] = []
+        self._pending_time: float | None = None
+        self._pieces: list[_Piece] = []
+        self._instant = 0
+        self.condition: Condition | None = None
+
+    # -- public API -------------------------------------------------------
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Every channel a reading may name: the sensors, then the inputs."""
+        return tuple(self._channels)
+
+    def push(self, reading: Reading) -> Estimate | None:
+        """Take one reading; return the previous instant's estimate once it is complete.
+
+        Parameters
+        ----------
+        reading : Reading
+            ``(time, channel, lower, upper, risk[, line])``: a sensor reading
+            or an input row (which holds the input from its time on).
+
+        Returns
+        -------
+        Estimate or None
+            The estimate at the previous reading time when this reading is
+            later and that instant held a sensor reading; else None.
+
+        Raises
+        ------
+        InputFileError
+            An unknown channel, a time before the previous reading's, or an
+            input needed before its first row.
+        """
+        if reading.channel not in self._channels:
+            raise InputFileError(
+                self.source, f"unknown channel {reading.channel!r}",
+                line=reading.line or None, field="channel",
+            )
+        if self._pending_time is not None and reading.time < self._pending_time:
+            raise InputFileError(
+                self.source, f"time {reading.time!r} is before {self._pending_time!r}",
+                line=reading.line or None, field="time",
+            )
+        estimate = None
+        if self._pending_time is not None and reading.time > self._pending_time:
+            estimate = self.flush()
+        self._pending_time = reading.time
+        self._pending.append(reading)
+        return estimate
+
+    def flush(self) -> Estimate | None:
+        """Process the readings of the pending instant; its estimate, if it had a sensor."""
+        if not self._pending:
+            return None
+        readings, self._pending = self._pending, []
+        if self.condition is not None:
+            return None
+        return self._instant_update(readings[0].time, readings)
+
+    def run(self, readings: Iterable[Reading]) -> ObserverResult:
+        """Batch API: the whole log through :meth:`push` and :meth:`flush`.
+
+        Parameters
+        ----------
+        readings : iterable of Reading
+            A :class:`~cdci_gen.observer.logs.MeasurementLog` or any readings
+            in time order.
+
+        Returns
+        -------
+        ObserverResult
+            The estimates of this run, and the condition that stopped it, if any.
+        """
+        estimates = []
+        for reading in readings:
+            estimate = self.push(reading)
+            if estimate is not None:
+                estimates.append(estimate)
+        estimate = self.flush()
+        if estimate is not None:
+            estimates.append(estimate)
+        return ObserverResult.collect(self.states, estimates, self.condition)
+
+    # -- one instant ------------------------------------------------------
+
+    def _prior_tag(self, name: str) -> str:
+        return f"prior:{self.scenario.group_of(name)}"
+
+    def _instant_update(self, time: float, readings: list[Reading]) -> Estimate | None:
+        inputs = [r for r in readings if self._channels[r.channel][0] == "input"]
+        sensors = [r for r in readings if self._channels[r.channel][0] != "input"]
+        if self._time is None:
+            self._start(time)
+        elif time > self._time:
+            needed = sensors[0] if sensors else inputs[0]
+            self._check_inputs(needed)
+            if not self._predict(self._time, time):
+                return None
+        self._time = time
+        held = self._apply_inputs(inputs)
+        self._instant += 1
+        if not sensors:
+            return None
+        self._check_inputs(sensors[0])
+        return self._correct(time, sensors, held)
+
+    def _start(self, time: float) -> None:
+        self._pieces = []
+        for state in self.states:
+            prior = self.scenario.initial[state]
+            tag = self._prior_tag(state)
+            lo, hi = self._clip(self._index[state], prior.lower, prior.upper)
+            self._pieces.append(_Piece(lo, hi, prior.risk, 1.0, frozenset({tag}), "initial"))
+
+    def _check_inputs(self, reading: Reading) -> None:
+        for j, name in enumerate(self.predictor.inputs):
+            if math.isnan(self._u_lo[j]):
+                raise InputFileError(
+                    self.source,
+                    f"input '{name}' is needed at t={reading.time!r} but has no row before",
+                    line=reading.line or None, field="time",
+                )
+
+    def _clip(self, i: int, lower: float, upper: float) -> tuple[float, float]:
+        lo = min(max(lower, self._domain_lo[i]), self._domain_hi[i])
+        hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
+        return (lo, hi) if lo <= hi else (hi, lo)
+
+    def _input_items(self) -> tuple[list[float], list[frozenset[str]]]:
+        risks, supports = [], []
+        for j, name in enumerate(self.predictor.inputs):
+            risks.append(self._u_risk[j])
+            supports.append(frozenset({self._prior_tag(name)}))
+        for risk, tag in self._priors:
+            risks.append(risk)
+            supports.append(frozenset({tag}))
+        return risks, supports
+
+    def _predict(self, t0: float, t1: float) -> bool:
+        """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
+        x_lo = np.array([p.lower for p in self._pieces])
+        x_hi = np.array([p.upper for p in self._pieces])
+        try:
+            lo, hi = self.predictor.propagate(
+                t0, t1, x_lo, x_hi, self._u_lo, self._u_hi, self._theta_lo, self._theta_hi,
+                tables=self._tables,
+            )
+        except DivergenceError as error:
+            self.condition = Condition("diverged", t1, None, str(error))
+            return False
+        except BoundingError as error:
+            self.condition = Condition("bounding_failed", t1, None, str(error))
+            return False
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        bad = ~(np.isfinite(lo) & np.isfinite(hi))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            self.condition = Condition(
+                "diverged", t1, self.states[i],
+                f"the predicted bounds of '{self.states[i]}' became [{lo[i]!r}, {hi[i]!r}] "
+                f"after propagating from t={t0!r}",
+            )
+            return False
+        risks = [p.risk for p in self._pieces]
+        supports = [p.support for p in self._pieces]
+        extra_risks, extra_supports = self._input_items()
+        risks += extra_risks
+        supports += extra_supports
+        risk = joint_risk(risks, supports)
+        past = {PAST}
+        for support, item_risk in zip(supports, risks, strict=True):
+            if item_risk > 0.0:
+                past |= {tag for tag in support if tag.startswith("prior:")}
+        support = frozenset(past)
+        self._pieces = []
+        for i in range(len(self.states)):
+            a, b = self._clip(i, float(lo[i]), float(hi[i]))
+            self._pieces.append(_Piece(a, b, risk, 1.0, support, PREDICTION))
+        return True
+
+    def _apply_inputs(self, rows: list[Reading]) -> list[tuple[float, float, float]]:
+        """Set the inputs from this instant on; return each input's interval *at* it.
+
+        At an instant where an input changes, its value there may be the old
+        or the new one: the hull, holding when both rows do.
+        """
+        m = len(self.predictor.inputs)
+        held = [(self._u_lo[j], self._u_hi[j], self._u_risk[j]) for j in range(m)]
+        for row in rows:
+            j = self._channels[row.channel][1]
+            lo, hi, risk = held[j]
+            if math.isnan(lo):
+                held[j] = (row.lower, row.upper, row.risk)
+            else:
+                held[j] = (min(lo, row.lower), max(hi, row.upper), min(1.0, risk + row.risk))
+            self._u_lo[j], self._u_hi[j], self._u_risk[j] = row.lower, row.upper, row.risk
+            self._u_line[j] = row.line
+        return held
+
+    # -- correction -------------------------------------------------------
+
+    def _reading_pieces(self, readings: list[Reading], state: int | None) -> list[_Piece]:
+        pieces = []
+        for k, r in enumerate(readings):
+            lo, hi = r.lower, r.upper
+            if state is not None:
+                lo = max(lo, self._domain_lo[state])
+                hi = min(hi, self._domain_hi[state])
+                if lo > hi:
+                    continue
+            tag = frozenset({f"{r.channel}@{self._instant}#{k}"})
+            pieces.append(_Piece(lo, hi, r.risk, r.risk, tag, r.channel))
+        return pieces
+
+    def _combine(
+        self, time: float, name: str, pieces: list[_Piece], objective: float
+    ) -> _Piece | None:
+        """Correct one quantity from independent pieces; None after a condition."""
+        rule = self.scenario.correction
+        n = len(pieces)
+        labels = [p.label for p in pieces]
+        intervals = [p.ci() for p in pieces]
+        if rule == "intersection":
+            ci = reduce(lambda a, b: a & b, intervals)
+            if ci.is_empty:
+                self.condition = Condition(
+                    "empty_intersection", time, name,
+                    "the intervals "
+                    + ", ".join(f"{p.label}=[{p.lower!r}, {p.upper!r}]" for p in pieces)
+                    + " do not meet",
+                )
+                return None
+            expression = " & ".join(labels) if n > 1 else labels[0]
+            expression = f"({expression})" if n > 1 else expression
+            failure = any_fails(n)
+        else:
+            try:
+                ci, expression = best_combination(intervals, objective, selection=rule)
+                failure = family_failure([p.risk for p in pieces], objective, rule)
+                expression = _name_expression(expression, labels)
+            except ObjectiveUnreachable:
+                ci = reduce(lambda a, b: a | b, intervals)
+                expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
+                failure = all_fail(n)
+        essential = essential_inputs(failure, n)
+        support: frozenset[str] = frozenset().union(*(pieces[j].support for j in essential))
+        fresh = fresh_risk(failure, [p.fresh for p in pieces], [p.leans_on_past for p in pieces])
+        return _Piece(ci.lower, ci.upper, ci.risk, fresh, support, expression)
+
+    def _correct(
+        self, time: float, readings: list[Reading], held: list[tuple[float, float, float]]
+    ) -> Estimate | None:
+        by_state: dict[int, list[Reading]] = {}
+        by_derived: dict[str, list[Reading]] = {}
+        for r in readings:
+            kind, key = self._channels[r.channel]
+            (by_state if kind == "state" else by_derived).setdefault(key, []).append(r)
+        pieces = list(self._pieces)
+        notes: dict[int, str] = {}
+        targets = {self._index[self.scenario.names.derived[d]] for d in by_derived}
+        for i, rows in by_state.items():
+            if i in targets:
+                continue
+            fresh = self._reading_pieces(rows, i)
+            state = self.states[i]
+            result = self._combine(time, state, [pieces[i], *fresh], self._objective[state])
+            if result is None:
+                return None
+            pieces[i] = result
+        derived_pieces: dict[int, list[_Piece]] = {}
+        for name, rows in by_derived.items():
+            target = self._index[self.scenario.names.derived[name]]
+            piece = self._derived_piece(time, name, rows, pieces, held)
+            if self.condition is not None:
+                return None
+            if piece is None:
+                notes[target] = f"{name} not invertible"
+                continue
+            derived_pieces.setdefault(target, []).append(piece)
+        for i in sorted(targets):
+            state = self.states[i]
+            objective = self._objective[state]
+            base = pieces[i]
+            independent = self._reading_pieces(by_state.get(i, []), i)
+            for piece in derived_pieces.get(i, []):
+                clash = any(piece.support & other.support for other in independent)
+                if piece.leans_on_past or clash:
+                    base = self._dependent_pair(base, piece, objective)
+                else:
+                    independent.append(_Piece(
+                        piece.lower, piece.upper, piece.fresh, piece.fresh, piece.support,
+                        piece.label,
+                    ))
+            inputs = [base, *independent]
+            result = self._combine(time, state, inputs, objective)
+            if result is None:
+                return None
+            pieces[i] = result
+        self._pieces = []
+        for i, piece in enumerate(pieces):
+            lo, hi = self._clip(i, piece.lower, piece.upper)
+            self._pieces.append(_Piece(lo, hi, piece.risk, piece.fresh, piece.support, piece.label))
+        met = []
+        for i, state in enumerate(self.states):
+            if state in self._objective:
+                met.append(self._pieces[i].risk <= objective_threshold(self._objective[state]))
+            else:
+                met.append(None)
+        expressions = []
+        for i, piece in enumerate(self._pieces):
+            label = piece.label if i in by_state or i in targets else PREDICTION
+            if i in notes:
+                label = f"{label} [{notes[i]}]"
+            expressions.append(label)
+        return Estimate(
+            time=time,
+            lower=np.array([p.lower for p in self._pieces]),
+            upper=np.array([p.upper for p in self._pieces]),
+            risk=np.array([p.risk for p in self._pieces]),
+            expression=tuple(expressions),
+            objective_met=tuple(met),
+        )
+
+    def _derived_piece(
+        self, time: float, name: str, rows: list[Reading], pieces: list[_Piece],
+        held: list[tuple[float, float, float]],
+    ) -> _Piece | None:
+        """The target-state interval implied by this instant's readings of a derived quantity."""
+        readings = self._reading_pieces(rows, None)
+        measured = self._combine(time, name, readings, self._objective[name])
+        if measured is None:
+            return None
+        target = self._index[self.scenario.names.derived[name]]
+        x_lo = np.array([p.lower for p in pieces])
+        x_hi = np.array([p.upper for p in pieces])
+        u_lo = np.array([h[0] for h in held])
+        u_hi = np.array([h[1] for h in held])
+        try:
+            lo, hi = self.predictor.derived(
+                name, x_lo, x_hi, u_lo, u_hi, self._theta_lo, self._theta_hi,
+                measured.lower, measured.upper, tables=self._tables,
+            )
+        except BoundingError:
+            return None
+        lo, hi = float(np.asarray(lo).reshape(-1)[0]), float(np.asarray(hi).reshape(-1)[0])
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            return None
+        lo = max(lo, self._domain_lo[target])
+        hi = min(hi, self._domain_hi[target])
+        if lo > hi:
+            return None
+        used = [pieces[self._index[s]] for s in self.scenario.names.states_read_by(name)]
+        risks = [measured.risk] + [p.risk for p in used]
+        supports = [measured.support] + [p.support for p in used]
+        fresh = [measured.fresh] + [p.fresh for p in used]
+        for j, input_name in enumerate(self.predictor.inputs):
+            risks.append(held[j][2])
+            supports.append(frozenset({self._prior_tag(input_name)}))
+            fresh.append(1.0 if held[j][2] > 0.0 else 0.0)
+        for risk, tag in self._priors:
+            risks.append(risk)
+            supports.append(frozenset({tag}))
+            fresh.append(1.0 if risk > 0.0 else 0.0)
+        support = frozenset().union(*(s for s, r in zip(supports, risks, strict=True) if r > 0))
+        label = f"{name}[{measured.label}]"
+        return _Piece(
+            lo, hi, joint_risk(risks, supports), independent_risk(fresh), support, label
+        )
+
+    @staticmethod
+    def _dependent_pair(base: _Piece, other: _Piece, objective: float) -> _Piece:
+        """Combine two intervals that may be dependent (eqs. 11, 12).
+
+        The choice looks at risks only, never at the bounds, so the reported
+        risk needs no allowance for selection. When the summed risks (eq. 11)
+        reach the objective: the intersection, or should it be empty (one
+        of them has failed) the one of lower risk, reported with the sum.
+        Otherwise the one of lower risk alone (their union, eq. 12, would be
+        as risky and wider). Either fails only if ``base`` or ``other`` does.
+        """
+        support = base.support | other.support
+        better = min((base, other), key=lambda p: (p.risk, p.upper - p.lower))
+        both = min(1.0, base.risk + other.risk)
+        if both <= objective_threshold(objective):
+            lo, hi = max(base.lower, other.lower), min(base.upper, other.upper)
+            if lo <= hi:
+                return _Piece(lo, hi, both, 1.0, support, f"({base.label} &dep {other.label})")
+            return _Piece(better.lower, better.upper, both, 1.0, support, better.label)
+        return _Piece(better.lower, better.upper, better.risk, 1.0, support, better.label)

@@ -1,0 +1,393 @@
+"""Declarative observer settings: sensors, inputs, priors, objectives, rules.
+
+A :class:`Scenario` says everything the observer needs beyond the model: what
+each sensor measures (a state, or a :class:`Derived` quantity of the model such
+as the railway's acceleration), the input channels of the log, the initial box
+and the parameters with their confidences, the integrity objective of each
+corrected quantity, which prior intervals may be dependent on which, and the
+correction rule. It is validated when constructed (every mistake a
+:class:`~cdci_gen.errors.ScenarioError` naming the symbol at fault) and
+imports no sympy: a model file builds it from the names of its model.
+
+Probabilities are carried as risks (1 - confidence) so that risks far below
+1e-16 survive.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from cdci_gen.errors import ScenarioError
+
+CORRECTION_RULES = ("aware", "paper", "intersection")
+"""The correction rules: ``"aware"`` (selection-aware search, the default),
+``"paper"`` (the paper's search and left-to-right confidence) and
+``"intersection"`` (the guaranteed observer: intersections only)."""
+
+
+def _finite(value: Any, what: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{what}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise ScenarioError(f"{what}: {value!r} is not finite")
+    return number
+
+
+def _risk(confidence: Any, risk: Any, what: str) -> float:
+    if confidence is not None and risk is not None:
+        raise ScenarioError(f"{what}: give a confidence or a risk, not both")
+    if risk is None:
+        level = _finite(1.0 if confidence is None else confidence, f"{what} confidence")
+        if not 0.0 < level <= 1.0:
+            raise ScenarioError(f"{what}: confidence {level!r} is not in (0, 1]")
+        return 1.0 - level
+    value = _finite(risk, f"{what} risk")
+    if not 0.0 <= value < 1.0:
+        raise ScenarioError(f"{what}: risk {value!r} is not in [0, 1)")
+    return value
+
+
+@dataclass(frozen=True)
+class Prior:
+    """An interval known before the log starts: an initial state or a parameter.
+
+    Parameters
+    ----------
+    lower, upper : float
+        Finite bounds, ``lower <= upper`` (a point when equal), in the unit of
+        the symbol.
+    confidence : float, optional
+        Probability that the true value lies in ``[lower, upper]``, in (0, 1];
+        1 (certain) when neither it nor `risk` is given.
+    risk : float, optional
+        ``1 - confidence``, given directly so that tiny risks keep their digits.
+    """
+
+    lower: float
+    upper: float
+    risk: float = 0.0
+
+    def __init__(
+        self, lower: float, upper: float, *, confidence: float | None = None,
+        risk: float | None = None, name: str = "interval",
+    ) -> None:
+        lo = _finite(lower, f"{name} lower bound")
+        hi = _finite(upper, f"{name} upper bound")
+        if lo > hi:
+            raise ScenarioError(f"{name}: lower bound {lo!r} > upper bound {hi!r}")
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "risk", _risk(confidence, risk, name))
+
+    @property
+    def confidence(self) -> float:
+        """``1 - risk`` (rounds to 1 for risks below 1e-16; use `risk`)."""
+        return 1.0 - self.risk
+
+
+def _prior(value: Any, name: str) -> Prior:
+    """A Prior from a Prior, a number (a certain point), ``(lo, hi)`` or ``(lo, hi, conf)``."""
+    if isinstance(value, Prior):
+        return value
+    if isinstance(value, int | float):
+        return Prior(value, value, name=name)
+    if isinstance(value, Sequence) and not isinstance(value, str) and len(value) in (2, 3):
+        confidence = value[2] if len(value) == 3 else None
+        return Prior(value[0], value[1], confidence=confidence, name=name)
+    raise ScenarioError(
+        f"{name}: {value!r} is not an interval (give lo, (lo, hi), (lo, hi, confidence) or a Prior)"
+    )
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A sensor channel of the log and the quantity it measures.
+
+    Exactly one of `state` and `derived` is given.
+
+    Parameters
+    ----------
+    name : str
+        The channel name in the log (``gps``).
+    state : str, optional
+        The state the reading bounds directly (``p``).
+    derived : str, optional
+        The name of a ``Derived`` measurement of the model (``acceleration``):
+        the readings bound a function of the state, which the model's inverse
+        map turns into an interval of its target state.
+    """
+
+    name: str
+    state: str | None = None
+    derived: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ScenarioError(f"sensor name {self.name!r} is not an identifier")
+        if self.state is None and self.derived is None:
+            raise ScenarioError(f"sensor '{self.name}' measures nothing: give state= or derived=")
+        if self.state is not None and self.derived is not None:
+            raise ScenarioError(
+                f"sensor '{self.name}' measures both state '{self.state}' and derived "
+                f"'{self.derived}': give one"
+            )
+
+    @property
+    def quantity(self) -> str:
+        """The name of what it measures: a state or a derived quantity."""
+        return self.state if self.state is not None else self.derived  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class ModelNames:
+    """The names of a model the scenario refers to (no sympy needed).
+
+    Built by :func:`model_names` from a ``cdci_gen.Model`` or a loaded
+    predictor.
+    """
+
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: tuple[str, ...]
+    derived: Mapping[str, str] = field(default_factory=dict)
+    """Derived measurement name -> the state its inverse map bounds."""
+    derived_uses: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """Derived measurement name -> the states its inverse map reads (all the
+    other states when unknown)."""
+
+    def states_read_by(self, derived: str) -> tuple[str, ...]:
+        """The states the inverse map of a derived measurement reads."""
+        if derived in self.derived_uses:
+            return self.derived_uses[derived]
+        target = self.derived[derived]
+        return tuple(state for state in self.states if state != target)
+
+
+def model_names(model: Any) -> ModelNames:
+    """Read the state, input, parameter and derived names of a model or predictor.
+
+    Parameters
+    ----------
+    model : cdci_gen.Model, Predictor or ModelNames
+        Anything with ``states``, ``inputs`` and ``parameters`` (symbols or
+        names) and either ``derived`` (``Derived`` objects with ``name`` and
+        ``target``) or ``derived_names`` with ``derived_targets``.
+    """
+    if isinstance(model, ModelNames):
+        return model
+    try:
+        states = tuple(str(s) for s in model.states)
+        inputs = tuple(str(u) for u in model.inputs)
+        parameters = tuple(str(q) for q in model.parameters)
+    except AttributeError as error:
+        raise ScenarioError(f"{model!r} is not a model: {error}") from None
+    derived: dict[str, str] = {}
+    uses: dict[str, tuple[str, ...]] = {}
+    if hasattr(model, "derived_targets"):
+        derived = {str(k): str(v) for k, v in model.derived_targets.items()}
+    else:
+        for item in getattr(model, "derived", None) or ():
+            derived[str(item.name)] = str(item.target)
+            free = getattr(getattr(item, "inverse", None), "free_symbols", None)
+            if free is not None:
+                read = {str(symbol) for symbol in free}
+                uses[str(item.name)] = tuple(s for s in states if s in read)
+    return ModelNames(states, inputs, parameters, derived, uses)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the observer needs beyond the model, validated at construction.
+
+    Parameters
+    ----------
+    model : cdci_gen.Model, Predictor or ModelNames
+        Supplies the names everything below is checked against.
+    sensors : sequence of Sensor
+        The sensor channels; names are unique and distinct from the inputs.
+    inputs : sequence of str
+        The input channels of the log, each an input of the model; an input
+        row holds that input's interval from its time on. Every model input
+        must be listed.
+    initial : mapping state -> interval
+        The initial box at the time of the log's first row: a
+        :class:`Prior`, ``(lo, hi)`` or ``(lo, hi, confidence)``, one for
+        every state.
+    initial_confidence : float, optional
+        Confidence of each initial component given as ``(lo, hi)`` without
+        its own (default 1: certain).
+    parameters : mapping parameter -> value or interval
+        One per model parameter: a number (a certain point) or an interval
+        as for `initial`.
+    objectives : mapping name -> confidence
+        The integrity objective in (0, 1) of every corrected state (every
+        state a sensor or a derived measurement bounds) and of every derived
+        quantity a sensor measures (the railway's ``acceleration``).
+    dependent : sequence of sequences of str, optional
+        Groups of prior sources (state names for the initial box, parameter
+        and input names) whose intervals may be dependent: the joint
+        confidence within a group uses the dependent rule (eq. 11: risks
+        add); distinct groups and ungrouped sources are independent (their
+        confidences multiply, Corollary 3.1). Sensor readings are always
+        independent of each other and of the past (fresh noise), as the
+        method assumes.
+    correction : {"aware", "paper", "intersection"}
+        The correction rule (see :data:`CORRECTION_RULES`).
+    """
+
+    names: ModelNames
+    sensors: tuple[Sensor, ...]
+    inputs: tuple[str, ...]
+    initial: Mapping[str, Prior]
+    parameters: Mapping[str, Prior]
+    objectives: Mapping[str, float]
+    dependent: tuple[frozenset[str], ...] = ()
+    correction: str = "aware"
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        sensors: Iterable[Sensor],
+        inputs: Iterable[str] = (),
+        initial: Mapping[str, Any],
+        initial_confidence: float | None = None,
+        parameters: Mapping[str, Any] | None = None,
+        objectives: Mapping[str, float],
+        dependent: Iterable[Iterable[str]] = (),
+        correction: str = "aware",
+    ) -> None:
+        names = model_names(model)
+        set_ = object.__setattr__
+        set_(self, "names", names)
+        set_(self, "sensors", tuple(sensors))
+        set_(self, "inputs", tuple(inputs))
+        set_(self, "initial", self._initial(names, initial, initial_confidence))
+        set_(self, "parameters", self._parameters(names, parameters or {}))
+        set_(self, "objectives", dict(objectives))
+        set_(self, "dependent", tuple(frozenset(group) for group in dependent))
+        set_(self, "correction", correction)
+        self._check()
+
+    @staticmethod
+    def _initial(
+        names: ModelNames, initial: Mapping[str, Any], confidence: float | None
+    ) -> dict[str, Prior]:
+        unknown = sorted(set(initial) - set(names.states))
+        if unknown:
+            raise ScenarioError(f"initial box: '{unknown[0]}' is not a state of the model")
+        box = {}
+        for state in names.states:
+            if state not in initial:
+                raise ScenarioError(f"initial box: state '{state}' has no initial interval")
+            value = initial[state]
+            if (
+                confidence is not None
+                and isinstance(value, Sequence)
+                and not isinstance(value, str)
+                and len(value) == 2
+            ):
+                value = (value[0], value[1], confidence)
+            box[state] = _prior(value, f"initial {state}")
+        return box
+
+    @staticmethod
+    def _parameters(names: ModelNames, parameters: Mapping[str, Any]) -> dict[str, Prior]:
+        unknown = sorted(set(parameters) - set(names.parameters))
+        if unknown:
+            raise ScenarioError(f"parameters: '{unknown[0]}' is not a parameter of the model")
+        values = {}
+        for name in names.parameters:
+            if name not in parameters:
+                raise ScenarioError(f"parameters: parameter '{name}' has no value")
+            values[name] = _prior(parameters[name], f"parameter {name}")
+        return values
+
+    def _check(self) -> None:
+        names = self.names
+        if self.correction not in CORRECTION_RULES:
+            raise ScenarioError(
+                f"correction rule {self.correction!r} is not one of {', '.join(CORRECTION_RULES)}"
+            )
+        for sensor in self.sensors:
+            if not isinstance(sensor, Sensor):
+                raise ScenarioError(f"sensor {sensor!r} is not a Sensor")
+        seen: set[str] = set()
+        for channel in [s.name for s in self.sensors] + list(self.inputs):
+            if channel in seen:
+                raise ScenarioError(f"channel '{channel}' is declared twice")
+            seen.add(channel)
+        for sensor in self.sensors:
+            if sensor.state is not None and sensor.state not in names.states:
+                raise ScenarioError(
+                    f"sensor '{sensor.name}': '{sensor.state}' is not a state of the model"
+                )
+            if sensor.derived is not None and sensor.derived not in names.derived:
+                raise ScenarioError(
+                    f"sensor '{sensor.name}': '{sensor.derived}' is not a derived measurement "
+                    "of the model"
+                )
+        for channel in self.inputs:
+            if channel not in names.inputs:
+                raise ScenarioError(f"input channel '{channel}' is not an input of the model")
+        for model_input in names.inputs:
+            if model_input not in self.inputs:
+                raise ScenarioError(f"model input '{model_input}' has no input channel")
+        for name, objective in self.objectives.items():
+            if name not in names.states and name not in names.derived:
+                raise ScenarioError(
+                    f"objective for '{name}': not a state or derived measurement of the model"
+                )
+            level = _finite(objective, f"objective for '{name}'")
+            if not 0.0 < level < 1.0:
+                raise ScenarioError(f"objective for '{name}': {level!r} is not in (0, 1)")
+        for name in self.corrected_states + self.measured_derived:
+            if name not in self.objectives:
+                raise ScenarioError(f"'{name}' is measured but has no objective")
+        sources = set(names.states) | set(names.parameters) | set(names.inputs)
+        for group in self.dependent:
+            for name in sorted(group):
+                if name not in sources:
+                    raise ScenarioError(
+                        f"dependent group: '{name}' is not a state, parameter or input"
+                    )
+
+    @property
+    def corrected_states(self) -> list[str]:
+        """States a sensor bounds, directly or through a derived measurement, in model order."""
+        targets = {s.state for s in self.sensors if s.state is not None}
+        targets |= {self.names.derived[s.derived] for s in self.sensors if s.derived is not None}
+        return [state for state in self.names.states if state in targets]
+
+    @property
+    def measured_derived(self) -> list[str]:
+        """Derived quantities some sensor measures, in model order."""
+        measured = {s.derived for s in self.sensors if s.derived is not None}
+        return [name for name in self.names.derived if name in measured]
+
+    def objective_risk(self, name: str) -> float:
+        """``1 - objective`` of a state or derived quantity."""
+        return 1.0 - float(self.objectives[name])
+
+    def with_correction(self, correction: str) -> Scenario:
+        """The same scenario with another correction rule (validated)."""
+        if correction not in CORRECTION_RULES:
+            raise ScenarioError(
+                f"correction rule {correction!r} is not one of {', '.join(CORRECTION_RULES)}"
+            )
+        other = copy.copy(self)
+        object.__setattr__(other, "correction", correction)
+        return other
+
+    def group_of(self, source: str) -> str:
+        """The dependence group label of a prior source (itself when ungrouped)."""
+        for index, group in enumerate(self.dependent):
+            if source in group:
+                return f"group{index}"
+        return source
