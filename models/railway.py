@@ -47,3 +47,25 @@ model = Model(
         )
     ],
 )
+
+# --- scenario: the paper's numerical study (section 4.2.3; PAPER-NOTES §6). Sensor
+# confidences (1 - 1e-4 in the study) come with each reading of the log. ---
+
+from cdci_gen.observer import Scenario, Sensor  # noqa: E402
+
+scenario = Scenario(
+    model,
+    sensors=[
+        Sensor("gps", state="p"),
+        Sensor("radar", state="v"),
+        Sensor("acc1", derived="acceleration"),
+        Sensor("acc2", derived="acceleration"),
+        Sensor("acc3", derived="acceleration"),
+    ],
+    inputs=["Fj"],
+    initial={"p": (-10.0, 10.0), "v": (0.0, 0.1), "alpha": (-0.05, 0.05)},
+    initial_confidence=1 - 1e-4,
+    parameters={"M": 816.0, "A": 4.82, "B": 0.23508, "C": 0.013608, "g": 10.0},
+    objectives={"p": 1 - 1e-4, "v": 1 - 1e-4, "alpha": 1 - 1e-4, "acceleration": 1 - 1e-6},
+    correction="aware",
+)
