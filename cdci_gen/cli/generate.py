@@ -1,11 +1,37 @@
-"""Placeholder for the `cdci-gen generate` subcommand (being written)."""
+"""``cdci-gen generate MODEL.py [--out DIR]``: write a model's generated predictor.
 
-HELP = "generate (not yet available)"
+Loads the model file, derives the Müller bound dynamics, writes
+``DIR/<model name>.py`` and prints the derivation report (per state and
+side: the method and the proved sign of each partial derivative).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "generate the Müller predictor of a model file"
 
 
-def configure(parser):
-    pass
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``cdci-gen generate``."""
+    parser.add_argument("model", help="model file (Python, defines `model`)")
+    parser.add_argument("--out", default="generated", help="output folder (default: generated)")
 
 
-def run(args):
-    raise SystemExit("cdci-gen generate is not available yet")
+def run(args: argparse.Namespace) -> int:
+    """Generate the predictor and print the derivation report; returns 0."""
+    from pathlib import Path
+
+    from cdci_gen.analysis import analyze
+    from cdci_gen.emit import render, write_atomic
+    from cdci_gen.model import load_model_file
+
+    model = load_model_file(args.model)["model"]
+    analysis = analyze(model)
+    filename, contents = render(analysis, args.model)
+    path = Path(args.out) / filename
+    write_atomic(path, contents)
+    print(f"wrote {path}")
+    for line in analysis.report():
+        print(line)
+    return 0

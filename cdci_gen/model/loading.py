@@ -45,9 +45,7 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
         raise
     except Exception as error:
         line = _line_in(path, error)
-        raise InputFileError(
-            str(path), f"{type(error).__name__}: {error}", line=line
-        ) from error
+        raise InputFileError(str(path), f"{type(error).__name__}: {error}", line=line) from error
     model = namespace.get("model")
     if model is None:
         raise ModelError(f"model file {path} defines no 'model'")

@@ -1,0 +1,172 @@
+"""``analyze(model)``: the bound IR and the derivation report of every state and side."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+from sympy.core.function import AppliedUndef
+
+from cdci_gen.analysis.ir import End, TableValue, uses_optimize
+from cdci_gen.analysis.signs import FULL, domain_range
+from cdci_gen.analysis.strategies import ORDER, context
+from cdci_gen.model import Model
+
+
+@dataclass(frozen=True)
+class SideBound:
+    """One side of one bound: ``node``'s lower (upper) end is the bound.
+
+    ``exact`` is True when the bound equals the optimum of the face problem
+    (up to floating-point rounding); ``notes`` say how it was derived.
+    """
+
+    node: object
+    exact: bool
+    notes: tuple
+
+
+@dataclass(frozen=True)
+class StateBounds:
+    """The Müller bounds of one state: ``lower`` on the face x_i = x_i_lo, ``upper`` on x_i_hi."""
+
+    state: str
+    lower: SideBound
+    upper: SideBound
+
+
+@dataclass(frozen=True)
+class DerivedBound:
+    """The range of a derived measurement's inverse (the target state's interval)."""
+
+    name: str
+    reading: str
+    target: str
+    target_index: int
+    node: object
+    exact: bool
+    notes: tuple
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """The bounds of a model: one :class:`StateBounds` per state, one per derived sensor."""
+
+    model: Model
+    states: tuple
+    derived: tuple
+
+    @property
+    def compilable(self) -> bool:
+        """False when some bound needs the run-time branch-and-bound."""
+        nodes = [b.lower.node for b in self.states] + [b.upper.node for b in self.states]
+        nodes += [d.node for d in self.derived]
+        return not any(uses_optimize(node) for node in nodes)
+
+    def report(self) -> tuple[str, ...]:
+        """The derivation report, one line per entry (state, side, method, proved signs)."""
+        lines = [f"model {self.model.name}: Müller bounds, per state and side"]
+        for item in self.states:
+            for side, bound, end in (("lower", item.lower, "lo"), ("upper", item.upper, "hi")):
+                quality = "exact" if bound.exact else "sound enclosure"
+                lines.append(
+                    f"d{item.state}/dt {side} (face {item.state} = {item.state}_{end}): {quality}"
+                )
+                lines += [f"    {note}" for note in _unique(bound.notes)]
+        for item in self.derived:
+            quality = "exact" if item.exact else "sound enclosure"
+            lines.append(
+                f"derived {item.name}: {item.target} from reading {item.reading}: {quality}"
+            )
+            lines += [f"    {note}" for note in _unique(item.notes)]
+        return tuple(lines)
+
+
+def _unique(notes: tuple) -> list:
+    seen: list = []
+    for note in notes:
+        if note not in seen:
+            seen.append(note)
+    return seen
+
+
+def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extra=()):
+    """The expression with the face fixed and tables replaced, and its strategy context."""
+    varying, ends, box = {}, {}, {}
+    replacements = {}
+    for symbol in (*model.symbols, *extra):
+        domain = model.domain.get(symbol)
+        proof_range = FULL if domain is None else domain_range(*domain)
+        pair = (End(f"{symbol.name}_lo"), End(f"{symbol.name}_hi"))
+        for point in pair:
+            box[point] = proof_range
+        if symbol == face:
+            replacements[symbol] = pair[0] if end == "lo" else pair[1]
+        else:
+            varying[symbol] = symbol.name
+            ends[symbol] = pair
+            box[symbol] = proof_range
+    mixed = []
+    for call in sorted(expr.atoms(AppliedUndef), key=sp.default_sort_key):
+        name, argument = call.func.__name__, call.args[0]
+        if argument == face:
+            replacements[call] = End(f"{name}_at_{end}")
+            continue
+        value = TableValue(name)
+        varying[value] = name
+        ends[value] = (End(f"{name}_lo"), End(f"{name}_hi"))
+        replacements[call] = value
+        if (expr.subs(call, value)).has(argument):
+            mixed.append(f"table {name} bounded by its range while {argument} also appears")
+    return expr.xreplace(replacements), context(varying, ends, box, ORDER), mixed
+
+
+def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str) -> SideBound:
+    problem, ctx, mixed = _problem(model, expr, face, end)
+    bound = ctx.derive(problem)
+    if end == "lo":
+        return SideBound(bound.lo, bound.exact_lo and not mixed, (*mixed, *bound.notes_lo))
+    return SideBound(bound.hi, bound.exact_hi and not mixed, (*mixed, *bound.notes_hi))
+
+
+def analyze(model: Model) -> Analysis:
+    """Derive the Müller bound dynamics of ``model``.
+
+    Parameters
+    ----------
+    model : Model
+        A validated model.
+
+    Returns
+    -------
+    Analysis
+        Per state, the lower bound (min of f_i over the box with x_i = x_i_lo)
+        and the upper bound (max with x_i = x_i_hi) as IR with their
+        derivation notes; per derived sensor, the range of its inverse.
+
+    Raises
+    ------
+    GenerationError
+        If an expression holds a function no strategy can bound (named).
+    """
+    states = []
+    for state, rhs in zip(model.states, model.rhs, strict=True):
+        lower = _side(model, rhs, state, "lo")
+        upper = _side(model, rhs, state, "hi")
+        states.append(StateBounds(state.name, lower, upper))
+    derived = []
+    for item in model.derived:
+        problem, ctx, mixed = _problem(model, item.inverse, None, "lo", extra=(item.reading,))
+        bound = ctx.derive(problem)
+        derived.append(
+            DerivedBound(
+                item.name,
+                item.reading.name,
+                item.target.name,
+                model.states.index(item.target),
+                bound.node,
+                bound.exact and not mixed,
+                (*mixed, *bound.notes_lo),
+            )
+        )
+    return Analysis(model, tuple(states), tuple(derived))

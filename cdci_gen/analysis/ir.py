@@ -1,0 +1,84 @@
+"""The bound IR: small trees of interval operations, printed by ``emit``.
+
+Every node denotes an interval ``(lo, hi)`` computed from the box:
+
+- :class:`Point` -- a point expression (sympy, over :class:`End` symbols such
+  as ``v_lo``), as the degenerate interval ``(e, e)``;
+- :class:`Var` -- the interval of a varying quantity, ``(name_lo, name_hi)``
+  (a state, input, parameter, reading, or a table's range);
+- :class:`Op` -- ``iv.<name>(a_lo, a_hi, b_lo, b_hi, *consts)``;
+- :class:`Pair` -- the lower end of one node and the upper end of another
+  (the two sides of a monotone elimination);
+- :class:`Candidates` -- the min and max of finitely many point expressions
+  (analytic candidates: vertices, ends, critical points);
+- :class:`Optimize` -- a certified bound by run-time branch-and-bound of a
+  natural interval extension over the box of some varying symbols.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+
+class End(sp.Symbol):
+    """A point symbol of the generated code: an interval end, ``v_lo`` or ``r_at_hi``.
+
+    A subclass, so that it never equals a user's symbol of the same name.
+    """
+
+
+class TableValue(sp.Symbol):
+    """The value of a table as a varying quantity, its interval being the table's range."""
+
+
+@dataclass(frozen=True)
+class Point:
+    expr: sp.Expr
+
+
+@dataclass(frozen=True)
+class Var:
+    name: str
+
+
+@dataclass(frozen=True)
+class Op:
+    name: str
+    args: tuple
+    consts: tuple = ()
+
+
+@dataclass(frozen=True)
+class Pair:
+    lo: object
+    hi: object
+
+
+@dataclass(frozen=True)
+class Candidates:
+    lo: sp.Expr
+    hi: sp.Expr
+
+
+@dataclass(frozen=True)
+class Optimize:
+    """``iv.minimize`` / ``iv.maximize`` of ``body`` over the box of ``names``."""
+
+    names: tuple
+    body: object
+
+
+Node = Point | Var | Op | Pair | Candidates | Optimize
+
+
+def uses_optimize(node: object) -> bool:
+    """Whether a node needs the run-time branch-and-bound (not compilable)."""
+    if isinstance(node, Optimize):
+        return True
+    if isinstance(node, Op):
+        return any(uses_optimize(arg) for arg in node.args)
+    if isinstance(node, Pair):
+        return uses_optimize(node.lo) or uses_optimize(node.hi)
+    return False

@@ -1,0 +1,496 @@
+"""Bound-derivation strategies, tried in order of preference (a registry).
+
+Each strategy bounds an expression over a box of *varying* symbols (the
+others being fixed :class:`~cdci_gen.analysis.ir.End` points) and returns a
+:class:`Bound`, or ``None`` when it does not apply. The contract for a
+strategy (like scipy's ``OdeSolver``):
+
+1. ``name`` is its registry key, ``exact`` whether its results are the exact
+   range when every sub-bound it combines is exact;
+2. ``bound(expr, ctx)`` returns ``None`` or a sound ``Bound``: for every
+   value of the varying symbols in their intervals, ``expr`` lies between
+   the lower end of ``Bound.lo`` and the upper end of ``Bound.hi``;
+3. sub-expressions are bounded through ``ctx.derive`` (the whole registry
+   again), never by calling another strategy directly.
+
+``ORDER`` is the order of preference of the issue: monotone elimination,
+exact interval extension, analytic candidates, certified optimisation, then
+the natural interval enclosure as the sound last resort.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from cdci_gen.analysis.ir import Candidates, End, Op, Optimize, Pair, Point, Var
+from cdci_gen.analysis.signs import prove_sign
+from cdci_gen.errors import GenerationError
+
+#: sympy function name -> interval operation of the runtime (unary).
+UNARY = {
+    "sin": "sin",
+    "cos": "cos",
+    "tan": "tan",
+    "exp": "exp",
+    "log": "log",
+    "atan": "atan",
+    "asin": "asin",
+    "acos": "acos",
+    "Abs": "abs",
+}
+#: Largest number of multilinear symbols whose box vertices are enumerated.
+MAX_VERTEX_SYMBOLS = 4
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Bounds of an expression: the lower end of ``lo``, the upper end of ``hi``."""
+
+    lo: object
+    hi: object
+    exact_lo: bool
+    exact_hi: bool
+    notes_lo: tuple = ()
+    notes_hi: tuple = ()
+
+    @property
+    def node(self) -> object:
+        """The bound as one interval node."""
+        return self.lo if self.lo == self.hi else Pair(self.lo, self.hi)
+
+    @property
+    def exact(self) -> bool:
+        return self.exact_lo and self.exact_hi
+
+
+def _point(expr: sp.Expr) -> Bound:
+    return Bound(Point(expr), Point(expr), True, True)
+
+
+@dataclass
+class Context:
+    """What the strategies know: the varying symbols, their names and the proof box.
+
+    ``varying`` maps each varying symbol to its name in generated code;
+    ``ends`` maps it to its two :class:`End` symbols; ``box`` holds the
+    declared domain of every symbol (varying or end) for sign proofs.
+    """
+
+    varying: dict
+    ends: dict
+    box: dict
+    order: tuple = field(default=())
+    methods: dict = field(default_factory=dict)
+
+    def derive(self, expr: sp.Expr, skip: tuple = ()) -> Bound:
+        """Bound ``expr`` with the first strategy (in ``order``) that applies."""
+        for name in self.order:
+            if name in skip:
+                continue
+            result = self.methods[name].bound(expr, self)
+            if result is not None:
+                return result
+        raise GenerationError(f"no strategy bounds {expr}")
+
+    def free(self, expr: sp.Expr) -> list:
+        """The varying symbols of ``expr``, sorted by name (reproducible order)."""
+        return sorted((s for s in expr.free_symbols if s in self.varying), key=lambda s: s.name)
+
+
+def _occurrences(expr: sp.Expr, ctx: Context) -> dict:
+    counts: dict = {}
+    for node in sp.preorder_traversal(expr):
+        if node in ctx.varying:
+            counts[node] = counts.get(node, 0) + 1
+    return counts
+
+
+def _sign_text(sign: int) -> str:
+    return {1: ">= 0", -1: "<= 0"}[sign]
+
+
+class Strategy:
+    """Base class of the strategies; see the module docstring for the contract."""
+
+    name = ""
+    exact = False
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        raise NotImplementedError
+
+
+class MonotoneElimination(Strategy):
+    """Substitute the matching end for every symbol whose partial derivative has a proved sign.
+
+    A sign proved over the declared domain holds for every value of the
+    other symbols, so the substitutions are sound one by one and together;
+    the remaining symbols go to the other strategies.
+    """
+
+    name = "monotone"
+    exact = True
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        low, high, proved = {}, {}, []
+        for symbol in ctx.free(expr):
+            derivative = sp.diff(expr, symbol)
+            sign = prove_sign(derivative, ctx.box)
+            if sign is None or sign == 0:
+                continue
+            lo_end, hi_end = ctx.ends[symbol]
+            low[symbol], high[symbol] = (lo_end, hi_end) if sign > 0 else (hi_end, lo_end)
+            proved.append(f"d/d{ctx.varying[symbol]} = {sp.sstr(derivative)} {_sign_text(sign)}")
+        if not proved:
+            return None
+        note = "monotone: " + "; ".join(proved)
+        lower = ctx.derive(expr.xreplace(low), skip=(self.name,))
+        upper = ctx.derive(expr.xreplace(high), skip=(self.name,))
+        return Bound(
+            lower.lo,
+            upper.hi,
+            lower.exact_lo,
+            upper.exact_hi,
+            (note, *lower.notes_lo),
+            (note, *upper.notes_hi),
+        )
+
+
+def _forms(expr: sp.Expr, symbols: list) -> list:
+    """Algebraically equivalent forms of ``expr``, the given one first."""
+    forms = [expr]
+    rewrites = [sp.expand, sp.factor, sp.together, sp.cancel]
+    rewrites += [lambda e, s=s: sp.apart(e, s) for s in symbols]
+    for rewrite in rewrites:
+        try:
+            form = rewrite(expr)
+        except (sp.PolynomialError, NotImplementedError, ValueError, TypeError):
+            continue
+        if form not in forms:
+            forms.append(form)
+    return forms
+
+
+def _components(terms: tuple, ctx: Context) -> list:
+    """Group ``terms`` into classes sharing no varying symbol (term order kept)."""
+    groups: list = []
+    for term in terms:
+        symbols = set(ctx.free(term))
+        merged = [g for g in groups if g[0] & symbols]
+        for g in merged:
+            groups.remove(g)
+        joined = (
+            symbols.union(*(g[0] for g in merged)),
+            [t for g in merged for t in g[1]] + [term],
+        )
+        groups.append(joined)
+    return groups
+
+
+class ExactExtension(Strategy):
+    """The natural interval extension where it is exact.
+
+    Exact when every varying symbol occurs once (in the given form or in an
+    expanded, factored, combined or partial-fraction form), and exact by
+    construction when a sum, product, min, max or continuous function
+    combines sub-expressions over disjoint sets of symbols, each bounded
+    exactly (the range of such a combination is the operation applied to
+    the independent ranges).
+    """
+
+    name = "extension"
+    exact = True
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        symbols = ctx.free(expr)
+        if not symbols:
+            return _point(expr)
+        for form in _forms(expr, symbols):
+            counts = _occurrences(form, ctx)
+            if all(n == 1 for n in counts.values()):
+                node, exact = natural(form, ctx)
+                names = ", ".join(ctx.varying[s] for s in symbols)
+                note = f"interval extension, each of {names} once: " + (
+                    "exact" if exact else "enclosure"
+                )
+                return Bound(node, node, exact, exact, (note,), (note,))
+        return self._split(expr, ctx)
+
+    def _split(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        if expr.is_Add or expr.is_Mul or isinstance(expr, sp.Min | sp.Max):
+            groups = _components(expr.args, ctx)
+            points = [t for t in expr.args if not ctx.free(t)]
+            if len([g for g in groups if g[0]]) < 2:
+                return None
+            parts = [ctx.derive(expr.func(*terms)) for symbols, terms in groups if symbols]
+            if points:
+                parts.insert(0, _point(expr.func(*points)))
+            op = {sp.Add: "add", sp.Mul: "mul", sp.Min: "min2", sp.Max: "max2"}[expr.func]
+            node = parts[0].node
+            for part in parts[1:]:
+                node = Op(op, (node, part.node))
+            exact = all(p.exact for p in parts)
+            note = f"{op} of {len(parts)} parts over disjoint symbols"
+            notes_lo = (note, *[n for p in parts for n in p.notes_lo])
+            notes_hi = (note, *[n for p in parts for n in p.notes_hi])
+            return Bound(node, node, exact, exact, notes_lo, notes_hi)
+        if expr.is_Pow and not ctx.free(expr.exp):
+            inner = ctx.derive(expr.base)
+            node = _power(inner.node, expr.exp)
+            return Bound(node, node, inner.exact, inner.exact, inner.notes_lo, inner.notes_hi)
+        if type(expr).__name__ in UNARY and len(expr.args) == 1:
+            inner = ctx.derive(expr.args[0])
+            node = Op(UNARY[type(expr).__name__], (inner.node,))
+            note = f"{type(expr).__name__} of the range of its argument"
+            return Bound(
+                node,
+                node,
+                inner.exact,
+                inner.exact,
+                (note, *inner.notes_lo),
+                (note, *inner.notes_hi),
+            )
+        return None
+
+
+def _critical_candidates(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
+    """Values of ``g`` at the critical points in [t_lo, t_hi], or None if unknown.
+
+    Each candidate is a point expression that falls back to ``g(t_lo)`` (a
+    harmless candidate) when its critical point lies outside the interval.
+    """
+    expanded = sp.expand(g)
+    a, b = expanded.coeff(sp.cos(t)), expanded.coeff(sp.sin(t))
+    rest = sp.expand(expanded - a * sp.cos(t) - b * sp.sin(t))
+    if (a != 0 or b != 0) and not ({t} & (a.free_symbols | b.free_symbols | rest.free_symbols)):
+        # g = a cos t + b sin t + rest: critical points atan2(b, a) + k pi, period 2 pi.
+        # Over a box wider than 2 pi the range is the range over [t_lo, t_lo + 2 pi];
+        # there, each family holds at most two interior points.
+        # (The value at t_lo + 2 pi equals the value at t_lo, already a candidate.)
+        top = sp.Min(t_hi, t_lo + 2 * sp.pi)
+        first = sp.atan2(b, a) - sp.pi * sp.floor((sp.atan2(b, a) - t_lo) / sp.pi)
+        fallback = g.xreplace({t: t_lo})
+        values = []
+        for k in range(2):
+            point = first + k * sp.pi
+            values.append(sp.Piecewise((g.xreplace({t: point}), point <= top), (fallback, True)))
+        return values
+    try:
+        poly = sp.Poly(expanded, t)
+    except sp.PolynomialError:
+        return None
+    if any(t in c.free_symbols for c in poly.all_coeffs()):
+        return None
+    if poly.degree() <= 1:
+        return []
+    if poly.degree() == 2:
+        a2, a1, _ = poly.all_coeffs()
+        safe = sp.Piecewise((a2, sp.Ne(a2, 0)), (1, True))
+        point = -a1 / (2 * safe)
+        inside = sp.And(sp.Ne(a2, 0), point >= t_lo, point <= t_hi)
+        return [sp.Piecewise((g.xreplace({t: point}), inside), (g.xreplace({t: t_lo}), True))]
+    return None
+
+
+class AnalyticCandidates(Strategy):
+    """Exact extrema from finitely many candidates.
+
+    Symbols in which the expression is affine (second derivative identically
+    zero) take their extrema at the vertices of their box; if at most one
+    other symbol remains, each vertex function's extrema over its interval
+    are at the interval's ends or its critical points, found symbolically
+    (periodic families ``c + k T`` resolved at run time).
+    """
+
+    name = "analytic"
+    exact = True
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        symbols = ctx.free(expr)
+        affine = [s for s in symbols if sp.expand(sp.diff(expr, s, 2)) == 0]
+        rest = [s for s in symbols if s not in affine]
+        if len(affine) > MAX_VERTEX_SYMBOLS or len(rest) > 1:
+            return None
+        values = []
+        for corner in itertools.product(*(ctx.ends[s] for s in affine)):
+            vertex = expr.xreplace(dict(zip(affine, corner, strict=True)))
+            if not rest:
+                values.append(vertex)
+                continue
+            t = rest[0]
+            t_lo, t_hi = ctx.ends[t]
+            critical = _critical_candidates(vertex, t, t_lo, t_hi)
+            if critical is None:
+                return None
+            values += [vertex.xreplace({t: t_lo}), vertex.xreplace({t: t_hi}), *critical]
+        node = Candidates(sp.Min(*values, evaluate=False), sp.Max(*values, evaluate=False))
+        names = ", ".join(ctx.varying[s] for s in affine)
+        note = f"analytic candidates: {len(values)} ("
+        note += f"vertices in {names}" if affine else "no vertices"
+        note += f"; ends and critical points in {ctx.varying[rest[0]]})" if rest else ")"
+        return Bound(node, node, True, True, (note,), (note,))
+
+
+class CertifiedOptimization(Strategy):
+    """Run-time branch-and-bound: a certified bound of the global optimum.
+
+    Emits ``iv.minimize`` / ``iv.maximize`` over the box of the varying
+    symbols of a natural interval extension; the runtime's branch-and-bound
+    returns a lower (upper) bound of the global min (max), never a local
+    optimum taken on trust. The module is then not compilable. Used only for
+    expressions of at most ``max_symbols`` varying symbols.
+    """
+
+    name = "optimize"
+    exact = False
+    max_symbols = 3
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        symbols = ctx.free(expr)
+        if not symbols or len(symbols) > self.max_symbols:
+            return None
+        body, _ = natural(expr, ctx)
+        node = Optimize(tuple(ctx.varying[s] for s in symbols), body)
+        names = ", ".join(ctx.varying[s] for s in symbols)
+        note = f"certified branch-and-bound over {names} (run time)"
+        return Bound(node, node, False, False, (note,), (note,))
+
+
+class Enclosure(Strategy):
+    """The natural interval extension: always sound, exact only by luck."""
+
+    name = "enclosure"
+    exact = False
+
+    def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        node, _ = natural(expr, ctx)
+        names = ", ".join(ctx.varying[s] for s in ctx.free(expr))
+        note = f"interval enclosure (natural extension) over {names}: not exact"
+        return Bound(node, node, False, False, (note,), (note,))
+
+
+#: Registry of strategies by name (pass a name or a Strategy subclass).
+METHODS = {
+    cls.name: cls
+    for cls in (
+        MonotoneElimination,
+        ExactExtension,
+        AnalyticCandidates,
+        CertifiedOptimization,
+        Enclosure,
+    )
+}
+#: Default order of preference.
+ORDER = ("monotone", "extension", "analytic", "enclosure")
+
+
+def _power(node: object, exponent: sp.Expr) -> object:
+    if exponent.is_Integer:
+        n = int(exponent)
+        if n < 0:
+            inner = node if n == -1 else Op("pow_int", (node,), (-n,))
+            return Op("div", (Point(sp.Integer(1)), inner))
+        return node if n == 1 else Op("pow_int", (node,), (n,))
+    if exponent == sp.Rational(1, 2):
+        return Op("sqrt", (node,))
+    if exponent == -sp.Rational(1, 2):
+        return Op("div", (Point(sp.Integer(1)), Op("sqrt", (node,))))
+    if exponent.is_number:
+        return Op("pow_real", (node,), (float(exponent),))
+    return None
+
+
+def natural(expr: sp.Expr, ctx: Context) -> tuple[object, bool]:
+    """The natural interval extension of ``expr`` and whether it is exact given single use.
+
+    Raises
+    ------
+    GenerationError
+        For a function the runtime has no interval operation for.
+    """
+    if not ctx.free(expr):
+        return Point(expr), True
+    if expr in ctx.varying:
+        return Var(ctx.varying[expr]), True
+    if expr.is_Add:
+        positive = [t for t in expr.args if not t.could_extract_minus_sign()]
+        negative = [-t for t in expr.args if t.could_extract_minus_sign()]
+        parts = [natural(t, ctx) for t in positive]
+        if not parts:
+            node, exact = natural(negative.pop(0), ctx)
+            parts = [(Op("neg", (node,)), exact)]
+        node = parts[0][0]
+        for part, _ in parts[1:]:
+            node = Op("add", (node, part))
+        for term in negative:
+            node = Op("sub", (node, natural(term, ctx)[0]))
+        exact = all(e for _, e in parts) and all(natural(t, ctx)[1] for t in negative)
+        return node, exact
+    if expr.is_Mul:
+        numerator, denominator = [], []
+        for factor in expr.args:
+            if factor.is_Pow and factor.exp.is_number and factor.exp.is_negative:
+                denominator.append(factor.base ** (-factor.exp))
+            else:
+                numerator.append(factor)
+        return _product(numerator, denominator, ctx)
+    if expr.is_Pow:
+        base, exact = natural(expr.base, ctx)
+        if not ctx.free(expr.exp):
+            node = _power(base, expr.exp)
+            if node is not None:
+                return node, exact
+        exponent, exact_exp = natural(expr.exp, ctx)
+        return Op("exp", (Op("mul", (exponent, Op("log", (base,)))),)), exact and exact_exp
+    name = type(expr).__name__
+    if name in UNARY and len(expr.args) == 1:
+        inner, exact = natural(expr.args[0], ctx)
+        return Op(UNARY[name], (inner,)), exact
+    if isinstance(expr, sp.Min | sp.Max):
+        op = "min2" if isinstance(expr, sp.Min) else "max2"
+        parts = [natural(arg, ctx) for arg in expr.args]
+        node = parts[0][0]
+        for part, _ in parts[1:]:
+            node = Op(op, (node, part))
+        return node, all(e for _, e in parts)
+    if isinstance(expr, sp.Piecewise):
+        parts = [natural(branch, ctx)[0] for branch, _ in expr.args]
+        node = parts[0]
+        for part in parts[1:]:
+            node = Op("hull", (node, part))
+        return node, False
+    raise GenerationError(f"cannot bound function '{name}' in {expr}")
+
+
+def _product(numerator: list, denominator: list, ctx: Context) -> tuple[object, bool]:
+    def fold(factors: list) -> tuple[object, bool]:
+        points = [f for f in factors if not ctx.free(f)]
+        others = [natural(f, ctx) for f in factors if ctx.free(f)]
+        nodes = ([Point(sp.Mul(*points))] if points else []) + [n for n, _ in others]
+        if not nodes:
+            return Point(sp.Integer(1)), True
+        node = nodes[0]
+        for other in nodes[1:]:
+            node = Op("mul", (node, other))
+        return node, all(e for _, e in others)
+
+    coefficient = [f for f in numerator if f.is_number]
+    if coefficient == [sp.Integer(-1)] and len(numerator) > 1:
+        node, exact = _product([f for f in numerator if f != -1], denominator, ctx)
+        return Op("neg", (node,)), exact
+    top, exact_top = fold(numerator)
+    if not denominator:
+        return top, exact_top
+    bottom, exact_bottom = fold(denominator)
+    return Op("div", (top, bottom)), exact_top and exact_bottom
+
+
+def context(varying: dict, ends: dict, box: dict, order: tuple = ORDER) -> Context:
+    """A strategy context over the registry, in the given order of preference."""
+    methods = {}
+    for item in order:
+        cls = METHODS[item] if isinstance(item, str) else item
+        methods[cls.name] = cls()
+    return Context(varying, ends, box, tuple(methods), methods)

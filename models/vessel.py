@@ -1,0 +1,49 @@
+"""A 3-DOF surface vessel (paper Remark 4.1; Fossen's manoeuvring model).
+
+States: position ``x``, ``y`` (m, earth-fixed), heading ``psi`` (rad), surge
+and sway speeds ``u``, ``v`` (m/s, body-fixed) and yaw rate ``r`` (rad/s).
+Inputs: surge thrust ``tau_u`` (N) and yaw moment ``tau_r`` (N m).
+Parameters: inertia including added mass ``m11``, ``m22`` (kg) and ``m33``
+(kg m^2), linear damping ``d11``, ``d22`` (kg/s) and ``d33`` (kg m^2/s).
+
+Kinematics rotate the body-fixed velocity into the earth frame; the
+dynamics have a diagonal inertia, linear damping and Coriolis coupling:
+
+    m11 du/dt = tau_u + m22 v r - d11 u
+    m22 dv/dt = -m11 u r - d22 v
+    m33 dr/dt = tau_r + (m11 - m22) u v - d33 r
+
+The x and y rates, u cos(psi) - v sin(psi) and u sin(psi) + v cos(psi), are
+not monotone (Remark 4.1): their exact bounds come from analytic candidates.
+"""
+
+import sympy as sp
+
+from cdci_gen import Model
+
+x, y, psi, u, v, r = sp.symbols("x y psi u v r")
+tau_u, tau_r = sp.symbols("tau_u tau_r")
+m11, m22, m33, d11, d22, d33 = sp.symbols("m11 m22 m33 d11 d22 d33")
+
+model = Model(
+    name="vessel",
+    states=[x, y, psi, u, v, r],
+    rhs=[
+        u * sp.cos(psi) - v * sp.sin(psi),
+        u * sp.sin(psi) + v * sp.cos(psi),
+        r,
+        (tau_u + m22 * v * r - d11 * u) / m11,
+        (-m11 * u * r - d22 * v) / m22,
+        (tau_r + (m11 - m22) * u * v - d33 * r) / m33,
+    ],
+    inputs=[tau_u, tau_r],
+    parameters=[m11, m22, m33, d11, d22, d33],
+    domain={
+        m11: (0, sp.oo),
+        m22: (0, sp.oo),
+        m33: (0, sp.oo),
+        d11: (0, sp.oo),
+        d22: (0, sp.oo),
+        d33: (0, sp.oo),
+    },
+)
