@@ -345,17 +345,19 @@ class EKFBaseline:
             Q[ip, iv] = Q[iv, ip] = q * dt**2 / 2.0
         return Q
 
-    def run(self, rows: Iterable[tuple[float, str, float, float, float]]) -> EKFResult:
+    def run(self, rows: Iterable[Sequence]) -> EKFResult:
         """Filter a log.
 
         Parameters
         ----------
-        rows : iterable of (time, channel, lower, upper, confidence)
-            The log, sorted by time. An input row (a model input's name) sets
-            that input, as its interval's mid-point, from its time on (at a
-            shared time, before that time's readings); a sensor row is a
-            reading, its interval's mid-point. ``x0, P0`` are the prior at
-            the first reading.
+        rows : iterable of (time, channel, lower, upper, ...)
+            The log, sorted by time, e.g. the readings of a
+            :class:`cdci_gen.observer.logs.MeasurementLog` (fields after
+            ``upper`` are ignored: the filter has no use for confidences).
+            An input row (a model input's name) sets that input, as its
+            interval's mid-point, from its time on (at a shared time, before
+            that time's readings); a sensor row is a reading, its interval's
+            mid-point. ``x0, P0`` are the prior at the first reading.
 
         Returns
         -------
@@ -414,7 +416,7 @@ class EKFBaseline:
         current: float | None = None
         set_inputs: list[tuple[int, float]] = []
         readings: list[tuple[str, float]] = []
-        for t, channel, lower, upper, _confidence in rows:
+        for t, channel, lower, upper, *_ in rows:
             t = float(t)
             if current is not None and t != current:
                 if t < current:

@@ -376,15 +376,16 @@ def draw_readings(truth: Truth, seed: int, outliers: Iterable[Outlier] = ()) -> 
 
 
 def log_rows(truth: Truth, readings: Readings) -> list[tuple[float, str, float, float, float]]:
-    """The log as rows ``(time, channel, lower, upper, confidence)``, sorted by time.
+    """The log as rows ``(time, channel, lower, upper, risk)``, sorted by time.
 
-    Fj rows (confidence 1: the force is known) come first at a shared time,
-    then the sensors in :data:`SENSOR_QUANTITY` order.
+    Fj rows (risk 0: the force is known) come first at a shared time, then
+    the sensors in :data:`SENSOR_QUANTITY` order. The rows have the field
+    order of :class:`cdci_gen.observer.logs.Reading`; :func:`write_log`
+    writes them with confidence = 1 - risk.
     """
-    confidence = 1.0 - readings.risk
     rows: list[tuple[float, int, str, float, float, float]] = []
     for t, f in zip(truth.force_times, truth.force, strict=True):
-        rows.append((float(t), 0, "Fj", float(f), float(f), 1.0))
+        rows.append((float(t), 0, "Fj", float(f), float(f), 0.0))
     for k, t in enumerate(readings.times):
         for order, channel in enumerate(readings.channels, start=1):
             rows.append(
@@ -394,11 +395,11 @@ def log_rows(truth: Truth, readings: Readings) -> list[tuple[float, str, float, 
                     channel,
                     float(readings.lower[channel][k]),
                     float(readings.upper[channel][k]),
-                    confidence,
+                    readings.risk,
                 )
             )
     rows.sort(key=lambda row: (row[0], row[1]))
-    return [(t, channel, lo, hi, c) for t, _, channel, lo, hi, c in rows]
+    return [(t, channel, lo, hi, risk) for t, _, channel, lo, hi, risk in rows]
 
 
 def write_log(path: str | Path, truth: Truth, readings: Readings) -> Path:
@@ -411,8 +412,8 @@ def write_log(path: str | Path, truth: Truth, readings: Readings) -> Path:
     with target.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time", "channel", "lower", "upper", "confidence"])
-        for t, channel, lo, hi, c in log_rows(truth, readings):
-            writer.writerow([repr(t), channel, repr(lo), repr(hi), repr(c)])
+        for t, channel, lo, hi, risk in log_rows(truth, readings):
+            writer.writerow([repr(t), channel, repr(lo), repr(hi), repr(1.0 - risk)])
     return target
 
 
