@@ -25,7 +25,7 @@ import os
 import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal, InvalidOperation, localcontext
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -308,7 +308,9 @@ def confidence_text(risk: float) -> str:
     """
     if risk == 0.0:
         return "1"
-    value = Decimal(1) - Decimal(risk_text(risk))
+    with localcontext() as exact:
+        exact.prec = 400
+        value = Decimal(1) - Decimal(risk_text(risk))
     return format(value, "f")
 
 
@@ -322,7 +324,9 @@ def write_estimates(path: str | os.PathLike[str], rows: Sequence[Sequence[Any]])
     rows : sequence of (time, state, lower, upper, risk, expression, objective_met)
         One row per state and estimate time. Numbers are written with
         ``repr`` (full precision); the confidence column is ``1 - risk`` in
-        exact decimal and the risk column keeps the risk itself.
+        exact decimal and the risk column keeps the risk itself;
+        ``objective_met`` is written 1, 0, or empty for a state without
+        objective.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -340,7 +344,8 @@ def write_estimates(path: str | os.PathLike[str], rows: Sequence[Sequence[Any]])
             for time, state, lower, upper, risk, expression, met in rows:
                 writer.writerow([
                     repr(float(time)), state, repr(float(lower)), repr(float(upper)),
-                    confidence_text(risk), risk_text(risk), expression, int(bool(met)),
+                    confidence_text(risk), risk_text(risk), expression,
+                    "" if met is None else int(bool(met)),
                 ])
         os.replace(handle.name, path)
     except BaseException:
