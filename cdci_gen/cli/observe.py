@@ -1,11 +1,151 @@
-"""Placeholder for the `cdci-gen observe` subcommand (being written)."""
+"""``cdci-gen observe MODEL.py --measurements data.csv``: run the observer on a log.
 
-HELP = "observe (not yet available)"
+INTERFACE.md §5. Loads the model file and its ``scenario``, finds the
+generated predictor (``generated/<name>.py`` beside the model's ``models/``
+folder when its header's sha256 matches the model file; otherwise it is
+generated into the cache, ``$CDCI_GEN_CACHE`` or ``~/.cache/cdci-gen``, and
+stderr says so), reads the tables and the log, runs the observer and writes
+estimates.csv atomically (and the ``--plot`` figure).
+
+Exit status: 0 on success; 2 on bad input (one line on stderr naming the
+file, line and field; no output written); 1 when a result condition stopped
+the estimate (diverged bounds, an empty intersection under the
+``intersection`` rule): the estimates up to it are written and the condition
+is the last line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import re
+import sys
+from pathlib import Path
+
+HELP = "run the confidence interval observer of a model file on a measurement log"
+
+_DIGEST = re.compile(r"sha256 ([0-9a-f]{64})")
 
 
-def configure(parser):
-    pass
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``cdci-gen observe``."""
+    parser.add_argument("model", help="model file (Python, defines `model` and `scenario`)")
+    parser.add_argument(
+        "--measurements", required=True, metavar="CSV",
+        help="log: time,channel,lower,upper,confidence (sensor readings and input rows)",
+    )
+    parser.add_argument(
+        "--table", action="append", default=[], metavar="NAME=CSV",
+        help="data of a model table, header x,y (repeat per table)",
+    )
+    parser.add_argument(
+        "--out", default="estimates.csv", metavar="CSV",
+        help="estimates file (default: estimates.csv)",
+    )
+    parser.add_argument("--plot", metavar="PNG", help="also draw each state's interval over time")
+    parser.add_argument(
+        "--correction", choices=("aware", "paper", "intersection"),
+        help="override the scenario's correction rule",
+    )
 
 
-def run(args):
-    raise SystemExit("cdci-gen observe is not available yet")
+def cache_dir() -> Path:
+    """Where predictors generated on the fly are kept."""
+    root = os.environ.get("CDCI_GEN_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "cdci-gen"
+
+
+def _header_digest(path: Path) -> str | None:
+    try:
+        with path.open(encoding="utf-8") as handle:
+            head = "".join(handle.readline() for _ in range(8))
+    except OSError:
+        return None
+    match = _DIGEST.search(head)
+    return match.group(1) if match else None
+
+
+def find_predictor(model_path: Path, model: object) -> Path:
+    """The generated predictor of a model file, generating it into the cache if needed.
+
+    Parameters
+    ----------
+    model_path : pathlib.Path
+        The model file.
+    model : cdci_gen.Model
+        The model it defines.
+
+    Returns
+    -------
+    pathlib.Path
+        ``generated/<name>.py`` beside the ``models/`` folder holding the
+        model file when its header's sha256 is the model file's; otherwise a
+        module generated into :func:`cache_dir` (keyed by that sha256).
+    """
+    digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    name = model.name  # type: ignore[attr-defined]
+    committed = model_path.resolve().parent.parent / "generated" / f"{name}.py"
+    if model_path.resolve().parent.name == "models" and _header_digest(committed) == digest:
+        return committed
+    cached = cache_dir() / "generated" / digest / f"{name}.py"
+    if _header_digest(cached) == digest:
+        return cached
+    from cdci_gen.emit import generate
+
+    print(
+        f"cdci-gen observe: no up-to-date generated predictor for {model_path};"
+        f" generating {cached}",
+        file=sys.stderr,
+    )
+    return generate(model, cached.parent, model_path=model_path)
+
+
+def _tables(specs: list[str]) -> dict[str, object]:
+    from cdci_gen.errors import InputFileError
+    from cdci_gen.observer.logs import read_table
+
+    tables: dict[str, object] = {}
+    for spec in specs:
+        name, sep, file = spec.partition("=")
+        if not sep or not name.isidentifier() or not file:
+            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
+        if name in tables:
+            raise InputFileError(file, f"table '{name}' given twice")
+        tables[name] = read_table(file, name)
+    return tables
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the observer; returns the exit status (0, or 1 on a result condition)."""
+    from cdci_gen.errors import ScenarioError
+    from cdci_gen.model import load_model_file
+    from cdci_gen.observer import Observer, Scenario, read_measurements, write_estimates
+    from cdci_gen.runtime import load_predictor
+
+    model_path = Path(args.model)
+    namespace = load_model_file(model_path)
+    scenario = namespace.get("scenario")
+    if scenario is None:
+        raise ScenarioError(f"model file {model_path} defines no 'scenario'")
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"'scenario' in {model_path} is a {type(scenario).__name__}, "
+                            "not a cdci_gen Scenario")
+    if args.correction:
+        scenario = scenario.with_correction(args.correction)
+    tables = _tables(args.table)
+    predictor = load_predictor(find_predictor(model_path, namespace["model"]))
+    observer = Observer(predictor, scenario, tables=tables, source=args.measurements)
+    log = read_measurements(args.measurements, observer.channels)
+    result = observer.run(log)
+    write_estimates(args.out, result.rows())
+    if args.plot:
+        from cdci_gen.observer.plot import plot_estimates
+
+        plot_estimates(args.plot, result, log, scenario)
+    print(f"{len(result.times)} estimate times, {len(result.states)} states: wrote {args.out}"
+          + (f" and {args.plot}" if args.plot else ""))
+    if result.condition is not None:
+        print(f"cdci-gen observe: the estimate stopped: {result.condition}", file=sys.stderr)
+        return 1
+    return 0
