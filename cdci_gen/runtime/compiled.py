@@ -1,0 +1,559 @@
+"""The compiled fast path: a generated module's bounds and the integrator in C.
+
+The generated module's ``bounds`` is called with :class:`CasadiOps` on SX
+symbols to build a CasADi Function (``{"cse": True}``) of
+
+    (x_lo[n], x_hi[n], u_lo[m], u_hi[m], th_lo[q], th_hi[q], tab[4 T])
+        -> (dlo[n], dhi[n], undefined)
+
+whose C code (CasADi's CodeGenerator) is compiled with a small driver of
+ours, :data:`DRIVER`, by the system compiler into a shared library called
+through ctypes. The driver holds the table range queries (the same two-level
+sparse tables as :mod:`cdci_gen.runtime.tables`, with the same floating-point
+operations) and the Dormand-Prince loop of :mod:`cdci_gen.runtime.integrate`
+(same coefficients, controller and failure handling), so one ``propagate``
+is one C call.
+
+Libraries are cached under ``$CDCI_GEN_CACHE`` (default
+``~/.cache/cdci-gen/``), keyed by the sha256 of the generated module's
+source, the driver, the compiler's identity and the CasADi version. The
+compiler is ``$CC`` or ``cc``, run with an argument list (no shell).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.errors import GenerationError
+from cdci_gen.runtime import integrate as rk
+from cdci_gen.runtime.interval_ops import CasadiOps
+from cdci_gen.runtime.tables import BLOCK, SHORT_LEVELS, Table
+
+log = logging.getLogger(__name__)
+
+CODE_OK, CODE_UNDEFINED, CODE_TABLE, CODE_NONFINITE, CODE_STEPS, CODE_UNDERFLOW = range(6)
+INFO_SIZE = 8  # accepted, rejected, evaluations, t at failure, table index, lo, hi, spare
+
+
+def _c_list(values: tuple[float, ...]) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in values) + "}" if values else "{0.0}"
+
+
+def _driver_source() -> str:
+    a_rows = "\n".join(
+        f"static const double RK_A{s}[] = {_c_list(row)};" for s, row in enumerate(rk.A)
+    )
+    a_table = ", ".join(f"RK_A{s}" for s in range(len(rk.A)))
+    return (
+        DRIVER.replace("@A_ROWS@", a_rows)
+        .replace("@A_TABLE@", a_table)
+        .replace("@B@", _c_list(rk.B))
+        .replace("@E@", _c_list(rk.E))
+        .replace("@SAFETY@", repr(rk.SAFETY))
+        .replace("@MIN_FACTOR@", repr(rk.MIN_FACTOR))
+        .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
+        .replace("@FAIL_FACTOR@", repr(rk.FAIL_FACTOR))
+        .replace("@MIN_STEP_FRACTION@", repr(rk.MIN_STEP_FRACTION))
+        .replace("@BLOCK@", str(BLOCK))
+        .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
+        .replace("@REL_TABLE@", repr(2.0**-49))
+    )
+
+
+DRIVER = r"""
+/* cdci-gen propagate driver: table range queries and Dormand-Prince 5(4).
+   Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
+#include <math.h>
+#include <string.h>
+
+typedef long long int cdci_int;
+int cdci_bounds(const double** arg, double** res, cdci_int* iw, double* w, int mem);
+
+#define BLOCK @BLOCK@
+#define SHORT_LEVELS @SHORT_LEVELS@
+#define REL_TABLE @REL_TABLE@
+#define N1(k) ((k) > 0 ? (k) : 1)
+
+typedef struct {
+  cdci_int n; const double* x; const double* y;
+  const double* short_min; const double* short_max;
+  cdci_int n_blocks; const double* block_min; const double* block_max;
+  cdci_int kind; cdci_int index;
+} cdci_table;
+
+@A_ROWS@
+static const double* RK_A[] = {@A_TABLE@};
+static const double RK_B[] = @B@;
+static const double RK_E[] = @E@;
+
+static cdci_int upper_bound(const double* x, cdci_int n, double v) {
+  cdci_int lo = 0, hi = n;
+  while (lo < hi) {
+    cdci_int mid = lo + (hi - lo) / 2;
+    if (x[mid] > v) hi = mid; else lo = mid + 1;
+  }
+  return lo;
+}
+
+static cdci_int lower_bound(const double* x, cdci_int n, double v) {
+  cdci_int lo = 0, hi = n;
+  while (lo < hi) {
+    cdci_int mid = lo + (hi - lo) / 2;
+    if (x[mid] >= v) hi = mid; else lo = mid + 1;
+  }
+  return lo;
+}
+
+static int log2_floor(cdci_int m) { int k = 0; while (m >>= 1) k++; return k; }
+
+static cdci_int clip_index(cdci_int k, cdci_int hi) { return k < 0 ? 0 : (k > hi ? hi : k); }
+
+static void enclose(const cdci_table* t, double v, cdci_int k, double* at, double* lo, double* hi) {
+  double x0 = t->x[k], x1 = t->x[k + 1], y0 = t->y[k], y1 = t->y[k + 1];
+  double val = y0 + (y1 - y0) * ((v - x0) / (x1 - x0));
+  double slack = REL_TABLE * (fabs(y0) + fabs(y1));
+  *at = val;
+  *lo = fmax(nextafter(val - slack, -INFINITY), fmin(y0, y1));
+  *hi = fmin(nextafter(val + slack, INFINITY), fmax(y0, y1));
+}
+
+static void short_run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double* mx) {
+  int k = log2_floor(j - i + 1);
+  if (k > SHORT_LEVELS - 1) k = SHORT_LEVELS - 1;
+  cdci_int jj = j - ((cdci_int)1 << k) + 1, row = (cdci_int)k * t->n;
+  *mn = fmin(t->short_min[row + i], t->short_min[row + jj]);
+  *mx = fmax(t->short_max[row + i], t->short_max[row + jj]);
+}
+
+static void run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double* mx) {
+  if (j - i + 1 <= BLOCK) { short_run(t, i, j, mn, mx); return; }
+  cdci_int bi = i / BLOCK, bj = j / BLOCK;
+  double a, b;
+  short_run(t, i, (bi + 1) * BLOCK - 1, mn, mx);
+  short_run(t, bj * BLOCK, j, &a, &b);
+  *mn = fmin(*mn, a); *mx = fmax(*mx, b);
+  if (bj - bi >= 2) {
+    cdci_int lb = bi + 1, rb = bj - 1;
+    int k = log2_floor(rb - lb + 1);
+    cdci_int rr = rb - ((cdci_int)1 << k) + 1, row = (cdci_int)k * t->n_blocks;
+    *mn = fmin(*mn, fmin(t->block_min[row + lb], t->block_min[row + rr]));
+    *mx = fmax(*mx, fmax(t->block_max[row + lb], t->block_max[row + rr]));
+  }
+}
+
+static int query(const cdci_table* t, double lo, double hi, double* out) {
+  cdci_int n = t->n;
+  if (!(lo >= t->x[0] && hi <= t->x[n - 1] && lo <= hi)) return 1;
+  cdci_int i = upper_bound(t->x, n, lo), j = lower_bound(t->x, n, hi) - 1;
+  double at_lo, lo_lo, lo_hi, at_hi, hi_lo, hi_hi;
+  enclose(t, lo, clip_index(i - 1, n - 2), &at_lo, &lo_lo, &lo_hi);
+  enclose(t, hi, clip_index(j, n - 2), &at_hi, &hi_lo, &hi_hi);
+  double rlo = fmin(lo_lo, hi_lo), rhi = fmax(lo_hi, hi_hi);
+  if (i <= j) {
+    double mn, mx;
+    run(t, i, j, &mn, &mx);
+    rlo = fmin(rlo, mn); rhi = fmax(rhi, mx);
+  }
+  out[0] = rlo; out[1] = rhi; out[2] = at_lo; out[3] = at_hi;
+  return 0;
+}
+
+typedef struct {
+  const double *u_lo, *u_hi, *th_lo, *th_hi, *dom_lo, *dom_hi;
+  const cdci_table* tabs;
+  double* info;
+  double* fail_box;
+  double t;
+} ctx_t;
+
+/* 0 ok, 1 undefined, 2 table out of range, 3 not finite */
+static int rhs(ctx_t* c, const double* y, double* dy) {
+  double e_lo[N1(N_X)], e_hi[N1(N_X)], tab[N1(4 * N_TAB)], bad = 0.0;
+  const double* arg[N1(SZ_ARG)];
+  double* res[N1(SZ_RES)];
+  cdci_int iw[N1(SZ_IW)];
+  double w[N1(SZ_W)];
+  int i;
+  for (i = 0; i < N_X; ++i) {
+    e_lo[i] = fmin(fmax(y[i], c->dom_lo[i]), c->dom_hi[i]);
+    e_hi[i] = fmin(fmax(y[N_X + i], c->dom_lo[i]), c->dom_hi[i]);
+  }
+  for (i = 0; i < N_TAB; ++i) {
+    const cdci_table* t = &c->tabs[i];
+    double lo = t->kind == 0 ? e_lo[t->index] : c->u_lo[t->index];
+    double hi = t->kind == 0 ? e_hi[t->index] : c->u_hi[t->index];
+    if (query(t, lo, hi, &tab[4 * i])) {
+      c->info[3] = c->t; c->info[4] = i; c->info[5] = lo; c->info[6] = hi;
+      return 2;
+    }
+  }
+  arg[0] = e_lo; arg[1] = e_hi; arg[2] = c->u_lo; arg[3] = c->u_hi;
+  arg[4] = c->th_lo; arg[5] = c->th_hi; arg[6] = tab;
+  res[0] = dy; res[1] = dy + N_X; res[2] = &bad;
+  cdci_bounds(arg, res, iw, w, 0);
+  if (bad != 0.0) {
+    c->info[3] = c->t;
+    for (i = 0; i < N_X; ++i) { c->fail_box[i] = e_lo[i]; c->fail_box[N_X + i] = e_hi[i]; }
+    return 1;
+  }
+  for (i = 0; i < 2 * N_X; ++i) if (!isfinite(dy[i])) { c->info[3] = c->t; return 3; }
+  return 0;
+}
+
+static double err_norm(const double* err, const double* y, const double* y_new,
+                       double rtol, double atol) {
+  double m = 0.0;
+  for (int i = 0; i < 2 * N_X; ++i) {
+    double s = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
+    double r = fabs(err[i]) / s;
+    if (r > m || isnan(r)) m = r;
+  }
+  return m;
+}
+
+static double max_scaled(const double* v, const double* scale) {
+  double m = 0.0;
+  for (int i = 0; i < 2 * N_X; ++i) { double r = fabs(v[i]) / scale[i]; if (r > m) m = r; }
+  return m;
+}
+
+/* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
+   out: y (2n), margin (2n), info (8), fail_box (2n) */
+int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
+                   double rtol, double atol, cdci_int max_steps) {
+  enum { D = 2 * N_X };
+  double y[D], y_new[D], f[D], k[7][D], tmp[D], err[D], scale[D];
+  double* res_y = out;
+  double* margin = out + D;
+  ctx_t c;
+  int i, s, r, code;
+  c.u_lo = in + D; c.u_hi = c.u_lo + N_U; c.th_lo = c.u_hi + N_U; c.th_hi = c.th_lo + N_TH;
+  c.dom_lo = c.th_hi + N_TH; c.dom_hi = c.dom_lo + N_X;
+  c.tabs = tabs; c.info = out + 2 * D; c.fail_box = out + 2 * D + 8; c.t = t0;
+  for (i = 0; i < 8; ++i) c.info[i] = 0.0;
+  for (i = 0; i < D; ++i) { y[i] = in[i]; margin[i] = 0.0; res_y[i] = y[i]; }
+  double span = t1 - t0;
+  if (span <= 0) return 0;
+  for (i = 0; i < D; ++i) if (!isfinite(y[i])) { c.info[3] = t0; return 3; }
+  code = rhs(&c, y, f);
+  if (code) return code;
+  cdci_int evaluations = 2, accepted = 0, rejected = 0;
+  /* initial step (Hairer, Norsett & Wanner), as integrate.initial_step */
+  double h;
+  {
+    for (i = 0; i < D; ++i) scale[i] = atol + rtol * fabs(y[i]);
+    double d0 = max_scaled(y, scale), d1 = max_scaled(f, scale);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    if (h0 > span) h0 = span;
+    for (i = 0; i < D; ++i) tmp[i] = y[i] + h0 * f[i];
+    if (rhs(&c, tmp, k[1])) {
+      h = h0;
+    } else {
+      for (i = 0; i < D; ++i) err[i] = k[1][i] - f[i];
+      double d2 = max_scaled(err, scale) / h0, dm = d1 > d2 ? d1 : d2, h1;
+      if (dm <= 1e-15) h1 = (1e-6 > h0 * 1e-3) ? 1e-6 : h0 * 1e-3;
+      else h1 = pow(0.01 / dm, 1.0 / 5.0);
+      h = 100 * h0;
+      if (h1 < h) h = h1;
+      if (span < h) h = span;
+    }
+  }
+  double t = t0, min_step = @MIN_STEP_FRACTION@ * span;
+  int after_reject = 0;
+  while (t < t1) {
+    if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
+    int last = (t + h >= t1) || (t1 - (t + h) < min_step);
+    if (last) h = t1 - t;
+    c.t = t;
+    memcpy(k[0], f, sizeof f);
+    int failed = 0;
+    for (s = 1; s < 6 && !failed; ++s) {
+      for (i = 0; i < D; ++i) {
+        double acc = 0.0;
+        for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
+        tmp[i] = y[i] + h * acc;
+      }
+      code = rhs(&c, tmp, k[s]);
+      if (code) failed = 1;
+    }
+    if (!failed) {
+      for (i = 0; i < D; ++i) {
+        double acc = 0.0;
+        for (r = 0; r < 6; ++r) acc += RK_B[r] * k[r][i];
+        y_new[i] = y[i] + h * acc;
+      }
+      code = rhs(&c, y_new, k[6]);
+      if (code) failed = 1;
+    }
+    if (failed) {
+      evaluations += 7;
+      if (h <= min_step) goto done;
+      rejected += 1;
+      h *= @FAIL_FACTOR@;
+      after_reject = 1;
+      continue;
+    }
+    evaluations += 6;
+    for (i = 0; i < D; ++i) {
+      double acc = 0.0;
+      for (r = 0; r < 7; ++r) acc += RK_E[r] * k[r][i];
+      err[i] = h * acc;
+    }
+    double norm = err_norm(err, y, y_new, rtol, atol);
+    if (norm <= 1.0) {
+      t = last ? t1 : t + h;
+      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[6][i]; margin[i] += fabs(err[i]); }
+      accepted += 1;
+      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -1.0 / 5.0);
+      if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
+      if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
+      if (after_reject && factor > 1.0) factor = 1.0;
+      after_reject = 0;
+      h *= factor;
+    } else {
+      rejected += 1;
+      double factor = @SAFETY@ * pow(norm, -1.0 / 5.0);
+      h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
+      after_reject = 1;
+      if (h < min_step) { c.info[3] = t; code = 5; goto done; }
+    }
+  }
+  code = 0;
+done:
+  for (i = 0; i < D; ++i) res_y[i] = y[i];
+  c.info[0] = (double)accepted; c.info[1] = (double)rejected; c.info[2] = (double)evaluations;
+  return code;
+}
+"""
+
+
+class CTable(ctypes.Structure):
+    """ctypes mirror of the driver's ``cdci_table``."""
+
+    _fields_ = [
+        ("n", ctypes.c_longlong),
+        ("x", ctypes.c_void_p),
+        ("y", ctypes.c_void_p),
+        ("short_min", ctypes.c_void_p),
+        ("short_max", ctypes.c_void_p),
+        ("n_blocks", ctypes.c_longlong),
+        ("block_min", ctypes.c_void_p),
+        ("block_max", ctypes.c_void_p),
+        ("kind", ctypes.c_longlong),
+        ("index", ctypes.c_longlong),
+    ]
+
+
+def c_tables(tables: list[Table], args: list[tuple[str, int]]) -> Any:
+    """A ctypes array of ``cdci_table`` for prepared tables and their arguments.
+
+    The arrays it points into belong to the :class:`Table` objects, which
+    the caller keeps alive as long as the result.
+    """
+    array = (CTable * max(1, len(tables)))()
+    for slot, (table, (kind, index)) in zip(array, zip(tables, args, strict=True), strict=False):
+        slot.n = table.n
+        slot.x = table.x.ctypes.data
+        slot.y = table.y.ctypes.data
+        slot.short_min = table.short_min.ctypes.data
+        slot.short_max = table.short_max.ctypes.data
+        slot.n_blocks = table.n_blocks
+        slot.block_min = table.block_min.ctypes.data
+        slot.block_max = table.block_max.ctypes.data
+        slot.kind = 0 if kind == "state" else 1
+        slot.index = index
+    return array
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are cached: ``$CDCI_GEN_CACHE`` or ``~/.cache/cdci-gen``."""
+    env = os.environ.get("CDCI_GEN_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "cdci-gen"
+
+
+@cache
+def compiler() -> tuple[str, str] | None:
+    """The system C compiler (path, identity), or None when there is none."""
+    path = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if path is None:
+        return None
+    try:
+        done = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if done.returncode != 0:
+        return None
+    return path, done.stdout.strip()
+
+
+def bounds_function(module: ModuleType) -> Any:
+    """The CasADi Function of a generated module's ``bounds`` (see the module docstring)."""
+    import casadi as ca
+
+    n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
+    names = list(module.TABLES)
+    iv = CasadiOps()
+    sym = {k: ca.SX.sym(k, size) for k, size in (("x_lo", n), ("x_hi", n), ("u_lo", m))}
+    sym.update({k: ca.SX.sym(k, size) for k, size in (("u_hi", m), ("th_lo", q), ("th_hi", q))})
+    tab_sx = ca.SX.sym("tab", 4 * len(names))
+    tab = {name: tuple(tab_sx[4 * k + j] for j in range(4)) for k, name in enumerate(names)}
+
+    def parts(v: Any) -> list[Any]:
+        return [v[i] for i in range(v.shape[0])]
+
+    dlo, dhi = module.bounds(
+        iv,
+        parts(sym["x_lo"]),
+        parts(sym["x_hi"]),
+        parts(sym["u_lo"]),
+        parts(sym["u_hi"]),
+        parts(sym["th_lo"]),
+        parts(sym["th_hi"]),
+        tab,
+    )
+    outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi])]
+    ins = [sym[k] for k in ("x_lo", "x_hi", "u_lo", "u_hi", "th_lo", "th_hi")] + [tab_sx]
+    return ca.Function("cdci_bounds", ins, [*outs, iv.undefined_flag()], {"cse": True})
+
+
+class CompiledPropagator:
+    """A loaded shared library running one ``propagate`` per C call.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        The loaded library.
+    n_states, n_inputs, n_parameters : int
+        Dimensions of the model.
+    """
+
+    def __init__(self, library: Any, n_states: int, n_inputs: int, n_parameters: int) -> None:
+        self.library = library
+        self.n, self.m, self.q = n_states, n_inputs, n_parameters
+        fn = library.cdci_propagate
+        fn.restype = ctypes.c_int
+        fn.argtypes = [
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_longlong,
+        ]
+        self._fn = fn
+        self._in = np.zeros(4 * self.n + 2 * self.m + 2 * self.q)
+        self._out = np.zeros(6 * self.n + INFO_SIZE)
+
+    def run(
+        self,
+        t0: float,
+        t1: float,
+        packed: np.ndarray,
+        tables: Any,
+        rtol: float,
+        atol: float,
+        max_steps: int,
+    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Run the driver; returns (code, y, margin, info, fail_box), copies."""
+        self._in[:] = packed
+        code = self._fn(
+            t0,
+            t1,
+            self._in.ctypes.data,
+            self._out.ctypes.data,
+            ctypes.addressof(tables),
+            rtol,
+            atol,
+            max_steps,
+        )
+        d = 2 * self.n
+        out = self._out.copy()
+        return code, out[:d], out[d : 2 * d], out[2 * d : 2 * d + INFO_SIZE], out[2 * d + 8 :]
+
+
+def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
+    """Compile (or load from the cache) the C path of a generated module.
+
+    Returns None, logging why, when there is no compiler or the module is
+    not compilable.
+    """
+    import casadi as ca
+
+    if not getattr(module, "COMPILABLE", False):
+        return None
+    cc = compiler()
+    if cc is None:
+        log.info("no C compiler found: propagate runs the Python integrator")
+        return None
+    n, m, q, t = (
+        len(module.STATES),
+        len(module.INPUTS),
+        len(module.PARAMETERS),
+        len(module.TABLES),
+    )
+    driver = _driver_source()
+    key = hashlib.sha256()
+    for part in (source, driver.encode(), cc[1].encode(), ca.__version__.encode()):
+        key.update(hashlib.sha256(part).digest())
+    digest = key.hexdigest()
+    directory = cache_dir()
+    lib_path = directory / f"{module.MODEL}-{digest[:32]}.so"
+    if not lib_path.exists():
+        try:
+            function = bounds_function(module)
+        except GenerationError as err:
+            log.info("bounds are not compilable (%s): propagate runs the Python integrator", err)
+            return None
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory) as tmp:
+            work = Path(tmp)
+            generator = ca.CodeGenerator("cdci_bounds_gen.c", {"with_header": False})
+            generator.add(function)
+            generator.generate(str(work) + os.sep)
+            sizes = {
+                "N_X": n,
+                "N_U": m,
+                "N_TH": q,
+                "N_TAB": t,
+                "SZ_ARG": function.sz_arg(),
+                "SZ_RES": function.sz_res(),
+                "SZ_IW": function.sz_iw(),
+                "SZ_W": function.sz_w(),
+            }
+            header = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
+            (work / "cdci_driver.c").write_text(header + driver)
+            tmp_lib = work / "lib.so"
+            command = [
+                cc[0],
+                "-O2",
+                "-shared",
+                "-fPIC",
+                "-ffp-contract=off",
+                "-o",
+                str(tmp_lib),
+                str(work / "cdci_bounds_gen.c"),
+                str(work / "cdci_driver.c"),
+                "-lm",
+            ]
+            done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+            if done.returncode != 0:
+                raise GenerationError(
+                    f"compiling the bounds of model '{module.MODEL}' failed: {done.stderr[-2000:]}"
+                )
+            os.replace(tmp_lib, lib_path)
+    library = ctypes.CDLL(str(lib_path))
+    return CompiledPropagator(library, n, m, q)

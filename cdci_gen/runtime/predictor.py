@@ -1,0 +1,505 @@
+"""Loading and running a generated predictor (INTERFACE.md section 3).
+
+A generated module (``generated/<name>.py``, contract in
+docs/architecture.md) defines the Müller bound dynamics ``bounds``; a
+:class:`Predictor` evaluates it on batches of boxes (``bounds_rhs``, numpy
+backend) and integrates it (``propagate``: one C call on the compiled path,
+the same Dormand-Prince loop in Python otherwise).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.errors import BoundingError, DivergenceError, InputFileError, TableError
+from cdci_gen.runtime import compiled as cpath
+from cdci_gen.runtime.integrate import dopri45
+from cdci_gen.runtime.interval_ops import NumpyOps
+from cdci_gen.runtime.tables import Table
+
+REQUIRED = (
+    "MODEL",
+    "STATES",
+    "INPUTS",
+    "PARAMETERS",
+    "TABLES",
+    "STATE_DOMAIN",
+    "REPORT",
+    "COMPILABLE",
+    "bounds",
+)
+# A (breakpoints, values) pair is recognised again by identity plus this many
+# sampled entries, so a long track is preprocessed once, not per call.
+_FINGERPRINT_SAMPLES = 64
+
+
+def load_predictor(path: str | Path, *, compile: bool | None = None) -> Predictor:
+    """Load a generated predictor module by file path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The generated module (``generated/<name>.py``).
+    compile : bool or None
+        None (default): use the compiled C path of ``propagate`` where the
+        module is compilable and a C compiler exists; False: always the
+        Python integrator; True: require the C path.
+
+    Returns
+    -------
+    Predictor
+
+    Raises
+    ------
+    InputFileError
+        If the file is missing, does not import, or lacks a name of the
+        generated-module contract.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(str(path), "no such generated predictor file")
+    source = path.read_bytes()
+    digest = hashlib.sha256(source).hexdigest()[:16]
+    spec = importlib.util.spec_from_file_location(f"cdci_gen_generated_{path.stem}_{digest}", path)
+    if spec is None or spec.loader is None:
+        raise InputFileError(str(path), "cannot be loaded as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as err:
+        raise InputFileError(str(path), f"invalid Python: {err.msg}", line=err.lineno) from err
+    except Exception as err:
+        raise InputFileError(str(path), f"failed to import: {type(err).__name__}: {err}") from err
+    missing = [name for name in REQUIRED if not hasattr(module, name)]
+    if missing:
+        raise InputFileError(str(path), f"not a generated predictor: missing {', '.join(missing)}")
+    return Predictor(module, source=source, path=str(path), compile=compile)
+
+
+class Predictor:
+    """The Müller bound dynamics of a generated module.
+
+    Attributes
+    ----------
+    states, inputs, parameters : tuple of str
+        Names in declaration order (n, m and q of them).
+    tables : tuple of str
+        Names of the tables the bounds need.
+    state_domain : (ndarray, ndarray)
+        Lower and upper ends of the declared state domain, shape (n,)
+        (+-inf where none).
+    derived_names : tuple of str
+        The model's derived readings (``derived``).
+    report : tuple of str
+        The derivation report, one line per entry.
+    compiled : bool
+        True when ``propagate`` runs on the compiled C path.
+
+    Notes
+    -----
+    Box arrays are shape (n,) or batched (N, n) (inputs (m,)/(N, m),
+    parameters (q,)/(N, q); ``()`` or shape (0,) when there are none). The
+    ``tables`` argument maps each table name to ``(breakpoints, values)`` or
+    a prepared :class:`Table`; the preprocessed tables are cached per
+    predictor (a pair is recognised by identity, so do not modify its arrays
+    in place between calls; pass a ``Table`` to be safe).
+    """
+
+    def __init__(
+        self, module: ModuleType, *, source: bytes, path: str, compile: bool | None = None
+    ) -> None:
+        self._module = module
+        self.path = path
+        self.states = tuple(module.STATES)
+        self.inputs = tuple(module.INPUTS)
+        self.parameters = tuple(module.PARAMETERS)
+        self.tables = tuple(module.TABLES)
+        self._table_args = [tuple(module.TABLES[name]) for name in self.tables]
+        dom = np.array(module.STATE_DOMAIN, dtype=np.float64).reshape(len(self.states), 2)
+        self.state_domain = (dom[:, 0].copy(), dom[:, 1].copy())
+        self._derived = dict(getattr(module, "DERIVED", {}))
+        self.derived_names = tuple(self._derived)
+        self.report = tuple(module.REPORT)
+        self._iv = NumpyOps()
+        self._source = source
+        self._compile = compile
+        self._compiled: cpath.CompiledPropagator | None = None
+        self._compiled_tried = False
+        self._table_cache: dict[str, tuple[Any, Table]] = {}
+        self._c_tables: tuple[tuple[int, ...], Any] | None = None
+
+    def __repr__(self) -> str:
+        return f"Predictor({self._module.MODEL!r}, states={self.states}, path={self.path!r})"
+
+    # -- the compiled path ---------------------------------------------
+    @property
+    def compiled(self) -> bool:
+        """True when ``propagate`` runs on the compiled C path (built on first use)."""
+        return self._propagator() is not None
+
+    def _propagator(self) -> cpath.CompiledPropagator | None:
+        if not self._compiled_tried:
+            self._compiled_tried = True
+            if self._compile is not False:
+                self._compiled = cpath.build(self._module, self._source)
+            if self._compile is True and self._compiled is None:
+                from cdci_gen.errors import GenerationError
+
+                raise GenerationError(
+                    f"model '{self._module.MODEL}': the compiled path was required but is "
+                    "unavailable (COMPILABLE = False or no C compiler)"
+                )
+        return self._compiled
+
+    # -- argument handling ---------------------------------------------
+    def _prepare_tables(self, tables: dict[str, Any] | None) -> list[Table]:
+        given = dict(tables or {})
+        unknown = sorted(set(given) - set(self.tables))
+        if unknown:
+            raise TableError(
+                f"unknown table '{unknown[0]}' (model '{self._module.MODEL}' has tables: "
+                f"{', '.join(self.tables) or 'none'})"
+            )
+        prepared = []
+        for name in self.tables:
+            if name not in given:
+                raise TableError(
+                    f"table '{name}' is needed by model '{self._module.MODEL}' but was not given"
+                )
+            prepared.append(self._table(name, given[name]))
+        return prepared
+
+    def _table(self, name: str, data: Any) -> Table:
+        if isinstance(data, Table):
+            return data
+        try:
+            breakpoints, values = data
+        except (TypeError, ValueError) as err:
+            raise TableError(
+                f"table '{name}' must be a (breakpoints, values) pair or a Table"
+            ) from err
+        cached = self._table_cache.get(name)
+        if cached is not None:
+            key, table = cached
+            if (
+                key[0] is breakpoints
+                and key[1] is values
+                and key[2] == _fingerprint(breakpoints, values)
+            ):
+                return table
+        table = Table(breakpoints, values, name=name)
+        self._table_cache[name] = ((breakpoints, values, _fingerprint(breakpoints, values)), table)
+        return table
+
+    def _arrays(
+        self, x_lo: Any, x_hi: Any, u_lo: Any, u_hi: Any, th_lo: Any, th_hi: Any
+    ) -> tuple[list[np.ndarray], tuple[int, ...]]:
+        """Validated float arrays, broadcast to one batch shape (N,) or ()."""
+        specs = (
+            ("x_lo", x_lo, self.states),
+            ("x_hi", x_hi, self.states),
+            ("u_lo", u_lo, self.inputs),
+            ("u_hi", u_hi, self.inputs),
+            ("th_lo", th_lo, self.parameters),
+            ("th_hi", th_hi, self.parameters),
+        )
+        arrays = []
+        batch: tuple[int, ...] = ()
+        for label, value, names in specs:
+            a = np.asarray(value, dtype=np.float64)
+            if a.ndim not in (1, 2) or a.shape[-1] != len(names):
+                raise BoundingError(
+                    f"{label} has shape {a.shape}, expected ({len(names)},) or (N, {len(names)})"
+                    f" for {', '.join(names) or 'no components'}"
+                )
+            if a.ndim == 2:
+                if batch and a.shape[0] != batch[0]:
+                    raise BoundingError(
+                        f"{label} has {a.shape[0]} rows but an earlier argument has {batch[0]}"
+                    )
+                batch = (a.shape[0],)
+            arrays.append(a)
+        arrays = [np.broadcast_to(a, (*batch, a.shape[-1])) for a in arrays]
+        for k in (0, 2, 4):
+            (label, _, names), lo, hi = specs[k], arrays[k], arrays[k + 1]
+            bad = np.argwhere(~(lo <= hi))
+            if bad.size:
+                idx = tuple(bad[0])
+                raise BoundingError(
+                    f"the interval of '{names[idx[-1]]}' is empty or NaN: "
+                    f"[{lo[idx]!r}, {hi[idx]!r}] ({label[:-3]}_lo > {label[:-3]}_hi)"
+                )
+        return arrays, batch
+
+    def _tab(self, tables: list[Table], x_lo, x_hi, u_lo, u_hi) -> dict[str, tuple]:
+        tab = {}
+        for name, table, (kind, index) in zip(self.tables, tables, self._table_args, strict=True):
+            lo, hi = (x_lo, x_hi) if kind == "state" else (u_lo, u_hi)
+            tab[name] = table.query(lo[..., index], hi[..., index])
+        return tab
+
+    def _columns(self, a: np.ndarray) -> list[np.ndarray]:
+        return [a[..., i] for i in range(a.shape[-1])]
+
+    def _evaluate(self, tables: list[Table], arrays: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+        x_lo, x_hi, u_lo, u_hi, th_lo, th_hi = arrays
+        tab = self._tab(tables, x_lo, x_hi, u_lo, u_hi)
+        dlo, dhi = self._module.bounds(self._iv, *(self._columns(a) for a in arrays), tab)
+        shape = x_lo.shape
+        return (
+            np.stack([np.broadcast_to(np.asarray(d, np.float64), shape[:-1]) for d in dlo], -1),
+            np.stack([np.broadcast_to(np.asarray(d, np.float64), shape[:-1]) for d in dhi], -1),
+        )
+
+    # -- public API ----------------------------------------------------
+    def bounds_rhs(
+        self,
+        x_lo: Any,
+        x_hi: Any,
+        u_lo: Any,
+        u_hi: Any,
+        th_lo: Any,
+        th_hi: Any,
+        tables: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The Müller bound dynamics on a box (or a batch of boxes).
+
+        Parameters
+        ----------
+        x_lo, x_hi : array_like, shape (n,) or (N, n)
+            State box (units of the states).
+        u_lo, u_hi : array_like, shape (m,) or (N, m)
+            Input box.
+        th_lo, th_hi : array_like, shape (q,) or (N, q)
+            Parameter box.
+        tables : dict, optional
+            Table name -> (breakpoints, values) or Table.
+
+        Returns
+        -------
+        dlo, dhi : ndarray, shape (n,) or (N, n)
+            ``dlo[i] <= min f_i`` over the box with ``x_i = x_lo[i]`` and
+            ``dhi[i] >= max f_i`` over the box with ``x_i = x_hi[i]``
+            (state units per second); equal where the report says exact.
+            Promised for boxes inside the model's domain.
+
+        Raises
+        ------
+        BoundingError
+            A function undefined on the box (naming it), or malformed arrays.
+        TableError
+            A missing table or one queried beyond its breakpoints.
+        """
+        prepared = self._prepare_tables(tables)
+        arrays, _ = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        return self._evaluate(prepared, arrays)
+
+    def derived(
+        self,
+        name: str,
+        x_lo: Any,
+        x_hi: Any,
+        u_lo: Any,
+        u_hi: Any,
+        th_lo: Any,
+        th_hi: Any,
+        y_lo: Any,
+        y_hi: Any,
+        tables: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The target-state interval implied by a reading interval ``[y_lo, y_hi]``.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape () or (N,)
+            An enclosure of the target state (``DERIVED[name]["target"]``)
+            over every state, input and parameter in the box consistent with
+            the reading.
+
+        Raises
+        ------
+        BoundingError
+            If ``name`` is not a derived reading of the model, or a function
+            is undefined on the box.
+        """
+        if name not in self._derived:
+            raise BoundingError(
+                f"model '{self._module.MODEL}' has no derived reading '{name}' "
+                f"(it has: {', '.join(self.derived_names) or 'none'})"
+            )
+        prepared = self._prepare_tables(tables)
+        arrays, batch = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        x_lo_a, x_hi_a, u_lo_a, u_hi_a = arrays[:4]
+        tab = self._tab(prepared, x_lo_a, x_hi_a, u_lo_a, u_hi_a)
+        y_lo = np.broadcast_to(np.asarray(y_lo, np.float64), batch)
+        y_hi = np.broadcast_to(np.asarray(y_hi, np.float64), batch)
+        fn = getattr(self._module, f"derived_{name}")
+        lo, hi = fn(self._iv, *(self._columns(a) for a in arrays), y_lo, y_hi, tab)
+        return np.broadcast_to(lo, batch).astype(np.float64), np.broadcast_to(hi, batch).astype(
+            np.float64
+        )
+
+    def propagate(
+        self,
+        t0: float,
+        t1: float,
+        x_lo: Any,
+        x_hi: Any,
+        u_lo: Any,
+        u_hi: Any,
+        th_lo: Any,
+        th_hi: Any,
+        tables: dict[str, Any] | None = None,
+        *,
+        rtol: float = 1e-10,
+        atol: float = 1e-12,
+        max_steps: int = 100_000,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Integrate the bound dynamics from t0 to t1, inputs held constant.
+
+        The 2n bound equations are integrated with Dormand-Prince 5(4)
+        (see :mod:`cdci_gen.runtime.integrate`); each evaluation clips the
+        box to the declared state domain (the true state lies in it, so the
+        clipped box still holds it on every face the truth touches), and the
+        result is clipped to the domain too.
+
+        Integration error: each accepted step's local error estimate is
+        below ``atol + rtol * |y|`` per component; the global error is not
+        rigorously bounded. The result is widened outward by the sum of the
+        accepted steps' local error estimates, a hedge, not a proof. With the
+        defaults the result agrees with scipy's ``solve_ivp`` (rtol 1e-12) on
+        the same system to about 1e-9 relative over 1 s, across kinks where
+        a min or max switches branch.
+
+        Parameters
+        ----------
+        t0, t1 : float
+            Start and end times (s), ``t1 >= t0``.
+        x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tables
+            As for :meth:`bounds_rhs`; a batch (N, n) is integrated row by row.
+        rtol, atol : float
+            Local error tolerances.
+        max_steps : int
+            Step budget per box.
+
+        Returns
+        -------
+        x_lo, x_hi : ndarray, shape (n,) or (N, n)
+            The bounds at t1.
+
+        Raises
+        ------
+        DivergenceError
+            If the bounds become non-finite or the integrator cannot proceed.
+        BoundingError, TableError
+            As for :meth:`bounds_rhs`, on a box the bounds reach.
+        """
+        t0, t1 = float(t0), float(t1)
+        if not t1 >= t0:
+            raise BoundingError(f"propagate needs t1 >= t0, got t0 = {t0!r}, t1 = {t1!r}")
+        prepared = self._prepare_tables(tables)
+        arrays, batch = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        if batch:
+            rows = [
+                self._propagate_one(t0, t1, [a[k] for a in arrays], prepared, rtol, atol, max_steps)
+                for k in range(batch[0])
+            ]
+            return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+        return self._propagate_one(t0, t1, arrays, prepared, rtol, atol, max_steps)
+
+    def _propagate_one(
+        self,
+        t0: float,
+        t1: float,
+        arrays: list[np.ndarray],
+        tables: list[Table],
+        rtol: float,
+        atol: float,
+        max_steps: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self.states)
+        dom_lo, dom_hi = self.state_domain
+        y0 = np.concatenate([arrays[0], arrays[1]])
+        propagator = self._propagator()
+        if propagator is not None:
+            y, margin = self._run_compiled(
+                propagator, t0, t1, arrays, tables, rtol, atol, max_steps
+            )
+        else:
+            u_lo, u_hi, th_lo, th_hi = arrays[2:]
+
+            def rhs(y: np.ndarray) -> np.ndarray:
+                e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+                e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+                dlo, dhi = self._evaluate(tables, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
+                return np.concatenate([dlo, dhi])
+
+            y, margin, _ = dopri45(rhs, t0, t1, y0, rtol=rtol, atol=atol, max_steps=max_steps)
+        lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
+        hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
+        return lo, hi
+
+    def _run_compiled(
+        self,
+        propagator: cpath.CompiledPropagator,
+        t0: float,
+        t1: float,
+        arrays: list[np.ndarray],
+        tables: list[Table],
+        rtol: float,
+        atol: float,
+        max_steps: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        key = tuple(id(t) for t in tables)
+        if self._c_tables is None or self._c_tables[0] != key:
+            self._c_tables = (key, cpath.c_tables(tables, self._table_args), tables)
+        packed = np.concatenate([*arrays, *self.state_domain])
+        code, y, margin, info, fail_box = propagator.run(
+            t0, t1, packed, self._c_tables[1], rtol, atol, max_steps
+        )
+        if code == cpath.CODE_OK:
+            return y, margin
+        n = len(self.states)
+        t_fail = info[3]
+        if code == cpath.CODE_UNDEFINED:
+            box = [fail_box[:n], fail_box[n:], *arrays[2:]]
+            self._evaluate(tables, box)
+            raise BoundingError(
+                f"the bounds of model '{self._module.MODEL}' are undefined on the box "
+                f"[{fail_box[:n].tolist()}, {fail_box[n:].tolist()}] reached at t = {t_fail!r}"
+            )
+        if code == cpath.CODE_TABLE:
+            k = int(info[4])
+            tables[k].range(info[5], info[6])
+            raise TableError(
+                f"table '{self.tables[k]}' queried on [{info[5]!r}, {info[6]!r}] at t = {t_fail!r}"
+            )
+        if code == cpath.CODE_NONFINITE:
+            raise DivergenceError(
+                f"the bounds of model '{self._module.MODEL}' became non-finite near t = {t_fail!r}"
+            )
+        if code == cpath.CODE_STEPS:
+            raise DivergenceError(
+                f"the integrator used its {max_steps} steps before t1 = {t1!r} (at t = {t_fail!r})"
+            )
+        raise DivergenceError(
+            f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} "
+            "(the bound dynamics are too stiff or discontinuous)"
+        )
+
+
+def _fingerprint(breakpoints: Any, values: Any) -> tuple[Any, ...]:
+    """Length and a strided sample of a (breakpoints, values) pair."""
+    try:
+        x = np.asarray(breakpoints, dtype=np.float64).ravel()
+        y = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError) as err:
+        raise TableError(f"table data are not numeric: {err}") from err
+    step = max(1, x.size // _FINGERPRINT_SAMPLES)
+    return (x.size, y.size, x[::step].tobytes(), y[::step].tobytes(), x[-1:].tobytes())
