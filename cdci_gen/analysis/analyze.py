@@ -10,6 +10,7 @@ from sympy.core.function import AppliedUndef
 from cdci_gen.analysis.ir import End, TableValue, uses_optimize
 from cdci_gen.analysis.signs import FULL, domain_range
 from cdci_gen.analysis.strategies import ORDER, context
+from cdci_gen.errors import GenerationError
 from cdci_gen.model import Model
 
 
@@ -129,6 +130,21 @@ def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str) -> Side
     return SideBound(bound.hi, bound.exact_hi and not mixed, (*mixed, *bound.notes_hi))
 
 
+#: Functions the runtime bounds (beside + - * /, powers and tables).
+SUPPORTED = frozenset(
+    {"sin", "cos", "tan", "exp", "log", "atan", "asin", "acos", "Abs", "Min", "Max", "Piecewise"}
+)
+
+
+def _check_functions(expr: sp.Expr, where: str) -> None:
+    for call in sorted(expr.atoms(sp.Function), key=sp.default_sort_key):
+        if isinstance(call, AppliedUndef):
+            continue
+        name = type(call).__name__
+        if name not in SUPPORTED:
+            raise GenerationError(f"cannot bound function '{name}' in {where}: {call}")
+
+
 def analyze(model: Model) -> Analysis:
     """Derive the Müller bound dynamics of ``model``.
 
@@ -149,6 +165,10 @@ def analyze(model: Model) -> Analysis:
     GenerationError
         If an expression holds a function no strategy can bound (named).
     """
+    for state, rhs in zip(model.states, model.rhs, strict=True):
+        _check_functions(rhs, f"rhs of '{state}'")
+    for item in model.derived:
+        _check_functions(item.inverse, f"inverse of derived '{item.name}'")
     states = []
     for state, rhs in zip(model.states, model.rhs, strict=True):
         lower = _side(model, rhs, state, "lo")

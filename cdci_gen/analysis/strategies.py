@@ -108,6 +108,19 @@ def _occurrences(expr: sp.Expr, ctx: Context) -> dict:
     return counts
 
 
+def nonsmooth(expr: sp.Expr, ctx: Context) -> set:
+    """Varying symbols in a Piecewise condition: where ``expr`` may jump.
+
+    Derivatives (sign proofs, affinity, critical points) say nothing across
+    a jump, so these symbols are left to the interval extension.
+    """
+    found: set = set()
+    for piecewise in expr.atoms(sp.Piecewise):
+        for _, condition in piecewise.args:
+            found |= {s for s in condition.free_symbols if s in ctx.varying}
+    return found
+
+
 def _sign_text(sign: int) -> str:
     return {1: ">= 0", -1: "<= 0"}[sign]
 
@@ -135,7 +148,10 @@ class MonotoneElimination(Strategy):
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         low, high, proved = {}, {}, []
+        jumps = nonsmooth(expr, ctx)
         for symbol in ctx.free(expr):
+            if symbol in jumps:
+                continue
             derivative = sp.diff(expr, symbol)
             sign = prove_sign(derivative, ctx.box)
             if sign is None or sign == 0:
@@ -309,6 +325,8 @@ class AnalyticCandidates(Strategy):
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         symbols = ctx.free(expr)
+        if nonsmooth(expr, ctx):
+            return None
         affine = [s for s in symbols if sp.expand(sp.diff(expr, s, 2)) == 0]
         rest = [s for s in symbols if s not in affine]
         if len(affine) > MAX_VERTEX_SYMBOLS or len(rest) > 1:

@@ -1,0 +1,59 @@
+"""Shared by the generator's tests: build, load and evaluate generated modules."""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+from cdci_gen.analysis import analyze
+from cdci_gen.emit import render
+from cdci_gen.runtime.interval_ops import NumpyOps
+
+ROOT = Path(__file__).resolve().parents[1]
+IV = NumpyOps()
+
+
+def load_module(path: Path):
+    """Import a generated module from its file (no package needed)."""
+    spec = importlib.util.spec_from_file_location(f"generated_{path.stem}_{id(path)}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def build(model, folder: Path):
+    """Analyse and render ``model`` into ``folder`` and import the module."""
+    filename, contents = render(analyze(model))
+    path = folder / filename
+    path.write_text(contents)
+    return load_module(path)
+
+
+def split(model, lo: np.ndarray, hi: np.ndarray):
+    """A box over model.symbols -> the (x, u, theta) argument lists of ``bounds``."""
+    n, m = len(model.states), len(model.inputs)
+    parts = (slice(0, n), slice(n, n + m), slice(n + m, None))
+    return [(list(lo[s]), list(hi[s])) for s in parts]
+
+
+def face_values(model, rhs_fn, index: int, side: str, lo, hi, samples: int, rng):
+    """f_index at random points and at every corner of the face x_index = lo (or hi)."""
+    fixed = lo[index] if side == "lo" else hi[index]
+    dim = len(lo)
+    points = rng.uniform(lo, hi, size=(samples, dim))
+    others = [i for i in range(dim) if i != index]
+    corners = np.array(list(itertools.product((0, 1), repeat=len(others))), dtype=bool)
+    corner_points = np.empty((len(corners), dim))
+    corner_points[:, others] = np.where(corners, hi[others], lo[others])
+    points = np.vstack([points, corner_points])
+    points[:, index] = fixed
+    return rhs_fn(*points.T)
+
+
+def bounds_of(module, model, lo, hi, tab=None):
+    (xl, xh), (ul, uh), (tl, th) = split(model, np.asarray(lo, float), np.asarray(hi, float))
+    dlo, dhi = module.bounds(IV, xl, xh, ul, uh, tl, th, tab or {})
+    return np.array(dlo, dtype=float), np.array(dhi, dtype=float)
