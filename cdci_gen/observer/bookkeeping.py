@@ -191,3 +191,41 @@ def fresh_risk(failure: np.ndarray | None, fresh: Sequence[float], past: Sequenc
         return 1.0
     risks = [1.0 if leans else float(q) for q, leans in zip(fresh, past, strict=True)]
     return min(1.0, float(failure @ pattern_probabilities(risks)))
+
+
+@lru_cache(maxsize=8192)
+def footprint(
+    kind: str,
+    risks: tuple[float, ...],
+    objective: float,
+    fresh: tuple[float, ...],
+    past: tuple[bool, ...],
+) -> tuple[tuple[int, ...], float]:
+    """What a correction's failure depends on: its essential inputs and fresh risk.
+
+    Parameters
+    ----------
+    kind : {"aware", "paper", "union", "intersection"}
+        The family the reported interval was selected from: a search rule's
+        (:func:`family_failure`), or the fixed union / intersection of all
+        inputs.
+    risks, objective
+        As for :func:`family_failure` (`objective` unused for the fixed kinds).
+    fresh, past
+        As for :func:`fresh_risk`.
+
+    Returns
+    -------
+    essential : tuple of int
+        Indices of the inputs whose failure can make the result fail.
+    fresh_risk : float
+        See :func:`fresh_risk`.
+    """
+    n = len(risks)
+    if kind == "union":
+        failure: np.ndarray | None = all_fail(n)
+    elif kind == "intersection":
+        failure = any_fails(n)
+    else:
+        failure = family_failure(risks, objective, kind)
+    return tuple(essential_inputs(failure, n)), fresh_risk(failure, fresh, past)

@@ -41,16 +41,7 @@ from cdci_gen.errors import (
     ScenarioError,
     TableError,
 )
-from cdci_gen.observer.bookkeeping import (
-    PAST,
-    all_fail,
-    any_fails,
-    essential_inputs,
-    family_failure,
-    fresh_risk,
-    independent_risk,
-    joint_risk,
-)
+from cdci_gen.observer.bookkeeping import PAST, footprint, independent_risk, joint_risk
 from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.scenario import Scenario
 
@@ -194,8 +185,8 @@ class _Piece:
     def leans_on_past(self) -> bool:
         return self.fresh >= 1.0
 
-    def ci(self, risk: float | None = None) -> CI:
-        return CI.from_risk(self.lower, self.upper, self.risk if risk is None else risk)
+    def ci(self) -> CI:
+        return CI.from_risk(self.lower, self.upper, self.risk)
 
 
 def _name_expression(expression: str, labels: Sequence[str]) -> str:
@@ -502,14 +493,23 @@ class Observer:
     def _combine(
         self, time: float, name: str, pieces: list[_Piece], objective: float
     ) -> _Piece | None:
-        """Correct one quantity from independent pieces; None after a condition."""
+        """Correct one quantity from independent pieces; None after a condition.
+
+        Under a search rule, a piece whose risk bound has reached 1
+        guarantees nothing and is left out (unless it is the only one); the
+        ``"intersection"`` rule intersects every piece, risks and all, its
+        risk the joint risk of the pieces (they all must hold).
+        """
         rule = self.scenario.correction
+        if rule != "intersection" and len(pieces) > 1 and any(p.risk >= 1.0 for p in pieces):
+            pieces = [p for p in pieces if p.risk < 1.0] or pieces[:1]
         n = len(pieces)
         labels = [p.label for p in pieces]
-        intervals = [p.ci() for p in pieces]
+        risks = tuple(p.risk for p in pieces)
         if rule == "intersection":
-            ci = reduce(lambda a, b: a & b, intervals)
-            if ci.is_empty:
+            lo = max(p.lower for p in pieces)
+            hi = min(p.upper for p in pieces)
+            if lo > hi:
                 self.condition = Condition(
                     "empty_intersection", time, name,
                     "the intervals "
@@ -517,22 +517,28 @@ class Observer:
                     + " do not meet",
                 )
                 return None
-            expression = " & ".join(labels) if n > 1 else labels[0]
-            expression = f"({expression})" if n > 1 else expression
-            failure = any_fails(n)
+            risk = joint_risk(risks, [p.support for p in pieces])
+            expression = "(" + " & ".join(labels) + ")" if n > 1 else labels[0]
+            kind = "intersection"
         else:
             try:
-                ci, expression = best_combination(intervals, objective, selection=rule)
-                failure = family_failure([p.risk for p in pieces], objective, rule)
+                ci, expression = best_combination(
+                    [p.ci() for p in pieces], objective, selection=rule
+                )
+                lo, hi, risk = ci.lower, ci.upper, ci.risk
                 expression = _name_expression(expression, labels)
+                kind = rule
             except ObjectiveUnreachable:
-                ci = reduce(lambda a, b: a | b, intervals)
+                ci = reduce(lambda a, b: a | b, [p.ci() for p in pieces])
+                lo, hi, risk = ci.lower, ci.upper, ci.risk
                 expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
-                failure = all_fail(n)
-        essential = essential_inputs(failure, n)
+                kind = "union"
+        essential, fresh = footprint(
+            kind, risks, objective, tuple(p.fresh for p in pieces),
+            tuple(p.leans_on_past for p in pieces),
+        )
         support: frozenset[str] = frozenset().union(*(pieces[j].support for j in essential))
-        fresh = fresh_risk(failure, [p.fresh for p in pieces], [p.leans_on_past for p in pieces])
-        return _Piece(ci.lower, ci.upper, ci.risk, fresh, support, expression)
+        return _Piece(lo, hi, risk, fresh, support, expression)
 
     def _correct(
         self, time: float, readings: list[Reading], held: list[tuple[float, float, float]]
@@ -571,7 +577,9 @@ class Observer:
             independent = self._reading_pieces(by_state.get(i, []), i)
             for piece in derived_pieces.get(i, []):
                 clash = any(piece.support & other.support for other in independent)
-                if piece.leans_on_past or clash:
+                if self.scenario.correction == "intersection":
+                    independent.append(piece)
+                elif piece.leans_on_past or clash:
                     base = self._dependent_pair(base, piece, objective)
                 else:
                     independent.append(_Piece(
