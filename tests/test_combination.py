@@ -214,17 +214,21 @@ def test_empty_intersection_discards_the_combination():
 
 
 def naive_paper_enumeration(intervals):
-    """Every subset, every operation sequence, every ordering, left to right (section 3.2)."""
+    """Every subset, operation sequence and ordering, left to right (section 3.2).
+
+    A combination with an empty intersection at any step is discarded.
+    """
     out = []
     n = len(intervals)
     for size in range(1, n + 1):
         for perm in itertools.permutations(range(n), size):
             for ops in itertools.product("&|", repeat=size - 1):
-                acc, text = intervals[perm[0]], f"x{perm[0] + 1}"
+                acc, text, discarded = intervals[perm[0]], f"x{perm[0] + 1}", False
                 for op, j in zip(ops, perm[1:], strict=True):
                     acc = (acc & intervals[j]) if op == "&" else (acc | intervals[j])
+                    discarded = discarded or acc.is_empty
                     text = f"({text} {op} x{j + 1})"
-                if not acc.is_empty:
+                if not discarded:
                     out.append((acc, text))
     return out
 
@@ -243,11 +247,11 @@ def test_table_denotes_exactly_the_papers_enumeration(n):
     rng = random.Random(n)
     intervals = random_inputs(rng, n, risks=[0.011, 0.023, 0.037, 0.041][:n])
     table = candidate_table(n)
-    ours = {
-        (iv.lower, iv.upper, f"{iv.risk:.12e}")
-        for iv in (evaluate(e, intervals) for e in table.exprs)
-        if not iv.is_empty
-    }
+    lo, hi, empty = table.bounds_numpy(
+        [iv.lower for iv in intervals], [iv.upper for iv in intervals]
+    )
+    risks = table.risks([iv.risk for iv in intervals])
+    ours = {(lo[c], hi[c], f"{risks[c]:.12e}") for c in range(len(table.exprs)) if not empty[c]}
     naive = {
         (iv.lower, iv.upper, f"{iv.risk:.12e}") for iv, _ in naive_paper_enumeration(intervals)
     }

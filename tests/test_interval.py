@@ -138,17 +138,25 @@ def test_touching_intervals_intersect_in_a_point():
     assert (got.lower, got.upper, got.is_empty) == (1.0, 1.0, False)
 
 
+def test_an_empty_set_intersects_to_empty():
+    empty = CI(0.0, 1.0, 0.9) & CI(2.0, 3.0, 0.9)
+    assert (empty & CI(0.0, 5.0, 0.9)).is_empty
+    assert intersect_dependent(CI(0.0, 5.0, 0.9), empty).is_empty
+
+
 @pytest.mark.parametrize(
-    "combine",
+    "union",
     [
-        pytest.param(lambda e, x: e | x, id="union"),
-        pytest.param(lambda e, x: e & x, id="intersection"),
-        pytest.param(union_dependent, id="dependent-union"),
+        pytest.param(lambda a, b: a | b, id="independent"),
+        pytest.param(union_dependent, id="dependent"),
     ],
 )
-def test_an_empty_operand_discards_the_combination(combine):
-    empty = CI(0.0, 1.0, 0.9) & CI(2.0, 3.0, 0.9)
-    assert combine(empty, CI(0.0, 5.0, 0.9)).is_empty
+def test_a_union_with_the_empty_set_is_the_other_operand_with_the_rule_risk(union):
+    empty = CI.from_risk(0.0, 1.0, 0.1) & CI.from_risk(2.0, 3.0, 0.1)
+    got = union(empty, CI.from_risk(4.0, 5.0, 0.2))
+    assert (got.lower, got.upper) == (4.0, 5.0)
+    assert got.risk == union(CI.from_risk(0.0, 1.0, empty.risk), CI.from_risk(4.0, 5.0, 0.2)).risk
+    assert union(empty, empty).is_empty
 
 
 def test_empty_records_the_rule_risk():

@@ -164,9 +164,19 @@ def test_evaluate_with_the_paper_rule():
     assert got.risk == rule_risk(parse("(x1 | (x1 & x2))"), [EXAMPLE_RISK, EXAMPLE_RISK])
 
 
-def test_evaluate_empty_step_gives_empty():
-    got = evaluate(parse("((x1 & x2) | x3)"), [CI(0, 1, 0.9), CI(2, 3, 0.9), CI(0, 5, 0.9)])
-    assert got.is_empty
+@pytest.mark.parametrize(
+    ("text", "bounds"),
+    [
+        pytest.param("((x1 & x2) & x3)", None, id="intersection-stays-empty"),
+        pytest.param("((x1 & x2) | x3)", (0.0, 5.0), id="union-ignores-empty"),
+        pytest.param("(x1 | (x1 & x2))", (0.0, 1.0), id="repeated-input"),
+        pytest.param("at_least(1, (x1 & x2), x3)", (0.0, 5.0), id="relaxed-ignores-empty"),
+        pytest.param("at_least(2, (x1 & x2), x3)", None, id="relaxed-too-few"),
+    ],
+)
+def test_evaluate_treats_an_empty_step_as_the_empty_set(text, bounds):
+    got = evaluate(parse(text), [CI(0, 1, 0.9), CI(2, 3, 0.9), CI(0, 5, 0.9)])
+    assert (None if got.is_empty else (got.lower, got.upper)) == bounds
 
 
 def test_evaluate_rejects_an_unknown_risk_rule():

@@ -23,9 +23,14 @@ risk is never rounded to zero.
 
 A union is the convex hull of its operands (paper section 2: ``[2, 3] | [4,
 5]`` is ``[2, 5]``). An intersection of disjoint operands is the explicit
-empty interval (:meth:`CI.empty`), never an inverted one; an operation with an
-empty operand is empty too, as an empty intersection discards the whole
-combination (paper section 3.2).
+empty interval (:meth:`CI.empty`), never an inverted one. The empty interval
+is the empty set: intersecting with it gives it back, a union with it is the
+other operand's hull. The result's risk is still the rule's: the result holds
+the truth whenever the rule's success event occurs (an empty operand has
+failed, and a union needs only one operand to hold), so the claim stays
+sound. (The correction search, following the paper, goes further and
+discards any combination in which an intersection is empty; see
+:mod:`cdci_gen.algebra.combination`.)
 """
 
 from __future__ import annotations
@@ -304,7 +309,10 @@ def _intersect(a: CI, b: CI, risk: float) -> CI:
 
 def _hull(a: CI, b: CI, risk: float) -> CI:
     if a._empty or b._empty:
-        return CI.empty(risk)
+        if a._empty and b._empty:
+            return CI.empty(risk)
+        keep = b if a._empty else a
+        return CI._unchecked(keep._lower, keep._upper, risk)
     return CI._unchecked(min(a._lower, b._lower), max(a._upper, b._upper), risk)
 
 

@@ -25,6 +25,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -254,10 +255,14 @@ def exact_risk(expr: Expr, risks: Sequence[float]) -> float:
     """
     used = expr.inputs()
     _check_risks(used, risks)
-    column = {i: c for c, i in enumerate(used)}
-    local = _reindex(expr, column)
-    probs = pattern_probabilities([risks[i] for i in used])
-    return math.fsum(probs[failure_patterns(local, miss_patterns(len(used)))].tolist())
+    return _exact_risk(expr, tuple(float(risks[i]) for i in used))
+
+
+@lru_cache(maxsize=1024)
+def _exact_risk(expr: Expr, used_risks: tuple[float, ...]) -> float:
+    local = _reindex(expr, {i: c for c, i in enumerate(expr.inputs())})
+    probs = pattern_probabilities(used_risks)
+    return math.fsum(probs[failure_patterns(local, miss_patterns(len(used_risks)))].tolist())
 
 
 def rule_risk(expr: Expr, risks: Sequence[float]) -> float:
@@ -297,7 +302,10 @@ def evaluate(expr: Expr, intervals: Sequence[CI], *, risk: str = "exact") -> CI:
     -------
     CI
         ``&`` intersects, ``|`` takes the hull, ``at_least`` the relaxed
-        intersection; :meth:`CI.empty` when any step is empty.
+        intersection, with set semantics for an empty step (an empty set
+        intersects to empty, a union or relaxed intersection ignores it);
+        :meth:`CI.empty` when the result is empty. It holds the truth
+        whenever the failure event does not occur.
     """
     if risk not in ("exact", "rule"):
         raise ConfidenceError(f"evaluate: risk={risk!r} is neither 'exact' nor 'rule'")
@@ -313,14 +321,16 @@ def _bounds(expr: Expr, intervals: Sequence[CI]) -> tuple[float, float] | None:
         return None if iv.is_empty else (iv.lower, iv.upper)
     if isinstance(expr, Op):
         a, b = _bounds(expr.left, intervals), _bounds(expr.right, intervals)
+        if expr.kind == "|":
+            if a is None or b is None:
+                return b if a is None else a
+            return (min(a[0], b[0]), max(a[1], b[1]))
         if a is None or b is None:
             return None
-        if expr.kind == "|":
-            return (min(a[0], b[0]), max(a[1], b[1]))
         lo, hi = max(a[0], b[0]), min(a[1], b[1])
         return None if lo > hi else (lo, hi)
-    parts = [_bounds(e, intervals) for e in expr.operands]
-    if any(p is None for p in parts):
+    parts = [p for p in (_bounds(e, intervals) for e in expr.operands) if p is not None]
+    if len(parts) < expr.k:
         return None
     return relaxed_levels([p[0] for p in parts], [p[1] for p in parts])[expr.k - 1]
 
