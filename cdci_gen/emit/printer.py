@@ -92,6 +92,13 @@ class PointPrinter(StrPrinter):
     def _print_Relational(self, expr: sp.core.relational.Relational) -> str:
         return f"({self._print(expr.lhs)} {expr.rel_op} {self._print(expr.rhs)})"
 
+    def _print_ITE(self, expr: sp.ITE) -> str:
+        condition, then, otherwise = (self._print(a) for a in expr.args)
+        return f"iv.where({condition}, {then}, {otherwise})"
+
+    def _print_Not(self, expr: sp.Not) -> str:
+        return f"iv.f.logical_not({self._print(expr.args[0])})"
+
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         *pieces, (last, condition) = expr.args
         if condition != sp.true:

@@ -1,0 +1,281 @@
+"""Bound derivation: which strategy applies, the proved signs, soundness and exactness.
+
+Each case is a one-line model rhs bounded on the face of a state that does
+not occur in it (so the face fixes nothing); the generated bounds must
+enclose the rhs at random points of random boxes, and, where the derivation
+says exact, meet the optimum of a dense grid.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import sympy as sp
+from generated_helpers import IV, ROOT, bounds_of, build, face_values
+from scipy.optimize import minimize
+
+from cdci_gen.analysis import METHODS, ORDER, analyze
+from cdci_gen.errors import GenerationError
+from cdci_gen.model import Derived, Model, load_model_file
+
+w, y, z = sp.symbols("w y z")
+k = sp.Symbol("k")
+POSITIVE = (0, sp.oo)
+GRID = 41
+
+
+def single(expr, domain=None, parameters=()):
+    """A model whose first state's rate is ``expr`` (over y, z and parameters)."""
+    return Model(
+        "case",
+        states=[w, y, z],
+        rhs=[expr, sp.Integer(0), sp.Integer(0)],
+        parameters=list(parameters),
+        domain=domain or {},
+    )
+
+
+def random_box(model, rng):
+    lo, hi = [], []
+    for symbol in model.symbols:
+        d_lo, d_hi = model.domain.get(symbol, (-sp.oo, sp.oo))
+        a = max(float(d_lo), -3.0) + 1e-3
+        b = min(float(d_hi), 3.0) - 1e-3
+        centre = rng.uniform(a, b)
+        half = rng.choice([0.0, 0.01, 0.3, 1.5]) * (b - a) / 2
+        lo.append(max(a, centre - half))
+        hi.append(min(b, centre + half))
+    return np.array(lo), np.array(hi)
+
+
+def grid_values(model, fn, lo, hi):
+    axes = [
+        np.linspace(a, b, GRID) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)
+    ]
+    axes[0] = np.array([lo[0]])
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.broadcast_to(fn(*mesh), mesh[0].shape).ravel()
+
+
+CASES = [
+    pytest.param(sp.exp(-k * y), {k: POSITIVE, y: POSITIVE}, [k], "monotone", id="exp(-k*y)"),
+    pytest.param(sp.sin(y) * sp.cos(z), {}, [], "once", id="sin(y)*cos(z)"),
+    pytest.param(y * z - y, {}, [], "once", id="y*z-y(factor)"),
+    pytest.param(y**2 - y + z, {}, [], "analytic", id="y^2-y+z"),
+    pytest.param(
+        sp.sqrt(y) + sp.log(z), {y: POSITIVE, z: (0.1, sp.oo)}, [], "monotone", id="sqrt(y)+log(z)"
+    ),
+    pytest.param(sp.tan(y) * z, {y: (-1.5, 1.5)}, [], "once", id="tan(y)*z"),
+    pytest.param(sp.atan(y * z), {}, [], "once", id="atan(y*z)"),
+    pytest.param(sp.asin(y / 4) + sp.acos(z / 4), {}, [], "once", id="asin+acos"),
+    pytest.param(sp.Abs(y - z), {}, [], "once", id="abs(y-z)"),
+    pytest.param(1 / (1 + y**2), {}, [], "once", id="1/(1+y^2)"),
+    pytest.param(y**1.5 * z, {y: POSITIVE}, [], "once", id="y^1.5*z"),
+    pytest.param(y**k, {y: (0.5, sp.oo), k: (0.5, 2)}, [k], "monotone", id="y^k"),
+    pytest.param(sp.Min(y, z) + sp.Max(y, 1), {}, [], "enclosure", id="min+max"),
+    pytest.param(
+        sp.Piecewise((y, y < 0), (2 * y - 1, True)), {}, [], "enclosure", id="piecewise-jump"
+    ),
+    pytest.param(y * sp.exp(-y), {}, [], "enclosure", id="y*exp(-y)"),
+    pytest.param(y**3 - 3 * y, {}, [], "enclosure", id="y^3-3y"),
+    pytest.param(k * sp.cos(y) + z * sp.sin(y), {}, [k], "analytic", id="k*cos(y)+z*sin(y)"),
+]
+
+
+@pytest.mark.parametrize(("expr", "domain", "parameters", "method"), CASES)
+def test_bounds_enclose_the_rhs_and_are_exact_where_claimed(
+    expr, domain, parameters, method, tmp_path
+):
+    model = single(expr, domain, parameters)
+    analysis = analyze(model)
+    report = "\n".join(analysis.report())
+    assert method in report
+    module = build(model, tmp_path)
+    fn = sp.lambdify(model.symbols, expr, "numpy")
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        lo, hi = random_box(model, rng)
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        values = np.concatenate(
+            [
+                np.atleast_1d(face_values(model, fn, 0, "lo", lo, hi, 300, rng)).ravel(),
+                grid_values(model, fn, lo, hi),
+            ]
+        )
+        scale = 1 + np.max(np.abs(values))
+        assert dlo[0] <= values.min() + 1e-12 * scale
+        assert dhi[0] >= values.max() - 1e-12 * scale
+        if analysis.states[0].lower.exact:
+            assert values.min() - dlo[0] <= 0.05 * scale
+            assert dhi[0] - values.max() <= 0.05 * scale
+
+
+def test_monotone_elimination_records_each_proved_sign():
+    analysis = analyze(load_model_file(ROOT / "models" / "railway.py")["model"])
+    notes = "\n".join(analysis.states[1].lower.notes)
+    for proof in (
+        "d/dFj = 1/M >= 0",
+        "d/dA = -1/M <= 0",
+        "d/dB = -v_lo/M <= 0",
+        "d/dalpha = -g*cos(alpha) <= 0",
+    ):
+        assert proof in notes
+    assert "d/dM" not in notes and "d/dg" not in notes  # not monotone: left to the extension
+
+
+def test_a_sign_depending_on_an_undeclared_domain_is_not_claimed():
+    # Without y >= 0, d/dk (k*y) = y has no sign: k is not eliminated.
+    notes = "\n".join(analyze(single(k * y, {}, [k])).states[0].lower.notes)
+    assert "monotone" not in notes
+    assert "once: exact" in notes
+
+
+def test_the_vessel_position_rates_use_analytic_candidates():
+    analysis = analyze(load_model_file(ROOT / "models" / "vessel.py")["model"])
+    for item in analysis.states[:2]:
+        assert item.lower.exact and item.upper.exact
+        assert "analytic candidates" in "\n".join(item.lower.notes)
+
+
+def test_the_registry_lists_every_strategy_in_the_issues_order():
+    assert list(METHODS) == ["monotone", "extension", "analytic", "optimize", "enclosure"]
+    assert ORDER[0] == "monotone" and ORDER[-1] == "enclosure"
+
+
+def test_a_function_no_strategy_can_bound_is_a_generation_error_naming_it():
+    with pytest.raises(GenerationError, match="cannot bound function 'sinh'"):
+        analyze(single(sp.sinh(y)))
+
+
+# Models of other fields.
+S, I, R, beta, gamma = sp.symbols("S I R beta gamma")
+SIR = Model(
+    "sir",
+    states=[S, I, R],
+    rhs=[-beta * S * I, beta * S * I - gamma * I, gamma * I],
+    parameters=[beta, gamma],
+    domain={S: (0, 1), I: (0, 1), R: (0, 1), beta: POSITIVE, gamma: POSITIVE},
+)
+q1, q2, mu = sp.symbols("q1 q2 mu")
+VAN_DER_POL = Model(
+    "van_der_pol",
+    states=[q1, q2],
+    rhs=[q2, mu * (1 - q1**2) * q2 - q1],
+    parameters=[mu],
+    domain={mu: POSITIVE},
+)
+phi, theta, psi, p, q, r = sp.symbols("phi theta psi p q r")
+ATTITUDE = Model(
+    "attitude",
+    states=[phi, theta, psi],
+    rhs=[
+        p + (q * sp.sin(phi) + r * sp.cos(phi)) * sp.tan(theta),
+        q * sp.cos(phi) - r * sp.sin(phi),
+        (q * sp.sin(phi) + r * sp.cos(phi)) / sp.cos(theta),
+    ],
+    inputs=[p, q, r],
+    domain={theta: (-1.4, 1.4)},
+)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        pytest.param(SIR, id="SIR-epidemic"),
+        pytest.param(VAN_DER_POL, id="van-der-Pol"),
+        pytest.param(ATTITUDE, id="rigid-body-attitude"),
+    ],
+)
+def test_models_of_other_fields_get_exact_sound_bounds(model, tmp_path):
+    analysis = analyze(model)
+    assert all(b.lower.exact and b.upper.exact for b in analysis.states), analysis.report()
+    module = build(model, tmp_path)
+    functions = [sp.lambdify(model.symbols, f, "numpy") for f in model.rhs]
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        lo, hi = random_box(model, rng)
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        for i, fn in enumerate(functions):
+            for side, bound, sign in (("lo", dlo[i], 1), ("hi", dhi[i], -1)):
+                sampled = np.ravel(face_values(model, fn, i, side, lo, hi, 500, rng))
+                extreme = sampled.min() if side == "lo" else sampled.max()
+                best = sign * polished_optimum(fn, i, side, lo, hi, sign, rng)
+                scale = 1 + np.max(np.abs(sampled))
+                assert sign * (extreme - bound) >= -1e-12 * scale
+                assert sign * (best - bound) >= -1e-12 * scale
+                assert sign * (best - bound) <= 1e-6 * scale
+
+
+def polished_optimum(fn, index, side, lo, hi, sign, rng):
+    """min of sign * f over the face: best of many starts, each polished by L-BFGS-B."""
+    free = [j for j in range(len(lo)) if j != index and hi[j] > lo[j]]
+    point = lo.astype(float).copy()
+    point[index] = lo[index] if side == "lo" else hi[index]
+
+    def objective(z):
+        full = point.copy()
+        full[free] = z
+        return sign * float(fn(*full))
+
+    if not free:
+        return objective(np.array([]))
+    starts = rng.uniform(lo[free], hi[free], size=(200, len(free)))
+    starts = np.vstack([starts, list(itertools.product(*zip(lo[free], hi[free], strict=True)))])
+    ranked = sorted(starts, key=objective)[:8]
+    return min(
+        minimize(
+            objective, start, method="L-BFGS-B", bounds=list(zip(lo[free], hi[free], strict=True))
+        ).fun
+        for start in ranked
+    )
+
+
+def test_the_railway_slope_from_an_acceleration_is_equations_30_to_32():
+    model = load_model_file(ROOT / "models" / "railway.py")["model"]
+    module = __import__("generated_helpers").load_module(ROOT / "generated" / "railway.py")
+    m, g, a_, b_, c_ = 816.0, 10.0, 4.82, 0.23508, 0.013608
+    x_lo, x_hi = [0.0, 20.0, -0.1], [5.0, 21.0, 0.1]
+    acc = (-0.05, 0.02)
+    lo, hi = module.derived_acceleration(
+        IV,
+        x_lo,
+        x_hi,
+        [300.0],
+        [300.0],
+        [m, a_, b_, c_, g],
+        [m, a_, b_, c_, g],
+        *acc,
+        {"r": (0.0, 0.0, 0.0, 0.0)},
+    )
+    sin_hi = (300.0 - a_ - b_ * x_lo[1] - c_ * x_lo[1] ** 2 - m * acc[0]) / (g * m)
+    sin_lo = (300.0 - a_ - b_ * x_hi[1] - c_ * x_hi[1] ** 2 - m * acc[1]) / (g * m)
+    assert lo == pytest.approx(np.arcsin(sin_lo), abs=1e-12)
+    assert hi == pytest.approx(np.arcsin(sin_hi), abs=1e-12)
+    assert model.derived[0].target == sp.Symbol("alpha")
+
+
+def test_a_derived_measurement_with_a_domain_free_inverse_is_bounded_soundly(tmp_path):
+    a = sp.Symbol("a")
+    model = Model(
+        "sensor",
+        states=[y, z],
+        rhs=[z, -y],
+        derived=[Derived("ratio", reading=a, measures=y * z, target=y, inverse=a * z - z**2)],
+    )
+    module = build(model, tmp_path)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        z_lo = rng.uniform(-2, 2)
+        z_hi = z_lo + rng.uniform(0, 2)
+        a_lo = rng.uniform(-2, 2)
+        a_hi = a_lo + rng.uniform(0, 2)
+        lo, hi = module.derived_ratio(IV, [0, z_lo], [0, z_hi], [], [], [], [], a_lo, a_hi, {})
+        values = [
+            av * zv - zv**2
+            for av, zv in itertools.product(
+                np.linspace(a_lo, a_hi, 30), np.linspace(z_lo, z_hi, 300)
+            )
+        ]
+        assert lo <= min(values) + 1e-12 and hi >= max(values) - 1e-12
