@@ -1,7 +1,9 @@
 """The ``--plot`` figure: each state's interval over time, with the readings.
 
-One panel per state: the corrected interval as a band, and the readings of
-every sensor measuring that state directly as vertical bars. Drawn with
+One row per state: on the left the corrected interval as a band over time
+with the readings of every sensor measuring that state directly as vertical
+bars; on the right the same around the interval's centre (reading bounds as
+ticks), so a 5-m interval on a 16-km run stays visible. Drawn with
 matplotlib's Agg backend (no display needed) and written atomically.
 """
 
@@ -46,20 +48,34 @@ def plot_estimates(
     from matplotlib.figure import Figure
 
     n = len(result.states)
-    figure = Figure(figsize=(9, 2.4 * n), layout="constrained")
-    axes = figure.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    figure = Figure(figsize=(12, 2.4 * n), layout="constrained")
+    grid = figure.subplots(n, 2, sharex=True, squeeze=False)
     measures = {s.name: s.state for s in scenario.sensors if s.state is not None}
-    for i, (ax, state) in enumerate(zip(axes, result.states, strict=True)):
-        ax.fill_between(result.times, result.lower[:, i], result.upper[:, i], step=None,
-                        alpha=0.35, color="tab:blue", label="estimate")
+    times = result.times
+    for i, state in enumerate(result.states):
+        whole, centred = grid[i]
+        middle = (result.lower[:, i] + result.upper[:, i]) / 2
+        whole.fill_between(times, result.lower[:, i], result.upper[:, i], alpha=0.35,
+                           color="tab:blue", label="estimate")
+        centred.fill_between(times, result.lower[:, i] - middle, result.upper[:, i] - middle,
+                             alpha=0.35, color="tab:blue", label="estimate")
         for channel in sorted({c for c, s in measures.items() if s == state}):
             rows = [r for r in log if r.channel == channel]
-            times = np.array([r.time for r in rows])
-            ax.vlines(times, [r.lower for r in rows], [r.upper for r in rows], color="tab:orange",
-                      linewidth=0.6, alpha=0.6, label=channel)
-        ax.set_ylabel(state)
-        ax.legend(loc="upper right", fontsize="small")
-    axes[-1].set_xlabel("time (s)")
+            at = np.array([r.time for r in rows])
+            lo = np.array([r.lower for r in rows])
+            hi = np.array([r.upper for r in rows])
+            whole.vlines(at, lo, hi, color="tab:orange", linewidth=0.6, alpha=0.6, label=channel)
+            shift = np.interp(at, times, middle) if len(times) else np.zeros_like(at)
+            for bound in (lo - shift, hi - shift):
+                centred.plot(at, bound, linestyle="none", marker="_", markersize=3,
+                             color="tab:orange", alpha=0.7)
+        whole.set_ylabel(state)
+        centred.set_ylabel(f"{state} - centre")
+        whole.legend(loc="upper right", fontsize="small")
+    grid[0, 0].set_title("interval over time")
+    grid[0, 1].set_title("interval around its centre, readings shifted alike")
+    for ax in grid[-1]:
+        ax.set_xlabel("time (s)")
     if result.condition is not None:
         figure.suptitle(str(result.condition), fontsize="small")
     path = Path(path)
