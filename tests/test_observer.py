@@ -1,0 +1,243 @@
+"""The observer loop: streaming = batch, input hold, ties, and the confidence bookkeeping.
+
+Run on the generated railway predictor with the test folder's own track
+(``railway_log_writer``). The bookkeeping rules checked here are those of
+docs/observer.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import railway_log_writer as writer
+
+from cdci_gen import load_predictor
+from cdci_gen.errors import InputFileError, ScenarioError, TableError
+from cdci_gen.model import load_model_file
+from cdci_gen.observer import Observer, Reading, Scenario
+from cdci_gen.observer.bookkeeping import independent_risk
+from cdci_gen.runtime.tables import Table
+
+SENSOR_RISK = 1e-4  # PAPER-NOTES §6: each sensor interval 1 - 1e-4
+PARAMETER_RISK = 1e-5
+FORCE = 210.0  # kN, about what holds a slow train on the test track
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return load_predictor("generated/railway.py")
+
+
+@pytest.fixture(scope="module")
+def railway():
+    return load_model_file("models/railway.py")["scenario"]
+
+
+@pytest.fixture(scope="module")
+def tables():
+    x, r = writer.track()
+    return {"r": Table(x, r, name="r")}
+
+
+def variant(base: Scenario, **changes) -> Scenario:
+    settings = dict(
+        sensors=base.sensors, inputs=base.inputs, initial=base.initial,
+        parameters=base.parameters, objectives=base.objectives, dependent=base.dependent,
+        correction=base.correction,
+    )
+    settings.update(changes)
+    return Scenario(base.names, **settings)
+
+
+def reading(t, channel, lower, upper, risk=SENSOR_RISK):
+    return Reading(float(t), channel, float(lower), float(upper), float(risk))
+
+
+def start_rows(t=0.0, force=FORCE):
+    """Readings of every sensor near the rest state (p = 0, v = 0.05, acceleration 0.25)."""
+    return [
+        reading(t, "Fj", force, force, 0.0),
+        reading(t, "gps", -2.0, 3.0),
+        reading(t, "radar", -0.4, 0.6),
+        reading(t, "acc1", 0.20, 0.30),
+        reading(t, "acc2", 0.21, 0.31),
+        reading(t, "acc3", 0.19, 0.29),
+    ]
+
+
+@pytest.fixture(scope="module")
+def short_log():
+    run = writer.simulate(seed=3, duration=40)
+    return [
+        Reading(t, ch, lo, hi, 0.0 if c == "1" else SENSOR_RISK) for t, ch, lo, hi, c in run.rows
+    ]
+
+
+def test_streaming_and_batch_give_identical_results(predictor, railway, tables, short_log):
+    batch = Observer(predictor, railway, tables=tables).run(short_log)
+    streaming = Observer(predictor, railway, tables=tables)
+    estimates = [e for e in map(streaming.push, short_log) if e is not None]
+    estimates.append(streaming.flush())
+    assert len(estimates) == len(batch.times) == 41
+    for k, estimate in enumerate(estimates):
+        assert estimate.time == batch.times[k]
+        np.testing.assert_array_equal(estimate.lower, batch.lower[k])
+        np.testing.assert_array_equal(estimate.upper, batch.upper[k])
+        np.testing.assert_array_equal(estimate.risk, batch.risk[k])
+        assert estimate.expression == batch.expressions[k]
+
+
+def test_an_estimate_comes_only_once_its_instant_is_complete(predictor, railway, tables):
+    observer = Observer(predictor, railway, tables=tables)
+    assert all(observer.push(r) is None for r in start_rows())
+    estimate = observer.push(reading(1.0, "gps", 0.0, 5.0))
+    assert estimate is not None and estimate.time == 0.0
+    assert observer.flush().time == 1.0
+    assert observer.flush() is None
+
+
+def test_ties_are_one_instant_and_every_tied_reading_is_combined(predictor, railway, tables):
+    scenario = variant(railway, objectives={**railway.objectives, "p": 1 - 1e-11})
+    rows = [*start_rows(), reading(1, "gps", -1.0, 4.0), reading(1, "gps", 0.0, 5.0)]
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    assert list(result.times) == [0.0, 1.0]
+    assert result.expressions[1][0].count("gps") == 2
+
+
+def test_the_predicted_box_holds_with_the_product_of_independent_confidences(
+    predictor, railway, tables
+):
+    """Corollary 3.1: p, v, alpha corrected from disjoint readings, a parameter interval."""
+    parameters = dict(railway.parameters)
+    parameters["M"] = (800.0, 830.0, 1 - PARAMETER_RISK)
+    scenario = variant(railway, parameters=parameters)
+    rows = [r for r in start_rows() if not r.channel.startswith("acc")]
+    rows.append(reading(1, "gps", 0.0, 5.0))
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    corrected = result.risk[0]
+    expected = independent_risk([*corrected, PARAMETER_RISK])
+    assert result.expressions[1][1:] == ("pred", "pred")
+    assert result.risk[1, 1] == pytest.approx(expected, rel=1e-12)
+    assert result.risk[1, 2] == result.risk[1, 1]
+
+
+def test_dependent_components_join_by_the_sum_of_their_risks(predictor, railway, tables):
+    """Remark 4.2: the corrected slope leans on the corrected speed (eq. 11 between them)."""
+    rows = [*start_rows(0.0), *start_rows(1.0), reading(2, "gps", 0.0, 5.0)]
+    result = Observer(predictor, railway, tables=tables).run(rows)
+    risk_p, risk_v, risk_alpha = result.risk[1]
+    assert result.expressions[1][2].startswith("(pred | acceleration[")
+    expected = independent_risk([risk_p, risk_v + risk_alpha])
+    assert result.risk[2, 1] == pytest.approx(expected, rel=1e-12)
+    assert result.risk[2, 1] > independent_risk([risk_p, risk_v, risk_alpha])
+
+
+def test_prediction_and_a_fresh_reading_combine_as_independent(predictor, railway, tables):
+    scenario = variant(railway, objectives={**railway.objectives, "p": 1 - 1e-9})
+    rows = [r for r in start_rows() if not r.channel.startswith("acc")]
+    rows.append(reading(1, "gps", 0.0, 5.0))
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    predicted = independent_risk(result.risk[0])  # as the Corollary 3.1 test shows
+    assert result.expressions[1][0] == "(pred | gps)"
+    assert result.risk[1, 0] == pytest.approx(predicted * SENSOR_RISK, rel=1e-12)
+
+
+def test_a_tiny_risk_is_never_rounded_to_zero(predictor, railway, tables, tmp_path):
+    from cdci_gen.observer.logs import confidence_text
+
+    tiny = 1e-12
+    scenario = variant(railway, objectives={**railway.objectives, "p": 1 - 1e-15})
+    rows = [*start_rows(), reading(1, "gps", 0.0, 5.0, tiny)]
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    risk = result.risk[1, 0]
+    assert 0.0 < risk < 1e-15
+    assert confidence_text(risk) != "1"
+
+
+def test_an_input_row_between_readings_splits_the_propagation(predictor, railway, tables):
+    rows = [*start_rows(), reading(0.4, "Fj", 260.0, 260.0, 0.0), reading(1, "gps", 0.0, 5.0)]
+    result = Observer(predictor, railway, tables=tables).run(rows)
+    theta = np.array([railway.parameters[q].lower for q in predictor.parameters])
+    first = predictor.propagate(0.0, 0.4, result.lower[0], result.upper[0], [FORCE], [FORCE],
+                                theta, theta, tables=tables)
+    lo, hi = predictor.propagate(0.4, 1.0, *first, [260.0], [260.0], theta, theta, tables=tables)
+    np.testing.assert_array_equal(result.lower[1, 1:], lo[1:])
+    np.testing.assert_array_equal(result.upper[1, 1:], hi[1:])
+
+
+def test_bounds_are_clipped_only_where_the_model_has_a_domain(predictor, railway, tables):
+    rows = start_rows()
+    result = Observer(predictor, railway, tables=tables).run(rows)
+    assert result.lower[0, 1] == 0.0  # radar reading [-0.4, 0.6] meets v >= 0
+    assert result.lower[0, 0] < 0.0  # p has no domain
+
+
+def test_the_intersection_rule_reports_the_first_empty_intersection(predictor, railway, tables):
+    scenario = railway.with_correction("intersection")
+    rows = [*start_rows(), reading(1, "gps", 500.0, 505.0), reading(2, "gps", 0.0, 5.0)]
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    assert list(result.times) == [0.0]
+    condition = result.condition
+    assert (condition.kind, condition.time, condition.state) == ("empty_intersection", 1.0, "p")
+    assert "gps" in condition.message
+
+
+def test_a_state_without_a_reading_keeps_its_prediction(predictor, railway, tables):
+    rows = [*start_rows(), reading(1, "radar", 0.0, 1.0)]
+    result = Observer(predictor, railway, tables=tables).run(rows)
+    assert (result.expressions[1][0], result.expressions[1][2]) == ("pred", "pred")
+    assert "radar" in result.expressions[1][1]
+    assert result.objective_met[1][0] is False
+
+
+def test_an_unknown_channel_is_refused_by_name(predictor, railway, tables):
+    observer = Observer(predictor, railway, tables=tables, source="log.csv")
+    with pytest.raises(InputFileError, match="log.csv.*'lidar'"):
+        observer.push(Reading(0.0, "lidar", 0.0, 1.0, 0.1, 7))
+
+
+def test_time_going_backwards_is_refused(predictor, railway, tables):
+    observer = Observer(predictor, railway, tables=tables)
+    observer.push(reading(2, "gps", 0, 1))
+    with pytest.raises(InputFileError, match="time"):
+        observer.push(reading(1, "gps", 0, 1))
+
+
+def test_an_input_needed_before_its_first_row_is_refused(predictor, railway, tables):
+    rows = [r for r in start_rows() if r.channel != "Fj"]
+    with pytest.raises(InputFileError, match="'Fj'"):
+        Observer(predictor, railway, tables=tables).run(rows)
+
+
+def test_a_scenario_for_another_model_is_refused(predictor):
+    from cdci_gen.observer import ModelNames, Sensor
+
+    other = Scenario(
+        ModelNames(("x",), (), ()), sensors=[Sensor("s", state="x")], initial={"x": (0, 1)},
+        objectives={"x": 0.9},
+    )
+    with pytest.raises(ScenarioError, match="states"):
+        Observer(predictor, other)
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [
+        pytest.param({}, "table 'r' has no data", id="missing"),
+        pytest.param({"r": None, "q": None}, "'q' is not a table", id="unknown"),
+    ],
+)
+def test_tables_must_match_the_model(predictor, railway, tables, given, message):
+    given = {name: tables["r"] for name in given}
+    with pytest.raises(TableError, match=message):
+        Observer(predictor, railway, tables=given)
+
+
+def test_no_reported_risk_is_below_its_readings_share(predictor, railway, tables, short_log):
+    """A corrected state is never more certain than its least risky input allows."""
+    result = Observer(predictor, railway, tables=tables).run(short_log)
+    assert np.all(result.risk > 0.0)
+    assert np.all(result.risk[:, :2] >= SENSOR_RISK * SENSOR_RISK * (1 - 1e-12))
+    assert not math.isnan(result.risk.sum())
