@@ -43,6 +43,8 @@ UNARY = {
 }
 #: Largest number of multilinear symbols whose box vertices are enumerated.
 MAX_VERTEX_SYMBOLS = 4
+#: Largest derivative (in sympy operations) handed to ``solveset``.
+MAX_SOLVE_OPS = 40
 
 
 @dataclass(frozen=True)
@@ -293,6 +295,9 @@ def _critical_candidates(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list
             point = first + k * sp.pi
             values.append(sp.Piecewise((g.xreplace({t: point}), point <= top), (fallback, True)))
         return values
+    derivative = sp.diff(g, t)
+    if derivative.free_symbols == {t} and sp.count_ops(derivative) <= MAX_SOLVE_OPS:
+        return _numeric_critical_points(g, derivative, t, t_lo, t_hi)
     try:
         poly = sp.Poly(expanded, t)
     except sp.PolynomialError:
@@ -308,6 +313,23 @@ def _critical_candidates(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list
         inside = sp.And(sp.Ne(a2, 0), point >= t_lo, point <= t_hi)
         return [sp.Piecewise((g.xreplace({t: point}), inside), (g.xreplace({t: t_lo}), True))]
     return None
+
+
+def _numeric_critical_points(
+    g: sp.Expr, derivative: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End
+) -> list | None:
+    """Candidates at the real roots of a parameter-free derivative (a finite set)."""
+    try:
+        roots = sp.solveset(derivative, t, sp.S.Reals)
+    except (NotImplementedError, ValueError, TypeError):
+        return None
+    if not isinstance(roots, sp.FiniteSet) or not all(r.is_real for r in roots):
+        return None
+    fallback = g.xreplace({t: t_lo})
+    return [
+        sp.Piecewise((g.xreplace({t: root}), sp.And(root >= t_lo, root <= t_hi)), (fallback, True))
+        for root in sorted(roots, key=sp.default_sort_key)
+    ]
 
 
 class AnalyticCandidates(Strategy):
