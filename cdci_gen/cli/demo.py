@@ -1,11 +1,131 @@
-"""Placeholder for the `cdci-gen demo` subcommand (being written)."""
+"""``cdci-gen demo railway``: the paper's railway study, end to end.
 
-HELP = "demo (not yet available)"
+Simulates the embedded scenario, runs the confidence interval observer
+(selection-aware and paper rules), the EKF and the guaranteed observer on the
+same log (Test 1), on three logs with an outlier at t = 25 s (Test 2) and on
+``--seeds`` noise seeds in parallel (Monte Carlo), then prints the summary
+table and writes the JSON summary, the figures and the simulated log files
+to ``--out``. Progress goes to stderr, the table to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+HELP = "run a paper study end to end (railway): summary table, JSON, figures"
+
+STUDIES = ("railway",)
 
 
-def configure(parser):
-    pass
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
 
 
-def run(args):
-    raise SystemExit("cdci-gen demo is not available yet")
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the demo's arguments."""
+    parser.add_argument("study", choices=STUDIES, help="the study to run")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out"), help="folder for figures, JSON and logs (out/)"
+    )
+    parser.add_argument(
+        "--seeds", type=_positive, default=200, help="Monte Carlo runs of Test 1 (200)"
+    )
+    parser.add_argument(
+        "--jobs",
+        type=_positive,
+        default=os.cpu_count() or 1,
+        help="worker processes for the Monte Carlo (all cores)",
+    )
+
+
+class _Progress:
+    """Progress lines on stderr; a bar redrawn in place when stderr is a terminal."""
+
+    def __init__(self, stream=sys.stderr) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.start = time.perf_counter()
+        self._last_decile = -1
+
+    def say(self, message: str) -> None:
+        elapsed = time.perf_counter() - self.start
+        print(f"[{elapsed:5.1f} s] {message}", file=self.stream, flush=True)
+
+    def bar(self, done: int, total: int) -> None:
+        width = 30
+        filled = round(width * done / total)
+        line = f"  Monte Carlo [{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs"
+        if self.tty:
+            end = "\n" if done == total else ""
+            print("\r" + line, end=end, file=self.stream, flush=True)
+            return
+        decile = 10 * done // total
+        if decile != self._last_decile:
+            self._last_decile = decile
+            print(line, file=self.stream, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the study; returns the exit status."""
+    from cdci_gen.studies.railway import figures
+    from cdci_gen.studies.railway.report import format_tables
+    from cdci_gen.studies.railway.simulate import draw_readings, write_log, write_truth
+    from cdci_gen.studies.railway.study import (
+        DEFAULT_SEED,
+        METHOD_LABELS,
+        MONTE_CARLO_METHODS,
+        OUTLIER_CASES,
+        RailwayStudy,
+        Runner,
+        monte_carlo,
+        summary,
+        test1,
+        test2,
+        write_summary,
+    )
+
+    progress = _Progress()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    progress.say("railway: loading the model and its predictor, simulating 600 s of truth")
+    study = RailwayStudy()
+    truth = study.truth
+    write_log(out / "railway_log.csv", truth, draw_readings(truth, DEFAULT_SEED))
+    write_truth(out / "railway_truth.csv", truth)
+    truth.track.write_csv(out / "railway_track.csv")
+    with Runner(study, args.jobs) as runner:
+        names = ", ".join(METHOD_LABELS[m] for m in study.methods)
+        progress.say(f"Test 1: uniform noise, seed {DEFAULT_SEED}: {names}")
+        first = test1(study, runner, DEFAULT_SEED)
+        channels = ", ".join(OUTLIER_CASES.values())
+        progress.say(f"Test 2: an outlier at t = 25 s on {channels}, one run each")
+        second = test2(study, first, runner, DEFAULT_SEED)
+        progress.say(
+            f"Monte Carlo of Test 1: {args.seeds} seeds x "
+            f"{', '.join(METHOD_LABELS[m] for m in MONTE_CARLO_METHODS)} "
+            f"on {args.jobs} process(es)"
+        )
+        monte = monte_carlo(
+            study, range(args.seeds), MONTE_CARLO_METHODS, runner, progress=progress.bar
+        )
+        progress.say(f"figures -> {out}/")
+        written = runner.map(figures.draw, figures.figure_jobs(truth, first, second, monte, out))
+    wall = time.perf_counter() - progress.start
+    data = summary(first, second, monte, truth, wall_time=wall)
+    write_summary(out / "railway_summary.json", data)
+    print(format_tables(data))
+    progress.say(
+        f"done in {wall:.1f} s: {out / 'railway_summary.json'}, {len(written)} figures, "
+        f"log {out / 'railway_log.csv'} (run it through cdci-gen observe)"
+    )
+    return 0

@@ -1,0 +1,92 @@
+"""The railway study's summary as plain-text tables (for the terminal and the README)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from cdci_gen.studies.railway.study import METHOD_LABELS, QUANTITIES
+
+UNITS = {"p": "m", "v": "m/s", "alpha": "rad", "acceleration": "m/s²"}
+"""Unit of each quantity's width."""
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    lines = [
+        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+        for row in [header, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _width(value: float) -> str:
+    return f"{value:.3g}"
+
+
+def _recovery(seconds: float | None, missed: bool, failure: Mapping | None) -> str:
+    if failure is not None:
+        return f"FAILS at {failure['time']:g} s ({failure['state']})"
+    text = "never" if seconds is None else f"{seconds:g} s"
+    return text + (" (missed at 25 s)" if missed else "")
+
+
+def format_tables(data: Mapping) -> str:
+    """The summary of :func:`~cdci_gen.studies.railway.study.summary` as text tables.
+
+    Test 1: misses out of the instants and mean width per method and
+    quantity, the paper's figures beside. Test 2: per outlier case and
+    method, the recovery time (the slowest quantity) and whether the
+    interval missed at the outlier; a failed guaranteed observer says where.
+    Monte Carlo: mean / 95th percentile / maximum of the misses per run.
+    """
+    n = data["instants"]
+    parts = []
+    header = ["method", *[f"{q} misses (mean width {UNITS[q]})" for q in QUANTITIES]]
+    rows = []
+    for method, entry in data["test1"].items():
+        cells = [METHOD_LABELS[method]]
+        for q in QUANTITIES:
+            cells.append(f"{entry['misses'][q]} ({_width(entry['mean_width'][q])})")
+        rows.append(cells)
+    for method in ("cio-aware", "ekf"):
+        paper = data["test1"].get(method, {}).get("paper_misses")
+        if paper:
+            label = "paper: CIO" if method.startswith("cio") else "paper: EKF"
+            rows.append([label, *[str(paper[q]) if q in paper else "-" for q in QUANTITIES]])
+    parts.append(f"Test 1 — uniform noise: intervals missing the truth out of {n} instants")
+    parts.append(_table(header, rows))
+
+    methods = list(data["test1"])
+    header = ["outlier at 25 s", *[METHOD_LABELS[m] for m in methods]]
+    rows = []
+    for case, entry in data["test2"].items():
+        cells = [f"{case} ({entry['channel']})"]
+        for method in methods:
+            recovery = entry["recovery_s"][method]
+            times = [t for t in recovery.values()]
+            worst = None if any(t is None for t in times) else max(times)
+            missed = any(entry["missed_at_outlier"][method].values())
+            cells.append(_recovery(worst, missed, entry["failure"][method]))
+        rows.append(cells)
+    parts.append("")
+    parts.append("Test 2 — recovery time (until every interval holds the truth at a normal width)")
+    parts.append(_table(header, rows))
+
+    monte = data.get("monte_carlo")
+    if monte:
+        header = ["method", *[f"{q} mean/p95/max" for q in QUANTITIES]]
+        rows = []
+        for method, stats in monte["misses"].items():
+            cells = [METHOD_LABELS[method]]
+            for q in QUANTITIES:
+                s = stats[q]
+                cells.append(f"{s['mean']:.1f} / {s['p95']:.0f} / {s['max']:.0f}")
+            rows.append(cells)
+        parts.append("")
+        parts.append(f"Monte Carlo of Test 1 over {monte['runs']} seeds: misses per run")
+        parts.append(_table(header, rows))
+    if "wall_time_s" in data:
+        parts.append("")
+        parts.append(f"wall time {data['wall_time_s']:.1f} s")
+    return "\n".join(parts)

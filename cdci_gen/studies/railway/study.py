@@ -1,0 +1,603 @@
+"""The railway study: the paper's Test 1, Test 2 and a Monte Carlo of Test 1.
+
+Every method reads the same interval log, built in memory from the
+simulator's readings exactly as :func:`~cdci_gen.studies.railway.simulate.write_log`
+writes it to disk:
+
+- ``cio-aware``: the confidence interval observer with the selection-aware
+  correction (the default rule);
+- ``cio-paper``: the same observer with the paper's rule;
+- ``ekf``: the extended Kalman filter (:mod:`cdci_gen.baselines.ekf`);
+- ``guaranteed``: the guaranteed interval observer, intersections only
+  (:mod:`cdci_gen.baselines.guaranteed`).
+
+Test 1 (uniform noise) counts, for p, v, alpha and the acceleration, the
+instants whose interval misses the truth and the mean width; the paper's
+figures stand beside (CIO 0; EKF 8, 10 and 32 for p, v, acceleration).
+Test 2 moves one reading at t = 25 s (GPS, radar, one accelerometer) and
+measures each method's recovery time: from the outlier until its interval
+holds the truth again and its width is back within 10 % of its width in the
+outlier-free run at the same instant. The Monte Carlo repeats Test 1 over
+noise seeds in parallel processes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import norm
+
+from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
+from cdci_gen.baselines.guaranteed import GuaranteedObserver
+from cdci_gen.errors import ObjectiveUnreachable, ScenarioError
+from cdci_gen.observer import Observer
+from cdci_gen.observer.logs import Reading
+from cdci_gen.studies.railway.simulate import (
+    OUTLIER_TIME,
+    SENSOR_QUANTITY,
+    TABLE_1,
+    Outlier,
+    Readings,
+    Truth,
+    draw_readings,
+    log_rows,
+    simulate_truth,
+)
+from cdci_gen.studies.railway.track import default_track
+
+QUANTITIES = ("p", "v", "alpha", "acceleration")
+"""What the study scores: the three states and the derived acceleration dv/dt."""
+
+METHODS = ("cio-aware", "cio-paper", "ekf", "guaranteed")
+"""Every method of the study, in table order."""
+
+MONTE_CARLO_METHODS = ("cio-aware", "ekf")
+"""The methods the Monte Carlo scores: the default CIO and the EKF a user would choose between."""
+
+METHOD_LABELS = {
+    "cio-aware": "CIO (aware)",
+    "cio-paper": "CIO (paper rule)",
+    "ekf": "EKF",
+    "guaranteed": "guaranteed",
+}
+"""How each method is named in tables and figures."""
+
+PAPER_MISSES = {
+    "cio-aware": {"p": 0, "v": 0, "alpha": 0, "acceleration": 0},
+    "cio-paper": {"p": 0, "v": 0, "alpha": 0, "acceleration": 0},
+    "ekf": {"p": 8, "v": 10, "acceleration": 32},
+}
+"""The paper's Test 1 miss counts out of 601 instants (section 5.1); alpha unreported."""
+
+DEFAULT_SEED = 0
+"""Seed of the sensor errors in Test 1 and Test 2."""
+
+OUTLIER_CASES = {"position": "gps", "velocity": "radar", "acceleration": "acc1"}
+"""Test 2's three cases: the channel whose reading at t = 25 s is an outlier."""
+
+RECOVERY_WIDTH_TOLERANCE = 0.10
+"""Test 2: a width within 10 % of the outlier-free run's counts as recovered."""
+
+MODEL_FILE = Path(__file__).resolve().parents[3] / "models" / "railway.py"
+"""The railway model file of this checkout."""
+
+GENERATED_FILE = MODEL_FILE.parents[1] / "generated" / "railway.py"
+"""The railway's generated predictor, committed beside the model."""
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Where a method stopped: the guaranteed observer's first empty intersection."""
+
+    time: float
+    state: str
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One method's intervals over one run.
+
+    Attributes
+    ----------
+    method : str
+        One of :data:`METHODS`.
+    times : numpy.ndarray, shape (k,)
+        Instants with an estimate (s); a failed run stops before its failure.
+    lower, upper : dict of str to numpy.ndarray, shape (k,)
+        Interval of each quantity of :data:`QUANTITIES` at ``times``.
+    failure : Failure or None
+        Why the run stopped early, if it did.
+    """
+
+    method: str
+    times: np.ndarray
+    lower: Mapping[str, np.ndarray]
+    upper: Mapping[str, np.ndarray]
+    failure: Failure | None = None
+
+    @property
+    def label(self) -> str:
+        """The method's display name."""
+        return METHOD_LABELS.get(self.method, self.method)
+
+    def restricted(self, keep: np.ndarray) -> Estimate:
+        """The same estimate at the instants where ``keep`` (shape (k,)) is true."""
+        return Estimate(
+            self.method,
+            self.times[keep],
+            {q: v[keep] for q, v in self.lower.items()},
+            {q: v[keep] for q, v in self.upper.items()},
+            self.failure,
+        )
+
+    def holds(self, truth: Truth, quantity: str) -> np.ndarray:
+        """Boolean (k,): the interval holds the true value at each instant."""
+        value = truth.quantity(quantity)[np.searchsorted(truth.times, self.times)]
+        return (self.lower[quantity] <= value) & (value <= self.upper[quantity])
+
+    def misses(self, truth: Truth) -> dict[str, int]:
+        """Number of instants whose interval misses the truth, per quantity."""
+        return {q: int(np.count_nonzero(~self.holds(truth, q))) for q in QUANTITIES}
+
+    def mean_width(self) -> dict[str, float]:
+        """Mean interval width per quantity over the instants estimated."""
+        return {
+            q: float(np.mean(self.upper[q] - self.lower[q])) if self.times.size else math.nan
+            for q in QUANTITIES
+        }
+
+
+def recovery_time(
+    estimate: Estimate,
+    reference: Estimate,
+    truth: Truth,
+    quantity: str,
+    outlier_time: float = OUTLIER_TIME,
+    tolerance: float = RECOVERY_WIDTH_TOLERANCE,
+) -> float | None:
+    """Seconds from the outlier until the interval holds the truth with a normal width.
+
+    The first instant t >= ``outlier_time`` at which ``estimate`` holds the
+    truth and its width is within ``tolerance`` of ``reference`` (the same
+    method on the outlier-free readings) at t; 0 when the outlier changes
+    nothing. None when the run never recovers (or stopped).
+    """
+    holds = estimate.holds(truth, quantity)
+    width = estimate.upper[quantity] - estimate.lower[quantity]
+    index = np.searchsorted(reference.times, estimate.times)
+    index = np.clip(index, 0, reference.times.size - 1)
+    normal = (reference.upper[quantity] - reference.lower[quantity])[index]
+    aligned = reference.times[index] == estimate.times
+    good = holds & aligned & (np.abs(width - normal) <= tolerance * normal)
+    after = np.flatnonzero((estimate.times >= outlier_time) & good)
+    if after.size == 0:
+        return None
+    return float(estimate.times[after[0]] - outlier_time)
+
+
+@dataclass
+class RailwayStudy:
+    """The study's fixed parts, built once: model, truth, EKF, observers.
+
+    Parameters
+    ----------
+    model_file : pathlib.Path
+        The railway model file (:data:`MODEL_FILE`).
+    methods : sequence of str
+        The methods to run (:data:`METHODS`).
+
+    Notes
+    -----
+    The truth does not depend on the noise seed (the controller acts on the
+    true state), so it is simulated once; each run draws fresh readings.
+    """
+
+    model_file: Path = MODEL_FILE
+    methods: Sequence[str] = METHODS
+    truth: Truth = field(init=False)
+    _runners: dict[str, Callable[[Readings], Estimate]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        from cdci_gen.model import load_model_file
+
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ScenarioError(f"unknown study method '{unknown[0]}'")
+        namespace = load_model_file(self.model_file)
+        track = default_track()
+        self.truth = simulate_truth(track)
+        self._runners = {}
+        if "ekf" in self.methods:
+            self._runners["ekf"] = self._ekf_runner(namespace["model"], namespace["scenario"])
+        observer_methods = [m for m in self.methods if m != "ekf"]
+        if observer_methods:
+            self._runners.update(self._observer_runners(namespace, observer_methods))
+
+    def _ekf_runner(self, model, scenario) -> Callable[[Readings], Estimate]:
+        """The EKF, its prior the scenario's initial box read as Gaussian intervals."""
+        initial = [scenario.initial[state] for state in ("p", "v", "alpha")]
+        z = np.array([float(norm.isf(prior.risk / 2)) for prior in initial])
+        half = np.array([(prior.upper - prior.lower) / 2 for prior in initial])
+        ekf = EKFBaseline(
+            compile_model(model),
+            sensors=SENSOR_QUANTITY,
+            sigma=PAPER_SIGMA,
+            parameters=TABLE_1,
+            tables={"r": self.truth.track.table()},
+            x0=[(prior.lower + prior.upper) / 2 for prior in initial],
+            P0=np.diag((half / z) ** 2),
+        )
+
+        def run(readings: Readings) -> Estimate:
+            result = ekf.run(log_rows(self.truth, readings))
+            lower, upper = {}, {}
+            for quantity in QUANTITIES:
+                lower[quantity], upper[quantity] = result.interval(quantity)
+            return Estimate("ekf", result.times, lower, upper)
+
+        return run
+
+    def _observer_runners(
+        self, namespace: Mapping, methods: Sequence[str]
+    ) -> dict[str, Callable[[Readings], Estimate]]:
+        from cdci_gen import load_predictor
+        from cdci_gen.runtime.tables import Table
+
+        predictor = load_predictor(GENERATED_FILE)
+        scenario = namespace["scenario"]
+        tables = {"r": Table(*self.truth.track.table(), name="r")}
+        runners: dict[str, Callable[[Readings], Estimate]] = {}
+        for method in methods:
+            if method == "guaranteed":
+                guaranteed = GuaranteedObserver(predictor, scenario, tables=tables)
+                runners[method] = self._guaranteed_runner(guaranteed, scenario)
+            else:
+                rule = method.removeprefix("cio-")
+                observer_scenario = scenario.with_correction(rule)
+                runners[method] = self._cio_runner(
+                    method, predictor, observer_scenario, tables, rule
+                )
+        return runners
+
+    def _readings(self, readings: Readings) -> list[Reading]:
+        return [Reading(*row) for row in log_rows(self.truth, readings)]
+
+    def _cio_runner(self, method, predictor, scenario, tables, rule):
+        def run(readings: Readings) -> Estimate:
+            observer = Observer(predictor, scenario, tables=tables)
+            result = observer.run(self._readings(readings))
+            return _estimate(method, result, readings, scenario, rule, None)
+
+        return run
+
+    def _guaranteed_runner(self, guaranteed: GuaranteedObserver, scenario):
+        def run(readings: Readings) -> Estimate:
+            outcome = guaranteed.run(self._readings(readings))
+            failure = None
+            if outcome.condition is not None:
+                failure = Failure(
+                    outcome.condition.time,
+                    outcome.condition.state or "?",
+                    outcome.condition.message,
+                )
+            return _estimate(
+                "guaranteed", outcome.result, readings, scenario, RULE_INTERSECTION, failure
+            )
+
+        return run
+
+    def run(self, method: str, readings: Readings) -> Estimate:
+        """Run one method on one set of readings."""
+        return self._runners[method](readings)
+
+    def estimate(self, task: Task) -> Estimate:
+        """Run one task: its method on the readings of its seed and outlier."""
+        outliers = [Outlier(task.outlier)] if task.outlier is not None else []
+        return self.run(task.method, draw_readings(self.truth, task.seed, outliers=outliers))
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of the study: a method on the readings of a seed, maybe with an outlier.
+
+    ``outlier`` names the channel whose reading at t = 25 s is displaced
+    (:data:`~cdci_gen.studies.railway.simulate.OUTLIER_OFFSET`), or None.
+    """
+
+    method: str
+    seed: int
+    outlier: str | None = None
+
+
+ACCELEROMETERS = tuple(c for c, q in SENSOR_QUANTITY.items() if q == "acceleration")
+"""The channels measuring dv/dt."""
+
+RULE_INTERSECTION = "intersection"
+"""The guaranteed observer's correction rule."""
+
+
+def combined_acceleration(
+    readings: Readings, times: np.ndarray, objective: float, rule: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The accelerometers' combined interval at each of ``times`` (m/s^2).
+
+    The correction the observer applies to the derived acceleration before
+    inverting it into a slope (PAPER-NOTES §5): ``best_combination`` of the
+    three readings at ``objective`` with the given selection rule, or their
+    intersection under the guaranteed observer's rule. An unreachable
+    objective gives the union of all, as in the observer.
+    """
+    from cdci_gen.algebra import CI, best_combination
+
+    index = np.searchsorted(readings.times, times)
+    lower = np.empty(times.size)
+    upper = np.empty(times.size)
+    for j, k in enumerate(index):
+        intervals = [
+            CI.from_risk(readings.lower[c][k], readings.upper[c][k], readings.risk)
+            for c in ACCELEROMETERS
+        ]
+        if rule == RULE_INTERSECTION:
+            lo = max(ci.lower for ci in intervals)
+            hi = min(ci.upper for ci in intervals)
+        else:
+            try:
+                ci, _ = best_combination(intervals, objective, selection=rule)
+                lo, hi = ci.lower, ci.upper
+            except ObjectiveUnreachable:
+                lo = min(ci.lower for ci in intervals)
+                hi = max(ci.upper for ci in intervals)
+        lower[j], upper[j] = lo, hi
+    return lower, upper
+
+
+def _estimate(method, result, readings, scenario, rule, failure) -> Estimate:
+    """An :class:`Estimate` from an observer result (states, and the acceleration)."""
+    lower = {q: result.lower[:, i] for i, q in enumerate(result.states)}
+    upper = {q: result.upper[:, i] for i, q in enumerate(result.states)}
+    lower["acceleration"], upper["acceleration"] = combined_acceleration(
+        readings, result.times, float(scenario.objectives["acceleration"]), rule
+    )
+    return Estimate(method, result.times, lower, upper, failure)
+
+
+_WORKER_STUDY: RailwayStudy | None = None
+"""The study a worker process runs tasks on (inherited on fork, else rebuilt)."""
+
+
+def _worker_init(model_file: str, methods: tuple[str, ...]) -> None:
+    global _WORKER_STUDY
+    if _WORKER_STUDY is None:
+        _WORKER_STUDY = RailwayStudy(Path(model_file), methods)
+
+
+def _worker_estimate(task: Task) -> Estimate:
+    assert _WORKER_STUDY is not None
+    return _WORKER_STUDY.estimate(task)
+
+
+def _worker_misses(task: Task) -> tuple[Task, dict[str, int]]:
+    assert _WORKER_STUDY is not None
+    return task, _WORKER_STUDY.estimate(task).misses(_WORKER_STUDY.truth)
+
+
+class Runner:
+    """Runs study tasks in this process (``jobs=1``) or in a pool of processes.
+
+    Use as a context manager. Workers inherit the study when the ``fork``
+    start method exists (Linux) and rebuild it otherwise; results never
+    depend on ``jobs`` or on the order in which workers finish.
+
+    Parameters
+    ----------
+    study : RailwayStudy
+    jobs : int
+        Worker processes.
+    """
+
+    def __init__(self, study: RailwayStudy, jobs: int = 1) -> None:
+        self.study = study
+        self.jobs = max(1, int(jobs))
+        self._pool = None
+
+    def __enter__(self) -> Runner:
+        global _WORKER_STUDY
+        if self.jobs > 1:
+            _WORKER_STUDY = self.study
+            fork = "fork" in multiprocessing.get_all_start_methods()
+            context = multiprocessing.get_context("fork" if fork else None)
+            initargs = (str(self.study.model_file), tuple(self.study.methods))
+            self._pool = context.Pool(self.jobs, initializer=_worker_init, initargs=initargs)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        global _WORKER_STUDY
+        if self._pool is not None:
+            self._pool.terminate() if exc_info[0] is not None else self._pool.close()
+            self._pool.join()
+            self._pool = None
+        _WORKER_STUDY = None
+
+    def estimates(self, tasks: Sequence[Task]) -> list[Estimate]:
+        """Each task's estimate, in the order of ``tasks``."""
+        if self._pool is None:
+            return [self.study.estimate(task) for task in tasks]
+        return self._pool.map(_worker_estimate, tasks, chunksize=1)
+
+    def map(self, function: Callable, items: Sequence) -> list:
+        """``function`` (a module-level function) over ``items``, in the pool if there is one."""
+        if self._pool is None:
+            return [function(item) for item in items]
+        return self._pool.map(function, items, chunksize=1)
+
+    def misses(
+        self, tasks: Sequence[Task], progress: Callable[[int, int], None] | None = None
+    ) -> list[dict[str, int]]:
+        """Each task's miss counts per quantity, in the order of ``tasks``."""
+        results: dict[Task, dict[str, int]] = {}
+        if self._pool is None:
+            done = ((task, self.study.estimate(task).misses(self.study.truth)) for task in tasks)
+        else:
+            done = self._pool.imap_unordered(_worker_misses, tasks, chunksize=2)
+        for task, counts in done:
+            results[task] = counts
+            if progress is not None:
+                progress(len(results), len(tasks))
+        return [results[task] for task in tasks]
+
+
+def test1(
+    study: RailwayStudy, runner: Runner | None = None, seed: int = DEFAULT_SEED
+) -> dict[str, Estimate]:
+    """Test 1: uniform noise, every method of the study on the same readings."""
+    runner = runner or Runner(study)
+    tasks = [Task(method, seed) for method in study.methods]
+    return dict(zip(study.methods, runner.estimates(tasks), strict=True))
+
+
+def test2(
+    study: RailwayStudy,
+    baseline: Mapping[str, Estimate],
+    runner: Runner | None = None,
+    seed: int = DEFAULT_SEED,
+) -> dict[str, dict]:
+    """Test 2: one outlier at t = 25 s per case; each method's recovery and failure.
+
+    Parameters
+    ----------
+    study : RailwayStudy
+    baseline : mapping method -> Estimate
+        Test 1 on the same seed: the outlier-free widths recovery is judged by.
+    runner : Runner, optional
+        Where to run (default: this process).
+    seed : int
+        Noise seed (the same as the baseline's).
+
+    Returns
+    -------
+    dict
+        Per case of :data:`OUTLIER_CASES`: ``{"channel", "estimates",
+        "recovery", "misses_at_outlier"}``; ``recovery[method][quantity]`` is
+        a time in s (None: never recovered) and
+        ``misses_at_outlier[method][quantity]`` whether the interval missed at
+        t = 25 s.
+    """
+    runner = runner or Runner(study)
+    tasks = [
+        Task(method, seed, channel)
+        for channel in OUTLIER_CASES.values()
+        for method in study.methods
+    ]
+    results = iter(runner.estimates(tasks))
+    truth = study.truth
+    cases = {}
+    for case, channel in OUTLIER_CASES.items():
+        estimates = {method: next(results) for method in study.methods}
+        recovery = {}
+        at_outlier = {}
+        for method, estimate in estimates.items():
+            recovery[method] = {
+                q: recovery_time(estimate, baseline[method], truth, q) for q in QUANTITIES
+            }
+            at = estimate.times == OUTLIER_TIME
+            at_outlier[method] = {
+                q: bool(np.any(at) and not np.all(estimate.holds(truth, q)[at])) for q in QUANTITIES
+            }
+        cases[case] = {
+            "channel": channel,
+            "estimates": estimates,
+            "recovery": recovery,
+            "misses_at_outlier": at_outlier,
+        }
+    return cases
+
+
+def monte_carlo(
+    study: RailwayStudy,
+    seeds: Iterable[int],
+    methods: Sequence[str],
+    runner: Runner | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, dict[str, list[int]]]:
+    """Test 1 over many noise seeds.
+
+    Returns
+    -------
+    dict
+        ``misses[method][quantity]``: the miss counts, one per seed in the
+        order of ``seeds``.
+    """
+    runner = runner or Runner(study)
+    seeds = list(seeds)
+    tasks = [Task(method, seed) for seed in seeds for method in methods]
+    counts = dict(zip(tasks, runner.misses(tasks, progress), strict=True))
+    return {m: {q: [counts[Task(m, s)][q] for s in seeds] for q in QUANTITIES} for m in methods}
+
+
+def miss_statistics(counts: Sequence[int]) -> dict[str, float]:
+    """Mean, 95th percentile and maximum of a list of miss counts."""
+    values = np.asarray(counts, dtype=float)
+    return {
+        "mean": float(values.mean()),
+        "p95": float(np.percentile(values, 95)),
+        "max": float(values.max()),
+    }
+
+
+def summary(
+    test1: Mapping[str, Estimate],
+    test2: Mapping[str, dict],
+    monte: Mapping[str, Mapping[str, Sequence[int]]] | None,
+    truth: Truth,
+    wall_time: float | None = None,
+) -> dict:
+    """The JSON-ready summary of the study."""
+    out: dict = {
+        "instants": int(truth.times.size),
+        "test1": {
+            method: {
+                "misses": estimate.misses(truth),
+                "mean_width": estimate.mean_width(),
+                "paper_misses": PAPER_MISSES.get(method),
+                "failure": None if estimate.failure is None else vars(estimate.failure),
+            }
+            for method, estimate in test1.items()
+        },
+        "test2": {
+            case: {
+                "channel": data["channel"],
+                "recovery_s": data["recovery"],
+                "missed_at_outlier": data["misses_at_outlier"],
+                "failure": {
+                    method: None if e.failure is None else vars(e.failure)
+                    for method, e in data["estimates"].items()
+                },
+            }
+            for case, data in test2.items()
+        },
+    }
+    if monte is not None:
+        out["monte_carlo"] = {
+            "runs": len(next(iter(monte.values()))[QUANTITIES[0]]),
+            "misses": {
+                method: {q: miss_statistics(counts[q]) for q in QUANTITIES}
+                for method, counts in monte.items()
+            },
+        }
+    if wall_time is not None:
+        out["wall_time_s"] = round(wall_time, 2)
+    return out
+
+
+def write_summary(path: str | Path, data: Mapping) -> Path:
+    """Write the summary as JSON (sorted keys, NaN refused)."""
+    target = Path(path)
+    target.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    return target

@@ -1,0 +1,96 @@
+"""`cdci-gen demo railway`: a smoke run with few seeds, and what its results must show."""
+
+import contextlib
+import io
+import json
+
+import pytest
+
+from cdci_gen.cli import main
+from cdci_gen.studies.railway.figures import FIGURE_FILES
+
+SMOKE_SEEDS = 4
+PAPER_EKF_MISSES = ("8", "10", "32")  # p, v, acceleration, section 5.1
+OUTLIER_TIME = 25.0
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        status = main(
+            ["demo", "railway", "--out", str(out), "--seeds", str(SMOKE_SEEDS), "--jobs", "2"]
+        )
+    summary = json.loads((out / "railway_summary.json").read_text())
+    return status, out, stdout.getvalue(), stderr.getvalue(), summary
+
+
+def test_demo_succeeds_and_writes_its_files(demo):
+    status, out, _, _, _ = demo
+    assert status == 0
+    for name in FIGURE_FILES.values():
+        assert (out / name).stat().st_size > 10_000, name
+    for name in ("railway_log.csv", "railway_truth.csv", "railway_track.csv"):
+        assert (out / name).is_file()
+
+
+def test_demo_says_what_it_is_doing(demo):
+    _, _, _, stderr, _ = demo
+    for step in ("Test 1", "Test 2", "Monte Carlo", "figures", "done in"):
+        assert step in stderr
+    runs = 2 * SMOKE_SEEDS  # the CIO and the EKF on each seed
+    assert f"{runs}/{runs} runs" in stderr
+
+
+def test_table_shows_every_method_and_the_paper_figures(demo):
+    _, _, stdout, _, _ = demo
+    for label in ("CIO (aware)", "CIO (paper rule)", "EKF", "guaranteed", "paper: EKF"):
+        assert label in stdout
+    paper_row = next(line for line in stdout.splitlines() if line.startswith("paper: EKF"))
+    assert paper_row.split()[2:] == [
+        PAPER_EKF_MISSES[0],
+        PAPER_EKF_MISSES[1],
+        "-",
+        PAPER_EKF_MISSES[2],
+    ]
+
+
+@pytest.mark.parametrize("method", ["cio-aware", "cio-paper", "guaranteed"])
+def test_interval_observers_never_miss_under_uniform_noise(demo, method):
+    summary = demo[4]
+    assert set(summary["test1"][method]["misses"].values()) == {0}
+
+
+def test_ekf_misses_on_the_default_seed(demo):
+    summary = demo[4]
+    assert sum(summary["test1"]["ekf"]["misses"].values()) >= 1
+
+
+def test_guaranteed_observer_fails_on_the_position_outlier_and_the_cio_does_not(demo):
+    position = demo[4]["test2"]["position"]
+    assert position["failure"]["guaranteed"]["time"] == OUTLIER_TIME
+    assert position["failure"]["guaranteed"]["state"] == "p"
+    assert position["failure"]["cio-aware"] is None
+    assert position["failure"]["cio-paper"] is None
+
+
+def test_aware_rule_keeps_the_truth_at_the_outliers_where_the_paper_rule_misses(demo):
+    test2 = demo[4]["test2"]
+    for case, quantity in (("position", "p"), ("velocity", "v")):
+        assert test2[case]["missed_at_outlier"]["cio-paper"][quantity]
+        assert not any(test2[case]["missed_at_outlier"]["cio-aware"].values())
+
+
+def test_monte_carlo_covers_the_seeds(demo):
+    monte = demo[4]["monte_carlo"]
+    assert monte["runs"] == SMOKE_SEEDS
+    assert monte["misses"]["cio-aware"]["p"]["max"] == 0
+    assert monte["misses"]["ekf"]["p"]["max"] >= monte["misses"]["ekf"]["p"]["mean"]
+
+
+@pytest.mark.parametrize("value", [pytest.param("0", id="zero"), pytest.param("x", id="text")])
+def test_bad_seed_count_is_a_usage_error(value):
+    with contextlib.redirect_stderr(io.StringIO()), pytest.raises(SystemExit) as exit_info:
+        main(["demo", "railway", "--seeds", value])
+    assert exit_info.value.code == 2
