@@ -330,3 +330,18 @@ def test_extended_search_finds_a_relaxed_intersection_the_paper_cannot_express()
     assert (ci.lower, ci.upper) == (0.2, 1.2)
     assert ci.width < paper.width
     assert ci.risk <= objective_threshold(1 - 1e-7)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_extended_search_is_never_wider_than_the_papers_up_to_six_inputs(n):
+    rng = random.Random(300 + n)
+    for _ in range(30):
+        intervals = random_inputs(rng, n)
+        objective = rng.choice([0.99, 0.999, 1 - 1e-6])
+        try:
+            paper, _ = best_combination(intervals, objective)
+        except ObjectiveUnreachable:
+            continue
+        extended, _ = best_combination(intervals, objective, search="extended")
+        assert extended.width <= paper.width
+        assert extended.risk <= objective_threshold(objective)

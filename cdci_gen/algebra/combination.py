@@ -16,10 +16,10 @@ alternating operations, each block's inputs sorted; ``((x1 & x2) | x3)`` and
 
 :class:`CandidateTable` holds those candidates for one ``n`` (built once,
 cached at module level) as index arrays for a vectorised numpy evaluation
-and as plain tuples for a pure-Python one (faster for n <= 3, see
+and as plain tuples for a pure-Python one (faster for n <= 4, see
 ``bench/bench_combination.py``). ``search="extended"`` adds the relaxed
 intersections ``at_least(k, x1..xn)`` (:mod:`cdci_gen.algebra.kofn`); from
-n = 6 on it keeps the paper's chains over subsets of at most 3 inputs only,
+n = 7 on it keeps the paper's chains over subsets of at most 3 inputs only,
 so it stays fast where the full enumeration explodes.
 
 Reaching the objective. The objective is a float confidence ``b``; the real
@@ -64,13 +64,13 @@ PAPER_MAX_N = 7
 AWARE_MAX_N = 12
 """Largest n for ``selection="aware"``, which sums over 2^n miss patterns."""
 
-EXTENDED_FULL_MAX_N = 5
+EXTENDED_FULL_MAX_N = 6
 """Up to this n, ``search="extended"`` keeps the paper's full enumeration."""
 
 EXTENDED_CHAIN_SIZE = 3
 """Beyond ``EXTENDED_FULL_MAX_N``, ``search="extended"`` chains at most this many inputs."""
 
-PYTHON_MAX_N = 3
+PYTHON_MAX_N = 4
 """Up to this n a call is evaluated in pure Python (faster than numpy there)."""
 
 _TINY = math.ulp(0.0)
@@ -156,6 +156,8 @@ class CandidateTable:
         ``"paper"`` or ``"extended"``.
     exprs : tuple of Expr
         Every candidate's expression.
+    texts : tuple of str
+        ``str`` of each expression.
     sizes : numpy.ndarray of int, shape (C,)
         Number of inputs each candidate reads.
     rows : tuple
@@ -172,6 +174,7 @@ class CandidateTable:
     n: int
     search: str
     exprs: tuple[Expr, ...]
+    texts: tuple[str, ...]
     sizes: np.ndarray
     rows: tuple[tuple[int, tuple[tuple[bool, int], ...]], ...]
     first: np.ndarray
@@ -310,6 +313,7 @@ def candidate_table(n: int, search: str = "paper") -> CandidateTable:
         n=n,
         search=search,
         exprs=tuple(exprs),
+        texts=tuple(map(str, exprs)),
         sizes=np.array([len(o) for o, _ in chains] + [n] * len(levels), dtype=np.intp),
         rows=tuple(
             (o[0], tuple((op == "&", j) for op, j in zip(ops, o[1:], strict=True)))
@@ -382,7 +386,7 @@ def best_combination(
         narrowest that meets every input not outvoted by the others).
     search : {"paper", "extended"}
         The paper's enumeration (n <= 7), or that plus relaxed
-        intersections ``at_least(k, ...)`` (any n; from n = 6 on, chains
+        intersections ``at_least(k, ...)`` (any n; from n = 7 on, chains
         of at most 3 inputs).
 
     Returns
@@ -443,9 +447,7 @@ def best_combination(
             width = np.where(empty[idx], np.inf, hi[idx] - lo[idx])
             pos = int(np.argmin(width))
             c = plan.order[pos]
-            return CI._unchecked(float(lo[c]), float(hi[c]), plan.reported[pos]), str(
-                table.exprs[c]
-            )
+            return CI._unchecked(float(lo[c]), float(hi[c]), plan.reported[pos]), table.texts[c]
         bounds = [
             None if e else (a, b)
             for a, b, e in zip(lo[idx].tolist(), hi[idx].tolist(), empty[idx].tolist(), strict=True)
@@ -463,4 +465,4 @@ def best_combination(
             " interval(s) that reaches it is empty"
         )
     lo_c, hi_c = bounds[pos]
-    return CI._unchecked(lo_c, hi_c, plan.reported[pos]), str(table.exprs[plan.order[pos]])
+    return CI._unchecked(lo_c, hi_c, plan.reported[pos]), table.texts[plan.order[pos]]

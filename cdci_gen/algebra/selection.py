@@ -82,10 +82,12 @@ def outvoted(lowers: Sequence[float], uppers: Sequence[float]) -> list[bool]:
     n = len(lowers)
     out = []
     for i in range(n):
-        against = sum(
-            1 for j in range(n) if j != i and (uppers[j] < lowers[i] or uppers[i] < lowers[j])
-        )
-        out.append(against > n - against)
+        lo, hi = lowers[i], uppers[i]
+        against = 0
+        for j in range(n):
+            if uppers[j] < lo or hi < lowers[j]:
+                against += 1
+        out.append(2 * against > n)
     return out
 
 
@@ -118,6 +120,9 @@ def consensus_choice(
         Position in ``bounds``.
     """
     keep = [i for i, v in enumerate(outvoted(lowers, uppers)) if not v]
+    # meeting every kept input [l_i, u_i] is lo <= min u_i and max l_i <= hi
+    min_upper = min(uppers[i] for i in keep) if keep else float("inf")
+    max_lower = max(lowers[i] for i in keep) if keep else float("-inf")
     best, best_width, fallback = -1, float("inf"), -1
     for pos, b in enumerate(bounds):
         if b is None:
@@ -125,6 +130,6 @@ def consensus_choice(
         if fallback < 0:
             fallback = pos
         lo, hi = b
-        if hi - lo < best_width and all(lo <= uppers[i] and lowers[i] <= hi for i in keep):
+        if hi - lo < best_width and lo <= min_upper and max_lower <= hi:
             best, best_width = pos, hi - lo
     return best if best >= 0 else fallback
