@@ -1,0 +1,227 @@
+"""``cdci-gen observe`` (INTERFACE.md §5): outputs, and every kind of bad input.
+
+Bad input: exit status 2, one line on stderr naming the file and, where there
+is one, the line and field, no traceback, no output file.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import railway_log_writer as writer
+
+from cdci_gen.cli import main
+
+MODEL = "models/railway.py"
+HEADER = "time,channel,lower,upper,confidence"
+GOOD_ROWS = [
+    "0,Fj,210,210,1",
+    "0,gps,-2,3,0.9999",
+    "0,radar,-0.4,0.6,0.9999",
+    "0,acc1,0.20,0.30,0.9999",
+    "0,acc2,0.21,0.31,0.9999",
+    "0,acc3,0.19,0.29,0.9999",
+    "1,gps,-1,4,0.9999",
+    "1,radar,0,1,0.9999",
+]
+
+
+@pytest.fixture
+def files(tmp_path):
+    x, r = writer.track()
+    track = tmp_path / "track.csv"
+    lines = [f"{float(a)!r},{float(b)!r}\n" for a, b in zip(x, r, strict=True)]
+    track.write_text("x,y\n" + "".join(lines))
+    return tmp_path, track
+
+
+def write_log(folder: Path, lines: list[str], name: str = "data.csv") -> Path:
+    path = folder / name
+    path.write_text("".join(line + "\n" for line in lines))
+    return path
+
+
+def observe(log, track, out, *extra, model=MODEL):
+    args = ["observe", str(model), "--measurements", str(log), "--out", str(out)]
+    if track is not None:
+        args += ["--table", f"r={track}"]
+    return main([*args, *extra])
+
+
+def test_a_good_log_gives_a_row_per_state_and_reading_time(files, capsys):
+    folder, track = files
+    out = folder / "estimates.csv"
+    status = observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, out)
+    assert status == 0
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0])[:5] == ["time", "state", "lower", "upper", "confidence"]
+    assert [(r["time"], r["state"]) for r in rows] == [
+        (t, s) for t in ("0.0", "1.0") for s in ("p", "v", "alpha")
+    ]
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_plot_writes_a_png(files):
+    folder, track = files
+    png = folder / "estimates.png"
+    observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, folder / "e.csv", "--plot", str(png))
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def replace(row: int, text: str) -> list[str]:
+    lines = [HEADER, *GOOD_ROWS]
+    lines[row] = text
+    return lines
+
+
+BAD_LOGS = [
+    pytest.param(["time,channel,lower,upper", "0,gps,0,1"], "line 1, field 'confidence'",
+                 "missing column", id="missing-column"),
+    pytest.param(["time,channel,lower,lower,upper,confidence", "0,gps,0,0,1,1"],
+                 "line 1, field 'lower'", "duplicate column", id="duplicate-header"),
+    pytest.param(replace(2, "0,gps,two,3,0.9999"), "line 3, field 'lower'", "not a number",
+                 id="non-numeric-field"),
+    pytest.param(replace(2, "0,gps,nan,3,0.9999"), "line 3, field 'lower'", "not finite",
+                 id="nan-bound"),
+    pytest.param(replace(2, "0,gps,-2,inf,0.9999"), "line 3, field 'upper'", "not finite",
+                 id="infinite-bound"),
+    pytest.param(replace(2, "0,gps,3,-2,0.9999"), "line 3, field 'lower'", "> upper",
+                 id="lower-above-upper"),
+    pytest.param(replace(2, "0,gps,-2,3,0"), "line 3, field 'confidence'", r"\(0, 1\]",
+                 id="confidence-zero"),
+    pytest.param(replace(2, "0,gps,-2,3,1.5"), "line 3, field 'confidence'", r"\(0, 1\]",
+                 id="confidence-above-one"),
+    pytest.param(replace(2, "0,lidar,-2,3,0.9999"), "line 3, field 'channel'", "'lidar'",
+                 id="unknown-channel"),
+    pytest.param(replace(7, "0.5,gps,-1,4,0.9999")[:8] + ["0.2,radar,0,1,0.9999"],
+                 "line 9, field 'time'", "before", id="time-backwards"),
+    pytest.param([], "data.csv", "empty file", id="empty-file"),
+    pytest.param([r for r in [HEADER, *GOOD_ROWS] if not r.startswith("0,Fj")],
+                 "field 'time'", "'Fj'", id="input-missing-before-use"),
+]
+
+
+@pytest.mark.parametrize(("lines", "where", "what"), BAD_LOGS)
+def test_a_bad_log_exits_2_naming_file_line_and_field(files, capsys, lines, where, what):
+    folder, track = files
+    log = write_log(folder, lines)
+    out = folder / "estimates.csv"
+    assert observe(log, track, out) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert str(log) in err and where in err
+    assert pytest.importorskip("re").search(what, err)
+    assert not out.exists()
+    assert sorted(p.name for p in folder.iterdir()) == ["data.csv", "track.csv"]
+
+
+BAD_MODEL = """\
+import sympy as sp
+from cdci_gen import Model
+
+x, k = sp.symbols("x k")
+model = Model(name="bad", states=[x], rhs=[k * x])
+"""
+
+SYNTAX_ERROR = "model = (\n"
+
+NO_SCENARIO = """\
+import sympy as sp
+from cdci_gen import Model
+
+x = sp.Symbol("x")
+model = Model(name="plain", states=[x], rhs=[-x])
+"""
+
+
+@pytest.mark.parametrize(
+    ("source", "what"),
+    [
+        pytest.param(None, "no such model file", id="missing-model-file"),
+        pytest.param(BAD_MODEL, "'k'", id="model-fails-to-build"),
+        pytest.param(SYNTAX_ERROR, "syntax error", id="model-syntax-error"),
+        pytest.param(NO_SCENARIO, "no 'scenario'", id="model-without-scenario"),
+    ],
+)
+def test_a_bad_model_file_exits_2_naming_it(files, capsys, source, what):
+    folder, track = files
+    model = folder / "model.py"
+    if source is not None:
+        model.write_text(source)
+    out = folder / "estimates.csv"
+    assert observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, out, model=model) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert what in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("table", "what"),
+    [
+        pytest.param("missing", "no such file", id="missing-table-file"),
+        pytest.param(None, "table 'r' has no data", id="table-not-given"),
+        pytest.param("bad-spec", "NAME=FILE", id="table-option-malformed"),
+        pytest.param("unknown-name", "'q' is not a table", id="table-unknown-name"),
+    ],
+)
+def test_a_bad_table_exits_2_naming_it(files, capsys, table, what):
+    folder, track = files
+    log = write_log(folder, [HEADER, *GOOD_ROWS])
+    out = folder / "estimates.csv"
+    args = ["observe", MODEL, "--measurements", str(log), "--out", str(out)]
+    if table == "missing":
+        args += ["--table", f"r={folder / 'absent.csv'}"]
+    elif table == "bad-spec":
+        args += ["--table", str(track)]
+    elif table == "unknown-name":
+        args += ["--table", f"r={track}", "--table", f"q={track}"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and what in err
+    assert not out.exists()
+
+
+def test_a_result_condition_exits_1_and_keeps_the_estimates_before_it(files, capsys):
+    folder, track = files
+    lines = [HEADER, *GOOD_ROWS[:6], "1,gps,500,505,0.9999", "2,gps,0,5,0.9999"]
+    out = folder / "estimates.csv"
+    status = observe(write_log(folder, lines), track, out, "--correction", "intersection")
+    assert status == 1
+    assert "empty_intersection at t=1.0 in 'p'" in capsys.readouterr().err
+    with out.open() as handle:
+        assert {r["time"] for r in csv.DictReader(handle)} == {"0.0"}
+
+
+def test_a_model_outside_models_gets_its_predictor_generated_into_the_cache(
+    files, capsys, monkeypatch
+):
+    folder, track = files
+    monkeypatch.setenv("CDCI_GEN_CACHE", str(folder / "cache"))
+    model = folder / "railway.py"
+    shutil.copy(MODEL, model)
+    out = folder / "estimates.csv"
+    assert observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, out, model=model) == 0
+    assert "generating" in capsys.readouterr().err
+    assert list((folder / "cache" / "generated").glob("*/railway.py"))
+
+
+def test_the_console_script_reports_bad_input_in_one_line(files):
+    folder, track = files
+    log = write_log(folder, replace(2, "0,gps,-2,3,2"))
+    out = folder / "estimates.csv"
+    done = subprocess.run(
+        [sys.executable, "-m", "cdci_gen", "observe", MODEL, "--measurements", str(log),
+         "--table", f"r={track}", "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert "line 3, field 'confidence'" in done.stderr
+    assert not out.exists()
