@@ -1,14 +1,17 @@
 """`cdci-gen demo railway`: a smoke run with few seeds, and what its results must show."""
 
 import contextlib
+import csv
 import io
 import json
+from pathlib import Path
 
 import pytest
 
 from cdci_gen.cli import main
 from cdci_gen.studies.railway.figures import FIGURE_FILES
 
+ROOT = Path(__file__).resolve().parents[1]
 SMOKE_SEEDS = 4
 PAPER_EKF_MISSES = ("8", "10", "32")  # p, v, acceleration, section 5.1
 OUTLIER_TIME = 25.0
@@ -94,3 +97,30 @@ def test_bad_seed_count_is_a_usage_error(value):
     with contextlib.redirect_stderr(io.StringIO()), pytest.raises(SystemExit) as exit_info:
         main(["demo", "railway", "--seeds", value])
     assert exit_info.value.code == 2
+
+
+def test_demo_log_runs_through_cdci_gen_observe_and_the_truth_stays_inside(demo, tmp_path):
+    out = demo[1]
+    estimates = tmp_path / "estimates.csv"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        status = main(
+            [
+                "observe",
+                str(ROOT / "models" / "railway.py"),
+                "--measurements",
+                str(out / "railway_log.csv"),
+                "--table",
+                f"r={out / 'railway_track.csv'}",
+                "--out",
+                str(estimates),
+            ]
+        )
+    assert status == 0
+    with (out / "railway_truth.csv").open() as handle:
+        truth = {float(row["time"]): row for row in csv.DictReader(handle)}
+    with estimates.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert {float(row["time"]) for row in rows} == set(truth)
+    for row in rows:
+        value = float(truth[float(row["time"])][row["state"]])
+        assert float(row["lower"]) <= value <= float(row["upper"]), row
