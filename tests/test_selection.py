@@ -123,6 +123,10 @@ def test_monte_carlo_aware_rule_holds_its_claim():
         pytest.param([0.0, 5.0], [1.0, 6.0], [False, False], id="two-disjoint-neither"),
         pytest.param([0.0, 0.2, 5.0], [1.0, 1.2, 6.0], [False, False, True], id="two-outvote-one"),
         pytest.param([0.0, 0.5, 1.0], [1.0, 1.5, 2.0], [False] * 3, id="all-agree"),
+        pytest.param([0.0, 2.0, 4.0], [1.0, 3.0, 5.0], [False] * 3, id="three-pairwise-disjoint"),
+        pytest.param(
+            [0.0, 2.0, 4.0, 10.0], [5.0, 4.5, 5.0, 11.0], [False, False, False, True], id="majority"
+        ),
         pytest.param([0.0, 0.1, 5.0, 5.1], [1.0, 1.1, 6.0, 6.1], [False] * 4, id="two-against-two"),
     ],
 )

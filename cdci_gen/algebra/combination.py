@@ -47,7 +47,11 @@ import numpy as np
 from cdci_gen.algebra.interval import CI
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.algebra.rules import AtLeast, Expr, Leaf, Op, miss_patterns, pattern_probabilities
-from cdci_gen.algebra.selection import consensus_choice, eligible_family
+from cdci_gen.algebra.selection import (
+    consensus_choice,
+    consensus_choice_arrays,
+    eligible_family,
+)
 from cdci_gen.errors import ConfidenceError, ObjectiveUnreachable
 
 __all__ = [
@@ -439,19 +443,21 @@ def best_combination(
         )
     table = candidate_table(n, search)
     if n <= PYTHON_MAX_N:
-        bounds = table.bounds_python(plan.order, lowers, uppers)
+        pos, chosen = _choose_python(table, plan, selection, lowers, uppers)
     else:
-        lo, hi, empty = table.bounds_numpy(lowers, uppers)
-        idx = plan.order_array
-        if selection == "paper":
-            width = np.where(empty[idx], np.inf, hi[idx] - lo[idx])
-            pos = int(np.argmin(width))
-            c = plan.order[pos]
-            return CI._unchecked(float(lo[c]), float(hi[c]), plan.reported[pos]), table.texts[c]
-        bounds = [
-            None if e else (a, b)
-            for a, b, e in zip(lo[idx].tolist(), hi[idx].tolist(), empty[idx].tolist(), strict=True)
-        ]
+        pos, chosen = _choose_numpy(table, plan, selection, lowers, uppers)
+    if chosen is None:
+        raise ObjectiveUnreachable(
+            f"objective confidence {float(objective)!r}: every combination of the {n}"
+            " interval(s) that reaches it is empty"
+        )
+    return CI._unchecked(chosen[0], chosen[1], plan.reported[pos]), table.texts[plan.order[pos]]
+
+
+def _choose_python(
+    table: CandidateTable, plan: _Plan, selection: str, lowers: list, uppers: list
+) -> tuple[int, tuple[float, float] | None]:
+    bounds = table.bounds_python(plan.order, lowers, uppers)
     if selection == "paper":
         pos, best_width = -1, math.inf
         for p, b in enumerate(bounds):
@@ -459,10 +465,17 @@ def best_combination(
                 pos, best_width = p, b[1] - b[0]
     else:
         pos = consensus_choice(bounds, lowers, uppers)
-    if pos < 0:
-        raise ObjectiveUnreachable(
-            f"objective confidence {float(objective)!r}: every combination of the {n}"
-            " interval(s) that reaches it is empty"
-        )
-    lo_c, hi_c = bounds[pos]
-    return CI._unchecked(lo_c, hi_c, plan.reported[pos]), table.texts[plan.order[pos]]
+    return pos, (None if pos < 0 else bounds[pos])
+
+
+def _choose_numpy(
+    table: CandidateTable, plan: _Plan, selection: str, lowers: list, uppers: list
+) -> tuple[int, tuple[float, float] | None]:
+    lo, hi, empty = table.bounds_numpy(lowers, uppers)
+    idx = plan.order_array
+    lo, hi, empty = lo[idx], hi[idx], empty[idx]
+    if selection == "paper":
+        pos = -1 if empty.all() else int(np.argmin(np.where(empty, np.inf, hi - lo)))
+    else:
+        pos = consensus_choice_arrays(lo, hi, empty, lowers, uppers)
+    return pos, (None if pos < 0 else (float(lo[pos]), float(hi[pos])))

@@ -29,7 +29,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["consensus_choice", "eligible_family", "outvoted"]
+__all__ = [
+    "consensus_choice",
+    "consensus_choice_arrays",
+    "consensus_window",
+    "eligible_family",
+    "outvoted",
+]
 
 
 def eligible_family(
@@ -72,23 +78,37 @@ def eligible_family(
 
 
 def outvoted(lowers: Sequence[float], uppers: Sequence[float]) -> list[bool]:
-    """Which inputs are outvoted: the inputs disjoint from it outnumber its supporters.
+    """Which inputs are outvoted by a strict majority that agrees without them.
 
-    Input ``i`` is outvoted when the number of inputs disjoint from it
-    exceeds the number of inputs meeting it, itself included. Two disjoint
-    inputs outvote neither; two agreeing inputs outvote a third disjoint
-    from both.
+    Input ``i`` is outvoted when more than half of all the inputs share a
+    common point and are all disjoint from ``i``. Two disjoint inputs
+    outvote neither; three pairwise disjoint ones outvote none; two agreeing
+    inputs outvote a third disjoint from both. Members of such a majority
+    are never outvoted themselves, so some input always remains.
     """
     n = len(lowers)
     out = []
     for i in range(n):
         lo, hi = lowers[i], uppers[i]
-        against = 0
-        for j in range(n):
-            if uppers[j] < lo or hi < lowers[j]:
-                against += 1
-        out.append(2 * against > n)
+        against = [j for j in range(n) if uppers[j] < lo or hi < lowers[j]]
+        depth = 0
+        if 2 * len(against) > n:
+            for j in against:
+                x = lowers[j]
+                covered = sum(1 for m in against if lowers[m] <= x <= uppers[m])
+                depth = max(depth, covered)
+        out.append(2 * depth > n)
     return out
+
+
+def consensus_window(lowers: Sequence[float], uppers: Sequence[float]) -> tuple[float, float]:
+    """``(max l_i, min u_i)`` over the inputs not :func:`outvoted`.
+
+    A candidate ``[lo, hi]`` meets every such input exactly when
+    ``lo <= min u_i`` and ``max l_i <= hi``.
+    """
+    keep = [i for i, v in enumerate(outvoted(lowers, uppers)) if not v]
+    return max(lowers[i] for i in keep), min(uppers[i] for i in keep)
 
 
 def consensus_choice(
@@ -117,12 +137,9 @@ def consensus_choice(
     Returns
     -------
     int
-        Position in ``bounds``.
+        Position in ``bounds``; -1 when every member is empty.
     """
-    keep = [i for i, v in enumerate(outvoted(lowers, uppers)) if not v]
-    # meeting every kept input [l_i, u_i] is lo <= min u_i and max l_i <= hi
-    min_upper = min(uppers[i] for i in keep) if keep else float("inf")
-    max_lower = max(lowers[i] for i in keep) if keep else float("-inf")
+    max_lower, min_upper = consensus_window(lowers, uppers)
     best, best_width, fallback = -1, float("inf"), -1
     for pos, b in enumerate(bounds):
         if b is None:
@@ -133,3 +150,19 @@ def consensus_choice(
         if hi - lo < best_width and lo <= min_upper and max_lower <= hi:
             best, best_width = pos, hi - lo
     return best if best >= 0 else fallback
+
+
+def consensus_choice_arrays(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    empty: np.ndarray,
+    lowers: Sequence[float],
+    uppers: Sequence[float],
+) -> int:
+    """:func:`consensus_choice` on arrays of member bounds (same result, vectorised)."""
+    max_lower, min_upper = consensus_window(lowers, uppers)
+    ok = ~empty & (lo <= min_upper) & (hi >= max_lower)
+    if ok.any():
+        return int(np.argmin(np.where(ok, hi - lo, np.inf)))
+    nonempty = np.flatnonzero(~empty)
+    return int(nonempty[0]) if nonempty.size else -1
