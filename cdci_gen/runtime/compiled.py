@@ -212,6 +212,12 @@ static int rhs(ctx_t* c, const double* y, double* dy) {
   return 0;
 }
 
+/* rhs at a stage state; an overflowed stage state is a divergence (3) */
+static int stage(ctx_t* c, const double* y, double* dy) {
+  for (int i = 0; i < 2 * N_X; ++i) if (!isfinite(y[i])) { c->info[3] = c->t; return 3; }
+  return rhs(c, y, dy);
+}
+
 static double err_norm(const double* err, const double* y, const double* y_new,
                        double rtol, double atol) {
   double m = 0.0;
@@ -271,7 +277,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     }
   }
   double t = t0, min_step = @MIN_STEP_FRACTION@ * span;
-  int after_reject = 0;
+  int after_reject = 0, stage_code = 0;
   while (t < t1) {
     if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
     int last = (t + h >= t1) || (t1 - (t + h) < min_step);
@@ -285,7 +291,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
         for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
         tmp[i] = y[i] + h * acc;
       }
-      code = rhs(&c, tmp, k[s]);
+      code = stage(&c, tmp, k[s]);
       if (code) failed = 1;
     }
     if (!failed) {
@@ -294,11 +300,12 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
         for (r = 0; r < 6; ++r) acc += RK_B[r] * k[r][i];
         y_new[i] = y[i] + h * acc;
       }
-      code = rhs(&c, y_new, k[6]);
+      code = stage(&c, y_new, k[6]);
       if (code) failed = 1;
     }
     if (failed) {
       evaluations += 7;
+      stage_code = code;
       if (h <= min_step) goto done;
       rejected += 1;
       h *= @FAIL_FACTOR@;
@@ -321,13 +328,18 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
       if (after_reject && factor > 1.0) factor = 1.0;
       after_reject = 0;
+      if (factor > 1.0) stage_code = 0;
       h *= factor;
     } else {
       rejected += 1;
       double factor = @SAFETY@ * pow(norm, -1.0 / 5.0);
       h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
       after_reject = 1;
-      if (h < min_step) { c.info[3] = t; code = 5; goto done; }
+    }
+    if (t < t1 && h < min_step) {
+      /* driven to a negligible step: by failing stages (report why) or a blow-up */
+      if (stage_code) { code = stage_code; goto done; }
+      c.info[3] = t; code = 5; goto done;
     }
   }
   code = 0;

@@ -12,10 +12,14 @@ What is and is not guaranteed
     validated integrator). As a hedge the result is reported with a margin,
     the sum over accepted steps of the absolute local error estimates per
     component, which callers widen the bounds by. With the default
-    tolerances the result agrees with a tight reference solution (scipy's
-    ``solve_ivp`` at rtol 1e-12) to about 1e-9 relative over a second of the
-    railway, kinks of min/max included (the controller shrinks the step at a
-    kink, where the estimate grows).
+    tolerances (rtol 1e-11, atol 1e-13) the result agrees with a tight
+    reference solution (scipy's ``solve_ivp``, DOP853 at rtol 1e-12/1e-13)
+    to about 1e-9 relative over a second of the railway, including a box
+    crossing a dozen table breakpoints (kinks where a min or max switches
+    branch). Kinks are the weak spot: the embedded estimate of a step that
+    straddles one can understate its error, which is why the defaults are
+    tighter than the 1e-8 agreement asked of them (at rtol 1e-10, atol 1e-12
+    the same railway case was off by 8e-8).
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
@@ -104,8 +108,8 @@ def dopri45(
     t1: float,
     y0: np.ndarray,
     *,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float = 1e-11,
+    atol: float = 1e-13,
     max_steps: int = 100_000,
 ) -> tuple[np.ndarray, np.ndarray, Stats]:
     """Integrate dy/dt = rhs(y) (autonomous) from t0 to t1 > t0.
@@ -157,6 +161,7 @@ def dopri45(
     min_step = MIN_STEP_FRACTION * span
     after_reject = False
     k = np.empty((7, y.size))
+    stage_error: CdciError | None = None  # the last stage failure since the step last grew
     while t < t1:
         if accepted + rejected >= max_steps:
             raise DivergenceError(
@@ -168,11 +173,12 @@ def dopri45(
         k[0] = f
         try:
             for s in range(1, 6):
-                k[s] = _finite(rhs(y + h * (np.asarray(A[s]) @ k[:s])), t)
-            y_new = y + h * (np.asarray(B) @ k[:6])
-            k[6] = _finite(rhs(y_new), t)
-        except CdciError:
+                k[s] = _stage(rhs, y + h * _combine(A[s], k), t)
+            y_new = y + h * _combine(B, k)
+            k[6] = _stage(rhs, y_new, t)
+        except CdciError as err:
             evaluations += 7
+            stage_error = err
             if h <= min_step:
                 raise
             rejected += 1
@@ -180,7 +186,7 @@ def dopri45(
             after_reject = True
             continue
         evaluations += 6
-        err = h * (np.asarray(E) @ k)
+        err = h * _combine(E, k)
         norm = error_norm(err, y, y_new, rtol, atol)
         if norm <= 1.0:
             t = t1 if last else t + h
@@ -192,17 +198,41 @@ def dopri45(
             if after_reject:
                 factor = min(1.0, factor)
             after_reject = False
+            if factor > 1.0:
+                stage_error = None
             h *= factor
         else:
             rejected += 1
             h *= max(MIN_FACTOR, SAFETY * norm ** (-1 / 5))
             after_reject = True
-            if h < min_step:
-                raise DivergenceError(
-                    f"the step size fell below {min_step!r} s at t = {t!r} "
-                    "(the bound dynamics are too stiff or discontinuous)"
-                )
+        if t < t1 and h < min_step:
+            # Driven to a negligible step: by stages that fail (report why) or by
+            # a blow-up or stiffness.
+            raise stage_error if stage_error is not None else _underflow(min_step, t)
     return y, margin, Stats(accepted, rejected, evaluations)
+
+
+def _underflow(min_step: float, t: float) -> DivergenceError:
+    return DivergenceError(
+        f"the step size fell below {min_step!r} s at t = {t!r} (the bounds blow up, "
+        "or the bound dynamics are too stiff or discontinuous)"
+    )
+
+
+def _combine(weights: tuple[float, ...], k: np.ndarray) -> np.ndarray:
+    """Sum of weights[r] * k[r], accumulated in the order the C driver uses."""
+    acc = np.zeros(k.shape[1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        for r, w in enumerate(weights):
+            acc += w * k[r]
+    return acc
+
+
+def _stage(rhs: Callable[[np.ndarray], np.ndarray], y: np.ndarray, t: float) -> np.ndarray:
+    """rhs at a stage state; an overflowed stage state is a divergence."""
+    if not np.all(np.isfinite(y)):
+        raise DivergenceError(f"the bounds overflow near t = {t!r}: {y.tolist()}")
+    return _finite(rhs(y), t)
 
 
 def _finite(dy: np.ndarray, t: float) -> np.ndarray:

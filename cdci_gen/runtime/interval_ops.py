@@ -24,17 +24,20 @@ Exactness
     below the widening.
 
 Floating point (outward widening)
-    Results of correctly rounded operations (``+ - * /``, ``sqrt``, squares)
-    are widened by one ulp in numpy (``np.nextafter``) and by a relative
-    ``2**-50`` (about four ulps) in CasADi, which has no ``nextafter``.
-    Results of libm functions (``exp log sin cos tan atan asin acos`` and
-    ``pow``), whose error is a few ulps (glibc documents at most 1-2, numpy's
-    SIMD kernels at most 4), are widened by a relative ``2**-49`` (about
-    eight ulps) and, in numpy, one more ulp. Known limit: a result that
-    underflows to a subnormal is widened only by the numpy ulp step.
-    Exact operations (``neg abs min2 max2 hull``) are not widened. Ranges are
-    clamped to the function's true range where that is sound (``sin, cos`` to
-    [-1, 1], ``exp`` and even powers to >= 0).
+    Both backends widen with the same formulas, so that they give the same
+    bits and the compiled and Python paths agree. The lower end ``x`` of a
+    correctly rounded operation (``+ - * /``, ``sqrt``, squares; error at
+    most half an ulp) becomes ``min(x (1 - 2**-50), x (1 + 2**-50)) - tiny``,
+    at least 3.5 ulps further out after the rounding of the widening itself;
+    that of a libm function (``exp log sin cos tan atan asin acos`` and
+    ``pow``, whose errors are a few ulps: glibc documents at most 1-2, and
+    numpy's SIMD kernels at most 4) uses ``2**-49`` (at least 7.5 ulps). The
+    upper end symmetrically. ``tiny`` is the smallest subnormal, so results
+    that underflow are widened too (``x (1 +- c)`` alone would not move
+    them); the widening of infinite ends is a no-op. Exact operations
+    (``neg abs min2 max2 hull``) are not widened. Ranges are clamped to the
+    function's true range where that is sound (``sin, cos`` to [-1, 1],
+    ``exp`` and even powers to >= 0).
 
 Where a function is undefined on part of a box
     Errors (numpy: :class:`cdci_gen.errors.BoundingError` naming the
@@ -76,6 +79,7 @@ Interval = tuple[Any, Any]
 
 _REL_EXACT = 2.0**-50
 _REL_LIBM = 2.0**-49
+_TINY = 5e-324  # the smallest subnormal: widens results that underflow
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = 0.5 * math.pi
 
@@ -131,16 +135,16 @@ class _NumpyBackend:
         return np.where(np.isnan(p), 0.0, p)
 
     def down_exact(self, x: Any) -> Any:
-        return np.nextafter(x, -np.inf)
+        return np.minimum(x * (1.0 - _REL_EXACT), x * (1.0 + _REL_EXACT)) - _TINY
 
     def up_exact(self, x: Any) -> Any:
-        return np.nextafter(x, np.inf)
+        return np.maximum(x * (1.0 - _REL_EXACT), x * (1.0 + _REL_EXACT)) + _TINY
 
     def down_libm(self, x: Any) -> Any:
-        return np.nextafter(np.minimum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)), -np.inf)
+        return np.minimum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)) - _TINY
 
     def up_libm(self, x: Any) -> Any:
-        return np.nextafter(np.maximum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)), np.inf)
+        return np.maximum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)) + _TINY
 
     def guard(self, bad: Any, name: str, lo: Any, hi: Any, reason: str) -> Any:
         bad = np.asarray(bad)
@@ -198,10 +202,10 @@ class _CasadiBackend:
         return a * b
 
     def _down(self, x: Any, rel: float) -> Any:
-        return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel))
+        return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
 
     def _up(self, x: Any, rel: float) -> Any:
-        return self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel))
+        return self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
 
     def down_exact(self, x: Any) -> Any:
         return self._down(x, _REL_EXACT)

@@ -225,12 +225,15 @@ class Predictor:
                     )
                 batch = (a.shape[0],)
             arrays.append(a)
-        arrays = [np.broadcast_to(a, (*batch, a.shape[-1])) for a in arrays]
+        if batch:
+            arrays = [
+                a if a.ndim == 2 else np.broadcast_to(a, (*batch, a.shape[-1])) for a in arrays
+            ]
         for k in (0, 2, 4):
-            (label, _, names), lo, hi = specs[k], arrays[k], arrays[k + 1]
-            bad = np.argwhere(~(lo <= hi))
-            if bad.size:
-                idx = tuple(bad[0])
+            lo, hi = arrays[k], arrays[k + 1]
+            if not (lo <= hi).all():
+                label, names = specs[k][0], specs[k][2]
+                idx = tuple(np.argwhere(~(lo <= hi))[0])
                 raise BoundingError(
                     f"the interval of '{names[idx[-1]]}' is empty or NaN: "
                     f"[{lo[idx]!r}, {hi[idx]!r}] ({label[:-3]}_lo > {label[:-3]}_hi)"
@@ -357,8 +360,8 @@ class Predictor:
         th_hi: Any,
         tables: dict[str, Any] | None = None,
         *,
-        rtol: float = 1e-10,
-        atol: float = 1e-12,
+        rtol: float = 1e-11,
+        atol: float = 1e-13,
         max_steps: int = 100_000,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the bound dynamics from t0 to t1, inputs held constant.
@@ -375,7 +378,7 @@ class Predictor:
         accepted steps' local error estimates, a hedge, not a proof. With the
         defaults the result agrees with scipy's ``solve_ivp`` (rtol 1e-12) on
         the same system to about 1e-9 relative over 1 s, across kinks where
-        a min or max switches branch.
+        a min or max switches branch (see :mod:`cdci_gen.runtime.integrate`).
 
         Parameters
         ----------
@@ -489,8 +492,8 @@ class Predictor:
                 f"the integrator used its {max_steps} steps before t1 = {t1!r} (at t = {t_fail!r})"
             )
         raise DivergenceError(
-            f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} "
-            "(the bound dynamics are too stiff or discontinuous)"
+            f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} (the bounds "
+            "blow up, or the bound dynamics are too stiff or discontinuous)"
         )
 
 

@@ -1,0 +1,267 @@
+"""Specification of loading and evaluating generated predictors (runtime/predictor.py)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+import pytest
+
+from cdci_gen.errors import BoundingError, GenerationError, InputFileError, TableError
+from cdci_gen.runtime import compiled as cpath
+from cdci_gen.runtime import load_predictor
+from cdci_gen.runtime import predictor as predictor_module
+from cdci_gen.runtime.tables import Table
+
+ROOT = Path(__file__).resolve().parents[1]
+RAILWAY = ROOT / "generated" / "railway.py"
+VESSEL = ROOT / "generated" / "vessel.py"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+DECAY = FIXTURES / "decay.py"
+
+# Table 1 of the paper (Eurostar, 20 vehicles): M (t), A (kN), B (t/s), C (t/m), g (m/s^2)
+M, A, B, C, G = 816.0, 4.82, 0.23508, 0.013608, 10.0
+THETA = np.array([M, A, B, C, G])
+# Initial box of section 4.2.3: p (m), v (m/s), alpha (rad)
+X_LO = np.array([-10.0, 0.0, -0.05])
+X_HI = np.array([10.0, 0.1, 0.05])
+FJ = np.array([100.0]), np.array([110.0])
+TRACK_X = np.linspace(-1000.0, 5000.0, 601)
+TRACK = {"r": (TRACK_X, 1e-4 * np.sin(TRACK_X / 300.0))}
+
+needs_cc = pytest.mark.skipif(cpath.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture(scope="module")
+def railway():
+    return load_predictor(RAILWAY)
+
+
+def test_names_and_metadata_follow_the_generated_module(railway):
+    assert railway.states == ("p", "v", "alpha")
+    assert railway.inputs == ("Fj",)
+    assert railway.parameters == ("M", "A", "B", "C", "g")
+    assert railway.tables == ("r",)
+    assert railway.derived_names == ("acceleration",)
+    assert railway.report and all(isinstance(line, str) for line in railway.report)
+    lo, hi = railway.state_domain
+    assert lo.shape == hi.shape == (3,)
+    assert lo[0] == -np.inf and lo[1] == 0.0 and hi[2] >= math.pi / 2
+
+
+def test_a_missing_file_is_an_input_file_error(tmp_path):
+    with pytest.raises(InputFileError, match="nowhere.py"):
+        load_predictor(tmp_path / "nowhere.py")
+
+
+def test_a_file_with_a_syntax_error_names_its_line(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("MODEL = 'x'\ndef bounds(:\n")
+    with pytest.raises(InputFileError, match="line 2") as err:
+        load_predictor(bad)
+    assert "bad.py" in str(err.value)
+
+
+def test_a_file_that_fails_to_import_is_an_input_file_error(tmp_path):
+    bad = tmp_path / "raises.py"
+    bad.write_text("raise RuntimeError('boom')\n")
+    with pytest.raises(InputFileError, match="boom"):
+        load_predictor(bad)
+
+
+def test_a_module_missing_contract_names_is_an_input_file_error(tmp_path):
+    bad = tmp_path / "partial.py"
+    bad.write_text("MODEL = 'partial'\nSTATES = ('x',)\n")
+    with pytest.raises(InputFileError, match="missing INPUTS.*bounds"):
+        load_predictor(bad)
+
+
+def test_batched_bounds_equal_row_by_row_bounds(railway):
+    rng = np.random.default_rng(3)
+    n_boxes = 50
+    centre = np.column_stack(
+        [
+            rng.uniform(-500, 4000, n_boxes),
+            rng.uniform(0, 80, n_boxes),
+            rng.uniform(-0.1, 0.1, n_boxes),
+        ]
+    )
+    half = rng.uniform(0, 1, (n_boxes, 3)) * [10.0, 1.0, 0.01]
+    x_lo, x_hi = centre - half, centre + half
+    x_lo[:, 1] = np.maximum(x_lo[:, 1], 0.0)
+    dlo, dhi = railway.bounds_rhs(x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+    assert dlo.shape == dhi.shape == (n_boxes, 3)
+    for k in range(n_boxes):
+        one_lo, one_hi = railway.bounds_rhs(x_lo[k], x_hi[k], *FJ, THETA, THETA, TRACK)
+        np.testing.assert_array_equal(one_lo, dlo[k])
+        np.testing.assert_array_equal(one_hi, dhi[k])
+
+
+def test_bounds_enclose_the_rates_of_points_on_each_face(railway):
+    rng = np.random.default_rng(4)
+    dlo, dhi = railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, TRACK)
+    for side, bound in (("lo", dlo), ("hi", dhi)):
+        for i in range(3):
+            x = rng.uniform(X_LO, X_HI, (500, 3))
+            x[:, i] = X_LO[i] if side == "lo" else X_HI[i]
+            fj = rng.uniform(*FJ, 500)
+            r = np.interp(x[:, 0], *TRACK["r"])
+            f = np.column_stack(
+                [
+                    x[:, 1],
+                    (fj - A - B * x[:, 1] - C * x[:, 1] ** 2) / M - G * np.sin(x[:, 2]),
+                    r * x[:, 1],
+                ]
+            )[:, i]
+            assert np.all(bound[i] <= f) if side == "lo" else np.all(f <= bound[i])
+
+
+@pytest.mark.parametrize(
+    "empty",
+    [
+        pytest.param((), id="tuple"),
+        pytest.param(np.zeros(0), id="shape-0"),
+        pytest.param([], id="list"),
+    ],
+)
+def test_a_model_without_inputs_or_parameters_takes_empty_arrays(empty):
+    decay = load_predictor(DECAY)
+    dlo, dhi = decay.bounds_rhs([1.0], [2.0], empty, empty, empty, empty)
+    assert (dlo[0], dhi[0]) == (-1.0, -2.0)
+
+
+def test_empty_inputs_in_a_batch_take_shape_n_by_0():
+    decay = load_predictor(DECAY)
+    dlo, dhi = decay.bounds_rhs([[1.0], [3.0]], [[2.0], [4.0]], np.zeros((2, 0)), (), (), ())
+    np.testing.assert_array_equal(dlo[:, 0], [-1.0, -3.0])
+    np.testing.assert_array_equal(dhi[:, 0], [-2.0, -4.0])
+
+
+def test_a_missing_table_is_a_table_error_naming_it(railway):
+    with pytest.raises(TableError, match="table 'r' is needed"):
+        railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA)
+
+
+def test_an_unknown_table_is_a_table_error(railway):
+    with pytest.raises(TableError, match="unknown table 'q'"):
+        railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, {**TRACK, "q": TRACK["r"]})
+
+
+def test_a_box_beyond_the_track_names_the_table_and_interval(railway):
+    x_lo, x_hi = X_LO + [5000.0, 0, 0], X_HI + [5000.0, 0, 0]
+    with pytest.raises(TableError, match=r"'r' queried on \[4990\.0, 5010\.0\]"):
+        railway.bounds_rhs(x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+
+
+def test_a_prepared_table_gives_the_same_bounds_as_its_data(railway):
+    table = Table(*TRACK["r"], name="r")
+    a = railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, TRACK)
+    b = railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, {"r": table})
+    np.testing.assert_array_equal(a, b)
+
+
+def test_a_table_pair_is_preprocessed_once_per_predictor():
+    built = []
+
+    class CountingTable(Table):
+        def __init__(self, *args, **kwargs):
+            built.append(args)
+            super().__init__(*args, **kwargs)
+
+    pred = load_predictor(RAILWAY)
+    with mock.patch.object(predictor_module, "Table", CountingTable):
+        for _ in range(3):
+            pred.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, TRACK)
+        assert len(built) == 1
+        pred.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, {"r": (TRACK_X, -TRACK["r"][1])})
+        assert len(built) == 2
+
+
+@pytest.mark.parametrize(
+    ("x_lo", "message"),
+    [
+        pytest.param(np.zeros(4), r"x_lo has shape \(4,\)", id="wrong-length"),
+        pytest.param(np.zeros((2, 2, 3)), r"x_lo has shape \(2, 2, 3\)", id="3-d"),
+        pytest.param(np.array([-10.0, 0.2, -0.05]), "'v' is empty", id="empty-interval"),
+    ],
+)
+def test_malformed_boxes_are_bounding_errors(railway, x_lo, message):
+    with pytest.raises(BoundingError, match=message):
+        railway.bounds_rhs(x_lo, X_HI, *FJ, THETA, THETA, TRACK)
+
+
+def test_batches_of_different_sizes_are_rejected(railway):
+    with pytest.raises(BoundingError, match="rows"):
+        railway.bounds_rhs(np.tile(X_LO, (3, 1)), np.tile(X_HI, (2, 1)), *FJ, THETA, THETA, TRACK)
+
+
+def test_derived_slope_encloses_the_slope_of_every_consistent_point(railway):
+    rng = np.random.default_rng(5)
+    a_lo, a_hi = -0.1, 0.05
+    lo, hi = railway.derived("acceleration", X_LO, X_HI, *FJ, THETA, THETA, a_lo, a_hi, TRACK)
+    v = rng.uniform(X_LO[1], X_HI[1], 2000)
+    fj = rng.uniform(*FJ, 2000)
+    a = rng.uniform(a_lo, a_hi, 2000)
+    alpha = np.arcsin((fj - A - B * v - C * v**2 - M * a) / (G * M))
+    assert lo <= alpha.min() and alpha.max() <= hi
+
+
+def test_an_unknown_derived_reading_is_a_bounding_error(railway):
+    with pytest.raises(BoundingError, match="no derived reading 'speed'"):
+        railway.derived("speed", X_LO, X_HI, *FJ, THETA, THETA, 0.0, 0.0, TRACK)
+
+
+@needs_cc
+def test_the_compiled_path_is_used_where_a_compiler_exists():
+    assert load_predictor(RAILWAY).compiled
+    assert not load_predictor(RAILWAY, compile=False).compiled
+
+
+def test_requiring_the_compiled_path_of_a_non_compilable_module_fails(tmp_path):
+    module = tmp_path / "decay_interpreted.py"
+    module.write_text(DECAY.read_text().replace("COMPILABLE = True", "COMPILABLE = False"))
+    assert not load_predictor(module).compiled
+    with pytest.raises(GenerationError, match="compiled path was required"):
+        load_predictor(module, compile=True).compiled  # noqa: B018
+
+
+@needs_cc
+def test_compiled_libraries_are_cached_by_content(tmp_path, monkeypatch):
+    monkeypatch.setenv("CDCI_GEN_CACHE", str(tmp_path / "cache"))
+    assert load_predictor(DECAY).compiled
+    libraries = sorted((tmp_path / "cache").glob("decay-*.so"))
+    assert len(libraries) == 1
+    assert load_predictor(DECAY).compiled
+    assert sorted((tmp_path / "cache").glob("decay-*.so")) == libraries
+    edited = tmp_path / "decay.py"
+    edited.write_text(DECAY.read_text() + "\n# edited\n")
+    assert load_predictor(edited).compiled
+    assert len(list((tmp_path / "cache").glob("decay-*.so"))) == 2
+
+
+NO_SYMPY = """
+import sys
+import numpy as np
+from cdci_gen.runtime import load_predictor
+pred = load_predictor(sys.argv[1])
+x = np.linspace(-1000.0, 5000.0, 61)
+tab = {"r": (x, 1e-4 * np.sin(x / 300.0))}
+th = [816.0, 4.82, 0.23508, 0.013608, 10.0]
+args = ([-10.0, 0.0, -0.05], [10.0, 0.1, 0.05], [100.0], [110.0], th, th)
+pred.bounds_rhs(*args, tab)
+pred.propagate(0.0, 1.0, *args, tab)
+assert "sympy" not in sys.modules, "sympy was imported"
+print("ok")
+"""
+
+
+def test_loading_and_running_a_predictor_imports_no_sympy():
+    done = subprocess.run(
+        [sys.executable, "-c", NO_SYMPY, str(RAILWAY)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"

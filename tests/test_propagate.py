@@ -1,0 +1,329 @@
+"""Specification of propagate: the integrated bound dynamics (runtime/predictor.py,
+runtime/integrate.py, runtime/compiled.py).
+
+- agreement with a tight reference solution (scipy solve_ivp, rtol 1e-12) of
+  the same bound system to 1e-8 relative over 1 s, kinks included;
+- the compiled and the Python paths agree;
+- true trajectories started in the box stay inside the propagated bounds;
+- divergence, undefined functions and tables left behind are clear errors.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from cdci_gen.errors import BoundingError, DivergenceError, TableError
+from cdci_gen.runtime import compiled as cpath
+from cdci_gen.runtime import load_predictor
+
+ROOT = Path(__file__).resolve().parents[1]
+RAILWAY = ROOT / "generated" / "railway.py"
+VESSEL = ROOT / "generated" / "vessel.py"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+# Table 1 of the paper (Eurostar, 20 vehicles): M (t), A (kN), B (t/s), C (t/m), g (m/s^2)
+M, A, B, C, G = 816.0, 4.82, 0.23508, 0.013608, 10.0
+THETA = np.array([M, A, B, C, G])
+# Initial box of section 4.2.3: p (m), v (m/s), alpha (rad)
+PAPER_X_LO = np.array([-10.0, 0.0, -0.05])
+PAPER_X_HI = np.array([10.0, 0.1, 0.05])
+FJ = np.array([100.0]), np.array([110.0])
+REFERENCE_RTOL = 1e-12
+AGREEMENT_RTOL = 1e-8
+PATHS_RTOL = 1e-10
+
+rng = np.random.default_rng(7)
+# A track with a breakpoint every 5 m: a moving p-box crosses several in
+# 1 s, so the table's range, and the alpha rates, switch branch (kinks).
+KINKY_X = np.arange(-200.0, 400.0, 5.0)
+KINKY = {"r": (KINKY_X, rng.uniform(-2e-3, 2e-3, KINKY_X.size))}
+SMOOTH_X = np.linspace(-1000.0, 5000.0, 601)
+SMOOTH = {"r": (SMOOTH_X, 1e-4 * np.sin(SMOOTH_X / 300.0))}
+
+VESSEL_THETA = np.array([200.0, 250.0, 80.0, 50.0, 100.0, 40.0])
+VESSEL_BOX = (
+    np.array([0.0, 0.0, 0.3, 1.0, -0.2, -0.05]),
+    np.array([2.0, 1.0, 0.5, 1.2, 0.2, 0.05]),
+)
+VESSEL_U = np.array([50.0, -1.0]), np.array([60.0, 1.0])
+
+needs_cc = pytest.mark.skipif(cpath.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture(scope="module")
+def railway_py():
+    return load_predictor(RAILWAY, compile=False)
+
+
+@pytest.fixture(scope="module")
+def railway_c():
+    return load_predictor(RAILWAY)
+
+
+@pytest.fixture(scope="module")
+def vessel_py():
+    return load_predictor(VESSEL, compile=False)
+
+
+@pytest.fixture(scope="module")
+def vessel_c():
+    return load_predictor(VESSEL)
+
+
+_REFERENCES: dict = {}
+
+
+def reference(pred, t1, x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tables=None):
+    """solve_ivp on the same bound system (rates on the box clipped to the domain), memoised."""
+    key = (
+        pred.path,
+        t1,
+        *(np.asarray(a).tobytes() for a in (x_lo, x_hi, u_lo, u_hi, th_lo)),
+        np.asarray(th_hi).tobytes(),
+        id(tables),
+    )
+    if key not in _REFERENCES:
+        _REFERENCES[key] = _reference(pred, t1, x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tables)
+    return _REFERENCES[key]
+
+
+def _reference(pred, t1, x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tables):
+    n = len(pred.states)
+    dom_lo, dom_hi = pred.state_domain
+
+    def rhs(_t, y):
+        lo = np.clip(y[:n], dom_lo, dom_hi)
+        hi = np.clip(y[n:], dom_lo, dom_hi)
+        dlo, dhi = pred.bounds_rhs(lo, hi, u_lo, u_hi, th_lo, th_hi, tables)
+        return np.concatenate([dlo, dhi])
+
+    sol = solve_ivp(
+        rhs,
+        (0.0, t1),
+        np.concatenate([x_lo, x_hi]),
+        method="DOP853",
+        rtol=REFERENCE_RTOL,
+        atol=1e-14,
+    )
+    assert sol.success
+    y = sol.y[:, -1]
+    return np.clip(y[:n], dom_lo, dom_hi), np.clip(y[n:], dom_lo, dom_hi)
+
+
+RAILWAY_CASES = [
+    pytest.param(PAPER_X_LO, PAPER_X_HI, FJ, SMOOTH, id="paper-box-smooth-track"),
+    pytest.param(
+        np.array([-10.0, 30.0, -0.02]),
+        np.array([10.0, 31.0, 0.02]),
+        (np.array([250.0]), np.array([300.0])),
+        KINKY,
+        id="fast-box-crossing-breakpoints",
+    ),
+]
+
+
+@pytest.mark.parametrize("path", ["python", pytest.param("compiled", marks=needs_cc)])
+@pytest.mark.parametrize(("x_lo", "x_hi", "fj", "tables"), RAILWAY_CASES)
+def test_railway_agrees_with_a_tight_reference_solution(
+    request, path, x_lo, x_hi, fj, tables, railway_py
+):
+    pred = request.getfixturevalue("railway_c" if path == "compiled" else "railway_py")
+    lo, hi = pred.propagate(0.0, 1.0, x_lo, x_hi, *fj, THETA, THETA, tables)
+    ref_lo, ref_hi = reference(railway_py, 1.0, x_lo, x_hi, *fj, THETA, THETA, tables)
+    np.testing.assert_allclose(lo, ref_lo, rtol=AGREEMENT_RTOL, atol=1e-12)
+    np.testing.assert_allclose(hi, ref_hi, rtol=AGREEMENT_RTOL, atol=1e-12)
+
+
+def test_the_kinky_case_does_cross_breakpoints(railway_py):
+    x_lo, x_hi, _, _ = RAILWAY_CASES[1].values
+    lo, hi = railway_py.propagate(
+        0.0, 1.0, x_lo, x_hi, np.array([250.0]), np.array([300.0]), THETA, THETA, KINKY
+    )
+    crossed = ((KINKY_X > x_hi[0]) & (KINKY_X < hi[0])).sum()
+    assert crossed >= 5
+
+
+@pytest.mark.parametrize("path", ["python", pytest.param("compiled", marks=needs_cc)])
+def test_vessel_agrees_with_a_tight_reference_solution(request, path, vessel_py):
+    pred = request.getfixturevalue("vessel_c" if path == "compiled" else "vessel_py")
+    lo, hi = pred.propagate(0.0, 1.0, *VESSEL_BOX, *VESSEL_U, VESSEL_THETA, VESSEL_THETA)
+    ref_lo, ref_hi = reference(vessel_py, 1.0, *VESSEL_BOX, *VESSEL_U, VESSEL_THETA, VESSEL_THETA)
+    np.testing.assert_allclose(lo, ref_lo, rtol=AGREEMENT_RTOL, atol=1e-12)
+    np.testing.assert_allclose(hi, ref_hi, rtol=AGREEMENT_RTOL, atol=1e-12)
+
+
+@needs_cc
+@pytest.mark.parametrize(("x_lo", "x_hi", "fj", "tables"), RAILWAY_CASES)
+def test_compiled_and_python_paths_agree(railway_c, railway_py, x_lo, x_hi, fj, tables):
+    a = railway_c.propagate(0.0, 1.0, x_lo, x_hi, *fj, THETA, THETA, tables)
+    b = railway_py.propagate(0.0, 1.0, x_lo, x_hi, *fj, THETA, THETA, tables)
+    np.testing.assert_allclose(a, b, rtol=PATHS_RTOL, atol=1e-14)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_decay_matches_and_encloses_its_exact_solution(compile):
+    decay = load_predictor(FIXTURES / "decay.py", compile=compile)
+    lo, hi = decay.propagate(0.0, 2.0, [1.0], [3.0], (), (), (), ())
+    exact = np.array([1.0, 3.0]) * np.exp(-2.0)
+    np.testing.assert_allclose([lo[0], hi[0]], exact, rtol=AGREEMENT_RTOL)
+    assert lo[0] <= exact[0] and exact[1] <= hi[0]  # the error margin widens outward
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_batched_propagation_equals_row_by_row(compile):
+    pred = load_predictor(RAILWAY, compile=compile)
+    x_lo = np.array([PAPER_X_LO, PAPER_X_LO + [100.0, 1.0, 0.0]])
+    x_hi = np.array([PAPER_X_HI, PAPER_X_HI + [100.0, 1.0, 0.0]])
+    lo, hi = pred.propagate(0.0, 0.5, x_lo, x_hi, *FJ, THETA, THETA, SMOOTH)
+    assert lo.shape == hi.shape == (2, 3)
+    for k in range(2):
+        one = pred.propagate(0.0, 0.5, x_lo[k], x_hi[k], *FJ, THETA, THETA, SMOOTH)
+        np.testing.assert_array_equal(one[0], lo[k])
+        np.testing.assert_array_equal(one[1], hi[k])
+
+
+def test_a_zero_length_interval_returns_the_box(railway_py):
+    lo, hi = railway_py.propagate(3.0, 3.0, PAPER_X_LO, PAPER_X_HI, *FJ, THETA, THETA, SMOOTH)
+    np.testing.assert_array_equal(lo, PAPER_X_LO)
+    np.testing.assert_array_equal(hi, PAPER_X_HI)
+
+
+def test_backwards_propagation_is_an_error(railway_py):
+    with pytest.raises(BoundingError, match="t1 >= t0"):
+        railway_py.propagate(1.0, 0.0, PAPER_X_LO, PAPER_X_HI, *FJ, THETA, THETA, SMOOTH)
+
+
+QUADRATIC = FIXTURES / "quadratic_table.py"
+Q_TABLE = {"q": (np.array([-1.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.5]))}
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_a_blow_up_is_a_divergence_error(compile):
+    pred = load_predictor(QUADRATIC, compile=compile)
+    with pytest.raises(DivergenceError):
+        pred.propagate(0.0, 1.0, [1.0], [2.0], [0.0], [0.5], [1.0], [2.0], Q_TABLE, max_steps=500)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_an_undefined_function_on_the_box_names_it(compile):
+    pred = load_predictor(QUADRATIC, compile=compile)
+    with pytest.raises(BoundingError, match="sqrt"):
+        pred.propagate(0.0, 0.1, [-1.0], [2.0], [0.0], [0.5], [1.0], [2.0], Q_TABLE)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_an_input_beyond_its_table_names_the_table(compile):
+    pred = load_predictor(QUADRATIC, compile=compile)
+    with pytest.raises(TableError, match=r"'q' queried on \[0\.0, 1\.5\]"):
+        pred.propagate(0.0, 0.1, [1.0], [2.0], [0.0], [1.5], [1.0], [2.0], Q_TABLE)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+def test_a_state_box_driven_beyond_its_table_names_the_table(compile):
+    pred = load_predictor(RAILWAY, compile=compile)
+    x_lo, x_hi = PAPER_X_LO + [380.0, 30.0, 0.0], PAPER_X_HI + [380.0, 30.0, 0.0]
+    with pytest.raises(TableError, match="'r'"):
+        pred.propagate(0.0, 1.0, x_lo, x_hi, *FJ, THETA, THETA, KINKY)
+
+
+def railway_truth(x0, fj, theta, track, t1):
+    m, a, b, c, g = theta
+    xs, rs = track["r"]
+
+    def f(_t, s):
+        p, v, alpha = s
+        return [v, (fj - a - b * v - c * v**2) / m - g * np.sin(alpha), np.interp(p, xs, rs) * v]
+
+    sol = solve_ivp(f, (0.0, t1), x0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+    assert sol.success
+    return sol
+
+
+def box(centre, half):
+    return centre - half, centre + half
+
+
+@needs_cc
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    centre=st.tuples(st.floats(-50, 50), st.floats(1, 40), st.floats(-0.02, 0.02)),
+    half=st.tuples(st.floats(0, 5), st.floats(0, 1), st.floats(0, 0.01)),
+    fj_centre=st.floats(100, 400),
+    fj_half=st.floats(0, 50),
+    rel=st.floats(0, 0.05),
+    fracs=st.lists(st.floats(0, 1), min_size=10, max_size=10),
+)
+def test_true_railway_trajectories_stay_inside_the_bounds(
+    railway_c, centre, half, fj_centre, fj_half, rel, fracs
+):
+    x_lo, x_hi = box(np.array(centre), np.array(half))
+    x_lo[1] = max(x_lo[1], 0.0)
+    fj_lo, fj_hi = box(np.array([fj_centre]), np.array([fj_half]))
+    th_lo, th_hi = THETA * (1 - rel), THETA * (1 + rel)
+    t = np.array(fracs)
+    x0 = x_lo + t[:3] * (x_hi - x_lo)
+    fj = fj_lo[0] + t[3] * (fj_hi[0] - fj_lo[0])
+    theta = th_lo + t[4:9] * (th_hi - th_lo)
+    truth = railway_truth(x0, fj, theta, KINKY, 1.0)
+    assume(truth.y[1].min() >= 0.0)  # soundness is promised inside the domain (v >= 0)
+    for t1 in (0.5, 1.0):
+        lo, hi = railway_c.propagate(0.0, t1, x_lo, x_hi, fj_lo, fj_hi, th_lo, th_hi, KINKY)
+        x = truth.sol(t1)
+        slack = 1e-9 * (1 + np.abs(x))
+        assert np.all(lo - slack <= x) and np.all(x <= hi + slack), (t1, lo, x, hi)
+
+
+def vessel_truth(x0, tau, theta, t1):
+    m11, m22, m33, d11, d22, d33 = theta
+    tau_u, tau_r = tau
+
+    def f(_t, s):
+        _, _, psi, u, v, r = s
+        return [
+            u * np.cos(psi) - v * np.sin(psi),
+            u * np.sin(psi) + v * np.cos(psi),
+            r,
+            (tau_u + m22 * v * r - d11 * u) / m11,
+            (-m11 * u * r - d22 * v) / m22,
+            (tau_r + (m11 - m22) * u * v - d33 * r) / m33,
+        ]
+
+    sol = solve_ivp(f, (0.0, t1), x0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+    assert sol.success
+    return sol
+
+
+@needs_cc
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    psi=st.floats(-4, 4),
+    psi_half=st.floats(0, 2),
+    speed=st.tuples(st.floats(-2, 2), st.floats(-1, 1), st.floats(-0.3, 0.3)),
+    speed_half=st.tuples(st.floats(0, 1), st.floats(0, 0.5), st.floats(0, 0.2)),
+    rel=st.floats(0, 0.1),
+    fracs=st.lists(st.floats(0, 1), min_size=14, max_size=14),
+)
+def test_true_vessel_trajectories_stay_inside_the_bounds(
+    vessel_c, psi, psi_half, speed, speed_half, rel, fracs
+):
+    centre = np.array([0.0, 0.0, psi, *speed])
+    half = np.array([1.0, 1.0, psi_half, *speed_half])
+    x_lo, x_hi = box(centre, half)
+    tau_lo, tau_hi = VESSEL_U
+    th_lo, th_hi = VESSEL_THETA * (1 - rel), VESSEL_THETA * (1 + rel)
+    t = np.array(fracs)
+    x0 = x_lo + t[:6] * (x_hi - x_lo)
+    tau = tau_lo + t[6:8] * (tau_hi - tau_lo)
+    theta = th_lo + t[8:14] * (th_hi - th_lo)
+    truth = vessel_truth(x0, tau, theta, 1.0)
+    for t1 in (0.5, 1.0):
+        lo, hi = vessel_c.propagate(0.0, t1, x_lo, x_hi, tau_lo, tau_hi, th_lo, th_hi)
+        x = truth.sol(t1)
+        slack = 1e-9 * (1 + np.abs(x))
+        assert np.all(lo - slack <= x) and np.all(x <= hi + slack), (t1, lo, x, hi)
