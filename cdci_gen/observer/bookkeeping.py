@@ -1,6 +1,6 @@
 """Confidence bookkeeping: joint risks, and what a corrected interval depends on.
 
-Every interval the observer holds comes with three facts:
+Every interval the observer holds comes with these facts:
 
 - its *risk* ``r``: an upper bound of the probability that it misses the truth;
 - its *support*: the set of base events (an initial component, a parameter,
@@ -11,9 +11,13 @@ Every interval the observer holds comes with three facts:
   an event made of the current instant's readings alone that contains its
   failure (1 when it leans on the past).
 
+- its *event*, when its failure event is one it shares with other intervals
+  (every component of one predicted box fails on the box's failure event).
+
 Two rules follow (docs/observer.md states and proves them):
 
-- the joint risk of several intervals groups them by overlapping support:
+- the joint risk of several intervals groups them by overlapping support
+  (an event shared by several intervals counts once):
   within a group the dependent rule (eq. 11, risks add), across groups the
   independent rule (eq. 9, confidences multiply, Corollary 3.1);
 - an interval may enter the independent algebra together with the current
@@ -46,13 +50,19 @@ MAX_EXACT_INPUTS = 6
 correction is taken to depend on all its inputs (sound, coarser)."""
 
 
-def joint_risk(risks: Sequence[float], supports: Sequence[frozenset[str]]) -> float:
+def joint_risk(
+    risks: Sequence[float],
+    supports: Sequence[frozenset[str]],
+    events: Sequence[object | None] | None = None,
+) -> float:
     """Risk that at least one of several intervals misses the truth.
 
     Intervals whose supports overlap (directly or through a chain) form a
     group whose risk is the sum of its members' risks (dependent rule,
     eq. 11); groups have disjoint supports, hence independent failures, and
-    combine as ``1 - prod(1 - r_group)`` (eq. 9).
+    combine as ``1 - prod(1 - r_group)`` (eq. 9). Intervals known to fail
+    on one and the same event (the components of one predicted box) count
+    once.
 
     Parameters
     ----------
@@ -60,14 +70,28 @@ def joint_risk(risks: Sequence[float], supports: Sequence[frozenset[str]]) -> fl
         Each interval's risk in [0, 1].
     supports : sequence of frozenset of str
         Each interval's support; an interval of risk 0 is certain and ignored.
+    events : sequence of hashable or None, optional
+        A key naming each interval's failure event when it is shared; None
+        for an event of its own.
 
     Returns
     -------
     float
         The joint risk, in [0, 1], never rounded to 0 when a risk is positive.
     """
+    seen: dict[object, int] = {}
+    items: list[tuple[float, frozenset[str]]] = []
+    for k, (risk, support) in enumerate(zip(risks, supports, strict=True)):
+        key = None if events is None else events[k]
+        if key is not None and key in seen:
+            at = seen[key]
+            items[at] = (max(items[at][0], risk), items[at][1] | support)
+            continue
+        if key is not None:
+            seen[key] = len(items)
+        items.append((risk, support))
     groups: list[tuple[set[str], float]] = []
-    for risk, support in zip(risks, supports, strict=True):
+    for risk, support in items:
         if risk <= 0.0:
             continue
         tags = set(support)

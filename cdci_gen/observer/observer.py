@@ -163,10 +163,17 @@ class ObserverResult:
         out = []
         for k, time in enumerate(self.times):
             for i, state in enumerate(self.states):
-                out.append((
-                    float(time), state, float(self.lower[k, i]), float(self.upper[k, i]),
-                    float(self.risk[k, i]), self.expressions[k][i], self.objective_met[k][i],
-                ))
+                out.append(
+                    (
+                        float(time),
+                        state,
+                        float(self.lower[k, i]),
+                        float(self.upper[k, i]),
+                        float(self.risk[k, i]),
+                        self.expressions[k][i],
+                        self.objective_met[k][i],
+                    )
+                )
         return out
 
 
@@ -180,6 +187,7 @@ class _Piece:
     fresh: float
     support: frozenset[str]
     label: str
+    event: tuple | None = None
 
     @property
     def leans_on_past(self) -> bool:
@@ -310,13 +318,17 @@ class Observer:
         """
         if reading.channel not in self._channels:
             raise InputFileError(
-                self.source, f"unknown channel {reading.channel!r}",
-                line=reading.line or None, field="channel",
+                self.source,
+                f"unknown channel {reading.channel!r}",
+                line=reading.line or None,
+                field="channel",
             )
         if self._pending_time is not None and reading.time < self._pending_time:
             raise InputFileError(
-                self.source, f"time {reading.time!r} is before {self._pending_time!r}",
-                line=reading.line or None, field="time",
+                self.source,
+                f"time {reading.time!r} is before {self._pending_time!r}",
+                line=reading.line or None,
+                field="time",
             )
         estimate = None
         if self._pending_time is not None and reading.time > self._pending_time:
@@ -387,7 +399,9 @@ class Observer:
             prior = self.scenario.initial[state]
             tag = self._prior_tag(state)
             lo, hi = self._clip(self._index[state], prior.lower, prior.upper)
-            self._pieces.append(_Piece(lo, hi, prior.risk, 1.0, frozenset({tag}), "initial"))
+            self._pieces.append(
+                _Piece(lo, hi, prior.risk, 1.0, frozenset({tag}), "initial", ("initial", state))
+            )
 
     def _check_inputs(self, reading: Reading) -> None:
         for j, name in enumerate(self.predictor.inputs):
@@ -395,7 +409,8 @@ class Observer:
                 raise InputFileError(
                     self.source,
                     f"input '{name}' is needed at t={reading.time!r} but has no row before",
-                    line=reading.line or None, field="time",
+                    line=reading.line or None,
+                    field="time",
                 )
 
     def _clip(self, i: int, lower: float, upper: float) -> tuple[float, float]:
@@ -419,7 +434,14 @@ class Observer:
         x_hi = np.array([p.upper for p in self._pieces])
         try:
             lo, hi = self.predictor.propagate(
-                t0, t1, x_lo, x_hi, self._u_lo, self._u_hi, self._theta_lo, self._theta_hi,
+                t0,
+                t1,
+                x_lo,
+                x_hi,
+                self._u_lo,
+                self._u_hi,
+                self._theta_lo,
+                self._theta_hi,
                 tables=self._tables,
             )
         except DivergenceError as error:
@@ -434,26 +456,31 @@ class Observer:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             self.condition = Condition(
-                "diverged", t1, self.states[i],
+                "diverged",
+                t1,
+                self.states[i],
                 f"the predicted bounds of '{self.states[i]}' became [{lo[i]!r}, {hi[i]!r}] "
                 f"after propagating from t={t0!r}",
             )
             return False
         risks = [p.risk for p in self._pieces]
         supports = [p.support for p in self._pieces]
+        events: list[tuple | None] = [p.event for p in self._pieces]
         extra_risks, extra_supports = self._input_items()
         risks += extra_risks
         supports += extra_supports
-        risk = joint_risk(risks, supports)
+        events += [None] * len(extra_risks)
+        risk = joint_risk(risks, supports, events)
         past = {PAST}
         for support, item_risk in zip(supports, risks, strict=True):
             if item_risk > 0.0:
                 past |= {tag for tag in support if tag.startswith("prior:")}
         support = frozenset(past)
+        event = ("predicted box", self._instant)
         self._pieces = []
         for i in range(len(self.states)):
             a, b = self._clip(i, float(lo[i]), float(hi[i]))
-            self._pieces.append(_Piece(a, b, risk, 1.0, support, PREDICTION))
+            self._pieces.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
         return True
 
     def _apply_inputs(self, rows: list[Reading]) -> list[tuple[float, float, float]]:
@@ -495,14 +522,17 @@ class Observer:
     ) -> _Piece | None:
         """Correct one quantity from independent pieces; None after a condition.
 
+        A single piece is its own correction (its failure event unchanged).
         Under a search rule, a piece whose risk bound has reached 1
         guarantees nothing and is left out (unless it is the only one); the
         ``"intersection"`` rule intersects every piece, risks and all, its
         risk the joint risk of the pieces (they all must hold).
         """
         rule = self.scenario.correction
-        if rule != "intersection" and len(pieces) > 1 and any(p.risk >= 1.0 for p in pieces):
+        if rule != "intersection" and any(p.risk >= 1.0 for p in pieces):
             pieces = [p for p in pieces if p.risk < 1.0] or pieces[:1]
+        if len(pieces) == 1:
+            return pieces[0]
         n = len(pieces)
         labels = [p.label for p in pieces]
         risks = tuple(p.risk for p in pieces)
@@ -511,7 +541,9 @@ class Observer:
             hi = min(p.upper for p in pieces)
             if lo > hi:
                 self.condition = Condition(
-                    "empty_intersection", time, name,
+                    "empty_intersection",
+                    time,
+                    name,
                     "the intervals "
                     + ", ".join(f"{p.label}=[{p.lower!r}, {p.upper!r}]" for p in pieces)
                     + " do not meet",
@@ -534,7 +566,10 @@ class Observer:
                 expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
                 kind = "union"
         essential, fresh = footprint(
-            kind, risks, objective, tuple(p.fresh for p in pieces),
+            kind,
+            risks,
+            objective,
+            tuple(p.fresh for p in pieces),
             tuple(p.leans_on_past for p in pieces),
         )
         support: frozenset[str] = frozenset().union(*(pieces[j].support for j in essential))
@@ -582,10 +617,16 @@ class Observer:
                 elif piece.leans_on_past or clash:
                     base = self._dependent_pair(base, piece, objective)
                 else:
-                    independent.append(_Piece(
-                        piece.lower, piece.upper, piece.fresh, piece.fresh, piece.support,
-                        piece.label,
-                    ))
+                    independent.append(
+                        _Piece(
+                            piece.lower,
+                            piece.upper,
+                            piece.fresh,
+                            piece.fresh,
+                            piece.support,
+                            piece.label,
+                        )
+                    )
             inputs = [base, *independent]
             result = self._combine(time, state, inputs, objective)
             if result is None:
@@ -594,7 +635,9 @@ class Observer:
         self._pieces = []
         for i, piece in enumerate(pieces):
             lo, hi = self._clip(i, piece.lower, piece.upper)
-            self._pieces.append(_Piece(lo, hi, piece.risk, piece.fresh, piece.support, piece.label))
+            self._pieces.append(_Piece(
+                lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.event
+            ))
         met = []
         for i, state in enumerate(self.states):
             if state in self._objective:
@@ -617,7 +660,11 @@ class Observer:
         )
 
     def _derived_piece(
-        self, time: float, name: str, rows: list[Reading], pieces: list[_Piece],
+        self,
+        time: float,
+        name: str,
+        rows: list[Reading],
+        pieces: list[_Piece],
         held: list[tuple[float, float, float]],
     ) -> _Piece | None:
         """The target-state interval implied by this instant's readings of a derived quantity."""
@@ -632,8 +679,16 @@ class Observer:
         u_hi = np.array([h[1] for h in held])
         try:
             lo, hi = self.predictor.derived(
-                name, x_lo, x_hi, u_lo, u_hi, self._theta_lo, self._theta_hi,
-                measured.lower, measured.upper, tables=self._tables,
+                name,
+                x_lo,
+                x_hi,
+                u_lo,
+                u_hi,
+                self._theta_lo,
+                self._theta_hi,
+                measured.lower,
+                measured.upper,
+                tables=self._tables,
             )
         except BoundingError:
             return None
@@ -658,9 +713,7 @@ class Observer:
             fresh.append(1.0 if risk > 0.0 else 0.0)
         support = frozenset().union(*(s for s, r in zip(supports, risks, strict=True) if r > 0))
         label = f"{name}[{measured.label}]"
-        return _Piece(
-            lo, hi, joint_risk(risks, supports), independent_risk(fresh), support, label
-        )
+        return _Piece(lo, hi, joint_risk(risks, supports), independent_risk(fresh), support, label)
 
     @staticmethod
     def _dependent_pair(base: _Piece, other: _Piece, objective: float) -> _Piece:
@@ -681,4 +734,4 @@ class Observer:
             if lo <= hi:
                 return _Piece(lo, hi, both, 1.0, support, f"({base.label} &dep {other.label})")
             return _Piece(better.lower, better.upper, both, 1.0, support, better.label)
-        return _Piece(better.lower, better.upper, better.risk, 1.0, support, better.label)
+        return better
