@@ -88,9 +88,9 @@ def run(args: argparse.Namespace) -> int:
         RailwayStudy,
         Runner,
         monte_carlo,
+        run_test1,
+        run_test2,
         summary,
-        test1,
-        test2,
         write_summary,
     )
 
@@ -106,10 +106,10 @@ def run(args: argparse.Namespace) -> int:
     with Runner(study, args.jobs) as runner:
         names = ", ".join(METHOD_LABELS[m] for m in study.methods)
         progress.say(f"Test 1: uniform noise, seed {DEFAULT_SEED}: {names}")
-        first = test1(study, runner, DEFAULT_SEED)
+        first = run_test1(study, runner, DEFAULT_SEED)
         channels = ", ".join(OUTLIER_CASES.values())
         progress.say(f"Test 2: an outlier at t = 25 s on {channels}, one run each")
-        second = test2(study, first, runner, DEFAULT_SEED)
+        second = run_test2(study, first, runner, DEFAULT_SEED)
         progress.say(
             f"Monte Carlo of Test 1: {args.seeds} seeds x "
             f"{', '.join(METHOD_LABELS[m] for m in MONTE_CARLO_METHODS)} "

@@ -1,0 +1,125 @@
+"""The railway study's scoring: misses, widths, recovery, the slope objective, Monte Carlo."""
+
+import numpy as np
+import pytest
+
+from cdci_gen.model import load_model_file
+from cdci_gen.studies.railway.report import format_tables
+from cdci_gen.studies.railway.simulate import SENSOR_RISK, Outlier, draw_readings, simulate_truth
+from cdci_gen.studies.railway.study import (
+    MODEL_FILE,
+    OUTLIER_TIME,
+    QUANTITIES,
+    SLOPE_OBJECTIVE,
+    Estimate,
+    RailwayStudy,
+    Runner,
+    combined_acceleration,
+    monte_carlo,
+    recovery_time,
+    run_test1,
+    study_scenario,
+    summary,
+)
+
+PAPER_SLOPE_RISK = 1e-4 + 2e-8  # section 4.2.3: (1 - 1e-4)(1 - 2e-8) >= 1 - 1e-4 - 2e-8
+PAPER_ACCELERATION_OBJECTIVE = 1 - 1e-6
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return simulate_truth()
+
+
+def estimate_around(truth, half_widths, shift=None, method="ekf"):
+    """An estimate centred on the truth, optionally shifted at some instants."""
+    lower, upper = {}, {}
+    for q in QUANTITIES:
+        centre = truth.quantity(q) + (0 if shift is None else shift.get(q, 0))
+        lower[q] = centre - half_widths[q]
+        upper[q] = centre + half_widths[q]
+    return Estimate(method, truth.times.copy(), lower, upper)
+
+
+def test_misses_and_widths_count_each_quantity(truth):
+    halves = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
+    shift = {"p": np.where(truth.times < 3, 5.0, 0.0)}
+    estimate = estimate_around(truth, halves, shift)
+    assert estimate.misses(truth) == {"p": 3, "v": 0, "alpha": 0, "acceleration": 0}
+    assert estimate.mean_width() == {q: pytest.approx(2.0) for q in QUANTITIES}
+
+
+def test_recovery_waits_for_the_truth_inside_and_a_normal_width(truth):
+    normal = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
+    reference = estimate_around(truth, normal)
+    wide = {q: v.copy() for q, v in normal.items()}
+    wide["p"][(truth.times >= 25) & (truth.times < 29)] = 3.0  # wider for 4 s
+    shift = {"p": np.where((truth.times >= 25) & (truth.times < 27), 10.0, 0.0)}  # misses 2 s
+    disturbed = estimate_around(truth, wide, shift)
+    assert recovery_time(disturbed, reference, truth, "p") == 4.0
+    assert recovery_time(disturbed, reference, truth, "v") == 0.0
+
+
+def test_recovery_is_none_when_the_run_never_recovers(truth):
+    normal = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
+    reference = estimate_around(truth, normal)
+    stopped = reference.restricted(truth.times < OUTLIER_TIME)
+    assert recovery_time(stopped, reference, truth, "p") is None
+
+
+def test_study_scenario_changes_only_the_slope_objective():
+    scenario = load_model_file(MODEL_FILE)["scenario"]
+    changed = study_scenario(scenario)
+    assert changed.objectives["alpha"] == SLOPE_OBJECTIVE
+    assert 1 - SLOPE_OBJECTIVE > PAPER_SLOPE_RISK
+    for name, level in scenario.objectives.items():
+        if name != "alpha":
+            assert changed.objectives[name] == level
+    assert changed.initial == scenario.initial and changed.sensors == scenario.sensors
+    assert changed.correction == scenario.correction
+
+
+@pytest.mark.parametrize(
+    "rule, expected",
+    [
+        pytest.param("intersection", "inside-all", id="intersection"),
+        pytest.param("paper", "holds-truth", id="paper"),
+        pytest.param("aware", "holds-truth", id="aware"),
+    ],
+)
+def test_combined_acceleration_follows_the_rule(truth, rule, expected):
+    readings = draw_readings(truth, seed=5, outliers=[Outlier("acc1")])
+    lower, upper = combined_acceleration(readings, truth.times, PAPER_ACCELERATION_OBJECTIVE, rule)
+    k = int(OUTLIER_TIME)
+    accs = [f"acc{i}" for i in (1, 2, 3)]
+    if expected == "inside-all":
+        assert lower[k] > upper[k]  # the outlier empties the intersection
+        before = slice(0, k)
+        assert np.array_equal(lower[before], np.max([readings.lower[a][before] for a in accs], 0))
+        assert np.array_equal(upper[before], np.min([readings.upper[a][before] for a in accs], 0))
+    else:
+        value = truth.acceleration
+        assert np.all((lower <= value) & (value <= upper))
+    assert readings.risk == SENSOR_RISK
+
+
+def test_monte_carlo_does_not_depend_on_the_number_of_processes():
+    study = RailwayStudy(methods=("ekf",))
+    alone = monte_carlo(study, [3, 1], ["ekf"])
+    with Runner(study, jobs=2) as runner:
+        pooled = monte_carlo(study, [3, 1], ["ekf"], runner)
+    assert alone == pooled
+    single = monte_carlo(study, [1], ["ekf"])
+    assert [alone["ekf"][q][1] for q in QUANTITIES] == [single["ekf"][q][0] for q in QUANTITIES]
+
+
+def test_summary_table_puts_the_paper_beside_the_measured(truth):
+    study = RailwayStudy(methods=("ekf",))
+    first = run_test1(study)
+    data = summary(first, {}, None, study.truth, wall_time=1.0)
+    text = format_tables(data)
+    measured = next(line for line in text.splitlines() if line.startswith("EKF"))
+    paper = next(line for line in text.splitlines() if line.startswith("paper: EKF"))
+    assert measured.split()[1] == str(data["test1"]["ekf"]["misses"]["p"])
+    assert paper.split()[2:] == ["8", "10", "-", "32"]
+    assert "wall time 1.0 s" in text
