@@ -288,6 +288,7 @@ def test_python_and_numpy_paths_agree(monkeypatch, n, search, selection):
 
     def run(python_max_n):
         monkeypatch.setattr(combination, "PYTHON_MAX_N", python_max_n)
+        combination._plan.cache_clear()
         out = []
         for intervals, objective in cases:
             try:
@@ -298,7 +299,12 @@ def test_python_and_numpy_paths_agree(monkeypatch, n, search, selection):
                 out.append(None)
         return out
 
-    assert run(99) == run(0)
+    python, numpy = run(99), run(0)
+    for a, b in zip(python, numpy, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert (a[0].lower, a[0].upper, a[1]) == (b[0].lower, b[0].upper, b[1])
+            assert a[0].risk == pytest.approx(b[0].risk, rel=1e-13)
 
 
 def test_candidate_tables_are_built_once_per_n():

@@ -44,13 +44,22 @@ from itertools import combinations
 
 import numpy as np
 
-from cdci_gen.algebra.interval import CI
+from cdci_gen.algebra.interval import CI, and_risk, or_risk
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
-from cdci_gen.algebra.rules import AtLeast, Expr, Leaf, Op, miss_patterns, pattern_probabilities
+from cdci_gen.algebra.rules import (
+    AtLeast,
+    Expr,
+    Leaf,
+    Op,
+    miss_patterns,
+    pattern_probabilities,
+    pattern_probabilities_python,
+)
 from cdci_gen.algebra.selection import (
     consensus_choice,
     consensus_choice_arrays,
     eligible_family,
+    eligible_family_python,
 )
 from cdci_gen.errors import ConfidenceError, ObjectiveUnreachable
 
@@ -205,6 +214,27 @@ class CandidateTable:
         tail = [at_least_risk(list(risks), k) for k in self.levels]
         return np.concatenate([r, np.asarray(tail, dtype=float)])
 
+    def risks_python(self, risks: Sequence[float]) -> list[float]:
+        """:meth:`risks` in plain Python (same formulas, same order of operations)."""
+        out = []
+        for first, steps in self.rows:
+            r = risks[first]
+            for is_and, j in steps:
+                r = and_risk(r, risks[j]) if is_and else or_risk(r, risks[j])
+            out.append(r)
+        out.extend(at_least_risk(list(risks), k) for k in self.levels)
+        return out
+
+    @cached_property
+    def size_list(self) -> tuple[int, ...]:
+        """:attr:`sizes` as a tuple of int."""
+        return tuple(self.sizes.tolist())
+
+    @cached_property
+    def fail_masks(self) -> tuple[int, ...]:
+        """:attr:`fails` as integers: bit ``p`` of entry ``c`` is ``fails[c, p]``."""
+        return tuple(sum(1 << p for p in np.flatnonzero(row).tolist()) for row in self.fails)
+
     @cached_property
     def fails(self) -> np.ndarray:
         """``fails[c, p]``: candidate ``c``'s failure event under miss pattern ``p``, (C, 2^n)."""
@@ -334,7 +364,7 @@ class _Plan:
     """What one (n, search, selection, risks, objective) asks for, data aside."""
 
     order: tuple[int, ...]
-    order_array: np.ndarray
+    order_array: np.ndarray | None
     reported: tuple[float, ...]
 
 
@@ -342,14 +372,22 @@ class _Plan:
 def _plan(
     n: int, search: str, selection: str, risks: tuple[float, ...], threshold: float
 ) -> _Plan | tuple[float, int]:
+    """The candidates to evaluate, in preference order, with the risk each reports.
+
+    Returns ``(best reachable risk, its candidate)`` when nothing reaches
+    the threshold. Pure Python for n <= PYTHON_MAX_N (numpy's per-call
+    overhead dominates there), numpy beyond.
+    """
+    if selection == "aware" and n > AWARE_MAX_N:
+        raise ConfidenceError(f"selection='aware': {n} intervals, supported 1..{AWARE_MAX_N}")
     table = candidate_table(n, search)
+    if n <= PYTHON_MAX_N:
+        return _plan_python(table, selection, risks, threshold)
     own = table.risks(risks)
     if selection == "paper":
         members = own <= threshold
         joint = None
     else:
-        if n > AWARE_MAX_N:
-            raise ConfidenceError(f"selection='aware': {n} intervals, supported 1..{AWARE_MAX_N}")
         members, joint = eligible_family(own, table.fails, pattern_probabilities(risks), threshold)
     chosen = np.flatnonzero(members)
     if chosen.size == 0:
@@ -358,6 +396,27 @@ def _plan(
     order = chosen[np.lexsort((chosen, table.sizes[chosen], own[chosen]))]
     reported = own[order] if joint is None else np.full(len(order), joint)
     return _Plan(tuple(order.tolist()), order, tuple(reported.tolist()))
+
+
+def _plan_python(
+    table: CandidateTable, selection: str, risks: tuple[float, ...], threshold: float
+) -> _Plan | tuple[float, int]:
+    own = table.risks_python(risks)
+    sizes = table.size_list
+    if selection == "paper":
+        members = [r <= threshold for r in own]
+        joint = None
+    else:
+        members, joint = eligible_family_python(
+            own, table.fail_masks, pattern_probabilities_python(risks), threshold
+        )
+    chosen = [c for c, m in enumerate(members) if m]
+    if not chosen:
+        best = min(range(len(own)), key=lambda c: (own[c], sizes[c], c))
+        return (own[best] if joint is None else joint, best)
+    chosen.sort(key=lambda c: (own[c], sizes[c], c))
+    reported = [own[c] for c in chosen] if joint is None else [joint] * len(chosen)
+    return _Plan(tuple(chosen), None, tuple(reported))
 
 
 def best_combination(

@@ -44,6 +44,7 @@ __all__ = [
     "miss_patterns",
     "parse",
     "pattern_probabilities",
+    "pattern_probabilities_python",
     "rule_risk",
 ]
 
@@ -210,6 +211,15 @@ def pattern_probabilities(risks: Sequence[float]) -> np.ndarray:
     """
     r = np.asarray(risks, dtype=float)
     return np.prod(np.where(miss_patterns(len(r)), r, 1.0 - r), axis=1)
+
+
+def pattern_probabilities_python(risks: Sequence[float]) -> list[float]:
+    """:func:`pattern_probabilities` in plain Python (faster for a few inputs)."""
+    probs = [1.0]
+    for r in risks:
+        q = 1.0 - r
+        probs = [p * q for p in probs] + [p * r for p in probs]
+    return probs
 
 
 def failure_patterns(expr: Expr, misses: np.ndarray) -> np.ndarray:

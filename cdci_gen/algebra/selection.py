@@ -25,6 +25,7 @@ survive outliers.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -34,6 +35,7 @@ __all__ = [
     "consensus_choice_arrays",
     "consensus_window",
     "eligible_family",
+    "eligible_family_python",
     "outvoted",
 ]
 
@@ -69,12 +71,40 @@ def eligible_family(
     never = len(levels)
     first_level = np.where(fails, level_of[:, None], never).min(axis=0)
     by_level = np.bincount(first_level, weights=probabilities, minlength=never + 1)[:never]
-    joint = np.cumsum(by_level)
-    reachable = np.flatnonzero(joint <= threshold)
+    reachable = np.flatnonzero(np.cumsum(by_level) <= threshold)
+    top = int(reachable[-1]) if reachable.size else 0
+    joint = math.fsum(probabilities[first_level <= top].tolist())
     if reachable.size == 0:
-        return np.zeros(len(candidate_risks), dtype=bool), float(joint[0])
-    top = int(reachable[-1])
-    return level_of <= top, float(joint[top])
+        return np.zeros(len(candidate_risks), dtype=bool), joint
+    return level_of <= top, joint
+
+
+def eligible_family_python(
+    candidate_risks: Sequence[float],
+    fail_masks: Sequence[int],
+    probabilities: Sequence[float],
+    threshold: float,
+) -> tuple[list[bool], float]:
+    """:func:`eligible_family` in plain Python, failure events as bit masks over patterns.
+
+    Bit ``p`` of ``fail_masks[c]`` is set when candidate ``c`` fails under
+    miss pattern ``p``. Faster than numpy for a few inputs.
+    """
+    by_level: dict[float, int] = {}
+    for r, mask in zip(candidate_risks, fail_masks, strict=True):
+        by_level[r] = by_level.get(r, 0) | mask
+    covered, top, joint = 0, None, math.inf
+    for level in sorted(by_level):
+        covered |= by_level[level]
+        total = math.fsum(p for k, p in enumerate(probabilities) if covered >> k & 1)
+        if total > threshold:
+            if top is None:
+                joint = total
+            break
+        top, joint = level, total
+    if top is None:
+        return [False] * len(candidate_risks), joint
+    return [r <= top for r in candidate_risks], joint
 
 
 def outvoted(lowers: Sequence[float], uppers: Sequence[float]) -> list[bool]:
