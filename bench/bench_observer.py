@@ -1,0 +1,128 @@
+"""Benchmark: the 600-s railway log through the observer's batch API vs filterpy's EKF.
+
+The study's log (601 instants, 5 sensors, an Fj row every second) is run
+through :meth:`cdci_gen.observer.Observer.run` and through the study's EKF
+baseline (filterpy's ``ExtendedKalmanFilter``) on the same readings, in the
+same process. Prints the time per run of each (best and median of several),
+the ratio, the target (under 0.3 s per observer run), and where the
+observer's time goes (the predictor's ``propagate`` and ``derived`` calls
+versus the observer's own bookkeeping and search).
+
+Run: ``.venv/bin/python bench/bench_observer.py [--repeat N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from scipy.stats import norm
+
+TARGET_SECONDS = 0.3
+
+
+def _timed(repeat: int, job) -> list[float]:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        job()
+        times.append(time.perf_counter() - start)
+    return times
+
+
+class _Stopwatch:
+    """Wraps a predictor's methods to total the time spent in each."""
+
+    def __init__(self, predictor, names):
+        self.total = dict.fromkeys(names, 0.0)
+        self.calls = dict.fromkeys(names, 0)
+        for name in names:
+            setattr(predictor, name, self._wrap(name, getattr(predictor, name)))
+
+    def _wrap(self, name, method):
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                self.total[name] += time.perf_counter() - start
+                self.calls[name] += 1
+
+        return timed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5, help="runs of each (default 5)")
+    args = parser.parse_args()
+
+    from cdci_gen import load_predictor
+    from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
+    from cdci_gen.model import load_model_file
+    from cdci_gen.observer import Observer, Reading
+    from cdci_gen.runtime.tables import Table
+    from cdci_gen.studies.railway.simulate import (
+        SENSOR_QUANTITY,
+        TABLE_1,
+        draw_readings,
+        log_rows,
+        simulate_truth,
+    )
+
+    namespace = load_model_file("models/railway.py")
+    scenario = namespace["scenario"]
+    truth = simulate_truth()
+    rows = log_rows(truth, draw_readings(truth, 0))
+    readings = [Reading(*row) for row in rows]
+    predictor = load_predictor("generated/railway.py")
+    breakpoints, rates = truth.track.table()
+    tables = {"r": Table(breakpoints, rates, name="r")}
+
+    def observe():
+        return Observer(predictor, scenario, tables=tables).run(readings)
+
+    initial = [scenario.initial[state] for state in predictor.states]
+    z = np.array([float(norm.isf(prior.risk / 2)) for prior in initial])
+    half = np.array([(prior.upper - prior.lower) / 2 for prior in initial])
+    ekf = EKFBaseline(
+        compile_model(namespace["model"]),
+        sensors=SENSOR_QUANTITY,
+        sigma=PAPER_SIGMA,
+        parameters=TABLE_1,
+        tables={"r": (breakpoints, rates)},
+        x0=[(prior.lower + prior.upper) / 2 for prior in initial],
+        P0=np.diag((half / z) ** 2),
+    )
+
+    result = observe()  # warm-up: compiled path, caches
+    ekf.run(rows)
+    instants = len(result.times)
+    sensors = len({r.channel for r in readings} - set(predictor.inputs))
+    cio = _timed(args.repeat, observe)
+    kalman = _timed(args.repeat, lambda: ekf.run(rows))
+    stopwatch = _Stopwatch(predictor, ("propagate", "derived"))
+    profiled = min(_timed(1, observe))
+
+    print(f"railway log: {instants} instants, {sensors} sensors, {len(readings)} rows;"
+          f" compiled predictor: {predictor.compiled}")
+    print(f"{'method':<28}{'best (s)':>10}{'median (s)':>12}")
+    print(f"{'CIO, batch API (aware)':<28}{min(cio):>10.3f}{statistics.median(cio):>12.3f}")
+    print(f"{'EKF (filterpy)':<28}{min(kalman):>10.3f}{statistics.median(kalman):>12.3f}")
+    print(f"ratio CIO / EKF (best): {min(cio) / min(kalman):.2f}")
+    verdict = "met" if min(cio) < TARGET_SECONDS else "NOT met"
+    print(f"target: CIO under {TARGET_SECONDS} s per run: {verdict}")
+    own = profiled - sum(stopwatch.total.values())
+    print("where the CIO's time goes (one run):")
+    for name in ("propagate", "derived"):
+        calls = stopwatch.calls[name]
+        total = stopwatch.total[name]
+        print(f"  predictor.{name:<10} {calls:5d} calls {total:7.3f} s"
+              f" ({1e3 * total / max(calls, 1):.3f} ms per call)")
+    print(f"  observer (search, bookkeeping) {own:7.3f} s"
+          f" ({1e3 * own / max(instants, 1):.3f} ms per instant)")
+
+
+if __name__ == "__main__":
+    main()
