@@ -41,7 +41,7 @@ from cdci_gen.errors import (
     ScenarioError,
     TableError,
 )
-from cdci_gen.observer.bookkeeping import PAST, footprint, independent_risk, joint_risk
+from cdci_gen.observer.bookkeeping import PAST, footprint, joint_risk
 from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.scenario import Scenario
 
@@ -390,7 +390,9 @@ class Observer:
         self._instant += 1
         if not sensors:
             return None
-        self._check_inputs(sensors[0])
+        derived = [r for r in sensors if self._channels[r.channel][0] == "derived"]
+        if derived:
+            self._check_inputs(derived[0])
         return self._correct(time, sensors, held)
 
     def _start(self, time: float) -> None:
@@ -713,7 +715,12 @@ class Observer:
             fresh.append(1.0 if risk > 0.0 else 0.0)
         support = frozenset().union(*(s for s, r in zip(supports, risks, strict=True) if r > 0))
         label = f"{name}[{measured.label}]"
-        return _Piece(lo, hi, joint_risk(risks, supports), independent_risk(fresh), support, label)
+        events = [measured.event] + [p.event for p in used]
+        events += [None] * (len(risks) - len(events))
+        return _Piece(
+            lo, hi, joint_risk(risks, supports, events), joint_risk(fresh, supports, events),
+            support, label,
+        )
 
     @staticmethod
     def _dependent_pair(base: _Piece, other: _Piece, objective: float) -> _Piece:
