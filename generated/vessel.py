@@ -68,235 +68,397 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
 
     # dx/dt, lower bound, face x = x_lo: exact
     #     analytic candidates: 16 (vertices in u, v; ends and critical points in psi)
-    _s1 = iv.f.cos(psi_hi)
-    _s2 = _s1*u_hi
-    _s3 = iv.f.sin(psi_hi)
-    _s4 = -_s3*v_hi
-    _s5 = -_s3*v_lo
-    _s6 = iv.f.cos(psi_lo)
-    _s7 = _s6*u_hi
-    _s8 = iv.f.sin(psi_lo)
-    _s9 = -_s8*v_hi
-    _s10 = _s7 + _s9
-    _s11 = -_s8*v_lo
-    _s12 = _s11 + _s7
-    _s13 = _s1*u_lo
-    _s14 = _s6*u_lo
-    _s15 = _s14 + _s9
-    _s16 = _s11 + _s14
-    _s17 = -v_hi
-    _s18 = iv.f.atan2(_s17, u_hi)
-    _s19 = 1/iv.pi
-    _s20 = _s18 - iv.pi*iv.f.floor(_s19*(_s18 - psi_lo))
-    _s21 = u_hi*iv.f.cos(_s20) - v_hi*iv.f.sin(_s20)
-    _s22 = iv.fmin(psi_hi, 2*iv.pi + psi_lo)
-    _s23 = -v_lo
-    _s24 = iv.f.atan2(_s23, u_hi)
-    _s25 = _s24 - iv.pi*iv.f.floor(_s19*(_s24 - psi_lo))
-    _s26 = u_hi*iv.f.cos(_s25) - v_lo*iv.f.sin(_s25)
-    _s27 = iv.f.atan2(_s17, u_lo)
-    _s28 = _s27 - iv.pi*iv.f.floor(_s19*(_s27 - psi_lo))
-    _s29 = u_lo*iv.f.cos(_s28) - v_hi*iv.f.sin(_s28)
-    _s30 = iv.f.atan2(_s23, u_lo)
-    _s31 = _s30 - iv.pi*iv.f.floor(_s19*(_s30 - psi_lo))
-    _s32 = u_lo*iv.f.cos(_s31) - v_lo*iv.f.sin(_s31)
-    _c33 = _s2 + _s4
-    _c34 = _s2 + _s5
-    _c35 = _s13 + _s4
-    _c36 = _s13 + _s5
-    _c37 = iv.where((_s20 <= _s22), _s21, _s10)
-    _c38 = iv.where((_s22 >= _s25), _s26, _s12)
-    _c39 = iv.where((_s22 >= _s28), _s29, _s15)
-    _c40 = iv.where((_s22 >= _s31), _s32, _s16)
-    _c41 = iv.where((_s22 >= iv.pi + _s20), -_s21, _s10)
-    _c42 = iv.where((_s22 >= iv.pi + _s25), -_s26, _s12)
-    _c43 = iv.where((_s22 >= iv.pi + _s28), -_s29, _s15)
-    _c44 = iv.where((_s22 >= iv.pi + _s31), -_s32, _s16)
-    _m45 = _c33
-    _m45 = iv.fmin(_m45, _c34)
-    _m45 = iv.fmin(_m45, _s10)
-    _m45 = iv.fmin(_m45, _s12)
-    _m45 = iv.fmin(_m45, _c35)
-    _m45 = iv.fmin(_m45, _c36)
-    _m45 = iv.fmin(_m45, _s15)
-    _m45 = iv.fmin(_m45, _s16)
-    _m45 = iv.fmin(_m45, _c37)
-    _m45 = iv.fmin(_m45, _c38)
-    _m45 = iv.fmin(_m45, _c39)
-    _m45 = iv.fmin(_m45, _c40)
-    _m45 = iv.fmin(_m45, _c41)
-    _m45 = iv.fmin(_m45, _c42)
-    _m45 = iv.fmin(_m45, _c43)
-    _m45 = iv.fmin(_m45, _c44)
-    _m46 = _c33
-    _m46 = iv.fmax(_m46, _c34)
-    _m46 = iv.fmax(_m46, _s10)
-    _m46 = iv.fmax(_m46, _s12)
-    _m46 = iv.fmax(_m46, _c35)
-    _m46 = iv.fmax(_m46, _c36)
-    _m46 = iv.fmax(_m46, _s15)
-    _m46 = iv.fmax(_m46, _s16)
-    _m46 = iv.fmax(_m46, _c37)
-    _m46 = iv.fmax(_m46, _c38)
-    _m46 = iv.fmax(_m46, _c39)
-    _m46 = iv.fmax(_m46, _c40)
-    _m46 = iv.fmax(_m46, _c41)
-    _m46 = iv.fmax(_m46, _c42)
-    _m46 = iv.fmax(_m46, _c43)
-    _m46 = iv.fmax(_m46, _c44)
-    dx_lo = _m45
+    # dx_lo = lo end of min of 16 candidates
+    _s1 = -v_lo
+    _s2 = iv.f.atan2(_s1, u_lo)
+    _s3 = 1/iv.pi
+    _s4 = -_s2
+    _s5 = iv.pi*iv.f.floor(_s3*(-_s4 - psi_lo))
+    _s6 = _s2 - _s5
+    _s7 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s6)
+    _s8 = _s4 + _s5
+    _s9 = -_s7 - _s8
+    _s10 = _s6 + _s7
+    _s11 = iv.fmin(psi_hi, 2*iv.pi + psi_lo)
+    _s12 = iv.f.logical_and((_s11 >= _s9), (psi_lo <= _s10))
+    _s13 = -iv.pi
+    _s14 = iv.pi + _s6
+    _s15 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s14)
+    _s16 = -_s13 - _s15 - _s8
+    _s17 = _s14 + _s15
+    _s18 = iv.f.logical_and((_s11 >= _s16), (psi_lo <= _s17))
+    _s19 = -v_hi
+    _s20 = iv.f.atan2(_s19, u_lo)
+    _s21 = -_s20
+    _s22 = iv.pi*iv.f.floor(_s3*(-_s21 - psi_lo))
+    _s23 = _s20 - _s22
+    _s24 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s23)
+    _s25 = _s21 + _s22
+    _s26 = -_s24 - _s25
+    _s27 = _s23 + _s24
+    _s28 = iv.f.logical_and((_s11 >= _s26), (psi_lo <= _s27))
+    _s29 = iv.pi + _s23
+    _s30 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s29)
+    _s31 = -_s13 - _s25 - _s30
+    _s32 = _s29 + _s30
+    _s33 = iv.f.logical_and((_s11 >= _s31), (psi_lo <= _s32))
+    _s34 = iv.f.atan2(_s1, u_hi)
+    _s35 = -_s34
+    _s36 = iv.pi*iv.f.floor(_s3*(-_s35 - psi_lo))
+    _s37 = _s34 - _s36
+    _s38 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s37)
+    _s39 = _s35 + _s36
+    _s40 = -_s38 - _s39
+    _s41 = _s37 + _s38
+    _s42 = iv.f.logical_and((_s11 >= _s40), (psi_lo <= _s41))
+    _s43 = iv.pi + _s37
+    _s44 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s43)
+    _s45 = -_s13 - _s39 - _s44
+    _s46 = _s43 + _s44
+    _s47 = iv.f.logical_and((_s11 >= _s45), (psi_lo <= _s46))
+    _s48 = iv.f.atan2(_s19, u_hi)
+    _s49 = -_s48
+    _s50 = iv.pi*iv.f.floor(_s3*(-_s49 - psi_lo))
+    _s51 = _s48 - _s50
+    _s52 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s51)
+    _s53 = _s49 + _s50
+    _s54 = -_s52 - _s53
+    _s55 = _s51 + _s52
+    _s56 = iv.f.logical_and((_s11 >= _s54), (psi_lo <= _s55))
+    _s57 = iv.pi + _s51
+    _s58 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s57)
+    _s59 = -_s13 - _s53 - _s58
+    _s60 = _s57 + _s58
+    _s61 = iv.f.logical_and((_s11 >= _s59), (psi_lo <= _s60))
+    _c62 = iv.where(_s12, iv.fmax(psi_lo, _s9), psi_lo)
+    _c63 = iv.where(_s12, iv.fmin(psi_hi, _s10), psi_lo)
+    _c64 = iv.where(_s18, iv.fmax(psi_lo, _s16), psi_lo)
+    _c65 = iv.where(_s18, iv.fmin(psi_hi, _s17), psi_lo)
+    _c66 = iv.where(_s28, iv.fmax(psi_lo, _s26), psi_lo)
+    _c67 = iv.where(_s28, iv.fmin(psi_hi, _s27), psi_lo)
+    _c68 = iv.where(_s33, iv.fmax(psi_lo, _s31), psi_lo)
+    _c69 = iv.where(_s33, iv.fmin(psi_hi, _s32), psi_lo)
+    _c70 = iv.where(_s42, iv.fmax(psi_lo, _s40), psi_lo)
+    _c71 = iv.where(_s42, iv.fmin(psi_hi, _s41), psi_lo)
+    _c72 = iv.where(_s47, iv.fmax(psi_lo, _s45), psi_lo)
+    _c73 = iv.where(_s47, iv.fmin(psi_hi, _s46), psi_lo)
+    _c74 = iv.where(_s56, iv.fmax(psi_lo, _s54), psi_lo)
+    _c75 = iv.where(_s56, iv.fmin(psi_hi, _s55), psi_lo)
+    _c76 = iv.where(_s61, iv.fmax(psi_lo, _s59), psi_lo)
+    _c77 = iv.where(_s61, iv.fmin(psi_hi, _s60), psi_lo)
+    _t78_lo, _t78_hi = iv.cos(psi_lo, psi_lo)
+    _t79_lo, _t79_hi = iv.mul(u_lo, u_lo, _t78_lo, _t78_hi)
+    _t80_lo, _t80_hi = iv.sin(psi_lo, psi_lo)
+    _t81_lo, _t81_hi = iv.mul(v_lo, v_lo, _t80_lo, _t80_hi)
+    _t82_lo, _t82_hi = iv.sub(_t79_lo, _t79_hi, _t81_lo, _t81_hi)
+    _t83_lo, _t83_hi = iv.cos(psi_hi, psi_hi)
+    _t84_lo, _t84_hi = iv.mul(u_lo, u_lo, _t83_lo, _t83_hi)
+    _t85_lo, _t85_hi = iv.sin(psi_hi, psi_hi)
+    _t86_lo, _t86_hi = iv.mul(v_lo, v_lo, _t85_lo, _t85_hi)
+    _t87_lo, _t87_hi = iv.sub(_t84_lo, _t84_hi, _t86_lo, _t86_hi)
+    _t88_lo, _t88_hi = iv.cos(_c62, _c63)
+    _t89_lo, _t89_hi = iv.mul(u_lo, u_lo, _t88_lo, _t88_hi)
+    _t90_lo, _t90_hi = iv.sin(_c62, _c63)
+    _t91_lo, _t91_hi = iv.mul(v_lo, v_lo, _t90_lo, _t90_hi)
+    _t92_lo, _t92_hi = iv.sub(_t89_lo, _t89_hi, _t91_lo, _t91_hi)
+    _t93_lo, _t93_hi = iv.cos(_c64, _c65)
+    _t94_lo, _t94_hi = iv.mul(u_lo, u_lo, _t93_lo, _t93_hi)
+    _t95_lo, _t95_hi = iv.sin(_c64, _c65)
+    _t96_lo, _t96_hi = iv.mul(v_lo, v_lo, _t95_lo, _t95_hi)
+    _t97_lo, _t97_hi = iv.sub(_t94_lo, _t94_hi, _t96_lo, _t96_hi)
+    _t98_lo, _t98_hi = iv.mul(v_hi, v_hi, _t80_lo, _t80_hi)
+    _t99_lo, _t99_hi = iv.sub(_t79_lo, _t79_hi, _t98_lo, _t98_hi)
+    _t100_lo, _t100_hi = iv.mul(v_hi, v_hi, _t85_lo, _t85_hi)
+    _t101_lo, _t101_hi = iv.sub(_t84_lo, _t84_hi, _t100_lo, _t100_hi)
+    _t102_lo, _t102_hi = iv.cos(_c66, _c67)
+    _t103_lo, _t103_hi = iv.mul(u_lo, u_lo, _t102_lo, _t102_hi)
+    _t104_lo, _t104_hi = iv.sin(_c66, _c67)
+    _t105_lo, _t105_hi = iv.mul(v_hi, v_hi, _t104_lo, _t104_hi)
+    _t106_lo, _t106_hi = iv.sub(_t103_lo, _t103_hi, _t105_lo, _t105_hi)
+    _t107_lo, _t107_hi = iv.cos(_c68, _c69)
+    _t108_lo, _t108_hi = iv.mul(u_lo, u_lo, _t107_lo, _t107_hi)
+    _t109_lo, _t109_hi = iv.sin(_c68, _c69)
+    _t110_lo, _t110_hi = iv.mul(v_hi, v_hi, _t109_lo, _t109_hi)
+    _t111_lo, _t111_hi = iv.sub(_t108_lo, _t108_hi, _t110_lo, _t110_hi)
+    _t112_lo, _t112_hi = iv.mul(u_hi, u_hi, _t78_lo, _t78_hi)
+    _t113_lo, _t113_hi = iv.sub(_t112_lo, _t112_hi, _t81_lo, _t81_hi)
+    _t114_lo, _t114_hi = iv.mul(u_hi, u_hi, _t83_lo, _t83_hi)
+    _t115_lo, _t115_hi = iv.sub(_t114_lo, _t114_hi, _t86_lo, _t86_hi)
+    _t116_lo, _t116_hi = iv.cos(_c70, _c71)
+    _t117_lo, _t117_hi = iv.mul(u_hi, u_hi, _t116_lo, _t116_hi)
+    _t118_lo, _t118_hi = iv.sin(_c70, _c71)
+    _t119_lo, _t119_hi = iv.mul(v_lo, v_lo, _t118_lo, _t118_hi)
+    _t120_lo, _t120_hi = iv.sub(_t117_lo, _t117_hi, _t119_lo, _t119_hi)
+    _t121_lo, _t121_hi = iv.cos(_c72, _c73)
+    _t122_lo, _t122_hi = iv.mul(u_hi, u_hi, _t121_lo, _t121_hi)
+    _t123_lo, _t123_hi = iv.sin(_c72, _c73)
+    _t124_lo, _t124_hi = iv.mul(v_lo, v_lo, _t123_lo, _t123_hi)
+    _t125_lo, _t125_hi = iv.sub(_t122_lo, _t122_hi, _t124_lo, _t124_hi)
+    _t126_lo, _t126_hi = iv.sub(_t112_lo, _t112_hi, _t98_lo, _t98_hi)
+    _t127_lo, _t127_hi = iv.sub(_t114_lo, _t114_hi, _t100_lo, _t100_hi)
+    _t128_lo, _t128_hi = iv.cos(_c74, _c75)
+    _t129_lo, _t129_hi = iv.mul(u_hi, u_hi, _t128_lo, _t128_hi)
+    _t130_lo, _t130_hi = iv.sin(_c74, _c75)
+    _t131_lo, _t131_hi = iv.mul(v_hi, v_hi, _t130_lo, _t130_hi)
+    _t132_lo, _t132_hi = iv.sub(_t129_lo, _t129_hi, _t131_lo, _t131_hi)
+    _t133_lo, _t133_hi = iv.cos(_c76, _c77)
+    _t134_lo, _t134_hi = iv.mul(u_hi, u_hi, _t133_lo, _t133_hi)
+    _t135_lo, _t135_hi = iv.sin(_c76, _c77)
+    _t136_lo, _t136_hi = iv.mul(v_hi, v_hi, _t135_lo, _t135_hi)
+    _t137_lo, _t137_hi = iv.sub(_t134_lo, _t134_hi, _t136_lo, _t136_hi)
+    _m138, _m139 = _t82_lo, _t82_hi
+    _m138, _m139 = iv.fmin(_m138, _t87_lo), iv.fmax(_m139, _t87_hi)
+    _m138, _m139 = iv.fmin(_m138, _t92_lo), iv.fmax(_m139, _t92_hi)
+    _m138, _m139 = iv.fmin(_m138, _t97_lo), iv.fmax(_m139, _t97_hi)
+    _m138, _m139 = iv.fmin(_m138, _t99_lo), iv.fmax(_m139, _t99_hi)
+    _m138, _m139 = iv.fmin(_m138, _t101_lo), iv.fmax(_m139, _t101_hi)
+    _m138, _m139 = iv.fmin(_m138, _t106_lo), iv.fmax(_m139, _t106_hi)
+    _m138, _m139 = iv.fmin(_m138, _t111_lo), iv.fmax(_m139, _t111_hi)
+    _m138, _m139 = iv.fmin(_m138, _t113_lo), iv.fmax(_m139, _t113_hi)
+    _m138, _m139 = iv.fmin(_m138, _t115_lo), iv.fmax(_m139, _t115_hi)
+    _m138, _m139 = iv.fmin(_m138, _t120_lo), iv.fmax(_m139, _t120_hi)
+    _m138, _m139 = iv.fmin(_m138, _t125_lo), iv.fmax(_m139, _t125_hi)
+    _m138, _m139 = iv.fmin(_m138, _t126_lo), iv.fmax(_m139, _t126_hi)
+    _m138, _m139 = iv.fmin(_m138, _t127_lo), iv.fmax(_m139, _t127_hi)
+    _m138, _m139 = iv.fmin(_m138, _t132_lo), iv.fmax(_m139, _t132_hi)
+    _m138, _m139 = iv.fmin(_m138, _t137_lo), iv.fmax(_m139, _t137_hi)
+    dx_lo = _m138
 
     # dx/dt, upper bound, face x = x_hi: exact
     #     analytic candidates: 16 (vertices in u, v; ends and critical points in psi)
-    dx_hi = _m46
+    # dx_hi = hi end of max of 16 candidates
+    dx_hi = _m139
 
     # dy/dt, lower bound, face y = y_lo: exact
     #     analytic candidates: 16 (vertices in u, v; ends and critical points in psi)
-    _s47 = iv.f.sin(psi_hi)
-    _s48 = _s47*u_hi
-    _s49 = iv.f.cos(psi_hi)
-    _s50 = _s49*v_hi
-    _s51 = _s49*v_lo
-    _s52 = iv.f.sin(psi_lo)
-    _s53 = _s52*u_hi
-    _s54 = iv.f.cos(psi_lo)
-    _s55 = _s54*v_hi
-    _s56 = _s53 + _s55
-    _s57 = _s54*v_lo
-    _s58 = _s53 + _s57
-    _s59 = _s47*u_lo
-    _s60 = _s52*u_lo
-    _s61 = _s55 + _s60
-    _s62 = _s57 + _s60
-    _s63 = iv.f.atan2(u_hi, v_hi)
-    _s64 = 1/iv.pi
-    _s65 = _s63 - iv.pi*iv.f.floor(_s64*(_s63 - psi_lo))
-    _s66 = u_hi*iv.f.sin(_s65) + v_hi*iv.f.cos(_s65)
-    _s67 = iv.fmin(psi_hi, 2*iv.pi + psi_lo)
-    _s68 = iv.f.atan2(u_hi, v_lo)
-    _s69 = _s68 - iv.pi*iv.f.floor(_s64*(_s68 - psi_lo))
-    _s70 = u_hi*iv.f.sin(_s69) + v_lo*iv.f.cos(_s69)
-    _s71 = iv.f.atan2(u_lo, v_hi)
-    _s72 = _s71 - iv.pi*iv.f.floor(_s64*(_s71 - psi_lo))
-    _s73 = u_lo*iv.f.sin(_s72) + v_hi*iv.f.cos(_s72)
-    _s74 = iv.f.atan2(u_lo, v_lo)
-    _s75 = _s74 - iv.pi*iv.f.floor(_s64*(_s74 - psi_lo))
-    _s76 = u_lo*iv.f.sin(_s75) + v_lo*iv.f.cos(_s75)
-    _c77 = _s48 + _s50
-    _c78 = _s48 + _s51
-    _c79 = _s50 + _s59
-    _c80 = _s51 + _s59
-    _c81 = iv.where((_s65 <= _s67), _s66, _s56)
-    _c82 = iv.where((_s67 >= _s69), _s70, _s58)
-    _c83 = iv.where((_s67 >= _s72), _s73, _s61)
-    _c84 = iv.where((_s67 >= _s75), _s76, _s62)
-    _c85 = iv.where((_s67 >= iv.pi + _s65), -_s66, _s56)
-    _c86 = iv.where((_s67 >= iv.pi + _s69), -_s70, _s58)
-    _c87 = iv.where((_s67 >= iv.pi + _s72), -_s73, _s61)
-    _c88 = iv.where((_s67 >= iv.pi + _s75), -_s76, _s62)
-    _m89 = _c77
-    _m89 = iv.fmin(_m89, _c78)
-    _m89 = iv.fmin(_m89, _s56)
-    _m89 = iv.fmin(_m89, _s58)
-    _m89 = iv.fmin(_m89, _c79)
-    _m89 = iv.fmin(_m89, _c80)
-    _m89 = iv.fmin(_m89, _s61)
-    _m89 = iv.fmin(_m89, _s62)
-    _m89 = iv.fmin(_m89, _c81)
-    _m89 = iv.fmin(_m89, _c82)
-    _m89 = iv.fmin(_m89, _c83)
-    _m89 = iv.fmin(_m89, _c84)
-    _m89 = iv.fmin(_m89, _c85)
-    _m89 = iv.fmin(_m89, _c86)
-    _m89 = iv.fmin(_m89, _c87)
-    _m89 = iv.fmin(_m89, _c88)
-    _m90 = _c77
-    _m90 = iv.fmax(_m90, _c78)
-    _m90 = iv.fmax(_m90, _s56)
-    _m90 = iv.fmax(_m90, _s58)
-    _m90 = iv.fmax(_m90, _c79)
-    _m90 = iv.fmax(_m90, _c80)
-    _m90 = iv.fmax(_m90, _s61)
-    _m90 = iv.fmax(_m90, _s62)
-    _m90 = iv.fmax(_m90, _c81)
-    _m90 = iv.fmax(_m90, _c82)
-    _m90 = iv.fmax(_m90, _c83)
-    _m90 = iv.fmax(_m90, _c84)
-    _m90 = iv.fmax(_m90, _c85)
-    _m90 = iv.fmax(_m90, _c86)
-    _m90 = iv.fmax(_m90, _c87)
-    _m90 = iv.fmax(_m90, _c88)
-    dy_lo = _m89
+    # dy_lo = lo end of min of 16 candidates
+    _s140 = iv.f.atan2(u_lo, v_lo)
+    _s141 = 1/iv.pi
+    _s142 = -_s140
+    _s143 = iv.pi*iv.f.floor(_s141*(-_s142 - psi_lo))
+    _s144 = _s140 - _s143
+    _s145 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s144)
+    _s146 = _s142 + _s143
+    _s147 = -_s145 - _s146
+    _s148 = _s144 + _s145
+    _s149 = iv.fmin(psi_hi, 2*iv.pi + psi_lo)
+    _s150 = iv.f.logical_and((_s149 >= _s147), (psi_lo <= _s148))
+    _s151 = -iv.pi
+    _s152 = iv.pi + _s144
+    _s153 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s152)
+    _s154 = -_s146 - _s151 - _s153
+    _s155 = _s152 + _s153
+    _s156 = iv.f.logical_and((_s149 >= _s154), (psi_lo <= _s155))
+    _s157 = iv.f.atan2(u_lo, v_hi)
+    _s158 = -_s157
+    _s159 = iv.pi*iv.f.floor(_s141*(-_s158 - psi_lo))
+    _s160 = _s157 - _s159
+    _s161 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s160)
+    _s162 = _s158 + _s159
+    _s163 = -_s161 - _s162
+    _s164 = _s160 + _s161
+    _s165 = iv.f.logical_and((_s149 >= _s163), (psi_lo <= _s164))
+    _s166 = iv.pi + _s160
+    _s167 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s166)
+    _s168 = -_s151 - _s162 - _s167
+    _s169 = _s166 + _s167
+    _s170 = iv.f.logical_and((_s149 >= _s168), (psi_lo <= _s169))
+    _s171 = iv.f.atan2(u_hi, v_lo)
+    _s172 = -_s171
+    _s173 = iv.pi*iv.f.floor(_s141*(-_s172 - psi_lo))
+    _s174 = _s171 - _s173
+    _s175 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s174)
+    _s176 = _s172 + _s173
+    _s177 = -_s175 - _s176
+    _s178 = _s174 + _s175
+    _s179 = iv.f.logical_and((_s149 >= _s177), (psi_lo <= _s178))
+    _s180 = iv.pi + _s174
+    _s181 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s180)
+    _s182 = -_s151 - _s176 - _s181
+    _s183 = _s180 + _s181
+    _s184 = iv.f.logical_and((_s149 >= _s182), (psi_lo <= _s183))
+    _s185 = iv.f.atan2(u_hi, v_hi)
+    _s186 = -_s185
+    _s187 = iv.pi*iv.f.floor(_s141*(-_s186 - psi_lo))
+    _s188 = _s185 - _s187
+    _s189 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s188)
+    _s190 = _s186 + _s187
+    _s191 = -_s189 - _s190
+    _s192 = _s188 + _s189
+    _s193 = iv.f.logical_and((_s149 >= _s191), (psi_lo <= _s192))
+    _s194 = iv.pi + _s188
+    _s195 = 9.094947017729282e-13 + 9.094947017729282e-13*iv.f.abs(_s194)
+    _s196 = -_s151 - _s190 - _s195
+    _s197 = _s194 + _s195
+    _s198 = iv.f.logical_and((_s149 >= _s196), (psi_lo <= _s197))
+    _c199 = iv.where(_s150, iv.fmax(psi_lo, _s147), psi_lo)
+    _c200 = iv.where(_s150, iv.fmin(psi_hi, _s148), psi_lo)
+    _c201 = iv.where(_s156, iv.fmax(psi_lo, _s154), psi_lo)
+    _c202 = iv.where(_s156, iv.fmin(psi_hi, _s155), psi_lo)
+    _c203 = iv.where(_s165, iv.fmax(psi_lo, _s163), psi_lo)
+    _c204 = iv.where(_s165, iv.fmin(psi_hi, _s164), psi_lo)
+    _c205 = iv.where(_s170, iv.fmax(psi_lo, _s168), psi_lo)
+    _c206 = iv.where(_s170, iv.fmin(psi_hi, _s169), psi_lo)
+    _c207 = iv.where(_s179, iv.fmax(psi_lo, _s177), psi_lo)
+    _c208 = iv.where(_s179, iv.fmin(psi_hi, _s178), psi_lo)
+    _c209 = iv.where(_s184, iv.fmax(psi_lo, _s182), psi_lo)
+    _c210 = iv.where(_s184, iv.fmin(psi_hi, _s183), psi_lo)
+    _c211 = iv.where(_s193, iv.fmax(psi_lo, _s191), psi_lo)
+    _c212 = iv.where(_s193, iv.fmin(psi_hi, _s192), psi_lo)
+    _c213 = iv.where(_s198, iv.fmax(psi_lo, _s196), psi_lo)
+    _c214 = iv.where(_s198, iv.fmin(psi_hi, _s197), psi_lo)
+    _t215_lo, _t215_hi = iv.mul(u_lo, u_lo, _t80_lo, _t80_hi)
+    _t216_lo, _t216_hi = iv.mul(v_lo, v_lo, _t78_lo, _t78_hi)
+    _t217_lo, _t217_hi = iv.add(_t215_lo, _t215_hi, _t216_lo, _t216_hi)
+    _t218_lo, _t218_hi = iv.mul(u_lo, u_lo, _t85_lo, _t85_hi)
+    _t219_lo, _t219_hi = iv.mul(v_lo, v_lo, _t83_lo, _t83_hi)
+    _t220_lo, _t220_hi = iv.add(_t218_lo, _t218_hi, _t219_lo, _t219_hi)
+    _t221_lo, _t221_hi = iv.sin(_c199, _c200)
+    _t222_lo, _t222_hi = iv.mul(u_lo, u_lo, _t221_lo, _t221_hi)
+    _t223_lo, _t223_hi = iv.cos(_c199, _c200)
+    _t224_lo, _t224_hi = iv.mul(v_lo, v_lo, _t223_lo, _t223_hi)
+    _t225_lo, _t225_hi = iv.add(_t222_lo, _t222_hi, _t224_lo, _t224_hi)
+    _t226_lo, _t226_hi = iv.sin(_c201, _c202)
+    _t227_lo, _t227_hi = iv.mul(u_lo, u_lo, _t226_lo, _t226_hi)
+    _t228_lo, _t228_hi = iv.cos(_c201, _c202)
+    _t229_lo, _t229_hi = iv.mul(v_lo, v_lo, _t228_lo, _t228_hi)
+    _t230_lo, _t230_hi = iv.add(_t227_lo, _t227_hi, _t229_lo, _t229_hi)
+    _t231_lo, _t231_hi = iv.mul(v_hi, v_hi, _t78_lo, _t78_hi)
+    _t232_lo, _t232_hi = iv.add(_t215_lo, _t215_hi, _t231_lo, _t231_hi)
+    _t233_lo, _t233_hi = iv.mul(v_hi, v_hi, _t83_lo, _t83_hi)
+    _t234_lo, _t234_hi = iv.add(_t218_lo, _t218_hi, _t233_lo, _t233_hi)
+    _t235_lo, _t235_hi = iv.sin(_c203, _c204)
+    _t236_lo, _t236_hi = iv.mul(u_lo, u_lo, _t235_lo, _t235_hi)
+    _t237_lo, _t237_hi = iv.cos(_c203, _c204)
+    _t238_lo, _t238_hi = iv.mul(v_hi, v_hi, _t237_lo, _t237_hi)
+    _t239_lo, _t239_hi = iv.add(_t236_lo, _t236_hi, _t238_lo, _t238_hi)
+    _t240_lo, _t240_hi = iv.sin(_c205, _c206)
+    _t241_lo, _t241_hi = iv.mul(u_lo, u_lo, _t240_lo, _t240_hi)
+    _t242_lo, _t242_hi = iv.cos(_c205, _c206)
+    _t243_lo, _t243_hi = iv.mul(v_hi, v_hi, _t242_lo, _t242_hi)
+    _t244_lo, _t244_hi = iv.add(_t241_lo, _t241_hi, _t243_lo, _t243_hi)
+    _t245_lo, _t245_hi = iv.mul(u_hi, u_hi, _t80_lo, _t80_hi)
+    _t246_lo, _t246_hi = iv.add(_t245_lo, _t245_hi, _t216_lo, _t216_hi)
+    _t247_lo, _t247_hi = iv.mul(u_hi, u_hi, _t85_lo, _t85_hi)
+    _t248_lo, _t248_hi = iv.add(_t247_lo, _t247_hi, _t219_lo, _t219_hi)
+    _t249_lo, _t249_hi = iv.sin(_c207, _c208)
+    _t250_lo, _t250_hi = iv.mul(u_hi, u_hi, _t249_lo, _t249_hi)
+    _t251_lo, _t251_hi = iv.cos(_c207, _c208)
+    _t252_lo, _t252_hi = iv.mul(v_lo, v_lo, _t251_lo, _t251_hi)
+    _t253_lo, _t253_hi = iv.add(_t250_lo, _t250_hi, _t252_lo, _t252_hi)
+    _t254_lo, _t254_hi = iv.sin(_c209, _c210)
+    _t255_lo, _t255_hi = iv.mul(u_hi, u_hi, _t254_lo, _t254_hi)
+    _t256_lo, _t256_hi = iv.cos(_c209, _c210)
+    _t257_lo, _t257_hi = iv.mul(v_lo, v_lo, _t256_lo, _t256_hi)
+    _t258_lo, _t258_hi = iv.add(_t255_lo, _t255_hi, _t257_lo, _t257_hi)
+    _t259_lo, _t259_hi = iv.add(_t245_lo, _t245_hi, _t231_lo, _t231_hi)
+    _t260_lo, _t260_hi = iv.add(_t247_lo, _t247_hi, _t233_lo, _t233_hi)
+    _t261_lo, _t261_hi = iv.sin(_c211, _c212)
+    _t262_lo, _t262_hi = iv.mul(u_hi, u_hi, _t261_lo, _t261_hi)
+    _t263_lo, _t263_hi = iv.cos(_c211, _c212)
+    _t264_lo, _t264_hi = iv.mul(v_hi, v_hi, _t263_lo, _t263_hi)
+    _t265_lo, _t265_hi = iv.add(_t262_lo, _t262_hi, _t264_lo, _t264_hi)
+    _t266_lo, _t266_hi = iv.sin(_c213, _c214)
+    _t267_lo, _t267_hi = iv.mul(u_hi, u_hi, _t266_lo, _t266_hi)
+    _t268_lo, _t268_hi = iv.cos(_c213, _c214)
+    _t269_lo, _t269_hi = iv.mul(v_hi, v_hi, _t268_lo, _t268_hi)
+    _t270_lo, _t270_hi = iv.add(_t267_lo, _t267_hi, _t269_lo, _t269_hi)
+    _m271, _m272 = _t217_lo, _t217_hi
+    _m271, _m272 = iv.fmin(_m271, _t220_lo), iv.fmax(_m272, _t220_hi)
+    _m271, _m272 = iv.fmin(_m271, _t225_lo), iv.fmax(_m272, _t225_hi)
+    _m271, _m272 = iv.fmin(_m271, _t230_lo), iv.fmax(_m272, _t230_hi)
+    _m271, _m272 = iv.fmin(_m271, _t232_lo), iv.fmax(_m272, _t232_hi)
+    _m271, _m272 = iv.fmin(_m271, _t234_lo), iv.fmax(_m272, _t234_hi)
+    _m271, _m272 = iv.fmin(_m271, _t239_lo), iv.fmax(_m272, _t239_hi)
+    _m271, _m272 = iv.fmin(_m271, _t244_lo), iv.fmax(_m272, _t244_hi)
+    _m271, _m272 = iv.fmin(_m271, _t246_lo), iv.fmax(_m272, _t246_hi)
+    _m271, _m272 = iv.fmin(_m271, _t248_lo), iv.fmax(_m272, _t248_hi)
+    _m271, _m272 = iv.fmin(_m271, _t253_lo), iv.fmax(_m272, _t253_hi)
+    _m271, _m272 = iv.fmin(_m271, _t258_lo), iv.fmax(_m272, _t258_hi)
+    _m271, _m272 = iv.fmin(_m271, _t259_lo), iv.fmax(_m272, _t259_hi)
+    _m271, _m272 = iv.fmin(_m271, _t260_lo), iv.fmax(_m272, _t260_hi)
+    _m271, _m272 = iv.fmin(_m271, _t265_lo), iv.fmax(_m272, _t265_hi)
+    _m271, _m272 = iv.fmin(_m271, _t270_lo), iv.fmax(_m272, _t270_hi)
+    dy_lo = _m271
 
     # dy/dt, upper bound, face y = y_hi: exact
     #     analytic candidates: 16 (vertices in u, v; ends and critical points in psi)
-    dy_hi = _m90
+    # dy_hi = hi end of max of 16 candidates
+    dy_hi = _m272
 
     # dpsi/dt, lower bound, face psi = psi_lo: exact
     #     monotone: d/dr = 1 >= 0
+    # dpsi_lo = lo end of r_lo
     dpsi_lo = r_lo
 
     # dpsi/dt, upper bound, face psi = psi_hi: exact
     #     monotone: d/dr = 1 >= 0
+    # dpsi_hi = hi end of r_hi
     dpsi_hi = r_hi
 
     # du/dt, lower bound, face u = u_lo: exact
     #     monotone: d/dtau_u = 1/m11 >= 0
     #     interval extension, each of d11, m11, m22, r, v once: exact
-    _t91_lo, _t91_hi = iv.mul(m22_lo, m22_hi, r_lo, r_hi)
-    _t92_lo, _t92_hi = iv.mul(_t91_lo, _t91_hi, v_lo, v_hi)
-    _t93_lo, _t93_hi = iv.add(_t92_lo, _t92_hi, tau_u_lo, tau_u_lo)
-    _t94_lo, _t94_hi = iv.mul(u_lo, u_lo, d11_lo, d11_hi)
-    _t95_lo, _t95_hi = iv.sub(_t93_lo, _t93_hi, _t94_lo, _t94_hi)
-    _t96_lo, _t96_hi = iv.div(_t95_lo, _t95_hi, m11_lo, m11_hi)
-    du_lo = _t96_lo
+    # du_lo = lo end of (((([m22] * [r]) * [v]) + tau_u_lo) - (u_lo * [d11])) / [m11]
+    _t273_lo, _t273_hi = iv.mul(m22_lo, m22_hi, r_lo, r_hi)
+    _t274_lo, _t274_hi = iv.mul(_t273_lo, _t273_hi, v_lo, v_hi)
+    _t275_lo, _t275_hi = iv.add(_t274_lo, _t274_hi, tau_u_lo, tau_u_lo)
+    _t276_lo, _t276_hi = iv.mul(u_lo, u_lo, d11_lo, d11_hi)
+    _t277_lo, _t277_hi = iv.sub(_t275_lo, _t275_hi, _t276_lo, _t276_hi)
+    _t278_lo, _t278_hi = iv.div(_t277_lo, _t277_hi, m11_lo, m11_hi)
+    du_lo = _t278_lo
 
     # du/dt, upper bound, face u = u_hi: exact
     #     monotone: d/dtau_u = 1/m11 >= 0
     #     interval extension, each of d11, m11, m22, r, v once: exact
-    _t97_lo, _t97_hi = iv.add(_t92_lo, _t92_hi, tau_u_hi, tau_u_hi)
-    _t98_lo, _t98_hi = iv.mul(u_hi, u_hi, d11_lo, d11_hi)
-    _t99_lo, _t99_hi = iv.sub(_t97_lo, _t97_hi, _t98_lo, _t98_hi)
-    _t100_lo, _t100_hi = iv.div(_t99_lo, _t99_hi, m11_lo, m11_hi)
-    du_hi = _t100_hi
+    # du_hi = hi end of (((([m22] * [r]) * [v]) + tau_u_hi) - (u_hi * [d11])) / [m11]
+    _t279_lo, _t279_hi = iv.add(_t274_lo, _t274_hi, tau_u_hi, tau_u_hi)
+    _t280_lo, _t280_hi = iv.mul(u_hi, u_hi, d11_lo, d11_hi)
+    _t281_lo, _t281_hi = iv.sub(_t279_lo, _t279_hi, _t280_lo, _t280_hi)
+    _t282_lo, _t282_hi = iv.div(_t281_lo, _t281_hi, m11_lo, m11_hi)
+    du_hi = _t282_hi
 
     # dv/dt, lower bound, face v = v_lo: exact
     #     interval extension, each of d22, m11, m22, r, u once: exact
-    _t101_lo, _t101_hi = iv.mul(v_lo, v_lo, d22_lo, d22_hi)
-    _t102_lo, _t102_hi = iv.neg(_t101_lo, _t101_hi)
-    _t103_lo, _t103_hi = iv.mul(m11_lo, m11_hi, r_lo, r_hi)
-    _t104_lo, _t104_hi = iv.mul(_t103_lo, _t103_hi, u_lo, u_hi)
-    _t105_lo, _t105_hi = iv.sub(_t102_lo, _t102_hi, _t104_lo, _t104_hi)
-    _t106_lo, _t106_hi = iv.div(_t105_lo, _t105_hi, m22_lo, m22_hi)
-    dv_lo = _t106_lo
+    # dv_lo = lo end of (-(v_lo * [d22]) - (([m11] * [r]) * [u])) / [m22]
+    _t283_lo, _t283_hi = iv.mul(v_lo, v_lo, d22_lo, d22_hi)
+    _t284_lo, _t284_hi = iv.neg(_t283_lo, _t283_hi)
+    _t285_lo, _t285_hi = iv.mul(m11_lo, m11_hi, r_lo, r_hi)
+    _t286_lo, _t286_hi = iv.mul(_t285_lo, _t285_hi, u_lo, u_hi)
+    _t287_lo, _t287_hi = iv.sub(_t284_lo, _t284_hi, _t286_lo, _t286_hi)
+    _t288_lo, _t288_hi = iv.div(_t287_lo, _t287_hi, m22_lo, m22_hi)
+    dv_lo = _t288_lo
 
     # dv/dt, upper bound, face v = v_hi: exact
     #     interval extension, each of d22, m11, m22, r, u once: exact
-    _t107_lo, _t107_hi = iv.mul(v_hi, v_hi, d22_lo, d22_hi)
-    _t108_lo, _t108_hi = iv.neg(_t107_lo, _t107_hi)
-    _t109_lo, _t109_hi = iv.sub(_t108_lo, _t108_hi, _t104_lo, _t104_hi)
-    _t110_lo, _t110_hi = iv.div(_t109_lo, _t109_hi, m22_lo, m22_hi)
-    dv_hi = _t110_hi
+    # dv_hi = hi end of (-(v_hi * [d22]) - (([m11] * [r]) * [u])) / [m22]
+    _t289_lo, _t289_hi = iv.mul(v_hi, v_hi, d22_lo, d22_hi)
+    _t290_lo, _t290_hi = iv.neg(_t289_lo, _t289_hi)
+    _t291_lo, _t291_hi = iv.sub(_t290_lo, _t290_hi, _t286_lo, _t286_hi)
+    _t292_lo, _t292_hi = iv.div(_t291_lo, _t291_hi, m22_lo, m22_hi)
+    dv_hi = _t292_hi
 
     # dr/dt, lower bound, face r = r_lo: exact
     #     monotone: d/dtau_r = 1/m33 >= 0
     #     interval extension, each of d33, m11, m22, m33, u, v once: exact
-    _t111_lo, _t111_hi = iv.mul(u_lo, u_hi, v_lo, v_hi)
-    _t112_lo, _t112_hi = iv.sub(m11_lo, m11_hi, m22_lo, m22_hi)
-    _t113_lo, _t113_hi = iv.mul(_t111_lo, _t111_hi, _t112_lo, _t112_hi)
-    _t114_lo, _t114_hi = iv.add(_t113_lo, _t113_hi, tau_r_lo, tau_r_lo)
-    _t115_lo, _t115_hi = iv.mul(r_lo, r_lo, d33_lo, d33_hi)
-    _t116_lo, _t116_hi = iv.sub(_t114_lo, _t114_hi, _t115_lo, _t115_hi)
-    _t117_lo, _t117_hi = iv.div(_t116_lo, _t116_hi, m33_lo, m33_hi)
-    dr_lo = _t117_lo
+    # dr_lo = lo end of (((([u] * [v]) * ([m11] - [m22])) + tau_r_lo) - (r_lo * [d33])) / [m33]
+    _t293_lo, _t293_hi = iv.mul(u_lo, u_hi, v_lo, v_hi)
+    _t294_lo, _t294_hi = iv.sub(m11_lo, m11_hi, m22_lo, m22_hi)
+    _t295_lo, _t295_hi = iv.mul(_t293_lo, _t293_hi, _t294_lo, _t294_hi)
+    _t296_lo, _t296_hi = iv.add(_t295_lo, _t295_hi, tau_r_lo, tau_r_lo)
+    _t297_lo, _t297_hi = iv.mul(r_lo, r_lo, d33_lo, d33_hi)
+    _t298_lo, _t298_hi = iv.sub(_t296_lo, _t296_hi, _t297_lo, _t297_hi)
+    _t299_lo, _t299_hi = iv.div(_t298_lo, _t298_hi, m33_lo, m33_hi)
+    dr_lo = _t299_lo
 
     # dr/dt, upper bound, face r = r_hi: exact
     #     monotone: d/dtau_r = 1/m33 >= 0
     #     interval extension, each of d33, m11, m22, m33, u, v once: exact
-    _t118_lo, _t118_hi = iv.add(_t113_lo, _t113_hi, tau_r_hi, tau_r_hi)
-    _t119_lo, _t119_hi = iv.mul(r_hi, r_hi, d33_lo, d33_hi)
-    _t120_lo, _t120_hi = iv.sub(_t118_lo, _t118_hi, _t119_lo, _t119_hi)
-    _t121_lo, _t121_hi = iv.div(_t120_lo, _t120_hi, m33_lo, m33_hi)
-    dr_hi = _t121_hi
+    # dr_hi = hi end of (((([u] * [v]) * ([m11] - [m22])) + tau_r_hi) - (r_hi * [d33])) / [m33]
+    _t300_lo, _t300_hi = iv.add(_t295_lo, _t295_hi, tau_r_hi, tau_r_hi)
+    _t301_lo, _t301_hi = iv.mul(r_hi, r_hi, d33_lo, d33_hi)
+    _t302_lo, _t302_hi = iv.sub(_t300_lo, _t300_hi, _t301_lo, _t301_hi)
+    _t303_lo, _t303_hi = iv.div(_t302_lo, _t302_hi, m33_lo, m33_hi)
+    dr_hi = _t303_hi
 
     return (dx_lo, dy_lo, dpsi_lo, du_lo, dv_lo, dr_lo), (dx_hi, dy_hi, dpsi_hi, du_hi, dv_hi, dr_hi)

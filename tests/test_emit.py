@@ -75,7 +75,9 @@ def test_rendering_is_pure_and_writing_is_atomic(tmp_path):
 def test_the_railway_file_reads_like_the_papers_equations():
     source = (ROOT / "generated" / "railway.py").read_text()
     assert "dp_lo = v_lo" in source and "dp_hi = v_hi" in source
-    assert "iv.f.sin(alpha_hi)" in source and "iv.f.sin(alpha_lo)" in source
+    eq_26 = "dv_lo = lo end of ((-A_hi - B_hi*v_lo - C_hi*v_lo**2 + Fj_lo) / [M]) - (sin(alpha_hi)"
+    eq_27 = "dv_hi = hi end of ((-A_lo - B_lo*v_hi - C_lo*v_hi**2 + Fj_hi) / [M]) - (sin(alpha_lo)"
+    assert eq_26 in source and eq_27 in source
     assert "iv.mul(r_lo, r_lo, v_lo, v_hi)" in source
     assert "# dv/dt, lower bound, face v = v_lo: exact" in source
 

@@ -202,5 +202,5 @@ def test_the_vessel_heading_wider_than_a_turn_gives_the_full_amplitude():
     lo = np.array([0, 0, -4.0, 3.0, 4.0, 0, 0, 0, 1, 1, 1, 0, 0, 0])
     hi = np.array([0, 0, 4.0, 3.0, 4.0, 0, 0, 0, 1, 1, 1, 0, 0, 0])
     dlo, dhi = bounds_of(VESSEL, VESSEL_MODEL, lo, hi)
-    assert dlo[0] == pytest.approx(-5.0, abs=1e-12)
-    assert dhi[0] == pytest.approx(5.0, abs=1e-12)
+    assert -5.0 - 1e-9 <= dlo[0] <= -5.0
+    assert 5.0 <= dhi[0] <= 5.0 + 1e-9

@@ -9,8 +9,11 @@ Every node denotes an interval ``(lo, hi)`` computed from the box:
 - :class:`Op` -- ``iv.<name>(a_lo, a_hi, b_lo, b_hi, *consts)``;
 - :class:`Pair` -- the lower end of one node and the upper end of another
   (the two sides of a monotone elimination);
-- :class:`Candidates` -- the min and max of finitely many point expressions
-  (analytic candidates: vertices, ends, critical points);
+- :class:`Float` / :class:`Const` -- an exact float (an end, a location)
+  and a constant enclosed by two floats;
+- :class:`Candidates` -- the min of the lower ends and the max of the upper
+  ends of finitely many intervals (analytic candidates: vertices, ends,
+  small intervals around critical points);
 - :class:`Optimize` -- a certified bound by run-time branch-and-bound of a
   natural interval extension over the box of some varying symbols.
 """
@@ -39,6 +42,26 @@ class Point:
 
 
 @dataclass(frozen=True)
+class Float:
+    """A point expression evaluated in plain floating point, as ``(e, e)``.
+
+    Used for exact end values (``v_lo``) and for *locations* (a point of the
+    box where a candidate is evaluated), never for a value that must be
+    enclosed.
+    """
+
+    expr: sp.Expr
+
+
+@dataclass(frozen=True)
+class Const:
+    """A constant enclosed by two floats (``pi`` as the floats around it)."""
+
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
 class Var:
     name: str
 
@@ -58,8 +81,9 @@ class Pair:
 
 @dataclass(frozen=True)
 class Candidates:
-    lo: sp.Expr
-    hi: sp.Expr
+    """The min of the lower ends and the max of the upper ends of ``entries``."""
+
+    entries: tuple
 
 
 @dataclass(frozen=True)
@@ -70,7 +94,7 @@ class Optimize:
     body: object
 
 
-Node = Point | Var | Op | Pair | Candidates | Optimize
+Node = Point | Float | Const | Var | Op | Pair | Candidates | Optimize
 
 
 def uses_optimize(node: object) -> bool:
@@ -81,4 +105,18 @@ def uses_optimize(node: object) -> bool:
         return any(uses_optimize(arg) for arg in node.args)
     if isinstance(node, Pair):
         return uses_optimize(node.lo) or uses_optimize(node.hi)
+    if isinstance(node, Candidates):
+        return any(uses_optimize(entry) for entry in node.entries)
     return False
+
+
+def substitute(node: object, name: str, replacement: object) -> object:
+    """``node`` with every ``Var(name)`` replaced."""
+    if isinstance(node, Var):
+        return replacement if node.name == name else node
+    if isinstance(node, Op):
+        args = tuple(substitute(arg, name, replacement) for arg in node.args)
+        return Op(node.name, args, node.consts)
+    if isinstance(node, Pair):
+        return Pair(substitute(node.lo, name, replacement), substitute(node.hi, name, replacement))
+    return node

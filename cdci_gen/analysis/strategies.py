@@ -25,22 +25,21 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from cdci_gen.analysis.ir import Candidates, End, Op, Optimize, Pair, Point, Var
+from cdci_gen.analysis.extension import UNARY, Extension, power
+from cdci_gen.analysis.ir import (
+    Candidates,
+    End,
+    Float,
+    Op,
+    Optimize,
+    Pair,
+    Point,
+    Var,
+    substitute,
+)
 from cdci_gen.analysis.signs import prove_sign
 from cdci_gen.errors import GenerationError
 
-#: sympy function name -> interval operation of the runtime (unary).
-UNARY = {
-    "sin": "sin",
-    "cos": "cos",
-    "tan": "tan",
-    "exp": "exp",
-    "log": "log",
-    "atan": "atan",
-    "asin": "asin",
-    "acos": "acos",
-    "Abs": "abs",
-}
 #: Largest number of multilinear symbols whose box vertices are enumerated.
 MAX_VERTEX_SYMBOLS = 4
 #: Largest derivative (in sympy operations) handed to ``solveset``.
@@ -254,9 +253,11 @@ class ExactExtension(Strategy):
             notes_lo = (note, *[n for p in parts for n in p.notes_lo])
             notes_hi = (note, *[n for p in parts for n in p.notes_hi])
             return Bound(node, node, exact, exact, notes_lo, notes_hi)
-        if expr.is_Pow and not ctx.free(expr.exp):
+        if expr.is_Pow and expr.exp.is_number:
             inner = ctx.derive(expr.base)
-            node = _power(inner.node, expr.exp)
+            node = power(inner.node, expr.exp, Point(sp.Integer(1)))
+            if node is None:
+                return None
             return Bound(node, node, inner.exact, inner.exact, inner.notes_lo, inner.notes_hi)
         if type(expr).__name__ in UNARY and len(expr.args) == 1:
             inner = ctx.derive(expr.args[0])
@@ -273,31 +274,40 @@ class ExactExtension(Strategy):
         return None
 
 
-def _critical_candidates(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
-    """Values of ``g`` at the critical points in [t_lo, t_hi], or None if unknown.
+#: Relative widening of a critical point's location, computed in floating
+#: point from exact ends by a few correctly rounded or libm operations
+#: (trigonometric families, roots of parameter-free derivatives).
+LOCATION_WIDENING = 2.0**-40
+#: The same for a root of a quadratic with computed coefficients, whose
+#: location may suffer cancellation.
+QUADRATIC_WIDENING = 2.0**-26
 
-    Each candidate is a point expression that falls back to ``g(t_lo)`` (a
-    harmless candidate) when its critical point lies outside the interval.
-    """
+
+@dataclass(frozen=True)
+class _Critical:
+    """A critical point: its location, when it exists, the widening, the top of the window."""
+
+    location: sp.Expr
+    exists: object
+    widening: float
+    top: sp.Expr
+
+
+def _critical_points(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
+    """Critical points of ``g`` in t, as run-time locations; None if unknown."""
     expanded = sp.expand(g)
     a, b = expanded.coeff(sp.cos(t)), expanded.coeff(sp.sin(t))
     rest = sp.expand(expanded - a * sp.cos(t) - b * sp.sin(t))
     if (a != 0 or b != 0) and not ({t} & (a.free_symbols | b.free_symbols | rest.free_symbols)):
         # g = a cos t + b sin t + rest: critical points atan2(b, a) + k pi, period 2 pi.
         # Over a box wider than 2 pi the range is the range over [t_lo, t_lo + 2 pi];
-        # there, each family holds at most two interior points.
-        # (The value at t_lo + 2 pi equals the value at t_lo, already a candidate.)
+        # there each family holds at most two points (t_lo + 2 pi repeats t_lo).
         top = sp.Min(t_hi, t_lo + 2 * sp.pi)
         first = sp.atan2(b, a) - sp.pi * sp.floor((sp.atan2(b, a) - t_lo) / sp.pi)
-        fallback = g.xreplace({t: t_lo})
-        values = []
-        for k in range(2):
-            point = first + k * sp.pi
-            values.append(sp.Piecewise((g.xreplace({t: point}), point <= top), (fallback, True)))
-        return values
+        return [_Critical(first + k * sp.pi, sp.true, LOCATION_WIDENING, top) for k in range(2)]
     derivative = sp.diff(g, t)
     if derivative.free_symbols == {t} and sp.count_ops(derivative) <= MAX_SOLVE_OPS:
-        return _numeric_critical_points(g, derivative, t, t_lo, t_hi)
+        return _numeric_critical_points(derivative, t, t_hi)
     try:
         poly = sp.Poly(expanded, t)
     except sp.PolynomialError:
@@ -309,27 +319,40 @@ def _critical_candidates(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list
     if poly.degree() == 2:
         a2, a1, _ = poly.all_coeffs()
         safe = sp.Piecewise((a2, sp.Ne(a2, 0)), (1, True))
-        point = -a1 / (2 * safe)
-        inside = sp.And(sp.Ne(a2, 0), point >= t_lo, point <= t_hi)
-        return [sp.Piecewise((g.xreplace({t: point}), inside), (g.xreplace({t: t_lo}), True))]
+        return [_Critical(-a1 / (2 * safe), sp.Ne(a2, 0), QUADRATIC_WIDENING, t_hi)]
     return None
 
 
-def _numeric_critical_points(
-    g: sp.Expr, derivative: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End
-) -> list | None:
-    """Candidates at the real roots of a parameter-free derivative (a finite set)."""
+def _numeric_critical_points(derivative: sp.Expr, t: sp.Symbol, t_hi: End) -> list | None:
+    """The real roots of a parameter-free derivative (a finite set), or None."""
     try:
         roots = sp.solveset(derivative, t, sp.S.Reals)
     except (NotImplementedError, ValueError, TypeError):
         return None
     if not isinstance(roots, sp.FiniteSet) or not all(r.is_real for r in roots):
         return None
-    fallback = g.xreplace({t: t_lo})
     return [
-        sp.Piecewise((g.xreplace({t: root}), sp.And(root >= t_lo, root <= t_hi)), (fallback, True))
+        _Critical(root, sp.true, LOCATION_WIDENING, t_hi)
         for root in sorted(roots, key=sp.default_sort_key)
     ]
+
+
+def _over(g: sp.Expr, t: sp.Symbol, interval: object) -> object:
+    """The natural extension of ``g`` with ``t`` ranging over the IR ``interval``."""
+    local = Context({t: "_t"}, {}, {})
+    node, _ = natural(g, local)
+    return substitute(node, "_t", interval)
+
+
+def _around(point: _Critical, t_lo: End, t_hi: End) -> object:
+    """[location -+ widening] clipped to the box, or [t_lo, t_lo] where there is none."""
+    width = point.widening * (1 + sp.Abs(point.location))
+    inside = sp.And(
+        point.exists, point.location - width <= point.top, point.location + width >= t_lo
+    )
+    low = sp.Piecewise((sp.Max(point.location - width, t_lo), inside), (t_lo, True))
+    high = sp.Piecewise((sp.Min(point.location + width, t_hi), inside), (t_lo, True))
+    return Pair(Float(low), Float(high))
 
 
 class AnalyticCandidates(Strategy):
@@ -339,7 +362,10 @@ class AnalyticCandidates(Strategy):
     zero) take their extrema at the vertices of their box; if at most one
     other symbol remains, each vertex function's extrema over its interval
     are at the interval's ends or its critical points, found symbolically
-    (periodic families ``c + k T`` resolved at run time).
+    (periodic families ``c + k T`` resolved at run time). Each candidate is
+    evaluated in interval arithmetic: the ends exactly, a critical point over
+    a tiny interval around its floating-point location, so that rounding
+    never loses the optimum.
     """
 
     name = "analytic"
@@ -353,21 +379,22 @@ class AnalyticCandidates(Strategy):
         rest = [s for s in symbols if s not in affine]
         if len(affine) > MAX_VERTEX_SYMBOLS or len(rest) > 1:
             return None
-        values = []
+        entries = []
         for corner in itertools.product(*(ctx.ends[s] for s in affine)):
             vertex = expr.xreplace(dict(zip(affine, corner, strict=True)))
             if not rest:
-                values.append(vertex)
+                entries.append(Point(vertex))
                 continue
             t = rest[0]
             t_lo, t_hi = ctx.ends[t]
-            critical = _critical_candidates(vertex, t, t_lo, t_hi)
+            critical = _critical_points(vertex, t, t_lo, t_hi)
             if critical is None:
                 return None
-            values += [vertex.xreplace({t: t_lo}), vertex.xreplace({t: t_hi}), *critical]
-        node = Candidates(sp.Min(*values, evaluate=False), sp.Max(*values, evaluate=False))
+            entries += [Point(vertex.xreplace({t: t_lo})), Point(vertex.xreplace({t: t_hi}))]
+            entries += [_over(vertex, t, _around(point, t_lo, t_hi)) for point in critical]
+        node = Candidates(tuple(entries))
         names = ", ".join(ctx.varying[s] for s in affine)
-        note = f"analytic candidates: {len(values)} ("
+        note = f"analytic candidates: {len(entries)} ("
         note += f"vertices in {names}" if affine else "no vertices"
         note += f"; ends and critical points in {ctx.varying[rest[0]]})" if rest else ")"
         return Bound(node, node, True, True, (note,), (note,))
@@ -426,105 +453,23 @@ METHODS = {
 ORDER = ("monotone", "extension", "analytic", "enclosure")
 
 
-def _power(node: object, exponent: sp.Expr) -> object:
-    if exponent.is_Integer:
-        n = int(exponent)
-        if n < 0:
-            inner = node if n == -1 else Op("pow_int", (node,), (-n,))
-            return Op("div", (Point(sp.Integer(1)), inner))
-        return node if n == 1 else Op("pow_int", (node,), (n,))
-    if exponent == sp.Rational(1, 2):
-        return Op("sqrt", (node,))
-    if exponent == -sp.Rational(1, 2):
-        return Op("div", (Point(sp.Integer(1)), Op("sqrt", (node,))))
-    if exponent.is_number:
-        return Op("pow_real", (node,), (float(exponent),))
-    return None
-
-
 def natural(expr: sp.Expr, ctx: Context) -> tuple[object, bool]:
-    """The natural interval extension of ``expr`` and whether it is exact given single use.
+    """The natural interval extension of ``expr`` over the context's varying symbols.
+
+    Returns the IR and whether it is exact provided each varying symbol
+    occurs once (False where a Piecewise is replaced by the hull of its
+    branches).
 
     Raises
     ------
     GenerationError
         For a function the runtime has no interval operation for.
     """
-    if not ctx.free(expr):
-        return Point(expr), True
-    if expr in ctx.varying:
-        return Var(ctx.varying[expr]), True
-    if expr.is_Add:
-        positive = [t for t in expr.args if not t.could_extract_minus_sign()]
-        negative = [-t for t in expr.args if t.could_extract_minus_sign()]
-        parts = [natural(t, ctx) for t in positive]
-        if not parts:
-            node, exact = natural(negative.pop(0), ctx)
-            parts = [(Op("neg", (node,)), exact)]
-        node = parts[0][0]
-        for part, _ in parts[1:]:
-            node = Op("add", (node, part))
-        for term in negative:
-            node = Op("sub", (node, natural(term, ctx)[0]))
-        exact = all(e for _, e in parts) and all(natural(t, ctx)[1] for t in negative)
-        return node, exact
-    if expr.is_Mul:
-        numerator, denominator = [], []
-        for factor in expr.args:
-            if factor.is_Pow and factor.exp.is_number and factor.exp.is_negative:
-                denominator.append(factor.base ** (-factor.exp))
-            else:
-                numerator.append(factor)
-        return _product(numerator, denominator, ctx)
-    if expr.is_Pow:
-        base, exact = natural(expr.base, ctx)
-        if not ctx.free(expr.exp):
-            node = _power(base, expr.exp)
-            if node is not None:
-                return node, exact
-        exponent, exact_exp = natural(expr.exp, ctx)
-        return Op("exp", (Op("mul", (exponent, Op("log", (base,)))),)), exact and exact_exp
-    name = type(expr).__name__
-    if name in UNARY and len(expr.args) == 1:
-        inner, exact = natural(expr.args[0], ctx)
-        return Op(UNARY[name], (inner,)), exact
-    if isinstance(expr, sp.Min | sp.Max):
-        op = "min2" if isinstance(expr, sp.Min) else "max2"
-        parts = [natural(arg, ctx) for arg in expr.args]
-        node = parts[0][0]
-        for part, _ in parts[1:]:
-            node = Op(op, (node, part))
-        return node, all(e for _, e in parts)
-    if isinstance(expr, sp.Piecewise):
-        parts = [natural(branch, ctx)[0] for branch, _ in expr.args]
-        node = parts[0]
-        for part in parts[1:]:
-            node = Op("hull", (node, part))
-        return node, False
-    raise GenerationError(f"cannot bound function '{name}' in {expr}")
-
-
-def _product(numerator: list, denominator: list, ctx: Context) -> tuple[object, bool]:
-    def fold(factors: list) -> tuple[object, bool]:
-        points = [f for f in factors if not ctx.free(f)]
-        others = [natural(f, ctx) for f in factors if ctx.free(f)]
-        nodes = ([Point(sp.Mul(*points))] if points else []) + [n for n, _ in others]
-        if not nodes:
-            return Point(sp.Integer(1)), True
-        node = nodes[0]
-        for other in nodes[1:]:
-            node = Op("mul", (node, other))
-        return node, all(e for _, e in others)
-
-    coefficient = [f for f in numerator if f.is_number]
-    if coefficient == [sp.Integer(-1)] and len(numerator) > 1:
-        node, exact = _product([f for f in numerator if f != -1], denominator, ctx)
-        return Op("neg", (node,)), exact
-    top, exact_top = fold(numerator)
-    if not denominator:
-        return top, exact_top
-    bottom, exact_bottom = fold(denominator)
-    return Op("div", (top, bottom)), exact_top and exact_bottom
+    return Extension(
+        fixed=lambda e: not ctx.free(e),
+        leaf=lambda s: Var(ctx.varying[s]),
+        point=Point,
+    )(expr)
 
 
 def context(varying: dict, ends: dict, box: dict, order: tuple = ORDER) -> Context:

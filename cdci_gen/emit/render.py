@@ -17,7 +17,8 @@ import sympy as sp
 
 from cdci_gen._version import __version__
 from cdci_gen.analysis import Analysis
-from cdci_gen.analysis.ir import Candidates, Op, Optimize, Pair, Point, Var
+from cdci_gen.analysis.extension import point_interval
+from cdci_gen.analysis.ir import Candidates, Const, Float, Op, Optimize, Pair, Point, Var
 from cdci_gen.emit.printer import pycode
 
 _ARGS = "iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi"
@@ -41,7 +42,11 @@ def _float_end(end: sp.Expr, down: bool) -> float:
 
 
 class _Block:
-    """Statements of one bound function, with numbered temporaries."""
+    """Statements of one generated function, with numbered temporaries.
+
+    ``memo`` maps an IR node to the code of its interval, so that a node
+    shared by several bounds (or several candidates) is computed once.
+    """
 
     def __init__(self, counter: list, memo: dict | None = None) -> None:
         self.lines: list = []
@@ -52,59 +57,75 @@ class _Block:
         self.counter[0] += 1
         return f"_{prefix}{self.counter[0]}"
 
-    def scalar(self, expr: sp.Expr, names: dict) -> str:
-        """A name or atom for a point expression, assigning composite ones."""
+    def scalar(self, expr: sp.Expr) -> str:
+        """A name or literal for a floating-point expression (assigned if composite)."""
         if expr.is_Atom:
             return pycode(expr)
-        if expr in names:
-            return names[expr]
-        name = self.fresh("c")
-        self.lines.append(f"{name} = {pycode(expr)}")
-        names[expr] = name
-        return name
+        key = ("float", expr)
+        if key not in self.memo:
+            name = self.fresh("c")
+            self.lines.append(f"{name} = {pycode(expr)}")
+            self.memo[key] = name
+        return self.memo[key]
 
-    def interval(self, node: object, names: dict) -> tuple[str, str]:
+    def locations(self, node: object) -> None:
+        """Name the common subexpressions of a node's floating-point locations."""
+        exprs = [e for e in dict.fromkeys(_floats(node)) if ("float", e) not in self.memo]
+        if not exprs:
+            return
+        symbols = (sp.Symbol(self.fresh("s")) for _ in iter(int, 1))
+        replacements, reduced = sp.cse(exprs, symbols=symbols, order="canonical")
+        for symbol, value in replacements:
+            self.lines.append(f"{symbol.name} = {pycode(value)}")
+        for original, short in zip(exprs, reduced, strict=True):
+            self.memo[("float", original)] = self.scalar(short)
+
+    def interval(self, node: object) -> tuple[str, str]:
+        """Code of the (lo, hi) ends of an IR node, emitting statements as needed."""
         if node in self.memo:
             return self.memo[node]
         if isinstance(node, Point):
-            code = self.scalar(node.expr, names)
+            result = self.interval(point_interval(node.expr))
+        elif isinstance(node, Float):
+            code = self.scalar(node.expr)
             result = (code, code)
+        elif isinstance(node, Const):
+            result = (repr(node.lo), repr(node.hi))
         elif isinstance(node, Var):
             result = (f"{node.name}_lo", f"{node.name}_hi")
         elif isinstance(node, Pair):
-            result = (self.interval(node.lo, names)[0], self.interval(node.hi, names)[1])
+            result = (self.interval(node.lo)[0], self.interval(node.hi)[1])
         elif isinstance(node, Op):
-            args = [code for arg in node.args for code in self.interval(arg, names)]
+            args = [code for arg in node.args for code in self.interval(arg)]
             args += [repr(c) for c in node.consts]
             name = self.fresh("t")
             self.lines.append(f"{name}_lo, {name}_hi = iv.{node.name}({', '.join(args)})")
             result = (f"{name}_lo", f"{name}_hi")
         elif isinstance(node, Candidates):
-            result = (self._fold("fmin", node.lo, names), self._fold("fmax", node.hi, names))
+            result = self._candidates(node)
         elif isinstance(node, Optimize):
-            result = self._optimize(node, names)
+            result = self._optimize(node)
         else:
             raise TypeError(f"unknown IR node {node!r}")
         self.memo[node] = result
         return result
 
-    def _fold(self, op: str, expr: sp.Expr, names: dict) -> str:
-        values = [self.scalar(arg, names) for arg in expr.args]
-        name = self.fresh("m")
-        self.lines.append(f"{name} = {values[0]}")
-        for value in values[1:]:
-            self.lines.append(f"{name} = iv.{op}({name}, {value})")
-        return name
+    def _candidates(self, node: Candidates) -> tuple[str, str]:
+        ends = [self.interval(entry) for entry in node.entries]
+        lo, hi = self.fresh("m"), self.fresh("m")
+        self.lines.append(f"{lo}, {hi} = {ends[0][0]}, {ends[0][1]}")
+        for entry_lo, entry_hi in ends[1:]:
+            self.lines.append(f"{lo}, {hi} = iv.fmin({lo}, {entry_lo}), iv.fmax({hi}, {entry_hi})")
+        return lo, hi
 
-    def _optimize(self, node: Optimize, names: dict) -> tuple[str, str]:
+    def _optimize(self, node: Optimize) -> tuple[str, str]:
         fn = self.fresh("f")
         inner = _Block(self.counter)
-        lo, hi = inner.interval(node.body, {})
-        unpack = ", ".join(f"{n}_lo" for n in node.names)
-        unpack_hi = ", ".join(f"{n}_hi" for n in node.names)
+        lo, hi = inner.interval(node.body)
         self.lines.append(f"def {fn}(iv, _z_lo, _z_hi):")
-        self.lines.append(f"    ({unpack},) = _z_lo")
-        self.lines.append(f"    ({unpack_hi},) = _z_hi")
+        for end in ("lo", "hi"):
+            names = ", ".join(f"{n}_{end}" for n in node.names)
+            self.lines.append(f"    ({names},) = _z_{end}")
         self.lines += [f"    {line}" for line in inner.lines]
         self.lines.append(f"    return {lo}, {hi}")
         z_lo = ", ".join(f"{n}_lo" for n in node.names)
@@ -115,36 +136,52 @@ class _Block:
         return f"{name}_lo", f"{name}_hi"
 
 
-def _points(node: object) -> list:
-    """Point expressions of a node, in a fixed traversal order."""
-    if isinstance(node, Point):
+def _floats(node: object) -> list:
+    """The composite floating-point expressions of a node, in traversal order."""
+    if isinstance(node, Float):
         return [] if node.expr.is_Atom else [node.expr]
     if isinstance(node, Op):
-        return [p for arg in node.args for p in _points(arg)]
+        return [e for arg in node.args for e in _floats(arg)]
     if isinstance(node, Pair):
-        return _points(node.lo) + _points(node.hi)
+        return _floats(node.lo) + _floats(node.hi)
     if isinstance(node, Candidates):
-        return list(node.lo.args) + list(node.hi.args)
+        return [e for entry in node.entries for e in _floats(entry)]
     return []
 
 
-def _cse(block: _Block, nodes: list) -> dict:
-    """Common subexpressions of a block's point expressions, as numbered temporaries."""
-    exprs = []
-    for node in nodes:
-        for expr in _points(node):
-            if expr not in exprs:
-                exprs.append(expr)
-    if not exprs:
-        return {}
-    symbols = (sp.Symbol(block.fresh("s")) for _ in iter(int, 1))
-    replacements, reduced = sp.cse(exprs, symbols=symbols, order="canonical")
-    for symbol, value in replacements:
-        block.lines.append(f"{symbol.name} = {pycode(value)}")
-    names = {}
-    for original, short in zip(exprs, reduced, strict=True):
-        names[original] = block.scalar(short, names) if not short.is_Atom else pycode(short)
-    return names
+_INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
+
+
+def formula(node: object, end: str) -> str:
+    """A reader's formula of one end of a bound: [s] is the interval of s."""
+    if isinstance(node, Point | Float):
+        text = sp.sstr(node.expr)
+        return text if node.expr.is_Atom or node.expr.is_Function else f"({text})"
+    if isinstance(node, Const):
+        return repr(node.lo)
+    if isinstance(node, Var):
+        return f"[{node.name}]"
+    if isinstance(node, Pair):
+        return f"({formula(node.lo, 'lo')} .. {formula(node.hi, 'hi')})"
+    if isinstance(node, Op):
+        args = [formula(arg, end) for arg in node.args]
+        if node.name in _INFIX:
+            return f"({args[0]} {_INFIX[node.name]} {args[1]})"
+        if node.name == "neg":
+            return f"-{args[0]}"
+        if node.name == "pow_int":
+            return f"{args[0]}**{node.consts[0]}"
+        return f"{node.name}({', '.join(args + [repr(c) for c in node.consts])})"
+    if isinstance(node, Candidates):
+        return f"{'min' if end == 'lo' else 'max'} of {len(node.entries)} candidates"
+    if isinstance(node, Optimize):
+        return f"certified {'min' if end == 'lo' else 'max'} over {', '.join(node.names)}"
+    raise TypeError(f"unknown IR node {node!r}")
+
+
+def _strip(text: str) -> str:
+    """Drop the outer parentheses of a formula."""
+    return text[1:-1] if text.startswith("(") and text.endswith(")") else text
 
 
 def _comment(lines: list, text: str, indent: str = "    ") -> None:
@@ -192,9 +229,12 @@ def _bounds_function(analysis: Analysis, counter: list) -> list:
             )
             for note in dict.fromkeys(bound.notes):
                 _comment(lines, f"    {note}")
+            _comment(
+                lines, f"d{item.state}_{end} = {end} end of {_strip(formula(bound.node, end))}"
+            )
             block = _Block(counter, memo)
-            names = {} if bound.node in memo else _cse(block, [bound.node])
-            lo, hi = block.interval(bound.node, names)
+            block.locations(bound.node)
+            lo, hi = block.interval(bound.node)
             lines += [f"    {line}" for line in block.lines]
             lines.append(f"    d{item.state}_{end} = {lo if end == 'lo' else hi}")
     lows = ", ".join(f"d{s.name}_lo" for s in model.states)
@@ -216,9 +256,10 @@ def _derived_function(analysis: Analysis, item, counter: list) -> list:
     _comment(lines, f"{item.target} from {item.reading}: {quality}")
     for note in dict.fromkeys(item.notes):
         _comment(lines, f"    {note}")
+    _comment(lines, f"{item.target} in {_strip(formula(item.node, 'lo'))}")
     block = _Block(counter)
-    names = _cse(block, [item.node])
-    lo, hi = block.interval(item.node, names)
+    block.locations(item.node)
+    lo, hi = block.interval(item.node)
     lines += [f"    {line}" for line in block.lines]
     lines.append(f"    return {lo}, {hi}")
     return lines

@@ -1,0 +1,186 @@
+"""Natural interval extensions: a sympy expression as a tree of ``iv`` operations.
+
+One builder serves two uses: bounding an expression over varying symbols
+(leaves are their intervals, sub-expressions free of them are points), and
+evaluating a point expression rigorously (leaves are exact floating-point
+values, constants are enclosed by their two neighbouring floats), so that
+every rounding error in a bound is covered by the runtime's outward
+rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import sympy as sp
+
+from cdci_gen.analysis.ir import Const, Float, Op
+from cdci_gen.errors import GenerationError
+
+#: sympy function name -> interval operation of the runtime (unary).
+UNARY = {
+    "sin": "sin",
+    "cos": "cos",
+    "tan": "tan",
+    "exp": "exp",
+    "log": "log",
+    "atan": "atan",
+    "asin": "asin",
+    "acos": "acos",
+    "Abs": "abs",
+}
+
+
+def power(node: object, exponent: sp.Expr, one: object) -> object | None:
+    if exponent.is_Integer:
+        n = int(exponent)
+        if n < 0:
+            inner = node if n == -1 else Op("pow_int", (node,), (-n,))
+            return Op("div", (one, inner))
+        return node if n == 1 else Op("pow_int", (node,), (n,))
+    if exponent == sp.Rational(1, 2):
+        return Op("sqrt", (node,))
+    if exponent == -sp.Rational(1, 2):
+        return Op("div", (one, Op("sqrt", (node,))))
+    if exponent.is_Rational or exponent.is_Float:
+        value = float(exponent)
+        if sp.Rational(value) == sp.Rational(exponent):
+            return Op("pow_real", (node,), (value,))
+    return None
+
+
+class Extension:
+    """Builds the natural interval extension of an expression.
+
+    Parameters
+    ----------
+    fixed : callable
+        ``fixed(expr)`` is True when ``expr`` holds nothing that varies.
+    leaf : callable
+        The IR of a varying symbol.
+    point : callable
+        The IR of a fixed sub-expression.
+    """
+
+    def __init__(
+        self,
+        fixed: Callable[[sp.Expr], bool],
+        leaf: Callable[[sp.Symbol], object],
+        point: Callable[[sp.Expr], object],
+    ) -> None:
+        self.fixed, self.leaf, self.point = fixed, leaf, point
+
+    def __call__(self, expr: sp.Expr) -> tuple[object, bool]:
+        if self.fixed(expr):
+            return self.point(expr), True
+        if expr.is_Symbol:
+            return self.leaf(expr), True
+        if expr.is_Add:
+            return self._sum(expr)
+        if expr.is_Mul:
+            numerator, denominator = [], []
+            for factor in expr.args:
+                if factor.is_Pow and factor.exp.is_number and factor.exp.is_negative:
+                    denominator.append(factor.base ** (-factor.exp))
+                else:
+                    numerator.append(factor)
+            return self._quotient(numerator, denominator)
+        if expr.is_Pow:
+            base, exact = self(expr.base)
+            if self.fixed(expr.exp) and expr.exp.is_number:
+                node = power(base, expr.exp, self.point(sp.Integer(1)))
+                if node is not None:
+                    return node, exact
+            exponent, exact_exp = self(expr.exp)
+            node = Op("exp", (Op("mul", (exponent, Op("log", (base,)))),))
+            return node, exact and exact_exp
+        name = type(expr).__name__
+        if name in UNARY and len(expr.args) == 1:
+            inner, exact = self(expr.args[0])
+            return Op(UNARY[name], (inner,)), exact
+        if isinstance(expr, sp.Min | sp.Max):
+            return self._fold("min2" if isinstance(expr, sp.Min) else "max2", expr.args)
+        if isinstance(expr, sp.Piecewise):
+            node, _ = self._fold("hull", [branch for branch, _ in expr.args])
+            return node, False
+        raise GenerationError(f"cannot bound function '{name}' in {expr}")
+
+    def _fold(self, op: str, args) -> tuple[object, bool]:
+        parts = [self(arg) for arg in args]
+        node = parts[0][0]
+        for part, _ in parts[1:]:
+            node = Op(op, (node, part))
+        return node, all(e for _, e in parts)
+
+    def _sum(self, expr: sp.Expr) -> tuple[object, bool]:
+        positive = [t for t in expr.args if not t.could_extract_minus_sign()]
+        negative = [-t for t in expr.args if t.could_extract_minus_sign()]
+        parts = [self(t) for t in positive]
+        if not parts:
+            node, exact = self(negative.pop(0))
+            parts = [(Op("neg", (node,)), exact)]
+        node, exact = parts[0][0], all(e for _, e in parts)
+        for part, _ in parts[1:]:
+            node = Op("add", (node, part))
+        for term in negative:
+            part, part_exact = self(term)
+            node, exact = Op("sub", (node, part)), exact and part_exact
+        return node, exact
+
+    def _product(self, factors: list) -> tuple[object, bool]:
+        fixed = [f for f in factors if self.fixed(f)]
+        others = [self(f) for f in factors if not self.fixed(f)]
+        nodes = ([self.point(sp.Mul(*fixed))] if fixed else []) + [n for n, _ in others]
+        if not nodes:
+            return self.point(sp.Integer(1)), True
+        node = nodes[0]
+        for other in nodes[1:]:
+            node = Op("mul", (node, other))
+        return node, all(e for _, e in others)
+
+    def _quotient(self, numerator: list, denominator: list) -> tuple[object, bool]:
+        if sp.Integer(-1) in numerator and len(numerator) > 1:
+            rest = list(numerator)
+            rest.remove(sp.Integer(-1))
+            node, exact = self._quotient(rest, denominator)
+            return Op("neg", (node,)), exact
+        top, exact_top = self._product(numerator)
+        if not denominator:
+            return top, exact_top
+        bottom, exact_bottom = self._product(denominator)
+        return Op("div", (top, bottom)), exact_top and exact_bottom
+
+
+def constant(value: sp.Expr) -> object:
+    """An exact float, or the two floats around a constant no float equals."""
+    if value.is_Integer and abs(int(value)) < 2**53:
+        return Float(value)
+    if value.is_Float or (value.is_Rational and sp.Rational(float(value)) == value):
+        return Float(sp.Float(float(value)))
+    number = sp.N(value, 30)
+    if not number.is_real:
+        raise GenerationError(f"constant {value} is not a real number")
+    nearest = float(number)
+    return Const(math.nextafter(nearest, -math.inf), math.nextafter(nearest, math.inf))
+
+
+def _point_leaf(symbol: sp.Symbol) -> object:
+    return Float(symbol)
+
+
+def _point_fixed(expr: sp.Expr) -> bool:
+    return expr.is_number
+
+
+POINTS = Extension(fixed=_point_fixed, leaf=_point_leaf, point=constant)
+
+
+def point_interval(expr: sp.Expr) -> object:
+    """IR evaluating a point expression (over exact end values) with outward rounding."""
+    if expr.is_Symbol:
+        return Float(expr)
+    return POINTS(expr)[0]
+
+
+__all__ = ["UNARY", "Extension", "constant", "point_interval", "power"]
