@@ -239,19 +239,20 @@ class EKFBaseline:
     x0, P0 : array_like, shapes (n,) and (n, n)
         Initial mean and covariance.
     process_noise : mapping of str to float, optional
-        White-noise density (unit^2/s) driving each named state; the others
-        get none. The default, :data:`PROCESS_NOISE_DENSITY`, is the
-        railway's choice: the truth follows the very model the filter uses,
-        with a known force and a known track, so the process noise only has
-        to stand for what a filter always meets in service and what
-        linearisation and RK4 steps lose — an unmodelled acceleration of
-        0.01 m/s^2 per sqrt(s) (under the accelerometer's sigma 0.013 m/s^2,
-        a gust or a traction-force error of 8 kN on 816 t) and a slope drift
-        of 1e-4 rad per sqrt(s) (a track table known to a few 1e-4 rad).
-        Larger values let the filter follow its readings more closely;
-        smaller ones make it trust the model: neither changes the picture,
-        since the readings' errors are uniform and wider than the sigma
-        claimed for them.
+        White-noise density (unit^2/s) driving the rate of each named state;
+        the others get none. The default, :data:`PROCESS_NOISE_DENSITY`, is
+        the railway's choice. The truth follows the very model the filter
+        uses, with a known force and a known track, so the process noise
+        stands only for what a filter meets in service and what
+        linearisation and RK4 steps lose: on v, 1e-4 m^2/s^3, a velocity
+        random walk of 0.01 m/s per sqrt(s) (an 8-kN traction-force error on
+        816 t held for a second, under the accelerometers' sigma of
+        0.013 m/s^2); on alpha, 1e-8 rad^2/s, a drift of 1e-4 rad per sqrt(s)
+        (a track table known to a few 1e-4 rad). Measured on the study's
+        default seed, densities 100 times smaller or 10 times larger change
+        the miss counts but leave misses in every state: the misses come from
+        the uniform reading errors being wider than the sigma assumed for
+        them, not from this choice.
 
     Notes
     -----
