@@ -469,28 +469,25 @@ class CompiledPropagator:
         self._fn = fn
         self._in = np.zeros(4 * self.n + 2 * self.m + 2 * self.q)
         self._out = np.zeros(6 * self.n + INFO_SIZE)
+        self._in_address = self._in.ctypes.data
+        self._out_address = self._out.ctypes.data
 
     def run(
         self,
         t0: float,
         t1: float,
-        packed: np.ndarray,
-        tables: Any,
+        packed: list[np.ndarray],
+        tables_address: int,
         rtol: float,
         atol: float,
         max_steps: int,
     ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Run the driver; returns (code, y, margin, info, fail_box), copies."""
-        self._in[:] = packed
+        """Run the driver on the concatenation of ``packed`` (x_lo, x_hi, u_lo,
+        u_hi, th_lo, th_hi, dom_lo, dom_hi) and the address of the ``cdci_table``
+        array; returns (code, y, margin, info, fail_box), copies."""
+        np.concatenate(packed, out=self._in)
         code = self._fn(
-            t0,
-            t1,
-            self._in.ctypes.data,
-            self._out.ctypes.data,
-            ctypes.addressof(tables),
-            rtol,
-            atol,
-            max_steps,
+            t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
         )
         d = 2 * self.n
         out = self._out.copy()

@@ -9,6 +9,7 @@ the same Dormand-Prince loop in Python otherwise).
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import importlib.util
 from pathlib import Path
@@ -36,7 +37,7 @@ REQUIRED = (
 )
 # A (breakpoints, values) pair is recognised again by identity plus this many
 # sampled entries, so a long track is preprocessed once, not per call.
-_FINGERPRINT_SAMPLES = 64
+_FINGERPRINT_SAMPLES = 32
 
 
 def load_predictor(path: str | Path, *, compile: bool | None = None) -> Predictor:
@@ -132,7 +133,7 @@ class Predictor:
         self._compiled: cpath.CompiledPropagator | None = None
         self._compiled_tried = False
         self._table_cache: dict[str, tuple[Any, Table]] = {}
-        self._c_tables: tuple[tuple[int, ...], Any] | None = None
+        self._c_tables: tuple[Any, ...] | None = None
 
     def __repr__(self) -> str:
         return f"Predictor({self._module.MODEL!r}, states={self.states}, path={self.path!r})"
@@ -190,11 +191,13 @@ class Predictor:
             if (
                 key[0] is breakpoints
                 and key[1] is values
-                and key[2] == _fingerprint(breakpoints, values)
+                and key[2] == _fingerprint(breakpoints, values, key[3])
             ):
                 return table
         table = Table(breakpoints, values, name=name)
-        self._table_cache[name] = ((breakpoints, values, _fingerprint(breakpoints, values)), table)
+        sample = np.unique(np.linspace(0, table.n - 1, _FINGERPRINT_SAMPLES).astype(np.intp))
+        key = (breakpoints, values, _fingerprint(breakpoints, values, sample), sample)
+        self._table_cache[name] = (key, table)
         return table
 
     def _arrays(
@@ -428,7 +431,6 @@ class Predictor:
     ) -> tuple[np.ndarray, np.ndarray]:
         n = len(self.states)
         dom_lo, dom_hi = self.state_domain
-        y0 = np.concatenate([arrays[0], arrays[1]])
         propagator = self._propagator()
         if propagator is not None:
             y, margin = self._run_compiled(
@@ -443,6 +445,7 @@ class Predictor:
                 dlo, dhi = self._evaluate(tables, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
                 return np.concatenate([dlo, dhi])
 
+            y0 = np.concatenate([arrays[0], arrays[1]])
             y, margin, _ = dopri45(rhs, t0, t1, y0, rtol=rtol, atol=atol, max_steps=max_steps)
         lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
         hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
@@ -461,8 +464,10 @@ class Predictor:
     ) -> tuple[np.ndarray, np.ndarray]:
         key = tuple(id(t) for t in tables)
         if self._c_tables is None or self._c_tables[0] != key:
-            self._c_tables = (key, cpath.c_tables(tables, self._table_args), tables)
-        packed = np.concatenate([*arrays, *self.state_domain])
+            # Keeping the tables alive keeps their ids (the key) and arrays valid.
+            c_array = cpath.c_tables(tables, self._table_args)
+            self._c_tables = (key, ctypes.addressof(c_array), c_array, tables)
+        packed = [*arrays, *self.state_domain]
         code, y, margin, info, fail_box = propagator.run(
             t0, t1, packed, self._c_tables[1], rtol, atol, max_steps
         )
@@ -497,12 +502,13 @@ class Predictor:
         )
 
 
-def _fingerprint(breakpoints: Any, values: Any) -> tuple[Any, ...]:
-    """Length and a strided sample of a (breakpoints, values) pair."""
+def _fingerprint(breakpoints: Any, values: Any, sample: np.ndarray) -> tuple[Any, ...]:
+    """Lengths and sampled entries of a (breakpoints, values) pair."""
     try:
         x = np.asarray(breakpoints, dtype=np.float64).ravel()
         y = np.asarray(values, dtype=np.float64).ravel()
     except (TypeError, ValueError) as err:
         raise TableError(f"table data are not numeric: {err}") from err
-    step = max(1, x.size // _FINGERPRINT_SAMPLES)
-    return (x.size, y.size, x[::step].tobytes(), y[::step].tobytes(), x[-1:].tobytes())
+    if x.size <= sample[-1] or y.size <= sample[-1]:
+        return (x.size, y.size)
+    return (x.size, y.size, x[sample].tobytes(), y[sample].tobytes())

@@ -1,0 +1,233 @@
+"""Certified branch-and-bound: bounds of a global optimum over a box.
+
+The generator's strategy "optimize" emits ``iv.minimize(fn, z_lo, z_hi)``
+and ``iv.maximize(...)`` where ``fn(iv, z_lo, z_hi) -> (lo, hi)`` is a
+natural interval extension over a box ``z`` (lists of arrays, one per
+dimension, batched). :func:`minimize` returns a *certified* lower bound of
+the global minimum: the minimum, over the live leaves of a subdivision of
+the box, of the interval lower bounds of ``fn`` on each leaf. Leaves whose
+lower bound exceeds the incumbent (an upper bound of the minimum: a value
+``fn`` attains, enclosed from above) are pruned; no leaf holding a minimiser
+ever is, so the result never exceeds the true minimum, whatever the
+incumbent's quality. The incumbent only speeds the search: it is the best
+leaf midpoint, refined by projected-gradient steps on a CasADi Function of
+``fn`` at points (box-constrained local optimisation), when ``fn`` can be
+traced with CasADi.
+
+The search stops, per batch element, when the gap between the incumbent and
+the certified bound is below ``atol + rtol * |incumbent|``, or when the
+leaf budget is spent (then the bound is certified but may be loose).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+Fn = Callable[[Any, list[Any], list[Any]], tuple[Any, Any]]
+
+#: Default cap on leaves per batch element, and on leaves over the whole batch.
+MAX_LEAVES = 1024
+MAX_TOTAL_LEAVES = 2_000_000
+GRADIENT_STEPS = 20
+
+
+@dataclass(frozen=True)
+class Result:
+    """Outcome of a branch-and-bound.
+
+    Attributes
+    ----------
+    lower : ndarray
+        Certified lower bound of the global minimum (batch shape).
+    upper : ndarray
+        Incumbent: an upper bound of the global minimum (a value attained).
+    leaves : int
+        Leaves per batch element at the end.
+    rounds : int
+        Bisection rounds.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    leaves: int
+    rounds: int
+
+
+def _evaluate(fn: Fn, iv: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fn on leaves of shape (K, N, d) -> (K, N) pairs."""
+    d = lo.shape[-1]
+    f_lo, f_hi = fn(iv, [lo[..., j] for j in range(d)], [hi[..., j] for j in range(d)])
+    shape = lo.shape[:-1]
+    return np.broadcast_to(f_lo, shape).astype(np.float64), np.broadcast_to(f_hi, shape).astype(
+        np.float64
+    )
+
+
+def _casadi_refine(
+    fn: Fn, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, steps: int
+) -> np.ndarray | None:
+    """Projected-gradient steps from ``start`` (N, d) on a CasADi Function of fn at points.
+
+    Returns the points reached (N, d), or None when fn cannot be traced.
+    """
+    try:
+        import casadi as ca
+
+        from cdci_gen.runtime.interval_ops import CasadiOps
+
+        n, d = start.shape
+        z = ca.SX.sym("z", n, d)
+        cols = [z[:, j] for j in range(d)]
+        value, _ = fn(CasadiOps(), cols, cols)
+        value = ca.SX(value)
+        if value.shape not in ((n, 1), (1, 1)):
+            return None
+        total = ca.sum1(value) if value.shape[0] > 1 else value
+        f = ca.Function("f", [z], [value, ca.gradient(total, z)])
+    except Exception as err:  # tracing is an optimisation only: any failure skips it
+        log.debug("no CasADi incumbent: %s", err)
+        return None
+
+    def evaluate(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value, grad = f(points)
+        value = np.broadcast_to(np.array(value, dtype=np.float64).ravel(), (n,))
+        return value, np.array(grad, dtype=np.float64).reshape(n, d)
+
+    point = start.copy()
+    val, grad = evaluate(point)
+    step = 0.25 * (hi - lo)
+    for _ in range(steps):
+        trial = np.clip(point - step * np.sign(grad), lo, hi)
+        t_val, t_grad = evaluate(trial)
+        better = t_val < val
+        point = np.where(better[:, None], trial, point)
+        val = np.where(better, t_val, val)
+        grad = np.where(better[:, None], t_grad, grad)
+        step = np.where(better[:, None], step, 0.5 * step)
+    return point
+
+
+def branch_and_bound(
+    fn: Fn,
+    z_lo: list[Any],
+    z_hi: list[Any],
+    *,
+    atol: float = 1e-10,
+    rtol: float = 1e-9,
+    max_leaves: int = MAX_LEAVES,
+    local: bool = True,
+) -> Result:
+    """Certified bounds of the global minimum of ``fn`` over the box ``[z_lo, z_hi]``.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(iv, z_lo, z_hi) -> (lo, hi)``, an interval extension of the
+        objective: for every point z of a box, ``lo <= f(z) <= hi``. It is
+        called with :class:`NumpyOps` on arrays of shape (K, N) (K leaves of
+        each of N batch elements), so values it closes over must broadcast
+        against the batch shape (N,).
+    z_lo, z_hi : list of array_like
+        One entry per dimension, each of the batch shape (N,) or scalar.
+    atol, rtol : float
+        Gap tolerance between the certified bound and the incumbent.
+    max_leaves : int
+        Leaf budget per batch element (reduced so that leaves over the
+        whole batch stay below ``MAX_TOTAL_LEAVES``).
+    local : bool
+        Refine the incumbent by CasADi projected-gradient steps.
+
+    Returns
+    -------
+    Result
+        ``lower <= min f <= upper`` per batch element.
+    """
+    from cdci_gen.runtime.interval_ops import NumpyOps
+
+    iv = NumpyOps()
+    d = len(z_lo)
+    ends = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (*z_lo, *z_hi)))
+    batch_shape = ends[0].shape
+    box_lo = np.stack([e.reshape(-1) for e in ends[:d]], axis=-1)  # (N, d)
+    box_hi = np.stack([e.reshape(-1) for e in ends[d:]], axis=-1)
+    n = box_lo.shape[0]
+    budget = max(2, min(max_leaves, MAX_TOTAL_LEAVES // max(n, 1)))
+    scale = np.where(box_hi > box_lo, box_hi - box_lo, 1.0)
+
+    lo, hi = box_lo[None], box_hi[None]  # (K, N, d)
+    alive = np.ones((1, n), dtype=bool)
+    upper = np.full(n, np.inf)
+    if local:
+        refined = _casadi_refine(fn, 0.5 * (box_lo + box_hi), box_lo, box_hi, GRADIENT_STEPS)
+        if refined is not None:
+            upper = np.minimum(upper, _evaluate(fn, iv, refined[None], refined[None])[1][0])
+    rounds = 0
+    while True:
+        f_lo, _ = _evaluate(fn, iv, lo, hi)
+        mid = 0.5 * (lo + hi)
+        upper = np.minimum(upper, np.where(alive, _evaluate(fn, iv, mid, mid)[1], np.inf).min(0))
+        alive &= f_lo <= upper
+        key = np.where(alive, f_lo, np.inf)
+        lower = key.min(axis=0)
+        gap_ok = (upper - lower) <= atol + rtol * np.abs(upper)
+        live = alive.sum(axis=0)
+        split = np.where(gap_ok, 0, np.clip(budget - live, 0, live))
+        if not split.any():
+            break
+        rounds += 1
+        order = np.argsort(key, axis=0, kind="stable")
+        k_new = int((live + split).max())
+        j = np.arange(k_new)[:, None]
+        is_split = j < 2 * split
+        rank = np.where(is_split, j // 2, j - split)
+        new_alive = j < live + split
+        rank = np.where(new_alive, rank, 0)
+        src = np.take_along_axis(order, rank, axis=0)  # (K', N)
+        cols = np.arange(n)[None, :]
+        new_lo, new_hi = lo[src, cols].copy(), hi[src, cols].copy()
+        dim = np.argmax((new_hi - new_lo) / scale[None], axis=-1)  # (K', N)
+        centre = 0.5 * (
+            np.take_along_axis(new_lo, dim[..., None], -1)
+            + np.take_along_axis(new_hi, dim[..., None], -1)
+        )
+        first = is_split & (j % 2 == 0)
+        second = is_split & (j % 2 == 1)
+        np.put_along_axis(
+            new_hi,
+            dim[..., None],
+            np.where(first[..., None], centre, np.take_along_axis(new_hi, dim[..., None], -1)),
+            -1,
+        )
+        np.put_along_axis(
+            new_lo,
+            dim[..., None],
+            np.where(second[..., None], centre, np.take_along_axis(new_lo, dim[..., None], -1)),
+            -1,
+        )
+        lo, hi, alive = new_lo, new_hi, new_alive
+    return Result(lower.reshape(batch_shape), upper.reshape(batch_shape), int(lo.shape[0]), rounds)
+
+
+def minimize(fn: Fn, z_lo: list[Any], z_hi: list[Any], **options: Any) -> np.ndarray:
+    """Certified lower bound of the global minimum of ``fn`` over a box (batched).
+
+    See :func:`branch_and_bound` for the arguments.
+    """
+    return branch_and_bound(fn, z_lo, z_hi, **options).lower
+
+
+def maximize(fn: Fn, z_lo: list[Any], z_hi: list[Any], **options: Any) -> np.ndarray:
+    """Certified upper bound of the global maximum of ``fn`` over a box (batched)."""
+
+    def negated(iv: Any, lo: list[Any], hi: list[Any]) -> tuple[Any, Any]:
+        f_lo, f_hi = fn(iv, lo, hi)
+        return -f_hi, -f_lo
+
+    return -branch_and_bound(negated, z_lo, z_hi, **options).lower

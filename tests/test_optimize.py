@@ -1,0 +1,138 @@
+"""Specification of the certified branch-and-bound (cdci_gen.runtime.optimize)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cdci_gen.errors import GenerationError
+from cdci_gen.runtime.interval_ops import CasadiOps, NumpyOps
+from cdci_gen.runtime.optimize import branch_and_bound, maximize, minimize
+
+GRID = 1201
+
+
+def rastrigin_1d(iv, lo, hi):
+    """x^2 - 2 cos(2 pi x): many local minima."""
+    x2 = iv.pow_int(lo[0], hi[0], 2)
+    c = iv.cos(*iv.mul(2 * np.pi, 2 * np.pi, lo[0], hi[0]))
+    return iv.sub(*x2, *iv.mul(2.0, 2.0, *c))
+
+
+def rastrigin_1d_points(x):
+    return x**2 - 2 * np.cos(2 * np.pi * x)
+
+
+def wave_2d(iv, lo, hi):
+    """sin(3x) cos(2y) + 0.1 x^2: a grid of local minima."""
+    s = iv.sin(*iv.mul(3.0, 3.0, lo[0], hi[0]))
+    c = iv.cos(*iv.mul(2.0, 2.0, lo[1], hi[1]))
+    return iv.add(*iv.mul(*s, *c), *iv.mul(0.1, 0.1, *iv.pow_int(lo[0], hi[0], 2)))
+
+
+def wave_2d_points(x, y):
+    return np.sin(3 * x) * np.cos(2 * y) + 0.1 * x**2
+
+
+def vessel_rate(iv, lo, hi):
+    """u cos(psi) - v sin(psi), the vessel's x rate (paper Remark 4.1)."""
+    a = iv.mul(lo[0], hi[0], *iv.cos(lo[2], hi[2]))
+    b = iv.mul(lo[1], hi[1], *iv.sin(lo[2], hi[2]))
+    return iv.sub(*a, *b)
+
+
+def vessel_rate_points(u, v, psi):
+    return u * np.cos(psi) - v * np.sin(psi)
+
+
+def grid_min(points, lo, hi, n=GRID):
+    axes = [np.linspace(a, b, n) for a, b in zip(lo, hi, strict=True)]
+    return float(points(*np.meshgrid(*axes, indexing="ij")).min())
+
+
+CASES = [
+    pytest.param(rastrigin_1d, rastrigin_1d_points, 1, 5.0, id="rastrigin-1d"),
+    pytest.param(wave_2d, wave_2d_points, 2, 3.0, id="sin(3x)cos(2y)+0.1x^2"),
+]
+
+
+@pytest.mark.parametrize(("fn", "points", "d", "reach"), CASES)
+@settings(max_examples=25, deadline=None)
+@given(data=st.data())
+def test_the_bound_is_never_above_the_minimum_and_is_close_to_it(fn, points, d, reach, data):
+    ends = [
+        sorted(data.draw(st.tuples(st.floats(-reach, reach), st.floats(-reach, reach))))
+        for _ in range(d)
+    ]
+    lo, hi = [e[0] for e in ends], [e[1] for e in ends]
+    result = branch_and_bound(fn, lo, hi, max_leaves=256)
+    n = GRID if d == 1 else 301
+    brute = grid_min(points, lo, hi, n)
+    assert result.lower <= brute
+    assert result.lower <= result.upper
+    # the incumbent is a value attained: not below the true minimum, which the
+    # grid approaches from above to within its resolution
+    assert result.upper >= brute - 1e-2
+    assert brute - result.lower <= 5e-2
+
+
+def test_the_gap_closes_on_a_one_dimensional_multimodal_function():
+    result = branch_and_bound(rastrigin_1d, [-4.3], [3.7], atol=1e-8, rtol=0.0)
+    x = np.linspace(-4.3, 3.7, 400_001)
+    brute = rastrigin_1d_points(x).min()
+    assert result.lower <= brute
+    assert result.upper - result.lower <= 1e-6
+    assert abs(result.lower - brute) <= 1e-6
+
+
+def test_minimize_and_maximize_are_batched():
+    rng = np.random.default_rng(8)
+    n = 20
+    centre = rng.uniform(-3, 3, (n, 3))
+    half = rng.uniform(0, 1.5, (n, 3))
+    lo, hi = centre - half, centre + half
+    z_lo, z_hi = [lo[:, j] for j in range(3)], [hi[:, j] for j in range(3)]
+    low = minimize(vessel_rate, z_lo, z_hi)
+    high = maximize(vessel_rate, z_lo, z_hi)
+    assert low.shape == high.shape == (n,)
+    for k in range(n):
+        vals = vessel_rate_points(
+            *np.meshgrid(*[np.linspace(lo[k, j], hi[k, j], 41) for j in range(3)], indexing="ij")
+        )
+        assert low[k] <= vals.min() and vals.max() <= high[k]
+        spread = vals.max() - vals.min()
+        assert vals.min() - low[k] <= 0.05 * spread and high[k] - vals.max() <= 0.05 * spread
+
+
+def test_closures_over_batch_arrays_broadcast_against_leaves():
+    shift = np.array([0.0, 1.0, -2.0])
+
+    def shifted(iv, lo, hi):
+        return iv.pow_int(lo[0] - shift, hi[0] - shift, 2)
+
+    low = minimize(shifted, [np.full(3, -5.0)], [np.full(3, 5.0)])
+    np.testing.assert_allclose(low, 0.0, atol=1e-8)
+    assert np.all(low <= 0.0)
+
+
+def test_numpy_ops_expose_minimize_and_maximize():
+    iv = NumpyOps()
+    assert iv.minimize(rastrigin_1d, [-1.0], [1.0]) <= -2.0
+    assert iv.maximize(rastrigin_1d, [-1.0], [1.0]) >= rastrigin_1d_points(0.5)
+
+
+def test_casadi_ops_cannot_branch_and_bound():
+    with pytest.raises(GenerationError, match="not compilable"):
+        CasadiOps().minimize(rastrigin_1d, [-1.0], [1.0])
+
+
+def test_the_casadi_local_search_supplies_a_good_incumbent():
+    def shifted(iv, lo, hi):
+        return iv.pow_int(lo[0] - 1.0, hi[0] - 1.0, 2)
+
+    with_local = branch_and_bound(shifted, [-5.0], [5.0], max_leaves=2, local=True)
+    without = branch_and_bound(shifted, [-5.0], [5.0], max_leaves=2, local=False)
+    assert with_local.upper <= 1e-6 < 1.0 <= without.upper
+    assert with_local.lower <= 0.0 and without.lower <= 0.0
