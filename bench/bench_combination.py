@@ -12,7 +12,9 @@ microseconds) of
   vectorised with numpy (``best_combination`` picks python for
   n <= PYTHON_MAX_N);
 * ``default``, ``aware``, ``extended``: the public call as the observer
-  makes it;
+  makes it (same risks every call, so the per-risks plan is cached);
+* ``new r``, ``new r aw``: default and aware with different risks at every
+  call (the plan is recomputed);
 
 then an observer-like workload: 3000 calls with n = 2 or 3 (a 601-instant
 railway run), and a comparison of ``search="extended"`` (relaxed
@@ -69,6 +71,23 @@ def per_call(fn, repeat: int) -> float:
     return min(timer.repeat(repeat=repeat, number=max(1, number // 4))) / max(1, number // 4)
 
 
+def fresh_risks(intervals, selection: str, repeat: int) -> float:
+    """Seconds per call when every call brings new risks (the plan cache misses)."""
+    pool = [
+        [CI.from_risk(iv.lower, iv.upper, iv.risk * (1 + 1e-9 * k)) for iv in intervals]
+        for k in range(5000)  # more variants than the plan cache holds
+    ]
+    number = 200 if len(intervals) <= 5 else 10
+    batches = iter(range(0, len(pool), number))
+
+    def run():
+        start = next(batches)
+        for ivs in pool[start : start + number]:
+            best_combination(ivs, OBJECTIVE, selection=selection)
+
+    return min(timeit.repeat(run, repeat=repeat, number=1)) / number
+
+
 def forced_path(python_max_n: int, intervals, **options):
     def call():
         saved = combination.PYTHON_MAX_N
@@ -88,7 +107,19 @@ def main() -> None:
     repeat = 3 if args.quick else 7
     rng = random.Random(2013)
     print(f"best_combination, objective 1 - 1e-6, risks {RISKS[0]:g} then 1e-4; µs per call")
-    header = ("n", "cands", "naive", "python", "numpy", "default", "aware", "extended", "speedup")
+    header = (
+        "n",
+        "cands",
+        "naive",
+        "python",
+        "numpy",
+        "default",
+        "aware",
+        "extended",
+        "new r",
+        "new r aw",
+        "speedup",
+    )
     print("".join(f"{h:>10}" for h in header))
     for n in range(2, 8):
         ivs = make_inputs(rng, n)
@@ -106,6 +137,8 @@ def main() -> None:
         row["extended"] = per_call(
             lambda ivs=ivs: best_combination(ivs, OBJECTIVE, search="extended"), repeat
         )
+        row["new r"] = fresh_risks(ivs, "paper", repeat)
+        row["new r aw"] = fresh_risks(ivs, "aware", repeat)
         row["speedup"] = None if row["naive"] is None else row["naive"] / row["default"]
         cells = []
         for h in header:

@@ -364,7 +364,7 @@ class _Plan:
     """What one (n, search, selection, risks, objective) asks for, data aside."""
 
     order: tuple[int, ...]
-    order_array: np.ndarray | None
+    order_array: np.ndarray
     reported: tuple[float, ...]
 
 
@@ -416,7 +416,7 @@ def _plan_python(
         return (own[best] if joint is None else joint, best)
     chosen.sort(key=lambda c: (own[c], sizes[c], c))
     reported = [own[c] for c in chosen] if joint is None else [joint] * len(chosen)
-    return _Plan(tuple(chosen), None, tuple(reported))
+    return _Plan(tuple(chosen), np.array(chosen, dtype=np.intp), tuple(reported))
 
 
 def best_combination(
