@@ -27,7 +27,7 @@ import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import reduce
+from functools import lru_cache, reduce
 from typing import Any
 
 import numpy as np
@@ -177,7 +177,7 @@ class ObserverResult:
         return out
 
 
-@dataclass
+@dataclass(slots=True)
 class _Piece:
     """An interval with its bookkeeping (see :mod:`cdci_gen.observer.bookkeeping`)."""
 
@@ -197,7 +197,8 @@ class _Piece:
         return CI.from_risk(self.lower, self.upper, self.risk)
 
 
-def _name_expression(expression: str, labels: Sequence[str]) -> str:
+@lru_cache(maxsize=1024)
+def _name_expression(expression: str, labels: tuple[str, ...]) -> str:
     return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
 
 
@@ -267,8 +268,8 @@ class Observer:
         for j, name in enumerate(predictor.inputs):
             self._channels[name] = ("input", j)
         domain_lo, domain_hi = predictor.state_domain
-        self._domain_lo = np.asarray(domain_lo, dtype=float)
-        self._domain_hi = np.asarray(domain_hi, dtype=float)
+        self._domain_lo = [float(b) for b in domain_lo]
+        self._domain_hi = [float(b) for b in domain_hi]
         self._theta_lo = np.array([scenario.parameters[q].lower for q in predictor.parameters])
         self._theta_hi = np.array([scenario.parameters[q].upper for q in predictor.parameters])
         self._priors = [
@@ -280,6 +281,7 @@ class Observer:
         self._u_risk = [0.0] * m
         self._u_line = [0] * m
         self._objective = {name: float(level) for name, level in scenario.objectives.items()}
+        self._threshold = {k: objective_threshold(b) for k, b in self._objective.items()}
         self._corrected = set(scenario.corrected_states)
         self._time: float | None = None
         self._pending: list[Reading] = []
@@ -452,19 +454,18 @@ class Observer:
         except BoundingError as error:
             self.condition = Condition("bounding_failed", t1, None, str(error))
             return False
-        lo = np.asarray(lo, dtype=float)
-        hi = np.asarray(hi, dtype=float)
-        bad = ~(np.isfinite(lo) & np.isfinite(hi))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            self.condition = Condition(
-                "diverged",
-                t1,
-                self.states[i],
-                f"the predicted bounds of '{self.states[i]}' became [{lo[i]!r}, {hi[i]!r}] "
-                f"after propagating from t={t0!r}",
-            )
-            return False
+        lo = np.asarray(lo, dtype=float).tolist()
+        hi = np.asarray(hi, dtype=float).tolist()
+        for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+            if not (math.isfinite(a) and math.isfinite(b)):
+                self.condition = Condition(
+                    "diverged",
+                    t1,
+                    self.states[i],
+                    f"the predicted bounds of '{self.states[i]}' became [{a!r}, {b!r}] "
+                    f"after propagating from t={t0!r}",
+                )
+                return False
         risks = [p.risk for p in self._pieces]
         supports = [p.support for p in self._pieces]
         events: list[tuple | None] = [p.event for p in self._pieces]
@@ -481,7 +482,7 @@ class Observer:
         event = ("predicted box", self._instant)
         self._pieces = []
         for i in range(len(self.states)):
-            a, b = self._clip(i, float(lo[i]), float(hi[i]))
+            a, b = self._clip(i, lo[i], hi[i])
             self._pieces.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
         return True
 
@@ -560,7 +561,7 @@ class Observer:
                     [p.ci() for p in pieces], objective, selection=rule
                 )
                 lo, hi, risk = ci.lower, ci.upper, ci.risk
-                expression = _name_expression(expression, labels)
+                expression = _name_expression(expression, tuple(labels))
                 kind = rule
             except ObjectiveUnreachable:
                 ci = reduce(lambda a, b: a | b, [p.ci() for p in pieces])
@@ -643,7 +644,7 @@ class Observer:
         met = []
         for i, state in enumerate(self.states):
             if state in self._objective:
-                met.append(self._pieces[i].risk <= objective_threshold(self._objective[state]))
+                met.append(self._pieces[i].risk <= self._threshold[state])
             else:
                 met.append(None)
         expressions = []
