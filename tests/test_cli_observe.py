@@ -188,6 +188,18 @@ def test_a_bad_table_exits_2_naming_it(files, capsys, table, what):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("option", ["--out", "--plot"])
+def test_an_output_in_a_missing_folder_exits_2_before_any_work(files, capsys, option):
+    folder, track = files
+    log = write_log(folder, [HEADER, *GOOD_ROWS])
+    target = folder / "absent" / "file"
+    args = ["observe", MODEL, "--measurements", str(log), "--table", f"r={track}"]
+    args += ["--out", str(folder / "e.csv")] if option == "--plot" else []
+    assert main([*args, option, str(target)]) == 2
+    assert "folder does not exist" in capsys.readouterr().err
+    assert not (folder / "e.csv").exists()
+
+
 def test_a_result_condition_exits_1_and_keeps_the_estimates_before_it(files, capsys):
     folder, track = files
     lines = [HEADER, *GOOD_ROWS[:6], "1,gps,500,505,0.9999", "2,gps,0,5,0.9999"]

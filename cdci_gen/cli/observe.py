@@ -118,11 +118,14 @@ def _tables(specs: list[str]) -> dict[str, object]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the observer; returns the exit status (0, or 1 on a result condition)."""
-    from cdci_gen.errors import ScenarioError
+    from cdci_gen.errors import InputFileError, ScenarioError
     from cdci_gen.model import load_model_file
     from cdci_gen.observer import Observer, Scenario, read_measurements, write_estimates
     from cdci_gen.runtime import load_predictor
 
+    for output in (args.out, args.plot):
+        if output is not None and not (Path(output).parent or Path(".")).is_dir():
+            raise InputFileError(output, "cannot be written: its folder does not exist")
     model_path = Path(args.model)
     namespace = load_model_file(model_path)
     scenario = namespace.get("scenario")
