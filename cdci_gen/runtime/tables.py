@@ -203,13 +203,20 @@ class Table:
         j = np.searchsorted(self.x, hi, side="left") - 1
         at_lo, lo_lo, lo_hi = self._enclose(lo, self._seg_index(i))
         at_hi, hi_lo, hi_hi = self._enclose(hi, self._seg_index(j + 1))
-        rlo, rhi = np.minimum(lo_lo, hi_lo), np.maximum(lo_hi, hi_hi)
-        inner = i <= j
-        ii, jj = np.where(inner, i, 0), np.where(inner, j, 0)
-        mn, mx = self._run(ii, jj)
-        rlo = np.where(inner, np.minimum(rlo, mn), rlo)
-        rhi = np.where(inner, np.maximum(rhi, mx), rhi)
-        return rlo, rhi, at_lo, at_hi
+        rlo = np.array(np.minimum(lo_lo, hi_lo), ndmin=1)
+        rhi = np.array(np.maximum(lo_hi, hi_hi), ndmin=1)
+        # Breakpoints inside: one (the common case of short intervals) is a
+        # plain lookup; longer runs go to the sparse tables.
+        one = np.flatnonzero(i == j)
+        if one.size:
+            rlo.flat[one] = np.minimum(rlo.flat[one], self.y[i.flat[one]])
+            rhi.flat[one] = np.maximum(rhi.flat[one], self.y[i.flat[one]])
+        more = np.flatnonzero(i < j)
+        if more.size:
+            mn, mx = self._run(i.flat[more], j.flat[more])
+            rlo.flat[more] = np.minimum(rlo.flat[more], mn)
+            rhi.flat[more] = np.maximum(rhi.flat[more], mx)
+        return rlo.reshape(lo.shape), rhi.reshape(lo.shape), at_lo, at_hi
 
     def range(self, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
         """Enclosure ``(min, max)`` of the exact range over ``[lo, hi]`` (batched).
