@@ -5,9 +5,14 @@ import pytest
 from scipy.stats import binomtest, norm
 
 from cdci_gen import CI, ObjectiveUnreachable, best_combination
-from cdci_gen.algebra import candidate_table, objective_threshold
+from cdci_gen.algebra import candidate_table, evaluate, objective_threshold, parse
 from cdci_gen.algebra.rules import pattern_probabilities
-from cdci_gen.algebra.selection import consensus_choice, eligible_family, outvoted
+from cdci_gen.algebra.selection import (
+    consensus_choice,
+    consensus_choice_arrays,
+    eligible_family,
+    outvoted,
+)
 
 # Issue 2's Monte Carlo: three Gaussian sensors, each interval 1 - 0.05, objective 1 - 0.003
 # (the three pair unions qualify at 1 - 0.0025). Measured over 400 000 draws: the interval
@@ -204,3 +209,27 @@ def test_aware_reports_one_family_risk_whatever_the_data():
         ci, expression = best_combination(inputs, 1 - 1e-5, selection="aware")
         assert expression in {str(e) for e in table.exprs}
         assert ci.risk == pytest.approx(3e-6 - 2e-9, rel=1e-9)
+
+
+def test_consensus_choice_on_arrays_agrees_with_the_python_rule():
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(2, 6))
+        lowers = rng.uniform(0.0, 3.0, n).tolist()
+        uppers = [a + w for a, w in zip(lowers, rng.uniform(0.1, 1.0, n).tolist(), strict=True)]
+        m = int(rng.integers(1, 8))
+        lo = rng.uniform(-1.0, 3.0, m)
+        hi = lo + rng.uniform(0.0, 3.0, m)
+        empty = rng.random(m) < 0.3
+        bounds = [None if e else (a, b) for a, b, e in zip(lo, hi, empty, strict=True)]
+        assert consensus_choice_arrays(lo, hi, empty, lowers, uppers) == consensus_choice(
+            bounds, lowers, uppers
+        )
+
+
+def test_aware_extended_search_scales_past_the_papers_enumeration():
+    eight = [CI.from_risk(0.05 * i, 0.05 * i + 1.0, 1e-3) for i in range(8)]
+    ci, expression = best_combination(eight, 1 - 1e-9, selection="aware", search="extended")
+    assert ci.risk <= objective_threshold(1 - 1e-9)
+    again = evaluate(parse(expression), eight)
+    assert (again.lower, again.upper) == (ci.lower, ci.upper)
