@@ -241,3 +241,34 @@ def test_no_reported_risk_is_below_its_readings_share(predictor, railway, tables
     assert np.all(result.risk > 0.0)
     assert np.all(result.risk[:, :2] >= SENSOR_RISK * SENSOR_RISK * (1 - 1e-12))
     assert not math.isnan(result.risk.sum())
+
+
+NO_SYMPY = """
+import sys
+from cdci_gen import load_predictor
+from cdci_gen.observer import ModelNames, Observer, Reading, Scenario, Sensor
+from cdci_gen.runtime.tables import Table
+
+names = ModelNames(("p", "v", "alpha"), ("Fj",), ("M", "A", "B", "C", "g"),
+                   {"acceleration": "alpha"}, {"acceleration": ("v",)})
+scenario = Scenario(
+    names, sensors=[Sensor("gps", state="p"), Sensor("acc1", derived="acceleration")],
+    inputs=["Fj"], initial={"p": (-10, 10, 0.9999), "v": (0, 0.1, 0.9999),
+                            "alpha": (-0.05, 0.05, 0.9999)},
+    parameters={"M": 816.0, "A": 4.82, "B": 0.23508, "C": 0.013608, "g": 10.0},
+    objectives={"p": 0.9999, "alpha": 0.9999, "acceleration": 0.999999},
+)
+observer = Observer(load_predictor("generated/railway.py"), scenario,
+                    tables={"r": Table([-100.0, 1000.0], [0.0, 0.0], name="r")})
+result = observer.run([Reading(0.0, "Fj", 210.0, 210.0, 0.0), Reading(0.0, "gps", -2, 3, 1e-4),
+                       Reading(0.0, "acc1", 0.2, 0.3, 1e-4), Reading(1.0, "gps", -1, 4, 1e-4)])
+assert len(result.times) == 2, result
+assert "sympy" not in sys.modules, "the observer imported sympy"
+"""
+
+
+def test_the_observer_runs_on_board_without_sympy():
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, "-c", NO_SYMPY], check=True)
