@@ -75,47 +75,41 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dA = -1/M <= 0; d/dB = -v_lo/M <= 0; d/dC = -v_lo**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0
     #     interval extension, each of M, g once: exact
     # dv_lo = lo end of ((-A_hi - B_hi*v_lo - C_hi*v_lo**2 + Fj_lo) / [M]) - (sin(alpha_hi) * [g])
-    _t1_lo, _t1_hi = iv.sub(Fj_lo, Fj_lo, A_hi, A_hi)
-    _t2_lo, _t2_hi = iv.pow_int(v_lo, v_lo, 2)
-    _t3_lo, _t3_hi = iv.mul(_t2_lo, _t2_hi, C_hi, C_hi)
-    _t4_lo, _t4_hi = iv.sub(_t1_lo, _t1_hi, _t3_lo, _t3_hi)
-    _t5_lo, _t5_hi = iv.mul(B_hi, B_hi, v_lo, v_lo)
-    _t6_lo, _t6_hi = iv.sub(_t4_lo, _t4_hi, _t5_lo, _t5_hi)
-    _t7_lo, _t7_hi = iv.div(_t6_lo, _t6_hi, M_lo, M_hi)
-    _t8_lo, _t8_hi = iv.sin(alpha_hi, alpha_hi)
-    _t9_lo, _t9_hi = iv.mul(_t8_lo, _t8_hi, g_lo, g_hi)
-    _t10_lo, _t10_hi = iv.sub(_t7_lo, _t7_hi, _t9_lo, _t9_hi)
-    dv_lo = _t10_lo
+    _c1 = -A_hi - v_lo**2*C_hi - B_hi*v_lo + Fj_lo
+    _e2 = 1.9984014443252818e-15*(iv.f.abs(v_lo)**2*iv.f.abs(C_hi) + iv.f.abs(B_hi)*iv.f.abs(v_lo) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4.4e-323
+    _t3_lo, _t3_hi = iv.div(iv.where((_e2 < iv.inf), _c1 - _e2, -iv.inf), iv.where((_e2 < iv.inf), _c1 + _e2, iv.inf), M_lo, M_hi)
+    _c4 = iv.f.sin(alpha_hi)
+    _e5 = 3.552713678800501e-15*iv.f.abs(_c4) + 2e-323
+    _t6_lo, _t6_hi = iv.mul(iv.where((_e5 < iv.inf), _c4 - _e5, -iv.inf), iv.where((_e5 < iv.inf), _c4 + _e5, iv.inf), g_lo, g_hi)
+    _t7_lo, _t7_hi = iv.sub(_t3_lo, _t3_hi, _t6_lo, _t6_hi)
+    dv_lo = _t7_lo
 
     # dv/dt, upper bound, face v = v_hi: exact
     #     monotone: d/dA = -1/M <= 0; d/dB = -v_hi/M <= 0; d/dC = -v_hi**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0
     #     interval extension, each of M, g once: exact
     # dv_hi = hi end of ((-A_lo - B_lo*v_hi - C_lo*v_hi**2 + Fj_hi) / [M]) - (sin(alpha_lo) * [g])
-    _t11_lo, _t11_hi = iv.sub(Fj_hi, Fj_hi, A_lo, A_lo)
-    _t12_lo, _t12_hi = iv.pow_int(v_hi, v_hi, 2)
-    _t13_lo, _t13_hi = iv.mul(_t12_lo, _t12_hi, C_lo, C_lo)
-    _t14_lo, _t14_hi = iv.sub(_t11_lo, _t11_hi, _t13_lo, _t13_hi)
-    _t15_lo, _t15_hi = iv.mul(B_lo, B_lo, v_hi, v_hi)
-    _t16_lo, _t16_hi = iv.sub(_t14_lo, _t14_hi, _t15_lo, _t15_hi)
-    _t17_lo, _t17_hi = iv.div(_t16_lo, _t16_hi, M_lo, M_hi)
-    _t18_lo, _t18_hi = iv.sin(alpha_lo, alpha_lo)
-    _t19_lo, _t19_hi = iv.mul(_t18_lo, _t18_hi, g_lo, g_hi)
-    _t20_lo, _t20_hi = iv.sub(_t17_lo, _t17_hi, _t19_lo, _t19_hi)
-    dv_hi = _t20_hi
+    _c8 = -A_lo - v_hi**2*C_lo - B_lo*v_hi + Fj_hi
+    _e9 = 1.9984014443252818e-15*(iv.f.abs(v_hi)**2*iv.f.abs(C_lo) + iv.f.abs(B_lo)*iv.f.abs(v_hi) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4.4e-323
+    _t10_lo, _t10_hi = iv.div(iv.where((_e9 < iv.inf), _c8 - _e9, -iv.inf), iv.where((_e9 < iv.inf), _c8 + _e9, iv.inf), M_lo, M_hi)
+    _c11 = iv.f.sin(alpha_lo)
+    _e12 = 3.552713678800501e-15*iv.f.abs(_c11) + 2e-323
+    _t13_lo, _t13_hi = iv.mul(iv.where((_e12 < iv.inf), _c11 - _e12, -iv.inf), iv.where((_e12 < iv.inf), _c11 + _e12, iv.inf), g_lo, g_hi)
+    _t14_lo, _t14_hi = iv.sub(_t10_lo, _t10_hi, _t13_lo, _t13_hi)
+    dv_hi = _t14_hi
 
     # dalpha/dt, lower bound, face alpha = alpha_lo: exact
     #     monotone: d/dr = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_lo = lo end of r_lo * [v]
-    _t21_lo, _t21_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
-    dalpha_lo = _t21_lo
+    _t15_lo, _t15_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
+    dalpha_lo = _t15_lo
 
     # dalpha/dt, upper bound, face alpha = alpha_hi: exact
     #     monotone: d/dr = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_hi = hi end of r_hi * [v]
-    _t22_lo, _t22_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
-    dalpha_hi = _t22_hi
+    _t16_lo, _t16_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
+    dalpha_hi = _t16_hi
 
     return (dp_lo, dv_lo, dalpha_lo), (dp_hi, dv_hi, dalpha_hi)
 
@@ -137,27 +131,19 @@ def derived_acceleration(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, 
     #     monotone: d/dg = -1/g**2 <= 0
     #     interval extension, each of M once: exact
     # alpha in asin(((((1/g_hi) .. (1/g_lo)) * (-a_hi - ((A_hi + B_hi*v_hi + C_hi*v_hi**2 - Fj_lo) / [M]))) .. (((1/g_hi) .. (1/g_lo)) * (-a_lo - ((A_lo + B_lo*v_lo + C_lo*v_lo**2 - Fj_hi) / [M])))))
-    _t23_lo, _t23_hi = iv.div(1, 1, g_hi, g_hi)
-    _t24_lo, _t24_hi = iv.div(1, 1, g_lo, g_lo)
-    _t25_lo, _t25_hi = iv.neg(a_hi, a_hi)
-    _t26_lo, _t26_hi = iv.pow_int(v_hi, v_hi, 2)
-    _t27_lo, _t27_hi = iv.mul(_t26_lo, _t26_hi, C_hi, C_hi)
-    _t28_lo, _t28_hi = iv.mul(B_hi, B_hi, v_hi, v_hi)
-    _t29_lo, _t29_hi = iv.add(_t27_lo, _t27_hi, _t28_lo, _t28_hi)
-    _t30_lo, _t30_hi = iv.add(_t29_lo, _t29_hi, A_hi, A_hi)
-    _t31_lo, _t31_hi = iv.sub(_t30_lo, _t30_hi, Fj_lo, Fj_lo)
-    _t32_lo, _t32_hi = iv.div(_t31_lo, _t31_hi, M_lo, M_hi)
-    _t33_lo, _t33_hi = iv.sub(_t25_lo, _t25_hi, _t32_lo, _t32_hi)
-    _t34_lo, _t34_hi = iv.mul(_t23_lo, _t24_hi, _t33_lo, _t33_hi)
-    _t35_lo, _t35_hi = iv.neg(a_lo, a_lo)
-    _t36_lo, _t36_hi = iv.pow_int(v_lo, v_lo, 2)
-    _t37_lo, _t37_hi = iv.mul(_t36_lo, _t36_hi, C_lo, C_lo)
-    _t38_lo, _t38_hi = iv.mul(B_lo, B_lo, v_lo, v_lo)
-    _t39_lo, _t39_hi = iv.add(_t37_lo, _t37_hi, _t38_lo, _t38_hi)
-    _t40_lo, _t40_hi = iv.add(_t39_lo, _t39_hi, A_lo, A_lo)
-    _t41_lo, _t41_hi = iv.sub(_t40_lo, _t40_hi, Fj_hi, Fj_hi)
-    _t42_lo, _t42_hi = iv.div(_t41_lo, _t41_hi, M_lo, M_hi)
-    _t43_lo, _t43_hi = iv.sub(_t35_lo, _t35_hi, _t42_lo, _t42_hi)
-    _t44_lo, _t44_hi = iv.mul(_t23_lo, _t24_hi, _t43_lo, _t43_hi)
-    _t45_lo, _t45_hi = iv.asin(_t34_lo, _t44_hi)
-    return _t45_lo, _t45_hi
+    _t17_lo, _t17_hi = iv.div(1, 1, g_hi, g_hi)
+    _t18_lo, _t18_hi = iv.div(1, 1, g_lo, g_lo)
+    _t19_lo, _t19_hi = iv.neg(a_hi, a_hi)
+    _c20 = -Fj_lo + v_hi**2*C_hi + B_hi*v_hi + A_hi
+    _e21 = 1.7763568394002505e-15*(iv.f.abs(v_hi)**2*iv.f.abs(C_hi) + iv.f.abs(B_hi)*iv.f.abs(v_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4e-323
+    _t22_lo, _t22_hi = iv.div(iv.where((_e21 < iv.inf), _c20 - _e21, -iv.inf), iv.where((_e21 < iv.inf), _c20 + _e21, iv.inf), M_lo, M_hi)
+    _t23_lo, _t23_hi = iv.sub(_t19_lo, _t19_hi, _t22_lo, _t22_hi)
+    _t24_lo, _t24_hi = iv.mul(_t17_lo, _t18_hi, _t23_lo, _t23_hi)
+    _t25_lo, _t25_hi = iv.neg(a_lo, a_lo)
+    _c26 = -Fj_hi + v_lo**2*C_lo + B_lo*v_lo + A_lo
+    _e27 = 1.7763568394002505e-15*(iv.f.abs(v_lo)**2*iv.f.abs(C_lo) + iv.f.abs(B_lo)*iv.f.abs(v_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4e-323
+    _t28_lo, _t28_hi = iv.div(iv.where((_e27 < iv.inf), _c26 - _e27, -iv.inf), iv.where((_e27 < iv.inf), _c26 + _e27, iv.inf), M_lo, M_hi)
+    _t29_lo, _t29_hi = iv.sub(_t25_lo, _t25_hi, _t28_lo, _t28_hi)
+    _t30_lo, _t30_hi = iv.mul(_t17_lo, _t18_hi, _t29_lo, _t29_hi)
+    _t31_lo, _t31_hi = iv.asin(_t24_lo, _t30_hi)
+    return _t31_lo, _t31_hi

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import sympy as sp
 
-from cdci_gen.analysis.ir import Const, Float, Op
+from cdci_gen.analysis.ir import Const, Float, Libm, Op, Rounded
 from cdci_gen.errors import GenerationError
 
 #: sympy function name -> interval operation of the runtime (unary).
@@ -176,10 +176,64 @@ def _point_fixed(expr: sp.Expr) -> bool:
 POINTS = Extension(fixed=_point_fixed, leaf=_point_leaf, point=constant)
 
 
+#: Functions defined everywhere, whose value at an exact point is taken from
+#: libm and widened by its accuracy (the others go through the kernels,
+#: which also report a point outside their domain).
+LIBM = {"sin": "sin", "cos": "cos", "exp": "exp", "atan": "atan"}
+
+
+def _exact_number(value: sp.Expr) -> bool:
+    if value.is_Integer:
+        return abs(int(value)) < 2**53
+    return bool(value.is_Float or (value.is_Rational and sp.Rational(float(value)) == value))
+
+
+def _polynomial_ops(expr: sp.Expr) -> int | None:
+    """Operations on the longest path of a +, -, * polynomial in exact leaves; None otherwise.
+
+    A power counts as two operations (libm's pow is within one ulp).
+    """
+    if expr.is_Symbol:
+        return 0
+    if expr.is_number:
+        return 0 if _exact_number(expr) else None
+    if expr.is_Add or expr.is_Mul:
+        parts = [_polynomial_ops(arg) for arg in expr.args]
+        if any(p is None for p in parts):
+            return None
+        return len(expr.args) - 1 + max(parts)
+    if expr.is_Pow and expr.exp.is_Integer and int(expr.exp) >= 2:
+        inner = _polynomial_ops(expr.base)
+        return None if inner is None else 2 + inner
+    return None
+
+
+def _magnitude(expr: sp.Expr) -> sp.Expr:
+    """The polynomial over the absolute values of leaves and coefficients."""
+    if expr.is_Symbol:
+        return sp.Abs(expr)
+    if expr.is_number:
+        return abs(expr)
+    return expr.func(*(_magnitude(arg) for arg in expr.args))
+
+
 def point_interval(expr: sp.Expr) -> object:
-    """IR evaluating a point expression (over exact end values) with outward rounding."""
+    """IR enclosing the value of a point expression over exact end values.
+
+    A polynomial (+, -, * and integer powers of the ends) is computed in
+    floating point and widened by an a-priori bound of its rounding error
+    (:class:`~cdci_gen.analysis.ir.Rounded`: cheap and readable); anything
+    else goes through the interval kernels, which round outward.
+    """
     if expr.is_Symbol:
         return Float(expr)
+    name = type(expr).__name__
+    if name in LIBM and len(expr.args) == 1 and expr.args[0].is_Symbol:
+        return Libm(LIBM[name], expr.args[0])
+    ops = _polynomial_ops(expr)
+    if ops is not None and not expr.is_number:
+        magnitude = _magnitude(expr)
+        return Rounded(expr, magnitude, max(ops, _polynomial_ops(magnitude) or 0))
     return POINTS(expr)[0]
 
 

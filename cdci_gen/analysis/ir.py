@@ -62,6 +62,30 @@ class Const:
 
 
 @dataclass(frozen=True)
+class Rounded:
+    """A polynomial point expression computed in floating point, widened rigorously.
+
+    The interval is ``expr -+ (factor * magnitude + tiny)``, where
+    ``magnitude`` is the same polynomial over the absolute values of its
+    leaves and coefficients: the standard a-priori bound on the rounding
+    error of an expression of at most ``ops`` operations on any path
+    (Higham, Accuracy and Stability of Numerical Algorithms, sec. 3.1).
+    """
+
+    expr: sp.Expr
+    magnitude: sp.Expr
+    ops: int
+
+
+@dataclass(frozen=True)
+class Libm:
+    """A total elementary function of an exact end, from libm, widened by its accuracy."""
+
+    name: str
+    arg: sp.Expr
+
+
+@dataclass(frozen=True)
 class Var:
     name: str
 
@@ -94,7 +118,7 @@ class Optimize:
     body: object
 
 
-Node = Point | Float | Const | Var | Op | Pair | Candidates | Optimize
+Node = Point | Float | Const | Rounded | Libm | Var | Op | Pair | Candidates | Optimize
 
 
 def uses_optimize(node: object) -> bool:

@@ -18,7 +18,18 @@ import sympy as sp
 from cdci_gen._version import __version__
 from cdci_gen.analysis import Analysis
 from cdci_gen.analysis.extension import point_interval
-from cdci_gen.analysis.ir import Candidates, Const, Float, Op, Optimize, Pair, Point, Var
+from cdci_gen.analysis.ir import (
+    Candidates,
+    Const,
+    Float,
+    Libm,
+    Op,
+    Optimize,
+    Pair,
+    Point,
+    Rounded,
+    Var,
+)
 from cdci_gen.emit.printer import pycode
 
 _ARGS = "iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi"
@@ -91,6 +102,10 @@ class _Block:
             result = (code, code)
         elif isinstance(node, Const):
             result = (repr(node.lo), repr(node.hi))
+        elif isinstance(node, Rounded):
+            result = self._rounded(node)
+        elif isinstance(node, Libm):
+            result = self._libm(node)
         elif isinstance(node, Var):
             result = (f"{node.name}_lo", f"{node.name}_hi")
         elif isinstance(node, Pair):
@@ -109,6 +124,32 @@ class _Block:
             raise TypeError(f"unknown IR node {node!r}")
         self.memo[node] = result
         return result
+
+    def _rounded(self, node: Rounded) -> tuple[str, str]:
+        # |fl(e) - e| <= gamma_k * |e|_abs; (2k + 4) u also covers the rounding of the
+        # magnitude, of the product and of the final +-; 2**-1074 per operation covers
+        # underflow. An infinite or NaN value widens to the whole line.
+        value = self.scalar(node.expr)
+        error = self.fresh("e")
+        factor = (2 * node.ops + 4) * 2.0**-53
+        tiny = (node.ops + 2) * 2.0**-1074
+        self.lines.append(f"{error} = {factor!r}*({pycode(node.magnitude)}) + {tiny!r}")
+        return self._widened(value, error)
+
+    def _widened(self, value: str, error: str) -> tuple[str, str]:
+        finite = f"({error} < iv.inf)"
+        return (
+            f"iv.where({finite}, {value} - {error}, -iv.inf)",
+            f"iv.where({finite}, {value} + {error}, iv.inf)",
+        )
+
+    def _libm(self, node: Libm) -> tuple[str, str]:
+        # libm's sin, cos, exp, atan are within a few ulps (glibc: 1-2, numpy SIMD: 4);
+        # 2**-48 relative is sixteen ulps, and covers the final +- too.
+        value = self.scalar(sp.Function(node.name)(node.arg))
+        error = self.fresh("e")
+        self.lines.append(f"{error} = {2.0**-48!r}*iv.f.abs({value}) + {4 * 2.0**-1074!r}")
+        return self._widened(value, error)
 
     def _candidates(self, node: Candidates) -> tuple[str, str]:
         ends = [self.interval(entry) for entry in node.entries]
