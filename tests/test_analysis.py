@@ -281,3 +281,23 @@ def test_a_derived_measurement_with_a_domain_free_inverse_is_bounded_soundly(tmp
             )
         ]
         assert lo <= min(values) + 1e-12 and hi >= max(values) - 1e-12
+
+
+def test_a_point_polynomial_is_enclosed_despite_rounding_and_cancellation(tmp_path):
+    # Monotone in every symbol: the bound is one polynomial of the ends,
+    # computed in floating point; its widening must cover the rounding.
+    from fractions import Fraction
+
+    q = sp.Symbol("q")
+    model = single(y**3 + 3 * z**2 * y - q, {y: POSITIVE, z: POSITIVE}, [q])
+    module = build(model, tmp_path)
+    assert "_e" in (tmp_path / "case.py").read_text()
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        y_lo, z_lo = rng.uniform(0.1, 1e3, 2)
+        exact = Fraction(y_lo) ** 3 + 3 * Fraction(z_lo) ** 2 * Fraction(y_lo)
+        q_hi = float(exact) * (1 + rng.uniform(-1e-15, 1e-15))  # heavy cancellation
+        lo = np.array([0.0, y_lo, z_lo, q_hi])
+        dlo, _ = bounds_of(module, model, lo, lo + [0, 1, 1, 0])
+        assert Fraction(dlo[0]) <= exact - Fraction(q_hi)
+        assert float(exact - Fraction(q_hi)) - dlo[0] <= 1e-13 * float(exact)
