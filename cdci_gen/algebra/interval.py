@@ -169,7 +169,7 @@ class CI:
         c = _number(confidence, "confidence")
         if not 0.0 < c <= 1.0:
             raise ConfidenceError(f"CI: confidence={c!r} is outside (0, 1]")
-        self._set(_bound(lower, "lower"), _bound(upper, "upper"), 1.0 - c)
+        self._set(*_bounds(lower, upper), 1.0 - c)
 
     @classmethod
     def from_risk(cls, lower: float, upper: float, risk: float) -> CI:
@@ -182,7 +182,7 @@ class CI:
         if not 0.0 <= r < 1.0:
             raise ConfidenceError(f"CI: risk={r!r} is outside [0, 1)")
         self = object.__new__(cls)
-        self._set(_bound(lower, "lower"), _bound(upper, "upper"), r)
+        self._set(*_bounds(lower, upper), r)
         return self
 
     @classmethod
@@ -329,8 +329,12 @@ def _number(value: Any, field: str) -> float:
         raise ConfidenceError(f"CI: {field}={value!r} is not a number") from None
 
 
-def _bound(value: Any, field: str) -> float:
-    v = _number(value, field)
-    if not math.isfinite(v):
+def _bounds(lower: Any, upper: Any) -> tuple[float, float]:
+    try:
+        lo, hi = float(lower), float(upper)
+    except (TypeError, ValueError):
+        lo, hi = _number(lower, "lower"), _number(upper, "upper")
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        field, v = ("lower", lo) if not math.isfinite(lo) else ("upper", hi)
         raise ConfidenceError(f"CI: {field}={v!r} is not finite")
-    return v
+    return lo, hi

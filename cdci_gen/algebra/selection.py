@@ -137,8 +137,11 @@ def consensus_window(lowers: Sequence[float], uppers: Sequence[float]) -> tuple[
     A candidate ``[lo, hi]`` meets every such input exactly when
     ``lo <= min u_i`` and ``max l_i <= hi``.
     """
+    max_lower, min_upper = max(lowers), min(uppers)
+    if max_lower <= min_upper:  # a common point: nobody is disjoint from anybody
+        return max_lower, min_upper
     keep = [i for i, v in enumerate(outvoted(lowers, uppers)) if not v]
-    return max(lowers[i] for i in keep), min(uppers[i] for i in keep)
+    return max([lowers[i] for i in keep]), min([uppers[i] for i in keep])
 
 
 def consensus_choice(
