@@ -25,16 +25,21 @@ def brute_range(x: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[flo
 @st.composite
 def table_and_intervals(draw):
     n = draw(st.integers(2, 4 * BLOCK + 7))
-    steps = draw(st.lists(st.floats(1e-3, 10.0), min_size=n - 1, max_size=n - 1))
-    x = np.concatenate([[draw(st.floats(-100, 100))], np.zeros(n - 1)])
-    x[1:] = x[0] + np.cumsum(steps)
-    x = np.unique(x)
+    if draw(st.booleans()):  # a uniform grid (the fast search path)
+        x = np.linspace(draw(st.floats(-100, 100)), draw(st.floats(101, 1000)), n)
+    else:
+        steps = draw(st.lists(st.floats(1e-3, 10.0), min_size=n - 1, max_size=n - 1))
+        x = np.concatenate([[draw(st.floats(-100, 100))], np.zeros(n - 1)])
+        x[1:] = x[0] + np.cumsum(steps)
+        x = np.unique(x)
     y = np.array(draw(st.lists(st.floats(-1e3, 1e3), min_size=x.size, max_size=x.size)))
     fracs = draw(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=20))
     ends = np.sort(np.array(fracs), axis=1)
     lo = np.clip(x[0] + ends[:, 0] * (x[-1] - x[0]), x[0], x[-1])
     hi = np.clip(x[0] + ends[:, 1] * (x[-1] - x[0]), lo, x[-1])
-    return x, y, lo, hi
+    on_breakpoints = draw(st.lists(st.integers(0, x.size - 1), min_size=2, max_size=2))
+    a, b = sorted(on_breakpoints)
+    return x, y, np.append(lo, x[a]), np.append(hi, x[b])
 
 
 @settings(max_examples=200, deadline=None)

@@ -39,7 +39,7 @@ import numpy as np
 from cdci_gen.errors import GenerationError
 from cdci_gen.runtime import integrate as rk
 from cdci_gen.runtime.interval_ops import CasadiOps
-from cdci_gen.runtime.tables import BLOCK, SHORT_LEVELS, Table
+from cdci_gen.runtime.tables import BLOCK, REL_SLACK, SHORT_LEVELS, Table
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +68,7 @@ def _driver_source() -> str:
         .replace("@MIN_STEP_FRACTION@", repr(rk.MIN_STEP_FRACTION))
         .replace("@BLOCK@", str(BLOCK))
         .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
-        .replace("@REL_TABLE@", repr(2.0**-49))
+        .replace("@REL_TABLE@", repr(REL_SLACK))
     )
 
 
@@ -125,8 +125,8 @@ static void enclose(const cdci_table* t, double v, cdci_int k, double* at, doubl
   double val = y0 + (y1 - y0) * ((v - x0) / (x1 - x0));
   double slack = REL_TABLE * (fabs(y0) + fabs(y1));
   *at = val;
-  *lo = fmax(nextafter(val - slack, -INFINITY), fmin(y0, y1));
-  *hi = fmin(nextafter(val + slack, INFINITY), fmax(y0, y1));
+  *lo = fmax(val - slack, fmin(y0, y1));
+  *hi = fmin(val + slack, fmax(y0, y1));
 }
 
 static void short_run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double* mx) {

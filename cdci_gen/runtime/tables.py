@@ -21,9 +21,10 @@ Preprocessing costs O(n log n) time and O(n) + O(n/16 log n) memory (about
 pass it around. Everything is vectorised over a batch of intervals.
 
 The interpolated values at ``lo`` and ``hi`` carry a few roundings; the
-range widens them outward by a relative ``2**-49`` of the segment's values
-and clamps them to the segment's value range (which holds the exact
-interpolant), so the range encloses the exact interpolant of the data.
+range widens them outward by a relative ``2**-47`` of the segment's values
+(over 30 ulps, against a rounding error below 10) and clamps them to the
+segment's value range (which holds the exact interpolant), so the range
+encloses the exact interpolant of the data.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from cdci_gen.errors import TableError
 
 BLOCK = 16
 SHORT_LEVELS = 4  # windows 1, 2, 4, 8: any run of <= 16 = BLOCK values
-_REL = 2.0**-49
+REL_SLACK = 2.0**-47
 
 
 def _sparse(values: np.ndarray, levels: int, op: Any) -> np.ndarray:
@@ -100,6 +101,10 @@ class Table:
         self.x = x
         self.y = y
         self.n = x.size
+        dx = (x[-1] - x[0]) / (x.size - 1)
+        grid = x[0] + np.arange(x.size) * dx
+        self._uniform = bool(np.max(np.abs(x - grid)) <= 0.25 * np.min(np.diff(x)))
+        self._inv_dx = 1.0 / dx
         self.short_min = _sparse(y, SHORT_LEVELS, np.minimum)
         self.short_max = _sparse(y, SHORT_LEVELS, np.maximum)
         n_blocks = -(-self.n // BLOCK)
@@ -130,10 +135,30 @@ class Table:
                 f"[{self.x[0]!r}, {self.x[-1]!r}] (no extrapolation)"
             )
 
+    def _count(self, v: np.ndarray, strict: bool) -> np.ndarray:
+        """Number of breakpoints < v (strict) or <= v, for x_0 <= v <= x_{n-1}.
+
+        Equals ``np.searchsorted(x, v, "left" if strict else "right")``. On a
+        near-uniform grid (every breakpoint within a quarter spacing of
+        x_0 + k dx) the guess floor((v - x_0) / dx) is off by at most one,
+        which one step each way corrects; that is exact and some 3x faster
+        than a binary search.
+        """
+        if not self._uniform:
+            return np.searchsorted(self.x, v, side="left" if strict else "right")
+        x, last = self.x, self.n - 1
+        g = np.clip(np.floor((v - x[0]) * self._inv_dx).astype(np.intp), 0, last)
+        up = np.minimum(g + 1, last)
+        g = g + (((x[up] < v) if strict else (x[up] <= v)) & (g < last))
+        g = g - ((x[g] >= v) if strict else (x[g] > v))
+        return g + 1
+
     def _segment(self, x: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Interpolated value at x on segment k (x_k <= x <= x_{k+1})."""
-        x0, x1 = self.x[k], self.x[k + 1]
-        y0, y1 = self.y[k], self.y[k + 1]
+        return self._interpolate(x, self.x[k], self.x[k + 1], self.y[k], self.y[k + 1])
+
+    @staticmethod
+    def _interpolate(x: Any, x0: Any, x1: Any, y0: Any, y1: Any) -> Any:
         return y0 + (y1 - y0) * ((x - x0) / (x1 - x0))
 
     def _seg_index(self, first_above: np.ndarray) -> np.ndarray:
@@ -141,12 +166,19 @@ class Table:
         return np.clip(first_above - 1, 0, self.n - 2)
 
     def _enclose(self, x: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Interpolated value at x on segment k and an enclosure of the exact one."""
-        v = self._segment(x, k)
+        """Interpolated value at x on segment k and an enclosure of the exact one.
+
+        The interpolation's rounding error is below 10 ulps of M = max(|y0|,
+        |y1|) (a subtraction, a division of two rounded differences, a product
+        and a sum); the slack, 2**-47 (|y0| + |y1|), is at least 32 of them,
+        and 31.5 after the rounding of ``v -+ slack``. Where y0 = y1 = 0 there
+        is no slack and none is needed: v is then exactly 0.
+        """
         y0, y1 = self.y[k], self.y[k + 1]
-        slack = _REL * (np.abs(y0) + np.abs(y1))
-        lo = np.maximum(np.nextafter(v - slack, -np.inf), np.minimum(y0, y1))
-        hi = np.minimum(np.nextafter(v + slack, np.inf), np.maximum(y0, y1))
+        v = self._interpolate(x, self.x[k], self.x[k + 1], y0, y1)
+        slack = REL_SLACK * (np.abs(y0) + np.abs(y1))
+        lo = np.maximum(v - slack, np.minimum(y0, y1))
+        hi = np.minimum(v + slack, np.maximum(y0, y1))
         return v, lo, hi
 
     def _short(self, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -199,8 +231,8 @@ class Table:
         self._check(lo, hi)
         # i: first breakpoint above lo; j: last breakpoint below hi. The
         # segment holding hi is then [x_j, x_{j+1}] (hi may equal x_{j+1}).
-        i = np.searchsorted(self.x, lo, side="right")
-        j = np.searchsorted(self.x, hi, side="left") - 1
+        i = self._count(lo, strict=False)
+        j = self._count(hi, strict=True) - 1
         at_lo, lo_lo, lo_hi = self._enclose(lo, self._seg_index(i))
         at_hi, hi_lo, hi_hi = self._enclose(hi, self._seg_index(j + 1))
         rlo = np.array(np.minimum(lo_lo, hi_lo), ndmin=1)
@@ -239,4 +271,4 @@ class Table:
         """
         x = np.asarray(x, dtype=np.float64)
         self._check(x, x)
-        return self._segment(x, self._seg_index(np.searchsorted(self.x, x, side="right")))
+        return self._segment(x, self._seg_index(self._count(x, strict=False)))
