@@ -80,32 +80,35 @@ def joint_risk(
         The joint risk, in [0, 1], never rounded to 0 when a risk is positive.
     """
     seen: dict[object, int] = {}
-    items: list[tuple[float, frozenset[str]]] = []
-    for k, (risk, support) in enumerate(zip(risks, supports, strict=True)):
-        key = None if events is None else events[k]
-        if key is not None and key in seen:
-            at = seen[key]
-            items[at] = (max(items[at][0], risk), items[at][1] | support)
-            continue
-        if key is not None:
-            seen[key] = len(items)
-        items.append((risk, support))
-    groups: list[tuple[set[str], float]] = []
-    for risk, support in items:
+    items: list[list] = []
+    for k, risk in enumerate(risks):
         if risk <= 0.0:
             continue
-        tags = set(support)
-        total = float(risk)
+        key = None if events is None else events[k]
+        if key is not None:
+            at = seen.get(key)
+            if at is not None:
+                item = items[at]
+                item[0] = max(item[0], risk)
+                item[1] = item[1] | supports[k]
+                continue
+            seen[key] = len(items)
+        items.append([float(risk), supports[k]])
+    if len(items) == 1:
+        return min(items[0][0], 1.0)
+    groups: list[list] = []
+    for risk, support in items:
+        merged = [risk, support]
         kept = []
-        for group_tags, group_risk in groups:
-            if group_tags & tags:
-                tags |= group_tags
-                total += group_risk
+        for group in groups:
+            if group[1] & merged[1]:
+                merged[0] += group[0]
+                merged[1] = merged[1] | group[1]
             else:
-                kept.append((group_tags, group_risk))
-        kept.append((tags, total))
+                kept.append(group)
+        kept.append(merged)
         groups = kept
-    return independent_risk(min(risk, 1.0) for _, risk in groups)
+    return independent_risk(min(group[0], 1.0) for group in groups)
 
 
 def independent_risk(risks: Iterable[float]) -> float:

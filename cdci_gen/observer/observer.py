@@ -275,6 +275,10 @@ class Observer:
         self._priors = [
             (scenario.parameters[q].risk, self._prior_tag(q)) for q in predictor.parameters
         ]
+        self._prior_risks = [risk for risk, _ in self._priors]
+        self._prior_supports = [
+            frozenset({self._prior_tag(u)}) for u in predictor.inputs
+        ] + [frozenset({tag}) for _, tag in self._priors]
         m = len(predictor.inputs)
         self._u_lo = np.full(m, math.nan)
         self._u_hi = np.full(m, math.nan)
@@ -423,14 +427,7 @@ class Observer:
         return (lo, hi) if lo <= hi else (hi, lo)
 
     def _input_items(self) -> tuple[list[float], list[frozenset[str]]]:
-        risks, supports = [], []
-        for j, name in enumerate(self.predictor.inputs):
-            risks.append(self._u_risk[j])
-            supports.append(frozenset({self._prior_tag(name)}))
-        for risk, tag in self._priors:
-            risks.append(risk)
-            supports.append(frozenset({tag}))
-        return risks, supports
+        return self._u_risk + self._prior_risks, self._prior_supports
 
     def _predict(self, t0: float, t1: float) -> bool:
         """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
