@@ -81,7 +81,7 @@ CASES = [
     pytest.param(y * sp.exp(-y), {}, [], "analytic", id="y*exp(-y)"),
     pytest.param(y**3 - 3 * y + z, {}, [], "analytic", id="y^3-3y+z"),
     pytest.param(y**4 - y**2, {}, [], "analytic", id="y^4-y^2"),
-    pytest.param(y * sp.sin(y), {}, [], "enclosure", id="y*sin(y)"),
+    pytest.param(y * sp.sin(y), {}, [], "branch-and-bound", id="y*sin(y)"),
     pytest.param(k * sp.cos(y) + z * sp.sin(y), {}, [k], "analytic", id="k*cos(y)+z*sin(y)"),
 ]
 

@@ -112,10 +112,15 @@ class Candidates:
 
 @dataclass(frozen=True)
 class Optimize:
-    """``iv.minimize`` / ``iv.maximize`` of ``body`` over the box of ``names``."""
+    """``iv.minimize`` (sense "min") or ``iv.maximize`` ("max") of ``body`` over ``names``.
+
+    As an interval it is ``(certified min, +inf)`` or ``(-inf, certified max)``:
+    only its own end is meant to be used.
+    """
 
     names: tuple
     body: object
+    sense: str
 
 
 Node = Point | Float | Const | Rounded | Libm | Var | Op | Pair | Candidates | Optimize

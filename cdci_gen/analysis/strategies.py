@@ -419,10 +419,16 @@ class CertifiedOptimization(Strategy):
         if not symbols or len(symbols) > self.max_symbols:
             return None
         body, _ = natural(expr, ctx)
-        node = Optimize(tuple(ctx.varying[s] for s in symbols), body)
-        names = ", ".join(ctx.varying[s] for s in symbols)
-        note = f"certified branch-and-bound over {names} (run time)"
-        return Bound(node, node, False, False, (note,), (note,))
+        names = tuple(ctx.varying[s] for s in symbols)
+        note = f"certified branch-and-bound over {', '.join(names)} (run time, not compilable)"
+        return Bound(
+            Optimize(names, body, "min"),
+            Optimize(names, body, "max"),
+            False,
+            False,
+            (note,),
+            (note,),
+        )
 
 
 class Enclosure(Strategy):
@@ -450,7 +456,7 @@ METHODS = {
     )
 }
 #: Default order of preference.
-ORDER = ("monotone", "extension", "analytic", "enclosure")
+ORDER = ("monotone", "extension", "analytic", "optimize", "enclosure")
 
 
 def natural(expr: sp.Expr, ctx: Context) -> tuple[object, bool]:

@@ -172,9 +172,11 @@ class _Block:
         z_lo = ", ".join(f"{n}_lo" for n in node.names)
         z_hi = ", ".join(f"{n}_hi" for n in node.names)
         name = self.fresh("t")
-        self.lines.append(f"{name}_lo = iv.minimize({fn}, [{z_lo}], [{z_hi}])")
+        if node.sense == "min":
+            self.lines.append(f"{name}_lo = iv.minimize({fn}, [{z_lo}], [{z_hi}])")
+            return f"{name}_lo", "iv.inf"
         self.lines.append(f"{name}_hi = iv.maximize({fn}, [{z_lo}], [{z_hi}])")
-        return f"{name}_lo", f"{name}_hi"
+        return "(-iv.inf)", f"{name}_hi"
 
 
 def _floats(node: object) -> list:
