@@ -48,6 +48,13 @@ def test_columns_may_come_in_any_order_and_extra_columns_are_ignored(tmp_path):
     assert (reading.time, reading.lower, reading.upper) == (0.5, 1.0, 3.0)
 
 
+def test_a_byte_order_mark_does_not_hide_the_first_column(tmp_path):
+    path = tmp_path / "data.csv"
+    path.write_bytes(("\ufeff" + HEADER + "0,gps,0,1,0.9\n").encode("utf-8"))
+    (reading,) = read_measurements(path, CHANNELS)
+    assert reading.time == 0.0
+
+
 def test_tied_times_are_allowed(tmp_path):
     log = read_measurements(write(tmp_path, HEADER + "1,gps,0,1,0.9\n1,radar,0,1,0.9\n"))
     assert [r.time for r in log] == [1.0, 1.0]

@@ -92,7 +92,7 @@ def _open_rows(
 ) -> tuple[dict[str, int], list[tuple[int, list[str]]]]:
     """Header index and the data rows (line number, fields) of a CSV file."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputFileError(str(path), "no such file") from None
     except IsADirectoryError:
