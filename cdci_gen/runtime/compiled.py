@@ -16,7 +16,8 @@ is one C call.
 
 Libraries are cached under ``$CDCI_GEN_CACHE`` (default
 ``~/.cache/cdci-gen/``), keyed by the sha256 of the generated module's
-source, the driver, the compiler's identity and the CasADi version. The
+source, of the interval kernels (:mod:`cdci_gen.runtime.interval_ops`), of
+the driver, the compiler's identity and the CasADi version. The
 compiler is ``$CC`` or ``cc``, run with an argument list (no shell).
 """
 
@@ -38,6 +39,7 @@ import numpy as np
 
 from cdci_gen.errors import GenerationError
 from cdci_gen.runtime import integrate as rk
+from cdci_gen.runtime import interval_ops
 from cdci_gen.runtime.interval_ops import CasadiOps
 from cdci_gen.runtime.tables import BLOCK, REL_SLACK, SHORT_LEVELS, Table
 
@@ -516,7 +518,8 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
     )
     driver = _driver_source()
     key = hashlib.sha256()
-    for part in (source, driver.encode(), cc[1].encode(), ca.__version__.encode()):
+    kernels = Path(interval_ops.__file__).read_bytes()  # CasadiOps shapes the Function
+    for part in (source, kernels, driver.encode(), cc[1].encode(), ca.__version__.encode()):
         key.update(hashlib.sha256(part).digest())
     digest = key.hexdigest()
     directory = cache_dir()

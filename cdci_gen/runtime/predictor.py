@@ -122,6 +122,8 @@ class Predictor:
         self.parameters = tuple(module.PARAMETERS)
         self.tables = tuple(module.TABLES)
         self._table_args = [tuple(module.TABLES[name]) for name in self.tables]
+        sizes = (len(self.states), len(self.inputs), len(self.parameters))
+        self._shapes = [(k,) for k in sizes for _ in range(2)]
         dom = np.array(module.STATE_DOMAIN, dtype=np.float64).reshape(len(self.states), 2)
         self.state_domain = (dom[:, 0].copy(), dom[:, 1].copy())
         self._derived = dict(getattr(module, "DERIVED", {}))
@@ -212,6 +214,11 @@ class Predictor:
             ("th_lo", th_lo, self.parameters),
             ("th_hi", th_hi, self.parameters),
         )
+        arrays = [np.asarray(spec[1], dtype=np.float64) for spec in specs]
+        if [a.shape for a in arrays] == self._shapes:
+            # the common unbatched call: one comparison for all intervals
+            if (np.concatenate(arrays[0::2]) <= np.concatenate(arrays[1::2])).all():
+                return arrays, ()
         arrays = []
         batch: tuple[int, ...] = ()
         for label, value, names in specs:
