@@ -15,11 +15,12 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import ROOT, bounds_of, face_values, load_module
+from generated_helpers import IV, ROOT, bounds_of, face_values, load_module
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
+from cdci_gen.errors import BoundingError
 from cdci_gen.model import load_model_file
 
 # Table 1 of the paper (Eurostar, 20 vehicles).
@@ -204,3 +205,36 @@ def test_the_vessel_heading_wider_than_a_turn_gives_the_full_amplitude():
     dlo, dhi = bounds_of(VESSEL, VESSEL_MODEL, lo, hi)
     assert -5.0 - 1e-9 <= dlo[0] <= -5.0
     assert 5.0 <= dhi[0] <= 5.0 + 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(railway_boxes(), st.floats(-2, 2), st.floats(0, 0.5), st.integers(0, 2**32 - 1))
+def test_the_railway_slope_from_an_acceleration_encloses_every_consistent_slope(
+    box, a_lo, a_width, seed
+):
+    lo, hi, _ = box
+    acc = (a_lo, a_lo + a_width)
+    (xl, xh), (ul, uh), (tl, th) = (
+        (list(lo[:3]), list(hi[:3])),
+        (list(lo[3:4]), list(hi[3:4])),
+        (list(lo[4:]), list(hi[4:])),
+    )
+    tab = {"r": (0.0, 0.0, 0.0, 0.0)}
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(np.append(lo, acc[0]), np.append(hi, acc[1]), size=(500, 10))
+    v, fj, m, a_, b_, c_, g = (points[:, i] for i in (1, 3, 4, 5, 6, 7, 8))
+    sine = (fj - a_ - b_ * v - c_ * v**2 - m * points[:, 9]) / (g * m)
+    slopes = np.arcsin(sine[np.abs(sine) <= 1])
+    try:
+        s_lo, s_hi = RAILWAY.derived_acceleration(IV, xl, xh, ul, uh, tl, th, *acc, tab)
+    except BoundingError:
+        assert slopes.size == 0  # no slope is consistent with the reading: a clear error
+        return
+    if slopes.size:
+        assert s_lo <= slopes.min() + 1e-12 and s_hi >= slopes.max() - 1e-12
+
+
+def test_the_declared_slope_domain_is_rounded_outward():
+    # float(pi/2) lies below pi/2: clipping to it would cut true slopes off.
+    lo, hi = RAILWAY.STATE_DOMAIN[2]
+    assert sp.Rational(hi) > sp.pi / 2 and sp.Rational(lo) < -sp.pi / 2
