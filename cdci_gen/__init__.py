@@ -21,6 +21,7 @@ from cdci_gen._version import __version__
 from cdci_gen.errors import (
     BoundingError,
     CdciError,
+    ConfidenceError,
     DivergenceError,
     GenerationError,
     InputFileError,
@@ -47,6 +48,7 @@ __all__ = [
     "__version__",
     "BoundingError",
     "CdciError",
+    "ConfidenceError",
     "DivergenceError",
     "GenerationError",
     "InputFileError",
