@@ -123,6 +123,27 @@ def test_the_predicted_box_holds_with_the_product_of_independent_confidences(
     assert result.risk[1, 2] == result.risk[1, 1]
 
 
+@pytest.mark.parametrize(
+    ("dependent", "parameters_risk"),
+    [
+        pytest.param((), independent_risk([PARAMETER_RISK, PARAMETER_RISK]), id="independent"),
+        pytest.param((("M", "g"),), 2 * PARAMETER_RISK, id="declared-dependent"),
+    ],
+)
+def test_declared_dependence_between_priors_uses_the_sum_of_their_risks(
+    predictor, railway, tables, dependent, parameters_risk
+):
+    parameters = dict(railway.parameters)
+    parameters["M"] = (800.0, 830.0, 1 - PARAMETER_RISK)
+    parameters["g"] = (9.8, 10.0, 1 - PARAMETER_RISK)
+    scenario = variant(railway, parameters=parameters, dependent=dependent)
+    rows = [r for r in start_rows() if not r.channel.startswith("acc")]
+    rows.append(reading(1, "gps", 0.0, 5.0))
+    result = Observer(predictor, scenario, tables=tables).run(rows)
+    expected = independent_risk([*result.risk[0], parameters_risk])
+    assert result.risk[1, 1] == pytest.approx(expected, rel=1e-12)
+
+
 def test_dependent_components_join_by_the_sum_of_their_risks(predictor, railway, tables):
     """Remark 4.2: the corrected slope leans on the corrected speed (eq. 11 between them)."""
     rows = [*start_rows(0.0), *start_rows(1.0), reading(2, "gps", 0.0, 5.0)]
