@@ -12,6 +12,7 @@ from cdci_gen.studies.railway.study import (
     QUANTITIES,
     SLOPE_OBJECTIVE,
     Estimate,
+    Failure,
     RailwayStudy,
     Runner,
     combined_acceleration,
@@ -60,11 +61,30 @@ def test_recovery_waits_for_the_truth_inside_and_a_normal_width(truth):
     assert recovery_time(disturbed, reference, truth, "v") == 0.0
 
 
-def test_recovery_is_none_when_the_run_never_recovers(truth):
+def test_recovery_counts_a_disturbance_that_starts_after_the_outlier(truth):
+    normal = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
+    reference = estimate_around(truth, normal)
+    late = {q: v.copy() for q, v in normal.items()}
+    late["p"][(truth.times >= 26) & (truth.times < 28)] = 2.0  # t = 25 itself is normal
+    assert recovery_time(estimate_around(truth, late), reference, truth, "p") == 3.0
+
+
+def test_misses_the_outlier_free_run_shares_are_not_the_outlier_s(truth):
+    normal = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
+    ordinary = {"p": np.where(truth.times == 40, 5.0, 0.0)}  # a miss in both runs
+    reference = estimate_around(truth, normal, ordinary)
+    assert recovery_time(estimate_around(truth, normal, ordinary), reference, truth, "p") == 0.0
+
+
+def test_recovery_is_none_when_the_run_stops_or_never_recovers(truth):
     normal = {q: np.full(truth.times.size, 1.0) for q in QUANTITIES}
     reference = estimate_around(truth, normal)
     stopped = reference.restricted(truth.times < OUTLIER_TIME)
-    assert recovery_time(stopped, reference, truth, "p") is None
+    failed = Estimate("guaranteed", stopped.times, stopped.lower, stopped.upper, Failure(25.0, "p"))
+    assert recovery_time(failed, reference, truth, "p") is None
+    drifting = {q: v.copy() for q, v in normal.items()}
+    drifting["p"][truth.times >= 25] = 2.0
+    assert recovery_time(estimate_around(truth, drifting), reference, truth, "p") is None
 
 
 def test_study_scenario_changes_only_the_slope_objective():

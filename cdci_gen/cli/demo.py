@@ -75,8 +75,20 @@ class _Progress:
             print(line, file=self.stream, flush=True)
 
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set to 1 (unless the user set them) before numpy loads: see :func:`run`."""
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the study; returns the exit status."""
+    """Run the study; returns the exit status.
+
+    The study's matrices are 3 x 3 to 5 x 5 and its parallelism is one
+    process per core, so BLAS threads only add contention (they doubled the
+    EKF's time on this 2-core machine): they are limited to one per process
+    when numpy is not loaded yet.
+    """
+    for variable in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(variable, "1")
     from cdci_gen.studies.railway import figures
     from cdci_gen.studies.railway.report import format_tables
     from cdci_gen.studies.railway.simulate import draw_readings, write_log, write_truth

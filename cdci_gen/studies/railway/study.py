@@ -17,8 +17,8 @@ figures stand beside (CIO 0; EKF 8, 10 and 32 for p, v, acceleration).
 Test 2 moves one reading at t = 25 s (GPS, radar, one accelerometer) and
 measures each method's recovery time: from the outlier until its interval
 holds the truth again and its width is back within 10 % of its width in the
-outlier-free run at the same instant. The Monte Carlo repeats Test 1 over
-noise seeds in parallel processes.
+outlier-free run at the same instant, for good (:func:`recovery_time`).
+The Monte Carlo repeats Test 1 over noise seeds in parallel processes.
 """
 
 from __future__ import annotations
@@ -193,24 +193,35 @@ def recovery_time(
     outlier_time: float = OUTLIER_TIME,
     tolerance: float = RECOVERY_WIDTH_TOLERANCE,
 ) -> float | None:
-    """Seconds from the outlier until the interval holds the truth with a normal width.
+    """Seconds from the outlier until the interval is back to normal for good.
 
-    The first instant t >= ``outlier_time`` at which ``estimate`` holds the
-    truth and its width is within ``tolerance`` of ``reference`` (the same
-    method on the outlier-free readings) at t; 0 when the outlier changes
-    nothing. None when the run never recovers (or stopped).
+    An instant t >= ``outlier_time`` is *disturbed* when the interval misses
+    the truth while ``reference`` (the same method on the outlier-free
+    readings of the same seed) holds it, or when its width is not within
+    ``tolerance`` of the reference's width at t. The recovery time runs
+    from the outlier to the instant after the last disturbed one: 0 when the
+    outlier changes nothing, None when the run stops (a failure) or is
+    still disturbed at its end. Misses the reference shares are the
+    method's ordinary misses, not the outlier's doing.
     """
-    holds = estimate.holds(truth, quantity)
-    width = estimate.upper[quantity] - estimate.lower[quantity]
-    index = np.searchsorted(reference.times, estimate.times)
-    index = np.clip(index, 0, reference.times.size - 1)
-    normal = (reference.upper[quantity] - reference.lower[quantity])[index]
-    aligned = reference.times[index] == estimate.times
-    good = holds & aligned & (np.abs(width - normal) <= tolerance * normal)
-    after = np.flatnonzero((estimate.times >= outlier_time) & good)
-    if after.size == 0:
+    if estimate.failure is not None:
         return None
-    return float(estimate.times[after[0]] - outlier_time)
+    index = np.clip(np.searchsorted(reference.times, estimate.times), 0, reference.times.size - 1)
+    if not np.array_equal(reference.times[index], estimate.times):
+        raise ScenarioError("recovery: the reference run does not have the estimate's instants")
+    holds = estimate.holds(truth, quantity)
+    normal_holds = reference.holds(truth, quantity)[index]
+    width = estimate.upper[quantity] - estimate.lower[quantity]
+    normal = (reference.upper[quantity] - reference.lower[quantity])[index]
+    disturbed = (estimate.times >= outlier_time) & (
+        (~holds & normal_holds) | (np.abs(width - normal) > tolerance * normal)
+    )
+    if not np.any(disturbed):
+        return 0.0
+    last = int(np.flatnonzero(disturbed)[-1])
+    if last + 1 >= estimate.times.size:
+        return None
+    return float(estimate.times[last + 1] - outlier_time)
 
 
 @dataclass
