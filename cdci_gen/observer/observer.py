@@ -283,10 +283,8 @@ class Observer:
         self._u_lo = np.full(m, math.nan)
         self._u_hi = np.full(m, math.nan)
         self._u_risk = [0.0] * m
-        self._u_line = [0] * m
         self._objective = {name: float(level) for name, level in scenario.objectives.items()}
         self._threshold = {k: objective_threshold(b) for k, b in self._objective.items()}
-        self._corrected = set(scenario.corrected_states)
         self._time: float | None = None
         self._pending: list[Reading] = []
         self._pending_time: float | None = None
@@ -499,7 +497,6 @@ class Observer:
             else:
                 held[j] = (min(lo, row.lower), max(hi, row.upper), min(1.0, risk + row.risk))
             self._u_lo[j], self._u_hi[j], self._u_risk[j] = row.lower, row.upper, row.risk
-            self._u_line[j] = row.line
         return held
 
     # -- correction -------------------------------------------------------

@@ -1,0 +1,88 @@
+"""Confidence bookkeeping: joint risks, failure families, supports and fresh risks."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from cdci_gen.observer.bookkeeping import (
+    MAX_EXACT_INPUTS,
+    all_fail,
+    any_fails,
+    essential_inputs,
+    family_failure,
+    footprint,
+    fresh_risk,
+    independent_risk,
+    joint_risk,
+)
+
+# PAPER-NOTES §5: predictor 1 - 3e-4, sensor 1 - 1e-4, objectives 1 - 1e-4 and 1 - 1e-5.
+PREDICTED_RISK = 3e-4
+SENSOR_RISK = 1e-4
+OBJECTIVE = 1 - 1e-4
+TIGHT_OBJECTIVE = 1 - 1e-5
+
+A, B, C = frozenset({"a"}), frozenset({"b"}), frozenset({"c"})
+
+
+@pytest.mark.parametrize(
+    ("risks", "supports", "events", "expected"),
+    [
+        pytest.param([1e-4] * 3, [A, B, C], None, 1 - (1 - 1e-4) ** 3, id="disjoint-product"),
+        pytest.param([1e-4] * 3, [A, A | B, C], None, 1 - (1 - 2e-4) * (1 - 1e-4),
+                     id="overlap-sum"),
+        pytest.param([1e-4] * 3, [A, C, A | C], None, 3e-4, id="bridge-merges-groups"),
+        pytest.param([2e-4, 2e-4, 1e-4], [A, A, B], ["box", "box", None],
+                     1 - (1 - 2e-4) * (1 - 1e-4), id="shared-event-once"),
+        pytest.param([0.0, 1e-4], [A, A], None, 1e-4, id="certain-ignored"),
+        pytest.param([0.7, 0.6], [A, A], None, 1.0, id="capped-at-one"),
+    ],
+)
+def test_joint_risk_groups_by_support(risks, supports, events, expected):
+    assert joint_risk(risks, supports, events) == pytest.approx(expected, rel=1e-12)
+
+
+def test_joint_risk_keeps_tiny_risks():
+    assert independent_risk([1e-20, 1e-20]) == pytest.approx(2e-20, rel=1e-12)
+    assert joint_risk([1e-300], [A]) == 1e-300
+
+
+def test_the_railway_speed_correction_fails_only_with_its_radar():
+    """Objective 1 - 1e-4: the sensor alone or its union with the prediction (§5)."""
+    for selection in ("aware", "paper"):
+        failure = family_failure([PREDICTED_RISK, SENSOR_RISK], OBJECTIVE, selection)
+        assert essential_inputs(failure, 2) == [1]
+        assert fresh_risk(failure, [1.0, SENSOR_RISK], [True, False]) == SENSOR_RISK
+
+
+def test_a_union_needs_both_inputs_and_fails_only_when_both_do():
+    """Objective 1 - 1e-5: only the union reaches it (risk 3e-8)."""
+    failure = family_failure([PREDICTED_RISK, SENSOR_RISK], TIGHT_OBJECTIVE, "aware")
+    assert list(failure) == list(all_fail(2))
+    assert essential_inputs(failure, 2) == [0, 1]
+    assert fresh_risk(failure, [1.0, SENSOR_RISK], [True, False]) == SENSOR_RISK
+
+
+def test_an_intersection_with_the_past_leaves_no_fresh_guarantee():
+    assert fresh_risk(any_fails(2), [1.0, SENSOR_RISK], [True, False]) == 1.0
+
+
+def test_three_accelerometers_fail_together_only_when_two_do():
+    """1 - 1e-6 from three 1 - 1e-4 sensors: about 3e-8, at least two must miss."""
+    failure = family_failure([SENSOR_RISK] * 3, 1 - 1e-6, "aware")
+    risk = fresh_risk(failure, [SENSOR_RISK] * 3, [False] * 3)
+    assert 2e-8 < risk < 4e-8
+    assert not failure[0b001] and failure[0b011]
+
+
+def test_footprint_is_unknown_beyond_the_enumerated_sizes():
+    n = MAX_EXACT_INPUTS + 1
+    essential, fresh = footprint("aware", (SENSOR_RISK,) * n, OBJECTIVE, (1.0,) * n, (True,) * n)
+    assert essential == tuple(range(n)) and fresh == 1.0
+
+
+def test_a_certain_fresh_input_makes_a_union_certain():
+    assert fresh_risk(all_fail(2), [1.0, 0.0], [True, False]) == 0.0
+    assert math.isclose(fresh_risk(all_fail(3), [1.0, 0.1, 0.2], [True, False, False]), 0.02)
