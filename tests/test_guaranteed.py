@@ -7,6 +7,7 @@ import pytest
 
 from cdci_gen import load_predictor
 from cdci_gen.baselines.guaranteed import GuaranteedObserver
+from cdci_gen.cli.observe import find_predictor
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer
 from cdci_gen.observer.logs import Reading
@@ -27,8 +28,9 @@ STATES = ("p", "v", "alpha")
 
 @pytest.fixture(scope="module")
 def setting():
-    namespace = load_model_file(ROOT / "models" / "railway.py")
-    predictor = load_predictor(ROOT / "generated" / "railway.py")
+    model_file = ROOT / "models" / "railway.py"
+    namespace = load_model_file(model_file)
+    predictor = load_predictor(find_predictor(model_file, namespace["model"]))
     truth = simulate_truth()
     tables = {"r": Table(*truth.track.table(), name="r")}
     return predictor, namespace["scenario"], tables, truth

@@ -66,6 +66,10 @@ def trajectory(truth: Truth, path: Path) -> Path:
     return _save(fig, path, hspace=0.12)
 
 
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
 def _error_band(ax, estimate: Estimate, truth: Truth, quantity: str, colour: str, label: str):
     times = estimate.times
     index = np.searchsorted(truth.times, times)
@@ -83,7 +87,7 @@ def _error_band(ax, estimate: Estimate, truth: Truth, quantity: str, colour: str
             "o",
             color="black",
             ms=3.5,
-            label=f"{np.count_nonzero(miss)} misses",
+            label=_count(np.count_nonzero(miss), "miss", "misses"),
         )
     ax.axhline(0.0, color="black", lw=0.8)
 

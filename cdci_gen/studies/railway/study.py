@@ -87,9 +87,6 @@ RECOVERY_WIDTH_TOLERANCE = 0.10
 MODEL_FILE = Path(__file__).resolve().parents[3] / "models" / "railway.py"
 """The railway model file of this checkout."""
 
-GENERATED_FILE = MODEL_FILE.parents[1] / "generated" / "railway.py"
-"""The railway's generated predictor, committed beside the model."""
-
 SLOPE_OBJECTIVE = 1 - 2e-4
 """The study's integrity objective for the slope alpha (see :func:`study_scenario`)."""
 
@@ -231,7 +228,9 @@ class RailwayStudy:
     Parameters
     ----------
     model_file : pathlib.Path
-        The railway model file (:data:`MODEL_FILE`).
+        The railway model file (:data:`MODEL_FILE`); its predictor is the
+        committed ``generated/railway.py`` when up to date, else generated
+        into the cache as ``cdci-gen observe`` does.
     methods : sequence of str
         The methods to run (:data:`METHODS`).
 
@@ -290,9 +289,10 @@ class RailwayStudy:
         self, namespace: Mapping, methods: Sequence[str]
     ) -> dict[str, Callable[[Readings], Estimate]]:
         from cdci_gen import load_predictor
+        from cdci_gen.cli.observe import find_predictor
         from cdci_gen.runtime.tables import Table
 
-        predictor = load_predictor(GENERATED_FILE)
+        predictor = load_predictor(find_predictor(Path(self.model_file), namespace["model"]))
         scenario = study_scenario(namespace["scenario"])
         tables = {"r": Table(*self.truth.track.table(), name="r")}
         runners: dict[str, Callable[[Readings], Estimate]] = {}
@@ -462,7 +462,10 @@ class Runner:
     def __exit__(self, *exc_info) -> None:
         global _WORKER_STUDY
         if self._pool is not None:
-            self._pool.terminate() if exc_info[0] is not None else self._pool.close()
+            if exc_info[0] is not None:
+                self._pool.terminate()
+            else:
+                self._pool.close()
             self._pool.join()
             self._pool = None
         _WORKER_STUDY = None
