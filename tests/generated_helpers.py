@@ -14,6 +14,8 @@ from cdci_gen.runtime.interval_ops import NumpyOps
 
 ROOT = Path(__file__).resolve().parents[1]
 IV = NumpyOps()
+# Table 1 of the paper (Eurostar, 20 vehicles): t, kN, t/s, t/m, m/s^2.
+M, A, B, C, G = 816.0, 4.82, 0.23508, 0.013608, 10.0
 
 
 def load_module(path: Path):

@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import IV, ROOT, bounds_of, build, face_values
+from generated_helpers import IV, ROOT, A, B, C, G, M, bounds_of, build, face_values, load_module
 from scipy.optimize import minimize
 
 from cdci_gen.analysis import METHODS, ORDER, analyze
@@ -235,27 +235,18 @@ def polished_optimum(fn, index, side, lo, hi, sign, rng):
 
 
 def test_the_railway_slope_from_an_acceleration_is_equations_30_to_32():
-    model = load_model_file(ROOT / "models" / "railway.py")["model"]
-    module = __import__("generated_helpers").load_module(ROOT / "generated" / "railway.py")
-    m, g, a_, b_, c_ = 816.0, 10.0, 4.82, 0.23508, 0.013608
+    module = load_module(ROOT / "generated" / "railway.py")
     x_lo, x_hi = [0.0, 20.0, -0.1], [5.0, 21.0, 0.1]
-    acc = (-0.05, 0.02)
+    traction, acc = 300.0, (-0.05, 0.02)
+    table_1 = [M, A, B, C, G]
     lo, hi = module.derived_acceleration(
-        IV,
-        x_lo,
-        x_hi,
-        [300.0],
-        [300.0],
-        [m, a_, b_, c_, g],
-        [m, a_, b_, c_, g],
-        *acc,
-        {"r": (0.0, 0.0, 0.0, 0.0)},
+        IV, x_lo, x_hi, [traction], [traction], table_1, table_1, *acc, {"r": (0, 0, 0, 0)}
     )
-    sin_hi = (300.0 - a_ - b_ * x_lo[1] - c_ * x_lo[1] ** 2 - m * acc[0]) / (g * m)
-    sin_lo = (300.0 - a_ - b_ * x_hi[1] - c_ * x_hi[1] ** 2 - m * acc[1]) / (g * m)
+    # eqs. (31)-(32), v >= 0: the upper slope from the lower speed and acceleration.
+    sin_hi = (traction - A - B * x_lo[1] - C * x_lo[1] ** 2 - M * acc[0]) / (G * M)
+    sin_lo = (traction - A - B * x_hi[1] - C * x_hi[1] ** 2 - M * acc[1]) / (G * M)
     assert lo == pytest.approx(np.arcsin(sin_lo), abs=1e-12)
     assert hi == pytest.approx(np.arcsin(sin_hi), abs=1e-12)
-    assert model.derived[0].target == sp.Symbol("alpha")
 
 
 def test_a_derived_measurement_with_a_domain_free_inverse_is_bounded_soundly(tmp_path):

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import IV, ROOT, bounds_of, face_values, load_module
+from generated_helpers import IV, ROOT, A, B, C, G, M, bounds_of, face_values, load_module
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
@@ -23,8 +23,6 @@ from scipy.optimize import minimize_scalar
 from cdci_gen.errors import BoundingError
 from cdci_gen.model import load_model_file
 
-# Table 1 of the paper (Eurostar, 20 vehicles).
-M, G, A, B, C = 816.0, 10.0, 4.82, 0.23508, 0.013608
 TOLERANCE = 1e-12
 RAILWAY = load_module(ROOT / "generated" / "railway.py")
 VESSEL = load_module(ROOT / "generated" / "vessel.py")
