@@ -35,6 +35,10 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import norm
 
 from cdci_gen.errors import ScenarioError, TableError
+from cdci_gen.model import Model
+
+Vector = Sequence[float] | np.ndarray
+"""A 1-D sequence of numbers (a state, input, parameter or table-value vector)."""
 
 Z_9999 = float(norm.isf(0.5e-4))
 """Two-sided z of a 99.99 % Gaussian interval: 3.8906."""
@@ -74,25 +78,45 @@ class CompiledModel:
     _measures: dict
     _gradients: dict
 
-    def rhs(self, x, u, theta, table_values, table_slopes) -> list[float]:
-        """f(x, u, theta) with the tables' values at their arguments."""
+    def rhs(
+        self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
+    ) -> list[float]:
+        """f(x, u, theta) (n,) with the tables' values and slopes at their arguments."""
         return self._f(*x, *u, *theta, *table_values, *table_slopes)
 
-    def jacobian(self, x, u, theta, table_values, table_slopes) -> np.ndarray:
+    def jacobian(
+        self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
+    ) -> np.ndarray:
         """df/dx (n, n) with the tables' values and segment slopes at their arguments."""
         return np.array(self._jacobian(*x, *u, *theta, *table_values, *table_slopes), dtype=float)
 
-    def measure(self, name, x, u, theta, table_values, table_slopes) -> float:
+    def measure(
+        self,
+        name: str,
+        x: Vector,
+        u: Vector,
+        theta: Vector,
+        table_values: Vector,
+        table_slopes: Vector,
+    ) -> float:
         """The value the derived sensor ``name`` measures."""
         return float(self._measures[name](*x, *u, *theta, *table_values, *table_slopes))
 
-    def measure_gradient(self, name, x, u, theta, table_values, table_slopes) -> np.ndarray:
+    def measure_gradient(
+        self,
+        name: str,
+        x: Vector,
+        u: Vector,
+        theta: Vector,
+        table_values: Vector,
+        table_slopes: Vector,
+    ) -> np.ndarray:
         """Gradient (n,) of the derived measurement ``name`` with respect to the states."""
         args = (*x, *u, *theta, *table_values, *table_slopes)
         return np.array(self._gradients[name](*args), dtype=float).reshape(-1)
 
 
-def compile_model(model) -> CompiledModel:
+def compile_model(model: Model) -> CompiledModel:
     """Lambdify a :class:`cdci_gen.Model`'s rhs, Jacobian and derived measurements.
 
     Each table call ``T(arg)`` becomes a value argument and each
