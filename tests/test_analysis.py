@@ -17,7 +17,7 @@ from generated_helpers import IV, ROOT, A, B, C, G, M, bounds_of, build, face_va
 from scipy.optimize import minimize
 
 from cdci_gen.analysis import METHODS, ORDER, analyze
-from cdci_gen.errors import GenerationError
+from cdci_gen.errors import BoundingError, GenerationError
 from cdci_gen.model import Derived, Model, load_model_file
 
 w, y, z = sp.symbols("w y z")
@@ -313,3 +313,18 @@ def test_a_table_is_its_value_on_its_arguments_face_and_its_range_elsewhere(tmp_
     assert (ds_lo, ds_hi) == (-0.5, 1.5)
     assert dv_lo == pytest.approx(-1.0 * 2 + 3.0, abs=1e-12)
     assert dv_hi == pytest.approx(2.0 * 3 + 4.0, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("expr", "name"),
+    [
+        pytest.param(sp.log(y) + z, "log", id="log"),
+        pytest.param(sp.sqrt(y) * z, "sqrt", id="sqrt"),
+        pytest.param(z / y, "div", id="division"),
+    ],
+)
+def test_a_function_undefined_on_part_of_the_box_is_a_clear_run_time_error(expr, name, tmp_path):
+    model = single(expr)
+    module = build(model, tmp_path)
+    with pytest.raises(BoundingError, match=name):
+        bounds_of(module, model, [0.0, -1.0, 1.0], [0.0, 1.0, 2.0])
