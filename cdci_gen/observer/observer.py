@@ -575,6 +575,14 @@ class Observer:
     def _correct(
         self, time: float, readings: list[Reading], held: list[tuple[float, float, float]]
     ) -> Estimate | None:
+        """Correct the predicted box with one instant's sensor readings.
+
+        Directly measured states first; then each derived quantity (its
+        readings combined, inverted through the model); then the targets of
+        derived quantities, from their prediction, direct readings and
+        derived intervals (see docs/observer.md, rule 4). None after a
+        condition.
+        """
         by_state: dict[int, list[Reading]] = {}
         by_derived: dict[str, list[Reading]] = {}
         for r in readings:
@@ -643,7 +651,7 @@ class Observer:
                 met.append(None)
         expressions = []
         for i, piece in enumerate(self._pieces):
-            label = piece.label if i in by_state or i in targets else PREDICTION
+            label = piece.label
             if i in notes:
                 label = f"{label} [{notes[i]}]"
             expressions.append(label)
