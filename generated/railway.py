@@ -75,41 +75,43 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dA = -1/M <= 0; d/dB = -v_lo/M <= 0; d/dC = -v_lo**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0
     #     interval extension, each of M, g once: exact
     # dv_lo = lo end of ((-A_hi - B_hi*v_lo - C_hi*v_lo**2 + Fj_lo) / [M]) - (sin(alpha_hi) * [g])
-    _c1 = -A_hi - v_lo**2*C_hi - B_hi*v_lo + Fj_lo
-    _e2 = 1.9984014443252818e-15*(iv.f.abs(v_lo)**2*iv.f.abs(C_hi) + iv.f.abs(B_hi)*iv.f.abs(v_lo) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4.4e-323
-    _t3_lo, _t3_hi = iv.div(iv.where((_e2 < iv.inf), _c1 - _e2, -iv.inf), iv.where((_e2 < iv.inf), _c1 + _e2, iv.inf), M_lo, M_hi)
-    _c4 = iv.f.sin(alpha_hi)
-    _e5 = 3.552713678800501e-15*iv.f.abs(_c4) + 2e-323
-    _t6_lo, _t6_hi = iv.mul(iv.where((_e5 < iv.inf), _c4 - _e5, -iv.inf), iv.where((_e5 < iv.inf), _c4 + _e5, iv.inf), g_lo, g_hi)
-    _t7_lo, _t7_hi = iv.sub(_t3_lo, _t3_hi, _t6_lo, _t6_hi)
-    dv_lo = _t7_lo
+    _s1 = iv.f.abs(v_lo)
+    _c2 = -A_hi - v_lo**2*C_hi - B_hi*v_lo + Fj_lo
+    _e3 = 1.9984014443252818e-15*(_s1*iv.f.abs(B_hi) + _s1**2*iv.f.abs(C_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4.4e-323
+    _t4_lo, _t4_hi = iv.div(iv.where((_e3 < iv.inf), _c2 - _e3, -iv.inf), iv.where((_e3 < iv.inf), _c2 + _e3, iv.inf), M_lo, M_hi)
+    _c5 = iv.f.sin(alpha_hi)
+    _e6 = 3.552713678800501e-15*iv.f.abs(_c5) + 2e-323
+    _t7_lo, _t7_hi = iv.mul(iv.where((_e6 < iv.inf), _c5 - _e6, -iv.inf), iv.where((_e6 < iv.inf), _c5 + _e6, iv.inf), g_lo, g_hi)
+    _t8_lo, _t8_hi = iv.sub(_t4_lo, _t4_hi, _t7_lo, _t7_hi)
+    dv_lo = _t8_lo
 
     # dv/dt, upper bound, face v = v_hi: exact
     #     monotone: d/dA = -1/M <= 0; d/dB = -v_hi/M <= 0; d/dC = -v_hi**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0
     #     interval extension, each of M, g once: exact
     # dv_hi = hi end of ((-A_lo - B_lo*v_hi - C_lo*v_hi**2 + Fj_hi) / [M]) - (sin(alpha_lo) * [g])
-    _c8 = -A_lo - v_hi**2*C_lo - B_lo*v_hi + Fj_hi
-    _e9 = 1.9984014443252818e-15*(iv.f.abs(v_hi)**2*iv.f.abs(C_lo) + iv.f.abs(B_lo)*iv.f.abs(v_hi) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4.4e-323
-    _t10_lo, _t10_hi = iv.div(iv.where((_e9 < iv.inf), _c8 - _e9, -iv.inf), iv.where((_e9 < iv.inf), _c8 + _e9, iv.inf), M_lo, M_hi)
-    _c11 = iv.f.sin(alpha_lo)
-    _e12 = 3.552713678800501e-15*iv.f.abs(_c11) + 2e-323
-    _t13_lo, _t13_hi = iv.mul(iv.where((_e12 < iv.inf), _c11 - _e12, -iv.inf), iv.where((_e12 < iv.inf), _c11 + _e12, iv.inf), g_lo, g_hi)
-    _t14_lo, _t14_hi = iv.sub(_t10_lo, _t10_hi, _t13_lo, _t13_hi)
-    dv_hi = _t14_hi
+    _s9 = iv.f.abs(v_hi)
+    _c10 = -A_lo - v_hi**2*C_lo - B_lo*v_hi + Fj_hi
+    _e11 = 1.9984014443252818e-15*(_s9*iv.f.abs(B_lo) + _s9**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4.4e-323
+    _t12_lo, _t12_hi = iv.div(iv.where((_e11 < iv.inf), _c10 - _e11, -iv.inf), iv.where((_e11 < iv.inf), _c10 + _e11, iv.inf), M_lo, M_hi)
+    _c13 = iv.f.sin(alpha_lo)
+    _e14 = 3.552713678800501e-15*iv.f.abs(_c13) + 2e-323
+    _t15_lo, _t15_hi = iv.mul(iv.where((_e14 < iv.inf), _c13 - _e14, -iv.inf), iv.where((_e14 < iv.inf), _c13 + _e14, iv.inf), g_lo, g_hi)
+    _t16_lo, _t16_hi = iv.sub(_t12_lo, _t12_hi, _t15_lo, _t15_hi)
+    dv_hi = _t16_hi
 
     # dalpha/dt, lower bound, face alpha = alpha_lo: exact
     #     monotone: d/dr = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_lo = lo end of r_lo * [v]
-    _t15_lo, _t15_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
-    dalpha_lo = _t15_lo
+    _t17_lo, _t17_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
+    dalpha_lo = _t17_lo
 
     # dalpha/dt, upper bound, face alpha = alpha_hi: exact
     #     monotone: d/dr = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_hi = hi end of r_hi * [v]
-    _t16_lo, _t16_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
-    dalpha_hi = _t16_hi
+    _t18_lo, _t18_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
+    dalpha_hi = _t18_hi
 
     return (dp_lo, dv_lo, dalpha_lo), (dp_hi, dv_hi, dalpha_hi)
 
@@ -131,19 +133,21 @@ def derived_acceleration(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, 
     #     monotone: d/dg = -1/g**2 <= 0
     #     interval extension, each of M once: exact
     # alpha in asin(((((1/g_hi) .. (1/g_lo)) * (-a_hi - ((A_hi + B_hi*v_hi + C_hi*v_hi**2 - Fj_lo) / [M]))) .. (((1/g_hi) .. (1/g_lo)) * (-a_lo - ((A_lo + B_lo*v_lo + C_lo*v_lo**2 - Fj_hi) / [M])))))
-    _t17_lo, _t17_hi = iv.div(1, 1, g_hi, g_hi)
-    _t18_lo, _t18_hi = iv.div(1, 1, g_lo, g_lo)
-    _t19_lo, _t19_hi = iv.neg(a_hi, a_hi)
-    _c20 = -Fj_lo + v_hi**2*C_hi + B_hi*v_hi + A_hi
-    _e21 = 1.7763568394002505e-15*(iv.f.abs(v_hi)**2*iv.f.abs(C_hi) + iv.f.abs(B_hi)*iv.f.abs(v_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4e-323
-    _t22_lo, _t22_hi = iv.div(iv.where((_e21 < iv.inf), _c20 - _e21, -iv.inf), iv.where((_e21 < iv.inf), _c20 + _e21, iv.inf), M_lo, M_hi)
-    _t23_lo, _t23_hi = iv.sub(_t19_lo, _t19_hi, _t22_lo, _t22_hi)
-    _t24_lo, _t24_hi = iv.mul(_t17_lo, _t18_hi, _t23_lo, _t23_hi)
-    _t25_lo, _t25_hi = iv.neg(a_lo, a_lo)
-    _c26 = -Fj_hi + v_lo**2*C_lo + B_lo*v_lo + A_lo
-    _e27 = 1.7763568394002505e-15*(iv.f.abs(v_lo)**2*iv.f.abs(C_lo) + iv.f.abs(B_lo)*iv.f.abs(v_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4e-323
-    _t28_lo, _t28_hi = iv.div(iv.where((_e27 < iv.inf), _c26 - _e27, -iv.inf), iv.where((_e27 < iv.inf), _c26 + _e27, iv.inf), M_lo, M_hi)
-    _t29_lo, _t29_hi = iv.sub(_t25_lo, _t25_hi, _t28_lo, _t28_hi)
-    _t30_lo, _t30_hi = iv.mul(_t17_lo, _t18_hi, _t29_lo, _t29_hi)
-    _t31_lo, _t31_hi = iv.asin(_t24_lo, _t30_hi)
-    return _t31_lo, _t31_hi
+    _t19_lo, _t19_hi = iv.div(1, 1, g_hi, g_hi)
+    _t20_lo, _t20_hi = iv.div(1, 1, g_lo, g_lo)
+    _t21_lo, _t21_hi = iv.neg(a_hi, a_hi)
+    _s22 = iv.f.abs(v_hi)
+    _c23 = -Fj_lo + v_hi**2*C_hi + B_hi*v_hi + A_hi
+    _e24 = 1.7763568394002505e-15*(_s22*iv.f.abs(B_hi) + _s22**2*iv.f.abs(C_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4e-323
+    _t25_lo, _t25_hi = iv.div(iv.where((_e24 < iv.inf), _c23 - _e24, -iv.inf), iv.where((_e24 < iv.inf), _c23 + _e24, iv.inf), M_lo, M_hi)
+    _t26_lo, _t26_hi = iv.sub(_t21_lo, _t21_hi, _t25_lo, _t25_hi)
+    _t27_lo, _t27_hi = iv.mul(_t19_lo, _t20_hi, _t26_lo, _t26_hi)
+    _t28_lo, _t28_hi = iv.neg(a_lo, a_lo)
+    _s29 = iv.f.abs(v_lo)
+    _c30 = -Fj_hi + v_lo**2*C_lo + B_lo*v_lo + A_lo
+    _e31 = 1.7763568394002505e-15*(_s29*iv.f.abs(B_lo) + _s29**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4e-323
+    _t32_lo, _t32_hi = iv.div(iv.where((_e31 < iv.inf), _c30 - _e31, -iv.inf), iv.where((_e31 < iv.inf), _c30 + _e31, iv.inf), M_lo, M_hi)
+    _t33_lo, _t33_hi = iv.sub(_t28_lo, _t28_hi, _t32_lo, _t32_hi)
+    _t34_lo, _t34_hi = iv.mul(_t19_lo, _t20_hi, _t33_lo, _t33_hi)
+    _t35_lo, _t35_hi = iv.asin(_t27_lo, _t34_hi)
+    return _t35_lo, _t35_hi

@@ -188,13 +188,26 @@ def _exact_number(value: sp.Expr) -> bool:
     return bool(value.is_Float or (value.is_Rational and sp.Rational(float(value)) == value))
 
 
+#: A libm value (relative error <= 2**-48 = 32 u) counts as this many roundings.
+LIBM_OPS = 32
+
+
+def _libm_leaf(expr: sp.Expr) -> bool:
+    name = type(expr).__name__
+    return name in LIBM and len(expr.args) == 1 and expr.args[0].is_Symbol
+
+
 def _polynomial_ops(expr: sp.Expr) -> int | None:
     """Operations on the longest path of a +, -, * polynomial in exact leaves; None otherwise.
 
-    A power counts as two operations (libm's pow is within one ulp).
+    Leaves are exact ends, exactly representable numbers and libm values of
+    ends (sin, cos, exp, atan: counted as ``LIBM_OPS`` roundings). A power
+    counts as two operations (libm's pow is within one ulp).
     """
     if expr.is_Symbol:
         return 0
+    if _libm_leaf(expr):
+        return LIBM_OPS
     if expr.is_number:
         return 0 if _exact_number(expr) else None
     if expr.is_Add or expr.is_Mul:
@@ -210,7 +223,7 @@ def _polynomial_ops(expr: sp.Expr) -> int | None:
 
 def _magnitude(expr: sp.Expr) -> sp.Expr:
     """The polynomial over the absolute values of leaves and coefficients."""
-    if expr.is_Symbol:
+    if expr.is_Symbol or _libm_leaf(expr):
         return sp.Abs(expr)
     if expr.is_number:
         return abs(expr)
@@ -220,8 +233,9 @@ def _magnitude(expr: sp.Expr) -> sp.Expr:
 def point_interval(expr: sp.Expr) -> object:
     """IR enclosing the value of a point expression over exact end values.
 
-    A polynomial (+, -, * and integer powers of the ends) is computed in
-    floating point and widened by an a-priori bound of its rounding error
+    A polynomial (+, -, * and integer powers of the ends and of libm values
+    of the ends) is computed in floating point and widened by an a-priori
+    bound of its rounding error
     (:class:`~cdci_gen.analysis.ir.Rounded`: cheap and readable); anything
     else goes through the interval kernels, which round outward.
     """

@@ -129,11 +129,17 @@ class _Block:
         # |fl(e) - e| <= gamma_k * |e|_abs; (2k + 4) u also covers the rounding of the
         # magnitude, of the product and of the final +-; 2**-1074 per operation covers
         # underflow. An infinite or NaN value widens to the whole line.
-        value = self.scalar(node.expr)
+        symbols = (sp.Symbol(self.fresh("s")) for _ in iter(int, 1))
+        shared, (expr, magnitude) = sp.cse(
+            [node.expr, node.magnitude], symbols=symbols, order="canonical"
+        )
+        for symbol, value in shared:
+            self.lines.append(f"{symbol.name} = {pycode(value)}")
+        value = self.scalar(expr)
         error = self.fresh("e")
         factor = (2 * node.ops + 4) * 2.0**-53
         tiny = (node.ops + 2) * 2.0**-1074
-        self.lines.append(f"{error} = {factor!r}*({pycode(node.magnitude)}) + {tiny!r}")
+        self.lines.append(f"{error} = {factor!r}*({pycode(magnitude)}) + {tiny!r}")
         return self._widened(value, error)
 
     def _widened(self, value: str, error: str) -> tuple[str, str]:
