@@ -98,7 +98,14 @@ def find_predictor(model_path: Path, model: object) -> Path:
         f" generating {cached}",
         file=sys.stderr,
     )
-    return generate(model, cached.parent, model_path=model_path)
+    try:
+        return generate(model, cached.parent, model_path=model_path)
+    except OSError as error:
+        from cdci_gen.errors import InputFileError
+
+        raise InputFileError(
+            str(cached.parent), f"cannot write the generated predictor: {error.strerror}"
+        ) from None
 
 
 def _tables(specs: list[str]) -> dict[str, object]:
