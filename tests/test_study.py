@@ -1,5 +1,7 @@
 """The railway study's scoring: misses, widths, recovery, the slope objective, Monte Carlo."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,7 @@ from cdci_gen.studies.railway.study import (
     run_test1,
     study_scenario,
     summary,
+    write_summary,
 )
 
 PAPER_SLOPE_RISK = 1e-4 + 2e-8  # section 4.2.3: (1 - 1e-4)(1 - 2e-8) >= 1 - 1e-4 - 2e-8
@@ -143,3 +146,15 @@ def test_summary_table_puts_the_paper_beside_the_measured(truth):
     assert measured.split()[1] == str(data["test1"]["ekf"]["misses"]["p"])
     assert paper.split()[2:] == ["8", "10", "-", "32"]
     assert "wall time 1.0 s" in text
+
+
+def test_a_run_that_fails_at_once_still_summarises(truth, tmp_path):
+    empty = {q: np.empty(0) for q in QUANTITIES}
+    failed = Estimate("guaranteed", np.empty(0), empty, empty, Failure(0.0, "p", "empty"))
+    data = summary({"guaranteed": failed}, {}, None, truth)
+    assert data["test1"]["guaranteed"]["mean_width"] == {q: None for q in QUANTITIES}
+    assert data["test1"]["guaranteed"]["failure"]["state"] == "p"
+    written = write_summary(tmp_path / "summary.json", data)
+    assert json.loads(written.read_text()) == data
+    row = next(line for line in format_tables(data).splitlines() if line.startswith("guaranteed"))
+    assert row.split()[1:3] == ["0", "(-)"]

@@ -20,8 +20,8 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _width(value: float) -> str:
-    return f"{value:.3g}"
+def _width(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"
 
 
 def _recovery(seconds: float | None, missed: bool, failure: Mapping | None) -> str:

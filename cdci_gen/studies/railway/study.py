@@ -609,7 +609,9 @@ def summary(
         "test1": {
             method: {
                 "misses": estimate.misses(truth),
-                "mean_width": estimate.mean_width(),
+                "mean_width": {
+                    q: None if math.isnan(w) else w for q, w in estimate.mean_width().items()
+                },
                 "paper_misses": PAPER_MISSES.get(method),
                 "failure": None if estimate.failure is None else vars(estimate.failure),
             }
