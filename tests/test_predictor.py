@@ -265,3 +265,19 @@ def test_loading_and_running_a_predictor_imports_no_sympy():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
+
+
+@needs_cc
+def test_an_unusable_cache_falls_back_to_the_python_path(tmp_path, monkeypatch, caplog):
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("")
+    monkeypatch.setenv("CDCI_GEN_CACHE", str(blocker / "cache"))
+    edited = tmp_path / "decay.py"
+    edited.write_text(DECAY.read_text() + "\n# a source no cache holds\n")
+    pred = load_predictor(edited)
+    assert not pred.compiled
+    assert "compiled path unavailable" in caplog.text
+    lo, hi = pred.propagate(0.0, 1.0, [1.0], [2.0], (), (), (), ())
+    assert lo[0] == pytest.approx(math.exp(-1.0), rel=1e-8)
+    with pytest.raises(OSError):
+        load_predictor(edited, compile=True).compiled  # noqa: B018

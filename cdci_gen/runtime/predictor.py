@@ -12,17 +12,26 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import importlib.util
+import logging
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from cdci_gen.errors import BoundingError, DivergenceError, InputFileError, TableError
+from cdci_gen.errors import (
+    BoundingError,
+    DivergenceError,
+    GenerationError,
+    InputFileError,
+    TableError,
+)
 from cdci_gen.runtime import compiled as cpath
 from cdci_gen.runtime.integrate import dopri45
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
+
+log = logging.getLogger(__name__)
 
 REQUIRED = (
     "MODEL",
@@ -150,10 +159,17 @@ class Predictor:
         if not self._compiled_tried:
             self._compiled_tried = True
             if self._compile is not False:
-                self._compiled = cpath.build(self._module, self._source)
+                try:
+                    self._compiled = cpath.build(self._module, self._source)
+                except (GenerationError, OSError) as err:
+                    if self._compile:
+                        raise
+                    log.warning(
+                        "model '%s': compiled path unavailable (%s); using the Python integrator",
+                        self._module.MODEL,
+                        err,
+                    )
             if self._compile is True and self._compiled is None:
-                from cdci_gen.errors import GenerationError
-
                 raise GenerationError(
                     f"model '{self._module.MODEL}': the compiled path was required but is "
                     "unavailable (COMPILABLE = False or no C compiler)"
