@@ -103,7 +103,13 @@ def main() -> None:
     cio = _timed(args.repeat, observe)
     kalman = _timed(args.repeat, lambda: ekf.run(rows))
     stopwatch = _Stopwatch(predictor, ("propagate", "derived"))
-    profiled = min(_timed(1, observe))
+    split = []
+    for _ in range(args.repeat):
+        for name in stopwatch.total:
+            stopwatch.total[name], stopwatch.calls[name] = 0.0, 0
+        run_time = _timed(1, observe)[0]
+        split.append((run_time, dict(stopwatch.total), dict(stopwatch.calls)))
+    profiled, totals, calls_of = min(split, key=lambda item: item[0])
 
     print(f"railway log: {instants} instants, {sensors} sensors, {len(readings)} rows;"
           f" compiled predictor: {predictor.compiled}")
@@ -113,11 +119,11 @@ def main() -> None:
     print(f"ratio CIO / EKF (best): {min(cio) / min(kalman):.2f}")
     verdict = "met" if min(cio) < TARGET_SECONDS else "NOT met"
     print(f"target: CIO under {TARGET_SECONDS} s per run: {verdict}")
-    own = profiled - sum(stopwatch.total.values())
-    print("where the CIO's time goes (one run):")
+    own = profiled - sum(totals.values())
+    print(f"where the CIO's time goes (fastest of {args.repeat} timed runs, {profiled:.3f} s):")
     for name in ("propagate", "derived"):
-        calls = stopwatch.calls[name]
-        total = stopwatch.total[name]
+        calls = calls_of[name]
+        total = totals[name]
         print(f"  predictor.{name:<10} {calls:5d} calls {total:7.3f} s"
               f" ({1e3 * total / max(calls, 1):.3f} ms per call)")
     print(f"  observer (search, bookkeeping) {own:7.3f} s"
