@@ -36,10 +36,10 @@ REPORT = (
     '    monotone: d/dA = -1/M <= 0; d/dB = -v_hi/M <= 0; d/dC = -v_hi**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0',
     '    interval extension, each of M, g once: exact',
     'dalpha/dt lower (face alpha = alpha_lo): exact',
-    '    monotone: d/dr = v >= 0',
+    '    monotone: d/dr(p) = v >= 0',
     '    interval extension, each of v once: exact',
     'dalpha/dt upper (face alpha = alpha_hi): exact',
-    '    monotone: d/dr = v >= 0',
+    '    monotone: d/dr(p) = v >= 0',
     '    interval extension, each of v once: exact',
     'derived acceleration: alpha from reading a: exact',
     '    asin of the range of its argument',
@@ -100,14 +100,14 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     dv_hi = _t16_hi
 
     # dalpha/dt, lower bound, face alpha = alpha_lo: exact
-    #     monotone: d/dr = v >= 0
+    #     monotone: d/dr(p) = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_lo = lo end of r_lo * [v]
     _t17_lo, _t17_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
     dalpha_lo = _t17_lo
 
     # dalpha/dt, upper bound, face alpha = alpha_hi: exact
-    #     monotone: d/dr = v >= 0
+    #     monotone: d/dr(p) = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_hi = hi end of r_hi * [v]
     _t18_lo, _t18_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)

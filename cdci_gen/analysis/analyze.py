@@ -107,7 +107,7 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extr
             varying[symbol] = symbol.name
             ends[symbol] = pair
             box[symbol] = proof_range
-    mixed = []
+    mixed, labels = [], {}
     for call in sorted(expr.atoms(AppliedUndef), key=sp.default_sort_key):
         name, argument = call.func.__name__, call.args[0]
         if argument == face:
@@ -115,11 +115,12 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extr
             continue
         value = TableValue(name)
         varying[value] = name
+        labels[value] = f"{name}({argument})"
         ends[value] = (End(f"{name}_lo"), End(f"{name}_hi"))
         replacements[call] = value
         if (expr.subs(call, value)).has(argument):
             mixed.append(f"table {name} bounded by its range while {argument} also appears")
-    return expr.xreplace(replacements), context(varying, ends, box, ORDER), mixed
+    return expr.xreplace(replacements), context(varying, ends, box, ORDER, labels), mixed
 
 
 def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str) -> SideBound:

@@ -85,6 +85,11 @@ class Context:
     box: dict
     order: tuple = field(default=())
     methods: dict = field(default_factory=dict)
+    labels: dict = field(default_factory=dict)
+
+    def label(self, symbol: sp.Symbol) -> str:
+        """How the report names a varying symbol (a table value as ``r(p)``)."""
+        return self.labels.get(symbol, self.varying[symbol])
 
     def derive(self, expr: sp.Expr, skip: tuple = ()) -> Bound:
         """Bound ``expr`` with the first strategy (in ``order``) that applies."""
@@ -159,7 +164,7 @@ class MonotoneElimination(Strategy):
                 continue
             lo_end, hi_end = ctx.ends[symbol]
             low[symbol], high[symbol] = (lo_end, hi_end) if sign > 0 else (hi_end, lo_end)
-            proved.append(f"d/d{ctx.varying[symbol]} = {sp.sstr(derivative)} {_sign_text(sign)}")
+            proved.append(f"d/d{ctx.label(symbol)} = {sp.sstr(derivative)} {_sign_text(sign)}")
         if not proved:
             return None
         note = "monotone: " + "; ".join(proved)
@@ -228,7 +233,7 @@ class ExactExtension(Strategy):
             counts = _occurrences(form, ctx)
             if all(n == 1 for n in counts.values()):
                 node, exact = natural(form, ctx)
-                names = ", ".join(ctx.varying[s] for s in symbols)
+                names = ", ".join(ctx.label(s) for s in symbols)
                 note = f"interval extension, each of {names} once: " + (
                     "exact" if exact else "enclosure"
                 )
@@ -393,10 +398,10 @@ class AnalyticCandidates(Strategy):
             entries += [Point(vertex.xreplace({t: t_lo})), Point(vertex.xreplace({t: t_hi}))]
             entries += [_over(vertex, t, _around(point, t_lo, t_hi)) for point in critical]
         node = Candidates(tuple(entries))
-        names = ", ".join(ctx.varying[s] for s in affine)
+        names = ", ".join(ctx.label(s) for s in affine)
         note = f"analytic candidates: {len(entries)} ("
         note += f"vertices in {names}" if affine else "no vertices"
-        note += f"; ends and critical points in {ctx.varying[rest[0]]})" if rest else ")"
+        note += f"; ends and critical points in {ctx.label(rest[0])})" if rest else ")"
         return Bound(node, node, True, True, (note,), (note,))
 
 
@@ -420,7 +425,8 @@ class CertifiedOptimization(Strategy):
             return None
         body, _ = natural(expr, ctx)
         names = tuple(ctx.varying[s] for s in symbols)
-        note = f"certified branch-and-bound over {', '.join(names)} (run time, not compilable)"
+        labels = ", ".join(ctx.label(s) for s in symbols)
+        note = f"certified branch-and-bound over {labels} (run time, not compilable)"
         return Bound(
             Optimize(names, body, "min"),
             Optimize(names, body, "max"),
@@ -439,7 +445,7 @@ class Enclosure(Strategy):
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         node, _ = natural(expr, ctx)
-        names = ", ".join(ctx.varying[s] for s in ctx.free(expr))
+        names = ", ".join(ctx.label(s) for s in ctx.free(expr))
         note = f"interval enclosure (natural extension) over {names}: not exact"
         return Bound(node, node, False, False, (note,), (note,))
 
@@ -478,10 +484,15 @@ def natural(expr: sp.Expr, ctx: Context) -> tuple[object, bool]:
     )(expr)
 
 
-def context(varying: dict, ends: dict, box: dict, order: tuple = ORDER) -> Context:
-    """A strategy context over the registry, in the given order of preference."""
+def context(
+    varying: dict, ends: dict, box: dict, order: tuple = ORDER, labels: dict | None = None
+) -> Context:
+    """A strategy context over the registry, in the given order of preference.
+
+    ``order`` holds registry names or :class:`Strategy` subclasses.
+    """
     methods = {}
     for item in order:
         cls = METHODS[item] if isinstance(item, str) else item
         methods[cls.name] = cls()
-    return Context(varying, ends, box, tuple(methods), methods)
+    return Context(varying, ends, box, tuple(methods), methods, labels or {})
