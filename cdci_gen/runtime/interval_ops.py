@@ -19,9 +19,10 @@ Exactness
     ``(x - pi) / (2 pi)``); ``tan`` is monotone between its poles;
     ``pow_int`` treats even, odd and negative exponents; ``abs``, ``min2``,
     ``max2`` and ``hull`` are exact. A rounding error in the floor test can
-    only misplace an extremum lying within ~1e-16 * |x| of an endpoint, where
-    the endpoint value differs from +-1 by the square of that distance, far
-    below the widening.
+    only misplace an extremum lying within ~2e-16 * |x| of an endpoint, where
+    the endpoint value differs from +-1 by half the square of that distance:
+    below the widening for |x| up to about 1e8 rad, which sin and cos
+    arguments are promised (beyond, not).
 
 Floating point (outward widening)
     Both backends widen with the same formulas, so that they give the same
