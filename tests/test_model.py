@@ -120,3 +120,15 @@ def test_a_model_file_without_model_is_a_model_error(tmp_path):
     path.write_text("answer = 42\n")
     with pytest.raises(ModelError, match="empty.py defines no 'model'"):
         load_model_file(path)
+
+
+def test_an_ill_formed_model_in_a_file_names_the_file_the_line_and_the_symbol(tmp_path):
+    path = tmp_path / "typo.py"
+    path.write_text(
+        "import sympy as sp\n"
+        "from cdci_gen import Model\n"
+        "x, q = sp.symbols('x q')\n"
+        "model = Model('typo', states=[x], rhs=[-q * x])\n"
+    )
+    with pytest.raises(ModelError, match=r"typo.py, line 4: undeclared symbol 'q'"):
+        load_model_file(path)

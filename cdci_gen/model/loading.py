@@ -32,7 +32,8 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
         (the message names the file and the line).
     ModelError
         If the file defines no ``model`` or ``model`` is not a ``Model``, or
-        the model is ill-formed.
+        the model is ill-formed (the message names the file, the line and
+        the symbol).
     """
     path = Path(path)
     if not path.is_file():
@@ -41,6 +42,10 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
         namespace = runpy.run_path(str(path), run_name=f"cdci_gen_model_{path.stem}")
     except SyntaxError as error:
         raise InputFileError(str(path), f"syntax error: {error.msg}", line=error.lineno) from error
+    except ModelError as error:
+        line = _line_in(path, error)
+        where = f"{path}, line {line}" if line is not None else str(path)
+        raise ModelError(f"{where}: {error}") from error
     except CdciError:
         raise
     except Exception as error:
