@@ -238,7 +238,8 @@ static double max_scaled(const double* v, const double* scale) {
 }
 
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
-   out: y (2n), margin (2n), info (8), fail_box (2n) */
+   out: y (2n; on success the widened, clipped result), margin (2n), info (8),
+   fail_box (2n) */
 int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
                    double rtol, double atol, cdci_int max_steps) {
   enum { D = 2 * N_X };
@@ -347,6 +348,13 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
   code = 0;
 done:
   for (i = 0; i < D; ++i) res_y[i] = y[i];
+  if (code == 0) {
+    /* the result: widened by the error margin, clipped to the domain */
+    for (i = 0; i < N_X; ++i) {
+      res_y[i] = fmin(fmax(y[i] - margin[i], c.dom_lo[i]), c.dom_hi[i]);
+      res_y[N_X + i] = fmin(fmax(y[N_X + i] + margin[N_X + i], c.dom_lo[i]), c.dom_hi[i]);
+    }
+  }
   c.info[0] = (double)accepted; c.info[1] = (double)rejected; c.info[2] = (double)evaluations;
   return code;
 }
@@ -486,7 +494,8 @@ class CompiledPropagator:
     ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Run the driver on the concatenation of ``packed`` (x_lo, x_hi, u_lo,
         u_hi, th_lo, th_hi, dom_lo, dom_hi) and the address of the ``cdci_table``
-        array; returns (code, y, margin, info, fail_box), copies."""
+        array; returns (code, y, margin, info, fail_box), copies. On success
+        y is the result, already widened by the margin and clipped to the domain."""
         np.concatenate(packed, out=self._in)
         code = self._fn(
             t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps

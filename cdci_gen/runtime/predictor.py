@@ -456,20 +456,18 @@ class Predictor:
         dom_lo, dom_hi = self.state_domain
         propagator = self._propagator()
         if propagator is not None:
-            y, margin = self._run_compiled(
-                propagator, t0, t1, arrays, tables, rtol, atol, max_steps
-            )
-        else:
-            u_lo, u_hi, th_lo, th_hi = arrays[2:]
+            y = self._run_compiled(propagator, t0, t1, arrays, tables, rtol, atol, max_steps)
+            return y[:n], y[n:]
+        u_lo, u_hi, th_lo, th_hi = arrays[2:]
 
-            def rhs(y: np.ndarray) -> np.ndarray:
-                e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
-                e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
-                dlo, dhi = self._evaluate(tables, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
-                return np.concatenate([dlo, dhi])
+        def rhs(y: np.ndarray) -> np.ndarray:
+            e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+            e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+            dlo, dhi = self._evaluate(tables, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
+            return np.concatenate([dlo, dhi])
 
-            y0 = np.concatenate([arrays[0], arrays[1]])
-            y, margin, _ = dopri45(rhs, t0, t1, y0, rtol=rtol, atol=atol, max_steps=max_steps)
+        y0 = np.concatenate([arrays[0], arrays[1]])
+        y, margin, _ = dopri45(rhs, t0, t1, y0, rtol=rtol, atol=atol, max_steps=max_steps)
         lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
         hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
         return lo, hi
@@ -484,18 +482,19 @@ class Predictor:
         rtol: float,
         atol: float,
         max_steps: int,
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> np.ndarray:
+        """One C call; the widened, clipped result [x_lo, x_hi], or the error it reports."""
         key = tuple(id(t) for t in tables)
         if self._c_tables is None or self._c_tables[0] != key:
             # Keeping the tables alive keeps their ids (the key) and arrays valid.
             c_array = cpath.c_tables(tables, self._table_args)
             self._c_tables = (key, ctypes.addressof(c_array), c_array, tables)
         packed = [*arrays, *self.state_domain]
-        code, y, margin, info, fail_box = propagator.run(
+        code, y, _, info, fail_box = propagator.run(
             t0, t1, packed, self._c_tables[1], rtol, atol, max_steps
         )
         if code == cpath.CODE_OK:
-            return y, margin
+            return y
         n = len(self.states)
         t_fail = info[3]
         if code == cpath.CODE_UNDEFINED:
