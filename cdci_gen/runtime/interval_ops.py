@@ -129,11 +129,18 @@ class _NumpyBackend:
     def fmax(self, a: Any, b: Any) -> Any:
         return np.maximum(a, b)
 
-    def mul(self, a: Any, b: Any) -> Any:
+    def products(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """Min and max of the four end products."""
         with np.errstate(invalid="ignore"):
-            p = np.multiply(a, b)
-        # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0}).
-        return np.where(np.isnan(p), 0.0, p)
+            ends = (al * bl, al * bh, ah * bl, ah * bh)
+        lo = np.minimum(np.minimum(ends[0], ends[1]), np.minimum(ends[2], ends[3]))
+        hi = np.maximum(np.maximum(ends[0], ends[1]), np.maximum(ends[2], ends[3]))
+        if np.isnan(lo).any() or np.isnan(hi).any():
+            # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0}).
+            ends = tuple(np.where(np.isnan(e), 0.0, e) for e in ends)
+            lo = np.minimum(np.minimum(ends[0], ends[1]), np.minimum(ends[2], ends[3]))
+            hi = np.maximum(np.maximum(ends[0], ends[1]), np.maximum(ends[2], ends[3]))
+        return lo, hi
 
     def down_exact(self, x: Any) -> Any:
         return np.minimum(x * (1.0 - _REL_EXACT), x * (1.0 + _REL_EXACT)) - _TINY
@@ -199,8 +206,11 @@ class _CasadiBackend:
     def fmax(self, a: Any, b: Any) -> Any:
         return self._ca.fmax(a, b)
 
-    def mul(self, a: Any, b: Any) -> Any:
-        return a * b
+    def products(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
+        """Min and max of the four end products."""
+        fmin, fmax = self._ca.fmin, self._ca.fmax
+        p, q, r, s = al * bl, al * bh, ah * bl, ah * bh
+        return fmin(fmin(p, q), fmin(r, s)), fmax(fmax(p, q), fmax(r, s))
 
     def _down(self, x: Any, rel: float) -> Any:
         return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
@@ -284,8 +294,8 @@ class IntervalOps:
     def mul(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] * [bl, bh]`` (0 times an infinite end counts as 0)."""
         b = self._b
-        p, q, r, s = b.mul(al, bl), b.mul(al, bh), b.mul(ah, bl), b.mul(ah, bh)
-        return b.down_exact(self._min4(p, q, r, s)), b.up_exact(self._max4(p, q, r, s))
+        lo, hi = b.products(al, ah, bl, bh)
+        return b.down_exact(lo), b.up_exact(hi)
 
     def div(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] / [bl, bh]``; an error where ``[bl, bh]`` holds 0."""
