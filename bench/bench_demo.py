@@ -9,7 +9,7 @@ Prints, in one run:
 - the demo's projected wall time for ``--seeds`` and ``--jobs`` from those
   figures, and the measured wall time of the whole demo.
 
-Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--jobs 2]``.
+Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--cio-seeds 50] [--jobs 2]``.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ import time
 from cdci_gen.cli import main
 from cdci_gen.studies.railway.study import (
     METHODS,
-    MONTE_CARLO_METHODS,
     OUTLIER_CASES,
     RailwayStudy,
     Task,
@@ -46,6 +45,7 @@ def best_time(study: RailwayStudy, method: str) -> float:
 def main_bench() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=200)
+    parser.add_argument("--cio-seeds", type=int, default=50)
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
 
@@ -59,10 +59,11 @@ def main_bench() -> None:
     for method, seconds in runs.items():
         print(f"  {method:<11} one run {seconds:.3f} s  ({seconds / baseline:.1f} x EKF)")
     tests = (1 + len(OUTLIER_CASES)) * sum(runs.values()) / args.jobs
-    monte = args.seeds * sum(runs[m] for m in MONTE_CARLO_METHODS) / args.jobs
+    cio_seeds = min(args.cio_seeds, args.seeds)
+    monte = (args.seeds * runs["ekf"] + cio_seeds * runs["cio-aware"]) / args.jobs
     print(
         f"projected demo: build {build:.1f} s + Tests 1-2 {tests:.1f} s + Monte Carlo "
-        f"{monte:.1f} s ({args.seeds} seeds, {args.jobs} jobs) + figures"
+        f"{monte:.1f} s (EKF {args.seeds} seeds, CIO {cio_seeds}, {args.jobs} jobs) + figures"
     )
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()

@@ -13,6 +13,7 @@ from cdci_gen.studies.railway.figures import FIGURE_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE_SEEDS = 4
+SMOKE_CIO_SEEDS = 2
 PAPER_EKF_MISSES = ("8", "10", "32")  # p, v, acceleration, section 5.1
 OUTLIER_TIME = 25.0
 
@@ -23,7 +24,18 @@ def demo(tmp_path_factory):
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         status = main(
-            ["demo", "railway", "--out", str(out), "--seeds", str(SMOKE_SEEDS), "--jobs", "2"]
+            [
+                "demo",
+                "railway",
+                "--out",
+                str(out),
+                "--jobs",
+                "2",
+                "--seeds",
+                str(SMOKE_SEEDS),
+                "--cio-seeds",
+                str(SMOKE_CIO_SEEDS),
+            ]
         )
     summary = json.loads((out / "railway_summary.json").read_text())
     return status, out, stdout.getvalue(), stderr.getvalue(), summary
@@ -42,7 +54,7 @@ def test_demo_says_what_it_is_doing(demo):
     _, _, _, stderr, _ = demo
     for step in ("Test 1", "Test 2", "Monte Carlo", "figures", "done in"):
         assert step in stderr
-    runs = 2 * SMOKE_SEEDS  # the CIO and the EKF on each seed
+    runs = SMOKE_SEEDS + SMOKE_CIO_SEEDS  # the EKF on every seed, the CIO on the first
     assert f"{runs}/{runs} runs" in stderr
 
 
@@ -87,7 +99,7 @@ def test_aware_rule_keeps_the_truth_at_the_outliers_where_the_paper_rule_misses(
 
 def test_monte_carlo_covers_the_seeds(demo):
     monte = demo[4]["monte_carlo"]
-    assert monte["runs"] == SMOKE_SEEDS
+    assert monte["runs"] == {"cio-aware": SMOKE_CIO_SEEDS, "ekf": SMOKE_SEEDS}
     assert monte["misses"]["cio-aware"]["p"]["max"] == 0
     assert monte["misses"]["ekf"]["p"]["max"] >= monte["misses"]["ekf"]["p"]["mean"]
 

@@ -128,11 +128,11 @@ def test_combined_acceleration_follows_the_rule(truth, rule, expected):
 
 def test_monte_carlo_does_not_depend_on_the_number_of_processes():
     study = RailwayStudy(methods=("ekf",))
-    alone = monte_carlo(study, [3, 1], ["ekf"])
+    alone = monte_carlo(study, {"ekf": [3, 1]})
     with Runner(study, jobs=2) as runner:
-        pooled = monte_carlo(study, [3, 1], ["ekf"], runner)
+        pooled = monte_carlo(study, {"ekf": [3, 1]}, runner)
     assert alone == pooled
-    single = monte_carlo(study, [1], ["ekf"])
+    single = monte_carlo(study, {"ekf": [1]})
     assert [alone["ekf"][q][1] for q in QUANTITIES] == [single["ekf"][q][0] for q in QUANTITIES]
 
 

@@ -20,6 +20,17 @@ HELP = "run a paper study end to end (railway): summary table, JSON, figures"
 
 STUDIES = ("railway",)
 
+DEFAULT_SEEDS = 200
+"""Monte Carlo seeds of the EKF."""
+
+DEFAULT_CIO_SEEDS = 50
+"""Monte Carlo seeds of the CIO, the first of the EKF's.
+
+One CIO run costs about 3.5 EKF runs on this machine (``bench/bench_demo.py``
+prints the figures), so 200 CIO runs alone would overrun the demo's 60-s
+budget on 2 cores; ``--cio-seeds 200`` runs them all.
+"""
+
 
 def _positive(text: str) -> int:
     try:
@@ -38,7 +49,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=Path("out"), help="folder for figures, JSON and logs (out/)"
     )
     parser.add_argument(
-        "--seeds", type=_positive, default=200, help="Monte Carlo runs of Test 1 (200)"
+        "--seeds",
+        type=_positive,
+        default=DEFAULT_SEEDS,
+        help=f"Monte Carlo seeds of Test 1 for the EKF ({DEFAULT_SEEDS})",
+    )
+    parser.add_argument(
+        "--cio-seeds",
+        type=_positive,
+        default=DEFAULT_CIO_SEEDS,
+        help=f"Monte Carlo seeds for the CIO, the first of --seeds ({DEFAULT_CIO_SEEDS})",
     )
     parser.add_argument(
         "--jobs",
@@ -95,7 +115,6 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.studies.railway.study import (
         DEFAULT_SEED,
         METHOD_LABELS,
-        MONTE_CARLO_METHODS,
         OUTLIER_CASES,
         RailwayStudy,
         Runner,
@@ -122,14 +141,10 @@ def run(args: argparse.Namespace) -> int:
         channels = ", ".join(OUTLIER_CASES.values())
         progress.say(f"Test 2: an outlier at t = 25 s on {channels}, one run each")
         second = run_test2(study, first, runner, DEFAULT_SEED)
-        progress.say(
-            f"Monte Carlo of Test 1: {args.seeds} seeds x "
-            f"{', '.join(METHOD_LABELS[m] for m in MONTE_CARLO_METHODS)} "
-            f"on {args.jobs} process(es)"
-        )
-        monte = monte_carlo(
-            study, range(args.seeds), MONTE_CARLO_METHODS, runner, progress=progress.bar
-        )
+        seeds = {"cio-aware": range(min(args.cio_seeds, args.seeds)), "ekf": range(args.seeds)}
+        plan = ", ".join(f"{METHOD_LABELS[m]} x {len(s)} seeds" for m, s in seeds.items())
+        progress.say(f"Monte Carlo of Test 1: {plan}, on {args.jobs} process(es)")
+        monte = monte_carlo(study, seeds, runner, progress=progress.bar)
         progress.say(f"figures -> {out}/")
         written = runner.map(figures.draw, figures.figure_jobs(truth, first, second, monte, out))
     wall = time.perf_counter() - progress.start

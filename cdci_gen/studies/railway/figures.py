@@ -158,15 +158,14 @@ def monte_carlo_histogram(
                 bins=bins,
                 alpha=0.55,
                 color=COLOURS.get(method, "gray"),
-                label=f"{labels[method]} (mean {values.mean():.1f})",
+                label=f"{labels[method]}: {values.size} runs, mean {values.mean():.1f}",
             )
         ax.set_title(quantity)
         ax.set_xlabel("misses out of 601 instants")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axes[0].set_ylabel("runs")
-    runs = len(next(iter(misses.values()))[QUANTITIES[0]])
-    fig.suptitle(f"Monte Carlo over {runs} noise seeds: intervals that miss the truth")
+    fig.suptitle("Monte Carlo of Test 1, one run per noise seed: intervals that miss the truth")
     return _save(fig, path, left=0.05, right=0.99, top=0.84, bottom=0.14, wspace=0.25)
 
 

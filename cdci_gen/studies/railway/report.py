@@ -75,16 +75,16 @@ def format_tables(data: Mapping) -> str:
 
     monte = data.get("monte_carlo")
     if monte:
-        header = ["method", *[f"{q} mean/p95/max" for q in QUANTITIES]]
+        header = ["method", "runs", *[f"{q} mean/p95/max" for q in QUANTITIES]]
         rows = []
         for method, stats in monte["misses"].items():
-            cells = [METHOD_LABELS[method]]
+            cells = [METHOD_LABELS[method], str(monte["runs"][method])]
             for q in QUANTITIES:
                 s = stats[q]
                 cells.append(f"{s['mean']:.1f} / {s['p95']:.0f} / {s['max']:.0f}")
             rows.append(cells)
         parts.append("")
-        parts.append(f"Monte Carlo of Test 1 over {monte['runs']} seeds: misses per run")
+        parts.append("Monte Carlo of Test 1 (one run per noise seed): misses per run")
         parts.append(_table(header, rows))
     if "wall_time_s" in data:
         parts.append("")

@@ -566,24 +566,43 @@ def run_test2(
 
 def monte_carlo(
     study: RailwayStudy,
-    seeds: Iterable[int],
-    methods: Sequence[str],
+    seeds: Mapping[str, Iterable[int]],
     runner: Runner | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, dict[str, list[int]]]:
     """Test 1 over many noise seeds.
 
+    Parameters
+    ----------
+    study : RailwayStudy
+    seeds : mapping method -> iterable of int
+        The seeds each method runs on (a method may run on fewer seeds than
+        another: the CIO costs several EKF runs).
+    runner : Runner, optional
+        Where to run (default: this process).
+    progress : callable (done, total), optional
+        Called after each finished run.
+
     Returns
     -------
     dict
         ``misses[method][quantity]``: the miss counts, one per seed in the
-        order of ``seeds``.
+        order given for that method.
     """
     runner = runner or Runner(study)
-    seeds = list(seeds)
-    tasks = [Task(method, seed) for seed in seeds for method in methods]
+    chosen = {method: list(values) for method, values in seeds.items()}
+    longest = max((len(values) for values in chosen.values()), default=0)
+    tasks = [
+        Task(method, values[k])
+        for k in range(longest)
+        for method, values in chosen.items()
+        if k < len(values)
+    ]
     counts = dict(zip(tasks, runner.misses(tasks, progress), strict=True))
-    return {m: {q: [counts[Task(m, s)][q] for s in seeds] for q in QUANTITIES} for m in methods}
+    return {
+        m: {q: [counts[Task(m, s)][q] for s in values] for q in QUANTITIES}
+        for m, values in chosen.items()
+    }
 
 
 def miss_statistics(counts: Sequence[int]) -> dict[str, float]:
@@ -632,7 +651,7 @@ def summary(
     }
     if monte is not None:
         out["monte_carlo"] = {
-            "runs": len(next(iter(monte.values()))[QUANTITIES[0]]),
+            "runs": {method: len(counts[QUANTITIES[0]]) for method, counts in monte.items()},
             "misses": {
                 method: {q: miss_statistics(counts[q]) for q in QUANTITIES}
                 for method, counts in monte.items()
