@@ -117,6 +117,18 @@ def test_closures_over_batch_arrays_broadcast_against_leaves():
     assert np.all(low <= 0.0)
 
 
+def test_a_scalar_box_takes_the_batch_shape_of_the_closure():
+    shift = np.array([0.0, 1.0, -2.0])
+
+    def shifted(iv, lo, hi):
+        return iv.pow_int(lo[0] - shift, hi[0] - shift, 2)
+
+    low = minimize(shifted, [0.5], [3.0])
+    assert low.shape == (3,)
+    np.testing.assert_allclose(low, [0.25, 0.0, 6.25], atol=1e-8)
+    assert np.all(low <= [0.25, 0.0, 6.25])
+
+
 def test_numpy_ops_expose_minimize_and_maximize():
     iv = NumpyOps()
     assert iv.minimize(rastrigin_1d, [-1.0], [1.0]) <= -2.0

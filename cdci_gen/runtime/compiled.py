@@ -453,6 +453,8 @@ def bounds_function(module: ModuleType) -> Any:
 class CompiledPropagator:
     """A loaded shared library running one ``propagate`` per C call.
 
+    Not thread-safe: calls share one pair of input/output buffers.
+
     Parameters
     ----------
     library : ctypes.CDLL

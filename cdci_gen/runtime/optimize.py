@@ -153,8 +153,11 @@ def branch_and_bound(
 
     iv = NumpyOps()
     d = len(z_lo)
-    ends = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (*z_lo, *z_hi)))
-    batch_shape = ends[0].shape
+    ends = [np.asarray(v, np.float64) for v in (*z_lo, *z_hi)]
+    # the batch shape is that of the box or of what fn closes over, whichever is larger
+    probe_lo, probe_hi = fn(iv, ends[:d], ends[d:])
+    batch_shape = np.broadcast_shapes(*(e.shape for e in ends), np.shape(probe_lo))
+    ends = [np.broadcast_to(e, batch_shape) for e in ends]
     box_lo = np.stack([e.reshape(-1) for e in ends[:d]], axis=-1)  # (N, d)
     box_hi = np.stack([e.reshape(-1) for e in ends[d:]], axis=-1)
     n = box_lo.shape[0]
