@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -136,3 +138,19 @@ def test_a_query_beyond_the_breakpoints_names_table_and_interval(lo, hi):
 def test_an_empty_interval_is_an_error():
     with pytest.raises(TableError, match="empty"):
         Table([0.0, 1.0], [0.0, 1.0]).range(0.8, 0.2)
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=table_and_intervals())
+def test_end_value_enclosures_hold_the_exact_interpolant(case):
+    x, y, lo, hi = case
+    values = Table(x, y).query_enclosed(lo, hi)
+    for k in range(lo.size):
+        for at, (encl_lo, encl_hi) in (
+            (lo[k], (values[4], values[5])),
+            (hi[k], (values[6], values[7])),
+        ):
+            seg = min(max(int(np.searchsorted(x, at, side="right")) - 1, 0), x.size - 2)
+            x0, x1, y0, y1 = (Fraction(float(v)) for v in (x[seg], x[seg + 1], y[seg], y[seg + 1]))
+            exact = y0 + (y1 - y0) * (Fraction(float(at)) - x0) / (x1 - x0)
+            assert Fraction(float(encl_lo[k])) <= exact <= Fraction(float(encl_hi[k]))

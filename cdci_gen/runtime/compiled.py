@@ -3,7 +3,7 @@
 The generated module's ``bounds`` is called with :class:`CasadiOps` on SX
 symbols to build a CasADi Function (``{"cse": True}``) of
 
-    (x_lo[n], x_hi[n], u_lo[m], u_hi[m], th_lo[q], th_hi[q], tab[4 T])
+    (x_lo[n], x_hi[n], u_lo[m], u_hi[m], th_lo[q], th_hi[q], tab[8 T])
         -> (dlo[n], dhi[n], undefined)
 
 whose C code (CasADi's CodeGenerator) is compiled with a small driver of
@@ -41,7 +41,7 @@ from cdci_gen.errors import GenerationError
 from cdci_gen.runtime import integrate as rk
 from cdci_gen.runtime import interval_ops
 from cdci_gen.runtime.interval_ops import CasadiOps
-from cdci_gen.runtime.tables import BLOCK, REL_SLACK, SHORT_LEVELS, Table
+from cdci_gen.runtime.tables import ABS_SLACK, BLOCK, REL_SLACK, SHORT_LEVELS, Table
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +71,7 @@ def _driver_source() -> str:
         .replace("@BLOCK@", str(BLOCK))
         .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
         .replace("@REL_TABLE@", repr(REL_SLACK))
+        .replace("@ABS_TABLE@", repr(ABS_SLACK))
     )
 
 
@@ -86,6 +87,7 @@ int cdci_bounds(const double** arg, double** res, cdci_int* iw, double* w, int m
 #define BLOCK @BLOCK@
 #define SHORT_LEVELS @SHORT_LEVELS@
 #define REL_TABLE @REL_TABLE@
+#define ABS_TABLE @ABS_TABLE@
 #define N1(k) ((k) > 0 ? (k) : 1)
 
 typedef struct {
@@ -125,7 +127,7 @@ static cdci_int clip_index(cdci_int k, cdci_int hi) { return k < 0 ? 0 : (k > hi
 static void enclose(const cdci_table* t, double v, cdci_int k, double* at, double* lo, double* hi) {
   double x0 = t->x[k], x1 = t->x[k + 1], y0 = t->y[k], y1 = t->y[k + 1];
   double val = y0 + (y1 - y0) * ((v - x0) / (x1 - x0));
-  double slack = REL_TABLE * (fabs(y0) + fabs(y1));
+  double slack = REL_TABLE * (fabs(y0) + fabs(y1)) + ABS_TABLE;
   *at = val;
   *lo = fmax(val - slack, fmin(y0, y1));
   *hi = fmin(val + slack, fmax(y0, y1));
@@ -169,6 +171,7 @@ static int query(const cdci_table* t, double lo, double hi, double* out) {
     rlo = fmin(rlo, mn); rhi = fmax(rhi, mx);
   }
   out[0] = rlo; out[1] = rhi; out[2] = at_lo; out[3] = at_hi;
+  out[4] = lo_lo; out[5] = lo_hi; out[6] = hi_lo; out[7] = hi_hi;
   return 0;
 }
 
@@ -182,7 +185,7 @@ typedef struct {
 
 /* 0 ok, 1 undefined, 2 table out of range, 3 not finite */
 static int rhs(ctx_t* c, const double* y, double* dy) {
-  double e_lo[N1(N_X)], e_hi[N1(N_X)], tab[N1(4 * N_TAB)], bad = 0.0;
+  double e_lo[N1(N_X)], e_hi[N1(N_X)], tab[N1(8 * N_TAB)], bad = 0.0;
   const double* arg[N1(SZ_ARG)];
   double* res[N1(SZ_RES)];
   cdci_int iw[N1(SZ_IW)];
@@ -196,7 +199,7 @@ static int rhs(ctx_t* c, const double* y, double* dy) {
     const cdci_table* t = &c->tabs[i];
     double lo = t->kind == 0 ? e_lo[t->index] : c->u_lo[t->index];
     double hi = t->kind == 0 ? e_hi[t->index] : c->u_hi[t->index];
-    if (query(t, lo, hi, &tab[4 * i])) {
+    if (query(t, lo, hi, &tab[8 * i])) {
       c->info[3] = c->t; c->info[4] = i; c->info[5] = lo; c->info[6] = hi;
       return 2;
     }
@@ -429,8 +432,11 @@ def bounds_function(module: ModuleType) -> Any:
     iv = CasadiOps()
     sym = {k: ca.SX.sym(k, size) for k, size in (("x_lo", n), ("x_hi", n), ("u_lo", m))}
     sym.update({k: ca.SX.sym(k, size) for k, size in (("u_hi", m), ("th_lo", q), ("th_hi", q))})
-    tab_sx = ca.SX.sym("tab", 4 * len(names))
-    tab = {name: tuple(tab_sx[4 * k + j] for j in range(4)) for k, name in enumerate(names)}
+    tab_sx = ca.SX.sym("tab", 8 * len(names))
+    tab = {}
+    for k, name in enumerate(names):
+        tab[name] = tuple(tab_sx[8 * k + j] for j in range(4))
+        tab[f"{name}.at"] = tuple(tab_sx[8 * k + j] for j in range(4, 8))
 
     def parts(v: Any) -> list[Any]:
         return [v[i] for i in range(v.shape[0])]

@@ -270,7 +270,8 @@ class Predictor:
         tab = {}
         for name, table, (kind, index) in zip(self.tables, tables, self._table_args, strict=True):
             lo, hi = (x_lo, x_hi) if kind == "state" else (u_lo, u_hi)
-            tab[name] = table.query(lo[..., index], hi[..., index])
+            values = table.query_enclosed(lo[..., index], hi[..., index])
+            tab[name], tab[f"{name}.at"] = values[:4], values[4:]
         return tab
 
     def _columns(self, a: np.ndarray) -> list[np.ndarray]:

@@ -38,6 +38,7 @@ from cdci_gen.errors import TableError
 BLOCK = 16
 SHORT_LEVELS = 4  # windows 1, 2, 4, 8: any run of <= 16 = BLOCK values
 REL_SLACK = 2.0**-47
+ABS_SLACK = 16 * 5e-324  # sixteen subnormal steps: covers rounding where values underflow
 
 
 def _sparse(values: np.ndarray, levels: int, op: Any) -> np.ndarray:
@@ -171,12 +172,12 @@ class Table:
         The interpolation's rounding error is below 10 ulps of M = max(|y0|,
         |y1|) (a subtraction, a division of two rounded differences, a product
         and a sum); the slack, 2**-47 (|y0| + |y1|), is at least 32 of them,
-        and 31.5 after the rounding of ``v -+ slack``. Where y0 = y1 = 0 there
-        is no slack and none is needed: v is then exactly 0.
+        and 31.5 after the rounding of ``v -+ slack``. Sixteen subnormal steps
+        are added for values so small that the relative slack underflows.
         """
         y0, y1 = self.y[k], self.y[k + 1]
         v = self._interpolate(x, self.x[k], self.x[k + 1], y0, y1)
-        slack = REL_SLACK * (np.abs(y0) + np.abs(y1))
+        slack = REL_SLACK * (np.abs(y0) + np.abs(y1)) + ABS_SLACK
         lo = np.maximum(v - slack, np.minimum(y0, y1))
         hi = np.minimum(v + slack, np.maximum(y0, y1))
         return v, lo, hi
@@ -220,12 +221,24 @@ class Table:
         -------
         range_lo, range_hi, at_lo, at_hi : ndarray
             An enclosure of the exact range of the table over ``[lo, hi]``,
-            and its (interpolated, rounded) values at ``lo`` and ``hi``.
+            and its (interpolated, rounded to nearest) values at ``lo`` and
+            ``hi``.
 
         Raises
         ------
         TableError
             If an interval reaches beyond the breakpoints or is empty.
+        """
+        return self.query_enclosed(lo, hi)[:4]
+
+    def query_enclosed(self, lo: Any, hi: Any) -> tuple[np.ndarray, ...]:
+        """:meth:`query`, followed by enclosures of the values at the two ends.
+
+        Returns
+        -------
+        range_lo, range_hi, at_lo, at_hi, at_lo_lo, at_lo_hi, at_hi_lo, at_hi_hi : ndarray
+            As :meth:`query`, then ``[at_lo_lo, at_lo_hi]`` holding the exact
+            value at ``lo`` and ``[at_hi_lo, at_hi_hi]`` that at ``hi``.
         """
         lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=np.float64), np.asarray(hi, np.float64))
         self._check(lo, hi)
@@ -248,7 +261,8 @@ class Table:
             mn, mx = self._run(i.flat[more], j.flat[more])
             rlo.flat[more] = np.minimum(rlo.flat[more], mn)
             rhi.flat[more] = np.maximum(rhi.flat[more], mx)
-        return rlo.reshape(lo.shape), rhi.reshape(lo.shape), at_lo, at_hi
+        shape = lo.shape
+        return (rlo.reshape(shape), rhi.reshape(shape), at_lo, at_hi, lo_lo, lo_hi, hi_lo, hi_hi)
 
     def range(self, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
         """Enclosure ``(min, max)`` of the exact range over ``[lo, hi]`` (batched).
