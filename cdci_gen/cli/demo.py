@@ -46,25 +46,32 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the demo's arguments."""
     parser.add_argument("study", choices=STUDIES, help="the study to run")
     parser.add_argument(
-        "--out", type=Path, default=Path("out"), help="folder for figures, JSON and logs (out/)"
+        "--out",
+        type=Path,
+        default=Path("out"),
+        metavar="DIR",
+        help="folder for figures, JSON and logs (out/)",
     )
     parser.add_argument(
         "--seeds",
         type=_positive,
+        metavar="N",
         default=DEFAULT_SEEDS,
         help=f"Monte Carlo seeds of Test 1 for the EKF ({DEFAULT_SEEDS})",
     )
     parser.add_argument(
         "--cio-seeds",
         type=_positive,
+        metavar="K",
         default=DEFAULT_CIO_SEEDS,
         help=f"Monte Carlo seeds for the CIO, the first of --seeds ({DEFAULT_CIO_SEEDS})",
     )
     parser.add_argument(
         "--jobs",
         type=_positive,
+        metavar="J",
         default=os.cpu_count() or 1,
-        help="worker processes for the Monte Carlo (all cores)",
+        help="worker processes for the runs and figures (all cores)",
     )
 
 
