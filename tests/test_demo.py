@@ -136,3 +136,14 @@ def test_demo_log_runs_through_cdci_gen_observe_and_the_truth_stays_inside(demo,
     for row in rows:
         value = float(truth[float(row["time"])][row["state"]])
         assert float(row["lower"]) <= value <= float(row["upper"]), row
+
+
+def test_an_output_folder_that_cannot_be_made_is_bad_input(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr):
+        status = main(["demo", "railway", "--out", str(blocker / "out"), "--seeds", "1"])
+    assert status == 2
+    assert str(blocker / "out") in stderr.getvalue()
+    assert len(stderr.getvalue().strip().splitlines()) == 1

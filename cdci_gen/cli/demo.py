@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     """
     for variable in BLAS_THREAD_VARIABLES:
         os.environ.setdefault(variable, "1")
+    from cdci_gen.errors import InputFileError
     from cdci_gen.studies.railway import figures
     from cdci_gen.studies.railway.report import format_tables
     from cdci_gen.studies.railway.simulate import draw_readings, write_log, write_truth
@@ -134,7 +135,12 @@ def run(args: argparse.Namespace) -> int:
 
     progress = _Progress()
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputFileError(
+            str(out), f"cannot create the output folder: {error.strerror}"
+        ) from None
     progress.say("railway: loading the model and its predictor, simulating 600 s of truth")
     study = RailwayStudy()
     truth = study.truth
