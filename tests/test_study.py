@@ -158,3 +158,38 @@ def test_a_run_that_fails_at_once_still_summarises(truth, tmp_path):
     assert json.loads(written.read_text()) == data
     row = next(line for line in format_tables(data).splitlines() if line.startswith("guaranteed"))
     assert row.split()[1:3] == ["0", "(-)"]
+
+
+@pytest.fixture(scope="module")
+def observer_setting(truth):
+    from cdci_gen import load_predictor
+    from cdci_gen.cli.observe import find_predictor
+    from cdci_gen.runtime.tables import Table
+
+    namespace = load_model_file(MODEL_FILE)
+    predictor = load_predictor(find_predictor(MODEL_FILE, namespace["model"]))
+    tables = {"r": Table(*truth.track.table(), name="r")}
+    return predictor, study_scenario(namespace["scenario"]), tables
+
+
+@pytest.mark.parametrize(
+    "channel, state",
+    [pytest.param("gps", 0, id="gps-outlier"), pytest.param("radar", 1, id="radar-outlier")],
+)
+def test_aware_rule_holds_the_truth_at_an_outlier_at_the_same_reported_risk(
+    truth, observer_setting, channel, state
+):
+    from cdci_gen.observer import Observer
+    from cdci_gen.observer.logs import Reading
+    from cdci_gen.studies.railway.simulate import log_rows
+
+    predictor, scenario, tables = observer_setting
+    readings = draw_readings(truth, seed=0, outliers=[Outlier(channel)])
+    rows = [Reading(*row) for row in log_rows(truth, readings)]
+    value = truth.quantity(("p", "v")[state])
+    k = int(OUTLIER_TIME)
+    paper = Observer(predictor, scenario.with_correction("paper"), tables=tables).run(rows)
+    aware = Observer(predictor, scenario.with_correction("aware"), tables=tables).run(rows)
+    assert not paper.lower[k, state] <= value[k] <= paper.upper[k, state]
+    assert aware.lower[k, state] <= value[k] <= aware.upper[k, state]
+    assert aware.risk[k, state] == aware.risk[k - 1, state] == paper.risk[k, state]
