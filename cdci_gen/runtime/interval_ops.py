@@ -95,6 +95,17 @@ def _quiet(fn: Any) -> Any:
     return quiet
 
 
+def _widen(x: Any, rel: float, pick: Any, tiny: float) -> Any:
+    """pick(x (1 - rel), x (1 + rel)) + tiny, in place on arrays (the formula CasADi uses)."""
+    a = np.multiply(x, 1.0 - rel)
+    b = np.multiply(x, 1.0 + rel)
+    if a.ndim == 0:
+        return pick(a, b) + tiny
+    pick(a, b, out=a)
+    a += tiny
+    return a
+
+
 class _NumpyBackend:
     """Array primitives over numpy; undefined operations raise."""
 
@@ -143,16 +154,16 @@ class _NumpyBackend:
         return lo, hi
 
     def down_exact(self, x: Any) -> Any:
-        return np.minimum(x * (1.0 - _REL_EXACT), x * (1.0 + _REL_EXACT)) - _TINY
+        return _widen(x, _REL_EXACT, np.minimum, -_TINY)
 
     def up_exact(self, x: Any) -> Any:
-        return np.maximum(x * (1.0 - _REL_EXACT), x * (1.0 + _REL_EXACT)) + _TINY
+        return _widen(x, _REL_EXACT, np.maximum, _TINY)
 
     def down_libm(self, x: Any) -> Any:
-        return np.minimum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)) - _TINY
+        return _widen(x, _REL_LIBM, np.minimum, -_TINY)
 
     def up_libm(self, x: Any) -> Any:
-        return np.maximum(x * (1.0 - _REL_LIBM), x * (1.0 + _REL_LIBM)) + _TINY
+        return _widen(x, _REL_LIBM, np.maximum, _TINY)
 
     def guard(self, bad: Any, name: str, lo: Any, hi: Any, reason: str) -> Any:
         bad = np.asarray(bad)
