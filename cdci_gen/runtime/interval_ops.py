@@ -95,6 +95,11 @@ def _quiet(fn: Any) -> Any:
     return quiet
 
 
+def _ends(lo: Any, hi: Any) -> tuple:
+    """The distinct ends of an interval: one for a point passed as (x, x)."""
+    return (lo,) if lo is hi else (lo, hi)
+
+
 def _widen(x: Any, rel: float, pick: Any, tiny: float) -> Any:
     """pick(x (1 - rel), x (1 + rel)) + tiny, in place on arrays (the formula CasADi uses)."""
     a = np.multiply(x, 1.0 - rel)
@@ -140,17 +145,20 @@ class _NumpyBackend:
     def fmax(self, a: Any, b: Any) -> Any:
         return np.maximum(a, b)
 
-    def products(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
-        """Min and max of the four end products."""
+    def products(self, a_ends: tuple, b_ends: tuple) -> Interval:
+        """Min and max of the products of the ends (0 * inf counting as 0)."""
         with np.errstate(invalid="ignore"):
-            ends = (al * bl, al * bh, ah * bl, ah * bh)
-        lo = np.minimum(np.minimum(ends[0], ends[1]), np.minimum(ends[2], ends[3]))
-        hi = np.maximum(np.maximum(ends[0], ends[1]), np.maximum(ends[2], ends[3]))
+            ends = [a * b for a in a_ends for b in b_ends]
+        lo, hi = self.hull_of(ends)
         if np.isnan(lo).any() or np.isnan(hi).any():
             # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0}).
-            ends = tuple(np.where(np.isnan(e), 0.0, e) for e in ends)
-            lo = np.minimum(np.minimum(ends[0], ends[1]), np.minimum(ends[2], ends[3]))
-            hi = np.maximum(np.maximum(ends[0], ends[1]), np.maximum(ends[2], ends[3]))
+            lo, hi = self.hull_of([np.where(np.isnan(e), 0.0, e) for e in ends])
+        return lo, hi
+
+    def hull_of(self, values: list) -> Interval:
+        lo, hi = values[0], values[0]
+        for v in values[1:]:
+            lo, hi = np.minimum(lo, v), np.maximum(hi, v)
         return lo, hi
 
     def down_exact(self, x: Any) -> Any:
@@ -217,11 +225,15 @@ class _CasadiBackend:
     def fmax(self, a: Any, b: Any) -> Any:
         return self._ca.fmax(a, b)
 
-    def products(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
-        """Min and max of the four end products."""
-        fmin, fmax = self._ca.fmin, self._ca.fmax
-        p, q, r, s = al * bl, al * bh, ah * bl, ah * bh
-        return fmin(fmin(p, q), fmin(r, s)), fmax(fmax(p, q), fmax(r, s))
+    def products(self, a_ends: tuple, b_ends: tuple) -> Interval:
+        """Min and max of the products of the ends."""
+        return self.hull_of([a * b for a in a_ends for b in b_ends])
+
+    def hull_of(self, values: list) -> Interval:
+        lo, hi = values[0], values[0]
+        for v in values[1:]:
+            lo, hi = self._ca.fmin(lo, v), self._ca.fmax(hi, v)
+        return lo, hi
 
     def _down(self, x: Any, rel: float) -> Any:
         return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
@@ -281,14 +293,6 @@ class IntervalOps:
         """Point-wise maximum."""
         return self._b.fmax(a, b)
 
-    def _min4(self, p: Any, q: Any, r: Any, s: Any) -> Any:
-        b = self._b
-        return b.fmin(b.fmin(p, q), b.fmin(r, s))
-
-    def _max4(self, p: Any, q: Any, r: Any, s: Any) -> Any:
-        b = self._b
-        return b.fmax(b.fmax(p, q), b.fmax(r, s))
-
     # -- arithmetic ----------------------------------------------------
     def add(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] + [bl, bh]``."""
@@ -305,7 +309,7 @@ class IntervalOps:
     def mul(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] * [bl, bh]`` (0 times an infinite end counts as 0)."""
         b = self._b
-        lo, hi = b.products(al, ah, bl, bh)
+        lo, hi = b.products(_ends(al, ah), _ends(bl, bh))
         return b.down_exact(lo), b.up_exact(hi)
 
     def div(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
@@ -313,10 +317,8 @@ class IntervalOps:
         b = self._b
         holds_zero = b.f.logical_and(bl <= 0, bh >= 0)
         token = b.guard(holds_zero, "division", bl, bh, "the divisor holds 0")
-        p, q, r, s = al / bl, al / bh, ah / bl, ah / bh
-        lo = b.down_exact(self._min4(p, q, r, s))
-        hi = b.up_exact(self._max4(p, q, r, s))
-        return b.poison(token, lo, hi)
+        lo, hi = b.hull_of([a / d for a in _ends(al, ah) for d in _ends(bl, bh)])
+        return b.poison(token, b.down_exact(lo), b.up_exact(hi))
 
     def pow_int(self, al: Any, ah: Any, n: int) -> Interval:
         """``[al, ah] ** n`` for an integer ``n`` (negative: an error where 0 is inside)."""
