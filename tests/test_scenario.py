@@ -104,6 +104,19 @@ def test_dependent_groups_label_their_members():
 
 
 @pytest.mark.parametrize(
+    "groups",
+    [
+        pytest.param([("M", "g"), ("g", "A")], id="chain"),
+        pytest.param([("M",), ("A",), ("g", "A", "M")], id="joined-last"),
+    ],
+)
+def test_overlapping_dependent_groups_are_merged_so_no_dependence_is_dropped(groups):
+    scenario = make(dependent=groups)
+    assert scenario.group_of("M") == scenario.group_of("g") == scenario.group_of("A")
+    assert scenario.dependent == (frozenset({"M", "g", "A"}),)
+
+
+@pytest.mark.parametrize(
     ("changes", "message"),
     [
         pytest.param({"objectives": {**OBJECTIVES, "q": 0.9}}, "'q'", id="objective-unknown-state"),

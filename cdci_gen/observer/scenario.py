@@ -233,7 +233,10 @@ class Scenario:
         Groups of prior sources (state names for the initial box, parameter
         and input names) whose intervals may be dependent: the joint
         confidence within a group uses the dependent rule (eq. 11: risks
-        add); distinct groups and ungrouped sources are independent (their
+        add). Groups sharing a source are merged into one (dependence
+        through a shared source is transitive: ``("M", "g")`` and
+        ``("g", "A")`` make one group of the three, which :attr:`dependent`
+        then holds); distinct groups and ungrouped sources are independent (their
         confidences multiply, Corollary 3.1). Sensor readings are always
         independent of each other and of the past (fresh noise), as the
         method assumes.
@@ -271,7 +274,7 @@ class Scenario:
         set_(self, "initial", self._initial(names, initial, initial_confidence))
         set_(self, "parameters", self._parameters(names, parameters or {}))
         set_(self, "objectives", dict(objectives))
-        set_(self, "dependent", tuple(frozenset(group) for group in dependent))
+        set_(self, "dependent", _merged_groups(dependent))
         set_(self, "correction", correction)
         self._check()
 
@@ -386,8 +389,33 @@ class Scenario:
         return other
 
     def group_of(self, source: str) -> str:
-        """The dependence group label of a prior source (itself when ungrouped)."""
+        """The dependence group label of a prior source (itself when ungrouped).
+
+        Sources of overlapping declared groups share one label (the groups
+        are merged when the scenario is built).
+        """
         for index, group in enumerate(self.dependent):
             if source in group:
                 return f"group{index}"
         return source
+
+
+def _merged_groups(groups: Iterable[Iterable[str]]) -> tuple[frozenset[str], ...]:
+    """Declared dependence groups with overlapping ones merged, in first-declared order."""
+    merged: list[frozenset[str]] = []
+    for group in groups:
+        current = frozenset(group)
+        kept = []
+        at = None
+        for k, other in enumerate(merged):
+            if other & current:
+                current |= other
+                at = k if at is None else at
+            else:
+                kept.append(other)
+        if at is None:
+            kept.append(current)
+        else:
+            kept.insert(at, current)
+        merged = kept
+    return tuple(merged)
