@@ -14,10 +14,11 @@ import pytest
 import railway_log_writer as writer
 
 from cdci_gen import load_predictor
-from cdci_gen.errors import InputFileError, ScenarioError, TableError
+from cdci_gen.errors import BoundingError, InputFileError, ScenarioError, TableError
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, Reading, Scenario
 from cdci_gen.observer.bookkeeping import independent_risk
+from cdci_gen.observer.observer import _Piece
 from cdci_gen.runtime.tables import Table
 
 SENSOR_RISK = 1e-4  # PAPER-NOTES §6: each sensor interval 1 - 1e-4
@@ -100,10 +101,59 @@ def test_an_estimate_comes_only_once_its_instant_is_complete(predictor, railway,
 
 def test_ties_are_one_instant_and_every_tied_reading_is_combined(predictor, railway, tables):
     scenario = variant(railway, objectives={**railway.objectives, "p": 1 - 1e-11})
-    rows = [*start_rows(), reading(1, "gps", -1.0, 4.0), reading(1, "gps", 0.0, 5.0)]
+    rows = [*start_rows(), reading(1, "gps", -1.0, 4.0), reading(1, "radar", 0.0, 1.0)]
     result = Observer(predictor, scenario, tables=tables).run(rows)
     assert list(result.times) == [0.0, 1.0]
-    assert result.expressions[1][0].count("gps") == 2
+    assert "gps" in result.expressions[1][0]
+    assert "radar" in result.expressions[1][1]
+
+
+@pytest.mark.parametrize("copies", [2, 3], ids=["twice", "three-times"])
+def test_a_duplicated_reading_is_no_more_evidence_than_one(predictor, railway, tables, copies):
+    """One channel read several times at one instant: the copies may fail together."""
+    def run(n):
+        rows = [*start_rows(), *[reading(1, "gps", 0.0, 5.0)] * n, reading(1, "radar", -0.4, 0.6)]
+        return Observer(predictor, railway, tables=tables).run(rows)
+
+    once, repeated = run(1), run(copies)
+    assert repeated.risk[1, 0] >= once.risk[1, 0]
+    assert (repeated.lower[1, 0], repeated.upper[1, 0]) == (once.lower[1, 0], once.upper[1, 0])
+
+
+@pytest.mark.parametrize(
+    ("field", "row"),
+    [
+        pytest.param("time", Reading(math.nan, "radar", 0.0, 0.6, SENSOR_RISK), id="nan-time"),
+        pytest.param("time", Reading(math.inf, "radar", 0.0, 0.6, SENSOR_RISK), id="inf-time"),
+        pytest.param("lower", Reading(1.0, "radar", -math.inf, 0.6, SENSOR_RISK), id="inf-lower"),
+        pytest.param("upper", Reading(1.0, "radar", 0.0, math.nan, SENSOR_RISK), id="nan-upper"),
+        pytest.param("lower", Reading(1.0, "radar", 0.7, 0.6, SENSOR_RISK), id="inverted"),
+        pytest.param("confidence", Reading(1.0, "radar", 0.0, 0.6, -1e-4), id="negative-risk"),
+        pytest.param("confidence", Reading(1.0, "radar", 0.0, 0.6, 1.0), id="risk-one"),
+        pytest.param("confidence", Reading(1.0, "radar", 0.0, 0.6, math.nan), id="nan-risk"),
+    ],
+)
+def test_push_refuses_a_bad_reading_as_the_log_reader_does(predictor, railway, tables, field, row):
+    observer = Observer(predictor, railway, tables=tables, source="stream")
+    for good in start_rows():
+        observer.push(good)
+    with pytest.raises(InputFileError, match=f"stream, line 9, field '{field}'"):
+        observer.push(row._replace(line=9))
+
+
+def test_an_inverted_interval_is_a_bug_raised_never_swapped(predictor, railway, tables):
+    observer = Observer(predictor, railway, tables=tables)
+    with pytest.raises(BoundingError, match="'v'.*inverted"):
+        observer._clip(1, 0.6, 0.5)
+
+
+@pytest.mark.parametrize("narrower", ["first", "second"])
+def test_dependent_pair_breaks_equal_risks_by_a_fixed_order_never_by_width(narrower):
+    """Choosing the narrower of two equally risky intervals looks at the data (t11)."""
+    wide = _Piece(-1.0, 1.0, 0.1, 0.1, frozenset({"a"}), "a")
+    narrow = _Piece(0.5, 0.6, 0.1, 0.1, frozenset({"b"}), "b")
+    first, second = (narrow, wide) if narrower == "first" else (wide, narrow)
+    assert Observer._dependent_pair(first, second, 1 - 0.15) is first
 
 
 def test_the_predicted_box_holds_with_the_product_of_independent_confidences(
@@ -293,3 +343,62 @@ def test_the_observer_runs_on_board_without_sympy():
     import sys
 
     subprocess.run([sys.executable, "-c", NO_SYMPY], check=True)
+
+
+SHARED_RISK = 1e-3  # risk of each reading of the two-derived-measurement model
+MISS_SHIFT = 10.0  # a missing reading is this far off the truth
+
+
+@pytest.fixture(scope="module")
+def twoderiv(tmp_path_factory):
+    """x read twice through y: d1 = x + y and d2 = x + 2 y both invert with the one y reading."""
+    import sympy as sp
+
+    from cdci_gen import Derived, Model
+    from cdci_gen.analysis import analyze
+    from cdci_gen.emit import render
+    from cdci_gen.observer import Sensor
+
+    x, y, a, b = sp.symbols("x y a b")
+    model = Model(
+        name="twoderiv",
+        states=[x, y],
+        rhs=[sp.Integer(0), sp.Integer(0)],
+        derived=[
+            Derived("d1", reading=a, measures=x + y, target=x, inverse=a - y),
+            Derived("d2", reading=b, measures=x + 2 * y, target=x, inverse=b - 2 * y),
+        ],
+    )
+    filename, contents = render(analyze(model))
+    path = tmp_path_factory.mktemp("twoderiv") / filename
+    path.write_text(contents)
+    scenario = Scenario(
+        model,
+        sensors=[Sensor("ys", state="y"), Sensor("s1", derived="d1"), Sensor("s2", derived="d2")],
+        initial={"x": (-50.0, 50.0, 0.5), "y": (-50.0, 50.0, 0.5)},
+        objectives={"x": 1 - 1e-5, "y": 1 - 1e-3, "d1": 1 - 1e-3, "d2": 1 - 1e-3},
+    )
+    return load_predictor(path), scenario
+
+
+def test_two_derived_intervals_sharing_a_reading_are_never_combined_as_independent(twoderiv):
+    """Truth x = y = 0; each reading holds it or misses by MISS_SHIFT, with risk SHARED_RISK.
+
+    Over the 8 miss patterns of (ys, s1, s2), the probability that x's
+    estimate misses must not exceed the risk it reports. A failing ys makes
+    both derived intervals of x fail together: combining them as
+    independent claims about SHARED_RISK**2 for an event of SHARED_RISK.
+    """
+    predictor, scenario = twoderiv
+    miss_probability, claimed = 0.0, 0.0
+    for pattern in range(8):
+        rows = []
+        for bit, channel in enumerate(("ys", "s1", "s2")):
+            centre = MISS_SHIFT if pattern >> bit & 1 else 0.0
+            rows.append(Reading(0.0, channel, centre - 0.5, centre + 0.5, SHARED_RISK))
+        result = Observer(predictor, scenario).run(rows)
+        claimed = max(claimed, float(result.risk[0, 0]))
+        if not result.lower[0, 0] <= 0.0 <= result.upper[0, 0]:
+            misses = bin(pattern).count("1")
+            miss_probability += SHARED_RISK**misses * (1 - SHARED_RISK) ** (3 - misses)
+    assert miss_probability <= claimed

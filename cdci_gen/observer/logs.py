@@ -187,6 +187,41 @@ def parse_risk(text: str) -> float:
     return risk
 
 
+def check_reading(reading: Reading, source: str) -> None:
+    """Check the values of one reading, as the log reader and the streaming API both do.
+
+    Parameters
+    ----------
+    reading : Reading
+        The reading.
+    source : str
+        The file (or stream) it came from, for the message.
+
+    Raises
+    ------
+    InputFileError
+        Naming the source, the reading's line (when it has one) and the
+        field: a time or bound that is not a finite number, lower > upper, a
+        risk outside [0, 1) (a confidence outside (0, 1]).
+    """
+    line = reading.line or None
+    for name in ("time", "lower", "upper"):
+        value = getattr(reading, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            raise InputFileError(source, f"{name} {value!r} is not a finite number",
+                                 line=line, field=name)
+    if reading.lower > reading.upper:
+        raise InputFileError(
+            source, f"lower {reading.lower!r} > upper {reading.upper!r}", line=line, field="lower"
+        )
+    risk = reading.risk
+    if not (isinstance(risk, (int, float)) and 0.0 <= risk < 1.0):
+        raise InputFileError(
+            source, f"risk {risk!r} is not in [0, 1) (a confidence in (0, 1])",
+            line=line, field="confidence",
+        )
+
+
 def read_measurements(path: str | os.PathLike[str],
                       channels: Sequence[str] | None = None) -> MeasurementLog:
     """Read and validate a measurement log.
@@ -230,14 +265,11 @@ def read_measurements(path: str | os.PathLike[str],
             )
         lower = _number(path, fields[index["lower"]], line, "lower")
         upper = _number(path, fields[index["upper"]], line, "upper")
-        if lower > upper:
-            raise InputFileError(
-                str(path), f"lower {lower!r} > upper {upper!r}", line=line, field="lower"
-            )
         try:
             risk = parse_risk(fields[index["confidence"]])
         except ValueError as error:
             raise InputFileError(str(path), str(error), line=line, field="confidence") from None
+        check_reading(Reading(time, channel, lower, upper, risk, line), str(path))
         if time < previous:
             raise InputFileError(
                 str(path), f"time {time!r} is before the previous row's {previous!r}",

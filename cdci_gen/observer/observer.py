@@ -42,7 +42,7 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.observer.bookkeeping import PAST, footprint, joint_risk
-from cdci_gen.observer.logs import Reading
+from cdci_gen.observer.logs import Reading, check_reading
 from cdci_gen.observer.scenario import Scenario
 
 PREDICTION = "pred"
@@ -317,9 +317,12 @@ class Observer:
         Raises
         ------
         InputFileError
-            An unknown channel, a time before the previous reading's, or an
-            input needed before its first row.
+            An unknown channel, a time or bound that is not finite, lower >
+            upper, a risk outside [0, 1), a time before the previous
+            reading's, or an input needed before its first row (the checks
+            of :func:`~cdci_gen.observer.logs.read_measurements`).
         """
+        check_reading(reading, self.source)
         if reading.channel not in self._channels:
             raise InputFileError(
                 self.source,
@@ -420,9 +423,15 @@ class Observer:
                 )
 
     def _clip(self, i: int, lower: float, upper: float) -> tuple[float, float]:
+        """Clip an interval of state ``i`` to the domain; an inverted one is a bug, raised."""
+        if not lower <= upper:
+            raise BoundingError(
+                f"state '{self.states[i]}': inverted interval [{lower!r}, {upper!r}] "
+                f"at t={self._time!r} (a bug in the predictor or the correction)"
+            )
         lo = min(max(lower, self._domain_lo[i]), self._domain_hi[i])
         hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
-        return (lo, hi) if lo <= hi else (hi, lo)
+        return lo, hi
 
     def _input_items(self) -> tuple[list[float], list[frozenset[str]]]:
         return self._u_risk + self._prior_risks, self._prior_supports
@@ -501,18 +510,37 @@ class Observer:
 
     # -- correction -------------------------------------------------------
 
-    def _reading_pieces(self, readings: list[Reading], state: int | None) -> list[_Piece]:
-        pieces = []
-        for k, r in enumerate(readings):
+    def _reading_pieces(
+        self, readings: list[Reading], state: int | None, objective: float
+    ) -> list[_Piece]:
+        """The instant's readings as pieces, one per channel, pairwise independent.
+
+        Readings of different channels are independent (fresh noise). Several
+        readings of one channel at one instant (a duplicated row, say) are
+        not known to be: they share the channel's support tag and are
+        combined by the dependent rules (:meth:`_dependent_pair`), in log
+        order, so they never count as independent evidence.
+        """
+        by_channel: dict[str, _Piece] = {}
+        for r in readings:
             lo, hi = r.lower, r.upper
             if state is not None:
                 lo = max(lo, self._domain_lo[state])
                 hi = min(hi, self._domain_hi[state])
                 if lo > hi:
                     continue
-            tag = frozenset({f"{r.channel}@{self._instant}#{k}"})
-            pieces.append(_Piece(lo, hi, r.risk, r.risk, tag, r.channel))
-        return pieces
+            tag = frozenset({f"{r.channel}@{self._instant}"})
+            piece = _Piece(lo, hi, r.risk, r.risk, tag, r.channel)
+            earlier = by_channel.get(r.channel)
+            by_channel[r.channel] = (
+                piece if earlier is None else self._dependent_pair(earlier, piece, objective)
+            )
+        return list(by_channel.values())
+
+    @staticmethod
+    def _current_tags(support: frozenset[str]) -> frozenset[str]:
+        """The tags of the current instant's readings in a support (no prior, no past)."""
+        return frozenset(t for t in support if t != PAST and not t.startswith("prior:"))
 
     def _combine(
         self, time: float, name: str, pieces: list[_Piece], objective: float
@@ -594,8 +622,8 @@ class Observer:
         for i, rows in by_state.items():
             if i in targets:
                 continue
-            fresh = self._reading_pieces(rows, i)
             state = self.states[i]
+            fresh = self._reading_pieces(rows, i, self._objective[state])
             result = self._combine(time, state, [pieces[i], *fresh], self._objective[state])
             if result is None:
                 return None
@@ -613,26 +641,13 @@ class Observer:
         for i in sorted(targets):
             state = self.states[i]
             objective = self._objective[state]
-            base = pieces[i]
-            independent = self._reading_pieces(by_state.get(i, []), i)
+            placed = [pieces[i], *self._reading_pieces(by_state.get(i, []), i, objective)]
             for piece in derived_pieces.get(i, []):
-                clash = any(piece.support & other.support for other in independent)
                 if self.scenario.correction == "intersection":
-                    independent.append(piece)
-                elif piece.leans_on_past or clash:
-                    base = self._dependent_pair(base, piece, objective)
+                    placed.append(piece)
                 else:
-                    independent.append(
-                        _Piece(
-                            piece.lower,
-                            piece.upper,
-                            piece.fresh,
-                            piece.fresh,
-                            piece.support,
-                            piece.label,
-                        )
-                    )
-            inputs = [base, *independent]
+                    placed = self._place(placed, piece, objective)
+            inputs = placed
             result = self._combine(time, state, inputs, objective)
             if result is None:
                 return None
@@ -673,7 +688,7 @@ class Observer:
         held: list[tuple[float, float, float]],
     ) -> _Piece | None:
         """The target-state interval implied by this instant's readings of a derived quantity."""
-        readings = self._reading_pieces(rows, None)
+        readings = self._reading_pieces(rows, None, self._objective[name])
         measured = self._combine(time, name, readings, self._objective[name])
         if measured is None:
             return None
@@ -725,6 +740,40 @@ class Observer:
             support, label,
         )
 
+    def _place(self, placed: list[_Piece], piece: _Piece, objective: float) -> list[_Piece]:
+        """Add a derived piece to the inputs of the independent search, keeping them independent.
+
+        ``placed[0]`` is the state's prediction (or what it became); the
+        others are pieces of the current readings whose failures lie in
+        events of disjoint sets of readings. A piece leaning on the past is
+        merged with ``placed[0]`` by the dependent rules. Otherwise it
+        enters with its fresh risk (its failure lies in an event of the
+        current readings it holds, of that probability), unless it shares a
+        current reading with placed items: then it is merged with each of
+        them by the dependent rules (eqs. 11, 12), so the inputs stay
+        pairwise disjoint in the current readings they depend on, hence
+        independent.
+        """
+        if piece.leans_on_past:
+            return [self._dependent_pair(placed[0], piece, objective), *placed[1:]]
+        item = _Piece(
+            piece.lower, piece.upper, piece.fresh, piece.fresh, piece.support, piece.label
+        )
+        tags = self._current_tags(item.support)
+        kept = []
+        first = None
+        for k, other in enumerate(placed):
+            if tags & self._current_tags(other.support):
+                item = self._dependent_pair(other, item, objective)
+                tags = self._current_tags(item.support)
+                first = k if first is None else first
+            else:
+                kept.append(other)
+        if first is None:
+            return [*kept, item]
+        kept.insert(first, item)
+        return kept
+
     @staticmethod
     def _dependent_pair(base: _Piece, other: _Piece, objective: float) -> _Piece:
         """Combine two intervals that may be dependent (eqs. 11, 12).
@@ -734,14 +783,17 @@ class Observer:
         reach the objective: the intersection, or should it be empty (one
         of them has failed) the one of lower risk, reported with the sum.
         Otherwise the one of lower risk alone (their union, eq. 12, would be
-        as risky and wider). Either fails only if ``base`` or ``other`` does.
+        as risky and wider); equal risks go to ``base``, a fixed order. Either
+        fails only if ``base`` or ``other`` does, so the result's fresh risk is
+        at most the sum of theirs (1 when either leans on the past).
         """
         support = base.support | other.support
-        better = min((base, other), key=lambda p: (p.risk, p.upper - p.lower))
+        better = base if base.risk <= other.risk else other
         both = min(1.0, base.risk + other.risk)
         if both <= objective_threshold(objective):
+            fresh = min(1.0, base.fresh + other.fresh)
             lo, hi = max(base.lower, other.lower), min(base.upper, other.upper)
             if lo <= hi:
-                return _Piece(lo, hi, both, 1.0, support, f"({base.label} &dep {other.label})")
-            return _Piece(better.lower, better.upper, both, 1.0, support, better.label)
+                return _Piece(lo, hi, both, fresh, support, f"({base.label} &dep {other.label})")
+            return _Piece(better.lower, better.upper, both, fresh, support, better.label)
         return better
