@@ -10,6 +10,8 @@ from unittest import mock
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cdci_gen.errors import BoundingError, GenerationError, InputFileError, TableError
 from cdci_gen.runtime import compiled as cpath
@@ -213,6 +215,82 @@ def test_derived_slope_encloses_the_slope_of_every_consistent_point(railway):
 def test_an_unknown_derived_reading_is_a_bounding_error(railway):
     with pytest.raises(BoundingError, match="no derived reading 'speed'"):
         railway.derived("speed", X_LO, X_HI, *FJ, THETA, THETA, 0.0, 0.0, TRACK)
+
+
+# The compiled inverse calls the C library's asin, the numpy one numpy's
+# kernel: both within a few ulps of the exact value, inside the widening
+# (relative 2**-49) of every libm result, so the two ends agree to it.
+LIBM_AGREEMENT = 2.0**-48
+
+
+@pytest.fixture(scope="module")
+def railway_numpy():
+    return load_predictor(RAILWAY, compile=False)
+
+
+def _sorted_pair(lo: float, hi: float):
+    return st.tuples(st.floats(lo, hi), st.floats(lo, hi)).map(sorted)
+
+
+@needs_cc
+@settings(max_examples=150, deadline=None)
+@given(
+    p=_sorted_pair(-900.0, 4900.0),
+    v=_sorted_pair(0.0, 80.0),
+    alpha=_sorted_pair(-0.05, 0.05),
+    fj=_sorted_pair(-300.0, 300.0),
+    a=_sorted_pair(-0.5, 0.5),
+    spread=st.floats(1.0, 1.05),
+)
+def test_compiled_derived_equals_numpy_derived(railway, railway_numpy, p, v, alpha, fj, a, spread):
+    box = (np.array([p[0], v[0], alpha[0]]), np.array([p[1], v[1], alpha[1]]))
+    args = (*box, [fj[0]], [fj[1]], THETA, THETA * spread, a[0], a[1], TRACK)
+    try:
+        expected = railway_numpy.derived("acceleration", *args)
+    except BoundingError as err:
+        with pytest.raises(type(err), match=str(err).split(":")[0]):
+            railway.derived("acceleration", *args)
+        return
+    got = railway.derived("acceleration", *args)
+    assert railway.compiled
+    for g, e in zip(got, expected, strict=True):
+        assert g.shape == e.shape == ()
+        assert abs(g - e) <= LIBM_AGREEMENT * abs(e) + 5e-324
+
+
+@needs_cc
+def test_an_unbatched_derived_call_runs_on_the_compiled_path(monkeypatch):
+    pred = load_predictor(RAILWAY)
+    expected = pred.derived("acceleration", X_LO, X_HI, *FJ, THETA, THETA, 0.0, 0.01, TRACK)
+
+    def numpy_path(*_args):
+        raise AssertionError("the numpy inverse was called")
+
+    monkeypatch.setattr(pred._module, "derived_acceleration", numpy_path)
+    got = pred.derived("acceleration", X_LO, X_HI, *FJ, THETA, THETA, 0.0, 0.01, TRACK)
+    assert got == expected
+
+
+@needs_cc
+@pytest.mark.parametrize(
+    ("change", "error", "message"),
+    [
+        pytest.param({"g": (0.0, 10.0)}, BoundingError, "div", id="gravity-reaching-zero"),
+        pytest.param({"a": (15.0, 16.0)}, BoundingError, "asin", id="slope-beyond-asin"),
+        pytest.param({"p": (4990.0, 5100.0)}, TableError, "'r'", id="position-beyond-track"),
+    ],
+)
+def test_compiled_derived_raises_the_numpy_paths_named_error(railway, change, error, message):
+    x_lo, x_hi = X_LO.copy(), X_HI.copy()
+    th_lo, th_hi = THETA.copy(), THETA.copy()
+    a = change.get("a", (0.0, 0.01))
+    if "g" in change:
+        th_lo[4], th_hi[4] = change["g"]
+    if "p" in change:
+        x_lo[0], x_hi[0] = change["p"]
+    assert railway.compiled
+    with pytest.raises(error, match=message):
+        railway.derived("acceleration", x_lo, x_hi, *FJ, th_lo, th_hi, *a, TRACK)
 
 
 @needs_cc

@@ -46,6 +46,7 @@ from cdci_gen.runtime.tables import ABS_SLACK, BLOCK, REL_SLACK, SHORT_LEVELS, T
 log = logging.getLogger(__name__)
 
 CODE_OK, CODE_UNDEFINED, CODE_TABLE, CODE_NONFINITE, CODE_STEPS, CODE_UNDERFLOW = range(6)
+DERIVED_NOT_COMPILED = 4  # cdci_derived: no compiled inverse of that index
 INFO_SIZE = 8  # accepted, rejected, evaluations, t at failure, table index, lo, hi, spare
 
 
@@ -361,6 +362,38 @@ done:
   c.info[0] = (double)accepted; c.info[1] = (double)rejected; c.info[2] = (double)evaluations;
   return code;
 }
+
+/* the derived readings' inverses, by index (DERIVED order of the module) */
+typedef int (*cdci_fn)(const double** arg, double** res, cdci_int* iw, double* w, int mem);
+@DERIVED_DECLS@
+static const cdci_fn DERIVED_FNS[N1(N_DER)] = {@DERIVED_FNS@};
+
+/* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, y_lo, y_hi; out: lo, hi, undefined flag.
+   0 ok, 1 undefined, 2 table out of range, 3 not finite, 4 no such function */
+int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table* tabs) {
+  double tab[N1(8 * N_TAB)];
+  const double* arg[N1(DER_SZ_ARG)];
+  double* res[N1(DER_SZ_RES)];
+  cdci_int iw[N1(DER_SZ_IW)];
+  double w[N1(DER_SZ_W)];
+  const double *x_lo = in, *x_hi = in + N_X, *u_lo = in + 2 * N_X, *u_hi = u_lo + N_U;
+  const double *th_lo = u_hi + N_U, *th_hi = th_lo + N_TH, *y = th_hi + N_TH;
+  int i;
+  if (which < 0 || which >= N_DER || DERIVED_FNS[which] == 0) return 4;
+  for (i = 0; i < N_TAB; ++i) {
+    const cdci_table* t = &tabs[i];
+    double lo = t->kind == 0 ? x_lo[t->index] : u_lo[t->index];
+    double hi = t->kind == 0 ? x_hi[t->index] : u_hi[t->index];
+    if (query(t, lo, hi, &tab[8 * i])) return 2;
+  }
+  arg[0] = x_lo; arg[1] = x_hi; arg[2] = u_lo; arg[3] = u_hi; arg[4] = th_lo; arg[5] = th_hi;
+  arg[6] = y; arg[7] = y + 1; arg[8] = tab;
+  res[0] = out; res[1] = out + 1; res[2] = out + 2;
+  DERIVED_FNS[which](arg, res, iw, w, 0);
+  if (out[2] != 0.0) return 1;
+  if (!isfinite(out[0]) || !isfinite(out[1])) return 3;
+  return 0;
+}
 """
 
 
@@ -423,41 +456,67 @@ def compiler() -> tuple[str, str] | None:
     return path, done.stdout.strip()
 
 
-def bounds_function(module: ModuleType) -> Any:
-    """The CasADi Function of a generated module's ``bounds`` (see the module docstring)."""
+_BOX = ("x_lo", "x_hi", "u_lo", "u_hi", "th_lo", "th_hi")
+
+
+def _symbols(module: ModuleType) -> tuple[dict[str, Any], Any, dict[str, tuple[Any, ...]]]:
+    """SX vectors of the box, the packed table queries and the ``tab`` mapping over them."""
     import casadi as ca
 
-    n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
+    sizes = dict.fromkeys(_BOX[:2], len(module.STATES))
+    sizes.update(dict.fromkeys(_BOX[2:4], len(module.INPUTS)))
+    sizes.update(dict.fromkeys(_BOX[4:], len(module.PARAMETERS)))
+    sym = {k: ca.SX.sym(k, size) for k, size in sizes.items()}
     names = list(module.TABLES)
-    iv = CasadiOps()
-    sym = {k: ca.SX.sym(k, size) for k, size in (("x_lo", n), ("x_hi", n), ("u_lo", m))}
-    sym.update({k: ca.SX.sym(k, size) for k, size in (("u_hi", m), ("th_lo", q), ("th_hi", q))})
     tab_sx = ca.SX.sym("tab", 8 * len(names))
     tab = {}
     for k, name in enumerate(names):
         tab[name] = tuple(tab_sx[8 * k + j] for j in range(4))
         tab[f"{name}.at"] = tuple(tab_sx[8 * k + j] for j in range(4, 8))
+    return sym, tab_sx, tab
 
-    def parts(v: Any) -> list[Any]:
-        return [v[i] for i in range(v.shape[0])]
 
-    dlo, dhi = module.bounds(
-        iv,
-        parts(sym["x_lo"]),
-        parts(sym["x_hi"]),
-        parts(sym["u_lo"]),
-        parts(sym["u_hi"]),
-        parts(sym["th_lo"]),
-        parts(sym["th_hi"]),
-        tab,
-    )
+def _parts(v: Any) -> list[Any]:
+    return [v[i] for i in range(v.shape[0])]
+
+
+def bounds_function(module: ModuleType) -> Any:
+    """The CasADi Function of a generated module's ``bounds`` (see the module docstring)."""
+    import casadi as ca
+
+    iv = CasadiOps()
+    sym, tab_sx, tab = _symbols(module)
+    dlo, dhi = module.bounds(iv, *(_parts(sym[k]) for k in _BOX), tab)
     outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi])]
-    ins = [sym[k] for k in ("x_lo", "x_hi", "u_lo", "u_hi", "th_lo", "th_hi")] + [tab_sx]
+    ins = [sym[k] for k in _BOX] + [tab_sx]
     return ca.Function("cdci_bounds", ins, [*outs, iv.undefined_flag()], {"cse": True})
 
 
+def derived_function(module: ModuleType, name: str, index: int) -> Any:
+    """The CasADi Function ``cdci_derived_<index>`` of ``derived_<name>``.
+
+    ``(x_lo[n], x_hi[n], u_lo[m], u_hi[m], th_lo[q], th_hi[q], y_lo, y_hi, tab[8 T])
+    -> (lo, hi, undefined)``, built like :func:`bounds_function`.
+
+    Raises
+    ------
+    GenerationError
+        If the inverse uses an operation that cannot be compiled.
+    """
+    import casadi as ca
+
+    iv = CasadiOps()
+    sym, tab_sx, tab = _symbols(module)
+    y_lo, y_hi = ca.SX.sym("y_lo"), ca.SX.sym("y_hi")
+    fn = getattr(module, f"derived_{name}")
+    lo, hi = fn(iv, *(_parts(sym[k]) for k in _BOX), y_lo, y_hi, tab)
+    ins = [sym[k] for k in _BOX] + [y_lo, y_hi, tab_sx]
+    outs = [ca.SX(lo), ca.SX(hi), iv.undefined_flag()]
+    return ca.Function(f"cdci_derived_{index}", ins, outs, {"cse": True})
+
+
 class CompiledPropagator:
-    """A loaded shared library running one ``propagate`` per C call.
+    """A loaded shared library running one ``propagate`` (or ``derived``) per C call.
 
     Not thread-safe: calls share one pair of input/output buffers.
 
@@ -467,11 +526,24 @@ class CompiledPropagator:
         The loaded library.
     n_states, n_inputs, n_parameters : int
         Dimensions of the model.
+    n_derived : int
+        Number of derived readings (``DERIVED`` entries) of the model.
     """
 
-    def __init__(self, library: Any, n_states: int, n_inputs: int, n_parameters: int) -> None:
+    def __init__(
+        self, library: Any, n_states: int, n_inputs: int, n_parameters: int, n_derived: int = 0
+    ) -> None:
         self.library = library
         self.n, self.m, self.q = n_states, n_inputs, n_parameters
+        derived = library.cdci_derived
+        derived.restype = ctypes.c_int
+        derived.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        self._derived = derived
+        self._din = np.zeros(2 * (self.n + self.m + self.q + 1))
+        self._dout = np.zeros(3)
+        self._din_address = self._din.ctypes.data
+        self._dout_address = self._dout.ctypes.data
+        self.n_derived = n_derived
         fn = library.cdci_propagate
         fn.restype = ctypes.c_int
         fn.argtypes = [
@@ -512,6 +584,34 @@ class CompiledPropagator:
         out = self._out.copy()
         return code, out[:d], out[d : 2 * d], out[2 * d : 2 * d + INFO_SIZE], out[2 * d + 8 :]
 
+    def derived(
+        self, index: int, packed: list[np.ndarray], tables_address: int
+    ) -> tuple[int, float, float]:
+        """Evaluate derived reading ``index`` on the concatenation of ``packed``
+        (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, then [y_lo, y_hi]).
+
+        Returns (code, lo, hi): ``CODE_OK`` with the bounds; otherwise
+        ``CODE_UNDEFINED``, ``CODE_TABLE`` (a table queried beyond its
+        breakpoints), ``CODE_NONFINITE`` or ``DERIVED_NOT_COMPILED`` (the
+        inverse was not compilable), and the caller re-evaluates with numpy.
+        """
+        np.concatenate(packed, out=self._din)
+        code = self._derived(index, self._din_address, self._dout_address, tables_address)
+        lo, hi, _ = self._dout.tolist()
+        return code, lo, hi
+
+
+def _derived_functions(module: ModuleType) -> list[Any]:
+    """The CasADi Function of each derived reading (DERIVED order), None where not compilable."""
+    functions = []
+    for index, name in enumerate(getattr(module, "DERIVED", {})):
+        try:
+            functions.append(derived_function(module, name, index))
+        except GenerationError as err:
+            log.info("derived reading '%s' is not compilable (%s): numpy path", name, err)
+            functions.append(None)
+    return functions
+
 
 def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
     """Compile (or load from the cache) the C path of a generated module.
@@ -547,24 +647,38 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
         except GenerationError as err:
             log.info("bounds are not compilable (%s): propagate runs the Python integrator", err)
             return None
+        derived = _derived_functions(module)
+        compiled = [f for f in derived if f is not None]
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as tmp:
             work = Path(tmp)
             generator = ca.CodeGenerator("cdci_bounds_gen.c", {"with_header": False})
-            generator.add(function)
+            for f in [function, *compiled]:
+                generator.add(f)
             generator.generate(str(work) + os.sep)
             sizes = {
                 "N_X": n,
                 "N_U": m,
                 "N_TH": q,
                 "N_TAB": t,
+                "N_DER": len(derived),
                 "SZ_ARG": function.sz_arg(),
                 "SZ_RES": function.sz_res(),
                 "SZ_IW": function.sz_iw(),
                 "SZ_W": function.sz_w(),
             }
+            for size in ("sz_arg", "sz_res", "sz_iw", "sz_w"):
+                largest = max((getattr(f, size)() for f in compiled), default=0)
+                sizes[f"DER_{size.upper()}"] = largest
             header = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
-            (work / "cdci_driver.c").write_text(header + driver)
+            declarations = "".join(
+                f"int {f.name()}(const double** arg, double** res, cdci_int* iw, double* w, "
+                "int mem);\n"
+                for f in compiled
+            )
+            table = ", ".join("0" if f is None else f.name() for f in derived) or "0"
+            text = driver.replace("@DERIVED_DECLS@", declarations).replace("@DERIVED_FNS@", table)
+            (work / "cdci_driver.c").write_text(header + text)
             tmp_lib = work / "lib.so"
             command = [
                 cc[0],
@@ -585,4 +699,4 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
                 )
             os.replace(tmp_lib, lib_path)
     library = ctypes.CDLL(str(lib_path))
-    return CompiledPropagator(library, n, m, q)
+    return CompiledPropagator(library, n, m, q, len(getattr(module, "DERIVED", {})))

@@ -137,6 +137,7 @@ class Predictor:
         self.state_domain = (dom[:, 0].copy(), dom[:, 1].copy())
         self._derived = dict(getattr(module, "DERIVED", {}))
         self.derived_names = tuple(self._derived)
+        self._derived_index = {name: k for k, name in enumerate(self.derived_names)}
         self.report = tuple(module.REPORT)
         self._iv = NumpyOps()
         self._source = source
@@ -365,6 +366,15 @@ class Predictor:
             )
         prepared = self._prepare_tables(tables)
         arrays, batch = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        if not batch and np.ndim(y_lo) == 0 and np.ndim(y_hi) == 0:
+            propagator = self._propagator()
+            if propagator is not None:
+                reading = np.array([y_lo, y_hi], dtype=np.float64)
+                code, lo, hi = propagator.derived(
+                    self._derived_index[name], [*arrays, reading], self._c_tables_address(prepared)
+                )
+                if code == cpath.CODE_OK:
+                    return np.array(lo), np.array(hi)
         x_lo_a, x_hi_a, u_lo_a, u_hi_a = arrays[:4]
         tab = self._tab(prepared, x_lo_a, x_hi_a, u_lo_a, u_hi_a)
         y_lo = np.broadcast_to(np.asarray(y_lo, np.float64), batch)
@@ -473,6 +483,15 @@ class Predictor:
         hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
         return lo, hi
 
+    def _c_tables_address(self, tables: list[Table]) -> int:
+        """Address of the C description of prepared tables (rebuilt when they change)."""
+        key = tuple(id(t) for t in tables)
+        if self._c_tables is None or self._c_tables[0] != key:
+            # Keeping the tables alive keeps their ids (the key) and arrays valid.
+            c_array = cpath.c_tables(tables, self._table_args)
+            self._c_tables = (key, ctypes.addressof(c_array), c_array, tables)
+        return self._c_tables[1]
+
     def _run_compiled(
         self,
         propagator: cpath.CompiledPropagator,
@@ -485,14 +504,9 @@ class Predictor:
         max_steps: int,
     ) -> np.ndarray:
         """One C call; the widened, clipped result [x_lo, x_hi], or the error it reports."""
-        key = tuple(id(t) for t in tables)
-        if self._c_tables is None or self._c_tables[0] != key:
-            # Keeping the tables alive keeps their ids (the key) and arrays valid.
-            c_array = cpath.c_tables(tables, self._table_args)
-            self._c_tables = (key, ctypes.addressof(c_array), c_array, tables)
         packed = [*arrays, *self.state_domain]
         code, y, _, info, fail_box = propagator.run(
-            t0, t1, packed, self._c_tables[1], rtol, atol, max_steps
+            t0, t1, packed, self._c_tables_address(tables), rtol, atol, max_steps
         )
         if code == cpath.CODE_OK:
             return y
