@@ -328,3 +328,34 @@ def test_a_function_undefined_on_part_of_the_box_is_a_clear_run_time_error(expr,
     module = build(model, tmp_path)
     with pytest.raises(BoundingError, match=name):
         bounds_of(module, model, [0.0, -1.0, 1.0], [0.0, 1.0, 2.0])
+
+
+def test_critical_points_are_not_trusted_across_a_pole(tmp_path):
+    # d/dy (y + 1/y) = 0 at y = +-1 only, yet over [-1, 2] the rate is unbounded.
+    model = single(y + 1 / y)
+    notes = "\n".join(analyze(model).states[0].lower.notes)
+    assert "analytic" not in notes
+    module = build(model, tmp_path)
+    with pytest.raises(BoundingError):
+        bounds_of(module, model, [0.0, -1.0, 0.0], [0.0, 2.0, 0.0])
+    dlo, dhi = bounds_of(module, model, [0.0, 0.5, 0.0], [0.0, 3.0, 0.0])
+    assert 2.0 - 1e-4 <= dlo[0] <= 2.0 and dhi[0] >= 3.0 + 1 / 3  # certified, not exact
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        pytest.param(sp.Abs(y) + y**2, id="abs-kink"),
+        pytest.param(sp.Min(y, 1 - y) * z, id="min-kink"),
+        pytest.param((y**2) ** sp.Rational(1, 3) - y, id="cusp"),
+    ],
+)
+def test_a_kink_or_cusp_is_never_left_to_critical_points(expr, tmp_path):
+    model = single(expr)
+    assert "analytic" not in "\n".join(analyze(model).states[0].lower.notes)
+    module = build(model, tmp_path)
+    fn = sp.lambdify(model.symbols, expr, "numpy")
+    lo, hi = np.array([0.0, -1.0, 0.5]), np.array([0.0, 1.0, 2.0])
+    dlo, dhi = bounds_of(module, model, lo, hi)
+    values = grid_values(model, fn, lo, hi)
+    assert dlo[0] <= values.min() + 1e-12 and dhi[0] >= values.max() - 1e-12

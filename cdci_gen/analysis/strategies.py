@@ -298,8 +298,36 @@ class _Critical:
     top: sp.Expr
 
 
+#: Functions smooth on the whole real line (with +, *, and integer powers >= 0).
+ENTIRE = frozenset({"sin", "cos", "exp", "atan"})
+
+
+def entire_in(g: sp.Expr, t: sp.Symbol) -> bool:
+    """Whether ``g`` is smooth in ``t`` on the whole real line, by construction.
+
+    Only then are its extrema over an interval at the interval's ends or at
+    roots of its derivative: a pole (1/t, tan t), a kink (Abs, Min, Max) or
+    an infinite slope (t**(2/3)) would hide an extremum the roots miss.
+    """
+    if t not in g.free_symbols:
+        return True
+    if g == t:
+        return True
+    if g.is_Add or g.is_Mul:
+        return all(entire_in(arg, t) for arg in g.args)
+    if g.is_Pow:
+        if t in g.exp.free_symbols:
+            return bool(g.base.is_number and g.base.is_positive) and entire_in(g.exp, t)
+        return bool(g.exp.is_Integer and g.exp >= 0) and entire_in(g.base, t)
+    if type(g).__name__ in ENTIRE and len(g.args) == 1:
+        return entire_in(g.args[0], t)
+    return False
+
+
 def _critical_points(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
     """Critical points of ``g`` in t, as run-time locations; None if unknown."""
+    if not entire_in(g, t):
+        return None
     expanded = sp.expand(g)
     a, b = expanded.coeff(sp.cos(t)), expanded.coeff(sp.sin(t))
     rest = sp.expand(expanded - a * sp.cos(t) - b * sp.sin(t))
@@ -365,9 +393,10 @@ class AnalyticCandidates(Strategy):
 
     Symbols in which the expression is affine (second derivative identically
     zero) take their extrema at the vertices of their box; if at most one
-    other symbol remains, each vertex function's extrema over its interval
-    are at the interval's ends or its critical points, found symbolically
-    (periodic families ``c + k T`` resolved at run time). Each candidate is
+    other symbol remains and each vertex function is smooth in it on the
+    whole line (:func:`entire_in`), its extrema over its interval are at the
+    interval's ends or its critical points, found symbolically (periodic
+    families ``c + k T`` resolved at run time). Each candidate is
     evaluated in interval arithmetic: the ends exactly, a critical point over
     a tiny interval around its floating-point location, so that rounding
     never loses the optimum.
