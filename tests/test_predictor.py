@@ -293,6 +293,20 @@ def test_compiled_derived_raises_the_numpy_paths_named_error(railway, change, er
         railway.derived("acceleration", x_lo, x_hi, *FJ, th_lo, th_hi, *a, TRACK)
 
 
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+@pytest.mark.parametrize(
+    ("x_lo", "message"),
+    [
+        pytest.param(np.array([-10.0, 0.2, -0.05]), "'v' is empty", id="lower-above-upper"),
+        pytest.param(np.array([np.nan, 0.0, -0.05]), "'p' is empty or NaN", id="nan-end"),
+    ],
+)
+def test_derived_names_an_empty_or_nan_interval_of_the_box(compile, x_lo, message):
+    pred = load_predictor(RAILWAY, compile=compile)
+    with pytest.raises(BoundingError, match=message):
+        pred.derived("acceleration", x_lo, X_HI, *FJ, THETA, THETA, 0.0, 0.01, TRACK)
+
+
 @needs_cc
 def test_the_compiled_path_is_used_where_a_compiler_exists():
     assert load_predictor(RAILWAY).compiled

@@ -232,6 +232,35 @@ def test_a_state_box_driven_beyond_its_table_names_the_table(compile):
         pred.propagate(0.0, 1.0, x_lo, x_hi, *FJ, THETA, THETA, KINKY)
 
 
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+@pytest.mark.parametrize(
+    ("x_lo", "message"),
+    [
+        pytest.param(np.array([-10.0, 0.2, -0.05]), "'v' is empty", id="lower-above-upper"),
+        pytest.param(np.array([-10.0, 0.0, np.nan]), "'alpha' is empty or NaN", id="nan-end"),
+    ],
+)
+def test_an_empty_or_nan_interval_of_the_box_is_named(compile, x_lo, message):
+    pred = load_predictor(RAILWAY, compile=compile)
+    with pytest.raises(BoundingError, match=message):
+        pred.propagate(0.0, 1.0, x_lo, PAPER_X_HI, *FJ, THETA, THETA, SMOOTH)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)])
+@pytest.mark.parametrize(
+    ("box", "error", "message"),
+    [
+        pytest.param(([-1.0], [2.0], [0.0], [0.5]), BoundingError, "sqrt", id="undefined"),
+        pytest.param(([1.0], [2.0], [0.0], [1.5]), TableError, "'q' queried", id="beyond-table"),
+    ],
+)
+def test_errors_are_named_when_the_box_is_given_as_float_arrays(compile, box, error, message):
+    pred = load_predictor(QUADRATIC, compile=compile)
+    arrays = [np.array(v) for v in (*box, [1.0], [2.0])]
+    with pytest.raises(error, match=message):
+        pred.propagate(0.0, 0.1, *arrays, Q_TABLE)
+
+
 def railway_truth(x0, fj, theta, track, t1):
     m, a, b, c, g = theta
     xs, rs = track["r"]

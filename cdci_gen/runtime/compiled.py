@@ -46,6 +46,7 @@ from cdci_gen.runtime.tables import ABS_SLACK, BLOCK, REL_SLACK, SHORT_LEVELS, T
 log = logging.getLogger(__name__)
 
 CODE_OK, CODE_UNDEFINED, CODE_TABLE, CODE_NONFINITE, CODE_STEPS, CODE_UNDERFLOW = range(6)
+CODE_EMPTY_BOX = 6  # an interval of the given box is empty or NaN (checked before anything)
 DERIVED_NOT_COMPILED = 4  # cdci_derived: no compiled inverse of that index
 INFO_SIZE = 8  # accepted, rejected, evaluations, t at failure, table index, lo, hi, spare
 
@@ -241,6 +242,17 @@ static double max_scaled(const double* v, const double* scale) {
   return m;
 }
 
+/* 1 when every interval of the box in (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi) has
+   lo <= hi (so none is NaN), as the Python path checks */
+static int box_ok(const double* in) {
+  const double *u = in + 2 * N_X, *th = u + 2 * N_U;
+  int i;
+  for (i = 0; i < N_X; ++i) if (!(in[i] <= in[N_X + i])) return 0;
+  for (i = 0; i < N_U; ++i) if (!(u[i] <= u[N_U + i])) return 0;
+  for (i = 0; i < N_TH; ++i) if (!(th[i] <= th[N_TH + i])) return 0;
+  return 1;
+}
+
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
    out: y (2n; on success the widened, clipped result), margin (2n), info (8),
    fail_box (2n) */
@@ -256,6 +268,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
   c.dom_lo = c.th_hi + N_TH; c.dom_hi = c.dom_lo + N_X;
   c.tabs = tabs; c.info = out + 2 * D; c.fail_box = out + 2 * D + 8; c.t = t0;
   for (i = 0; i < 8; ++i) c.info[i] = 0.0;
+  if (!box_ok(in)) return 6;
   for (i = 0; i < D; ++i) { y[i] = in[i]; margin[i] = 0.0; res_y[i] = y[i]; }
   double span = t1 - t0;
   if (span <= 0) return 0;
@@ -369,7 +382,8 @@ typedef int (*cdci_fn)(const double** arg, double** res, cdci_int* iw, double* w
 static const cdci_fn DERIVED_FNS[N1(N_DER)] = {@DERIVED_FNS@};
 
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, y_lo, y_hi; out: lo, hi, undefined flag.
-   0 ok, 1 undefined, 2 table out of range, 3 not finite, 4 no such function */
+   0 ok, 1 undefined, 2 table out of range, 3 not finite, 4 no such function,
+   6 empty or NaN interval in the box */
 int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table* tabs) {
   double tab[N1(8 * N_TAB)];
   const double* arg[N1(DER_SZ_ARG)];
@@ -380,6 +394,7 @@ int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table
   const double *th_lo = u_hi + N_U, *th_hi = th_lo + N_TH, *y = th_hi + N_TH;
   int i;
   if (which < 0 || which >= N_DER || DERIVED_FNS[which] == 0) return 4;
+  if (!box_ok(in)) return 6;
   for (i = 0; i < N_TAB; ++i) {
     const cdci_table* t = &tabs[i];
     double lo = t->kind == 0 ? x_lo[t->index] : u_lo[t->index];
@@ -531,18 +546,16 @@ class CompiledPropagator:
     """
 
     def __init__(
-        self, library: Any, n_states: int, n_inputs: int, n_parameters: int, n_derived: int = 0
+        self,
+        library: Any,
+        n_states: int,
+        n_inputs: int,
+        n_parameters: int,
+        state_domain: tuple[np.ndarray, np.ndarray],
+        n_derived: int = 0,
     ) -> None:
         self.library = library
         self.n, self.m, self.q = n_states, n_inputs, n_parameters
-        derived = library.cdci_derived
-        derived.restype = ctypes.c_int
-        derived.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        self._derived = derived
-        self._din = np.zeros(2 * (self.n + self.m + self.q + 1))
-        self._dout = np.zeros(3)
-        self._din_address = self._din.ctypes.data
-        self._dout_address = self._dout.ctypes.data
         self.n_derived = n_derived
         fn = library.cdci_propagate
         fn.restype = ctypes.c_int
@@ -557,45 +570,71 @@ class CompiledPropagator:
             ctypes.c_longlong,
         ]
         self._fn = fn
-        self._in = np.zeros(4 * self.n + 2 * self.m + 2 * self.q)
+        derived = library.cdci_derived
+        derived.restype = ctypes.c_int
+        derived.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        self._derived = derived
+        box = 2 * (self.n + self.m + self.q)
+        # Inputs [box | dom_lo, dom_hi] and [box | y_lo, y_hi]: the domain is written once.
+        self._in = np.zeros(box + 2 * self.n)
+        self._in[box:] = np.concatenate(state_domain)
+        self._box = self._in[:box]
         self._out = np.zeros(6 * self.n + INFO_SIZE)
+        self._din = np.zeros(box + 2)
+        self._dbox = self._din[:box]
+        self._dout = np.zeros(3)
         self._in_address = self._in.ctypes.data
         self._out_address = self._out.ctypes.data
+        self._din_address = self._din.ctypes.data
+        self._dout_address = self._dout.ctypes.data
 
     def run(
         self,
         t0: float,
         t1: float,
-        packed: list[np.ndarray],
+        box: Any,
         tables_address: int,
         rtol: float,
         atol: float,
         max_steps: int,
-    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Run the driver on the concatenation of ``packed`` (x_lo, x_hi, u_lo,
-        u_hi, th_lo, th_hi, dom_lo, dom_hi) and the address of the ``cdci_table``
-        array; returns (code, y, margin, info, fail_box), copies. On success
-        y is the result, already widened by the margin and clipped to the domain."""
-        np.concatenate(packed, out=self._in)
+    ) -> tuple[int, np.ndarray]:
+        """Run the driver on the box (the concatenation of ``box``: x_lo,
+        x_hi, u_lo, u_hi, th_lo, th_hi, each of its (k,) shape) and the
+        address of the ``cdci_table`` array.
+
+        Returns (code, y), y a copy of shape (2n,): on success the result,
+        already widened by the margin and clipped to the domain. After a
+        failure :meth:`failure` tells where.
+        """
+        np.concatenate(box, out=self._box)
         code = self._fn(
             t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
         )
+        return code, self._out[: 2 * self.n].copy()
+
+    def failure(self) -> tuple[np.ndarray, np.ndarray]:
+        """(info, fail_box) of the last :meth:`run`, copies: info holds the
+        accepted, rejected and evaluation counts, the time of the failure, a
+        failing table's index and interval; fail_box the box [x_lo, x_hi]
+        (2n) on which the bounds were undefined."""
         d = 2 * self.n
-        out = self._out.copy()
-        return code, out[:d], out[d : 2 * d], out[2 * d : 2 * d + INFO_SIZE], out[2 * d + 8 :]
+        return self._out[2 * d : 2 * d + INFO_SIZE].copy(), self._out[2 * d + INFO_SIZE :].copy()
 
     def derived(
-        self, index: int, packed: list[np.ndarray], tables_address: int
+        self, index: int, box: Any, y_lo: float, y_hi: float, tables_address: int
     ) -> tuple[int, float, float]:
-        """Evaluate derived reading ``index`` on the concatenation of ``packed``
-        (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, then [y_lo, y_hi]).
+        """Evaluate derived reading ``index`` on the box (as for :meth:`run`)
+        and the reading interval ``[y_lo, y_hi]``.
 
         Returns (code, lo, hi): ``CODE_OK`` with the bounds; otherwise
         ``CODE_UNDEFINED``, ``CODE_TABLE`` (a table queried beyond its
-        breakpoints), ``CODE_NONFINITE`` or ``DERIVED_NOT_COMPILED`` (the
-        inverse was not compilable), and the caller re-evaluates with numpy.
+        breakpoints), ``CODE_NONFINITE``, ``DERIVED_NOT_COMPILED`` (the
+        inverse was not compilable) or ``CODE_EMPTY_BOX``, and the caller
+        re-evaluates with numpy.
         """
-        np.concatenate(packed, out=self._din)
+        np.concatenate(box, out=self._dbox)
+        self._din[-2] = y_lo
+        self._din[-1] = y_hi
         code = self._derived(index, self._din_address, self._dout_address, tables_address)
         lo, hi, _ = self._dout.tolist()
         return code, lo, hi
@@ -699,4 +738,7 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
                 )
             os.replace(tmp_lib, lib_path)
     library = ctypes.CDLL(str(lib_path))
-    return CompiledPropagator(library, n, m, q, len(getattr(module, "DERIVED", {})))
+    domain = np.array(module.STATE_DOMAIN, dtype=np.float64).reshape(n, 2)
+    return CompiledPropagator(
+        library, n, m, q, (domain[:, 0], domain[:, 1]), len(getattr(module, "DERIVED", {}))
+    )

@@ -47,6 +47,7 @@ REQUIRED = (
 # A (breakpoints, values) pair is recognised again by identity plus this many
 # sampled entries, so a long track is preprocessed once, not per call.
 _FINGERPRINT_SAMPLES = 32
+_FLOAT = np.dtype(np.float64)
 
 
 def load_predictor(path: str | Path, *, compile: bool | None = None) -> Predictor:
@@ -267,6 +268,17 @@ class Predictor:
                 )
         return arrays, batch
 
+    def _plain(self, box: tuple[Any, ...]) -> bool:
+        """True for an unbatched box of float64 arrays of their (k,) shapes.
+
+        The compiled path takes such a box as it is (it checks lo <= hi
+        itself); anything else goes through :meth:`_arrays`.
+        """
+        for value, shape in zip(box, self._shapes, strict=True):
+            if type(value) is not np.ndarray or value.shape != shape or value.dtype != _FLOAT:
+                return False
+        return True
+
     def _tab(self, tables: list[Table], x_lo, x_hi, u_lo, u_hi) -> dict[str, tuple]:
         tab = {}
         for name, table, (kind, index) in zip(self.tables, tables, self._table_args, strict=True):
@@ -365,16 +377,16 @@ class Predictor:
                 f"(it has: {', '.join(self.derived_names) or 'none'})"
             )
         prepared = self._prepare_tables(tables)
-        arrays, batch = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
-        if not batch and np.ndim(y_lo) == 0 and np.ndim(y_hi) == 0:
+        box = (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        if self._plain(box) and _is_real(y_lo) and _is_real(y_hi):
             propagator = self._propagator()
             if propagator is not None:
-                reading = np.array([y_lo, y_hi], dtype=np.float64)
                 code, lo, hi = propagator.derived(
-                    self._derived_index[name], [*arrays, reading], self._c_tables_address(prepared)
+                    self._derived_index[name], box, y_lo, y_hi, self._c_tables_address(prepared)
                 )
                 if code == cpath.CODE_OK:
                     return np.array(lo), np.array(hi)
+        arrays, batch = self._arrays(*box)
         x_lo_a, x_hi_a, u_lo_a, u_hi_a = arrays[:4]
         tab = self._tab(prepared, x_lo_a, x_hi_a, u_lo_a, u_hi_a)
         y_lo = np.broadcast_to(np.asarray(y_lo, np.float64), batch)
@@ -444,7 +456,17 @@ class Predictor:
         if not t1 >= t0:
             raise BoundingError(f"propagate needs t1 >= t0, got t0 = {t0!r}, t1 = {t1!r}")
         prepared = self._prepare_tables(tables)
-        arrays, batch = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        box = (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        if self._plain(box):
+            propagator = self._propagator()
+            if propagator is not None:
+                code, y = propagator.run(
+                    t0, t1, box, self._c_tables_address(prepared), rtol, atol, max_steps
+                )
+                if code == cpath.CODE_OK:
+                    n = len(self.states)
+                    return y[:n], y[n:]
+        arrays, batch = self._arrays(*box)
         if batch:
             rows = [
                 self._propagate_one(t0, t1, [a[k] for a in arrays], prepared, rtol, atol, max_steps)
@@ -504,14 +526,18 @@ class Predictor:
         max_steps: int,
     ) -> np.ndarray:
         """One C call; the widened, clipped result [x_lo, x_hi], or the error it reports."""
-        packed = [*arrays, *self.state_domain]
-        code, y, _, info, fail_box = propagator.run(
-            t0, t1, packed, self._c_tables_address(tables), rtol, atol, max_steps
+        code, y = propagator.run(
+            t0, t1, arrays, self._c_tables_address(tables), rtol, atol, max_steps
         )
         if code == cpath.CODE_OK:
             return y
         n = len(self.states)
+        info, fail_box = propagator.failure()
         t_fail = info[3]
+        if code == cpath.CODE_EMPTY_BOX:
+            raise BoundingError(
+                f"an interval of the box given to model '{self._module.MODEL}' is empty or NaN"
+            )
         if code == cpath.CODE_UNDEFINED:
             box = [fail_box[:n], fail_box[n:], *arrays[2:]]
             self._evaluate(tables, box)
@@ -537,6 +563,13 @@ class Predictor:
             f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} (the bounds "
             "blow up, or the bound dynamics are too stiff or discontinuous)"
         )
+
+
+def _is_real(value: Any) -> bool:
+    """A plain real scalar (Python or numpy float or int, not bool)."""
+    return isinstance(value, float | np.floating) or (
+        isinstance(value, int | np.integer) and not isinstance(value, bool)
+    )
 
 
 def _fingerprint(breakpoints: Any, values: Any, sample: np.ndarray) -> tuple[Any, ...]:
