@@ -156,9 +156,16 @@ class _NumpyBackend:
         return lo, hi
 
     def hull_of(self, values: list) -> Interval:
-        lo, hi = values[0], values[0]
-        for v in values[1:]:
-            lo, hi = np.minimum(lo, v), np.maximum(hi, v)
+        if len(values) == 1:
+            return values[0], values[0]
+        lo, hi = np.minimum(values[0], values[1]), np.maximum(values[0], values[1])
+        for v in values[2:]:
+            if lo.ndim and lo.shape == np.shape(v):
+                # in place on the fresh arrays: a batch allocates two, not 2 k
+                np.minimum(lo, v, out=lo)
+                np.maximum(hi, v, out=hi)
+            else:
+                lo, hi = np.minimum(lo, v), np.maximum(hi, v)
         return lo, hi
 
     def down_exact(self, x: Any) -> Any:
