@@ -95,3 +95,14 @@ def test_level_outside_1_n_is_an_error(k):
 def test_empty_input_is_an_error():
     with pytest.raises(ConfidenceError, match="x2 is the empty interval"):
         relaxed_intersections([CI(0, 1, 0.9), CI(0, 1, 0.9) & CI(2, 3, 0.9)])
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_a_positive_tail_that_underflows_is_never_rounded_to_zero(k):
+    risks = [1e-200, 1e-200, 1e-200]
+    assert at_least_risk(risks, k) > 0.0
+    assert relaxed_intersection([CI.from_risk(0.0, 1.0, r) for r in risks], k).risk > 0.0
+
+
+def test_a_tail_needing_a_certain_interval_to_miss_is_zero():
+    assert at_least_risk([1e-200, 0.0], 1) == 0.0

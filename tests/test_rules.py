@@ -17,6 +17,7 @@ from cdci_gen.algebra.rules import (
     miss_patterns,
     parse,
     pattern_probabilities,
+    pattern_probabilities_python,
     rule_risk,
 )
 from cdci_gen.errors import ConfidenceError
@@ -186,3 +187,34 @@ def test_evaluate_rejects_an_unknown_risk_rule():
 
 def test_at_least_node_text():
     assert str(AtLeast(2, (Leaf(0), Leaf(1), Leaf(2)))) == "at_least(2, x1, x2, x3)"
+
+
+UNDERFLOWING_RISK = 1e-200  # two of them: the product 1e-400 is below the smallest float
+
+
+@pytest.mark.parametrize(
+    "compute",
+    [
+        pytest.param(lambda: exact_risk(parse("x1 | x2"), [UNDERFLOWING_RISK] * 2), id="exact"),
+        pytest.param(lambda: rule_risk(parse("x1 | x2"), [UNDERFLOWING_RISK] * 2), id="rule"),
+        pytest.param(
+            lambda: evaluate(parse("x1 | x2"), [CI.from_risk(0, 1, UNDERFLOWING_RISK)] * 2).risk,
+            id="evaluate",
+        ),
+        pytest.param(
+            lambda: evaluate(
+                parse("at_least(1, x1, x2)"), [CI.from_risk(0, 1, UNDERFLOWING_RISK)] * 2
+            ).risk,
+            id="evaluate-at-least",
+        ),
+    ],
+)
+def test_a_positive_risk_that_underflows_is_never_rounded_to_zero(compute):
+    assert compute() > 0.0
+
+
+@pytest.mark.parametrize("compute", [pattern_probabilities, pattern_probabilities_python])
+def test_a_pattern_of_positive_probability_never_rounds_to_zero(compute):
+    probs = list(compute([UNDERFLOWING_RISK, UNDERFLOWING_RISK, 0.5]))
+    assert all(p > 0.0 for p in probs)
+    assert list(compute([0.0, 0.5]))[1] == 0.0  # a certain input never misses: exactly 0

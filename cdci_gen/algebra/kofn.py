@@ -22,6 +22,8 @@ from cdci_gen.errors import ConfidenceError
 
 __all__ = ["at_least_risk", "relaxed_intersection", "relaxed_intersections"]
 
+_TINY = math.ulp(0.0)
+
 
 def at_least_risk(risks: Sequence[float], k: int) -> float:
     """Risk that fewer than ``k`` of independent intervals hold the truth.
@@ -38,7 +40,8 @@ def at_least_risk(risks: Sequence[float], k: int) -> float:
     float
         ``P(#misses >= n - k + 1)`` for independent misses of probability
         ``r_i``: a sum of non-negative Poisson-binomial terms, so tiny risks
-        keep full precision.
+        keep full precision; a positive tail that underflows is returned as
+        the smallest positive float, never 0.
     """
     n = len(risks)
     _check_level(k, n)
@@ -49,7 +52,10 @@ def at_least_risk(risks: Sequence[float], k: int) -> float:
         nxt.extend(q * misses[j] + r * misses[j - 1] for j in range(1, len(misses)))
         nxt.append(r * misses[-1])
         misses = nxt
-    return math.fsum(misses[n - k + 1 :])
+    risk = math.fsum(misses[n - k + 1 :])
+    if risk == 0.0 and sum(1 for r in risks if r > 0.0) >= n - k + 1:
+        return _TINY
+    return risk
 
 
 def relaxed_levels(

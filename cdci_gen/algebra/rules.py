@@ -33,6 +33,8 @@ from cdci_gen.algebra.interval import CI, and_risk, or_risk
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.errors import ConfidenceError
 
+_TINY = math.ulp(0.0)
+
 __all__ = [
     "AtLeast",
     "Expr",
@@ -207,10 +209,17 @@ def pattern_probabilities(risks: Sequence[float]) -> np.ndarray:
     """Probability of each miss pattern of independent inputs, shape ``(2^m,)``.
 
     Row order as in :func:`miss_patterns`; each entry is a product of
-    ``r_i`` and ``1 - r_i``, so tiny risks keep their precision.
+    ``r_i`` and ``1 - r_i``, so tiny risks keep their precision. A product
+    of positive factors that underflows is kept at the smallest positive
+    float (an upper bound of it), never 0.
     """
     r = np.asarray(risks, dtype=float)
-    return np.prod(np.where(miss_patterns(len(r)), r, 1.0 - r), axis=1)
+    factors = np.where(miss_patterns(len(r)), r, 1.0 - r)
+    probs = np.prod(factors, axis=1)
+    lost = probs == 0.0
+    if lost.any():
+        probs[lost & (factors > 0.0).all(axis=1)] = _TINY
+    return probs
 
 
 def pattern_probabilities_python(risks: Sequence[float]) -> list[float]:
@@ -219,6 +228,8 @@ def pattern_probabilities_python(risks: Sequence[float]) -> list[float]:
     for r in risks:
         q = 1.0 - r
         probs = [p * q for p in probs] + [p * r for p in probs]
+    if 0.0 in probs:
+        return pattern_probabilities(risks).tolist()
     return probs
 
 
