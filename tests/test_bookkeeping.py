@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
+from cdci_gen import CI, ObjectiveUnreachable, best_combination
+from cdci_gen.algebra import candidate_table, eligible_candidates
 from cdci_gen.observer.bookkeeping import (
     MAX_EXACT_INPUTS,
     all_fail,
@@ -86,3 +89,24 @@ def test_footprint_is_unknown_beyond_the_enumerated_sizes():
 def test_a_certain_fresh_input_makes_a_union_certain():
     assert fresh_risk(all_fail(2), [1.0, 0.0], [True, False]) == 0.0
     assert math.isclose(fresh_risk(all_fail(3), [1.0, 0.1, 0.2], [True, False, False]), 0.02)
+
+
+@pytest.mark.parametrize("selection", ["aware", "paper"])
+def test_the_family_bookkept_is_the_one_best_combination_chose_from(selection):
+    """One computation of the family for both (numpy and Python sums may differ by an ulp)."""
+    rng = random.Random(9)
+    for _ in range(300):
+        n = rng.randint(2, 5)
+        risks = tuple(10 ** rng.uniform(-6, -1) for _ in range(n))
+        objective = rng.choice([0.99, 0.999, 1 - 1e-4, 1 - 1e-6, 1 - 1e-8])
+        table = candidate_table(n, "paper")
+        members = eligible_candidates(risks, objective, selection=selection)
+        expected = table.fails[list(members)].any(axis=0)
+        assert (family_failure(risks, objective, selection) == expected).all()
+        intervals = [CI.from_risk(-1.0 - k, 1.0 + k, r) for k, r in enumerate(risks)]
+        try:
+            _, expression = best_combination(intervals, objective, selection=selection)
+        except ObjectiveUnreachable:
+            assert members == ()
+            continue
+        assert table.texts.index(expression) in members

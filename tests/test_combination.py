@@ -135,8 +135,36 @@ def test_a_risk_one_confidence_ulp_above_the_objective_does_not_meet_it():
         best_combination([CI.from_risk(0.0, 1.0, risk)], OBJECTIVE_PV)
 
 
-def test_objective_threshold_is_half_an_ulp_above_the_objective_risk():
-    assert objective_threshold(0.75) == 0.25 + math.ulp(0.75) / 2
+@pytest.mark.parametrize(
+    ("objective", "written_risk"),
+    [
+        pytest.param(0.75, 0.25, id="0.75"),
+        pytest.param(0.9999, 1e-4, id="0.9999"),
+        pytest.param(1 - 1e-6, 1e-6, id="1-1e-6"),
+        pytest.param(1 - 1e-16, 1e-16, id="1-1e-16"),
+    ],
+)
+def test_objective_threshold_is_a_few_ulps_above_the_written_objectives_risk(
+    objective, written_risk
+):
+    """The objective's risk is 1 - repr(b) in decimal; the tolerance is relative to it."""
+    threshold = objective_threshold(objective)
+    assert written_risk <= threshold <= written_risk * (1 + 8 * 2**-52)
+
+
+@pytest.mark.parametrize(
+    ("objective", "risk"),
+    [
+        pytest.param(1 - 1e-16, 1.6e-16, id="1-1e-16"),
+        pytest.param(1 - 2e-16, 2.7e-16, id="1-2e-16"),
+        pytest.param(1 - 3e-16, 3.5e-16, id="1-3e-16"),
+    ],
+)
+def test_near_one_a_risk_well_above_the_objectives_is_refused(objective, risk):
+    """Half an ulp of b near 1 would admit risks up to 1.5 times the objective's (t2)."""
+    assert not meets_objective(risk, objective)
+    with pytest.raises(ObjectiveUnreachable):
+        best_combination([CI.from_risk(0.0, 1.0, risk)], objective)
 
 
 def test_unreachable_objective_says_what_is_reachable():
@@ -351,3 +379,18 @@ def test_extended_search_is_never_wider_than_the_papers_up_to_six_inputs(n):
         extended, _ = best_combination(intervals, objective, search="extended")
         assert extended.width <= paper.width
         assert extended.risk <= objective_threshold(objective)
+
+
+@pytest.mark.parametrize(
+    ("n", "risk", "search"),
+    [
+        pytest.param(7, 1e-50, "extended", id="extended-7"),
+        pytest.param(6, 1e-60, "extended", id="extended-6"),
+        pytest.param(6, 1e-60, "paper", id="paper-6"),
+    ],
+)
+def test_a_combination_whose_risk_underflows_is_never_reported_at_zero(n, risk, search):
+    intervals = [CI.from_risk(0.0, 1.0, risk) for _ in range(n)]
+    for selection in ("paper", "aware"):
+        ci, _ = best_combination(intervals, 0.9, search=search, selection=selection)
+        assert ci.risk > 0.0

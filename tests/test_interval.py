@@ -1,12 +1,16 @@
 """Specification of cdci_gen.algebra.interval: CI and the rules (9)-(12)."""
 
 import math
+import random
+import re
+from fractions import Fraction
 
 import numpy as np
 import pytest
 
 from cdci_gen import CI, CdciError, intersect_dependent, union_dependent
 from cdci_gen.algebra import joint_risk_dependent, joint_risk_independent
+from cdci_gen.algebra.interval import and_risk, or_risk
 from cdci_gen.errors import ConfidenceError
 
 SENSOR_RISK = 1e-4  # railway sensors and initial box: 1 - 1e-4 (PAPER-NOTES §5-6)
@@ -32,7 +36,8 @@ def test_union_of_five_sensor_intervals_prints_its_risk_1e_20():
     ci = CI.from_risk(0.0, 1.0, SENSOR_RISK)
     union = ci | ci | ci | ci | ci
     assert union.risk == pytest.approx(1e-20, rel=1e-14)
-    assert "risk=1.0000000000000001e-20" in repr(union)
+    assert Fraction(union.risk) >= Fraction(SENSOR_RISK) ** 5  # rounded up, never below
+    assert re.search(r"risk=1\.00000000000000\d*e-20\)", repr(union))
 
 
 def test_width():
@@ -200,3 +205,30 @@ def test_joint_risk_dependent_is_the_capped_sum():
 def test_joint_risk_rejects_a_risk_outside_0_1(joint):
     with pytest.raises(ConfidenceError, match="risk 1.5"):
         joint([0.1, 1.5])
+
+
+@pytest.mark.parametrize(
+    ("rule", "exact"),
+    [
+        pytest.param(and_risk, lambda a, b: a + b - a * b, id="and-eq9"),
+        pytest.param(or_risk, lambda a, b: a * b, id="or-eq10"),
+        pytest.param(
+            lambda a, b: intersect_dependent(CI.from_risk(0, 1, a), CI.from_risk(0, 1, b)).risk,
+            lambda a, b: min(Fraction(1), a + b),
+            id="dependent-eq11",
+        ),
+    ],
+)
+def test_a_rule_is_rounded_up_never_reported_below_its_exact_value(rule, exact):
+    """Round to nearest three times can land 2.5e-16 (relative) below the rule (t8)."""
+    rng = random.Random(0)
+    for _ in range(20000):
+        a, b = 10 ** rng.uniform(-8, -1), 10 ** rng.uniform(-8, -1)
+        got = Fraction(rule(a, b))
+        want = exact(Fraction(a), Fraction(b))
+        assert want <= got <= want * (1 + Fraction(2) ** -48)
+
+
+def test_a_subnormal_union_is_stepped_up_never_down():
+    a, b = 3e-160, 7e-160  # product 2.1e-319, subnormal
+    assert Fraction(or_risk(a, b)) >= Fraction(a) * Fraction(b)

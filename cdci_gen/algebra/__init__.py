@@ -13,6 +13,7 @@ Imports numpy only (never sympy).
 from cdci_gen.algebra.combination import (
     best_combination,
     candidate_table,
+    eligible_candidates,
     meets_objective,
     objective_threshold,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "at_least_risk",
     "best_combination",
     "candidate_table",
+    "eligible_candidates",
     "evaluate",
     "exact_risk",
     "intersect_dependent",

@@ -22,29 +22,37 @@ intersections ``at_least(k, x1..xn)`` (:mod:`cdci_gen.algebra.kofn`); from
 n = 7 on it keeps the paper's chains over subsets of at most 3 inputs only,
 so it stays fast where the full enumeration explodes.
 
-Reaching the objective. The objective is a float confidence ``b``; the real
-objective it stands for is anywhere within half a unit in the last place of
-``b`` (0.9999 is ``1 - 1e-4`` only up to ``9e-18``, a relative error of
-``1e-13`` on its risk). A risk ``r`` reaches ``b`` when
+Reaching the objective. The objective is a float confidence ``b``; the
+objective it stands for is the decimal the user wrote, which is the shortest
+decimal that reads back as ``b`` (``repr(b)``: ``0.9999`` and ``1 - 1e-4``
+are the one double whose ``repr`` is ``"0.9999"``). Its risk ``rho`` is
+``1 - repr(b)`` computed in decimal (``1e-4``, not the double ``1 - b``,
+which is ``1.1e-17`` below it), rounded to the nearest float; a risk ``r``
+reaches ``b`` when
 
-    r <= (1 - b) + ulp(b) / 2,
+    r <= rho * (1 + 4 eps),
 
-i.e. when ``1 - r`` rounds to ``b`` or above. The 1 - 1e-4 railway sensor
-thus meets the objective 0.9999. Reported risks are never altered by this
-allowance.
+a tolerance relative to the objective's own risk (``eps = 2**-52``) that
+absorbs the rounding of ``rho`` and of the risk rules. The 1 - 1e-4 railway
+sensor thus meets 0.9999, while near 1 no risk above the objective's by more
+than a few ulps is accepted (``1 - 1e-16`` admits ``1e-16 (1 + 9e-16)``, not
+``1.5e-16`` as half an ulp of ``b`` would). Reported risks are never
+altered by this allowance.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from decimal import Decimal
 from functools import cache, cached_property, lru_cache
 from itertools import combinations
 
 import numpy as np
 
-from cdci_gen.algebra.interval import CI, and_risk, or_risk
+from cdci_gen.algebra.interval import CI, ROUND_UP, and_risk, or_risk
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.algebra.rules import (
     AtLeast,
@@ -67,6 +75,7 @@ __all__ = [
     "CandidateTable",
     "best_combination",
     "candidate_table",
+    "eligible_candidates",
     "meets_objective",
     "objective_threshold",
 ]
@@ -86,7 +95,7 @@ EXTENDED_CHAIN_SIZE = 3
 PYTHON_MAX_N = 4
 """Up to this n a call is evaluated in pure Python (faster than numpy there)."""
 
-_TINY = math.ulp(0.0)
+_MIN_NORMAL = sys.float_info.min
 
 
 def objective_threshold(objective: float) -> float:
@@ -100,8 +109,9 @@ def objective_threshold(objective: float) -> float:
     Returns
     -------
     float
-        ``(1 - objective) + ulp(objective) / 2``: a risk reaches the objective
-        when it is at most this (see the module notes).
+        ``rho (1 + 4 eps)``, ``rho`` the risk ``1 - repr(objective)``
+        computed in decimal: a risk reaches the objective when it is at most
+        this (see the module notes).
 
     Raises
     ------
@@ -114,7 +124,15 @@ def objective_threshold(objective: float) -> float:
         raise ConfidenceError(f"objective={objective!r} is not a number") from None
     if not 0.0 < b < 1.0:
         raise ConfidenceError(f"objective={b!r} is outside (0, 1)")
-    return (1.0 - b) + math.ulp(b) / 2
+    return _threshold(b)
+
+
+_OBJECTIVE_TOLERANCE = 1.0 + 4.0 * sys.float_info.epsilon
+
+
+@lru_cache(maxsize=1024)
+def _threshold(objective: float) -> float:
+    return float(Decimal(1) - Decimal(repr(objective))) * _OBJECTIVE_TOLERANCE
 
 
 def meets_objective(risk: float, objective: float) -> bool:
@@ -205,12 +223,16 @@ class CandidateTable:
         r = r_in[self.first]
         for and_rows, and_inputs, or_rows, or_inputs in self.steps:
             acc = r[and_rows]
-            r[and_rows] = acc + r_in[and_inputs] * (1.0 - acc)
+            r[and_rows] = np.minimum((acc + r_in[and_inputs] * (1.0 - acc)) * ROUND_UP, 1.0)
             acc = r[or_rows]
             x = r_in[or_inputs]
             prod = acc * x
-            prod[(prod == 0.0) & (acc > 0.0) & (x > 0.0)] = _TINY
-            r[or_rows] = prod
+            small = prod < _MIN_NORMAL
+            up = np.minimum(prod * ROUND_UP, 1.0)
+            if small.any():
+                step = small & (acc > 0.0) & (x > 0.0)
+                up[step] = np.nextafter(prod[step], 1.0)
+            r[or_rows] = up
         tail = [at_least_risk(list(risks), k) for k in self.levels]
         return np.concatenate([r, np.asarray(tail, dtype=float)])
 
@@ -417,6 +439,39 @@ def _plan_python(
     chosen.sort(key=lambda c: (own[c], sizes[c], c))
     reported = [own[c] for c in chosen] if joint is None else [joint] * len(chosen)
     return _Plan(tuple(chosen), np.array(chosen, dtype=np.intp), tuple(reported))
+
+
+def eligible_candidates(
+    risks: Sequence[float],
+    objective: float,
+    *,
+    selection: str = "paper",
+    search: str = "paper",
+) -> tuple[int, ...]:
+    """The candidates :func:`best_combination` may report, for inputs of these risks.
+
+    The one computation of the rule's family (the confidence bookkeeping of
+    the observer uses it, so it describes exactly the family the search
+    chose from).
+
+    Parameters
+    ----------
+    risks : sequence of float
+        The independent inputs' risks, ``x1, x2, ...``.
+    objective, selection, search
+        As for :func:`best_combination`.
+
+    Returns
+    -------
+    tuple of int
+        Indices into ``candidate_table(len(risks), search)``, in the order
+        of preference; empty when the objective is unreachable.
+    """
+    if selection not in ("paper", "aware"):
+        raise ConfidenceError(f"selection={selection!r} is neither 'paper' nor 'aware'")
+    threshold = objective_threshold(objective)
+    plan = _plan(len(risks), search, selection, tuple(float(r) for r in risks), threshold)
+    return plan.order if isinstance(plan, _Plan) else ()
 
 
 def best_combination(

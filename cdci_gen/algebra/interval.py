@@ -16,10 +16,12 @@ operation                  risk of the result               paper
 ``union_dependent``        ``min(r1, r2)``                  (12) ``b >= max(b1, b2)``
 =========================  ==============================  =========================
 
-Each result is rounded to nearest once per operation (relative error at most
-one half unit in the last place of the risk). A product of positive risks
-that underflows is kept at the smallest positive float instead of 0, so a
-risk is never rounded to zero.
+Each rule's result is rounded to nearest then multiplied by :data:`ROUND_UP`
+(``1 + 2**-50``), more than the combined error of its (at most three)
+roundings, so a reported risk is never below the exact rule (``and_risk``,
+``or_risk``, ``intersect_dependent``; a subnormal product is stepped up by
+one ulp instead). A product of positive risks that underflows is kept at the
+smallest positive float instead of 0, so a risk is never rounded to zero.
 
 A union is the convex hull of its operands (paper section 2: ``[2, 3] | [4,
 5]`` is ``[2, 5]``). An intersection of disjoint operands is the explicit
@@ -36,6 +38,7 @@ discards any combination in which an intersection is empty; see
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Iterable
 from typing import Any
 
@@ -53,27 +56,42 @@ __all__ = [
     "union_dependent",
 ]
 
-_TINY = math.ulp(0.0)
+ROUND_UP = 1.0 + 4.0 * sys.float_info.epsilon
+"""``1 + 2**-50``: a result of at most three round-to-nearest operations on
+non-negative terms, times this (rounded to nearest), is at least the exact
+value (their relative error is below ``3 * 2**-53``; this adds at least
+``7 * 2**-53``)."""
+
+_MIN_NORMAL = sys.float_info.min
 
 
 def and_risk(r1: float, r2: float) -> float:
-    """Risk of the intersection of two independent intervals (eq. 9).
+    """Risk of the intersection of two independent intervals (eq. 9), rounded up.
 
     ``1 - (1 - r1)(1 - r2)`` rewritten as ``r1 + r2 (1 - r1)``: a sum of two
-    non-negative terms, so risks of 1e-15 and below keep full precision.
+    non-negative terms, so risks of 1e-15 and below keep full precision; the
+    result times :data:`ROUND_UP` (at most 1) is never below the exact rule.
+    (A subnormal result needs no step: both risks are then subnormal, and
+    the sum is exact and above the rule.)
     """
-    return r1 + r2 * (1.0 - r1)
+    r = (r1 + r2 * (1.0 - r1)) * ROUND_UP
+    return r if r < 1.0 else 1.0
 
 
 def or_risk(r1: float, r2: float) -> float:
-    """Risk of the union (hull) of two independent intervals (eq. 10): ``r1 r2``.
+    """Risk of the union (hull) of two independent intervals (eq. 10): ``r1 r2``, rounded up.
 
-    A product of positive risks that underflows to 0 is returned as the
-    smallest positive float, an upper bound of the true product.
+    A product of positive risks below the normal range (0 included) is
+    stepped up by one ulp (the smallest positive float for an underflow to
+    0), an upper bound of the true product; a normal one is times
+    :data:`ROUND_UP`.
     """
     r = r1 * r2
-    if r == 0.0 and r1 > 0.0 and r2 > 0.0:
-        return _TINY
+    if r >= _MIN_NORMAL:
+        r *= ROUND_UP
+        return r if r < 1.0 else 1.0
+    if r1 > 0.0 and r2 > 0.0:
+        return math.nextafter(r, 1.0)
     return r
 
 
@@ -285,7 +303,7 @@ def intersect_dependent(a: CI, b: CI) -> CI:
     the events "a holds the truth" and "b holds the truth".
     """
     a, b = _ci(a), _ci(b)
-    return _intersect(a, b, min(1.0, a._risk + b._risk))
+    return _intersect(a, b, min(1.0, (a._risk + b._risk) * ROUND_UP))
 
 
 def union_dependent(a: CI, b: CI) -> CI:

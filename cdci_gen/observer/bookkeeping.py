@@ -38,9 +38,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from cdci_gen.algebra import candidate_table, objective_threshold
+from cdci_gen.algebra import candidate_table, eligible_candidates
 from cdci_gen.algebra.rules import pattern_probabilities
-from cdci_gen.algebra.selection import eligible_family
 
 PAST = "past"
 """The support tag of everything observed before the current instant."""
@@ -129,11 +128,12 @@ def family_failure(
 ) -> np.ndarray | None:
     """Failure truth table of "some candidate the rule may select fails".
 
-    For ``selection="aware"`` the family is the algebra's eligible family
-    (:func:`cdci_gen.algebra.selection.eligible_family`); for ``"paper"`` it
-    is every candidate whose own risk reaches the objective, among which the
-    paper's rule picks by width. Whichever member the data select, its
-    failure lies inside the returned event.
+    The family is the one ``best_combination`` chose from
+    (:func:`cdci_gen.algebra.eligible_candidates`, the same computation):
+    for ``selection="aware"`` the eligible family, for ``"paper"`` every
+    candidate whose own risk reaches the objective, among which the paper's
+    rule picks by width. Whichever member the data select, its failure lies
+    inside the returned event.
 
     Parameters
     ----------
@@ -159,12 +159,7 @@ def family_failure(
 @lru_cache(maxsize=4096)
 def _family_failure(risks: tuple[float, ...], objective: float, selection: str) -> np.ndarray:
     table = candidate_table(len(risks), "paper")
-    own = table.risks(risks)
-    threshold = objective_threshold(objective)
-    if selection == "aware":
-        members, _ = eligible_family(own, table.fails, pattern_probabilities(risks), threshold)
-    else:
-        members = own <= threshold
+    members = np.asarray(eligible_candidates(risks, objective, selection=selection), dtype=np.intp)
     failure = table.fails[members].any(axis=0)
     failure.setflags(write=False)
     return failure
