@@ -137,6 +137,19 @@ SUPPORTED = frozenset(
 )
 
 
+def real(expr: sp.Expr) -> sp.Expr:
+    """``expr`` read over the reals: every model quantity is real.
+
+    sympy rewrites, e.g., Abs(exp(x)) as exp(re(x)) for symbols without
+    assumptions; ``re``, ``im`` and ``conjugate`` of real values simplify away.
+    """
+    return (
+        expr.replace(sp.re, lambda a: a)
+        .replace(sp.im, lambda a: sp.Integer(0))
+        .replace(sp.conjugate, lambda a: a)
+    )
+
+
 def _check_functions(expr: sp.Expr, where: str) -> None:
     for call in sorted(expr.atoms(sp.Function), key=sp.default_sort_key):
         if isinstance(call, AppliedUndef):
@@ -166,18 +179,19 @@ def analyze(model: Model) -> Analysis:
     GenerationError
         If an expression holds a function no strategy can bound (named).
     """
-    for state, rhs in zip(model.states, model.rhs, strict=True):
+    rates = [real(rhs) for rhs in model.rhs]
+    for state, rhs in zip(model.states, rates, strict=True):
         _check_functions(rhs, f"rhs of '{state}'")
     for item in model.derived:
-        _check_functions(item.inverse, f"inverse of derived '{item.name}'")
+        _check_functions(real(item.inverse), f"inverse of derived '{item.name}'")
     states = []
-    for state, rhs in zip(model.states, model.rhs, strict=True):
+    for state, rhs in zip(model.states, rates, strict=True):
         lower = _side(model, rhs, state, "lo")
         upper = _side(model, rhs, state, "hi")
         states.append(StateBounds(state.name, lower, upper))
     derived = []
     for item in model.derived:
-        problem, ctx, mixed = _problem(model, item.inverse, None, "lo", extra=(item.reading,))
+        problem, ctx, mixed = _problem(model, real(item.inverse), None, "lo", extra=(item.reading,))
         bound = ctx.derive(problem)
         derived.append(
             DerivedBound(
