@@ -10,6 +10,8 @@ Prints, each with its target and a baseline measured in the same run:
 3. ``propagate`` over 1 s of simulated time (target under 0.1 ms for the
    railway on the compiled path), against a plain numpy RK4 loop (100 fixed
    steps) on the same bound system, and the Python Dormand-Prince path;
+   then one unbatched ``derived`` call (the railway's slope from an
+   acceleration: the observer's per-instant call), compiled against numpy;
 4. the vessel's tightness table: mean width of the x and y bound rates
    (upper rate minus lower rate) over random boxes, for the exact method
    (the generated analytic candidates), the paper's decoupled split
@@ -171,6 +173,24 @@ def propagate(repeat: int, tables) -> None:
     t_v = per_call(repeat, 500, lambda: vessel.propagate(0.0, 1.0, v_lo, v_hi, *v_args))
     path = "compiled" if vessel.compiled else "Python"
     print(f"   vessel, {path:26s} {t_v * 1e3:9.4f} ms")
+    reading = (-0.01, 0.02)  # an acceleration interval (m/s^2)
+    t_dn = per_call(
+        repeat,
+        500,
+        lambda: python.derived("acceleration", x_lo, x_hi, *args[:4], *reading, args[4]),
+    )
+    print("   derived, railway slope from an acceleration, one unbatched call")
+    print(f"   numpy kernels (baseline)           {t_dn * 1e3:9.4f} ms")
+    if compiled.compiled:
+        t_dc = per_call(
+            repeat,
+            2000,
+            lambda: compiled.derived("acceleration", x_lo, x_hi, *args[:4], *reading, args[4]),
+        )
+        print(
+            f"   compiled (one C call)              {t_dc * 1e3:9.4f} ms"
+            f"   {t_dn / t_dc:8.0f}x faster than the baseline"
+        )
 
 
 def tightness(repeat: int) -> None:
