@@ -4,7 +4,8 @@ A generated module (``generated/<name>.py``, contract in
 docs/architecture.md) defines the Müller bound dynamics ``bounds``; a
 :class:`Predictor` evaluates it on batches of boxes (``bounds_rhs``, numpy
 backend) and integrates it (``propagate``: one C call on the compiled path,
-the same Dormand-Prince loop in Python otherwise).
+the same Dormand-Prince loop in Python otherwise); ``derived`` inverts a
+derived reading (one C call for an unbatched box on the compiled path).
 """
 
 from __future__ import annotations
@@ -370,6 +371,14 @@ class Predictor:
         BoundingError
             If ``name`` is not a derived reading of the model, or a function
             is undefined on the box.
+
+        Notes
+        -----
+        On the compiled path an unbatched call (box arguments float64 arrays
+        of shape (k,), real scalar readings) is one C call; any failure
+        there is re-evaluated with the numpy kernels, which raise the named
+        error. The two paths differ by at most a few ulps (libm's ``asin``
+        against numpy's), inside the outward widening of either.
         """
         if name not in self._derived:
             raise BoundingError(
