@@ -204,6 +204,15 @@ def check_reading(reading: Reading, source: str) -> None:
         field: a time or bound that is not a finite number, lower > upper, a
         risk outside [0, 1) (a confidence outside (0, 1]).
     """
+    try:
+        if (
+            -math.inf < reading.time < math.inf
+            and -math.inf < reading.lower <= reading.upper < math.inf
+            and 0.0 <= reading.risk < 1.0
+        ):
+            return
+    except TypeError:
+        pass
     line = reading.line or None
     for name in ("time", "lower", "upper"):
         value = getattr(reading, name)
