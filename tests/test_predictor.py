@@ -103,6 +103,35 @@ def test_batched_bounds_equal_row_by_row_bounds(railway):
         np.testing.assert_array_equal(one_hi, dhi[k])
 
 
+def _railway_batch(n_boxes: int):
+    rng = np.random.default_rng(8)
+    x_lo = np.column_stack(
+        [
+            rng.uniform(-500, 4000, n_boxes),
+            rng.uniform(0, 80, n_boxes),
+            rng.uniform(-0.1, 0.1, n_boxes),
+        ]
+    )
+    return x_lo, x_lo + rng.uniform(0, 1, (n_boxes, 3)) * [10.0, 1.0, 0.01]
+
+
+def test_a_batch_evaluated_in_blocks_equals_one_block(railway, monkeypatch):
+    x_lo, x_hi = _railway_batch(10)
+    whole = railway.bounds_rhs(x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+    monkeypatch.setattr(predictor_module, "_CHUNK_ROWS", 3)
+    blocks = railway.bounds_rhs(x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+    np.testing.assert_array_equal(blocks[0], whole[0])
+    np.testing.assert_array_equal(blocks[1], whole[1])
+
+
+def test_an_error_in_a_later_block_is_raised(railway, monkeypatch):
+    x_lo, x_hi = _railway_batch(10)
+    x_hi[8, 0] = TRACK_X[-1] + 1.0
+    monkeypatch.setattr(predictor_module, "_CHUNK_ROWS", 3)
+    with pytest.raises(TableError, match="'r'"):
+        railway.bounds_rhs(x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+
+
 def test_bounds_enclose_the_rates_of_points_on_each_face(railway):
     rng = np.random.default_rng(4)
     dlo, dhi = railway.bounds_rhs(X_LO, X_HI, *FJ, THETA, THETA, TRACK)
