@@ -9,7 +9,7 @@ Prints, in one run:
 - the demo's projected wall time for ``--seeds`` and ``--jobs`` from those
   figures, and the measured wall time of the whole demo.
 
-Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--cio-seeds 50] [--jobs 2]``.
+Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--cio-seeds K] [--jobs 2]``.
 """
 
 from __future__ import annotations
@@ -21,8 +21,13 @@ import os
 import tempfile
 import time
 
-from cdci_gen.cli import main
-from cdci_gen.studies.railway.study import (
+from cdci_gen.cli.demo import BLAS_THREAD_VARIABLES
+
+for _variable in BLAS_THREAD_VARIABLES:  # as the demo does, before numpy loads
+    os.environ.setdefault(_variable, "1")
+
+from cdci_gen.cli import main  # noqa: E402
+from cdci_gen.studies.railway.study import (  # noqa: E402
     METHODS,
     OUTLIER_CASES,
     RailwayStudy,
@@ -45,7 +50,7 @@ def best_time(study: RailwayStudy, method: str) -> float:
 def main_bench() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=200)
-    parser.add_argument("--cio-seeds", type=int, default=50)
+    parser.add_argument("--cio-seeds", type=int, default=None, help="(default: --seeds)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
 
@@ -59,7 +64,7 @@ def main_bench() -> None:
     for method, seconds in runs.items():
         print(f"  {method:<11} one run {seconds:.3f} s  ({seconds / baseline:.1f} x EKF)")
     tests = (1 + len(OUTLIER_CASES)) * sum(runs.values()) / args.jobs
-    cio_seeds = min(args.cio_seeds, args.seeds)
+    cio_seeds = args.seeds if args.cio_seeds is None else min(args.cio_seeds, args.seeds)
     monte = (args.seeds * runs["ekf"] + cio_seeds * runs["cio-aware"]) / args.jobs
     print(
         f"projected demo: build {build:.1f} s + Tests 1-2 {tests:.1f} s + Monte Carlo "
@@ -76,6 +81,8 @@ def main_bench() -> None:
                     out,
                     "--seeds",
                     str(args.seeds),
+                    "--cio-seeds",
+                    str(cio_seeds),
                     "--jobs",
                     str(args.jobs),
                 ]

@@ -21,15 +21,7 @@ HELP = "run a paper study end to end (railway): summary table, JSON, figures"
 STUDIES = ("railway",)
 
 DEFAULT_SEEDS = 200
-"""Monte Carlo seeds of the EKF."""
-
-DEFAULT_CIO_SEEDS = 50
-"""Monte Carlo seeds of the CIO, the first of the EKF's.
-
-One CIO run costs about 3.5 EKF runs on this machine (``bench/bench_demo.py``
-prints the figures), so 200 CIO runs alone would overrun the demo's 60-s
-budget on 2 cores; ``--cio-seeds 200`` runs them all.
-"""
+"""Monte Carlo seeds of Test 1 (the CIO's can be fewer: ``--cio-seeds``)."""
 
 
 def _positive(text: str) -> int:
@@ -57,14 +49,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=_positive,
         metavar="N",
         default=DEFAULT_SEEDS,
-        help=f"Monte Carlo seeds of Test 1 for the EKF ({DEFAULT_SEEDS})",
+        help=f"Monte Carlo seeds of Test 1 ({DEFAULT_SEEDS})",
     )
     parser.add_argument(
         "--cio-seeds",
         type=_positive,
         metavar="K",
-        default=DEFAULT_CIO_SEEDS,
-        help=f"Monte Carlo seeds for the CIO, the first of --seeds ({DEFAULT_CIO_SEEDS})",
+        help="Monte Carlo seeds for the CIO, the first K of --seeds (all of them)",
     )
     parser.add_argument(
         "--jobs",
@@ -78,9 +69,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 class _Progress:
     """Progress lines on stderr; a bar redrawn in place when stderr is a terminal."""
 
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream = stream
-        self.tty = stream.isatty()
+    def __init__(self, stream=None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = self.stream.isatty()
         self.start = time.perf_counter()
         self._last_decile = -1
 
@@ -154,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
         channels = ", ".join(OUTLIER_CASES.values())
         progress.say(f"Test 2: an outlier at t = 25 s on {channels}, one run each")
         second = run_test2(study, first, runner, DEFAULT_SEED)
-        seeds = {"cio-aware": range(min(args.cio_seeds, args.seeds)), "ekf": range(args.seeds)}
+        cio_seeds = args.seeds if args.cio_seeds is None else min(args.cio_seeds, args.seeds)
+        seeds = {"cio-aware": range(cio_seeds), "ekf": range(args.seeds)}
         plan = ", ".join(f"{METHOD_LABELS[m]} x {len(s)} seeds" for m, s in seeds.items())
         progress.say(f"Monte Carlo of Test 1: {plan}, on {args.jobs} process(es)")
         monte = monte_carlo(study, seeds, runner, progress=progress.bar)
