@@ -295,7 +295,7 @@ def test_a_point_polynomial_is_enclosed_despite_rounding_and_cancellation(tmp_pa
         assert float(exact - Fraction(q_hi)) - dlo[0] <= 1e-13 * float(exact)
 
 
-def test_a_table_is_its_value_on_its_arguments_face_and_its_range_elsewhere(tmp_path):
+def test_a_table_is_its_enclosed_value_on_its_arguments_face_and_its_range_elsewhere(tmp_path):
     s, speed, u = sp.symbols("s speed u")
     h, gain = sp.Function("h"), sp.Function("gain")
     model = Model(
@@ -308,10 +308,15 @@ def test_a_table_is_its_value_on_its_arguments_face_and_its_range_elsewhere(tmp_
     )
     module = build(model, tmp_path)
     assert module.TABLES == {"h": ("state", 0), "gain": ("input", 0)}
-    # h: range [-1, 2], values -0.5 at s_lo and 1.5 at s_hi; gain: range [3, 4].
-    tab = {"h": (-1.0, 2.0, -0.5, 1.5), "gain": (3.0, 4.0, 3.0, 4.0)}
+    # h: range [-1, 2], values about -0.5 at s_lo and 1.5 at s_hi, enclosed in
+    # tab["h.at"]; gain: range [3, 4].
+    tab = {
+        "h": (-1.0, 2.0, -0.5, 1.5),
+        "h.at": (-0.51, -0.49, 1.49, 1.51),
+        "gain": (3.0, 4.0, 3.0, 4.0),
+    }
     (ds_lo, dv_lo), (ds_hi, dv_hi) = module.bounds(IV, [0, 2], [1, 3], [0], [1], [], [], tab)
-    assert (ds_lo, ds_hi) == (-0.5, 1.5)
+    assert (ds_lo, ds_hi) == (-0.51, 1.51)
     assert dv_lo == pytest.approx(-1.0 * 2 + 3.0, abs=1e-12)
     assert dv_hi == pytest.approx(2.0 * 3 + 4.0, abs=1e-12)
 

@@ -111,7 +111,14 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extr
     for call in sorted(expr.atoms(AppliedUndef), key=sp.default_sort_key):
         name, argument = call.func.__name__, call.args[0]
         if argument == face:
-            replacements[call] = End(f"{name}_at_{end}")
+            # On its argument's face the table takes one value, known as an
+            # enclosure (tab["<table>.at"]): a quantity varying in that tiny interval.
+            key = f"{name}_at_{end}"
+            value = TableValue(key)
+            varying[value] = key
+            labels[value] = f"{name}({argument}_{end})"
+            ends[value] = (End(f"{key}_lo"), End(f"{key}_hi"))
+            replacements[call] = value
             continue
         value = TableValue(name)
         varying[value] = name

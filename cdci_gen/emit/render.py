@@ -256,6 +256,12 @@ def _preamble(model) -> list:
     for table in model.tables:
         t = table.__name__
         lines.append(f'    {t}_lo, {t}_hi, {t}_at_lo, {t}_at_hi = _tab["{t}"]')
+        argument = model.table_arguments[t]
+        if argument in model.states and model.rhs[model.states.index(argument)].has(table):
+            # Used on its argument's face: the enclosures of its two end values.
+            lines.append(
+                f'    {t}_at_lo_lo, {t}_at_lo_hi, {t}_at_hi_lo, {t}_at_hi_hi = _tab["{t}.at"]'
+            )
     return lines
 
 

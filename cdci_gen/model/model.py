@@ -23,7 +23,16 @@ from cdci_gen.errors import ModelError
 #: Suffixes the generated code appends to a symbol's name (its interval ends).
 _SYMBOL_SUFFIXES = ("_lo", "_hi")
 #: Names the generated code derives from a table's name (range and face values).
-_TABLE_SUFFIXES = ("_lo", "_hi", "_at_lo", "_at_hi")
+_TABLE_SUFFIXES = (
+    "_lo",
+    "_hi",
+    "_at_lo",
+    "_at_hi",
+    "_at_lo_lo",
+    "_at_lo_hi",
+    "_at_hi_lo",
+    "_at_hi_hi",
+)
 
 
 @dataclass(frozen=True)
