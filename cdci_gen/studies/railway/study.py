@@ -576,8 +576,7 @@ def monte_carlo(
     ----------
     study : RailwayStudy
     seeds : mapping method -> iterable of int
-        The seeds each method runs on (a method may run on fewer seeds than
-        another: the CIO costs several EKF runs).
+        The seeds each method runs on (methods may run on different seeds).
     runner : Runner, optional
         Where to run (default: this process).
     progress : callable (done, total), optional
