@@ -81,6 +81,7 @@ CASES = [
     pytest.param(y * sp.exp(-y), {}, [], "analytic", id="y*exp(-y)"),
     pytest.param(y**3 - 3 * y + z, {}, [], "analytic", id="y^3-3y+z"),
     pytest.param(y**4 - y**2, {}, [], "analytic", id="y^4-y^2"),
+    pytest.param(y**5 - y**3 + y, {}, [], "analytic", id="y^5-y^3+y(no-critical-point)"),
     pytest.param(y * sp.sin(y), {}, [], "branch-and-bound", id="y*sin(y)"),
     pytest.param(k * sp.cos(y) + z * sp.sin(y), {}, [k], "analytic", id="k*cos(y)+z*sin(y)"),
     pytest.param(sp.Abs(sp.exp(y)) * z, {}, [], "once", id="abs(exp(y))*z(re)"),

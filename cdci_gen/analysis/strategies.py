@@ -362,6 +362,8 @@ def _numeric_critical_points(derivative: sp.Expr, t: sp.Symbol, t_hi: End) -> li
         roots = sp.solveset(derivative, t, sp.S.Reals)
     except (NotImplementedError, ValueError, TypeError):
         return None
+    if roots is sp.S.EmptySet:
+        return []
     if not isinstance(roots, sp.FiniteSet) or not all(r.is_real for r in roots):
         return None
     return [
