@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 import sympy as sp
 from generated_helpers import IV, ROOT, A, B, C, G, M, bounds_of, build, face_values, load_module
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import minimize
 
 from cdci_gen.analysis import METHODS, ORDER, analyze
@@ -366,3 +368,34 @@ def test_a_kink_or_cusp_is_never_left_to_critical_points(expr, tmp_path):
     dlo, dhi = bounds_of(module, model, lo, hi)
     values = grid_values(model, fn, lo, hi)
     assert dlo[0] <= values.min() + 1e-12 and dhi[0] >= values.max() - 1e-12
+
+
+LEAVES = st.sampled_from([y, z, k, sp.Integer(2), sp.Rational(1, 3), sp.pi])
+UNARY_FUNCTIONS = [sp.sin, sp.cos, sp.exp, sp.atan, sp.Abs, lambda e: e**2, lambda e: e**3]
+BINARY_FUNCTIONS = [sp.Add, sp.Mul, lambda a, b: a - b, sp.Max, sp.Min]
+EXPRESSIONS = st.recursive(
+    LEAVES,
+    lambda inner: st.one_of(
+        st.tuples(st.sampled_from(UNARY_FUNCTIONS), inner).map(lambda fe: fe[0](fe[1])),
+        st.tuples(st.sampled_from(BINARY_FUNCTIONS), inner, inner).map(
+            lambda fab: fab[0](fab[1], fab[2])
+        ),
+    ),
+    max_leaves=5,
+)
+
+
+@settings(max_examples=12, deadline=None)
+@given(expr=EXPRESSIONS.filter(lambda e: bool(e.free_symbols & {y, z})), seed=st.integers(0, 99))
+def test_random_expressions_get_sound_bounds(expr, seed, tmp_path_factory):
+    model = single(expr, {}, [k] if k in expr.free_symbols else [])
+    module = build(model, tmp_path_factory.mktemp("random"))
+    fn = sp.lambdify(model.symbols, expr, "numpy")
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        lo, hi = random_box(model, rng)
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        values = np.atleast_1d(face_values(model, fn, 0, "lo", lo, hi, 300, rng)).ravel()
+        scale = 1 + np.max(np.abs(values))
+        assert dlo[0] <= values.min() + 1e-12 * scale, expr
+        assert dhi[0] >= values.max() - 1e-12 * scale, expr
