@@ -162,3 +162,18 @@ def test_leaving_the_track_is_an_error_not_an_extrapolation(compiled, truth):
     rows = [(0.0, "Fj", 300.0, 300.0, 1.0), (0.0, "gps", 1e6, 1e6 + 5, 0.9999)]
     with pytest.raises(TableError, match="table r"):
         make_ekf(compiled, truth, P0=np.diag([1e12, 1e-4, 1e-4])).run(rows)
+
+
+def test_transition_matrix_is_the_derivative_of_the_propagated_mean(compiled, truth):
+    """F over one 1-s prediction (split at a force change) against finite differences."""
+    ekf = make_ekf(compiled, truth)
+    x = np.array([5050.0, 39.0, 0.015])  # between breakpoints: r is smooth around it
+    pieces = [(0.5, [120.0]), (0.5, [180.0])]
+    _, F = ekf._propagate(x, pieces)
+    steps = np.array([1e-2, 1e-5, 1e-7])
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = steps[j]
+        plus, _ = ekf._propagate(x + e, pieces)
+        minus, _ = ekf._propagate(x - e, pieces)
+        assert np.allclose(F[:, j], (plus - minus) / (2 * steps[j]), rtol=1e-5, atol=1e-9)
