@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import sympy as sp
@@ -9,7 +10,7 @@ from sympy.core.function import AppliedUndef
 
 from cdci_gen.analysis.ir import End, TableValue, uses_optimize
 from cdci_gen.analysis.signs import FULL, domain_range
-from cdci_gen.analysis.strategies import ORDER, context
+from cdci_gen.analysis.strategies import ORDER, context, resolve_order
 from cdci_gen.errors import GenerationError
 from cdci_gen.model import Model
 
@@ -56,6 +57,7 @@ class Analysis:
     model: Model
     states: tuple
     derived: tuple
+    methods: tuple = ORDER
 
     @property
     def compilable(self) -> bool:
@@ -67,6 +69,8 @@ class Analysis:
     def report(self) -> tuple[str, ...]:
         """The derivation report, one line per entry (state, side, method, proved signs)."""
         lines = [f"model {self.model.name}: Müller bounds, per state and side"]
+        if self.methods != ORDER:
+            lines.append(f"strategies, in order of preference: {', '.join(self.methods)}")
         for item in self.states:
             for side, bound, end in (("lower", item.lower, "lo"), ("upper", item.upper, "hi")):
                 quality = "exact" if bound.exact else "sound enclosure"
@@ -91,7 +95,7 @@ def _unique(notes: tuple) -> list:
     return seen
 
 
-def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extra=()):
+def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, order: tuple, extra=()):
     """The expression with the face fixed and tables replaced, and its strategy context."""
     varying, ends, box = {}, {}, {}
     replacements = {}
@@ -127,11 +131,11 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, extr
         replacements[call] = value
         if (expr.subs(call, value)).has(argument):
             mixed.append(f"table {name} bounded by its range while {argument} also appears")
-    return expr.xreplace(replacements), context(varying, ends, box, ORDER, labels), mixed
+    return expr.xreplace(replacements), context(varying, ends, box, order, labels), mixed
 
 
-def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str) -> SideBound:
-    problem, ctx, mixed = _problem(model, expr, face, end)
+def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, order: tuple) -> SideBound:
+    problem, ctx, mixed = _problem(model, expr, face, end, order)
     bound = ctx.derive(problem)
     if end == "lo":
         return SideBound(bound.lo, bound.exact_lo and not mixed, (*mixed, *bound.notes_lo))
@@ -166,13 +170,19 @@ def _check_functions(expr: sp.Expr, where: str) -> None:
             raise GenerationError(f"cannot bound function '{name}' in {where}: {call}")
 
 
-def analyze(model: Model) -> Analysis:
+def analyze(model: Model, methods: Sequence[str] | None = None) -> Analysis:
     """Derive the Müller bound dynamics of ``model``.
 
     Parameters
     ----------
     model : Model
         A validated model.
+    methods : sequence of str, optional
+        The strategies to use, by registry name (``METHODS``), in order of
+        preference; None is the default order ``ORDER``. Excluding a strategy
+        never costs soundness, only tightness or speed (e.g. without
+        ``"analytic"`` the vessel's position rates go to the certified
+        branch-and-bound ``"optimize"``).
 
     Returns
     -------
@@ -184,8 +194,11 @@ def analyze(model: Model) -> Analysis:
     Raises
     ------
     GenerationError
-        If an expression holds a function no strategy can bound (named).
+        If an expression holds a function no strategy can bound (named), or
+        ``methods`` names no strategy, an unknown one (the valid names are
+        listed) or one twice.
     """
+    order = resolve_order(methods)
     rates = [real(rhs) for rhs in model.rhs]
     for state, rhs in zip(model.states, rates, strict=True):
         _check_functions(rhs, f"rhs of '{state}'")
@@ -193,12 +206,14 @@ def analyze(model: Model) -> Analysis:
         _check_functions(real(item.inverse), f"inverse of derived '{item.name}'")
     states = []
     for state, rhs in zip(model.states, rates, strict=True):
-        lower = _side(model, rhs, state, "lo")
-        upper = _side(model, rhs, state, "hi")
+        lower = _side(model, rhs, state, "lo", order)
+        upper = _side(model, rhs, state, "hi", order)
         states.append(StateBounds(state.name, lower, upper))
     derived = []
     for item in model.derived:
-        problem, ctx, mixed = _problem(model, real(item.inverse), None, "lo", extra=(item.reading,))
+        problem, ctx, mixed = _problem(
+            model, real(item.inverse), None, "lo", order, extra=(item.reading,)
+        )
         bound = ctx.derive(problem)
         derived.append(
             DerivedBound(
@@ -211,4 +226,4 @@ def analyze(model: Model) -> Analysis:
                 (*mixed, *bound.notes_lo),
             )
         )
-    return Analysis(model, tuple(states), tuple(derived))
+    return Analysis(model, tuple(states), tuple(derived), order)

@@ -99,7 +99,10 @@ class Context:
             result = self.methods[name].bound(expr, self)
             if result is not None:
                 return result
-        raise GenerationError(f"no strategy bounds {expr}")
+        tried = ", ".join(n for n in self.order if n not in skip)
+        raise GenerationError(
+            f"no strategy of ({tried}) bounds {expr}; 'enclosure' is the sound last resort"
+        )
 
     def free(self, expr: sp.Expr) -> list:
         """The varying symbols of ``expr``, sorted by name (reproducible order)."""
@@ -494,6 +497,47 @@ METHODS = {
 }
 #: Default order of preference.
 ORDER = ("monotone", "extension", "analytic", "optimize", "enclosure")
+
+
+def resolve_order(methods: object = None) -> tuple[str, ...]:
+    """The strategy names to try, in order: ``ORDER`` when ``methods`` is None.
+
+    Parameters
+    ----------
+    methods : sequence of str, optional
+        Registry names (keys of ``METHODS``), in order of preference; each at
+        most once.
+
+    Returns
+    -------
+    tuple of str
+        The validated names.
+
+    Raises
+    ------
+    GenerationError
+        For an empty selection, a repeated name, a name not in the registry
+        (the valid names are listed) or a value that is not a sequence of names.
+    """
+    if methods is None:
+        return ORDER
+    valid = ", ".join(ORDER)
+    try:
+        names = () if isinstance(methods, str) else tuple(methods)
+    except TypeError:
+        names = ()
+    if isinstance(methods, str) or not all(isinstance(m, str) for m in names):
+        raise GenerationError(
+            f"methods must be a sequence of strategy names ({valid}), not {methods!r}"
+        )
+    if not names:
+        raise GenerationError(f"methods: no strategy given (valid names: {valid})")
+    for name in names:
+        if name not in METHODS:
+            raise GenerationError(f"methods: unknown strategy {name!r} (valid names: {valid})")
+        if names.count(name) > 1:
+            raise GenerationError(f"methods: strategy {name!r} given twice")
+    return names
 
 
 def natural(expr: sp.Expr, ctx: Context) -> tuple[object, bool]:

@@ -1,8 +1,10 @@
-"""``cdci-gen generate MODEL.py [--out DIR]``: write a model's generated predictor.
+"""``cdci-gen generate MODEL.py [--out DIR] [--methods a,b,c]``: write a generated predictor.
 
 Loads the model file, derives the Müller bound dynamics, writes
 ``DIR/<model name>.py`` and prints the derivation report (per state and
 side: the method and the proved sign of each partial derivative).
+``--methods`` chooses the bound-derivation strategies by registry name, in
+order of preference (default: the registry's order).
 """
 
 from __future__ import annotations
@@ -16,6 +18,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen generate``."""
     parser.add_argument("model", help="model file (Python, defines `model`)")
     parser.add_argument("--out", default="generated", help="output folder (default: generated)")
+    parser.add_argument(
+        "--methods",
+        type=_names,
+        default=None,
+        help="bound-derivation strategies, comma-separated, in order of preference "
+        "(default: all of them in the registry's order; an unknown name lists the valid ones)",
+    )
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """``a,b,c`` -> ``("a", "b", "c")`` (validated by the analysis)."""
+    return tuple(part.strip() for part in text.split(","))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.model import load_model_file
 
     model = load_model_file(args.model)["model"]
-    analysis = analyze(model)
+    analysis = analyze(model, args.methods)
     filename, contents = render(analysis, args.model)
     path = Path(args.out) / filename
     write_atomic(path, contents)

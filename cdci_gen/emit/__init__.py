@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from cdci_gen.analysis import analyze
@@ -32,7 +33,11 @@ def write_atomic(path: Path, contents: str) -> None:
 
 
 def generate(
-    model: Model, out_dir: str | Path = "generated", *, model_path: str | Path | None = None
+    model: Model,
+    out_dir: str | Path = "generated",
+    *,
+    model_path: str | Path | None = None,
+    methods: Sequence[str] | None = None,
 ) -> Path:
     """Derive the Müller bounds of ``model`` and write ``<out_dir>/<model.name>.py``.
 
@@ -45,6 +50,11 @@ def generate(
     model_path : str or pathlib.Path, optional
         The model file named in the header; defaults to the file in which
         the model was built, if any.
+    methods : sequence of str, optional
+        Bound-derivation strategies by registry name
+        (``cdci_gen.analysis.METHODS``), in order of preference; None is the
+        default order (``cdci_gen.analysis.ORDER``). A non-default choice is
+        written into the header's regenerate command and the report.
 
     Returns
     -------
@@ -55,11 +65,12 @@ def generate(
     Raises
     ------
     GenerationError
-        If some bound cannot be derived (the function is named).
+        If some bound cannot be derived (the function is named), or
+        ``methods`` is invalid (the message lists the valid names).
     """
     if model_path is None:
         model_path = model.source_file
-    filename, contents = render(analyze(model), model_path)
+    filename, contents = render(analyze(model, methods), model_path)
     path = Path(out_dir) / filename
     write_atomic(path, contents)
     return path
