@@ -150,6 +150,48 @@ def test_the_registry_lists_every_strategy_in_the_issues_order():
     assert ORDER[0] == "monotone" and ORDER[-1] == "enclosure"
 
 
+def test_the_vessel_position_rates_go_to_the_certified_optimisation_without_analytic():
+    model = load_model_file(ROOT / "models" / "vessel.py")["model"]
+    analysis = analyze(model, methods=("monotone", "extension", "optimize", "enclosure"))
+    assert not analysis.compilable
+    for item in analysis.states[:2]:
+        for side in (item.lower, item.upper):
+            assert not side.exact
+            assert "certified branch-and-bound over psi, u, v" in "\n".join(side.notes)
+    assert all("certified" not in "\n".join(item.lower.notes) for item in analysis.states[2:])
+    assert "strategies, in order of preference: monotone, extension, optimize" in "\n".join(
+        analysis.report()
+    )
+
+
+def test_the_default_strategies_are_the_registry_order_and_go_unmentioned():
+    analysis = analyze(single(y**2))
+    assert analysis.methods == ORDER
+    assert not any("strategies" in line for line in analysis.report())
+
+
+@pytest.mark.parametrize(
+    ("methods", "message"),
+    [
+        pytest.param(("monotone", "bisection"), "unknown strategy 'bisection'", id="unknown"),
+        pytest.param((), "no strategy given", id="empty"),
+        pytest.param(("enclosure", "enclosure"), "'enclosure' given twice", id="repeated"),
+        pytest.param("monotone", "sequence of strategy names", id="a-bare-string"),
+        pytest.param(3, "sequence of strategy names", id="not-a-sequence"),
+    ],
+)
+def test_an_invalid_choice_of_strategies_is_a_generation_error(methods, message):
+    with pytest.raises(GenerationError, match=message) as raised:
+        analyze(single(y**2), methods=methods)
+    if message.startswith("unknown"):
+        assert ", ".join(ORDER) in str(raised.value)
+
+
+def test_strategies_that_cannot_bound_an_expression_say_so_and_name_the_last_resort():
+    with pytest.raises(GenerationError, match="no strategy of \\(monotone\\) bounds.*enclosure"):
+        analyze(single(y * sp.cos(y)), methods=("monotone",))
+
+
 def test_a_function_no_strategy_can_bound_is_a_generation_error_naming_it():
     with pytest.raises(GenerationError, match="cannot bound function 'sinh'"):
         analyze(single(sp.sinh(y)))

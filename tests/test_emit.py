@@ -17,6 +17,8 @@ from cdci_gen.emit import generate, render
 from cdci_gen.model import load_model_file
 
 MODELS = ["railway", "vessel"]
+#: The vessel with analytic candidates excluded: its position rates need the optimiser.
+WITHOUT_ANALYTIC = ("monotone", "extension", "optimize", "enclosure")
 
 
 def model_of(name):
@@ -159,3 +161,70 @@ def test_a_bad_model_file_is_exit_status_2_naming_it(content, message, tmp_path,
     error = capsys.readouterr().err
     assert "bad.py" in error and message in error
     assert not (tmp_path / "out").exists()
+
+
+def test_a_chosen_set_of_strategies_is_in_the_regenerate_command_and_reproducible(tmp_path):
+    model_path = ROOT / "models" / "vessel.py"
+    first = generate(
+        model_of("vessel"), tmp_path / "a", model_path=model_path, methods=WITHOUT_ANALYTIC
+    )
+    status = main(
+        [
+            "generate",
+            str(model_path),
+            "--out",
+            str(tmp_path / "b"),
+            "--methods",
+            ",".join(WITHOUT_ANALYTIC),
+        ]
+    )
+    assert status == 0
+    contents = first.read_text()
+    assert contents == (tmp_path / "b" / "vessel.py").read_text()
+    command = "cdci-gen generate models/vessel.py --out generated --methods " + ",".join(
+        WITHOUT_ANALYTIC
+    )
+    assert f"#     {command}\n" in contents
+    assert "COMPILABLE = False\n" in contents
+    assert "iv.minimize(" in contents and "iv.maximize(" in contents
+    assert "'    certified branch-and-bound over psi, u, v (run time, not compilable)'," in contents
+
+
+def test_the_default_strategies_given_explicitly_change_nothing(tmp_path):
+    from cdci_gen.analysis import ORDER
+
+    path = generate(
+        model_of("vessel"), tmp_path, model_path=ROOT / "models" / "vessel.py", methods=ORDER
+    )
+    assert path.read_bytes() == (ROOT / "generated" / "vessel.py").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("methods", "message"),
+    [
+        pytest.param(
+            "monotone,bisection", "unknown strategy 'bisection' (valid names: ", id="unknown"
+        ),
+        pytest.param("monotone,,enclosure", "unknown strategy ''", id="empty-name"),
+        pytest.param("enclosure,enclosure", "'enclosure' given twice", id="repeated"),
+        pytest.param("monotone", "no strategy of (monotone) bounds", id="insufficient"),
+    ],
+)
+def test_a_bad_methods_option_is_exit_status_2_on_one_line(methods, message, tmp_path, capsys):
+    argv = ["generate", str(ROOT / "models" / "vessel.py"), "--out", str(tmp_path / "out")]
+    assert main([*argv, "--methods", methods]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and message in error
+    assert error.startswith("cdci-gen generate: error: ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_model_file_whose_model_is_invalid_is_exit_status_2_naming_the_symbol(tmp_path, capsys):
+    path = tmp_path / "bad.py"
+    path.write_text(
+        "import sympy as sp\nfrom cdci_gen import Model\nx, k = sp.symbols('x k')\n"
+        "model = Model('bad', states=[x], rhs=[k * x])\n"
+    )
+    assert main(["generate", str(path), "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "'k'" in error

@@ -523,10 +523,10 @@ def resolve_order(methods: object = None) -> tuple[str, ...]:
         return ORDER
     valid = ", ".join(ORDER)
     try:
-        names = () if isinstance(methods, str) else tuple(methods)
+        names = None if isinstance(methods, str) else tuple(methods)
     except TypeError:
-        names = ()
-    if isinstance(methods, str) or not all(isinstance(m, str) for m in names):
+        names = None
+    if names is None or not all(isinstance(m, str) for m in names):
         raise GenerationError(
             f"methods must be a sequence of strategy names ({valid}), not {methods!r}"
         )
