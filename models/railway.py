@@ -66,6 +66,11 @@ scenario = Scenario(
     initial={"p": (-10.0, 10.0), "v": (0.0, 0.1), "alpha": (-0.05, 0.05)},
     initial_confidence=1 - 1e-4,
     parameters={"M": 816.0, "A": 4.82, "B": 0.23508, "C": 0.013608, "g": 10.0},
-    objectives={"p": 1 - 1e-4, "v": 1 - 1e-4, "alpha": 1 - 1e-4, "acceleration": 1 - 1e-6},
+    # alpha at 1 - 2e-4, not the paper's 1 - 1e-4: the slope derived from the
+    # accelerometers has risk 1e-4 + 2e-8 (section 4.2.3), which the paper accepts
+    # at 1 - 1e-4 only by rounding. cdci-gen never rounds a risk down, so at
+    # 1 - 1e-4 only the union with the prediction qualifies and the slope interval
+    # never tightens. Every reported risk stays what the rules give.
+    objectives={"p": 1 - 1e-4, "v": 1 - 1e-4, "alpha": 1 - 2e-4, "acceleration": 1 - 1e-6},
     correction="aware",
 )

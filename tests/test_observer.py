@@ -199,7 +199,7 @@ def test_dependent_components_join_by_the_sum_of_their_risks(predictor, railway,
     rows = [*start_rows(0.0), *start_rows(1.0), reading(2, "gps", 0.0, 5.0)]
     result = Observer(predictor, railway, tables=tables).run(rows)
     risk_p, risk_v, risk_alpha = result.risk[1]
-    assert result.expressions[1][2].startswith("(pred | acceleration[")
+    assert "acceleration[" in result.expressions[1][2]  # the slope derived from v
     expected = independent_risk([risk_p, risk_v + risk_alpha])
     assert result.risk[2, 1] == pytest.approx(expected, rel=1e-12)
     assert result.risk[2, 1] > independent_risk([risk_p, risk_v, risk_alpha])

@@ -114,7 +114,8 @@ def test_an_outlier_does_not_break_the_selection_aware_observer(setting, channel
     assert result.condition is None and len(result.times) == len(run.times)
     assert truth_inside(run, result).all()
     at = int(np.flatnonzero(result.times == OUTLIER_TIME)[0])
-    assert np.all(result.risk[at] <= STATE_OBJECTIVE_RISK * (1 + 1e-12))
+    objective_risks = [scenario.objective_risk(state) for state in scenario.names.states]
+    assert np.all(result.risk[at] <= np.array(objective_risks) * (1 + 1e-12))
 
 
 @pytest.mark.parametrize(("channel", "state"), [("gps", 0), ("radar", 1)])

@@ -12,7 +12,6 @@ from cdci_gen.studies.railway.study import (
     MODEL_FILE,
     OUTLIER_TIME,
     QUANTITIES,
-    SLOPE_OBJECTIVE,
     Estimate,
     Failure,
     RailwayStudy,
@@ -21,7 +20,6 @@ from cdci_gen.studies.railway.study import (
     monte_carlo,
     recovery_time,
     run_test1,
-    study_scenario,
     summary,
     write_summary,
 )
@@ -90,16 +88,10 @@ def test_recovery_is_none_when_the_run_stops_or_never_recovers(truth):
     assert recovery_time(estimate_around(truth, drifting), reference, truth, "p") is None
 
 
-def test_study_scenario_changes_only_the_slope_objective():
-    scenario = load_model_file(MODEL_FILE)["scenario"]
-    changed = study_scenario(scenario)
-    assert changed.objectives["alpha"] == SLOPE_OBJECTIVE
-    assert 1 - SLOPE_OBJECTIVE > PAPER_SLOPE_RISK
-    for name, level in scenario.objectives.items():
-        if name != "alpha":
-            assert changed.objectives[name] == level
-    assert changed.initial == scenario.initial and changed.sensors == scenario.sensors
-    assert changed.correction == scenario.correction
+def test_the_model_files_slope_objective_admits_the_papers_derived_slope():
+    alpha = load_model_file(MODEL_FILE)["scenario"].objectives["alpha"]
+    assert 1 - alpha > PAPER_SLOPE_RISK
+    assert 1 - alpha < 2 * PAPER_SLOPE_RISK
 
 
 @pytest.mark.parametrize(
@@ -169,7 +161,7 @@ def observer_setting(truth):
     namespace = load_model_file(MODEL_FILE)
     predictor = load_predictor(find_predictor(MODEL_FILE, namespace["model"]))
     tables = {"r": Table(*truth.track.table(), name="r")}
-    return predictor, study_scenario(namespace["scenario"]), tables
+    return predictor, namespace["scenario"], tables
 
 
 @pytest.mark.parametrize(

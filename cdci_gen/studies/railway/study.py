@@ -87,10 +87,6 @@ RECOVERY_WIDTH_TOLERANCE = 0.10
 MODEL_FILE = Path(__file__).resolve().parents[3] / "models" / "railway.py"
 """The railway model file of this checkout."""
 
-SLOPE_OBJECTIVE = 1 - 2e-4
-"""The study's integrity objective for the slope alpha (see :func:`study_scenario`)."""
-
-
 @dataclass(frozen=True)
 class Failure:
     """Where a method stopped: the guaranteed observer's first empty intersection."""
@@ -152,34 +148,6 @@ class Estimate:
             q: float(np.mean(self.upper[q] - self.lower[q])) if self.times.size else math.nan
             for q in QUANTITIES
         }
-
-
-def study_scenario(scenario):
-    """The model file's scenario with the slope objective the paper actually meets.
-
-    The paper (section 4.2.3) turns the accelerometers into a slope interval
-    of confidence (1 - 1e-4)(1 - 2e-8) >= 1 - 1e-4 - 2e-8 and accepts it at
-    the slope objective 1 - 1e-4 by rounding. cdci-gen does not round a risk
-    down: taken literally, that objective is met only by the union with the
-    prediction, and the slope interval never tightens. The study therefore
-    states the objective the paper's slope interval meets,
-    :data:`SLOPE_OBJECTIVE` = 1 - 2e-4; every reported risk stays what the
-    rules give. All else is the model file's scenario unchanged.
-    """
-    from cdci_gen.observer import Scenario
-
-    objectives = dict(scenario.objectives)
-    objectives["alpha"] = SLOPE_OBJECTIVE
-    return Scenario(
-        scenario.names,
-        sensors=scenario.sensors,
-        inputs=scenario.inputs,
-        initial=scenario.initial,
-        parameters=scenario.parameters,
-        objectives=objectives,
-        dependent=scenario.dependent,
-        correction=scenario.correction,
-    )
 
 
 def recovery_time(
@@ -293,7 +261,7 @@ class RailwayStudy:
         from cdci_gen.runtime.tables import Table
 
         predictor = load_predictor(find_predictor(Path(self.model_file), namespace["model"]))
-        scenario = study_scenario(namespace["scenario"])
+        scenario = namespace["scenario"]
         tables = {"r": Table(*self.truth.track.table(), name="r")}
         runners: dict[str, Callable[[Readings], Estimate]] = {}
         for method in methods:
