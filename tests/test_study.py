@@ -155,7 +155,7 @@ def test_a_run_that_fails_at_once_still_summarises(truth, tmp_path):
 @pytest.fixture(scope="module")
 def observer_setting(truth):
     from cdci_gen import load_predictor
-    from cdci_gen.cli.observe import find_predictor
+    from cdci_gen.emit.locate import find_predictor
     from cdci_gen.runtime.tables import Table
 
     namespace = load_model_file(MODEL_FILE)

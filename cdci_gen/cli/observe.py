@@ -17,15 +17,10 @@ is the last line on stderr.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import os
-import re
 import sys
 from pathlib import Path
 
 HELP = "run the confidence interval observer of a model file on a measurement log"
-
-_DIGEST = re.compile(r"sha256 ([0-9a-f]{64})")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -50,64 +45,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def cache_dir() -> Path:
-    """Where predictors generated on the fly are kept."""
-    root = os.environ.get("CDCI_GEN_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "cdci-gen"
-
-
-def _header_digest(path: Path) -> str | None:
-    try:
-        with path.open(encoding="utf-8") as handle:
-            head = "".join(handle.readline() for _ in range(8))
-    except OSError:
-        return None
-    match = _DIGEST.search(head)
-    return match.group(1) if match else None
-
-
-def find_predictor(model_path: Path, model: object) -> Path:
-    """The generated predictor of a model file, generating it into the cache if needed.
-
-    Parameters
-    ----------
-    model_path : pathlib.Path
-        The model file.
-    model : cdci_gen.Model
-        The model it defines.
-
-    Returns
-    -------
-    pathlib.Path
-        ``generated/<name>.py`` beside the ``models/`` folder holding the
-        model file when its header's sha256 is the model file's; otherwise a
-        module generated into :func:`cache_dir` (keyed by that sha256).
-    """
-    digest = hashlib.sha256(model_path.read_bytes()).hexdigest()
-    name = model.name  # type: ignore[attr-defined]
-    committed = model_path.resolve().parent.parent / "generated" / f"{name}.py"
-    if model_path.resolve().parent.name == "models" and _header_digest(committed) == digest:
-        return committed
-    cached = cache_dir() / "generated" / digest / f"{name}.py"
-    if _header_digest(cached) == digest:
-        return cached
-    from cdci_gen.emit import generate
-
-    print(
-        f"cdci-gen observe: no up-to-date generated predictor for {model_path};"
-        f" generating {cached}",
-        file=sys.stderr,
-    )
-    try:
-        return generate(model, cached.parent, model_path=model_path)
-    except OSError as error:
-        from cdci_gen.errors import InputFileError
-
-        raise InputFileError(
-            str(cached.parent), f"cannot write the generated predictor: {error.strerror}"
-        ) from None
-
-
 def _tables(specs: list[str]) -> dict[str, object]:
     from cdci_gen.errors import InputFileError
     from cdci_gen.observer.logs import read_table
@@ -123,8 +60,13 @@ def _tables(specs: list[str]) -> dict[str, object]:
     return tables
 
 
+def _notify(message: str) -> None:
+    print(f"cdci-gen observe: {message}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the observer; returns the exit status (0, or 1 on a result condition)."""
+    from cdci_gen.emit.locate import find_predictor
     from cdci_gen.errors import InputFileError, ScenarioError
     from cdci_gen.model import load_model_file
     from cdci_gen.observer import Observer, Scenario, read_measurements, write_estimates
@@ -144,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if args.correction:
         scenario = scenario.with_correction(args.correction)
     tables = _tables(args.table)
-    predictor = load_predictor(find_predictor(model_path, namespace["model"]))
+    predictor = load_predictor(find_predictor(model_path, namespace["model"], notify=_notify))
     observer = Observer(predictor, scenario, tables=tables, source=args.measurements)
     log = read_measurements(args.measurements, observer.channels)
     result = observer.run(log)

@@ -257,7 +257,7 @@ class RailwayStudy:
         self, namespace: Mapping, methods: Sequence[str]
     ) -> dict[str, Callable[[Readings], Estimate]]:
         from cdci_gen import load_predictor
-        from cdci_gen.cli.observe import find_predictor
+        from cdci_gen.emit.locate import find_predictor
         from cdci_gen.runtime.tables import Table
 
         predictor = load_predictor(find_predictor(Path(self.model_file), namespace["model"]))
