@@ -15,13 +15,28 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import IV, ROOT, A, B, C, G, M, bounds_of, face_values, load_module
+from generated_helpers import (
+    IV,
+    ROOT,
+    A,
+    B,
+    C,
+    G,
+    M,
+    bounds_of,
+    face_values,
+    load_module,
+    split,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
+from cdci_gen.emit import generate
 from cdci_gen.errors import BoundingError
 from cdci_gen.model import load_model_file
+from cdci_gen.runtime.interval_ops import NumpyOps
+from cdci_gen.runtime.optimize import branch_and_bound
 
 TOLERANCE = 1e-12
 RAILWAY = load_module(ROOT / "generated" / "railway.py")
@@ -236,3 +251,76 @@ def test_the_declared_slope_domain_is_rounded_outward():
     # float(pi/2) lies below pi/2: clipping to it would cut true slopes off.
     lo, hi = RAILWAY.STATE_DOMAIN[2]
     assert sp.Rational(hi) > sp.pi / 2 and sp.Rational(lo) < -sp.pi / 2
+
+
+#: The strategies without analytic candidates: the vessel's x and y rates go to
+#: the certified branch-and-bound (run time).
+WITHOUT_ANALYTIC = ("monotone", "extension", "optimize", "enclosure")
+
+
+class RecordingOps(NumpyOps):
+    """NumpyOps whose branch-and-bound also records the gap each call states.
+
+    The gap (incumbent minus certified bound) is what the optimiser vouches
+    for: the true optimum lies between the bound and the incumbent.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gaps: list = []
+
+    def minimize(self, fn, z_lo, z_hi):
+        result = branch_and_bound(fn, z_lo, z_hi)
+        self.gaps.append(result.upper - result.lower)
+        return result.lower
+
+    def maximize(self, fn, z_lo, z_hi):
+        def negated(iv, lo, hi):
+            f_lo, f_hi = fn(iv, lo, hi)
+            return -f_hi, -f_lo
+
+        result = branch_and_bound(negated, z_lo, z_hi)
+        self.gaps.append(result.upper - result.lower)
+        return -result.lower
+
+
+@pytest.fixture(scope="module")
+def optimized_vessel(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("vessel-optimize")
+    return load_module(generate(VESSEL_MODEL, folder, methods=WITHOUT_ANALYTIC))
+
+
+@st.composite
+def kinematic_boxes(draw):
+    """Vessel boxes with wide and narrow headings and u, v straddling zero."""
+    lo, hi = draw(vessel_boxes())
+    for index, (centre, half) in ((2, (6.0, 4.0)), (3, (1.0, 2.0)), (4, (1.0, 1.5))):
+        c = draw(st.floats(-centre, centre))
+        w = draw(st.sampled_from([0.0, 1e-6, 1e-2, 0.3, half]))
+        lo[index], hi[index] = c - w, c + w
+    return lo, hi
+
+
+@pytest.mark.parametrize(("index", "rate"), KINEMATICS)
+@settings(max_examples=15, deadline=None)
+@given(box=kinematic_boxes())
+def test_the_certified_optimisation_encloses_the_position_rates_within_its_gap(
+    optimized_vessel, index, rate, box
+):
+    lo, hi = box
+    (xl, xh), (ul, uh), (tl, th) = split(VESSEL_MODEL, lo, hi)
+    iv = RecordingOps()
+    dlo, dhi = optimized_vessel.bounds(iv, xl, xh, ul, uh, tl, th, {})
+    gap_lo, gap_hi = iv.gaps[2 * index], iv.gaps[2 * index + 1]
+    # dense brute force: the four (u, v) vertices (the rate is affine in them)
+    # and the interior of the (u, v) box, on a dense heading grid
+    psi = np.linspace(lo[2], hi[2], 2001)
+    speeds = itertools.product(np.linspace(lo[3], hi[3], 5), np.linspace(lo[4], hi[4], 5))
+    values = np.concatenate([rate(u, v)(psi) for u, v in speeds])
+    scale = 1.0 + np.max(np.abs(values))
+    assert dlo[index] <= np.min(values) + TOLERANCE * scale
+    assert dhi[index] >= np.max(values) - TOLERANCE * scale
+    # the exact analytic bounds (the committed module) lie within the stated gap
+    exact_lo, exact_hi = (b[index] for b in bounds_of(VESSEL, VESSEL_MODEL, lo, hi))
+    assert exact_lo - gap_lo - TOLERANCE * scale <= dlo[index] <= exact_lo + TOLERANCE * scale
+    assert exact_hi - TOLERANCE * scale <= dhi[index] <= exact_hi + gap_hi + TOLERANCE * scale
