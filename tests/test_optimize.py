@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 from cdci_gen.errors import GenerationError
 from cdci_gen.runtime.interval_ops import CasadiOps, NumpyOps
-from cdci_gen.runtime.optimize import branch_and_bound, maximize, minimize
+from cdci_gen.runtime.optimize import (
+    GRADIENT_STEPS,
+    _casadi_refine,
+    branch_and_bound,
+    maximize,
+    minimize,
+)
 
 GRID = 1201
 
@@ -148,3 +154,34 @@ def test_the_casadi_local_search_supplies_a_good_incumbent():
     without = branch_and_bound(shifted, [-5.0], [5.0], max_leaves=2, local=False)
     assert with_local.upper <= 1e-6 < 1.0 <= without.upper
     assert with_local.lower <= 0.0 and without.lower <= 0.0
+
+
+def test_the_casadi_incumbent_is_a_box_constrained_optimisation():
+    # u cos(psi) - v sin(psi) on u in [1, 2], v in [1, 2], psi in [0, 0.1]: the
+    # gradient points out of the box at every point, so an unconstrained descent
+    # would leave it; the projected steps stop on its corner (1, 2, 0.1).
+    lo, hi = np.array([[1.0, 1.0, 0.0]]), np.array([[2.0, 2.0, 0.1]])
+    reached = _casadi_refine(vessel_rate, 0.5 * (lo + hi), lo, hi, GRADIENT_STEPS)
+    assert np.all((lo <= reached) & (reached <= hi))
+    np.testing.assert_allclose(reached, [[1.0, 2.0, 0.1]], atol=1e-5)
+
+
+def test_the_bound_returned_is_the_certified_one_not_the_incumbent():
+    # a leaf budget too small to close the gap: the incumbent (a value attained,
+    # found by the local search at the minimiser) is above the true minimum,
+    # and the interval lower bound returned is below it.
+    lo, hi = [-1.0, -1.0, -3.0], [2.0, 0.5, 3.0]
+    result = branch_and_bound(vessel_rate, lo, hi, max_leaves=8)
+    axes = [np.linspace(a, b, 121) for a, b in zip(lo, hi, strict=True)]
+    brute = float(vessel_rate_points(*np.meshgrid(*axes, indexing="ij")).min())
+    assert result.lower < brute - 1e-3 and result.upper >= brute - 1e-3
+    assert minimize(vessel_rate, lo, hi, max_leaves=8) == result.lower
+    assert (
+        maximize(vessel_rate, lo, hi, max_leaves=8)
+        == -branch_and_bound(
+            lambda iv, a, b: tuple(-e for e in reversed(vessel_rate(iv, a, b))),
+            lo,
+            hi,
+            max_leaves=8,
+        ).lower
+    )
