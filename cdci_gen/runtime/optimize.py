@@ -70,6 +70,12 @@ def _evaluate(fn: Fn, iv: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarr
     )
 
 
+def _leaf_values(fn: Fn, iv: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per leaf (K, N): fn's lower bound over it and the top of fn's enclosure at its midpoint."""
+    mid = 0.5 * (lo + hi)
+    return _evaluate(fn, iv, lo, hi)[0], _evaluate(fn, iv, mid, mid)[1]
+
+
 def _casadi_refine(
     fn: Fn, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, steps: int
 ) -> np.ndarray | None:
@@ -172,10 +178,12 @@ def branch_and_bound(
         if refined is not None:
             upper = np.minimum(upper, _evaluate(fn, iv, refined[None], refined[None])[1][0])
     rounds = 0
+    # Per leaf: its interval lower bound and the value enclosure's top at its
+    # midpoint. A leaf kept from one round to the next keeps its values; only
+    # the children of the leaves bisected in a round are evaluated.
+    f_lo, at_mid = _leaf_values(fn, iv, lo, hi)
     while True:
-        f_lo, _ = _evaluate(fn, iv, lo, hi)
-        mid = 0.5 * (lo + hi)
-        upper = np.minimum(upper, np.where(alive, _evaluate(fn, iv, mid, mid)[1], np.inf).min(0))
+        upper = np.minimum(upper, np.where(alive, at_mid, np.inf).min(0))
         alive &= f_lo <= upper
         key = np.where(alive, f_lo, np.inf)
         lower = key.min(axis=0)
@@ -214,6 +222,13 @@ def branch_and_bound(
             np.where(second[..., None], centre, np.take_along_axis(new_lo, dim[..., None], -1)),
             -1,
         )
+        # the children are the first 2 * split rows of each column
+        rows = 2 * int(split.max())
+        fresh_lo, fresh_mid = _leaf_values(fn, iv, new_lo[:rows], new_hi[:rows])
+        f_lo = np.take_along_axis(f_lo, src, axis=0)
+        at_mid = np.take_along_axis(at_mid, src, axis=0)
+        f_lo[:rows] = np.where(is_split[:rows], fresh_lo, f_lo[:rows])
+        at_mid[:rows] = np.where(is_split[:rows], fresh_mid, at_mid[:rows])
         lo, hi, alive = new_lo, new_hi, new_alive
     return Result(lower.reshape(batch_shape), upper.reshape(batch_shape), int(lo.shape[0]), rounds)
 
