@@ -402,3 +402,45 @@ def test_two_derived_intervals_sharing_a_reading_are_never_combined_as_independe
             misses = bin(pattern).count("1")
             miss_probability += SHARED_RISK**misses * (1 - SHARED_RISK) ** (3 - misses)
     assert miss_probability <= claimed
+
+
+ACCELEROMETER_ROWS = {"acc1": (0.20, 0.30), "acc2": (0.21, 0.31), "acc3": (0.19, 0.29)}
+
+
+@pytest.mark.parametrize("selection", ["aware", "paper"])
+def test_the_derived_combination_is_reported_before_its_inversion(
+    predictor, railway, tables, selection
+):
+    from cdci_gen.algebra import CI, best_combination
+
+    scenario = railway.with_correction(selection)
+    result = Observer(predictor, scenario, tables=tables).run(
+        [*start_rows(0.0), *start_rows(1.0), reading(2.0, "gps", 0.0, 5.0)]
+    )
+    expected, expression = best_combination(
+        [CI.from_risk(lo, hi, SENSOR_RISK) for lo, hi in ACCELEROMETER_ROWS.values()],
+        scenario.objectives["acceleration"],
+        selection=selection,
+    )
+    derived = result.derived[1]["acceleration"]
+    assert (derived.lower, derived.upper, derived.risk) == (
+        expected.lower, expected.upper, expected.risk
+    )
+    for j, channel in enumerate(ACCELEROMETER_ROWS, start=1):
+        expression = expression.replace(f"x{j}", channel)
+    assert result.derived_expressions[1]["acceleration"] == expression
+    assert f"acceleration[{expression}]" in result.expressions[1][2]  # the slope inverts it
+
+
+def test_an_instant_without_derived_readings_reports_no_derived_interval(
+    predictor, railway, tables
+):
+    result = Observer(predictor, railway, tables=tables).run(
+        [*start_rows(0.0), reading(1.0, "gps", 0.0, 5.0)]
+    )
+    lower, upper, risk = result.derived_interval("acceleration")
+    assert result.derived[1] == {} and result.derived_expressions[1] == {}
+    assert math.isnan(lower[1]) and math.isnan(upper[1]) and math.isnan(risk[1])
+    assert (lower[0], upper[0]) == (
+        result.derived[0]["acceleration"].lower, result.derived[0]["acceleration"].upper
+    )

@@ -16,7 +16,6 @@ from cdci_gen.studies.railway.study import (
     Failure,
     RailwayStudy,
     Runner,
-    combined_acceleration,
     monte_carlo,
     recovery_time,
     run_test1,
@@ -25,7 +24,6 @@ from cdci_gen.studies.railway.study import (
 )
 
 PAPER_SLOPE_RISK = 1e-4 + 2e-8  # section 4.2.3: (1 - 1e-4)(1 - 2e-8) >= 1 - 1e-4 - 2e-8
-PAPER_ACCELERATION_OBJECTIVE = 1 - 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -94,27 +92,21 @@ def test_the_model_files_slope_objective_admits_the_papers_derived_slope():
     assert 1 - alpha < 2 * PAPER_SLOPE_RISK
 
 
-@pytest.mark.parametrize(
-    "rule, expected",
-    [
-        pytest.param("intersection", "inside-all", id="intersection"),
-        pytest.param("paper", "holds-truth", id="paper"),
-        pytest.param("aware", "holds-truth", id="aware"),
-    ],
-)
-def test_combined_acceleration_follows_the_rule(truth, rule, expected):
-    readings = draw_readings(truth, seed=5, outliers=[Outlier("acc1")])
-    lower, upper = combined_acceleration(readings, truth.times, PAPER_ACCELERATION_OBJECTIVE, rule)
+@pytest.mark.parametrize("method", ["cio-aware", "cio-paper", "guaranteed"])
+def test_the_acceleration_column_is_the_observers_own_combination(method):
+    study = RailwayStudy(methods=(method,))
+    readings = draw_readings(study.truth, seed=5, outliers=[Outlier("acc1")])
+    estimate = study.run(method, readings)
     k = int(OUTLIER_TIME)
     accs = [f"acc{i}" for i in (1, 2, 3)]
-    if expected == "inside-all":
-        assert lower[k] > upper[k]  # the outlier empties the intersection
-        before = slice(0, k)
-        assert np.array_equal(lower[before], np.max([readings.lower[a][before] for a in accs], 0))
-        assert np.array_equal(upper[before], np.min([readings.upper[a][before] for a in accs], 0))
+    lower, upper = estimate.lower["acceleration"], estimate.upper["acceleration"]
+    if method == "guaranteed":
+        assert estimate.failure is not None and estimate.failure.time == OUTLIER_TIME
+        assert np.array_equal(lower, np.max([readings.lower[a][:k] for a in accs], 0))
+        assert np.array_equal(upper, np.min([readings.upper[a][:k] for a in accs], 0))
     else:
-        value = truth.acceleration
-        assert np.all((lower <= value) & (value <= upper))
+        assert estimate.times.size == study.truth.times.size
+        assert np.all(estimate.holds(study.truth, "acceleration"))
     assert readings.risk == SENSOR_RISK
 
 

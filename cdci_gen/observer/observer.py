@@ -96,6 +96,15 @@ class Estimate:
         How each interval was obtained, e.g. ``"(pred | gps)"``.
     objective_met : tuple of bool or None
         Whether each state's risk reaches its objective (None: no objective).
+    derived : mapping of str to CI
+        Each derived quantity read at this time (e.g. the railway's
+        ``"acceleration"``, in its own unit): its readings combined at its
+        own objective under the scenario's correction rule, before the
+        inversion into its target state; its risk is the combination's (a
+        combination whose risk bound reached 1 guarantees nothing and is
+        left out).
+    derived_expression : mapping of str to str
+        How each of ``derived`` was obtained, e.g. ``"((acc2 & acc3) | acc1)"``.
     """
 
     time: float
@@ -104,6 +113,8 @@ class Estimate:
     risk: np.ndarray
     expression: tuple[str, ...]
     objective_met: tuple[bool | None, ...]
+    derived: Mapping[str, CI] = field(default_factory=dict)
+    derived_expression: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def confidence(self) -> np.ndarray:
@@ -125,6 +136,10 @@ class ObserverResult:
     objective_met : list of tuple of (bool or None), length K
     condition : Condition or None
         Why the estimate stopped early, if it did.
+    derived : list of mapping of str to CI, length K
+        :attr:`Estimate.derived` of each row (empty where none was read).
+    derived_expressions : list of mapping of str to str, length K
+        :attr:`Estimate.derived_expression` of each row.
     """
 
     states: tuple[str, ...]
@@ -135,6 +150,8 @@ class ObserverResult:
     expressions: list[tuple[str, ...]] = field(default_factory=list)
     objective_met: list[tuple[bool | None, ...]] = field(default_factory=list)
     condition: Condition | None = None
+    derived: list[Mapping[str, CI]] = field(default_factory=list)
+    derived_expressions: list[Mapping[str, str]] = field(default_factory=list)
 
     @classmethod
     def collect(
@@ -151,7 +168,23 @@ class ObserverResult:
             expressions=[e.expression for e in estimates],
             objective_met=[e.objective_met for e in estimates],
             condition=condition,
+            derived=[e.derived for e in estimates],
+            derived_expressions=[e.derived_expression for e in estimates],
         )
+
+    def derived_interval(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The combined interval of a derived quantity at every row.
+
+        Returns
+        -------
+        lower, upper, risk : ndarray, shape (K,)
+            In the quantity's unit; NaN at rows where it was not read.
+        """
+        rows = [d.get(name) for d in self.derived]
+        lower = np.array([math.nan if ci is None else ci.lower for ci in rows])
+        upper = np.array([math.nan if ci is None else ci.upper for ci in rows])
+        risk = np.array([math.nan if ci is None else ci.risk for ci in rows])
+        return lower, upper, risk
 
     @property
     def confidence(self) -> np.ndarray:
@@ -629,9 +662,10 @@ class Observer:
                 return None
             pieces[i] = result
         derived_pieces: dict[int, list[_Piece]] = {}
+        combined: dict[str, _Piece] = {}
         for name, rows in by_derived.items():
             target = self._index[self.scenario.names.derived[name]]
-            piece = self._derived_piece(time, name, rows, pieces, held)
+            piece = self._derived_piece(time, name, rows, pieces, held, combined)
             if self.condition is not None:
                 return None
             if piece is None:
@@ -677,6 +711,10 @@ class Observer:
             risk=np.array([p.risk for p in self._pieces]),
             expression=tuple(expressions),
             objective_met=tuple(met),
+            derived={name: piece.ci() for name, piece in combined.items() if piece.risk < 1.0},
+            derived_expression={
+                name: piece.label for name, piece in combined.items() if piece.risk < 1.0
+            },
         )
 
     def _derived_piece(
@@ -686,12 +724,17 @@ class Observer:
         rows: list[Reading],
         pieces: list[_Piece],
         held: list[tuple[float, float, float]],
+        combined: dict[str, _Piece],
     ) -> _Piece | None:
-        """The target-state interval implied by this instant's readings of a derived quantity."""
+        """The target-state interval implied by this instant's readings of a derived quantity.
+
+        The readings' combination is also stored in ``combined[name]``.
+        """
         readings = self._reading_pieces(rows, None, self._objective[name])
         measured = self._combine(time, name, readings, self._objective[name])
         if measured is None:
             return None
+        combined[name] = measured
         target = self._index[self.scenario.names.derived[name]]
         x_lo = np.array([p.lower for p in pieces])
         x_hi = np.array([p.upper for p in pieces])

@@ -35,7 +35,7 @@ from scipy.stats import norm
 
 from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
 from cdci_gen.baselines.guaranteed import GuaranteedObserver
-from cdci_gen.errors import ObjectiveUnreachable, ScenarioError
+from cdci_gen.errors import ScenarioError
 from cdci_gen.observer import Observer
 from cdci_gen.observer.logs import Reading
 from cdci_gen.studies.railway.simulate import (
@@ -267,27 +267,24 @@ class RailwayStudy:
         for method in methods:
             if method == "guaranteed":
                 guaranteed = GuaranteedObserver(predictor, scenario, tables=tables)
-                runners[method] = self._guaranteed_runner(guaranteed, scenario)
+                runners[method] = self._guaranteed_runner(guaranteed)
             else:
-                rule = method.removeprefix("cio-")
-                observer_scenario = scenario.with_correction(rule)
-                runners[method] = self._cio_runner(
-                    method, predictor, observer_scenario, tables, rule
-                )
+                observer_scenario = scenario.with_correction(method.removeprefix("cio-"))
+                runners[method] = self._cio_runner(method, predictor, observer_scenario, tables)
         return runners
 
     def _readings(self, readings: Readings) -> list[Reading]:
         return [Reading(*row) for row in log_rows(self.truth, readings)]
 
-    def _cio_runner(self, method, predictor, scenario, tables, rule):
+    def _cio_runner(self, method, predictor, scenario, tables):
         def run(readings: Readings) -> Estimate:
             observer = Observer(predictor, scenario, tables=tables)
             result = observer.run(self._readings(readings))
-            return _estimate(method, result, readings, scenario, rule, None)
+            return _estimate(method, result, None)
 
         return run
 
-    def _guaranteed_runner(self, guaranteed: GuaranteedObserver, scenario):
+    def _guaranteed_runner(self, guaranteed: GuaranteedObserver):
         def run(readings: Readings) -> Estimate:
             outcome = guaranteed.run(self._readings(readings))
             failure = None
@@ -297,9 +294,7 @@ class RailwayStudy:
                     outcome.condition.state or "?",
                     outcome.condition.message,
                 )
-            return _estimate(
-                "guaranteed", outcome.result, readings, scenario, RULE_INTERSECTION, failure
-            )
+            return _estimate("guaranteed", outcome.result, failure)
 
         return run
 
@@ -326,55 +321,16 @@ class Task:
     outlier: str | None = None
 
 
-ACCELEROMETERS = tuple(c for c, q in SENSOR_QUANTITY.items() if q == "acceleration")
-"""The channels measuring dv/dt."""
+def _estimate(method, result, failure) -> Estimate:
+    """An :class:`Estimate` from an observer result (states, and the acceleration).
 
-RULE_INTERSECTION = "intersection"
-"""The guaranteed observer's correction rule."""
-
-
-def combined_acceleration(
-    readings: Readings, times: np.ndarray, objective: float, rule: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """The accelerometers' combined interval at each of ``times`` (m/s^2).
-
-    The correction the observer applies to the derived acceleration before
-    inverting it into a slope (PAPER-NOTES §5): ``best_combination`` of the
-    three readings at ``objective`` with the given selection rule, or their
-    intersection under the guaranteed observer's rule. An unreachable
-    objective gives the union of all, as in the observer.
+    The acceleration is the observer's own combination of the accelerometers
+    (:attr:`cdci_gen.observer.Estimate.derived`), before its inversion into
+    a slope.
     """
-    from cdci_gen.algebra import CI, best_combination
-
-    index = np.searchsorted(readings.times, times)
-    lower = np.empty(times.size)
-    upper = np.empty(times.size)
-    for j, k in enumerate(index):
-        intervals = [
-            CI.from_risk(readings.lower[c][k], readings.upper[c][k], readings.risk)
-            for c in ACCELEROMETERS
-        ]
-        if rule == RULE_INTERSECTION:
-            lo = max(ci.lower for ci in intervals)
-            hi = min(ci.upper for ci in intervals)
-        else:
-            try:
-                ci, _ = best_combination(intervals, objective, selection=rule)
-                lo, hi = ci.lower, ci.upper
-            except ObjectiveUnreachable:
-                lo = min(ci.lower for ci in intervals)
-                hi = max(ci.upper for ci in intervals)
-        lower[j], upper[j] = lo, hi
-    return lower, upper
-
-
-def _estimate(method, result, readings, scenario, rule, failure) -> Estimate:
-    """An :class:`Estimate` from an observer result (states, and the acceleration)."""
     lower = {q: result.lower[:, i] for i, q in enumerate(result.states)}
     upper = {q: result.upper[:, i] for i, q in enumerate(result.states)}
-    lower["acceleration"], upper["acceleration"] = combined_acceleration(
-        readings, result.times, float(scenario.objectives["acceleration"]), rule
-    )
+    lower["acceleration"], upper["acceleration"], _ = result.derived_interval("acceleration")
     return Estimate(method, result.times, lower, upper, failure)
 
 
