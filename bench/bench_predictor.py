@@ -16,7 +16,9 @@ Prints, each with its target and a baseline measured in the same run:
    (upper rate minus lower rate) over random boxes, for the exact method
    (the generated analytic candidates), the paper's decoupled split
    max{u cos psi} - min{v sin psi}, and plain interval arithmetic (the
-   natural extension of u cos psi - v sin psi), with the time per batched call.
+   natural extension of u cos psi - v sin psi), with the time per batched call;
+   then, separately, the vessel generated without analytic candidates (its
+   x and y rates from the certified branch-and-bound) on the first 100 boxes.
 
 Run: ``.venv/bin/python bench/bench_predictor.py [--repeat N]``
 """
@@ -257,6 +259,42 @@ def tightness(repeat: int) -> None:
         t = best(repeat, job)
         print(f"   {label:44s} {np.mean(wx):9.4f} {np.mean(wy):9.4f} {t * 1e3:9.2f} ms")
     print("   * time of the whole vessel bounds_rhs (all six states, both sides)")
+    certified_row(vessel, x_lo, x_hi, tau)
+
+
+#: Boxes of the tightness table given to the certified branch-and-bound (it is slow).
+CERTIFIED_BOXES = 100
+
+
+def certified_row(vessel, x_lo, x_hi, tau) -> None:
+    """Row of the tightness table: the vessel generated without analytic candidates.
+
+    Its x and y rates then come from the run-time certified branch-and-bound
+    (``--methods monotone,extension,optimize,enclosure``); timed once, on the
+    first ``CERTIFIED_BOXES`` boxes, against the exact method on the same boxes.
+    """
+    from cdci_gen import generate, load_predictor
+    from cdci_gen.model import load_model_file
+
+    methods = ("monotone", "extension", "optimize", "enclosure")
+    model = load_model_file(ROOT / "models" / "vessel.py")["model"]
+    lo, hi = x_lo[:CERTIFIED_BOXES], x_hi[:CERTIFIED_BOXES]
+    with tempfile.TemporaryDirectory() as folder:
+        optimized = load_predictor(generate(model, folder, methods=methods))
+    rows = []
+    for label, pred in (
+        ("exact, on the same boxes*", vessel),
+        ("certified branch-and-bound (--methods ...)*", optimized),
+    ):
+        start = time.perf_counter()
+        dlo, dhi = pred.bounds_rhs(lo, hi, *tau, VESSEL_THETA, VESSEL_THETA)
+        t = time.perf_counter() - start
+        rows.append((label, dhi[:, 0] - dlo[:, 0], dhi[:, 1] - dlo[:, 1], t))
+    print(f"   -- certified optimisation, first {CERTIFIED_BOXES} boxes, one batched call --")
+    for label, wx, wy, t in rows:
+        print(f"   {label:44s} {np.mean(wx):9.4f} {np.mean(wy):9.4f} {t * 1e3:9.2f} ms")
+    excess = np.maximum(rows[1][1] - rows[0][1], rows[1][2] - rows[0][2])
+    print(f"   certified minus exact width: mean {np.mean(excess):.2e}, max {np.max(excess):.2e}")
 
 
 def main() -> None:
