@@ -202,29 +202,20 @@ def branch_and_bound(
         rank = np.where(new_alive, rank, 0)
         src = np.take_along_axis(order, rank, axis=0)  # (K', N)
         cols = np.arange(n)[None, :]
-        new_lo, new_hi = lo[src, cols].copy(), hi[src, cols].copy()
-        dim = np.argmax((new_hi - new_lo) / scale[None], axis=-1)  # (K', N)
-        centre = 0.5 * (
-            np.take_along_axis(new_lo, dim[..., None], -1)
-            + np.take_along_axis(new_hi, dim[..., None], -1)
-        )
-        first = is_split & (j % 2 == 0)
-        second = is_split & (j % 2 == 1)
-        np.put_along_axis(
-            new_hi,
-            dim[..., None],
-            np.where(first[..., None], centre, np.take_along_axis(new_hi, dim[..., None], -1)),
-            -1,
-        )
-        np.put_along_axis(
-            new_lo,
-            dim[..., None],
-            np.where(second[..., None], centre, np.take_along_axis(new_lo, dim[..., None], -1)),
-            -1,
-        )
-        # the children are the first 2 * split rows of each column
+        new_lo, new_hi = lo[src, cols], hi[src, cols]  # (K', N, d), fresh arrays
+        # the children are the first 2 * split rows of each column: only they are
+        # bisected (in place, through views) and evaluated
         rows = 2 * int(split.max())
-        fresh_lo, fresh_mid = _leaf_values(fn, iv, new_lo[:rows], new_hi[:rows])
+        child_lo, child_hi = new_lo[:rows], new_hi[:rows]
+        dim = np.argmax((child_hi - child_lo) / scale[None], axis=-1)[..., None]
+        end_lo = np.take_along_axis(child_lo, dim, -1)
+        end_hi = np.take_along_axis(child_hi, dim, -1)
+        centre = 0.5 * (end_lo + end_hi)
+        first = (is_split & (j % 2 == 0))[:rows, :, None]
+        second = (is_split & (j % 2 == 1))[:rows, :, None]
+        np.put_along_axis(child_hi, dim, np.where(first, centre, end_hi), -1)
+        np.put_along_axis(child_lo, dim, np.where(second, centre, end_lo), -1)
+        fresh_lo, fresh_mid = _leaf_values(fn, iv, child_lo, child_hi)
         f_lo = np.take_along_axis(f_lo, src, axis=0)
         at_mid = np.take_along_axis(at_mid, src, axis=0)
         f_lo[:rows] = np.where(is_split[:rows], fresh_lo, f_lo[:rows])
