@@ -6,33 +6,53 @@ Prints, in one run:
   measures how busy the machine is right now;
 - the time of one 600-s run of each method (best of 3) and its ratio to
   the baseline;
+- the CPU seconds of each part of the demo in this process (imports, the
+  study's build, the truth's simulation, drawing one seed's readings, one
+  run of each method, the figures, and the Monte Carlo's total from the
+  per-run figures), with the load average they ran under (the machine is
+  shared: wall time on 2 cores is about CPU / 2 only when it is idle);
 - the demo's projected wall time for ``--seeds`` and ``--jobs`` from those
   figures, and the measured wall time of the whole demo.
 
-Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--cio-seeds K] [--jobs 2]``.
+``--profile`` also prints the top functions of one CIO and one EKF run
+(cProfile, by own time).
+
+Run: ``.venv/bin/python bench/bench_demo.py [--seeds 200] [--cio-seeds K] [--jobs 2] [--profile]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import cProfile
 import io
 import os
+import pstats
 import tempfile
 import time
+from pathlib import Path
 
-from cdci_gen.cli.demo import BLAS_THREAD_VARIABLES
+_IMPORT_START = time.process_time()
+
+from cdci_gen.cli.demo import BLAS_THREAD_VARIABLES  # noqa: E402
 
 for _variable in BLAS_THREAD_VARIABLES:  # as the demo does, before numpy loads
     os.environ.setdefault(_variable, "1")
 
 from cdci_gen.cli import main  # noqa: E402
+from cdci_gen.studies.railway import figures  # noqa: E402
+from cdci_gen.studies.railway.simulate import draw_readings, simulate_truth  # noqa: E402
 from cdci_gen.studies.railway.study import (  # noqa: E402
     METHODS,
     OUTLIER_CASES,
     RailwayStudy,
     Task,
+    monte_carlo,
+    run_test1,
+    run_test2,
 )
+
+IMPORT_CPU = time.process_time() - _IMPORT_START
 
 TARGET_S = 60.0
 REPEATS = 3
@@ -47,16 +67,79 @@ def best_time(study: RailwayStudy, method: str) -> float:
     return best
 
 
+def cpu_of(function, repeat: int = 1) -> float:
+    """CPU seconds of one call of ``function`` (mean over ``repeat`` calls)."""
+    start = time.process_time()
+    for _ in range(repeat):
+        function()
+    return (time.process_time() - start) / repeat
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
+
+
+def cpu_parts(study: RailwayStudy, build: float, seeds: int, cio_seeds: int) -> float:
+    """Print the CPU seconds per part of the demo; returns the projected total."""
+    print(f"CPU seconds per part, this process ({load()}):")
+    truth = study.truth
+    per_run = {m: cpu_of(lambda m=m: study.estimate(Task(m, 1)), REPEATS) for m in METHODS}
+    parts = {
+        "imports": IMPORT_CPU,
+        "build (model, predictor, truth)": build,
+        "  of which the truth's simulation": cpu_of(simulate_truth),
+        "draw one seed's readings": cpu_of(lambda: draw_readings(truth, 3), REPEATS),
+        **{f"one run: {m}": seconds for m, seconds in per_run.items()},
+    }
+    with tempfile.TemporaryDirectory() as out:
+        first = run_test1(study)
+        second = run_test2(study, first)
+        monte = monte_carlo(study, {"ekf": [0], "cio-aware": [0]})
+        jobs = figures.figure_jobs(truth, first, second, monte, Path(out))
+        parts["figures (all, serial)"] = cpu_of(lambda: [figures.draw(job) for job in jobs])
+    tests = (1 + len(OUTLIER_CASES)) * sum(per_run.values())
+    monte_cpu = seeds * per_run["ekf"] + cio_seeds * per_run["cio-aware"]
+    parts["Tests 1-2 (from one run each)"] = tests
+    parts[f"Monte Carlo ({seeds} EKF, {cio_seeds} CIO runs)"] = monte_cpu
+    for part, seconds in parts.items():
+        print(f"  {part:<40} {seconds:7.3f} s")
+    total = IMPORT_CPU + build + tests + monte_cpu + parts["figures (all, serial)"]
+    print(f"  {'projected demo CPU':<40} {total:7.1f} s (wall on 2 idle cores ~ {total / 2:.0f} s)")
+    return total
+
+
+def profile_runs(study: RailwayStudy) -> None:
+    for method in ("cio-aware", "ekf"):
+        profile = cProfile.Profile()
+        profile.enable()
+        study.estimate(Task(method, 2))
+        profile.disable()
+        print(f"cProfile, one {method} run, top 12 by own time:")
+        pstats.Stats(profile, stream=_Stdout()).sort_stats("tottime").print_stats(12)
+
+
+class _Stdout:
+    def write(self, text: str) -> int:
+        print(text, end="")
+        return len(text)
+
+
 def main_bench() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=200)
     parser.add_argument("--cio-seeds", type=int, default=None, help="(default: --seeds)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--profile", action="store_true", help="cProfile one run per method")
     args = parser.parse_args()
 
     start = time.perf_counter()
     study = RailwayStudy()
     build = time.perf_counter() - start
+    cio_seeds = args.seeds if args.cio_seeds is None else min(args.cio_seeds, args.seeds)
+    cpu_parts(study, build, args.seeds, cio_seeds)
+    if args.profile:
+        profile_runs(study)
     runs = {method: best_time(study, method) for method in METHODS}
     baseline = runs["ekf"]
     print(f"build (model, predictor, truth): {build:.2f} s")
@@ -64,14 +147,15 @@ def main_bench() -> None:
     for method, seconds in runs.items():
         print(f"  {method:<11} one run {seconds:.3f} s  ({seconds / baseline:.1f} x EKF)")
     tests = (1 + len(OUTLIER_CASES)) * sum(runs.values()) / args.jobs
-    cio_seeds = args.seeds if args.cio_seeds is None else min(args.cio_seeds, args.seeds)
     monte = (args.seeds * runs["ekf"] + cio_seeds * runs["cio-aware"]) / args.jobs
     print(
         f"projected demo: build {build:.1f} s + Tests 1-2 {tests:.1f} s + Monte Carlo "
         f"{monte:.1f} s (EKF {args.seeds} seeds, CIO {cio_seeds}, {args.jobs} jobs) + figures"
     )
+    print(f"whole demo starts ({load()})")
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
+        cpu_start = os.times()
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             main(
                 [
@@ -88,6 +172,10 @@ def main_bench() -> None:
                 ]
             )
         wall = time.perf_counter() - start
+        cpu_end = os.times()
+    cpu = sum(getattr(cpu_end, f) - getattr(cpu_start, f)
+              for f in ("user", "system", "children_user", "children_system"))
+    print(f"whole demo CPU (this process and its workers): {cpu:.1f} s ({load()} at the end)")
     verdict = "meets" if wall < TARGET_S else "misses"
     print(
         f"measured demo wall time: {wall:.1f} s ({verdict} the {TARGET_S:.0f}-s target; "
