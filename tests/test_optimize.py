@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdci_gen.errors import GenerationError
+from cdci_gen.errors import BoundingError, GenerationError
 from cdci_gen.runtime.interval_ops import CasadiOps, NumpyOps
 from cdci_gen.runtime.optimize import (
     GRADIENT_STEPS,
@@ -185,3 +185,49 @@ def test_the_bound_returned_is_the_certified_one_not_the_incumbent():
             max_leaves=8,
         ).lower
     )
+
+
+def kinked_min(iv, lo, hi):
+    """min(sqrt|x| + x^2 k, |k| + x): sqrt at 0 gives CasADi a NaN gradient (0 * inf)."""
+    k, x = (lo[0], hi[0]), (lo[1], hi[1])
+    first = iv.add(*iv.sqrt(*iv.abs(*x)), *iv.mul(*iv.pow_int(*x, 2), *k))
+    return iv.min2(*first, *iv.add(*iv.abs(*k), *x))
+
+
+def kinked_min_points(k, x):
+    return np.minimum(np.sqrt(np.abs(x)) + x**2 * k, np.abs(k) + x)
+
+
+@pytest.mark.parametrize("local", [True, False], ids=["casadi-incumbent", "no-incumbent"])
+def test_a_nan_gradient_at_a_kink_never_loses_the_optimum(local):
+    top = maximize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
+    bottom = minimize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
+    assert np.isfinite(top) and np.isfinite(bottom)
+    assert top >= -grid_min(lambda k, x: -kinked_min_points(k, x), [-1, -1], [1, 1], 401)
+    assert bottom <= grid_min(kinked_min_points, [-1, -1], [1, 1], 401)
+
+
+def test_a_zero_width_dimension_keeps_a_finite_certified_bound():
+    box_lo, box_hi = [-1.0, 0.0], [1.0, 0.0]
+    bottom = minimize(kinked_min, box_lo, box_hi)
+    assert np.isfinite(bottom)
+    assert bottom <= kinked_min_points(np.linspace(-1, 1, 201), 0.0).min()
+
+
+def nan_where_negative(iv, lo, hi):
+    """x, but its interval extension is NaN on every leaf reaching below 0."""
+    bad = lo[0] < 0
+    return np.where(bad, np.nan, lo[0]), np.where(bad, np.nan, hi[0])
+
+
+def test_a_leaf_with_a_nan_lower_bound_is_never_pruned():
+    assert minimize(nan_where_negative, [-1.0], [1.0]) == -np.inf
+
+
+def everywhere_infinite(iv, lo, hi):
+    return np.full(np.shape(lo[0]), np.inf), np.full(np.shape(lo[0]), np.inf)
+
+
+def test_no_certified_lower_bound_is_a_named_bounding_error():
+    with pytest.raises(BoundingError, match="everywhere_infinite"):
+        minimize(everywhere_infinite, [0.0], [1.0])

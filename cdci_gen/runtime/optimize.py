@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from cdci_gen.errors import BoundingError
+
 log = logging.getLogger(__name__)
 
 Fn = Callable[[Any, list[Any], list[Any]], tuple[Any, Any]]
@@ -110,9 +112,12 @@ def _casadi_refine(
     val, grad = evaluate(point)
     step = 0.25 * (hi - lo)
     for _ in range(steps):
-        trial = np.clip(point - step * np.sign(grad), lo, hi)
+        # a NaN gradient (0 * inf at a kink) moves nowhere along it; a trial is
+        # kept only when it and its value are finite (CasADi's fmin/fmax drop NaN)
+        trial = np.clip(point - step * np.nan_to_num(np.sign(grad)), lo, hi)
         t_val, t_grad = evaluate(trial)
-        better = t_val < val
+        finite = np.isfinite(t_val) & np.isfinite(trial).all(axis=1)
+        better = finite & ~(t_val >= val)
         point = np.where(better[:, None], trial, point)
         val = np.where(better, t_val, val)
         grad = np.where(better[:, None], t_grad, grad)
@@ -176,18 +181,21 @@ def branch_and_bound(
     if local:
         refined = _casadi_refine(fn, 0.5 * (box_lo + box_hi), box_lo, box_hi, GRADIENT_STEPS)
         if refined is not None:
-            upper = np.minimum(upper, _evaluate(fn, iv, refined[None], refined[None])[1][0])
+            upper = np.fmin(upper, _evaluate(fn, iv, refined[None], refined[None])[1][0])
     rounds = 0
     # Per leaf: its interval lower bound and the value enclosure's top at its
     # midpoint. A leaf kept from one round to the next keeps its values; only
     # the children of the leaves bisected in a round are evaluated.
     f_lo, at_mid = _leaf_values(fn, iv, lo, hi)
     while True:
-        upper = np.minimum(upper, np.where(alive, at_mid, np.inf).min(0))
-        alive &= f_lo <= upper
-        key = np.where(alive, f_lo, np.inf)
+        # NaN is never an incumbent (fmin), and a leaf whose lower bound is NaN
+        # is never pruned: its key is -inf, so it is bisected first
+        upper = np.fmin(upper, np.fmin.reduce(np.where(alive, at_mid, np.inf), axis=0))
+        alive &= ~(f_lo > upper)
+        key = np.where(alive, np.where(np.isnan(f_lo), -np.inf, f_lo), np.inf)
         lower = key.min(axis=0)
-        gap_ok = (upper - lower) <= atol + rtol * np.abs(upper)
+        with np.errstate(invalid="ignore"):  # inf - inf: no gap is closed
+            gap_ok = (upper - lower) <= atol + rtol * np.abs(upper)
         live = alive.sum(axis=0)
         split = np.where(gap_ok, 0, np.clip(budget - live, 0, live))
         if not split.any():
@@ -221,6 +229,12 @@ def branch_and_bound(
         f_lo[:rows] = np.where(is_split[:rows], fresh_lo, f_lo[:rows])
         at_mid[:rows] = np.where(is_split[:rows], fresh_mid, at_mid[:rows])
         lo, hi, alive = new_lo, new_hi, new_alive
+    if not (lower < np.inf).all():
+        name = getattr(fn, "__name__", "the objective")
+        raise BoundingError(
+            f"branch-and-bound of {name} over the box [{z_lo!r}, {z_hi!r}] has no certified "
+            "lower bound (its interval extension is +inf or NaN on every leaf)"
+        )
     return Result(lower.reshape(batch_shape), upper.reshape(batch_shape), int(lo.shape[0]), rounds)
 
 
