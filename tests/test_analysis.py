@@ -381,6 +381,20 @@ def test_a_function_undefined_on_part_of_the_box_is_a_clear_run_time_error(expr,
         bounds_of(module, model, [0.0, -1.0, 1.0], [0.0, 1.0, 2.0])
 
 
+def test_monotone_elimination_is_not_trusted_across_a_pole_sympy_simplified_away(tmp_path):
+    # sympy simplifies d/dy atan(tan(y)) to 1, yet the rate jumps from pi/2 to -pi/2
+    # at the pole y = pi/2: the ends y_lo, y_hi do not bound it over [0, 3].
+    model = single(sp.atan(sp.tan(y)))
+    assert sp.diff(model.rhs[0], y) == 1
+    notes = "\n".join(analyze(model).states[0].lower.notes)
+    assert "monotone" not in notes
+    module = build(model, tmp_path)
+    with pytest.raises(BoundingError, match="tan"):
+        bounds_of(module, model, [0.0, 0.0, 0.0], [0.0, 3.0, 0.0])
+    dlo, dhi = bounds_of(module, model, [0.0, 0.2, 0.0], [0.0, 1.0, 0.0])
+    assert dlo[0] <= 0.2 and dhi[0] >= 1.0
+
+
 def test_critical_points_are_not_trusted_across_a_pole(tmp_path):
     # d/dy (y + 1/y) = 0 at y = +-1 only, yet over [-1, 2] the rate is unbounded.
     model = single(y + 1 / y)

@@ -37,7 +37,7 @@ from cdci_gen.analysis.ir import (
     Var,
     substitute,
 )
-from cdci_gen.analysis.signs import prove_sign
+from cdci_gen.analysis.signs import enclose, prove_sign
 from cdci_gen.errors import GenerationError
 
 #: Largest number of multilinear symbols whose box vertices are enumerated.
@@ -149,13 +149,18 @@ class MonotoneElimination(Strategy):
 
     A sign proved over the declared domain holds for every value of the
     other symbols, so the substitutions are sound one by one and together;
-    the remaining symbols go to the other strategies.
+    the remaining symbols go to the other strategies. A derivative's sign
+    says nothing across a pole sympy simplified away (d/dy atan(tan(y)) is
+    1), so the strategy applies only where ``expr`` itself has an enclosure
+    over the proof box (no pole, no undefined point there).
     """
 
     name = "monotone"
     exact = True
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        if enclose(expr, ctx.box) is None:
+            return None
         low, high, proved = {}, {}, []
         jumps = nonsmooth(expr, ctx)
         for symbol in ctx.free(expr):
