@@ -144,12 +144,34 @@ def test_a_risk_one_confidence_ulp_above_the_objective_does_not_meet_it():
         pytest.param(1 - 1e-16, 1e-16, id="1-1e-16"),
     ],
 )
-def test_objective_threshold_is_a_few_ulps_above_the_written_objectives_risk(
+def test_objective_threshold_is_one_part_in_1e13_above_the_written_objectives_risk(
     objective, written_risk
 ):
     """The objective's risk is 1 - repr(b) in decimal; the tolerance is relative to it."""
     threshold = objective_threshold(objective)
-    assert written_risk <= threshold <= written_risk * (1 + 8 * 2**-52)
+    assert written_risk <= threshold <= written_risk * (1 + 1.01e-13)
+
+
+def test_the_papers_worked_example_written_with_confidences_gives_its_answer():
+    """CI(..., 1 - 1e-3) reads its confidence as the decimal 0.999: (x1 | x2) meets 1 - 1e-6.
+
+    With the float risk 1 - 0.999 = 1.0000000000000009e-3 and a tolerance of a
+    few ulps, the union's risk landed above the objective's and the search
+    returned the wider ((x1 | x2) | x3).
+    """
+    inputs = [CI(lo, hi, 1 - 1e-3) for lo, hi in ((5.3, 14.1), (4.4, 13.6), (3.9, 15.4))]
+    ci, expression = best_combination(inputs, 1 - 1e-6)
+    assert expression == "(x1 | x2)"
+    assert (ci.lower, ci.upper) == (4.4, 14.1)
+
+
+@pytest.mark.parametrize(
+    "confidence",
+    [0.9, 0.999, 0.9999, 1 - 1e-8, 1 - 3e-4, 0.99999999999],
+)
+def test_an_interval_meets_an_objective_equal_to_its_own_confidence(confidence):
+    ci, expression = best_combination([CI(0.0, 1.0, confidence)], confidence)
+    assert expression == "x1"
 
 
 @pytest.mark.parametrize(

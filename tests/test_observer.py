@@ -195,11 +195,16 @@ def test_declared_dependence_between_priors_uses_the_sum_of_their_risks(
 
 
 def test_dependent_components_join_by_the_sum_of_their_risks(predictor, railway, tables):
-    """Remark 4.2: the corrected slope leans on the corrected speed (eq. 11 between them)."""
+    """Remark 4.2: the corrected slope leans on the corrected speed (eq. 11 between them).
+
+    The paper's rule takes the derived slope alone at t = 1 (the aware rule
+    may take its union with the prediction, whose failure needs the
+    prediction's too).
+    """
     rows = [*start_rows(0.0), *start_rows(1.0), reading(2, "gps", 0.0, 5.0)]
-    result = Observer(predictor, railway, tables=tables).run(rows)
+    result = Observer(predictor, variant(railway, correction="paper"), tables=tables).run(rows)
     risk_p, risk_v, risk_alpha = result.risk[1]
-    assert "acceleration[" in result.expressions[1][2]  # the slope derived from v
+    assert result.expressions[1][2].startswith("acceleration[")  # the slope derived from v
     expected = independent_risk([risk_p, risk_v + risk_alpha])
     assert result.risk[2, 1] == pytest.approx(expected, rel=1e-12)
     assert result.risk[2, 1] > independent_risk([risk_p, risk_v, risk_alpha])

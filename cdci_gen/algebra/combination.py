@@ -46,13 +46,12 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from decimal import Decimal
 from functools import cache, cached_property, lru_cache
 from itertools import combinations
 
 import numpy as np
 
-from cdci_gen.algebra.interval import CI, ROUND_UP, and_risk, or_risk
+from cdci_gen.algebra.interval import CI, ROUND_UP, and_risk, or_risk, risk_of_confidence
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.algebra.rules import (
     AtLeast,
@@ -109,7 +108,7 @@ def objective_threshold(objective: float) -> float:
     Returns
     -------
     float
-        ``rho (1 + 4 eps)``, ``rho`` the risk ``1 - repr(objective)``
+        ``rho (1 + 1e-13)``, ``rho`` the risk ``1 - repr(objective)``
         computed in decimal: a risk reaches the objective when it is at most
         this (see the module notes).
 
@@ -127,12 +126,16 @@ def objective_threshold(objective: float) -> float:
     return _threshold(b)
 
 
-_OBJECTIVE_TOLERANCE = 1.0 + 4.0 * sys.float_info.epsilon
+# Relative allowance for the rounding of a combination's risk: each input's
+# risk is within half an ulp of its decimal, each rule adds at most
+# 2**-50 + 3.4e-16 (ROUND_UP): under 1e-14 for 7 inputs. 1e-13 absorbs that
+# and admits no risk more than one part in 10**13 above the objective's.
+_OBJECTIVE_TOLERANCE = 1.0 + 1e-13
 
 
 @lru_cache(maxsize=1024)
 def _threshold(objective: float) -> float:
-    return float(Decimal(1) - Decimal(repr(objective))) * _OBJECTIVE_TOLERANCE
+    return risk_of_confidence(objective) * _OBJECTIVE_TOLERANCE
 
 
 def meets_objective(risk: float, objective: float) -> bool:

@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Iterable
+from decimal import Decimal
 from typing import Any
 
 import numpy as np
@@ -53,6 +54,7 @@ __all__ = [
     "joint_risk_dependent",
     "joint_risk_independent",
     "or_risk",
+    "risk_of_confidence",
     "union_dependent",
 ]
 
@@ -63,6 +65,19 @@ value (their relative error is below ``3 * 2**-53``; this adds at least
 ``7 * 2**-53``)."""
 
 _MIN_NORMAL = sys.float_info.min
+
+
+def risk_of_confidence(confidence: float) -> float:
+    """The risk ``1 - confidence`` of a confidence as the user wrote it.
+
+    A float confidence stands for the shortest decimal that reads back as it
+    (``repr``: ``0.9999`` and ``1 - 1e-4`` are one double, ``"0.9999"``);
+    its risk is computed in decimal and rounded to the nearest float, so
+    ``0.9999`` has risk ``1e-4`` (not ``9.999999999998899e-05``) and a
+    sensor at 1 - 1e-4 and an objective of 1 - 1e-4 carry the same risk.
+    """
+    c = float(confidence)
+    return float(Decimal(1) - Decimal(repr(c)))
 
 
 def and_risk(r1: float, r2: float) -> float:
@@ -156,7 +171,8 @@ class CI:
         Finite bounds, ``lower <= upper``, in the unit of the quantity.
     confidence : float
         In (0, 1]; 1 is a guaranteed interval. Stored as the risk
-        ``1 - confidence``, which is exact for confidences of at least 0.5.
+        ``1 - confidence`` computed from the decimal the float stands for
+        (:func:`risk_of_confidence`: 0.9999 has risk 1e-4).
 
     Attributes
     ----------
@@ -187,7 +203,7 @@ class CI:
         c = _number(confidence, "confidence")
         if not 0.0 < c <= 1.0:
             raise ConfidenceError(f"CI: confidence={c!r} is outside (0, 1]")
-        self._set(*_bounds(lower, upper), 1.0 - c)
+        self._set(*_bounds(lower, upper), risk_of_confidence(c))
 
     @classmethod
     def from_risk(cls, lower: float, upper: float, risk: float) -> CI:

@@ -21,6 +21,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from cdci_gen.algebra.interval import risk_of_confidence
 from cdci_gen.errors import ScenarioError
 
 CORRECTION_RULES = ("aware", "paper", "intersection")
@@ -46,7 +47,7 @@ def _risk(confidence: Any, risk: Any, what: str) -> float:
         level = _finite(1.0 if confidence is None else confidence, f"{what} confidence")
         if not 0.0 < level <= 1.0:
             raise ScenarioError(f"{what}: confidence {level!r} is not in (0, 1]")
-        return 1.0 - level
+        return risk_of_confidence(level)
     value = _finite(risk, f"{what} risk")
     if not 0.0 <= value < 1.0:
         raise ScenarioError(f"{what}: risk {value!r} is not in [0, 1)")
