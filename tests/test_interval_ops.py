@@ -289,6 +289,31 @@ def test_asin_acos_clip_a_partly_outside_argument_to_minus_one_one(backend):
     assert_exact(lo, hi, math.acos(0.5), math.pi)
 
 
+HUGE = float(np.finfo(np.float64).max)
+
+OVERFLOW = [
+    pytest.param("exp", [729.0, 734.4], None, id="exp"),
+    pytest.param("pow_int", [1e200, 2e200], 2, id="square"),
+    pytest.param("pow_int", [-2e200, -1e200], 3, id="negative-cube"),
+    pytest.param("pow_real", [1e200, 2e200], 2.5, id="real-power"),
+]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("name", "x", "extra"), OVERFLOW)
+def test_an_overflowed_end_of_a_finite_value_is_the_largest_float_not_infinity(
+    backend, name, x, extra
+):
+    # The values are finite reals beyond the float range: a lower end of +inf
+    # (an upper end of -inf for a negative result) would hold none of them.
+    with np.errstate(over="ignore"):
+        lo, hi = run_unary(backend, name, x, extra)
+    if name == "pow_int" and extra % 2 == 1:
+        assert lo == -np.inf and hi == -HUGE
+    else:
+        assert lo == HUGE and hi == np.inf
+
+
 def test_log_of_an_interval_starting_at_zero_is_unbounded_below():
     lo, hi = NumpyOps().log(0.0, 1.0)
     assert lo == -np.inf and hi >= 0.0

@@ -81,6 +81,9 @@ Interval = tuple[Any, Any]
 _REL_EXACT = 2.0**-50
 _REL_LIBM = 2.0**-49
 _TINY = 5e-324  # the smallest subnormal: widens results that underflow
+#: The largest finite float: a lower end that overflowed to +inf (an upper end
+#: to -inf) of a finite value becomes it, a sound and finite bound.
+_HUGE = float(np.finfo(np.float64).max)
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = 0.5 * math.pi
 
@@ -101,13 +104,19 @@ def _ends(lo: Any, hi: Any) -> tuple:
 
 
 def _widen(x: Any, rel: float, pick: Any, tiny: float) -> Any:
-    """pick(x (1 - rel), x (1 + rel)) + tiny, in place on arrays (the formula CasADi uses)."""
+    """pick(x (1 - rel), x (1 + rel)) + tiny, in place on arrays (the formula CasADi uses).
+
+    Downward (``tiny < 0``) +inf becomes the largest finite float, upward
+    -inf its negative (an overflowed end of a finite value); NaN stays NaN.
+    """
+    cap, huge = (np.minimum, _HUGE) if tiny < 0 else (np.maximum, -_HUGE)
     a = np.multiply(x, 1.0 - rel)
     b = np.multiply(x, 1.0 + rel)
     if a.ndim == 0:
-        return pick(a, b) + tiny
+        return cap(pick(a, b) + tiny, huge)
     pick(a, b, out=a)
     a += tiny
+    cap(a, huge, out=a)
     return a
 
 
@@ -243,10 +252,13 @@ class _CasadiBackend:
         return lo, hi
 
     def _down(self, x: Any, rel: float) -> Any:
-        return self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
+        a = self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
+        # not fmin(a, huge): CasADi's fmin drops NaN, an undefined value must stay NaN
+        return self._ca.if_else(a > _HUGE, _HUGE, a)
 
     def _up(self, x: Any, rel: float) -> Any:
-        return self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
+        a = self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
+        return self._ca.if_else(a < -_HUGE, -_HUGE, a)
 
     def down_exact(self, x: Any) -> Any:
         return self._down(x, _REL_EXACT)
