@@ -132,7 +132,7 @@ def derived_acceleration(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, 
     #     mul of 2 parts over disjoint symbols
     #     monotone: d/dg = -1/g**2 <= 0
     #     interval extension, each of M once: exact
-    # alpha in asin(((((1/g_hi) .. (1/g_lo)) * (-a_hi - ((A_hi + B_hi*v_hi + C_hi*v_hi**2 - Fj_lo) / [M]))) .. (((1/g_hi) .. (1/g_lo)) * (-a_lo - ((A_lo + B_lo*v_lo + C_lo*v_lo**2 - Fj_hi) / [M])))))
+    # alpha in asin_clipped(((((1/g_hi) .. (1/g_lo)) * (-a_hi - ((A_hi + B_hi*v_hi + C_hi*v_hi**2 - Fj_lo) / [M]))) .. (((1/g_hi) .. (1/g_lo)) * (-a_lo - ((A_lo + B_lo*v_lo + C_lo*v_lo**2 - Fj_hi) / [M])))))
     _t19_lo, _t19_hi = iv.div(1, 1, g_hi, g_hi)
     _t20_lo, _t20_hi = iv.div(1, 1, g_lo, g_lo)
     _t21_lo, _t21_hi = iv.neg(a_hi, a_hi)
@@ -149,5 +149,5 @@ def derived_acceleration(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, 
     _t32_lo, _t32_hi = iv.div(iv.where((_e31 < iv.inf), _c30 - _e31, -iv.inf), iv.where((_e31 < iv.inf), _c30 + _e31, iv.inf), M_lo, M_hi)
     _t33_lo, _t33_hi = iv.sub(_t28_lo, _t28_hi, _t32_lo, _t32_hi)
     _t34_lo, _t34_hi = iv.mul(_t19_lo, _t20_hi, _t33_lo, _t33_hi)
-    _t35_lo, _t35_hi = iv.asin(_t27_lo, _t34_hi)
+    _t35_lo, _t35_hi = iv.asin_clipped(_t27_lo, _t34_hi)
     return _t35_lo, _t35_hi

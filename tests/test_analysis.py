@@ -9,6 +9,7 @@ says exact, meet the optimum of a dense grid.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -318,6 +319,29 @@ def test_a_derived_measurement_with_a_domain_free_inverse_is_bounded_soundly(tmp
             )
         ]
         assert lo <= min(values) + 1e-12 and hi >= max(values) - 1e-12
+
+
+def test_asin_is_clipped_in_a_derived_inverse_and_an_error_in_an_rhs(tmp_path):
+    # The reading a = sin(y) + z of a real y gives a - z in [-1, 1] at the truth: an
+    # overestimated argument is clipped. An rhs asin(z) over z in [0.5, 2] is
+    # undefined on part of the box: a clear error, never a silently clipped bound.
+    a = sp.Symbol("a")
+    model = Model(
+        "sensor",
+        states=[w, y, z],
+        rhs=[sp.asin(z), sp.Integer(0), sp.Integer(0)],
+        domain={y: (-sp.pi / 2, sp.pi / 2)},
+        derived=[
+            Derived("tilt", reading=a, measures=sp.sin(y) + z, target=y, inverse=sp.asin(a - z))
+        ],
+    )
+    module = build(model, tmp_path)
+    lo, hi = module.derived_tilt(IV, [0, 0, 0.0], [0, 0, 0.5], [], [], [], [], 0.9, 1.2, {})
+    assert lo <= math.asin(0.4) and hi >= math.pi / 2 - 1e-12 and hi <= math.pi / 2 + 1e-12
+    with pytest.raises(BoundingError, match="asin"):
+        bounds_of(module, model, [0.0, 0.0, 0.5], [0.0, 0.0, 2.0])
+    dlo, dhi = bounds_of(module, model, [0.0, 0.0, 0.5], [0.0, 0.0, 1.0])
+    assert dlo[0] <= math.asin(0.5) and dhi[0] >= math.pi / 2
 
 
 def test_a_point_polynomial_is_enclosed_despite_rounding_and_cancellation(tmp_path):

@@ -249,6 +249,8 @@ UNDEFINED = [
     pytest.param("tan", (-4.0, 3.0), None, id="tan-wider-than-pi"),
     pytest.param("asin", (1.5, 2.0), None, id="asin-beyond-1"),
     pytest.param("acos", (-3.0, -2.0), None, id="acos-below-minus-1"),
+    pytest.param("asin", (0.5, 2.0), None, id="asin-partly-beyond-1"),
+    pytest.param("acos", (-3.0, 0.5), None, id="acos-partly-below-minus-1"),
     pytest.param("pow_real", (-1.0, 1.0), 0.5, id="pow_real-below-0"),
     pytest.param("pow_int", (-1.0, 1.0), -2, id="pow_int-negative-across-0"),
 ]
@@ -282,11 +284,19 @@ def test_numpy_error_names_the_first_offending_interval_of_a_batch():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_asin_acos_clip_a_partly_outside_argument_to_minus_one_one(backend):
-    lo, hi = run_unary(backend, "asin", [0.5, 2.0])
+def test_the_clipped_asin_acos_of_derived_inverses_clip_to_minus_one_one(backend):
+    lo, hi = run_unary(backend, "asin_clipped", [0.5, 2.0])
     assert_exact(lo, hi, math.asin(0.5), math.pi / 2)
-    lo, hi = run_unary(backend, "acos", [-3.0, 0.5])
+    lo, hi = run_unary(backend, "acos_clipped", [-3.0, 0.5])
     assert_exact(lo, hi, math.acos(0.5), math.pi)
+
+
+@pytest.mark.parametrize("name", ["asin_clipped", "acos_clipped"])
+def test_the_clipped_asin_acos_still_reject_an_argument_disjoint_from_minus_one_one(name):
+    with pytest.raises(BoundingError, match=name.split("_")[0]):
+        getattr(NumpyOps(), name)(1.5, 2.0)
+    lo, hi, flag = casadi_unary(name)(1.5, 2.0)
+    assert np.isnan(float(lo)) and float(flag) == 1.0
 
 
 HUGE = float(np.finfo(np.float64).max)

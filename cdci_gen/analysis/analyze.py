@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
-from cdci_gen.analysis.ir import End, TableValue, uses_optimize
+from cdci_gen.analysis.ir import End, TableValue, clip_unit_inverses, uses_optimize
 from cdci_gen.analysis.signs import FULL, domain_range
 from cdci_gen.analysis.strategies import ORDER, context, resolve_order
 from cdci_gen.errors import GenerationError
@@ -221,7 +221,7 @@ def analyze(model: Model, methods: Sequence[str] | None = None) -> Analysis:
                 item.reading.name,
                 item.target.name,
                 model.states.index(item.target),
-                bound.node,
+                clip_unit_inverses(bound.node),
                 bound.exact and not mixed,
                 (*mixed, *bound.notes_lo),
             )

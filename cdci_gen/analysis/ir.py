@@ -139,6 +139,31 @@ def uses_optimize(node: object) -> bool:
     return False
 
 
+#: asin and acos evaluated on their argument's overlap with [-1, 1] (runtime ops).
+CLIPPED = {"asin": "asin_clipped", "acos": "acos_clipped"}
+
+
+def clip_unit_inverses(node: object) -> object:
+    """``node`` with every ``asin``/``acos`` operation made its clipped form.
+
+    Sound for a derived inverse only: there the true argument lies in
+    [-1, 1] (a real target state produced the reading), so the range over
+    the argument's overlap with [-1, 1] encloses the true value. A model's
+    rhs keeps the plain operations, which raise where the argument leaves
+    [-1, 1].
+    """
+    if isinstance(node, Op):
+        args = tuple(clip_unit_inverses(arg) for arg in node.args)
+        return Op(CLIPPED.get(node.name, node.name), args, node.consts)
+    if isinstance(node, Pair):
+        return Pair(clip_unit_inverses(node.lo), clip_unit_inverses(node.hi))
+    if isinstance(node, Candidates):
+        return Candidates(tuple(clip_unit_inverses(entry) for entry in node.entries))
+    if isinstance(node, Optimize):
+        return Optimize(node.names, clip_unit_inverses(node.body), node.sense)
+    return node
+
+
 def substitute(node: object, name: str, replacement: object) -> object:
     """``node`` with every ``Var(name)`` replaced."""
     if isinstance(node, Var):

@@ -52,13 +52,15 @@ Where a function is undefined on part of a box
     - ``tan`` over an interval holding a pole (pi/2 + k pi);
     - ``pow_real`` of an interval reaching below 0, or holding 0 for a
       negative exponent; ``pow_int`` with a negative exponent of an interval
-      holding 0.
+      holding 0;
+    - ``asin``, ``acos`` of an interval reaching outside [-1, 1].
 
-    Sound clipping: ``asin`` and ``acos`` of an interval overlapping
-    [-1, 1] only partly are evaluated on the overlap. The true argument of a
-    well-defined model lies in [-1, 1], so the range over the overlap still
-    encloses the true value; such arguments arise from the overestimation of
-    inverse measurement maps (the railway's slope from an acceleration,
+    Sound clipping, for derived inverses only: ``asin_clipped`` and
+    ``acos_clipped`` of an interval overlapping [-1, 1] only partly are
+    evaluated on the overlap. The true argument of an inverse measurement
+    map lies in [-1, 1] (a real target state produced the reading), so the
+    range over the overlap still encloses the true value; such arguments
+    arise from overestimation (the railway's slope from an acceleration,
     paper eqs. 30-32). An interval disjoint from [-1, 1] is an error.
 
 Point functions are under ``iv.f`` (``iv.f.sin(x)``, ``iv.f.atan2(y, x)``,
@@ -458,24 +460,43 @@ class IntervalOps:
         b = self._b
         return b.down_libm(b.f.atan(al)), b.up_libm(b.f.atan(ah))
 
-    def _unit_clip(self, name: str, al: Any, ah: Any) -> tuple[Any, Any, Any]:
+    def _unit_clip(self, name: str, al: Any, ah: Any, clip: bool) -> tuple[Any, Any, Any]:
         b = self._b
-        disjoint = b.f.logical_or(al > 1.0, ah < -1.0)
-        token = b.guard(disjoint, name, al, ah, "the interval lies outside [-1, 1]")
+        if clip:
+            bad = b.f.logical_or(al > 1.0, ah < -1.0)
+            reason = "the interval lies outside [-1, 1]"
+        else:
+            bad = b.f.logical_or(al < -1.0, ah > 1.0)
+            reason = "the interval reaches outside [-1, 1]"
+        token = b.guard(bad, name, al, ah, reason)
         return token, b.fmin(b.fmax(al, -1.0), 1.0), b.fmin(b.fmax(ah, -1.0), 1.0)
 
-    def asin(self, al: Any, ah: Any) -> Interval:
-        """``asin([al, ah] & [-1, 1])``; an error where the interval misses [-1, 1]."""
+    def _asin(self, al: Any, ah: Any, clip: bool) -> Interval:
         b = self._b
-        token, xl, xh = self._unit_clip("asin", al, ah)
+        token, xl, xh = self._unit_clip("asin", al, ah, clip)
         return b.poison(token, b.down_libm(b.f.asin(xl)), b.up_libm(b.f.asin(xh)))
 
-    def acos(self, al: Any, ah: Any) -> Interval:
-        """``acos([al, ah] & [-1, 1])``; an error where the interval misses [-1, 1]."""
+    def _acos(self, al: Any, ah: Any, clip: bool) -> Interval:
         b = self._b
-        token, xl, xh = self._unit_clip("acos", al, ah)
+        token, xl, xh = self._unit_clip("acos", al, ah, clip)
         lo = b.fmax(b.down_libm(b.f.acos(xh)), 0.0)
         return b.poison(token, lo, b.up_libm(b.f.acos(xl)))
+
+    def asin(self, al: Any, ah: Any) -> Interval:
+        """``asin([al, ah])``; an error where the interval reaches outside [-1, 1]."""
+        return self._asin(al, ah, clip=False)
+
+    def acos(self, al: Any, ah: Any) -> Interval:
+        """``acos([al, ah])``; an error where the interval reaches outside [-1, 1]."""
+        return self._acos(al, ah, clip=False)
+
+    def asin_clipped(self, al: Any, ah: Any) -> Interval:
+        """``asin([al, ah] & [-1, 1])``, for derived inverses; an error where it misses [-1, 1]."""
+        return self._asin(al, ah, clip=True)
+
+    def acos_clipped(self, al: Any, ah: Any) -> Interval:
+        """``acos([al, ah] & [-1, 1])``, for derived inverses; an error where it misses [-1, 1]."""
+        return self._acos(al, ah, clip=True)
 
     # -- exact lattice operations --------------------------------------
     def abs(self, al: Any, ah: Any) -> Interval:
