@@ -344,6 +344,27 @@ def test_asin_is_clipped_in_a_derived_inverse_and_an_error_in_an_rhs(tmp_path):
     assert dlo[0] <= math.asin(0.5) and dhi[0] >= math.pi / 2
 
 
+FACE_PIECEWISE = [
+    pytest.param(sp.Piecewise((y**2, y > 0), (0, True)), id="point-piecewise"),
+    pytest.param(sp.Piecewise((y**2, y > 0), (0, True)) + z, id="piecewise-plus-varying"),
+    pytest.param(sp.Piecewise((y, y > 0), (2 * y, True)) * z, id="piecewise-vertex"),
+]
+
+
+@pytest.mark.parametrize("expr", FACE_PIECEWISE)
+def test_a_piecewise_fixed_by_the_face_is_a_sound_enclosure_never_claimed_exact(expr, tmp_path):
+    # On the face y = y_lo the Piecewise is a point, yet it is printed as the
+    # hull of its branches: the bound encloses the rate but is not its optimum.
+    model = Model("face", states=[w, y, z], rhs=[sp.Integer(0), expr, sp.Integer(0)])
+    side = analyze(model).states[1].lower
+    assert not side.exact
+    module = build(model, tmp_path)
+    dlo, dhi = bounds_of(module, model, [0.0, 3.0, -1.0], [0.0, 3.0, 2.0])
+    rate = sp.lambdify((y, z), expr)
+    values = [float(rate(3.0, zv)) for zv in np.linspace(-1.0, 2.0, 31)]
+    assert dlo[1] <= min(values)
+
+
 def test_a_point_polynomial_is_enclosed_despite_rounding_and_cancellation(tmp_path):
     # Monotone in every symbol: the bound is one polynomial of the ends,
     # computed in floating point; its widening must cover the rounding.

@@ -73,7 +73,8 @@ class Extension:
 
     def __call__(self, expr: sp.Expr) -> tuple[object, bool]:
         if self.fixed(expr):
-            return self.point(expr), True
+            # a point Piecewise is the hull of its branches: not exact
+            return self.point(expr), not expr.has(sp.Piecewise)
         if expr.is_Symbol:
             return self.leaf(expr), True
         if expr.is_Add:
@@ -137,7 +138,8 @@ class Extension:
         node = nodes[0]
         for other in nodes[1:]:
             node = Op("mul", (node, other))
-        return node, all(e for _, e in others)
+        exact_fixed = not any(f.has(sp.Piecewise) for f in fixed)
+        return node, exact_fixed and all(e for _, e in others)
 
     def _quotient(self, numerator: list, denominator: list) -> tuple[object, bool]:
         if sp.Integer(-1) in numerator and len(numerator) > 1:

@@ -68,7 +68,9 @@ class Bound:
 
 
 def _point(expr: sp.Expr) -> Bound:
-    return Bound(Point(expr), Point(expr), True, True)
+    # a point Piecewise is enclosed by the hull of its branches: sound, not exact
+    exact = not expr.has(sp.Piecewise)
+    return Bound(Point(expr), Point(expr), exact, exact)
 
 
 @dataclass
@@ -441,7 +443,10 @@ class AnalyticCandidates(Strategy):
         note = f"analytic candidates: {len(entries)} ("
         note += f"vertices in {names}" if affine else "no vertices"
         note += f"; ends and critical points in {ctx.label(rest[0])})" if rest else ")"
-        return Bound(node, node, True, True, (note,), (note,))
+        # a Piecewise over fixed symbols left in a vertex is printed as the hull
+        # of its branches: the candidates are then an enclosure, not exact
+        exact = not expr.has(sp.Piecewise)
+        return Bound(node, node, exact, exact, (note,), (note,))
 
 
 class CertifiedOptimization(Strategy):
