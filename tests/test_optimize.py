@@ -228,6 +228,22 @@ def everywhere_infinite(iv, lo, hi):
     return np.full(np.shape(lo[0]), np.inf), np.full(np.shape(lo[0]), np.inf)
 
 
-def test_no_certified_lower_bound_is_a_named_bounding_error():
-    with pytest.raises(BoundingError, match="everywhere_infinite"):
-        minimize(everywhere_infinite, [0.0], [1.0])
+def everywhere_minus_infinite(iv, lo, hi):
+    return np.full(np.shape(lo[0]), -np.inf), np.full(np.shape(lo[0]), -np.inf)
+
+
+@pytest.mark.parametrize(
+    ("optimum", "fn"),
+    [
+        pytest.param(minimize, everywhere_infinite, id="minimize"),
+        pytest.param(maximize, everywhere_minus_infinite, id="maximize"),
+    ],
+)
+def test_no_certified_bound_is_a_bounding_error_naming_the_objective(optimum, fn):
+    with pytest.raises(BoundingError, match=fn.__name__):
+        optimum(fn, [0.0], [1.0], max_leaves=8)
+
+
+def test_a_nan_extension_everywhere_gives_the_sound_infinite_bound():
+    assert minimize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == -np.inf
+    assert maximize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == np.inf

@@ -253,4 +253,5 @@ def maximize(fn: Fn, z_lo: list[Any], z_hi: list[Any], **options: Any) -> np.nda
         f_lo, f_hi = fn(iv, lo, hi)
         return -f_hi, -f_lo
 
+    negated.__name__ = f"-{getattr(fn, '__name__', 'the objective')}"  # errors name fn
     return -branch_and_bound(negated, z_lo, z_hi, **options).lower
