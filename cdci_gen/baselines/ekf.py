@@ -195,12 +195,14 @@ class _PiecewiseLinear:
         self.y = [float(v) for v in values]
         if len(self.x) < 2 or len(self.x) != len(self.y):
             raise TableError(f"table {name}: need >= 2 breakpoints and one value each")
+        self._first, self._last = self.x[0], self.x[-1]
+        self._last_segment = len(self.x) - 2
 
     def __call__(self, q: float) -> tuple[float, float]:
         x, y = self.x, self.y
-        if not x[0] <= q <= x[-1]:
+        if not self._first <= q <= self._last:
             raise TableError(f"table {self.name}: argument {q} outside [{x[0]}, {x[-1]}]")
-        k = min(bisect.bisect_right(x, q) - 1, len(x) - 2)
+        k = min(bisect.bisect_right(x, q) - 1, self._last_segment)
         slope = (y[k + 1] - y[k]) / (x[k + 1] - x[k])
         return y[k] + slope * (q - x[k]), slope
 
@@ -313,6 +315,10 @@ class EKFBaseline:
         self.sigma = dict(sigma)
         self.theta = [float(parameters[name]) for name in compiled.parameters]
         self.tables = [_PiecewiseLinear(name, *tables[name]) for name in compiled.tables]
+        self._lookups = [
+            (table, kind == "state", index)
+            for table, (kind, index) in zip(self.tables, compiled.table_arguments, strict=True)
+        ]
         self.x0 = np.asarray(x0, dtype=float).reshape(n)
         self.P0 = np.asarray(P0, dtype=float).reshape(n, n)
         noise = PROCESS_NOISE_DENSITY if process_noise is None else process_noise
@@ -323,40 +329,49 @@ class EKFBaseline:
 
     def _tables_at(self, x, u) -> tuple[list[float], list[float]]:
         values, slopes = [], []
-        for table, (kind, index) in zip(self.tables, self.model.table_arguments, strict=True):
-            value, slope = table(x[index] if kind == "state" else u[index])
+        for table, on_state, index in self._lookups:
+            value, slope = table(x[index] if on_state else u[index])
             values.append(value)
             slopes.append(slope)
         return values, slopes
 
-    def _flow(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+    def _flow(self, x: list[float], u) -> tuple[list[float], np.ndarray]:
+        """f (n,) as floats and df/dx (n, n) at ``x``, the tables looked up once."""
         tv, ts = self._tables_at(x, u)
-        return (
-            np.array(self.model.rhs(x, u, self.theta, tv, ts)),
-            self.model.jacobian(x, u, self.theta, tv, ts),
-        )
+        args = (*x, *u, *self.theta, *tv, *ts)
+        return self.model._f(*args), np.array(self.model._jacobian(*args), dtype=float)
 
     def _propagate(self, x, pieces) -> tuple[np.ndarray, np.ndarray]:
-        """RK4 of the mean and of dF/dt = J F over pieces ``(dt, u)``."""
+        """RK4 of the mean and of dF/dt = J F over pieces ``(dt, u)``.
+
+        The mean's arithmetic is done on Python floats, element by element
+        in the order numpy would use on the (n,) arrays, so the result is
+        the same to the bit; F stays a numpy array (its products are matrix
+        products).
+        """
         F = np.eye(x.size)
+        x = [float(value) for value in x]
+        flow = self._flow
         for dt, u in pieces:
             steps = max(1, math.ceil(dt / MAX_STEP - 1e-12))
             h = dt / steps
+            half = 0.5 * h
+            sixth = h / 6.0
             for _ in range(steps):
-                f1, J1 = self._flow(x, u)
-                x2 = x + 0.5 * h * f1
-                f2, J2 = self._flow(x2, u)
-                x3 = x + 0.5 * h * f2
-                f3, J3 = self._flow(x3, u)
-                x4 = x + h * f3
-                f4, J4 = self._flow(x4, u)
+                f1, J1 = flow(x, u)
+                f2, J2 = flow([a + half * b for a, b in zip(x, f1, strict=True)], u)
+                f3, J3 = flow([a + half * b for a, b in zip(x, f2, strict=True)], u)
+                f4, J4 = flow([a + h * b for a, b in zip(x, f3, strict=True)], u)
                 F1 = J1 @ F
-                F2 = J2 @ (F + 0.5 * h * F1)
-                F3 = J3 @ (F + 0.5 * h * F2)
+                F2 = J2 @ (F + half * F1)
+                F3 = J3 @ (F + half * F2)
                 F4 = J4 @ (F + h * F3)
-                x = x + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
-                F = F + h / 6.0 * (F1 + 2 * F2 + 2 * F3 + F4)
-        return x, F
+                x = [
+                    a + sixth * (b1 + 2 * b2 + 2 * b3 + b4)
+                    for a, b1, b2, b3, b4 in zip(x, f1, f2, f3, f4, strict=True)
+                ]
+                F = F + sixth * (F1 + 2 * F2 + 2 * F3 + F4)
+        return np.array(x), F
 
     def _process_noise(self, dt: float) -> np.ndarray:
         """Discretised white noise over ``dt``: a state's noise also drives the
