@@ -231,6 +231,12 @@ class _Piece:
 
 
 @lru_cache(maxsize=1024)
+def _prior_tags(support: frozenset[str]) -> frozenset[str]:
+    """The prior tags of a support."""
+    return frozenset(tag for tag in support if tag.startswith("prior:"))
+
+
+@lru_cache(maxsize=1024)
 def _name_expression(expression: str, labels: tuple[str, ...]) -> str:
     return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
 
@@ -313,6 +319,13 @@ class Observer:
             frozenset({self._prior_tag(u)}) for u in predictor.inputs
         ] + [frozenset({tag}) for _, tag in self._priors]
         m = len(predictor.inputs)
+        self._input_supports = self._prior_supports[:m]
+        self._parameter_supports = self._prior_supports[m:]
+        measured = scenario.measured_derived
+        self._target = {d: self._index[names.derived[d]] for d in measured}
+        self._read_by = {
+            d: tuple(self._index[s] for s in names.states_read_by(d)) for d in measured
+        }
         self._u_lo = np.full(m, math.nan)
         self._u_hi = np.full(m, math.nan)
         self._u_risk = [0.0] * m
@@ -514,7 +527,7 @@ class Observer:
         past = {PAST}
         for support, item_risk in zip(supports, risks, strict=True):
             if item_risk > 0.0:
-                past |= {tag for tag in support if tag.startswith("prior:")}
+                past |= _prior_tags(support)
         support = frozenset(past)
         event = ("predicted box", self._instant)
         self._pieces = []
@@ -651,7 +664,7 @@ class Observer:
             (by_state if kind == "state" else by_derived).setdefault(key, []).append(r)
         pieces = list(self._pieces)
         notes: dict[int, str] = {}
-        targets = {self._index[self.scenario.names.derived[d]] for d in by_derived}
+        targets = {self._target[d] for d in by_derived}
         for i, rows in by_state.items():
             if i in targets:
                 continue
@@ -664,7 +677,7 @@ class Observer:
         derived_pieces: dict[int, list[_Piece]] = {}
         combined: dict[str, _Piece] = {}
         for name, rows in by_derived.items():
-            target = self._index[self.scenario.names.derived[name]]
+            target = self._target[name]
             piece = self._derived_piece(time, name, rows, pieces, held, combined)
             if self.condition is not None:
                 return None
@@ -735,7 +748,7 @@ class Observer:
         if measured is None:
             return None
         combined[name] = measured
-        target = self._index[self.scenario.names.derived[name]]
+        target = self._target[name]
         x_lo = np.array([p.lower for p in pieces])
         x_hi = np.array([p.upper for p in pieces])
         u_lo = np.array([h[0] for h in held])
@@ -762,17 +775,17 @@ class Observer:
         hi = min(hi, self._domain_hi[target])
         if lo > hi:
             return None
-        used = [pieces[self._index[s]] for s in self.scenario.names.states_read_by(name)]
+        used = [pieces[i] for i in self._read_by[name]]
         risks = [measured.risk] + [p.risk for p in used]
         supports = [measured.support] + [p.support for p in used]
         fresh = [measured.fresh] + [p.fresh for p in used]
-        for j, input_name in enumerate(self.predictor.inputs):
-            risks.append(held[j][2])
-            supports.append(frozenset({self._prior_tag(input_name)}))
-            fresh.append(1.0 if held[j][2] > 0.0 else 0.0)
-        for risk, tag in self._priors:
+        for (_, _, risk), tag in zip(held, self._input_supports, strict=True):
             risks.append(risk)
-            supports.append(frozenset({tag}))
+            supports.append(tag)
+            fresh.append(1.0 if risk > 0.0 else 0.0)
+        for risk, tag in zip(self._prior_risks, self._parameter_supports, strict=True):
+            risks.append(risk)
+            supports.append(tag)
             fresh.append(1.0 if risk > 0.0 else 0.0)
         support = frozenset().union(*(s for s, r in zip(supports, risks, strict=True) if r > 0))
         label = f"{name}[{measured.label}]"
