@@ -212,6 +212,14 @@ class CI:
         Use this for confidences closer to 1 than a float can hold
         (``CI.from_risk(0, 1, 1e-20)``).
         """
+        if (
+            type(risk) is float
+            and type(lower) is float
+            and type(upper) is float
+            and 0.0 <= risk < 1.0
+            and -math.inf < lower <= upper < math.inf
+        ):
+            return cls._unchecked(lower, upper, risk)
         r = _number(risk, "risk")
         if not 0.0 <= r < 1.0:
             raise ConfidenceError(f"CI: risk={r!r} is outside [0, 1)")
