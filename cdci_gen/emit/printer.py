@@ -11,19 +11,11 @@ from __future__ import annotations
 import sympy as sp
 from sympy.printing.str import StrPrinter
 
-_FUNCTIONS = {
-    "sin": "sin",
-    "cos": "cos",
-    "tan": "tan",
-    "exp": "exp",
-    "log": "log",
-    "atan": "atan",
-    "asin": "asin",
-    "acos": "acos",
-    "Abs": "abs",
-    "floor": "floor",
-    "atan2": "atan2",
-}
+from cdci_gen.analysis.extension import UNARY
+
+#: sympy function name -> point function of ``iv.f``: the interval
+#: operations' names, plus the point-only floor and atan2.
+_FUNCTIONS = {**UNARY, "floor": "floor", "atan2": "atan2"}
 
 
 class PointPrinter(StrPrinter):
