@@ -44,6 +44,7 @@ from cdci_gen.errors import (
 from cdci_gen.observer.bookkeeping import PAST, footprint, joint_risk
 from cdci_gen.observer.logs import Reading, check_reading
 from cdci_gen.observer.scenario import Scenario
+from cdci_gen.runtime.predictor import BoxRunner
 
 PREDICTION = "pred"
 """How estimates name the prediction in their expression column."""
@@ -309,8 +310,10 @@ class Observer:
         domain_lo, domain_hi = predictor.state_domain
         self._domain_lo = [float(b) for b in domain_lo]
         self._domain_hi = [float(b) for b in domain_hi]
-        self._theta_lo = np.array([scenario.parameters[q].lower for q in predictor.parameters])
-        self._theta_hi = np.array([scenario.parameters[q].upper for q in predictor.parameters])
+        self._theta = [scenario.parameters[q].lower for q in predictor.parameters] + [
+            scenario.parameters[q].upper for q in predictor.parameters
+        ]
+        self._runner: BoxRunner | None = None
         self._priors = [
             (scenario.parameters[q].risk, self._prior_tag(q)) for q in predictor.parameters
         ]
@@ -326,8 +329,8 @@ class Observer:
         self._read_by = {
             d: tuple(self._index[s] for s in names.states_read_by(d)) for d in measured
         }
-        self._u_lo = np.full(m, math.nan)
-        self._u_hi = np.full(m, math.nan)
+        self._u_lo = [math.nan] * m
+        self._u_hi = [math.nan] * m
         self._u_risk = [0.0] * m
         self._objective = {name: float(level) for name, level in scenario.objectives.items()}
         self._threshold = {k: objective_threshold(b) for k, b in self._objective.items()}
@@ -482,30 +485,26 @@ class Observer:
     def _input_items(self) -> tuple[list[float], list[frozenset[str]]]:
         return self._u_risk + self._prior_risks, self._prior_supports
 
+    def _box_runner(self) -> BoxRunner:
+        """The predictor's runner for this observer's tables (made on first use)."""
+        if self._runner is None:
+            self._runner = self.predictor.box_runner(self._tables)
+        return self._runner
+
     def _predict(self, t0: float, t1: float) -> bool:
         """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
-        x_lo = np.array([p.lower for p in self._pieces])
-        x_hi = np.array([p.upper for p in self._pieces])
+        pieces = self._pieces
+        box = [p.lower for p in pieces] + [p.upper for p in pieces]
         try:
-            lo, hi = self.predictor.propagate(
-                t0,
-                t1,
-                x_lo,
-                x_hi,
-                self._u_lo,
-                self._u_hi,
-                self._theta_lo,
-                self._theta_hi,
-                tables=self._tables,
-            )
+            y = self._box_runner().propagate(t0, t1, box + self._u_lo + self._u_hi + self._theta)
         except DivergenceError as error:
             self.condition = Condition("diverged", t1, None, str(error))
             return False
         except BoundingError as error:
             self.condition = Condition("bounding_failed", t1, None, str(error))
             return False
-        lo = np.asarray(lo, dtype=float).tolist()
-        hi = np.asarray(hi, dtype=float).tolist()
+        n = len(pieces)
+        lo, hi = y[:n], y[n:]
         for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
             if not (math.isfinite(a) and math.isfinite(b)):
                 self.condition = Condition(
@@ -551,7 +550,8 @@ class Observer:
                 held[j] = (row.lower, row.upper, row.risk)
             else:
                 held[j] = (min(lo, row.lower), max(hi, row.upper), min(1.0, risk + row.risk))
-            self._u_lo[j], self._u_hi[j], self._u_risk[j] = row.lower, row.upper, row.risk
+            self._u_lo[j], self._u_hi[j] = float(row.lower), float(row.upper)
+            self._u_risk[j] = row.risk
         return held
 
     # -- correction -------------------------------------------------------
@@ -749,26 +749,12 @@ class Observer:
             return None
         combined[name] = measured
         target = self._target[name]
-        x_lo = np.array([p.lower for p in pieces])
-        x_hi = np.array([p.upper for p in pieces])
-        u_lo = np.array([h[0] for h in held])
-        u_hi = np.array([h[1] for h in held])
+        box = [p.lower for p in pieces] + [p.upper for p in pieces]
+        box += [h[0] for h in held] + [h[1] for h in held] + self._theta
         try:
-            lo, hi = self.predictor.derived(
-                name,
-                x_lo,
-                x_hi,
-                u_lo,
-                u_hi,
-                self._theta_lo,
-                self._theta_hi,
-                measured.lower,
-                measured.upper,
-                tables=self._tables,
-            )
+            lo, hi = self._box_runner().derived(name, box, measured.lower, measured.upper)
         except BoundingError:
             return None
-        lo, hi = float(np.asarray(lo).reshape(-1)[0]), float(np.asarray(hi).reshape(-1)[0])
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             return None
         lo = max(lo, self._domain_lo[target])

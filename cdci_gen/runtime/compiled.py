@@ -612,6 +612,25 @@ class CompiledPropagator:
         )
         return code, self._out[: 2 * self.n].copy()
 
+    def run_values(
+        self,
+        t0: float,
+        t1: float,
+        values: list[float],
+        tables_address: int,
+        rtol: float,
+        atol: float,
+        max_steps: int,
+    ) -> tuple[int, list[float]]:
+        """:meth:`run` on a box given as one flat list of its ``2 (n + m + q)``
+        numbers in the order of ``box``; y as a list of floats (the same
+        values, without the per-call array handling)."""
+        self._box[:] = values
+        code = self._fn(
+            t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+        )
+        return code, self._out[: 2 * self.n].tolist()
+
     def failure(self) -> tuple[np.ndarray, np.ndarray]:
         """(info, fail_box) of the last :meth:`run`, copies: info holds the
         accepted, rejected and evaluation counts, the time of the failure, a
@@ -635,6 +654,17 @@ class CompiledPropagator:
         np.concatenate(box, out=self._dbox)
         self._din[-2] = y_lo
         self._din[-1] = y_hi
+        code = self._derived(index, self._din_address, self._dout_address, tables_address)
+        lo, hi, _ = self._dout.tolist()
+        return code, lo, hi
+
+
+    def derived_values(
+        self, index: int, values: list[float], tables_address: int
+    ) -> tuple[int, float, float]:
+        """:meth:`derived` on one flat list: the box as for :meth:`run_values`,
+        then ``y_lo``, ``y_hi``."""
+        self._din[:] = values
         code = self._derived(index, self._din_address, self._dout_address, tables_address)
         lo, hi, _ = self._dout.tolist()
         return code, lo, hi

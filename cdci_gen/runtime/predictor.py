@@ -501,6 +501,28 @@ class Predictor:
             return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
         return self._propagate_one(t0, t1, arrays, prepared, rtol, atol, max_steps)
 
+    def box_runner(self, tables: dict[str, Any] | None = None) -> BoxRunner:
+        """:meth:`propagate` and :meth:`derived` for many unbatched boxes and one set of tables.
+
+        Parameters
+        ----------
+        tables : dict, optional
+            As for :meth:`propagate`; prepared now, once (do not modify their
+            arrays while the runner is in use).
+
+        Returns
+        -------
+        BoxRunner
+
+        Raises
+        ------
+        TableError
+            A missing, unknown or malformed table.
+        GenerationError
+            ``compile=True`` and the compiled path is unavailable.
+        """
+        return BoxRunner(self, tables)
+
     def _propagate_one(
         self,
         t0: float,
@@ -589,6 +611,110 @@ class Predictor:
             f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} (the bounds "
             "blow up, or the bound dynamics are too stiff or discontinuous)"
         )
+
+
+class BoxRunner:
+    """A predictor's ``propagate`` and ``derived`` on flat boxes, its tables prepared once.
+
+    A box is one list ``x_lo + x_hi + u_lo + u_hi + th_lo + th_hi`` of
+    ``2 (n + m + q)`` numbers (units of the model). For a caller that
+    integrates box after box (the observer), this skips the per-call
+    argument and table handling of :meth:`Predictor.propagate` and
+    :meth:`Predictor.derived`; results and errors are theirs exactly: the
+    compiled path gets the same numbers, and anything it does not accept
+    (no compiled path, a failure code, a number that is not a Python float
+    where ``derived`` needs float64 arrays) is handed to those methods with
+    the box's parts as arrays (``np.array`` of each part), which compute the
+    result or raise the named error.
+
+    Parameters
+    ----------
+    predictor : Predictor
+        The predictor.
+    tables : dict, optional
+        As for :meth:`Predictor.propagate`.
+    """
+
+    def __init__(self, predictor: Predictor, tables: dict[str, Any] | None) -> None:
+        self._predictor = predictor
+        self._tables = tables
+        self._prepared = predictor._prepare_tables(tables)
+        self._propagator = predictor._propagator()
+        # The C description points into the prepared tables, kept alive above.
+        self._c_array = cpath.c_tables(self._prepared, predictor._table_args)
+        self._address = ctypes.addressof(self._c_array)
+        n, m, q = len(predictor.states), len(predictor.inputs), len(predictor.parameters)
+        self._n = n
+        self._cuts = (0, n, 2 * n, 2 * n + m, 2 * (n + m), 2 * (n + m) + q, 2 * (n + m + q))
+
+    def _parts(self, box: list[float]) -> list[np.ndarray]:
+        cuts = self._cuts
+        return [np.array(box[cuts[k] : cuts[k + 1]]) for k in range(6)]
+
+    def propagate(
+        self,
+        t0: float,
+        t1: float,
+        box: list[float],
+        *,
+        rtol: float = 1e-11,
+        atol: float = 1e-13,
+        max_steps: int = 100_000,
+    ) -> list[float]:
+        """:meth:`Predictor.propagate` of the box from t0 to t1.
+
+        Returns
+        -------
+        list of float
+            ``x_lo + x_hi`` at t1 (2n numbers), as ``propagate`` returns them.
+
+        Raises
+        ------
+        DivergenceError, BoundingError, TableError
+            As for :meth:`Predictor.propagate`.
+        """
+        t0, t1 = float(t0), float(t1)
+        propagator = self._propagator
+        if propagator is not None and t1 >= t0:
+            code, y = propagator.run_values(t0, t1, box, self._address, rtol, atol, max_steps)
+            if code == cpath.CODE_OK:
+                return y
+        lo, hi = self._predictor.propagate(
+            t0, t1, *self._parts(box), tables=self._tables,
+            rtol=rtol, atol=atol, max_steps=max_steps,
+        )
+        return [*np.asarray(lo, dtype=float).tolist(), *np.asarray(hi, dtype=float).tolist()]
+
+    def derived(self, name: str, box: list[float], y_lo: float, y_hi: float) -> tuple[float, float]:
+        """:meth:`Predictor.derived` of reading ``[y_lo, y_hi]`` on the box (unbatched).
+
+        Returns
+        -------
+        lo, hi : float
+            The enclosure of the target state.
+
+        Raises
+        ------
+        BoundingError, TableError
+            As for :meth:`Predictor.derived`.
+        """
+        propagator = self._propagator
+        index = self._predictor._derived_index.get(name)
+        if (
+            propagator is not None
+            and index is not None
+            and _FLOATS.issuperset(map(type, box))
+            and _is_real(y_lo)
+            and _is_real(y_hi)
+        ):
+            code, lo, hi = propagator.derived_values(index, [*box, y_lo, y_hi], self._address)
+            if code == cpath.CODE_OK:
+                return lo, hi
+        lo, hi = self._predictor.derived(name, *self._parts(box), y_lo, y_hi, tables=self._tables)
+        return float(np.asarray(lo).reshape(-1)[0]), float(np.asarray(hi).reshape(-1)[0])
+
+
+_FLOATS = frozenset({float})
 
 
 def _is_real(value: Any) -> bool:
