@@ -77,6 +77,7 @@ __all__ = [
     "eligible_candidates",
     "meets_objective",
     "objective_threshold",
+    "search_checked",
 ]
 
 PAPER_MAX_N = 7
@@ -549,6 +550,9 @@ def best_combination(
     if selection not in ("paper", "aware"):
         raise ConfidenceError(f"selection={selection!r} is neither 'paper' nor 'aware'")
     threshold = objective_threshold(objective)
+    found = search_checked(lowers, uppers, tuple(risks), threshold, selection, search)
+    if found is not None:
+        return CI._unchecked(found[0], found[1], found[2]), found[3]
     plan = _plan(n, search, selection, tuple(risks), threshold)
     if not isinstance(plan, _Plan):
         risk, best = plan
@@ -558,17 +562,57 @@ def best_combination(
             f" is unreachable from {n} interval(s) with selection={selection!r}: the best"
             f" reachable is risk {risk:.3g} (confidence {1.0 - risk!r}), with {table.exprs[best]}"
         )
+    raise ObjectiveUnreachable(
+        f"objective confidence {float(objective)!r}: every combination of the {n}"
+        " interval(s) that reaches it is empty"
+    )
+
+
+def search_checked(
+    lowers: list[float],
+    uppers: list[float],
+    risks: tuple[float, ...],
+    threshold: float,
+    selection: str,
+    search: str = "paper",
+) -> tuple[float, float, float, str] | None:
+    """:func:`best_combination` on inputs its caller has already checked, as plain floats.
+
+    For a caller that runs the search many times on intervals it knows to
+    be valid (the observer): no ``CI`` objects in or out, no checks.
+
+    Parameters
+    ----------
+    lowers, uppers : list of float
+        The bounds of ``n >= 1`` non-empty intervals, ``lowers[i] <=
+        uppers[i]``, finite, as Python floats (what ``CI.lower`` holds).
+    risks : tuple of float
+        Their risks, each in [0, 1), Python floats.
+    threshold : float
+        ``objective_threshold(objective)``.
+    selection : {"paper", "aware"}
+        Checked by the caller.
+    search : {"paper", "extended"}
+        As for :func:`best_combination`.
+
+    Returns
+    -------
+    (lower, upper, risk, expression) or None
+        What :func:`best_combination` returns (its interval's bounds and
+        risk, its expression); None where it raises ``ObjectiveUnreachable``.
+    """
+    n = len(risks)
+    plan = _plan(n, search, selection, risks, threshold)
+    if not isinstance(plan, _Plan):
+        return None
     table = candidate_table(n, search)
     if n <= PYTHON_MAX_N:
         pos, chosen = _choose_python(table, plan, selection, lowers, uppers)
     else:
         pos, chosen = _choose_numpy(table, plan, selection, lowers, uppers)
     if chosen is None:
-        raise ObjectiveUnreachable(
-            f"objective confidence {float(objective)!r}: every combination of the {n}"
-            " interval(s) that reaches it is empty"
-        )
-    return CI._unchecked(chosen[0], chosen[1], plan.reported[pos]), table.texts[plan.order[pos]]
+        return None
+    return chosen[0], chosen[1], plan.reported[pos], table.texts[plan.order[pos]]
 
 
 def _choose_python(

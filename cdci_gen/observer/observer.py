@@ -32,12 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.algebra import CI, best_combination, objective_threshold
+from cdci_gen.algebra import CI, objective_threshold
+from cdci_gen.algebra.combination import search_checked
 from cdci_gen.errors import (
     BoundingError,
     DivergenceError,
     InputFileError,
-    ObjectiveUnreachable,
     ScenarioError,
     TableError,
 )
@@ -332,6 +332,7 @@ class Observer:
         self._u_lo = [math.nan] * m
         self._u_hi = [math.nan] * m
         self._u_risk = [0.0] * m
+        self._rule = scenario.correction
         self._objective = {name: float(level) for name, level in scenario.objectives.items()}
         self._threshold = {k: objective_threshold(b) for k, b in self._objective.items()}
         self._time: float | None = None
@@ -599,14 +600,15 @@ class Observer:
         ``"intersection"`` rule intersects every piece, risks and all, its
         risk the joint risk of the pieces (they all must hold).
         """
-        rule = self.scenario.correction
-        if rule != "intersection" and any(p.risk >= 1.0 for p in pieces):
+        rule = self._rule
+        risks = tuple([p.risk for p in pieces])
+        if rule != "intersection" and max(risks) >= 1.0:
             pieces = [p for p in pieces if p.risk < 1.0] or pieces[:1]
+            risks = tuple([p.risk for p in pieces])
         if len(pieces) == 1:
             return pieces[0]
         n = len(pieces)
         labels = [p.label for p in pieces]
-        risks = tuple(p.risk for p in pieces)
         if rule == "intersection":
             lo = max(p.lower for p in pieces)
             hi = min(p.upper for p in pieces)
@@ -624,14 +626,20 @@ class Observer:
             expression = "(" + " & ".join(labels) + ")" if n > 1 else labels[0]
             kind = "intersection"
         else:
-            try:
-                ci, expression = best_combination(
-                    [p.ci() for p in pieces], objective, selection=rule
-                )
-                lo, hi, risk = ci.lower, ci.upper, ci.risk
+            # The pieces are valid intervals (finite, ordered, risk below 1):
+            # the search on their floats, as best_combination on their CIs.
+            found = search_checked(
+                [float(p.lower) for p in pieces],
+                [float(p.upper) for p in pieces],
+                tuple(map(float, risks)),
+                self._threshold[name],
+                rule,
+            )
+            if found is not None:
+                lo, hi, risk, expression = found
                 expression = _name_expression(expression, tuple(labels))
                 kind = rule
-            except ObjectiveUnreachable:
+            else:
                 ci = reduce(lambda a, b: a | b, [p.ci() for p in pieces])
                 lo, hi, risk = ci.lower, ci.upper, ci.risk
                 expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
