@@ -177,3 +177,31 @@ def test_transition_matrix_is_the_derivative_of_the_propagated_mean(compiled, tr
         plus, _ = ekf._propagate(x + e, pieces)
         minus, _ = ekf._propagate(x - e, pieces)
         assert np.allclose(F[:, j], (plus - minus) / (2 * steps[j]), rtol=1e-5, atol=1e-9)
+
+
+BATCH_AGREEMENT = 1e-9  # relative: the batch's stacked matrix products round differently
+
+
+def test_batch_filters_each_log_as_run_does(compiled, truth):
+    """run_batch is run on each log at once: same instants, same intervals to rounding."""
+    ekf = make_ekf(compiled, truth)
+    logs = [log_rows(truth, draw_readings(truth, seed)) for seed in (0, 1, 2)]
+    for single, batched in zip([ekf.run(rows) for rows in logs], ekf.run_batch(logs), strict=True):
+        assert np.array_equal(single.times, batched.times)
+        assert np.allclose(batched.mean, single.mean, rtol=0, atol=BATCH_AGREEMENT * single.std)
+        assert np.allclose(batched.std, single.std, rtol=BATCH_AGREEMENT, atol=0)
+        for quantity in ("p", "v", "alpha", "acceleration"):
+            pairs = zip(batched.interval(quantity), single.interval(quantity), strict=True)
+            for got, expected in pairs:
+                assert np.allclose(got, expected, rtol=BATCH_AGREEMENT, atol=1e-12)
+
+
+def test_batch_of_no_logs_is_empty(compiled, truth):
+    assert make_ekf(compiled, truth).run_batch([]) == []
+
+
+def test_batch_refuses_logs_of_another_layout(compiled, truth):
+    rows = log_rows(truth, draw_readings(truth, DEFAULT_SEED))[:40]
+    shifted = [(t + 0.25, *rest) for t, *rest in rows]
+    with pytest.raises(ScenarioError, match="log 1 does not have the times and channels of log 0"):
+        make_ekf(compiled, truth).run_batch([rows, shifted])

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cdci_gen.model import load_model_file
+from cdci_gen.studies.railway import study as study_module
 from cdci_gen.studies.railway.report import format_tables
 from cdci_gen.studies.railway.simulate import SENSOR_RISK, Outlier, draw_readings, simulate_truth
 from cdci_gen.studies.railway.study import (
@@ -16,6 +17,7 @@ from cdci_gen.studies.railway.study import (
     Failure,
     RailwayStudy,
     Runner,
+    Task,
     monte_carlo,
     recovery_time,
     run_test1,
@@ -118,6 +120,17 @@ def test_monte_carlo_does_not_depend_on_the_number_of_processes():
     assert alone == pooled
     single = monte_carlo(study, {"ekf": [1]})
     assert [alone["ekf"][q][1] for q in QUANTITIES] == [single["ekf"][q][0] for q in QUANTITIES]
+
+
+def test_monte_carlo_batches_score_each_seed_as_its_own_run(monkeypatch):
+    """EKF seeds filtered in batches (here of 2) score as each seed's own run does."""
+    monkeypatch.setattr(study_module, "EKF_BATCH_SEEDS", 2)
+    study = RailwayStudy(methods=("ekf",))
+    seeds = [4, 0, 2]
+    monte = monte_carlo(study, {"ekf": seeds})
+    for k, seed in enumerate(seeds):
+        own = study.estimate(Task("ekf", seed)).misses(study.truth)
+        assert {q: monte["ekf"][q][k] for q in QUANTITIES} == own
 
 
 def test_summary_table_puts_the_paper_beside_the_measured(truth):

@@ -55,7 +55,12 @@ PROCESS_NOISE_DENSITY = {"v": 1e-4, "alpha": 1e-8}
 
 @dataclass(frozen=True)
 class CompiledModel:
-    """A model's numeric functions for the EKF, lambdified once.
+    """A model's numeric functions for the EKF, lambdified once (numpy).
+
+    Every method takes one state ``x`` of shape (n,) or a batch of shape
+    (N, n), with inputs ``u`` (m,) or (N, m) and table values and slopes
+    (t,) or (N, t) to match; ``theta`` (q,) is shared. Results carry the
+    same leading batch axis, or none.
 
     Attributes
     ----------
@@ -78,17 +83,43 @@ class CompiledModel:
     _measures: dict
     _gradients: dict
 
+    @staticmethod
+    def _arguments(x, u, theta, table_values, table_slopes) -> list:
+        """The lambdified functions' arguments: one column (a float or (N,)) per symbol."""
+        blocks = [np.asarray(b, dtype=float) for b in (x, u, table_values, table_slopes)]
+        if blocks[0].ndim == 1:  # one state: Python floats are the fastest arguments
+            x, u, values, slopes = (b.tolist() for b in blocks)
+        else:
+            x, u, values, slopes = (list(b.T) for b in blocks)
+        return [*x, *u, *theta, *values, *slopes]
+
+    @staticmethod
+    def _stacked(entries: Sequence, like: np.ndarray) -> np.ndarray:
+        """The entries (scalars, or arrays of the batch shape) as one array, shape like + (k,)."""
+        if np.ndim(like) == 0:
+            return np.array(entries, dtype=float)
+        out = np.empty((*np.shape(like), len(entries)))
+        for j, entry in enumerate(entries):
+            out[..., j] = entry
+        return out
+
     def rhs(
         self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
-    ) -> list[float]:
-        """f(x, u, theta) (n,) with the tables' values and slopes at their arguments."""
-        return self._f(*x, *u, *theta, *table_values, *table_slopes)
+    ) -> np.ndarray:
+        """f(x, u, theta), shape (n,) or (N, n), with the tables' values and slopes."""
+        x = np.asarray(x, dtype=float)
+        args = self._arguments(x, u, theta, table_values, table_slopes)
+        return self._stacked(self._f(*args), x[..., 0])
 
     def jacobian(
         self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
     ) -> np.ndarray:
-        """df/dx (n, n) with the tables' values and segment slopes at their arguments."""
-        return np.array(self._jacobian(*x, *u, *theta, *table_values, *table_slopes), dtype=float)
+        """df/dx, shape (n, n) or (N, n, n), with the tables' values and segment slopes."""
+        x = np.asarray(x, dtype=float)
+        n = x.shape[-1]
+        args = self._arguments(x, u, theta, table_values, table_slopes)
+        flat = self._stacked(self._jacobian(*args), x[..., 0])
+        return flat.reshape(*x.shape[:-1], n, n)
 
     def measure(
         self,
@@ -98,9 +129,12 @@ class CompiledModel:
         theta: Vector,
         table_values: Vector,
         table_slopes: Vector,
-    ) -> float:
-        """The value the derived sensor ``name`` measures."""
-        return float(self._measures[name](*x, *u, *theta, *table_values, *table_slopes))
+    ) -> float | np.ndarray:
+        """The value the derived sensor ``name`` measures: a float, or shape (N,)."""
+        x = np.asarray(x, dtype=float)
+        args = self._arguments(x, u, theta, table_values, table_slopes)
+        value = self._stacked([self._measures[name](*args)], x[..., 0])[..., 0]
+        return float(value) if value.ndim == 0 else value
 
     def measure_gradient(
         self,
@@ -111,9 +145,10 @@ class CompiledModel:
         table_values: Vector,
         table_slopes: Vector,
     ) -> np.ndarray:
-        """Gradient (n,) of the derived measurement ``name`` with respect to the states."""
-        args = (*x, *u, *theta, *table_values, *table_slopes)
-        return np.array(self._gradients[name](*args), dtype=float).reshape(-1)
+        """Gradient of the derived measurement ``name`` in the states: (n,) or (N, n)."""
+        x = np.asarray(x, dtype=float)
+        args = self._arguments(x, u, theta, table_values, table_slopes)
+        return self._stacked(self._gradients[name](*args), x[..., 0])
 
 
 def compile_model(model: Model) -> CompiledModel:
@@ -142,17 +177,19 @@ def compile_model(model: Model) -> CompiledModel:
             expr = expr.subs(sp.Derivative(table(arg), arg), slope).subs(table(arg), value)
         return expr
 
+    def lambdified(exprs: list[sp.Expr]):
+        return sp.lambdify(args, exprs, modules="numpy")
+
     rhs = sp.Matrix(list(model.rhs))
     args = [*states, *model.inputs, *model.parameters, *values, *slopes]
-    jac = rhs.jacobian(states)
-    f = sp.lambdify(args, [numeric(e) for e in rhs], modules="math")
-    jacobian = sp.lambdify(args, numeric(jac).tolist(), modules="math")
+    f = lambdified([numeric(e) for e in rhs])
+    jacobian = lambdified([numeric(e) for e in rhs.jacobian(states)])
     measures = {}
     gradients = {}
     for item in model.derived:
-        measures[item.name] = sp.lambdify(args, numeric(item.measures), modules="math")
+        measures[item.name] = sp.lambdify(args, numeric(item.measures), modules="numpy")
         grad = sp.Matrix([item.measures]).jacobian(states)
-        gradients[item.name] = sp.lambdify(args, numeric(grad).tolist(), modules="math")
+        gradients[item.name] = lambdified([numeric(e) for e in grad])
     kinds = []
     for arg in arguments:
         if arg in model.states:
@@ -187,24 +224,34 @@ class _FlowEKF(ExtendedKalmanFilter):
 
 
 class _PiecewiseLinear:
-    """A table's value and segment slope at one point; no extrapolation."""
+    """A table's value and segment slope at points of any shape; no extrapolation."""
 
     def __init__(self, name: str, breakpoints: Sequence[float], values: Sequence[float]) -> None:
         self.name = name
-        self.x = [float(b) for b in breakpoints]
-        self.y = [float(v) for v in values]
-        if len(self.x) < 2 or len(self.x) != len(self.y):
+        self.x = np.asarray(breakpoints, dtype=float)
+        self.y = np.asarray(values, dtype=float)
+        if self.x.ndim != 1 or self.x.size < 2 or self.x.shape != self.y.shape:
             raise TableError(f"table {name}: need >= 2 breakpoints and one value each")
-        self._first, self._last = self.x[0], self.x[-1]
-        self._last_segment = len(self.x) - 2
+        self._slopes = np.diff(self.y) / np.diff(self.x)
+        self._points = (self.x.tolist(), self.y.tolist(), self._slopes.tolist())
 
-    def __call__(self, q: float) -> tuple[float, float]:
-        x, y = self.x, self.y
-        if not self._first <= q <= self._last:
-            raise TableError(f"table {self.name}: argument {q} outside [{x[0]}, {x[-1]}]")
-        k = min(bisect.bisect_right(x, q) - 1, self._last_segment)
-        slope = (y[k + 1] - y[k]) / (x[k + 1] - x[k])
-        return y[k] + slope * (q - x[k]), slope
+    def __call__(self, q: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value and slope at ``q``: floats for a float, arrays of its shape for an array."""
+        if isinstance(q, float):
+            xs, ys, slopes = self._points
+            if not xs[0] <= q <= xs[-1]:
+                raise TableError(f"table {self.name}: argument {q} outside [{xs[0]}, {xs[-1]}]")
+            k = min(bisect.bisect_right(xs, q) - 1, len(xs) - 2)
+            return ys[k] + slopes[k] * (q - xs[k]), slopes[k]
+        q = np.asarray(q, dtype=float)
+        if not (self.x[0] <= q.min() and q.max() <= self.x[-1]):
+            bad = q[~((self.x[0] <= q) & (q <= self.x[-1]))].flat[0]
+            raise TableError(
+                f"table {self.name}: argument {bad} outside [{self.x[0]}, {self.x[-1]}]"
+            )
+        k = np.minimum(np.searchsorted(self.x, q, side="right") - 1, self.x.size - 2)
+        slope = self._slopes[k]
+        return self.y[k] + slope * (q - self.x[k]), slope
 
 
 @dataclass(frozen=True)
@@ -287,6 +334,12 @@ class EKFBaseline:
     changes), Q is the discretised white noise over the interval, and
     filterpy's ``predict`` then applies ``P = F P F' + Q``. The update uses
     filterpy's Joseph-form ``update`` with the readings of that instant.
+
+    :meth:`run_batch` filters many logs of one layout at once (a Monte Carlo
+    over noise seeds): the same model functions and RK4, and filterpy's
+    predict and update equations in the same order, on numpy's stacked
+    matrices. It agrees with :meth:`run` log by log to rounding
+    (tests/test_ekf.py checks 1e-9 relative) at a small fraction of the cost.
     """
 
     def __init__(
@@ -327,51 +380,53 @@ class EKFBaseline:
             raise ScenarioError(f"EKF process noise on unknown state(s): {', '.join(unknown)}")
         self.density = np.array([float(noise.get(name, 0.0)) for name in compiled.states])
 
-    def _tables_at(self, x, u) -> tuple[list[float], list[float]]:
+    def _tables_at(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each table's value and slope at its argument: shapes (t,) or (N, t)."""
         values, slopes = [], []
+        one = x.ndim == 1
         for table, on_state, index in self._lookups:
-            value, slope = table(x[index] if on_state else u[index])
+            argument = x[..., index] if on_state else u[..., index]
+            value, slope = table(float(argument) if one else argument)
             values.append(value)
             slopes.append(slope)
-        return values, slopes
+        like = x[..., 0]
+        return CompiledModel._stacked(values, like), CompiledModel._stacked(slopes, like)
 
-    def _flow(self, x: list[float], u) -> tuple[list[float], np.ndarray]:
-        """f (n,) as floats and df/dx (n, n) at ``x``, the tables looked up once."""
+    def _flow(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """f and df/dx at ``x`` ((n,) or (N, n)), the tables looked up once."""
         tv, ts = self._tables_at(x, u)
-        args = (*x, *u, *self.theta, *tv, *ts)
-        return self.model._f(*args), np.array(self.model._jacobian(*args), dtype=float)
+        return (
+            self.model.rhs(x, u, self.theta, tv, ts),
+            self.model.jacobian(x, u, self.theta, tv, ts),
+        )
 
-    def _propagate(self, x, pieces) -> tuple[np.ndarray, np.ndarray]:
+    def _propagate(self, x: np.ndarray, pieces) -> tuple[np.ndarray, np.ndarray]:
         """RK4 of the mean and of dF/dt = J F over pieces ``(dt, u)``.
 
-        The mean's arithmetic is done on Python floats, element by element
-        in the order numpy would use on the (n,) arrays, so the result is
-        the same to the bit; F stays a numpy array (its products are matrix
-        products).
+        ``x`` is one state (n,) or a batch (N, n), each piece's ``u`` (m,) or
+        (N, m); returns the mean and F, (n,) and (n, n) or batched.
         """
-        F = np.eye(x.size)
-        x = [float(value) for value in x]
-        flow = self._flow
+        x = np.asarray(x, dtype=float)
+        n = x.shape[-1]
+        F = np.broadcast_to(np.eye(n), (*x.shape[:-1], n, n))
         for dt, u in pieces:
+            u = np.asarray(u, dtype=float)
             steps = max(1, math.ceil(dt / MAX_STEP - 1e-12))
             h = dt / steps
             half = 0.5 * h
             sixth = h / 6.0
             for _ in range(steps):
-                f1, J1 = flow(x, u)
-                f2, J2 = flow([a + half * b for a, b in zip(x, f1, strict=True)], u)
-                f3, J3 = flow([a + half * b for a, b in zip(x, f2, strict=True)], u)
-                f4, J4 = flow([a + h * b for a, b in zip(x, f3, strict=True)], u)
+                f1, J1 = self._flow(x, u)
+                f2, J2 = self._flow(x + half * f1, u)
+                f3, J3 = self._flow(x + half * f2, u)
+                f4, J4 = self._flow(x + h * f3, u)
                 F1 = J1 @ F
                 F2 = J2 @ (F + half * F1)
                 F3 = J3 @ (F + half * F2)
                 F4 = J4 @ (F + h * F3)
-                x = [
-                    a + sixth * (b1 + 2 * b2 + 2 * b3 + b4)
-                    for a, b1, b2, b3, b4 in zip(x, f1, f2, f3, f4, strict=True)
-                ]
+                x = x + sixth * (f1 + 2 * f2 + 2 * f3 + f4)
                 F = F + sixth * (F1 + 2 * F2 + 2 * F3 + F4)
-        return np.array(x), F
+        return x, np.array(F)
 
     def _process_noise(self, dt: float) -> np.ndarray:
         """Discretised white noise over ``dt``: a state's noise also drives the
@@ -386,7 +441,7 @@ class EKFBaseline:
         return Q
 
     def run(self, rows: Iterable[Sequence]) -> EKFResult:
-        """Filter a log.
+        """Filter a log with filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`.
 
         Parameters
         ----------
@@ -404,59 +459,116 @@ class EKFBaseline:
         EKFResult
             The posterior after the update at each instant that has readings.
         """
-        model = self.model
-        u = [math.nan] * len(model.inputs)
-        ekf = _FlowEKF(dim_x=len(model.states), dim_z=len(self.sensors))
+        ekf = _FlowEKF(dim_x=len(self.model.states), dim_z=len(self.sensors))
         ekf.x = self.x0.copy()
         ekf.P = self.P0.copy()
-        times: list[float] = []
-        means: list[np.ndarray] = []
-        stds: list[np.ndarray] = []
-        derived_mean: dict[str, list[float]] = {name: [] for name in model.derived}
-        derived_std: dict[str, list[float]] = {name: [] for name in model.derived}
+        record = _Record(self, 1)
+        for t, dt, pieces, u, channels, z in self._instants([rows]):
+            if dt is not None:
+                x, F = self._propagate(ekf.x, [(d, values[0]) for d, values in pieces])
+                ekf.predict_to(x, F, self._process_noise(dt))
+            R = np.diag([self.sigma[channel] ** 2 for channel in channels])
+            args = (u[0], channels)
+            ekf.update(z[0], self._h_jacobian, self._h, R=R, args=args, hx_args=args)
+            record.add(t, ekf.x[None, :], ekf.P[None, :, :], u)
+        return record.results()[0]
+
+    def run_batch(self, logs: Sequence[Iterable[Sequence]]) -> list[EKFResult]:
+        """Filter several logs of one layout at once; one result per log, as :meth:`run` gives.
+
+        Parameters
+        ----------
+        logs : sequence of iterables of rows
+            Logs as for :meth:`run` with the same layout: the same times and,
+            at each time, the same input and sensor channels in the same
+            order (the values may differ), e.g. one log per noise seed.
+
+        Returns
+        -------
+        list of EKFResult
+
+        Raises
+        ------
+        ScenarioError
+            When a log's layout differs from the first's (naming the log and
+            the time), besides :meth:`run`'s errors.
+        """
+        N = len(logs)
+        if N == 0:
+            return []
+        n = len(self.model.states)
+        x = np.broadcast_to(self.x0, (N, n)).copy()
+        P = np.broadcast_to(self.P0, (N, n, n)).copy()
+        identity = np.eye(n)
+        record = _Record(self, N)
+        for t, dt, pieces, u, channels, z in self._instants(logs):
+            if dt is not None:
+                x, F = self._propagate(x, pieces)
+                P = F @ P @ F.swapaxes(-1, -2) + self._process_noise(dt)
+            R = np.diag([self.sigma[channel] ** 2 for channel in channels])
+            H = self._h_jacobian(x, u, channels)
+            PHT = P @ H.swapaxes(-1, -2)
+            S = H @ PHT + R
+            K = PHT @ np.linalg.inv(S)
+            y = z - self._h(x, u, channels)
+            x = x + (K @ y[..., None])[..., 0]
+            I_KH = identity - K @ H
+            P = I_KH @ P @ I_KH.swapaxes(-1, -2) + K @ R @ K.swapaxes(-1, -2)
+            record.add(t, x, P, u)
+        return record.results()
+
+    def _no_inputs(self, N: int) -> np.ndarray:
+        return np.full((N, len(self.model.inputs)), math.nan)
+
+    def _instants(self, logs: Sequence[Iterable[Sequence]]):
+        """Yield ``(t, dt, pieces, u, channels, z)`` per instant with readings, all logs at once.
+
+        ``dt`` is the time since the previous such instant (None at the
+        first), ``pieces`` the ``(duration, u)`` spans of constant inputs
+        since then, ``u`` (N, m) the inputs in force at ``t``, ``channels``
+        the sensor channels read at ``t`` and ``z`` (N, k) their values.
+        The layout (times, channels) is read from the first log; every
+        other log must have the same.
+        """
+        logs = [list(rows) for rows in logs]
+        first = logs[0]
+        layout = [(float(row[0]), row[1]) for row in first]
+        for k, rows in enumerate(logs[1:], start=1):
+            if [(float(row[0]), row[1]) for row in rows] != layout:
+                raise ScenarioError(
+                    f"EKF batch: log {k} does not have the times and channels of log 0"
+                )
+        # Each row's interval mid-point, for every log: (N, rows).
+        midpoints = np.array([[0.5 * (float(r[2]) + float(r[3])) for r in rows] for rows in logs])
+        midpoints = midpoints.reshape(len(logs), len(first))
+        u = self._no_inputs(len(logs))
         clock: float | None = None
         piece_start = 0.0
-        pieces: list[tuple[float, list[float]]] = []
-        for t, inputs, readings in self._grouped(rows):
+        pieces: list[tuple[float, np.ndarray]] = []
+        for t, inputs, readings in self._grouped(first):
             if clock is not None and t > piece_start:
-                pieces.append((t - piece_start, list(u)))
+                pieces.append((t - piece_start, u.copy()))
                 piece_start = t
-            for index, value in inputs:
-                u[index] = value
+            for index, row in inputs:
+                u[:, index] = midpoints[:, row]
             if not readings:
                 continue
-            if clock is not None:
-                x, F = self._propagate(ekf.x, pieces)
-                ekf.predict_to(x, F, self._process_noise(t - clock))
+            channels = tuple(channel for channel, _ in readings)
+            z = midpoints[:, [row for _, row in readings]]
+            yield t, None if clock is None else t - clock, pieces, u.copy(), channels, z
             clock = piece_start = t
             pieces = []
-            z = np.array([value for _, value in readings])
-            R = np.diag([self.sigma[channel] ** 2 for channel, _ in readings])
-            ekf.update(z, self._h_jacobian, self._h, R=R, args=(u, readings), hx_args=(u, readings))
-            times.append(t)
-            means.append(ekf.x.copy())
-            stds.append(np.sqrt(np.diag(ekf.P)))
-            tv, ts = self._tables_at(ekf.x, u)
-            for name in model.derived:
-                g = model.measure_gradient(name, ekf.x, u, self.theta, tv, ts)
-                derived_mean[name].append(model.measure(name, ekf.x, u, self.theta, tv, ts))
-                derived_std[name].append(math.sqrt(max(float(g @ ekf.P @ g), 0.0)))
-        return EKFResult(
-            times=np.array(times),
-            states=model.states,
-            mean=np.array(means).reshape(-1, len(model.states)),
-            std=np.array(stds).reshape(-1, len(model.states)),
-            derived_mean={k: np.array(v) for k, v in derived_mean.items()},
-            derived_std={k: np.array(v) for k, v in derived_std.items()},
-        )
 
-    def _grouped(self, rows):
-        """Yield ``(time, [(input index, value)], [(channel, value)])`` per distinct time."""
+    def _grouped(self, rows: Sequence[Sequence]):
+        """Yield ``(time, [(input index, row)], [(channel, row)])`` per distinct time.
+
+        ``row`` is the row's position in ``rows``.
+        """
         inputs = self.model.inputs
         current: float | None = None
-        set_inputs: list[tuple[int, float]] = []
-        readings: list[tuple[str, float]] = []
-        for t, channel, lower, upper, *_ in rows:
+        set_inputs: list[tuple[int, int]] = []
+        readings: list[tuple[str, int]] = []
+        for position, (t, channel, *_) in enumerate(rows):
             t = float(t)
             if current is not None and t != current:
                 if t < current:
@@ -464,11 +576,10 @@ class EKFBaseline:
                 yield current, set_inputs, readings
                 set_inputs, readings = [], []
             current = t
-            value = 0.5 * (float(lower) + float(upper))
             if channel in inputs:
-                set_inputs.append((inputs.index(channel), value))
+                set_inputs.append((inputs.index(channel), position))
             elif channel in self.sensors:
-                readings.append((channel, value))
+                readings.append((channel, position))
             else:
                 raise ScenarioError(
                     f"EKF: log channel '{channel}' is neither a sensor nor an input"
@@ -476,26 +587,72 @@ class EKFBaseline:
         if current is not None:
             yield current, set_inputs, readings
 
-    def _h(self, x, u, readings) -> np.ndarray:
+    def _h(self, x: np.ndarray, u: np.ndarray, channels: Sequence[str]) -> np.ndarray:
+        """What the channels would read at ``x``: shape (k,) or (N, k)."""
         tv, ts = self._tables_at(x, u)
         out = []
-        for channel, _ in readings:
+        for channel in channels:
             quantity = self.sensors[channel]
             if quantity in self.model.states:
-                out.append(x[self.model.states.index(quantity)])
+                out.append(x[..., self.model.states.index(quantity)])
             else:
                 out.append(self.model.measure(quantity, x, u, self.theta, tv, ts))
-        return np.array(out)
+        return CompiledModel._stacked(out, x[..., 0])
 
-    def _h_jacobian(self, x, u, readings) -> np.ndarray:
+    def _h_jacobian(self, x: np.ndarray, u: np.ndarray, channels: Sequence[str]) -> np.ndarray:
+        """The readings' Jacobian in the states: shape (k, n) or (N, k, n)."""
         tv, ts = self._tables_at(x, u)
+        n = len(self.model.states)
         rows = []
-        for channel, _ in readings:
+        for channel in channels:
             quantity = self.sensors[channel]
             if quantity in self.model.states:
-                row = np.zeros(len(self.model.states))
-                row[self.model.states.index(quantity)] = 1.0
+                rows.append(np.broadcast_to(np.eye(n)[self.model.states.index(quantity)], x.shape))
             else:
-                row = self.model.measure_gradient(quantity, x, u, self.theta, tv, ts)
-            rows.append(row)
-        return np.array(rows)
+                rows.append(self.model.measure_gradient(quantity, x, u, self.theta, tv, ts))
+        return np.stack(rows, axis=-2)
+
+
+class _Record:
+    """The posterior of N runs at each instant, collected into one EKFResult per run."""
+
+    def __init__(self, ekf: EKFBaseline, runs: int) -> None:
+        self.ekf = ekf
+        self.runs = runs
+        self.times: list[float] = []
+        self.means: list[np.ndarray] = []
+        self.stds: list[np.ndarray] = []
+        self.derived_mean: dict[str, list[np.ndarray]] = {name: [] for name in ekf.model.derived}
+        self.derived_std: dict[str, list[np.ndarray]] = {name: [] for name in ekf.model.derived}
+
+    def add(self, t: float, x: np.ndarray, P: np.ndarray, u: np.ndarray) -> None:
+        """The posterior x (N, n), P (N, n, n) at t, under the inputs u (N, m)."""
+        ekf, model = self.ekf, self.ekf.model
+        self.times.append(t)
+        self.means.append(x.copy())
+        self.stds.append(np.sqrt(np.diagonal(P, axis1=-2, axis2=-1)))
+        tv, ts = ekf._tables_at(x, u)
+        for name in model.derived:
+            g = model.measure_gradient(name, x, u, ekf.theta, tv, ts)
+            variance = np.einsum("ni,nij,nj->n", g, P, g)
+            self.derived_mean[name].append(model.measure(name, x, u, ekf.theta, tv, ts))
+            self.derived_std[name].append(np.sqrt(np.maximum(variance, 0.0)))
+
+    def results(self) -> list[EKFResult]:
+        n = len(self.ekf.model.states)
+        stacked = [np.array(part).reshape(-1, self.runs, n) for part in (self.means, self.stds)]
+        derived = [
+            {name: np.array(values).reshape(-1, self.runs) for name, values in part.items()}
+            for part in (self.derived_mean, self.derived_std)
+        ]
+        return [
+            EKFResult(
+                times=np.array(self.times),
+                states=self.ekf.model.states,
+                mean=stacked[0][:, k],
+                std=stacked[1][:, k],
+                derived_mean={name: values[:, k] for name, values in derived[0].items()},
+                derived_std={name: values[:, k] for name, values in derived[1].items()},
+            )
+            for k in range(self.runs)
+        ]

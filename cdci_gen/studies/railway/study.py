@@ -28,6 +28,7 @@ import math
 import multiprocessing
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import zip_longest
 from pathlib import Path
 
 import numpy as np
@@ -212,6 +213,9 @@ class RailwayStudy:
     methods: Sequence[str] = METHODS
     truth: Truth = field(init=False)
     _runners: dict[str, Callable[[Readings], Estimate]] = field(init=False, repr=False)
+    _batch_runners: dict[str, Callable[[Sequence[Readings]], list[Estimate]]] = field(
+        init=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         from cdci_gen.model import load_model_file
@@ -223,6 +227,7 @@ class RailwayStudy:
         track = default_track()
         self.truth = simulate_truth(track)
         self._runners = {}
+        self._batch_runners = {}
         if "ekf" in self.methods:
             self._runners["ekf"] = self._ekf_runner(namespace["model"], namespace["scenario"])
         observer_methods = [m for m in self.methods if m != "ekf"]
@@ -245,12 +250,13 @@ class RailwayStudy:
         )
 
         def run(readings: Readings) -> Estimate:
-            result = ekf.run(log_rows(self.truth, readings))
-            lower, upper = {}, {}
-            for quantity in QUANTITIES:
-                lower[quantity], upper[quantity] = result.interval(quantity)
-            return Estimate("ekf", result.times, lower, upper)
+            return _ekf_estimate(ekf.run(log_rows(self.truth, readings)))
 
+        def run_many(batch: Sequence[Readings]) -> list[Estimate]:
+            logs = [log_rows(self.truth, readings) for readings in batch]
+            return [_ekf_estimate(result) for result in ekf.run_batch(logs)]
+
+        self._batch_runners["ekf"] = run_many
         return run
 
     def _observer_runners(
@@ -307,6 +313,20 @@ class RailwayStudy:
         outliers = [Outlier(task.outlier)] if task.outlier is not None else []
         return self.run(task.method, draw_readings(self.truth, task.seed, outliers=outliers))
 
+    def batch_misses(self, batch: Batch) -> list[dict[str, int]]:
+        """Each seed's miss counts per quantity (Test 1 readings), in the order of its seeds.
+
+        A method with a batch runner (the EKF: :meth:`EKFBaseline.run_batch`)
+        filters all the seeds at once; the others run seed by seed.
+        """
+        readings = [draw_readings(self.truth, seed) for seed in batch.seeds]
+        many = self._batch_runners.get(batch.method)
+        if many is not None:
+            estimates = many(readings)
+        else:
+            estimates = [self.run(batch.method, r) for r in readings]
+        return [estimate.misses(self.truth) for estimate in estimates]
+
 
 @dataclass(frozen=True)
 class Task:
@@ -319,6 +339,25 @@ class Task:
     method: str
     seed: int
     outlier: str | None = None
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Runs of one method on several noise seeds of Test 1, done together (Monte Carlo)."""
+
+    method: str
+    seeds: tuple[int, ...]
+
+
+EKF_BATCH_SEEDS = 50
+"""Seeds per EKF batch of the Monte Carlo: 50 filter in ~0.5 s, enough for a progress bar."""
+
+
+def _ekf_estimate(result) -> Estimate:
+    lower, upper = {}, {}
+    for quantity in QUANTITIES:
+        lower[quantity], upper[quantity] = result.interval(quantity)
+    return Estimate("ekf", result.times, lower, upper)
 
 
 def _estimate(method, result, failure) -> Estimate:
@@ -349,9 +388,9 @@ def _worker_estimate(task: Task) -> Estimate:
     return _WORKER_STUDY.estimate(task)
 
 
-def _worker_misses(task: Task) -> tuple[Task, dict[str, int]]:
+def _worker_misses(batch: Batch) -> tuple[Batch, list[dict[str, int]]]:
     assert _WORKER_STUDY is not None
-    return task, _WORKER_STUDY.estimate(task).misses(_WORKER_STUDY.truth)
+    return batch, _WORKER_STUDY.batch_misses(batch)
 
 
 class Runner:
@@ -407,19 +446,27 @@ class Runner:
         return self._pool.map(function, items, chunksize=1)
 
     def misses(
-        self, tasks: Sequence[Task], progress: Callable[[int, int], None] | None = None
-    ) -> list[dict[str, int]]:
-        """Each task's miss counts per quantity, in the order of ``tasks``."""
-        results: dict[Task, dict[str, int]] = {}
+        self, batches: Sequence[Batch], progress: Callable[[int, int], None] | None = None
+    ) -> dict[tuple[str, int], dict[str, int]]:
+        """The miss counts per quantity of each (method, seed) of the batches.
+
+        ``progress(runs done, runs in all)`` is called as batches finish.
+        """
+        results: dict[tuple[str, int], dict[str, int]] = {}
+        total = sum(len(batch.seeds) for batch in batches)
         if self._pool is None:
-            done = ((task, self.study.estimate(task).misses(self.study.truth)) for task in tasks)
+            done = ((batch, self.study.batch_misses(batch)) for batch in batches)
         else:
-            done = self._pool.imap_unordered(_worker_misses, tasks, chunksize=2)
-        for task, counts in done:
-            results[task] = counts
+            done = self._pool.imap_unordered(_worker_misses, batches, chunksize=1)
+        finished = 0
+        for batch, counts in done:
+            results.update(
+                ((batch.method, seed), c) for seed, c in zip(batch.seeds, counts, strict=True)
+            )
+            finished += len(batch.seeds)
             if progress is not None:
-                progress(len(results), len(tasks))
-        return [results[task] for task in tasks]
+                progress(finished, total)
+        return results
 
 
 def run_test1(
@@ -514,16 +561,16 @@ def monte_carlo(
     """
     runner = runner or Runner(study)
     chosen = {method: list(values) for method, values in seeds.items()}
-    longest = max((len(values) for values in chosen.values()), default=0)
-    tasks = [
-        Task(method, values[k])
-        for k in range(longest)
-        for method, values in chosen.items()
-        if k < len(values)
-    ]
-    counts = dict(zip(tasks, runner.misses(tasks, progress), strict=True))
+    batches = []
+    for method, values in chosen.items():
+        size = EKF_BATCH_SEEDS if method == "ekf" else 1
+        batches += [Batch(method, tuple(values[k : k + size])) for k in range(0, len(values), size)]
+    # Round-robin over methods, so the progress bar moves evenly and no method waits at the end.
+    by_method = [[b for b in batches if b.method == method] for method in chosen]
+    order = [b for group in zip_longest(*by_method) for b in group if b is not None]
+    counts = runner.misses(order, progress)
     return {
-        m: {q: [counts[Task(m, s)][q] for s in values] for q in QUANTITIES}
+        m: {q: [counts[m, s][q] for s in values] for q in QUANTITIES}
         for m, values in chosen.items()
     }
 
