@@ -97,6 +97,9 @@ def joint_risk(
         return min(items[0][0], 1.0)
     groups: list[list] = []
     for risk, support in items:
+        if not groups:
+            groups.append([risk, support])
+            continue
         merged = [risk, support]
         kept = []
         for group in groups:
@@ -107,7 +110,7 @@ def joint_risk(
                 kept.append(group)
         kept.append(merged)
         groups = kept
-    return independent_risk(min(group[0], 1.0) for group in groups)
+    return independent_risk([min(group[0], 1.0) for group in groups])
 
 
 def independent_risk(risks: Iterable[float]) -> float:

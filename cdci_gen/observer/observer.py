@@ -232,12 +232,6 @@ class _Piece:
 
 
 @lru_cache(maxsize=1024)
-def _prior_tags(support: frozenset[str]) -> frozenset[str]:
-    """The prior tags of a support."""
-    return frozenset(tag for tag in support if tag.startswith("prior:"))
-
-
-@lru_cache(maxsize=1024)
 def _name_expression(expression: str, labels: tuple[str, ...]) -> str:
     return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
 
@@ -322,8 +316,15 @@ class Observer:
             frozenset({self._prior_tag(u)}) for u in predictor.inputs
         ] + [frozenset({tag}) for _, tag in self._priors]
         m = len(predictor.inputs)
-        self._input_supports = self._prior_supports[:m]
-        self._parameter_supports = self._prior_supports[m:]
+        self._no_events: list[tuple | None] = [None] * len(self._prior_supports)
+        self._prior_fresh = [1.0 if risk > 0.0 else 0.0 for risk in self._prior_risks]
+        # Every tag of a support is PAST, a prior tag of this observer's, or
+        # a reading's "<channel>@<instant>" (a channel is an identifier).
+        self._prior_tag_set = frozenset(
+            self._prior_tag(name)
+            for name in (*self.states, *predictor.inputs, *predictor.parameters)
+        )
+        self._not_current = self._prior_tag_set | {PAST}
         measured = scenario.measured_derived
         self._target = {d: self._index[names.derived[d]] for d in measured}
         self._read_by = {
@@ -483,9 +484,6 @@ class Observer:
         hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
         return lo, hi
 
-    def _input_items(self) -> tuple[list[float], list[frozenset[str]]]:
-        return self._u_risk + self._prior_risks, self._prior_supports
-
     def _box_runner(self) -> BoxRunner:
         """The predictor's runner for this observer's tables (made on first use)."""
         if self._runner is None:
@@ -516,24 +514,26 @@ class Observer:
                     f"after propagating from t={t0!r}",
                 )
                 return False
-        risks = [p.risk for p in self._pieces]
-        supports = [p.support for p in self._pieces]
-        events: list[tuple | None] = [p.event for p in self._pieces]
-        extra_risks, extra_supports = self._input_items()
-        risks += extra_risks
-        supports += extra_supports
-        events += [None] * len(extra_risks)
-        risk = joint_risk(risks, supports, events)
+        risks = [p.risk for p in pieces] + self._u_risk + self._prior_risks
+        supports = [p.support for p in pieces] + self._prior_supports
+        risk = joint_risk(risks, supports, [p.event for p in pieces] + self._no_events)
         past = {PAST}
+        prior_tags = self._prior_tag_set
         for support, item_risk in zip(supports, risks, strict=True):
             if item_risk > 0.0:
-                past |= _prior_tags(support)
+                past |= support & prior_tags
         support = frozenset(past)
         event = ("predicted box", self._instant)
-        self._pieces = []
-        for i in range(len(self.states)):
-            a, b = self._clip(i, lo[i], hi[i])
-            self._pieces.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
+        domain_lo, domain_hi = self._domain_lo, self._domain_hi
+        predicted = []
+        for i in range(n):
+            a, b = lo[i], hi[i]
+            if not a <= b:
+                self._clip(i, a, b)
+            a = min(max(a, domain_lo[i]), domain_hi[i])
+            b = max(min(b, domain_hi[i]), domain_lo[i])
+            predicted.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
+        self._pieces = predicted
         return True
 
     def _apply_inputs(self, rows: list[Reading]) -> list[tuple[float, float, float]]:
@@ -584,10 +584,9 @@ class Observer:
             )
         return list(by_channel.values())
 
-    @staticmethod
-    def _current_tags(support: frozenset[str]) -> frozenset[str]:
+    def _current_tags(self, support: frozenset[str]) -> frozenset[str]:
         """The tags of the current instant's readings in a support (no prior, no past)."""
-        return frozenset(t for t in support if t != PAST and not t.startswith("prior:"))
+        return support - self._not_current
 
     def _combine(
         self, time: float, name: str, pieces: list[_Piece], objective: float
@@ -648,10 +647,10 @@ class Observer:
             kind,
             risks,
             objective,
-            tuple(p.fresh for p in pieces),
-            tuple(p.leans_on_past for p in pieces),
+            tuple([p.fresh for p in pieces]),
+            tuple([p.fresh >= 1.0 for p in pieces]),
         )
-        support: frozenset[str] = frozenset().union(*(pieces[j].support for j in essential))
+        support: frozenset[str] = frozenset().union(*[pieces[j].support for j in essential])
         return _Piece(lo, hi, risk, fresh, support, expression)
 
     def _correct(
@@ -707,12 +706,18 @@ class Observer:
             if result is None:
                 return None
             pieces[i] = result
-        self._pieces = []
+        domain_lo, domain_hi = self._domain_lo, self._domain_hi
+        clipped = []
         for i, piece in enumerate(pieces):
-            lo, hi = self._clip(i, piece.lower, piece.upper)
-            self._pieces.append(_Piece(
+            lo, hi = piece.lower, piece.upper
+            if not lo <= hi:
+                self._clip(i, lo, hi)
+            lo = min(max(lo, domain_lo[i]), domain_hi[i])
+            hi = max(min(hi, domain_hi[i]), domain_lo[i])
+            clipped.append(_Piece(
                 lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.event
             ))
+        self._pieces = clipped
         met = []
         for i, state in enumerate(self.states):
             if state in self._objective:
@@ -770,21 +775,14 @@ class Observer:
         if lo > hi:
             return None
         used = [pieces[i] for i in self._read_by[name]]
-        risks = [measured.risk] + [p.risk for p in used]
-        supports = [measured.support] + [p.support for p in used]
+        input_risks = [h[2] for h in held]
+        risks = [measured.risk] + [p.risk for p in used] + input_risks + self._prior_risks
+        supports = [measured.support] + [p.support for p in used] + self._prior_supports
         fresh = [measured.fresh] + [p.fresh for p in used]
-        for (_, _, risk), tag in zip(held, self._input_supports, strict=True):
-            risks.append(risk)
-            supports.append(tag)
-            fresh.append(1.0 if risk > 0.0 else 0.0)
-        for risk, tag in zip(self._prior_risks, self._parameter_supports, strict=True):
-            risks.append(risk)
-            supports.append(tag)
-            fresh.append(1.0 if risk > 0.0 else 0.0)
-        support = frozenset().union(*(s for s, r in zip(supports, risks, strict=True) if r > 0))
+        fresh += [1.0 if risk > 0.0 else 0.0 for risk in input_risks] + self._prior_fresh
+        support = frozenset().union(*[s for s, r in zip(supports, risks, strict=True) if r > 0])
         label = f"{name}[{measured.label}]"
-        events = [measured.event] + [p.event for p in used]
-        events += [None] * (len(risks) - len(events))
+        events = [measured.event] + [p.event for p in used] + self._no_events
         return _Piece(
             lo, hi, joint_risk(risks, supports, events), joint_risk(fresh, supports, events),
             support, label,
