@@ -5,7 +5,8 @@ Prints, in one run:
 - a baseline: the EKF on one 600-s log (filterpy, pure Python), which
   measures how busy the machine is right now;
 - the time of one 600-s run of each method (best of 3) and its ratio to
-  the baseline;
+  the baseline, and the time per seed of the Monte Carlo's EKF batches
+  (:meth:`~cdci_gen.baselines.ekf.EKFBaseline.run_batch`, 100 seeds at once);
 - the CPU seconds of each part of the demo in this process (imports, the
   study's build, the truth's simulation, drawing one seed's readings, one
   run of each method, the figures, and the Monte Carlo's total from the
@@ -43,8 +44,10 @@ from cdci_gen.cli import main  # noqa: E402
 from cdci_gen.studies.railway import figures  # noqa: E402
 from cdci_gen.studies.railway.simulate import draw_readings, simulate_truth  # noqa: E402
 from cdci_gen.studies.railway.study import (  # noqa: E402
+    EKF_BATCH_SEEDS,
     METHODS,
     OUTLIER_CASES,
+    Batch,
     RailwayStudy,
     Task,
     monte_carlo,
@@ -56,6 +59,17 @@ IMPORT_CPU = time.process_time() - _IMPORT_START
 
 TARGET_S = 60.0
 REPEATS = 3
+
+
+def ekf_batch_seed(study: RailwayStudy) -> float:
+    """Seconds per seed of one Monte Carlo batch of the EKF (best of 3)."""
+    batch = Batch("ekf", tuple(range(EKF_BATCH_SEEDS)))
+    best = float("inf")
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        study.batch_misses(batch)
+        best = min(best, time.perf_counter() - start)
+    return best / EKF_BATCH_SEEDS
 
 
 def best_time(study: RailwayStudy, method: str) -> float:
@@ -92,6 +106,9 @@ def cpu_parts(study: RailwayStudy, build: float, seeds: int, cio_seeds: int) -> 
         "draw one seed's readings": cpu_of(lambda: draw_readings(truth, 3), REPEATS),
         **{f"one run: {m}": seconds for m, seconds in per_run.items()},
     }
+    batch = Batch("ekf", tuple(range(EKF_BATCH_SEEDS)))
+    ekf_seed = cpu_of(lambda: study.batch_misses(batch)) / EKF_BATCH_SEEDS
+    parts[f"one seed of an EKF batch of {EKF_BATCH_SEEDS}"] = ekf_seed
     with tempfile.TemporaryDirectory() as out:
         first = run_test1(study)
         second = run_test2(study, first)
@@ -99,7 +116,7 @@ def cpu_parts(study: RailwayStudy, build: float, seeds: int, cio_seeds: int) -> 
         jobs = figures.figure_jobs(truth, first, second, monte, Path(out))
         parts["figures (all, serial)"] = cpu_of(lambda: [figures.draw(job) for job in jobs])
     tests = (1 + len(OUTLIER_CASES)) * sum(per_run.values())
-    monte_cpu = seeds * per_run["ekf"] + cio_seeds * per_run["cio-aware"]
+    monte_cpu = seeds * ekf_seed + cio_seeds * per_run["cio-aware"]
     parts["Tests 1-2 (from one run each)"] = tests
     parts[f"Monte Carlo ({seeds} EKF, {cio_seeds} CIO runs)"] = monte_cpu
     for part, seconds in parts.items():
@@ -145,9 +162,14 @@ def main_bench() -> None:
     print(f"build (model, predictor, truth): {build:.2f} s")
     print(f"baseline: EKF, one 600-s run: {baseline:.3f} s")
     for method, seconds in runs.items():
-        print(f"  {method:<11} one run {seconds:.3f} s  ({seconds / baseline:.1f} x EKF)")
+        print(f"  {method:<11} one run {seconds:.3f} s  ({seconds / baseline:.2f} x EKF)")
+    ekf_seed = ekf_batch_seed(study)
+    print(
+        f"  ekf, Monte Carlo batch of {EKF_BATCH_SEEDS}: {ekf_seed:.4f} s per seed "
+        f"({ekf_seed / baseline:.3f} x EKF)"
+    )
     tests = (1 + len(OUTLIER_CASES)) * sum(runs.values()) / args.jobs
-    monte = (args.seeds * runs["ekf"] + cio_seeds * runs["cio-aware"]) / args.jobs
+    monte = (args.seeds * ekf_seed + cio_seeds * runs["cio-aware"]) / args.jobs
     print(
         f"projected demo: build {build:.1f} s + Tests 1-2 {tests:.1f} s + Monte Carlo "
         f"{monte:.1f} s (EKF {args.seeds} seeds, CIO {cio_seeds}, {args.jobs} jobs) + figures"

@@ -349,8 +349,8 @@ class Batch:
     seeds: tuple[int, ...]
 
 
-EKF_BATCH_SEEDS = 50
-"""Seeds per EKF batch of the Monte Carlo: 50 filter in ~0.5 s, enough for a progress bar."""
+EKF_BATCH_SEEDS = 100
+"""Seeds per EKF batch of the Monte Carlo: 100 filter in about a second (0.01 s a seed)."""
 
 
 def _ekf_estimate(result) -> Estimate:
