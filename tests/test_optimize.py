@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -214,10 +215,17 @@ def test_a_zero_width_dimension_keeps_a_finite_certified_bound():
     assert bottom <= kinked_min_points(np.linspace(-1, 1, 201), 0.0).min()
 
 
+def where(condition, a, b):
+    """``np.where``, or CasADi's ``if_else`` on the symbols the optimiser traces with."""
+    if isinstance(condition, ca.SX):
+        return ca.if_else(condition, a, b)
+    return np.where(condition, a, b)
+
+
 def nan_where_negative(iv, lo, hi):
     """x, but its interval extension is NaN on every leaf reaching below 0."""
     bad = lo[0] < 0
-    return np.where(bad, np.nan, lo[0]), np.where(bad, np.nan, hi[0])
+    return where(bad, np.nan, lo[0]), where(bad, np.nan, hi[0])
 
 
 def test_a_leaf_with_a_nan_lower_bound_is_never_pruned():
@@ -225,11 +233,11 @@ def test_a_leaf_with_a_nan_lower_bound_is_never_pruned():
 
 
 def everywhere_infinite(iv, lo, hi):
-    return np.full(np.shape(lo[0]), np.inf), np.full(np.shape(lo[0]), np.inf)
+    return np.full(lo[0].shape, np.inf), np.full(lo[0].shape, np.inf)
 
 
 def everywhere_minus_infinite(iv, lo, hi):
-    return np.full(np.shape(lo[0]), -np.inf), np.full(np.shape(lo[0]), -np.inf)
+    return np.full(lo[0].shape, -np.inf), np.full(lo[0].shape, -np.inf)
 
 
 @pytest.mark.parametrize(
