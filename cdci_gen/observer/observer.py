@@ -308,16 +308,15 @@ class Observer:
             scenario.parameters[q].upper for q in predictor.parameters
         ]
         self._runner: BoxRunner | None = None
-        self._priors = [
-            (scenario.parameters[q].risk, self._prior_tag(q)) for q in predictor.parameters
+        self._input_supports = [frozenset({self._prior_tag(u)}) for u in predictor.inputs]
+        # The parameters' (risk, support) items; one of risk 0 is certain and
+        # counts nowhere (joint risks and supports skip it), so it is left out.
+        self._risky_parameters = [
+            (scenario.parameters[q].risk, frozenset({self._prior_tag(q)}))
+            for q in predictor.parameters
+            if scenario.parameters[q].risk > 0.0
         ]
-        self._prior_risks = [risk for risk, _ in self._priors]
-        self._prior_supports = [
-            frozenset({self._prior_tag(u)}) for u in predictor.inputs
-        ] + [frozenset({tag}) for _, tag in self._priors]
         m = len(predictor.inputs)
-        self._no_events: list[tuple | None] = [None] * len(self._prior_supports)
-        self._prior_fresh = [1.0 if risk > 0.0 else 0.0 for risk in self._prior_risks]
         # Every tag of a support is PAST, a prior tag of this observer's, or
         # a reading's "<channel>@<instant>" (a channel is an identifier).
         self._prior_tag_set = frozenset(
@@ -434,8 +433,18 @@ class Observer:
         return f"prior:{self.scenario.group_of(name)}"
 
     def _instant_update(self, time: float, readings: list[Reading]) -> Estimate | None:
-        inputs = [r for r in readings if self._channels[r.channel][0] == "input"]
-        sensors = [r for r in readings if self._channels[r.channel][0] != "input"]
+        channels = self._channels
+        inputs: list[Reading] = []
+        sensors: list[Reading] = []
+        first_derived = None
+        for r in readings:
+            kind = channels[r.channel][0]
+            if kind == "input":
+                inputs.append(r)
+            else:
+                sensors.append(r)
+                if first_derived is None and kind == "derived":
+                    first_derived = r
         if self._time is None:
             self._start(time)
         elif time > self._time:
@@ -448,9 +457,8 @@ class Observer:
         self._instant += 1
         if not sensors:
             return None
-        derived = [r for r in sensors if self._channels[r.channel][0] == "derived"]
-        if derived:
-            self._check_inputs(derived[0])
+        if first_derived is not None:
+            self._check_inputs(first_derived)
         return self._correct(time, sensors, held)
 
     def _start(self, time: float) -> None:
@@ -484,6 +492,15 @@ class Observer:
         hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
         return lo, hi
 
+    def _risky_inputs(self) -> list[tuple[float, frozenset[str]]]:
+        """The (risk, support) items of the inputs as held and of the parameters, risk > 0."""
+        inputs = [
+            (risk, support)
+            for risk, support in zip(self._u_risk, self._input_supports, strict=True)
+            if risk > 0.0
+        ]
+        return inputs + self._risky_parameters if inputs else self._risky_parameters
+
     def _box_runner(self) -> BoxRunner:
         """The predictor's runner for this observer's tables (made on first use)."""
         if self._runner is None:
@@ -514,9 +531,10 @@ class Observer:
                     f"after propagating from t={t0!r}",
                 )
                 return False
-        risks = [p.risk for p in pieces] + self._u_risk + self._prior_risks
-        supports = [p.support for p in pieces] + self._prior_supports
-        risk = joint_risk(risks, supports, [p.event for p in pieces] + self._no_events)
+        extra = self._risky_inputs()
+        risks = [p.risk for p in pieces] + [r for r, _ in extra]
+        supports = [p.support for p in pieces] + [s for _, s in extra]
+        risk = joint_risk(risks, supports, [p.event for p in pieces] + [None] * len(extra))
         past = {PAST}
         prior_tags = self._prior_tag_set
         for support, item_risk in zip(supports, risks, strict=True):
@@ -569,15 +587,17 @@ class Observer:
         order, so they never count as independent evidence.
         """
         by_channel: dict[str, _Piece] = {}
+        if state is not None:
+            domain_lo, domain_hi = self._domain_lo[state], self._domain_hi[state]
+        at = f"@{self._instant}"
         for r in readings:
             lo, hi = r.lower, r.upper
             if state is not None:
-                lo = max(lo, self._domain_lo[state])
-                hi = min(hi, self._domain_hi[state])
+                lo = max(lo, domain_lo)
+                hi = min(hi, domain_hi)
                 if lo > hi:
                     continue
-            tag = frozenset({f"{r.channel}@{self._instant}"})
-            piece = _Piece(lo, hi, r.risk, r.risk, tag, r.channel)
+            piece = _Piece(lo, hi, r.risk, r.risk, frozenset({r.channel + at}), r.channel)
             earlier = by_channel.get(r.channel)
             by_channel[r.channel] = (
                 piece if earlier is None else self._dependent_pair(earlier, piece, objective)
@@ -775,14 +795,18 @@ class Observer:
         if lo > hi:
             return None
         used = [pieces[i] for i in self._read_by[name]]
-        input_risks = [h[2] for h in held]
-        risks = [measured.risk] + [p.risk for p in used] + input_risks + self._prior_risks
-        supports = [measured.support] + [p.support for p in used] + self._prior_supports
-        fresh = [measured.fresh] + [p.fresh for p in used]
-        fresh += [1.0 if risk > 0.0 else 0.0 for risk in input_risks] + self._prior_fresh
+        extra = [
+            (h[2], support)
+            for h, support in zip(held, self._input_supports, strict=True)
+            if h[2] > 0.0
+        ]
+        extra += self._risky_parameters
+        risks = [measured.risk] + [p.risk for p in used] + [r for r, _ in extra]
+        supports = [measured.support] + [p.support for p in used] + [s for _, s in extra]
+        fresh = [measured.fresh] + [p.fresh for p in used] + [1.0] * len(extra)
         support = frozenset().union(*[s for s, r in zip(supports, risks, strict=True) if r > 0])
         label = f"{name}[{measured.label}]"
-        events = [measured.event] + [p.event for p in used] + self._no_events
+        events = [measured.event] + [p.event for p in used] + [None] * len(extra)
         return _Piece(
             lo, hi, joint_risk(risks, supports, events), joint_risk(fresh, supports, events),
             support, label,
