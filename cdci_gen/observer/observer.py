@@ -331,6 +331,7 @@ class Observer:
         }
         self._u_lo = [math.nan] * m
         self._u_hi = [math.nan] * m
+        self._inputs_held = False
         self._u_risk = [0.0] * m
         self._rule = scenario.correction
         self._objective = {name: float(level) for name, level in scenario.objectives.items()}
@@ -472,6 +473,8 @@ class Observer:
             )
 
     def _check_inputs(self, reading: Reading) -> None:
+        if self._inputs_held:
+            return
         for j, name in enumerate(self.predictor.inputs):
             if math.isnan(self._u_lo[j]):
                 raise InputFileError(
@@ -480,6 +483,7 @@ class Observer:
                     line=reading.line or None,
                     field="time",
                 )
+        self._inputs_held = True  # an input row is finite: every input stays held
 
     def _clip(self, i: int, lower: float, upper: float) -> tuple[float, float]:
         """Clip an interval of state ``i`` to the domain; an inverted one is a bug, raised."""
@@ -521,16 +525,17 @@ class Observer:
             return False
         n = len(pieces)
         lo, hi = y[:n], y[n:]
-        for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
-            if not (math.isfinite(a) and math.isfinite(b)):
-                self.condition = Condition(
-                    "diverged",
-                    t1,
-                    self.states[i],
-                    f"the predicted bounds of '{self.states[i]}' became [{a!r}, {b!r}] "
-                    f"after propagating from t={t0!r}",
-                )
-                return False
+        if not all(map(math.isfinite, y)):
+            for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+                if not (math.isfinite(a) and math.isfinite(b)):
+                    self.condition = Condition(
+                        "diverged",
+                        t1,
+                        self.states[i],
+                        f"the predicted bounds of '{self.states[i]}' became [{a!r}, {b!r}] "
+                        f"after propagating from t={t0!r}",
+                    )
+                    return False
         extra = self._risky_inputs()
         risks = [p.risk for p in pieces] + [r for r, _ in extra]
         supports = [p.support for p in pieces] + [s for _, s in extra]
@@ -560,8 +565,7 @@ class Observer:
         At an instant where an input changes, its value there may be the old
         or the new one: the hull, holding when both rows do.
         """
-        m = len(self.predictor.inputs)
-        held = [(self._u_lo[j], self._u_hi[j], self._u_risk[j]) for j in range(m)]
+        held = list(zip(self._u_lo, self._u_hi, self._u_risk, strict=True))
         for row in rows:
             j = self._channels[row.channel][1]
             lo, hi, risk = held[j]
@@ -738,29 +742,22 @@ class Observer:
                 lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.event
             ))
         self._pieces = clipped
+        threshold = self._threshold
         met = []
-        for i, state in enumerate(self.states):
-            if state in self._objective:
-                met.append(self._pieces[i].risk <= self._threshold[state])
-            else:
-                met.append(None)
         expressions = []
-        for i, piece in enumerate(self._pieces):
-            label = piece.label
-            if i in notes:
-                label = f"{label} [{notes[i]}]"
-            expressions.append(label)
+        for i, (state, piece) in enumerate(zip(self.states, clipped, strict=True)):
+            met.append(piece.risk <= threshold[state] if state in threshold else None)
+            expressions.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
+        reported = {name: piece for name, piece in combined.items() if piece.risk < 1.0}
         return Estimate(
             time=time,
-            lower=np.array([p.lower for p in self._pieces]),
-            upper=np.array([p.upper for p in self._pieces]),
-            risk=np.array([p.risk for p in self._pieces]),
+            lower=np.array([p.lower for p in clipped]),
+            upper=np.array([p.upper for p in clipped]),
+            risk=np.array([p.risk for p in clipped]),
             expression=tuple(expressions),
             objective_met=tuple(met),
-            derived={name: piece.ci() for name, piece in combined.items() if piece.risk < 1.0},
-            derived_expression={
-                name: piece.label for name, piece in combined.items() if piece.risk < 1.0
-            },
+            derived={name: piece.ci() for name, piece in reported.items()},
+            derived_expression={name: piece.label for name, piece in reported.items()},
         )
 
     def _derived_piece(
