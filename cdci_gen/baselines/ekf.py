@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +51,18 @@ MAX_STEP = 0.5
 
 PROCESS_NOISE_DENSITY = {"v": 1e-4, "alpha": 1e-8}
 """Default white process-noise densities per state (unit^2 / s): see :class:`EKFBaseline`."""
+
+
+def _floats(values: Vector) -> list[float]:
+    return values.tolist() if isinstance(values, np.ndarray) else list(values)
+
+
+@dataclass(frozen=True)
+class _Lambdified:
+    """One list of expressions, lambdified twice: on floats (math) and on arrays (numpy)."""
+
+    point: Callable[..., list]
+    batch: Callable[..., list]
 
 
 @dataclass(frozen=True)
@@ -78,20 +90,10 @@ class CompiledModel:
     tables: tuple[str, ...]
     table_arguments: tuple[tuple[str, int], ...]
     derived: tuple[str, ...]
-    _f: object
-    _jacobian: object
-    _measures: dict
-    _gradients: dict
-
-    @staticmethod
-    def _arguments(x, u, theta, table_values, table_slopes) -> list:
-        """The lambdified functions' arguments: one column (a float or (N,)) per symbol."""
-        blocks = [np.asarray(b, dtype=float) for b in (x, u, table_values, table_slopes)]
-        if blocks[0].ndim == 1:  # one state: Python floats are the fastest arguments
-            x, u, values, slopes = (b.tolist() for b in blocks)
-        else:
-            x, u, values, slopes = (list(b.T) for b in blocks)
-        return [*x, *u, *theta, *values, *slopes]
+    _f: _Lambdified
+    _jacobian: _Lambdified
+    _measures: dict[str, _Lambdified]
+    _gradients: dict[str, _Lambdified]
 
     @staticmethod
     def _stacked(entries: Sequence, like: np.ndarray) -> np.ndarray:
@@ -103,23 +105,38 @@ class CompiledModel:
             out[..., j] = entry
         return out
 
+    def _evaluate(self, functions, x, u, theta, values, slopes) -> list[np.ndarray]:
+        """Each function's entries at one state (floats in, math module) or a batch (numpy)."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1:
+            args = [*x.tolist(), *_floats(u), *theta, *_floats(values), *_floats(slopes)]
+            return [np.array(function.point(*args), dtype=float) for function in functions]
+        columns = (list(np.asarray(b, dtype=float).T) for b in (u, values, slopes))
+        u, values, slopes = columns
+        args = [*x.T, *u, *theta, *values, *slopes]
+        return [self._stacked(function.batch(*args), x[..., 0]) for function in functions]
+
+    def flow(
+        self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rhs` and :meth:`jacobian` together (the arguments prepared once)."""
+        f, flat = self._evaluate((self._f, self._jacobian), x, u, theta, table_values, table_slopes)
+        n = len(self.states)
+        return f, flat.reshape(*flat.shape[:-1], n, n)
+
     def rhs(
         self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
     ) -> np.ndarray:
         """f(x, u, theta), shape (n,) or (N, n), with the tables' values and slopes."""
-        x = np.asarray(x, dtype=float)
-        args = self._arguments(x, u, theta, table_values, table_slopes)
-        return self._stacked(self._f(*args), x[..., 0])
+        return self._evaluate((self._f,), x, u, theta, table_values, table_slopes)[0]
 
     def jacobian(
         self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
     ) -> np.ndarray:
         """df/dx, shape (n, n) or (N, n, n), with the tables' values and segment slopes."""
-        x = np.asarray(x, dtype=float)
-        n = x.shape[-1]
-        args = self._arguments(x, u, theta, table_values, table_slopes)
-        flat = self._stacked(self._jacobian(*args), x[..., 0])
-        return flat.reshape(*x.shape[:-1], n, n)
+        (flat,) = self._evaluate((self._jacobian,), x, u, theta, table_values, table_slopes)
+        n = len(self.states)
+        return flat.reshape(*flat.shape[:-1], n, n)
 
     def measure(
         self,
@@ -131,10 +148,8 @@ class CompiledModel:
         table_slopes: Vector,
     ) -> float | np.ndarray:
         """The value the derived sensor ``name`` measures: a float, or shape (N,)."""
-        x = np.asarray(x, dtype=float)
-        args = self._arguments(x, u, theta, table_values, table_slopes)
-        value = self._stacked([self._measures[name](*args)], x[..., 0])[..., 0]
-        return float(value) if value.ndim == 0 else value
+        (value,) = self._evaluate((self._measures[name],), x, u, theta, table_values, table_slopes)
+        return float(value[0]) if value.ndim == 1 else value[..., 0]
 
     def measure_gradient(
         self,
@@ -146,9 +161,8 @@ class CompiledModel:
         table_slopes: Vector,
     ) -> np.ndarray:
         """Gradient of the derived measurement ``name`` in the states: (n,) or (N, n)."""
-        x = np.asarray(x, dtype=float)
-        args = self._arguments(x, u, theta, table_values, table_slopes)
-        return self._stacked(self._gradients[name](*args), x[..., 0])
+        function = self._gradients[name]
+        return self._evaluate((function,), x, u, theta, table_values, table_slopes)[0]
 
 
 def compile_model(model: Model) -> CompiledModel:
@@ -177,8 +191,10 @@ def compile_model(model: Model) -> CompiledModel:
             expr = expr.subs(sp.Derivative(table(arg), arg), slope).subs(table(arg), value)
         return expr
 
-    def lambdified(exprs: list[sp.Expr]):
-        return sp.lambdify(args, exprs, modules="numpy")
+    def lambdified(exprs: list[sp.Expr]) -> _Lambdified:
+        return _Lambdified(
+            sp.lambdify(args, exprs, modules="math"), sp.lambdify(args, exprs, modules="numpy")
+        )
 
     rhs = sp.Matrix(list(model.rhs))
     args = [*states, *model.inputs, *model.parameters, *values, *slopes]
@@ -187,7 +203,7 @@ def compile_model(model: Model) -> CompiledModel:
     measures = {}
     gradients = {}
     for item in model.derived:
-        measures[item.name] = sp.lambdify(args, numeric(item.measures), modules="numpy")
+        measures[item.name] = lambdified([numeric(item.measures)])
         grad = sp.Matrix([item.measures]).jacobian(states)
         gradients[item.name] = lambdified([numeric(e) for e in grad])
     kinds = []
@@ -380,13 +396,19 @@ class EKFBaseline:
             raise ScenarioError(f"EKF process noise on unknown state(s): {', '.join(unknown)}")
         self.density = np.array([float(noise.get(name, 0.0)) for name in compiled.states])
 
-    def _tables_at(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each table's value and slope at its argument: shapes (t,) or (N, t)."""
+    def _tables_at(self, x: np.ndarray, u: np.ndarray) -> tuple[Vector, Vector]:
+        """Each table's value and slope at its argument: lists of t floats for one
+        state, arrays (N, t) for a batch."""
         values, slopes = [], []
-        one = x.ndim == 1
+        if x.ndim == 1:
+            x_list, u_list = x.tolist(), _floats(u)
+            for table, on_state, index in self._lookups:
+                value, slope = table(x_list[index] if on_state else u_list[index])
+                values.append(value)
+                slopes.append(slope)
+            return values, slopes
         for table, on_state, index in self._lookups:
-            argument = x[..., index] if on_state else u[..., index]
-            value, slope = table(float(argument) if one else argument)
+            value, slope = table(x[..., index] if on_state else u[..., index])
             values.append(value)
             slopes.append(slope)
         like = x[..., 0]
@@ -395,10 +417,7 @@ class EKFBaseline:
     def _flow(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """f and df/dx at ``x`` ((n,) or (N, n)), the tables looked up once."""
         tv, ts = self._tables_at(x, u)
-        return (
-            self.model.rhs(x, u, self.theta, tv, ts),
-            self.model.jacobian(x, u, self.theta, tv, ts),
-        )
+        return self.model.flow(x, u, self.theta, tv, ts)
 
     def _propagate(self, x: np.ndarray, pieces) -> tuple[np.ndarray, np.ndarray]:
         """RK4 of the mean and of dF/dt = J F over pieces ``(dt, u)``.
@@ -602,15 +621,15 @@ class EKFBaseline:
     def _h_jacobian(self, x: np.ndarray, u: np.ndarray, channels: Sequence[str]) -> np.ndarray:
         """The readings' Jacobian in the states: shape (k, n) or (N, k, n)."""
         tv, ts = self._tables_at(x, u)
-        n = len(self.model.states)
-        rows = []
-        for channel in channels:
+        units = np.eye(len(self.model.states))
+        H = np.empty((*x.shape[:-1], len(channels), x.shape[-1]))
+        for k, channel in enumerate(channels):
             quantity = self.sensors[channel]
             if quantity in self.model.states:
-                rows.append(np.broadcast_to(np.eye(n)[self.model.states.index(quantity)], x.shape))
+                H[..., k, :] = units[self.model.states.index(quantity)]
             else:
-                rows.append(self.model.measure_gradient(quantity, x, u, self.theta, tv, ts))
-        return np.stack(rows, axis=-2)
+                H[..., k, :] = self.model.measure_gradient(quantity, x, u, self.theta, tv, ts)
+        return H
 
 
 class _Record:
