@@ -122,7 +122,8 @@ def independent_risk(risks: Iterable[float]) -> float:
             return 1.0
         if risk > 0.0:
             log_keep += math.log1p(-risk)
-            largest = max(largest, risk)
+            if risk > largest:
+                largest = risk
     return max(-math.expm1(log_keep), largest)
 
 

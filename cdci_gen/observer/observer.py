@@ -738,9 +738,12 @@ class Observer:
                 self._clip(i, lo, hi)
             lo = min(max(lo, domain_lo[i]), domain_hi[i])
             hi = max(min(hi, domain_hi[i]), domain_lo[i])
-            clipped.append(_Piece(
-                lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.event
-            ))
+            if lo is piece.lower and hi is piece.upper:  # inside the domain (pieces are values)
+                clipped.append(piece)
+            else:
+                clipped.append(_Piece(
+                    lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.event
+                ))
         self._pieces = clipped
         threshold = self._threshold
         met = []
