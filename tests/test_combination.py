@@ -416,3 +416,32 @@ def test_a_combination_whose_risk_underflows_is_never_reported_at_zero(n, risk, 
     for selection in ("paper", "aware"):
         ci, _ = best_combination(intervals, 0.9, search=search, selection=selection)
         assert ci.risk > 0.0
+
+
+@pytest.mark.parametrize("selection", ["paper", "aware"])
+@pytest.mark.parametrize("search", ["paper", "extended"])
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_search_checked_is_best_combination_on_the_intervals_floats(n, search, selection):
+    rng = random.Random(500 + n)
+    unreachable = 0
+    for _ in range(25):
+        intervals = random_inputs(rng, n)
+        objective = rng.choice([0.99, 0.999, 1 - 1e-6, 1 - 1e-12])
+        found = combination.search_checked(
+            [iv.lower for iv in intervals],
+            [iv.upper for iv in intervals],
+            tuple(iv.risk for iv in intervals),
+            objective_threshold(objective),
+            selection,
+            search,
+        )
+        try:
+            ci, expression = best_combination(
+                intervals, objective, selection=selection, search=search
+            )
+        except ObjectiveUnreachable:
+            assert found is None
+            unreachable += 1
+            continue
+        assert found == (ci.lower, ci.upper, ci.risk, expression)
+    assert unreachable < 25

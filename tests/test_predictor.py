@@ -402,3 +402,92 @@ def test_an_unusable_cache_falls_back_to_the_python_path(tmp_path, monkeypatch, 
     assert lo[0] == pytest.approx(math.exp(-1.0), rel=1e-8)
     with pytest.raises(OSError):
         load_predictor(edited, compile=True).compiled  # noqa: B018
+
+
+# -- BoxRunner: propagate and derived on flat boxes, the same results and errors
+
+
+def _flat(*parts):
+    return [float(v) for part in parts for v in np.atleast_1d(part)]
+
+
+RUNNER_PATHS = [
+    pytest.param(False, id="python-integrator"),
+    pytest.param(None, marks=needs_cc, id="compiled"),
+]
+
+
+@pytest.mark.parametrize("compile", RUNNER_PATHS)
+@pytest.mark.parametrize(
+    ("x_lo", "x_hi", "t1"),
+    [
+        pytest.param(X_LO, X_HI, 0.5, id="initial-box"),
+        pytest.param(np.array([100.0, 20.0, 0.0]), np.array([101.0, 20.5, 0.01]), 0.5,
+                     id="moving"),
+    ],
+)
+def test_a_box_runner_propagates_bit_for_bit_as_propagate(compile, x_lo, x_hi, t1):
+    pred = load_predictor(RAILWAY, compile=compile)
+    lo, hi = pred.propagate(0.0, t1, x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+    got = pred.box_runner(TRACK).propagate(0.0, t1, _flat(x_lo, x_hi, *FJ, THETA, THETA))
+    assert got == [*lo.tolist(), *hi.tolist()]
+
+
+@pytest.mark.parametrize("compile", RUNNER_PATHS)
+@pytest.mark.parametrize(
+    "y", [pytest.param((0.0, 0.01), id="float-reading"), pytest.param((0, 1), id="int-reading")]
+)
+def test_a_box_runner_inverts_a_derived_reading_as_derived(compile, y):
+    pred = load_predictor(RAILWAY, compile=compile)
+    lo, hi = pred.derived("acceleration", X_LO, X_HI, *FJ, THETA, THETA, *y, TRACK)
+    box = _flat(X_LO, X_HI, *FJ, THETA, THETA)
+    assert pred.box_runner(TRACK).derived("acceleration", box, *y) == (float(lo), float(hi))
+
+
+@needs_cc
+def test_a_box_runner_hands_a_box_of_integers_to_derived_as_integer_arrays():
+    pred = load_predictor(RAILWAY)
+    x_lo, x_hi = np.array([-10, 0, 0]), np.array([10, 1, 0])
+    lo, hi = pred.derived("acceleration", x_lo, x_hi, *FJ, THETA, THETA, 0.0, 0.01, TRACK)
+    box = [*x_lo.tolist(), *x_hi.tolist(), *_flat(*FJ, THETA, THETA)]
+    got = pred.box_runner(TRACK).derived("acceleration", box, 0.0, 0.01)
+    assert got == (float(lo), float(hi))
+
+
+@pytest.mark.parametrize("compile", RUNNER_PATHS)
+@pytest.mark.parametrize(
+    ("call", "error"),
+    [
+        pytest.param(("propagate", 1.0, 0.5, X_LO, X_HI), BoundingError, id="t1-before-t0"),
+        pytest.param(("propagate", 0.0, 0.5, np.array([-10.0, 0.2, -0.05]), X_HI),
+                     BoundingError, id="empty-interval"),
+        pytest.param(("propagate", 0.0, 0.5, np.array([4990.0, 0.0, 0.0]),
+                      np.array([5100.0, 0.1, 0.0])), TableError, id="beyond-the-track"),
+        pytest.param(("derived", np.array([4990.0, 0.0, 0.0]), np.array([5100.0, 0.1, 0.0])),
+                     TableError, id="derived-beyond-the-track"),
+        pytest.param(("unknown", X_LO, X_HI), BoundingError, id="unknown-derived-reading"),
+    ],
+)
+def test_a_box_runner_raises_the_error_of_propagate_or_derived(compile, call, error):
+    pred = load_predictor(RAILWAY, compile=compile)
+    runner = pred.box_runner(TRACK)
+    kind, *args = call
+    if kind == "propagate":
+        t0, t1, x_lo, x_hi = args
+        with pytest.raises(error) as expected:
+            pred.propagate(t0, t1, x_lo, x_hi, *FJ, THETA, THETA, TRACK)
+        with pytest.raises(error) as got:
+            runner.propagate(t0, t1, _flat(x_lo, x_hi, *FJ, THETA, THETA))
+    else:
+        name = "acceleration" if kind == "derived" else kind
+        x_lo, x_hi = args
+        with pytest.raises(error) as expected:
+            pred.derived(name, x_lo, x_hi, *FJ, THETA, THETA, 0.0, 0.01, TRACK)
+        with pytest.raises(error) as got:
+            runner.derived(name, _flat(x_lo, x_hi, *FJ, THETA, THETA), 0.0, 0.01)
+    assert str(got.value) == str(expected.value)
+
+
+def test_a_box_runner_without_its_tables_is_a_table_error(railway):
+    with pytest.raises(TableError, match="'r'"):
+        railway.box_runner({})
