@@ -5,8 +5,8 @@ through :meth:`cdci_gen.observer.Observer.run` and through the study's EKF
 baseline (filterpy's ``ExtendedKalmanFilter``) on the same readings, in the
 same process. Prints the time per run of each (best and median of several),
 the ratio, the target (under 0.3 s per observer run), and where the
-observer's time goes (the predictor's ``propagate`` and ``derived`` calls
-versus the observer's own bookkeeping and search).
+observer's time goes (the predictor's ``propagate`` and ``derived`` calls,
+through its box runner, versus the observer's own bookkeeping and search).
 
 Run: ``.venv/bin/python bench/bench_observer.py [--repeat N]``
 """
@@ -33,13 +33,25 @@ def _timed(repeat: int, job) -> list[float]:
 
 
 class _Stopwatch:
-    """Wraps a predictor's methods to total the time spent in each."""
+    """Totals the time spent in the predictor calls of every box runner the predictor makes.
+
+    The observer calls the predictor through ``predictor.box_runner(...)``
+    (its ``propagate`` and ``derived``); each runner made from now on has
+    those methods wrapped.
+    """
 
     def __init__(self, predictor, names):
         self.total = dict.fromkeys(names, 0.0)
         self.calls = dict.fromkeys(names, 0)
-        for name in names:
-            setattr(predictor, name, self._wrap(name, getattr(predictor, name)))
+        make_runner = predictor.box_runner
+
+        def box_runner(*args, **kwargs):
+            runner = make_runner(*args, **kwargs)
+            for name in names:
+                setattr(runner, name, self._wrap(name, getattr(runner, name)))
+            return runner
+
+        predictor.box_runner = box_runner
 
     def _wrap(self, name, method):
         def timed(*args, **kwargs):
