@@ -94,7 +94,8 @@ def joint_risk(
             seen[key] = len(items)
         items.append([float(risk), supports[k]])
     if len(items) == 1:
-        return min(items[0][0], 1.0)
+        risk = items[0][0]
+        return 1.0 if risk > 1.0 else risk
     groups: list[list] = []
     for risk, support in items:
         if not groups:
@@ -110,7 +111,7 @@ def joint_risk(
                 kept.append(group)
         kept.append(merged)
         groups = kept
-    return independent_risk([min(group[0], 1.0) for group in groups])
+    return independent_risk([1.0 if group[0] > 1.0 else group[0] for group in groups])
 
 
 def independent_risk(risks: Iterable[float]) -> float:

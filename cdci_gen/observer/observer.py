@@ -553,8 +553,16 @@ class Observer:
             a, b = lo[i], hi[i]
             if not a <= b:
                 self._clip(i, a, b)
-            a = min(max(a, domain_lo[i]), domain_hi[i])
-            b = max(min(b, domain_hi[i]), domain_lo[i])
+            # min(max(a, d_lo), d_hi) and max(min(b, d_hi), d_lo), as comparisons
+            d_lo, d_hi = domain_lo[i], domain_hi[i]
+            if d_lo > a:
+                a = d_lo
+            if d_hi < a:
+                a = d_hi
+            if d_hi < b:
+                b = d_hi
+            if d_lo > b:
+                b = d_lo
             predicted.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
         self._pieces = predicted
         return True
@@ -597,8 +605,10 @@ class Observer:
         for r in readings:
             lo, hi = r.lower, r.upper
             if state is not None:
-                lo = max(lo, domain_lo)
-                hi = min(hi, domain_hi)
+                if domain_lo > lo:  # max(lo, domain_lo)
+                    lo = domain_lo
+                if domain_hi < hi:  # min(hi, domain_hi)
+                    hi = domain_hi
                 if lo > hi:
                     continue
             piece = _Piece(lo, hi, r.risk, r.risk, frozenset({r.channel + at}), r.channel)
@@ -736,8 +746,15 @@ class Observer:
             lo, hi = piece.lower, piece.upper
             if not lo <= hi:
                 self._clip(i, lo, hi)
-            lo = min(max(lo, domain_lo[i]), domain_hi[i])
-            hi = max(min(hi, domain_hi[i]), domain_lo[i])
+            d_lo, d_hi = domain_lo[i], domain_hi[i]
+            if d_lo > lo:
+                lo = d_lo
+            if d_hi < lo:
+                lo = d_hi
+            if d_hi < hi:
+                hi = d_hi
+            if d_lo > hi:
+                hi = d_lo
             if lo is piece.lower and hi is piece.upper:  # inside the domain (pieces are values)
                 clipped.append(piece)
             else:
