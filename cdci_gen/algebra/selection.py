@@ -173,15 +173,16 @@ def consensus_choice(
         Position in ``bounds``; -1 when every member is empty.
     """
     max_lower, min_upper = consensus_window(lowers, uppers)
-    best, best_width, fallback = -1, float("inf"), -1
+    best, best_width, fallback = -1, math.inf, -1
     for pos, b in enumerate(bounds):
         if b is None:
             continue
         if fallback < 0:
             fallback = pos
         lo, hi = b
-        if hi - lo < best_width and lo <= min_upper and max_lower <= hi:
-            best, best_width = pos, hi - lo
+        width = hi - lo
+        if width < best_width and lo <= min_upper and max_lower <= hi:
+            best, best_width = pos, width
     return best if best >= 0 else fallback
 
 

@@ -381,17 +381,19 @@ class Observer:
                 line=reading.line or None,
                 field="channel",
             )
-        if self._pending_time is not None and reading.time < self._pending_time:
-            raise InputFileError(
-                self.source,
-                f"time {reading.time!r} is before {self._pending_time!r}",
-                line=reading.line or None,
-                field="time",
-            )
+        pending, time = self._pending_time, reading.time
         estimate = None
-        if self._pending_time is not None and reading.time > self._pending_time:
-            estimate = self.flush()
-        self._pending_time = reading.time
+        if pending is not None:
+            if time < pending:
+                raise InputFileError(
+                    self.source,
+                    f"time {time!r} is before {pending!r}",
+                    line=reading.line or None,
+                    field="time",
+                )
+            if time > pending:
+                estimate = self.flush()
+        self._pending_time = time
         self._pending.append(reading)
         return estimate
 
@@ -729,7 +731,8 @@ class Observer:
         for i in sorted(targets):
             state = self.states[i]
             objective = self._objective[state]
-            placed = [pieces[i], *self._reading_pieces(by_state.get(i, []), i, objective)]
+            rows = by_state.get(i)
+            placed = [pieces[i], *self._reading_pieces(rows, i, objective)] if rows else [pieces[i]]
             for piece in derived_pieces.get(i, []):
                 if self.scenario.correction == "intersection":
                     placed.append(piece)
