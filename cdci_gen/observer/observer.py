@@ -231,6 +231,14 @@ class _Piece:
         return CI.from_risk(self.lower, self.upper, self.risk)
 
 
+@lru_cache(maxsize=8192)
+def _footprint(
+    kind: str, risks: tuple[float, ...], objective: float, fresh: tuple[float, ...]
+) -> tuple[tuple[int, ...], float]:
+    """:func:`footprint` of pieces of these fresh risks (1: the piece leans on the past)."""
+    return footprint(kind, risks, objective, fresh, tuple([q >= 1.0 for q in fresh]))
+
+
 @lru_cache(maxsize=1024)
 def _name_expression(expression: str, labels: tuple[str, ...]) -> str:
     return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
@@ -679,13 +687,7 @@ class Observer:
                 lo, hi, risk = ci.lower, ci.upper, ci.risk
                 expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
                 kind = "union"
-        essential, fresh = footprint(
-            kind,
-            risks,
-            objective,
-            tuple([p.fresh for p in pieces]),
-            tuple([p.fresh >= 1.0 for p in pieces]),
-        )
+        essential, fresh = _footprint(kind, risks, objective, tuple([p.fresh for p in pieces]))
         support: frozenset[str] = frozenset().union(*[pieces[j].support for j in essential])
         return _Piece(lo, hi, risk, fresh, support, expression)
 
