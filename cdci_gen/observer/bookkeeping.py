@@ -104,7 +104,7 @@ def joint_risk(
         merged = [risk, support]
         kept = []
         for group in groups:
-            if group[1] & merged[1]:
+            if not group[1].isdisjoint(merged[1]):
                 merged[0] += group[0]
                 merged[1] = merged[1] | group[1]
             else:

@@ -325,6 +325,9 @@ class Observer:
             if scenario.parameters[q].risk > 0.0
         ]
         m = len(predictor.inputs)
+        # The (risk, support) items of the inputs as held and of the
+        # parameters, risk > 0 (updated with the inputs).
+        self._risky_items = list(self._risky_parameters)
         # Every tag of a support is PAST, a prior tag of this observer's, or
         # a reading's "<channel>@<instant>" (a channel is an identifier).
         self._prior_tag_set = frozenset(
@@ -339,6 +342,7 @@ class Observer:
         }
         self._u_lo = [math.nan] * m
         self._u_hi = [math.nan] * m
+        self._u_held = [(math.nan, math.nan, 0.0)] * m  # (u_lo, u_hi, u_risk) of each input
         self._inputs_held = False
         self._u_risk = [0.0] * m
         self._rule = scenario.correction
@@ -506,15 +510,6 @@ class Observer:
         hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
         return lo, hi
 
-    def _risky_inputs(self) -> list[tuple[float, frozenset[str]]]:
-        """The (risk, support) items of the inputs as held and of the parameters, risk > 0."""
-        inputs = [
-            (risk, support)
-            for risk, support in zip(self._u_risk, self._input_supports, strict=True)
-            if risk > 0.0
-        ]
-        return inputs + self._risky_parameters if inputs else self._risky_parameters
-
     def _box_runner(self) -> BoxRunner:
         """The predictor's runner for this observer's tables (made on first use)."""
         if self._runner is None:
@@ -546,15 +541,17 @@ class Observer:
                         f"after propagating from t={t0!r}",
                     )
                     return False
-        extra = self._risky_inputs()
+        extra = self._risky_items
         risks = [p.risk for p in pieces] + [r for r, _ in extra]
         supports = [p.support for p in pieces] + [s for _, s in extra]
         risk = joint_risk(risks, supports, [p.event for p in pieces] + [None] * len(extra))
         past = {PAST}
         prior_tags = self._prior_tag_set
-        for support, item_risk in zip(supports, risks, strict=True):
-            if item_risk > 0.0:
-                past |= support & prior_tags
+        for p in pieces:
+            if p.risk > 0.0:
+                past |= p.support & prior_tags
+        for _, item_support in extra:
+            past |= item_support & prior_tags
         support = frozenset(past)
         event = ("predicted box", self._instant)
         domain_lo, domain_hi = self._domain_lo, self._domain_hi
@@ -583,7 +580,9 @@ class Observer:
         At an instant where an input changes, its value there may be the old
         or the new one: the hull, holding when both rows do.
         """
-        held = list(zip(self._u_lo, self._u_hi, self._u_risk, strict=True))
+        held = list(self._u_held)
+        if not rows:
+            return held
         for row in rows:
             j = self._channels[row.channel][1]
             lo, hi, risk = held[j]
@@ -593,6 +592,12 @@ class Observer:
                 held[j] = (min(lo, row.lower), max(hi, row.upper), min(1.0, risk + row.risk))
             self._u_lo[j], self._u_hi[j] = float(row.lower), float(row.upper)
             self._u_risk[j] = row.risk
+            self._u_held[j] = (self._u_lo[j], self._u_hi[j], row.risk)
+        self._risky_items = [
+            (self._u_risk[j], self._input_supports[j])
+            for j in range(len(self._u_risk))
+            if self._u_risk[j] > 0.0
+        ] + self._risky_parameters
         return held
 
     # -- correction -------------------------------------------------------
@@ -770,7 +775,8 @@ class Observer:
         threshold = self._threshold
         met = []
         expressions = []
-        for i, (state, piece) in enumerate(zip(self.states, clipped, strict=True)):
+        for i, piece in enumerate(clipped):
+            state = self.states[i]
             met.append(piece.risk <= threshold[state] if state in threshold else None)
             expressions.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
         reported = {name: piece for name, piece in combined.items() if piece.risk < 1.0}
@@ -818,15 +824,16 @@ class Observer:
             return None
         used = [pieces[i] for i in self._read_by[name]]
         extra = [
-            (h[2], support)
-            for h, support in zip(held, self._input_supports, strict=True)
-            if h[2] > 0.0
+            (held[j][2], self._input_supports[j]) for j in range(len(held)) if held[j][2] > 0.0
         ]
         extra += self._risky_parameters
         risks = [measured.risk] + [p.risk for p in used] + [r for r, _ in extra]
         supports = [measured.support] + [p.support for p in used] + [s for _, s in extra]
         fresh = [measured.fresh] + [p.fresh for p in used] + [1.0] * len(extra)
-        support = frozenset().union(*[s for s, r in zip(supports, risks, strict=True) if r > 0])
+        support = frozenset().union(
+            *[item.support for item in (measured, *used) if item.risk > 0],
+            *[s for _, s in extra],
+        )
         label = f"{name}[{measured.label}]"
         events = [measured.event] + [p.event for p in used] + [None] * len(extra)
         return _Piece(
