@@ -49,6 +49,8 @@ from cdci_gen.runtime.predictor import BoxRunner
 PREDICTION = "pred"
 """How estimates name the prediction in their expression column."""
 
+_NO_TAGS: frozenset[str] = frozenset()
+
 
 @dataclass(frozen=True)
 class Condition:
@@ -649,10 +651,12 @@ class Observer:
         risk the joint risk of the pieces (they all must hold).
         """
         rule = self._rule
-        risks = tuple([p.risk for p in pieces])
+        # As floats: what a CI of each piece holds, and what joint_risk (given
+        # no events) and footprint take of each risk anyway.
+        risks = tuple([float(p.risk) for p in pieces])
         if rule != "intersection" and max(risks) >= 1.0:
             pieces = [p for p in pieces if p.risk < 1.0] or pieces[:1]
-            risks = tuple([p.risk for p in pieces])
+            risks = tuple([float(p.risk) for p in pieces])
         if len(pieces) == 1:
             return pieces[0]
         n = len(pieces)
@@ -679,7 +683,7 @@ class Observer:
             found = search_checked(
                 [float(p.lower) for p in pieces],
                 [float(p.upper) for p in pieces],
-                tuple(map(float, risks)),
+                risks,
                 self._threshold[name],
                 rule,
             )
@@ -693,7 +697,10 @@ class Observer:
                 expression = "(" + " | ".join(labels) + ")" if n > 1 else labels[0]
                 kind = "union"
         essential, fresh = _footprint(kind, risks, objective, tuple([p.fresh for p in pieces]))
-        support: frozenset[str] = frozenset().union(*[pieces[j].support for j in essential])
+        if len(essential) == 2:
+            support = pieces[essential[0]].support | pieces[essential[1]].support
+        else:
+            support = frozenset().union(*[pieces[j].support for j in essential])
         return _Piece(lo, hi, risk, fresh, support, expression)
 
     def _correct(
@@ -830,10 +837,12 @@ class Observer:
         risks = [measured.risk] + [p.risk for p in used] + [r for r, _ in extra]
         supports = [measured.support] + [p.support for p in used] + [s for _, s in extra]
         fresh = [measured.fresh] + [p.fresh for p in used] + [1.0] * len(extra)
-        support = frozenset().union(
-            *[item.support for item in (measured, *used) if item.risk > 0],
-            *[s for _, s in extra],
-        )
+        support = measured.support if measured.risk > 0 else _NO_TAGS
+        for p in used:
+            if p.risk > 0:
+                support = support | p.support
+        for _, item_support in extra:
+            support = support | item_support
         label = f"{name}[{measured.label}]"
         events = [measured.event] + [p.event for p in used] + [None] * len(extra)
         return _Piece(
