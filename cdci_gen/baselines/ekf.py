@@ -21,7 +21,7 @@ Jacobian (m, n).
 A Monte Carlo filters hundreds of logs that differ only in their noise:
 :meth:`EKFBaseline.run_batch` runs them together, the same model functions
 and filterpy's predict and update equations on numpy's stacked (N, n, n)
-matrices, about 20 times cheaper per log than a filterpy run and equal to it
+matrices, 15 to 20 times cheaper per log than a filterpy run and equal to it
 to rounding (1e-9 relative, checked in tests/test_ekf.py).
 
 This filter makes no integrity claim: its intervals are only as right as
