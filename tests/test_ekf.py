@@ -4,7 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sympy as sp
 
+from cdci_gen import Model
 from cdci_gen.baselines.ekf import PAPER_SIGMA, Z_9999, EKFBaseline, compile_model
 from cdci_gen.errors import ScenarioError, TableError
 from cdci_gen.model import load_model_file
@@ -198,6 +200,29 @@ def test_batch_filters_each_log_as_run_does(compiled, truth):
 
 def test_batch_of_no_logs_is_empty(compiled, truth):
     assert make_ekf(compiled, truth).run_batch([]) == []
+
+
+TANK_LEVEL = 0.05  # m: dh/dt = -sqrt(h) takes it below 0 within the first 1 s step
+
+
+def draining_tank_ekf():
+    """An EKF on dh/dt = -sqrt(h), a model function undefined below h = 0."""
+    h = sp.symbols("h")
+    model = Model(name="tank", states=[h], rhs=[-sp.sqrt(h)], inputs=[], parameters=[])
+    return EKFBaseline(
+        compile_model(model), sensors={"level": "h"}, sigma={"level": 0.1}, parameters={},
+        tables={}, x0=[TANK_LEVEL], P0=np.eye(1) * 0.01, process_noise={},
+    )
+
+
+def test_batch_raises_run_s_error_where_a_model_function_is_undefined():
+    """The level's RK4 stages go below 0: run_batch fails as run does, not with NaN results."""
+    ekf = draining_tank_ekf()
+    rows = [(t, "level", 0.0, 0.1, "0.99") for t in (0.0, 1.0, 2.0)]
+    with pytest.raises(ValueError) as single:
+        ekf.run(rows)
+    with pytest.raises(type(single.value), match=str(single.value)):
+        ekf.run_batch([rows, rows])
 
 
 def test_batch_refuses_logs_of_another_layout(compiled, truth):

@@ -118,9 +118,29 @@ class CompiledModel:
             args = [*x.tolist(), *_floats(u), *theta, *_floats(values), *_floats(slopes)]
             return [np.array(function.point(*args), dtype=float) for function in functions]
         columns = (list(np.asarray(b, dtype=float).T) for b in (u, values, slopes))
-        u, values, slopes = columns
-        args = [*x.T, *u, *theta, *values, *slopes]
-        return [self._stacked(function.batch(*args), x[..., 0]) for function in functions]
+        u_columns, value_columns, slope_columns = columns
+        args = [*x.T, *u_columns, *theta, *value_columns, *slope_columns]
+        try:
+            with np.errstate(divide="raise", invalid="raise"):
+                return [self._stacked(function.batch(*args), x[..., 0]) for function in functions]
+        except FloatingPointError:
+            pass
+        # A function undefined at some state (numpy would give NaN or inf):
+        # state by state on floats, which raises the math module's error as
+        # run does, or gives its values.
+        lead = x.shape[:-1]
+        u, values, slopes = (
+            np.broadcast_to(np.asarray(b, dtype=float), (*lead, np.shape(b)[-1]))
+            for b in (u, values, slopes)
+        )
+        rows = [
+            self._evaluate(functions, x[k], u[k], theta, values[k], slopes[k])
+            for k in np.ndindex(lead)
+        ]
+        return [
+            np.stack([row[j] for row in rows]).reshape(*lead, -1)
+            for j in range(len(functions))
+        ]
 
     def flow(
         self, x: Vector, u: Vector, theta: Vector, table_values: Vector, table_slopes: Vector
