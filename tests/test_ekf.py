@@ -230,3 +230,22 @@ def test_batch_refuses_logs_of_another_layout(compiled, truth):
     shifted = [(t + 0.25, *rest) for t, *rest in rows]
     with pytest.raises(ScenarioError, match="log 1 does not have the times and channels of log 0"):
         make_ekf(compiled, truth).run_batch([rows, shifted])
+
+
+def test_a_short_log_row_is_refused_naming_it(compiled, truth):
+    rows = [(0.0, "Fj", 300.0, 300.0, 1.0), (0.0, "gps", 1.0)]
+    with pytest.raises(ScenarioError, match="log row 2 has 3 fields"):
+        make_ekf(compiled, truth).run(rows)
+
+
+@pytest.mark.parametrize(
+    "breakpoints, message",
+    [
+        pytest.param([0.0, 10.0, 10.0], "breakpoint 3 \\(10.0\\) follows 10.0", id="repeated"),
+        pytest.param([0.0, 10.0, 5.0], "breakpoint 3 \\(5.0\\) follows 10.0", id="decreasing"),
+        pytest.param([0.0, np.nan, 20.0], "must be finite", id="nan"),
+    ],
+)
+def test_a_table_of_non_increasing_breakpoints_is_refused(compiled, truth, breakpoints, message):
+    with pytest.raises(TableError, match=message):
+        make_ekf(compiled, truth, tables={"r": (breakpoints, [0.0, 1e-6, 0.0])})

@@ -13,8 +13,9 @@ import railway_log_writer as writer
 
 from cdci_gen import load_predictor
 from cdci_gen.cli import main
+from cdci_gen.errors import ConfidenceError
 from cdci_gen.model import load_model_file
-from cdci_gen.observer import Observer, Reading
+from cdci_gen.observer import Observer, Reading, Scenario, Sensor
 from cdci_gen.runtime.tables import Table
 
 SENSOR_RISK = 1e-4
@@ -138,3 +139,25 @@ def test_an_outlier_stops_the_guaranteed_observer_at_its_time(setting):
     assert result.condition.state == "p"
     assert result.times[-1] == OUTLIER_TIME - 1
     assert np.all(np.isfinite(result.lower)) and np.all(np.isfinite(result.upper))
+
+
+def test_more_intervals_than_the_search_takes_is_an_error_naming_the_state(setting):
+    """Eight position sensors and the prediction: nine intervals for p at one instant."""
+    run, predictor, scenario, tables = setting
+    extra = [f"gps{k}" for k in range(7)]
+    crowded = Scenario(
+        scenario.names,
+        sensors=[*scenario.sensors, *(Sensor(name, state="p") for name in extra)],
+        inputs=scenario.inputs,
+        initial=scenario.initial,
+        parameters=scenario.parameters,
+        objectives=scenario.objectives,
+        dependent=scenario.dependent,
+    )
+    log = readings(run)
+    gps = [r for r in log if r.channel == "gps"]
+    log += [Reading(r.time, name, r.lower, r.upper, r.risk) for r in gps for name in extra]
+    log.sort(key=lambda r: r.time)
+    message = r"'p' at t=0.0: 9 intervals to combine \(initial, gps"
+    with pytest.raises(ConfidenceError, match=message):
+        Observer(predictor, scenario=crowded, tables=tables).run(log)

@@ -274,6 +274,14 @@ class _PiecewiseLinear:
         self.y = np.asarray(values, dtype=float)
         if self.x.ndim != 1 or self.x.size < 2 or self.x.shape != self.y.shape:
             raise TableError(f"table {name}: need >= 2 breakpoints and one value each")
+        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.y))):
+            raise TableError(f"table {name}: breakpoints and values must be finite")
+        if not np.all(np.diff(self.x) > 0):
+            k = int(np.flatnonzero(np.diff(self.x) <= 0)[0])
+            raise TableError(
+                f"table {name}: breakpoints must increase, but breakpoint {k + 2} "
+                f"({float(self.x[k + 1])!r}) follows {float(self.x[k])!r}"
+            )
         self._slopes = np.diff(self.y) / np.diff(self.x)
         self._points = (self.x.tolist(), self.y.tolist(), self._slopes.tolist())
 
@@ -576,7 +584,16 @@ class EKFBaseline:
         other log must have the same.
         """
         logs = [list(rows) for rows in logs]
+        for k, rows in enumerate(logs):
+            short = next((i for i, row in enumerate(rows) if len(row) < 4), None)
+            if short is not None:
+                where = f"log {k} row {short + 1}" if len(logs) > 1 else f"log row {short + 1}"
+                raise ScenarioError(
+                    f"EKF: {where} has {len(rows[short])} fields, "
+                    "not (time, channel, lower, upper, ...)"
+                )
         first = logs[0]
+        instants = list(self._grouped(first))
         layout = [(float(row[0]), row[1]) for row in first]
         for k, rows in enumerate(logs[1:], start=1):
             if [(float(row[0]), row[1]) for row in rows] != layout:
@@ -590,7 +607,7 @@ class EKFBaseline:
         clock: float | None = None
         piece_start = 0.0
         pieces: list[tuple[float, np.ndarray]] = []
-        for t, inputs, readings in self._grouped(first):
+        for t, inputs, readings in instants:
             if clock is not None and t > piece_start:
                 pieces.append((t - piece_start, u.copy()))
                 piece_start = t

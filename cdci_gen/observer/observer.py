@@ -33,9 +33,10 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.algebra import CI, objective_threshold
-from cdci_gen.algebra.combination import search_checked
+from cdci_gen.algebra.combination import PAPER_MAX_N, search_checked
 from cdci_gen.errors import (
     BoundingError,
+    ConfidenceError,
     DivergenceError,
     InputFileError,
     ScenarioError,
@@ -680,13 +681,21 @@ class Observer:
         else:
             # The pieces are valid intervals (finite, ordered, risk below 1):
             # the search on their floats, as best_combination on their CIs.
-            found = search_checked(
-                [float(p.lower) for p in pieces],
-                [float(p.upper) for p in pieces],
-                risks,
-                self._threshold[name],
-                rule,
-            )
+            try:
+                found = search_checked(
+                    [float(p.lower) for p in pieces],
+                    [float(p.upper) for p in pieces],
+                    risks,
+                    self._threshold[name],
+                    rule,
+                )
+            except ConfidenceError:  # more intervals than the search takes
+                raise ConfidenceError(
+                    f"'{name}' at t={time!r}: {n} intervals to combine ("
+                    + ", ".join(labels)
+                    + f"), but the correction search takes at most {PAPER_MAX_N}; "
+                    "correction='intersection' takes any number"
+                ) from None
             if found is not None:
                 lo, hi, risk, expression = found
                 expression = _name_expression(expression, tuple(labels))
