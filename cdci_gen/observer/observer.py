@@ -258,7 +258,9 @@ class Observer:
         Sensors, inputs, priors, objectives and the correction rule.
     tables : mapping name -> Table or (breakpoints, values), optional
         Data of the model's tables (prepared ``Table`` objects are used as
-        they are, so preprocessing happens once).
+        they are, so preprocessing happens once). They are read when the
+        observer is built: arrays changed in place afterwards may not be seen
+        (build a new observer for new table data).
     source : str, optional
         The log's file name, for error messages.
 
