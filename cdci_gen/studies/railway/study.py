@@ -350,7 +350,7 @@ class Batch:
 
 
 EKF_BATCH_SEEDS = 100
-"""Seeds per EKF batch of the Monte Carlo: 100 filter in about a second (0.01 s a seed)."""
+"""Seeds per EKF batch of the Monte Carlo: 100 filter in about 1.5 s (0.016 s a seed)."""
 
 
 def _ekf_estimate(result) -> Estimate:
