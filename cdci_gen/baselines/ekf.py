@@ -543,8 +543,8 @@ class EKFBaseline:
         Raises
         ------
         ScenarioError
-            When a log's layout differs from the first's (naming the log and
-            the time), besides :meth:`run`'s errors.
+            When a log's layout differs from the first's (naming the log),
+            besides :meth:`run`'s errors.
         """
         N = len(logs)
         if N == 0:
