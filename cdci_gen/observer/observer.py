@@ -511,9 +511,18 @@ class Observer:
                 f"state '{self.states[i]}': inverted interval [{lower!r}, {upper!r}] "
                 f"at t={self._time!r} (a bug in the predictor or the correction)"
             )
-        lo = min(max(lower, self._domain_lo[i]), self._domain_hi[i])
-        hi = max(min(upper, self._domain_hi[i]), self._domain_lo[i])
-        return lo, hi
+        # min(max(lower, d_lo), d_hi) and max(min(upper, d_hi), d_lo), as comparisons
+        # (cheaper on the per-instant path; the same operand in every case)
+        d_lo, d_hi = self._domain_lo[i], self._domain_hi[i]
+        if d_lo > lower:
+            lower = d_lo
+        if d_hi < lower:
+            lower = d_hi
+        if d_hi < upper:
+            upper = d_hi
+        if d_lo > upper:
+            upper = d_lo
+        return lower, upper
 
     def _box_runner(self) -> BoxRunner:
         """The predictor's runner for this observer's tables (made on first use)."""
@@ -559,22 +568,9 @@ class Observer:
             past |= item_support & prior_tags
         support = frozenset(past)
         event = ("predicted box", self._instant)
-        domain_lo, domain_hi = self._domain_lo, self._domain_hi
         predicted = []
         for i in range(n):
-            a, b = lo[i], hi[i]
-            if not a <= b:
-                self._clip(i, a, b)
-            # min(max(a, d_lo), d_hi) and max(min(b, d_hi), d_lo), as comparisons
-            d_lo, d_hi = domain_lo[i], domain_hi[i]
-            if d_lo > a:
-                a = d_lo
-            if d_hi < a:
-                a = d_hi
-            if d_hi < b:
-                b = d_hi
-            if d_lo > b:
-                b = d_lo
+            a, b = self._clip(i, lo[i], hi[i])
             predicted.append(_Piece(a, b, risk, 1.0, support, PREDICTION, event))
         self._pieces = predicted
         return True
@@ -768,21 +764,9 @@ class Observer:
             if result is None:
                 return None
             pieces[i] = result
-        domain_lo, domain_hi = self._domain_lo, self._domain_hi
         clipped = []
         for i, piece in enumerate(pieces):
-            lo, hi = piece.lower, piece.upper
-            if not lo <= hi:
-                self._clip(i, lo, hi)
-            d_lo, d_hi = domain_lo[i], domain_hi[i]
-            if d_lo > lo:
-                lo = d_lo
-            if d_hi < lo:
-                lo = d_hi
-            if d_hi < hi:
-                hi = d_hi
-            if d_lo > hi:
-                hi = d_lo
+            lo, hi = self._clip(i, piece.lower, piece.upper)
             if lo is piece.lower and hi is piece.upper:  # inside the domain (pieces are values)
                 clipped.append(piece)
             else:
