@@ -5,7 +5,11 @@
 not know, a division by an interval holding 0, a comparison sympy cannot
 decide). Endpoints are exact sympy numbers (``pi/2``, ``oo``), so that
 ``cos`` over ``(-pi/2, pi/2)`` is proved nonnegative rather than lost to
-rounding. Each end carries an *open* flag: a declared domain ``(lo, hi)`` is
+rounding. Floats (a model's ``9.81``, a domain's ``83.3``) enter as the
+exact rationals of their binary values, so no step rounds: sympy's Floats
+would add and multiply to nearest at 53 bits, and "prove" ``0.1 x - 0.3`` (the
+doubles) nonnegative over ``x in [3, 4]``, whose exact minimum is -2.8e-17.
+Each end carries an *open* flag: a declared domain ``(lo, hi)`` is
 an open interval, so 1/M over ``M in (0, oo)`` is finite and positive;
 operations propagate openness only where it is simple and sound, and mark
 an end closed (a superset) otherwise.
@@ -239,6 +243,16 @@ def _enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range:
     raise _Unknown
 
 
+def _exact(value: sp.Expr) -> sp.Expr:
+    """``value`` with every Float replaced by the rational of its binary value (exact)."""
+    floats = value.atoms(sp.Float)
+    return value.xreplace({f: sp.Rational(f) for f in floats}) if floats else value
+
+
+def _exact_range(r: Range) -> Range:
+    return Range(_exact(r.lo), _exact(r.hi), r.lo_open, r.hi_open)
+
+
 def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
     """An enclosure of ``expr`` over ``box`` (symbols absent from it are free).
 
@@ -252,11 +266,13 @@ def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
     Returns
     -------
     Range or None
-        Every value of ``expr`` over the box lies in the range; ``None``
-        means no enclosure could be computed.
+        Every value of ``expr`` over the box lies in the range, computed
+        without rounding (Floats taken as exact rationals); ``None`` means
+        no enclosure could be computed.
     """
     try:
-        return _enclose(expr, box)
+        exact_box = {symbol: _exact_range(r) for symbol, r in box.items()}
+        return _enclose(_exact(sp.sympify(expr)), exact_box)
     except (_Unknown, TypeError, ValueError):
         return None
 
