@@ -8,8 +8,8 @@ drawn data:
   :class:`~cdci_gen.observer.Observer`;
 - the lockstep: ``--runs`` runs at once through
   :class:`~cdci_gen.observer.lockstep.LockstepObserver` (one chunk, this
-  process), with the time spent in the predictor's batched ``propagate`` and
-  in the ``derived`` calls;
+  process), with the CPU time spent in the predictor's batched ``propagate``
+  and ``derived`` calls;
 - with ``--jobs J`` (J > 1) also the whole campaign machinery,
   ``run_campaign`` over J worker processes, chunks of ``--chunk`` runs.
 
@@ -54,25 +54,20 @@ def main() -> None:
     loop, loop_cpu = time.perf_counter() - start, time.process_time() - cpu
 
     observer = setup.lockstep()
-    spent = {"propagate": 0.0, "derived": 0.0}
-    propagate, derived = observer._runner.propagate_batch, observer._runner.derived
+    spent = {"propagate": 0.0, "derived": 0.0}  # CPU seconds
 
-    def timed_propagate(*a, **k):
-        t = time.perf_counter()
-        try:
-            return propagate(*a, **k)
-        finally:
-            spent["propagate"] += time.perf_counter() - t
+    def timed(name, call):
+        def run(*a, **k):
+            t = time.process_time()
+            try:
+                return call(*a, **k)
+            finally:
+                spent[name] += time.process_time() - t
+        return run
 
-    def timed_derived(*a):
-        t = time.perf_counter()
-        try:
-            return derived(*a)
-        finally:
-            spent["derived"] += time.perf_counter() - t
-
-    observer._runner.propagate_batch = timed_propagate
-    observer._runner.derived = timed_derived
+    runner = observer._runner
+    runner.propagate_batch = timed("propagate", runner.propagate_batch)
+    runner.derived_batch = timed("derived", runner.derived_batch)
     log = setup.lockstep_log(lower, upper)
     cpu, start = time.process_time(), time.perf_counter()
     result = observer.run(log, keep=True)
@@ -93,10 +88,12 @@ def main() -> None:
     print(f"lockstep: {args.runs:6d} runs in {lockstep:7.2f} s  {lock_rate:8.1f} runs/s "
           f"({1000 * lockstep / args.runs:.1f} ms a run), x{lock_rate / loop_rate:.1f} the loop; "
           f"{len(result.detached)} run(s) detached")
-    other = lockstep - spent["propagate"] - spent["derived"]
-    print(f"  of which propagate {spent['propagate']:.2f} s (one batched C call a step, "
+    other = lockstep_cpu - spent["propagate"] - spent["derived"]
+    print(f"  of its CPU time {lockstep_cpu:.2f} s: propagate {spent['propagate']:.2f} s "
+          f"(one batched C call a step, "
           f"{1e6 * spent['propagate'] / (args.runs * 2 * args.duration):.1f} us a box), "
-          f"derived {spent['derived']:.2f} s, lockstep bookkeeping {other:.2f} s")
+          f"derived {spent['derived']:.2f} s (one batched C call an instant), "
+          f"lockstep bookkeeping {other:.2f} s")
     print(f"  CPU time a run (less sensitive to other jobs): loop {1000 * loop_cpu / loop_runs:.0f}"
           f" ms, lockstep {1000 * lockstep_cpu / args.runs:.1f} ms, "
           f"x{(loop_cpu / loop_runs) / (lockstep_cpu / args.runs):.1f}")

@@ -8,7 +8,9 @@
 - a cached library is loaded only when it is the one built (truncated or
   bit-flipped: one warning, rebuilt, never a crash); killed builds' folders
   are cleaned up; no compiler on PATH is said once on stderr;
-- a batch of boxes is one C call, each row bit for bit its single-row result.
+- a batch of boxes (of derived readings) is one C call, each row bit for bit
+  its single-row result;
+- the inline fmin/fmax of the C sources give libm's results.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdci_gen.errors import DivergenceError, GenerationError
+from cdci_gen.errors import BoundingError, DivergenceError, GenerationError
 from cdci_gen.runtime import compiled as cpath
 from cdci_gen.runtime import load_predictor, tape
 
@@ -317,3 +319,55 @@ def test_a_failing_row_raises_the_error_of_that_row_alone():
     with pytest.raises(DivergenceError) as row_error:
         runner.propagate(0.0, 1.0, boxes[3].tolist())
     assert str(batch_error.value) == str(row_error.value)
+
+
+@pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)],
+                         ids=["numpy", "compiled"])
+def test_a_batch_of_derived_readings_gives_each_row_bit_for_bit_as_one_call(compile):
+    pred = load_predictor(RAILWAY, compile=compile)
+    boxes = _railway_boxes(30)
+    boxes[7, [0, 3]] = [9000.0, 9001.0]  # p beyond the track: the table query fails
+    rng = np.random.default_rng(5)
+    y_lo = rng.uniform(-0.3, 0.3, 30)
+    y_hi = y_lo + rng.uniform(0.0, 0.2, 30)
+    y_lo[11], y_hi[11] = 50.0, 51.0  # no slope gives this acceleration: not invertible
+    runner = pred.box_runner(TRACK)
+    lo, hi, failed = runner.derived_batch("acceleration", boxes, y_lo, y_hi)
+    for k, box in enumerate(boxes.tolist()):
+        try:
+            one = runner.derived("acceleration", box, float(y_lo[k]), float(y_hi[k]))
+        except BoundingError:
+            assert failed[k] and np.isnan(lo[k]) and np.isnan(hi[k])
+        else:
+            assert not failed[k] and (lo[k], hi[k]) == one
+    assert np.flatnonzero(failed).tolist() == [7, 11]
+
+
+@needs_cc
+def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
+    # The driver and the bounds use FMIN_FMAX instead of libm's calls: the
+    # same results, down to the sign of zero glibc gives on x86-64.
+    import ctypes
+    import ctypes.util
+    import platform
+
+    source = tmp_path / "minmax.c"
+    source.write_text(
+        cpath.FMIN_FMAX + "double my_fmin(double x, double y) { return fmin(x, y); }\n"
+        "double my_fmax(double x, double y) { return fmax(x, y); }\n"
+    )
+    cc = cpath.compiler()[0]
+    subprocess.run([cc, *cpath._CFLAGS, "-shared", "-o", str(tmp_path / "m.so"), str(source)],
+                   check=True)
+    mine, libm = ctypes.CDLL(str(tmp_path / "m.so")), ctypes.CDLL(ctypes.util.find_library("m"))
+    values = [0.0, -0.0, 1.0, -1.5, 1e-310, np.inf, -np.inf, np.nan, 3.0]
+    for name in ("fmin", "fmax"):
+        a, b = getattr(mine, f"my_{name}"), getattr(libm, name)
+        for f in (a, b):
+            f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double, ctypes.c_double]
+        for x in values:
+            for y in values:
+                got, want = a(x, y), b(x, y)
+                assert got == want or (np.isnan(got) and np.isnan(want)), (name, x, y)
+                if platform.machine() == "x86_64" and got == 0.0:
+                    assert np.signbit(got) == np.signbit(want), (name, x, y)

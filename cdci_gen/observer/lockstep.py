@@ -53,7 +53,6 @@ from cdci_gen.errors import (
     DivergenceError,
     InputFileError,
     ScenarioError,
-    TableError,
 )
 from cdci_gen.observer.bookkeeping import (
     PAST,
@@ -776,22 +775,15 @@ class LockstepObserver:
         measured = self._combine(time, name, readings, self._objective[name], bad)
         combined[name] = measured
         target = self._target[name]
-        size = self._ids.size
         columns = [p.lower for p in pieces] + [p.upper for p in pieces]
         columns += [h[0] for h in held] + [h[1] for h in held]
-        box = np.column_stack(columns).tolist()
-        theta = self._theta
-        m_lo, m_hi = measured.lower.tolist(), measured.upper.tolist()
-        derived = self._runner.derived
-        out = []
-        for row, y_lo, y_hi in zip(box, m_lo, m_hi, strict=True):
-            try:
-                out.append(derived(name, row + theta, y_lo, y_hi))
-            except (BoundingError, TableError):
-                out.append((math.nan, math.nan))
-        bounds = np.array(out, dtype=float).reshape(size, 2)
-        lo, hi = bounds[:, 0], bounds[:, 1]
-        failed = ~(np.isfinite(lo) & np.isfinite(hi) & (lo <= hi))
+        boxes = np.empty((self._ids.size, len(columns) + len(self._theta)))
+        for j, column in enumerate(columns):
+            boxes[:, j] = column
+        boxes[:, len(columns):] = self._theta
+        # one C call for the N boxes, each row the one-run observer's derived call
+        lo, hi, failed = self._runner.derived_batch(name, boxes, measured.lower, measured.upper)
+        failed |= ~(np.isfinite(lo) & np.isfinite(hi) & (lo <= hi))
         lo = np.maximum(lo, self._domain_lo[target])
         hi = np.minimum(hi, self._domain_hi[target])
         failed |= ~(lo <= hi)

@@ -169,10 +169,22 @@ TAPE_OPS = {
     "OP_ERF": "*r = erf(X);",
 }
 
-DRIVER = r"""
+# gcc turns fmin/fmax into libm calls unless -ffinite-math-only
+# -fno-signed-zeros; the bounds are mostly min/max, and those calls were a
+# third of propagate. These inline functions give glibc's x86-64 results
+# exactly (minsd/maxsd: x < y ? x : y, x > y ? x : y; the other operand where
+# one is NaN), so the results stay bit for bit those of the libm calls. Both
+# the driver and the CasADi-generated bounds start with it.
+FMIN_FMAX = r"""#include <math.h>
+static inline double cdci_fmin(double x, double y) { return (x < y || y != y) ? x : y; }
+static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? x : y; }
+#define fmin(x, y) cdci_fmin(x, y)
+#define fmax(x, y) cdci_fmax(x, y)
+"""
+
+DRIVER = FMIN_FMAX + r"""
 /* cdci-gen propagate driver: table range queries and Dormand-Prince 5(4).
    Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
-#include <math.h>
 #include <string.h>
 
 typedef long long int cdci_int;
@@ -518,6 +530,19 @@ int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table
   if (!isfinite(out[0]) || !isfinite(out[1])) return 3;
   return 0;
 }
+
+/* cdci_derived on `rows` inputs: row k reads in + k * in_stride (the layout of
+   cdci_derived's `in`), writes out + 3 k and its code to codes[k] (each row
+   exactly one cdci_derived call). Returns the number of rows with a nonzero code. */
+cdci_int cdci_derived_batch(cdci_int which, cdci_int rows, const double* in, cdci_int in_stride,
+                            double* out, const cdci_table* tabs, int* codes) {
+  cdci_int failed = 0;
+  for (cdci_int k = 0; k < rows; ++k) {
+    codes[k] = cdci_derived(which, in + k * in_stride, out + 3 * k, tabs);
+    if (codes[k]) failed++;
+  }
+  return failed;
+}
 """
 
 
@@ -700,6 +725,18 @@ class CompiledPropagator:
             ctypes.c_void_p,
         ]
         self._batch = batch
+        derived_batch = library.cdci_derived_batch
+        derived_batch.restype = ctypes.c_longlong
+        derived_batch.argtypes = [
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_void_p,
+            ctypes.c_longlong,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+        ]
+        self._derived_batch = derived_batch
         self._domain = np.concatenate(state_domain)
         box = 2 * (self.n + self.m + self.q)
         # Inputs [box | dom_lo, dom_hi] and [box | y_lo, y_hi]: the domain is written once.
@@ -843,6 +880,35 @@ class CompiledPropagator:
         lo, hi, _ = self._dout.tolist()
         return code, lo, hi
 
+    def derived_batch(
+        self, index: int, inputs: np.ndarray, tables_address: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`derived_values` on each row of ``inputs`` in one C call.
+
+        Parameters
+        ----------
+        inputs : ndarray of float64, shape (N, 2 (n + m + q) + 2)
+            Per row the box as for :meth:`run_values`, then ``y_lo``, ``y_hi``.
+
+        Returns
+        -------
+        codes : ndarray of int32, shape (N,)
+            Each row's code, as :meth:`derived` returns it.
+        out : ndarray, shape (N, 3)
+            ``out[k, :2]`` row k's (lo, hi) where its code is ``CODE_OK``,
+            bit for bit :meth:`derived_values`'.
+        """
+        inputs = np.ascontiguousarray(inputs, dtype=np.float64)
+        rows, width = inputs.shape
+        out = np.empty((rows, 3))
+        codes = np.zeros(rows, dtype=np.int32)
+        if rows:
+            self._derived_batch(
+                index, rows, inputs.ctypes.data, width, out.ctypes.data, tables_address,
+                codes.ctypes.data,
+            )
+        return codes, out
+
 
 def _derived_functions(module: ModuleType) -> list[Any]:
     """The CasADi Function of each derived reading (DERIVED order), None where not compilable."""
@@ -909,7 +975,9 @@ TAPE_THRESHOLD = 30_000
 # Seconds a build may take before its compiler processes are killed
 # (``$CDCI_GEN_CC_TIMEOUT`` overrides).
 BUILD_TIMEOUT = 300.0
-_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off")
+# -fno-semantic-interposition: CasADi's helpers (casadi_fmin, casadi_fabs, ...)
+# are global functions, which -fPIC alone keeps as calls.
+_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-semantic-interposition")
 
 
 def build_timeout() -> float:
@@ -1193,6 +1261,8 @@ def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> 
     for f in compiled if taped else [bounds, *compiled]:
         generator.add(f)
     generator.generate(str(work) + os.sep)
+    generated = work / "cdci_bounds_gen.c"
+    generated.write_text(FMIN_FMAX + generated.read_text())
     sizes = {
         "N_X": len(module.STATES),
         "N_U": len(module.INPUTS),

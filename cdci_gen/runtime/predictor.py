@@ -361,6 +361,13 @@ class Predictor:
         arrays, _ = self._arrays(x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
         return self._evaluate(prepared, arrays)
 
+    def _check_derived(self, name: str) -> None:
+        if name not in self._derived:
+            raise BoundingError(
+                f"model '{self._module.MODEL}' has no derived reading '{name}' "
+                f"(it has: {', '.join(self.derived_names) or 'none'})"
+            )
+
     def derived(
         self,
         name: str,
@@ -397,11 +404,7 @@ class Predictor:
         error. The two paths differ by at most a few ulps (libm's ``asin``
         against numpy's), inside the outward widening of either.
         """
-        if name not in self._derived:
-            raise BoundingError(
-                f"model '{self._module.MODEL}' has no derived reading '{name}' "
-                f"(it has: {', '.join(self.derived_names) or 'none'})"
-            )
+        self._check_derived(name)
         prepared = self._prepare_tables(tables)
         box = (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
         if self._plain(box) and _is_real(y_lo) and _is_real(y_hi):
@@ -804,6 +807,63 @@ class BoxRunner:
                 return lo, hi
         lo, hi = self._predictor.derived(name, *self._parts(box), y_lo, y_hi, tables=self._tables)
         return float(np.asarray(lo).reshape(-1)[0]), float(np.asarray(hi).reshape(-1)[0])
+
+    def derived_batch(
+        self, name: str, boxes: Any, y_lo: Any, y_hi: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`derived` on N boxes and readings at once (lockstep runs), one C call.
+
+        Parameters
+        ----------
+        boxes : array_like, shape (N, 2 (n + m + q))
+            One flat box per row, as :meth:`derived` takes it.
+        y_lo, y_hi : array_like, shape (N,)
+            Each row's reading interval.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (N,)
+            Row k is ``derived(name, boxes[k], y_lo[k], y_hi[k])`` bit for bit,
+            NaN where that raises.
+        failed : ndarray of bool, shape (N,)
+            The rows where ``derived`` raises ``BoundingError`` (or
+            ``TableError``): undefined or not invertible there.
+
+        Raises
+        ------
+        BoundingError
+            ``name`` is not a derived reading of the model, or ``boxes`` has
+            the wrong shape.
+        """
+        predictor = self._predictor
+        predictor._check_derived(name)
+        width = self._cuts[-1]
+        boxes = np.asarray(boxes, dtype=np.float64)
+        if boxes.ndim != 2 or boxes.shape[1] != width:
+            raise BoundingError(f"boxes has shape {boxes.shape}, expected (N, {width})")
+        rows = boxes.shape[0]
+        inputs = np.empty((rows, width + 2))
+        inputs[:, :width] = boxes
+        inputs[:, width] = y_lo
+        inputs[:, width + 1] = y_hi
+        lo, hi = np.full(rows, np.nan), np.full(rows, np.nan)
+        failed = np.zeros(rows, dtype=bool)
+        index = predictor._derived_index.get(name)
+        if self._propagator is not None and index is not None:
+            codes, out = self._propagator.derived_batch(index, inputs, self._address)
+            lo[:], hi[:] = out[:, 0], out[:, 1]
+            todo = np.flatnonzero(codes)
+        else:
+            todo = np.arange(rows)
+        for k in todo.tolist():
+            # the numpy path, or a row the C path did not accept: derived computes it or raises
+            row = inputs[k].tolist()
+            try:
+                lo[k], hi[k] = self.derived(name, row[:width], row[width], row[width + 1])
+            except BoundingError:
+                lo[k] = hi[k] = np.nan
+                failed[k] = True
+        return lo, hi, failed
 
 
 _FLOATS = frozenset({float})
