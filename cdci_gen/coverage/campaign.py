@@ -20,6 +20,7 @@ scheduler at ``scheduler``; ``pip install "cdci-gen[distributed]"``).
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -34,6 +35,8 @@ from cdci_gen.coverage.setup import CoverageSetup, build_setup
 from cdci_gen.coverage.statistics import SIGNIFICANCE, Tally, Verdict, verdicts
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer.lockstep import lockstep_refusal
+
+log = logging.getLogger(__name__)
 
 EXECUTORS = ("local", "dask")
 """Where a campaign's chunks run."""
@@ -301,6 +304,10 @@ def run_campaign(
     if scheduler is not None and executor != "dask":
         raise ScenarioError("--scheduler needs --executor dask")
     setup = campaign.setup()  # checks the campaign, and warms this process
+    refusal = lockstep_refusal(setup.scenario)
+    if campaign.lockstep and refusal is not None:
+        log.warning("coverage: no lockstep (%s): the runs go one at a time, several times "
+                    "slower", refusal)
     started = time.perf_counter()
     chunks = campaign.chunks()
     if executor == "dask":
