@@ -41,40 +41,58 @@ REPORT = (
     '    add of 3 parts over disjoint symbols',
     '    interval extension, each of r, vy once: exact',
     '    interval extension, each of c_a once: exact',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)',
     'dvx/dt upper (face vx = vx_hi): sound enclosure',
     '    add of 3 parts over disjoint symbols',
     '    interval extension, each of r, vy once: exact',
     '    interval extension, each of c_a once: exact',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)',
     'dvy/dt lower (face vy = vy_lo): sound enclosure',
     '    add of 2 parts over disjoint symbols',
     '    interval extension, each of r, vx once: exact',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)',
     'dvy/dt upper (face vy = vy_hi): sound enclosure',
     '    add of 2 parts over disjoint symbols',
     '    interval extension, each of r, vx once: exact',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)',
     'dr/dt lower (face r = r_lo): sound enclosure',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)',
     'dr/dt upper (face r = r_hi): sound enclosure',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    common factor taken out: mul of 3 parts over disjoint symbols',
+    '    monotone: d/dmu = 1 >= 0',
+    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)',
     'dphi/dt lower (face phi = phi_lo): exact',
     '    monotone: d/dp = 1 >= 0',
     'dphi/dt upper (face phi = phi_hi): exact',
@@ -580,18 +598,21 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     add of 3 parts over disjoint symbols
     #     interval extension, each of r, vy once: exact
     #     interval extension, each of c_a once: exact
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)
-    # dvx_lo = lo end of (([r] * [vy]) + ((-10*vx_lo*Abs(vx_lo)/10933) * [c_a])) + ((((((903/841000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl])))))) + (((903/841000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))) + ((((903/841000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((903/841000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) - ((((10489/10933000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((10489/10933000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))))
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)
+    # dvx_lo = lo end of (([r] * [vy]) + ((-10*vx_lo*Abs(vx_lo)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))))
     _t301_lo, _t301_hi = iv.mul(r_lo, r_hi, vy_lo, vy_hi)
     _t302_lo, _t302_hi = iv.abs(vx_lo, vx_lo)
     _t303_lo, _t303_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t302_lo, _t302_hi)
     _t304_lo, _t304_hi = iv.mul(_t303_lo, _t303_hi, vx_lo, vx_lo)
     _t305_lo, _t305_hi = iv.mul(_t304_lo, _t304_hi, c_a_lo, c_a_hi)
     _t306_lo, _t306_hi = iv.add(_t301_lo, _t301_hi, _t305_lo, _t305_hi)
-    _t307_lo, _t307_hi = iv.mul(0.00107372175980975, 0.0010737217598097504, mu_lo, mu_hi)
+    _t307_lo, _t307_hi = iv.mul(9.146620323790358e-08, 9.14662032379036e-08, mu_lo, mu_hi)
     _t308_lo, _t308_hi = iv.mul(158240, 158240, zr_lo, zr_hi)
     _t309_lo, _t309_hi = iv.mul(13386.977999999997, 13386.978000000001, phi_lo, phi_hi)
     _t310_lo, _t310_hi = iv.add(_t308_lo, _t308_hi, _t309_lo, _t309_hi)
@@ -599,313 +620,343 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     _t312_lo, _t312_hi = iv.add(_t310_lo, _t310_hi, _t311_lo, _t311_hi)
     _t313_lo, _t313_hi = iv.sub(2436.123500193873, 2436.123500193874, _t312_lo, _t312_hi)
     _t314_lo, _t314_hi = iv.max2(0, 0, _t313_lo, _t313_hi)
-    _t315_lo, _t315_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rl_lo, al_rl_hi)
-    _t316_lo, _t316_hi = iv.pow_int(ka_rl_lo, ka_rl_hi, 2)
-    _t317_lo, _t317_hi = iv.mul(189.83328399999996, 189.83328400000002, _t316_lo, _t316_hi)
-    _t318_lo, _t318_hi = iv.add(1, 1, _t317_lo, _t317_hi)
-    _t319_lo, _t319_hi = iv.sqrt(_t318_lo, _t318_hi)
-    _t320_lo, _t320_hi = iv.div(_t315_lo, _t315_hi, _t319_lo, _t319_hi)
-    _t321_lo, _t321_hi = iv.atan(_t320_lo, _t320_hi)
-    _t322_lo, _t322_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t321_lo, _t321_hi)
-    _t323_lo, _t323_hi = iv.cos(_t322_lo, _t322_hi)
-    _t324_lo, _t324_hi = iv.mul(_t314_lo, _t314_hi, _t323_lo, _t323_hi)
-    _t325_lo, _t325_hi = iv.mul(_t307_lo, _t307_hi, _t324_lo, _t324_hi)
-    _t326_lo, _t326_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rl_lo, ka_rl_hi)
-    _t327_lo, _t327_hi = iv.atan(_t326_lo, _t326_hi)
-    _t328_lo, _t328_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t327_lo, _t327_hi)
-    _t329_lo, _t329_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rl_lo, ka_rl_hi)
-    _t330_lo, _t330_hi = iv.add(_t328_lo, _t328_hi, _t329_lo, _t329_hi)
+    _t315_lo, _t315_hi = iv.mul(11739, 11739, _t314_lo, _t314_hi)
+    _t316_lo, _t316_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rl_lo, al_rl_hi)
+    _t317_lo, _t317_hi = iv.pow_int(ka_rl_lo, ka_rl_hi, 2)
+    _t318_lo, _t318_hi = iv.mul(189.83328399999996, 189.83328400000002, _t317_lo, _t317_hi)
+    _t319_lo, _t319_hi = iv.add(1, 1, _t318_lo, _t318_hi)
+    _t320_lo, _t320_hi = iv.sqrt(_t319_lo, _t319_hi)
+    _t321_lo, _t321_hi = iv.div(_t316_lo, _t316_hi, _t320_lo, _t320_hi)
+    _t322_lo, _t322_hi = iv.atan(_t321_lo, _t321_hi)
+    _t323_lo, _t323_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t322_lo, _t322_hi)
+    _t324_lo, _t324_hi = iv.cos(_t323_lo, _t323_hi)
+    _t325_lo, _t325_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rl_lo, ka_rl_hi)
+    _t326_lo, _t326_hi = iv.atan(_t325_lo, _t325_hi)
+    _t327_lo, _t327_hi = iv.mul(2320150, 2320150, _t326_lo, _t326_hi)
+    _t328_lo, _t328_hi = iv.mul(31032663, 31032663, ka_rl_lo, ka_rl_hi)
+    _t329_lo, _t329_hi = iv.add(_t327_lo, _t327_hi, _t328_lo, _t328_hi)
+    _t330_lo, _t330_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t329_lo, _t329_hi)
     _t331_lo, _t331_hi = iv.atan(_t330_lo, _t330_hi)
     _t332_lo, _t332_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t331_lo, _t331_hi)
     _t333_lo, _t333_hi = iv.sin(_t332_lo, _t332_hi)
-    _t334_lo, _t334_hi = iv.mul(_t325_lo, _t325_hi, _t333_lo, _t333_hi)
-    _t335_lo, _t335_hi = iv.add(2436.123500193873, 2436.123500193874, _t311_lo, _t311_hi)
-    _t336_lo, _t336_hi = iv.add(_t335_lo, _t335_hi, _t309_lo, _t309_hi)
-    _t337_lo, _t337_hi = iv.sub(_t336_lo, _t336_hi, _t308_lo, _t308_hi)
-    _t338_lo, _t338_hi = iv.max2(0, 0, _t337_lo, _t337_hi)
-    _t339_lo, _t339_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rr_lo, al_rr_hi)
-    _t340_lo, _t340_hi = iv.pow_int(ka_rr_lo, ka_rr_hi, 2)
-    _t341_lo, _t341_hi = iv.mul(189.83328399999996, 189.83328400000002, _t340_lo, _t340_hi)
-    _t342_lo, _t342_hi = iv.add(1, 1, _t341_lo, _t341_hi)
-    _t343_lo, _t343_hi = iv.sqrt(_t342_lo, _t342_hi)
-    _t344_lo, _t344_hi = iv.div(_t339_lo, _t339_hi, _t343_lo, _t343_hi)
-    _t345_lo, _t345_hi = iv.atan(_t344_lo, _t344_hi)
-    _t346_lo, _t346_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t345_lo, _t345_hi)
-    _t347_lo, _t347_hi = iv.cos(_t346_lo, _t346_hi)
-    _t348_lo, _t348_hi = iv.mul(_t338_lo, _t338_hi, _t347_lo, _t347_hi)
-    _t349_lo, _t349_hi = iv.mul(_t307_lo, _t307_hi, _t348_lo, _t348_hi)
+    _t334_lo, _t334_hi = iv.mul(_t324_lo, _t324_hi, _t333_lo, _t333_hi)
+    _t335_lo, _t335_hi = iv.mul(_t315_lo, _t315_hi, _t334_lo, _t334_hi)
+    _t336_lo, _t336_hi = iv.add(2436.123500193873, 2436.123500193874, _t311_lo, _t311_hi)
+    _t337_lo, _t337_hi = iv.add(_t336_lo, _t336_hi, _t309_lo, _t309_hi)
+    _t338_lo, _t338_hi = iv.sub(_t337_lo, _t337_hi, _t308_lo, _t308_hi)
+    _t339_lo, _t339_hi = iv.max2(0, 0, _t338_lo, _t338_hi)
+    _t340_lo, _t340_hi = iv.mul(11739, 11739, _t339_lo, _t339_hi)
+    _t341_lo, _t341_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rr_lo, al_rr_hi)
+    _t342_lo, _t342_hi = iv.pow_int(ka_rr_lo, ka_rr_hi, 2)
+    _t343_lo, _t343_hi = iv.mul(189.83328399999996, 189.83328400000002, _t342_lo, _t342_hi)
+    _t344_lo, _t344_hi = iv.add(1, 1, _t343_lo, _t343_hi)
+    _t345_lo, _t345_hi = iv.sqrt(_t344_lo, _t344_hi)
+    _t346_lo, _t346_hi = iv.div(_t341_lo, _t341_hi, _t345_lo, _t345_hi)
+    _t347_lo, _t347_hi = iv.atan(_t346_lo, _t346_hi)
+    _t348_lo, _t348_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t347_lo, _t347_hi)
+    _t349_lo, _t349_hi = iv.cos(_t348_lo, _t348_hi)
     _t350_lo, _t350_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rr_lo, ka_rr_hi)
     _t351_lo, _t351_hi = iv.atan(_t350_lo, _t350_hi)
-    _t352_lo, _t352_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t351_lo, _t351_hi)
-    _t353_lo, _t353_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rr_lo, ka_rr_hi)
+    _t352_lo, _t352_hi = iv.mul(2320150, 2320150, _t351_lo, _t351_hi)
+    _t353_lo, _t353_hi = iv.mul(31032663, 31032663, ka_rr_lo, ka_rr_hi)
     _t354_lo, _t354_hi = iv.add(_t352_lo, _t352_hi, _t353_lo, _t353_hi)
-    _t355_lo, _t355_hi = iv.atan(_t354_lo, _t354_hi)
-    _t356_lo, _t356_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t355_lo, _t355_hi)
-    _t357_lo, _t357_hi = iv.sin(_t356_lo, _t356_hi)
-    _t358_lo, _t358_hi = iv.mul(_t349_lo, _t349_hi, _t357_lo, _t357_hi)
-    _t359_lo, _t359_hi = iv.add(_t334_lo, _t334_hi, _t358_lo, _t358_hi)
-    _t360_lo, _t360_hi = iv.mul(158240, 158240, zf_lo, zf_hi)
-    _t361_lo, _t361_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_hi)
-    _t362_lo, _t362_hi = iv.add(_t360_lo, _t360_hi, _t361_lo, _t361_hi)
-    _t363_lo, _t363_hi = iv.mul(16952.607499999995, 16952.607500000002, phi_lo, phi_hi)
+    _t355_lo, _t355_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t354_lo, _t354_hi)
+    _t356_lo, _t356_hi = iv.atan(_t355_lo, _t355_hi)
+    _t357_lo, _t357_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t356_lo, _t356_hi)
+    _t358_lo, _t358_hi = iv.sin(_t357_lo, _t357_hi)
+    _t359_lo, _t359_hi = iv.mul(_t349_lo, _t349_hi, _t358_lo, _t358_hi)
+    _t360_lo, _t360_hi = iv.mul(_t340_lo, _t340_hi, _t359_lo, _t359_hi)
+    _t361_lo, _t361_hi = iv.add(_t335_lo, _t335_hi, _t360_lo, _t360_hi)
+    _t362_lo, _t362_hi = iv.mul(158240, 158240, zf_lo, zf_hi)
+    _t363_lo, _t363_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_hi)
     _t364_lo, _t364_hi = iv.add(_t362_lo, _t362_hi, _t363_lo, _t363_hi)
-    _t365_lo, _t365_hi = iv.sub(2926.512999806126, 2926.512999806127, _t364_lo, _t364_hi)
-    _t366_lo, _t366_hi = iv.max2(0, 0, _t365_lo, _t365_hi)
-    _t367_lo, _t367_hi = iv.cos(delta_lo, delta_hi)
-    _t368_lo, _t368_hi = iv.mul(_t366_lo, _t366_hi, _t367_lo, _t367_hi)
-    _t369_lo, _t369_hi = iv.mul(_t307_lo, _t307_hi, _t368_lo, _t368_hi)
-    _t370_lo, _t370_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fl_lo, al_fl_hi)
-    _t371_lo, _t371_hi = iv.pow_int(ka_fl_lo, ka_fl_hi, 2)
-    _t372_lo, _t372_hi = iv.mul(189.83328399999996, 189.83328400000002, _t371_lo, _t371_hi)
-    _t373_lo, _t373_hi = iv.add(1, 1, _t372_lo, _t372_hi)
-    _t374_lo, _t374_hi = iv.sqrt(_t373_lo, _t373_hi)
-    _t375_lo, _t375_hi = iv.div(_t370_lo, _t370_hi, _t374_lo, _t374_hi)
-    _t376_lo, _t376_hi = iv.atan(_t375_lo, _t375_hi)
-    _t377_lo, _t377_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t376_lo, _t376_hi)
-    _t378_lo, _t378_hi = iv.cos(_t377_lo, _t377_hi)
-    _t379_lo, _t379_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fl_lo, ka_fl_hi)
-    _t380_lo, _t380_hi = iv.atan(_t379_lo, _t379_hi)
-    _t381_lo, _t381_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t380_lo, _t380_hi)
-    _t382_lo, _t382_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fl_lo, ka_fl_hi)
-    _t383_lo, _t383_hi = iv.add(_t381_lo, _t381_hi, _t382_lo, _t382_hi)
-    _t384_lo, _t384_hi = iv.atan(_t383_lo, _t383_hi)
-    _t385_lo, _t385_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t384_lo, _t384_hi)
-    _t386_lo, _t386_hi = iv.sin(_t385_lo, _t385_hi)
-    _t387_lo, _t387_hi = iv.mul(_t378_lo, _t378_hi, _t386_lo, _t386_hi)
-    _t388_lo, _t388_hi = iv.mul(_t369_lo, _t369_hi, _t387_lo, _t387_hi)
-    _t389_lo, _t389_hi = iv.add(2926.512999806126, 2926.512999806127, _t363_lo, _t363_hi)
-    _t390_lo, _t390_hi = iv.add(_t389_lo, _t389_hi, _t361_lo, _t361_hi)
-    _t391_lo, _t391_hi = iv.sub(_t390_lo, _t390_hi, _t360_lo, _t360_hi)
-    _t392_lo, _t392_hi = iv.max2(0, 0, _t391_lo, _t391_hi)
-    _t393_lo, _t393_hi = iv.mul(_t392_lo, _t392_hi, _t367_lo, _t367_hi)
-    _t394_lo, _t394_hi = iv.mul(_t307_lo, _t307_hi, _t393_lo, _t393_hi)
-    _t395_lo, _t395_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fr_lo, al_fr_hi)
-    _t396_lo, _t396_hi = iv.pow_int(ka_fr_lo, ka_fr_hi, 2)
-    _t397_lo, _t397_hi = iv.mul(189.83328399999996, 189.83328400000002, _t396_lo, _t396_hi)
-    _t398_lo, _t398_hi = iv.add(1, 1, _t397_lo, _t397_hi)
-    _t399_lo, _t399_hi = iv.sqrt(_t398_lo, _t398_hi)
-    _t400_lo, _t400_hi = iv.div(_t395_lo, _t395_hi, _t399_lo, _t399_hi)
-    _t401_lo, _t401_hi = iv.atan(_t400_lo, _t400_hi)
-    _t402_lo, _t402_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t401_lo, _t401_hi)
-    _t403_lo, _t403_hi = iv.cos(_t402_lo, _t402_hi)
-    _t404_lo, _t404_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fr_lo, ka_fr_hi)
-    _t405_lo, _t405_hi = iv.atan(_t404_lo, _t404_hi)
-    _t406_lo, _t406_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t405_lo, _t405_hi)
-    _t407_lo, _t407_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fr_lo, ka_fr_hi)
-    _t408_lo, _t408_hi = iv.add(_t406_lo, _t406_hi, _t407_lo, _t407_hi)
+    _t365_lo, _t365_hi = iv.mul(16952.607499999995, 16952.607500000002, phi_lo, phi_hi)
+    _t366_lo, _t366_hi = iv.add(_t364_lo, _t364_hi, _t365_lo, _t365_hi)
+    _t367_lo, _t367_hi = iv.sub(2926.512999806126, 2926.512999806127, _t366_lo, _t366_hi)
+    _t368_lo, _t368_hi = iv.max2(0, 0, _t367_lo, _t367_hi)
+    _t369_lo, _t369_hi = iv.mul(11739, 11739, _t368_lo, _t368_hi)
+    _t370_lo, _t370_hi = iv.cos(delta_lo, delta_hi)
+    _t371_lo, _t371_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fl_lo, al_fl_hi)
+    _t372_lo, _t372_hi = iv.pow_int(ka_fl_lo, ka_fl_hi, 2)
+    _t373_lo, _t373_hi = iv.mul(189.83328399999996, 189.83328400000002, _t372_lo, _t372_hi)
+    _t374_lo, _t374_hi = iv.add(1, 1, _t373_lo, _t373_hi)
+    _t375_lo, _t375_hi = iv.sqrt(_t374_lo, _t374_hi)
+    _t376_lo, _t376_hi = iv.div(_t371_lo, _t371_hi, _t375_lo, _t375_hi)
+    _t377_lo, _t377_hi = iv.atan(_t376_lo, _t376_hi)
+    _t378_lo, _t378_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t377_lo, _t377_hi)
+    _t379_lo, _t379_hi = iv.cos(_t378_lo, _t378_hi)
+    _t380_lo, _t380_hi = iv.mul(_t370_lo, _t370_hi, _t379_lo, _t379_hi)
+    _t381_lo, _t381_hi = iv.mul(_t369_lo, _t369_hi, _t380_lo, _t380_hi)
+    _t382_lo, _t382_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fl_lo, ka_fl_hi)
+    _t383_lo, _t383_hi = iv.atan(_t382_lo, _t382_hi)
+    _t384_lo, _t384_hi = iv.mul(2320150, 2320150, _t383_lo, _t383_hi)
+    _t385_lo, _t385_hi = iv.mul(31032663, 31032663, ka_fl_lo, ka_fl_hi)
+    _t386_lo, _t386_hi = iv.add(_t384_lo, _t384_hi, _t385_lo, _t385_hi)
+    _t387_lo, _t387_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t386_lo, _t386_hi)
+    _t388_lo, _t388_hi = iv.atan(_t387_lo, _t387_hi)
+    _t389_lo, _t389_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t388_lo, _t388_hi)
+    _t390_lo, _t390_hi = iv.sin(_t389_lo, _t389_hi)
+    _t391_lo, _t391_hi = iv.mul(_t381_lo, _t381_hi, _t390_lo, _t390_hi)
+    _t392_lo, _t392_hi = iv.add(2926.512999806126, 2926.512999806127, _t365_lo, _t365_hi)
+    _t393_lo, _t393_hi = iv.add(_t392_lo, _t392_hi, _t363_lo, _t363_hi)
+    _t394_lo, _t394_hi = iv.sub(_t393_lo, _t393_hi, _t362_lo, _t362_hi)
+    _t395_lo, _t395_hi = iv.max2(0, 0, _t394_lo, _t394_hi)
+    _t396_lo, _t396_hi = iv.mul(11739, 11739, _t395_lo, _t395_hi)
+    _t397_lo, _t397_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fr_lo, al_fr_hi)
+    _t398_lo, _t398_hi = iv.pow_int(ka_fr_lo, ka_fr_hi, 2)
+    _t399_lo, _t399_hi = iv.mul(189.83328399999996, 189.83328400000002, _t398_lo, _t398_hi)
+    _t400_lo, _t400_hi = iv.add(1, 1, _t399_lo, _t399_hi)
+    _t401_lo, _t401_hi = iv.sqrt(_t400_lo, _t400_hi)
+    _t402_lo, _t402_hi = iv.div(_t397_lo, _t397_hi, _t401_lo, _t401_hi)
+    _t403_lo, _t403_hi = iv.atan(_t402_lo, _t402_hi)
+    _t404_lo, _t404_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t403_lo, _t403_hi)
+    _t405_lo, _t405_hi = iv.cos(_t404_lo, _t404_hi)
+    _t406_lo, _t406_hi = iv.mul(_t370_lo, _t370_hi, _t405_lo, _t405_hi)
+    _t407_lo, _t407_hi = iv.mul(_t396_lo, _t396_hi, _t406_lo, _t406_hi)
+    _t408_lo, _t408_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fr_lo, ka_fr_hi)
     _t409_lo, _t409_hi = iv.atan(_t408_lo, _t408_hi)
-    _t410_lo, _t410_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t409_lo, _t409_hi)
-    _t411_lo, _t411_hi = iv.sin(_t410_lo, _t410_hi)
-    _t412_lo, _t412_hi = iv.mul(_t403_lo, _t403_hi, _t411_lo, _t411_hi)
-    _t413_lo, _t413_hi = iv.mul(_t394_lo, _t394_hi, _t412_lo, _t412_hi)
-    _t414_lo, _t414_hi = iv.add(_t388_lo, _t388_hi, _t413_lo, _t413_hi)
-    _t415_lo, _t415_hi = iv.add(_t359_lo, _t359_hi, _t414_lo, _t414_hi)
-    _t416_lo, _t416_hi = iv.mul(0.0009593890057623707, 0.0009593890057623709, mu_lo, mu_hi)
-    _t417_lo, _t417_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fl_lo, ka_fl_hi)
-    _t418_lo, _t418_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fl_lo, al_fl_hi)
-    _t419_lo, _t419_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t418_lo, _t418_hi)
-    _t420_lo, _t420_hi = iv.pow_int(_t419_lo, _t419_hi, 2)
-    _t421_lo, _t421_hi = iv.add(1, 1, _t420_lo, _t420_hi)
-    _t422_lo, _t422_hi = iv.sqrt(_t421_lo, _t421_hi)
-    _t423_lo, _t423_hi = iv.div(_t417_lo, _t417_hi, _t422_lo, _t422_hi)
-    _t424_lo, _t424_hi = iv.atan(_t423_lo, _t423_hi)
-    _t425_lo, _t425_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t424_lo, _t424_hi)
-    _t426_lo, _t426_hi = iv.cos(_t425_lo, _t425_hi)
-    _t427_lo, _t427_hi = iv.mul(_t366_lo, _t366_hi, _t426_lo, _t426_hi)
-    _t428_lo, _t428_hi = iv.mul(_t416_lo, _t416_hi, _t427_lo, _t427_hi)
-    _t429_lo, _t429_hi = iv.sin(delta_lo, delta_hi)
-    _t430_lo, _t430_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fl_lo, al_fl_hi)
-    _t431_lo, _t431_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fl_lo, al_fl_hi)
-    _t432_lo, _t432_hi = iv.atan(_t431_lo, _t431_hi)
-    _t433_lo, _t433_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t432_lo, _t432_hi)
-    _t434_lo, _t434_hi = iv.sub(_t430_lo, _t430_hi, _t433_lo, _t433_hi)
-    _t435_lo, _t435_hi = iv.atan(_t434_lo, _t434_hi)
-    _t436_lo, _t436_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t435_lo, _t435_hi)
-    _t437_lo, _t437_hi = iv.sin(_t436_lo, _t436_hi)
-    _t438_lo, _t438_hi = iv.mul(_t429_lo, _t429_hi, _t437_lo, _t437_hi)
-    _t439_lo, _t439_hi = iv.mul(_t428_lo, _t428_hi, _t438_lo, _t438_hi)
-    _t440_lo, _t440_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fr_lo, ka_fr_hi)
-    _t441_lo, _t441_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fr_lo, al_fr_hi)
-    _t442_lo, _t442_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t441_lo, _t441_hi)
-    _t443_lo, _t443_hi = iv.pow_int(_t442_lo, _t442_hi, 2)
-    _t444_lo, _t444_hi = iv.add(1, 1, _t443_lo, _t443_hi)
-    _t445_lo, _t445_hi = iv.sqrt(_t444_lo, _t444_hi)
-    _t446_lo, _t446_hi = iv.div(_t440_lo, _t440_hi, _t445_lo, _t445_hi)
-    _t447_lo, _t447_hi = iv.atan(_t446_lo, _t446_hi)
-    _t448_lo, _t448_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t447_lo, _t447_hi)
-    _t449_lo, _t449_hi = iv.cos(_t448_lo, _t448_hi)
-    _t450_lo, _t450_hi = iv.mul(_t392_lo, _t392_hi, _t449_lo, _t449_hi)
-    _t451_lo, _t451_hi = iv.mul(_t416_lo, _t416_hi, _t450_lo, _t450_hi)
-    _t452_lo, _t452_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fr_lo, al_fr_hi)
-    _t453_lo, _t453_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fr_lo, al_fr_hi)
+    _t410_lo, _t410_hi = iv.mul(2320150, 2320150, _t409_lo, _t409_hi)
+    _t411_lo, _t411_hi = iv.mul(31032663, 31032663, ka_fr_lo, ka_fr_hi)
+    _t412_lo, _t412_hi = iv.add(_t410_lo, _t410_hi, _t411_lo, _t411_hi)
+    _t413_lo, _t413_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t412_lo, _t412_hi)
+    _t414_lo, _t414_hi = iv.atan(_t413_lo, _t413_hi)
+    _t415_lo, _t415_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t414_lo, _t414_hi)
+    _t416_lo, _t416_hi = iv.sin(_t415_lo, _t415_hi)
+    _t417_lo, _t417_hi = iv.mul(_t407_lo, _t407_hi, _t416_lo, _t416_hi)
+    _t418_lo, _t418_hi = iv.add(_t391_lo, _t391_hi, _t417_lo, _t417_hi)
+    _t419_lo, _t419_hi = iv.add(_t361_lo, _t361_hi, _t418_lo, _t418_hi)
+    _t420_lo, _t420_hi = iv.mul(10489, 10489, _t368_lo, _t368_hi)
+    _t421_lo, _t421_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fl_lo, ka_fl_hi)
+    _t422_lo, _t422_hi = iv.mul(62500, 62500, al_fl_lo, al_fl_hi)
+    _t423_lo, _t423_hi = iv.add(1741, 1741, _t422_lo, _t422_hi)
+    _t424_lo, _t424_hi = iv.pow_int(_t423_lo, _t423_hi, 2)
+    _t425_lo, _t425_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t424_lo, _t424_hi)
+    _t426_lo, _t426_hi = iv.add(1, 1, _t425_lo, _t425_hi)
+    _t427_lo, _t427_hi = iv.sqrt(_t426_lo, _t426_hi)
+    _t428_lo, _t428_hi = iv.div(_t421_lo, _t421_hi, _t427_lo, _t427_hi)
+    _t429_lo, _t429_hi = iv.atan(_t428_lo, _t428_hi)
+    _t430_lo, _t430_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t429_lo, _t429_hi)
+    _t431_lo, _t431_hi = iv.cos(_t430_lo, _t430_hi)
+    _t432_lo, _t432_hi = iv.sin(delta_lo, delta_hi)
+    _t433_lo, _t433_hi = iv.mul(_t431_lo, _t431_hi, _t432_lo, _t432_hi)
+    _t434_lo, _t434_hi = iv.mul(_t420_lo, _t420_hi, _t433_lo, _t433_hi)
+    _t435_lo, _t435_hi = iv.mul(7792797467, 7792797467, al_fl_lo, al_fl_hi)
+    _t436_lo, _t436_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fl_lo, al_fl_hi)
+    _t437_lo, _t437_hi = iv.atan(_t436_lo, _t436_hi)
+    _t438_lo, _t438_hi = iv.mul(3736100, 3736100, _t437_lo, _t437_hi)
+    _t439_lo, _t439_hi = iv.sub(_t435_lo, _t435_hi, _t438_lo, _t438_hi)
+    _t440_lo, _t440_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t439_lo, _t439_hi)
+    _t441_lo, _t441_hi = iv.atan(_t440_lo, _t440_hi)
+    _t442_lo, _t442_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t441_lo, _t441_hi)
+    _t443_lo, _t443_hi = iv.sin(_t442_lo, _t442_hi)
+    _t444_lo, _t444_hi = iv.mul(_t434_lo, _t434_hi, _t443_lo, _t443_hi)
+    _t445_lo, _t445_hi = iv.mul(10489, 10489, _t395_lo, _t395_hi)
+    _t446_lo, _t446_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fr_lo, ka_fr_hi)
+    _t447_lo, _t447_hi = iv.mul(62500, 62500, al_fr_lo, al_fr_hi)
+    _t448_lo, _t448_hi = iv.add(1741, 1741, _t447_lo, _t447_hi)
+    _t449_lo, _t449_hi = iv.pow_int(_t448_lo, _t448_hi, 2)
+    _t450_lo, _t450_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t449_lo, _t449_hi)
+    _t451_lo, _t451_hi = iv.add(1, 1, _t450_lo, _t450_hi)
+    _t452_lo, _t452_hi = iv.sqrt(_t451_lo, _t451_hi)
+    _t453_lo, _t453_hi = iv.div(_t446_lo, _t446_hi, _t452_lo, _t452_hi)
     _t454_lo, _t454_hi = iv.atan(_t453_lo, _t453_hi)
-    _t455_lo, _t455_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t454_lo, _t454_hi)
-    _t456_lo, _t456_hi = iv.sub(_t452_lo, _t452_hi, _t455_lo, _t455_hi)
-    _t457_lo, _t457_hi = iv.atan(_t456_lo, _t456_hi)
-    _t458_lo, _t458_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t457_lo, _t457_hi)
-    _t459_lo, _t459_hi = iv.sin(_t458_lo, _t458_hi)
-    _t460_lo, _t460_hi = iv.mul(_t429_lo, _t429_hi, _t459_lo, _t459_hi)
-    _t461_lo, _t461_hi = iv.mul(_t451_lo, _t451_hi, _t460_lo, _t460_hi)
-    _t462_lo, _t462_hi = iv.add(_t439_lo, _t439_hi, _t461_lo, _t461_hi)
-    _t463_lo, _t463_hi = iv.sub(_t415_lo, _t415_hi, _t462_lo, _t462_hi)
-    _t464_lo, _t464_hi = iv.add(_t306_lo, _t306_hi, _t463_lo, _t463_hi)
-    dvx_lo = _t464_lo
+    _t455_lo, _t455_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t454_lo, _t454_hi)
+    _t456_lo, _t456_hi = iv.cos(_t455_lo, _t455_hi)
+    _t457_lo, _t457_hi = iv.mul(_t456_lo, _t456_hi, _t432_lo, _t432_hi)
+    _t458_lo, _t458_hi = iv.mul(_t445_lo, _t445_hi, _t457_lo, _t457_hi)
+    _t459_lo, _t459_hi = iv.mul(7792797467, 7792797467, al_fr_lo, al_fr_hi)
+    _t460_lo, _t460_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fr_lo, al_fr_hi)
+    _t461_lo, _t461_hi = iv.atan(_t460_lo, _t460_hi)
+    _t462_lo, _t462_hi = iv.mul(3736100, 3736100, _t461_lo, _t461_hi)
+    _t463_lo, _t463_hi = iv.sub(_t459_lo, _t459_hi, _t462_lo, _t462_hi)
+    _t464_lo, _t464_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t463_lo, _t463_hi)
+    _t465_lo, _t465_hi = iv.atan(_t464_lo, _t464_hi)
+    _t466_lo, _t466_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t465_lo, _t465_hi)
+    _t467_lo, _t467_hi = iv.sin(_t466_lo, _t466_hi)
+    _t468_lo, _t468_hi = iv.mul(_t458_lo, _t458_hi, _t467_lo, _t467_hi)
+    _t469_lo, _t469_hi = iv.add(_t444_lo, _t444_hi, _t468_lo, _t468_hi)
+    _t470_lo, _t470_hi = iv.sub(_t419_lo, _t419_hi, _t469_lo, _t469_hi)
+    _t471_lo, _t471_hi = iv.mul(_t307_lo, _t307_hi, _t470_lo, _t470_hi)
+    _t472_lo, _t472_hi = iv.add(_t306_lo, _t306_hi, _t471_lo, _t471_hi)
+    dvx_lo = _t472_lo
 
     # dvx/dt, upper bound, face vx = vx_hi: sound enclosure
     #     add of 3 parts over disjoint symbols
     #     interval extension, each of r, vy once: exact
     #     interval extension, each of c_a once: exact
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)
-    # dvx_hi = hi end of (([r] * [vy]) + ((-10*vx_hi*Abs(vx_hi)/10933) * [c_a])) + ((((((903/841000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl])))))) + (((903/841000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))) + ((((903/841000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((903/841000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) - ((((10489/10933000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((10489/10933000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))))
-    _t465_lo, _t465_hi = iv.abs(vx_hi, vx_hi)
-    _t466_lo, _t466_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t465_lo, _t465_hi)
-    _t467_lo, _t467_hi = iv.mul(_t466_lo, _t466_hi, vx_hi, vx_hi)
-    _t468_lo, _t468_hi = iv.mul(_t467_lo, _t467_hi, c_a_lo, c_a_hi)
-    _t469_lo, _t469_hi = iv.add(_t301_lo, _t301_hi, _t468_lo, _t468_hi)
-    _t470_lo, _t470_hi = iv.add(_t469_lo, _t469_hi, _t463_lo, _t463_hi)
-    dvx_hi = _t470_hi
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)
+    # dvx_hi = hi end of (([r] * [vy]) + ((-10*vx_hi*Abs(vx_hi)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))))
+    _t473_lo, _t473_hi = iv.abs(vx_hi, vx_hi)
+    _t474_lo, _t474_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t473_lo, _t473_hi)
+    _t475_lo, _t475_hi = iv.mul(_t474_lo, _t474_hi, vx_hi, vx_hi)
+    _t476_lo, _t476_hi = iv.mul(_t475_lo, _t475_hi, c_a_lo, c_a_hi)
+    _t477_lo, _t477_hi = iv.add(_t301_lo, _t301_hi, _t476_lo, _t476_hi)
+    _t478_lo, _t478_hi = iv.add(_t477_lo, _t477_hi, _t471_lo, _t471_hi)
+    dvx_hi = _t478_hi
 
     # dvy/dt, lower bound, face vy = vy_lo: sound enclosure
     #     add of 2 parts over disjoint symbols
     #     interval extension, each of r, vx once: exact
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)
-    # dvy_lo = lo end of -([r] * [vx]) + ((((((10489/10933000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((10489/10933000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((903/841000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((903/841000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((10489/10933000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((10489/10933000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))))
-    _t471_lo, _t471_hi = iv.mul(r_lo, r_hi, vx_lo, vx_hi)
-    _t472_lo, _t472_hi = iv.neg(_t471_lo, _t471_hi)
-    _t473_lo, _t473_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rl_lo, ka_rl_hi)
-    _t474_lo, _t474_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rl_lo, al_rl_hi)
-    _t475_lo, _t475_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t474_lo, _t474_hi)
-    _t476_lo, _t476_hi = iv.pow_int(_t475_lo, _t475_hi, 2)
-    _t477_lo, _t477_hi = iv.add(1, 1, _t476_lo, _t476_hi)
-    _t478_lo, _t478_hi = iv.sqrt(_t477_lo, _t477_hi)
-    _t479_lo, _t479_hi = iv.div(_t473_lo, _t473_hi, _t478_lo, _t478_hi)
-    _t480_lo, _t480_hi = iv.atan(_t479_lo, _t479_hi)
-    _t481_lo, _t481_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t480_lo, _t480_hi)
-    _t482_lo, _t482_hi = iv.cos(_t481_lo, _t481_hi)
-    _t483_lo, _t483_hi = iv.mul(_t314_lo, _t314_hi, _t482_lo, _t482_hi)
-    _t484_lo, _t484_hi = iv.mul(_t416_lo, _t416_hi, _t483_lo, _t483_hi)
-    _t485_lo, _t485_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rl_lo, al_rl_hi)
-    _t486_lo, _t486_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rl_lo, al_rl_hi)
-    _t487_lo, _t487_hi = iv.atan(_t486_lo, _t486_hi)
-    _t488_lo, _t488_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t487_lo, _t487_hi)
-    _t489_lo, _t489_hi = iv.sub(_t485_lo, _t485_hi, _t488_lo, _t488_hi)
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)
+    # dvy_lo = lo end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))))
+    _t479_lo, _t479_hi = iv.mul(r_lo, r_hi, vx_lo, vx_hi)
+    _t480_lo, _t480_hi = iv.neg(_t479_lo, _t479_hi)
+    _t481_lo, _t481_hi = iv.mul(10489, 10489, _t314_lo, _t314_hi)
+    _t482_lo, _t482_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rl_lo, ka_rl_hi)
+    _t483_lo, _t483_hi = iv.mul(62500, 62500, al_rl_lo, al_rl_hi)
+    _t484_lo, _t484_hi = iv.add(1741, 1741, _t483_lo, _t483_hi)
+    _t485_lo, _t485_hi = iv.pow_int(_t484_lo, _t484_hi, 2)
+    _t486_lo, _t486_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t485_lo, _t485_hi)
+    _t487_lo, _t487_hi = iv.add(1, 1, _t486_lo, _t486_hi)
+    _t488_lo, _t488_hi = iv.sqrt(_t487_lo, _t487_hi)
+    _t489_lo, _t489_hi = iv.div(_t482_lo, _t482_hi, _t488_lo, _t488_hi)
     _t490_lo, _t490_hi = iv.atan(_t489_lo, _t489_hi)
-    _t491_lo, _t491_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t490_lo, _t490_hi)
-    _t492_lo, _t492_hi = iv.sin(_t491_lo, _t491_hi)
-    _t493_lo, _t493_hi = iv.mul(_t484_lo, _t484_hi, _t492_lo, _t492_hi)
-    _t494_lo, _t494_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rr_lo, ka_rr_hi)
-    _t495_lo, _t495_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rr_lo, al_rr_hi)
-    _t496_lo, _t496_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t495_lo, _t495_hi)
-    _t497_lo, _t497_hi = iv.pow_int(_t496_lo, _t496_hi, 2)
-    _t498_lo, _t498_hi = iv.add(1, 1, _t497_lo, _t497_hi)
-    _t499_lo, _t499_hi = iv.sqrt(_t498_lo, _t498_hi)
-    _t500_lo, _t500_hi = iv.div(_t494_lo, _t494_hi, _t499_lo, _t499_hi)
-    _t501_lo, _t501_hi = iv.atan(_t500_lo, _t500_hi)
-    _t502_lo, _t502_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t501_lo, _t501_hi)
-    _t503_lo, _t503_hi = iv.cos(_t502_lo, _t502_hi)
-    _t504_lo, _t504_hi = iv.mul(_t338_lo, _t338_hi, _t503_lo, _t503_hi)
-    _t505_lo, _t505_hi = iv.mul(_t416_lo, _t416_hi, _t504_lo, _t504_hi)
-    _t506_lo, _t506_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rr_lo, al_rr_hi)
-    _t507_lo, _t507_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rr_lo, al_rr_hi)
-    _t508_lo, _t508_hi = iv.atan(_t507_lo, _t507_hi)
-    _t509_lo, _t509_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t508_lo, _t508_hi)
-    _t510_lo, _t510_hi = iv.sub(_t506_lo, _t506_hi, _t509_lo, _t509_hi)
-    _t511_lo, _t511_hi = iv.atan(_t510_lo, _t510_hi)
-    _t512_lo, _t512_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t511_lo, _t511_hi)
-    _t513_lo, _t513_hi = iv.sin(_t512_lo, _t512_hi)
-    _t514_lo, _t514_hi = iv.mul(_t505_lo, _t505_hi, _t513_lo, _t513_hi)
-    _t515_lo, _t515_hi = iv.add(_t493_lo, _t493_hi, _t514_lo, _t514_hi)
-    _t516_lo, _t516_hi = iv.mul(_t366_lo, _t366_hi, _t378_lo, _t378_hi)
-    _t517_lo, _t517_hi = iv.mul(_t307_lo, _t307_hi, _t516_lo, _t516_hi)
-    _t518_lo, _t518_hi = iv.mul(_t429_lo, _t429_hi, _t386_lo, _t386_hi)
-    _t519_lo, _t519_hi = iv.mul(_t517_lo, _t517_hi, _t518_lo, _t518_hi)
-    _t520_lo, _t520_hi = iv.mul(_t392_lo, _t392_hi, _t403_lo, _t403_hi)
-    _t521_lo, _t521_hi = iv.mul(_t307_lo, _t307_hi, _t520_lo, _t520_hi)
-    _t522_lo, _t522_hi = iv.mul(_t429_lo, _t429_hi, _t411_lo, _t411_hi)
-    _t523_lo, _t523_hi = iv.mul(_t521_lo, _t521_hi, _t522_lo, _t522_hi)
-    _t524_lo, _t524_hi = iv.add(_t519_lo, _t519_hi, _t523_lo, _t523_hi)
-    _t525_lo, _t525_hi = iv.add(_t515_lo, _t515_hi, _t524_lo, _t524_hi)
-    _t526_lo, _t526_hi = iv.mul(_t416_lo, _t416_hi, _t368_lo, _t368_hi)
-    _t527_lo, _t527_hi = iv.mul(_t426_lo, _t426_hi, _t437_lo, _t437_hi)
-    _t528_lo, _t528_hi = iv.mul(_t526_lo, _t526_hi, _t527_lo, _t527_hi)
-    _t529_lo, _t529_hi = iv.mul(_t416_lo, _t416_hi, _t393_lo, _t393_hi)
-    _t530_lo, _t530_hi = iv.mul(_t449_lo, _t449_hi, _t459_lo, _t459_hi)
-    _t531_lo, _t531_hi = iv.mul(_t529_lo, _t529_hi, _t530_lo, _t530_hi)
-    _t532_lo, _t532_hi = iv.add(_t528_lo, _t528_hi, _t531_lo, _t531_hi)
-    _t533_lo, _t533_hi = iv.add(_t525_lo, _t525_hi, _t532_lo, _t532_hi)
-    _t534_lo, _t534_hi = iv.add(_t472_lo, _t472_hi, _t533_lo, _t533_hi)
-    dvy_lo = _t534_lo
+    _t491_lo, _t491_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t490_lo, _t490_hi)
+    _t492_lo, _t492_hi = iv.cos(_t491_lo, _t491_hi)
+    _t493_lo, _t493_hi = iv.mul(7792797467, 7792797467, al_rl_lo, al_rl_hi)
+    _t494_lo, _t494_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rl_lo, al_rl_hi)
+    _t495_lo, _t495_hi = iv.atan(_t494_lo, _t494_hi)
+    _t496_lo, _t496_hi = iv.mul(3736100, 3736100, _t495_lo, _t495_hi)
+    _t497_lo, _t497_hi = iv.sub(_t493_lo, _t493_hi, _t496_lo, _t496_hi)
+    _t498_lo, _t498_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t497_lo, _t497_hi)
+    _t499_lo, _t499_hi = iv.atan(_t498_lo, _t498_hi)
+    _t500_lo, _t500_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t499_lo, _t499_hi)
+    _t501_lo, _t501_hi = iv.sin(_t500_lo, _t500_hi)
+    _t502_lo, _t502_hi = iv.mul(_t492_lo, _t492_hi, _t501_lo, _t501_hi)
+    _t503_lo, _t503_hi = iv.mul(_t481_lo, _t481_hi, _t502_lo, _t502_hi)
+    _t504_lo, _t504_hi = iv.mul(10489, 10489, _t339_lo, _t339_hi)
+    _t505_lo, _t505_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rr_lo, ka_rr_hi)
+    _t506_lo, _t506_hi = iv.mul(62500, 62500, al_rr_lo, al_rr_hi)
+    _t507_lo, _t507_hi = iv.add(1741, 1741, _t506_lo, _t506_hi)
+    _t508_lo, _t508_hi = iv.pow_int(_t507_lo, _t507_hi, 2)
+    _t509_lo, _t509_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t508_lo, _t508_hi)
+    _t510_lo, _t510_hi = iv.add(1, 1, _t509_lo, _t509_hi)
+    _t511_lo, _t511_hi = iv.sqrt(_t510_lo, _t510_hi)
+    _t512_lo, _t512_hi = iv.div(_t505_lo, _t505_hi, _t511_lo, _t511_hi)
+    _t513_lo, _t513_hi = iv.atan(_t512_lo, _t512_hi)
+    _t514_lo, _t514_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t513_lo, _t513_hi)
+    _t515_lo, _t515_hi = iv.cos(_t514_lo, _t514_hi)
+    _t516_lo, _t516_hi = iv.mul(7792797467, 7792797467, al_rr_lo, al_rr_hi)
+    _t517_lo, _t517_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rr_lo, al_rr_hi)
+    _t518_lo, _t518_hi = iv.atan(_t517_lo, _t517_hi)
+    _t519_lo, _t519_hi = iv.mul(3736100, 3736100, _t518_lo, _t518_hi)
+    _t520_lo, _t520_hi = iv.sub(_t516_lo, _t516_hi, _t519_lo, _t519_hi)
+    _t521_lo, _t521_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t520_lo, _t520_hi)
+    _t522_lo, _t522_hi = iv.atan(_t521_lo, _t521_hi)
+    _t523_lo, _t523_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t522_lo, _t522_hi)
+    _t524_lo, _t524_hi = iv.sin(_t523_lo, _t523_hi)
+    _t525_lo, _t525_hi = iv.mul(_t515_lo, _t515_hi, _t524_lo, _t524_hi)
+    _t526_lo, _t526_hi = iv.mul(_t504_lo, _t504_hi, _t525_lo, _t525_hi)
+    _t527_lo, _t527_hi = iv.add(_t503_lo, _t503_hi, _t526_lo, _t526_hi)
+    _t528_lo, _t528_hi = iv.mul(_t370_lo, _t370_hi, _t431_lo, _t431_hi)
+    _t529_lo, _t529_hi = iv.mul(_t420_lo, _t420_hi, _t528_lo, _t528_hi)
+    _t530_lo, _t530_hi = iv.mul(_t529_lo, _t529_hi, _t443_lo, _t443_hi)
+    _t531_lo, _t531_hi = iv.mul(_t370_lo, _t370_hi, _t456_lo, _t456_hi)
+    _t532_lo, _t532_hi = iv.mul(_t445_lo, _t445_hi, _t531_lo, _t531_hi)
+    _t533_lo, _t533_hi = iv.mul(_t532_lo, _t532_hi, _t467_lo, _t467_hi)
+    _t534_lo, _t534_hi = iv.add(_t530_lo, _t530_hi, _t533_lo, _t533_hi)
+    _t535_lo, _t535_hi = iv.add(_t527_lo, _t527_hi, _t534_lo, _t534_hi)
+    _t536_lo, _t536_hi = iv.mul(_t379_lo, _t379_hi, _t432_lo, _t432_hi)
+    _t537_lo, _t537_hi = iv.mul(_t369_lo, _t369_hi, _t536_lo, _t536_hi)
+    _t538_lo, _t538_hi = iv.mul(_t537_lo, _t537_hi, _t390_lo, _t390_hi)
+    _t539_lo, _t539_hi = iv.mul(_t405_lo, _t405_hi, _t432_lo, _t432_hi)
+    _t540_lo, _t540_hi = iv.mul(_t396_lo, _t396_hi, _t539_lo, _t539_hi)
+    _t541_lo, _t541_hi = iv.mul(_t540_lo, _t540_hi, _t416_lo, _t416_hi)
+    _t542_lo, _t542_hi = iv.add(_t538_lo, _t538_hi, _t541_lo, _t541_hi)
+    _t543_lo, _t543_hi = iv.add(_t535_lo, _t535_hi, _t542_lo, _t542_hi)
+    _t544_lo, _t544_hi = iv.mul(_t307_lo, _t307_hi, _t543_lo, _t543_hi)
+    _t545_lo, _t545_hi = iv.add(_t480_lo, _t480_hi, _t544_lo, _t544_hi)
+    dvy_lo = _t545_lo
 
     # dvy/dt, upper bound, face vy = vy_hi: sound enclosure
     #     add of 2 parts over disjoint symbols
     #     interval extension, each of r, vx once: exact
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)
-    # dvy_hi = hi end of -([r] * [vx]) + ((((((10489/10933000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((10489/10933000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((903/841000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((903/841000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((10489/10933000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((10489/10933000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))))
-    dvy_hi = _t534_hi
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)
+    # dvy_hi = hi end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))))
+    dvy_hi = _t545_hi
 
     # dr/dt, lower bound, face r = r_lo: sound enclosure
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)
-    # dr_lo = lo end of ((((((1334333/2986000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((1130857/1493000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl])))))))) + ((((1130857/1493000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))) + (((3031321/4479000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))))) + (((((3031321/4479000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))) + (((5427331/11944000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr])))))))) + (((14548243/35832000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))))) - ((((((14925847/17916000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((14925847/17916000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((1334333/2986000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl])))))) + (((14548243/35832000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) + (((5427331/11944000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))
-    _t535_lo, _t535_hi = iv.mul(0.0004468630274614869, 0.000446863027461487, mu_lo, mu_hi)
-    _t536_lo, _t536_hi = iv.mul(_t535_lo, _t535_hi, _t348_lo, _t348_hi)
-    _t537_lo, _t537_hi = iv.mul(_t536_lo, _t536_hi, _t357_lo, _t357_hi)
-    _t538_lo, _t538_hi = iv.mul(0.0007574393837910247, 0.0007574393837910249, mu_lo, mu_hi)
-    _t539_lo, _t539_hi = iv.mul(_t538_lo, _t538_hi, _t516_lo, _t516_hi)
-    _t540_lo, _t540_hi = iv.mul(_t539_lo, _t539_hi, _t518_lo, _t518_hi)
-    _t541_lo, _t541_hi = iv.add(_t537_lo, _t537_hi, _t540_lo, _t540_hi)
-    _t542_lo, _t542_hi = iv.mul(_t538_lo, _t538_hi, _t520_lo, _t520_hi)
-    _t543_lo, _t543_hi = iv.mul(_t542_lo, _t542_hi, _t522_lo, _t522_hi)
-    _t544_lo, _t544_hi = iv.mul(0.0006767852199151595, 0.0006767852199151597, mu_lo, mu_hi)
-    _t545_lo, _t545_hi = iv.mul(_t544_lo, _t544_hi, _t368_lo, _t368_hi)
-    _t546_lo, _t546_hi = iv.mul(_t545_lo, _t545_hi, _t527_lo, _t527_hi)
-    _t547_lo, _t547_hi = iv.add(_t543_lo, _t543_hi, _t546_lo, _t546_hi)
-    _t548_lo, _t548_hi = iv.add(_t541_lo, _t541_hi, _t547_lo, _t547_hi)
-    _t549_lo, _t549_hi = iv.mul(_t544_lo, _t544_hi, _t393_lo, _t393_hi)
-    _t550_lo, _t550_hi = iv.mul(_t549_lo, _t549_hi, _t530_lo, _t530_hi)
-    _t551_lo, _t551_hi = iv.mul(0.00045439810783657063, 0.00045439810783657074, mu_lo, mu_hi)
-    _t552_lo, _t552_hi = iv.mul(_t551_lo, _t551_hi, _t393_lo, _t393_hi)
-    _t553_lo, _t553_hi = iv.mul(_t552_lo, _t552_hi, _t412_lo, _t412_hi)
-    _t554_lo, _t554_hi = iv.add(_t550_lo, _t550_hi, _t553_lo, _t553_hi)
-    _t555_lo, _t555_hi = iv.mul(0.000406012586514847, 0.00040601258651484713, mu_lo, mu_hi)
-    _t556_lo, _t556_hi = iv.mul(_t555_lo, _t555_hi, _t427_lo, _t427_hi)
-    _t557_lo, _t557_hi = iv.mul(_t556_lo, _t556_hi, _t438_lo, _t438_hi)
-    _t558_lo, _t558_hi = iv.add(_t554_lo, _t554_hi, _t557_lo, _t557_hi)
-    _t559_lo, _t559_hi = iv.add(_t548_lo, _t548_hi, _t558_lo, _t558_hi)
-    _t560_lo, _t560_hi = iv.mul(0.0008331015293592318, 0.0008331015293592321, mu_lo, mu_hi)
-    _t561_lo, _t561_hi = iv.mul(_t560_lo, _t560_hi, _t483_lo, _t483_hi)
-    _t562_lo, _t562_hi = iv.mul(_t561_lo, _t561_hi, _t492_lo, _t492_hi)
-    _t563_lo, _t563_hi = iv.mul(_t560_lo, _t560_hi, _t504_lo, _t504_hi)
-    _t564_lo, _t564_hi = iv.mul(_t563_lo, _t563_hi, _t513_lo, _t513_hi)
-    _t565_lo, _t565_hi = iv.add(_t562_lo, _t562_hi, _t564_lo, _t564_hi)
-    _t566_lo, _t566_hi = iv.mul(_t535_lo, _t535_hi, _t324_lo, _t324_hi)
-    _t567_lo, _t567_hi = iv.mul(_t566_lo, _t566_hi, _t333_lo, _t333_hi)
-    _t568_lo, _t568_hi = iv.mul(_t555_lo, _t555_hi, _t450_lo, _t450_hi)
-    _t569_lo, _t569_hi = iv.mul(_t568_lo, _t568_hi, _t460_lo, _t460_hi)
-    _t570_lo, _t570_hi = iv.add(_t567_lo, _t567_hi, _t569_lo, _t569_hi)
-    _t571_lo, _t571_hi = iv.add(_t565_lo, _t565_hi, _t570_lo, _t570_hi)
-    _t572_lo, _t572_hi = iv.mul(_t551_lo, _t551_hi, _t368_lo, _t368_hi)
-    _t573_lo, _t573_hi = iv.mul(_t572_lo, _t572_hi, _t387_lo, _t387_hi)
-    _t574_lo, _t574_hi = iv.add(_t571_lo, _t571_hi, _t573_lo, _t573_hi)
-    _t575_lo, _t575_hi = iv.sub(_t559_lo, _t559_hi, _t574_lo, _t574_hi)
-    dr_lo = _t575_lo
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)
+    # dr_lo = lo end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((((16011996 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))) + (((14548243 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((((16281993 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))) + (((24250568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) + (((((24250568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + (((27140568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) + (((27140568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - (((((29851694 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((29851694 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + (((16011996 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + (((16281993 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) + (((14548243 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))))
+    _t546_lo, _t546_hi = iv.mul(2.7908015181960256e-11, 2.7908015181960262e-11, mu_lo, mu_hi)
+    _t547_lo, _t547_hi = iv.mul(16011996, 16011996, _t339_lo, _t339_hi)
+    _t548_lo, _t548_hi = iv.mul(_t547_lo, _t547_hi, _t359_lo, _t359_hi)
+    _t549_lo, _t549_hi = iv.mul(14548243, 14548243, _t368_lo, _t368_hi)
+    _t550_lo, _t550_hi = iv.mul(_t549_lo, _t549_hi, _t433_lo, _t433_hi)
+    _t551_lo, _t551_hi = iv.mul(_t550_lo, _t550_hi, _t443_lo, _t443_hi)
+    _t552_lo, _t552_hi = iv.add(_t548_lo, _t548_hi, _t551_lo, _t551_hi)
+    _t553_lo, _t553_hi = iv.mul(16281993, 16281993, _t395_lo, _t395_hi)
+    _t554_lo, _t554_hi = iv.mul(_t553_lo, _t553_hi, _t406_lo, _t406_hi)
+    _t555_lo, _t555_hi = iv.mul(_t554_lo, _t554_hi, _t416_lo, _t416_hi)
+    _t556_lo, _t556_hi = iv.mul(24250568, 24250568, _t368_lo, _t368_hi)
+    _t557_lo, _t557_hi = iv.mul(_t556_lo, _t556_hi, _t528_lo, _t528_hi)
+    _t558_lo, _t558_hi = iv.mul(_t557_lo, _t557_hi, _t443_lo, _t443_hi)
+    _t559_lo, _t559_hi = iv.add(_t555_lo, _t555_hi, _t558_lo, _t558_hi)
+    _t560_lo, _t560_hi = iv.add(_t552_lo, _t552_hi, _t559_lo, _t559_hi)
+    _t561_lo, _t561_hi = iv.mul(24250568, 24250568, _t395_lo, _t395_hi)
+    _t562_lo, _t562_hi = iv.mul(_t561_lo, _t561_hi, _t531_lo, _t531_hi)
+    _t563_lo, _t563_hi = iv.mul(_t562_lo, _t562_hi, _t467_lo, _t467_hi)
+    _t564_lo, _t564_hi = iv.mul(27140568, 27140568, _t368_lo, _t368_hi)
+    _t565_lo, _t565_hi = iv.mul(_t564_lo, _t564_hi, _t536_lo, _t536_hi)
+    _t566_lo, _t566_hi = iv.mul(_t565_lo, _t565_hi, _t390_lo, _t390_hi)
+    _t567_lo, _t567_hi = iv.add(_t563_lo, _t563_hi, _t566_lo, _t566_hi)
+    _t568_lo, _t568_hi = iv.mul(27140568, 27140568, _t395_lo, _t395_hi)
+    _t569_lo, _t569_hi = iv.mul(_t568_lo, _t568_hi, _t539_lo, _t539_hi)
+    _t570_lo, _t570_hi = iv.mul(_t569_lo, _t569_hi, _t416_lo, _t416_hi)
+    _t571_lo, _t571_hi = iv.add(_t567_lo, _t567_hi, _t570_lo, _t570_hi)
+    _t572_lo, _t572_hi = iv.add(_t560_lo, _t560_hi, _t571_lo, _t571_hi)
+    _t573_lo, _t573_hi = iv.mul(29851694, 29851694, _t314_lo, _t314_hi)
+    _t574_lo, _t574_hi = iv.mul(_t573_lo, _t573_hi, _t502_lo, _t502_hi)
+    _t575_lo, _t575_hi = iv.mul(29851694, 29851694, _t339_lo, _t339_hi)
+    _t576_lo, _t576_hi = iv.mul(_t575_lo, _t575_hi, _t525_lo, _t525_hi)
+    _t577_lo, _t577_hi = iv.add(_t574_lo, _t574_hi, _t576_lo, _t576_hi)
+    _t578_lo, _t578_hi = iv.mul(16011996, 16011996, _t314_lo, _t314_hi)
+    _t579_lo, _t579_hi = iv.mul(_t578_lo, _t578_hi, _t334_lo, _t334_hi)
+    _t580_lo, _t580_hi = iv.mul(16281993, 16281993, _t368_lo, _t368_hi)
+    _t581_lo, _t581_hi = iv.mul(_t580_lo, _t580_hi, _t380_lo, _t380_hi)
+    _t582_lo, _t582_hi = iv.mul(_t581_lo, _t581_hi, _t390_lo, _t390_hi)
+    _t583_lo, _t583_hi = iv.add(_t579_lo, _t579_hi, _t582_lo, _t582_hi)
+    _t584_lo, _t584_hi = iv.add(_t577_lo, _t577_hi, _t583_lo, _t583_hi)
+    _t585_lo, _t585_hi = iv.mul(14548243, 14548243, _t395_lo, _t395_hi)
+    _t586_lo, _t586_hi = iv.mul(_t585_lo, _t585_hi, _t457_lo, _t457_hi)
+    _t587_lo, _t587_hi = iv.mul(_t586_lo, _t586_hi, _t467_lo, _t467_hi)
+    _t588_lo, _t588_hi = iv.add(_t584_lo, _t584_hi, _t587_lo, _t587_hi)
+    _t589_lo, _t589_hi = iv.sub(_t572_lo, _t572_hi, _t588_lo, _t588_hi)
+    _t590_lo, _t590_hi = iv.mul(_t546_lo, _t546_hi, _t589_lo, _t589_hi)
+    dr_lo = _t590_lo
 
     # dr/dt, upper bound, face r = r_hi: sound enclosure
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     common factor taken out: mul of 3 parts over disjoint symbols
+    #     monotone: d/dmu = 1 >= 0
+    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)
-    # dr_hi = hi end of ((((((1334333/2986000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((1130857/1493000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl])))))))) + ((((1130857/1493000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))) + (((3031321/4479000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))))) + (((((3031321/4479000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))) + (((5427331/11944000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr])))))))) + (((14548243/35832000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))))) - ((((((14925847/17916000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((14925847/17916000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((1334333/2986000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl])))))) + (((14548243/35832000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) + (((5427331/11944000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))
-    dr_hi = _t575_hi
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)
+    # dr_hi = hi end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((((16011996 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))) + (((14548243 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((((16281993 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))) + (((24250568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) + (((((24250568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + (((27140568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) + (((27140568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - (((((29851694 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((29851694 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + (((16011996 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + (((16281993 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) + (((14548243 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))))
+    dr_hi = _t590_hi
 
     # dphi/dt, lower bound, face phi = phi_lo: exact
     #     monotone: d/dp = 1 >= 0
@@ -922,101 +973,177 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)
     # dp_lo = lo end of ((((((64370993/20730000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_lo/5000)))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431*p_lo/5000)) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((24014081/6910000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_lo/20000)) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((24014081/6910000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_lo/20000)) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((64370993/20730000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_lo/20000)) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_lo/20000)) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_lo/4146000000))
-    _t576_lo, _t576_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, mu_lo, mu_hi)
-    _t577_lo, _t577_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_lo)
-    _t578_lo, _t578_hi = iv.add(_t310_lo, _t310_hi, _t577_lo, _t577_hi)
-    _t579_lo, _t579_hi = iv.sub(2436.123500193873, 2436.123500193874, _t578_lo, _t578_hi)
-    _t580_lo, _t580_hi = iv.max2(0, 0, _t579_lo, _t579_hi)
-    _t581_lo, _t581_hi = iv.mul(_t580_lo, _t580_hi, _t482_lo, _t482_hi)
-    _t582_lo, _t582_hi = iv.mul(_t576_lo, _t576_hi, _t581_lo, _t581_hi)
-    _t583_lo, _t583_hi = iv.mul(_t582_lo, _t582_hi, _t492_lo, _t492_hi)
-    _t584_lo, _t584_hi = iv.add(2436.123500193873, 2436.123500193874, _t577_lo, _t577_hi)
-    _t585_lo, _t585_hi = iv.add(_t584_lo, _t584_hi, _t309_lo, _t309_hi)
-    _t586_lo, _t586_hi = iv.sub(_t585_lo, _t585_hi, _t308_lo, _t308_hi)
-    _t587_lo, _t587_hi = iv.max2(0, 0, _t586_lo, _t586_hi)
-    _t588_lo, _t588_hi = iv.mul(_t587_lo, _t587_hi, _t503_lo, _t503_hi)
-    _t589_lo, _t589_hi = iv.mul(_t576_lo, _t576_hi, _t588_lo, _t588_hi)
-    _t590_lo, _t590_hi = iv.mul(_t589_lo, _t589_hi, _t513_lo, _t513_hi)
-    _t591_lo, _t591_hi = iv.add(_t583_lo, _t583_hi, _t590_lo, _t590_hi)
-    _t592_lo, _t592_hi = iv.mul(0.0034752649782923296, 0.0034752649782923304, mu_lo, mu_hi)
-    _t593_lo, _t593_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_lo)
-    _t594_lo, _t594_hi = iv.add(_t360_lo, _t360_hi, _t593_lo, _t593_hi)
-    _t595_lo, _t595_hi = iv.add(_t594_lo, _t594_hi, _t363_lo, _t363_hi)
-    _t596_lo, _t596_hi = iv.sub(2926.512999806126, 2926.512999806127, _t595_lo, _t595_hi)
-    _t597_lo, _t597_hi = iv.max2(0, 0, _t596_lo, _t596_hi)
-    _t598_lo, _t598_hi = iv.mul(_t597_lo, _t597_hi, _t378_lo, _t378_hi)
-    _t599_lo, _t599_hi = iv.mul(_t592_lo, _t592_hi, _t598_lo, _t598_hi)
-    _t600_lo, _t600_hi = iv.mul(_t599_lo, _t599_hi, _t518_lo, _t518_hi)
-    _t601_lo, _t601_hi = iv.add(_t389_lo, _t389_hi, _t593_lo, _t593_hi)
-    _t602_lo, _t602_hi = iv.sub(_t601_lo, _t601_hi, _t360_lo, _t360_hi)
-    _t603_lo, _t603_hi = iv.max2(0, 0, _t602_lo, _t602_hi)
-    _t604_lo, _t604_hi = iv.mul(_t603_lo, _t603_hi, _t403_lo, _t403_hi)
-    _t605_lo, _t605_hi = iv.mul(_t592_lo, _t592_hi, _t604_lo, _t604_hi)
-    _t606_lo, _t606_hi = iv.mul(_t605_lo, _t605_hi, _t522_lo, _t522_hi)
-    _t607_lo, _t607_hi = iv.add(_t600_lo, _t600_hi, _t606_lo, _t606_hi)
-    _t608_lo, _t608_hi = iv.add(_t591_lo, _t591_hi, _t607_lo, _t607_hi)
-    _t609_lo, _t609_hi = iv.mul(_t597_lo, _t597_hi, _t367_lo, _t367_hi)
-    _t610_lo, _t610_hi = iv.mul(_t576_lo, _t576_hi, _t609_lo, _t609_hi)
-    _t611_lo, _t611_hi = iv.mul(_t610_lo, _t610_hi, _t527_lo, _t527_hi)
-    _t612_lo, _t612_hi = iv.mul(_t603_lo, _t603_hi, _t367_lo, _t367_hi)
-    _t613_lo, _t613_hi = iv.mul(_t576_lo, _t576_hi, _t612_lo, _t612_hi)
-    _t614_lo, _t614_hi = iv.mul(_t613_lo, _t613_hi, _t530_lo, _t530_hi)
-    _t615_lo, _t615_hi = iv.add(_t611_lo, _t611_hi, _t614_lo, _t614_hi)
-    _t616_lo, _t616_hi = iv.add(_t608_lo, _t608_hi, _t615_lo, _t615_hi)
-    _t617_lo, _t617_hi = iv.mul(173.46457892715867, 173.46457892715873, phi_lo, phi_hi)
-    _t618_lo, _t618_hi = iv.mul(15.688790444524841, 15.688790444524845, p_lo, p_lo)
-    _t619_lo, _t619_hi = iv.add(_t617_lo, _t617_hi, _t618_lo, _t618_hi)
-    _t620_lo, _t620_hi = iv.sub(_t616_lo, _t616_hi, _t619_lo, _t619_hi)
-    dp_lo = _t620_lo
+    _t591_lo, _t591_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, mu_lo, mu_hi)
+    _t592_lo, _t592_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_lo)
+    _t593_lo, _t593_hi = iv.add(_t310_lo, _t310_hi, _t592_lo, _t592_hi)
+    _t594_lo, _t594_hi = iv.sub(2436.123500193873, 2436.123500193874, _t593_lo, _t593_hi)
+    _t595_lo, _t595_hi = iv.max2(0, 0, _t594_lo, _t594_hi)
+    _t596_lo, _t596_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rl_lo, al_rl_hi)
+    _t597_lo, _t597_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t596_lo, _t596_hi)
+    _t598_lo, _t598_hi = iv.pow_int(_t597_lo, _t597_hi, 2)
+    _t599_lo, _t599_hi = iv.add(1, 1, _t598_lo, _t598_hi)
+    _t600_lo, _t600_hi = iv.sqrt(_t599_lo, _t599_hi)
+    _t601_lo, _t601_hi = iv.div(_t482_lo, _t482_hi, _t600_lo, _t600_hi)
+    _t602_lo, _t602_hi = iv.atan(_t601_lo, _t601_hi)
+    _t603_lo, _t603_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t602_lo, _t602_hi)
+    _t604_lo, _t604_hi = iv.cos(_t603_lo, _t603_hi)
+    _t605_lo, _t605_hi = iv.mul(_t595_lo, _t595_hi, _t604_lo, _t604_hi)
+    _t606_lo, _t606_hi = iv.mul(_t591_lo, _t591_hi, _t605_lo, _t605_hi)
+    _t607_lo, _t607_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rl_lo, al_rl_hi)
+    _t608_lo, _t608_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t495_lo, _t495_hi)
+    _t609_lo, _t609_hi = iv.sub(_t607_lo, _t607_hi, _t608_lo, _t608_hi)
+    _t610_lo, _t610_hi = iv.atan(_t609_lo, _t609_hi)
+    _t611_lo, _t611_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t610_lo, _t610_hi)
+    _t612_lo, _t612_hi = iv.sin(_t611_lo, _t611_hi)
+    _t613_lo, _t613_hi = iv.mul(_t606_lo, _t606_hi, _t612_lo, _t612_hi)
+    _t614_lo, _t614_hi = iv.add(2436.123500193873, 2436.123500193874, _t592_lo, _t592_hi)
+    _t615_lo, _t615_hi = iv.add(_t614_lo, _t614_hi, _t309_lo, _t309_hi)
+    _t616_lo, _t616_hi = iv.sub(_t615_lo, _t615_hi, _t308_lo, _t308_hi)
+    _t617_lo, _t617_hi = iv.max2(0, 0, _t616_lo, _t616_hi)
+    _t618_lo, _t618_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rr_lo, al_rr_hi)
+    _t619_lo, _t619_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t618_lo, _t618_hi)
+    _t620_lo, _t620_hi = iv.pow_int(_t619_lo, _t619_hi, 2)
+    _t621_lo, _t621_hi = iv.add(1, 1, _t620_lo, _t620_hi)
+    _t622_lo, _t622_hi = iv.sqrt(_t621_lo, _t621_hi)
+    _t623_lo, _t623_hi = iv.div(_t505_lo, _t505_hi, _t622_lo, _t622_hi)
+    _t624_lo, _t624_hi = iv.atan(_t623_lo, _t623_hi)
+    _t625_lo, _t625_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t624_lo, _t624_hi)
+    _t626_lo, _t626_hi = iv.cos(_t625_lo, _t625_hi)
+    _t627_lo, _t627_hi = iv.mul(_t617_lo, _t617_hi, _t626_lo, _t626_hi)
+    _t628_lo, _t628_hi = iv.mul(_t591_lo, _t591_hi, _t627_lo, _t627_hi)
+    _t629_lo, _t629_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rr_lo, al_rr_hi)
+    _t630_lo, _t630_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t518_lo, _t518_hi)
+    _t631_lo, _t631_hi = iv.sub(_t629_lo, _t629_hi, _t630_lo, _t630_hi)
+    _t632_lo, _t632_hi = iv.atan(_t631_lo, _t631_hi)
+    _t633_lo, _t633_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t632_lo, _t632_hi)
+    _t634_lo, _t634_hi = iv.sin(_t633_lo, _t633_hi)
+    _t635_lo, _t635_hi = iv.mul(_t628_lo, _t628_hi, _t634_lo, _t634_hi)
+    _t636_lo, _t636_hi = iv.add(_t613_lo, _t613_hi, _t635_lo, _t635_hi)
+    _t637_lo, _t637_hi = iv.mul(0.0034752649782923296, 0.0034752649782923304, mu_lo, mu_hi)
+    _t638_lo, _t638_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_lo)
+    _t639_lo, _t639_hi = iv.add(_t362_lo, _t362_hi, _t638_lo, _t638_hi)
+    _t640_lo, _t640_hi = iv.add(_t639_lo, _t639_hi, _t365_lo, _t365_hi)
+    _t641_lo, _t641_hi = iv.sub(2926.512999806126, 2926.512999806127, _t640_lo, _t640_hi)
+    _t642_lo, _t642_hi = iv.max2(0, 0, _t641_lo, _t641_hi)
+    _t643_lo, _t643_hi = iv.mul(_t642_lo, _t642_hi, _t379_lo, _t379_hi)
+    _t644_lo, _t644_hi = iv.mul(_t637_lo, _t637_hi, _t643_lo, _t643_hi)
+    _t645_lo, _t645_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t383_lo, _t383_hi)
+    _t646_lo, _t646_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fl_lo, ka_fl_hi)
+    _t647_lo, _t647_hi = iv.add(_t645_lo, _t645_hi, _t646_lo, _t646_hi)
+    _t648_lo, _t648_hi = iv.atan(_t647_lo, _t647_hi)
+    _t649_lo, _t649_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t648_lo, _t648_hi)
+    _t650_lo, _t650_hi = iv.sin(_t649_lo, _t649_hi)
+    _t651_lo, _t651_hi = iv.mul(_t432_lo, _t432_hi, _t650_lo, _t650_hi)
+    _t652_lo, _t652_hi = iv.mul(_t644_lo, _t644_hi, _t651_lo, _t651_hi)
+    _t653_lo, _t653_hi = iv.add(_t392_lo, _t392_hi, _t638_lo, _t638_hi)
+    _t654_lo, _t654_hi = iv.sub(_t653_lo, _t653_hi, _t362_lo, _t362_hi)
+    _t655_lo, _t655_hi = iv.max2(0, 0, _t654_lo, _t654_hi)
+    _t656_lo, _t656_hi = iv.mul(_t655_lo, _t655_hi, _t405_lo, _t405_hi)
+    _t657_lo, _t657_hi = iv.mul(_t637_lo, _t637_hi, _t656_lo, _t656_hi)
+    _t658_lo, _t658_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t409_lo, _t409_hi)
+    _t659_lo, _t659_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fr_lo, ka_fr_hi)
+    _t660_lo, _t660_hi = iv.add(_t658_lo, _t658_hi, _t659_lo, _t659_hi)
+    _t661_lo, _t661_hi = iv.atan(_t660_lo, _t660_hi)
+    _t662_lo, _t662_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t661_lo, _t661_hi)
+    _t663_lo, _t663_hi = iv.sin(_t662_lo, _t662_hi)
+    _t664_lo, _t664_hi = iv.mul(_t432_lo, _t432_hi, _t663_lo, _t663_hi)
+    _t665_lo, _t665_hi = iv.mul(_t657_lo, _t657_hi, _t664_lo, _t664_hi)
+    _t666_lo, _t666_hi = iv.add(_t652_lo, _t652_hi, _t665_lo, _t665_hi)
+    _t667_lo, _t667_hi = iv.add(_t636_lo, _t636_hi, _t666_lo, _t666_hi)
+    _t668_lo, _t668_hi = iv.mul(_t642_lo, _t642_hi, _t370_lo, _t370_hi)
+    _t669_lo, _t669_hi = iv.mul(_t591_lo, _t591_hi, _t668_lo, _t668_hi)
+    _t670_lo, _t670_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fl_lo, al_fl_hi)
+    _t671_lo, _t671_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t670_lo, _t670_hi)
+    _t672_lo, _t672_hi = iv.pow_int(_t671_lo, _t671_hi, 2)
+    _t673_lo, _t673_hi = iv.add(1, 1, _t672_lo, _t672_hi)
+    _t674_lo, _t674_hi = iv.sqrt(_t673_lo, _t673_hi)
+    _t675_lo, _t675_hi = iv.div(_t421_lo, _t421_hi, _t674_lo, _t674_hi)
+    _t676_lo, _t676_hi = iv.atan(_t675_lo, _t675_hi)
+    _t677_lo, _t677_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t676_lo, _t676_hi)
+    _t678_lo, _t678_hi = iv.cos(_t677_lo, _t677_hi)
+    _t679_lo, _t679_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fl_lo, al_fl_hi)
+    _t680_lo, _t680_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t437_lo, _t437_hi)
+    _t681_lo, _t681_hi = iv.sub(_t679_lo, _t679_hi, _t680_lo, _t680_hi)
+    _t682_lo, _t682_hi = iv.atan(_t681_lo, _t681_hi)
+    _t683_lo, _t683_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t682_lo, _t682_hi)
+    _t684_lo, _t684_hi = iv.sin(_t683_lo, _t683_hi)
+    _t685_lo, _t685_hi = iv.mul(_t678_lo, _t678_hi, _t684_lo, _t684_hi)
+    _t686_lo, _t686_hi = iv.mul(_t669_lo, _t669_hi, _t685_lo, _t685_hi)
+    _t687_lo, _t687_hi = iv.mul(_t655_lo, _t655_hi, _t370_lo, _t370_hi)
+    _t688_lo, _t688_hi = iv.mul(_t591_lo, _t591_hi, _t687_lo, _t687_hi)
+    _t689_lo, _t689_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fr_lo, al_fr_hi)
+    _t690_lo, _t690_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t689_lo, _t689_hi)
+    _t691_lo, _t691_hi = iv.pow_int(_t690_lo, _t690_hi, 2)
+    _t692_lo, _t692_hi = iv.add(1, 1, _t691_lo, _t691_hi)
+    _t693_lo, _t693_hi = iv.sqrt(_t692_lo, _t692_hi)
+    _t694_lo, _t694_hi = iv.div(_t446_lo, _t446_hi, _t693_lo, _t693_hi)
+    _t695_lo, _t695_hi = iv.atan(_t694_lo, _t694_hi)
+    _t696_lo, _t696_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t695_lo, _t695_hi)
+    _t697_lo, _t697_hi = iv.cos(_t696_lo, _t696_hi)
+    _t698_lo, _t698_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fr_lo, al_fr_hi)
+    _t699_lo, _t699_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t461_lo, _t461_hi)
+    _t700_lo, _t700_hi = iv.sub(_t698_lo, _t698_hi, _t699_lo, _t699_hi)
+    _t701_lo, _t701_hi = iv.atan(_t700_lo, _t700_hi)
+    _t702_lo, _t702_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t701_lo, _t701_hi)
+    _t703_lo, _t703_hi = iv.sin(_t702_lo, _t702_hi)
+    _t704_lo, _t704_hi = iv.mul(_t697_lo, _t697_hi, _t703_lo, _t703_hi)
+    _t705_lo, _t705_hi = iv.mul(_t688_lo, _t688_hi, _t704_lo, _t704_hi)
+    _t706_lo, _t706_hi = iv.add(_t686_lo, _t686_hi, _t705_lo, _t705_hi)
+    _t707_lo, _t707_hi = iv.add(_t667_lo, _t667_hi, _t706_lo, _t706_hi)
+    _t708_lo, _t708_hi = iv.mul(173.46457892715867, 173.46457892715873, phi_lo, phi_hi)
+    _t709_lo, _t709_hi = iv.mul(15.688790444524841, 15.688790444524845, p_lo, p_lo)
+    _t710_lo, _t710_hi = iv.add(_t708_lo, _t708_hi, _t709_lo, _t709_hi)
+    _t711_lo, _t711_hi = iv.sub(_t707_lo, _t707_hi, _t710_lo, _t710_hi)
+    dp_lo = _t711_lo
 
     # dp/dt, upper bound, face p = p_hi: sound enclosure
     #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)
     # dp_hi = hi end of ((((((64370993/20730000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_hi/5000)))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431*p_hi/5000)) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((24014081/6910000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_hi/20000)) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((24014081/6910000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_hi/20000)) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((64370993/20730000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_hi/20000)) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_hi/20000)) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_hi/4146000000))
-    _t621_lo, _t621_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_hi, p_hi)
-    _t622_lo, _t622_hi = iv.add(_t310_lo, _t310_hi, _t621_lo, _t621_hi)
-    _t623_lo, _t623_hi = iv.sub(2436.123500193873, 2436.123500193874, _t622_lo, _t622_hi)
-    _t624_lo, _t624_hi = iv.max2(0, 0, _t623_lo, _t623_hi)
-    _t625_lo, _t625_hi = iv.mul(_t624_lo, _t624_hi, _t482_lo, _t482_hi)
-    _t626_lo, _t626_hi = iv.mul(_t576_lo, _t576_hi, _t625_lo, _t625_hi)
-    _t627_lo, _t627_hi = iv.mul(_t626_lo, _t626_hi, _t492_lo, _t492_hi)
-    _t628_lo, _t628_hi = iv.add(2436.123500193873, 2436.123500193874, _t621_lo, _t621_hi)
-    _t629_lo, _t629_hi = iv.add(_t628_lo, _t628_hi, _t309_lo, _t309_hi)
-    _t630_lo, _t630_hi = iv.sub(_t629_lo, _t629_hi, _t308_lo, _t308_hi)
-    _t631_lo, _t631_hi = iv.max2(0, 0, _t630_lo, _t630_hi)
-    _t632_lo, _t632_hi = iv.mul(_t631_lo, _t631_hi, _t503_lo, _t503_hi)
-    _t633_lo, _t633_hi = iv.mul(_t576_lo, _t576_hi, _t632_lo, _t632_hi)
-    _t634_lo, _t634_hi = iv.mul(_t633_lo, _t633_hi, _t513_lo, _t513_hi)
-    _t635_lo, _t635_hi = iv.add(_t627_lo, _t627_hi, _t634_lo, _t634_hi)
-    _t636_lo, _t636_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_hi, p_hi)
-    _t637_lo, _t637_hi = iv.add(_t360_lo, _t360_hi, _t636_lo, _t636_hi)
-    _t638_lo, _t638_hi = iv.add(_t637_lo, _t637_hi, _t363_lo, _t363_hi)
-    _t639_lo, _t639_hi = iv.sub(2926.512999806126, 2926.512999806127, _t638_lo, _t638_hi)
-    _t640_lo, _t640_hi = iv.max2(0, 0, _t639_lo, _t639_hi)
-    _t641_lo, _t641_hi = iv.mul(_t640_lo, _t640_hi, _t378_lo, _t378_hi)
-    _t642_lo, _t642_hi = iv.mul(_t592_lo, _t592_hi, _t641_lo, _t641_hi)
-    _t643_lo, _t643_hi = iv.mul(_t642_lo, _t642_hi, _t518_lo, _t518_hi)
-    _t644_lo, _t644_hi = iv.add(_t389_lo, _t389_hi, _t636_lo, _t636_hi)
-    _t645_lo, _t645_hi = iv.sub(_t644_lo, _t644_hi, _t360_lo, _t360_hi)
-    _t646_lo, _t646_hi = iv.max2(0, 0, _t645_lo, _t645_hi)
-    _t647_lo, _t647_hi = iv.mul(_t646_lo, _t646_hi, _t403_lo, _t403_hi)
-    _t648_lo, _t648_hi = iv.mul(_t592_lo, _t592_hi, _t647_lo, _t647_hi)
-    _t649_lo, _t649_hi = iv.mul(_t648_lo, _t648_hi, _t522_lo, _t522_hi)
-    _t650_lo, _t650_hi = iv.add(_t643_lo, _t643_hi, _t649_lo, _t649_hi)
-    _t651_lo, _t651_hi = iv.add(_t635_lo, _t635_hi, _t650_lo, _t650_hi)
-    _t652_lo, _t652_hi = iv.mul(_t640_lo, _t640_hi, _t367_lo, _t367_hi)
-    _t653_lo, _t653_hi = iv.mul(_t576_lo, _t576_hi, _t652_lo, _t652_hi)
-    _t654_lo, _t654_hi = iv.mul(_t653_lo, _t653_hi, _t527_lo, _t527_hi)
-    _t655_lo, _t655_hi = iv.mul(_t646_lo, _t646_hi, _t367_lo, _t367_hi)
-    _t656_lo, _t656_hi = iv.mul(_t576_lo, _t576_hi, _t655_lo, _t655_hi)
-    _t657_lo, _t657_hi = iv.mul(_t656_lo, _t656_hi, _t530_lo, _t530_hi)
-    _t658_lo, _t658_hi = iv.add(_t654_lo, _t654_hi, _t657_lo, _t657_hi)
-    _t659_lo, _t659_hi = iv.add(_t651_lo, _t651_hi, _t658_lo, _t658_hi)
-    _t660_lo, _t660_hi = iv.mul(15.688790444524841, 15.688790444524845, p_hi, p_hi)
-    _t661_lo, _t661_hi = iv.add(_t617_lo, _t617_hi, _t660_lo, _t660_hi)
-    _t662_lo, _t662_hi = iv.sub(_t659_lo, _t659_hi, _t661_lo, _t661_hi)
-    dp_hi = _t662_hi
+    _t712_lo, _t712_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_hi, p_hi)
+    _t713_lo, _t713_hi = iv.add(_t310_lo, _t310_hi, _t712_lo, _t712_hi)
+    _t714_lo, _t714_hi = iv.sub(2436.123500193873, 2436.123500193874, _t713_lo, _t713_hi)
+    _t715_lo, _t715_hi = iv.max2(0, 0, _t714_lo, _t714_hi)
+    _t716_lo, _t716_hi = iv.mul(_t715_lo, _t715_hi, _t604_lo, _t604_hi)
+    _t717_lo, _t717_hi = iv.mul(_t591_lo, _t591_hi, _t716_lo, _t716_hi)
+    _t718_lo, _t718_hi = iv.mul(_t717_lo, _t717_hi, _t612_lo, _t612_hi)
+    _t719_lo, _t719_hi = iv.add(2436.123500193873, 2436.123500193874, _t712_lo, _t712_hi)
+    _t720_lo, _t720_hi = iv.add(_t719_lo, _t719_hi, _t309_lo, _t309_hi)
+    _t721_lo, _t721_hi = iv.sub(_t720_lo, _t720_hi, _t308_lo, _t308_hi)
+    _t722_lo, _t722_hi = iv.max2(0, 0, _t721_lo, _t721_hi)
+    _t723_lo, _t723_hi = iv.mul(_t722_lo, _t722_hi, _t626_lo, _t626_hi)
+    _t724_lo, _t724_hi = iv.mul(_t591_lo, _t591_hi, _t723_lo, _t723_hi)
+    _t725_lo, _t725_hi = iv.mul(_t724_lo, _t724_hi, _t634_lo, _t634_hi)
+    _t726_lo, _t726_hi = iv.add(_t718_lo, _t718_hi, _t725_lo, _t725_hi)
+    _t727_lo, _t727_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_hi, p_hi)
+    _t728_lo, _t728_hi = iv.add(_t362_lo, _t362_hi, _t727_lo, _t727_hi)
+    _t729_lo, _t729_hi = iv.add(_t728_lo, _t728_hi, _t365_lo, _t365_hi)
+    _t730_lo, _t730_hi = iv.sub(2926.512999806126, 2926.512999806127, _t729_lo, _t729_hi)
+    _t731_lo, _t731_hi = iv.max2(0, 0, _t730_lo, _t730_hi)
+    _t732_lo, _t732_hi = iv.mul(_t731_lo, _t731_hi, _t379_lo, _t379_hi)
+    _t733_lo, _t733_hi = iv.mul(_t637_lo, _t637_hi, _t732_lo, _t732_hi)
+    _t734_lo, _t734_hi = iv.mul(_t733_lo, _t733_hi, _t651_lo, _t651_hi)
+    _t735_lo, _t735_hi = iv.add(_t392_lo, _t392_hi, _t727_lo, _t727_hi)
+    _t736_lo, _t736_hi = iv.sub(_t735_lo, _t735_hi, _t362_lo, _t362_hi)
+    _t737_lo, _t737_hi = iv.max2(0, 0, _t736_lo, _t736_hi)
+    _t738_lo, _t738_hi = iv.mul(_t737_lo, _t737_hi, _t405_lo, _t405_hi)
+    _t739_lo, _t739_hi = iv.mul(_t637_lo, _t637_hi, _t738_lo, _t738_hi)
+    _t740_lo, _t740_hi = iv.mul(_t739_lo, _t739_hi, _t664_lo, _t664_hi)
+    _t741_lo, _t741_hi = iv.add(_t734_lo, _t734_hi, _t740_lo, _t740_hi)
+    _t742_lo, _t742_hi = iv.add(_t726_lo, _t726_hi, _t741_lo, _t741_hi)
+    _t743_lo, _t743_hi = iv.mul(_t731_lo, _t731_hi, _t370_lo, _t370_hi)
+    _t744_lo, _t744_hi = iv.mul(_t591_lo, _t591_hi, _t743_lo, _t743_hi)
+    _t745_lo, _t745_hi = iv.mul(_t744_lo, _t744_hi, _t685_lo, _t685_hi)
+    _t746_lo, _t746_hi = iv.mul(_t737_lo, _t737_hi, _t370_lo, _t370_hi)
+    _t747_lo, _t747_hi = iv.mul(_t591_lo, _t591_hi, _t746_lo, _t746_hi)
+    _t748_lo, _t748_hi = iv.mul(_t747_lo, _t747_hi, _t704_lo, _t704_hi)
+    _t749_lo, _t749_hi = iv.add(_t745_lo, _t745_hi, _t748_lo, _t748_hi)
+    _t750_lo, _t750_hi = iv.add(_t742_lo, _t742_hi, _t749_lo, _t749_hi)
+    _t751_lo, _t751_hi = iv.mul(15.688790444524841, 15.688790444524845, p_hi, p_hi)
+    _t752_lo, _t752_hi = iv.add(_t708_lo, _t708_hi, _t751_lo, _t751_hi)
+    _t753_lo, _t753_hi = iv.sub(_t750_lo, _t750_hi, _t752_lo, _t752_hi)
+    dp_hi = _t753_hi
 
     # dtheta/dt, lower bound, face theta = theta_lo: exact
     #     monotone: d/dq = 1 >= 0
@@ -1038,45 +1165,67 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     # dq_lo = lo end of ((-57264074107*q_lo/7829000000 - 1390142323391*theta_hi/15658000000 - 563413*w_hi/1565800 - 5162407*wf_hi/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + ((((27932067/782900 * [zr]) + (((64370993/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) + (((64370993/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) - ((((1412921/39145 * [zf]) + (((72042243/156580000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((((72042243/156580000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((72042243/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))) + (((72042243/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))))
-    _t663_lo, _t663_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_hi, theta_hi)
-    _t664_lo, _t664_hi = iv.neg(_t663_lo, _t663_hi)
-    _t665_lo, _t665_hi = iv.mul(7.314353570954144, 7.314353570954146, q_lo, q_lo)
-    _t666_lo, _t666_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_hi, wf_hi)
-    _t667_lo, _t667_hi = iv.add(_t665_lo, _t665_hi, _t666_lo, _t666_hi)
-    _t668_lo, _t668_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_hi, w_hi)
-    _t669_lo, _t669_hi = iv.add(_t667_lo, _t667_hi, _t668_lo, _t668_hi)
-    _t670_lo, _t670_hi = iv.sub(_t664_lo, _t664_hi, _t669_lo, _t669_hi)
-    _t671_lo, _t671_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_lo, z_lo)
-    _t672_lo, _t672_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_hi, z_hi)
-    _t673_lo, _t673_hi = iv.add(_t670_lo, _t670_hi, _t671_lo, _t672_hi)
-    _t674_lo, _t674_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_lo, wr_lo)
-    _t675_lo, _t675_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_hi, wr_hi)
-    _t676_lo, _t676_hi = iv.mul(35.67769446928087, 35.67769446928089, zr_lo, zr_hi)
-    _t677_lo, _t677_hi = iv.mul(0.0004111060991186613, 0.0004111060991186614, mu_lo, mu_hi)
-    _t678_lo, _t678_hi = iv.mul(_t677_lo, _t677_hi, _t427_lo, _t427_hi)
-    _t679_lo, _t679_hi = iv.mul(_t678_lo, _t678_hi, _t438_lo, _t438_hi)
-    _t680_lo, _t680_hi = iv.add(_t676_lo, _t676_hi, _t679_lo, _t679_hi)
-    _t681_lo, _t681_hi = iv.mul(_t677_lo, _t677_hi, _t450_lo, _t450_hi)
-    _t682_lo, _t682_hi = iv.mul(_t681_lo, _t681_hi, _t460_lo, _t460_hi)
-    _t683_lo, _t683_hi = iv.add(_t680_lo, _t680_hi, _t682_lo, _t682_hi)
-    _t684_lo, _t684_hi = iv.mul(36.094545919019026, 36.09454591901904, zf_lo, zf_hi)
-    _t685_lo, _t685_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, mu_lo, mu_hi)
-    _t686_lo, _t686_hi = iv.mul(_t685_lo, _t685_hi, _t324_lo, _t324_hi)
-    _t687_lo, _t687_hi = iv.mul(_t686_lo, _t686_hi, _t333_lo, _t333_hi)
-    _t688_lo, _t688_hi = iv.add(_t684_lo, _t684_hi, _t687_lo, _t687_hi)
-    _t689_lo, _t689_hi = iv.mul(_t685_lo, _t685_hi, _t348_lo, _t348_hi)
-    _t690_lo, _t690_hi = iv.mul(_t689_lo, _t689_hi, _t357_lo, _t357_hi)
-    _t691_lo, _t691_hi = iv.mul(_t685_lo, _t685_hi, _t368_lo, _t368_hi)
-    _t692_lo, _t692_hi = iv.mul(_t691_lo, _t691_hi, _t387_lo, _t387_hi)
-    _t693_lo, _t693_hi = iv.add(_t690_lo, _t690_hi, _t692_lo, _t692_hi)
-    _t694_lo, _t694_hi = iv.add(_t688_lo, _t688_hi, _t693_lo, _t693_hi)
-    _t695_lo, _t695_hi = iv.mul(_t685_lo, _t685_hi, _t393_lo, _t393_hi)
-    _t696_lo, _t696_hi = iv.mul(_t695_lo, _t695_hi, _t412_lo, _t412_hi)
-    _t697_lo, _t697_hi = iv.add(_t694_lo, _t694_hi, _t696_lo, _t696_hi)
-    _t698_lo, _t698_hi = iv.sub(_t683_lo, _t683_hi, _t697_lo, _t697_hi)
-    _t699_lo, _t699_hi = iv.add(_t674_lo, _t675_hi, _t698_lo, _t698_hi)
-    _t700_lo, _t700_hi = iv.add(_t673_lo, _t673_hi, _t699_lo, _t699_hi)
-    dq_lo = _t700_lo
+    _t754_lo, _t754_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_hi, theta_hi)
+    _t755_lo, _t755_hi = iv.neg(_t754_lo, _t754_hi)
+    _t756_lo, _t756_hi = iv.mul(7.314353570954144, 7.314353570954146, q_lo, q_lo)
+    _t757_lo, _t757_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_hi, wf_hi)
+    _t758_lo, _t758_hi = iv.add(_t756_lo, _t756_hi, _t757_lo, _t757_hi)
+    _t759_lo, _t759_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_hi, w_hi)
+    _t760_lo, _t760_hi = iv.add(_t758_lo, _t758_hi, _t759_lo, _t759_hi)
+    _t761_lo, _t761_hi = iv.sub(_t755_lo, _t755_hi, _t760_lo, _t760_hi)
+    _t762_lo, _t762_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_lo, z_lo)
+    _t763_lo, _t763_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_hi, z_hi)
+    _t764_lo, _t764_hi = iv.add(_t761_lo, _t761_hi, _t762_lo, _t763_hi)
+    _t765_lo, _t765_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_lo, wr_lo)
+    _t766_lo, _t766_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_hi, wr_hi)
+    _t767_lo, _t767_hi = iv.mul(35.67769446928087, 35.67769446928089, zr_lo, zr_hi)
+    _t768_lo, _t768_hi = iv.mul(0.0004111060991186613, 0.0004111060991186614, mu_lo, mu_hi)
+    _t769_lo, _t769_hi = iv.mul(_t368_lo, _t368_hi, _t678_lo, _t678_hi)
+    _t770_lo, _t770_hi = iv.mul(_t768_lo, _t768_hi, _t769_lo, _t769_hi)
+    _t771_lo, _t771_hi = iv.mul(_t432_lo, _t432_hi, _t684_lo, _t684_hi)
+    _t772_lo, _t772_hi = iv.mul(_t770_lo, _t770_hi, _t771_lo, _t771_hi)
+    _t773_lo, _t773_hi = iv.add(_t767_lo, _t767_hi, _t772_lo, _t772_hi)
+    _t774_lo, _t774_hi = iv.mul(_t395_lo, _t395_hi, _t697_lo, _t697_hi)
+    _t775_lo, _t775_hi = iv.mul(_t768_lo, _t768_hi, _t774_lo, _t774_hi)
+    _t776_lo, _t776_hi = iv.mul(_t432_lo, _t432_hi, _t703_lo, _t703_hi)
+    _t777_lo, _t777_hi = iv.mul(_t775_lo, _t775_hi, _t776_lo, _t776_hi)
+    _t778_lo, _t778_hi = iv.add(_t773_lo, _t773_hi, _t777_lo, _t777_hi)
+    _t779_lo, _t779_hi = iv.mul(36.094545919019026, 36.09454591901904, zf_lo, zf_hi)
+    _t780_lo, _t780_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, mu_lo, mu_hi)
+    _t781_lo, _t781_hi = iv.mul(_t314_lo, _t314_hi, _t324_lo, _t324_hi)
+    _t782_lo, _t782_hi = iv.mul(_t780_lo, _t780_hi, _t781_lo, _t781_hi)
+    _t783_lo, _t783_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t326_lo, _t326_hi)
+    _t784_lo, _t784_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rl_lo, ka_rl_hi)
+    _t785_lo, _t785_hi = iv.add(_t783_lo, _t783_hi, _t784_lo, _t784_hi)
+    _t786_lo, _t786_hi = iv.atan(_t785_lo, _t785_hi)
+    _t787_lo, _t787_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t786_lo, _t786_hi)
+    _t788_lo, _t788_hi = iv.sin(_t787_lo, _t787_hi)
+    _t789_lo, _t789_hi = iv.mul(_t782_lo, _t782_hi, _t788_lo, _t788_hi)
+    _t790_lo, _t790_hi = iv.add(_t779_lo, _t779_hi, _t789_lo, _t789_hi)
+    _t791_lo, _t791_hi = iv.mul(_t339_lo, _t339_hi, _t349_lo, _t349_hi)
+    _t792_lo, _t792_hi = iv.mul(_t780_lo, _t780_hi, _t791_lo, _t791_hi)
+    _t793_lo, _t793_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t351_lo, _t351_hi)
+    _t794_lo, _t794_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rr_lo, ka_rr_hi)
+    _t795_lo, _t795_hi = iv.add(_t793_lo, _t793_hi, _t794_lo, _t794_hi)
+    _t796_lo, _t796_hi = iv.atan(_t795_lo, _t795_hi)
+    _t797_lo, _t797_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t796_lo, _t796_hi)
+    _t798_lo, _t798_hi = iv.sin(_t797_lo, _t797_hi)
+    _t799_lo, _t799_hi = iv.mul(_t792_lo, _t792_hi, _t798_lo, _t798_hi)
+    _t800_lo, _t800_hi = iv.mul(_t368_lo, _t368_hi, _t370_lo, _t370_hi)
+    _t801_lo, _t801_hi = iv.mul(_t780_lo, _t780_hi, _t800_lo, _t800_hi)
+    _t802_lo, _t802_hi = iv.mul(_t379_lo, _t379_hi, _t650_lo, _t650_hi)
+    _t803_lo, _t803_hi = iv.mul(_t801_lo, _t801_hi, _t802_lo, _t802_hi)
+    _t804_lo, _t804_hi = iv.add(_t799_lo, _t799_hi, _t803_lo, _t803_hi)
+    _t805_lo, _t805_hi = iv.add(_t790_lo, _t790_hi, _t804_lo, _t804_hi)
+    _t806_lo, _t806_hi = iv.mul(_t395_lo, _t395_hi, _t370_lo, _t370_hi)
+    _t807_lo, _t807_hi = iv.mul(_t780_lo, _t780_hi, _t806_lo, _t806_hi)
+    _t808_lo, _t808_hi = iv.mul(_t405_lo, _t405_hi, _t663_lo, _t663_hi)
+    _t809_lo, _t809_hi = iv.mul(_t807_lo, _t807_hi, _t808_lo, _t808_hi)
+    _t810_lo, _t810_hi = iv.add(_t805_lo, _t805_hi, _t809_lo, _t809_hi)
+    _t811_lo, _t811_hi = iv.sub(_t778_lo, _t778_hi, _t810_lo, _t810_hi)
+    _t812_lo, _t812_hi = iv.add(_t765_lo, _t766_hi, _t811_lo, _t811_hi)
+    _t813_lo, _t813_hi = iv.add(_t764_lo, _t764_hi, _t812_lo, _t812_hi)
+    dq_lo = _t813_lo
 
     # dq/dt, upper bound, face q = q_hi: sound enclosure
     #     monotone: d/dtheta = -1390142323391/15658000000 <= 0; d/dw = -563413/1565800 <= 0; d/dwf = -5162407/1957250 <= 0
@@ -1088,17 +1237,17 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     # dq_hi = hi end of ((-57264074107*q_hi/7829000000 - 1390142323391*theta_lo/15658000000 - 563413*w_lo/1565800 - 5162407*wf_lo/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + ((((27932067/782900 * [zr]) + (((64370993/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) + (((64370993/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) - ((((1412921/39145 * [zf]) + (((72042243/156580000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((((72042243/156580000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((72042243/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))) + (((72042243/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))))
-    _t701_lo, _t701_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_lo, theta_lo)
-    _t702_lo, _t702_hi = iv.neg(_t701_lo, _t701_hi)
-    _t703_lo, _t703_hi = iv.mul(7.314353570954144, 7.314353570954146, q_hi, q_hi)
-    _t704_lo, _t704_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_lo, wf_lo)
-    _t705_lo, _t705_hi = iv.add(_t703_lo, _t703_hi, _t704_lo, _t704_hi)
-    _t706_lo, _t706_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_lo, w_lo)
-    _t707_lo, _t707_hi = iv.add(_t705_lo, _t705_hi, _t706_lo, _t706_hi)
-    _t708_lo, _t708_hi = iv.sub(_t702_lo, _t702_hi, _t707_lo, _t707_hi)
-    _t709_lo, _t709_hi = iv.add(_t708_lo, _t708_hi, _t671_lo, _t672_hi)
-    _t710_lo, _t710_hi = iv.add(_t709_lo, _t709_hi, _t699_lo, _t699_hi)
-    dq_hi = _t710_hi
+    _t814_lo, _t814_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_lo, theta_lo)
+    _t815_lo, _t815_hi = iv.neg(_t814_lo, _t814_hi)
+    _t816_lo, _t816_hi = iv.mul(7.314353570954144, 7.314353570954146, q_hi, q_hi)
+    _t817_lo, _t817_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_lo, wf_lo)
+    _t818_lo, _t818_hi = iv.add(_t816_lo, _t816_hi, _t817_lo, _t817_hi)
+    _t819_lo, _t819_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_lo, w_lo)
+    _t820_lo, _t820_hi = iv.add(_t818_lo, _t818_hi, _t819_lo, _t819_hi)
+    _t821_lo, _t821_hi = iv.sub(_t815_lo, _t815_hi, _t820_lo, _t820_hi)
+    _t822_lo, _t822_hi = iv.add(_t821_lo, _t821_hi, _t762_lo, _t763_hi)
+    _t823_lo, _t823_hi = iv.add(_t822_lo, _t822_hi, _t812_lo, _t812_hi)
+    dq_hi = _t823_hi
 
     # dz/dt, lower bound, face z = z_lo: exact
     #     monotone: d/dw = 1 >= 0
@@ -1113,42 +1262,42 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dw/dt, lower bound, face w = w_lo: exact
     #     monotone: d/dq = -563413/965700 <= 0; d/dtheta = 326353/482850 >= 0; d/dwf = 35726/9657 >= 0; d/dwr = 10994/3219 >= 0; d/dz = -881480/9657 <= 0; d/dzf = 488900/9657 >= 0; d/dzr = 43620/1073 >= 0
     # dw_lo = lo end of -563413*q_hi/965700 + 326353*theta_lo/482850 - 68708*w_lo/9657 + 35726*wf_lo/9657 + 10994*wr_lo/3219 - 881480*z_hi/9657 + 488900*zf_lo/9657 + 43620*zr_lo/1073
-    _t711_lo, _t711_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_lo, wr_lo)
-    _t712_lo, _t712_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_lo, wf_lo)
-    _t713_lo, _t713_hi = iv.add(_t711_lo, _t711_hi, _t712_lo, _t712_hi)
-    _t714_lo, _t714_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_lo, zr_lo)
-    _t715_lo, _t715_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_lo, theta_lo)
-    _t716_lo, _t716_hi = iv.add(_t714_lo, _t714_hi, _t715_lo, _t715_hi)
-    _t717_lo, _t717_hi = iv.add(_t713_lo, _t713_hi, _t716_lo, _t716_hi)
-    _t718_lo, _t718_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_lo, zf_lo)
-    _t719_lo, _t719_hi = iv.add(_t717_lo, _t717_hi, _t718_lo, _t718_hi)
-    _t720_lo, _t720_hi = iv.mul(91.27886507196851, 91.27886507196854, z_hi, z_hi)
-    _t721_lo, _t721_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_hi, q_hi)
-    _t722_lo, _t722_hi = iv.add(_t720_lo, _t720_hi, _t721_lo, _t721_hi)
-    _t723_lo, _t723_hi = iv.mul(7.114838976907942, 7.114838976907944, w_lo, w_lo)
-    _t724_lo, _t724_hi = iv.add(_t722_lo, _t722_hi, _t723_lo, _t723_hi)
-    _t725_lo, _t725_hi = iv.sub(_t719_lo, _t719_hi, _t724_lo, _t724_hi)
-    dw_lo = _t725_lo
+    _t824_lo, _t824_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_lo, wr_lo)
+    _t825_lo, _t825_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_lo, wf_lo)
+    _t826_lo, _t826_hi = iv.add(_t824_lo, _t824_hi, _t825_lo, _t825_hi)
+    _t827_lo, _t827_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_lo, zr_lo)
+    _t828_lo, _t828_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_lo, theta_lo)
+    _t829_lo, _t829_hi = iv.add(_t827_lo, _t827_hi, _t828_lo, _t828_hi)
+    _t830_lo, _t830_hi = iv.add(_t826_lo, _t826_hi, _t829_lo, _t829_hi)
+    _t831_lo, _t831_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_lo, zf_lo)
+    _t832_lo, _t832_hi = iv.add(_t830_lo, _t830_hi, _t831_lo, _t831_hi)
+    _t833_lo, _t833_hi = iv.mul(91.27886507196851, 91.27886507196854, z_hi, z_hi)
+    _t834_lo, _t834_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_hi, q_hi)
+    _t835_lo, _t835_hi = iv.add(_t833_lo, _t833_hi, _t834_lo, _t834_hi)
+    _t836_lo, _t836_hi = iv.mul(7.114838976907942, 7.114838976907944, w_lo, w_lo)
+    _t837_lo, _t837_hi = iv.add(_t835_lo, _t835_hi, _t836_lo, _t836_hi)
+    _t838_lo, _t838_hi = iv.sub(_t832_lo, _t832_hi, _t837_lo, _t837_hi)
+    dw_lo = _t838_lo
 
     # dw/dt, upper bound, face w = w_hi: exact
     #     monotone: d/dq = -563413/965700 <= 0; d/dtheta = 326353/482850 >= 0; d/dwf = 35726/9657 >= 0; d/dwr = 10994/3219 >= 0; d/dz = -881480/9657 <= 0; d/dzf = 488900/9657 >= 0; d/dzr = 43620/1073 >= 0
     # dw_hi = hi end of -563413*q_lo/965700 + 326353*theta_hi/482850 - 68708*w_hi/9657 + 35726*wf_hi/9657 + 10994*wr_hi/3219 - 881480*z_lo/9657 + 488900*zf_hi/9657 + 43620*zr_hi/1073
-    _t726_lo, _t726_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_hi, wr_hi)
-    _t727_lo, _t727_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_hi, wf_hi)
-    _t728_lo, _t728_hi = iv.add(_t726_lo, _t726_hi, _t727_lo, _t727_hi)
-    _t729_lo, _t729_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_hi, zr_hi)
-    _t730_lo, _t730_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_hi, theta_hi)
-    _t731_lo, _t731_hi = iv.add(_t729_lo, _t729_hi, _t730_lo, _t730_hi)
-    _t732_lo, _t732_hi = iv.add(_t728_lo, _t728_hi, _t731_lo, _t731_hi)
-    _t733_lo, _t733_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_hi, zf_hi)
-    _t734_lo, _t734_hi = iv.add(_t732_lo, _t732_hi, _t733_lo, _t733_hi)
-    _t735_lo, _t735_hi = iv.mul(91.27886507196851, 91.27886507196854, z_lo, z_lo)
-    _t736_lo, _t736_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_lo, q_lo)
-    _t737_lo, _t737_hi = iv.add(_t735_lo, _t735_hi, _t736_lo, _t736_hi)
-    _t738_lo, _t738_hi = iv.mul(7.114838976907942, 7.114838976907944, w_hi, w_hi)
-    _t739_lo, _t739_hi = iv.add(_t737_lo, _t737_hi, _t738_lo, _t738_hi)
-    _t740_lo, _t740_hi = iv.sub(_t734_lo, _t734_hi, _t739_lo, _t739_hi)
-    dw_hi = _t740_hi
+    _t839_lo, _t839_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_hi, wr_hi)
+    _t840_lo, _t840_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_hi, wf_hi)
+    _t841_lo, _t841_hi = iv.add(_t839_lo, _t839_hi, _t840_lo, _t840_hi)
+    _t842_lo, _t842_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_hi, zr_hi)
+    _t843_lo, _t843_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_hi, theta_hi)
+    _t844_lo, _t844_hi = iv.add(_t842_lo, _t842_hi, _t843_lo, _t843_hi)
+    _t845_lo, _t845_hi = iv.add(_t841_lo, _t841_hi, _t844_lo, _t844_hi)
+    _t846_lo, _t846_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_hi, zf_hi)
+    _t847_lo, _t847_hi = iv.add(_t845_lo, _t845_hi, _t846_lo, _t846_hi)
+    _t848_lo, _t848_hi = iv.mul(91.27886507196851, 91.27886507196854, z_lo, z_lo)
+    _t849_lo, _t849_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_lo, q_lo)
+    _t850_lo, _t850_hi = iv.add(_t848_lo, _t848_hi, _t849_lo, _t849_hi)
+    _t851_lo, _t851_hi = iv.mul(7.114838976907942, 7.114838976907944, w_hi, w_hi)
+    _t852_lo, _t852_hi = iv.add(_t850_lo, _t850_hi, _t851_lo, _t851_hi)
+    _t853_lo, _t853_hi = iv.sub(_t847_lo, _t847_hi, _t852_lo, _t852_hi)
+    dw_hi = _t853_hi
 
     # dzf/dt, lower bound, face zf = zf_lo: exact
     #     monotone: d/dwf = 1 >= 0
@@ -1163,34 +1312,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dwf/dt, lower bound, face wf = wf_lo: exact
     #     monotone: d/dq = -5162407/79750 <= 0; d/dtheta = -1412921/1595 <= 0; d/dw = 17863/319 >= 0; d/dz = 244450/319 >= 0; d/dzf = -1826850/319 <= 0
     # dwf_lo = lo end of -5162407*q_hi/79750 - 1412921*theta_hi/1595 + 17863*w_lo/319 - 17863*wf_lo/319 + 244450*z_lo/319 - 1826850*zf_hi/319
-    _t741_lo, _t741_hi = iv.mul(55.99686520376175, 55.996865203761764, w_lo, w_lo)
-    _t742_lo, _t742_hi = iv.mul(766.3009404388714, 766.3009404388716, z_lo, z_lo)
-    _t743_lo, _t743_hi = iv.add(_t741_lo, _t741_hi, _t742_lo, _t742_hi)
-    _t744_lo, _t744_hi = iv.mul(64.73237617554858, 64.73237617554861, q_hi, q_hi)
-    _t745_lo, _t745_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_hi, zf_hi)
-    _t746_lo, _t746_hi = iv.add(_t744_lo, _t744_hi, _t745_lo, _t745_hi)
-    _t747_lo, _t747_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_hi, theta_hi)
-    _t748_lo, _t748_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_lo, wf_lo)
-    _t749_lo, _t749_hi = iv.add(_t747_lo, _t747_hi, _t748_lo, _t748_hi)
-    _t750_lo, _t750_hi = iv.add(_t746_lo, _t746_hi, _t749_lo, _t749_hi)
-    _t751_lo, _t751_hi = iv.sub(_t743_lo, _t743_hi, _t750_lo, _t750_hi)
-    dwf_lo = _t751_lo
+    _t854_lo, _t854_hi = iv.mul(55.99686520376175, 55.996865203761764, w_lo, w_lo)
+    _t855_lo, _t855_hi = iv.mul(766.3009404388714, 766.3009404388716, z_lo, z_lo)
+    _t856_lo, _t856_hi = iv.add(_t854_lo, _t854_hi, _t855_lo, _t855_hi)
+    _t857_lo, _t857_hi = iv.mul(64.73237617554858, 64.73237617554861, q_hi, q_hi)
+    _t858_lo, _t858_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_hi, zf_hi)
+    _t859_lo, _t859_hi = iv.add(_t857_lo, _t857_hi, _t858_lo, _t858_hi)
+    _t860_lo, _t860_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_hi, theta_hi)
+    _t861_lo, _t861_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_lo, wf_lo)
+    _t862_lo, _t862_hi = iv.add(_t860_lo, _t860_hi, _t861_lo, _t861_hi)
+    _t863_lo, _t863_hi = iv.add(_t859_lo, _t859_hi, _t862_lo, _t862_hi)
+    _t864_lo, _t864_hi = iv.sub(_t856_lo, _t856_hi, _t863_lo, _t863_hi)
+    dwf_lo = _t864_lo
 
     # dwf/dt, upper bound, face wf = wf_hi: exact
     #     monotone: d/dq = -5162407/79750 <= 0; d/dtheta = -1412921/1595 <= 0; d/dw = 17863/319 >= 0; d/dz = 244450/319 >= 0; d/dzf = -1826850/319 <= 0
     # dwf_hi = hi end of -5162407*q_lo/79750 - 1412921*theta_lo/1595 + 17863*w_hi/319 - 17863*wf_hi/319 + 244450*z_hi/319 - 1826850*zf_lo/319
-    _t752_lo, _t752_hi = iv.mul(55.99686520376175, 55.996865203761764, w_hi, w_hi)
-    _t753_lo, _t753_hi = iv.mul(766.3009404388714, 766.3009404388716, z_hi, z_hi)
-    _t754_lo, _t754_hi = iv.add(_t752_lo, _t752_hi, _t753_lo, _t753_hi)
-    _t755_lo, _t755_hi = iv.mul(64.73237617554858, 64.73237617554861, q_lo, q_lo)
-    _t756_lo, _t756_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_lo, zf_lo)
-    _t757_lo, _t757_hi = iv.add(_t755_lo, _t755_hi, _t756_lo, _t756_hi)
-    _t758_lo, _t758_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_lo, theta_lo)
-    _t759_lo, _t759_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_hi, wf_hi)
-    _t760_lo, _t760_hi = iv.add(_t758_lo, _t758_hi, _t759_lo, _t759_hi)
-    _t761_lo, _t761_hi = iv.add(_t757_lo, _t757_hi, _t760_lo, _t760_hi)
-    _t762_lo, _t762_hi = iv.sub(_t754_lo, _t754_hi, _t761_lo, _t761_hi)
-    dwf_hi = _t762_hi
+    _t865_lo, _t865_hi = iv.mul(55.99686520376175, 55.996865203761764, w_hi, w_hi)
+    _t866_lo, _t866_hi = iv.mul(766.3009404388714, 766.3009404388716, z_hi, z_hi)
+    _t867_lo, _t867_hi = iv.add(_t865_lo, _t865_hi, _t866_lo, _t866_hi)
+    _t868_lo, _t868_hi = iv.mul(64.73237617554858, 64.73237617554861, q_lo, q_lo)
+    _t869_lo, _t869_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_lo, zf_lo)
+    _t870_lo, _t870_hi = iv.add(_t868_lo, _t868_hi, _t869_lo, _t869_hi)
+    _t871_lo, _t871_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_lo, theta_lo)
+    _t872_lo, _t872_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_hi, wf_hi)
+    _t873_lo, _t873_hi = iv.add(_t871_lo, _t871_hi, _t872_lo, _t872_hi)
+    _t874_lo, _t874_hi = iv.add(_t870_lo, _t870_hi, _t873_lo, _t873_hi)
+    _t875_lo, _t875_hi = iv.sub(_t867_lo, _t867_hi, _t874_lo, _t874_hi)
+    dwf_hi = _t875_hi
 
     # dzr/dt, lower bound, face zr = zr_lo: exact
     #     monotone: d/dwr = 1 >= 0
@@ -1205,34 +1354,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dwr/dt, lower bound, face wr = wr_lo: exact
     #     monotone: d/dq = 23466693/319000 >= 0; d/dtheta = 27932067/31900 >= 0; d/dw = 16491/319 >= 0; d/dz = 196290/319 >= 0; d/dzr = -1778690/319 <= 0
     # dwr_lo = lo end of 23466693*q_lo/319000 + 27932067*theta_lo/31900 + 16491*w_lo/319 - 16491*wr_lo/319 + 196290*z_lo/319 - 1778690*zr_hi/319
-    _t763_lo, _t763_hi = iv.mul(51.69592476489027, 51.695924764890286, w_lo, w_lo)
-    _t764_lo, _t764_hi = iv.mul(615.3291536050156, 615.3291536050158, z_lo, z_lo)
-    _t765_lo, _t765_hi = iv.add(_t763_lo, _t763_hi, _t764_lo, _t764_hi)
-    _t766_lo, _t766_hi = iv.mul(73.56330094043885, 73.56330094043888, q_lo, q_lo)
-    _t767_lo, _t767_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_lo, theta_lo)
-    _t768_lo, _t768_hi = iv.add(_t766_lo, _t766_hi, _t767_lo, _t767_hi)
-    _t769_lo, _t769_hi = iv.add(_t765_lo, _t765_hi, _t768_lo, _t768_hi)
-    _t770_lo, _t770_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_hi, zr_hi)
-    _t771_lo, _t771_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_lo, wr_lo)
-    _t772_lo, _t772_hi = iv.add(_t770_lo, _t770_hi, _t771_lo, _t771_hi)
-    _t773_lo, _t773_hi = iv.sub(_t769_lo, _t769_hi, _t772_lo, _t772_hi)
-    dwr_lo = _t773_lo
+    _t876_lo, _t876_hi = iv.mul(51.69592476489027, 51.695924764890286, w_lo, w_lo)
+    _t877_lo, _t877_hi = iv.mul(615.3291536050156, 615.3291536050158, z_lo, z_lo)
+    _t878_lo, _t878_hi = iv.add(_t876_lo, _t876_hi, _t877_lo, _t877_hi)
+    _t879_lo, _t879_hi = iv.mul(73.56330094043885, 73.56330094043888, q_lo, q_lo)
+    _t880_lo, _t880_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_lo, theta_lo)
+    _t881_lo, _t881_hi = iv.add(_t879_lo, _t879_hi, _t880_lo, _t880_hi)
+    _t882_lo, _t882_hi = iv.add(_t878_lo, _t878_hi, _t881_lo, _t881_hi)
+    _t883_lo, _t883_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_hi, zr_hi)
+    _t884_lo, _t884_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_lo, wr_lo)
+    _t885_lo, _t885_hi = iv.add(_t883_lo, _t883_hi, _t884_lo, _t884_hi)
+    _t886_lo, _t886_hi = iv.sub(_t882_lo, _t882_hi, _t885_lo, _t885_hi)
+    dwr_lo = _t886_lo
 
     # dwr/dt, upper bound, face wr = wr_hi: exact
     #     monotone: d/dq = 23466693/319000 >= 0; d/dtheta = 27932067/31900 >= 0; d/dw = 16491/319 >= 0; d/dz = 196290/319 >= 0; d/dzr = -1778690/319 <= 0
     # dwr_hi = hi end of 23466693*q_hi/319000 + 27932067*theta_hi/31900 + 16491*w_hi/319 - 16491*wr_hi/319 + 196290*z_hi/319 - 1778690*zr_lo/319
-    _t774_lo, _t774_hi = iv.mul(51.69592476489027, 51.695924764890286, w_hi, w_hi)
-    _t775_lo, _t775_hi = iv.mul(615.3291536050156, 615.3291536050158, z_hi, z_hi)
-    _t776_lo, _t776_hi = iv.add(_t774_lo, _t774_hi, _t775_lo, _t775_hi)
-    _t777_lo, _t777_hi = iv.mul(73.56330094043885, 73.56330094043888, q_hi, q_hi)
-    _t778_lo, _t778_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_hi, theta_hi)
-    _t779_lo, _t779_hi = iv.add(_t777_lo, _t777_hi, _t778_lo, _t778_hi)
-    _t780_lo, _t780_hi = iv.add(_t776_lo, _t776_hi, _t779_lo, _t779_hi)
-    _t781_lo, _t781_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_lo, zr_lo)
-    _t782_lo, _t782_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_hi, wr_hi)
-    _t783_lo, _t783_hi = iv.add(_t781_lo, _t781_hi, _t782_lo, _t782_hi)
-    _t784_lo, _t784_hi = iv.sub(_t780_lo, _t780_hi, _t783_lo, _t783_hi)
-    dwr_hi = _t784_hi
+    _t887_lo, _t887_hi = iv.mul(51.69592476489027, 51.695924764890286, w_hi, w_hi)
+    _t888_lo, _t888_hi = iv.mul(615.3291536050156, 615.3291536050158, z_hi, z_hi)
+    _t889_lo, _t889_hi = iv.add(_t887_lo, _t887_hi, _t888_lo, _t888_hi)
+    _t890_lo, _t890_hi = iv.mul(73.56330094043885, 73.56330094043888, q_hi, q_hi)
+    _t891_lo, _t891_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_hi, theta_hi)
+    _t892_lo, _t892_hi = iv.add(_t890_lo, _t890_hi, _t891_lo, _t891_hi)
+    _t893_lo, _t893_hi = iv.add(_t889_lo, _t889_hi, _t892_lo, _t892_hi)
+    _t894_lo, _t894_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_lo, zr_lo)
+    _t895_lo, _t895_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_hi, wr_hi)
+    _t896_lo, _t896_hi = iv.add(_t894_lo, _t894_hi, _t895_lo, _t895_hi)
+    _t897_lo, _t897_hi = iv.sub(_t893_lo, _t893_hi, _t896_lo, _t896_hi)
+    dwr_hi = _t897_hi
 
     # ddelta/dt, lower bound, face delta = delta_lo: exact
     #     monotone: d/dv_delta = 1 >= 0
@@ -1248,286 +1397,288 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fl, ka_fl, mu, p, phi, zf: not exact
     # dom_fl_lo = lo end of (5*T_f_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))
-    _t785_lo, _t785_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_lo, T_f_lo)
-    _t786_lo, _t786_hi = iv.mul(0.2375421176470588, 0.23754211764705885, mu_lo, mu_hi)
-    _t787_lo, _t787_hi = iv.mul(_t786_lo, _t786_hi, _t516_lo, _t516_hi)
-    _t788_lo, _t788_hi = iv.mul(_t787_lo, _t787_hi, _t386_lo, _t386_hi)
-    _t789_lo, _t789_hi = iv.sub(_t785_lo, _t785_hi, _t788_lo, _t788_hi)
-    dom_fl_lo = _t789_lo
+    _t898_lo, _t898_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_lo, T_f_lo)
+    _t899_lo, _t899_hi = iv.mul(0.2375421176470588, 0.23754211764705885, mu_lo, mu_hi)
+    _t900_lo, _t900_hi = iv.mul(_t368_lo, _t368_hi, _t379_lo, _t379_hi)
+    _t901_lo, _t901_hi = iv.mul(_t899_lo, _t899_hi, _t900_lo, _t900_hi)
+    _t902_lo, _t902_hi = iv.mul(_t901_lo, _t901_hi, _t650_lo, _t650_hi)
+    _t903_lo, _t903_hi = iv.sub(_t898_lo, _t898_hi, _t902_lo, _t902_hi)
+    dom_fl_lo = _t903_lo
 
     # dom_fl/dt, upper bound, face om_fl = om_fl_hi: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fl, ka_fl, mu, p, phi, zf: not exact
     # dom_fl_hi = hi end of (5*T_f_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))
-    _t790_lo, _t790_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_hi, T_f_hi)
-    _t791_lo, _t791_hi = iv.sub(_t790_lo, _t790_hi, _t788_lo, _t788_hi)
-    dom_fl_hi = _t791_hi
+    _t904_lo, _t904_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_hi, T_f_hi)
+    _t905_lo, _t905_hi = iv.sub(_t904_lo, _t904_hi, _t902_lo, _t902_hi)
+    dom_fl_hi = _t905_hi
 
     # dom_fr/dt, lower bound, face om_fr = om_fr_lo: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fr, ka_fr, mu, p, phi, zf: not exact
     # dom_fr_lo = lo end of (5*T_f_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))
-    _t792_lo, _t792_hi = iv.mul(_t786_lo, _t786_hi, _t520_lo, _t520_hi)
-    _t793_lo, _t793_hi = iv.mul(_t792_lo, _t792_hi, _t411_lo, _t411_hi)
-    _t794_lo, _t794_hi = iv.sub(_t785_lo, _t785_hi, _t793_lo, _t793_hi)
-    dom_fr_lo = _t794_lo
+    _t906_lo, _t906_hi = iv.mul(_t395_lo, _t395_hi, _t405_lo, _t405_hi)
+    _t907_lo, _t907_hi = iv.mul(_t899_lo, _t899_hi, _t906_lo, _t906_hi)
+    _t908_lo, _t908_hi = iv.mul(_t907_lo, _t907_hi, _t663_lo, _t663_hi)
+    _t909_lo, _t909_hi = iv.sub(_t898_lo, _t898_hi, _t908_lo, _t908_hi)
+    dom_fr_lo = _t909_lo
 
     # dom_fr/dt, upper bound, face om_fr = om_fr_hi: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fr, ka_fr, mu, p, phi, zf: not exact
     # dom_fr_hi = hi end of (5*T_f_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))
-    _t795_lo, _t795_hi = iv.sub(_t790_lo, _t790_hi, _t793_lo, _t793_hi)
-    dom_fr_hi = _t795_hi
+    _t910_lo, _t910_hi = iv.sub(_t904_lo, _t904_hi, _t908_lo, _t908_hi)
+    dom_fr_hi = _t910_hi
 
     # dom_rl/dt, lower bound, face om_rl = om_rl_lo: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rl, ka_rl, mu, p, phi, zr: not exact
     # dom_rl_lo = lo end of (5*T_r_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))
-    _t796_lo, _t796_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_lo, T_r_lo)
-    _t797_lo, _t797_hi = iv.mul(_t786_lo, _t786_hi, _t324_lo, _t324_hi)
-    _t798_lo, _t798_hi = iv.mul(_t797_lo, _t797_hi, _t333_lo, _t333_hi)
-    _t799_lo, _t799_hi = iv.sub(_t796_lo, _t796_hi, _t798_lo, _t798_hi)
-    dom_rl_lo = _t799_lo
+    _t911_lo, _t911_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_lo, T_r_lo)
+    _t912_lo, _t912_hi = iv.mul(_t899_lo, _t899_hi, _t781_lo, _t781_hi)
+    _t913_lo, _t913_hi = iv.mul(_t912_lo, _t912_hi, _t788_lo, _t788_hi)
+    _t914_lo, _t914_hi = iv.sub(_t911_lo, _t911_hi, _t913_lo, _t913_hi)
+    dom_rl_lo = _t914_lo
 
     # dom_rl/dt, upper bound, face om_rl = om_rl_hi: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rl, ka_rl, mu, p, phi, zr: not exact
     # dom_rl_hi = hi end of (5*T_r_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))
-    _t800_lo, _t800_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_hi, T_r_hi)
-    _t801_lo, _t801_hi = iv.sub(_t800_lo, _t800_hi, _t798_lo, _t798_hi)
-    dom_rl_hi = _t801_hi
+    _t915_lo, _t915_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_hi, T_r_hi)
+    _t916_lo, _t916_hi = iv.sub(_t915_lo, _t915_hi, _t913_lo, _t913_hi)
+    dom_rl_hi = _t916_hi
 
     # dom_rr/dt, lower bound, face om_rr = om_rr_lo: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rr, ka_rr, mu, p, phi, zr: not exact
     # dom_rr_lo = lo end of (5*T_r_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))
-    _t802_lo, _t802_hi = iv.mul(_t786_lo, _t786_hi, _t348_lo, _t348_hi)
-    _t803_lo, _t803_hi = iv.mul(_t802_lo, _t802_hi, _t357_lo, _t357_hi)
-    _t804_lo, _t804_hi = iv.sub(_t796_lo, _t796_hi, _t803_lo, _t803_hi)
-    dom_rr_lo = _t804_lo
+    _t917_lo, _t917_hi = iv.mul(_t899_lo, _t899_hi, _t791_lo, _t791_hi)
+    _t918_lo, _t918_hi = iv.mul(_t917_lo, _t917_hi, _t798_lo, _t798_hi)
+    _t919_lo, _t919_hi = iv.sub(_t911_lo, _t911_hi, _t918_lo, _t918_hi)
+    dom_rr_lo = _t919_lo
 
     # dom_rr/dt, upper bound, face om_rr = om_rr_hi: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rr, ka_rr, mu, p, phi, zr: not exact
     # dom_rr_hi = hi end of (5*T_r_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))
-    _t805_lo, _t805_hi = iv.sub(_t800_lo, _t800_hi, _t803_lo, _t803_hi)
-    dom_rr_hi = _t805_hi
+    _t920_lo, _t920_hi = iv.sub(_t915_lo, _t915_hi, _t918_lo, _t918_hi)
+    dom_rr_hi = _t920_hi
 
     # dal_fl/dt, lower bound, face al_fl = al_fl_lo: sound enclosure
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dal_fl_lo = lo end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_lo) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t806_lo, _t806_hi = iv.mul(1.1559999999999997, 1.1560000000000001, r_lo, r_hi)
-    _t807_lo, _t807_hi = iv.add(vy_lo, vy_hi, _t806_lo, _t806_hi)
-    _t808_lo, _t808_hi = iv.mul(2, 2, _t807_lo, _t807_hi)
-    _t809_lo, _t809_hi = iv.mul(_t808_lo, _t808_hi, _t367_lo, _t367_hi)
-    _t810_lo, _t810_hi = iv.neg(_t809_lo, _t809_hi)
-    _t811_lo, _t811_hi = iv.mul(0.6934999999999999, 0.6935000000000001, r_lo, r_hi)
-    _t812_lo, _t812_hi = iv.sub(_t811_lo, _t811_hi, vx_lo, vx_hi)
-    _t813_lo, _t813_hi = iv.mul(2, 2, _t812_lo, _t812_hi)
-    _t814_lo, _t814_hi = iv.mul(_t813_lo, _t813_hi, _t429_lo, _t429_hi)
-    _c815 = 2*al_fl_lo
-    _e816 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_lo)) + 1.5e-323
-    _t817_lo, _t817_hi = iv.mul(_t812_lo, _t812_hi, _t367_lo, _t367_hi)
-    _t818_lo, _t818_hi = iv.mul(_t807_lo, _t807_hi, _t429_lo, _t429_hi)
-    _t819_lo, _t819_hi = iv.sub(_t817_lo, _t817_hi, _t818_lo, _t818_hi)
-    _t820_lo, _t820_hi = iv.abs(_t819_lo, _t819_hi)
-    _t821_lo, _t821_hi = iv.mul(iv.where((_e816 < iv.inf), _c815 - _e816, -iv.inf), iv.where((_e816 < iv.inf), _c815 + _e816, iv.inf), _t820_lo, _t820_hi)
-    _t822_lo, _t822_hi = iv.add(_t814_lo, _t814_hi, _t821_lo, _t821_hi)
-    _t823_lo, _t823_hi = iv.sub(_t810_lo, _t810_hi, _t822_lo, _t822_hi)
-    dal_fl_lo = _t823_lo
+    _t921_lo, _t921_hi = iv.mul(1.1559999999999997, 1.1560000000000001, r_lo, r_hi)
+    _t922_lo, _t922_hi = iv.add(vy_lo, vy_hi, _t921_lo, _t921_hi)
+    _t923_lo, _t923_hi = iv.mul(2, 2, _t922_lo, _t922_hi)
+    _t924_lo, _t924_hi = iv.mul(_t923_lo, _t923_hi, _t370_lo, _t370_hi)
+    _t925_lo, _t925_hi = iv.neg(_t924_lo, _t924_hi)
+    _t926_lo, _t926_hi = iv.mul(0.6934999999999999, 0.6935000000000001, r_lo, r_hi)
+    _t927_lo, _t927_hi = iv.sub(_t926_lo, _t926_hi, vx_lo, vx_hi)
+    _t928_lo, _t928_hi = iv.mul(2, 2, _t927_lo, _t927_hi)
+    _t929_lo, _t929_hi = iv.mul(_t928_lo, _t928_hi, _t432_lo, _t432_hi)
+    _c930 = 2*al_fl_lo
+    _e931 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_lo)) + 1.5e-323
+    _t932_lo, _t932_hi = iv.mul(_t927_lo, _t927_hi, _t370_lo, _t370_hi)
+    _t933_lo, _t933_hi = iv.mul(_t922_lo, _t922_hi, _t432_lo, _t432_hi)
+    _t934_lo, _t934_hi = iv.sub(_t932_lo, _t932_hi, _t933_lo, _t933_hi)
+    _t935_lo, _t935_hi = iv.abs(_t934_lo, _t934_hi)
+    _t936_lo, _t936_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t935_lo, _t935_hi)
+    _t937_lo, _t937_hi = iv.add(_t929_lo, _t929_hi, _t936_lo, _t936_hi)
+    _t938_lo, _t938_hi = iv.sub(_t925_lo, _t925_hi, _t937_lo, _t937_hi)
+    dal_fl_lo = _t938_lo
 
     # dal_fl/dt, upper bound, face al_fl = al_fl_hi: sound enclosure
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dal_fl_hi = hi end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_hi) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _c824 = 2*al_fl_hi
-    _e825 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
-    _t826_lo, _t826_hi = iv.mul(iv.where((_e825 < iv.inf), _c824 - _e825, -iv.inf), iv.where((_e825 < iv.inf), _c824 + _e825, iv.inf), _t820_lo, _t820_hi)
-    _t827_lo, _t827_hi = iv.add(_t814_lo, _t814_hi, _t826_lo, _t826_hi)
-    _t828_lo, _t828_hi = iv.sub(_t810_lo, _t810_hi, _t827_lo, _t827_hi)
-    dal_fl_hi = _t828_hi
+    _c939 = 2*al_fl_hi
+    _e940 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
+    _t941_lo, _t941_hi = iv.mul(iv.where((_e940 < iv.inf), _c939 - _e940, -iv.inf), iv.where((_e940 < iv.inf), _c939 + _e940, iv.inf), _t935_lo, _t935_hi)
+    _t942_lo, _t942_hi = iv.add(_t929_lo, _t929_hi, _t941_lo, _t941_hi)
+    _t943_lo, _t943_hi = iv.sub(_t925_lo, _t925_hi, _t942_lo, _t942_hi)
+    dal_fl_hi = _t943_hi
 
     # dal_fr/dt, lower bound, face al_fr = al_fr_lo: sound enclosure
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dal_fr_lo = lo end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_lo) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t829_lo, _t829_hi = iv.neg(vx_lo, vx_hi)
-    _t830_lo, _t830_hi = iv.sub(_t829_lo, _t829_hi, _t811_lo, _t811_hi)
-    _t831_lo, _t831_hi = iv.mul(2, 2, _t830_lo, _t830_hi)
-    _t832_lo, _t832_hi = iv.mul(_t831_lo, _t831_hi, _t429_lo, _t429_hi)
-    _c833 = 2*al_fr_lo
-    _e834 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
-    _t835_lo, _t835_hi = iv.add(vx_lo, vx_hi, _t811_lo, _t811_hi)
-    _t836_lo, _t836_hi = iv.mul(_t835_lo, _t835_hi, _t367_lo, _t367_hi)
-    _t837_lo, _t837_hi = iv.add(_t836_lo, _t836_hi, _t818_lo, _t818_hi)
-    _t838_lo, _t838_hi = iv.abs(_t837_lo, _t837_hi)
-    _t839_lo, _t839_hi = iv.mul(iv.where((_e834 < iv.inf), _c833 - _e834, -iv.inf), iv.where((_e834 < iv.inf), _c833 + _e834, iv.inf), _t838_lo, _t838_hi)
-    _t840_lo, _t840_hi = iv.add(_t832_lo, _t832_hi, _t839_lo, _t839_hi)
-    _t841_lo, _t841_hi = iv.sub(_t810_lo, _t810_hi, _t840_lo, _t840_hi)
-    dal_fr_lo = _t841_lo
+    _t944_lo, _t944_hi = iv.neg(vx_lo, vx_hi)
+    _t945_lo, _t945_hi = iv.sub(_t944_lo, _t944_hi, _t926_lo, _t926_hi)
+    _t946_lo, _t946_hi = iv.mul(2, 2, _t945_lo, _t945_hi)
+    _t947_lo, _t947_hi = iv.mul(_t946_lo, _t946_hi, _t432_lo, _t432_hi)
+    _c948 = 2*al_fr_lo
+    _e949 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
+    _t950_lo, _t950_hi = iv.add(vx_lo, vx_hi, _t926_lo, _t926_hi)
+    _t951_lo, _t951_hi = iv.mul(_t950_lo, _t950_hi, _t370_lo, _t370_hi)
+    _t952_lo, _t952_hi = iv.add(_t951_lo, _t951_hi, _t933_lo, _t933_hi)
+    _t953_lo, _t953_hi = iv.abs(_t952_lo, _t952_hi)
+    _t954_lo, _t954_hi = iv.mul(iv.where((_e949 < iv.inf), _c948 - _e949, -iv.inf), iv.where((_e949 < iv.inf), _c948 + _e949, iv.inf), _t953_lo, _t953_hi)
+    _t955_lo, _t955_hi = iv.add(_t947_lo, _t947_hi, _t954_lo, _t954_hi)
+    _t956_lo, _t956_hi = iv.sub(_t925_lo, _t925_hi, _t955_lo, _t955_hi)
+    dal_fr_lo = _t956_lo
 
     # dal_fr/dt, upper bound, face al_fr = al_fr_hi: sound enclosure
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dal_fr_hi = hi end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_hi) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _c842 = 2*al_fr_hi
-    _e843 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
-    _t844_lo, _t844_hi = iv.mul(iv.where((_e843 < iv.inf), _c842 - _e843, -iv.inf), iv.where((_e843 < iv.inf), _c842 + _e843, iv.inf), _t838_lo, _t838_hi)
-    _t845_lo, _t845_hi = iv.add(_t832_lo, _t832_hi, _t844_lo, _t844_hi)
-    _t846_lo, _t846_hi = iv.sub(_t810_lo, _t810_hi, _t845_lo, _t845_hi)
-    dal_fr_hi = _t846_hi
+    _c957 = 2*al_fr_hi
+    _e958 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
+    _t959_lo, _t959_hi = iv.mul(iv.where((_e958 < iv.inf), _c957 - _e958, -iv.inf), iv.where((_e958 < iv.inf), _c957 + _e958, iv.inf), _t953_lo, _t953_hi)
+    _t960_lo, _t960_hi = iv.add(_t947_lo, _t947_hi, _t959_lo, _t959_hi)
+    _t961_lo, _t961_hi = iv.sub(_t925_lo, _t925_hi, _t960_lo, _t960_hi)
+    dal_fr_hi = _t961_hi
 
     # dal_rl/dt, lower bound, face al_rl = al_rl_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dal_rl_lo = lo end of (1423/500 * [r]) - ((2*vy_hi) + ((2*al_rl_lo) * abs(((341/500 * [r]) - [vx]))))
-    _t847_lo, _t847_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
-    _c848 = 2*vy_hi
-    _e849 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
-    _c850 = 2*al_rl_lo
-    _e851 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
-    _t852_lo, _t852_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
-    _t853_lo, _t853_hi = iv.sub(_t852_lo, _t852_hi, vx_lo, vx_hi)
-    _t854_lo, _t854_hi = iv.abs(_t853_lo, _t853_hi)
-    _t855_lo, _t855_hi = iv.mul(iv.where((_e851 < iv.inf), _c850 - _e851, -iv.inf), iv.where((_e851 < iv.inf), _c850 + _e851, iv.inf), _t854_lo, _t854_hi)
-    _t856_lo, _t856_hi = iv.add(iv.where((_e849 < iv.inf), _c848 - _e849, -iv.inf), iv.where((_e849 < iv.inf), _c848 + _e849, iv.inf), _t855_lo, _t855_hi)
-    _t857_lo, _t857_hi = iv.sub(_t847_lo, _t847_hi, _t856_lo, _t856_hi)
-    dal_rl_lo = _t857_lo
+    _t962_lo, _t962_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
+    _c963 = 2*vy_hi
+    _e964 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
+    _c965 = 2*al_rl_lo
+    _e966 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
+    _t967_lo, _t967_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
+    _t968_lo, _t968_hi = iv.sub(_t967_lo, _t967_hi, vx_lo, vx_hi)
+    _t969_lo, _t969_hi = iv.abs(_t968_lo, _t968_hi)
+    _t970_lo, _t970_hi = iv.mul(iv.where((_e966 < iv.inf), _c965 - _e966, -iv.inf), iv.where((_e966 < iv.inf), _c965 + _e966, iv.inf), _t969_lo, _t969_hi)
+    _t971_lo, _t971_hi = iv.add(iv.where((_e964 < iv.inf), _c963 - _e964, -iv.inf), iv.where((_e964 < iv.inf), _c963 + _e964, iv.inf), _t970_lo, _t970_hi)
+    _t972_lo, _t972_hi = iv.sub(_t962_lo, _t962_hi, _t971_lo, _t971_hi)
+    dal_rl_lo = _t972_lo
 
     # dal_rl/dt, upper bound, face al_rl = al_rl_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dal_rl_hi = hi end of (1423/500 * [r]) - ((2*vy_lo) + ((2*al_rl_hi) * abs(((341/500 * [r]) - [vx]))))
-    _c858 = 2*vy_lo
-    _e859 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
-    _c860 = 2*al_rl_hi
-    _e861 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
-    _t862_lo, _t862_hi = iv.mul(iv.where((_e861 < iv.inf), _c860 - _e861, -iv.inf), iv.where((_e861 < iv.inf), _c860 + _e861, iv.inf), _t854_lo, _t854_hi)
-    _t863_lo, _t863_hi = iv.add(iv.where((_e859 < iv.inf), _c858 - _e859, -iv.inf), iv.where((_e859 < iv.inf), _c858 + _e859, iv.inf), _t862_lo, _t862_hi)
-    _t864_lo, _t864_hi = iv.sub(_t847_lo, _t847_hi, _t863_lo, _t863_hi)
-    dal_rl_hi = _t864_hi
+    _c973 = 2*vy_lo
+    _e974 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
+    _c975 = 2*al_rl_hi
+    _e976 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
+    _t977_lo, _t977_hi = iv.mul(iv.where((_e976 < iv.inf), _c975 - _e976, -iv.inf), iv.where((_e976 < iv.inf), _c975 + _e976, iv.inf), _t969_lo, _t969_hi)
+    _t978_lo, _t978_hi = iv.add(iv.where((_e974 < iv.inf), _c973 - _e974, -iv.inf), iv.where((_e974 < iv.inf), _c973 + _e974, iv.inf), _t977_lo, _t977_hi)
+    _t979_lo, _t979_hi = iv.sub(_t962_lo, _t962_hi, _t978_lo, _t978_hi)
+    dal_rl_hi = _t979_hi
 
     # dal_rr/dt, lower bound, face al_rr = al_rr_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dal_rr_lo = lo end of (1423/500 * [r]) - ((2*vy_hi) + ((2*al_rr_lo) * abs(([vx] + (341/500 * [r])))))
-    _c865 = 2*al_rr_lo
-    _e866 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
-    _t867_lo, _t867_hi = iv.add(vx_lo, vx_hi, _t852_lo, _t852_hi)
-    _t868_lo, _t868_hi = iv.abs(_t867_lo, _t867_hi)
-    _t869_lo, _t869_hi = iv.mul(iv.where((_e866 < iv.inf), _c865 - _e866, -iv.inf), iv.where((_e866 < iv.inf), _c865 + _e866, iv.inf), _t868_lo, _t868_hi)
-    _t870_lo, _t870_hi = iv.add(iv.where((_e849 < iv.inf), _c848 - _e849, -iv.inf), iv.where((_e849 < iv.inf), _c848 + _e849, iv.inf), _t869_lo, _t869_hi)
-    _t871_lo, _t871_hi = iv.sub(_t847_lo, _t847_hi, _t870_lo, _t870_hi)
-    dal_rr_lo = _t871_lo
+    _c980 = 2*al_rr_lo
+    _e981 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
+    _t982_lo, _t982_hi = iv.add(vx_lo, vx_hi, _t967_lo, _t967_hi)
+    _t983_lo, _t983_hi = iv.abs(_t982_lo, _t982_hi)
+    _t984_lo, _t984_hi = iv.mul(iv.where((_e981 < iv.inf), _c980 - _e981, -iv.inf), iv.where((_e981 < iv.inf), _c980 + _e981, iv.inf), _t983_lo, _t983_hi)
+    _t985_lo, _t985_hi = iv.add(iv.where((_e964 < iv.inf), _c963 - _e964, -iv.inf), iv.where((_e964 < iv.inf), _c963 + _e964, iv.inf), _t984_lo, _t984_hi)
+    _t986_lo, _t986_hi = iv.sub(_t962_lo, _t962_hi, _t985_lo, _t985_hi)
+    dal_rr_lo = _t986_lo
 
     # dal_rr/dt, upper bound, face al_rr = al_rr_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dal_rr_hi = hi end of (1423/500 * [r]) - ((2*vy_lo) + ((2*al_rr_hi) * abs(([vx] + (341/500 * [r])))))
-    _c872 = 2*al_rr_hi
-    _e873 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
-    _t874_lo, _t874_hi = iv.mul(iv.where((_e873 < iv.inf), _c872 - _e873, -iv.inf), iv.where((_e873 < iv.inf), _c872 + _e873, iv.inf), _t868_lo, _t868_hi)
-    _t875_lo, _t875_hi = iv.add(iv.where((_e859 < iv.inf), _c858 - _e859, -iv.inf), iv.where((_e859 < iv.inf), _c858 + _e859, iv.inf), _t874_lo, _t874_hi)
-    _t876_lo, _t876_hi = iv.sub(_t847_lo, _t847_hi, _t875_lo, _t875_hi)
-    dal_rr_hi = _t876_hi
+    _c987 = 2*al_rr_hi
+    _e988 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
+    _t989_lo, _t989_hi = iv.mul(iv.where((_e988 < iv.inf), _c987 - _e988, -iv.inf), iv.where((_e988 < iv.inf), _c987 + _e988, iv.inf), _t983_lo, _t983_hi)
+    _t990_lo, _t990_hi = iv.add(iv.where((_e974 < iv.inf), _c973 - _e974, -iv.inf), iv.where((_e974 < iv.inf), _c973 + _e974, iv.inf), _t989_lo, _t989_hi)
+    _t991_lo, _t991_hi = iv.sub(_t962_lo, _t962_hi, _t990_lo, _t990_hi)
+    dal_rr_hi = _t991_hi
 
     # dka_fl/dt, lower bound, face ka_fl = ka_fl_lo: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dka_fl_lo = lo end of (86*om_fl_lo/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_lo/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t877_lo, _t877_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
-    _t878_lo, _t878_hi = iv.sub(vx_lo, vx_hi, _t811_lo, _t811_hi)
-    _t879_lo, _t879_hi = iv.mul(3.333333333333333, 3.333333333333334, _t878_lo, _t878_hi)
-    _t880_lo, _t880_hi = iv.mul(_t879_lo, _t879_hi, _t367_lo, _t367_hi)
-    _t881_lo, _t881_hi = iv.mul(3.333333333333333, 3.333333333333334, _t807_lo, _t807_hi)
-    _t882_lo, _t882_hi = iv.mul(_t881_lo, _t881_hi, _t429_lo, _t429_hi)
-    _t883_lo, _t883_hi = iv.add(_t880_lo, _t880_hi, _t882_lo, _t882_hi)
-    _t884_lo, _t884_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
-    _t885_lo, _t885_hi = iv.mul(_t884_lo, _t884_hi, _t820_lo, _t820_hi)
-    _t886_lo, _t886_hi = iv.add(_t883_lo, _t883_hi, _t885_lo, _t885_hi)
-    _t887_lo, _t887_hi = iv.sub(_t877_lo, _t877_hi, _t886_lo, _t886_hi)
-    dka_fl_lo = _t887_lo
+    _t992_lo, _t992_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
+    _t993_lo, _t993_hi = iv.sub(vx_lo, vx_hi, _t926_lo, _t926_hi)
+    _t994_lo, _t994_hi = iv.mul(3.333333333333333, 3.333333333333334, _t993_lo, _t993_hi)
+    _t995_lo, _t995_hi = iv.mul(_t994_lo, _t994_hi, _t370_lo, _t370_hi)
+    _t996_lo, _t996_hi = iv.mul(3.333333333333333, 3.333333333333334, _t922_lo, _t922_hi)
+    _t997_lo, _t997_hi = iv.mul(_t996_lo, _t996_hi, _t432_lo, _t432_hi)
+    _t998_lo, _t998_hi = iv.add(_t995_lo, _t995_hi, _t997_lo, _t997_hi)
+    _t999_lo, _t999_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
+    _t1000_lo, _t1000_hi = iv.mul(_t999_lo, _t999_hi, _t935_lo, _t935_hi)
+    _t1001_lo, _t1001_hi = iv.add(_t998_lo, _t998_hi, _t1000_lo, _t1000_hi)
+    _t1002_lo, _t1002_hi = iv.sub(_t992_lo, _t992_hi, _t1001_lo, _t1001_hi)
+    dka_fl_lo = _t1002_lo
 
     # dka_fl/dt, upper bound, face ka_fl = ka_fl_hi: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dka_fl_hi = hi end of (86*om_fl_hi/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_hi/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t888_lo, _t888_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
-    _t889_lo, _t889_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
-    _t890_lo, _t890_hi = iv.mul(_t889_lo, _t889_hi, _t820_lo, _t820_hi)
-    _t891_lo, _t891_hi = iv.add(_t883_lo, _t883_hi, _t890_lo, _t890_hi)
-    _t892_lo, _t892_hi = iv.sub(_t888_lo, _t888_hi, _t891_lo, _t891_hi)
-    dka_fl_hi = _t892_hi
+    _t1003_lo, _t1003_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
+    _t1004_lo, _t1004_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
+    _t1005_lo, _t1005_hi = iv.mul(_t1004_lo, _t1004_hi, _t935_lo, _t935_hi)
+    _t1006_lo, _t1006_hi = iv.add(_t998_lo, _t998_hi, _t1005_lo, _t1005_hi)
+    _t1007_lo, _t1007_hi = iv.sub(_t1003_lo, _t1003_hi, _t1006_lo, _t1006_hi)
+    dka_fl_hi = _t1007_hi
 
     # dka_fr/dt, lower bound, face ka_fr = ka_fr_lo: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dka_fr_lo = lo end of (86*om_fr_lo/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_lo/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t893_lo, _t893_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
-    _t894_lo, _t894_hi = iv.mul(3.333333333333333, 3.333333333333334, _t835_lo, _t835_hi)
-    _t895_lo, _t895_hi = iv.mul(_t894_lo, _t894_hi, _t367_lo, _t367_hi)
-    _t896_lo, _t896_hi = iv.add(_t895_lo, _t895_hi, _t882_lo, _t882_hi)
-    _t897_lo, _t897_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
-    _t898_lo, _t898_hi = iv.mul(_t897_lo, _t897_hi, _t838_lo, _t838_hi)
-    _t899_lo, _t899_hi = iv.add(_t896_lo, _t896_hi, _t898_lo, _t898_hi)
-    _t900_lo, _t900_hi = iv.sub(_t893_lo, _t893_hi, _t899_lo, _t899_hi)
-    dka_fr_lo = _t900_lo
+    _t1008_lo, _t1008_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
+    _t1009_lo, _t1009_hi = iv.mul(3.333333333333333, 3.333333333333334, _t950_lo, _t950_hi)
+    _t1010_lo, _t1010_hi = iv.mul(_t1009_lo, _t1009_hi, _t370_lo, _t370_hi)
+    _t1011_lo, _t1011_hi = iv.add(_t1010_lo, _t1010_hi, _t997_lo, _t997_hi)
+    _t1012_lo, _t1012_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
+    _t1013_lo, _t1013_hi = iv.mul(_t1012_lo, _t1012_hi, _t953_lo, _t953_hi)
+    _t1014_lo, _t1014_hi = iv.add(_t1011_lo, _t1011_hi, _t1013_lo, _t1013_hi)
+    _t1015_lo, _t1015_hi = iv.sub(_t1008_lo, _t1008_hi, _t1014_lo, _t1014_hi)
+    dka_fr_lo = _t1015_lo
 
     # dka_fr/dt, upper bound, face ka_fr = ka_fr_hi: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
     #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
     # dka_fr_hi = hi end of (86*om_fr_hi/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_hi/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t901_lo, _t901_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
-    _t902_lo, _t902_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
-    _t903_lo, _t903_hi = iv.mul(_t902_lo, _t902_hi, _t838_lo, _t838_hi)
-    _t904_lo, _t904_hi = iv.add(_t896_lo, _t896_hi, _t903_lo, _t903_hi)
-    _t905_lo, _t905_hi = iv.sub(_t901_lo, _t901_hi, _t904_lo, _t904_hi)
-    dka_fr_hi = _t905_hi
+    _t1016_lo, _t1016_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
+    _t1017_lo, _t1017_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
+    _t1018_lo, _t1018_hi = iv.mul(_t1017_lo, _t1017_hi, _t953_lo, _t953_hi)
+    _t1019_lo, _t1019_hi = iv.add(_t1011_lo, _t1011_hi, _t1018_lo, _t1018_hi)
+    _t1020_lo, _t1020_hi = iv.sub(_t1016_lo, _t1016_hi, _t1019_lo, _t1019_hi)
+    dka_fr_hi = _t1020_hi
 
     # dka_rl/dt, lower bound, face ka_rl = ka_rl_lo: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dka_rl_lo = lo end of ((86*om_rl_lo/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_lo/3) * abs(((341/500 * [r]) - [vx]))))
-    _t906_lo, _t906_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
-    _t907_lo, _t907_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
-    _t908_lo, _t908_hi = iv.add(_t906_lo, _t906_hi, _t907_lo, _t907_hi)
-    _t909_lo, _t909_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
-    _t910_lo, _t910_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
-    _t911_lo, _t911_hi = iv.mul(_t910_lo, _t910_hi, _t854_lo, _t854_hi)
-    _t912_lo, _t912_hi = iv.add(_t909_lo, _t909_hi, _t911_lo, _t911_hi)
-    _t913_lo, _t913_hi = iv.sub(_t908_lo, _t908_hi, _t912_lo, _t912_hi)
-    dka_rl_lo = _t913_lo
+    _t1021_lo, _t1021_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
+    _t1022_lo, _t1022_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
+    _t1023_lo, _t1023_hi = iv.add(_t1021_lo, _t1021_hi, _t1022_lo, _t1022_hi)
+    _t1024_lo, _t1024_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
+    _t1025_lo, _t1025_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
+    _t1026_lo, _t1026_hi = iv.mul(_t1025_lo, _t1025_hi, _t969_lo, _t969_hi)
+    _t1027_lo, _t1027_hi = iv.add(_t1024_lo, _t1024_hi, _t1026_lo, _t1026_hi)
+    _t1028_lo, _t1028_hi = iv.sub(_t1023_lo, _t1023_hi, _t1027_lo, _t1027_hi)
+    dka_rl_lo = _t1028_lo
 
     # dka_rl/dt, upper bound, face ka_rl = ka_rl_hi: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dka_rl_hi = hi end of ((86*om_rl_hi/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_hi/3) * abs(((341/500 * [r]) - [vx]))))
-    _t914_lo, _t914_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
-    _t915_lo, _t915_hi = iv.add(_t914_lo, _t914_hi, _t907_lo, _t907_hi)
-    _t916_lo, _t916_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
-    _t917_lo, _t917_hi = iv.mul(_t916_lo, _t916_hi, _t854_lo, _t854_hi)
-    _t918_lo, _t918_hi = iv.add(_t909_lo, _t909_hi, _t917_lo, _t917_hi)
-    _t919_lo, _t919_hi = iv.sub(_t915_lo, _t915_hi, _t918_lo, _t918_hi)
-    dka_rl_hi = _t919_hi
+    _t1029_lo, _t1029_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
+    _t1030_lo, _t1030_hi = iv.add(_t1029_lo, _t1029_hi, _t1022_lo, _t1022_hi)
+    _t1031_lo, _t1031_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
+    _t1032_lo, _t1032_hi = iv.mul(_t1031_lo, _t1031_hi, _t969_lo, _t969_hi)
+    _t1033_lo, _t1033_hi = iv.add(_t1024_lo, _t1024_hi, _t1032_lo, _t1032_hi)
+    _t1034_lo, _t1034_hi = iv.sub(_t1030_lo, _t1030_hi, _t1033_lo, _t1033_hi)
+    dka_rl_hi = _t1034_hi
 
     # dka_rr/dt, lower bound, face ka_rr = ka_rr_lo: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dka_rr_lo = lo end of (86*om_rr_lo/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_lo/3) * abs(([vx] + (341/500 * [r])))))
-    _t920_lo, _t920_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
-    _t921_lo, _t921_hi = iv.add(_t907_lo, _t907_hi, _t909_lo, _t909_hi)
-    _t922_lo, _t922_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
-    _t923_lo, _t923_hi = iv.mul(_t922_lo, _t922_hi, _t868_lo, _t868_hi)
-    _t924_lo, _t924_hi = iv.add(_t921_lo, _t921_hi, _t923_lo, _t923_hi)
-    _t925_lo, _t925_hi = iv.sub(_t920_lo, _t920_hi, _t924_lo, _t924_hi)
-    dka_rr_lo = _t925_lo
+    _t1035_lo, _t1035_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
+    _t1036_lo, _t1036_hi = iv.add(_t1022_lo, _t1022_hi, _t1024_lo, _t1024_hi)
+    _t1037_lo, _t1037_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
+    _t1038_lo, _t1038_hi = iv.mul(_t1037_lo, _t1037_hi, _t983_lo, _t983_hi)
+    _t1039_lo, _t1039_hi = iv.add(_t1036_lo, _t1036_hi, _t1038_lo, _t1038_hi)
+    _t1040_lo, _t1040_hi = iv.sub(_t1035_lo, _t1035_hi, _t1039_lo, _t1039_hi)
+    dka_rr_lo = _t1040_lo
 
     # dka_rr/dt, upper bound, face ka_rr = ka_rr_hi: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
     #     interval enclosure (natural extension) over r, vx: not exact
     # dka_rr_hi = hi end of (86*om_rr_hi/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_hi/3) * abs(([vx] + (341/500 * [r])))))
-    _t926_lo, _t926_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
-    _t927_lo, _t927_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
-    _t928_lo, _t928_hi = iv.mul(_t927_lo, _t927_hi, _t868_lo, _t868_hi)
-    _t929_lo, _t929_hi = iv.add(_t921_lo, _t921_hi, _t928_lo, _t928_hi)
-    _t930_lo, _t930_hi = iv.sub(_t926_lo, _t926_hi, _t929_lo, _t929_hi)
-    dka_rr_hi = _t930_hi
+    _t1041_lo, _t1041_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
+    _t1042_lo, _t1042_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
+    _t1043_lo, _t1043_hi = iv.mul(_t1042_lo, _t1042_hi, _t983_lo, _t983_hi)
+    _t1044_lo, _t1044_hi = iv.add(_t1036_lo, _t1036_hi, _t1043_lo, _t1043_hi)
+    _t1045_lo, _t1045_hi = iv.sub(_t1041_lo, _t1041_hi, _t1044_lo, _t1044_hi)
+    dka_rr_hi = _t1045_hi
 
     return (dx_lo, dy_lo, dpsi_lo, dvx_lo, dvy_lo, dr_lo, dphi_lo, dp_lo, dtheta_lo, dq_lo, dz_lo, dw_lo, dzf_lo, dwf_lo, dzr_lo, dwr_lo, ddelta_lo, dom_fl_lo, dom_fr_lo, dom_rl_lo, dom_rr_lo, dal_fl_lo, dal_fr_lo, dal_rl_lo, dal_rr_lo, dka_fl_lo, dka_fr_lo, dka_rl_lo, dka_rr_lo), (dx_hi, dy_hi, dpsi_hi, dvx_hi, dvy_hi, dr_hi, dphi_hi, dp_hi, dtheta_hi, dq_hi, dz_hi, dw_hi, dzf_hi, dwf_hi, dzr_hi, dwr_hi, ddelta_hi, dom_fl_hi, dom_fr_hi, dom_rl_hi, dom_rr_hi, dal_fl_hi, dal_fr_hi, dal_rl_hi, dal_rr_hi, dka_fl_hi, dka_fr_hi, dka_rl_hi, dka_rr_hi)

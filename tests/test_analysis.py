@@ -89,6 +89,13 @@ CASES = [
     pytest.param(k * sp.cos(y) + z * sp.sin(y), {}, [k], "analytic", id="k*cos(y)+z*sin(y)"),
     pytest.param(sp.Abs(sp.exp(y)) * z, {}, [], "once", id="abs(exp(y))*z(re)"),
     pytest.param(y + sp.exp(y), {}, [], "monotone", id="y+exp(y)(end-rounding-re)"),
+    pytest.param(
+        k * y * sp.sin(z) - k * z * sp.sin(y),
+        {k: POSITIVE},
+        [k],
+        "common factor taken out",
+        id="k*(y*sin(z)-z*sin(y))(common-factor)",
+    ),
 ]
 
 

@@ -41,6 +41,15 @@ def test_the_model_has_the_low_speed_switch_and_saturating_tire_forces():
     assert MODULE.INPUTS == ("v_delta", "F_x")
 
 
+def test_the_tire_forces_common_factor_is_taken_out_of_the_yaw_rate():
+    # mu m g lf lr / (I_z (lf + lr)) multiplies both axles' forces: bounded once, the
+    # cancellation between the axles no longer scaled by the spread of mu and m
+    report = "\n".join(MODULE.REPORT)
+    yaw = report.split("dr/dt lower")[1].split("dr/dt upper")[0]
+    assert "common factor taken out: mul of" in yaw
+    assert "centered form over B, C, delta, lf, lr, vx, vy " in yaw
+
+
 def span(draw, centre, widths):
     low = draw(centre)
     return low, low + draw(st.sampled_from(widths))

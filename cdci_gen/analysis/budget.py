@@ -29,6 +29,8 @@ import sympy as sp
 
 #: Largest expression (operations) given to expand / factor / together / cancel / apart.
 REWRITE_OPS = 60
+#: Largest sum whose common factors are taken out (``factor_terms``, about linear).
+FACTOR_TERMS_OPS = 2000
 #: Largest rewritten form kept (operations); a bigger one cannot be a cheaper bound.
 REWRITE_RESULT_OPS = 240
 #: Largest predicted number of terms of an expansion (see :func:`expanded_terms`).

@@ -351,21 +351,16 @@ class ExactExtension(Strategy):
         return self._split(expr, ctx)
 
     def _split(self, expr: sp.Expr, ctx: Context) -> Bound | None:
+        if expr.is_Add and budget.ops(expr) <= budget.FACTOR_TERMS_OPS:
+            # a factor common to every term (mu m / I_z of both tire forces) taken out:
+            # its symbols then occur once, and the sum's cancellation is bounded once
+            factored = sp.factor_terms(expr)
+            if factored.is_Mul:
+                found = self._disjoint(factored, ctx, "common factor taken out: ")
+                if found is not None:
+                    return found
         if expr.is_Add or expr.is_Mul or isinstance(expr, sp.Min | sp.Max):
-            groups = _components(expr.args, ctx)
-            points = [t for t in expr.args if not ctx.free(t)]
-            if len([g for g in groups if g[0]]) < 2:
-                return None
-            parts = [ctx.derive(expr.func(*terms)) for symbols, terms in groups if symbols]
-            if points:
-                parts.insert(0, _point(expr.func(*points)))
-            op = {sp.Add: "add", sp.Mul: "mul", sp.Min: "min2", sp.Max: "max2"}[expr.func]
-            node = balanced(op, [part.node for part in parts])
-            exact = all(p.exact for p in parts)
-            note = f"{op} of {len(parts)} parts over disjoint symbols"
-            notes_lo = (note, *[n for p in parts for n in p.notes_lo])
-            notes_hi = (note, *[n for p in parts for n in p.notes_hi])
-            return Bound(node, node, exact, exact, notes_lo, notes_hi)
+            return self._disjoint(expr, ctx)
         if expr.is_Pow and expr.exp.is_number:
             inner = ctx.derive(expr.base)
             node = power(inner.node, expr.exp, Point(sp.Integer(1)))
@@ -385,6 +380,24 @@ class ExactExtension(Strategy):
                 (note, *inner.notes_hi),
             )
         return None
+
+    @staticmethod
+    def _disjoint(expr: sp.Expr, ctx: Context, prefix: str = "") -> Bound | None:
+        """A sum, product, min or max of parts over disjoint symbols, each bounded alone."""
+        groups = _components(expr.args, ctx)
+        points = [t for t in expr.args if not ctx.free(t)]
+        if len([g for g in groups if g[0]]) < 2:
+            return None
+        parts = [ctx.derive(expr.func(*terms)) for symbols, terms in groups if symbols]
+        if points:
+            parts.insert(0, _point(expr.func(*points)))
+        op = {sp.Add: "add", sp.Mul: "mul", sp.Min: "min2", sp.Max: "max2"}[expr.func]
+        node = balanced(op, [part.node for part in parts])
+        exact = all(p.exact for p in parts)
+        note = f"{prefix}{op} of {len(parts)} parts over disjoint symbols"
+        notes_lo = (note, *[n for p in parts for n in p.notes_lo])
+        notes_hi = (note, *[n for p in parts for n in p.notes_hi])
+        return Bound(node, node, exact, exact, notes_lo, notes_hi)
 
 
 #: Relative widening of a critical point's location, computed in floating
