@@ -10,7 +10,7 @@ whose C code (CasADi's CodeGenerator) is compiled with a small driver of
 ours, :data:`DRIVER`, by the system compiler into a shared library called
 through ctypes. The driver holds the table range queries (the same two-level
 sparse tables as :mod:`cdci_gen.runtime.tables`, with the same floating-point
-operations) and the Dormand-Prince loop of :mod:`cdci_gen.runtime.integrate`
+operations) and the Dormand-Prince 8(5,3) loop of :mod:`cdci_gen.runtime.integrate`
 (same coefficients, controller and failure handling), so one ``propagate``
 is one C call.
 
@@ -74,7 +74,10 @@ def _driver_source() -> str:
         DRIVER.replace("@A_ROWS@", a_rows)
         .replace("@A_TABLE@", a_table)
         .replace("@B@", _c_list(rk.B))
-        .replace("@E@", _c_list(rk.E))
+        .replace("@E5@", _c_list(rk.E5))
+        .replace("@E3@", _c_list(rk.E3))
+        .replace("@STAGES@", str(rk.STAGES))
+        .replace("@EXPONENT@", repr(1.0 / (rk.ORDER + 1)))
         .replace("@SAFETY@", repr(rk.SAFETY))
         .replace("@MIN_FACTOR@", repr(rk.MIN_FACTOR))
         .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
@@ -183,7 +186,7 @@ static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? 
 """
 
 DRIVER = FMIN_FMAX + r"""
-/* cdci-gen propagate driver: table range queries and Dormand-Prince 5(4).
+/* cdci-gen propagate driver: table range queries and Dormand-Prince 8(5,3).
    Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
 #include <string.h>
 
@@ -206,7 +209,10 @@ typedef struct {
 @A_ROWS@
 static const double* RK_A[] = {@A_TABLE@};
 static const double RK_B[] = @B@;
-static const double RK_E[] = @E@;
+static const double RK_E5[] = @E5@;
+static const double RK_E3[] = @E3@;
+#define STAGES @STAGES@
+#define EXPONENT @EXPONENT@
 
 static cdci_int upper_bound(const double* x, cdci_int n, double v) {
   cdci_int lo = 0, hi = n;
@@ -363,7 +369,7 @@ static int box_ok(const double* in) {
 int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
                    double rtol, double atol, cdci_int max_steps) {
   enum { D = 2 * N_X };
-  double y[D], y_new[D], f[D], k[7][D], tmp[D], err[D], scale[D];
+  double y[D], y_new[D], f[D], k[STAGES + 1][D], tmp[D], err[D], scale[D];
   double* res_y = out;
   double* margin = out + D;
   ctx_t c;
@@ -394,7 +400,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       for (i = 0; i < D; ++i) err[i] = k[1][i] - f[i];
       double d2 = max_scaled(err, scale) / h0, dm = d1 > d2 ? d1 : d2, h1;
       if (dm <= 1e-15) h1 = (1e-6 > h0 * 1e-3) ? 1e-6 : h0 * 1e-3;
-      else h1 = pow(0.01 / dm, 1.0 / 5.0);
+      else h1 = pow(0.01 / dm, EXPONENT);
       h = 100 * h0;
       if (h1 < h) h = h1;
       if (span < h) h = span;
@@ -409,7 +415,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     c.t = t;
     memcpy(k[0], f, sizeof f);
     int failed = 0;
-    for (s = 1; s < 6 && !failed; ++s) {
+    for (s = 1; s < STAGES && !failed; ++s) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
         for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
@@ -421,14 +427,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     if (!failed) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
-        for (r = 0; r < 6; ++r) acc += RK_B[r] * k[r][i];
+        for (r = 0; r < STAGES; ++r) acc += RK_B[r] * k[r][i];
         y_new[i] = y[i] + h * acc;
       }
-      code = stage(&c, y_new, k[6]);
+      code = stage(&c, y_new, k[STAGES]);
       if (code) failed = 1;
     }
     if (failed) {
-      evaluations += 7;
+      evaluations += STAGES + 1;
       stage_code = code;
       if (h <= min_step) goto done;
       rejected += 1;
@@ -436,18 +442,21 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       after_reject = 1;
       continue;
     }
-    evaluations += 6;
+    evaluations += STAGES;
+    /* as integrate.local_error: e5^2 / hypot(e5, e3 / 10) per component */
     for (i = 0; i < D; ++i) {
-      double acc = 0.0;
-      for (r = 0; r < 7; ++r) acc += RK_E[r] * k[r][i];
-      err[i] = h * acc;
+      double acc5 = 0.0, acc3 = 0.0;
+      for (r = 0; r <= STAGES; ++r) acc5 += RK_E5[r] * k[r][i];
+      for (r = 0; r <= STAGES; ++r) acc3 += RK_E3[r] * k[r][i];
+      double e5 = h * acc5, e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
+      err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
     if (norm <= 1.0) {
       t = last ? t1 : t + h;
-      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[6][i]; margin[i] += fabs(err[i]); }
+      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[STAGES][i]; margin[i] += fabs(err[i]); }
       accepted += 1;
-      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -1.0 / 5.0);
+      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -EXPONENT);
       if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
       if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
       if (after_reject && factor > 1.0) factor = 1.0;
@@ -456,7 +465,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       h *= factor;
     } else {
       rejected += 1;
-      double factor = @SAFETY@ * pow(norm, -1.0 / 5.0);
+      double factor = @SAFETY@ * pow(norm, -EXPONENT);
       h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
       after_reject = 1;
     }
