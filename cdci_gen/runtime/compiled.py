@@ -269,10 +269,18 @@ static void run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double*
   }
 }
 
-static int query(const cdci_table* t, double lo, double hi, double* out) {
+/* hint: the indices of the table's previous query (-1: none), tried before the
+   binary searches (the same indices: a rate evaluation's box moves little) */
+static int query(const cdci_table* t, double lo, double hi, double* out, cdci_int* hint) {
   cdci_int n = t->n;
   if (!(lo >= t->x[0] && hi <= t->x[n - 1] && lo <= hi)) return 1;
-  cdci_int i = upper_bound(t->x, n, lo), j = lower_bound(t->x, n, hi) - 1;
+  const double* x = t->x;
+  cdci_int i = hint[0], j = hint[1];
+  if (!(i >= 0 && i <= n && (i == 0 || x[i - 1] <= lo) && (i == n || x[i] > lo)))
+    i = hint[0] = upper_bound(x, n, lo);
+  if (!(j >= 0 && j <= n && (j == 0 || x[j - 1] < hi) && (j == n || x[j] >= hi)))
+    j = hint[1] = lower_bound(x, n, hi);
+  j -= 1;
   double at_lo, lo_lo, lo_hi, at_hi, hi_lo, hi_hi;
   enclose(t, lo, clip_index(i - 1, n - 2), &at_lo, &lo_lo, &lo_hi);
   enclose(t, hi, clip_index(j, n - 2), &at_hi, &hi_lo, &hi_hi);
@@ -293,6 +301,7 @@ typedef struct {
   double* info;
   double* fail_box;
   double t;
+  cdci_int hint[N1(2 * N_TAB)];
 } ctx_t;
 
 /* 0 ok, 1 undefined, 2 table out of range, 3 not finite */
@@ -311,7 +320,7 @@ static int rhs(ctx_t* c, const double* y, double* dy) {
     const cdci_table* t = &c->tabs[i];
     double lo = t->kind == 0 ? e_lo[t->index] : c->u_lo[t->index];
     double hi = t->kind == 0 ? e_hi[t->index] : c->u_hi[t->index];
-    if (query(t, lo, hi, &tab[8 * i])) {
+    if (query(t, lo, hi, &tab[8 * i], &c->hint[2 * i])) {
       c->info[3] = c->t; c->info[4] = i; c->info[5] = lo; c->info[6] = hi;
       return 2;
     }
@@ -376,6 +385,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
   int i, s, r, code;
   c.u_lo = in + D; c.u_hi = c.u_lo + N_U; c.th_lo = c.u_hi + N_U; c.th_hi = c.th_lo + N_TH;
   c.dom_lo = c.th_hi + N_TH; c.dom_hi = c.dom_lo + N_X;
+  for (i = 0; i < 2 * N_TAB; ++i) c.hint[i] = -1;
   c.tabs = tabs; c.info = out + 2 * D; c.fail_box = out + 2 * D + 8; c.t = t0;
   for (i = 0; i < 8; ++i) c.info[i] = 0.0;
   if (!box_ok(in)) return 6;
@@ -529,7 +539,8 @@ int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table
     const cdci_table* t = &tabs[i];
     double lo = t->kind == 0 ? x_lo[t->index] : u_lo[t->index];
     double hi = t->kind == 0 ? x_hi[t->index] : u_hi[t->index];
-    if (query(t, lo, hi, &tab[8 * i])) return 2;
+    cdci_int hint[2] = {-1, -1};
+    if (query(t, lo, hi, &tab[8 * i], hint)) return 2;
   }
   arg[0] = x_lo; arg[1] = x_hi; arg[2] = u_lo; arg[3] = u_hi; arg[4] = th_lo; arg[5] = th_hi;
   arg[6] = y; arg[7] = y + 1; arg[8] = tab;
