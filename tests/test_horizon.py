@@ -187,10 +187,11 @@ def test_a_false_hypothesis_is_not_an_error(predictor, railway, tables, run40):
         (t, ch, lo + 25.0, hi + 25.0, c) if (t, ch) in outliers else (t, ch, lo, hi, c)
         for t, ch, lo, hi, c in run40.rows
     ]
-    result = Observer(predictor, railway.with_horizon(*HORIZON), tables=tables).run(
-        as_readings(rows)
-    )
+    observer = Observer(predictor, railway.with_horizon(*HORIZON), tables=tables)
+    result = observer.run(as_readings(rows))
     assert result.condition is None and len(result.times) == 41
+    # a false hypothesis is left out of the hull: no horizon stops for it
+    assert not any(window.dead for window in observer._horizon._windows)
     fallback = [k for k, row in enumerate(result.expressions) if "no horizon hypothesis" in row[0]]
     assert fallback  # the rule's interval, reported with the family's risk
     assert (result.risk <= 1.0).all()

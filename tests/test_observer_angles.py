@@ -166,3 +166,22 @@ def test_a_copy_touching_the_prediction_within_rounding_counts_as_meeting_it(k):
         around_upper = lower + k * TWO_PI
         around_lower = upper + (k - 1) * TWO_PI - rng.uniform(0.0, 0.05)
         assert nearest_representative(lower, upper, TWO_PI, around_lower, around_upper) is None
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_horizon_fusion_holds_the_heading_through_every_wrap(heading_model, seed):
+    """Each box picks the compass copy meeting it (horizon fusion, boxes corrected at once)."""
+    predictor, model = heading_model
+    times, truth, rows = heading_log(seed)
+    outlier = 40  # one compass reading a quarter turn off: a failed reading
+    rows[outlier] = rows[outlier]._replace(
+        lower=rows[outlier].lower + 1.5, upper=rows[outlier].upper + 1.5
+    )
+    observer = Observer(predictor, heading_scenario(model, TWO_PI).with_horizon(8, 1, 2))
+    result = observer.run(rows)
+    assert result.condition is None
+    assert not any(window.dead for window in observer._horizon._windows)
+    lower, upper = result.lower[:, 0], result.upper[:, 0]
+    assert np.all((lower <= truth) & (truth <= upper))
+    used = np.array([row[0].startswith("horizon") for row in result.expressions])
+    assert used[10:].mean() > 0.5  # elsewhere the rule's result, narrower, joins the family

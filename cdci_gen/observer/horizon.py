@@ -32,6 +32,15 @@ the horizon once per hypothesis:
   correction that comes out empty means no hypothesis of that kind holds:
   it is left out of the hull (not an error). A left-out reading leaves out
   its whole constraint.
+- Every step treats all live horizons at once: their boxes are arrays
+  (horizons x multisets x states); a prediction propagates every distinct
+  box in one batch (:meth:`BoxRunner.propagate_batch`, the compiled C path
+  when there is one), and a correction computes every needed
+  ``correct(X[S], leaving out A)`` as one array operation per quantity
+  (a derived measurement's inverse map in one
+  :meth:`BoxRunner.derived_batch` call), then each ``X[S']`` as a
+  reduction over its ways S + A. Each box's numbers are those of the
+  same computation done box by box.
 - A *reading* is a unit of the count: the rows of one channel at one
   instant are one unit (they are not known to be independent), failing
   with the sum of their risks; different channels and instants are
@@ -57,6 +66,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from itertools import combinations_with_replacement
 from typing import Any
+
+import numpy as np
 
 from cdci_gen.algebra import objective_threshold
 from cdci_gen.algebra.kofn import relaxed_levels
@@ -159,10 +170,12 @@ class HorizonChoice:
 
 @dataclass(eq=False)
 class _Window:
-    """One horizon: its boxes ``X[c]`` and what its risk is made of."""
+    """One horizon: what its risk is made of (its boxes are a row of :class:`HorizonFusion`'s)."""
 
     start: int
-    boxes: list[list[float] | None]
+    start_lo: list[float]
+    start_hi: list[float]
+    """The box ``B0`` it starts from."""
     start_risk: float
     length: int = 0
     dead: bool = False
@@ -171,6 +184,11 @@ class _Window:
 
 class HorizonFusion:
     """The horizons beside one observer; see the module docstring.
+
+    The live horizons' boxes are two arrays ``lo[w, k]``, ``hi[w, k]`` of
+    shape (horizons, multisets, n), oldest horizon first, with ``void[w, k]``
+    where no hypothesis of multiset k holds (or horizon w stopped): every
+    step treats all of them at once.
 
     Parameters
     ----------
@@ -195,11 +213,8 @@ class HorizonFusion:
         ]
         self._derived_order = list(observer._target)
         self._targets = set(observer._target.values())
-        self._bounded = [
-            (i, lo, hi)
-            for i, (lo, hi) in enumerate(zip(observer._domain_lo, observer._domain_hi, strict=True))
-            if lo > -math.inf or hi < math.inf
-        ]
+        self._domain_lo = np.array(observer._domain_lo)
+        self._domain_hi = np.array(observer._domain_hi)
         # The classes of readings: the quantity each measures (a state index or
         # a derived name). Failure multisets of at most q_max classes, and how
         # each arises from an earlier one and this instant's failures.
@@ -215,65 +230,89 @@ class HorizonFusion:
             for combo in combinations_with_replacement(range(len(classes)), size)
         ]
         index = {combo: k for k, combo in enumerate(self._multisets)}
-        self._transitions = [
-            [
-                (index[tuple(sorted(rest))], tuple(sorted(now)))
-                for now, rest in _splits(combo)
-            ]
+        # The fold's steps (S, A): multiset S so far, A failing now, grouped by
+        # S' = S + A (each step feeds one S'), multisets in order of size
+        steps = [
+            (index[tuple(sorted(rest))], tuple(sorted(now)))
             for combo in self._multisets
+            for now, rest in _splits(combo)
         ]
+        self._step_before = np.array([before for before, _ in steps])
+        self._step_failed = [failed for _, failed in steps]
+        self._step_counts = {
+            key: [failed.count(c) for failed in self._step_failed] for c, key in enumerate(classes)
+        }
+        self._fold_starts = np.cumsum([0] + [len(_splits(c)) for c in self._multisets[:-1]])
+        self._readable: dict[frozenset, np.ndarray] = {}
+        # up to q failures: the first multisets (sorted by size)
         self._up_to = [
-            [k for k, combo in enumerate(self._multisets) if len(combo) <= q]
-            for q in range(self._faults + 1)
+            sum(1 for combo in self._multisets if len(combo) <= q) for q in range(self._faults + 1)
         ]
+        shape = (0, len(self._multisets))
+        self._lo = np.empty((*shape, self._n))
+        self._hi = np.empty((*shape, self._n))
+        self._void = np.empty(shape, dtype=bool)
+        self._clipped = bool(np.isfinite([*self._domain_lo, *self._domain_hi]).any())
 
     # -- prediction -------------------------------------------------------
 
     def propagate(self, t0: float, t1: float, inputs: list[float], events: Sequence[Event]) -> None:
-        """Propagate every horizon's boxes from t0 to t1 (``inputs``: u_lo + u_hi + theta)."""
-        if not self._windows:
-            return
-        runner = self._observer._box_runner()
-        n = self._n
-        clip = self._clip
-        for window in self._windows:
-            if window.dead:
-                continue
-            for event in events:
-                window.inputs[event.key] = event
-            done: dict[int, list[float] | None] = {}
-            boxes = []
-            for box in window.boxes:
-                if box is None:
-                    boxes.append(None)
-                    continue
-                key = id(box)
-                if key not in done:
-                    try:
-                        y = runner.propagate(t0, t1, box + inputs)
-                    except (DivergenceError, BoundingError):
-                        y = None
-                    if y is None or not all(map(math.isfinite, y)):
-                        window.dead = True
-                        break
-                    done[key] = clip(y[:n], y[n:])
-                boxes.append(done[key])
-            if window.dead:
-                window.boxes = [None] * len(window.boxes)
-            else:
-                window.boxes = boxes
+        """Propagate every horizon's boxes from t0 to t1 (``inputs``: u_lo + u_hi + theta).
 
-    def _clip(self, lo: list[float], hi: list[float]) -> list[float] | None:
-        """The box clipped to the state domain; None when it misses the domain (void)."""
-        for i, d_lo, d_hi in self._bounded:
-            if d_lo > lo[i]:
-                lo[i] = d_lo
-            if d_hi < hi[i]:
-                hi[i] = d_hi
-        for a, b in zip(lo, hi, strict=True):
-            if a > b:
-                return None
-        return lo + hi
+        All live boxes go to the predictor in one batch, each distinct box
+        once; a horizon with a box that fails to propagate (a bounding
+        failure, a divergence, a non-finite bound) stops.
+        """
+        for window in self._windows:
+            if not window.dead:
+                for event in events:
+                    window.inputs[event.key] = event
+        live = ~self._void
+        n = self._n
+        full = np.empty((np.count_nonzero(live), 2 * n + len(inputs)))
+        full[:, :n] = self._lo[live]
+        full[:, n : 2 * n] = self._hi[live]
+        full[:, 2 * n :] = inputs
+        distinct, where = _distinct_rows(full)
+        moved = self._propagate_rows(t0, t1, distinct)
+        if where is not None:
+            moved = moved[where]
+        lo, hi = moved[:, :n], moved[:, n:]
+        if self._clipped:
+            lo = np.maximum(lo, self._domain_lo)
+            hi = np.minimum(hi, self._domain_hi)
+        self._lo[live] = lo
+        self._hi[live] = hi
+        void = ~live
+        void[live] = (lo > hi).any(axis=1)
+        failed = ~np.isfinite(moved).all(axis=1)
+        if failed.any():
+            dead = np.zeros(live.shape, dtype=bool)
+            dead[live] = failed
+            for w in np.flatnonzero(dead.any(axis=1)).tolist():
+                self._windows[w].dead = True
+                void[w] = True
+        self._void = void
+
+    def _propagate_rows(self, t0: float, t1: float, boxes: np.ndarray) -> np.ndarray:
+        """Each full box (``x_lo + x_hi + u_lo + u_hi + theta``) propagated from t0 to t1.
+
+        A row of NaN where the box failed to propagate.
+        """
+        runner = self._observer._box_runner()
+        if not len(boxes):
+            return np.empty((0, 2 * self._n))
+        try:
+            return runner.propagate_batch(t0, t1, boxes)
+        except (DivergenceError, BoundingError):
+            # some box fails: box by box, to know which
+            moved = np.full((len(boxes), 2 * self._n), np.nan)
+            for k, box in enumerate(boxes.tolist()):
+                try:
+                    moved[k] = runner.propagate(t0, t1, box)
+                except (DivergenceError, BoundingError):
+                    pass
+            return moved
 
     # -- correction -------------------------------------------------------
 
@@ -305,21 +344,22 @@ class HorizonFusion:
         """
         settings = self.settings
         if self._sensor_instants % settings.stride == 0:
-            self._windows.append(self._new_window(before, after))
+            self._start(self._new_window(before, after))
         self._sensor_instants += 1
         constraints, risks = self._constraints(by_state, by_derived)
         extra = [event for h in held for event in h[3]] + self._observer._parameter_events
         inputs = [h[0] for h in held] + [h[1] for h in held] + self._observer._theta
         for window in self._windows:
             window.length += 1
-            if window.dead:
-                continue
-            for event in extra:
-                window.inputs[event.key] = event
-            window.boxes = self._fold(window.boxes, constraints, inputs)
+            if not window.dead:
+                for event in extra:
+                    window.inputs[event.key] = event
+        self._fold(constraints, inputs)
         self._risks.appendleft(risks)
         choices = self._choose(after)
-        self._windows = [w for w in self._windows if w.length < settings.longest]
+        kept = [k for k, w in enumerate(self._windows) if w.length < settings.longest]
+        self._windows = [self._windows[k] for k in kept]
+        self._lo, self._hi, self._void = self._lo[kept], self._hi[kept], self._void[kept]
         return choices
 
     def _new_window(self, before: Sequence[Any], after: Sequence[Any]) -> _Window:
@@ -330,8 +370,15 @@ class HorizonFusion:
         risk = math.fsum(
             _both(float(b.risk), float(a.fresh)) for b, a in zip(before, after, strict=True)
         )
-        box = lo + hi
-        return _Window(self._observer._instant, [box] * len(self._multisets), min(1.0, risk))
+        return _Window(self._observer._instant, lo, hi, min(1.0, risk))
+
+    def _start(self, window: _Window) -> None:
+        """A new horizon: every multiset's box its start box."""
+        self._windows.append(window)
+        shape = (1, *self._lo.shape[1:])
+        self._lo = np.concatenate([self._lo, np.broadcast_to(window.start_lo, shape)])
+        self._hi = np.concatenate([self._hi, np.broadcast_to(window.start_hi, shape)])
+        self._void = np.concatenate([self._void, np.zeros(shape[:2], dtype=bool)])
 
     def _constraints(
         self, by_state: Mapping[int, list], by_derived: Mapping[str, list]
@@ -379,129 +426,159 @@ class HorizonFusion:
                 if name in out
             ],
             [(target, out.get(target)) for target in sorted(targets)],
-            {k for k, key in enumerate(self._classes) if key in out},
+            frozenset(k for k, key in enumerate(self._classes) if key in out),
             observer._box_runner(),
         )
         return plan, tuple(risks)
 
-    def _fold(
-        self, boxes: list[list[float] | None], constraints: _Plan, inputs: list[float]
-    ) -> list[list[float] | None]:
-        """``X[S'] = hull over S + A = S' of correct(X[S], leaving out A)``.
+    def _fold(self, plan: _Plan, inputs: list[float]) -> None:
+        """``X[S'] = hull over S + A = S' of correct(X[S], leaving out A)``, every horizon at once.
 
         S and A are multisets of quantities (the failed readings' classes so
         far, and at this instant); A only names quantities read now.
         """
-        done: dict[tuple[int, tuple], list[float] | None] = {}
-        out: list[list[float] | None] = []
-        n = self._n
-        read_now = constraints.read
-        for steps in self._transitions:
-            hull: list[float] | None = None
-            for before, failed in steps:
-                box = boxes[before]
-                if box is None:
-                    continue
-                if failed and not read_now.issuperset(failed):
-                    continue  # no reading of that quantity now: it cannot fail now
-                key = (id(box), failed)
-                if key not in done:
-                    done[key] = self._correct_box(box, failed, constraints, inputs)
-                found = done[key]
-                if found is None:
-                    continue
-                if hull is None:
-                    hull = found
-                elif hull is not found:
-                    hull = [
-                        *[x if x < y else y for x, y in zip(hull[:n], found[:n], strict=True)],
-                        *[x if x > y else y for x, y in zip(hull[n:], found[n:], strict=True)],
-                    ]
-            out.append(hull)
-        return out
+        readable = self._readable.get(plan.read)
+        if readable is None:  # no reading of a quantity now: it cannot fail now
+            readable = np.array([plan.read.issuperset(failed) for failed in self._step_failed])
+            self._readable[plan.read] = readable
+        before = self._step_before
+        ok = ~self._void[:, before] & readable
+        lo, hi, ok = self._correct_steps(
+            self._lo[:, before], self._hi[:, before], ok, plan, inputs
+        )
+        void = ~ok
+        lo[void] = math.inf
+        hi[void] = -math.inf
+        starts = self._fold_starts
+        self._lo = np.minimum.reduceat(lo, starts, axis=1)
+        self._hi = np.maximum.reduceat(hi, starts, axis=1)
+        self._void = ~np.logical_or.reduceat(ok, starts, axis=1)
 
-    def _estimate(self, window: _Window, q: int) -> list[float] | None:
-        """The hull of the horizon's boxes over every failure multiset of at most q readings."""
-        n = self._n
-        hull = None
-        for index in self._up_to[q]:
-            box = window.boxes[index]
-            if box is None:
-                continue
-            if hull is None:
-                hull = box
-            elif hull is not box:
-                hull = [
-                    *[x if x < y else y for x, y in zip(hull[:n], box[:n], strict=True)],
-                    *[x if x > y else y for x, y in zip(hull[n:], box[n:], strict=True)],
-                ]
-        return hull
+    def _estimate(self, row: int, q: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The hull of horizon ``row``'s boxes over every failure multiset of at most q readings."""
+        count = self._up_to[q]
+        kept = ~self._void[row, :count]
+        if not kept.any():
+            return None
+        return self._lo[row, :count][kept].min(axis=0), self._hi[row, :count][kept].max(axis=0)
 
-    def _correct_box(
-        self, box: list[float], failed: tuple[int, ...], plan: _Plan, inputs: list[float]
-    ) -> list[float] | None:
-        """The intersection-only correction of a box, the readings ``failed`` left out; None: void.
+    def _correct_steps(
+        self, lo: np.ndarray, hi: np.ndarray, ok: np.ndarray, plan: _Plan, inputs: list[float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The intersection-only correction of each step's box, its readings A left out.
 
-        ``failed`` holds a class index per failed reading: with ``a`` of a
-        quantity's readings failed, its constraint is their relaxed
-        intersection at level ``units - a``.
+        Parameters
+        ----------
+        lo, hi : ndarray, shape (horizons, steps, n)
+            ``X[S]`` of each step (S, A); corrected in place.
+        ok : ndarray of bool, shape (horizons, steps)
+            The boxes to correct (the others are void).
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (horizons, steps, n)
+        ok : ndarray of bool, shape (horizons, steps)
+            False where the box is void: no hypothesis of that kind holds
+            (the kept readings do not meet).
+
+        With ``a`` of a quantity's readings failed in A, its constraint is
+        their relaxed intersection at level ``units - a``.
         """
-        classes = self._classes
-        counts = {classes[c]: failed.count(c) for c in set(failed)} if failed else {}
-        n = self._n
-        lo = box[:n]
-        hi = box[n:]
-        changed = False
+        counts = self._step_counts
+        plain = [(key, q) for key, q in plan.direct if q.levels is not None]
+        if plain:
+            b_lo, b_hi = self._step_bounds(plain)
+            np.maximum(lo, b_lo, out=lo)
+            np.minimum(hi, b_hi, out=hi)
         for key, quantity in plan.direct:
-            bound = quantity.level(counts.get(key, 0), lo[key], hi[key])
-            if bound is _VOID:
-                return None
-            if bound is not None:
-                new_lo = bound[0] if bound[0] > lo[key] else lo[key]
-                new_hi = bound[1] if bound[1] < hi[key] else hi[key]
-                if new_lo > new_hi:
-                    return None
-                lo[key], hi[key] = new_lo, new_hi
-                changed = True
-        if plan.targets:
-            target_lo = dict.fromkeys(self._targets, -math.inf)
-            target_hi = dict.fromkeys(self._targets, math.inf)
-            for name, quantity, target in plan.derived:
-                bound = quantity.level(counts.get(name, 0), -math.inf, math.inf)
-                if bound is _VOID:
-                    return None
-                if bound is None:
-                    continue
-                try:
-                    d_lo, d_hi = plan.runner.derived(name, lo + hi + inputs, bound[0], bound[1])
-                except BoundingError:
-                    continue  # not invertible here: no constraint
-                if not (math.isfinite(d_lo) and math.isfinite(d_hi)) or d_lo > d_hi:
-                    continue
-                target_lo[target] = max(target_lo[target], d_lo)
-                target_hi[target] = min(target_hi[target], d_hi)
-            for target, quantity in plan.targets:
-                t_lo, t_hi = target_lo[target], target_hi[target]
-                if quantity is not None:
-                    bound = quantity.level(counts.get(target, 0), lo[target], hi[target])
-                    if bound is _VOID:
-                        return None
-                    if bound is not None:
-                        t_lo, t_hi = max(t_lo, bound[0]), min(t_hi, bound[1])
-                if t_lo == -math.inf and t_hi == math.inf:
-                    continue
-                new_lo = t_lo if t_lo > lo[target] else lo[target]
-                new_hi = t_hi if t_hi < hi[target] else hi[target]
-                if new_lo > new_hi:
-                    return None
-                lo[target], hi[target] = new_lo, new_hi
-                changed = True
-        return lo + hi if changed else box
+            if quantity.levels is None:  # an angle: its copies depend on each box
+                b_lo, b_hi = quantity.bounds(counts[key], lo[..., key], hi[..., key], ok)
+                lo[..., key] = np.maximum(lo[..., key], b_lo)
+                hi[..., key] = np.minimum(hi[..., key], b_hi)
+        if not plan.targets:
+            return lo, hi, ok & (lo <= hi).all(axis=-1)
+        ok = ok & (lo <= hi).all(axis=-1)
+        target_lo: dict = {}
+        target_hi: dict = {}
+        for name, quantity, target in plan.derived:
+            # derived quantities are not angles: one constraint per step
+            levels = [quantity.levels[a] for a in counts[name]]
+            d_lo, d_hi = self._derived(plan.runner, name, lo, hi, inputs, levels, ok)
+            target_lo[target] = np.maximum(target_lo.get(target, -math.inf), d_lo)
+            target_hi[target] = np.minimum(target_hi.get(target, math.inf), d_hi)
+        for target, quantity in plan.targets:
+            t_lo, t_hi = target_lo.get(target, -math.inf), target_hi.get(target, math.inf)
+            if quantity is not None:
+                b_lo, b_hi = quantity.bounds(counts[target], lo[..., target], hi[..., target], ok)
+                t_lo, t_hi = np.maximum(t_lo, b_lo), np.minimum(t_hi, b_hi)
+            elif target not in target_lo:
+                continue  # no constraint
+            lo[..., target] = np.maximum(lo[..., target], t_lo)
+            hi[..., target] = np.minimum(hi[..., target], t_hi)
+        return lo, hi, ok & (lo <= hi).all(axis=-1)
+
+    def _step_bounds(self, quantities: list) -> tuple[np.ndarray, np.ndarray]:
+        """Each step's constraint on the states from these quantities.
+
+        Returns (lo, hi), each of shape (steps, n): ``(-inf, inf)`` on the
+        states they do not measure.
+        """
+        n = self._n
+        rows_lo = [[-math.inf] * n for _ in self._step_failed]
+        rows_hi = [[math.inf] * n for _ in self._step_failed]
+        for key, quantity in quantities:
+            levels_lo, levels_hi = quantity.hulls
+            for row_lo, row_hi, a in zip(rows_lo, rows_hi, self._step_counts[key], strict=True):
+                row_lo[key] = levels_lo[a]
+                row_hi[key] = levels_hi[a]
+        return np.array(rows_lo), np.array(rows_hi)
+
+    @staticmethod
+    def _derived(
+        runner: Any,
+        name: str,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        inputs: list[float],
+        levels: list,
+        ok: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The target interval a derived quantity's readings imply on each step's box.
+
+        ``levels`` holds each step's constraint on the quantity ((lo, hi),
+        None or void). The result is ``(-inf, inf)`` (no constraint) where
+        the step has none or the model's inverse is not defined or not
+        finite on the box, and ``(inf, -inf)`` where it is void.
+        """
+        d_lo = np.full(ok.shape, -math.inf)
+        d_hi = np.full(ok.shape, math.inf)
+        void = [b is _VOID for b in levels]
+        if any(void):
+            d_lo[:, void] = math.inf
+            d_hi[:, void] = -math.inf
+        use = np.flatnonzero(ok & [isinstance(b, tuple) for b in levels])
+        if not len(use):
+            return d_lo, d_hi
+        n = lo.shape[-1]
+        boxes = np.empty((len(use), 2 * n + len(inputs)))
+        boxes[:, :n] = lo.reshape(-1, n)[use]
+        boxes[:, n : 2 * n] = hi.reshape(-1, n)[use]
+        boxes[:, 2 * n :] = inputs
+        step = use % ok.shape[1]
+        y_lo = np.array([b[0] if isinstance(b, tuple) else math.nan for b in levels])[step]
+        y_hi = np.array([b[1] if isinstance(b, tuple) else math.nan for b in levels])[step]
+        a, b, failed = runner.derived_batch(name, boxes, y_lo, y_hi)
+        # not invertible, not finite or empty there: no constraint
+        with np.errstate(invalid="ignore"):
+            kept = ~failed & np.isfinite(a) & np.isfinite(b) & (a <= b)
+        d_lo.reshape(-1)[use[kept]] = a[kept]
+        d_hi.reshape(-1)[use[kept]] = b[kept]
+        return d_lo, d_hi
 
     # -- the family and the choice ----------------------------------------
 
-    def _members(self) -> list[tuple[_Window, int]]:
-        """The (horizon, q) estimates allowed now.
+    def _members(self) -> list[tuple[int, int]]:
+        """The (horizon row, q) estimates allowed now.
 
         Per N, the horizon of ``N - stride + 1`` to N instants (one exists once
         the log is that long), with each q allowed.
@@ -511,30 +588,30 @@ class HorizonFusion:
         seen = set()
         for length in settings.lengths:
             best = None
-            for window in self._windows:
+            for row, window in enumerate(self._windows):
                 if length - settings.stride < window.length <= length and (
-                    best is None or window.length > best.length
+                    best is None or window.length > self._windows[best].length
                 ):
-                    best = window
-            if best is not None and id(best) not in seen:
-                seen.add(id(best))
+                    best = row
+            if best is not None and best not in seen:
+                seen.add(best)
                 members += [(best, q) for q in settings.faults]
         return members
 
-    def _family_risk(self, members: Sequence[tuple[_Window, int]]) -> float:
+    def _family_risk(self, members: Sequence[tuple[int, int]]) -> float:
         """P(some member's hypothesis, start box, inputs or parameters fail)."""
         if not members:
             return 0.0
         limits: dict[int, int] = {}
         events: dict = {}
         start = 0.0
-        windows = {}
-        for window, q in members:
-            limits[window.length] = min(q, limits.get(window.length, q))
-            windows[id(window)] = window
-        for window in windows.values():
+        for row in dict.fromkeys(row for row, _ in members):
+            window = self._windows[row]
             start += window.start_risk
             events.update(window.inputs)
+        for row, q in members:
+            length = self._windows[row].length
+            limits[length] = min(q, limits.get(length, q))
         longest = max(limits)
         instants = tuple(list(self._risks)[:longest])
         tail = _exceed_cached(instants, tuple(sorted(limits.items())))
@@ -545,6 +622,7 @@ class HorizonFusion:
         if not members:
             return [None] * self._n
         everything = self._family_risk(members)
+        estimates = {member: self._estimate(*member) for member in members}
         own = None
         choices: list[HorizonChoice | None] = []
         for i, piece in enumerate(after):
@@ -565,13 +643,14 @@ class HorizonFusion:
                 continue
             with_rule = risk + float(piece.risk) <= threshold
             best = None
-            for window, q in family:
-                box = self._estimate(window, q)
+            for row, q in family:
+                box = estimates[row, q]
                 if box is None:
                     continue
-                width = box[self._n + i] - box[i]
-                if best is None or width < best[0]:
-                    best = (width, box[i], box[self._n + i], f"horizon(N={window.length},q={q})")
+                lower, upper = float(box[0][i]), float(box[1][i])
+                if best is None or upper - lower < best[0]:
+                    length = self._windows[row].length
+                    best = (upper - lower, lower, upper, f"horizon(N={length},q={q})")
             if with_rule:
                 risk = min(1.0, risk + float(piece.risk))
                 width = piece.upper - piece.lower
@@ -581,7 +660,7 @@ class HorizonFusion:
                 # No hypothesis of the family holds: its failure event happened
                 # (unless a horizon died of a bounding failure, then the rule's
                 # own failure counts too). The rule's interval is reported.
-                if any(window.dead for window, _ in family):
+                if any(self._windows[row].dead for row, _ in family):
                     risk = min(1.0, risk + float(piece.risk))
                 label = f"{piece.label} [no horizon hypothesis holds]"
                 best = (0.0, piece.lower, piece.upper, label)
@@ -589,9 +668,24 @@ class HorizonFusion:
         return choices
 
 
+def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """The distinct rows (bit for bit), and per row the index of its copy (None: all distinct)."""
+    raw = rows.tobytes()
+    size = rows.shape[1] * rows.itemsize
+    seen: dict[bytes, int] = {}
+    where = [seen.setdefault(raw[k : k + size], len(seen)) for k in range(0, len(raw), size)]
+    if len(seen) == len(where):
+        return rows, None
+    first = dict.fromkeys(where)
+    for k, copy_ in enumerate(where):
+        if first[copy_] is None:
+            first[copy_] = k
+    return rows[list(first.values())], np.array(where)
+
+
 @dataclass(frozen=True)
 class _Plan:
-    """One instant's constraints, laid out for :meth:`HorizonFusion._correct_box`."""
+    """One instant's constraints, laid out for :meth:`HorizonFusion._correct_steps`."""
 
     quantities: dict
     direct: list
@@ -600,7 +694,7 @@ class _Plan:
     """(derived name, _Quantity, target index) of the derived quantities read now."""
     targets: list
     """(target index, _Quantity or None) of every target of a derived measurement."""
-    read: set
+    read: frozenset
     """Indices (into the classes) of the quantities read now."""
     runner: Any
     """The predictor's box runner."""
@@ -609,13 +703,16 @@ class _Plan:
 class _Quantity:
     """One quantity's units at one instant and their relaxed intersections."""
 
-    __slots__ = ("levels", "plain", "units", "wrapped")
+    __slots__ = ("hulls", "levels", "plain", "units", "wrapped", "_seen")
 
     def __init__(self, units: int, plain: list, wrapped: list, faults: int) -> None:
         self.units = units
         self.plain = plain
         self.wrapped = wrapped
         self.levels = None if wrapped else _levels(units, plain, faults)
+        self.hulls = None if wrapped else _as_bounds(self.levels)
+        """Per count a: the constraint's (lo, hi) lists, none (-inf, inf), void (inf, -inf)."""
+        self._seen: dict = {}
 
     def level(self, a: int, around_lo: float, around_hi: float) -> Any:
         """The constraint with at most ``a`` units left out: (lo, hi), None (none) or void."""
@@ -627,7 +724,44 @@ class _Quantity:
         for lo, hi, period in self.wrapped:
             copy_ = nearest_representative(lo, hi, period, around_lo, around_hi)
             intervals.append((-math.inf, math.inf) if copy_ is None else copy_)
-        return _levels(self.units, intervals, a)[a]
+        key = (tuple(intervals), a)
+        if key not in self._seen:  # boxes near each other choose the same copies
+            self._seen[key] = _levels(self.units, intervals, a)[a]
+        return self._seen[key]
+
+    def bounds(
+        self, counts: np.ndarray, around_lo: np.ndarray, around_hi: np.ndarray, ok: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`level` on boxes, ``counts`` units left out in each: arrays (lo, hi).
+
+        ``(-inf, inf)`` where there is no constraint, ``(inf, -inf)`` where it
+        is void. An angle's copies depend on each box (``around``, where
+        ``ok``); other quantities give one bound per count.
+        """
+        if self.hulls is not None:
+            return np.array(self.hulls[0])[counts], np.array(self.hulls[1])[counts]
+        lo = np.full(ok.shape, -math.inf)
+        hi = np.full(ok.shape, math.inf)
+        rows = np.flatnonzero(ok)
+        flat_lo, flat_hi = lo.reshape(-1), hi.reshape(-1)
+        steps = np.broadcast_to(counts, ok.shape).ravel()[rows].tolist()
+        for r, a, box_lo, box_hi in zip(
+            rows.tolist(), steps, around_lo.ravel()[rows].tolist(),
+            around_hi.ravel()[rows].tolist(), strict=True,
+        ):
+            bound = self.level(a, box_lo, box_hi)
+            if bound is _VOID:
+                flat_lo[r], flat_hi[r] = math.inf, -math.inf
+            elif bound is not None:
+                flat_lo[r], flat_hi[r] = bound
+        return lo, hi
+
+
+def _as_bounds(levels: Sequence[Any]) -> tuple[list[float], list[float]]:
+    """Constraints as lists (lo, hi): none is ``(-inf, inf)``, void ``(inf, -inf)``."""
+    lo = [-math.inf if b is None else math.inf if b is _VOID else b[0] for b in levels]
+    hi = [math.inf if b is None else -math.inf if b is _VOID else b[1] for b in levels]
+    return lo, hi
 
 
 def _both(first: float, second: float) -> float:
