@@ -11,19 +11,24 @@ drawn data:
   process), with the CPU time spent in the predictor's batched ``propagate``
   and ``derived`` calls;
 - with ``--jobs J`` (J > 1) also the whole campaign machinery,
-  ``run_campaign`` over J worker processes, chunks of ``--chunk`` runs.
+  ``run_campaign`` of ``--campaign-runs`` runs (default ``--runs``) over J
+  worker processes, chunks of ``--chunk`` runs (default the campaign's),
+  with the workers' CPU time a run; ``--campaign-runs 10000 --jobs 2`` is
+  the target itself.
 
 It prints runs per second of each, the lockstep/loop ratio, and the
 extrapolated time of the target (10 000 runs of 600 s under 2 minutes on
 2 cores). The lockstep runs' estimates equal the loop's bit for bit
 (tests/test_lockstep.py); the bench checks it on the loop's runs too.
 
-Run: ``python bench/bench_coverage.py [--runs 1000] [--loop-runs 20] [--jobs 2]``
+Run: ``python bench/bench_coverage.py [--runs 1000] [--loop-runs 20] [--jobs 2
+[--campaign-runs 10000]]``
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import numpy as np
@@ -38,7 +43,10 @@ def main() -> None:
     parser.add_argument("--loop-runs", type=int, default=20, help="one-at-a-time runs")
     parser.add_argument("--duration", type=float, default=600.0, help="seconds per run")
     parser.add_argument("--jobs", type=int, default=1, help="also time run_campaign on J processes")
-    parser.add_argument("--chunk", type=int, default=500, help="runs per chunk with --jobs")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help="runs per chunk with --jobs (default: the campaign's)")
+    parser.add_argument("--campaign-runs", type=int, default=None,
+                        help="runs of run_campaign with --jobs (default --runs; 10000: the target)")
     args = parser.parse_args()
 
     from cdci_gen.coverage import Campaign, run_campaign
@@ -102,11 +110,18 @@ def main() -> None:
     print(f"target: {TARGET_RUNS} runs in {TARGET_SECONDS:.0f} s on 2 cores; "
           f"extrapolated {one_core:.0f} s on 1 core, {one_core / 2:.0f} s on 2")
     if args.jobs > 1:
-        campaign = Campaign("railway", runs=args.runs, law="gaussian", duration=args.duration,
+        runs = args.campaign_runs or args.runs
+        campaign = Campaign("railway", runs=runs, law="gaussian", duration=args.duration,
                             chunk=args.chunk)
         report = run_campaign(campaign, jobs=args.jobs)
-        print(f"run_campaign on {args.jobs} processes: {args.runs} runs in "
-              f"{report.wall_time:.2f} s, {report.runs_per_second:.1f} runs/s")
+        workers = resource.getrusage(resource.RUSAGE_CHILDREN)
+        workers_cpu = workers.ru_utime + workers.ru_stime
+        chunk = len(campaign.chunks(args.jobs)[0])
+        print(f"run_campaign on {args.jobs} processes, chunks of {chunk}: "
+              f"{runs} runs in {report.wall_time:.2f} s wall, {report.runs_per_second:.1f} runs/s "
+              f"(workers' CPU {1000 * workers_cpu / runs:.1f} ms a run): "
+              f"{TARGET_RUNS} runs in {TARGET_RUNS / report.runs_per_second:.0f} s at this rate "
+              f"(target {TARGET_SECONDS:.0f} s)")
 
 
 if __name__ == "__main__":

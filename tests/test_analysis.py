@@ -521,3 +521,20 @@ def test_random_expressions_get_sound_bounds(expr, seed, tmp_path_factory):
         scale = 1 + np.max(np.abs(values))
         assert dlo[0] <= values.min() + 1e-12 * scale, expr
         assert dhi[0] >= values.max() - 1e-12 * scale, expr
+
+
+@pytest.mark.parametrize(
+    ("expr", "symbol"),
+    [
+        (y / (y + 1) * sp.sin(z), y),
+        (k * sp.atan(z) / (k + z**2) + sp.cos(z) / k, k),
+        (sp.exp(z) * (y**2 + 1) / (y - 2), y),
+    ],
+    ids=["function-coefficient", "function-in-two-terms", "improper"],
+)
+def test_partial_fractions_hold_function_calls_as_symbols_and_are_identities(expr, symbol):
+    from cdci_gen.analysis.strategies import _apart, _Opaque
+
+    form = _apart(expr, symbol)
+    assert not form.atoms(_Opaque)
+    assert sp.simplify(form - expr) == 0

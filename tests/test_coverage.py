@@ -119,6 +119,21 @@ def test_lockstep_chunking_and_the_loop_give_the_same_tallies():
         assert count.expected == pytest.approx(loop.tally.quantities[key].expected, rel=1e-12)
 
 
+@pytest.mark.parametrize(
+    ("runs", "jobs", "chunk", "sizes"),
+    [
+        pytest.param(10_000, 2, None, [1000] * 10, id="target-chunks-of-1000"),
+        pytest.param(1500, 2, None, [750, 750], id="every-worker-gets-work"),
+        pytest.param(7, 1, 3, [3, 3, 1], id="chunk-as-asked"),
+    ],
+)
+def test_the_campaign_is_cut_into_chunks_for_its_workers(runs, jobs, chunk, sizes):
+    campaign = Campaign("railway", runs=runs, duration=10.0, chunk=chunk)
+    chunks = campaign.chunks(jobs)
+    assert [len(c) for c in chunks] == sizes
+    assert [r for c in chunks for r in c] == list(range(runs))
+
+
 def test_the_dask_executor_gives_the_local_result():
     distributed = pytest.importorskip("distributed")
     campaign = Campaign("railway", runs=6, law="student", risk=0.05, duration=60.0, chunk=2)

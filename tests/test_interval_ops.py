@@ -345,3 +345,27 @@ def test_casadi_minimize_is_not_compilable():
 
     with pytest.raises(GenerationError, match="not compilable"):
         CasadiOps().minimize(None, [0.0], [1.0])
+
+
+def _widenings(backend: str, kind: str, x: float) -> tuple[float, float]:
+    if backend == "numpy":
+        b = NumpyOps()._b
+        return float(getattr(b, f"down_{kind}")(x)), float(getattr(b, f"up_{kind}")(x))
+    b = CasadiOps()._b
+    s = ca.SX.sym("x")
+    f = ca.Function("f", [s], [getattr(b, f"down_{kind}")(s), getattr(b, f"up_{kind}")(s)])
+    lo, hi = f(x)
+    return float(lo), float(hi)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@given(x=st.one_of(st.floats(-4.0, 4.0), st.just(math.nan), st.just(5e-324), st.just(0.0)))
+@settings(max_examples=40, deadline=None)
+def test_the_uncapped_widening_of_a_bounded_function_is_the_capped_one(backend, x):
+    # sin, cos, atan, asin, acos skip the overflow cap: on their ranges (and NaN)
+    # the widened ends are the capped ones, bit for bit, and still move outward
+    lo, hi = _widenings(backend, "bounded", x)
+    lo_capped, hi_capped = _widenings(backend, "libm", x)
+    assert np.array_equal([lo, hi], [lo_capped, hi_capped], equal_nan=True)
+    if not math.isnan(x):
+        assert lo < x < hi

@@ -76,3 +76,30 @@ def test_bilinear_proof_implies_the_exact_sign_at_every_vertex(c, x_lo, y_lo, wi
         assert all(v >= 0 for v in vertices)
     if got == -1:
         assert all(v <= 0 for v in vertices)
+
+
+@pytest.mark.parametrize(
+    ("first", "second"),
+    [
+        ((x - sp.Float(0.1), {x: (0.1, 1.0)}), (x - sp.Rational(1, 10), {x: (0.1, 1.0)})),
+        ((x * y, {x: (0.0, 1.0), y: (1.0, 2.0)}), (x * y, {x: (0.0, 1.0), y: (-1.0, 2.0)})),
+    ],
+    ids=["float-against-rational-constant", "same-expression-other-box"],
+)
+def test_a_remembered_enclosure_is_that_of_its_own_expression_and_box(first, second):
+    # the memo of enclose is keyed by the exact expression and the ranges of its symbols
+    for expr, ends in (first, second, first, second):
+        box = _box(ends)
+        found = enclose(expr, box)
+        exact = {s: (Fraction(lo), Fraction(hi)) for s, (lo, hi) in ends.items()}
+        values = [
+            float(sp.Rational(expr.subs(dict(zip(exact, map(sp.Rational, corner), strict=True)))))
+            for corner in product(*exact.values())
+        ]
+        assert float(found.lo) <= min(values) and float(found.hi) >= max(values)
+    assert enclose(*_pair(first)) != enclose(*_pair(second))
+
+
+def _pair(case):
+    expr, ends = case
+    return expr, _box(ends)

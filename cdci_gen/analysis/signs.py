@@ -253,6 +253,13 @@ def _exact_range(r: Range) -> Range:
     return Range(_exact(r.lo), _exact(r.hi), r.lo_open, r.hi_open)
 
 
+#: Results of :func:`enclose` by exact expression and the exact ranges of its
+#: symbols (a pure function: the two sides of a bound prove the same signs).
+_ENCLOSED: dict = {}
+#: Entries kept at most; the memo is emptied when full.
+_ENCLOSED_SIZE = 20_000
+
+
 def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
     """An enclosure of ``expr`` over ``box`` (symbols absent from it are free).
 
@@ -271,10 +278,22 @@ def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
         no enclosure could be computed.
     """
     try:
-        exact_box = {symbol: _exact_range(r) for symbol, r in box.items()}
-        return _enclose(_exact(sp.sympify(expr)), exact_box)
-    except (_Unknown, TypeError, ValueError):
+        exact = _exact(sp.sympify(expr))
+    except (TypeError, ValueError):
         return None
+    symbols = sorted(exact.free_symbols, key=sp.default_sort_key)
+    ranges = tuple((s, _exact_range(box[s]) if s in box else FULL) for s in symbols)
+    key = (exact, ranges)
+    if key in _ENCLOSED:
+        return _ENCLOSED[key]
+    try:
+        found = _enclose(exact, dict(ranges))
+    except (_Unknown, TypeError, ValueError):
+        found = None
+    if len(_ENCLOSED) >= _ENCLOSED_SIZE:
+        _ENCLOSED.clear()
+    _ENCLOSED[key] = found
+    return found
 
 
 def prove_sign(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> int | None:

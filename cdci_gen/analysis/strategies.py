@@ -290,7 +290,7 @@ def _forms(expr: sp.Expr, symbols: list, ledger: Budget):
         return
     rewrites = [sp.expand, sp.factor, sp.together, sp.cancel]
     rewrites += [
-        lambda e, s=s: sp.apart(e, s)
+        lambda e, s=s: _apart(e, s)
         for s in symbols
         if _divides_by(expr, s) and rational_in(expr, s)
     ]
@@ -303,6 +303,24 @@ def _forms(expr: sp.Expr, symbols: list, ledger: Budget):
         if form not in forms and budget.ops(form) <= budget.REWRITE_RESULT_OPS:
             forms.append(form)
             yield form
+
+
+class _Opaque(sp.Symbol):
+    """A function call held as one symbol while a rational function is decomposed."""
+
+
+def _apart(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
+    """``sympy.apart(expr, symbol)`` with every function call held as an opaque symbol.
+
+    ``expr`` is rational in ``symbol``, so no call holds it; as symbols the
+    calls make the coefficients polynomials (fast gcds) instead of elements
+    of sympy's expression domain (seconds per call on tire forces). Named in
+    a fixed order, so output stays byte-reproducible.
+    """
+    calls = sorted(expr.atoms(sp.Function), key=sp.default_sort_key)
+    opaque = {call: _Opaque(f"_call{k}") for k, call in enumerate(calls)}
+    back = {held: call for call, held in opaque.items()}
+    return sp.apart(expr.xreplace(opaque), symbol).xreplace(back)
 
 
 def _components(terms: tuple, ctx: Context) -> list:
@@ -506,8 +524,11 @@ def _around(point: _Critical, t_lo: End, t_hi: End) -> object:
     inside = sp.And(
         point.exists, point.location - width <= point.top, point.location + width >= t_lo
     )
-    low = sp.Piecewise((sp.Max(point.location - width, t_lo), inside), (t_lo, True))
-    high = sp.Piecewise((sp.Min(point.location + width, t_hi), inside), (t_lo, True))
+    # unevaluated: sympy's search for comparable arguments costs tens of ms a call
+    low = sp.Max(point.location - width, t_lo, evaluate=False)
+    high = sp.Min(point.location + width, t_hi, evaluate=False)
+    low = sp.Piecewise((low, inside), (t_lo, True))
+    high = sp.Piecewise((high, inside), (t_lo, True))
     return Pair(Float(low), Float(high))
 
 

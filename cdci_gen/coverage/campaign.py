@@ -41,8 +41,12 @@ log = logging.getLogger(__name__)
 EXECUTORS = ("local", "dask")
 """Where a campaign's chunks run."""
 
-LOCKSTEP_CHUNK = 500
-"""Runs per chunk in lockstep (memory about 0.1 MB a run for the railway's 600 s)."""
+LOCKSTEP_CHUNK = 1000
+"""Runs per chunk in lockstep (peak memory about 0.11 MB a run for the railway's 600 s).
+
+The lockstep's bookkeeping costs the same per instant whatever the runs, so
+bigger chunks amortize it: 19.6 ms of CPU a 600-s railway run in chunks of
+500, 16.0 ms in chunks of 1000 (same process, load 5)."""
 
 LOOP_CHUNK = 50
 """Runs per chunk run one at a time (the paper's rule)."""
@@ -93,9 +97,16 @@ class Campaign:
         """True when the chunks run in lockstep (asked for, and the scenario allows it)."""
         return self.lockstep and lockstep_refusal(self.setup().scenario) is None
 
-    def chunks(self) -> list[range]:
-        """The run indices of each chunk, in order."""
-        size = self.chunk or (LOCKSTEP_CHUNK if self.in_lockstep else LOOP_CHUNK)
+    def chunks(self, jobs: int = 1) -> list[range]:
+        """The run indices of each chunk, in order.
+
+        Without :attr:`chunk`, at most :data:`LOCKSTEP_CHUNK` (or
+        :data:`LOOP_CHUNK`) runs, and at most ``runs / jobs`` so that
+        ``jobs`` workers all get work.
+        """
+        size = self.chunk or min(
+            LOCKSTEP_CHUNK if self.in_lockstep else LOOP_CHUNK, -(-self.runs // max(1, jobs))
+        )
         return [range(a, min(a + size, self.runs)) for a in range(0, self.runs, size)]
 
     def setup(self) -> CoverageSetup:
@@ -309,7 +320,7 @@ def run_campaign(
         log.warning("coverage: no lockstep (%s): the runs go one at a time, several times "
                     "slower", refusal)
     started = time.perf_counter()
-    chunks = campaign.chunks()
+    chunks = campaign.chunks(jobs)
     if executor == "dask":
         from cdci_gen.coverage.distributed import map_chunks
         parts = map_chunks(campaign, chunks, jobs=jobs, scheduler=scheduler, progress=progress)

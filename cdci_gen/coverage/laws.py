@@ -19,6 +19,7 @@ floating point):
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import norm
@@ -69,12 +70,21 @@ def draw_errors(
         wide = half / (1.0 - risk)
         return rng.uniform(-wide, wide, size=size)
     if law == "gaussian":
-        return rng.standard_normal(size) * (half / float(norm.isf(risk / 2.0)))
+        return rng.standard_normal(size) * (half / _two_sided_quantile(law, float(risk)))
     if law == "student":
-        scale = half / float(student_t.isf(risk / 2.0, STUDENT_DF))
+        scale = half / _two_sided_quantile(law, float(risk))
         return rng.standard_t(STUDENT_DF, size) * scale
     mean = 2.0 * half / math.log(1.0 / risk)
     return rng.exponential(mean, size) - half
+
+
+@lru_cache(maxsize=64)
+def _two_sided_quantile(law: str, risk: float) -> float:
+    """The law's ``isf(risk / 2)``, once per campaign (scipy's call costs ~0.5 ms, a run's
+    five channels as much as its lockstep)."""
+    if law == "gaussian":
+        return float(norm.isf(risk / 2.0))
+    return float(student_t.isf(risk / 2.0, STUDENT_DF))
 
 
 def miss_probability(law: str, half: float, risk: float) -> float:

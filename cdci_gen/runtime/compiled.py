@@ -10,7 +10,7 @@ whose C code (CasADi's CodeGenerator) is compiled with a small driver of
 ours, :data:`DRIVER`, by the system compiler into a shared library called
 through ctypes. The driver holds the table range queries (the same two-level
 sparse tables as :mod:`cdci_gen.runtime.tables`, with the same floating-point
-operations) and the Dormand-Prince loop of :mod:`cdci_gen.runtime.integrate`
+operations) and the Dormand-Prince 8(5,3) loop of :mod:`cdci_gen.runtime.integrate`
 (same coefficients, controller and failure handling), so one ``propagate``
 is one C call.
 
@@ -74,7 +74,10 @@ def _driver_source() -> str:
         DRIVER.replace("@A_ROWS@", a_rows)
         .replace("@A_TABLE@", a_table)
         .replace("@B@", _c_list(rk.B))
-        .replace("@E@", _c_list(rk.E))
+        .replace("@E5@", _c_list(rk.E5))
+        .replace("@E3@", _c_list(rk.E3))
+        .replace("@STAGES@", str(rk.STAGES))
+        .replace("@EXPONENT@", repr(1.0 / (rk.ORDER + 1)))
         .replace("@SAFETY@", repr(rk.SAFETY))
         .replace("@MIN_FACTOR@", repr(rk.MIN_FACTOR))
         .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
@@ -183,7 +186,7 @@ static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? 
 """
 
 DRIVER = FMIN_FMAX + r"""
-/* cdci-gen propagate driver: table range queries and Dormand-Prince 5(4).
+/* cdci-gen propagate driver: table range queries and Dormand-Prince 8(5,3).
    Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
 #include <string.h>
 
@@ -206,7 +209,10 @@ typedef struct {
 @A_ROWS@
 static const double* RK_A[] = {@A_TABLE@};
 static const double RK_B[] = @B@;
-static const double RK_E[] = @E@;
+static const double RK_E5[] = @E5@;
+static const double RK_E3[] = @E3@;
+#define STAGES @STAGES@
+#define EXPONENT @EXPONENT@
 
 static cdci_int upper_bound(const double* x, cdci_int n, double v) {
   cdci_int lo = 0, hi = n;
@@ -263,10 +269,18 @@ static void run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double*
   }
 }
 
-static int query(const cdci_table* t, double lo, double hi, double* out) {
+/* hint: the indices of the table's previous query (-1: none), tried before the
+   binary searches (the same indices: a rate evaluation's box moves little) */
+static int query(const cdci_table* t, double lo, double hi, double* out, cdci_int* hint) {
   cdci_int n = t->n;
   if (!(lo >= t->x[0] && hi <= t->x[n - 1] && lo <= hi)) return 1;
-  cdci_int i = upper_bound(t->x, n, lo), j = lower_bound(t->x, n, hi) - 1;
+  const double* x = t->x;
+  cdci_int i = hint[0], j = hint[1];
+  if (!(i >= 0 && i <= n && (i == 0 || x[i - 1] <= lo) && (i == n || x[i] > lo)))
+    i = hint[0] = upper_bound(x, n, lo);
+  if (!(j >= 0 && j <= n && (j == 0 || x[j - 1] < hi) && (j == n || x[j] >= hi)))
+    j = hint[1] = lower_bound(x, n, hi);
+  j -= 1;
   double at_lo, lo_lo, lo_hi, at_hi, hi_lo, hi_hi;
   enclose(t, lo, clip_index(i - 1, n - 2), &at_lo, &lo_lo, &lo_hi);
   enclose(t, hi, clip_index(j, n - 2), &at_hi, &hi_lo, &hi_hi);
@@ -287,6 +301,7 @@ typedef struct {
   double* info;
   double* fail_box;
   double t;
+  cdci_int hint[N1(2 * N_TAB)];
 } ctx_t;
 
 /* 0 ok, 1 undefined, 2 table out of range, 3 not finite */
@@ -305,7 +320,7 @@ static int rhs(ctx_t* c, const double* y, double* dy) {
     const cdci_table* t = &c->tabs[i];
     double lo = t->kind == 0 ? e_lo[t->index] : c->u_lo[t->index];
     double hi = t->kind == 0 ? e_hi[t->index] : c->u_hi[t->index];
-    if (query(t, lo, hi, &tab[8 * i])) {
+    if (query(t, lo, hi, &tab[8 * i], &c->hint[2 * i])) {
       c->info[3] = c->t; c->info[4] = i; c->info[5] = lo; c->info[6] = hi;
       return 2;
     }
@@ -363,13 +378,14 @@ static int box_ok(const double* in) {
 int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
                    double rtol, double atol, cdci_int max_steps) {
   enum { D = 2 * N_X };
-  double y[D], y_new[D], f[D], k[7][D], tmp[D], err[D], scale[D];
+  double y[D], y_new[D], f[D], k[STAGES + 1][D], tmp[D], err[D], scale[D];
   double* res_y = out;
   double* margin = out + D;
   ctx_t c;
   int i, s, r, code;
   c.u_lo = in + D; c.u_hi = c.u_lo + N_U; c.th_lo = c.u_hi + N_U; c.th_hi = c.th_lo + N_TH;
   c.dom_lo = c.th_hi + N_TH; c.dom_hi = c.dom_lo + N_X;
+  for (i = 0; i < 2 * N_TAB; ++i) c.hint[i] = -1;
   c.tabs = tabs; c.info = out + 2 * D; c.fail_box = out + 2 * D + 8; c.t = t0;
   for (i = 0; i < 8; ++i) c.info[i] = 0.0;
   if (!box_ok(in)) return 6;
@@ -394,7 +410,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       for (i = 0; i < D; ++i) err[i] = k[1][i] - f[i];
       double d2 = max_scaled(err, scale) / h0, dm = d1 > d2 ? d1 : d2, h1;
       if (dm <= 1e-15) h1 = (1e-6 > h0 * 1e-3) ? 1e-6 : h0 * 1e-3;
-      else h1 = pow(0.01 / dm, 1.0 / 5.0);
+      else h1 = pow(0.01 / dm, EXPONENT);
       h = 100 * h0;
       if (h1 < h) h = h1;
       if (span < h) h = span;
@@ -409,7 +425,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     c.t = t;
     memcpy(k[0], f, sizeof f);
     int failed = 0;
-    for (s = 1; s < 6 && !failed; ++s) {
+    for (s = 1; s < STAGES && !failed; ++s) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
         for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
@@ -421,14 +437,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     if (!failed) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
-        for (r = 0; r < 6; ++r) acc += RK_B[r] * k[r][i];
+        for (r = 0; r < STAGES; ++r) acc += RK_B[r] * k[r][i];
         y_new[i] = y[i] + h * acc;
       }
-      code = stage(&c, y_new, k[6]);
+      code = stage(&c, y_new, k[STAGES]);
       if (code) failed = 1;
     }
     if (failed) {
-      evaluations += 7;
+      evaluations += STAGES + 1;
       stage_code = code;
       if (h <= min_step) goto done;
       rejected += 1;
@@ -436,18 +452,21 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       after_reject = 1;
       continue;
     }
-    evaluations += 6;
+    evaluations += STAGES;
+    /* as integrate.local_error: e5^2 / hypot(e5, e3 / 10) per component */
     for (i = 0; i < D; ++i) {
-      double acc = 0.0;
-      for (r = 0; r < 7; ++r) acc += RK_E[r] * k[r][i];
-      err[i] = h * acc;
+      double acc5 = 0.0, acc3 = 0.0;
+      for (r = 0; r <= STAGES; ++r) acc5 += RK_E5[r] * k[r][i];
+      for (r = 0; r <= STAGES; ++r) acc3 += RK_E3[r] * k[r][i];
+      double e5 = h * acc5, e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
+      err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
     if (norm <= 1.0) {
       t = last ? t1 : t + h;
-      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[6][i]; margin[i] += fabs(err[i]); }
+      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[STAGES][i]; margin[i] += fabs(err[i]); }
       accepted += 1;
-      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -1.0 / 5.0);
+      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -EXPONENT);
       if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
       if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
       if (after_reject && factor > 1.0) factor = 1.0;
@@ -456,7 +475,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       h *= factor;
     } else {
       rejected += 1;
-      double factor = @SAFETY@ * pow(norm, -1.0 / 5.0);
+      double factor = @SAFETY@ * pow(norm, -EXPONENT);
       h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
       after_reject = 1;
     }
@@ -520,7 +539,8 @@ int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table
     const cdci_table* t = &tabs[i];
     double lo = t->kind == 0 ? x_lo[t->index] : u_lo[t->index];
     double hi = t->kind == 0 ? x_hi[t->index] : u_hi[t->index];
-    if (query(t, lo, hi, &tab[8 * i])) return 2;
+    cdci_int hint[2] = {-1, -1};
+    if (query(t, lo, hi, &tab[8 * i], hint)) return 2;
   }
   arg[0] = x_lo; arg[1] = x_hi; arg[2] = u_lo; arg[3] = u_hi; arg[4] = th_lo; arg[5] = th_hi;
   arg[6] = y; arg[7] = y + 1; arg[8] = tab;

@@ -1,25 +1,37 @@
 """The embedded Runge-Kutta integrator of the bound dynamics (Python path).
 
-Dormand-Prince 5(4) with first-same-as-last stages, a max-norm error
-control and a standard step-size controller; the compiled path
-(:mod:`cdci_gen.runtime.compiled`) runs the same algorithm, with the same
-coefficients and decisions, in C.
+Dormand and Prince's explicit 8th-order method with its 5th- and 3rd-order
+error estimators (DOP853: Hairer, Norsett & Wanner, *Solving Ordinary
+Differential Equations I*, II.10), 12 stages and a first-same-as-last
+evaluation, a max-norm error control and a standard step-size controller;
+the compiled path (:mod:`cdci_gen.runtime.compiled`) runs the same
+algorithm, with the same coefficients and decisions, in C.
+
+Why an 8th-order method: the tolerances must be tight (below), and there
+a high order takes far fewer evaluations of the bounds, which are the cost
+of a propagate: over a second of the trailer chain at rtol 1e-11, 122
+against Dormand-Prince 5(4)'s 320 (10 steps against 53), and it agrees
+better with the tight reference (the railway case crossing breakpoints:
+1.4e-10 relative against 6.1e-10; the vessel: 1.7e-11 against 2.9e-10).
 
 What is and is not guaranteed
     The local error estimate of every accepted step is below ``atol + rtol *
-    max(|y|, |y_new|)`` per component (max norm). That is an estimate, not a
-    proof: the global error is not rigorously bounded (this is not a
-    validated integrator). As a hedge the result is reported with a margin,
-    the sum over accepted steps of the absolute local error estimates per
-    component, which callers widen the bounds by. With the default
-    tolerances (rtol 1e-11, atol 1e-13) the result agrees with a tight
-    reference solution (scipy's ``solve_ivp``, DOP853 at rtol 1e-12/1e-13)
-    to about 1e-9 relative over a second of the railway, including a box
-    crossing a dozen table breakpoints (kinks where a min or max switches
-    branch). Kinks are the weak spot: the embedded estimate of a step that
-    straddles one can understate its error, which is why the defaults are
-    tighter than the 1e-8 agreement asked of them (at rtol 1e-10, atol 1e-12
-    the same railway case was off by 8e-8).
+    max(|y|, |y_new|)`` per component (max norm). The estimate of a
+    component is Hairer's combination of the two embedded estimates,
+    ``e5**2 / hypot(e5, e3 / 10)`` (at most ``|e5|``), taken per component.
+    That is an estimate, not a proof: the global error is not rigorously
+    bounded (this is not a validated integrator). As a hedge the result is
+    reported with a margin, the sum over accepted steps of the absolute
+    local error estimates per component, which callers widen the bounds by.
+    With the default tolerances (rtol 1e-11, atol 1e-13) the result agrees
+    with a tight reference solution (scipy's ``solve_ivp``, DOP853 at rtol
+    1e-12/1e-14) to 1e-8 relative over a second of the railway, including a
+    box crossing a dozen table breakpoints (kinks where a min or max
+    switches branch), and of the vessel (tests/test_propagate.py). Kinks are
+    the weak spot: the embedded estimate of a step that straddles one can
+    understate its error, which is why the defaults are tight (with
+    Dormand-Prince 5(4) at rtol 1e-10, atol 1e-12 the same railway case was
+    off by 8e-8).
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
@@ -37,19 +49,70 @@ import numpy as np
 
 from cdci_gen.errors import CdciError, DivergenceError
 
-# Dormand & Prince (1980), RK5(4)7M: nodes C, matrix A, weights B of the
-# 5th-order solution, E = (5th - 4th order weights) over the 7 stages.
-C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
+# Dormand & Prince's 8(5,3) pair, the coefficients of Hairer's dop853.f (as
+# scipy's DOP853 has them): matrix A and weights B of the 8th-order solution
+# over the 12 stages; E5 and E3, the 5th- and 3rd-order error weights over
+# the 12 stages and the first-same-as-last one (13).
 A = (
     (),
-    (1 / 5,),
-    (3 / 40, 9 / 40),
-    (44 / 45, -56 / 15, 32 / 9),
-    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+    (
+        0.05260015195876773,
+    ),
+    (
+        0.0197250569845379, 0.0591751709536137,
+    ),
+    (
+        0.02958758547680685, 0.0, 0.08876275643042054,
+    ),
+    (
+        0.2413651341592667, 0.0, -0.8845494793282861, 0.924834003261792,
+    ),
+    (
+        0.037037037037037035, 0.0, 0.0, 0.17082860872947386, 0.12546768756682242,
+    ),
+    (
+        0.037109375, 0.0, 0.0, 0.17025221101954405, 0.06021653898045596, -0.017578125,
+    ),
+    (
+        0.03709200011850479, 0.0, 0.0, 0.17038392571223998, 0.10726203044637328,
+        -0.015319437748624402, 0.008273789163814023,
+    ),
+    (
+        0.6241109587160757, 0.0, 0.0, -3.3608926294469414, -0.868219346841726, 27.59209969944671,
+        20.154067550477894, -43.48988418106996,
+    ),
+    (
+        0.47766253643826434, 0.0, 0.0, -2.4881146199716677, -0.590290826836843, 21.230051448181193,
+        15.279233632882423, -33.28821096898486, -0.020331201708508627,
+    ),
+    (
+        -0.9371424300859873, 0.0, 0.0, 5.186372428844064, 1.0914373489967295, -8.149787010746927,
+        -18.52006565999696, 22.739487099350505, 2.4936055526796523, -3.0467644718982196,
+    ),
+    (
+        2.273310147516538, 0.0, 0.0, -10.53449546673725, -2.0008720582248625, -17.9589318631188,
+        27.94888452941996, -2.8589982771350235, -8.87285693353063, 12.360567175794303,
+        0.6433927460157636,
+    ),
 )
-B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
-E = (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40)
+B = (
+    0.054293734116568765, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
+    -5.801203960010585, 0.3111643669578199, -0.1521609496625161, 0.20136540080403034,
+    0.04471061572777259,
+)
+E5 = (
+    0.01312004499419488, 0.0, 0.0, 0.0, 0.0, -1.2251564463762044, -0.4957589496572502,
+    1.6643771824549864, -0.35032884874997366, 0.3341791187130175, 0.08192320648511571,
+    -0.022355307863886294, 0.0,
+)
+E3 = (
+    -0.18980075407240762, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
+    -5.801203960010585, -0.4226823213237919, -0.1521609496625161, 0.20136540080403034,
+    0.02265179219836082, 0.0,
+)
+STAGES = len(B)
+# The order of the error estimate: the step-size exponent is 1 / (ORDER + 1).
+ORDER = 7
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2
@@ -98,11 +161,11 @@ def initial_step(
     if max(d1, d2) <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** (1 / 5)
+        h1 = (0.01 / max(d1, d2)) ** (1 / (ORDER + 1))
     return min(100 * h0, h1, span)
 
 
-def dopri45(
+def dop853(
     rhs: Callable[[np.ndarray], np.ndarray],
     t0: float,
     t1: float,
@@ -160,7 +223,7 @@ def dopri45(
     accepted = rejected = 0
     min_step = MIN_STEP_FRACTION * span
     after_reject = False
-    k = np.empty((7, y.size))
+    k = np.empty((STAGES + 1, y.size))
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
     while t < t1:
         if accepted + rejected >= max_steps:
@@ -172,12 +235,12 @@ def dopri45(
             h = t1 - t
         k[0] = f
         try:
-            for s in range(1, 6):
+            for s in range(1, STAGES):
                 k[s] = _stage(rhs, y + h * _combine(A[s], k), t)
             y_new = y + h * _combine(B, k)
-            k[6] = _stage(rhs, y_new, t)
+            k[STAGES] = _stage(rhs, y_new, t)
         except CdciError as err:
-            evaluations += 7
+            evaluations += STAGES + 1
             stage_error = err
             if h <= min_step:
                 raise
@@ -185,15 +248,15 @@ def dopri45(
             h *= FAIL_FACTOR
             after_reject = True
             continue
-        evaluations += 6
-        err = h * _combine(E, k)
+        evaluations += STAGES
+        err = local_error(h, k)
         norm = error_norm(err, y, y_new, rtol, atol)
         if norm <= 1.0:
             t = t1 if last else t + h
-            y, f = y_new, k[6].copy()
+            y, f = y_new, k[STAGES].copy()
             margin += np.abs(err)
             accepted += 1
-            factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** (-1 / 5)
+            factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** (-1 / (ORDER + 1))
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
             if after_reject:
                 factor = min(1.0, factor)
@@ -203,7 +266,7 @@ def dopri45(
             h *= factor
         else:
             rejected += 1
-            h *= max(MIN_FACTOR, SAFETY * norm ** (-1 / 5))
+            h *= max(MIN_FACTOR, SAFETY * norm ** (-1 / (ORDER + 1)))
             after_reject = True
         if t < t1 and h < min_step:
             # Driven to a negligible step: by stages that fail (report why) or by
@@ -217,6 +280,20 @@ def _underflow(min_step: float, t: float) -> DivergenceError:
         f"the step size fell below {min_step!r} s at t = {t!r} (the bounds blow up, "
         "or the bound dynamics are too stiff or discontinuous)"
     )
+
+
+def local_error(h: float, k: np.ndarray) -> np.ndarray:
+    """The local error estimate per component of a step of size h with stages k.
+
+    ``e5**2 / hypot(e5, e3 / 10)`` of the 5th- and 3rd-order estimates
+    ``e5 = h E5.k``, ``e3 = h E3.k`` (0 where both are 0), as
+    ``|e5| (|e5| / hypot(...))`` so that no square overflows.
+    """
+    e5 = h * _combine(E5, k)
+    e3 = h * _combine(E3, k)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.hypot(e5, 0.1 * e3)
+        return np.where(scale > 0.0, np.abs(e5) * (np.abs(e5) / scale), 0.0)
 
 
 def _combine(weights: tuple[float, ...], k: np.ndarray) -> np.ndarray:

@@ -35,7 +35,11 @@ Floating point (outward widening)
     numpy's SIMD kernels at most 4) uses ``2**-49`` (at least 7.5 ulps). The
     upper end symmetrically. ``tiny`` is the smallest subnormal, so results
     that underflow are widened too (``x (1 +- c)`` alone would not move
-    them); the widening of infinite ends is a no-op. Exact operations
+    them); the widening of infinite ends is a no-op, but a lower end that
+    overflowed to +inf (an upper end to -inf) of a finite value becomes the
+    largest finite float (its negative). The ends of ``sin cos atan asin
+    acos``, of bounded range, cannot overflow and skip that cap (~5 of the
+    ~9 instructions of a widening on the compiled path). Exact operations
     (``neg abs min2 max2 hull``) are not widened. Ranges are clamped to the
     function's true range where that is sound (``sin, cos`` to [-1, 1],
     ``exp`` and even powers to >= 0).
@@ -107,20 +111,24 @@ def _ends(lo: Any, hi: Any) -> tuple:
     return (lo,) if lo is hi else (lo, hi)
 
 
-def _widen(x: Any, rel: float, pick: Any, tiny: float) -> Any:
+def _widen(x: Any, rel: float, pick: Any, tiny: float, capped: bool = True) -> Any:
     """pick(x (1 - rel), x (1 + rel)) + tiny, in place on arrays (the formula CasADi uses).
 
     Downward (``tiny < 0``) +inf becomes the largest finite float, upward
     -inf its negative (an overflowed end of a finite value); NaN stays NaN.
+    Not ``capped``: the end of a function of bounded range, which cannot
+    have overflowed (the same bits for every finite and NaN ``x``).
     """
     cap, huge = (np.minimum, _HUGE) if tiny < 0 else (np.maximum, -_HUGE)
     a = np.multiply(x, 1.0 - rel)
     b = np.multiply(x, 1.0 + rel)
     if a.ndim == 0:
-        return cap(pick(a, b) + tiny, huge)
+        a = pick(a, b) + tiny
+        return cap(a, huge) if capped else a
     pick(a, b, out=a)
     a += tiny
-    cap(a, huge, out=a)
+    if capped:
+        cap(a, huge, out=a)
     return a
 
 
@@ -194,6 +202,12 @@ class _NumpyBackend:
 
     def up_libm(self, x: Any) -> Any:
         return _widen(x, _REL_LIBM, np.maximum, _TINY)
+
+    def down_bounded(self, x: Any) -> Any:
+        return _widen(x, _REL_LIBM, np.minimum, -_TINY, capped=False)
+
+    def up_bounded(self, x: Any) -> Any:
+        return _widen(x, _REL_LIBM, np.maximum, _TINY, capped=False)
 
     def push(self, live: Any) -> None:
         """Enter a masked region: errors count only where ``live`` (and every outer mask) holds."""
@@ -280,14 +294,14 @@ class _CasadiBackend:
             lo, hi = self._ca.fmin(lo, v), self._ca.fmax(hi, v)
         return lo, hi
 
-    def _down(self, x: Any, rel: float) -> Any:
+    def _down(self, x: Any, rel: float, capped: bool = True) -> Any:
         a = self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
         # not fmin(a, huge): CasADi's fmin drops NaN, an undefined value must stay NaN
-        return self._ca.if_else(a > _HUGE, _HUGE, a)
+        return self._ca.if_else(a > _HUGE, _HUGE, a) if capped else a
 
-    def _up(self, x: Any, rel: float) -> Any:
+    def _up(self, x: Any, rel: float, capped: bool = True) -> Any:
         a = self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
-        return self._ca.if_else(a < -_HUGE, -_HUGE, a)
+        return self._ca.if_else(a < -_HUGE, -_HUGE, a) if capped else a
 
     def down_exact(self, x: Any) -> Any:
         return self._down(x, _REL_EXACT)
@@ -300,6 +314,12 @@ class _CasadiBackend:
 
     def up_libm(self, x: Any) -> Any:
         return self._up(x, _REL_LIBM)
+
+    def down_bounded(self, x: Any) -> Any:
+        return self._down(x, _REL_LIBM, capped=False)
+
+    def up_bounded(self, x: Any) -> Any:
+        return self._up(x, _REL_LIBM, capped=False)
 
     def push(self, live: Any) -> None:
         live = self._ca.SX(live)
@@ -453,8 +473,8 @@ class IntervalOps:
         has_max = f.logical_or(f.floor(kah) > f.floor(kal), f.floor(kal) == kal)
         kal, kah = k_min(al), k_min(ah)
         has_min = f.logical_or(f.floor(kah) > f.floor(kal), f.floor(kal) == kal)
-        lo = b.fmax(b.down_libm(b.fmin(fl, fh)), -1.0)
-        hi = b.fmin(b.up_libm(b.fmax(fl, fh)), 1.0)
+        lo = b.fmax(b.down_bounded(b.fmin(fl, fh)), -1.0)
+        hi = b.fmin(b.up_bounded(b.fmax(fl, fh)), 1.0)
         lo = b.where(f.logical_or(wide, has_min), -1.0, lo)
         hi = b.where(f.logical_or(wide, has_max), 1.0, hi)
         return lo, hi
@@ -499,7 +519,7 @@ class IntervalOps:
     def atan(self, al: Any, ah: Any) -> Interval:
         """``atan([al, ah])``."""
         b = self._b
-        return b.down_libm(b.f.atan(al)), b.up_libm(b.f.atan(ah))
+        return b.down_bounded(b.f.atan(al)), b.up_bounded(b.f.atan(ah))
 
     def _unit_clip(self, name: str, al: Any, ah: Any, clip: bool) -> tuple[Any, Any, Any]:
         b = self._b
@@ -515,13 +535,13 @@ class IntervalOps:
     def _asin(self, al: Any, ah: Any, clip: bool) -> Interval:
         b = self._b
         token, xl, xh = self._unit_clip("asin", al, ah, clip)
-        return b.poison(token, b.down_libm(b.f.asin(xl)), b.up_libm(b.f.asin(xh)))
+        return b.poison(token, b.down_bounded(b.f.asin(xl)), b.up_bounded(b.f.asin(xh)))
 
     def _acos(self, al: Any, ah: Any, clip: bool) -> Interval:
         b = self._b
         token, xl, xh = self._unit_clip("acos", al, ah, clip)
-        lo = b.fmax(b.down_libm(b.f.acos(xh)), 0.0)
-        return b.poison(token, lo, b.up_libm(b.f.acos(xl)))
+        lo = b.fmax(b.down_bounded(b.f.acos(xh)), 0.0)
+        return b.poison(token, lo, b.up_bounded(b.f.acos(xl)))
 
     def asin(self, al: Any, ah: Any) -> Interval:
         """``asin([al, ah])``; an error where the interval reaches outside [-1, 1]."""
