@@ -4,12 +4,22 @@ The study's log (seed 0: 601 instants, 5 sensors, an Fj row every second)
 runs through :meth:`cdci_gen.observer.Observer.run` with the railway
 scenario as it is (the CIO, selection-aware rule) and with horizon fusion
 for N in {5, 10, 20} and q in {1, 2} (the default stride, N // 4), plus the
-railway demo's setting, in one process. Prints, per setting, the whole-run
-time (best of several) and the cost per instant beyond the CIO, the median
-width of p (m), v (m/s) and alpha (rad), the median and largest reported
-risk of each, how many instants report a horizon estimate, and whether the
-truth is inside at every instant. Targets: at most 5 ms per instant, a
-whole run under 1 s (compiled path).
+railway demo's setting, in one process. Prints, per setting:
+
+- the whole run's CPU time (``time.process_time``, best of ``--repeat``)
+  and its ratio to the CIO's, measured in the same process;
+- the cost per instant beyond the CIO: the CPU time spent in the horizons
+  (their predictions and corrections, :class:`~cdci_gen.observer.horizon.HorizonFusion`)
+  per instant with sensor readings, mean and 95th percentile, from one more
+  run timed instant by instant;
+- the median width of p (m), v (m/s) and alpha (rad), the median and
+  largest reported risk of p and alpha, how many instants report a horizon
+  estimate, and how many intervals miss the truth.
+
+Targets (issue 12): at most 5 ms per instant beyond the CIO, a whole run
+under 1 s, on the compiled path. CPU times on a shared machine are
+inflated by the other processes (the load average is printed): compare the
+ratios of one run.
 
 Run: ``python bench/bench_horizon.py [--repeat N]``
 """
@@ -17,6 +27,7 @@ Run: ``python bench/bench_horizon.py [--repeat N]``
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -24,7 +35,45 @@ import numpy as np
 
 TARGET_PER_INSTANT_S = 5e-3
 TARGET_RUN_S = 1.0
-SETTINGS = [(n, q) for n in (5, 10, 20) for q in (1, 2)]
+SETTINGS = [(n, q, None) for n in (5, 10, 20) for q in (1, 2)]
+
+
+def cpu_time(run, repeat: int):
+    """Best CPU time of ``repeat`` calls of ``run`` (s), and the last result."""
+    best, result = np.inf, None
+    for _ in range(repeat):
+        start = time.process_time()
+        result = run()
+        best = min(best, time.process_time() - start)
+    return best, result
+
+
+def horizon_cost_per_instant(observer, rows) -> np.ndarray:
+    """CPU time (s) spent in the observer's horizons at each instant with sensor readings.
+
+    An instant's cost is its correction and the predictions since the
+    previous one (the observer calls nothing else of the horizons).
+    """
+    fusion = observer._horizon
+    costs: list[float] = []
+    pending = [0.0]
+
+    def timed(method, closes_instant):
+        def call(*args, **kwargs):
+            start = time.process_time()
+            out = method(*args, **kwargs)
+            pending[0] += time.process_time() - start
+            if closes_instant:
+                costs.append(pending[0])
+                pending[0] = 0.0
+            return out
+
+        return call
+
+    fusion.propagate = timed(fusion.propagate, False)
+    fusion.correct = timed(fusion.correct, True)
+    observer.run(rows)
+    return np.array(costs)
 
 
 def main() -> None:
@@ -49,45 +98,49 @@ def main() -> None:
     rows = [Reading(*row) for row in log_rows(truth, draw_readings(truth, 0))]
     values = np.stack([truth.p, truth.v, truth.alpha], axis=1)
     print(
-        f"compiled path: {predictor.compiled}; {len(truth.times)} instants; "
-        f"best of {args.repeat}"
+        f"compiled path: {predictor.compiled}; {len(truth.times)} instants; CPU time, "
+        f"best of {args.repeat}; load average {os.getloadavg()[0]:.1f}"
     )
+    Observer(predictor, scenario, tables=tables).run(rows)  # warm-up (compiled library, caches)
+    baseline, _ = cpu_time(lambda: Observer(predictor, scenario, tables=tables).run(rows),
+                           args.repeat)
 
-    def run(setting):
-        chosen = scenario if setting is None else scenario.with_horizon(*setting)
-        best, result = np.inf, None
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            result = Observer(predictor, chosen, tables=tables).run(rows)
-            best = min(best, time.perf_counter() - start)
-        return best, result
-
-    baseline, cio = run(None)
     header = (
-        f"{'setting':>18} {'run s':>7} {'ms/inst':>8} {'p m':>6} {'v m/s':>6} {'alpha rad':>9}"
+        f"{'setting':>14} {'run s':>6} {'x CIO':>6} {'ms/inst':>7} {'p95':>6}"
+        f" {'p m':>6} {'v m/s':>6} {'alpha rad':>9}"
         f" {'risk p med/max':>17} {'risk alpha med/max':>19} {'horizon':>7} {'misses':>6}"
     )
     print(header)
-    settings = [None, *[(n, q, None) for n, q in SETTINGS], HORIZON]
-    for setting in settings:
-        seconds, result = (baseline, cio) if setting is None else run(setting)
+    for setting in [None, *SETTINGS, HORIZON]:
+        chosen = scenario if setting is None else scenario.with_horizon(*setting)
+        seconds, result = cpu_time(
+            lambda chosen=chosen: Observer(predictor, chosen, tables=tables).run(rows),
+            args.repeat,
+        )
+        if setting is None:
+            seconds, name, mean, p95 = baseline, "CIO (aware)", 0.0, 0.0
+        else:
+            per_instant = horizon_cost_per_instant(
+                Observer(predictor, chosen, tables=tables), rows
+            )
+            mean, p95 = per_instant.mean() * 1e3, np.percentile(per_instant, 95) * 1e3
+            name = f"N={setting[0]} q={setting[1]}"
+            if setting is HORIZON:
+                name = f"demo {HORIZON[0]},{HORIZON[1]},s{HORIZON[2]}"
         width = np.median(result.upper - result.lower, axis=0)
         truth_at = values[np.searchsorted(truth.times, result.times)]
         misses = int(np.count_nonzero((truth_at < result.lower) | (truth_at > result.upper)))
         used = sum(1 for row in result.expressions if row[0].startswith("horizon"))
         risk_p, risk_a = result.risk[:, 0], result.risk[:, 2]
-        extra = (seconds - baseline) / len(result.times) * 1e3
-        name = "CIO (aware)" if setting is None else f"N={setting[0]} q={setting[1]}"
-        if setting is HORIZON:
-            name = f"demo {HORIZON[0]},{HORIZON[1]},s{HORIZON[2]}"
         print(
-            f"{name:>18} {seconds:7.3f} {extra:8.3f} {width[0]:6.3f} {width[1]:6.3f}"
-            f" {width[2]:9.6f} {np.median(risk_p):8.2e}/{risk_p.max():8.2e}"
+            f"{name:>14} {seconds:6.3f} {seconds / baseline:6.1f} {mean:7.3f} {p95:6.3f}"
+            f" {width[0]:6.3f} {width[1]:6.3f} {width[2]:9.6f}"
+            f" {np.median(risk_p):8.2e}/{risk_p.max():8.2e}"
             f" {np.median(risk_a):9.2e}/{risk_a.max():9.2e} {used:7d} {misses:6d}"
         )
     print(
         f"targets: <= {TARGET_PER_INSTANT_S * 1e3:.0f} ms per instant beyond the CIO, "
-        f"a whole run under {TARGET_RUN_S:.0f} s"
+        f"a whole run under {TARGET_RUN_S:.0f} s; load average now {os.getloadavg()[0]:.1f}"
     )
 
 
