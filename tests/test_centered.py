@@ -229,3 +229,86 @@ def test_a_model_of_one_peaked_rate_gets_no_optimizer_and_no_analytic_candidates
     analysis = analyze(model)
     assert analysis.compilable
     assert "centered form over a" in "\n".join(analysis.report())
+
+
+A4 = sp.symbols("a b c d")
+#: Four centred symbols: the grid (at most three cut) cannot cut them all: mixed form.
+MIXED = sp.sin(A4[0] * A4[1] + A4[2]) * sp.cos(A4[0] - A4[3]) + A4[1] * A4[2] * A4[3] * A4[0] ** 2
+
+
+def box_bound(expr, symbols, lo, hi, plain=False):
+    """The strategy's bound of expr over the box [lo, hi] of symbols (numpy), and its note.
+
+    ``plain``: the plain centered form over the whole box instead (no cells, not mixed).
+    """
+    from cdci_gen.analysis.ir import End
+    from cdci_gen.emit.render import _Block
+
+    names = {z: z.name for z in symbols}
+    ends = {z: (End(f"{z.name}_lo"), End(f"{z.name}_hi")) for z in symbols}
+    ctx = context(names, ends, {}, ORDER)
+    bound = CenteredForm().bound(expr, ctx)
+    nodes = (bound.lo, bound.hi)
+    if plain:
+        derivatives = {z: sp.diff(expr, z) for z in symbols}
+        nodes = CenteredForm()._forms(expr, ctx, list(symbols), derivatives, [], 1, False)
+    block = _Block([0])
+    lower, upper = block.interval(nodes[0])[0], block.interval(nodes[1])[1]
+    scope = {"iv": IV}
+    for z, a, b in zip(symbols, lo, hi, strict=True):
+        scope[f"{z.name}_lo"], scope[f"{z.name}_hi"] = a, b
+    exec("\n".join(block.lines), scope)
+    return eval(lower, scope), eval(upper, scope), bound.notes_lo[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4),
+    st.lists(st.sampled_from([0.0, 1e-3, 0.1, 0.5, 2.0]), min_size=4, max_size=4),
+    st.integers(0, 2**32 - 1),
+)
+def test_the_mixed_form_encloses_every_point_of_the_box(lo, widths, seed):
+    lo = np.array(lo)
+    hi = lo + np.array(widths)
+    lower, upper, note = box_bound(MIXED, A4, lo, hi)
+    assert note.startswith("mixed centered form over a, b, c, d")
+    rng = np.random.default_rng(seed)
+    points = np.vstack([rng.uniform(lo, hi, (500, 4)), np.where(rng.random((64, 4)) < 0.5, lo, hi)])
+    values = sp.lambdify(A4, MIXED, "numpy")(*points.T)
+    scale = 1e-12 * (1 + np.max(np.abs(values)))
+    assert lower <= values.min() + scale and upper >= values.max() - scale
+
+
+def test_the_mixed_form_is_tighter_than_the_plain_one_on_a_tire_force_difference():
+    # two saturating tire curves of one slip variable, cancelling: each slope over the whole
+    # box is wide, the mixed form takes the later slopes at the earlier centres
+    B_, C_, u, v = sp.symbols("B C u v")
+    expr = sp.sin(C_ * sp.atan(B_ * (u - v))) - sp.sin(C_ * sp.atan(B_ * (u + v) / 2))
+    symbols = (B_, C_, u, v)
+    lo, hi = np.array([9.5, 1.25, 0.05, 0.0]), np.array([10.5, 1.35, 0.08, 0.01])
+    lower, upper, note = box_bound(expr, symbols, lo, hi)
+    assert note.startswith("mixed centered form")
+    plain_lo, plain_hi, _ = box_bound(expr, symbols, lo, hi, plain=True)
+    grid = np.stack(np.meshgrid(*[np.linspace(a, b, 9) for a, b in zip(lo, hi, strict=True)]), -1)
+    values = sp.lambdify(symbols, expr, "numpy")(*grid.reshape(-1, 4).T)
+    assert lower <= values.min() and upper >= values.max()
+    assert plain_lo <= values.min() and plain_hi >= values.max()
+    excess, plain_excess = (upper - lower), (plain_hi - plain_lo)
+    excess -= values.max() - values.min()
+    plain_excess -= values.max() - values.min()
+    assert excess < 0.75 * plain_excess  # measured 0.63
+    n_lo, n_hi = natural_bound_of(expr, symbols, lo, hi)
+    assert lower >= n_lo and upper <= n_hi
+
+
+def natural_bound_of(expr, symbols, lo, hi):
+    from cdci_gen.analysis.centered import natural
+    from cdci_gen.emit.render import _Block
+
+    block = _Block([0])
+    code = block.interval(natural(expr, context({z: z.name for z in symbols}, {}, {})))
+    scope = {"iv": IV}
+    for z, a, b in zip(symbols, lo, hi, strict=True):
+        scope[f"{z.name}_lo"], scope[f"{z.name}_hi"] = a, b
+    exec("\n".join(block.lines), scope)
+    return eval(code[0], scope), eval(code[1], scope)

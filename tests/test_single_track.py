@@ -47,7 +47,7 @@ def test_the_tire_forces_common_factor_is_taken_out_of_the_yaw_rate():
     report = "\n".join(MODULE.REPORT)
     yaw = report.split("dr/dt lower")[1].split("dr/dt upper")[0]
     assert "common factor taken out: mul of" in yaw
-    assert "centered form over B, C, delta, lf, lr, vx, vy " in yaw
+    assert "mixed centered form over B, C, delta, lf, lr, vx, vy " in yaw
 
 
 def span(draw, centre, widths):

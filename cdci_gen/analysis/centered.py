@@ -16,6 +16,21 @@ it runs in the generated code and on the compiled C path alike:
    extension of f over the cell (``iv.intersect``);
 3. the bound is the hull of the cells' enclosures (their union).
 
+Where the grid affordable within the work budget cannot cut every centred
+symbol (many symbols, as in tire forces), the box is not cut and the
+*mixed* form (Hansen) is used instead: the slope in the j-th centred
+symbol (by name) is taken with the earlier ones at their centres,
+
+    f(z) in f(c_S, z_rest) + sum_j G_j(c_1, ..., c_{j-1}, [z_j], ..., [z_n]) ([z_j] - c_j),
+
+which holds for any point c of the box (f(z) - f(c) telescopes along one
+symbol at a time, each step a mean value of one partial derivative); every
+slope but the first is narrower. The centres of the lower and the upper
+form differ, so the later slopes are evaluated once per side: about the
+work of two cells, tighter than any grid that leaves most slopes over the
+whole box (single-track yaw rate: face-range looseness p95 0.59/0.74 with
+two cells, 0.33/0.37 mixed, at the same instruction count).
+
 The centre c is chosen per cell at run time, from the signs of G
 (``iv.centre_lo`` / ``iv.centre_hi``: Baumann's optimal centres for the
 lower and the upper end). Where G_j has a sign on a cell the centre sits at
@@ -132,9 +147,15 @@ class CenteredForm(Strategy):
                 return None
             derivatives[s] = derivative
         split, pieces = self._grid(expr, centred, counts, derivatives)
-        lower, upper = self._forms(expr, ctx, centred, derivatives, split, pieces)
+        # a grid that cuts only some centred symbols leaves the others' slopes over
+        # their whole intervals: the mixed form narrows every slope but the first instead
+        mixed = len(split) < len(centred)
+        if mixed:
+            split, pieces = [], 1
+        lower, upper = self._forms(expr, ctx, centred, derivatives, split, pieces, mixed)
         labels = ", ".join(ctx.label(s) for s in centred)
-        note = f"centered form over {labels} (mean value, monotonicity decided per cell)"
+        kind = "mixed centered form" if mixed else "centered form"
+        note = f"{kind} over {labels} (mean value, monotonicity decided per cell)"
         if split:
             grid = " x ".join(f"{pieces} in {ctx.label(s)}" for s in split)
             note += f", {pieces ** len(split)} cells ({grid})"
@@ -152,8 +173,15 @@ class CenteredForm(Strategy):
                 return ranked[:k], pieces
         return [], 1
 
-    def _forms(self, expr, ctx, centred, derivatives, split, pieces) -> tuple[object, object]:
-        """Candidates nodes of the lower-optimal and upper-optimal forms over the cells."""
+    def _forms(
+        self, expr, ctx, centred, derivatives, split, pieces, mixed
+    ) -> tuple[object, object]:
+        """Candidates nodes of the lower-optimal and upper-optimal forms over the cells.
+
+        ``mixed``: Hansen's mixed form, the slope in the j-th centred symbol
+        taken with the earlier ones at their centres (per side: the centres
+        of the lower and the upper form differ).
+        """
         body = natural(expr, ctx)
         slopes = [natural(derivatives[s], ctx) for s in centred]
         names = [ctx.varying[s] for s in centred]
@@ -167,13 +195,16 @@ class CenteredForm(Strategy):
             gradient = [_within(slope, cells) for slope in slopes]
             boxes = [cells.get(name, Var(name)) for name in names]
             for side, entries in (("centre_lo", lows), ("centre_hi", highs)):
-                centre = {
-                    name: Op(side, (g, z))
-                    for name, g, z in zip(names, gradient, boxes, strict=True)
-                }
+                centre: dict = {}
+                terms = []
+                for name, slope, g, z in zip(names, slopes, gradient, boxes, strict=True):
+                    if mixed and centre:
+                        g = _within(slope, {**cells, **centre})
+                    centre[name] = Op(side, (g, z))
+                    terms.append(Op("mul", (g, Op("sub", (z, centre[name])))))
                 form = _within(body, {**cells, **centre})
-                for name, g, z in zip(names, gradient, boxes, strict=True):
-                    form = Op("add", (form, Op("mul", (g, Op("sub", (z, centre[name]))))))
+                for term in terms:
+                    form = Op("add", (form, term))
                 entries.append(Op("intersect", (whole, form)))
         return Candidates(tuple(lows)), Candidates(tuple(highs))
 

@@ -224,18 +224,25 @@ def balanced(op: str, nodes: list) -> object:
     return level[0]
 
 
-def uses_optimize(node: object) -> bool:
-    """Whether a node needs the run-time branch-and-bound (not compilable)."""
+def uses_optimize(node: object, seen: set | None = None) -> bool:
+    """Whether a node needs the run-time branch-and-bound (not compilable).
+
+    Each shared node is walked once (the IR is a DAG).
+    """
+    seen = set() if seen is None else seen
+    if node in seen:
+        return False
+    seen.add(node)
     if isinstance(node, Optimize):
         return True
     if isinstance(node, Op):
-        return any(uses_optimize(arg) for arg in node.args)
+        return any(uses_optimize(arg, seen) for arg in node.args)
     if isinstance(node, Pair):
-        return uses_optimize(node.lo) or uses_optimize(node.hi)
+        return uses_optimize(node.lo, seen) or uses_optimize(node.hi, seen)
     if isinstance(node, Candidates):
-        return any(uses_optimize(entry) for entry in node.entries)
+        return any(uses_optimize(entry, seen) for entry in node.entries)
     if isinstance(node, Cases):
-        return any(uses_optimize(part) for part in _parts(node))
+        return any(uses_optimize(part, seen) for part in _parts(node))
     return False
 
 

@@ -251,16 +251,25 @@ class _Block:
         return "(-iv.inf)", f"{name}_hi"
 
 
-def _floats(node: object) -> list:
-    """The composite floating-point expressions of a node, in traversal order."""
+def _floats(node: object, seen: set | None = None) -> list:
+    """The composite floating-point expressions of a node, in traversal order.
+
+    A node met again is not walked again (the IR is a DAG: a centered form's
+    centres share their slopes), which leaves the order of first occurrences
+    unchanged.
+    """
+    seen = set() if seen is None else seen
+    if node in seen:
+        return []
+    seen.add(node)
     if isinstance(node, Float):
         return [] if node.expr.is_Atom else [node.expr]
     if isinstance(node, Op):
-        return [e for arg in node.args for e in _floats(arg)]
+        return [e for arg in node.args for e in _floats(arg, seen)]
     if isinstance(node, Pair):
-        return _floats(node.lo) + _floats(node.hi)
+        return _floats(node.lo, seen) + _floats(node.hi, seen)
     if isinstance(node, Candidates):
-        return [e for entry in node.entries for e in _floats(entry)]
+        return [e for entry in node.entries for e in _floats(entry, seen)]
     return []
 
 
