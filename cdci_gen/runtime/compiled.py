@@ -10,7 +10,7 @@ whose C code (CasADi's CodeGenerator) is compiled with a small driver of
 ours, :data:`DRIVER`, by the system compiler into a shared library called
 through ctypes. The driver holds the table range queries (the same two-level
 sparse tables as :mod:`cdci_gen.runtime.tables`, with the same floating-point
-operations) and the Dormand-Prince 8(5,3) loop of :mod:`cdci_gen.runtime.integrate`
+operations) and the embedded Runge-Kutta loop of :mod:`cdci_gen.runtime.integrate`
 (same coefficients, controller and failure handling), so one ``propagate``
 is one C call.
 
@@ -65,19 +65,20 @@ def _c_list(values: tuple[float, ...]) -> str:
     return "{" + ", ".join(repr(float(v)) for v in values) + "}" if values else "{0.0}"
 
 
-def _driver_source() -> str:
+def _driver_source(tableau: rk.Tableau) -> str:
     a_rows = "\n".join(
-        f"static const double RK_A{s}[] = {_c_list(row)};" for s, row in enumerate(rk.A)
+        f"static const double RK_A{s}[] = {_c_list(row)};" for s, row in enumerate(tableau.A)
     )
-    a_table = ", ".join(f"RK_A{s}" for s in range(len(rk.A)))
+    a_table = ", ".join(f"RK_A{s}" for s in range(len(tableau.A)))
     return (
         DRIVER.replace("@A_ROWS@", a_rows)
         .replace("@A_TABLE@", a_table)
-        .replace("@B@", _c_list(rk.B))
-        .replace("@E5@", _c_list(rk.E5))
-        .replace("@E3@", _c_list(rk.E3))
-        .replace("@STAGES@", str(rk.STAGES))
-        .replace("@EXPONENT@", repr(1.0 / (rk.ORDER + 1)))
+        .replace("@B@", _c_list(tableau.B))
+        .replace("@E5@", _c_list(tableau.E))
+        .replace("@E3@", _c_list(tableau.E3 or ()))
+        .replace("@COMBINED@", str(int(tableau.E3 is not None)))
+        .replace("@STAGES@", str(tableau.stages))
+        .replace("@EXPONENT@", repr(1.0 / (tableau.order + 1)))
         .replace("@SAFETY@", repr(rk.SAFETY))
         .replace("@MIN_FACTOR@", repr(rk.MIN_FACTOR))
         .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
@@ -186,7 +187,7 @@ static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? 
 """
 
 DRIVER = FMIN_FMAX + r"""
-/* cdci-gen propagate driver: table range queries and Dormand-Prince 8(5,3).
+/* cdci-gen propagate driver: table range queries and an embedded Runge-Kutta pair.
    Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
 #include <string.h>
 
@@ -211,6 +212,7 @@ static const double* RK_A[] = {@A_TABLE@};
 static const double RK_B[] = @B@;
 static const double RK_E5[] = @E5@;
 static const double RK_E3[] = @E3@;
+#define COMBINED_ESTIMATE @COMBINED@
 #define STAGES @STAGES@
 #define EXPONENT @EXPONENT@
 
@@ -453,12 +455,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       continue;
     }
     evaluations += STAGES;
-    /* as integrate.local_error: e5^2 / hypot(e5, e3 / 10) per component */
+    /* as integrate.local_error: |e5|, or e5^2 / hypot(e5, e3 / 10), per component */
     for (i = 0; i < D; ++i) {
       double acc5 = 0.0, acc3 = 0.0;
       for (r = 0; r <= STAGES; ++r) acc5 += RK_E5[r] * k[r][i];
+      double e5 = h * acc5;
+      if (!COMBINED_ESTIMATE) { err[i] = fabs(e5); continue; }
       for (r = 0; r <= STAGES; ++r) acc3 += RK_E3[r] * k[r][i];
-      double e5 = h * acc5, e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
+      double e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
       err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
@@ -1202,7 +1206,7 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
         _say_no_compiler()
         return None
     n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
-    driver = _driver_source()
+    driver = _driver_source(rk.tableau_for(module.TABLES))
     key = hashlib.sha256()
     kernels = Path(interval_ops.__file__).read_bytes()  # CasadiOps shapes the Function
     from cdci_gen.runtime import tape as recorder  # shapes a recorded tape

@@ -1,24 +1,34 @@
-"""The embedded Runge-Kutta integrator of the bound dynamics (Python path).
+"""The embedded Runge-Kutta integrators of the bound dynamics (Python path).
 
-Dormand and Prince's explicit 8th-order method with its 5th- and 3rd-order
-error estimators (DOP853: Hairer, Norsett & Wanner, *Solving Ordinary
-Differential Equations I*, II.10), 12 stages and a first-same-as-last
-evaluation, a max-norm error control and a standard step-size controller;
-the compiled path (:mod:`cdci_gen.runtime.compiled`) runs the same
-algorithm, with the same coefficients and decisions, in C.
+Two explicit embedded pairs with a first-same-as-last stage, a max-norm
+error control and a standard step-size controller; the compiled path
+(:mod:`cdci_gen.runtime.compiled`) runs the same algorithm, with the same
+coefficients and decisions, in C:
 
-Why an 8th-order method: the tolerances must be tight (below), and there
-a high order takes far fewer evaluations of the bounds, which are the cost
-of a propagate: over a second of the trailer chain at rtol 1e-11, 122
-against Dormand-Prince 5(4)'s 320 (10 steps against 53), and it agrees
-better with the tight reference (the railway case crossing breakpoints:
-1.4e-10 relative against 6.1e-10; the vessel: 1.7e-11 against 2.9e-10).
+- :data:`DORMAND_PRINCE_853`, Dormand and Prince's 8th-order method with
+  its 5th- and 3rd-order error estimators (DOP853: Hairer, Norsett &
+  Wanner, *Solving Ordinary Differential Equations I*, II.10), 12 stages;
+- :data:`DORMAND_PRINCE_54`, Dormand and Prince's RK5(4)7M, 6 stages.
+
+Which one a model integrates with is :func:`tableau_for`'s choice, by the
+smoothness of its bound dynamics. Where they are smooth and the tolerances
+tight (below), the high order takes far fewer evaluations of the bounds,
+which are the cost of a propagate: over a second of the trailer chain at
+rtol 1e-11, 122 against 320 (10 steps against 53), and it agrees better
+with the tight reference (the vessel: 1.7e-11 relative against 2.9e-10).
+A model with tables has bound dynamics that are piecewise linear in time
+between the tables' breakpoints, kinked at each: there a method's order
+buys nothing past the next kink, steps are short (between readings, a
+fraction of a second), and the 8th-order method's 12 stages cost twice
+the 5(4) pair's 6 for the same steps (the railway in lockstep: 67.7
+evaluations per 0.5-s span against 35.8).
 
 What is and is not guaranteed
     The local error estimate of every accepted step is below ``atol + rtol *
     max(|y|, |y_new|)`` per component (max norm). The estimate of a
-    component is Hairer's combination of the two embedded estimates,
-    ``e5**2 / hypot(e5, e3 / 10)`` (at most ``|e5|``), taken per component.
+    component is, for the 8th-order method, Hairer's combination of its two
+    embedded estimates, ``e5**2 / hypot(e5, e3 / 10)`` (at most ``|e5|``);
+    for the 5(4) pair, the difference of its 5th- and 4th-order solutions.
     That is an estimate, not a proof: the global error is not rigorously
     bounded (this is not a validated integrator). As a hedge the result is
     reported with a margin, the sum over accepted steps of the absolute
@@ -27,7 +37,8 @@ What is and is not guaranteed
     with a tight reference solution (scipy's ``solve_ivp``, DOP853 at rtol
     1e-12/1e-14) to 1e-8 relative over a second of the railway, including a
     box crossing a dozen table breakpoints (kinks where a min or max
-    switches branch), and of the vessel (tests/test_propagate.py). Kinks are
+    switches branch), and of the vessel (tests/test_propagate.py), with
+    either method. Kinks are
     the weak spot: the embedded estimate of a step that straddles one can
     understate its error, which is why the defaults are tight (with
     Dormand-Prince 5(4) at rtol 1e-10, atol 1e-12 the same railway case was
@@ -53,7 +64,7 @@ from cdci_gen.errors import CdciError, DivergenceError
 # scipy's DOP853 has them): matrix A and weights B of the 8th-order solution
 # over the 12 stages; E5 and E3, the 5th- and 3rd-order error weights over
 # the 12 stages and the first-same-as-last one (13).
-A = (
+_A853 = (
     (),
     (
         0.05260015195876773,
@@ -95,24 +106,72 @@ A = (
         0.6433927460157636,
     ),
 )
-B = (
+_B853 = (
     0.054293734116568765, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
     -5.801203960010585, 0.3111643669578199, -0.1521609496625161, 0.20136540080403034,
     0.04471061572777259,
 )
-E5 = (
+_E5_853 = (
     0.01312004499419488, 0.0, 0.0, 0.0, 0.0, -1.2251564463762044, -0.4957589496572502,
     1.6643771824549864, -0.35032884874997366, 0.3341791187130175, 0.08192320648511571,
     -0.022355307863886294, 0.0,
 )
-E3 = (
+_E3_853 = (
     -0.18980075407240762, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
     -5.801203960010585, -0.4226823213237919, -0.1521609496625161, 0.20136540080403034,
     0.02265179219836082, 0.0,
 )
-STAGES = len(B)
-# The order of the error estimate: the step-size exponent is 1 / (ORDER + 1).
-ORDER = 7
+@dataclass(frozen=True)
+class Tableau:
+    """An explicit embedded Runge-Kutta pair with a first-same-as-last stage.
+
+    ``A`` and ``B`` over the ``stages``; ``E`` the weights of the error
+    estimate over the stages and the first-same-as-last one; ``E3`` a second
+    estimate's (Hairer's combined estimate with ``E``), or None; the step
+    size scales as the estimate's ``order + 1``-th root.
+    """
+
+    name: str
+    A: tuple[tuple[float, ...], ...]
+    B: tuple[float, ...]
+    E: tuple[float, ...]
+    E3: tuple[float, ...] | None
+    order: int
+
+    @property
+    def stages(self) -> int:
+        return len(self.B)
+
+
+DORMAND_PRINCE_853 = Tableau("Dormand-Prince 8(5,3)", _A853, _B853, _E5_853, _E3_853, 7)
+
+# Dormand & Prince (1980), RK5(4)7M: matrix A and weights B of the 5th-order
+# solution, E = (5th - 4th order weights) over the 7 stages.
+DORMAND_PRINCE_54 = Tableau(
+    "Dormand-Prince 5(4)",
+    (
+        (),
+        (1 / 5,),
+        (3 / 40, 9 / 40),
+        (44 / 45, -56 / 15, 32 / 9),
+        (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+        (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+    ),
+    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+    (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40),
+    None,
+    4,
+)
+
+
+def tableau_for(tables: object) -> Tableau:
+    """The pair a model integrates with: 5(4) if it has ``tables``, else 8(5,3).
+
+    See the module docstring: tables kink the bound dynamics at every
+    breakpoint, where the 8th-order method's extra stages buy nothing.
+    """
+    return DORMAND_PRINCE_54 if tables else DORMAND_PRINCE_853
+
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2
@@ -146,6 +205,7 @@ def initial_step(
     span: float,
     rtol: float,
     atol: float,
+    order: int,
 ) -> float:
     """Hairer, Norsett & Wanner's starting step (Solving ODEs I, II.4), max norm."""
     scale = atol + rtol * np.abs(y0)
@@ -161,16 +221,17 @@ def initial_step(
     if max(d1, d2) <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** (1 / (ORDER + 1))
+        h1 = (0.01 / max(d1, d2)) ** (1 / (order + 1))
     return min(100 * h0, h1, span)
 
 
-def dop853(
+def integrate(
     rhs: Callable[[np.ndarray], np.ndarray],
     t0: float,
     t1: float,
     y0: np.ndarray,
     *,
+    tableau: Tableau = DORMAND_PRINCE_853,
     rtol: float = 1e-11,
     atol: float = 1e-13,
     max_steps: int = 100_000,
@@ -186,6 +247,8 @@ def dop853(
         Start and end times (s), ``t1 >= t0``.
     y0 : ndarray, shape (d,)
         Initial state.
+    tableau : Tableau
+        The embedded pair (:func:`tableau_for` picks a model's).
     rtol, atol : float
         Relative and absolute tolerances of the local error (max norm).
     max_steps : int
@@ -217,13 +280,14 @@ def dop853(
         raise DivergenceError(f"the bounds are not finite at t = {t0!r}: {y.tolist()}")
     f = _finite(rhs(y), t0)
     evaluations = 1
-    h = initial_step(rhs, y, f, span, rtol, atol)
+    h = initial_step(rhs, y, f, span, rtol, atol, tableau.order)
+    stages, exponent = tableau.stages, 1 / (tableau.order + 1)
     evaluations += 1
     t = t0
     accepted = rejected = 0
     min_step = MIN_STEP_FRACTION * span
     after_reject = False
-    k = np.empty((STAGES + 1, y.size))
+    k = np.empty((stages + 1, y.size))
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
     while t < t1:
         if accepted + rejected >= max_steps:
@@ -235,12 +299,12 @@ def dop853(
             h = t1 - t
         k[0] = f
         try:
-            for s in range(1, STAGES):
-                k[s] = _stage(rhs, y + h * _combine(A[s], k), t)
-            y_new = y + h * _combine(B, k)
-            k[STAGES] = _stage(rhs, y_new, t)
+            for s in range(1, stages):
+                k[s] = _stage(rhs, y + h * _combine(tableau.A[s], k), t)
+            y_new = y + h * _combine(tableau.B, k)
+            k[stages] = _stage(rhs, y_new, t)
         except CdciError as err:
-            evaluations += STAGES + 1
+            evaluations += stages + 1
             stage_error = err
             if h <= min_step:
                 raise
@@ -248,15 +312,15 @@ def dop853(
             h *= FAIL_FACTOR
             after_reject = True
             continue
-        evaluations += STAGES
-        err = local_error(h, k)
+        evaluations += stages
+        err = local_error(tableau, h, k)
         norm = error_norm(err, y, y_new, rtol, atol)
         if norm <= 1.0:
             t = t1 if last else t + h
-            y, f = y_new, k[STAGES].copy()
+            y, f = y_new, k[stages].copy()
             margin += np.abs(err)
             accepted += 1
-            factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** (-1 / (ORDER + 1))
+            factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** -exponent
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
             if after_reject:
                 factor = min(1.0, factor)
@@ -266,7 +330,7 @@ def dop853(
             h *= factor
         else:
             rejected += 1
-            h *= max(MIN_FACTOR, SAFETY * norm ** (-1 / (ORDER + 1)))
+            h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
             after_reject = True
         if t < t1 and h < min_step:
             # Driven to a negligible step: by stages that fail (report why) or by
@@ -282,15 +346,17 @@ def _underflow(min_step: float, t: float) -> DivergenceError:
     )
 
 
-def local_error(h: float, k: np.ndarray) -> np.ndarray:
-    """The local error estimate per component of a step of size h with stages k.
+def local_error(tableau: Tableau, h: float, k: np.ndarray) -> np.ndarray:
+    """The local error estimate per component (>= 0) of a step of size h with stages k.
 
-    ``e5**2 / hypot(e5, e3 / 10)`` of the 5th- and 3rd-order estimates
-    ``e5 = h E5.k``, ``e3 = h E3.k`` (0 where both are 0), as
+    ``|h E.k|``; with a second estimate, ``e5**2 / hypot(e5, e3 / 10)`` of
+    ``e5 = h E.k`` and ``e3 = h E3.k`` (0 where both are 0), as
     ``|e5| (|e5| / hypot(...))`` so that no square overflows.
     """
-    e5 = h * _combine(E5, k)
-    e3 = h * _combine(E3, k)
+    e5 = h * _combine(tableau.E, k)
+    if tableau.E3 is None:
+        return np.abs(e5)
+    e3 = h * _combine(tableau.E3, k)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.hypot(e5, 0.1 * e3)
         return np.where(scale > 0.0, np.abs(e5) * (np.abs(e5) / scale), 0.0)

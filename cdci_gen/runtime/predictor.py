@@ -4,7 +4,7 @@ A generated module (``generated/<name>.py``, contract in
 docs/architecture.md) defines the Müller bound dynamics ``bounds``; a
 :class:`Predictor` evaluates it on batches of boxes (``bounds_rhs``, numpy
 backend) and integrates it (``propagate``: one C call on the compiled path,
-the same Dormand-Prince 8(5,3) loop in Python otherwise); ``derived`` inverts a
+the same Runge-Kutta loop in Python otherwise); ``derived`` inverts a
 derived reading (one C call for an unbatched box on the compiled path).
 """
 
@@ -28,7 +28,7 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.runtime import compiled as cpath
-from cdci_gen.runtime.integrate import dop853
+from cdci_gen.runtime.integrate import integrate, tableau_for
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
 
@@ -136,6 +136,8 @@ class Predictor:
         self.inputs = tuple(module.INPUTS)
         self.parameters = tuple(module.PARAMETERS)
         self.tables = tuple(module.TABLES)
+        #: The embedded Runge-Kutta pair ``propagate`` uses (``integrate.tableau_for``).
+        self.tableau = tableau_for(module.TABLES)
         self._table_args = [tuple(module.TABLES[name]) for name in self.tables]
         sizes = (len(self.states), len(self.inputs), len(self.parameters))
         self._shapes = [(k,) for k in sizes for _ in range(2)]
@@ -444,8 +446,9 @@ class Predictor:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the bound dynamics from t0 to t1, inputs held constant.
 
-        The 2n bound equations are integrated with Dormand-Prince 8(5,3)
-        (see :mod:`cdci_gen.runtime.integrate`); each evaluation clips the
+        The 2n bound equations are integrated with the embedded pair
+        :attr:`tableau`, Dormand-Prince 8(5,3), or 5(4) for a model with
+        tables (see :mod:`cdci_gen.runtime.integrate`); each evaluation clips the
         box to the declared state domain (the true state lies in it, so the
         clipped box still holds it on every face the truth touches), and the
         result is clipped to the domain too.
@@ -558,7 +561,9 @@ class Predictor:
             return np.concatenate([dlo, dhi])
 
         y0 = np.concatenate([arrays[0], arrays[1]])
-        y, margin, _ = dop853(rhs, t0, t1, y0, rtol=rtol, atol=atol, max_steps=max_steps)
+        y, margin, _ = integrate(
+            rhs, t0, t1, y0, tableau=self.tableau, rtol=rtol, atol=atol, max_steps=max_steps
+        )
         lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
         hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
         return lo, hi
