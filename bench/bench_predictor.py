@@ -1,9 +1,27 @@
-"""Benchmark: generation, bounds_rhs, propagate and the vessel's tightness table.
+"""Benchmark: every built-in model's predictor, and the railway's and vessel's figures.
 
-Prints, each with its target and a baseline measured in the same run:
+Prints, each beside a baseline measured in the same run:
 
-1. generation time per model (``cdci_gen.generate`` into a temporary
-   directory, then the compile step of the C path in a fresh cache);
+1. for every built-in model (``cdci-gen models``; ``--models a,b`` for some),
+   one table: today's generator ("after") beside the generator before
+   issue 9 ("before": ``--methods monotone,extension,analytic,optimize,
+   enclosure``, the method order without piecewise and centered):
+   generation time (CPU and wall, in a child process stopped after
+   ``--gen-timeout`` s: the before-generator does not return on the
+   multi-body car); the C build in a fresh cache (CPU including the
+   compilers', and wall); the bounds' instruction count and whether they run
+   as straight-line C or as an interpreted tape (above
+   ``runtime.compiled.TAPE_THRESHOLD``); ``bounds_rhs`` (numpy path) on 10^5
+   random boxes (bench/model_boxes.py; in calls of 25 000 boxes, scaled from
+   fewer boxes where 10^5 would pass the budget, and said so); the C
+   bounds' cost per evaluation (inside ``propagate``: there is no batched
+   compiled ``bounds_rhs``); ``propagate`` per simulated second from the
+   model's representative box, compiled and on the Python path, and from
+   standstill for the car models (spans of 1 ms to 1 s tried in turn within
+   ``--budget`` / ``--py-budget`` s of CPU; a run stopped by its budget
+   prints "> X (stopped ...)"); face-range looseness median / p95 per bound
+   (bench/looseness.py) with the sampled violations (must be 0); then a
+   summary table;
 2. ``bounds_rhs`` of the railway on 10^5 boxes in one batched call (target
    under 50 ms), against a plain numpy evaluation of the model's rates at
    10^5 points;
@@ -20,18 +38,41 @@ Prints, each with its target and a baseline measured in the same run:
    then, separately, the vessel generated without analytic candidates (its
    x and y rates from the certified branch-and-bound) on the first 100 boxes.
 
-Run: ``.venv/bin/python bench/bench_predictor.py [--repeat N]``
+Times are CPU seconds (wall times on a shared machine include waiting for a
+core); the load average is printed at the start and the end.
+
+Run: ``python bench/bench_predictor.py [--models a,b] [--quick] [--sections 1,2,3,4]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import resource
+import signal
+import subprocess
+import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from looseness import (  # noqa: E402
+    LOOSENESS_TARGET,
+    REFINED,
+    SAMPLES,
+    looseness,
+    print_looseness,
+    worst_p95,
+)
+from model_boxes import CASES  # noqa: E402
+
+from cdci_gen.errors import CdciError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 N_BOXES = 100_000
@@ -63,25 +104,388 @@ def per_call(repeat: int, calls: int, job) -> float:
     return best(repeat, many) / calls
 
 
-def generation() -> None:
-    from cdci_gen import generate, load_predictor
+# ---------------------------------------------------------------------------
+# 1. the per-model table: every built-in model, today's generator beside the
+#    generator before issue 9, measured in this run
+# ---------------------------------------------------------------------------
+
+#: The generator before issue 9: the method order without piecewise and centered.
+BEFORE = ("monotone", "extension", "analytic", "optimize", "enclosure")
+VARIANTS = {"after": None, "before": BEFORE}
+#: Per-model looseness sampling (samples per face, L-BFGS-B refinements): the
+#: multibody car's 29 rates of ~1500 operations are costly to sample and refine.
+LOOSE_SAMPLING = {"multibody_car": (1000, 0)}
+CHUNK = 25_000  # boxes per bounds_rhs call (bounded memory: 1300 arrays a call)
+SPANS = (0.001, 0.01, 0.1, 1.0)  # simulated seconds tried in turn, within the budget
+
+
+@dataclass
+class Figures:
+    """One variant's figures (strings ready to print, numbers for the summary)."""
+
+    cells: dict[str, str] = field(default_factory=dict)
+    numbers: dict[str, float] = field(default_factory=dict)
+    looseness: dict | None = None
+    violations: int | None = None
+    python: object = None
+
+
+def _cpu_all() -> float:
+    """CPU seconds of this process and its waited-for children (compilers)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
+
+
+def generate_child(name: str, methods: str, out: str) -> None:
+    """(In a child process) generate a built-in model, print CPU and wall seconds as JSON."""
+    from cdci_gen import generate
+    from cdci_gen.builtin import model_file
     from cdci_gen.model.loading import load_model_file
 
-    print("1. generation (generate + compile of the C path in a fresh cache)")
-    print(f"   {'model':8s} {'generate':>10s} {'compile':>10s} {'total':>10s} {'target':>8s}")
-    with tempfile.TemporaryDirectory() as tmp:
-        os.environ["CDCI_GEN_CACHE"] = str(Path(tmp) / "cache")
-        for name, target in TARGETS.items():
-            model = load_model_file(ROOT / "models" / f"{name}.py")["model"]
-            start = time.perf_counter()
-            path = generate(model, out_dir=tmp, model_path=f"models/{name}.py")
-            gen = time.perf_counter() - start
-            start = time.perf_counter()
-            compiled = load_predictor(path).compiled
-            comp = time.perf_counter() - start
-            note = "" if compiled else " (no compiler: Python path)"
-            print(f"   {name:8s} {gen:9.2f}s {comp:9.2f}s {gen + comp:9.2f}s {target:7.1f}s{note}")
-        del os.environ["CDCI_GEN_CACHE"]
+    model = load_model_file(model_file(name))["model"]
+    chosen = tuple(methods.split(",")) if methods else None
+    cpu, wall = time.process_time(), time.perf_counter()
+    path = generate(model, out, methods=chosen, model_path=f"models/{name}.py")
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    print(json.dumps({"cpu": cpu, "wall": wall, "path": str(path)}))
+
+
+def generate_timed(name: str, methods, out: Path, timeout: float) -> tuple[Path | None, str, dict]:
+    """Generate in a child process stopped after ``timeout`` s: (path or None, cell, numbers)."""
+    command = [
+        sys.executable,
+        __file__,
+        "--generate-child",
+        name,
+        "--child-methods",
+        ",".join(methods or ()),
+        "--child-out",
+        str(out),
+    ]
+    start, children = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    child = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, text=True
+    )
+    try:
+        stdout, stderr = child.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, signal.SIGKILL)
+        child.communicate()
+        wall = time.perf_counter() - start
+        used = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = used.ru_utime + used.ru_stime - children.ru_utime - children.ru_stime
+        return None, f"> {cpu:.0f} / > {wall:.0f} (stopped)", {"gen_stopped": wall}
+    if child.returncode != 0:
+        last = (stderr.strip().splitlines() or ["?"])[-1]
+        return None, f"failed: {last[:60]}", {}
+    result = json.loads(stdout.strip().splitlines()[-1])
+    cell = f"{result['cpu']:.2f} / {result['wall']:.2f}"
+    return Path(result["path"]), cell, {"gen_cpu": result["cpu"]}
+
+
+def build_timed(path: Path, cache: Path) -> tuple[object, str, dict]:
+    """Load and compile in a fresh cache: (predictor, cell, numbers)."""
+    from cdci_gen import load_predictor
+
+    os.environ["CDCI_GEN_CACHE"] = str(cache)
+    pred = load_predictor(path)
+    cpu, wall = _cpu_all(), time.perf_counter()
+    compiled = pred.compiled
+    cpu, wall = _cpu_all() - cpu, time.perf_counter() - wall
+    if not compiled:
+        return pred, "not compilable (COMPILABLE = False)", {}
+    return pred, f"{cpu:.1f} / {wall:.1f}", {"build_cpu": cpu}
+
+
+def instructions(pred) -> str:
+    """The bounds' instruction count and how they run (straight-line C or tape)."""
+    from cdci_gen.runtime import compiled as cpath
+    from cdci_gen.runtime.tape import record_bounds
+
+    recorded = record_bounds(pred._module)
+    count = (
+        recorded[0].shape[0]
+        if recorded is not None
+        else (cpath.bounds_function(pred._module).n_instructions())
+    )
+    how = "tape (interpreted)" if count > cpath.TAPE_THRESHOLD else "straight-line C"
+    return f"{count} ({how})"
+
+
+def bounds_timed(pred, boxes_fn, n: int, tables, budget: float) -> tuple[str, float]:
+    """CPU of the numpy ``bounds_rhs`` on n boxes (in calls of CHUNK boxes): batches of
+    100, 1000, ... boxes in turn, scaled to n from the last one when the next would
+    take more than ``budget`` s. Returns (cell, ms for n boxes)."""
+    rng = np.random.default_rng(1)
+    done, cpu = 0, 0.0
+    while done < n:
+        count = min(n, max(100, 10 * done))
+        if done and cpu * count / done > budget:
+            break
+        boxes = boxes_fn(rng, count)
+        cpu = time.process_time()
+        for a in range(0, count, CHUNK):
+            pred.bounds_rhs(*(part[a : a + CHUNK] for part in boxes), tables)
+        cpu, done = time.process_time() - cpu, count
+    if done == n:
+        return f"{cpu * 1e3:.1f}", cpu * 1e3
+    scaled = cpu * n / done
+    return f"~{scaled * 1e3:.3g} (scaled from {done} boxes: {cpu:.1f} s)", scaled * 1e3
+
+
+class _OutOfTime(Exception):  # noqa: N818 (a signal, not an error)
+    pass
+
+
+def _alarm(_signum, _frame):
+    raise _OutOfTime
+
+
+def _c_run(pred, t1: float, box, tables, max_steps: int):
+    """One compiled propagate: (code, CPU s, steps, evaluations, t at failure)."""
+    from cdci_gen.runtime import compiled as cpath
+
+    propagator = pred._propagator()
+    address = pred._c_tables_address(pred._prepare_tables(tables))
+    cpu = time.process_time()
+    code, _ = propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps)
+    cpu = time.process_time() - cpu
+    info, _ = propagator.failure()
+    return code == cpath.CODE_OK, code, cpu, info[0] + info[1], info[2], info[3]
+
+
+def propagate_compiled(pred, box, tables, budget: float) -> tuple[str, float | None, str]:
+    """CPU per simulated second of the compiled ``propagate`` (spans grown within the
+    budget, steps capped): (cell, ms per simulated s, C microseconds per evaluation)."""
+    from cdci_gen.runtime import compiled as cpath
+
+    last, steps_cap, per_step = None, 100_000, None
+    for span in SPANS:
+        if per_step is not None:
+            steps_cap = max(100, int(budget / per_step))
+        ok, code, cpu, steps, evals, t_fail = _c_run(pred, span, box, tables, steps_cap)
+        per_step = max(cpu, 1e-6) / max(steps, 1)
+        if not ok:
+            what = "its steps" if code == cpath.CODE_STEPS else f"code {code}"
+            return (
+                f"> {cpu / span * 1e3:.0f} (stopped at t = {t_fail:.3g} of {span:g} s: "
+                f"{what} after {int(steps)} steps)",
+                None,
+                "",
+            )
+        last = (span, cpu, evals)
+        if cpu * 10 > budget:
+            break
+    span, cpu, evals = last
+    if span == 1.0 and cpu < 0.05:  # fast: best of several runs
+        cpu = min(_c_run(pred, span, box, tables, 100_000)[2] for _ in range(5))
+    note = "" if span == 1.0 else f" (over {span:g} s)"
+    return f"{cpu / span * 1e3:.3f}{note}", cpu / span * 1e3, f"{cpu / evals * 1e6:.1f}"
+
+
+def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | None]:
+    """CPU per simulated second of the Python path's ``propagate`` (spans grown
+    within the budget, stopped by a CPU-time alarm)."""
+    last = None
+    previous = signal.signal(signal.SIGPROF, _alarm)
+    try:
+        for span in SPANS:
+            signal.setitimer(signal.ITIMER_PROF, budget)
+            cpu = time.process_time()
+            try:
+                pred.propagate(0.0, span, *box, tables)
+            except _OutOfTime:
+                cpu = time.process_time() - cpu
+                if last is None:
+                    return f"> {cpu / span * 1e3:.0f} (stopped: {cpu:.0f} s CPU, {span:g} s)", None
+                break
+            except CdciError as err:
+                return f"failed over {span:g} s: {type(err).__name__}: {str(err)[:50]}", None
+            finally:
+                signal.setitimer(signal.ITIMER_PROF, 0)
+            last = (span, time.process_time() - cpu)
+            if last[1] * 10 > budget:
+                break
+    finally:
+        signal.signal(signal.SIGPROF, previous)
+    span, cpu = last
+    note = "" if span == 1.0 else f" (over {span:g} s)"
+    return f"{cpu / span * 1e3:.1f}{note}", cpu / span * 1e3
+
+
+def measure(name: str, variant: str, methods, options, folder: Path) -> Figures:
+    """Every figure but the looseness of one model generated one way."""
+    from cdci_gen import load_predictor
+    from cdci_gen.builtin import predictor_file
+
+    case = CASES[name]
+    figures = Figures()
+    cells = figures.cells
+    timeout = options.gen_timeout if variant == "after" else options.before_timeout
+    path, cells["generation"], numbers = generate_timed(name, methods, folder / variant, timeout)
+    figures.numbers.update(numbers)
+    if path is None:
+        return figures
+    if variant == "after":
+        same = path.read_bytes() == predictor_file(name).read_bytes()
+        cells["generation"] += " (= committed)" if same else " (DIFFERS from committed)"
+        if name in TARGETS:
+            cells["generation"] += f" target {TARGETS[name]:g} s"
+    pred, cells["build"], numbers = build_timed(path, folder / f"cache-{variant}")
+    figures.numbers.update(numbers)
+    compiled = "build_cpu" in numbers
+    if compiled:
+        cells["instructions"] = instructions(pred)
+    tables = case.tables() if case.tables else None
+    cells["bounds_rhs"], figures.numbers["bounds_ms"] = bounds_timed(
+        pred, case.boxes, options.boxes, tables, options.budget
+    )
+    figures.python = load_predictor(path, compile=False)
+    for label, box in (("", case.box), (" rest", case.standstill)):
+        if box is None:
+            continue
+        if compiled:
+            cell, ms, per_eval = propagate_compiled(pred, box, tables, options.budget)
+            cells["prop C" + label] = cell
+            if ms is not None:
+                figures.numbers["prop_c" + label] = ms
+            if label == "" and per_eval:
+                cells["C eval"] = per_eval
+        cell, _ = propagate_python(figures.python, box, tables, options.py_budget)
+        cells["prop py" + label] = cell
+    return figures
+
+
+def looseness_of(name: str, figures: dict, options) -> None:
+    """Looseness of every variant that generated, on the same boxes and face samples."""
+    from cdci_gen.builtin import model_file
+    from cdci_gen.model.loading import load_model_file
+
+    case = CASES[name]
+    preds = {v: f.python for v, f in figures.items() if f.python is not None}
+    if not preds:
+        return
+    model = load_model_file(model_file(name))["model"]
+    samples, refined = LOOSE_SAMPLING.get(name, (SAMPLES, REFINED))
+    rng = np.random.default_rng(9)
+    cpu = time.process_time()
+    result, violations = looseness(
+        model,
+        preds,
+        case.boxes(rng, options.loose_boxes),
+        rng,
+        tables=case.tables() if case.tables else None,
+        functions=case.functions() if case.functions else None,
+        samples=samples,
+        refined=refined,
+    )
+    cpu = time.process_time() - cpu
+    worst = worst_p95(result)
+    for variant in preds:
+        f = figures[variant]
+        f.looseness, f.violations = result[variant], violations[variant]
+        f.numbers["worst_p95"] = worst[variant]
+        f.cells["looseness"] = f"worst p95 {worst[variant]:.3g}, violations {violations[variant]}"
+    print_looseness(
+        f"looseness per bound, {options.loose_boxes} boxes, {samples} + {samples} samples "
+        f"and {refined} L-BFGS-B refinement(s) a face end ({cpu:.0f} s CPU)",
+        result,
+        violations,
+        target=LOOSENESS_TARGET if name == "single_track" else None,
+    )
+
+
+ROWS = (
+    ("generation", "generation CPU / wall (s)"),
+    ("build", "C build, fresh cache: CPU incl. cc / wall (s)"),
+    ("instructions", "bounds instructions (how they run)"),
+    ("bounds_rhs", "bounds_rhs, numpy, {boxes} boxes: CPU (ms)"),
+    ("C eval", "bounds in C, per evaluation (us, in propagate)"),
+    ("prop C", "propagate, compiled: CPU ms per simulated s"),
+    ("prop py", "propagate, Python path: CPU ms per simulated s"),
+    ("prop C rest", "  from standstill, compiled"),
+    ("prop py rest", "  from standstill, Python path"),
+    ("looseness", "face-range looseness (table below)"),
+)
+
+
+def model_header(name: str) -> str:
+    from cdci_gen.analysis.budget import ops
+    from cdci_gen.builtin import model_file
+    from cdci_gen.model.loading import load_model_file
+
+    model = load_model_file(model_file(name))["model"]
+    total = sum(ops(f) for f in model.rhs)
+    return (
+        f"{name}: {len(model.states)} states, {len(model.inputs)} inputs, "
+        f"{len(model.parameters)} parameters, {total} operations in its rates"
+    )
+
+
+def per_model(options) -> dict:
+    """Section 1: the per-model table, today's generator beside the one before issue 9."""
+    results = {}
+    width = 48
+    print("1. every built-in model: today's generator ('after') beside the generator before")
+    print(f"   issue 9 ('before': --methods {','.join(BEFORE)}), measured in this run;")
+    print("   CPU seconds (time.process_time; builds include the compilers' CPU); budgets:")
+    print(
+        f"   generation {options.gen_timeout:g} s wall ({options.before_timeout:g} s before), "
+        f"a measurement {options.budget:g} s CPU (Python path {options.py_budget:g} s)"
+    )
+    with tempfile.TemporaryDirectory(prefix="bench-predictor-") as tmp:
+        for name in options.models:
+            print(f"\n   == {model_header(name)}")
+            figures = {}
+            for variant, methods in VARIANTS.items():
+                figures[variant] = measure(name, variant, methods, options, Path(tmp) / name)
+            results[name] = figures
+            print(f"   {'':{width}s} {'after':44s} before")
+            for key, label in ROWS:
+                after = figures["after"].cells.get(key, "-")
+                before = figures["before"].cells.get(key, "-")
+                if after == "-" and before == "-":
+                    continue
+                label = label.format(boxes=f"{options.boxes:.0e}".replace("+0", ""))
+                print(f"   {label:{width}s} {after:44s} {before}")
+            sys.stdout.flush()
+            looseness_of(name, figures, options)
+            sys.stdout.flush()
+    summary(results)
+    return results
+
+
+def summary(results: dict) -> None:
+    print("\n   summary (CPU; after / before; '-' not measured, 'stop' stopped by its budget)")
+    print(
+        f"   {'model':18s} {'gen s':>13s} {'build s':>11s} {'bounds 1e5 ms':>16s}"
+        f" {'prop C ms/s':>13s} {'rest C ms/s':>13s} {'worst p95':>13s} {'viol.':>7s}"
+    )
+
+    def pair(name, key, fmt):
+        out = []
+        for variant in ("after", "before"):
+            f = results[name][variant]
+            value = f.numbers.get(key)
+            if value is None:
+                out.append("stop" if key == "gen_cpu" and "gen_stopped" in f.numbers else "-")
+            else:
+                out.append(format(value, fmt))
+        return "/".join(out)
+
+    for name in results:
+        viol = "/".join(
+            "-" if results[name][v].violations is None else str(results[name][v].violations)
+            for v in ("after", "before")
+        )
+        gen, build = pair(name, "gen_cpu", ".1f"), pair(name, "build_cpu", ".1f")
+        print(
+            f"   {name:18s} {gen:>13s} {build:>11s}"
+            f" {pair(name, 'bounds_ms', '.3g'):>16s} {pair(name, 'prop_c', '.3g'):>13s}"
+            f" {pair(name, 'prop_c rest', '.3g'):>13s} {pair(name, 'worst_p95', '.3g'):>13s}"
+            f" {viol:>7s}"
+        )
 
 
 def railway_boxes(rng: np.random.Generator, n: int, track_end: float):
@@ -300,20 +704,63 @@ def certified_row(vessel, x_lo, x_hi, tau) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--skip-generation", action="store_true")
+    parser.add_argument("--models", help="comma-separated built-in models (default: all)")
+    parser.add_argument("--sections", default="1,2,3,4", help="sections to run, e.g. 1 or 2,3")
+    parser.add_argument(
+        "--quick", action="store_true", help="10^4 boxes, 5 looseness boxes, small budgets"
+    )
+    parser.add_argument("--boxes", type=int, help="boxes of bounds_rhs (default 10^5)")
+    parser.add_argument("--loose-boxes", type=int, help="boxes of the looseness (default 20)")
+    parser.add_argument("--budget", type=float, help="CPU s a measurement (default 20)")
+    parser.add_argument("--py-budget", type=float, help="CPU s a Python propagate (default 10)")
+    parser.add_argument("--gen-timeout", type=float, help="wall s a generation (default 600)")
+    parser.add_argument(
+        "--before-timeout", type=float, help="wall s a before-generation (default 120)"
+    )
+    parser.add_argument("--skip-generation", action="store_true", help="skip section 1")
+    parser.add_argument("--generate-child", help=argparse.SUPPRESS)
+    parser.add_argument("--child-methods", default="", help=argparse.SUPPRESS)
+    parser.add_argument("--child-out", help=argparse.SUPPRESS)
     options = parser.parse_args()
+    if options.generate_child:
+        generate_child(options.generate_child, options.child_methods, options.child_out)
+        return
     from cdci_gen import load_predictor
+    from cdci_gen.builtin import model_names
     from cdci_gen.runtime.tables import Table
     from cdci_gen.studies.railway.track import default_track
 
-    if not options.skip_generation:
-        generation()
+    quick = (10_000, 5, 3.0, 2.0, 120.0, 30.0)
+    defaults = quick if options.quick else (N_BOXES, 20, 20.0, 10.0, 600.0, 120.0)
+    keys = ("boxes", "loose_boxes", "budget", "py_budget", "gen_timeout", "before_timeout")
+    for key, value in zip(keys, defaults, strict=True):
+        if getattr(options, key) is None:
+            setattr(options, key, value)
+    options.models = options.models.split(",") if options.models else list(model_names())
+    unknown = sorted(set(options.models) - set(model_names()))
+    if unknown:
+        parser.error(f"not built-in models: {', '.join(unknown)} (see cdci-gen models)")
+    sections = set(options.sections.split(","))
+    if options.skip_generation:
+        sections.discard("1")
+    print(f"load average at start: {os.getloadavg()}")
+    start = time.process_time(), time.perf_counter()
+    if "1" in sections:
+        per_model(options)
     track = default_track()
     tables = {"r": Table(*track.table(), name="r")}
     railway = load_predictor(ROOT / "generated" / "railway.py")
-    bounds_rhs(options.repeat, railway, tables, track.end)
-    propagate(options.repeat, tables)
-    tightness(options.repeat)
+    if "2" in sections:
+        bounds_rhs(options.repeat, railway, tables, track.end)
+    if "3" in sections:
+        propagate(options.repeat, tables)
+    if "4" in sections:
+        tightness(options.repeat)
+    cpu, wall = time.process_time() - start[0], time.perf_counter() - start[1]
+    print(
+        f"load average at end: {os.getloadavg()}; this run {cpu:.0f} s CPU "
+        f"(this process), {wall:.0f} s wall"
+    )
 
 
 if __name__ == "__main__":
