@@ -39,7 +39,9 @@ Prints, each beside a baseline measured in the same run:
    x and y rates from the certified branch-and-bound) on the first 100 boxes.
 
 Times are CPU seconds (wall times on a shared machine include waiting for a
-core); the load average is printed at the start and the end.
+core): the thread's (``time.thread_time``) for what runs in this process, plus
+the children's (``getrusage``) for builds and generation; the load average is
+printed at the start and the end.
 
 Run: ``python bench/bench_predictor.py [--models a,b] [--quick] [--sections 1,2,3,4]``
 """
@@ -224,10 +226,10 @@ def bounds_timed(pred, boxes_fn, n: int, tables, budget: float) -> tuple[str, fl
         if done and cpu * count / done > budget:
             break
         boxes = boxes_fn(rng, count)
-        cpu = time.process_time()
+        cpu = time.thread_time()
         for a in range(0, count, CHUNK):
             pred.bounds_rhs(*(part[a : a + CHUNK] for part in boxes), tables)
-        cpu, done = time.process_time() - cpu, count
+        cpu, done = time.thread_time() - cpu, count
     if done == n:
         return f"{cpu * 1e3:.1f}", cpu * 1e3
     scaled = cpu * n / done
@@ -248,9 +250,9 @@ def _c_run(pred, t1: float, box, tables, max_steps: int):
 
     propagator = pred._propagator()
     address = pred._c_tables_address(pred._prepare_tables(tables))
-    cpu = time.process_time()
+    cpu = time.thread_time()
     code, _ = propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps)
-    cpu = time.process_time() - cpu
+    cpu = time.thread_time() - cpu
     info, _ = propagator.failure()
     return code == cpath.CODE_OK, code, cpu, info[0] + info[1], info[2], info[3]
 
@@ -261,6 +263,7 @@ def propagate_compiled(pred, box, tables, budget: float) -> tuple[str, float | N
     from cdci_gen.runtime import compiled as cpath
 
     last, steps_cap, per_step = None, 100_000, None
+    _c_run(pred, SPANS[0], box, tables, 100)  # warm-up: caches, tables
     for span in SPANS:
         if per_step is not None:
             steps_cap = max(100, int(budget / per_step))
@@ -288,15 +291,16 @@ def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | Non
     """CPU per simulated second of the Python path's ``propagate`` (spans grown
     within the budget, stopped by a CPU-time alarm)."""
     last = None
+    pred.bounds_rhs(*box, tables)  # warm-up: the first call prepares tables and caches
     previous = signal.signal(signal.SIGPROF, _alarm)
     try:
         for span in SPANS:
             signal.setitimer(signal.ITIMER_PROF, budget)
-            cpu = time.process_time()
+            cpu = time.thread_time()
             try:
                 pred.propagate(0.0, span, *box, tables)
             except _OutOfTime:
-                cpu = time.process_time() - cpu
+                cpu = time.thread_time() - cpu
                 if last is None:
                     return f"> {cpu / span * 1e3:.0f} (stopped: {cpu:.0f} s CPU, {span:g} s)", None
                 break
@@ -304,7 +308,7 @@ def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | Non
                 return f"failed over {span:g} s: {type(err).__name__}: {str(err)[:50]}", None
             finally:
                 signal.setitimer(signal.ITIMER_PROF, 0)
-            last = (span, time.process_time() - cpu)
+            last = (span, time.thread_time() - cpu)
             if last[1] * 10 > budget:
                 break
     finally:
@@ -369,7 +373,7 @@ def looseness_of(name: str, figures: dict, options) -> None:
     model = load_model_file(model_file(name))["model"]
     samples, refined = LOOSE_SAMPLING.get(name, (SAMPLES, REFINED))
     rng = np.random.default_rng(9)
-    cpu = time.process_time()
+    cpu = time.thread_time()
     result, violations = looseness(
         model,
         preds,
@@ -380,7 +384,7 @@ def looseness_of(name: str, figures: dict, options) -> None:
         samples=samples,
         refined=refined,
     )
-    cpu = time.process_time() - cpu
+    cpu = time.thread_time() - cpu
     worst = worst_p95(result)
     for variant in preds:
         f = figures[variant]
@@ -429,7 +433,7 @@ def per_model(options) -> dict:
     width = 48
     print("1. every built-in model: today's generator ('after') beside the generator before")
     print(f"   issue 9 ('before': --methods {','.join(BEFORE)}), measured in this run;")
-    print("   CPU seconds (time.process_time; builds include the compilers' CPU); budgets:")
+    print("   CPU seconds (this thread; builds add the compilers, generation its child); budgets:")
     print(
         f"   generation {options.gen_timeout:g} s wall ({options.before_timeout:g} s before), "
         f"a measurement {options.budget:g} s CPU (Python path {options.py_budget:g} s)"
