@@ -245,46 +245,52 @@ def _alarm(_signum, _frame):
 
 
 def _c_run(pred, t1: float, box, tables, max_steps: int):
-    """One compiled propagate: (code, CPU s, steps, evaluations, t at failure)."""
+    """One compiled propagate: (ok, code, CPU s, steps, evaluations, t at failure, widest)."""
     from cdci_gen.runtime import compiled as cpath
 
     propagator = pred._propagator()
     address = pred._c_tables_address(pred._prepare_tables(tables))
     cpu = time.thread_time()
-    code, _ = propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps)
+    code, y = propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps)
     cpu = time.thread_time() - cpu
     info, _ = propagator.failure()
-    return code == cpath.CODE_OK, code, cpu, info[0] + info[1], info[2], info[3]
+    n = y.size // 2
+    widest = float(np.max(y[n:] - y[:n]))
+    return code == cpath.CODE_OK, code, cpu, info[0] + info[1], info[2], info[3], widest
 
 
 def propagate_compiled(pred, box, tables, budget: float) -> tuple[str, float | None, str]:
     """CPU per simulated second of the compiled ``propagate`` (spans grown within the
-    budget, steps capped): (cell, ms per simulated s, C microseconds per evaluation)."""
+    budget, steps capped), with the widest interval at the end of the span:
+    (cell, ms per simulated s, C microseconds per evaluation)."""
     from cdci_gen.runtime import compiled as cpath
 
-    last, steps_cap, per_step = None, 100_000, None
+    last, steps_cap, per_step, stop = None, 100_000, None, ""
     _c_run(pred, SPANS[0], box, tables, 100)  # warm-up: caches, tables
     for span in SPANS:
         if per_step is not None:
             steps_cap = max(100, int(budget / per_step))
-        ok, code, cpu, steps, evals, t_fail = _c_run(pred, span, box, tables, steps_cap)
+        ok, code, cpu, steps, evals, t_fail, widest = _c_run(pred, span, box, tables, steps_cap)
         per_step = max(cpu, 1e-6) / max(steps, 1)
         if not ok:
             what = "its steps" if code == cpath.CODE_STEPS else f"code {code}"
-            return (
-                f"> {cpu / span * 1e3:.0f} (stopped at t = {t_fail:.3g} of {span:g} s: "
-                f"{what} after {int(steps)} steps)",
-                None,
-                "",
+            stop = (
+                f"over {span:g} s stopped at t = {t_fail:.3g} ({what}, {int(steps)} steps, "
+                f"{cpu:.0f} s)"
             )
-        last = (span, cpu, evals)
+            if last is None:
+                return f"> {cpu / span * 1e3:.0f} ({stop})", None, f"{cpu / evals * 1e6:.1f}"
+            break
+        last = (span, cpu, evals, widest)
         if cpu * 10 > budget:
             break
-    span, cpu, evals = last
+    span, cpu, evals, widest = last
     if span == 1.0 and cpu < 0.05:  # fast: best of several runs
         cpu = min(_c_run(pred, span, box, tables, 100_000)[2] for _ in range(5))
-    note = "" if span == 1.0 else f" (over {span:g} s)"
-    return f"{cpu / span * 1e3:.3f}{note}", cpu / span * 1e3, f"{cpu / evals * 1e6:.1f}"
+    note = f"widest {widest:.3g}" if span == 1.0 else f"over {span:g} s: widest {widest:.3g}"
+    if stop:
+        note += f"; {stop}"
+    return f"{cpu / span * 1e3:.3f} ({note})", cpu / span * 1e3, f"{cpu / evals * 1e6:.1f}"
 
 
 def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | None]:
@@ -463,8 +469,8 @@ def per_model(options) -> dict:
 def summary(results: dict) -> None:
     print("\n   summary (CPU; after / before; '-' not measured, 'stop' stopped by its budget)")
     print(
-        f"   {'model':18s} {'gen s':>13s} {'build s':>11s} {'bounds 1e5 ms':>16s}"
-        f" {'prop C ms/s':>13s} {'rest C ms/s':>13s} {'worst p95':>13s} {'viol.':>7s}"
+        f"   {'model':18s} {'gen s':>11s} {'build s':>10s} {'bounds_rhs ms':>18s}"
+        f" {'prop C ms/s':>15s} {'rest C ms/s':>15s} {'worst p95':>18s} {'viol.':>6s}"
     )
 
     def pair(name, key, fmt):
@@ -485,10 +491,10 @@ def summary(results: dict) -> None:
         )
         gen, build = pair(name, "gen_cpu", ".1f"), pair(name, "build_cpu", ".1f")
         print(
-            f"   {name:18s} {gen:>13s} {build:>11s}"
-            f" {pair(name, 'bounds_ms', '.3g'):>16s} {pair(name, 'prop_c', '.3g'):>13s}"
-            f" {pair(name, 'prop_c rest', '.3g'):>13s} {pair(name, 'worst_p95', '.3g'):>13s}"
-            f" {viol:>7s}"
+            f"   {name:18s} {gen:>11s} {build:>10s}"
+            f" {pair(name, 'bounds_ms', '.3g'):>18s} {pair(name, 'prop_c', '.3g'):>15s}"
+            f" {pair(name, 'prop_c rest', '.3g'):>15s} {pair(name, 'worst_p95', '.3g'):>18s}"
+            f" {viol:>6s}"
         )
 
 
