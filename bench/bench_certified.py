@@ -5,10 +5,13 @@ Prints, each beside a baseline measured in the same run:
 1. the trailer chain (models/trailer_chain.py: 4 states, interval
    parameters, non-monotone products of cosines and sines of neighbouring
    headings, beyond analytic candidates): generation time, then
-   ``propagate`` per simulated second with the run-time branch-and-bound
-   (``--methods monotone,extension,analytic,optimize,enclosure``, Python
-   path: the previous default) and with ``centered`` (compiled, and its
-   Python path); target under 1 ms per simulated second compiled;
+   ``propagate`` per simulated second (CPU time) with the run-time
+   branch-and-bound (``--methods monotone,extension,analytic,optimize,enclosure``,
+   Python path: the previous default; priced per evaluation of its bounds
+   times the compiled path's evaluations for a second, as its own
+   integration of a second takes hours) and with ``centered`` (its Python
+   path over 0.1 s, x10; compiled over 1 s); target under 1 ms per
+   simulated second compiled;
 2. face-range looseness, per bound (state and side), median and p95 over
    random boxes, for the chain and the single-track car
    (models/single_track.py: the switched model, and ``dynamic_model``, the
@@ -26,7 +29,7 @@ lies inside the true range, so the looseness printed is at least the true
 one. Any sampled value outside a bound is counted as a violation (must be 0)
 (bench/looseness.py; the boxes are bench/model_boxes.py's).
 
-Run: ``python bench/bench_certified.py [--boxes N] [--skip-chain]``
+Run: ``python bench/bench_certified.py [--boxes N] [--skip-chain] [--skip-looseness]``
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ from model_boxes import CHAIN_BOX, car_boxes, chain_boxes  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = ("monotone", "extension", "analytic", "optimize", "enclosure")
 PROPAGATE_TARGET = 1e-3
+#: Simulated seconds the slow baselines propagate over (scaled to one second).
+SHORT_SPANS = {"python": 0.1}
 
 def load(name: str):
     from cdci_gen.model.loading import load_model_file
@@ -64,52 +69,61 @@ def generate_timed(model, folder, methods=None):
 
 
 def per_call(calls: int, job, rounds: int = 3) -> float:
-    """Best of ``rounds`` rounds of the mean time of ``calls`` calls (s)."""
+    """Best of ``rounds`` rounds of the mean CPU time of ``calls`` calls (s)."""
     times = []
     for _ in range(rounds):
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(calls):
             job()
-        times.append((time.perf_counter() - start) / calls)
+        times.append((time.process_time() - start) / calls)
     return min(times)
 
 
 def chain_propagate(folder: Path) -> dict:
+    """Propagate per simulated second (CPU time), compiled against the baselines.
+
+    The compiled path propagates over 1 s. The branch-and-bound baseline's
+    own integration of a second takes hours (its rates are noisy at the
+    integrator's tolerance: 290 evaluations for 1 ms), so it is priced per
+    evaluation of its bounds times the evaluations the compiled path needs
+    for a second: a lower estimate of its cost. The centered Python path
+    propagates over :data:`SHORT_SPANS` ["python"] s, its CPU time divided by
+    the span (a rate: the integrator's start weighs more in a short span).
+    """
     from cdci_gen import load_predictor
 
     model = load("trailer_chain")["model"]
-    print("1. trailer chain (4 states), propagate over 1 s of simulated time")
+    print("1. trailer chain (4 states), propagate per simulated second (CPU time)")
+    print(f"   load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     old, t_old = generate_timed(model, folder / "before", BEFORE)
     new, t_new = generate_timed(model, folder / "after")
     print(f"   generation: optimize {t_old:.2f} s, centered {t_new:.2f} s")
-    before = load_predictor(old)
+    before = load_predictor(old, compile=False)
     after_py = load_predictor(new, compile=False)
     after = load_predictor(new)
     start = time.perf_counter()
     compiled = after.compiled
     print(f"   compile (centered, C path): {time.perf_counter() - start:.2f} s")
-    rows = [
-        ("branch-and-bound 'optimize' (Python path)", before, 1, 1),
-        ("centered, Python path", after_py, 3, 3),
-    ]
-    if compiled:
-        rows.append(("centered, compiled (one C call)", after, 200, 3))
-    else:
+    if not compiled:
         print("   (no C compiler: no compiled path)")
-    results = {}
-    for label, pred, calls, rounds in rows:
-        start = time.perf_counter()
-        lo, hi = pred.propagate(0.0, 1.0, *CHAIN_BOX)
-        t = time.perf_counter() - start
-        if rounds > 1:
-            t = per_call(calls, lambda p=pred: p.propagate(0.0, 1.0, *CHAIN_BOX), rounds)
-        results[label] = (t, lo, hi)
-        print(f"   {label:44s} {t * 1e3:11.3f} ms   widths {np.round(hi - lo, 4)}")
-    base = results[rows[0][0]][0]
-    for label, (t, _, _) in list(results.items())[1:]:
-        print(f"   {label:44s} {base / t:11.0f}x faster than branch-and-bound")
-    print(f"   target (compiled)                            {PROPAGATE_TARGET * 1e3:11.3f} ms")
-    return results
+        return {}
+    t_c = per_call(200, lambda: after.propagate(0.0, 1.0, *CHAIN_BOX), 3)
+    lo, hi = after.propagate(0.0, 1.0, *CHAIN_BOX)
+    evaluations = int(after._propagator().failure()[0][2])
+    t_bb = per_call(1, lambda: before.bounds_rhs(*CHAIN_BOX), 2) * evaluations
+    span = SHORT_SPANS["python"]
+    t_py = per_call(1, lambda: after_py.propagate(0.0, span, *CHAIN_BOX), 1) / span
+    rows = [
+        ("centered, compiled (one C call), over 1 s", t_c),
+        (f"centered, Python path, over {span:g} s, x{1 / span:g}", t_py),
+        (f"branch-and-bound, Python path, {evaluations} evaluations", t_bb),
+    ]
+    print(f"   compiled: {evaluations} evaluations of the bounds, widths {np.round(hi - lo, 4)}")
+    for label, t in rows:
+        ratio = "" if t is t_c else f"   compiled {t / t_c:.0f}x faster"
+        print(f"   {label:52s} {t * 1e3:13.3f} ms/s{ratio}")
+    print(f"   {'target (compiled)':52s} {PROPAGATE_TARGET * 1e3:13.3f} ms/s")
+    return dict(rows)
 
 
 def tightness(folder: Path, n_boxes: int) -> None:
@@ -138,13 +152,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--boxes", type=int, default=100)
     parser.add_argument("--skip-chain", action="store_true")
+    parser.add_argument("--skip-looseness", action="store_true")
     options = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         os.environ["CDCI_GEN_CACHE"] = str(folder / "cache")
         if not options.skip_chain:
             chain_propagate(folder)
-        tightness(folder, options.boxes)
+        if not options.skip_looseness:
+            tightness(folder, options.boxes)
 
 
 if __name__ == "__main__":
