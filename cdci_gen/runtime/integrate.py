@@ -38,11 +38,12 @@ What is and is not guaranteed
     1e-12/1e-14) to 1e-8 relative over a second of the railway, including a
     box crossing a dozen table breakpoints (kinks where a min or max
     switches branch), and of the vessel (tests/test_propagate.py), with
-    either method. Kinks are
-    the weak spot: the embedded estimate of a step that straddles one can
-    understate its error, which is why the defaults are tight (with
-    Dormand-Prince 5(4) at rtol 1e-10, atol 1e-12 the same railway case was
-    off by 8e-8).
+    either method. Kinks are the weak spot: the embedded estimate of a step
+    that straddles one can understate its error, which is why the defaults
+    are tight (with Dormand-Prince 5(4) at rtol 1e-10, atol 1e-12 the same
+    railway case was off by 8e-8), and why the margin is a hedge and not an
+    enclosure: on y' = max(1/2, y) across its kink the error of 8(5,3) was
+    1.7e-10 against a margin of 2.9e-11.
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
@@ -53,7 +54,7 @@ raised.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,8 @@ _E3_853 = (
     -5.801203960010585, -0.4226823213237919, -0.1521609496625161, 0.20136540080403034,
     0.02265179219836082, 0.0,
 )
+
+
 @dataclass(frozen=True)
 class Tableau:
     """An explicit embedded Runge-Kutta pair with a first-same-as-last stage.
@@ -164,7 +167,7 @@ DORMAND_PRINCE_54 = Tableau(
 )
 
 
-def tableau_for(tables: object) -> Tableau:
+def tableau_for(tables: Mapping[str, object]) -> Tableau:
     """The pair a model integrates with: 5(4) if it has ``tables``, else 8(5,3).
 
     See the module docstring: tables kink the bound dynamics at every
