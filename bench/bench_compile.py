@@ -13,11 +13,21 @@ operations per rate, the size of a multi-body car model's):
 2. the cost of one ``propagate`` over 10 ms on each library (a tape is
    interpreted: slower per instruction than straight-line code);
 3. the large model (``--states``, default 29) with today's recipe only
-   (the old recipe on it is hours; ``--baseline-large`` runs it anyway).
+   (the old recipe on it is hours; ``--baseline-large`` runs it anyway);
+4. the built-in single-track car (61 000 instructions: above
+   ``UNITS_THRESHOLD``), built three ways in the same run, each in a fresh
+   cache: the whole bounds as an interpreted tape (the recipe before units),
+   in units at -O2 (today) and in units at -O1; per way the build's CPU
+   (Python, compilers) and wall time, the cost of one bounds evaluation and
+   ``propagate`` per simulated second from the representative box and from
+   standstill (the driver's accepted / rejected steps and evaluations), and
+   whether its results are the tape's bit for bit.
 
-Target: a 29-state model builds in under 60 s.
+Targets: a 29-state model builds in under 60 s; every built-in model's C
+build under 60 s of CPU.
 
-Run: ``python bench/bench_compile.py [--states 29] [--terms 350] [--medium 2]``
+Run: ``python bench/bench_compile.py [--states 29] [--terms 350] [--medium 2]
+[--parts synthetic,single_track]``
 """
 
 from __future__ import annotations
@@ -35,9 +45,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from model_boxes import CASES  # noqa: E402
 from synthetic_module import write_module  # noqa: E402
 
+from cdci_gen.builtin import predictor_file  # noqa: E402
 from cdci_gen.runtime import compiled as cpath  # noqa: E402
+from cdci_gen.runtime import integrate as rk  # noqa: E402
+from cdci_gen.runtime import units  # noqa: E402
 from cdci_gen.runtime.predictor import load_predictor  # noqa: E402
 
 TARGET = 60.0
@@ -62,7 +76,8 @@ def build_before(path: Path) -> object:
     module = pred._module
     cc = cpath.compiler()
     work = Path(tempfile.mkdtemp(dir=cpath.cache_dir()))
-    cpath._write_sources(module, cpath.bounds_function(module), cpath._driver_source(), work)
+    driver = cpath._driver_source(rk.tableau_for(module.TABLES))
+    cpath._write_sources(module, cpath.bounds_function(module), driver, work)
     command = [cc[0], "-O2", "-shared", "-fPIC", "-ffp-contract=off", "-o", "lib.so",
                "cdci_bounds_gen.c", "cdci_driver.c", "-lm"]
     subprocess.run(command, cwd=work, check=True)
@@ -105,13 +120,89 @@ def row(label: str, figures: tuple) -> None:
     print(f"   {label:34s} {wall:9.1f} {cpu:9.1f} {cc:9.1f}")
 
 
+#: The recipes of part 4: name -> (UNITS_THRESHOLD, TAPE_THRESHOLD, unit flags).
+RECIPES = {
+    "tape (before)": (0, 0, cpath._UNIT_CFLAGS),
+    "units -O2 (today)": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS),
+    "units -O1": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, ("-O1", *cpath._CFLAGS[1:])),
+}
+
+
+def _propagate_second(propagator, box, repeat: int = 2) -> tuple[float, np.ndarray, np.ndarray]:
+    """Best CPU (s) of a compiled propagate over 1 s, its result and the driver's info."""
+    best, y, info = np.inf, None, None
+    for _ in range(repeat):
+        cpu = time.thread_time()
+        code, y = propagator.run(0.0, 1.0, box, 0, 1e-11, 1e-13, 1_000_000)
+        best = min(best, time.thread_time() - cpu)
+        assert code == cpath.CODE_OK, code
+        info = propagator.failure()[0]
+    return best, y, info
+
+
+def single_track() -> None:
+    """Part 4: the single-track car as a tape, in units at -O2 and at -O1."""
+    import casadi as ca
+
+    from cdci_gen.runtime.tape import record_bounds
+
+    path = predictor_file("single_track")
+    case = CASES["single_track"]
+    module = load_predictor(path, compile=False)._module
+    code, constants, slots = record_bounds(module)
+    codes = {name: getattr(ca, name) for name in cpath.TAPE_OPS}
+    split = units.split(code, constants, slots, cpath.TAPE_OPS, codes, cpath.UNITS_PRELUDE)
+    print(f"4. single_track: {code.shape[0]} instructions; in units: {len(split.sizes)} units of "
+          f"<= {max(split.sizes)} instructions in {len(split.files)} files, the same "
+          f"{sum(split.sizes)} instructions (none recomputed), {split.crossing} values passed "
+          "between units")
+    print(f"   load {os.getloadavg()[0]:.2f}")
+    print(f"   {'recipe':20s} {'wall s':>7s} {'py cpu':>7s} {'cc cpu':>7s} | from the box: "
+          f"{'ms/s':>7s} {'us/ev':>6s} acc/rej/evals | from rest: {'ms/s':>7s} acc/rej/evals "
+          "| = tape")
+    saved = cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS
+    reference = None
+    try:
+        for label, recipe in RECIPES.items():
+            cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = recipe
+            propagator, wall, cpu, cc = timed_build(build_today, path)
+            cells, results = [], []
+            for box in (case.box, case.standstill):
+                seconds, y, info = _propagate_second(propagator, box)
+                acc, rej, evals = (int(v) for v in info[:3])
+                cells.append((seconds * 1e3, seconds / evals * 1e6, f"{acc}/{rej}/{evals}"))
+                results.append(y)
+            if reference is None:
+                reference = results
+            same = all(np.array_equal(a, b) for a, b in zip(results, reference, strict=True))
+            (box_ms, box_us, box_counts), (rest_ms, _, rest_counts) = cells
+            print(f"   {label:20s} {wall:7.1f} {cpu:7.1f} {cc:7.1f} | {'':13s} {box_ms:7.0f} "
+                  f"{box_us:6.0f} {box_counts:13s} | {'':10s} {rest_ms:7.0f} {rest_counts:13s} "
+                  f"| {'yes' if same else 'NO'}")
+            sys.stdout.flush()
+    finally:
+        cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = saved
+    print(f"   load {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=29)
     parser.add_argument("--terms", type=int, default=350)
     parser.add_argument("--medium", type=int, default=2, help="states of the before/after model")
     parser.add_argument("--baseline-large", action="store_true")
+    parser.add_argument("--parts", default="synthetic,single_track",
+                        help="synthetic (parts 1-3), single_track (part 4)")
     args = parser.parse_args()
+    parts = args.parts.split(",")
+    if "synthetic" in parts:
+        synthetic(args)
+    if "single_track" in parts:
+        single_track()
+
+
+def synthetic(args) -> None:
+    """Parts 1-3: the synthetic models."""
     folder = Path(tempfile.mkdtemp(prefix="bench-compile-models-"))
     medium = write_module(folder / "medium.py", args.medium, args.terms)
     large = write_module(folder / "large.py", args.states, args.terms)
@@ -121,7 +212,7 @@ def main() -> None:
     print(header)
     today = timed_build(build_today, medium)
     before = timed_build(build_before, medium)
-    row("today (tape above 30 000 instr.)", today)
+    row("today (units above 30 000 instr.)", today)
     row("before (straight-line C, -O2)", before)
     print(f"   wall ratio before/today: {before[1] / today[1]:.1f}x")
 

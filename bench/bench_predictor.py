@@ -10,8 +10,8 @@ Prints, each beside a baseline measured in the same run:
    ``--gen-timeout`` s: the before-generator does not return on the
    multi-body car); the C build in a fresh cache (CPU including the
    compilers', and wall); the bounds' instruction count and whether they run
-   as straight-line C or as an interpreted tape (above
-   ``runtime.compiled.TAPE_THRESHOLD``); ``bounds_rhs`` (numpy path) on 10^5
+   as straight-line C, as C in units (above ``runtime.compiled.UNITS_THRESHOLD``)
+   or as an interpreted tape (above ``TAPE_THRESHOLD``); ``bounds_rhs`` (numpy path) on 10^5
    random boxes (bench/model_boxes.py; in calls of 25 000 boxes, scaled from
    fewer boxes where 10^5 would pass the budget, and said so); the C
    bounds' cost per evaluation (inside ``propagate``: there is no batched
@@ -203,6 +203,7 @@ def build_timed(path: Path, cache: Path) -> tuple[object, str, dict]:
 def instructions(pred) -> str:
     """The bounds' instruction count and how they run (straight-line C or tape)."""
     from cdci_gen.runtime import compiled as cpath
+    from cdci_gen.runtime import units
     from cdci_gen.runtime.tape import record_bounds
 
     recorded = record_bounds(pred._module)
@@ -211,7 +212,12 @@ def instructions(pred) -> str:
         if recorded is not None
         else (cpath.bounds_function(pred._module).n_instructions())
     )
-    how = "tape (interpreted)" if count > cpath.TAPE_THRESHOLD else "straight-line C"
+    if count > cpath.TAPE_THRESHOLD:
+        how = "tape (interpreted)"
+    elif count > cpath.UNITS_THRESHOLD:
+        how = f"C in units of <= {units.UNIT_SIZE}"
+    else:
+        how = "straight-line C"
     return f"{count} ({how})"
 
 

@@ -3,8 +3,9 @@
 - a build that fails or runs past its time limit is a GenerationError with
   ``compile=True`` and the logged Python fallback otherwise, and no compiler
   process survives it;
-- a large model's bounds run as an instruction tape, bit for bit the
-  compiled code's results;
+- a large model's bounds are compiled in units (the instruction tape cut
+  into C functions), a very large one's run as an interpreted tape, both bit
+  for bit the compiled code's results;
 - a cached library is loaded only when it is the one built (truncated or
   bit-flipped: one warning, rebuilt, never a crash); killed builds' folders
   are cleaned up; no compiler on PATH is said once on stderr;
@@ -28,7 +29,7 @@ import pytest
 
 from cdci_gen.errors import BoundingError, DivergenceError, GenerationError
 from cdci_gen.runtime import compiled as cpath
-from cdci_gen.runtime import load_predictor, tape
+from cdci_gen.runtime import load_predictor, tape, units
 
 ROOT = Path(__file__).resolve().parents[1]
 RAILWAY = ROOT / "generated" / "railway.py"
@@ -135,7 +136,7 @@ def test_a_malformed_time_limit_is_a_generation_error(monkeypatch, value):
         cpath.build_timeout()
 
 
-# -- the tape of a large model -----------------------------------------------
+# -- the units and the tape of a large model ----------------------------------
 
 
 VESSEL_THETA = np.array([200.0, 250.0, 80.0, 50.0, 100.0, 40.0])
@@ -155,18 +156,30 @@ def _tape_from_casadi(module):
     raise TypeError("this path is disabled for the test")
 
 
+def run_as(monkeypatch, how: str) -> None:
+    """Build every model's bounds in units (small ones: many units and files,
+    values passed between them) or as a tape."""
+    monkeypatch.setattr(cpath, "UNITS_THRESHOLD", 0)
+    if how == "tape":
+        monkeypatch.setattr(cpath, "TAPE_THRESHOLD", 0)
+    else:
+        monkeypatch.setattr(units, "UNIT_SIZE", 100)
+        monkeypatch.setattr(units, "FILE_SIZE", 1000)
+
+
 @needs_cc
+@pytest.mark.parametrize("how", ["units", "tape"])
 @pytest.mark.parametrize("recorded", [True, False], ids=["recorded", "casadi-algorithm"])
 @pytest.mark.parametrize("model", list(TAPED))
-def test_a_taped_model_propagates_bit_for_bit_as_compiled_code(
-    cache, monkeypatch, model, recorded
+def test_a_large_model_propagates_bit_for_bit_as_compiled_code(
+    cache, monkeypatch, model, recorded, how
 ):
     box, tables = TAPED[model]
     box = [np.asarray(b, dtype=float) for b in box]
     path = ROOT / "generated" / f"{model}.py"
     compiled = load_predictor(path, compile=True)
     expected = compiled.propagate(0.0, 1.0, *box, tables)
-    monkeypatch.setattr(cpath, "TAPE_THRESHOLD", 0)
+    run_as(monkeypatch, how)
     if recorded:  # the tape must come from the recorder, not from a CasADi Function
         monkeypatch.setattr(cpath, "bounds_function", _tape_from_casadi)
     else:
@@ -179,6 +192,18 @@ def test_a_taped_model_propagates_bit_for_bit_as_compiled_code(
     if model == "railway":
         derived = [p.derived("acceleration", *box, 0.1, 0.12, tables) for p in (compiled, taped)]
         np.testing.assert_array_equal(derived[0], derived[1])
+
+
+def test_the_single_track_car_is_built_in_units_of_its_whole_tape():
+    module = load_predictor(ROOT / "generated" / "single_track.py", compile=False)._module
+    code, _, _ = tape.record_bounds(module)
+    assert cpath.UNITS_THRESHOLD < code.shape[0] <= cpath.TAPE_THRESHOLD
+    built = cpath._bounds_to_build(module)
+    assert isinstance(built, units.Units)
+    # every instruction once (none recomputed across units), none in a unit too big
+    assert sum(built.sizes) == code.shape[0]
+    assert max(built.sizes) <= units.UNIT_SIZE and len(built.files) > 1
+    assert built.dispatcher.count("(arg, res, w);") == len(built.sizes)
 
 
 # -- the cache trusts only what it built --------------------------------------

@@ -266,14 +266,20 @@ def test_the_switch_over_a_two_sided_domain_bounds_each_piece(tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("how", ["units", "tape"])
 @pytest.mark.parametrize("box", [(0.0, 0.05), (0.0, 2.0), (2.0, 4.0)], ids=str)
-def test_the_recorded_tape_runs_the_switch_as_compiled_code(switch, box, monkeypatch, tmp_path):
-    # Large models run as a recorded tape: the masks and selections are recorded too.
+def test_the_recorded_tape_runs_the_switch_as_compiled_code(
+    switch, box, how, monkeypatch, tmp_path
+):
+    # Large models run from a recorded tape (in units or interpreted): the
+    # masks and selections are recorded too.
     _, _, path = switch
     monkeypatch.setenv("CDCI_GEN_CACHE", str(tmp_path / "cache"))
     args = ([0.0, box[0]], [0.0, box[1]], [], [], [], [])
     expected = load_predictor(path, compile=True).propagate(0.0, 1.0, *args)
-    monkeypatch.setattr(cpath, "TAPE_THRESHOLD", 0)
+    monkeypatch.setattr(cpath, "UNITS_THRESHOLD", 0)
+    if how == "tape":
+        monkeypatch.setattr(cpath, "TAPE_THRESHOLD", 0)
     got = load_predictor(path, compile=True).propagate(0.0, 1.0, *args)
     for a, b in zip(expected, got, strict=True):
         np.testing.assert_array_equal(a, b)

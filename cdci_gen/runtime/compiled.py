@@ -14,9 +14,13 @@ operations) and the embedded Runge-Kutta loop of :mod:`cdci_gen.runtime.integrat
 (same coefficients, controller and failure handling), so one ``propagate``
 is one C call.
 
-A model with more than :data:`TAPE_THRESHOLD` instructions runs its bounds
-as an instruction tape interpreted by the driver (:data:`TAPE_INTERPRETER`),
-so its build time does not grow with its size.
+A model with more than :data:`UNITS_THRESHOLD` instructions has its bounds
+compiled in *units* (:mod:`cdci_gen.runtime.units`: the instruction tape
+cut into C functions of a few thousand instructions, in several files
+compiled at once), since gcc's time on one straight-line function grows
+faster than its length; above :data:`TAPE_THRESHOLD` instructions the tape
+is interpreted by the driver (:data:`TAPE_INTERPRETER`), so the build time
+stays bounded whatever the model's size.
 
 Libraries are cached under ``$CDCI_GEN_CACHE`` (default
 ``~/.cache/cdci-gen/``), keyed by the sha256 of the generated module's
@@ -50,6 +54,7 @@ import numpy as np
 from cdci_gen.errors import GenerationError
 from cdci_gen.runtime import integrate as rk
 from cdci_gen.runtime import interval_ops
+from cdci_gen.runtime import units as units_module
 from cdci_gen.runtime.interval_ops import CasadiOps
 from cdci_gen.runtime.tables import ABS_SLACK, BLOCK, REL_SLACK, SHORT_LEVELS, Table
 
@@ -185,6 +190,12 @@ static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? 
 #define fmin(x, y) cdci_fmin(x, y)
 #define fmax(x, y) cdci_fmax(x, y)
 """
+
+# What each unit file starts with (runtime/units.py): the driver's fmin and
+# fmax, and the interpreter's sign (OP_SIGN).
+UNITS_PRELUDE = FMIN_FMAX + (
+    "static inline double cdci_sign(double x) { return x < 0 ? -1 : x > 0 ? 1 : x; }\n"
+)
 
 DRIVER = FMIN_FMAX + r"""
 /* cdci-gen propagate driver: table range queries and an embedded Runge-Kutta pair.
@@ -991,17 +1002,22 @@ def _tape_source() -> str:
     return TAPE_INTERPRETER.replace("@TAPE_CASES@", "\n".join(cases))
 
 
-# Above this many instructions a model's bounds run as a tape (measured by
-# bench/bench_compile.py: straight-line C of 30 000 instructions takes gcc
-# ~15 s of CPU at -O2, a tape of any length ~1 s; below it compiled code is
-# ~2x faster to evaluate).
-TAPE_THRESHOLD = 30_000
+# Above UNITS_THRESHOLD instructions a model's bounds are compiled in units,
+# above TAPE_THRESHOLD they run as a tape (bench/bench_compile.py, part 4:
+# one straight-line function of 30 000 instructions takes gcc ~15 s of CPU
+# at -O2, in units ~0.5 ms an instruction, so 100 000 instructions stay
+# within a minute; a tape of any length ~1 s, but ~1.9x slower to evaluate:
+# single_track's propagate 1849 ms of CPU per simulated second as a tape,
+# 989 in units).
+UNITS_THRESHOLD = 30_000
+TAPE_THRESHOLD = 100_000
 # Seconds a build may take before its compiler processes are killed
 # (``$CDCI_GEN_CC_TIMEOUT`` overrides).
 BUILD_TIMEOUT = 300.0
 # -fno-semantic-interposition: CasADi's helpers (casadi_fmin, casadi_fabs, ...)
 # are global functions, which -fPIC alone keeps as calls.
 _CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-semantic-interposition")
+_UNIT_CFLAGS = _CFLAGS
 
 
 def build_timeout() -> float:
@@ -1211,8 +1227,11 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
     kernels = Path(interval_ops.__file__).read_bytes()  # CasadiOps shapes the Function
     from cdci_gen.runtime import tape as recorder  # shapes a recorded tape
 
-    recipe = f"{_CFLAGS} tape>{TAPE_THRESHOLD} {_tape_source()}"
+    recipe = f"{_CFLAGS} {_UNIT_CFLAGS} units>{UNITS_THRESHOLD} tape>{TAPE_THRESHOLD} "
+    recipe += f"unit {units_module.UNIT_SIZE} file {units_module.FILE_SIZE} "
+    recipe += _tape_source()
     recipe += Path(recorder.__file__).read_text(encoding="utf-8")
+    recipe += Path(units_module.__file__).read_text(encoding="utf-8")  # the units' C
     for part in (source, kernels, driver.encode(), recipe.encode(), cc[1].encode(),
                  ca.__version__.encode()):
         key.update(hashlib.sha256(part).digest())
@@ -1233,7 +1252,7 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
             work = Path(tmp)
             _write_sources(module, bounds, driver, work)
             run_compiler(
-                _stages(cc[0]), work, build_timeout(),
+                _stages(cc[0], _unit_files(bounds)), work, build_timeout(),
                 f"compiling the bounds of model '{module.MODEL}'",
             )
             _publish(work / "lib.so", lib_path)
@@ -1245,12 +1264,14 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
 
 
 def _bounds_to_build(module: ModuleType) -> Any:
-    """The bounds as built: a CasADi Function (code generated), or a tape
-    ``(code, constants, slots)`` above :data:`TAPE_THRESHOLD` instructions.
+    """The bounds as built: a CasADi Function (code generated) up to
+    :data:`UNITS_THRESHOLD` instructions, else :class:`~cdci_gen.runtime.units.Units`
+    up to :data:`TAPE_THRESHOLD`, else a tape ``(code, constants, slots)``.
 
-    The tape is recorded without CasADi (:mod:`cdci_gen.runtime.tape`, fast
-    for large models); where the recorder cannot follow the kernels, the
-    CasADi Function is built and its algorithm taped.
+    The tape (which the units are written from) is recorded without CasADi
+    (:mod:`cdci_gen.runtime.tape`, fast for large models); where the
+    recorder cannot follow the kernels, the CasADi Function is built and its
+    algorithm taped.
     """
     from cdci_gen.runtime.tape import record_bounds
 
@@ -1259,18 +1280,43 @@ def _bounds_to_build(module: ModuleType) -> Any:
     except (AttributeError, TypeError) as err:
         log.info("model '%s': bounds not recordable (%s): built with CasADi", module.MODEL, err)
         recorded = None
-    if recorded is not None and recorded[0].shape[0] > TAPE_THRESHOLD:
-        log.info(
-            "model '%s': %d instructions, above %d: the bounds run as a tape",
-            module.MODEL, recorded[0].shape[0], TAPE_THRESHOLD,
-        )
-        return recorded
+    if recorded is not None and recorded[0].shape[0] > UNITS_THRESHOLD:
+        return _large_bounds(module, recorded)
     function = bounds_function(module)
-    if recorded is None and function.n_instructions() > TAPE_THRESHOLD:
+    if recorded is None and function.n_instructions() > UNITS_THRESHOLD:
         taped = tape(function)
         if taped is not None:
-            return (*taped, function.sz_w())
+            return _large_bounds(module, (*taped, function.sz_w()))
     return function
+
+
+def _large_bounds(module: ModuleType, recorded: tuple[np.ndarray, np.ndarray, int]) -> Any:
+    """A tape above :data:`UNITS_THRESHOLD` instructions as built: its units,
+    or itself above :data:`TAPE_THRESHOLD`."""
+    import casadi as ca
+
+    code, constants, slots = recorded
+    length = code.shape[0]
+    if length > TAPE_THRESHOLD:
+        log.info(
+            "model '%s': %d instructions, above %d: the bounds run as a tape",
+            module.MODEL, length, TAPE_THRESHOLD,
+        )
+        return recorded
+    codes = {name: getattr(ca, name) for name in TAPE_OPS}
+    split = units_module.split(code, constants, slots, TAPE_OPS, codes, UNITS_PRELUDE)
+    log.info(
+        "model '%s': %d instructions, above %d: compiled in %d units (%d files)",
+        module.MODEL, length, UNITS_THRESHOLD, len(split.sizes), len(split.files),
+    )
+    return split
+
+
+def _unit_files(bounds: Any) -> list[str]:
+    """The stems of the unit files of a build (none unless built in units)."""
+    if isinstance(bounds, units_module.Units):
+        return [f"cdci_units_{j}" for j in range(len(bounds.files))]
+    return []
 
 
 def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> None:
@@ -1281,8 +1327,9 @@ def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> 
     derived = _derived_functions(module)
     compiled = [f for f in derived if f is not None]
     taped = isinstance(bounds, tuple)
+    in_units = isinstance(bounds, units_module.Units)
     generator = ca.CodeGenerator("cdci_bounds_gen.c", {"with_header": False})
-    for f in compiled if taped else [bounds, *compiled]:
+    for f in compiled if taped or in_units else [bounds, *compiled]:
         generator.add(f)
     generator.generate(str(work) + os.sep)
     generated = work / "cdci_bounds_gen.c"
@@ -1299,6 +1346,10 @@ def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> 
         code.tofile(work / "cdci_tape_code.bin")
         constants.tofile(work / "cdci_tape_const.bin")
         sizes.update(SZ_ARG=7, SZ_RES=3, SZ_IW=0, SZ_W=slots, TAPE_LENGTH=code.shape[0])
+    elif in_units:
+        for stem, text in zip(_unit_files(bounds), bounds.files, strict=True):
+            (work / f"{stem}.c").write_text(text)
+        sizes.update(SZ_ARG=7, SZ_RES=3, SZ_IW=0, SZ_W=bounds.slots)
     else:
         sizes.update(
             SZ_ARG=bounds.sz_arg(), SZ_RES=bounds.sz_res(), SZ_IW=bounds.sz_iw(),
@@ -1314,18 +1365,25 @@ def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> 
     )
     table = ", ".join("0" if f is None else f.name() for f in derived) or "0"
     text = (
-        driver.replace("@TAPE@", _tape_source() if taped else "")
+        driver.replace(
+            "@TAPE@", _tape_source() if taped else bounds.dispatcher if in_units else ""
+        )
         .replace("@DERIVED_DECLS@", declarations)
         .replace("@DERIVED_FNS@", table)
     )
     (work / "cdci_driver.c").write_text(header + text)
 
 
-def _stages(cc: str) -> list[list[list[str]]]:
-    """The build: both sources compiled to objects at once (2 cores), then
-    linked. Paths are relative to the build folder (odd cache paths stay out
-    of the commands and of ``.incbin``)."""
-    sources = ("cdci_bounds_gen", "cdci_driver")
-    objects = [[cc, *_CFLAGS, "-c", "-o", f"{stem}.o", f"{stem}.c"] for stem in sources]
+def _stages(cc: str, unit_files: list[str]) -> list[list[list[str]]]:
+    """The build: every source (the CasADi-generated one, the driver, the
+    unit files) compiled to objects at once, then linked. Paths are relative
+    to the build folder (odd cache paths stay out of the commands and of
+    ``.incbin``)."""
+    sources = ("cdci_bounds_gen", "cdci_driver", *unit_files)
+    objects = [
+        [cc, *(_UNIT_CFLAGS if stem in unit_files else _CFLAGS), "-c", "-o", f"{stem}.o",
+         f"{stem}.c"]
+        for stem in sources
+    ]
     link = [cc, "-shared", "-o", "lib.so", *(f"{stem}.o" for stem in sources), "-lm"]
     return [objects, [link]]
