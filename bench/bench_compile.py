@@ -17,7 +17,7 @@ operations per rate, the size of a multi-body car model's):
 4. the built-in single-track car (61 000 instructions: above
    ``UNITS_THRESHOLD``), built three ways in the same run, each in a fresh
    cache: the whole bounds as an interpreted tape (the recipe before units),
-   in units at -O2 (today) and in units at -O1; per way the build's CPU
+   in units at -O1 (today) and in units at -O2; per way the build's CPU
    (Python, compilers) and wall time, the cost of one bounds evaluation and
    ``propagate`` per simulated second from the representative box and from
    standstill (the driver's accepted / rejected steps and evaluations), and
@@ -123,25 +123,25 @@ def row(label: str, figures: tuple) -> None:
 #: The recipes of part 4: name -> (UNITS_THRESHOLD, TAPE_THRESHOLD, unit flags).
 RECIPES = {
     "tape (before)": (0, 0, cpath._UNIT_CFLAGS),
-    "units -O2 (today)": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS),
-    "units -O1": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, ("-O1", *cpath._CFLAGS[1:])),
+    "units -O1 (today)": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS),
+    "units -O2": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, ("-O2", *cpath._CFLAGS[1:])),
 }
 
 
-def _propagate_second(propagator, box, repeat: int = 2) -> tuple[float, np.ndarray, np.ndarray]:
-    """Best CPU (s) of a compiled propagate over 1 s, its result and the driver's info."""
-    best, y, info = np.inf, None, None
-    for _ in range(repeat):
-        cpu = time.thread_time()
-        code, y = propagator.run(0.0, 1.0, box, 0, 1e-11, 1e-13, 1_000_000)
-        best = min(best, time.thread_time() - cpu)
-        assert code == cpath.CODE_OK, code
-        info = propagator.failure()[0]
-    return best, y, info
+ROUNDS = 3  # rounds of propagates, the libraries in turn (a loaded machine is noisy)
+
+
+def _propagate_second(propagator, box) -> tuple[float, np.ndarray, np.ndarray]:
+    """CPU (s) of a compiled propagate over 1 s, its result and the driver's info."""
+    cpu = time.thread_time()
+    code, y = propagator.run(0.0, 1.0, box, 0, 1e-11, 1e-13, 1_000_000)
+    cpu = time.thread_time() - cpu
+    assert code == cpath.CODE_OK, code
+    return cpu, y, propagator.failure()[0]
 
 
 def single_track() -> None:
-    """Part 4: the single-track car as a tape, in units at -O2 and at -O1."""
+    """Part 4: the single-track car as a tape, in units at -O1 and at -O2."""
     import casadi as ca
 
     from cdci_gen.runtime.tape import record_bounds
@@ -156,33 +156,43 @@ def single_track() -> None:
           f"<= {max(split.sizes)} instructions in {len(split.files)} files, the same "
           f"{sum(split.sizes)} instructions (none recomputed), {split.crossing} values passed "
           "between units")
-    print(f"   load {os.getloadavg()[0]:.2f}")
-    print(f"   {'recipe':20s} {'wall s':>7s} {'py cpu':>7s} {'cc cpu':>7s} | from the box: "
-          f"{'ms/s':>7s} {'us/ev':>6s} acc/rej/evals | from rest: {'ms/s':>7s} acc/rej/evals "
-          "| = tape")
+    print(f"   load {os.getloadavg()[0]:.2f}; propagate: best of {ROUNDS} rounds, the libraries "
+          "in turn")
     saved = cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS
-    reference = None
+    built = {}
     try:
         for label, recipe in RECIPES.items():
             cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = recipe
-            propagator, wall, cpu, cc = timed_build(build_today, path)
-            cells, results = [], []
-            for box in (case.box, case.standstill):
-                seconds, y, info = _propagate_second(propagator, box)
-                acc, rej, evals = (int(v) for v in info[:3])
-                cells.append((seconds * 1e3, seconds / evals * 1e6, f"{acc}/{rej}/{evals}"))
-                results.append(y)
-            if reference is None:
-                reference = results
-            same = all(np.array_equal(a, b) for a, b in zip(results, reference, strict=True))
-            (box_ms, box_us, box_counts), (rest_ms, _, rest_counts) = cells
-            print(f"   {label:20s} {wall:7.1f} {cpu:7.1f} {cc:7.1f} | {'':13s} {box_ms:7.0f} "
-                  f"{box_us:6.0f} {box_counts:13s} | {'':10s} {rest_ms:7.0f} {rest_counts:13s} "
-                  f"| {'yes' if same else 'NO'}")
-            sys.stdout.flush()
+            built[label] = timed_build(build_today, path)
     finally:
         cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = saved
-    print(f"   load {os.getloadavg()[0]:.2f}")
+    boxes = (case.box, case.standstill)
+    best = {(label, b): np.inf for label in built for b in range(2)}
+    runs = {}
+    for _ in range(ROUNDS):
+        for label, (propagator, *_) in built.items():
+            for b, box in enumerate(boxes):
+                cpu, y, info = _propagate_second(propagator, box)
+                best[label, b] = min(best[label, b], cpu)
+                runs[label, b] = (y, info)
+    print(f"   {'recipe':20s} {'wall s':>7s} {'py cpu':>7s} {'cc cpu':>7s} | from the box: "
+          f"{'ms/s':>7s} {'us/ev':>6s} acc/rej/evals | from rest: {'ms/s':>7s} acc/rej/evals "
+          "| = tape")
+    first = next(iter(built))
+    for label, (_, wall, cpu, cc) in built.items():
+        cells = []
+        for b in range(2):
+            acc, rej, evals = (int(v) for v in runs[label, b][1][:3])
+            seconds = best[label, b]
+            cells.append((seconds * 1e3, seconds / evals * 1e6, f"{acc}/{rej}/{evals}"))
+        same = all(np.array_equal(runs[label, b][0], runs[first, b][0]) for b in range(2))
+        (box_ms, box_us, box_counts), (rest_ms, _, rest_counts) = cells
+        print(f"   {label:20s} {wall:7.1f} {cpu:7.1f} {cc:7.1f} | {'':13s} {box_ms:7.0f} "
+              f"{box_us:6.0f} {box_counts:13s} | {'':10s} {rest_ms:7.0f} {rest_counts:13s} "
+              f"| {'yes' if same else 'NO'}")
+    tape, today = best[first, 0], best["units -O1 (today)", 0]
+    print(f"   propagate from the box, tape / units today: {tape / today:.1f}x; "
+          f"load {os.getloadavg()[0]:.2f}")
 
 
 def main() -> None:

@@ -1005,10 +1005,10 @@ def _tape_source() -> str:
 # Above UNITS_THRESHOLD instructions a model's bounds are compiled in units,
 # above TAPE_THRESHOLD they run as a tape (bench/bench_compile.py, part 4:
 # one straight-line function of 30 000 instructions takes gcc ~15 s of CPU
-# at -O2, in units ~0.5 ms an instruction, so 100 000 instructions stay
-# within a minute; a tape of any length ~1 s, but ~1.9x slower to evaluate:
-# single_track's propagate 1849 ms of CPU per simulated second as a tape,
-# 989 in units).
+# at -O2, units at -O1 ~0.35 ms an instruction, so 100 000 instructions
+# stay well within a minute; a tape of any length ~1 s, but ~5x slower to
+# evaluate: single_track's propagate 1666 ms of CPU per simulated second
+# as a tape, 341 in units).
 UNITS_THRESHOLD = 30_000
 TAPE_THRESHOLD = 100_000
 # Seconds a build may take before its compiler processes are killed
@@ -1017,7 +1017,9 @@ BUILD_TIMEOUT = 300.0
 # -fno-semantic-interposition: CasADi's helpers (casadi_fmin, casadi_fabs, ...)
 # are global functions, which -fPIC alone keeps as calls.
 _CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fno-semantic-interposition")
-_UNIT_CFLAGS = _CFLAGS
+# The units at -O1: as fast as at -O2 (bench/bench_compile.py part 4: 57
+# against 65 us an evaluation of single_track), in 60 % of the compiler's time.
+_UNIT_CFLAGS = ("-O1", *_CFLAGS[1:])
 
 
 def build_timeout() -> float:
