@@ -312,3 +312,125 @@ def natural_bound_of(expr, symbols, lo, hi):
         scope[f"{z.name}_lo"], scope[f"{z.name}_hi"] = a, b
     exec("\n".join(block.lines), scope)
     return eval(code[0], scope), eval(code[1], scope)
+
+
+# -- one cell or the grid, chosen per box at run time ---------------------------
+
+
+class ForcedOps(NumpyOps):
+    """numpy kernels whose switches take one variant (``forced``) or record their index."""
+
+    def __init__(self, forced=None):
+        super().__init__()
+        self.forced, self.indices = forced, []
+
+    def straddles(self, *ends):
+        index = super().straddles(*ends)
+        self.indices.append(np.asarray(index))
+        return index if self.forced is None else np.full(np.shape(index), self.forced)
+
+
+def chain_batch(rng, n, spread):
+    """n random chain boxes (the six argument lists of ``bounds``), headings within spread."""
+    centre = rng.uniform(-spread, spread, (n, 4))
+    half = rng.choice([0.0, 1e-3, 0.02, 0.1, 0.5], (n, 4))
+    v = rng.uniform(-5.0, 10.0, n)
+    delta = rng.uniform(-0.5, 0.5, n)
+    lengths = rng.uniform(0.5, 5.0, (n, 4))
+    lo = [*(centre - half).T, v - 0.1, delta - 0.02, *lengths.T]
+    hi = [*(centre + half).T, v + 0.1, delta + 0.02, *(lengths * 1.02).T]
+    return [np.array(c) for c in lo], [np.array(c) for c in hi]
+
+
+def chain_bounds(iv, lo, hi):
+    dlo, dhi = CHAIN.bounds(iv, lo[:4], hi[:4], lo[4:6], hi[4:6], lo[6:], hi[6:], {})
+    return np.array(dlo), np.array(dhi)
+
+
+def test_the_chain_takes_one_cell_where_the_slopes_have_signs_and_the_grid_elsewhere():
+    rng = np.random.default_rng(3)
+    spy = ForcedOps()
+    chain_bounds(spy, *chain_batch(rng, 400, 0.6))
+    assert len(spy.indices) == 2  # one switch per non-monotone rate, both faces together
+    for index in spy.indices:
+        assert 0 < index.mean() < 1  # both variants taken on some boxes
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([0, 1]))
+def test_each_variant_of_the_chain_encloses_every_face_point(seed, variant):
+    # forced on every box, where the slopes have signs or not: both are enclosures
+    rng = np.random.default_rng(seed)
+    lo, hi = chain_batch(rng, 3, 2.0)
+    dlo, dhi = chain_bounds(ForcedOps(variant), lo, hi)
+    functions = [sp.lambdify(CHAIN_MODEL.symbols, f, "numpy") for f in CHAIN_MODEL.rhs]
+    for row in range(3):
+        box_lo = np.array([c[row] for c in lo])
+        box_hi = np.array([c[row] for c in hi])
+        for i in (2, 3):
+            for side, bound in (("lo", dlo[i, row]), ("hi", dhi[i, row])):
+                values = face_values(CHAIN_MODEL, functions[i], i, side, box_lo, box_hi, 200, rng)
+                scale = TOLERANCE * (1.0 + np.max(np.abs(values)))
+                if side == "lo":
+                    assert bound <= np.min(values) + scale
+                else:
+                    assert bound >= np.max(values) - scale
+
+
+def test_where_the_slopes_have_signs_one_cell_is_as_tight_as_the_grid():
+    rng = np.random.default_rng(5)
+    lo, hi = chain_batch(rng, 300, 0.6)
+    cheap, grid = (chain_bounds(ForcedOps(k), lo, hi) for k in (0, 1))
+    spy = ForcedOps()
+    chosen = chain_bounds(spy, lo, hi)
+    signed = spy.indices[0] == 0  # the theta2 rate's switch
+    assert signed.sum() > 100
+    for end in (0, 1):  # the one cell is exact in theta1 there: no looser than the grid
+        lower_is_max = end == 0
+        a, b = cheap[end][2, signed], grid[end][2, signed]
+        tolerance = 1e-12 * (1 + np.abs(b))
+        assert np.all(a >= b - tolerance) if lower_is_max else np.all(a <= b + tolerance)
+        np.testing.assert_array_equal(chosen[end][2, signed], cheap[end][2, signed])
+        np.testing.assert_array_equal(chosen[end][2, ~signed], grid[end][2, ~signed])
+
+
+def test_the_compiled_switch_runs_the_variant_the_numpy_path_chooses():
+    # the conditional (only the chosen variant runs) gives the inline build's bits (every
+    # variant built, the value selected: what a tape runs); numpy agrees to a few ulps, as
+    # CasADi and numpy do on this model without a switch (docs/architecture.md)
+    import casadi
+
+    from cdci_gen.runtime import compiled
+
+    staged = compiled.bounds_function(CHAIN)
+    assert staged.is_a("MXFunction")  # the variants are conditionals: only one runs
+    ops = CasadiOps()
+    sym, tab_sx, tab = compiled._symbols(CHAIN)
+    dlo, dhi = CHAIN.bounds(ops, *(compiled._parts(sym[k]) for k in compiled._BOX), tab)
+    assert ops.switches is None
+    ins = [sym[k] for k in compiled._BOX] + [tab_sx]
+    inline = casadi.Function("inline", ins, [casadi.vertcat(*dlo), casadi.vertcat(*dhi)])
+    rng = np.random.default_rng(7)
+    lo, hi = chain_batch(rng, 60, 0.6)
+    spy = ForcedOps()
+    n_lo, n_hi = chain_bounds(spy, lo, hi)
+    assert all(0 < index.mean() < 1 for index in spy.indices)
+    for row in range(60):
+        box = [np.array([c[row] for c in part]) for part in (lo, hi)]
+        args = [box[0][:4], box[1][:4], box[0][4:6], box[1][4:6], box[0][6:], box[1][6:], []]
+        c_lo, c_hi, undefined = (np.array(v).ravel() for v in staged(*args))
+        assert undefined[0] == 0
+        i_lo, i_hi = (np.array(v).ravel() for v in inline(*args))
+        np.testing.assert_array_equal(c_lo, i_lo)
+        np.testing.assert_array_equal(c_hi, i_hi)
+        np.testing.assert_allclose(c_lo, n_lo[:, row], rtol=1e-14, atol=1e-300)
+        np.testing.assert_allclose(c_hi, n_hi[:, row], rtol=1e-14, atol=1e-300)
+
+
+def test_a_form_with_an_undefined_operation_is_not_chosen_at_run_time():
+    # a division by a varying quantity may flag the box undefined: the grid stays static
+    ctx = context({t: "t", s: "s"}, {}, {})
+    bound = CenteredForm().bound(t * sp.exp(-t) / (s + 2), ctx)
+    assert "else one cell" not in bound.notes_lo[0]
+    bound = CenteredForm().bound(t * sp.exp(-t) * s, ctx)
+    assert "else one cell" in bound.notes_lo[0]

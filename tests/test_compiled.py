@@ -149,6 +149,12 @@ TAPED = {
          [50.0, -1.0], [60.0, 1.0], VESSEL_THETA, VESSEL_THETA),
         None,
     ),
+    # forms chosen per box: compiled, only the chosen variant runs; taped, all of them
+    "trailer_chain": (
+        ([0.28, 0.18, 0.08, -0.02], [0.32, 0.22, 0.12, 0.02], [4.9, 0.09], [5.1, 0.11],
+         [2.7, 3.9, 3.9, 3.9], [2.9, 4.1, 4.1, 4.1]),
+        None,
+    ),
 }
 
 

@@ -40,6 +40,18 @@ global optimum is always enclosed, never a local one taken on trust; the
 overestimation shrinks quadratically with the cell width (the natural
 extension's only linearly).
 
+Where every slope G_j has a sign on the whole box, one cell is exact in S
+(every centre at an end) and as tight as the grid: the bound is then
+chosen per box at run time (IR ``Choice``: ``iv.straddles`` of the slopes
+over the box, ``iv.switch`` between the one-cell form and the grid), and
+the compiled path runs only the chosen one (a CasADi conditional). Only
+forms whose every operation is defined on every box (:data:`TOTAL_OPS`)
+are chosen so, since a variant that is not run cannot flag the box
+undefined; the others keep the grid. Trailer chain: the theta2 rate (slope
+in theta1 ``cos(theta0 - 2 theta1 + theta2)``) takes one cell on nearly
+every box, the theta3 rate (``sin(theta2 - theta3) sin(theta0 - 2 theta1 +
+theta2)``) the grid on about 40 % of random boxes and on the benchmark's.
+
 The mean-value theorem needs f differentiable on each cell, with a
 derivative whose interval extension is defined wherever f's is: the
 strategy applies only to +, -, *, /, integer powers (real powers outside
@@ -56,8 +68,19 @@ import math
 import sympy as sp
 
 from cdci_gen.analysis import budget
-from cdci_gen.analysis.extension import Extension
-from cdci_gen.analysis.ir import Candidates, Op, Pair, Point, Var
+from cdci_gen.analysis.extension import Extension, point_interval
+from cdci_gen.analysis.ir import (
+    Candidates,
+    Choice,
+    Const,
+    Float,
+    Libm,
+    Op,
+    Pair,
+    Point,
+    Rounded,
+    Var,
+)
 from cdci_gen.analysis.strategies import Bound, Context, Strategy, nonsmooth
 
 #: Functions whose derivative is defined wherever they are (with + - * /).
@@ -159,6 +182,14 @@ class CenteredForm(Strategy):
         if split:
             grid = " x ".join(f"{pieces} in {ctx.label(s)}" for s in split)
             note += f", {pieces ** len(split)} cells ({grid})"
+            one = self._forms(expr, ctx, centred, derivatives, [], 1, False)
+            slopes = tuple(natural(derivatives[s], ctx) for s in centred)
+            if all(_total(n) for n in (*slopes, *one, lower, upper)):
+                # where every slope has a sign on the box, one cell is exact in S
+                choice = Choice(slopes, (Pair(*one), Pair(lower, upper)))
+                note += " where a slope changes sign on the box, else one cell"
+                note += ": sound enclosure, compiled"
+                return Bound(choice, choice, False, False, (note,), (note,))
         note += ": sound enclosure, compiled"
         return Bound(lower, upper, False, False, (note,), (note,))
 
@@ -207,6 +238,33 @@ class CenteredForm(Strategy):
                     form = Op("add", (form, term))
                 entries.append(Op("intersect", (whole, form)))
         return Candidates(tuple(lows)), Candidates(tuple(highs))
+
+
+#: Interval operations that are defined on every box: a form built of them
+#: alone raises no error and flags nothing undefined (``pow_int`` with n >= 0).
+TOTAL_OPS = frozenset(
+    {"add", "sub", "mul", "neg", "sin", "cos", "exp", "atan", "abs", "min2", "max2", "hull"}
+    | {"cell", "centre_lo", "centre_hi", "intersect", "pow_int"}
+)
+
+
+def _total(node: object, seen: set | None = None) -> bool:
+    """Whether every operation of ``node`` is defined on every box (:data:`TOTAL_OPS`)."""
+    seen = set() if seen is None else seen
+    if node in seen:
+        return True
+    seen.add(node)
+    if isinstance(node, Op):
+        if node.name not in TOTAL_OPS or (node.name == "pow_int" and node.consts[0] < 0):
+            return False
+        return all(_total(arg, seen) for arg in node.args)
+    if isinstance(node, Pair):
+        return _total(node.lo, seen) and _total(node.hi, seen)
+    if isinstance(node, Candidates):
+        return all(_total(entry, seen) for entry in node.entries)
+    if isinstance(node, Point):  # rendered through the kernels where not a polynomial
+        return _total(point_interval(node.expr), seen)
+    return isinstance(node, Var | Float | Const | Rounded | Libm)
 
 
 def _within(node: object, replacements: dict) -> object:

@@ -16,6 +16,9 @@ Every node denotes an interval ``(lo, hi)`` computed from the box:
   small intervals around critical points);
 - :class:`Optimize` -- a certified bound by run-time branch-and-bound of a
   natural interval extension over the box of some varying symbols;
+- :class:`Choice` -- one of two forms chosen per box at run time: the first
+  where every one of some intervals (slopes) has a sign, else the second;
+  only the chosen one runs on the compiled path;
 - :class:`Cases` -- a Piecewise decided by the box: the hull of the
   values of the :class:`Branch` es whose condition may hold (interval
   logic), each evaluated where it is live only, over the boxes
@@ -141,6 +144,20 @@ class Optimize(_Node):
     sense: str
 
 
+@dataclass(frozen=True)
+class Choice(_Node):
+    """``variants[0]`` where every interval of ``slopes`` has a sign on the box, else the other.
+
+    Rendered as ``iv.switch(iv.straddles(<slopes' ends>), (v0, v1), ...)``:
+    each variant a local function of the values it reads, so that the
+    compiled path runs only the chosen one (a CasADi conditional). Every
+    variant must be an enclosure on every box; the choice only saves work.
+    """
+
+    slopes: tuple
+    variants: tuple
+
+
 #: Interval comparisons and their logic: Ops denoting (certain, possible).
 CONDITIONS = frozenset({"lt", "le", "gt", "ge", "eq", "ne", "logic_and", "logic_or", "logic_not"})
 
@@ -183,7 +200,10 @@ class Cases(_Node):
     branches: tuple
 
 
-Node = Point | Float | Const | Rounded | Libm | Var | Op | Pair | Candidates | Optimize | Cases
+Node = (
+    Point | Float | Const | Rounded | Libm | Var | Op | Pair | Candidates | Optimize | Cases
+    | Choice
+)
 
 
 def _cached_hash(node: object) -> int:
@@ -243,6 +263,8 @@ def uses_optimize(node: object, seen: set | None = None) -> bool:
         return any(uses_optimize(entry, seen) for entry in node.entries)
     if isinstance(node, Cases):
         return any(uses_optimize(part, seen) for part in _parts(node))
+    if isinstance(node, Choice):
+        return any(uses_optimize(part, seen) for part in node.slopes + node.variants)
     return False
 
 
@@ -296,7 +318,14 @@ def clip_unit_inverses(node: object) -> object:
         return Optimize(node.names, clip_unit_inverses(node.body), node.sense)
     if isinstance(node, Cases):
         return map_cases(node, clip_unit_inverses)
+    if isinstance(node, Choice):
+        return _map_choice(node, clip_unit_inverses)
     return node
+
+
+def _map_choice(node: Choice, fn) -> Choice:
+    slopes = tuple(fn(s) for s in node.slopes)
+    return Choice(slopes, tuple(fn(v) for v in node.variants))
 
 
 def substitute(node: object, name: str, replacement: object) -> object:
@@ -310,4 +339,6 @@ def substitute(node: object, name: str, replacement: object) -> object:
         return Pair(substitute(node.lo, name, replacement), substitute(node.hi, name, replacement))
     if isinstance(node, Cases):
         return map_cases(node, lambda part: substitute(part, name, replacement))
+    if isinstance(node, Choice):
+        return _map_choice(node, lambda part: substitute(part, name, replacement))
     return node

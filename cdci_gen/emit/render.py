@@ -8,6 +8,7 @@ common subexpressions found by ``sympy.cse(order="canonical")``.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import itertools
 import math
@@ -24,6 +25,7 @@ from cdci_gen.analysis.ir import (
     CONDITIONS,
     Candidates,
     Cases,
+    Choice,
     Const,
     Float,
     Libm,
@@ -137,6 +139,8 @@ class _Block:
             result = self._cases(node)
         elif isinstance(node, Candidates):
             result = self._candidates(node)
+        elif isinstance(node, Choice):
+            result = self._choice(node)
         elif isinstance(node, Optimize):
             result = self._optimize(node)
         else:
@@ -231,6 +235,54 @@ class _Block:
             self.lines.append(f"{lo}, {hi} = iv.fmin({lo}, {entry_lo}), iv.fmax({hi}, {entry_hi})")
         return lo, hi
 
+    def _choice(self, node: Choice) -> tuple[str, str]:
+        return self.choices([node])[0]
+
+    def choices(self, nodes: list) -> list:
+        """Forms chosen per box, together: one ``iv.switch`` of local functions.
+
+        All of ``nodes`` take their first variant where every slope of every
+        one of them has a sign, else their second (both enclose: the choice
+        only saves work). Each variant of the group is rendered in one child
+        block (it reads what is computed already, keeps what it computes,
+        and shares what the nodes have in common) and becomes ``def
+        _v<k>(iv, ...)`` of the names it reads, both taking the same ones in
+        the order of first use: on the compiled path each is a function of
+        its own, and only the chosen one runs. Returns the (lo, hi) codes of
+        ``nodes``, in order (also memoized).
+        """
+        ends = [code for node in nodes for slope in node.slopes for code in self.interval(slope)]
+        index = self.fresh("k")
+        self.lines.append(f"{index} = iv.straddles({', '.join(ends)})")
+        bodies = []
+        for k in range(2):
+            inner = self.child()
+            returned = []
+            for node in nodes:
+                inner.locations(node.variants[k])
+                returned += inner.interval(node.variants[k])
+            bodies.append((self.fresh("v"), inner.lines, ", ".join(returned)))
+        params: list = []
+        for _, lines, returned in bodies:
+            for name in _free_names([*lines, f"return {returned}"]):
+                if name not in params:
+                    params.append(name)
+        signature = ", ".join(["iv", *params])
+        for name, lines, returned in bodies:
+            self.lines.append(f"def {name}({signature}):")
+            self.lines += [f"    {line}" for line in lines]
+            self.lines.append(f"    return {returned}")
+        functions = ", ".join(name for name, *_ in bodies)
+        results = []
+        for node in nodes:
+            result = self.fresh("t")
+            self.memo[node] = (f"{result}_lo", f"{result}_hi")
+            results.append(self.memo[node])
+        targets = ", ".join(code for pair in results for code in pair)
+        call = ", ".join([index, f"({functions})", *params])
+        self.lines.append(f"{targets} = iv.switch({call})")
+        return results
+
     def _optimize(self, node: Optimize) -> tuple[str, str]:
         fn = self.fresh("f")
         inner = _Block(self.counter)
@@ -249,6 +301,38 @@ class _Block:
             return f"{name}_lo", "iv.inf"
         self.lines.append(f"{name}_hi = iv.maximize({fn}, [{z_lo}], [{z_hi}])")
         return "(-iv.inf)", f"{name}_hi"
+
+
+def _choices_of(node: object, seen: set | None = None) -> list:
+    """The :class:`Choice` nodes of a bound, in traversal order (not inside one another)."""
+    seen = set() if seen is None else seen
+    if node in seen:
+        return []
+    seen.add(node)
+    if isinstance(node, Choice):
+        return [node]
+    if isinstance(node, Op):
+        return [c for arg in node.args for c in _choices_of(arg, seen)]
+    if isinstance(node, Pair):
+        return _choices_of(node.lo, seen) + _choices_of(node.hi, seen)
+    if isinstance(node, Candidates):
+        return [c for entry in node.entries for c in _choices_of(entry, seen)]
+    return []
+
+
+def _free_names(lines: list) -> list:
+    """The names a block of statements reads before (or without) assigning them, in order.
+
+    ``iv`` and the module's ``inf`` are not counted.
+    """
+    tree = ast.parse("def _block():\n" + "\n".join(f"    {line}" for line in lines))
+    names = [n for n in ast.walk(tree) if isinstance(n, ast.Name)]
+    stored = {n.id for n in names if isinstance(n.ctx, ast.Store)}
+    loaded = sorted(
+        (n for n in names if isinstance(n.ctx, ast.Load)), key=lambda n: (n.lineno, n.col_offset)
+    )
+    free = [n.id for n in loaded if n.id not in stored and n.id not in ("iv", "inf")]
+    return list(dict.fromkeys(free))
 
 
 def _floats(node: object, seen: set | None = None) -> list:
@@ -270,6 +354,8 @@ def _floats(node: object, seen: set | None = None) -> list:
         return _floats(node.lo, seen) + _floats(node.hi, seen)
     if isinstance(node, Candidates):
         return [e for entry in node.entries for e in _floats(entry, seen)]
+    if isinstance(node, Choice):  # each variant names its own, in its function
+        return [e for slope in node.slopes for e in _floats(slope, seen)]
     return []
 
 
@@ -330,6 +416,9 @@ def formula(node: object, end: str) -> str:
         return f"{node.name}({', '.join(args + [repr(c) for c in node.consts])})"
     if isinstance(node, Candidates):
         return f"{'min' if end == 'lo' else 'max'} of {len(node.entries)} candidates"
+    if isinstance(node, Choice):
+        first, second = (_strip(formula(v, end)) for v in node.variants)
+        return f"({second}, or {first} where every slope has a sign)"
     if isinstance(node, Optimize):
         return f"certified {'min' if end == 'lo' else 'max'} over {', '.join(node.names)}"
     if isinstance(node, Cases):
@@ -402,6 +491,12 @@ def _bounds_function(analysis: Analysis, counter: list) -> list:
                 lines, f"d{item.state}_{end} = {end} end of {_strip(formula(bound.node, end))}"
             )
             block = _Block(counter, memo)
+            if end == "lo":
+                # the forms chosen per box of both faces: one switch (they share work)
+                group = [c for c in _choices_of(item.lower.node) + _choices_of(item.upper.node)]
+                group = [c for c in dict.fromkeys(group) if c not in memo]
+                if group:
+                    block.choices(group)
             block.locations(bound.node)
             lo, hi = block.interval(bound.node)
             lines += [f"    {line}" for line in block.lines]

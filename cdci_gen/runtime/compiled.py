@@ -664,16 +664,54 @@ def _parts(v: Any) -> list[Any]:
     return [v[i] for i in range(v.shape[0])]
 
 
-def bounds_function(module: ModuleType) -> Any:
-    """The CasADi Function of a generated module's ``bounds`` (see the module docstring)."""
+def bounds_function(module: ModuleType, short_circuit: bool = True) -> Any:
+    """The CasADi Function of a generated module's ``bounds`` (see the module docstring).
+
+    Where the bounds choose a form per box (``iv.switch``), the Function
+    runs only the chosen variant (``short_circuit``): an MX Function of three
+    stages, an SX Function of what the switches read, the switches (CasADi
+    conditionals of SX Functions) and an SX Function of the rest, given
+    their results. Without ``short_circuit`` (or where a switch reads
+    another's result) it is one SX Function that builds every variant and
+    selects the value, the same bits.
+    """
     import casadi as ca
 
-    iv = CasadiOps()
-    sym, tab_sx, tab = _symbols(module)
-    dlo, dhi = module.bounds(iv, *(_parts(sym[k]) for k in _BOX), tab)
-    outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi])]
-    ins = [sym[k] for k in _BOX] + [tab_sx]
-    return ca.Function("cdci_bounds", ins, [*outs, iv.undefined_flag()], {"cse": True})
+    for short_circuit in (True, False) if short_circuit else (False,):
+        iv = CasadiOps(short_circuit=short_circuit)
+        sym, tab_sx, tab = _symbols(module)
+        dlo, dhi = module.bounds(iv, *(_parts(sym[k]) for k in _BOX), tab)
+        outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi])]
+        outs.append(iv.undefined_flag())
+        ins = [sym[k] for k in _BOX] + [tab_sx]
+        if not iv.switches:
+            return ca.Function("cdci_bounds", ins, outs, {"cse": True})
+        staged = _switched(ins, outs, iv.switches)
+        if staged is not None:
+            return staged
+    raise AssertionError("unreachable: the inline build records no switch")
+
+
+def _switched(ins: list, outs: list, switches: list) -> Any:
+    """``ins -> outs`` with each switch's result computed by its conditional
+    (only the taken variant runs); None where a switch reads another's result
+    (the caller then builds every variant inline)."""
+    import casadi as ca
+
+    results = ca.vertcat(*(s.result for s in switches))
+    reads = [ca.vertcat(s.index, s.arguments) for s in switches]
+    if ca.depends_on(ca.vertcat(*reads), results):
+        return None
+    before = ca.Function("cdci_bounds_reads", ins, [ca.vertcat(*reads)], {"cse": True})
+    after = ca.Function("cdci_bounds_rest", [*ins, results], outs, {"cse": True})
+    x = [ca.MX.sym(f"x{k}", v.sparsity()) for k, v in enumerate(ins)]
+    read = before(*x)
+    values, start = [], 0
+    for switch, part in zip(switches, reads, strict=True):
+        size = part.numel()
+        values.append(switch.conditional(read[start], read[start + 1 : start + size]))
+        start += size
+    return ca.Function("cdci_bounds", x, after(*x, ca.vertcat(*values)))
 
 
 def derived_function(module: ModuleType, name: str, index: int) -> Any:
@@ -1285,10 +1323,13 @@ def _bounds_to_build(module: ModuleType) -> Any:
     if recorded is not None and recorded[0].shape[0] > UNITS_THRESHOLD:
         return _large_bounds(module, recorded)
     function = bounds_function(module)
-    if recorded is None and function.n_instructions() > UNITS_THRESHOLD:
-        taped = tape(function)
-        if taped is not None:
-            return _large_bounds(module, (*taped, function.sz_w()))
+    if recorded is None:
+        # a tape runs every variant of a switch (no jumps): the inline build's algorithm
+        inline = bounds_function(module, short_circuit=False)
+        if inline.n_instructions() > UNITS_THRESHOLD:
+            taped = tape(inline)
+            if taped is not None:
+                return _large_bounds(module, (*taped, inline.sz_w()))
     return function
 
 

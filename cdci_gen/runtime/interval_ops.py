@@ -77,6 +77,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
 
@@ -244,18 +245,41 @@ class _NumpyBackend:
     def poison(self, token: Any, lo: Any, hi: Any) -> Interval:
         return lo, hi
 
+    def switch(self, ops: IntervalOps, index: Any, variants: tuple, args: tuple) -> tuple:
+        """Each row the values of its variant; a variant no row takes is not evaluated."""
+        taken = [np.asarray(index == k) for k in range(len(variants))]
+        used = [k for k, rows in enumerate(taken) if rows.any()]
+        if len(used) == 1:
+            return tuple(variants[used[0]](ops, *args))
+        return _select(ops, taken, variants, args, used)
+
+
+def _select(ops: IntervalOps, taken: list, variants: tuple, args: tuple, used: list) -> tuple:
+    """The variants in ``used`` each evaluated where it is taken (masked), selected by row."""
+    values: tuple = ()
+    for k in used:
+        with ops.masked(taken[k]):
+            own = variants[k](ops, *args)
+        if not values:
+            values = tuple(own)
+        else:
+            values = tuple(ops.where(taken[k], a, b) for a, b in zip(own, values, strict=True))
+    return values
+
 
 class _CasadiBackend:
     """Array primitives over CasADi SX; undefined operations yield NaN."""
 
     name = "casadi"
 
-    def __init__(self) -> None:
+    def __init__(self, short_circuit: bool = False) -> None:
         import casadi
 
         self._ca = casadi
         self.flags: list[Any] = []
         self.masks: list[Any] = []
+        #: With ``short_circuit``: the recorded switches (see :meth:`switch`), else None.
+        self.switches: list[Switch] | None = [] if short_circuit else None
         self.f = SimpleNamespace(
             sin=casadi.sin,
             cos=casadi.cos,
@@ -343,6 +367,53 @@ class _CasadiBackend:
     def poison(self, token: Any, lo: Any, hi: Any) -> Interval:
         nan = float("nan")
         return self._ca.if_else(token, nan, lo), self._ca.if_else(token, nan, hi)
+
+    def switch(self, ops: IntervalOps, index: Any, variants: tuple, args: tuple) -> tuple:
+        """Inline: every variant built, the value selected (CasADi's if_else, both sides run).
+
+        With ``short_circuit``: each variant becomes a CasADi Function of the
+        arguments and the switch a ``Function.conditional`` of them (only the
+        taken one runs), recorded in :attr:`switches`; the value is a fresh
+        vector (the values, then the undefined flag) that the caller of the
+        bounds binds to the switch's result (:func:`cdci_gen.runtime.compiled.bounds_function`).
+        """
+        if self.switches is None:
+            taken = [index == k for k in range(len(variants))]
+            return _select(ops, taken, variants, args, list(range(len(variants))))
+        ca = self._ca
+        number = len(self.switches)
+        symbols = ca.SX.sym(f"cdci_switch{number}_arg", len(args))
+        functions = []
+        for k, variant in enumerate(variants):
+            inner = CasadiOps()
+            values = variant(inner, *(symbols[i] for i in range(len(args))))
+            outputs = ca.vertcat(*(ca.SX(v) for v in values), inner.undefined_flag())
+            name = f"cdci_switch{number}_{k}"
+            functions.append(ca.Function(name, [symbols], [outputs], {"cse": True}))
+        conditional = ca.Function.conditional(
+            f"cdci_switch{number}", functions[:-1], functions[-1]
+        )
+        size = functions[0].size1_out(0)
+        result = ca.SX.sym(f"cdci_switch{number}_result", size)
+        arguments = ca.vertcat(*(ca.SX(a) for a in args))
+        self.switches.append(Switch(ca.SX(index), arguments, conditional, result))
+        self._flag(result[size - 1])
+        return tuple(result[i] for i in range(size - 1))
+
+
+@dataclass(frozen=True)
+class Switch:
+    """A short-circuit switch recorded by :class:`CasadiOps` (``short_circuit=True``).
+
+    ``conditional(index, arguments)`` gives the values (interval ends, then
+    the undefined flag) of the taken variant; ``result`` is the SX vector
+    standing for them in the graph.
+    """
+
+    index: Any
+    arguments: Any
+    conditional: Any
+    result: Any
 
 
 class IntervalOps:
@@ -746,6 +817,35 @@ class IntervalOps:
         """
         return self._centre(gl, gh, al, ah, upper=True)
 
+    # -- a form chosen per box at run time (strategy "centered") --------
+    def straddles(self, *ends: Any) -> Any:
+        """Point boolean: some interval ``[gl, gh]`` of ``ends`` (gl, gh, gl, gh, ...) has no sign.
+
+        An interval has a sign where ``gl >= 0`` or ``gh <= 0``; a NaN end
+        has none (the comparisons are false).
+        """
+        f = self._b.f
+        pairs = zip(ends[::2], ends[1::2], strict=True)
+        signs = [f.logical_or(gl >= 0.0, gh <= 0.0) for gl, gh in pairs]
+        signed = signs[0]
+        for sign in signs[1:]:
+            signed = f.logical_and(signed, sign)
+        return f.logical_not(signed)
+
+    def switch(self, index: Any, variants: tuple, *args: Any) -> tuple:
+        """The values of variant ``index`` (a point integer, per box) of ``variants``.
+
+        Each variant is a function ``variant(iv, *args) -> (lo, hi, ...)``
+        (the ends of one or more intervals, the same number for all); each
+        box (row) gets the values of its own variant, bit for bit what that
+        variant gives alone. An undefined operation of a variant counts only
+        where it is taken. numpy evaluates only the variants some row takes;
+        CasADi evaluates all of them and selects (``if_else``), or, built
+        with ``short_circuit``, runs only the taken one (a CasADi
+        conditional, on the compiled path).
+        """
+        return self._b.switch(self, index, tuple(variants), args)
+
 
 class NumpyOps(IntervalOps):
     """Interval operations on numpy arrays (any batch shape) and floats.
@@ -782,8 +882,13 @@ class CasadiOps(IntervalOps):
     collected and returned, or-ed, by :meth:`undefined_flag`.
     """
 
-    def __init__(self) -> None:
-        super().__init__(_CasadiBackend())
+    def __init__(self, short_circuit: bool = False) -> None:
+        super().__init__(_CasadiBackend(short_circuit))
+
+    @property
+    def switches(self) -> list[Switch] | None:
+        """The switches recorded so far (``short_circuit``), else None."""
+        return self._b.switches
 
     def undefined_flag(self) -> Any:
         """SX scalar, nonzero where some operation built so far is undefined."""
