@@ -677,8 +677,8 @@ def bounds_function(module: ModuleType, short_circuit: bool = True) -> Any:
     """
     import casadi as ca
 
-    for short_circuit in (True, False) if short_circuit else (False,):
-        iv = CasadiOps(short_circuit=short_circuit)
+    for staged in (True, False) if short_circuit else (False,):
+        iv = CasadiOps(short_circuit=staged)
         sym, tab_sx, tab = _symbols(module)
         dlo, dhi = module.bounds(iv, *(_parts(sym[k]) for k in _BOX), tab)
         outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi])]
