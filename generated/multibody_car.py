@@ -180,49 +180,105 @@ REPORT = (
     '    monotone: d/dT_r = 5/17 >= 0',
     '    interval enclosure (natural extension) over al_rr, ka_rr, mu, p, phi, zr: not exact',
     'dal_fl/dt lower (face al_fl = al_fl_lo): sound enclosure',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fl/dt upper (face al_fl = al_fl_hi): sound enclosure',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fr/dt lower (face al_fr = al_fr_lo): sound enclosure',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fr/dt upper (face al_fr = al_fr_hi): sound enclosure',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_rl/dt lower (face al_rl = al_rl_lo): sound enclosure',
     '    monotone: d/dvy = -2 <= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dal_rl/dt upper (face al_rl = al_rl_hi): sound enclosure',
     '    monotone: d/dvy = -2 <= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dal_rr/dt lower (face al_rr = al_rr_lo): sound enclosure',
     '    monotone: d/dvy = -2 <= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dal_rr/dt upper (face al_rr = al_rr_hi): sound enclosure',
     '    monotone: d/dvy = -2 <= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dka_fl/dt lower (face ka_fl = ka_fl_lo): sound enclosure',
     '    monotone: d/dom_fl = 86/75 >= 0',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)',
     'dka_fl/dt upper (face ka_fl = ka_fl_hi): sound enclosure',
     '    monotone: d/dom_fl = 86/75 >= 0',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)',
     'dka_fr/dt lower (face ka_fr = ka_fr_lo): sound enclosure',
     '    monotone: d/dom_fr = 86/75 >= 0',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)',
     'dka_fr/dt upper (face ka_fr = ka_fr_hi): sound enclosure',
     '    monotone: d/dom_fr = 86/75 >= 0',
-    '    interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)',
     'dka_rl/dt lower (face ka_rl = ka_rl_lo): sound enclosure',
     '    monotone: d/dom_rl = 86/75 >= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dka_rl/dt upper (face ka_rl = ka_rl_hi): sound enclosure',
     '    monotone: d/dom_rl = 86/75 >= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dka_rr/dt lower (face ka_rr = ka_rr_lo): sound enclosure',
     '    monotone: d/dom_rr = 86/75 >= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
     'dka_rr/dt upper (face ka_rr = ka_rr_hi): sound enclosure',
     '    monotone: d/dom_rr = 86/75 >= 0',
-    '    interval enclosure (natural extension) over r, vx: not exact',
+    '    abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension',
+    '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
+    '    branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact',
+    '    branch 2 (otherwise): interval extension, each of r, vx once: exact',
 )
 COMPILABLE = True
 
@@ -1465,8 +1521,12 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     dom_rr_hi = _t920_hi
 
     # dal_fl/dt, lower bound, face al_fl = al_fl_lo: sound enclosure
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dal_fl_lo = lo end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_lo) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
+    #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
+    # dal_fl_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_lo) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_lo/125) * sin([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((1387*al_fl_lo/1000) * cos([delta]))))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (((2*al_fl_lo) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fl_lo/1000) * cos([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((289*al_fl_lo/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_lo) * sin([delta])))) otherwise))
     _t921_lo, _t921_hi = iv.mul(1.1559999999999997, 1.1560000000000001, r_lo, r_hi)
     _t922_lo, _t922_hi = iv.add(vy_lo, vy_hi, _t921_lo, _t921_hi)
     _t923_lo, _t923_hi = iv.mul(2, 2, _t922_lo, _t922_hi)
@@ -1485,200 +1545,828 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     _t936_lo, _t936_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t935_lo, _t935_hi)
     _t937_lo, _t937_hi = iv.add(_t929_lo, _t929_hi, _t936_lo, _t936_hi)
     _t938_lo, _t938_hi = iv.sub(_t925_lo, _t925_hi, _t937_lo, _t937_hi)
-    dal_fl_lo = _t938_lo
+    _q939_c, _q939_p = iv.ge(_t934_lo, _t934_hi, 0, 0)
+    _l940 = iv.live(True, _q939_p)
+    with iv.masked(_l940):
+        _t941_lo, _t941_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
+        _t942_lo, _t942_hi = iv.mul(_t941_lo, _t941_hi, _t432_lo, _t432_hi)
+        _t943_lo, _t943_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t944_lo, _t944_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t945_lo, _t945_hi = iv.add(_t943_lo, _t943_hi, _t944_lo, _t944_hi)
+        _t946_lo, _t946_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
+        _t947_lo, _t947_hi = iv.mul(_t946_lo, _t946_hi, _t370_lo, _t370_hi)
+        _t948_lo, _t948_hi = iv.add(_t945_lo, _t945_hi, _t947_lo, _t947_hi)
+        _t949_lo, _t949_hi = iv.sub(_t942_lo, _t942_hi, _t948_lo, _t948_hi)
+        _t950_lo, _t950_hi = iv.mul(r_lo, r_hi, _t949_lo, _t949_hi)
+        _t951_lo, _t951_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t952_lo, _t952_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t370_lo, _t370_hi)
+        _t953_lo, _t953_hi = iv.add(_t951_lo, _t951_hi, _t952_lo, _t952_hi)
+        _t954_lo, _t954_hi = iv.mul(vx_lo, vx_hi, _t953_lo, _t953_hi)
+        _t955_lo, _t955_hi = iv.add(_t950_lo, _t950_hi, _t954_lo, _t954_hi)
+        _t956_lo, _t956_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t432_lo, _t432_hi)
+        _t957_lo, _t957_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t958_lo, _t958_hi = iv.sub(_t956_lo, _t956_hi, _t957_lo, _t957_hi)
+        _t959_lo, _t959_hi = iv.mul(vy_lo, vy_hi, _t958_lo, _t958_hi)
+        _t960_lo, _t960_hi = iv.add(_t955_lo, _t955_hi, _t959_lo, _t959_hi)
+    _r961 = iv.reach(True, _q939_c)
+    with iv.masked(_r961):
+        _l962 = iv.live(_r961, True)
+    with iv.masked(_l962):
+        _t963_lo, _t963_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
+        _t964_lo, _t964_hi = iv.mul(_t963_lo, _t963_hi, _t370_lo, _t370_hi)
+        _t965_lo, _t965_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t966_lo, _t966_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t967_lo, _t967_hi = iv.add(_t965_lo, _t965_hi, _t966_lo, _t966_hi)
+        _t968_lo, _t968_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
+        _t969_lo, _t969_hi = iv.mul(_t968_lo, _t968_hi, _t432_lo, _t432_hi)
+        _t970_lo, _t970_hi = iv.add(_t967_lo, _t967_hi, _t969_lo, _t969_hi)
+        _t971_lo, _t971_hi = iv.sub(_t964_lo, _t964_hi, _t970_lo, _t970_hi)
+        _t972_lo, _t972_hi = iv.mul(r_lo, r_hi, _t971_lo, _t971_hi)
+        _t973_lo, _t973_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t974_lo, _t974_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t370_lo, _t370_hi)
+        _t975_lo, _t975_hi = iv.sub(_t973_lo, _t973_hi, _t974_lo, _t974_hi)
+        _t976_lo, _t976_hi = iv.mul(vx_lo, vx_hi, _t975_lo, _t975_hi)
+        _t977_lo, _t977_hi = iv.add(_t972_lo, _t972_hi, _t976_lo, _t976_hi)
+        _t978_lo, _t978_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t979_lo, _t979_hi = iv.neg(_t978_lo, _t978_hi)
+        _t980_lo, _t980_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t432_lo, _t432_hi)
+        _t981_lo, _t981_hi = iv.sub(_t979_lo, _t979_hi, _t980_lo, _t980_hi)
+        _t982_lo, _t982_hi = iv.mul(vy_lo, vy_hi, _t981_lo, _t981_hi)
+        _t983_lo, _t983_hi = iv.add(_t977_lo, _t977_hi, _t982_lo, _t982_hi)
+    _t984_lo, _t984_hi = iv.select(_l940, _t960_lo, _t960_hi, _l962, _t983_lo, _t983_hi)
+    _t985_lo, _t985_hi = iv.intersect(_t938_lo, _t938_hi, _t984_lo, _t984_hi)
+    dal_fl_lo = _t985_lo
 
     # dal_fl/dt, upper bound, face al_fl = al_fl_hi: sound enclosure
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dal_fl_hi = hi end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_hi) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _c939 = 2*al_fl_hi
-    _e940 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
-    _t941_lo, _t941_hi = iv.mul(iv.where((_e940 < iv.inf), _c939 - _e940, -iv.inf), iv.where((_e940 < iv.inf), _c939 + _e940, iv.inf), _t935_lo, _t935_hi)
-    _t942_lo, _t942_hi = iv.add(_t929_lo, _t929_hi, _t941_lo, _t941_hi)
-    _t943_lo, _t943_hi = iv.sub(_t925_lo, _t925_hi, _t942_lo, _t942_hi)
-    dal_fl_hi = _t943_hi
+    #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
+    # dal_fl_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_hi) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_hi/125) * sin([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((1387*al_fl_hi/1000) * cos([delta]))))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (((2*al_fl_hi) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fl_hi/1000) * cos([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((289*al_fl_hi/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_hi) * sin([delta])))) otherwise))
+    _c986 = 2*al_fl_hi
+    _e987 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
+    _t988_lo, _t988_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t935_lo, _t935_hi)
+    _t989_lo, _t989_hi = iv.add(_t929_lo, _t929_hi, _t988_lo, _t988_hi)
+    _t990_lo, _t990_hi = iv.sub(_t925_lo, _t925_hi, _t989_lo, _t989_hi)
+    _l991 = iv.live(True, _q939_p)
+    with iv.masked(_l991):
+        _t992_lo, _t992_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
+        _t993_lo, _t993_hi = iv.mul(_t992_lo, _t992_hi, _t432_lo, _t432_hi)
+        _t994_lo, _t994_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t995_lo, _t995_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t996_lo, _t996_hi = iv.add(_t994_lo, _t994_hi, _t995_lo, _t995_hi)
+        _t997_lo, _t997_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
+        _t998_lo, _t998_hi = iv.mul(_t997_lo, _t997_hi, _t370_lo, _t370_hi)
+        _t999_lo, _t999_hi = iv.add(_t996_lo, _t996_hi, _t998_lo, _t998_hi)
+        _t1000_lo, _t1000_hi = iv.sub(_t993_lo, _t993_hi, _t999_lo, _t999_hi)
+        _t1001_lo, _t1001_hi = iv.mul(r_lo, r_hi, _t1000_lo, _t1000_hi)
+        _t1002_lo, _t1002_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1003_lo, _t1003_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t370_lo, _t370_hi)
+        _t1004_lo, _t1004_hi = iv.add(_t1002_lo, _t1002_hi, _t1003_lo, _t1003_hi)
+        _t1005_lo, _t1005_hi = iv.mul(vx_lo, vx_hi, _t1004_lo, _t1004_hi)
+        _t1006_lo, _t1006_hi = iv.add(_t1001_lo, _t1001_hi, _t1005_lo, _t1005_hi)
+        _t1007_lo, _t1007_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t432_lo, _t432_hi)
+        _t1008_lo, _t1008_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1009_lo, _t1009_hi = iv.sub(_t1007_lo, _t1007_hi, _t1008_lo, _t1008_hi)
+        _t1010_lo, _t1010_hi = iv.mul(vy_lo, vy_hi, _t1009_lo, _t1009_hi)
+        _t1011_lo, _t1011_hi = iv.add(_t1006_lo, _t1006_hi, _t1010_lo, _t1010_hi)
+    _r1012 = iv.reach(True, _q939_c)
+    with iv.masked(_r1012):
+        _l1013 = iv.live(_r1012, True)
+    with iv.masked(_l1013):
+        _t1014_lo, _t1014_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
+        _t1015_lo, _t1015_hi = iv.mul(_t1014_lo, _t1014_hi, _t370_lo, _t370_hi)
+        _t1016_lo, _t1016_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t1017_lo, _t1017_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t1018_lo, _t1018_hi = iv.add(_t1016_lo, _t1016_hi, _t1017_lo, _t1017_hi)
+        _t1019_lo, _t1019_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
+        _t1020_lo, _t1020_hi = iv.mul(_t1019_lo, _t1019_hi, _t432_lo, _t432_hi)
+        _t1021_lo, _t1021_hi = iv.add(_t1018_lo, _t1018_hi, _t1020_lo, _t1020_hi)
+        _t1022_lo, _t1022_hi = iv.sub(_t1015_lo, _t1015_hi, _t1021_lo, _t1021_hi)
+        _t1023_lo, _t1023_hi = iv.mul(r_lo, r_hi, _t1022_lo, _t1022_hi)
+        _t1024_lo, _t1024_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1025_lo, _t1025_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t370_lo, _t370_hi)
+        _t1026_lo, _t1026_hi = iv.sub(_t1024_lo, _t1024_hi, _t1025_lo, _t1025_hi)
+        _t1027_lo, _t1027_hi = iv.mul(vx_lo, vx_hi, _t1026_lo, _t1026_hi)
+        _t1028_lo, _t1028_hi = iv.add(_t1023_lo, _t1023_hi, _t1027_lo, _t1027_hi)
+        _t1029_lo, _t1029_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1030_lo, _t1030_hi = iv.neg(_t1029_lo, _t1029_hi)
+        _t1031_lo, _t1031_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t432_lo, _t432_hi)
+        _t1032_lo, _t1032_hi = iv.sub(_t1030_lo, _t1030_hi, _t1031_lo, _t1031_hi)
+        _t1033_lo, _t1033_hi = iv.mul(vy_lo, vy_hi, _t1032_lo, _t1032_hi)
+        _t1034_lo, _t1034_hi = iv.add(_t1028_lo, _t1028_hi, _t1033_lo, _t1033_hi)
+    _t1035_lo, _t1035_hi = iv.select(_l991, _t1011_lo, _t1011_hi, _l1013, _t1034_lo, _t1034_hi)
+    _t1036_lo, _t1036_hi = iv.intersect(_t990_lo, _t990_hi, _t1035_lo, _t1035_hi)
+    dal_fl_hi = _t1036_hi
 
     # dal_fr/dt, lower bound, face al_fr = al_fr_lo: sound enclosure
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dal_fr_lo = lo end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_lo) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t944_lo, _t944_hi = iv.neg(vx_lo, vx_hi)
-    _t945_lo, _t945_hi = iv.sub(_t944_lo, _t944_hi, _t926_lo, _t926_hi)
-    _t946_lo, _t946_hi = iv.mul(2, 2, _t945_lo, _t945_hi)
-    _t947_lo, _t947_hi = iv.mul(_t946_lo, _t946_hi, _t432_lo, _t432_hi)
-    _c948 = 2*al_fr_lo
-    _e949 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
-    _t950_lo, _t950_hi = iv.add(vx_lo, vx_hi, _t926_lo, _t926_hi)
-    _t951_lo, _t951_hi = iv.mul(_t950_lo, _t950_hi, _t370_lo, _t370_hi)
-    _t952_lo, _t952_hi = iv.add(_t951_lo, _t951_hi, _t933_lo, _t933_hi)
-    _t953_lo, _t953_hi = iv.abs(_t952_lo, _t952_hi)
-    _t954_lo, _t954_hi = iv.mul(iv.where((_e949 < iv.inf), _c948 - _e949, -iv.inf), iv.where((_e949 < iv.inf), _c948 + _e949, iv.inf), _t953_lo, _t953_hi)
-    _t955_lo, _t955_hi = iv.add(_t947_lo, _t947_hi, _t954_lo, _t954_hi)
-    _t956_lo, _t956_hi = iv.sub(_t925_lo, _t925_hi, _t955_lo, _t955_hi)
-    dal_fr_lo = _t956_lo
+    #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
+    # dal_fr_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_lo) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * ((1387/1000 * sin([delta])) - (((289/125 * cos([delta])) + ((1387*al_fr_lo/1000) * cos([delta]))) + ((289*al_fr_lo/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_lo) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((1387/1000 * sin([delta])) + ((289*al_fr_lo/125) * sin([delta]))) + ((1387*al_fr_lo/1000) * cos([delta]))) - (289/125 * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (((2*al_fr_lo) * sin([delta])) - (2 * cos([delta])))) otherwise))
+    _t1037_lo, _t1037_hi = iv.neg(vx_lo, vx_hi)
+    _t1038_lo, _t1038_hi = iv.sub(_t1037_lo, _t1037_hi, _t926_lo, _t926_hi)
+    _t1039_lo, _t1039_hi = iv.mul(2, 2, _t1038_lo, _t1038_hi)
+    _t1040_lo, _t1040_hi = iv.mul(_t1039_lo, _t1039_hi, _t432_lo, _t432_hi)
+    _c1041 = 2*al_fr_lo
+    _e1042 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
+    _t1043_lo, _t1043_hi = iv.add(vx_lo, vx_hi, _t926_lo, _t926_hi)
+    _t1044_lo, _t1044_hi = iv.mul(_t1043_lo, _t1043_hi, _t370_lo, _t370_hi)
+    _t1045_lo, _t1045_hi = iv.add(_t1044_lo, _t1044_hi, _t933_lo, _t933_hi)
+    _t1046_lo, _t1046_hi = iv.abs(_t1045_lo, _t1045_hi)
+    _t1047_lo, _t1047_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t1046_lo, _t1046_hi)
+    _t1048_lo, _t1048_hi = iv.add(_t1040_lo, _t1040_hi, _t1047_lo, _t1047_hi)
+    _t1049_lo, _t1049_hi = iv.sub(_t925_lo, _t925_hi, _t1048_lo, _t1048_hi)
+    _q1050_c, _q1050_p = iv.ge(_t1045_lo, _t1045_hi, 0, 0)
+    _l1051 = iv.live(True, _q1050_p)
+    with iv.masked(_l1051):
+        _t1052_lo, _t1052_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t1053_lo, _t1053_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t1054_lo, _t1054_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
+        _t1055_lo, _t1055_hi = iv.mul(_t1054_lo, _t1054_hi, _t370_lo, _t370_hi)
+        _t1056_lo, _t1056_hi = iv.add(_t1053_lo, _t1053_hi, _t1055_lo, _t1055_hi)
+        _t1057_lo, _t1057_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
+        _t1058_lo, _t1058_hi = iv.mul(_t1057_lo, _t1057_hi, _t432_lo, _t432_hi)
+        _t1059_lo, _t1059_hi = iv.add(_t1056_lo, _t1056_hi, _t1058_lo, _t1058_hi)
+        _t1060_lo, _t1060_hi = iv.sub(_t1052_lo, _t1052_hi, _t1059_lo, _t1059_hi)
+        _t1061_lo, _t1061_hi = iv.mul(r_lo, r_hi, _t1060_lo, _t1060_hi)
+        _t1062_lo, _t1062_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1063_lo, _t1063_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t370_lo, _t370_hi)
+        _t1064_lo, _t1064_hi = iv.sub(_t1062_lo, _t1062_hi, _t1063_lo, _t1063_hi)
+        _t1065_lo, _t1065_hi = iv.mul(vx_lo, vx_hi, _t1064_lo, _t1064_hi)
+        _t1066_lo, _t1066_hi = iv.add(_t1061_lo, _t1061_hi, _t1065_lo, _t1065_hi)
+        _t1067_lo, _t1067_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1068_lo, _t1068_hi = iv.neg(_t1067_lo, _t1067_hi)
+        _t1069_lo, _t1069_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t432_lo, _t432_hi)
+        _t1070_lo, _t1070_hi = iv.sub(_t1068_lo, _t1068_hi, _t1069_lo, _t1069_hi)
+        _t1071_lo, _t1071_hi = iv.mul(vy_lo, vy_hi, _t1070_lo, _t1070_hi)
+        _t1072_lo, _t1072_hi = iv.add(_t1066_lo, _t1066_hi, _t1071_lo, _t1071_hi)
+    _r1073 = iv.reach(True, _q1050_c)
+    with iv.masked(_r1073):
+        _l1074 = iv.live(_r1073, True)
+    with iv.masked(_l1074):
+        _t1075_lo, _t1075_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t1076_lo, _t1076_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
+        _t1077_lo, _t1077_hi = iv.mul(_t1076_lo, _t1076_hi, _t432_lo, _t432_hi)
+        _t1078_lo, _t1078_hi = iv.add(_t1075_lo, _t1075_hi, _t1077_lo, _t1077_hi)
+        _t1079_lo, _t1079_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
+        _t1080_lo, _t1080_hi = iv.mul(_t1079_lo, _t1079_hi, _t370_lo, _t370_hi)
+        _t1081_lo, _t1081_hi = iv.add(_t1078_lo, _t1078_hi, _t1080_lo, _t1080_hi)
+        _t1082_lo, _t1082_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t1083_lo, _t1083_hi = iv.sub(_t1081_lo, _t1081_hi, _t1082_lo, _t1082_hi)
+        _t1084_lo, _t1084_hi = iv.mul(r_lo, r_hi, _t1083_lo, _t1083_hi)
+        _t1085_lo, _t1085_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1086_lo, _t1086_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t370_lo, _t370_hi)
+        _t1087_lo, _t1087_hi = iv.add(_t1085_lo, _t1085_hi, _t1086_lo, _t1086_hi)
+        _t1088_lo, _t1088_hi = iv.mul(vx_lo, vx_hi, _t1087_lo, _t1087_hi)
+        _t1089_lo, _t1089_hi = iv.add(_t1084_lo, _t1084_hi, _t1088_lo, _t1088_hi)
+        _t1090_lo, _t1090_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t432_lo, _t432_hi)
+        _t1091_lo, _t1091_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1092_lo, _t1092_hi = iv.sub(_t1090_lo, _t1090_hi, _t1091_lo, _t1091_hi)
+        _t1093_lo, _t1093_hi = iv.mul(vy_lo, vy_hi, _t1092_lo, _t1092_hi)
+        _t1094_lo, _t1094_hi = iv.add(_t1089_lo, _t1089_hi, _t1093_lo, _t1093_hi)
+    _t1095_lo, _t1095_hi = iv.select(_l1051, _t1072_lo, _t1072_hi, _l1074, _t1094_lo, _t1094_hi)
+    _t1096_lo, _t1096_hi = iv.intersect(_t1049_lo, _t1049_hi, _t1095_lo, _t1095_hi)
+    dal_fr_lo = _t1096_lo
 
     # dal_fr/dt, upper bound, face al_fr = al_fr_hi: sound enclosure
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dal_fr_hi = hi end of -((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_hi) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _c957 = 2*al_fr_hi
-    _e958 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
-    _t959_lo, _t959_hi = iv.mul(iv.where((_e958 < iv.inf), _c957 - _e958, -iv.inf), iv.where((_e958 < iv.inf), _c957 + _e958, iv.inf), _t953_lo, _t953_hi)
-    _t960_lo, _t960_hi = iv.add(_t947_lo, _t947_hi, _t959_lo, _t959_hi)
-    _t961_lo, _t961_hi = iv.sub(_t925_lo, _t925_hi, _t960_lo, _t960_hi)
-    dal_fr_hi = _t961_hi
+    #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
+    # dal_fr_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_hi) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * ((1387/1000 * sin([delta])) - (((289/125 * cos([delta])) + ((1387*al_fr_hi/1000) * cos([delta]))) + ((289*al_fr_hi/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_hi) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((1387/1000 * sin([delta])) + ((289*al_fr_hi/125) * sin([delta]))) + ((1387*al_fr_hi/1000) * cos([delta]))) - (289/125 * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (((2*al_fr_hi) * sin([delta])) - (2 * cos([delta])))) otherwise))
+    _c1097 = 2*al_fr_hi
+    _e1098 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
+    _t1099_lo, _t1099_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t1046_lo, _t1046_hi)
+    _t1100_lo, _t1100_hi = iv.add(_t1040_lo, _t1040_hi, _t1099_lo, _t1099_hi)
+    _t1101_lo, _t1101_hi = iv.sub(_t925_lo, _t925_hi, _t1100_lo, _t1100_hi)
+    _l1102 = iv.live(True, _q1050_p)
+    with iv.masked(_l1102):
+        _t1103_lo, _t1103_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t1104_lo, _t1104_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t1105_lo, _t1105_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
+        _t1106_lo, _t1106_hi = iv.mul(_t1105_lo, _t1105_hi, _t370_lo, _t370_hi)
+        _t1107_lo, _t1107_hi = iv.add(_t1104_lo, _t1104_hi, _t1106_lo, _t1106_hi)
+        _t1108_lo, _t1108_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
+        _t1109_lo, _t1109_hi = iv.mul(_t1108_lo, _t1108_hi, _t432_lo, _t432_hi)
+        _t1110_lo, _t1110_hi = iv.add(_t1107_lo, _t1107_hi, _t1109_lo, _t1109_hi)
+        _t1111_lo, _t1111_hi = iv.sub(_t1103_lo, _t1103_hi, _t1110_lo, _t1110_hi)
+        _t1112_lo, _t1112_hi = iv.mul(r_lo, r_hi, _t1111_lo, _t1111_hi)
+        _t1113_lo, _t1113_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1114_lo, _t1114_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t370_lo, _t370_hi)
+        _t1115_lo, _t1115_hi = iv.sub(_t1113_lo, _t1113_hi, _t1114_lo, _t1114_hi)
+        _t1116_lo, _t1116_hi = iv.mul(vx_lo, vx_hi, _t1115_lo, _t1115_hi)
+        _t1117_lo, _t1117_hi = iv.add(_t1112_lo, _t1112_hi, _t1116_lo, _t1116_hi)
+        _t1118_lo, _t1118_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1119_lo, _t1119_hi = iv.neg(_t1118_lo, _t1118_hi)
+        _t1120_lo, _t1120_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t432_lo, _t432_hi)
+        _t1121_lo, _t1121_hi = iv.sub(_t1119_lo, _t1119_hi, _t1120_lo, _t1120_hi)
+        _t1122_lo, _t1122_hi = iv.mul(vy_lo, vy_hi, _t1121_lo, _t1121_hi)
+        _t1123_lo, _t1123_hi = iv.add(_t1117_lo, _t1117_hi, _t1122_lo, _t1122_hi)
+    _r1124 = iv.reach(True, _q1050_c)
+    with iv.masked(_r1124):
+        _l1125 = iv.live(_r1124, True)
+    with iv.masked(_l1125):
+        _t1126_lo, _t1126_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
+        _t1127_lo, _t1127_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
+        _t1128_lo, _t1128_hi = iv.mul(_t1127_lo, _t1127_hi, _t432_lo, _t432_hi)
+        _t1129_lo, _t1129_hi = iv.add(_t1126_lo, _t1126_hi, _t1128_lo, _t1128_hi)
+        _t1130_lo, _t1130_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
+        _t1131_lo, _t1131_hi = iv.mul(_t1130_lo, _t1130_hi, _t370_lo, _t370_hi)
+        _t1132_lo, _t1132_hi = iv.add(_t1129_lo, _t1129_hi, _t1131_lo, _t1131_hi)
+        _t1133_lo, _t1133_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
+        _t1134_lo, _t1134_hi = iv.sub(_t1132_lo, _t1132_hi, _t1133_lo, _t1133_hi)
+        _t1135_lo, _t1135_hi = iv.mul(r_lo, r_hi, _t1134_lo, _t1134_hi)
+        _t1136_lo, _t1136_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
+        _t1137_lo, _t1137_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t370_lo, _t370_hi)
+        _t1138_lo, _t1138_hi = iv.add(_t1136_lo, _t1136_hi, _t1137_lo, _t1137_hi)
+        _t1139_lo, _t1139_hi = iv.mul(vx_lo, vx_hi, _t1138_lo, _t1138_hi)
+        _t1140_lo, _t1140_hi = iv.add(_t1135_lo, _t1135_hi, _t1139_lo, _t1139_hi)
+        _t1141_lo, _t1141_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t432_lo, _t432_hi)
+        _t1142_lo, _t1142_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
+        _t1143_lo, _t1143_hi = iv.sub(_t1141_lo, _t1141_hi, _t1142_lo, _t1142_hi)
+        _t1144_lo, _t1144_hi = iv.mul(vy_lo, vy_hi, _t1143_lo, _t1143_hi)
+        _t1145_lo, _t1145_hi = iv.add(_t1140_lo, _t1140_hi, _t1144_lo, _t1144_hi)
+    _t1146_lo, _t1146_hi = iv.select(_l1102, _t1123_lo, _t1123_hi, _l1125, _t1145_lo, _t1145_hi)
+    _t1147_lo, _t1147_hi = iv.intersect(_t1101_lo, _t1101_hi, _t1146_lo, _t1146_hi)
+    dal_fr_hi = _t1147_hi
 
     # dal_rl/dt, lower bound, face al_rl = al_rl_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dal_rl_lo = lo end of (1423/500 * [r]) - ((2*vy_hi) + ((2*al_rl_lo) * abs(((341/500 * [r]) - [vx]))))
-    _t962_lo, _t962_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
-    _c963 = 2*vy_hi
-    _e964 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
-    _c965 = 2*al_rl_lo
-    _e966 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
-    _t967_lo, _t967_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
-    _t968_lo, _t968_hi = iv.sub(_t967_lo, _t967_hi, vx_lo, vx_hi)
-    _t969_lo, _t969_hi = iv.abs(_t968_lo, _t968_hi)
-    _t970_lo, _t970_hi = iv.mul(iv.where((_e966 < iv.inf), _c965 - _e966, -iv.inf), iv.where((_e966 < iv.inf), _c965 + _e966, iv.inf), _t969_lo, _t969_hi)
-    _t971_lo, _t971_hi = iv.add(iv.where((_e964 < iv.inf), _c963 - _e964, -iv.inf), iv.where((_e964 < iv.inf), _c963 + _e964, iv.inf), _t970_lo, _t970_hi)
-    _t972_lo, _t972_hi = iv.sub(_t962_lo, _t962_hi, _t971_lo, _t971_hi)
-    dal_rl_lo = _t972_lo
+    #     abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dal_rl_lo = lo end of intersect(((1423/500 * [r]) - ((2*vy_hi) + ((2*al_rl_lo) * abs(((341/500 * [r]) - [vx]))))), ((-2*vy_hi) + (hull of the live cases: ((1423/500 - 341*al_rl_lo/250) * [r]) + ((2*al_rl_lo) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*al_rl_lo/250 + 1423/500) * [r]) - ((2*al_rl_lo) * [vx]) otherwise)))
+    _t1148_lo, _t1148_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
+    _c1149 = 2*vy_hi
+    _e1150 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
+    _c1151 = 2*al_rl_lo
+    _e1152 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
+    _t1153_lo, _t1153_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
+    _t1154_lo, _t1154_hi = iv.sub(_t1153_lo, _t1153_hi, vx_lo, vx_hi)
+    _t1155_lo, _t1155_hi = iv.abs(_t1154_lo, _t1154_hi)
+    _t1156_lo, _t1156_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), _t1155_lo, _t1155_hi)
+    _t1157_lo, _t1157_hi = iv.add(iv.where((_e1150 < iv.inf), _c1149 - _e1150, -iv.inf), iv.where((_e1150 < iv.inf), _c1149 + _e1150, iv.inf), _t1156_lo, _t1156_hi)
+    _t1158_lo, _t1158_hi = iv.sub(_t1148_lo, _t1148_hi, _t1157_lo, _t1157_hi)
+    _c1159 = -2*vy_hi
+    _e1160 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
+    _q1161_c, _q1161_p = iv.ge(_t1154_lo, _t1154_hi, 0, 0)
+    _l1162 = iv.live(True, _q1161_p)
+    with iv.masked(_l1162):
+        _t1163_lo, _t1163_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
+        _t1164_lo, _t1164_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1163_lo, _t1163_hi)
+        _t1165_lo, _t1165_hi = iv.mul(_t1164_lo, _t1164_hi, r_lo, r_hi)
+        _t1166_lo, _t1166_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), vx_lo, vx_hi)
+        _t1167_lo, _t1167_hi = iv.add(_t1165_lo, _t1165_hi, _t1166_lo, _t1166_hi)
+    _r1168 = iv.reach(True, _q1161_c)
+    with iv.masked(_r1168):
+        _l1169 = iv.live(_r1168, True)
+    with iv.masked(_l1169):
+        _t1170_lo, _t1170_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
+        _t1171_lo, _t1171_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1170_lo, _t1170_hi)
+        _t1172_lo, _t1172_hi = iv.mul(_t1171_lo, _t1171_hi, r_lo, r_hi)
+        _t1173_lo, _t1173_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), vx_lo, vx_hi)
+        _t1174_lo, _t1174_hi = iv.sub(_t1172_lo, _t1172_hi, _t1173_lo, _t1173_hi)
+    _t1175_lo, _t1175_hi = iv.select(_l1162, _t1167_lo, _t1167_hi, _l1169, _t1174_lo, _t1174_hi)
+    _t1176_lo, _t1176_hi = iv.add(iv.where((_e1160 < iv.inf), _c1159 - _e1160, -iv.inf), iv.where((_e1160 < iv.inf), _c1159 + _e1160, iv.inf), _t1175_lo, _t1175_hi)
+    _t1177_lo, _t1177_hi = iv.intersect(_t1158_lo, _t1158_hi, _t1176_lo, _t1176_hi)
+    dal_rl_lo = _t1177_lo
 
     # dal_rl/dt, upper bound, face al_rl = al_rl_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dal_rl_hi = hi end of (1423/500 * [r]) - ((2*vy_lo) + ((2*al_rl_hi) * abs(((341/500 * [r]) - [vx]))))
-    _c973 = 2*vy_lo
-    _e974 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
-    _c975 = 2*al_rl_hi
-    _e976 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
-    _t977_lo, _t977_hi = iv.mul(iv.where((_e976 < iv.inf), _c975 - _e976, -iv.inf), iv.where((_e976 < iv.inf), _c975 + _e976, iv.inf), _t969_lo, _t969_hi)
-    _t978_lo, _t978_hi = iv.add(iv.where((_e974 < iv.inf), _c973 - _e974, -iv.inf), iv.where((_e974 < iv.inf), _c973 + _e974, iv.inf), _t977_lo, _t977_hi)
-    _t979_lo, _t979_hi = iv.sub(_t962_lo, _t962_hi, _t978_lo, _t978_hi)
-    dal_rl_hi = _t979_hi
+    #     abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dal_rl_hi = hi end of intersect(((1423/500 * [r]) - ((2*vy_lo) + ((2*al_rl_hi) * abs(((341/500 * [r]) - [vx]))))), ((-2*vy_lo) + (hull of the live cases: ((1423/500 - 341*al_rl_hi/250) * [r]) + ((2*al_rl_hi) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*al_rl_hi/250 + 1423/500) * [r]) - ((2*al_rl_hi) * [vx]) otherwise)))
+    _c1178 = 2*vy_lo
+    _e1179 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
+    _c1180 = 2*al_rl_hi
+    _e1181 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
+    _t1182_lo, _t1182_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), _t1155_lo, _t1155_hi)
+    _t1183_lo, _t1183_hi = iv.add(iv.where((_e1179 < iv.inf), _c1178 - _e1179, -iv.inf), iv.where((_e1179 < iv.inf), _c1178 + _e1179, iv.inf), _t1182_lo, _t1182_hi)
+    _t1184_lo, _t1184_hi = iv.sub(_t1148_lo, _t1148_hi, _t1183_lo, _t1183_hi)
+    _c1185 = -2*vy_lo
+    _e1186 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
+    _l1187 = iv.live(True, _q1161_p)
+    with iv.masked(_l1187):
+        _t1188_lo, _t1188_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
+        _t1189_lo, _t1189_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1188_lo, _t1188_hi)
+        _t1190_lo, _t1190_hi = iv.mul(_t1189_lo, _t1189_hi, r_lo, r_hi)
+        _t1191_lo, _t1191_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), vx_lo, vx_hi)
+        _t1192_lo, _t1192_hi = iv.add(_t1190_lo, _t1190_hi, _t1191_lo, _t1191_hi)
+    _r1193 = iv.reach(True, _q1161_c)
+    with iv.masked(_r1193):
+        _l1194 = iv.live(_r1193, True)
+    with iv.masked(_l1194):
+        _t1195_lo, _t1195_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
+        _t1196_lo, _t1196_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1195_lo, _t1195_hi)
+        _t1197_lo, _t1197_hi = iv.mul(_t1196_lo, _t1196_hi, r_lo, r_hi)
+        _t1198_lo, _t1198_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), vx_lo, vx_hi)
+        _t1199_lo, _t1199_hi = iv.sub(_t1197_lo, _t1197_hi, _t1198_lo, _t1198_hi)
+    _t1200_lo, _t1200_hi = iv.select(_l1187, _t1192_lo, _t1192_hi, _l1194, _t1199_lo, _t1199_hi)
+    _t1201_lo, _t1201_hi = iv.add(iv.where((_e1186 < iv.inf), _c1185 - _e1186, -iv.inf), iv.where((_e1186 < iv.inf), _c1185 + _e1186, iv.inf), _t1200_lo, _t1200_hi)
+    _t1202_lo, _t1202_hi = iv.intersect(_t1184_lo, _t1184_hi, _t1201_lo, _t1201_hi)
+    dal_rl_hi = _t1202_hi
 
     # dal_rr/dt, lower bound, face al_rr = al_rr_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dal_rr_lo = lo end of (1423/500 * [r]) - ((2*vy_hi) + ((2*al_rr_lo) * abs(([vx] + (341/500 * [r])))))
-    _c980 = 2*al_rr_lo
-    _e981 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
-    _t982_lo, _t982_hi = iv.add(vx_lo, vx_hi, _t967_lo, _t967_hi)
-    _t983_lo, _t983_hi = iv.abs(_t982_lo, _t982_hi)
-    _t984_lo, _t984_hi = iv.mul(iv.where((_e981 < iv.inf), _c980 - _e981, -iv.inf), iv.where((_e981 < iv.inf), _c980 + _e981, iv.inf), _t983_lo, _t983_hi)
-    _t985_lo, _t985_hi = iv.add(iv.where((_e964 < iv.inf), _c963 - _e964, -iv.inf), iv.where((_e964 < iv.inf), _c963 + _e964, iv.inf), _t984_lo, _t984_hi)
-    _t986_lo, _t986_hi = iv.sub(_t962_lo, _t962_hi, _t985_lo, _t985_hi)
-    dal_rr_lo = _t986_lo
+    #     abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dal_rr_lo = lo end of intersect(((1423/500 * [r]) - ((2*vy_hi) + ((2*al_rr_lo) * abs(([vx] + (341/500 * [r])))))), ((-2*vy_hi) + (hull of the live cases: ((1423/500 - 341*al_rr_lo/250) * [r]) - ((2*al_rr_lo) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*al_rr_lo/250 + 1423/500) * [r]) + ((2*al_rr_lo) * [vx]) otherwise)))
+    _c1203 = 2*al_rr_lo
+    _e1204 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
+    _t1205_lo, _t1205_hi = iv.add(vx_lo, vx_hi, _t1153_lo, _t1153_hi)
+    _t1206_lo, _t1206_hi = iv.abs(_t1205_lo, _t1205_hi)
+    _t1207_lo, _t1207_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), _t1206_lo, _t1206_hi)
+    _t1208_lo, _t1208_hi = iv.add(iv.where((_e1150 < iv.inf), _c1149 - _e1150, -iv.inf), iv.where((_e1150 < iv.inf), _c1149 + _e1150, iv.inf), _t1207_lo, _t1207_hi)
+    _t1209_lo, _t1209_hi = iv.sub(_t1148_lo, _t1148_hi, _t1208_lo, _t1208_hi)
+    _q1210_c, _q1210_p = iv.ge(_t1205_lo, _t1205_hi, 0, 0)
+    _l1211 = iv.live(True, _q1210_p)
+    with iv.masked(_l1211):
+        _t1212_lo, _t1212_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
+        _t1213_lo, _t1213_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1212_lo, _t1212_hi)
+        _t1214_lo, _t1214_hi = iv.mul(_t1213_lo, _t1213_hi, r_lo, r_hi)
+        _t1215_lo, _t1215_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), vx_lo, vx_hi)
+        _t1216_lo, _t1216_hi = iv.sub(_t1214_lo, _t1214_hi, _t1215_lo, _t1215_hi)
+    _r1217 = iv.reach(True, _q1210_c)
+    with iv.masked(_r1217):
+        _l1218 = iv.live(_r1217, True)
+    with iv.masked(_l1218):
+        _t1219_lo, _t1219_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
+        _t1220_lo, _t1220_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1219_lo, _t1219_hi)
+        _t1221_lo, _t1221_hi = iv.mul(_t1220_lo, _t1220_hi, r_lo, r_hi)
+        _t1222_lo, _t1222_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), vx_lo, vx_hi)
+        _t1223_lo, _t1223_hi = iv.add(_t1221_lo, _t1221_hi, _t1222_lo, _t1222_hi)
+    _t1224_lo, _t1224_hi = iv.select(_l1211, _t1216_lo, _t1216_hi, _l1218, _t1223_lo, _t1223_hi)
+    _t1225_lo, _t1225_hi = iv.add(iv.where((_e1160 < iv.inf), _c1159 - _e1160, -iv.inf), iv.where((_e1160 < iv.inf), _c1159 + _e1160, iv.inf), _t1224_lo, _t1224_hi)
+    _t1226_lo, _t1226_hi = iv.intersect(_t1209_lo, _t1209_hi, _t1225_lo, _t1225_hi)
+    dal_rr_lo = _t1226_lo
 
     # dal_rr/dt, upper bound, face al_rr = al_rr_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dal_rr_hi = hi end of (1423/500 * [r]) - ((2*vy_lo) + ((2*al_rr_hi) * abs(([vx] + (341/500 * [r])))))
-    _c987 = 2*al_rr_hi
-    _e988 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
-    _t989_lo, _t989_hi = iv.mul(iv.where((_e988 < iv.inf), _c987 - _e988, -iv.inf), iv.where((_e988 < iv.inf), _c987 + _e988, iv.inf), _t983_lo, _t983_hi)
-    _t990_lo, _t990_hi = iv.add(iv.where((_e974 < iv.inf), _c973 - _e974, -iv.inf), iv.where((_e974 < iv.inf), _c973 + _e974, iv.inf), _t989_lo, _t989_hi)
-    _t991_lo, _t991_hi = iv.sub(_t962_lo, _t962_hi, _t990_lo, _t990_hi)
-    dal_rr_hi = _t991_hi
+    #     abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dal_rr_hi = hi end of intersect(((1423/500 * [r]) - ((2*vy_lo) + ((2*al_rr_hi) * abs(([vx] + (341/500 * [r])))))), ((-2*vy_lo) + (hull of the live cases: ((1423/500 - 341*al_rr_hi/250) * [r]) - ((2*al_rr_hi) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*al_rr_hi/250 + 1423/500) * [r]) + ((2*al_rr_hi) * [vx]) otherwise)))
+    _c1227 = 2*al_rr_hi
+    _e1228 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
+    _t1229_lo, _t1229_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), _t1206_lo, _t1206_hi)
+    _t1230_lo, _t1230_hi = iv.add(iv.where((_e1179 < iv.inf), _c1178 - _e1179, -iv.inf), iv.where((_e1179 < iv.inf), _c1178 + _e1179, iv.inf), _t1229_lo, _t1229_hi)
+    _t1231_lo, _t1231_hi = iv.sub(_t1148_lo, _t1148_hi, _t1230_lo, _t1230_hi)
+    _l1232 = iv.live(True, _q1210_p)
+    with iv.masked(_l1232):
+        _t1233_lo, _t1233_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
+        _t1234_lo, _t1234_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1233_lo, _t1233_hi)
+        _t1235_lo, _t1235_hi = iv.mul(_t1234_lo, _t1234_hi, r_lo, r_hi)
+        _t1236_lo, _t1236_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), vx_lo, vx_hi)
+        _t1237_lo, _t1237_hi = iv.sub(_t1235_lo, _t1235_hi, _t1236_lo, _t1236_hi)
+    _r1238 = iv.reach(True, _q1210_c)
+    with iv.masked(_r1238):
+        _l1239 = iv.live(_r1238, True)
+    with iv.masked(_l1239):
+        _t1240_lo, _t1240_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
+        _t1241_lo, _t1241_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1240_lo, _t1240_hi)
+        _t1242_lo, _t1242_hi = iv.mul(_t1241_lo, _t1241_hi, r_lo, r_hi)
+        _t1243_lo, _t1243_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), vx_lo, vx_hi)
+        _t1244_lo, _t1244_hi = iv.add(_t1242_lo, _t1242_hi, _t1243_lo, _t1243_hi)
+    _t1245_lo, _t1245_hi = iv.select(_l1232, _t1237_lo, _t1237_hi, _l1239, _t1244_lo, _t1244_hi)
+    _t1246_lo, _t1246_hi = iv.add(iv.where((_e1186 < iv.inf), _c1185 - _e1186, -iv.inf), iv.where((_e1186 < iv.inf), _c1185 + _e1186, iv.inf), _t1245_lo, _t1245_hi)
+    _t1247_lo, _t1247_hi = iv.intersect(_t1231_lo, _t1231_hi, _t1246_lo, _t1246_hi)
+    dal_rr_hi = _t1247_hi
 
     # dka_fl/dt, lower bound, face ka_fl = ka_fl_lo: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dka_fl_lo = lo end of (86*om_fl_lo/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_lo/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t992_lo, _t992_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
-    _t993_lo, _t993_hi = iv.sub(vx_lo, vx_hi, _t926_lo, _t926_hi)
-    _t994_lo, _t994_hi = iv.mul(3.333333333333333, 3.333333333333334, _t993_lo, _t993_hi)
-    _t995_lo, _t995_hi = iv.mul(_t994_lo, _t994_hi, _t370_lo, _t370_hi)
-    _t996_lo, _t996_hi = iv.mul(3.333333333333333, 3.333333333333334, _t922_lo, _t922_hi)
-    _t997_lo, _t997_hi = iv.mul(_t996_lo, _t996_hi, _t432_lo, _t432_hi)
-    _t998_lo, _t998_hi = iv.add(_t995_lo, _t995_hi, _t997_lo, _t997_hi)
-    _t999_lo, _t999_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
-    _t1000_lo, _t1000_hi = iv.mul(_t999_lo, _t999_hi, _t935_lo, _t935_hi)
-    _t1001_lo, _t1001_hi = iv.add(_t998_lo, _t998_hi, _t1000_lo, _t1000_hi)
-    _t1002_lo, _t1002_hi = iv.sub(_t992_lo, _t992_hi, _t1001_lo, _t1001_hi)
-    dka_fl_lo = _t1002_lo
+    #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)
+    # dka_fl_lo = lo end of intersect(((86*om_fl_lo/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_lo/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_lo/75) + (hull of the live cases: (([r] * (((1387/600 * cos([delta])) + ((289*ka_fl_lo/75) * sin([delta]))) - ((289/75 * sin([delta])) + ((1387*ka_fl_lo/600) * cos([delta]))))) + ([vx] * (((10*ka_fl_lo/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fl_lo/3) * sin([delta])) - (10/3 * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387/600 * cos([delta])) + ((1387*ka_fl_lo/600) * cos([delta]))) - ((289/75 * sin([delta])) + ((289*ka_fl_lo/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fl_lo/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fl_lo/3) * sin([delta])))) otherwise)))
+    _t1248_lo, _t1248_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
+    _t1249_lo, _t1249_hi = iv.sub(vx_lo, vx_hi, _t926_lo, _t926_hi)
+    _t1250_lo, _t1250_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1249_lo, _t1249_hi)
+    _t1251_lo, _t1251_hi = iv.mul(_t1250_lo, _t1250_hi, _t370_lo, _t370_hi)
+    _t1252_lo, _t1252_hi = iv.mul(3.333333333333333, 3.333333333333334, _t922_lo, _t922_hi)
+    _t1253_lo, _t1253_hi = iv.mul(_t1252_lo, _t1252_hi, _t432_lo, _t432_hi)
+    _t1254_lo, _t1254_hi = iv.add(_t1251_lo, _t1251_hi, _t1253_lo, _t1253_hi)
+    _t1255_lo, _t1255_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
+    _t1256_lo, _t1256_hi = iv.mul(_t1255_lo, _t1255_hi, _t935_lo, _t935_hi)
+    _t1257_lo, _t1257_hi = iv.add(_t1254_lo, _t1254_hi, _t1256_lo, _t1256_hi)
+    _t1258_lo, _t1258_hi = iv.sub(_t1248_lo, _t1248_hi, _t1257_lo, _t1257_hi)
+    _l1259 = iv.live(True, _q939_p)
+    with iv.masked(_l1259):
+        _t1260_lo, _t1260_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1261_lo, _t1261_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
+        _t1262_lo, _t1262_hi = iv.mul(_t1261_lo, _t1261_hi, _t432_lo, _t432_hi)
+        _t1263_lo, _t1263_hi = iv.add(_t1260_lo, _t1260_hi, _t1262_lo, _t1262_hi)
+        _t1264_lo, _t1264_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1265_lo, _t1265_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
+        _t1266_lo, _t1266_hi = iv.mul(_t1265_lo, _t1265_hi, _t370_lo, _t370_hi)
+        _t1267_lo, _t1267_hi = iv.add(_t1264_lo, _t1264_hi, _t1266_lo, _t1266_hi)
+        _t1268_lo, _t1268_hi = iv.sub(_t1263_lo, _t1263_hi, _t1267_lo, _t1267_hi)
+        _t1269_lo, _t1269_hi = iv.mul(r_lo, r_hi, _t1268_lo, _t1268_hi)
+        _t1270_lo, _t1270_hi = iv.mul(_t1255_lo, _t1255_hi, _t370_lo, _t370_hi)
+        _t1271_lo, _t1271_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1272_lo, _t1272_hi = iv.sub(_t1270_lo, _t1270_hi, _t1271_lo, _t1271_hi)
+        _t1273_lo, _t1273_hi = iv.mul(vx_lo, vx_hi, _t1272_lo, _t1272_hi)
+        _t1274_lo, _t1274_hi = iv.add(_t1269_lo, _t1269_hi, _t1273_lo, _t1273_hi)
+        _t1275_lo, _t1275_hi = iv.mul(_t1255_lo, _t1255_hi, _t432_lo, _t432_hi)
+        _t1276_lo, _t1276_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1277_lo, _t1277_hi = iv.sub(_t1275_lo, _t1275_hi, _t1276_lo, _t1276_hi)
+        _t1278_lo, _t1278_hi = iv.mul(vy_lo, vy_hi, _t1277_lo, _t1277_hi)
+        _t1279_lo, _t1279_hi = iv.add(_t1274_lo, _t1274_hi, _t1278_lo, _t1278_hi)
+    _r1280 = iv.reach(True, _q939_c)
+    with iv.masked(_r1280):
+        _l1281 = iv.live(_r1280, True)
+    with iv.masked(_l1281):
+        _t1282_lo, _t1282_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1283_lo, _t1283_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
+        _t1284_lo, _t1284_hi = iv.mul(_t1283_lo, _t1283_hi, _t370_lo, _t370_hi)
+        _t1285_lo, _t1285_hi = iv.add(_t1282_lo, _t1282_hi, _t1284_lo, _t1284_hi)
+        _t1286_lo, _t1286_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1287_lo, _t1287_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
+        _t1288_lo, _t1288_hi = iv.mul(_t1287_lo, _t1287_hi, _t432_lo, _t432_hi)
+        _t1289_lo, _t1289_hi = iv.add(_t1286_lo, _t1286_hi, _t1288_lo, _t1288_hi)
+        _t1290_lo, _t1290_hi = iv.sub(_t1285_lo, _t1285_hi, _t1289_lo, _t1289_hi)
+        _t1291_lo, _t1291_hi = iv.mul(r_lo, r_hi, _t1290_lo, _t1290_hi)
+        _t1292_lo, _t1292_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1293_lo, _t1293_hi = iv.neg(_t1292_lo, _t1292_hi)
+        _t1294_lo, _t1294_hi = iv.mul(_t1255_lo, _t1255_hi, _t370_lo, _t370_hi)
+        _t1295_lo, _t1295_hi = iv.sub(_t1293_lo, _t1293_hi, _t1294_lo, _t1294_hi)
+        _t1296_lo, _t1296_hi = iv.mul(vx_lo, vx_hi, _t1295_lo, _t1295_hi)
+        _t1297_lo, _t1297_hi = iv.add(_t1291_lo, _t1291_hi, _t1296_lo, _t1296_hi)
+        _t1298_lo, _t1298_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1299_lo, _t1299_hi = iv.neg(_t1298_lo, _t1298_hi)
+        _t1300_lo, _t1300_hi = iv.mul(_t1255_lo, _t1255_hi, _t432_lo, _t432_hi)
+        _t1301_lo, _t1301_hi = iv.sub(_t1299_lo, _t1299_hi, _t1300_lo, _t1300_hi)
+        _t1302_lo, _t1302_hi = iv.mul(vy_lo, vy_hi, _t1301_lo, _t1301_hi)
+        _t1303_lo, _t1303_hi = iv.add(_t1297_lo, _t1297_hi, _t1302_lo, _t1302_hi)
+    _t1304_lo, _t1304_hi = iv.select(_l1259, _t1279_lo, _t1279_hi, _l1281, _t1303_lo, _t1303_hi)
+    _t1305_lo, _t1305_hi = iv.add(_t1248_lo, _t1248_hi, _t1304_lo, _t1304_hi)
+    _t1306_lo, _t1306_hi = iv.intersect(_t1258_lo, _t1258_hi, _t1305_lo, _t1305_hi)
+    dka_fl_lo = _t1306_lo
 
     # dka_fl/dt, upper bound, face ka_fl = ka_fl_hi: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dka_fl_hi = hi end of (86*om_fl_hi/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_hi/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t1003_lo, _t1003_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
-    _t1004_lo, _t1004_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
-    _t1005_lo, _t1005_hi = iv.mul(_t1004_lo, _t1004_hi, _t935_lo, _t935_hi)
-    _t1006_lo, _t1006_hi = iv.add(_t998_lo, _t998_hi, _t1005_lo, _t1005_hi)
-    _t1007_lo, _t1007_hi = iv.sub(_t1003_lo, _t1003_hi, _t1006_lo, _t1006_hi)
-    dka_fl_hi = _t1007_hi
+    #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)
+    # dka_fl_hi = hi end of intersect(((86*om_fl_hi/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_hi/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_hi/75) + (hull of the live cases: (([r] * (((1387/600 * cos([delta])) + ((289*ka_fl_hi/75) * sin([delta]))) - ((289/75 * sin([delta])) + ((1387*ka_fl_hi/600) * cos([delta]))))) + ([vx] * (((10*ka_fl_hi/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fl_hi/3) * sin([delta])) - (10/3 * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387/600 * cos([delta])) + ((1387*ka_fl_hi/600) * cos([delta]))) - ((289/75 * sin([delta])) + ((289*ka_fl_hi/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fl_hi/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fl_hi/3) * sin([delta])))) otherwise)))
+    _t1307_lo, _t1307_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
+    _t1308_lo, _t1308_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
+    _t1309_lo, _t1309_hi = iv.mul(_t1308_lo, _t1308_hi, _t935_lo, _t935_hi)
+    _t1310_lo, _t1310_hi = iv.add(_t1254_lo, _t1254_hi, _t1309_lo, _t1309_hi)
+    _t1311_lo, _t1311_hi = iv.sub(_t1307_lo, _t1307_hi, _t1310_lo, _t1310_hi)
+    _l1312 = iv.live(True, _q939_p)
+    with iv.masked(_l1312):
+        _t1313_lo, _t1313_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1314_lo, _t1314_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
+        _t1315_lo, _t1315_hi = iv.mul(_t1314_lo, _t1314_hi, _t432_lo, _t432_hi)
+        _t1316_lo, _t1316_hi = iv.add(_t1313_lo, _t1313_hi, _t1315_lo, _t1315_hi)
+        _t1317_lo, _t1317_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1318_lo, _t1318_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
+        _t1319_lo, _t1319_hi = iv.mul(_t1318_lo, _t1318_hi, _t370_lo, _t370_hi)
+        _t1320_lo, _t1320_hi = iv.add(_t1317_lo, _t1317_hi, _t1319_lo, _t1319_hi)
+        _t1321_lo, _t1321_hi = iv.sub(_t1316_lo, _t1316_hi, _t1320_lo, _t1320_hi)
+        _t1322_lo, _t1322_hi = iv.mul(r_lo, r_hi, _t1321_lo, _t1321_hi)
+        _t1323_lo, _t1323_hi = iv.mul(_t1308_lo, _t1308_hi, _t370_lo, _t370_hi)
+        _t1324_lo, _t1324_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1325_lo, _t1325_hi = iv.sub(_t1323_lo, _t1323_hi, _t1324_lo, _t1324_hi)
+        _t1326_lo, _t1326_hi = iv.mul(vx_lo, vx_hi, _t1325_lo, _t1325_hi)
+        _t1327_lo, _t1327_hi = iv.add(_t1322_lo, _t1322_hi, _t1326_lo, _t1326_hi)
+        _t1328_lo, _t1328_hi = iv.mul(_t1308_lo, _t1308_hi, _t432_lo, _t432_hi)
+        _t1329_lo, _t1329_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1330_lo, _t1330_hi = iv.sub(_t1328_lo, _t1328_hi, _t1329_lo, _t1329_hi)
+        _t1331_lo, _t1331_hi = iv.mul(vy_lo, vy_hi, _t1330_lo, _t1330_hi)
+        _t1332_lo, _t1332_hi = iv.add(_t1327_lo, _t1327_hi, _t1331_lo, _t1331_hi)
+    _r1333 = iv.reach(True, _q939_c)
+    with iv.masked(_r1333):
+        _l1334 = iv.live(_r1333, True)
+    with iv.masked(_l1334):
+        _t1335_lo, _t1335_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1336_lo, _t1336_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
+        _t1337_lo, _t1337_hi = iv.mul(_t1336_lo, _t1336_hi, _t370_lo, _t370_hi)
+        _t1338_lo, _t1338_hi = iv.add(_t1335_lo, _t1335_hi, _t1337_lo, _t1337_hi)
+        _t1339_lo, _t1339_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1340_lo, _t1340_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
+        _t1341_lo, _t1341_hi = iv.mul(_t1340_lo, _t1340_hi, _t432_lo, _t432_hi)
+        _t1342_lo, _t1342_hi = iv.add(_t1339_lo, _t1339_hi, _t1341_lo, _t1341_hi)
+        _t1343_lo, _t1343_hi = iv.sub(_t1338_lo, _t1338_hi, _t1342_lo, _t1342_hi)
+        _t1344_lo, _t1344_hi = iv.mul(r_lo, r_hi, _t1343_lo, _t1343_hi)
+        _t1345_lo, _t1345_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1346_lo, _t1346_hi = iv.neg(_t1345_lo, _t1345_hi)
+        _t1347_lo, _t1347_hi = iv.mul(_t1308_lo, _t1308_hi, _t370_lo, _t370_hi)
+        _t1348_lo, _t1348_hi = iv.sub(_t1346_lo, _t1346_hi, _t1347_lo, _t1347_hi)
+        _t1349_lo, _t1349_hi = iv.mul(vx_lo, vx_hi, _t1348_lo, _t1348_hi)
+        _t1350_lo, _t1350_hi = iv.add(_t1344_lo, _t1344_hi, _t1349_lo, _t1349_hi)
+        _t1351_lo, _t1351_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1352_lo, _t1352_hi = iv.neg(_t1351_lo, _t1351_hi)
+        _t1353_lo, _t1353_hi = iv.mul(_t1308_lo, _t1308_hi, _t432_lo, _t432_hi)
+        _t1354_lo, _t1354_hi = iv.sub(_t1352_lo, _t1352_hi, _t1353_lo, _t1353_hi)
+        _t1355_lo, _t1355_hi = iv.mul(vy_lo, vy_hi, _t1354_lo, _t1354_hi)
+        _t1356_lo, _t1356_hi = iv.add(_t1350_lo, _t1350_hi, _t1355_lo, _t1355_hi)
+    _t1357_lo, _t1357_hi = iv.select(_l1312, _t1332_lo, _t1332_hi, _l1334, _t1356_lo, _t1356_hi)
+    _t1358_lo, _t1358_hi = iv.add(_t1307_lo, _t1307_hi, _t1357_lo, _t1357_hi)
+    _t1359_lo, _t1359_hi = iv.intersect(_t1311_lo, _t1311_hi, _t1358_lo, _t1358_hi)
+    dka_fl_hi = _t1359_hi
 
     # dka_fr/dt, lower bound, face ka_fr = ka_fr_lo: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dka_fr_lo = lo end of (86*om_fr_lo/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_lo/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t1008_lo, _t1008_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
-    _t1009_lo, _t1009_hi = iv.mul(3.333333333333333, 3.333333333333334, _t950_lo, _t950_hi)
-    _t1010_lo, _t1010_hi = iv.mul(_t1009_lo, _t1009_hi, _t370_lo, _t370_hi)
-    _t1011_lo, _t1011_hi = iv.add(_t1010_lo, _t1010_hi, _t997_lo, _t997_hi)
-    _t1012_lo, _t1012_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
-    _t1013_lo, _t1013_hi = iv.mul(_t1012_lo, _t1012_hi, _t953_lo, _t953_hi)
-    _t1014_lo, _t1014_hi = iv.add(_t1011_lo, _t1011_hi, _t1013_lo, _t1013_hi)
-    _t1015_lo, _t1015_hi = iv.sub(_t1008_lo, _t1008_hi, _t1014_lo, _t1014_hi)
-    dka_fr_lo = _t1015_lo
+    #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)
+    # dka_fr_lo = lo end of intersect(((86*om_fr_lo/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_lo/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_lo/75) + (hull of the live cases: (([r] * (-(1387/600 * cos([delta])) - (((289/75 * sin([delta])) + ((1387*ka_fr_lo/600) * cos([delta]))) + ((289*ka_fr_lo/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fr_lo/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fr_lo/3) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((289*ka_fr_lo/75) * sin([delta])) + ((1387*ka_fr_lo/600) * cos([delta]))) - ((1387/600 * cos([delta])) + (289/75 * sin([delta]))))) + ([vx] * (((10*ka_fr_lo/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fr_lo/3) * sin([delta])) - (10/3 * sin([delta])))) otherwise)))
+    _t1360_lo, _t1360_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
+    _t1361_lo, _t1361_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1043_lo, _t1043_hi)
+    _t1362_lo, _t1362_hi = iv.mul(_t1361_lo, _t1361_hi, _t370_lo, _t370_hi)
+    _t1363_lo, _t1363_hi = iv.add(_t1362_lo, _t1362_hi, _t1253_lo, _t1253_hi)
+    _t1364_lo, _t1364_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
+    _t1365_lo, _t1365_hi = iv.mul(_t1364_lo, _t1364_hi, _t1046_lo, _t1046_hi)
+    _t1366_lo, _t1366_hi = iv.add(_t1363_lo, _t1363_hi, _t1365_lo, _t1365_hi)
+    _t1367_lo, _t1367_hi = iv.sub(_t1360_lo, _t1360_hi, _t1366_lo, _t1366_hi)
+    _l1368 = iv.live(True, _q1050_p)
+    with iv.masked(_l1368):
+        _t1369_lo, _t1369_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1370_lo, _t1370_hi = iv.neg(_t1369_lo, _t1369_hi)
+        _t1371_lo, _t1371_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1372_lo, _t1372_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
+        _t1373_lo, _t1373_hi = iv.mul(_t1372_lo, _t1372_hi, _t370_lo, _t370_hi)
+        _t1374_lo, _t1374_hi = iv.add(_t1371_lo, _t1371_hi, _t1373_lo, _t1373_hi)
+        _t1375_lo, _t1375_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
+        _t1376_lo, _t1376_hi = iv.mul(_t1375_lo, _t1375_hi, _t432_lo, _t432_hi)
+        _t1377_lo, _t1377_hi = iv.add(_t1374_lo, _t1374_hi, _t1376_lo, _t1376_hi)
+        _t1378_lo, _t1378_hi = iv.sub(_t1370_lo, _t1370_hi, _t1377_lo, _t1377_hi)
+        _t1379_lo, _t1379_hi = iv.mul(r_lo, r_hi, _t1378_lo, _t1378_hi)
+        _t1380_lo, _t1380_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1381_lo, _t1381_hi = iv.neg(_t1380_lo, _t1380_hi)
+        _t1382_lo, _t1382_hi = iv.mul(_t1364_lo, _t1364_hi, _t370_lo, _t370_hi)
+        _t1383_lo, _t1383_hi = iv.sub(_t1381_lo, _t1381_hi, _t1382_lo, _t1382_hi)
+        _t1384_lo, _t1384_hi = iv.mul(vx_lo, vx_hi, _t1383_lo, _t1383_hi)
+        _t1385_lo, _t1385_hi = iv.add(_t1379_lo, _t1379_hi, _t1384_lo, _t1384_hi)
+        _t1386_lo, _t1386_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1387_lo, _t1387_hi = iv.neg(_t1386_lo, _t1386_hi)
+        _t1388_lo, _t1388_hi = iv.mul(_t1364_lo, _t1364_hi, _t432_lo, _t432_hi)
+        _t1389_lo, _t1389_hi = iv.sub(_t1387_lo, _t1387_hi, _t1388_lo, _t1388_hi)
+        _t1390_lo, _t1390_hi = iv.mul(vy_lo, vy_hi, _t1389_lo, _t1389_hi)
+        _t1391_lo, _t1391_hi = iv.add(_t1385_lo, _t1385_hi, _t1390_lo, _t1390_hi)
+    _r1392 = iv.reach(True, _q1050_c)
+    with iv.masked(_r1392):
+        _l1393 = iv.live(_r1392, True)
+    with iv.masked(_l1393):
+        _t1394_lo, _t1394_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
+        _t1395_lo, _t1395_hi = iv.mul(_t1394_lo, _t1394_hi, _t432_lo, _t432_hi)
+        _t1396_lo, _t1396_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
+        _t1397_lo, _t1397_hi = iv.mul(_t1396_lo, _t1396_hi, _t370_lo, _t370_hi)
+        _t1398_lo, _t1398_hi = iv.add(_t1395_lo, _t1395_hi, _t1397_lo, _t1397_hi)
+        _t1399_lo, _t1399_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1400_lo, _t1400_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1401_lo, _t1401_hi = iv.add(_t1399_lo, _t1399_hi, _t1400_lo, _t1400_hi)
+        _t1402_lo, _t1402_hi = iv.sub(_t1398_lo, _t1398_hi, _t1401_lo, _t1401_hi)
+        _t1403_lo, _t1403_hi = iv.mul(r_lo, r_hi, _t1402_lo, _t1402_hi)
+        _t1404_lo, _t1404_hi = iv.mul(_t1364_lo, _t1364_hi, _t370_lo, _t370_hi)
+        _t1405_lo, _t1405_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1406_lo, _t1406_hi = iv.sub(_t1404_lo, _t1404_hi, _t1405_lo, _t1405_hi)
+        _t1407_lo, _t1407_hi = iv.mul(vx_lo, vx_hi, _t1406_lo, _t1406_hi)
+        _t1408_lo, _t1408_hi = iv.add(_t1403_lo, _t1403_hi, _t1407_lo, _t1407_hi)
+        _t1409_lo, _t1409_hi = iv.mul(_t1364_lo, _t1364_hi, _t432_lo, _t432_hi)
+        _t1410_lo, _t1410_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1411_lo, _t1411_hi = iv.sub(_t1409_lo, _t1409_hi, _t1410_lo, _t1410_hi)
+        _t1412_lo, _t1412_hi = iv.mul(vy_lo, vy_hi, _t1411_lo, _t1411_hi)
+        _t1413_lo, _t1413_hi = iv.add(_t1408_lo, _t1408_hi, _t1412_lo, _t1412_hi)
+    _t1414_lo, _t1414_hi = iv.select(_l1368, _t1391_lo, _t1391_hi, _l1393, _t1413_lo, _t1413_hi)
+    _t1415_lo, _t1415_hi = iv.add(_t1360_lo, _t1360_hi, _t1414_lo, _t1414_hi)
+    _t1416_lo, _t1416_hi = iv.intersect(_t1367_lo, _t1367_hi, _t1415_lo, _t1415_hi)
+    dka_fr_lo = _t1416_lo
 
     # dka_fr/dt, upper bound, face ka_fr = ka_fr_hi: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
-    #     interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    # dka_fr_hi = hi end of (86*om_fr_hi/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_hi/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))
-    _t1016_lo, _t1016_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
-    _t1017_lo, _t1017_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
-    _t1018_lo, _t1018_hi = iv.mul(_t1017_lo, _t1017_hi, _t953_lo, _t953_hi)
-    _t1019_lo, _t1019_hi = iv.add(_t1011_lo, _t1011_hi, _t1018_lo, _t1018_hi)
-    _t1020_lo, _t1020_hi = iv.sub(_t1016_lo, _t1016_hi, _t1019_lo, _t1019_hi)
-    dka_fr_hi = _t1020_hi
+    #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)
+    # dka_fr_hi = hi end of intersect(((86*om_fr_hi/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_hi/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_hi/75) + (hull of the live cases: (([r] * (-(1387/600 * cos([delta])) - (((289/75 * sin([delta])) + ((1387*ka_fr_hi/600) * cos([delta]))) + ((289*ka_fr_hi/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fr_hi/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fr_hi/3) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((289*ka_fr_hi/75) * sin([delta])) + ((1387*ka_fr_hi/600) * cos([delta]))) - ((1387/600 * cos([delta])) + (289/75 * sin([delta]))))) + ([vx] * (((10*ka_fr_hi/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fr_hi/3) * sin([delta])) - (10/3 * sin([delta])))) otherwise)))
+    _t1417_lo, _t1417_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
+    _t1418_lo, _t1418_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
+    _t1419_lo, _t1419_hi = iv.mul(_t1418_lo, _t1418_hi, _t1046_lo, _t1046_hi)
+    _t1420_lo, _t1420_hi = iv.add(_t1363_lo, _t1363_hi, _t1419_lo, _t1419_hi)
+    _t1421_lo, _t1421_hi = iv.sub(_t1417_lo, _t1417_hi, _t1420_lo, _t1420_hi)
+    _l1422 = iv.live(True, _q1050_p)
+    with iv.masked(_l1422):
+        _t1423_lo, _t1423_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1424_lo, _t1424_hi = iv.neg(_t1423_lo, _t1423_hi)
+        _t1425_lo, _t1425_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1426_lo, _t1426_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
+        _t1427_lo, _t1427_hi = iv.mul(_t1426_lo, _t1426_hi, _t370_lo, _t370_hi)
+        _t1428_lo, _t1428_hi = iv.add(_t1425_lo, _t1425_hi, _t1427_lo, _t1427_hi)
+        _t1429_lo, _t1429_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
+        _t1430_lo, _t1430_hi = iv.mul(_t1429_lo, _t1429_hi, _t432_lo, _t432_hi)
+        _t1431_lo, _t1431_hi = iv.add(_t1428_lo, _t1428_hi, _t1430_lo, _t1430_hi)
+        _t1432_lo, _t1432_hi = iv.sub(_t1424_lo, _t1424_hi, _t1431_lo, _t1431_hi)
+        _t1433_lo, _t1433_hi = iv.mul(r_lo, r_hi, _t1432_lo, _t1432_hi)
+        _t1434_lo, _t1434_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1435_lo, _t1435_hi = iv.neg(_t1434_lo, _t1434_hi)
+        _t1436_lo, _t1436_hi = iv.mul(_t1418_lo, _t1418_hi, _t370_lo, _t370_hi)
+        _t1437_lo, _t1437_hi = iv.sub(_t1435_lo, _t1435_hi, _t1436_lo, _t1436_hi)
+        _t1438_lo, _t1438_hi = iv.mul(vx_lo, vx_hi, _t1437_lo, _t1437_hi)
+        _t1439_lo, _t1439_hi = iv.add(_t1433_lo, _t1433_hi, _t1438_lo, _t1438_hi)
+        _t1440_lo, _t1440_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1441_lo, _t1441_hi = iv.neg(_t1440_lo, _t1440_hi)
+        _t1442_lo, _t1442_hi = iv.mul(_t1418_lo, _t1418_hi, _t432_lo, _t432_hi)
+        _t1443_lo, _t1443_hi = iv.sub(_t1441_lo, _t1441_hi, _t1442_lo, _t1442_hi)
+        _t1444_lo, _t1444_hi = iv.mul(vy_lo, vy_hi, _t1443_lo, _t1443_hi)
+        _t1445_lo, _t1445_hi = iv.add(_t1439_lo, _t1439_hi, _t1444_lo, _t1444_hi)
+    _r1446 = iv.reach(True, _q1050_c)
+    with iv.masked(_r1446):
+        _l1447 = iv.live(_r1446, True)
+    with iv.masked(_l1447):
+        _t1448_lo, _t1448_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
+        _t1449_lo, _t1449_hi = iv.mul(_t1448_lo, _t1448_hi, _t432_lo, _t432_hi)
+        _t1450_lo, _t1450_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
+        _t1451_lo, _t1451_hi = iv.mul(_t1450_lo, _t1450_hi, _t370_lo, _t370_hi)
+        _t1452_lo, _t1452_hi = iv.add(_t1449_lo, _t1449_hi, _t1451_lo, _t1451_hi)
+        _t1453_lo, _t1453_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
+        _t1454_lo, _t1454_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
+        _t1455_lo, _t1455_hi = iv.add(_t1453_lo, _t1453_hi, _t1454_lo, _t1454_hi)
+        _t1456_lo, _t1456_hi = iv.sub(_t1452_lo, _t1452_hi, _t1455_lo, _t1455_hi)
+        _t1457_lo, _t1457_hi = iv.mul(r_lo, r_hi, _t1456_lo, _t1456_hi)
+        _t1458_lo, _t1458_hi = iv.mul(_t1418_lo, _t1418_hi, _t370_lo, _t370_hi)
+        _t1459_lo, _t1459_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
+        _t1460_lo, _t1460_hi = iv.sub(_t1458_lo, _t1458_hi, _t1459_lo, _t1459_hi)
+        _t1461_lo, _t1461_hi = iv.mul(vx_lo, vx_hi, _t1460_lo, _t1460_hi)
+        _t1462_lo, _t1462_hi = iv.add(_t1457_lo, _t1457_hi, _t1461_lo, _t1461_hi)
+        _t1463_lo, _t1463_hi = iv.mul(_t1418_lo, _t1418_hi, _t432_lo, _t432_hi)
+        _t1464_lo, _t1464_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
+        _t1465_lo, _t1465_hi = iv.sub(_t1463_lo, _t1463_hi, _t1464_lo, _t1464_hi)
+        _t1466_lo, _t1466_hi = iv.mul(vy_lo, vy_hi, _t1465_lo, _t1465_hi)
+        _t1467_lo, _t1467_hi = iv.add(_t1462_lo, _t1462_hi, _t1466_lo, _t1466_hi)
+    _t1468_lo, _t1468_hi = iv.select(_l1422, _t1445_lo, _t1445_hi, _l1447, _t1467_lo, _t1467_hi)
+    _t1469_lo, _t1469_hi = iv.add(_t1417_lo, _t1417_hi, _t1468_lo, _t1468_hi)
+    _t1470_lo, _t1470_hi = iv.intersect(_t1421_lo, _t1421_hi, _t1469_lo, _t1469_hi)
+    dka_fr_hi = _t1470_hi
 
     # dka_rl/dt, lower bound, face ka_rl = ka_rl_lo: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dka_rl_lo = lo end of ((86*om_rl_lo/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_lo/3) * abs(((341/500 * [r]) - [vx]))))
-    _t1021_lo, _t1021_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
-    _t1022_lo, _t1022_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
-    _t1023_lo, _t1023_hi = iv.add(_t1021_lo, _t1021_hi, _t1022_lo, _t1022_hi)
-    _t1024_lo, _t1024_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
-    _t1025_lo, _t1025_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
-    _t1026_lo, _t1026_hi = iv.mul(_t1025_lo, _t1025_hi, _t969_lo, _t969_hi)
-    _t1027_lo, _t1027_hi = iv.add(_t1024_lo, _t1024_hi, _t1026_lo, _t1026_hi)
-    _t1028_lo, _t1028_hi = iv.sub(_t1023_lo, _t1023_hi, _t1027_lo, _t1027_hi)
-    dka_rl_lo = _t1028_lo
+    #     abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dka_rl_lo = lo end of intersect((((86*om_rl_lo/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_lo/3) * abs(((341/500 * [r]) - [vx]))))), ((86*om_rl_lo/75) + (hull of the live cases: ((341/150 - 341*ka_rl_lo/150) * [r]) + ((10*ka_rl_lo/3 - 10/3) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*ka_rl_lo/150 + 341/150) * [r]) + ((-10*ka_rl_lo/3 - 10/3) * [vx]) otherwise)))
+    _t1471_lo, _t1471_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
+    _t1472_lo, _t1472_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
+    _t1473_lo, _t1473_hi = iv.add(_t1471_lo, _t1471_hi, _t1472_lo, _t1472_hi)
+    _t1474_lo, _t1474_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
+    _t1475_lo, _t1475_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
+    _t1476_lo, _t1476_hi = iv.mul(_t1475_lo, _t1475_hi, _t1155_lo, _t1155_hi)
+    _t1477_lo, _t1477_hi = iv.add(_t1474_lo, _t1474_hi, _t1476_lo, _t1476_hi)
+    _t1478_lo, _t1478_hi = iv.sub(_t1473_lo, _t1473_hi, _t1477_lo, _t1477_hi)
+    _l1479 = iv.live(True, _q1161_p)
+    with iv.masked(_l1479):
+        _t1480_lo, _t1480_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
+        _t1481_lo, _t1481_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1480_lo, _t1480_hi)
+        _t1482_lo, _t1482_hi = iv.mul(_t1481_lo, _t1481_hi, r_lo, r_hi)
+        _t1483_lo, _t1483_hi = iv.sub(_t1475_lo, _t1475_hi, 3.333333333333333, 3.333333333333334)
+        _t1484_lo, _t1484_hi = iv.mul(_t1483_lo, _t1483_hi, vx_lo, vx_hi)
+        _t1485_lo, _t1485_hi = iv.add(_t1482_lo, _t1482_hi, _t1484_lo, _t1484_hi)
+    _r1486 = iv.reach(True, _q1161_c)
+    with iv.masked(_r1486):
+        _l1487 = iv.live(_r1486, True)
+    with iv.masked(_l1487):
+        _t1488_lo, _t1488_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
+        _t1489_lo, _t1489_hi = iv.add(2.273333333333333, 2.273333333333334, _t1488_lo, _t1488_hi)
+        _t1490_lo, _t1490_hi = iv.mul(_t1489_lo, _t1489_hi, r_lo, r_hi)
+        _t1491_lo, _t1491_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1492_lo, _t1492_hi = iv.sub(_t1491_lo, _t1491_hi, _t1475_lo, _t1475_hi)
+        _t1493_lo, _t1493_hi = iv.mul(_t1492_lo, _t1492_hi, vx_lo, vx_hi)
+        _t1494_lo, _t1494_hi = iv.add(_t1490_lo, _t1490_hi, _t1493_lo, _t1493_hi)
+    _t1495_lo, _t1495_hi = iv.select(_l1479, _t1485_lo, _t1485_hi, _l1487, _t1494_lo, _t1494_hi)
+    _t1496_lo, _t1496_hi = iv.add(_t1471_lo, _t1471_hi, _t1495_lo, _t1495_hi)
+    _t1497_lo, _t1497_hi = iv.intersect(_t1478_lo, _t1478_hi, _t1496_lo, _t1496_hi)
+    dka_rl_lo = _t1497_lo
 
     # dka_rl/dt, upper bound, face ka_rl = ka_rl_hi: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dka_rl_hi = hi end of ((86*om_rl_hi/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_hi/3) * abs(((341/500 * [r]) - [vx]))))
-    _t1029_lo, _t1029_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
-    _t1030_lo, _t1030_hi = iv.add(_t1029_lo, _t1029_hi, _t1022_lo, _t1022_hi)
-    _t1031_lo, _t1031_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
-    _t1032_lo, _t1032_hi = iv.mul(_t1031_lo, _t1031_hi, _t969_lo, _t969_hi)
-    _t1033_lo, _t1033_hi = iv.add(_t1024_lo, _t1024_hi, _t1032_lo, _t1032_hi)
-    _t1034_lo, _t1034_hi = iv.sub(_t1030_lo, _t1030_hi, _t1033_lo, _t1033_hi)
-    dka_rl_hi = _t1034_hi
+    #     abs by the box: |341*r/500 - vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dka_rl_hi = hi end of intersect((((86*om_rl_hi/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_hi/3) * abs(((341/500 * [r]) - [vx]))))), ((86*om_rl_hi/75) + (hull of the live cases: ((341/150 - 341*ka_rl_hi/150) * [r]) + ((10*ka_rl_hi/3 - 10/3) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*ka_rl_hi/150 + 341/150) * [r]) + ((-10*ka_rl_hi/3 - 10/3) * [vx]) otherwise)))
+    _t1498_lo, _t1498_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
+    _t1499_lo, _t1499_hi = iv.add(_t1498_lo, _t1498_hi, _t1472_lo, _t1472_hi)
+    _t1500_lo, _t1500_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
+    _t1501_lo, _t1501_hi = iv.mul(_t1500_lo, _t1500_hi, _t1155_lo, _t1155_hi)
+    _t1502_lo, _t1502_hi = iv.add(_t1474_lo, _t1474_hi, _t1501_lo, _t1501_hi)
+    _t1503_lo, _t1503_hi = iv.sub(_t1499_lo, _t1499_hi, _t1502_lo, _t1502_hi)
+    _l1504 = iv.live(True, _q1161_p)
+    with iv.masked(_l1504):
+        _t1505_lo, _t1505_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
+        _t1506_lo, _t1506_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1505_lo, _t1505_hi)
+        _t1507_lo, _t1507_hi = iv.mul(_t1506_lo, _t1506_hi, r_lo, r_hi)
+        _t1508_lo, _t1508_hi = iv.sub(_t1500_lo, _t1500_hi, 3.333333333333333, 3.333333333333334)
+        _t1509_lo, _t1509_hi = iv.mul(_t1508_lo, _t1508_hi, vx_lo, vx_hi)
+        _t1510_lo, _t1510_hi = iv.add(_t1507_lo, _t1507_hi, _t1509_lo, _t1509_hi)
+    _r1511 = iv.reach(True, _q1161_c)
+    with iv.masked(_r1511):
+        _l1512 = iv.live(_r1511, True)
+    with iv.masked(_l1512):
+        _t1513_lo, _t1513_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
+        _t1514_lo, _t1514_hi = iv.add(2.273333333333333, 2.273333333333334, _t1513_lo, _t1513_hi)
+        _t1515_lo, _t1515_hi = iv.mul(_t1514_lo, _t1514_hi, r_lo, r_hi)
+        _t1516_lo, _t1516_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1517_lo, _t1517_hi = iv.sub(_t1516_lo, _t1516_hi, _t1500_lo, _t1500_hi)
+        _t1518_lo, _t1518_hi = iv.mul(_t1517_lo, _t1517_hi, vx_lo, vx_hi)
+        _t1519_lo, _t1519_hi = iv.add(_t1515_lo, _t1515_hi, _t1518_lo, _t1518_hi)
+    _t1520_lo, _t1520_hi = iv.select(_l1504, _t1510_lo, _t1510_hi, _l1512, _t1519_lo, _t1519_hi)
+    _t1521_lo, _t1521_hi = iv.add(_t1498_lo, _t1498_hi, _t1520_lo, _t1520_hi)
+    _t1522_lo, _t1522_hi = iv.intersect(_t1503_lo, _t1503_hi, _t1521_lo, _t1521_hi)
+    dka_rl_hi = _t1522_hi
 
     # dka_rr/dt, lower bound, face ka_rr = ka_rr_lo: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dka_rr_lo = lo end of (86*om_rr_lo/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_lo/3) * abs(([vx] + (341/500 * [r])))))
-    _t1035_lo, _t1035_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
-    _t1036_lo, _t1036_hi = iv.add(_t1022_lo, _t1022_hi, _t1024_lo, _t1024_hi)
-    _t1037_lo, _t1037_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
-    _t1038_lo, _t1038_hi = iv.mul(_t1037_lo, _t1037_hi, _t983_lo, _t983_hi)
-    _t1039_lo, _t1039_hi = iv.add(_t1036_lo, _t1036_hi, _t1038_lo, _t1038_hi)
-    _t1040_lo, _t1040_hi = iv.sub(_t1035_lo, _t1035_hi, _t1039_lo, _t1039_hi)
-    dka_rr_lo = _t1040_lo
+    #     abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dka_rr_lo = lo end of intersect(((86*om_rr_lo/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_lo/3) * abs(([vx] + (341/500 * [r])))))), ((86*om_rr_lo/75) + (hull of the live cases: ((-341*ka_rr_lo/150 - 341/150) * [r]) + ((-10*ka_rr_lo/3 - 10/3) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*ka_rr_lo/150 - 341/150) * [r]) + ((10*ka_rr_lo/3 - 10/3) * [vx]) otherwise)))
+    _t1523_lo, _t1523_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
+    _t1524_lo, _t1524_hi = iv.add(_t1472_lo, _t1472_hi, _t1474_lo, _t1474_hi)
+    _t1525_lo, _t1525_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
+    _t1526_lo, _t1526_hi = iv.mul(_t1525_lo, _t1525_hi, _t1206_lo, _t1206_hi)
+    _t1527_lo, _t1527_hi = iv.add(_t1524_lo, _t1524_hi, _t1526_lo, _t1526_hi)
+    _t1528_lo, _t1528_hi = iv.sub(_t1523_lo, _t1523_hi, _t1527_lo, _t1527_hi)
+    _l1529 = iv.live(True, _q1210_p)
+    with iv.masked(_l1529):
+        _t1530_lo, _t1530_hi = iv.neg(2.273333333333333, 2.273333333333334)
+        _t1531_lo, _t1531_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
+        _t1532_lo, _t1532_hi = iv.sub(_t1530_lo, _t1530_hi, _t1531_lo, _t1531_hi)
+        _t1533_lo, _t1533_hi = iv.mul(_t1532_lo, _t1532_hi, r_lo, r_hi)
+        _t1534_lo, _t1534_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1535_lo, _t1535_hi = iv.sub(_t1534_lo, _t1534_hi, _t1525_lo, _t1525_hi)
+        _t1536_lo, _t1536_hi = iv.mul(_t1535_lo, _t1535_hi, vx_lo, vx_hi)
+        _t1537_lo, _t1537_hi = iv.add(_t1533_lo, _t1533_hi, _t1536_lo, _t1536_hi)
+    _r1538 = iv.reach(True, _q1210_c)
+    with iv.masked(_r1538):
+        _l1539 = iv.live(_r1538, True)
+    with iv.masked(_l1539):
+        _t1540_lo, _t1540_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
+        _t1541_lo, _t1541_hi = iv.sub(_t1540_lo, _t1540_hi, 2.273333333333333, 2.273333333333334)
+        _t1542_lo, _t1542_hi = iv.mul(_t1541_lo, _t1541_hi, r_lo, r_hi)
+        _t1543_lo, _t1543_hi = iv.sub(_t1525_lo, _t1525_hi, 3.333333333333333, 3.333333333333334)
+        _t1544_lo, _t1544_hi = iv.mul(_t1543_lo, _t1543_hi, vx_lo, vx_hi)
+        _t1545_lo, _t1545_hi = iv.add(_t1542_lo, _t1542_hi, _t1544_lo, _t1544_hi)
+    _t1546_lo, _t1546_hi = iv.select(_l1529, _t1537_lo, _t1537_hi, _l1539, _t1545_lo, _t1545_hi)
+    _t1547_lo, _t1547_hi = iv.add(_t1523_lo, _t1523_hi, _t1546_lo, _t1546_hi)
+    _t1548_lo, _t1548_hi = iv.intersect(_t1528_lo, _t1528_hi, _t1547_lo, _t1547_hi)
+    dka_rr_lo = _t1548_lo
 
     # dka_rr/dt, upper bound, face ka_rr = ka_rr_hi: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
-    #     interval enclosure (natural extension) over r, vx: not exact
-    # dka_rr_hi = hi end of (86*om_rr_hi/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_hi/3) * abs(([vx] + (341/500 * [r])))))
-    _t1041_lo, _t1041_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
-    _t1042_lo, _t1042_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
-    _t1043_lo, _t1043_hi = iv.mul(_t1042_lo, _t1042_hi, _t983_lo, _t983_hi)
-    _t1044_lo, _t1044_hi = iv.add(_t1036_lo, _t1036_hi, _t1043_lo, _t1043_hi)
-    _t1045_lo, _t1045_hi = iv.sub(_t1041_lo, _t1041_hi, _t1044_lo, _t1044_hi)
-    dka_rr_hi = _t1045_hi
+    #     abs by the box: |341*r/500 + vx| by the sign of the argument, met with the natural extension
+    #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
+    #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
+    #     branch 2 (otherwise): interval extension, each of r, vx once: exact
+    # dka_rr_hi = hi end of intersect(((86*om_rr_hi/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_hi/3) * abs(([vx] + (341/500 * [r])))))), ((86*om_rr_hi/75) + (hull of the live cases: ((-341*ka_rr_hi/150 - 341/150) * [r]) + ((-10*ka_rr_hi/3 - 10/3) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*ka_rr_hi/150 - 341/150) * [r]) + ((10*ka_rr_hi/3 - 10/3) * [vx]) otherwise)))
+    _t1549_lo, _t1549_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
+    _t1550_lo, _t1550_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
+    _t1551_lo, _t1551_hi = iv.mul(_t1550_lo, _t1550_hi, _t1206_lo, _t1206_hi)
+    _t1552_lo, _t1552_hi = iv.add(_t1524_lo, _t1524_hi, _t1551_lo, _t1551_hi)
+    _t1553_lo, _t1553_hi = iv.sub(_t1549_lo, _t1549_hi, _t1552_lo, _t1552_hi)
+    _l1554 = iv.live(True, _q1210_p)
+    with iv.masked(_l1554):
+        _t1555_lo, _t1555_hi = iv.neg(2.273333333333333, 2.273333333333334)
+        _t1556_lo, _t1556_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
+        _t1557_lo, _t1557_hi = iv.sub(_t1555_lo, _t1555_hi, _t1556_lo, _t1556_hi)
+        _t1558_lo, _t1558_hi = iv.mul(_t1557_lo, _t1557_hi, r_lo, r_hi)
+        _t1559_lo, _t1559_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1560_lo, _t1560_hi = iv.sub(_t1559_lo, _t1559_hi, _t1550_lo, _t1550_hi)
+        _t1561_lo, _t1561_hi = iv.mul(_t1560_lo, _t1560_hi, vx_lo, vx_hi)
+        _t1562_lo, _t1562_hi = iv.add(_t1558_lo, _t1558_hi, _t1561_lo, _t1561_hi)
+    _r1563 = iv.reach(True, _q1210_c)
+    with iv.masked(_r1563):
+        _l1564 = iv.live(_r1563, True)
+    with iv.masked(_l1564):
+        _t1565_lo, _t1565_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
+        _t1566_lo, _t1566_hi = iv.sub(_t1565_lo, _t1565_hi, 2.273333333333333, 2.273333333333334)
+        _t1567_lo, _t1567_hi = iv.mul(_t1566_lo, _t1566_hi, r_lo, r_hi)
+        _t1568_lo, _t1568_hi = iv.sub(_t1550_lo, _t1550_hi, 3.333333333333333, 3.333333333333334)
+        _t1569_lo, _t1569_hi = iv.mul(_t1568_lo, _t1568_hi, vx_lo, vx_hi)
+        _t1570_lo, _t1570_hi = iv.add(_t1567_lo, _t1567_hi, _t1569_lo, _t1569_hi)
+    _t1571_lo, _t1571_hi = iv.select(_l1554, _t1562_lo, _t1562_hi, _l1564, _t1570_lo, _t1570_hi)
+    _t1572_lo, _t1572_hi = iv.add(_t1549_lo, _t1549_hi, _t1571_lo, _t1571_hi)
+    _t1573_lo, _t1573_hi = iv.intersect(_t1553_lo, _t1553_hi, _t1572_lo, _t1572_hi)
+    dka_rr_hi = _t1573_hi
 
     return (dx_lo, dy_lo, dpsi_lo, dvx_lo, dvy_lo, dr_lo, dphi_lo, dp_lo, dtheta_lo, dq_lo, dz_lo, dw_lo, dzf_lo, dwf_lo, dzr_lo, dwr_lo, ddelta_lo, dom_fl_lo, dom_fr_lo, dom_rl_lo, dom_rr_lo, dal_fl_lo, dal_fr_lo, dal_rl_lo, dal_rr_lo, dka_fl_lo, dka_fr_lo, dka_rl_lo, dka_rr_lo), (dx_hi, dy_hi, dpsi_hi, dvx_hi, dvy_hi, dr_hi, dphi_hi, dp_hi, dtheta_hi, dq_hi, dz_hi, dw_hi, dzf_hi, dwf_hi, dzr_hi, dwr_hi, ddelta_hi, dom_fl_hi, dom_fr_hi, dom_rl_hi, dom_rr_hi, dal_fl_hi, dal_fr_hi, dal_rl_hi, dal_rr_hi, dka_fl_hi, dka_fr_hi, dka_rl_hi, dka_rr_hi)

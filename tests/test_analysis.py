@@ -161,6 +161,7 @@ def test_the_registry_lists_every_strategy_in_the_issues_order():
         "piecewise",
         "analytic",
         "centered",
+        "abs",
         "optimize",
         "enclosure",
     ]

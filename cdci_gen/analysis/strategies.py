@@ -14,9 +14,11 @@ strategy (like scipy's ``OdeSolver``):
    again), never by calling another strategy directly.
 
 ``ORDER`` is the order of preference of the issue: monotone elimination,
-exact interval extension, analytic candidates, certified centered forms
-(compiled; module :mod:`cdci_gen.analysis.centered`), then the natural
-interval enclosure as the sound last resort. The run-time branch-and-bound
+exact interval extension, Piecewise by the box, analytic candidates,
+certified centered forms (compiled; module :mod:`cdci_gen.analysis.centered`),
+absolute values decided by the box and met with the natural extension
+(module :mod:`cdci_gen.analysis.absolute`), then the natural interval
+enclosure as the sound last resort. The run-time branch-and-bound
 ``optimize`` stays available by name.
 
 Superlinear symbolic steps (rewrites, derivatives, sign proofs, solveset)
@@ -520,7 +522,10 @@ def _over(g: sp.Expr, t: sp.Symbol, interval: object) -> object:
 
 def _around(point: _Critical, t_lo: End, t_hi: End) -> object:
     """[location -+ widening] clipped to the box, or [t_lo, t_lo] where there is none."""
-    width = point.widening * (1 + sp.Abs(point.location))
+    # unevaluated for a symbolic location: sympy's sign search in Abs costs ~30 ms a call
+    location = point.location
+    size = sp.Abs(location) if location.is_number else sp.Abs(location, evaluate=False)
+    width = point.widening * (1 + size)
     inside = sp.And(
         point.exists, point.location - width <= point.top, point.location + width >= t_lo
     )
@@ -780,7 +785,9 @@ class Enclosure(Strategy):
         return Bound(node, node, False, False, (note,), (note,))
 
 
-# The compiled certified strategy lives in its own module (it builds on the above).
+# The compiled certified strategy and the absolute value by the box live in their
+# own modules (they build on the above).
+from cdci_gen.analysis.absolute import AbsByBox  # noqa: E402
 from cdci_gen.analysis.centered import CenteredForm  # noqa: E402
 
 #: Registry of strategies by name (pass a name or a Strategy subclass).
@@ -792,13 +799,14 @@ METHODS = {
         PiecewiseByBox,
         AnalyticCandidates,
         CenteredForm,
+        AbsByBox,
         CertifiedOptimization,
         Enclosure,
     )
 }
 #: Default order of preference. The run-time branch-and-bound ``optimize``
 #: (not compilable) is left out: ``centered`` is certified too, and compiles.
-ORDER = ("monotone", "extension", "piecewise", "analytic", "centered", "enclosure")
+ORDER = ("monotone", "extension", "piecewise", "analytic", "centered", "abs", "enclosure")
 
 
 def resolve_order(methods: object = None) -> tuple[str, ...]:
