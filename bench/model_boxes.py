@@ -145,18 +145,6 @@ def vessel_boxes(rng: np.random.Generator, n: int) -> Box:
     )
 
 
-# -- kinematic bicycle: CommonRoad vehicle 2 lengths ----------------------------
-BICYCLE_RANGES = {
-    "x": (-50, 50, 2.0),
-    "y": (-50, 50, 2.0),
-    "psi": (-4, 4, 0.3),
-    "v": (0, 30, 1.0),
-    "delta": (-0.5, 0.5, 0.05),
-    "a": (-3, 3, 0.5),
-    "l_f": (1.1, 1.2, 0.02),
-    "l_r": (1.4, 1.45, 0.02),
-}
-
 # -- single-track car: CommonRoad vehicle 1 masses and lengths (bench_certified) --
 CAR = {"m": 1225.9, "I_z": 1538.9, "lf": 0.883, "lr": 1.508, "mu": 1.0, "B": 10.0, "C": 1.3}
 CAR_SPREAD = {"m": 0.02, "I_z": 0.02, "lf": 0.02, "lr": 0.02, "mu": 0.05, "B": 0.05, "C": 0.05}
@@ -222,44 +210,27 @@ def chain_boxes(rng: np.random.Generator, n: int) -> Box:
     )
 
 
+# -- car models whose files hold their OPERATING_RANGES ---------------------------
+def _namespace(name: str) -> dict[str, Any]:
+    """The built-in model file's namespace (``model``, ``OPERATING_RANGES``, ...)."""
+    from cdci_gen.builtin import model_file
+    from cdci_gen.model.loading import load_model_file
+
+    return load_model_file(model_file(name))
+
+
+def _names(model) -> tuple[list[str], list[str], list[str]]:
+    return tuple([s.name for s in part] for part in (model.states, model.inputs, model.parameters))
+
+
 # -- multi-body car: vehicle 2 (a BMW 320i) ----------------------------------------
-MULTIBODY_RANGES = {
-    "x": (-50, 50, 1.0),
-    "y": (-50, 50, 1.0),
-    "psi": (-4, 4, 0.1),
-    "vx": (0, 30, 0.5),
-    "vy": (-1, 1, 0.1),
-    "r": (-0.5, 0.5, 0.05),
-    "phi": (-0.05, 0.05, 0.01),
-    "p": (-0.2, 0.2, 0.05),
-    "theta": (-0.03, 0.03, 0.01),
-    "q": (-0.2, 0.2, 0.05),
-    "z": (-0.03, 0.03, 0.005),
-    "w": (-0.2, 0.2, 0.05),
-    "zf": (-0.01, 0.01, 0.002),
-    "wf": (-0.2, 0.2, 0.05),
-    "zr": (-0.01, 0.01, 0.002),
-    "wr": (-0.2, 0.2, 0.05),
-    "delta": (-0.3, 0.3, 0.02),
-    "om": (0, 90, 2.0),
-    "al": (-0.1, 0.1, 0.01),
-    "ka": (-0.1, 0.1, 0.01),
-    "v_delta": (-0.4, 0.4, 0.05),
-    "T_f": (-500, 500, 50.0),
-    "T_r": (-500, 500, 50.0),
-    "mu": (0.5, 1.1, 0.05),
-    "c_a": (0.3, 0.5, 0.02),
-}
-MULTIBODY_STATES = "x y psi vx vy r phi p theta q z w zf wf zr wr delta".split() + [
-    f"{kind}_{c}" for kind in ("om", "al", "ka") for c in ("fl", "fr", "rl", "rr")
-]
 WHEEL_RADIUS = 0.344  # m, vehicle 2
 
 
-def _multibody_box(speed: tuple[float, float]) -> Box:
+def _multibody_box(states: list[str], speed: tuple[float, float]) -> Box:
     """Straight driving at ``speed`` (m/s), wheels rolling, body at rest on its springs."""
-    centre = dict.fromkeys(MULTIBODY_STATES, 0.0)
-    half = dict.fromkeys(MULTIBODY_STATES, 1e-3)
+    centre = dict.fromkeys(states, 0.0)
+    half = dict.fromkeys(states, 1e-3)
     half.update(x=0.5, y=0.5, psi=0.01, delta=0.005)
     lo, hi = _around(list(centre.values()), list(half.values()))
     names = list(centre)
@@ -272,7 +243,9 @@ def _multibody_box(speed: tuple[float, float]) -> Box:
 
 
 def _cases() -> dict[str, Case]:
-    bicycle = ("x y psi v".split(), ["delta", "a"], ["l_f", "l_r"])
+    bicycle = _namespace("kinematic_bicycle")
+    multibody = _namespace("multibody_car")
+    multibody_names = _names(multibody["model"])
     car_u = ([-0.01, 900.0], [0.01, 1000.0])
     car_box = _arrays(
         [-0.5, -0.5, 0.10, 10.0, -0.05, 0.04, 0.020],
@@ -316,7 +289,7 @@ def _cases() -> dict[str, Case]:
             ),
         ),
         "kinematic_bicycle": Case(
-            boxes=_split_random(BICYCLE_RANGES, *bicycle),
+            boxes=_split_random(bicycle["OPERATING_RANGES"], *_names(bicycle["model"])),
             box=_arrays([-1, -1, 0.10, 10.0], [1, 1, 0.15, 10.5], *bicycle_u, *lengths),
             standstill=_arrays([-1, -1, 0.10, 0.0], [1, 1, 0.15, 0.05], *bicycle_u, *lengths),
         ),
@@ -332,11 +305,9 @@ def _cases() -> dict[str, Case]:
             ),
         ),
         "multibody_car": Case(
-            boxes=_split_random(
-                MULTIBODY_RANGES, MULTIBODY_STATES, ["v_delta", "T_f", "T_r"], ["mu", "c_a"]
-            ),
-            box=_multibody_box((10.0, 10.1)),
-            standstill=_multibody_box((0.0, 0.05)),
+            boxes=_split_random(multibody["OPERATING_RANGES"], *multibody_names),
+            box=_multibody_box(multibody_names[0], (10.0, 10.1)),
+            standstill=_multibody_box(multibody_names[0], (0.0, 0.05)),
         ),
     }
 

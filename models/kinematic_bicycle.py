@@ -29,6 +29,20 @@ l_f, l_r = sp.symbols("l_f l_r")
 
 beta = sp.atan(l_r * sp.tan(delta) / (l_f + l_r))
 
+#: The operating ranges the model is exercised on (bench/model_boxes.py, the tests):
+#: per symbol, the range (SI units) random box centres are drawn from and the
+#: largest half-width of a box (CommonRoad vehicle 2 lengths).
+OPERATING_RANGES = {
+    "x": (-50, 50, 2.0),
+    "y": (-50, 50, 2.0),
+    "psi": (-4, 4, 0.3),
+    "v": (0, 30, 1.0),
+    "delta": (-0.5, 0.5, 0.05),
+    "a": (-3, 3, 0.5),
+    "l_f": (1.1, 1.2, 0.02),
+    "l_r": (1.4, 1.45, 0.02),
+}
+
 model = Model(
     name="kinematic_bicycle",
     states=[x, y, psi, v],

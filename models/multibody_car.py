@@ -211,6 +211,39 @@ for c in CORNERS:
 for c in CORNERS:
     rates[ka[c]] = slip_rates(c)[1]
 
+#: The operating ranges the model is exercised on (bench/model_boxes.py, the tests):
+#: per symbol name, or the name's prefix before "_" for the wheels' symbols
+#: (``om`` for om_fl ... om_rr), the range (SI units) random box centres are drawn
+#: from and the largest half-width of a box. Driving forward at up to 30 m/s,
+#: the body near its static state.
+OPERATING_RANGES = {
+    "x": (-50, 50, 1.0),
+    "y": (-50, 50, 1.0),
+    "psi": (-4, 4, 0.1),
+    "vx": (0, 30, 0.5),
+    "vy": (-1, 1, 0.1),
+    "r": (-0.5, 0.5, 0.05),
+    "phi": (-0.05, 0.05, 0.01),
+    "p": (-0.2, 0.2, 0.05),
+    "theta": (-0.03, 0.03, 0.01),
+    "q": (-0.2, 0.2, 0.05),
+    "z": (-0.03, 0.03, 0.005),
+    "w": (-0.2, 0.2, 0.05),
+    "zf": (-0.01, 0.01, 0.002),
+    "wf": (-0.2, 0.2, 0.05),
+    "zr": (-0.01, 0.01, 0.002),
+    "wr": (-0.2, 0.2, 0.05),
+    "delta": (-0.3, 0.3, 0.02),
+    "om": (0, 90, 2.0),
+    "al": (-0.1, 0.1, 0.01),
+    "ka": (-0.1, 0.1, 0.01),
+    "v_delta": (-0.4, 0.4, 0.05),
+    "T_f": (-500, 500, 50.0),
+    "T_r": (-500, 500, 50.0),
+    "mu": (0.5, 1.1, 0.05),
+    "c_a": (0.3, 0.5, 0.02),
+}
+
 model = Model(
     name="multibody_car",
     states=list(rates),

@@ -37,52 +37,16 @@ from cdci_gen import load_predictor
 from cdci_gen.emit import generate
 from cdci_gen.model import load_model_file
 
-#: Per model and symbol: the range box centres are drawn from, and the largest half-width.
-RANGES = {
-    "kinematic_bicycle": {
-        "x": (-50, 50, 2.0),
-        "y": (-50, 50, 2.0),
-        "psi": (-4, 4, 0.3),
-        "v": (0, 30, 1.0),
-        "delta": (-0.5, 0.5, 0.05),
-        "a": (-3, 3, 0.5),
-        "l_f": (1.1, 1.2, 0.02),
-        "l_r": (1.4, 1.45, 0.02),
-    },
-    "multibody_car": {
-        "x": (-50, 50, 1.0),
-        "y": (-50, 50, 1.0),
-        "psi": (-4, 4, 0.1),
-        "vx": (0, 30, 0.5),
-        "vy": (-1, 1, 0.1),
-        "r": (-0.5, 0.5, 0.05),
-        "phi": (-0.05, 0.05, 0.01),
-        "p": (-0.2, 0.2, 0.05),
-        "theta": (-0.03, 0.03, 0.01),
-        "q": (-0.2, 0.2, 0.05),
-        "z": (-0.03, 0.03, 0.005),
-        "w": (-0.2, 0.2, 0.05),
-        "zf": (-0.01, 0.01, 0.002),
-        "wf": (-0.2, 0.2, 0.05),
-        "zr": (-0.01, 0.01, 0.002),
-        "wr": (-0.2, 0.2, 0.05),
-        "delta": (-0.3, 0.3, 0.02),
-        "om": (0, 90, 2.0),
-        "al": (-0.1, 0.1, 0.01),
-        "ka": (-0.1, 0.1, 0.01),
-        "v_delta": (-0.4, 0.4, 0.05),
-        "T_f": (-500, 500, 50.0),
-        "T_r": (-500, 500, 50.0),
-        "mu": (0.5, 1.1, 0.05),
-        "c_a": (0.3, 0.5, 0.02),
-    },
-}
-MODELS = tuple(RANGES)
+MODELS = ("kinematic_bicycle", "multibody_car")
 
 
 def ranges(name: str, model) -> np.ndarray:
-    """(n_symbols, 3) rows of (centre low, centre high, largest half-width)."""
-    table = RANGES[name]
+    """(n_symbols, 3) rows of (centre low, centre high, largest half-width).
+
+    From the model file's ``OPERATING_RANGES`` (by symbol name, or the
+    name's prefix before "_").
+    """
+    table = setup(name)[3]
     return np.array([table.get(s.name, table.get(s.name.split("_")[0])) for s in model.symbols])
 
 
@@ -90,12 +54,13 @@ _MODELS = {}
 
 
 def setup(name: str):
-    """Model, lambdified rates and committed module of ``name`` (built once)."""
+    """Model, lambdified rates, committed module and operating ranges of ``name`` (built once)."""
     if name not in _MODELS:
-        model = load_model_file(ROOT / "models" / f"{name}.py")["model"]
+        namespace = load_model_file(ROOT / "models" / f"{name}.py")
+        model = namespace["model"]
         rates = [sp.lambdify(model.symbols, f, "numpy") for f in model.rhs]
         module = load_module(ROOT / "generated" / f"{name}.py")
-        _MODELS[name] = (model, rates, module)
+        _MODELS[name] = (model, rates, module, namespace["OPERATING_RANGES"])
     return _MODELS[name]
 
 
@@ -127,7 +92,7 @@ def batched_bounds(module, model, lo, hi):
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), standstill=st.booleans())
 def test_committed_bounds_hold_on_sampled_faces(name, seed, standstill):
-    model, rates, module = setup(name)
+    model, rates, module, _ = setup(name)
     rng = np.random.default_rng(seed)
     count, samples = 8, 64
     lo, hi = boxes(name, model, rng, count, standstill)
@@ -159,7 +124,7 @@ TRAJECTORIES = [
 def test_propagate_encloses_sampled_true_trajectories(
     name, horizon, count, paths, rtol, standstill
 ):
-    model, rates, _ = setup(name)
+    model, rates, _, _ = setup(name)
     predictor = load_predictor(ROOT / "generated" / f"{name}.py", compile=False)
     n, m = len(model.states), len(model.inputs)
     rng = np.random.default_rng(11 if standstill else 5)
