@@ -48,6 +48,37 @@ Front tire forces are rotated by the steering angle. The planar body moves
 with the total mass; roll and pitch are driven by the suspension forces,
 the tire forces acting at ground level below the sprung centre of gravity,
 and gravity on the rolled / pitched sprung mass.
+
+Limits of the propagated bounds (intrinsic to Müller's theorem here). Each
+wheel's spin and longitudinal slip form a lightly damped loop: at 10 m/s
+d(om)/dt falls with ka at ~1.25e4 rad/s^2 per unit slip (the tire force's
+slope, R/I_w times mu D_x F_z B C), d(ka)/dt rises with om at R/sigma_x =
+1.15 per rad/s and relaxes at |u|/sigma_x = 33.5 /s: eigenvalues
+-16.8 +- 119i (a damped 19 Hz oscillation). Müller's bound dynamics are a
+cooperative comparison system: to first order the widths grow with the
+Jacobian's off-diagonal entries taken in absolute value (its Metzler
+majorant), which turns that negative feedback into a positive one, at
+(-33.5 + sqrt(33.5^2 + 4 * 1.15 * 1.25e4)) / 2 = 104 /s per front wheel.
+No constant change of the two coordinates avoids it: a 2 x 2 Metzler matrix
+has real eigenvalues, and the majorant of any real similar form of a block
+with eigenvalues a +- bi has its dominant eigenvalue at a + |b| = 102 /s or
+more. Measured (compiled ``propagate`` from ``_multibody_box((10.0, 10.1))``
+of bench/model_boxes.py: spins +-0.15 rad/s, other states +-1e-3, torques
+90-110 N m): front wheel-spin widths 0.29, 1.17, 4.3, 13.8, 55, 138, 645
+rad/s after 0, 10, 20, 30, 50, 70, 100 ms (slip widths 0.002, 0.011, 0.037,
+0.12, 0.69, 2.1, 11); the width Jacobian of the generated bound dynamics
+(finite differences of ``bounds_rhs`` on the box reached at 20 ms) has its
+leading eigenvalue at 111 /s (the four spins and their slips), that of the
+Metzler majorant of the true Jacobian at the box centre 106.5 /s (true
+Jacobian: 0, the positions' drift): the generated bounds add at most about 4 % to
+the rate of exact Müller bounds (tightening the spin rates' tire-force
+enclosures further changed it by less than 0.1 /s), so the blow-up is not
+a loose enclosure. Widths grow e-fold about every 9 ms until the tire
+forces saturate (61.6 /s on the box reached at 50 ms): bounds are useful
+over a few tens of milliseconds. What helps: corrections at that rate
+(wheel-speed readings, ABS sensors at 100 Hz or more), or the wheel spins
+taken as measured inputs in a model of one's own (the slips then relax at
+-33.5 /s, the loop is cut).
 """
 
 import sympy as sp
