@@ -75,10 +75,10 @@ the rate of exact Müller bounds (tightening the spin rates' tire-force
 enclosures further changed it by less than 0.1 /s), so the blow-up is not
 a loose enclosure. Widths grow e-fold about every 9 ms until the tire
 forces saturate (61.6 /s on the box reached at 50 ms): bounds are useful
-over a few tens of milliseconds (rerun: ``python bench/bench_blowup.py``). What helps: corrections at that rate
-(wheel-speed readings, ABS sensors at 100 Hz or more), or the wheel spins
-taken as measured inputs in a model of one's own (the slips then relax at
--33.5 /s, the loop is cut).
+over a few tens of milliseconds (rerun: ``python bench/bench_blowup.py``).
+What helps: corrections at that rate (wheel-speed readings, ABS sensors at
+100 Hz or more), or the wheel spins taken as measured inputs in a model of
+one's own (the slips then relax at -33.5 /s, the loop is cut).
 """
 
 import sympy as sp
