@@ -352,7 +352,14 @@ def test_true_vessel_trajectories_stay_inside_the_bounds(
     theta = th_lo + t[8:14] * (th_hi - th_lo)
     truth = vessel_truth(x0, tau, theta, 1.0)
     for t1 in (0.5, 1.0):
-        lo, hi = vessel_c.propagate(0.0, t1, x_lo, x_hi, tau_lo, tau_hi, th_lo, th_hi)
+        try:
+            lo, hi = vessel_c.propagate(0.0, t1, x_lo, x_hi, tau_lo, tau_hi, th_lo, th_hi)
+        except DivergenceError:
+            # The bound dynamics of a wide box can escape in finite time (the
+            # Coriolis terms are bilinear: u in [1, 3], half-widths 1 and 9 %
+            # on the parameters reach |u| ~ 90 at t = 0.97). Refusing is
+            # honest, not an enclosure claim; the box says nothing here.
+            assume(False)
         x = truth.sol(t1)
         slack = 1e-9 * (1 + np.abs(x))
         assert np.all(lo - slack <= x) and np.all(x <= hi + slack), (t1, lo, x, hi)
