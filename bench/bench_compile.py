@@ -21,7 +21,10 @@ operations per rate, the size of a multi-body car model's):
    (Python, compilers) and wall time, the cost of one bounds evaluation and
    ``propagate`` per simulated second from the representative box and from
    standstill (the driver's accepted / rejected steps and evaluations), and
-   whether its results are the tape's bit for bit.
+   whether its results are the tape's bit for bit; and, for the evaluation
+   count, units integrating with Dormand-Prince 5(4) instead of the model's
+   8(5,3) (not used: the largest relative difference to the tape's result
+   is printed).
 
 Targets: a 29-state model builds in under 60 s; every built-in model's C
 build under 60 s of CPU.
@@ -120,11 +123,15 @@ def row(label: str, figures: tuple) -> None:
     print(f"   {label:34s} {wall:9.1f} {cpu:9.1f} {cc:9.1f}")
 
 
-#: The recipes of part 4: name -> (UNITS_THRESHOLD, TAPE_THRESHOLD, unit flags).
+#: The recipes of part 4: name -> (UNITS_THRESHOLD, TAPE_THRESHOLD, unit flags, tableau;
+#: None: the model's, Dormand-Prince 8(5,3)).
 RECIPES = {
-    "tape (before)": (0, 0, cpath._UNIT_CFLAGS),
-    "units -O1 (today)": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS),
-    "units -O2": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, ("-O2", *cpath._CFLAGS[1:])),
+    "tape (before)": (0, 0, cpath._UNIT_CFLAGS, None),
+    "units -O1 (today)": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS, None),
+    "units -O2": (cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, ("-O2", *cpath._CFLAGS[1:]), None),
+    "units, DP 5(4)": (
+        cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS, rk.DORMAND_PRINCE_54
+    ),
 }
 
 
@@ -158,14 +165,15 @@ def single_track() -> None:
           "between units")
     print(f"   load {os.getloadavg()[0]:.2f}; propagate: best of {ROUNDS} rounds, the libraries "
           "in turn")
-    saved = cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS
+    saved = cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS, rk.tableau_for
     built = {}
     try:
-        for label, recipe in RECIPES.items():
+        for label, (*recipe, tableau) in RECIPES.items():
             cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = recipe
+            rk.tableau_for = saved[3] if tableau is None else (lambda _, t=tableau: t)
             built[label] = timed_build(build_today, path)
     finally:
-        cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS = saved
+        cpath.UNITS_THRESHOLD, cpath.TAPE_THRESHOLD, cpath._UNIT_CFLAGS, rk.tableau_for = saved
     boxes = (case.box, case.standstill)
     best = {(label, b): np.inf for label in built for b in range(2)}
     runs = {}
@@ -185,11 +193,16 @@ def single_track() -> None:
             acc, rej, evals = (int(v) for v in runs[label, b][1][:3])
             seconds = best[label, b]
             cells.append((seconds * 1e3, seconds / evals * 1e6, f"{acc}/{rej}/{evals}"))
-        same = all(np.array_equal(runs[label, b][0], runs[first, b][0]) for b in range(2))
+        gap = max(
+            float(np.max(np.abs(runs[label, b][0] - runs[first, b][0])
+                         / np.maximum(np.abs(runs[first, b][0]), 1e-300)))
+            for b in range(2)
+        )
+        same = "yes" if gap == 0.0 else f"{gap:.1g} rel"
         (box_ms, box_us, box_counts), (rest_ms, _, rest_counts) = cells
         print(f"   {label:20s} {wall:7.1f} {cpu:7.1f} {cc:7.1f} | {'':13s} {box_ms:7.0f} "
               f"{box_us:6.0f} {box_counts:13s} | {'':10s} {rest_ms:7.0f} {rest_counts:13s} "
-              f"| {'yes' if same else 'NO'}")
+              f"| {same}")
     tape, today = best[first, 0], best["units -O1 (today)", 0]
     print(f"   propagate from the box, tape / units today: {tape / today:.1f}x; "
           f"load {os.getloadavg()[0]:.2f}")

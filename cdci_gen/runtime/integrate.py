@@ -23,6 +23,20 @@ fraction of a second), and the 8th-order method's 12 stages cost twice
 the 5(4) pair's 6 for the same steps (the railway in lockstep: 67.7
 evaluations per 0.5-s span against 35.8).
 
+Kinks without tables cost the same way. The single-track car's bound
+dynamics switch branches of their mins, maxes and tests as the box moves:
+over a second from its representative box (bench/bench_compile.py part 4)
+DOP853 takes 234 accepted and 264 rejected steps, 5978 evaluations; the
+accepted steps' error norms are tiny (median 1e-7: no smooth error limits
+them) and the rejected ones large (median 22), the step cut at each switch
+and regrown; the spectral radius of the Jacobian times the step stays below
+0.6 (not stiffness). From standstill 721 of 875 steps fall in the first
+0.2 s, while the box of vx straddles the low-speed switch (spectral radius
+up to 1.7e3 /s, still below 1.5 times the step). There Dormand-Prince 5(4)
+takes 3212 evaluations from the box (8180 against 10502 from standstill),
+with a result 2e-8 relative from DOP853's; it is not chosen for that model
+(:func:`tableau_for` decides by tables only).
+
 What is and is not guaranteed
     The local error estimate of every accepted step is below ``atol + rtol *
     max(|y|, |y_new|)`` per component (max norm). The estimate of a
