@@ -13,6 +13,7 @@ import math
 from functools import cache
 
 import casadi as ca
+import mpmath as mp
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -369,3 +370,40 @@ def test_the_uncapped_widening_of_a_bounded_function_is_the_capped_one(backend, 
     assert np.array_equal([lo, hi], [lo_capped, hi_capped], equal_nan=True)
     if not math.isnan(x):
         assert lo < x < hi
+
+
+NARROW = [
+    pytest.param("sin_narrow", mp.sin, id="sin"),
+    pytest.param("cos_narrow", mp.cos, id="cos"),
+]
+
+
+def narrow_interval():
+    """Strategy: a point up to rounding (a few ulps wide), or a wider interval."""
+    return st.tuples(
+        st.floats(-1e4, 1e4, allow_nan=False), st.sampled_from([0, 1, 4, 1e3, 1e9, 1e15])
+    ).map(lambda t: [t[0], t[0] + t[1] * math.ulp(t[0]) if t[0] else t[1] * 5e-324])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("name", "exact"), NARROW)
+@settings(max_examples=150, deadline=None)
+@given(x=narrow_interval(), t=fractions)
+def test_the_narrow_sine_and_cosine_enclose_the_exact_values(backend, name, exact, x, t):
+    # the exact values (mpmath, 40 digits) at the ends and inside: libm's own error counts too
+    lo, hi = run_unary(backend, name, x)
+    with mp.workdps(40):
+        points = [mp.mpf(x[0]), mp.mpf(x[1])] + [mp.mpf(float(p)) for p in inside(x, np.array(t))]
+        values = [exact(p) for p in points]
+    assert all(mp.mpf(lo) <= v <= mp.mpf(hi) for v in values), (lo, hi)
+    assert -1.0 <= lo <= hi <= 1.0
+
+
+@pytest.mark.parametrize(("name", "wide"), [("sin_narrow", "sin"), ("cos_narrow", "cos")])
+def test_the_narrow_kernels_are_as_tight_as_the_interval_ones_on_a_point(name, wide):
+    ops = NumpyOps()
+    for x in (0.3, -2.0, 1e3, 1e-300):
+        narrow, interval_ = getattr(ops, name)(x, x), getattr(ops, wide)(x, x)
+        assert narrow[1] - narrow[0] <= 8 * (interval_[1] - interval_[0]) + 1e-320
+        casadi_lo, casadi_hi, _ = casadi_unary(name)(x, x)
+        assert (float(casadi_lo), float(casadi_hi)) == (float(narrow[0]), float(narrow[1]))

@@ -52,6 +52,11 @@ in theta1 ``cos(theta0 - 2 theta1 + theta2)``) takes one cell on nearly
 every box, the theta3 rate (``sin(theta2 - theta3) sin(theta0 - 2 theta1 +
 theta2)``) the grid on about 40 % of random boxes and on the benchmark's.
 
+At the centre most sine and cosine arguments of f(c_S, z_rest) are points
+up to rounding (a centre minus a face end): they are evaluated with
+``iv.sin_narrow`` / ``iv.cos_narrow`` (the value at one end widened by the
+interval's width: one libm call, no extremum logic; sound for any width).
+
 The mean-value theorem needs f differentiable on each cell, with a
 derivative whose interval extension is defined wherever f's is: the
 strategy applies only to +, -, *, /, integer powers (real powers outside
@@ -217,6 +222,7 @@ class CenteredForm(Strategy):
         slopes = [natural(derivatives[s], ctx) for s in centred]
         names = [ctx.varying[s] for s in centred]
         lows, highs = [], []
+        narrowed: dict = {}
         for corner in itertools.product(range(pieces), repeat=len(split)):
             cells = {
                 ctx.varying[s]: Op("cell", (Var(ctx.varying[s]),), (k, pieces))
@@ -230,20 +236,63 @@ class CenteredForm(Strategy):
                 terms = []
                 for name, slope, g, z in zip(names, slopes, gradient, boxes, strict=True):
                     if mixed and centre:
-                        g = _within(slope, {**cells, **centre})
+                        g = _narrowed(_within(slope, {**cells, **centre}), narrowed)
                     centre[name] = Op(side, (g, z))
                     terms.append(Op("mul", (g, Op("sub", (z, centre[name])))))
-                form = _within(body, {**cells, **centre})
+                form = _narrowed(_within(body, {**cells, **centre}), narrowed)
                 for term in terms:
                     form = Op("add", (form, term))
                 entries.append(Op("intersect", (whole, form)))
         return Candidates(tuple(lows)), Candidates(tuple(highs))
 
 
+#: sin and cos of an interval that is a point up to rounding: one libm call.
+NARROW = {"sin": "sin_narrow", "cos": "cos_narrow"}
+#: Operations whose result is a point up to rounding where their operands are.
+_POINTWISE = frozenset({"add", "sub", "mul", "neg"})
+
+
+def _narrow(node: object, memo: dict) -> bool:
+    """Whether ``node`` is a point up to rounding: centres, ends, and + - * of them."""
+    if node not in memo:
+        if isinstance(node, Float | Point | Rounded | Libm | Const):
+            memo[node] = True
+        elif isinstance(node, Op) and node.name in ("centre_lo", "centre_hi"):
+            memo[node] = True
+        elif isinstance(node, Op) and node.name in _POINTWISE:
+            memo[node] = all(_narrow(arg, memo) for arg in node.args)
+        else:
+            memo[node] = False
+    return memo[node]
+
+
+def _narrowed(node: object, memo: dict) -> object:
+    """``node`` with sin and cos of narrow arguments (a centre's values) as ``sin_narrow``/...
+
+    Sound for any argument (the kernels bound sin and cos by their Lipschitz
+    constant), and the mean-value form's f(c) has many: at the centre most of
+    its sine and cosine arguments are points.
+    """
+    if node in memo:
+        return memo[node]
+    result = node
+    if isinstance(node, Op):
+        args = tuple(_narrowed(arg, memo) for arg in node.args)
+        name = node.name
+        if name in NARROW and _narrow(node.args[0], memo.setdefault("narrow", {})):
+            name = NARROW[name]
+        result = Op(name, args, node.consts)
+    elif isinstance(node, Pair):
+        result = Pair(_narrowed(node.lo, memo), _narrowed(node.hi, memo))
+    memo[node] = result
+    return result
+
+
 #: Interval operations that are defined on every box: a form built of them
 #: alone raises no error and flags nothing undefined (``pow_int`` with n >= 0).
 TOTAL_OPS = frozenset(
     {"add", "sub", "mul", "neg", "sin", "cos", "exp", "atan", "abs", "min2", "max2", "hull"}
+    | {"sin_narrow", "cos_narrow"}
     | {"cell", "centre_lo", "centre_hi", "intersect", "pow_int"}
 )
 

@@ -574,6 +574,29 @@ class IntervalOps:
             lambda x: (x - math.pi) / _TWO_PI,
         )
 
+    def _narrow(self, fn: Any, al: Any, ah: Any) -> Interval:
+        """``fn`` (sin or cos: 1-Lipschitz, range [-1, 1]) over ``[al, ah]`` from one end.
+
+        ``fn(al) -+ r``, ``r = ((ah - al) + 2**-48 |fn(al)|) (1 + 2**-49) + 4 tiny``:
+        |fn(x) - fn(al)| <= x - al covers the interval, 2**-48 |fn(al)| (16
+        ulps) libm's error and the final rounding of ``fn(al) -+ r``, the
+        factor the roundings of ``r`` itself; clamped to [-1, 1]. Sound for
+        any interval (an infinite or NaN end gives [-1, 1] or NaN), tight for
+        a narrow one: one libm call and no extremum logic.
+        """
+        b = self._b
+        s = fn(al)
+        r = ((ah - al) + b.f.abs(s) * 2.0**-48) * (1.0 + 2.0**-49) + 4 * _TINY
+        return b.fmax(s - r, -1.0), b.fmin(s + r, 1.0)
+
+    def sin_narrow(self, al: Any, ah: Any) -> Interval:
+        """``sin([al, ah])`` for a narrow interval (a point up to rounding): see :meth:`_narrow`."""
+        return self._narrow(self._b.f.sin, al, ah)
+
+    def cos_narrow(self, al: Any, ah: Any) -> Interval:
+        """``cos([al, ah])`` for a narrow interval (a point up to rounding): see :meth:`_narrow`."""
+        return self._narrow(self._b.f.cos, al, ah)
+
     def tan(self, al: Any, ah: Any) -> Interval:
         """``tan([al, ah])``; an error where the interval holds a pole pi/2 + k pi."""
         b = self._b
