@@ -90,11 +90,16 @@ def _alive(pid: int) -> bool:
 # -- builds that fail or run too long -----------------------------------------
 
 
+@pytest.mark.parametrize("in_units", [False, True], ids=["whole", "in-units"])
 @pytest.mark.parametrize("compile", [None, True], ids=["fallback", "required"])
 def test_a_build_past_its_time_limit_is_stopped_with_its_children(
-    cache, tmp_path, monkeypatch, caplog, compile
+    cache, tmp_path, monkeypatch, caplog, compile, in_units
 ):
     pids = _fake_compiler(tmp_path, monkeypatch, SLOW_CC)
+    if in_units:  # the bounds in several unit files, each its own compiler
+        monkeypatch.setattr(cpath, "UNITS_THRESHOLD", 0)
+        monkeypatch.setattr(units, "UNIT_SIZE", 2)
+        monkeypatch.setattr(units, "FILE_SIZE", 2)
     monkeypatch.setenv("CDCI_GEN_CC_TIMEOUT", "3")
     start = time.monotonic()
     pred = load_predictor(DECAY, compile=compile)
