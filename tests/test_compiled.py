@@ -175,7 +175,38 @@ def run_as(monkeypatch, how: str) -> None:
         monkeypatch.setattr(cpath, "TAPE_THRESHOLD", 0)
     else:
         monkeypatch.setattr(units, "UNIT_SIZE", 100)
-        monkeypatch.setattr(units, "FILE_SIZE", 1000)
+        monkeypatch.setattr(units, "FILE_SIZE", 4000)
+
+
+def _box_of(model):
+    box, tables = TAPED[model]
+    return [np.asarray(b, dtype=float) for b in box], tables
+
+
+@pytest.fixture(scope="module")
+def compiled_results(tmp_path_factory):
+    """Per model, the compiled code's propagate (and derived) results: built
+    once for the module, in a cache of its own."""
+    results = {}
+
+    def of(model):
+        if model not in results:
+            with pytest.MonkeyPatch.context() as patch:
+                folder = tmp_path_factory.mktemp("compiled")
+                patch.setenv("CDCI_GEN_CACHE", str(folder))
+                cpath.compiler.cache_clear()
+                box, tables = _box_of(model)
+                compiled = load_predictor(ROOT / "generated" / f"{model}.py", compile=True)
+                derived = (
+                    compiled.derived("acceleration", *box, 0.1, 0.12, tables)
+                    if model == "railway" else None
+                )
+                got = compiled.propagate(0.0, 1.0, *box, tables)
+                results[model] = (got, derived, {lib.name for lib in folder.glob("*.so")})
+            cpath.compiler.cache_clear()
+        return results[model]
+
+    return of
 
 
 @needs_cc
@@ -183,13 +214,11 @@ def run_as(monkeypatch, how: str) -> None:
 @pytest.mark.parametrize("recorded", [True, False], ids=["recorded", "casadi-algorithm"])
 @pytest.mark.parametrize("model", list(TAPED))
 def test_a_large_model_propagates_bit_for_bit_as_compiled_code(
-    cache, monkeypatch, model, recorded, how
+    cache, monkeypatch, compiled_results, model, recorded, how
 ):
-    box, tables = TAPED[model]
-    box = [np.asarray(b, dtype=float) for b in box]
+    box, tables = _box_of(model)
     path = ROOT / "generated" / f"{model}.py"
-    compiled = load_predictor(path, compile=True)
-    expected = compiled.propagate(0.0, 1.0, *box, tables)
+    expected, expected_derived, libraries = compiled_results(model)
     run_as(monkeypatch, how)
     if recorded:  # the tape must come from the recorder, not from a CasADi Function
         monkeypatch.setattr(cpath, "bounds_function", _tape_from_casadi)
@@ -197,12 +226,13 @@ def test_a_large_model_propagates_bit_for_bit_as_compiled_code(
         monkeypatch.setattr(tape, "record_bounds", _tape_from_casadi)
     taped = load_predictor(path, compile=True)
     got = taped.propagate(0.0, 1.0, *box, tables)
-    assert len(list(cache.glob(f"{model}-*.so"))) == 2  # the recipe is in the key
+    (library,) = cache.glob(f"{model}-*.so")
+    assert library.name not in libraries  # the recipe is in the key
     for a, b in zip(expected, got, strict=True):
         np.testing.assert_array_equal(a, b)
     if model == "railway":
-        derived = [p.derived("acceleration", *box, 0.1, 0.12, tables) for p in (compiled, taped)]
-        np.testing.assert_array_equal(derived[0], derived[1])
+        derived = taped.derived("acceleration", *box, 0.1, 0.12, tables)
+        np.testing.assert_array_equal(expected_derived, derived)
 
 
 def test_the_single_track_car_is_built_in_units_of_its_whole_tape():
