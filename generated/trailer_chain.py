@@ -102,7 +102,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dv = 1 >= 0
     #     monotone: d/dd2 = -1/d2**2 <= 0
     #     centered form over theta1 (mean value, monotonicity decided per cell), 4 cells (4 in theta1) where a slope changes sign on the box, else one cell: sound enclosure, compiled
-    # dtheta2_lo = lo end of ((v_lo .. v_hi) * ((1/d2_hi) .. (1/d2_lo))) * (min of 4 candidates .. max of 4 candidates, or min of 1 candidates .. max of 1 candidates where every slope has a sign)
+    # dtheta2_lo = lo end of ((v_lo .. v_hi) * ((1/d2_hi) .. (1/d2_lo))) * (min of 4 candidates .. max of 4 candidates, or one cell where every slope has a sign)
     _t12_lo, _t12_hi = iv.sub(theta0_lo, theta0_hi, theta1_lo, theta1_hi)
     _t13_lo, _t13_hi = iv.cos(_t12_lo, _t12_hi)
     _t14_lo, _t14_hi = iv.sub(theta2_lo, theta2_lo, theta1_lo, theta1_hi)
@@ -439,7 +439,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dv = 1 >= 0
     #     monotone: d/dd2 = -1/d2**2 <= 0
     #     centered form over theta1 (mean value, monotonicity decided per cell), 4 cells (4 in theta1) where a slope changes sign on the box, else one cell: sound enclosure, compiled
-    # dtheta2_hi = hi end of ((v_lo .. v_hi) * ((1/d2_hi) .. (1/d2_lo))) * (min of 4 candidates .. max of 4 candidates, or min of 1 candidates .. max of 1 candidates where every slope has a sign)
+    # dtheta2_hi = hi end of ((v_lo .. v_hi) * ((1/d2_hi) .. (1/d2_lo))) * (min of 4 candidates .. max of 4 candidates, or one cell where every slope has a sign)
     _t336_lo, _t336_hi = iv.mul(_t334_lo, _t334_hi, _t331_lo, _t331_hi)
     dtheta2_hi = _t336_hi
 
@@ -448,7 +448,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dv = 1 >= 0
     #     monotone: d/dd3 = -1/d3**2 <= 0
     #     centered form over theta1, theta2 (mean value, monotonicity decided per cell), 4 cells (2 in theta1 x 2 in theta2) where a slope changes sign on the box, else one cell: sound enclosure, compiled
-    # dtheta3_lo = lo end of ((v_lo .. v_hi) * ((1/d3_hi) .. (1/d3_lo))) * (min of 4 candidates .. max of 4 candidates, or min of 1 candidates .. max of 1 candidates where every slope has a sign)
+    # dtheta3_lo = lo end of ((v_lo .. v_hi) * ((1/d3_hi) .. (1/d3_lo))) * (min of 4 candidates .. max of 4 candidates, or one cell where every slope has a sign)
     _t337_lo, _t337_hi = iv.sub(theta1_lo, theta1_hi, theta2_lo, theta2_hi)
     _t338_lo, _t338_hi = iv.cos(_t337_lo, _t337_hi)
     _t339_lo, _t339_hi = iv.mul(_t338_lo, _t338_hi, _t17_lo, _t17_hi)
@@ -950,7 +950,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dv = 1 >= 0
     #     monotone: d/dd3 = -1/d3**2 <= 0
     #     centered form over theta1, theta2 (mean value, monotonicity decided per cell), 4 cells (2 in theta1 x 2 in theta2) where a slope changes sign on the box, else one cell: sound enclosure, compiled
-    # dtheta3_hi = hi end of ((v_lo .. v_hi) * ((1/d3_hi) .. (1/d3_lo))) * (min of 4 candidates .. max of 4 candidates, or min of 1 candidates .. max of 1 candidates where every slope has a sign)
+    # dtheta3_hi = hi end of ((v_lo .. v_hi) * ((1/d3_hi) .. (1/d3_lo))) * (min of 4 candidates .. max of 4 candidates, or one cell where every slope has a sign)
     _t826_lo, _t826_hi = iv.mul(_t824_lo, _t824_hi, _t821_lo, _t821_hi)
     dtheta3_hi = _t826_hi
 

@@ -416,9 +416,9 @@ def formula(node: object, end: str) -> str:
         return f"{node.name}({', '.join(args + [repr(c) for c in node.consts])})"
     if isinstance(node, Candidates):
         return f"{'min' if end == 'lo' else 'max'} of {len(node.entries)} candidates"
-    if isinstance(node, Choice):
-        first, second = (_strip(formula(v, end)) for v in node.variants)
-        return f"({second}, or {first} where every slope has a sign)"
+    if isinstance(node, Choice):  # in the strategy "centered": one cell, or the grid
+        grid = _strip(formula(node.variants[1], end))
+        return f"({grid}, or one cell where every slope has a sign)"
     if isinstance(node, Optimize):
         return f"certified {'min' if end == 'lo' else 'max'} over {', '.join(node.names)}"
     if isinstance(node, Cases):
