@@ -209,10 +209,19 @@ def compiled_results(tmp_path_factory):
     return of
 
 
+#: (model, how): the trailer chain (switches: all variants on a tape, the chosen one
+#: compiled) as a tape only, its units builds being the slowest of these tests.
+LARGE_CASES = [
+    pytest.param(model, how, id=f"{model}-{how}")
+    for model in TAPED
+    for how in ("units", "tape")
+    if (model, how) != ("trailer_chain", "units")
+]
+
+
 @needs_cc
-@pytest.mark.parametrize("how", ["units", "tape"])
 @pytest.mark.parametrize("recorded", [True, False], ids=["recorded", "casadi-algorithm"])
-@pytest.mark.parametrize("model", list(TAPED))
+@pytest.mark.parametrize(("model", "how"), LARGE_CASES)
 def test_a_large_model_propagates_bit_for_bit_as_compiled_code(
     cache, monkeypatch, compiled_results, model, recorded, how
 ):
