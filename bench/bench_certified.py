@@ -107,7 +107,8 @@ def chain_propagate(folder: Path) -> dict:
     if not compiled:
         print("   (no C compiler: no compiled path)")
         return {}
-    t_c = per_call(200, lambda: after.propagate(0.0, 1.0, *CHAIN_BOX), 3)
+    # best of many short rounds: this machine's speed drifts by ~1.5x over seconds
+    t_c = per_call(20, lambda: after.propagate(0.0, 1.0, *CHAIN_BOX), 60)
     lo, hi = after.propagate(0.0, 1.0, *CHAIN_BOX)
     evaluations = int(after._propagator().failure()[0][2])
     t_bb = per_call(1, lambda: before.bounds_rhs(*CHAIN_BOX), 2) * evaluations
