@@ -200,6 +200,15 @@ def chain_boxes(draw):
     return np.array(lo), np.array(hi)
 
 
+def assert_bound_encloses(side: str, bound: float, values: np.ndarray) -> None:
+    """A lower bound at most, an upper bound at least, every sampled face value (to TOLERANCE)."""
+    scale = TOLERANCE * (1.0 + np.max(np.abs(values)))
+    if side == "lo":
+        assert bound <= np.min(values) + scale
+    else:
+        assert bound >= np.max(values) - scale
+
+
 @settings(max_examples=60, deadline=None)
 @given(chain_boxes(), st.integers(0, 2**32 - 1))
 def test_the_trailer_chain_bounds_enclose_every_face_point(box, seed):
@@ -210,11 +219,7 @@ def test_the_trailer_chain_bounds_enclose_every_face_point(box, seed):
     for i in range(4):
         for side, bound in (("lo", dlo[i]), ("hi", dhi[i])):
             values = face_values(CHAIN_MODEL, functions[i], i, side, lo, hi, 300, rng)
-            scale = TOLERANCE * (1.0 + np.max(np.abs(values)))
-            if side == "lo":
-                assert bound <= np.min(values) + scale
-            else:
-                assert bound >= np.max(values) - scale
+            assert_bound_encloses(side, bound, values)
 
 
 def test_a_model_of_one_peaked_rate_gets_no_optimizer_and_no_analytic_candidates():
@@ -370,11 +375,7 @@ def test_each_variant_of_the_chain_encloses_every_face_point(seed, variant):
         for i in (2, 3):
             for side, bound in (("lo", dlo[i, row]), ("hi", dhi[i, row])):
                 values = face_values(CHAIN_MODEL, functions[i], i, side, box_lo, box_hi, 200, rng)
-                scale = TOLERANCE * (1.0 + np.max(np.abs(values)))
-                if side == "lo":
-                    assert bound <= np.min(values) + scale
-                else:
-                    assert bound >= np.max(values) - scale
+                assert_bound_encloses(side, bound, values)
 
 
 def test_where_the_slopes_have_signs_one_cell_is_as_tight_as_the_grid():
