@@ -243,6 +243,12 @@ def test_mul_of_zero_by_an_infinite_end_is_zero():
     assert lo <= 0.0 <= hi and np.isfinite(lo) and np.isfinite(hi)
 
 
+def test_mul_keeps_an_undefined_end_undefined():
+    # only 0 * inf counts as 0: a NaN end (an undefined value) must not become a bound
+    lo, hi = NumpyOps().mul(np.nan, 1.0, 0.5, 2.0)
+    assert np.isnan(lo) or np.isnan(hi)
+
+
 UNDEFINED = [
     pytest.param("sqrt", (-1.0, 4.0), None, id="sqrt-below-0"),
     pytest.param("log", (-1.0, 4.0), None, id="log-below-0"),

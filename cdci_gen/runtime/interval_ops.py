@@ -175,8 +175,16 @@ class _NumpyBackend:
             ends = [a * b for a in a_ends for b in b_ends]
         lo, hi = self.hull_of(ends)
         if np.isnan(lo).any() or np.isnan(hi).any():
-            # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0}).
-            lo, hi = self.hull_of([np.where(np.isnan(e), 0.0, e) for e in ends])
+            # 0 * inf is 0 in interval arithmetic (the range of 0 * x is {0});
+            # a NaN end (undefined) stays NaN
+            lo, hi = self.hull_of(
+                [
+                    np.where(np.isnan(e) & ~(np.isnan(a) | np.isnan(b)), 0.0, e)
+                    for e, (a, b) in zip(
+                        ends, [(a, b) for a in a_ends for b in b_ends], strict=True
+                    )
+                ]
+            )
         return lo, hi
 
     def hull_of(self, values: list) -> Interval:
