@@ -56,11 +56,13 @@ from cdci_gen.observer import Scenario, Sensor  # noqa: E402
 scenario = Scenario(
     model,
     sensors=[
-        Sensor("gps", state="p"),
-        Sensor("radar", state="v"),
-        Sensor("acc1", derived="acceleration"),
-        Sensor("acc2", derived="acceleration"),
-        Sensor("acc3", derived="acceleration"),
+        # every sensor reads at 1 Hz; half-windows: the paper's 5 m, 1 m/s and 0.1 m/s^2
+        # windows (section 4.2.3), for simulating them (cdci-gen simulate, coverage)
+        Sensor("gps", state="p", rate=1.0, half_width=2.5),
+        Sensor("radar", state="v", rate=1.0, half_width=0.5),
+        Sensor("acc1", derived="acceleration", rate=1.0, half_width=0.05),
+        Sensor("acc2", derived="acceleration", rate=1.0, half_width=0.05),
+        Sensor("acc3", derived="acceleration", rate=1.0, half_width=0.05),
     ],
     inputs=["Fj"],
     initial={"p": (-10.0, 10.0), "v": (0.0, 0.1), "alpha": (-0.05, 0.05)},

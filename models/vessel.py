@@ -68,13 +68,14 @@ PARAMETER_CONFIDENCE = 1 - 1e-6
 scenario = Scenario(
     model,
     sensors=[
-        Sensor("gnss_x", state="x"),
-        Sensor("gnss_y", state="y"),
+        # rates (Hz) and half-windows of the vessel study (docs/vessel-study.md)
+        Sensor("gnss_x", state="x", rate=1.0, half_width=0.5),
+        Sensor("gnss_y", state="y", rate=1.0, half_width=0.5),
         # readings in (-pi, pi]; the heading estimate stays unwrapped (docs/observer.md)
-        Sensor("compass", state="psi", period=2 * math.pi),
-        Sensor("log_u", state="u"),
-        Sensor("log_v", state="v"),
-        Sensor("gyro", state="r"),
+        Sensor("compass", state="psi", period=2 * math.pi, rate=10.0, half_width=0.025),
+        Sensor("log_u", state="u", rate=2.0, half_width=0.02),
+        Sensor("log_v", state="v", rate=2.0, half_width=0.02),
+        Sensor("gyro", state="r", rate=10.0, half_width=0.01),
     ],
     inputs=["tau_u", "tau_r"],
     initial={

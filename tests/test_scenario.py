@@ -176,3 +176,55 @@ def test_a_sensor_measures_exactly_one_thing(kwargs, message):
 def test_a_sensor_name_must_be_an_identifier():
     with pytest.raises(ScenarioError, match="identifier"):
         Sensor("gps 1", state="p")
+
+
+def test_a_sensor_may_say_how_often_and_how_wide_it_reads():
+    sensor = Sensor("gps", state="p", rate=10, half_width=2.5)
+    assert (sensor.rate, sensor.half_width) == (10.0, 2.5)
+    assert isinstance(sensor.rate, float)
+    bare = Sensor("gps", state="p")
+    assert (bare.rate, bare.half_width) == (None, None)
+
+
+@pytest.mark.parametrize("field", ["rate", "half_width"])
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        pytest.param(0.0, "not positive", id="zero"),
+        pytest.param(-1.0, "not positive", id="negative"),
+        pytest.param(float("inf"), "not finite", id="infinite"),
+        pytest.param(float("nan"), "not finite", id="nan"),
+        pytest.param("fast", "not a number", id="text"),
+        pytest.param(True, "not a number", id="bool"),
+    ],
+)
+def test_a_sensor_rate_or_half_width_must_be_positive_and_finite(field, value, message):
+    with pytest.raises(ScenarioError, match=f"sensor 'gps'.*{message}"):
+        Sensor("gps", state="p", **{field: value})
+
+
+@pytest.mark.parametrize("name", ["railway", "vessel"])
+def test_every_built_in_sensor_says_how_it_reads(name):
+    from cdci_gen.builtin import resolve_model_file
+    from cdci_gen.model import load_model_file
+
+    scenario = load_model_file(resolve_model_file(name))["scenario"]
+    for sensor in scenario.sensors:
+        assert sensor.rate is not None and sensor.half_width is not None, sensor.name
+
+
+def test_the_built_in_sensors_read_as_in_their_studies():
+    """One source of truth: the studies' simulators and the model files agree."""
+    from cdci_gen.builtin import resolve_model_file
+    from cdci_gen.model import load_model_file
+    from cdci_gen.studies.railway import simulate as railway
+    from cdci_gen.studies.vessel import simulate as vessel
+
+    sensors = load_model_file(resolve_model_file("railway"))["scenario"].sensors
+    for sensor in sensors:
+        assert sensor.rate == 1.0 / railway.SAMPLING_PERIOD
+        assert sensor.half_width == 0.5 * railway.SENSOR_WINDOW[sensor.name]
+    sensors = load_model_file(resolve_model_file("vessel"))["scenario"].sensors
+    for sensor in sensors:
+        state, period, window = vessel.SENSORS[sensor.name]
+        assert (sensor.state, sensor.rate, sensor.half_width) == (state, 1.0 / period, window / 2)

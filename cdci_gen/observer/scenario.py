@@ -129,12 +129,23 @@ class Sensor:
         reading to the representative nearest the state's prediction
         before the correction (docs/observer.md, "Angles"); the model must
         be periodic in that state with this period. None: not wrapped.
+    rate : float, optional
+        Readings per second (Hz), > 0 and finite: how often the sensor
+        reads, for simulating it (``cdci-gen simulate``, coverage). The
+        observer takes readings whenever the log has them and ignores it.
+    half_width : float, optional
+        Half-width of the sensor's window (the unit of what it measures),
+        > 0 and finite: a reading is reported as ``[y - half_width,
+        y + half_width]``, for simulating it. The observer reads each
+        window from the log and ignores it.
     """
 
     name: str
     state: str | None = None
     derived: str | None = None
     period: float | None = None
+    rate: float | None = None
+    half_width: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.isidentifier():
@@ -155,6 +166,16 @@ class Sensor:
             if not period > 0.0:
                 raise ScenarioError(f"sensor '{self.name}': period {period!r} is not positive")
             object.__setattr__(self, "period", period)
+        for field_name, what in (("rate", "rate"), ("half_width", "half-width")):
+            value = getattr(self, field_name)
+            if value is None:
+                continue
+            if isinstance(value, bool):
+                raise ScenarioError(f"sensor '{self.name}' {what}: {value!r} is not a number")
+            number = _finite(value, f"sensor '{self.name}' {what}")
+            if not number > 0.0:
+                raise ScenarioError(f"sensor '{self.name}': {what} {number!r} is not positive")
+            object.__setattr__(self, field_name, number)
 
     @property
     def quantity(self) -> str:
