@@ -1,4 +1,4 @@
-"""Specification of the strategy "abs" (cdci_gen.analysis.absolute).
+"""Specification of the strategy "abs" (cdci_gen.analysis.strategies.absolute).
 
 An absolute value whose argument shares symbols with the rest of the rate
 (a relaxation-length slip rate ``w - u - |u| k``) is decided by the sign of

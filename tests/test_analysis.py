@@ -534,7 +534,7 @@ def test_random_expressions_get_sound_bounds(expr, seed, tmp_path_factory):
     ids=["function-coefficient", "function-in-two-terms", "improper"],
 )
 def test_partial_fractions_hold_function_calls_as_symbols_and_are_identities(expr, symbol):
-    from cdci_gen.analysis.strategies import _apart, _Opaque
+    from cdci_gen.analysis.strategies.extension import _apart, _Opaque
 
     form = _apart(expr, symbol)
     assert not form.atoms(_Opaque)

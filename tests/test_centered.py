@@ -1,4 +1,4 @@
-"""Specification of the compiled certified strategy "centered" (cdci_gen.analysis.centered).
+"""Specification of the compiled certified strategy "centered" (analysis.strategies.centered).
 
 Its run-time kernels (``iv.cell``, ``iv.centre_lo``/``centre_hi``,
 ``iv.intersect``) on both backends; the strategy on one-symbol problems
@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 
 from cdci_gen import Model
 from cdci_gen.analysis import METHODS, ORDER, analyze
-from cdci_gen.analysis.centered import CenteredForm, differentiable
 from cdci_gen.analysis.strategies import context
+from cdci_gen.analysis.strategies.centered import CenteredForm, differentiable
 from cdci_gen.emit import generate
 from cdci_gen.model import load_model_file
 from cdci_gen.runtime.interval_ops import CasadiOps, NumpyOps
@@ -128,7 +128,7 @@ def one_symbol_bound(expr, lo, hi):
 
 def natural_bound(expr, lo, hi):
     """The natural interval extension of expr over t in [lo, hi] (numpy)."""
-    from cdci_gen.analysis.centered import natural
+    from cdci_gen.analysis.strategies.centered import natural
     from cdci_gen.emit.render import _Block
 
     block = _Block([0])
@@ -307,7 +307,7 @@ def test_the_mixed_form_is_tighter_than_the_plain_one_on_a_tire_force_difference
 
 
 def natural_bound_of(expr, symbols, lo, hi):
-    from cdci_gen.analysis.centered import natural
+    from cdci_gen.analysis.strategies.centered import natural
     from cdci_gen.emit.render import _Block
 
     block = _Block([0])

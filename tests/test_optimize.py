@@ -19,6 +19,9 @@ from cdci_gen.runtime.optimize import (
 )
 
 GRID = 1201
+#: The numpy kernels, and the CasADi tracer for the incumbent, as NumpyOps passes them.
+IV = NumpyOps()
+LOCAL = {"iv": IV, "tracer": CasadiOps}
 
 
 def rastrigin_1d(iv, lo, hi):
@@ -74,7 +77,7 @@ def test_the_bound_is_never_above_the_minimum_and_is_close_to_it(fn, points, d, 
         for _ in range(d)
     ]
     lo, hi = [e[0] for e in ends], [e[1] for e in ends]
-    result = branch_and_bound(fn, lo, hi, max_leaves=256)
+    result = branch_and_bound(fn, lo, hi, **LOCAL, max_leaves=256)
     n = GRID if d == 1 else 301
     brute = grid_min(points, lo, hi, n)
     assert result.lower <= brute
@@ -86,7 +89,7 @@ def test_the_bound_is_never_above_the_minimum_and_is_close_to_it(fn, points, d, 
 
 
 def test_the_gap_closes_on_a_one_dimensional_multimodal_function():
-    result = branch_and_bound(rastrigin_1d, [-4.3], [3.7], atol=1e-8, rtol=0.0)
+    result = branch_and_bound(rastrigin_1d, [-4.3], [3.7], **LOCAL, atol=1e-8, rtol=0.0)
     x = np.linspace(-4.3, 3.7, 400_001)
     brute = rastrigin_1d_points(x).min()
     assert result.lower <= brute
@@ -101,8 +104,8 @@ def test_minimize_and_maximize_are_batched():
     half = rng.uniform(0, 1.5, (n, 3))
     lo, hi = centre - half, centre + half
     z_lo, z_hi = [lo[:, j] for j in range(3)], [hi[:, j] for j in range(3)]
-    low = minimize(vessel_rate, z_lo, z_hi)
-    high = maximize(vessel_rate, z_lo, z_hi)
+    low = IV.minimize(vessel_rate, z_lo, z_hi)
+    high = IV.maximize(vessel_rate, z_lo, z_hi)
     assert low.shape == high.shape == (n,)
     for k in range(n):
         vals = vessel_rate_points(
@@ -119,7 +122,7 @@ def test_closures_over_batch_arrays_broadcast_against_leaves():
     def shifted(iv, lo, hi):
         return iv.pow_int(lo[0] - shift, hi[0] - shift, 2)
 
-    low = minimize(shifted, [np.full(3, -5.0)], [np.full(3, 5.0)])
+    low = IV.minimize(shifted, [np.full(3, -5.0)], [np.full(3, 5.0)])
     np.testing.assert_allclose(low, 0.0, atol=1e-8)
     assert np.all(low <= 0.0)
 
@@ -130,7 +133,7 @@ def test_a_scalar_box_takes_the_batch_shape_of_the_closure():
     def shifted(iv, lo, hi):
         return iv.pow_int(lo[0] - shift, hi[0] - shift, 2)
 
-    low = minimize(shifted, [0.5], [3.0])
+    low = IV.minimize(shifted, [0.5], [3.0])
     assert low.shape == (3,)
     np.testing.assert_allclose(low, [0.25, 0.0, 6.25], atol=1e-8)
     assert np.all(low <= [0.25, 0.0, 6.25])
@@ -151,8 +154,8 @@ def test_the_casadi_local_search_supplies_a_good_incumbent():
     def shifted(iv, lo, hi):
         return iv.pow_int(lo[0] - 1.0, hi[0] - 1.0, 2)
 
-    with_local = branch_and_bound(shifted, [-5.0], [5.0], max_leaves=2, local=True)
-    without = branch_and_bound(shifted, [-5.0], [5.0], max_leaves=2, local=False)
+    with_local = branch_and_bound(shifted, [-5.0], [5.0], iv=IV, tracer=CasadiOps, max_leaves=2)
+    without = branch_and_bound(shifted, [-5.0], [5.0], iv=IV, max_leaves=2)
     assert with_local.upper <= 1e-6 < 1.0 <= without.upper
     assert with_local.lower <= 0.0 and without.lower <= 0.0
 
@@ -162,7 +165,7 @@ def test_the_casadi_incumbent_is_a_box_constrained_optimisation():
     # gradient points out of the box at every point, so an unconstrained descent
     # would leave it; the projected steps stop on its corner (1, 2, 0.1).
     lo, hi = np.array([[1.0, 1.0, 0.0]]), np.array([[2.0, 2.0, 0.1]])
-    reached = _casadi_refine(vessel_rate, 0.5 * (lo + hi), lo, hi, GRADIENT_STEPS)
+    reached = _casadi_refine(vessel_rate, CasadiOps, 0.5 * (lo + hi), lo, hi, GRADIENT_STEPS)
     assert np.all((lo <= reached) & (reached <= hi))
     np.testing.assert_allclose(reached, [[1.0, 2.0, 0.1]], atol=1e-5)
 
@@ -172,17 +175,18 @@ def test_the_bound_returned_is_the_certified_one_not_the_incumbent():
     # found by the local search at the minimiser) is above the true minimum,
     # and the interval lower bound returned is below it.
     lo, hi = [-1.0, -1.0, -3.0], [2.0, 0.5, 3.0]
-    result = branch_and_bound(vessel_rate, lo, hi, max_leaves=8)
+    result = branch_and_bound(vessel_rate, lo, hi, **LOCAL, max_leaves=8)
     axes = [np.linspace(a, b, 121) for a, b in zip(lo, hi, strict=True)]
     brute = float(vessel_rate_points(*np.meshgrid(*axes, indexing="ij")).min())
     assert result.lower < brute - 1e-3 and result.upper >= brute - 1e-3
-    assert minimize(vessel_rate, lo, hi, max_leaves=8) == result.lower
+    assert IV.minimize(vessel_rate, lo, hi, max_leaves=8) == result.lower
     assert (
-        maximize(vessel_rate, lo, hi, max_leaves=8)
+        IV.maximize(vessel_rate, lo, hi, max_leaves=8)
         == -branch_and_bound(
             lambda iv, a, b: tuple(-e for e in reversed(vessel_rate(iv, a, b))),
             lo,
             hi,
+            **LOCAL,
             max_leaves=8,
         ).lower
     )
@@ -201,8 +205,8 @@ def kinked_min_points(k, x):
 
 @pytest.mark.parametrize("local", [True, False], ids=["casadi-incumbent", "no-incumbent"])
 def test_a_nan_gradient_at_a_kink_never_loses_the_optimum(local):
-    top = maximize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
-    bottom = minimize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
+    top = IV.maximize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
+    bottom = IV.minimize(kinked_min, [-1.0, -1.0], [1.0, 1.0], local=local)
     assert np.isfinite(top) and np.isfinite(bottom)
     assert top >= -grid_min(lambda k, x: -kinked_min_points(k, x), [-1, -1], [1, 1], 401)
     assert bottom <= grid_min(kinked_min_points, [-1, -1], [1, 1], 401)
@@ -210,7 +214,7 @@ def test_a_nan_gradient_at_a_kink_never_loses_the_optimum(local):
 
 def test_a_zero_width_dimension_keeps_a_finite_certified_bound():
     box_lo, box_hi = [-1.0, 0.0], [1.0, 0.0]
-    bottom = minimize(kinked_min, box_lo, box_hi)
+    bottom = IV.minimize(kinked_min, box_lo, box_hi)
     assert np.isfinite(bottom)
     assert bottom <= kinked_min_points(np.linspace(-1, 1, 201), 0.0).min()
 
@@ -229,7 +233,7 @@ def nan_where_negative(iv, lo, hi):
 
 
 def test_a_leaf_with_a_nan_lower_bound_is_never_pruned():
-    assert minimize(nan_where_negative, [-1.0], [1.0]) == -np.inf
+    assert IV.minimize(nan_where_negative, [-1.0], [1.0]) == -np.inf
 
 
 def everywhere_infinite(iv, lo, hi):
@@ -249,9 +253,9 @@ def everywhere_minus_infinite(iv, lo, hi):
 )
 def test_no_certified_bound_is_a_bounding_error_naming_the_objective(optimum, fn):
     with pytest.raises(BoundingError, match=fn.__name__):
-        optimum(fn, [0.0], [1.0], max_leaves=8)
+        optimum(fn, [0.0], [1.0], **LOCAL, max_leaves=8)
 
 
 def test_a_nan_extension_everywhere_gives_the_sound_infinite_bound():
-    assert minimize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == -np.inf
-    assert maximize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == np.inf
+    assert IV.minimize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == -np.inf
+    assert IV.maximize(nan_where_negative, [-2.0], [-1.0], max_leaves=8) == np.inf

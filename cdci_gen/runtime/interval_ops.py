@@ -84,6 +84,7 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.errors import BoundingError
+from cdci_gen.runtime import optimize
 
 Interval = tuple[Any, Any]
 
@@ -887,23 +888,19 @@ class NumpyOps(IntervalOps):
     def __init__(self) -> None:
         super().__init__(_NumpyBackend())
 
-    def minimize(self, fn: Any, z_lo: Any, z_hi: Any, **options: Any) -> Any:
+    def minimize(self, fn: Any, z_lo: Any, z_hi: Any, local: bool = True, **options: Any) -> Any:
         """Certified lower bound of the global minimum of ``fn`` over a box.
 
-        See :func:`cdci_gen.runtime.optimize.minimize`.
+        ``local``: refine the incumbent on fn traced with :class:`CasadiOps`.
+        See :func:`cdci_gen.runtime.optimize.branch_and_bound` for the options.
         """
-        from cdci_gen.runtime.optimize import minimize
+        tracer = CasadiOps if local else None
+        return optimize.minimize(fn, z_lo, z_hi, iv=self, tracer=tracer, **options)
 
-        return minimize(fn, z_lo, z_hi, **options)
-
-    def maximize(self, fn: Any, z_lo: Any, z_hi: Any, **options: Any) -> Any:
-        """Certified upper bound of the global maximum of ``fn`` over a box.
-
-        See :func:`cdci_gen.runtime.optimize.maximize`.
-        """
-        from cdci_gen.runtime.optimize import maximize
-
-        return maximize(fn, z_lo, z_hi, **options)
+    def maximize(self, fn: Any, z_lo: Any, z_hi: Any, local: bool = True, **options: Any) -> Any:
+        """Certified upper bound of the global maximum of ``fn`` (as :meth:`minimize`)."""
+        tracer = CasadiOps if local else None
+        return optimize.maximize(fn, z_lo, z_hi, iv=self, tracer=tracer, **options)
 
 
 class CasadiOps(IntervalOps):

@@ -1,18 +1,19 @@
 """Certified branch-and-bound: bounds of a global optimum over a box.
 
 The generator's strategy "optimize" emits ``iv.minimize(fn, z_lo, z_hi)``
-and ``iv.maximize(...)`` where ``fn(iv, z_lo, z_hi) -> (lo, hi)`` is a
-natural interval extension over a box ``z`` (lists of arrays, one per
-dimension, batched). :func:`minimize` returns a *certified* lower bound of
-the global minimum: the minimum, over the live leaves of a subdivision of
-the box, of the interval lower bounds of ``fn`` on each leaf. Leaves whose
-lower bound exceeds the incumbent (an upper bound of the minimum: a value
-``fn`` attains, enclosed from above) are pruned; no leaf holding a minimiser
-ever is, so the result never exceeds the true minimum, whatever the
-incumbent's quality. The incumbent only speeds the search: it is the best
-leaf midpoint, refined by projected-gradient steps on a CasADi Function of
-``fn`` at points (box-constrained local optimisation), when ``fn`` can be
-traced with CasADi.
+and ``iv.maximize(...)`` (:class:`~cdci_gen.runtime.interval_ops.NumpyOps`
+calls :func:`minimize` and :func:`maximize` with itself as ``iv``) where
+``fn(iv, z_lo, z_hi) -> (lo, hi)`` is a natural interval extension over a
+box ``z`` (lists of arrays, one per dimension, batched). :func:`minimize`
+returns a *certified* lower bound of the global minimum: the minimum, over
+the live leaves of a subdivision of the box, of the interval lower bounds of
+``fn`` on each leaf. Leaves whose lower bound exceeds the incumbent (an
+upper bound of the minimum: a value ``fn`` attains, enclosed from above) are
+pruned; no leaf holding a minimiser ever is, so the result never exceeds the
+true minimum, whatever the incumbent's quality. The incumbent only speeds
+the search: it is the best leaf midpoint, refined by projected-gradient
+steps on a CasADi Function of ``fn`` at points (box-constrained local
+optimisation), when ``fn`` can be traced with CasADi.
 
 The search stops, per batch element, when the gap between the incumbent and
 the certified bound is below ``atol + rtol * |incumbent|``, or when the
@@ -79,21 +80,26 @@ def _leaf_values(fn: Fn, iv: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[np.nd
 
 
 def _casadi_refine(
-    fn: Fn, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, steps: int
+    fn: Fn,
+    tracer: Callable[[], Any],
+    start: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    steps: int,
 ) -> np.ndarray | None:
     """Projected-gradient steps from ``start`` (N, d) on a CasADi Function of fn at points.
 
-    Returns the points reached (N, d), or None when fn cannot be traced.
+    ``tracer()`` gives the interval operations on CasADi scalars that fn is
+    traced with. Returns the points reached (N, d), or None when fn cannot
+    be traced.
     """
     try:
         import casadi as ca
 
-        from cdci_gen.runtime.interval_ops import CasadiOps
-
         n, d = start.shape
         z = ca.SX.sym("z", n, d)
         cols = [z[:, j] for j in range(d)]
-        value, _ = fn(CasadiOps(), cols, cols)
+        value, _ = fn(tracer(), cols, cols)
         value = ca.SX(value)
         if value.shape not in ((n, 1), (1, 1)):
             return None
@@ -130,10 +136,11 @@ def branch_and_bound(
     z_lo: list[Any],
     z_hi: list[Any],
     *,
+    iv: Any,
+    tracer: Callable[[], Any] | None = None,
     atol: float = 1e-10,
     rtol: float = 1e-9,
     max_leaves: int = MAX_LEAVES,
-    local: bool = True,
 ) -> Result:
     """Certified bounds of the global minimum of ``fn`` over the box ``[z_lo, z_hi]``.
 
@@ -142,27 +149,31 @@ def branch_and_bound(
     fn : callable
         ``fn(iv, z_lo, z_hi) -> (lo, hi)``, an interval extension of the
         objective: for every point z of a box, ``lo <= f(z) <= hi``. It is
-        called with :class:`NumpyOps` on arrays of shape (K, N) (K leaves of
-        each of N batch elements), so values it closes over must broadcast
-        against the batch shape (N,).
+        called with ``iv`` on arrays of shape (K, N) (K leaves of each of N
+        batch elements), so values it closes over must broadcast against the
+        batch shape (N,).
     z_lo, z_hi : list of array_like
         One entry per dimension, each of the batch shape (N,) or scalar.
+    iv : NumpyOps
+        The interval operations on numpy arrays
+        (:class:`cdci_gen.runtime.interval_ops.NumpyOps`; passed in, so that
+        this module and the kernels do not import each other).
+    tracer : callable, optional
+        Gives interval operations on CasADi scalars
+        (:class:`~cdci_gen.runtime.interval_ops.CasadiOps`): the incumbent
+        is then refined by projected-gradient steps on fn traced with them.
+        None: no refinement.
     atol, rtol : float
         Gap tolerance between the certified bound and the incumbent.
     max_leaves : int
         Leaf budget per batch element (reduced so that leaves over the
         whole batch stay below ``MAX_TOTAL_LEAVES``).
-    local : bool
-        Refine the incumbent by CasADi projected-gradient steps.
 
     Returns
     -------
     Result
         ``lower <= min f <= upper`` per batch element.
     """
-    from cdci_gen.runtime.interval_ops import NumpyOps
-
-    iv = NumpyOps()
     d = len(z_lo)
     ends = [np.asarray(v, np.float64) for v in (*z_lo, *z_hi)]
     # the batch shape is that of the box or of what fn closes over, whichever is larger
@@ -178,8 +189,10 @@ def branch_and_bound(
     lo, hi = box_lo[None], box_hi[None]  # (K, N, d)
     alive = np.ones((1, n), dtype=bool)
     upper = np.full(n, np.inf)
-    if local:
-        refined = _casadi_refine(fn, 0.5 * (box_lo + box_hi), box_lo, box_hi, GRADIENT_STEPS)
+    if tracer is not None:
+        refined = _casadi_refine(
+            fn, tracer, 0.5 * (box_lo + box_hi), box_lo, box_hi, GRADIENT_STEPS
+        )
         if refined is not None:
             upper = np.fmin(upper, _evaluate(fn, iv, refined[None], refined[None])[1][0])
     rounds = 0

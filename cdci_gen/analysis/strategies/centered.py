@@ -86,7 +86,7 @@ from cdci_gen.analysis.ir import (
     Rounded,
     Var,
 )
-from cdci_gen.analysis.strategies import Bound, Context, Strategy, nonsmooth
+from cdci_gen.analysis.strategies.base import Bound, Context, Strategy, nonsmooth, occurrences
 
 #: Functions whose derivative is defined wherever they are (with + - * /).
 DIFFERENTIABLE = frozenset({"sin", "cos", "tan", "exp", "atan"})
@@ -118,7 +118,7 @@ def differentiable(expr: sp.Expr, ctx: Context) -> bool:
 
 
 def natural(expr: sp.Expr, ctx: Context) -> object:
-    """The natural interval extension of ``expr`` (``strategies.natural``, IR only)."""
+    """The natural interval extension of ``expr``, IR only (see ``base.natural``)."""
     extension = Extension(
         fixed=lambda e: not ctx.free(e),
         leaf=lambda s: Var(ctx.varying[s]),
@@ -126,14 +126,6 @@ def natural(expr: sp.Expr, ctx: Context) -> object:
         narrow=True,
     )
     return extension(expr)[0]
-
-
-def _occurrences(expr: sp.Expr, ctx: Context) -> dict:
-    counts: dict = {}
-    for node in sp.preorder_traversal(expr):
-        if node in ctx.varying:
-            counts[node] = counts.get(node, 0) + 1
-    return counts
 
 
 class CenteredForm(Strategy):
@@ -164,7 +156,7 @@ class CenteredForm(Strategy):
             return None
         if budget.ops(expr) > budget.DIFF_OPS:
             return None
-        counts = _occurrences(expr, ctx)
+        counts = occurrences(expr, ctx)
         centred = [s for s in symbols if counts[s] > 1]
         if not centred or len(centred) > self.max_centred:
             return None

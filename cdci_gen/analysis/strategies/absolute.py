@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from cdci_gen.analysis import budget, strategies
+from cdci_gen.analysis import budget
 from cdci_gen.analysis.ir import Op, Point
-from cdci_gen.analysis.strategies import Bound, Context, Strategy
+from cdci_gen.analysis.strategies.base import Bound, Context, Strategy, natural
 
 
 def _tied(absolute: sp.Abs, expr: sp.Expr, ctx: Context) -> bool:
@@ -71,7 +71,7 @@ class AbsByBox(Strategy):
             lower, upper = Op("add", (point, lower)), Op("add", (point, upper))
         # met with the natural extension of ``expr`` itself: never wider than the
         # enclosure this strategy precedes, to the last bit
-        whole, _ = strategies.natural(expr, ctx)
+        whole, _ = natural(expr, ctx)
         labels = ", ".join(f"|{sp.sstr(a.args[0])}|" for a in tied)
         note = f"abs by the box: {labels} by the sign of the argument"
         note += ", met with the natural extension"
