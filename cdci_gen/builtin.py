@@ -23,6 +23,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from cdci_gen.errors import InputFileError
+from cdci_gen.suggest import valid_names
 
 __all__ = ["builtin_name", "model_file", "model_names", "predictor_file", "resolve_model_file"]
 
@@ -75,7 +76,7 @@ def model_file(name: str) -> Path:
     """
     if name not in model_names():
         raise InputFileError(
-            name, f"no built-in model of that name (built-in: {', '.join(model_names())})"
+            name, f"no built-in model of that name ({valid_names(name, model_names(), 'built-in')})"
         )
     return _real_path(_folder("models") / f"{name}{_SUFFIX}")
 
@@ -119,5 +120,5 @@ def resolve_model_file(spec: str | Path) -> Path:
     raise InputFileError(
         text,
         "no such model file, nor a built-in model "
-        f"(built-in: {', '.join(model_names())}; see cdci-gen models)",
+        f"({valid_names(text, model_names(), 'built-in')}; see cdci-gen models)",
     )

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-# Table 1 of the paper (INTERFACE.md §5).
+# Table 1 of the paper (docs/reference.md §7).
 M, G, A, B, C = 816.0, 10.0, 4.82, 0.23508, 0.013608
 
 DURATION = 600
@@ -125,7 +125,7 @@ def simulate(seed: int = 7, duration: int = DURATION) -> Run:
 
 
 def write_files(run: Run, folder: Path, rows: list | None = None) -> tuple[Path, Path]:
-    """Write ``log.csv`` (INTERFACE.md §5) and ``track.csv`` into `folder`."""
+    """Write ``log.csv`` (docs/reference.md §6) and ``track.csv`` into `folder`."""
     log = folder / "log.csv"
     with log.open("w", newline="") as handle:
         writer = csv.writer(handle)

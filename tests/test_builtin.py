@@ -85,6 +85,7 @@ def test_observe_takes_a_built_in_model_by_name_from_any_folder(tmp_path, monkey
     Path("data.csv").write_text(
         "time,channel,lower,upper,confidence\n0,Fj,210,210,1\n0,gps,-2,3,0.9999\n"
         "1,gps,-1,4,0.9999\n1,radar,0,1,0.9999\n"
+        + "".join(f"1,acc{k},-0.1,0.1,0.9999\n" for k in (1, 2, 3))
     )
     status = main(["observe", "railway", "--measurements", "data.csv", "--table", "r=track.csv"])
     assert status == 0, capsys.readouterr().err

@@ -15,7 +15,12 @@ from cdci_gen.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 RAILWAY = str(ROOT / "models" / "railway.py")
-LOG = "time,channel,lower,upper,confidence\n0,Fj,210,210,1\n0,gps,-2,3,0.9999\n1,gps,-1,4,0.9999\n"
+LOG = (
+    "time,channel,lower,upper,confidence\n0,Fj,210,210,1\n0,gps,-2,3,0.9999\n"
+    "0,radar,-0.4,0.6,0.9999\n0,acc1,0.2,0.3,0.9999\n0,acc2,0.21,0.31,0.9999\n"
+    "0,acc3,0.19,0.29,0.9999\n1,gps,-1,4,0.9999\n"
+)
+"""Every sensor of the railway reads (none is warned about as silent)."""
 TINY = '''import sympy as sp
 from cdci_gen import Model
 from cdci_gen.observer import Scenario, Sensor
@@ -70,8 +75,11 @@ def test_outputs_are_checked_before_the_run(folder, capsys, extra, message):
 def test_a_bad_row_anywhere_in_a_streamed_log_writes_nothing(folder, capsys):
     Path("data.csv").write_text(LOG + "2,gps,1,0,0.9999\n")
     line = one_error_line(capsys, observe("--out", "e.csv"))
-    assert "line 5, field 'lower'" in line
-    assert sorted(p.name for p in folder.iterdir()) == ["data.csv", "track.csv"]
+    assert "line 9, field 'lower'" in line
+    # the compile cache (CDCI_GEN_CACHE, set by the fixture) is no output
+    assert sorted(p.name for p in folder.iterdir() if p.name != "cache") == [
+        "data.csv", "track.csv"
+    ]
 
 
 def test_a_newline_in_a_path_is_escaped(folder, capsys):

@@ -1,4 +1,4 @@
-"""``cdci-gen observe`` (INTERFACE.md §5): outputs, and every kind of bad input.
+"""``cdci-gen observe`` (docs/reference.md §5): outputs, and every kind of bad input.
 
 Bad input: exit status 2, one line on stderr naming the file and, where there
 is one, the line and field, no traceback, no output file.
@@ -262,3 +262,61 @@ def test_bad_horizon_options_exit_2_in_one_line(files, capsys, option, value, wh
     status = observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, folder / "e.csv", *extra)
     err = capsys.readouterr().err
     assert status == 2 and what in err and len(err.strip().splitlines()) == 1
+
+
+# --- warnings: what estimates.csv holds but nobody would notice -----------------
+
+def without(channel: str) -> list[str]:
+    return [HEADER, *(row for row in GOOD_ROWS if f",{channel}," not in row)]
+
+
+def at_confidence(level: str, *channels: str) -> list[str]:
+    rows = [
+        ",".join([*row.split(",")[:4], level]) if row.split(",")[1] in channels else row
+        for row in GOOD_ROWS
+    ]
+    return [HEADER, *rows]
+
+
+def test_a_declared_sensor_without_readings_is_warned_about_with_its_state(files, capsys):
+    folder, track = files
+    out = folder / "estimates.csv"
+    assert observe(write_log(folder, without("radar")), track, out) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"cdci-gen observe: warning: sensor 'radar' (measures 'v') has no readings "
+                   f"in {folder / 'data.csv'}; 'v' is only predicted: its objective is missed "
+                   "at 1 of 2 instants"]
+    assert out.exists()
+
+
+def test_a_state_missing_its_objective_where_measured_is_warned_about(files, capsys):
+    folder, track = files
+    lines = at_confidence("0.5", "gps", "radar")
+    assert observe(write_log(folder, lines), track, folder / "e.csv") == 0
+    assert capsys.readouterr().err.splitlines() == [
+        f"cdci-gen observe: warning: '{state}' misses its objective 0.9999 at 1 of the 2 "
+        "instants a sensor reads it (50.0%; warned above 10%)"
+        for state in ("p", "v")
+    ]
+
+
+def test_a_clean_log_warns_about_nothing_even_under_strict(files, capsys):
+    folder, track = files
+    status = observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, folder / "e.csv", "--strict")
+    assert status == 0 and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(("lines", "warnings"),
+                         [(without("radar"), 1), (at_confidence("0.5", "gps", "radar"), 2)],
+                         ids=["sensor-silent", "objective-missed"])
+def test_strict_turns_warnings_into_exit_1_and_still_writes_the_estimates(
+    files, capsys, lines, warnings
+):
+    folder, track = files
+    out = folder / "estimates.csv"
+    assert observe(write_log(folder, lines), track, out, "--strict") == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1] == f"cdci-gen observe: --strict: {warnings} warning(s), exit status 1"
+    assert len(err) == warnings + 1
+    with out.open() as handle:
+        assert {r["time"] for r in csv.DictReader(handle)} == {"0.0", "1.0"}

@@ -1,4 +1,4 @@
-"""Measurement logs, track tables and estimates.csv (INTERFACE.md §5)."""
+"""Measurement logs, track tables and estimates.csv (docs/reference.md §6)."""
 
 from __future__ import annotations
 

@@ -491,3 +491,25 @@ def test_a_box_runner_raises_the_error_of_propagate_or_derived(compile, call, er
 def test_a_box_runner_without_its_tables_is_a_table_error(railway):
     with pytest.raises(TableError, match="'r'"):
         railway.box_runner({})
+
+
+def test_a_built_in_models_name_loads_its_committed_predictor_from_any_folder(
+    tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    by_name = load_predictor("railway", compile=False)
+    assert by_name.states == ("p", "v", "alpha")
+    assert Path(by_name.path).read_bytes() == RAILWAY.read_bytes()
+
+
+def test_a_name_that_is_no_built_in_model_says_which_are(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(InputFileError, match=r"^railwya: .*did you mean 'railway'\? built-in: "):
+        load_predictor("railwya")
+
+
+def test_a_file_named_like_a_built_in_model_is_the_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "railway").write_text("x = (\n")
+    with pytest.raises(InputFileError, match="railway"):
+        load_predictor("railway")

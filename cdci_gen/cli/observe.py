@@ -1,6 +1,6 @@
 """``cdci-gen observe MODEL.py --measurements data.csv``: run the observer on a log.
 
-INTERFACE.md §5. Loads the model file (or the built-in model of that name)
+docs/reference.md §5. Loads the model file (or the built-in model of that name)
 and its ``scenario``, finds the generated predictor (the committed one when
 its header's sha256 matches the model file: a built-in model's, or
 ``generated/<name>.py`` beside the model's ``models/`` folder; otherwise it is
@@ -8,19 +8,41 @@ generated into the cache, ``$CDCI_GEN_CACHE`` or ``~/.cache/cdci-gen``, and
 stderr says so), reads the tables and the log, runs the observer and writes
 estimates.csv atomically (and the ``--plot`` figure).
 
+Warnings (docs/reference.md §5, "Warnings"): a line on stderr for
+each declared sensor without a reading in the log, and for each state that
+misses its objective at more than :data:`MISS_SHARE` of the instants where
+a sensor reads it; ``--strict`` turns them into exit status 1 (the
+estimates still written).
+
 Exit status: 0 on success; 2 on bad input (one line on stderr naming the
 file, line and field; no output written); 1 when a result condition stopped
 the estimate (diverged bounds, an empty intersection under the
 ``intersection`` rule): the estimates up to it are written and the condition
-is the last line on stderr.
+is the last line on stderr; 1 too under ``--strict`` when a warning was
+printed.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cdci_gen.observer import Scenario
+    from cdci_gen.observer.logs import Reading
+    from cdci_gen.observer.observer import Estimate
 
 HELP = "run the confidence interval observer of a model file on a measurement log"
+
+MISS_SHARE = 0.1
+"""A state missing its objective at more than this share of the instants
+where a sensor reads it is warned about. Between readings a prediction's
+risk grows past the objective by design (the vessel's x at the 10-Hz
+instants between 1-Hz GNSS fixes), so only measured instants count; there
+the correction meets the objective unless the readings cannot (0 misses in
+the railway and vessel studies' logs)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -55,6 +77,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--faults", default="1", metavar="Q[,Q...]",
         help="with --horizon: readings allowed to fail in a horizon (default 1)",
+    )
+    parser.add_argument(
+        "--strict", action="store_true",
+        help="exit 1 after a warning: a declared sensor without readings, or a state "
+        f"missing its objective at more than {MISS_SHARE:.0%}% of the instants it is "
+        "measured (the estimates are still written)",
     )
 
 
@@ -125,19 +153,17 @@ def run(args: argparse.Namespace) -> int:
     predictor = load_predictor(find_predictor(model_path, namespace["model"],
                                               notify=notices.append))
     observer = Observer(predictor, scenario, tables=tables, source=args.measurements)
+    watch = _Watch(scenario, observer.states)
     readings = iter_measurements(args.measurements, observer.channels)
     estimates: list = []  # kept for the plot only
     drawn: list = []
-    made = 0
 
-    def keep(estimate: object) -> None:
-        nonlocal made
-        made += 1
+    def keep(estimate: Estimate) -> None:
+        watch.estimate(estimate)
         if args.plot:
             estimates.append(estimate)
 
-    if args.plot:
-        readings = _keeping(readings, scenario, drawn)
+    readings = watch.readings(readings, drawn if args.plot else None)
     write_estimates(args.out, estimate_rows(observer, readings, keep))
     if args.plot:
         from cdci_gen.observer import ObserverResult
@@ -150,18 +176,90 @@ def run(args: argparse.Namespace) -> int:
     release_warnings()
     for notice in notices:
         print(f"cdci-gen observe: {notice}", file=sys.stderr)
-    print(f"{made} estimate times, {len(observer.states)} states: wrote {args.out}"
+    print(f"{watch.instants} estimate times, {len(observer.states)} states: wrote {args.out}"
           + (f" and {args.plot}" if args.plot else ""))
+    warnings = watch.warnings(args.measurements)
+    for warning in warnings:
+        print(f"cdci-gen observe: warning: {warning}", file=sys.stderr)
     if observer.condition is not None:
         print(f"cdci-gen observe: the estimate stopped: {observer.condition}", file=sys.stderr)
+        return 1
+    if warnings and args.strict:
+        print(f"cdci-gen observe: --strict: {len(warnings)} warning(s), exit status 1",
+              file=sys.stderr)
         return 1
     return 0
 
 
-def _keeping(readings, scenario, kept: list):
-    """The readings, passed through; those the plot draws appended to ``kept``."""
-    drawn = {sensor.name for sensor in scenario.sensors if sensor.state is not None}
-    for reading in readings:
-        if reading.channel in drawn:
-            kept.append(reading)
-        yield reading
+class _Watch:
+    """Counts what a run's output cannot show by itself: readings per sensor, misses per state.
+
+    Fed the readings as they stream into the observer (:meth:`readings`)
+    and every estimate it makes (:meth:`estimate`); :meth:`warnings` then
+    says which declared sensor never read and which state missed its
+    objective at more than :data:`MISS_SHARE` of the instants it was read.
+    """
+
+    def __init__(self, scenario: Scenario, states: Sequence[str]) -> None:
+        self.states = tuple(states)
+        self.target = {
+            sensor.name: sensor.state if sensor.state is not None
+            else scenario.names.derived[sensor.derived]
+            for sensor in scenario.sensors
+        }
+        self.measures = {
+            sensor.name: f"'{sensor.state}'" if sensor.state is not None
+            else f"'{sensor.derived}' for '{self.target[sensor.name]}'"
+            for sensor in scenario.sensors
+        }
+        self.objectives = dict(scenario.objectives)
+        self.count = dict.fromkeys(self.target, 0)
+        self.drawn = {s.name for s in scenario.sensors if s.state is not None}
+        self.pending: dict[float, set[str]] = {}
+        self.instants = 0
+        self.measured = dict.fromkeys(self.states, 0)
+        self.missed_measured = dict.fromkeys(self.states, 0)
+        self.missed = dict.fromkeys(self.states, 0)
+
+    def readings(self, readings: Iterable[Reading], kept: list | None) -> Iterator[Reading]:
+        """The readings, passed through and counted; those the plot draws appended to ``kept``."""
+        for reading in readings:
+            state = self.target.get(reading.channel)
+            if state is not None:
+                self.count[reading.channel] += 1
+                self.pending.setdefault(reading.time, set()).add(state)
+                if kept is not None and reading.channel in self.drawn:
+                    kept.append(reading)
+            yield reading
+
+    def estimate(self, estimate: Estimate) -> None:
+        """Count one estimate: for each state, measured at its instant or not, objective met."""
+        self.instants += 1
+        read = self.pending.pop(estimate.time, set())
+        for state, met in zip(self.states, estimate.objective_met, strict=True):
+            measured = state in read
+            self.measured[state] += measured
+            if met is False:
+                self.missed[state] += 1
+                self.missed_measured[state] += measured
+
+    def warnings(self, log: str) -> list[str]:
+        """One line per sensor without readings and per state missing its objective too often."""
+        out = []
+        for channel, state in self.target.items():
+            if self.count[channel] == 0:
+                note = ""
+                if self.measured[state] == 0 and self.missed[state]:
+                    note = (f"; '{state}' is only predicted: its objective is missed at "
+                            f"{self.missed[state]} of {self.instants} instants")
+                out.append(f"sensor '{channel}' (measures {self.measures[channel]}) has no "
+                           f"readings in {log}{note}")
+        for state in self.states:
+            measured, missed = self.measured[state], self.missed_measured[state]
+            if measured and missed > MISS_SHARE * measured:
+                out.append(
+                    f"'{state}' misses its objective {self.objectives[state]:g} at {missed} of "
+                    f"the {measured} instants a sensor reads it ({missed / measured:.1%}; "
+                    f"warned above {MISS_SHARE:.0%})"
+                )
+        return out

@@ -1,6 +1,6 @@
 """The observer's files: the measurement log, track tables and estimates.csv.
 
-Formats are INTERFACE.md §5:
+Formats are docs/reference.md §6:
 
 - measurement log: header ``time,channel,lower,upper,confidence`` (more
   columns are ignored), one reading per row, times non-decreasing, ties
@@ -288,7 +288,7 @@ def read_measurements(path: str | os.PathLike[str],
     Parameters
     ----------
     path : path-like
-        The CSV file (INTERFACE.md §5).
+        The CSV file (docs/reference.md §6).
     channels : sequence of str, optional
         The known channels (sensors and inputs); a row naming another is an
         error. Unchecked when None.

@@ -1,4 +1,4 @@
-"""Loading and running a generated predictor (INTERFACE.md section 3).
+"""Loading and running a generated predictor (docs/reference.md §3).
 
 A generated module (``generated/<name>.py``, contract in
 docs/architecture.md) defines the Müller bound dynamics ``bounds``; a
@@ -55,13 +55,34 @@ _FLOAT = np.dtype(np.float64)
 _CHUNK_ROWS = 16384
 
 
+def _builtin_predictor(spec: str | Path) -> Path:
+    """The path a user means: a built-in model's committed predictor for its bare name."""
+    from cdci_gen.builtin import model_names, predictor_file
+    from cdci_gen.suggest import valid_names
+
+    text = str(spec)
+    path = Path(text)
+    if path.exists() or path.suffix or "/" in text or "\\" in text:
+        return path
+    found = predictor_file(text) if text in model_names() else None
+    if found is None:
+        raise InputFileError(
+            text, "no such generated predictor file, nor a built-in model "
+            f"({valid_names(text, model_names(), 'built-in')}; see cdci-gen models)"
+        )
+    return found
+
+
 def load_predictor(path: str | Path, *, compile: bool | None = None) -> Predictor:
-    """Load a generated predictor module by file path.
+    """Load a generated predictor: a built-in model's, by name, or a module by file path.
 
     Parameters
     ----------
     path : str or Path
-        The generated module (``generated/<name>.py``).
+        A built-in model's name (``"railway"``: its committed predictor, as
+        the command line takes it; ``cdci-gen models`` lists them), or the
+        generated module's path (``generated/<name>.py``). A name that is
+        also an existing file or folder is taken as that path.
     compile : bool or None
         None (default): use the compiled C path of ``propagate`` where the
         module is compilable and a C compiler exists; False: always the
@@ -74,10 +95,11 @@ def load_predictor(path: str | Path, *, compile: bool | None = None) -> Predicto
     Raises
     ------
     InputFileError
-        If the file is missing, does not import, or lacks a name of the
+        If the file is missing (for a bare name: nor a built-in model, the
+        message lists them), does not import, or lacks a name of the
         generated-module contract.
     """
-    path = Path(path)
+    path = _builtin_predictor(path)
     if not path.is_file():
         raise InputFileError(str(path), "no such generated predictor file")
     source = path.read_bytes()

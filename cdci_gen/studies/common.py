@@ -295,7 +295,7 @@ def time_ordered(
 def write_log_rows(
     path: str | Path, rows: Iterable[tuple[float, str, float, float, float]]
 ) -> Path:
-    """Write a measurement log (INTERFACE.md §5: ``time,channel,lower,upper,confidence``).
+    """Write a measurement log (docs/reference.md §6: ``time,channel,lower,upper,confidence``).
 
     ``rows`` are ``(time, channel, lower, upper, risk)``; numbers are written
     with ``repr`` (the confidence as ``1 - risk``), so the file holds exactly

@@ -20,7 +20,7 @@ over a window of 5 m, 1 m/s and 0.1 m/s^2; each reading is reported as the
 window around it, with confidence 1 - 1e-4. Optional outliers displace one
 channel's reading at one instant by a given offset.
 
-The log is written in the contract's CSV format (INTERFACE.md §5), so it runs
+The log is written in the contract's CSV format (docs/reference.md §6), so it runs
 through ``cdci-gen observe`` unchanged; the truth is written beside it.
 """
 
@@ -403,7 +403,7 @@ def log_rows(truth: Truth, readings: Readings) -> list[tuple[float, str, float, 
 
 
 def write_log(path: str | Path, truth: Truth, readings: Readings) -> Path:
-    """Write the measurement log (INTERFACE.md §5: ``time,channel,lower,upper,confidence``).
+    """Write the measurement log (docs/reference.md §6: ``time,channel,lower,upper,confidence``).
 
     Numbers are written with ``repr``, so the file holds exactly the
     simulated intervals. Returns the path written.

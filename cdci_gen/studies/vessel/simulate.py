@@ -23,7 +23,7 @@ silent for :data:`OUTAGE` (30 s in the middle of the run). The inputs enter
 the log as intervals: the commanded value +-2 % (the actuators' accuracy),
 confidence 1 - 1e-6, written only when the command changes.
 
-The log is written in the contract's CSV (INTERFACE.md §5), so it runs
+The log is written in the contract's CSV (docs/reference.md §6), so it runs
 through ``cdci-gen observe`` unchanged; the truth is written beside it.
 """
 
@@ -357,7 +357,7 @@ def log_rows(truth: Truth, readings: Readings) -> list[tuple[float, str, float, 
 
 
 def write_log(path: str | Path, truth: Truth, readings: Readings) -> Path:
-    """Write the measurement log (INTERFACE.md §5: ``time,channel,lower,upper,confidence``).
+    """Write the measurement log (docs/reference.md §6: ``time,channel,lower,upper,confidence``).
 
     Numbers are written with ``repr``, so the file holds exactly the
     simulated intervals. Returns the path written.
