@@ -48,7 +48,20 @@ class ConfidenceError(CdciError):
 
 
 class ScenarioError(CdciError):
-    """An observer scenario is ill-formed (unknown state, bad objective, ...)."""
+    """An observer scenario is ill-formed (unknown state, bad objective, ...).
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, naming the symbol.
+    name : str, optional
+        The name at fault as the user wrote it (``'omga'``), so that the
+        loader of a model file can point at the line that writes it.
+    """
+
+    def __init__(self, message: str, *, name: str | None = None) -> None:
+        super().__init__(message)
+        self.name = name
 
 
 class InputFileError(CdciError):

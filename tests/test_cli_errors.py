@@ -186,3 +186,33 @@ def test_a_warning_is_printed_once_the_run_has_succeeded(folder, capsys, warning
     assert observe() == 0
     assert capsys.readouterr().err == "cdci-gen: a cache entry was rebuilt\n"
     assert observe("--correction", "intersection") in (0, 1)
+
+
+MISSPELT = TINY.replace('Sensor("s", state="x")', 'Sensor("s", state="xx")').replace(
+    'scenario = Scenario(model, sensors=[', 'scenario = Scenario(\n    model,\n    sensors=['
+)
+
+
+def test_a_misspelt_name_in_a_model_file_names_its_line_the_nearest_and_the_valid_ones(
+    folder, capsys
+):
+    Path("tiny.py").write_text(MISSPELT)
+    line = one_error_line(capsys, main(["observe", "tiny.py", "--measurements", "data.csv"]))
+    number = MISSPELT.splitlines().index(
+        next(text for text in MISSPELT.splitlines() if '"xx"' in text)
+    ) + 1
+    assert line == (f"cdci-gen observe: error: tiny.py, line {number}: sensor 's': 'xx' is not "
+                    "a state of the model (did you mean 'x'? states: x)")
+
+
+def test_an_unknown_channel_in_a_log_is_answered_with_the_nearest(folder, capsys):
+    Path("data.csv").write_text(LOG + "2,radr,0,1,0.9999\n")
+    line = one_error_line(capsys, observe())
+    assert "line 9, field 'channel': unknown channel 'radr' (did you mean 'radar'? known: " in line
+
+
+def test_a_confidence_in_percent_is_answered_with_the_fraction(folder, capsys):
+    Path("data.csv").write_text(LOG + "2,gps,0,1,99.99\n")
+    line = one_error_line(capsys, observe())
+    assert line.endswith("line 9, field 'confidence': confidence 99.99 is not in (0, 1]; "
+                         "write 0.9999 (a probability, not a percentage)")

@@ -228,3 +228,48 @@ def test_the_built_in_sensors_read_as_in_their_studies():
     for sensor in sensors:
         state, period, window = vessel.SENSORS[sensor.name]
         assert (sensor.state, sensor.rate, sensor.half_width) == (state, 1.0 / period, window / 2)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        pytest.param({"sensors": [Sensor("gps", state="pp")]},
+                     "sensor 'gps': 'pp' is not a state of the model (did you mean 'p'? "
+                     "states: p, v, alpha)", id="sensor-state"),
+        pytest.param({"sensors": [Sensor("acc1", derived="acceleraton")]},
+                     "'acceleraton' is not a derived measurement of the model (did you mean "
+                     "'acceleration'? derived: acceleration)", id="sensor-derived"),
+        pytest.param({"inputs": ["FJ"]},
+                     "input channel 'FJ' is not an input of the model (did you mean 'Fj'? "
+                     "inputs: Fj)", id="input"),
+        pytest.param({"parameters": {**TABLE_1, "gg": 9.81}},
+                     "parameters: 'gg' is not a parameter of the model (did you mean 'g'? "
+                     "parameters: M, A, B, C, g)", id="parameter"),
+        pytest.param({"initial": {**INITIAL, "alfa": (0, 1)}},
+                     "initial box: 'alfa' is not a state of the model (did you mean 'alpha'? "
+                     "states: p, v, alpha)", id="initial"),
+        pytest.param({"objectives": {**OBJECTIVES, "vv": 0.9}},
+                     "(did you mean 'v'? states and derived: p, v, alpha, acceleration)",
+                     id="objective"),
+        pytest.param({"dependent": [("M", "gg")]},
+                     "dependent group: 'gg' is not a state, parameter or input (did you mean 'g'?",
+                     id="dependent"),
+    ],
+)
+def test_a_misspelt_name_is_answered_with_the_nearest_and_the_valid_ones(changes, message):
+    with pytest.raises(ScenarioError) as caught:
+        make(**changes)
+    assert message in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    ("changes", "hint"),
+    [
+        pytest.param({"objectives": {**OBJECTIVES, "p": 99.99}}, "write 0.9999", id="objective"),
+        pytest.param({"initial_confidence": 99.9}, "write 0.999", id="initial-confidence"),
+        pytest.param({"objectives": {**OBJECTIVES, "p": 1.5}}, "write 0.015", id="small-percent"),
+    ],
+)
+def test_a_probability_written_in_percent_is_answered_with_the_fraction(changes, hint):
+    with pytest.raises(ScenarioError, match=f"{hint} \\(a probability, not a percentage\\)"):
+        make(**changes)

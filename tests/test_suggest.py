@@ -17,6 +17,11 @@ def test_the_closest_name_is_suggested_only_when_it_is_close(typed, meant):
     assert closest(typed, STATES) == meant
 
 
+def test_case_counts_for_little():
+    assert closest("tau_R", ("tau_u", "tau_r")) == "tau_r"
+    assert closest("PSI", STATES) == "psi"
+
+
 def test_the_message_suggests_and_lists_in_the_given_order():
     assert valid_names("omga", STATES, "states") == (
         "did you mean 'omega'? states: x, y, psi, u, v, omega"

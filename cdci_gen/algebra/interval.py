@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.errors import ConfidenceError
+from cdci_gen.suggest import as_fraction
 
 __all__ = [
     "CI",
@@ -202,7 +203,7 @@ class CI:
     def __init__(self, lower: float, upper: float, confidence: float) -> None:
         c = _number(confidence, "confidence")
         if not 0.0 < c <= 1.0:
-            raise ConfidenceError(f"CI: confidence={c!r} is outside (0, 1]")
+            raise ConfidenceError(f"CI: confidence={c!r} is outside (0, 1]{as_fraction(c)}")
         self._set(*_bounds(lower, upper), risk_of_confidence(c))
 
     @classmethod

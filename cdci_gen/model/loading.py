@@ -32,6 +32,11 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
     InputFileError
         If the file is missing, has a syntax error, fails while running or
         calls ``sys.exit`` (the message names the file and the line).
+    CdciError
+        Any other cdci-gen error the file raises while running (a
+        ``ScenarioError`` of its ``Scenario``...), of the same class, its
+        message prefixed with the file and the line (the line writing the
+        misspelt name, where the error names one).
     ModelError
         If the file defines no ``model`` or ``model`` is not a ``Model``, or
         the model is ill-formed (the message names the file, the line and
@@ -48,8 +53,14 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
         line = _line_in(path, error)
         where = f"{path}, line {line}" if line is not None else str(path)
         raise ModelError(f"{where}: {error}") from error
-    except CdciError:
+    except InputFileError:
         raise
+    except CdciError as error:
+        line = _line_in(path, error, getattr(error, "name", None))
+        where = f"{path}, line {line}" if line is not None else str(path)
+        raised = type(error)(f"{where}: {error}")
+        raised.__dict__.update(error.__dict__)
+        raise raised from error
     except SystemExit as error:
         raise InputFileError(
             str(path), f"exits while being run (sys.exit({error.code!r})): a model file "
@@ -66,10 +77,27 @@ def load_model_file(path: str | Path) -> dict[str, Any]:
     return namespace
 
 
-def _line_in(path: Path, error: BaseException) -> int | None:
-    """The last line of ``path`` in the error's traceback, if any."""
-    line = None
-    for frame in traceback.extract_tb(error.__traceback__):
-        if Path(frame.filename).resolve() == path.resolve():
-            line = frame.lineno
-    return line
+def _line_in(path: Path, error: BaseException, name: str | None = None) -> int | None:
+    """The line of ``path`` in the error's traceback (its last frame there), if any.
+
+    With ``name`` (the misspelt name an error reports), the line of the
+    failing statement that writes it as a string (``"omga"``), where the
+    statement spans several lines: a ``Scenario(...)`` call of twenty lines
+    fails at its first, while the mistake sits in one ``Sensor`` of it.
+    """
+    frame = None
+    for candidate in traceback.extract_tb(error.__traceback__):
+        if Path(candidate.filename).resolve() == path.resolve():
+            frame = candidate
+    if frame is None:
+        return None
+    if name is not None and frame.end_lineno is not None and frame.lineno is not None:
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError):
+            return frame.lineno
+        quoted = (f'"{name}"', f"'{name}'")
+        for number in range(frame.lineno, frame.end_lineno + 1):
+            if number <= len(lines) and any(q in lines[number - 1] for q in quoted):
+                return number
+    return frame.lineno

@@ -34,6 +34,7 @@ import numpy as np
 
 from cdci_gen.errors import InputFileError
 from cdci_gen.files import open_input, temporary_beside
+from cdci_gen.suggest import as_fraction, valid_names
 
 MEASUREMENT_COLUMNS = ("time", "channel", "lower", "upper", "confidence")
 TABLE_COLUMNS = ("x", "y")
@@ -230,7 +231,7 @@ def parse_risk(text: str) -> float:
     if not confidence.is_finite():
         raise ValueError(f"{text.strip()!r} is not finite")
     if not Decimal(0) < confidence <= Decimal(1):
-        raise ValueError(f"confidence {text.strip()} is not in (0, 1]")
+        raise ValueError(f"confidence {text.strip()} is not in (0, 1]{as_fraction(text)}")
     risk = float(Decimal(1) - confidence)
     if risk == 0.0 and confidence != Decimal(1):
         risk = math.ulp(0.0)
@@ -334,7 +335,7 @@ def _readings(path: Path, rows: _CsvRows, known: set[str] | None) -> Iterator[Re
         if known is not None and channel not in known:
             raise InputFileError(
                 str(path),
-                f"unknown channel {channel!r} (known: {', '.join(sorted(known))})",
+                f"unknown channel {channel!r} ({valid_names(channel, sorted(known), 'known')})",
                 line=line,
                 field="channel",
             )

@@ -23,6 +23,7 @@ from typing import Any
 
 from cdci_gen.algebra.interval import risk_of_confidence
 from cdci_gen.errors import ScenarioError
+from cdci_gen.suggest import as_fraction, valid_names
 
 CORRECTION_RULES = ("aware", "paper", "intersection")
 """The correction rules: ``"aware"`` (selection-aware search, the default),
@@ -46,7 +47,9 @@ def _risk(confidence: Any, risk: Any, what: str) -> float:
     if risk is None:
         level = _finite(1.0 if confidence is None else confidence, f"{what} confidence")
         if not 0.0 < level <= 1.0:
-            raise ScenarioError(f"{what}: confidence {level!r} is not in (0, 1]")
+            raise ScenarioError(
+                f"{what}: confidence {level!r} is not in (0, 1]{as_fraction(level)}"
+            )
         return risk_of_confidence(level)
     value = _finite(risk, f"{what} risk")
     if not 0.0 <= value < 1.0:
@@ -416,7 +419,11 @@ class Scenario:
     ) -> dict[str, Prior]:
         unknown = sorted(set(initial) - set(names.states))
         if unknown:
-            raise ScenarioError(f"initial box: '{unknown[0]}' is not a state of the model")
+            raise ScenarioError(
+                f"initial box: '{unknown[0]}' is not a state of the model "
+                f"({valid_names(unknown[0], names.states, 'states')})",
+                name=unknown[0],
+            )
         box = {}
         for state in names.states:
             if state not in initial:
@@ -436,7 +443,11 @@ class Scenario:
     def _parameters(names: ModelNames, parameters: Mapping[str, Any]) -> dict[str, Prior]:
         unknown = sorted(set(parameters) - set(names.parameters))
         if unknown:
-            raise ScenarioError(f"parameters: '{unknown[0]}' is not a parameter of the model")
+            raise ScenarioError(
+                f"parameters: '{unknown[0]}' is not a parameter of the model "
+                f"({valid_names(unknown[0], names.parameters, 'parameters')})",
+                name=unknown[0],
+            )
         values = {}
         for name in names.parameters:
             if name not in parameters:
@@ -461,27 +472,39 @@ class Scenario:
         for sensor in self.sensors:
             if sensor.state is not None and sensor.state not in names.states:
                 raise ScenarioError(
-                    f"sensor '{sensor.name}': '{sensor.state}' is not a state of the model"
+                    f"sensor '{sensor.name}': '{sensor.state}' is not a state of the model "
+                    f"({valid_names(sensor.state, names.states, 'states')})",
+                    name=sensor.state,
                 )
             if sensor.derived is not None and sensor.derived not in names.derived:
                 raise ScenarioError(
                     f"sensor '{sensor.name}': '{sensor.derived}' is not a derived measurement "
-                    "of the model"
+                    f"of the model ({valid_names(sensor.derived, names.derived, 'derived')})",
+                    name=sensor.derived,
                 )
         for channel in self.inputs:
             if channel not in names.inputs:
-                raise ScenarioError(f"input channel '{channel}' is not an input of the model")
+                raise ScenarioError(
+                    f"input channel '{channel}' is not an input of the model "
+                    f"({valid_names(channel, names.inputs, 'inputs')})",
+                    name=channel,
+                )
         for model_input in names.inputs:
             if model_input not in self.inputs:
                 raise ScenarioError(f"model input '{model_input}' has no input channel")
         for name, objective in self.objectives.items():
             if name not in names.states and name not in names.derived:
+                known = [*names.states, *names.derived]
                 raise ScenarioError(
-                    f"objective for '{name}': not a state or derived measurement of the model"
+                    f"objective for '{name}': not a state or derived measurement of the model "
+                    f"({valid_names(name, known, 'states and derived')})",
+                    name=name,
                 )
             level = _finite(objective, f"objective for '{name}'")
             if not 0.0 < level < 1.0:
-                raise ScenarioError(f"objective for '{name}': {level!r} is not in (0, 1)")
+                raise ScenarioError(
+                    f"objective for '{name}': {level!r} is not in (0, 1){as_fraction(level)}"
+                )
         for name in self.corrected_states + self.measured_derived:
             if name not in self.objectives:
                 raise ScenarioError(f"'{name}' is measured but has no objective")
@@ -489,8 +512,11 @@ class Scenario:
         for group in self.dependent:
             for name in sorted(group):
                 if name not in sources:
+                    known = [*names.states, *names.parameters, *names.inputs]
                     raise ScenarioError(
-                        f"dependent group: '{name}' is not a state, parameter or input"
+                        f"dependent group: '{name}' is not a state, parameter or input "
+                        f"({valid_names(name, known, 'names')})",
+                        name=name,
                     )
 
     @property

@@ -19,6 +19,7 @@ from cdci_gen.analysis.strategies.monotone import MonotoneElimination
 from cdci_gen.analysis.strategies.optimize import CertifiedOptimization
 from cdci_gen.analysis.strategies.piecewise import PiecewiseByBox
 from cdci_gen.errors import GenerationError
+from cdci_gen.suggest import valid_names
 
 #: Registry of strategies by name (pass a name or a Strategy subclass).
 METHODS = {
@@ -74,7 +75,10 @@ def resolve_order(methods: object = None) -> tuple[str, ...]:
         raise GenerationError(f"methods: no strategy given (valid names: {valid})")
     for name in names:
         if name not in METHODS:
-            raise GenerationError(f"methods: unknown strategy {name!r} (valid names: {valid})")
+            every = [*ORDER, *(m for m in METHODS if m not in ORDER)]
+            raise GenerationError(
+                f"methods: unknown strategy {name!r} ({valid_names(name, every, 'valid names')})"
+            )
         if names.count(name) > 1:
             raise GenerationError(f"methods: strategy {name!r} given twice")
     return names
