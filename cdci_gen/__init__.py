@@ -28,6 +28,7 @@ from cdci_gen.errors import (
     ModelError,
     ObjectiveUnreachable,
     ScenarioError,
+    SimulationError,
     TableError,
 )
 
@@ -42,6 +43,7 @@ _LAZY = {
     "load_predictor": "cdci_gen.runtime",
     "Scenario": "cdci_gen.observer",
     "Observer": "cdci_gen.observer",
+    "simulate": "cdci_gen.simulation",
 }
 
 __all__ = [
@@ -55,6 +57,7 @@ __all__ = [
     "ModelError",
     "ObjectiveUnreachable",
     "ScenarioError",
+    "SimulationError",
     "TableError",
     *_LAZY,
 ]

@@ -64,6 +64,11 @@ class ScenarioError(CdciError):
         self.name = name
 
 
+class SimulationError(CdciError):
+    """A simulated truth cannot go on: it left the model's domain or a table's breakpoints,
+    became undefined, or the model file's ``truth_inputs`` returned a bad interval."""
+
+
 class InputFileError(CdciError):
     """A user-supplied file (log, table, model file) is missing or malformed.
 

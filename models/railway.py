@@ -76,3 +76,24 @@ scenario = Scenario(
     objectives={"p": 1 - 1e-4, "v": 1 - 1e-4, "alpha": 1 - 2e-4, "acceleration": 1 - 1e-6},
     correction="aware",
 )
+
+
+# --- truth inputs for simulating the railway (cdci-gen simulate; docs/simulation.md) ---
+
+import numpy as np  # noqa: E402
+
+CRUISE_SPEED = 40.0  # m/s, 144 km/h
+
+
+def truth_inputs(t, x):
+    """The railway study's speed controller (docs/railway-study.md): the traction force
+    Fj (kN) asking for dv/dt = 0.1 (40 - v), clipped to [-0.5, 0.3] m/s^2, resistance
+    and gravity compensated from the true speed and slope with Table 1's values; logged
+    as the point it is (the truth knows it exactly)."""
+    par = scenario.parameters
+    mass, gravity = par["M"].lower, par["g"].lower
+    v, alpha = x["v"], x["alpha"]
+    wanted = np.clip(0.1 * (CRUISE_SPEED - v), -0.5, 0.3)
+    force = (mass * wanted + par["A"].lower + par["B"].lower * v + par["C"].lower * v**2
+             + mass * gravity * np.sin(alpha))
+    return {"Fj": (force, force)}

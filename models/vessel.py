@@ -94,3 +94,28 @@ scenario = Scenario(
     objectives={name: 1 - 1e-4 for name in ("x", "y", "psi", "u", "v", "r")},
     correction="aware",
 )
+
+
+# --- truth inputs for simulating the vessel (cdci-gen simulate; docs/simulation.md) ---
+
+THRUST = 0.4
+"""Surge thrust (N): about 0.55 m/s on a straight course."""
+
+INPUT_SPREAD = 0.02
+"""An input is logged as its true value +- 2 % (the actuators' accuracy)."""
+
+INPUT_CONFIDENCE = 1 - 1e-6
+"""Confidence of each logged input interval."""
+
+
+def truth_inputs(t, x):
+    """Constant thrust and a yaw moment 0.1 + 0.2 sin(2 pi t / 60) N m: the vessel turns
+    on average 3 degrees a second, its heading crossing the compass's wrap at +-pi about
+    a minute in; each input logged as its value +- 2 %."""
+    yaw = 0.1 + 0.2 * math.sin(2 * math.pi * t / 60.0)
+    spread = 1 + INPUT_SPREAD
+    return {
+        "tau_u": (THRUST / spread, THRUST * spread, INPUT_CONFIDENCE),
+        "tau_r": (min(yaw / spread, yaw * spread), max(yaw / spread, yaw * spread),
+                  INPUT_CONFIDENCE),
+    }

@@ -26,6 +26,7 @@ COMMANDS = {
     "demo": "cdci_gen.cli.demo",
     "models": "cdci_gen.cli.models",
     "coverage": "cdci_gen.cli.coverage",
+    "simulate": "cdci_gen.cli.simulate",
 }
 
 

@@ -22,8 +22,6 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import norm
-from scipy.stats import t as student_t
 
 from cdci_gen.errors import ScenarioError
 
@@ -81,7 +79,11 @@ def draw_errors(
 @lru_cache(maxsize=64)
 def _two_sided_quantile(law: str, risk: float) -> float:
     """The law's ``isf(risk / 2)``, once per campaign (scipy's call costs ~0.5 ms, a run's
-    five channels as much as its lockstep)."""
+    five channels as much as its lockstep); scipy.stats imported here, not with the module
+    (a uniform or skewed simulation never needs it)."""
+    from scipy.stats import norm
+    from scipy.stats import t as student_t
+
     if law == "gaussian":
         return float(norm.isf(risk / 2.0))
     return float(student_t.isf(risk / 2.0, STUDENT_DF))
@@ -89,6 +91,9 @@ def _two_sided_quantile(law: str, risk: float) -> float:
 
 def miss_probability(law: str, half: float, risk: float) -> float:
     """``P(|e| > half)`` under the law, computed from its distribution (a check of the scaling)."""
+    from scipy.stats import norm
+    from scipy.stats import t as student_t
+
     check_law(law, risk)
     if law == "uniform":
         return 1.0 - half / (half / (1.0 - risk))

@@ -1,0 +1,70 @@
+"""``cdci-gen simulate MODEL --duration S --out log.csv --truth truth.csv``: a simulated log.
+
+Simulates one run of a model with a scenario from its own right-hand side
+(docs/simulation.md): parameters and initial state drawn inside the
+scenario's intervals, inputs from the model file's ``truth_inputs``, every
+sensor at its ``rate`` with its ``half_width`` and the chosen error law.
+Writes the log in the observer's CSV format and the truth (``time``, then
+one column per state, every period of the fastest sensor), each atomically.
+
+Exit status: 0 on success; 2 on bad input (one line on stderr, nothing
+written).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "simulate a log and its truth for a model with a scenario (rates and windows declared)"
+
+LAWS = ("uniform", "gaussian", "student", "skew")  # cdci_gen.coverage.laws.LAWS, without scipy
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``cdci-gen simulate``."""
+    parser.add_argument("model", help="model file, or a built-in model's name (cdci-gen models)")
+    parser.add_argument("--duration", type=float, required=True, metavar="S",
+                        help="seconds to simulate")
+    parser.add_argument("--seed", type=int, default=0, metavar="N",
+                        help="random seed: parameters, initial state, errors (default: 0)")
+    parser.add_argument("--law", choices=LAWS, default="uniform",
+                        help="sensor error law (default: uniform, inside a window 1/(1-R) wide)")
+    parser.add_argument("--risk", type=float, default=1e-4, metavar="R",
+                        help="stated risk of every reading: P(window misses) = R (default: 1e-4)")
+    parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
+                        help="data of a model table, header x,y (repeat per table)")
+    parser.add_argument("--input-rate", type=float, metavar="HZ",
+                        help="truth_inputs calls per second (default: 10, or the fastest "
+                        "sensor's rate if slower)")
+    parser.add_argument("--out", default="log.csv", metavar="CSV",
+                        help="the log (default: log.csv)")
+    parser.add_argument("--truth", default="truth.csv", metavar="CSV",
+                        help="the true states (default: truth.csv)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, then write the log and the truth; 0 on success."""
+    from cdci_gen.errors import InputFileError
+    from cdci_gen.files import check_output
+    from cdci_gen.observer.logs import read_table_arrays
+    from cdci_gen.simulation import simulate
+
+    tables = {}
+    for spec in args.table:
+        name, sep, file = spec.partition("=")
+        if not sep or not name or not file:
+            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
+        if name in tables:
+            raise InputFileError(file, f"table '{name}' given twice")
+        tables[name] = read_table_arrays(file)
+    out, truth = check_output(args.out), check_output(args.truth)
+    if out.resolve() == truth.resolve():
+        raise InputFileError(str(out), "--out and --truth name the same file")
+    result = simulate(args.model, duration=args.duration, seed=args.seed, law=args.law,
+                      risk=args.risk, tables=tables, input_rate=args.input_rate)
+    result.write_log(out)
+    result.write_truth(truth)
+    readings = sum(1 for row in result.rows if row[1] not in result.inputs)
+    print(f"{result.model}: {args.duration:g} s, {readings} readings ({args.law} errors at "
+          f"risk {args.risk:g}): wrote {out} and {truth}")
+    return 0
