@@ -73,7 +73,7 @@ def main() -> None:
                 spent[name] += time.process_time() - t
         return run
 
-    runner = observer._runner
+    runner = observer.layout.runner
     runner.propagate_batch = timed("propagate", runner.propagate_batch)
     runner.derived_batch = timed("derived", runner.derived_batch)
     log = setup.lockstep_log(lower, upper)

@@ -54,7 +54,7 @@ def horizon_cost_per_instant(observer, rows) -> np.ndarray:
     An instant's cost is its correction and the predictions since the
     previous one (the observer calls nothing else of the horizons).
     """
-    fusion = observer._horizon
+    fusion = observer.engine.horizon
     costs: list[float] = []
     pending = [0.0]
 

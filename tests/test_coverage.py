@@ -11,7 +11,6 @@ campaign is cut or where it runs.
 from __future__ import annotations
 
 import json
-import logging
 import math
 
 import numpy as np
@@ -74,18 +73,16 @@ def test_the_aware_rule_delivers_its_claims_under_every_law(law):
     assert p.misses > 0.5 * p.expected  # the claim is tight, not vacuous
 
 
-def test_the_paper_rule_overclaims_on_the_accelerometers(caplog):
+def test_the_paper_rule_overclaims_on_the_accelerometers():
     # Acceleration objective at R^2: the paper picks the narrowest pair union,
     # which fails when its two readings fail on the same side (the skew law).
     campaign = Campaign(
         "railway", runs=20, law="skew", risk=0.05, duration=300.0, correction="paper",
         objectives=(("acceleration", 1 - 0.05**2),),
     )
-    with caplog.at_level(logging.WARNING, logger="cdci_gen"):
-        report = run_campaign(campaign)
-    # its runs cannot share decisions: one at a time, and the campaign says so
-    assert not report.as_dict()["lockstep"]
-    assert any("no lockstep (the paper's rule" in r.getMessage() for r in caplog.records)
+    report = run_campaign(campaign)
+    # its risks depend on the data: the runs leave the lockstep as they part, rerun alone
+    assert report.as_dict()["lockstep"] and report.tally.detached > 0
     acceleration = report.quantities[3]
     assert acceleration.name == "acceleration"
     assert acceleration.overclaimed and acceleration.p_value < 1e-3, report.table()

@@ -93,7 +93,7 @@ def test_a_start_box_s_tiny_risk_is_not_rounded_to_zero(predictor, railway, tabl
 
     observer = Observer(predictor, railway.with_horizon(*HORIZON), tables=tables)
     piece = SimpleNamespace(lower=0.0, upper=1.0, risk=1e-200, fresh=1e-200)
-    window = observer._horizon._new_window([piece] * 3, [piece] * 3)
+    window = observer.engine.horizon._new_window([piece] * 3, [piece] * 3)
     assert window.start_risk > 0.0
 
 
@@ -191,7 +191,7 @@ def test_a_false_hypothesis_is_not_an_error(predictor, railway, tables, run40):
     result = observer.run(as_readings(rows))
     assert result.condition is None and len(result.times) == 41
     # a false hypothesis is left out of the hull: no horizon stops for it
-    assert not any(window.dead for window in observer._horizon._windows)
+    assert not any(window.dead for window in observer.engine.horizon._windows)
     fallback = [k for k, row in enumerate(result.expressions) if "no horizon hypothesis" in row[0]]
     assert fallback  # the rule's interval, reported with the family's risk
     assert (result.risk <= 1.0).all()

@@ -1,27 +1,36 @@
 """The lockstep observer equals the one-run observer bit for bit, run by run.
 
-Many railway runs go through :class:`LockstepObserver` at once; every
-estimate (bounds, risks, expressions, the derived acceleration) of every run
-that stays in the lockstep must be the one-run :class:`Observer`'s on that
-run's log, exactly. Runs whose data change a decision leave the lockstep at
-the instant they do, and the estimates before are still the one-run's.
+Many runs go through :class:`LockstepObserver` at once; every estimate
+(bounds, risks, expressions, the derived acceleration) of every run that
+stays in the lockstep must be the one-run :class:`Observer`'s on that run's
+log, exactly, under every correction rule, with wrapped sensors and with
+horizon fusion. Runs whose data change a decision leave the lockstep at the
+instant they do, and the estimates before are still the one-run's.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_observer_angles import TWO_PI, build_heading_model, heading_log, heading_scenario
 
 from cdci_gen.coverage.setup import build_setup
-from cdci_gen.errors import ScenarioError
+from cdci_gen.observer import Observer
+from cdci_gen.observer.lockstep import LockstepLog, LockstepObserver
 
 
 def _check_runs(setup, lower, upper, result):
     """Compare every run's lockstep estimates with the one-run observer's."""
     runs = lower.shape[2]
-    n = len(setup.predictor.states)
-    for column in range(runs):
-        alone = setup.observer().run(setup.readings(lower, upper, column))
+    _check_alone(
+        [setup.observer().run(setup.readings(lower, upper, c)) for c in range(runs)], result
+    )
+
+
+def _check_alone(alone_runs, result):
+    """Compare every run's lockstep estimates with its one-run result."""
+    for column, alone in enumerate(alone_runs):
+        n = len(alone.states)
         rows = []
         for instant in result.instants:
             hit = np.flatnonzero(instant.runs == column)
@@ -60,6 +69,7 @@ def _check_runs(setup, lower, upper, result):
         pytest.param("skew", 1.0, "aware", id="skew"),
         pytest.param("uniform", 0.5, "aware", id="overconfident-with-detached-runs"),
         pytest.param("gaussian", 1.0, "intersection", id="intersection-rule"),
+        pytest.param("gaussian", 1.0, "paper", id="paper-rule"),
     ],
 )
 def test_lockstep_equals_the_one_run_observer_bit_for_bit(law, narrow, correction):
@@ -82,14 +92,34 @@ def test_runs_whose_data_change_a_decision_leave_the_lockstep():
     _check_runs(setup, lower, upper, result)
 
 
-def test_the_paper_rule_is_refused_in_lockstep():
-    setup = build_setup("railway", correction="paper", duration=10.0)
-    with pytest.raises(ScenarioError, match="paper's rule.*one at a time"):
-        setup.lockstep()
+def test_under_the_paper_rule_runs_reporting_another_risk_leave_the_lockstep():
+    # the paper's rule reports the chosen member's own risk: runs part as their data do
+    setup = build_setup("railway", law="gaussian", risk=0.05, duration=60.0, correction="paper")
+    lower, upper = setup.draw(seed=7, runs=range(6))
+    result = setup.lockstep().run(setup.lockstep_log(lower, upper))
+    assert any("another risk" in why for _, why in result.detached.values())
+    _check_runs(setup, lower, upper, result)
 
 
-def test_horizon_fusion_is_refused_in_lockstep():
-    setup = build_setup("railway", duration=10.0)
-    setup.scenario = setup.scenario.with_horizon(4)
-    with pytest.raises(ScenarioError, match="horizon.*one at a time"):
-        setup.lockstep()
+@pytest.fixture(scope="module")
+def heading_model(tmp_path_factory):
+    return build_heading_model(tmp_path_factory.mktemp("heading"))
+
+
+def _heading_lockstep(logs):
+    """The runs' logs (same times, channels and risks) as one LockstepLog."""
+    first = logs[0]
+    return LockstepLog(
+        [r.time for r in first], [r.channel for r in first], [r.risk for r in first],
+        np.array([[log[k].lower for log in logs] for k in range(len(first))]),
+        np.array([[log[k].upper for log in logs] for k in range(len(first))]),
+    )
+
+
+def test_wrapped_readings_move_to_each_run_s_own_copy_in_lockstep(heading_model):
+    predictor, model = heading_model
+    scenario = heading_scenario(model, TWO_PI)
+    logs = [heading_log(seed)[2] for seed in range(5)]
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    assert not result.detached
+    _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)

@@ -18,7 +18,7 @@ from cdci_gen.errors import BoundingError, InputFileError, ScenarioError, TableE
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, Reading, Scenario, Sensor
 from cdci_gen.observer.bookkeeping import Event, independent_risk
-from cdci_gen.observer.observer import _Piece
+from cdci_gen.observer.engine import Piece, ScalarBounds, dependent_pair
 from cdci_gen.runtime.tables import Table
 
 SENSOR_RISK = 1e-4  # PAPER-NOTES §6: each sensor interval 1 - 1e-4
@@ -144,17 +144,17 @@ def test_push_refuses_a_bad_reading_as_the_log_reader_does(predictor, railway, t
 def test_an_inverted_interval_is_a_bug_raised_never_swapped(predictor, railway, tables):
     observer = Observer(predictor, railway, tables=tables)
     with pytest.raises(BoundingError, match="'v'.*inverted"):
-        observer._clip(1, 0.6, 0.5)
+        observer.engine.ops.clip(1, 0.6, 0.5)
 
 
 @pytest.mark.parametrize("narrower", ["first", "second"])
 def test_dependent_pair_breaks_equal_risks_by_a_fixed_order_never_by_width(narrower):
     """Choosing the narrower of two equally risky intervals looks at the data (t11)."""
     a, b = frozenset({"a"}), frozenset({"b"})
-    wide = _Piece(-1.0, 1.0, 0.1, 0.1, a, "a", (Event("a", 0.1, a),))
-    narrow = _Piece(0.5, 0.6, 0.1, 0.1, b, "b", (Event("b", 0.1, b),))
+    wide = Piece(-1.0, 1.0, 0.1, 0.1, a, "a", (Event("a", 0.1, a),))
+    narrow = Piece(0.5, 0.6, 0.1, 0.1, b, "b", (Event("b", 0.1, b),))
     first, second = (narrow, wide) if narrower == "first" else (wide, narrow)
-    assert Observer._dependent_pair(first, second, 1 - 0.15) is first
+    assert dependent_pair(ScalarBounds(), first, second, 1 - 0.15) is first
 
 
 def test_the_predicted_box_holds_with_the_product_of_independent_confidences(

@@ -97,6 +97,11 @@ HALF = 0.05  # rad, half-width of a compass window
 @pytest.fixture(scope="module")
 def heading_model(tmp_path_factory):
     """d psi / dt = w, w a known input: the heading of a vessel turning steadily."""
+    return build_heading_model(tmp_path_factory.mktemp("heading"))
+
+
+def build_heading_model(folder):
+    """The heading model's predictor (generated into ``folder``) and model."""
     import sympy as sp
 
     from cdci_gen import Model
@@ -106,7 +111,7 @@ def heading_model(tmp_path_factory):
     psi, w = sp.symbols("psi w")
     model = Model(name="heading", states=[psi], rhs=[w], inputs=[w])
     filename, contents = render(analyze(model))
-    path = tmp_path_factory.mktemp("heading") / filename
+    path = folder / filename
     path.write_text(contents)
     return load_predictor(path), model
 
@@ -180,7 +185,7 @@ def test_horizon_fusion_holds_the_heading_through_every_wrap(heading_model, seed
     observer = Observer(predictor, heading_scenario(model, TWO_PI).with_horizon(8, 1, 2))
     result = observer.run(rows)
     assert result.condition is None
-    assert not any(window.dead for window in observer._horizon._windows)
+    assert not any(window.dead for window in observer.engine.horizon._windows)
     lower, upper = result.lower[:, 0], result.upper[:, 0]
     assert np.all((lower <= truth) & (truth <= upper))
     used = np.array([row[0].startswith("horizon") for row in result.expressions])

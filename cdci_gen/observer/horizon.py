@@ -69,9 +69,9 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.algebra import objective_threshold
 from cdci_gen.algebra.kofn import relaxed_levels
 from cdci_gen.errors import BoundingError, DivergenceError
+from cdci_gen.observer.angles import nearest_representative
 from cdci_gen.observer.bookkeeping import Event, union_risk
 from cdci_gen.observer.scenario import Horizon
 
@@ -172,7 +172,6 @@ class HorizonChoice:
 class _Window:
     """One horizon: what its risk is made of (its boxes are a row of :class:`HorizonFusion`'s)."""
 
-    start: int
     start_lo: list[float]
     start_hi: list[float]
     """The box ``B0`` it starts from."""
@@ -194,33 +193,32 @@ class HorizonFusion:
     ----------
     settings : Horizon
         From the scenario.
-    observer : cdci_gen.observer.Observer
-        The observer it runs beside (its predictor runner, domain, channels,
-        parameters and objectives are used; nothing of it is changed).
+    layout : cdci_gen.observer.engine.Layout
+        The observer's layout (its predictor runner, domain, channels,
+        parameters and objectives).
     """
 
-    def __init__(self, settings: Horizon, observer: Any) -> None:
+    def __init__(self, settings: Horizon, layout: Any) -> None:
         self.settings = settings
-        self._observer = observer
-        self._n = len(observer.states)
+        self._layout = layout
+        self._n = len(layout.states)
         self._faults = settings.most_faults
         self._windows: list[_Window] = []
         self._risks: deque[tuple[float, ...]] = deque(maxlen=settings.longest)
         self._sensor_instants = 0
         self._thresholds = [
-            objective_threshold(observer._objective[s]) if s in observer._objective else None
-            for s in observer.states
+            layout.threshold.get(s) for s in layout.states
         ]
-        self._derived_order = list(observer._target)
-        self._targets = set(observer._target.values())
-        self._domain_lo = np.array(observer._domain_lo)
-        self._domain_hi = np.array(observer._domain_hi)
+        self._derived_order = list(layout.target)
+        self._targets = set(layout.target.values())
+        self._domain_lo = np.array(layout.domain_lo)
+        self._domain_hi = np.array(layout.domain_hi)
         # The classes of readings: the quantity each measures (a state index or
         # a derived name). Failure multisets of at most q_max classes, and how
         # each arises from an earlier one and this instant's failures.
         classes: list = []
-        for sensor in observer.scenario.sensors:
-            key = observer._channels[sensor.name][1]
+        for sensor in layout.scenario.sensors:
+            key = layout.quantity_of(sensor.name)
             if key not in classes:
                 classes.append(key)
         self._classes = classes
@@ -256,8 +254,8 @@ class HorizonFusion:
 
     # -- prediction -------------------------------------------------------
 
-    def propagate(self, t0: float, t1: float, inputs: list[float], events: Sequence[Event]) -> None:
-        """Propagate every horizon's boxes from t0 to t1 (``inputs``: u_lo + u_hi + theta).
+    def propagate(self, t0: float, t1: float, held: Sequence[Any], events: Sequence[Event]) -> None:
+        """Propagate every horizon's boxes from t0 to t1 (``held``: the inputs held).
 
         All live boxes go to the predictor in one batch, each distinct box
         once; a horizon with a box that fails to propagate (a bounding
@@ -267,6 +265,7 @@ class HorizonFusion:
             if not window.dead:
                 for event in events:
                     window.inputs[event.key] = event
+        inputs = _inputs(held, self._layout.theta)
         live = ~self._void
         n = self._n
         full = np.empty((np.count_nonzero(live), 2 * n + len(inputs)))
@@ -299,7 +298,7 @@ class HorizonFusion:
 
         A row of NaN where the box failed to propagate.
         """
-        runner = self._observer._box_runner()
+        runner = self._layout.runner
         if not len(boxes):
             return np.empty((0, 2 * self._n))
         try:
@@ -332,7 +331,7 @@ class HorizonFusion:
             The instant's readings of each directly measured state (index)
             and of each derived quantity (name).
         held : list
-            Each input's ``(lo, hi, risk, events)`` at this instant.
+            Each input's :class:`~cdci_gen.observer.engine.HeldInput` at this instant.
         before, after : sequence of pieces
             The correction rule's pieces (``lower, upper, risk, fresh``)
             before and after its correction at this instant.
@@ -347,8 +346,8 @@ class HorizonFusion:
             self._start(self._new_window(before, after))
         self._sensor_instants += 1
         constraints, risks = self._constraints(by_state, by_derived)
-        extra = [event for h in held for event in h[3]] + self._observer._parameter_events
-        inputs = [h[0] for h in held] + [h[1] for h in held] + self._observer._theta
+        extra = [event for h in held for event in h.events] + self._layout.parameter_events
+        inputs = _inputs(held, self._layout.theta)
         for window in self._windows:
             window.length += 1
             if not window.dead:
@@ -370,7 +369,7 @@ class HorizonFusion:
         risk = math.fsum(
             _both(float(b.risk), float(a.fresh)) for b, a in zip(before, after, strict=True)
         )
-        return _Window(self._observer._instant, lo, hi, min(1.0, risk))
+        return _Window(lo, hi, min(1.0, risk))
 
     def _start(self, window: _Window) -> None:
         """A new horizon: every multiset's box its start box."""
@@ -389,8 +388,8 @@ class HorizonFusion:
         intersection (clipped to the state's domain), void when they do not
         meet; it fails when any of them does (risks add).
         """
-        observer = self._observer
-        periods = observer._period
+        layout = self._layout
+        periods = layout.periods
         risks: list[float] = []
         out: dict = {}
         for key, rows in [*by_state.items(), *by_derived.items()]:
@@ -412,8 +411,8 @@ class HorizonFusion:
                     wrapped.append((lo, hi, periods[channel]))
                     continue
                 if state is not None:
-                    lo = max(lo, observer._domain_lo[state])
-                    hi = min(hi, observer._domain_hi[state])
+                    lo = max(lo, layout.domain_lo[state])
+                    hi = min(hi, layout.domain_hi[state])
                 plain.append((lo, hi))
             out[key] = _Quantity(len(units), plain, wrapped, self._faults)
         targets = self._targets
@@ -421,13 +420,13 @@ class HorizonFusion:
             out,
             [(key, q) for key, q in out.items() if isinstance(key, int) and key not in targets],
             [
-                (name, out[name], observer._target[name])
+                (name, out[name], layout.target[name])
                 for name in self._derived_order
                 if name in out
             ],
             [(target, out.get(target)) for target in sorted(targets)],
             frozenset(k for k, key in enumerate(self._classes) if key in out),
-            observer._box_runner(),
+            layout.runner,
         )
         return plan, tuple(risks)
 
@@ -668,6 +667,11 @@ class HorizonFusion:
         return choices
 
 
+def _inputs(held: Sequence[Any], theta: list[float]) -> list[float]:
+    """``u_lo + u_hi + theta`` of the inputs held."""
+    return [h.lower for h in held] + [h.upper for h in held] + theta
+
+
 def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """The distinct rows (bit for bit), and per row the index of its copy (None: all distinct)."""
     raw = rows.tobytes()
@@ -718,8 +722,6 @@ class _Quantity:
         """The constraint with at most ``a`` units left out: (lo, hi), None (none) or void."""
         if self.levels is not None:
             return self.levels[a]
-        from cdci_gen.observer.observer import nearest_representative
-
         intervals = list(self.plain)
         for lo, hi, period in self.wrapped:
             copy_ = nearest_representative(lo, hi, period, around_lo, around_hi)

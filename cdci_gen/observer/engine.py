@@ -1,0 +1,1232 @@
+"""The observer engine: prediction and correction, written once for one run or many.
+
+Two uses of the same steps (docs/architecture.md, "The observer"):
+
+- :class:`~cdci_gen.observer.Observer`: one run, streaming; bounds are
+  Python floats (:class:`ScalarBounds`);
+- :class:`~cdci_gen.observer.lockstep.LockstepObserver`: ``N`` runs that
+  share every row but the bounds (Monte Carlo runs), in lockstep; bounds
+  are arrays of ``N`` (:class:`ArrayBounds`).
+
+Everything the steps decide from risks alone (supports, fresh risks, the
+correction search's plan, the failure events) is computed once whatever the
+bounds are; every operation on bounds goes through the backend. Where the
+*data* would change a decision (a reading outside the state domain, a
+derived reading that is not invertible, an empty intersection, bounds that
+diverge, a search whose reported risk depends on the member chosen), the
+backend's policy decides: one run drops the reading or stops with a
+:class:`Condition`; a batch detaches the rows concerned (they are rerun
+alone, and their estimates are then the one run's).
+
+:class:`Layout` holds what is fixed for a predictor, scenario and tables
+(validation, channels, domains, events of the parameters, objectives, the
+box runner); horizon fusion (:mod:`cdci_gen.observer.horizon`) plugs into
+the engine's two steps.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache, reduce
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from cdci_gen.algebra import objective_threshold
+from cdci_gen.algebra.combination import (
+    PAPER_MAX_N,
+    PYTHON_MAX_N,
+    _choose_numpy,
+    _choose_python,
+    _Plan,
+    _plan,
+    candidate_table,
+)
+from cdci_gen.algebra.interval import or_risk
+from cdci_gen.algebra.selection import consensus_window
+from cdci_gen.errors import (
+    BoundingError,
+    ConfidenceError,
+    DivergenceError,
+    InputFileError,
+    ScenarioError,
+    TableError,
+)
+from cdci_gen.observer.angles import nearest_representative
+from cdci_gen.observer.bookkeeping import (
+    PAST,
+    Event,
+    footprint,
+    joint_risk,
+    merge_events,
+    union_risk,
+)
+from cdci_gen.observer.horizon import HorizonFusion
+from cdci_gen.observer.logs import Reading
+from cdci_gen.observer.scenario import Scenario
+
+PREDICTION = "pred"
+"""How estimates name the prediction in their expression column."""
+
+LEANS_ON_PAST = 1.0
+"""The fresh risk of a piece whose failure may lie in the past (docs/observer.md)."""
+
+_NO_TAGS: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A result condition that ended the estimate.
+
+    Attributes
+    ----------
+    kind : {"diverged", "empty_intersection", "bounding_failed"}
+        ``diverged``: the predicted bounds became infinite or NaN (a long
+        gap, a wrong model); ``empty_intersection``: under the
+        ``"intersection"`` rule the intervals of one quantity do not meet (the
+        guaranteed observer's failure); ``bounding_failed``: a bound could not
+        be evaluated on the box (a table queried beyond its breakpoints...).
+    time : float
+        When it happened (s).
+    state : str or None
+        The state (or derived quantity) concerned, when known.
+    message : str
+        What happened, in words.
+    """
+
+    kind: str
+    time: float
+    state: str | None
+    message: str
+
+    def __str__(self) -> str:
+        where = f" in '{self.state}'" if self.state else ""
+        return f"{self.kind} at t={self.time!r}{where}: {self.message}"
+
+
+class HeldInput(NamedTuple):
+    """An input's interval at an instant, with the failure events it holds on."""
+
+    lower: Any
+    """float, or array of the runs; None before the input's first row."""
+    upper: Any
+    risk: float
+    events: tuple[Event, ...]
+
+
+_NOT_HELD = HeldInput(None, None, 0.0, ())
+
+
+class Labels(NamedTuple):
+    """The expressions of a batch's piece: run ``k``'s is ``names[codes[k]]``."""
+
+    names: tuple[str, ...]
+    codes: np.ndarray | None
+    """None: ``names[0]`` for every run."""
+
+    def code_array(self, size: int) -> np.ndarray:
+        return np.zeros(size, dtype=np.intp) if self.codes is None else self.codes
+
+
+@dataclass(slots=True)
+class Piece:
+    """An interval with its bookkeeping (see :mod:`cdci_gen.observer.bookkeeping`).
+
+    ``lower``, ``upper``: floats (one run) or arrays of the runs; ``label``:
+    a str (one run) or :class:`Labels`. The rest is shared by every run.
+    """
+
+    lower: Any
+    upper: Any
+    risk: float
+    fresh: float
+    support: frozenset[str]
+    label: Any
+    events: tuple[Event, ...]
+    """Failure events whose union contains this piece's failure (see bookkeeping)."""
+
+    @property
+    def leans_on_past(self) -> bool:
+        return self.fresh >= LEANS_ON_PAST
+
+
+@lru_cache(maxsize=8192)
+def _footprint(
+    kind: str, risks: tuple[float, ...], objective: float, fresh: tuple[float, ...]
+) -> tuple[tuple[int, ...], float]:
+    """:func:`footprint` of pieces of these fresh risks (LEANS_ON_PAST: leans on the past)."""
+    return footprint(kind, risks, objective, fresh, tuple([q >= LEANS_ON_PAST for q in fresh]))
+
+
+@lru_cache(maxsize=8192)
+def _name_expression(expression: str, labels: tuple[str, ...]) -> str:
+    return re.sub(r"\bx(\d+)\b", lambda m: labels[int(m.group(1)) - 1], expression)
+
+
+def _joined(op: str, n: int) -> str:
+    return "(" + f" {op} ".join(f"x{j + 1}" for j in range(n)) + ")"
+
+
+# -- the layout ------------------------------------------------------------
+
+
+class Layout:
+    """What an observer of one predictor, scenario and tables is made of, built once.
+
+    Parameters
+    ----------
+    predictor : cdci_gen.runtime.predictor.Predictor
+    scenario : Scenario
+    tables : mapping name -> Table or (breakpoints, values), optional
+
+    Raises
+    ------
+    ScenarioError, TableError
+        Names that do not match the predictor's, a derived measurement it
+        does not have, a table without data or data for no table.
+    """
+
+    def __init__(
+        self, predictor: Any, scenario: Scenario, tables: Mapping[str, Any] | None = None
+    ) -> None:
+        names = scenario.names
+        for kind, ours, theirs in (
+            ("states", names.states, tuple(predictor.states)),
+            ("inputs", names.inputs, tuple(predictor.inputs)),
+            ("parameters", names.parameters, tuple(predictor.parameters)),
+        ):
+            if tuple(ours) != tuple(theirs):
+                raise ScenarioError(
+                    f"scenario {kind} {list(ours)} do not match the predictor's {list(theirs)}"
+                )
+        derived_names = tuple(getattr(predictor, "derived_names", ()))
+        for name in scenario.measured_derived:
+            if name not in derived_names:
+                raise ScenarioError(f"derived measurement '{name}' is not in the predictor")
+        given = dict(tables or {})
+        for name in predictor.tables:
+            if name not in given:
+                raise TableError(f"table '{name}' has no data: pass it (--table {name}=FILE)")
+        unknown = sorted(set(given) - set(predictor.tables))
+        if unknown:
+            raise TableError(f"table '{unknown[0]}' is not a table of the model")
+        self.predictor = predictor
+        self.scenario = scenario
+        self.tables = given or None
+        self.states: tuple[str, ...] = tuple(predictor.states)
+        self.inputs: tuple[str, ...] = tuple(predictor.inputs)
+        self.index = {state: i for i, state in enumerate(self.states)}
+        self.channels: dict[str, tuple[str, Any]] = {}
+        """Channel -> ("state", index) | ("derived", name) | ("input", index)."""
+        for sensor in scenario.sensors:
+            if sensor.state is not None:
+                self.channels[sensor.name] = ("state", self.index[sensor.state])
+            else:
+                self.channels[sensor.name] = ("derived", sensor.derived)
+        for j, name in enumerate(predictor.inputs):
+            self.channels[name] = ("input", j)
+        self.periods = {s.name: s.period for s in scenario.sensors if s.period is not None}
+        """Wrapped sensors' periods."""
+        domain_lo, domain_hi = predictor.state_domain
+        self.domain_lo = [float(b) for b in domain_lo]
+        self.domain_hi = [float(b) for b in domain_hi]
+        self.theta = [scenario.parameters[q].lower for q in predictor.parameters] + [
+            scenario.parameters[q].upper for q in predictor.parameters
+        ]
+        self.input_supports = [frozenset({self.prior_tag(u)}) for u in predictor.inputs]
+        # The parameters' failure events (one per parameter, the same at every
+        # instant); one of risk 0 is certain and counts nowhere, so it is left out.
+        self.parameter_events = [
+            Event(("parameter", q), scenario.parameters[q].risk, frozenset({self.prior_tag(q)}))
+            for q in predictor.parameters
+            if scenario.parameters[q].risk > 0.0
+        ]
+        # Every tag of a support is PAST, a prior tag of this observer's, or
+        # a reading's "<channel>@<instant>" (a channel is an identifier).
+        self.prior_tags = frozenset(
+            self.prior_tag(name)
+            for name in (*self.states, *predictor.inputs, *predictor.parameters)
+        )
+        self.not_current = self.prior_tags | {PAST}
+        measured = scenario.measured_derived
+        self.target = {d: self.index[names.derived[d]] for d in measured}
+        """Derived quantity -> the index of the state its inverse map bounds."""
+        self.read_by = {
+            d: tuple(self.index[s] for s in names.states_read_by(d)) for d in measured
+        }
+        self.rule = scenario.correction
+        self.objective = {name: float(level) for name, level in scenario.objectives.items()}
+        self.threshold = {k: objective_threshold(b) for k, b in self.objective.items()}
+        self._runner: Any = None
+
+    def prior_tag(self, name: str) -> str:
+        return f"prior:{self.scenario.group_of(name)}"
+
+    @property
+    def runner(self) -> Any:
+        """The predictor's box runner for these tables (made on first use)."""
+        if self._runner is None:
+            self._runner = self.predictor.box_runner(self.tables)
+        return self._runner
+
+    def quantity_of(self, channel: str) -> Any:
+        """What a sensor channel measures: a state index or a derived name."""
+        return self.channels[channel][1]
+
+
+# -- the bounds backends -----------------------------------------------------
+
+
+def clip_value(d_lo: float, d_hi: float, lower: float, upper: float) -> tuple[float, float, bool]:
+    """``[lower, upper]`` clipped to ``[d_lo, d_hi]``, and whether it moved.
+
+    ``min(max(lower, d_lo), d_hi)`` and ``max(min(upper, d_hi), d_lo)``, as
+    comparisons (cheaper on the per-instant path; the same operand in every case).
+    """
+    moved = False
+    if d_lo > lower:
+        lower, moved = d_lo, True
+    if d_hi < lower:
+        lower, moved = d_hi, True
+    if d_hi < upper:
+        upper, moved = d_hi, True
+    if d_lo > upper:
+        upper, moved = d_lo, True
+    return lower, upper, moved
+
+
+class ScalarBounds:
+    """Bounds as Python floats: one run. Its policy: drop the reading, or stop (a condition)."""
+
+    def __init__(self) -> None:
+        self.engine: Engine | None = None
+
+    def full(self, value: float) -> float:
+        return value
+
+    def row(self, value: float) -> float:
+        return value
+
+    def name(self, text: str) -> str:
+        return text
+
+    def key(self, label: str) -> str:
+        return label
+
+    def relabel(self, template: str, label: str) -> str:
+        return template.format(label)
+
+    def compose(self, text: str, pieces: Sequence[Piece]) -> str:
+        return _name_expression(text, tuple([p.label for p in pieces]))
+
+    def clip(self, i: int, lower: float, upper: float) -> tuple[float, float, bool]:
+        """Clip state ``i``'s interval to the domain; also whether it moved."""
+        if not lower <= upper:
+            engine = self.engine
+            raise BoundingError(
+                f"state '{engine.layout.states[i]}': inverted interval [{lower!r}, {upper!r}] "
+                f"at t={engine.time!r} (a bug in the predictor or the correction)"
+            )
+        layout = self.engine.layout
+        return clip_value(layout.domain_lo[i], layout.domain_hi[i], lower, upper)
+
+    def wrap(self, lower, upper, period, around: Piece):
+        """The reading's copy nearest the prediction; None: drop the reading."""
+        return nearest_representative(lower, upper, period, around.lower, around.upper)
+
+    def within(self, lower, upper, d_lo, d_hi):
+        """A reading clipped to the state domain; None: wholly outside, drop it."""
+        if d_lo > lower:  # max(lo, domain_lo)
+            lower = d_lo
+        if d_hi < upper:  # min(hi, domain_hi)
+            upper = d_hi
+        if lower > upper:
+            return None
+        return lower, upper
+
+    def hull_input(self, old: HeldInput, lower, upper) -> tuple[Any, Any]:
+        return min(old.lower, lower), max(old.upper, upper)
+
+    def intersection(self, time: float, name: str, pieces: Sequence[Piece]):
+        """The intersection of the pieces; None after an empty one (a condition)."""
+        lo = max(p.lower for p in pieces)
+        hi = min(p.upper for p in pieces)
+        if lo > hi:
+            self.engine.condition = Condition(
+                "empty_intersection",
+                time,
+                name,
+                "the intervals "
+                + ", ".join(f"{p.label}=[{p.lower!r}, {p.upper!r}]" for p in pieces)
+                + " do not meet",
+            )
+            return None
+        return lo, hi
+
+    def union(self, pieces: Sequence[Piece], risks: tuple[float, ...]):
+        lo = min(p.lower for p in pieces)
+        hi = max(p.upper for p in pieces)
+        return lo, hi, reduce(or_risk, risks)
+
+    def search(self, plan: _Plan, pieces: Sequence[Piece], rule: str):
+        """The plan member the rule chooses: (lo, hi, risk, label), None: no member holds."""
+        n = len(pieces)
+        table = candidate_table(n, "paper")
+        lowers = [float(p.lower) for p in pieces]
+        uppers = [float(p.upper) for p in pieces]
+        if n <= PYTHON_MAX_N:
+            pos, chosen = _choose_python(table, plan, rule, lowers, uppers)
+        else:
+            pos, chosen = _choose_numpy(table, plan, rule, lowers, uppers)
+        if chosen is None:
+            return None
+        label = _name_expression(table.texts[plan.order[pos]], tuple([p.label for p in pieces]))
+        return chosen[0], chosen[1], plan.reported[pos], label
+
+    def pair(self, base: Piece, other: Piece, better: Piece):
+        """Eq. 11's intersection of two pieces, or ``better`` where they do not meet."""
+        lo, hi = max(base.lower, other.lower), min(base.upper, other.upper)
+        if lo <= hi:
+            return lo, hi, f"({base.label} &dep {other.label})"
+        return better.lower, better.upper, better.label
+
+    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], held: Sequence[HeldInput]):
+        """The box propagated from t0 to t1: (lower, upper) lists; None after a condition."""
+        engine = self.engine
+        layout = engine.layout
+        box = [p.lower for p in pieces] + [p.upper for p in pieces]
+        box += [h.lower for h in held] + [h.upper for h in held] + layout.theta
+        try:
+            y = layout.runner.propagate(t0, t1, box)
+        except DivergenceError as error:
+            engine.condition = Condition("diverged", t1, None, str(error))
+            return None
+        except BoundingError as error:
+            engine.condition = Condition("bounding_failed", t1, None, str(error))
+            return None
+        n = len(pieces)
+        lo, hi = y[:n], y[n:]
+        if not all(map(math.isfinite, y)):
+            for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+                if not (math.isfinite(a) and math.isfinite(b)):
+                    state = layout.states[i]
+                    engine.condition = Condition(
+                        "diverged",
+                        t1,
+                        state,
+                        f"the predicted bounds of '{state}' became [{a!r}, {b!r}] "
+                        f"after propagating from t={t0!r}",
+                    )
+                    return None
+        return lo, hi
+
+    def invert(self, name: str, columns: list, y_lo, y_hi, target: int):
+        """The target interval the model's inverse map gives; None: not invertible."""
+        layout = self.engine.layout
+        try:
+            lo, hi = layout.runner.derived(name, columns + layout.theta, y_lo, y_hi)
+        except BoundingError:
+            return None
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            return None
+        lo = max(lo, layout.domain_lo[target])
+        hi = min(hi, layout.domain_hi[target])
+        if lo > hi:
+            return None
+        return lo, hi
+
+    def settle(self, time: float) -> None:
+        """Rows to keep after this instant's correction (one run: no row ever leaves)."""
+        return None
+
+
+class ArrayBounds:
+    """Bounds as arrays of the runs in lockstep. Its policy: detach the rows concerned.
+
+    A detached row keeps a valid (ordered, finite) placeholder until the end
+    of the instant, when the engine drops it (:meth:`settle`).
+    """
+
+    def __init__(self, runs: int) -> None:
+        self.engine: Engine | None = None
+        self.ids = np.arange(runs)
+        """The log's run (column) of each row."""
+        self.detached: dict[int, tuple[float, str]] = {}
+        """Run -> (time, why) of the runs that left the lockstep."""
+        self.bad = np.zeros(runs, dtype=bool)
+        self.why: list[str] = []
+
+    def full(self, value: float) -> np.ndarray:
+        return np.full(self.ids.size, value)
+
+    def row(self, value: np.ndarray) -> np.ndarray:
+        return value[self.ids]
+
+    def name(self, text: str) -> Labels:
+        return Labels((text,), None)
+
+    def key(self, label: Labels) -> tuple[str, ...]:
+        # the one run names an event by its label; the labels a piece may
+        # take over the runs name it as uniquely
+        return label.names
+
+    def relabel(self, template: str, label: Labels) -> Labels:
+        return Labels(tuple(template.format(name) for name in label.names), label.codes)
+
+    def compose(self, text: str, pieces: Sequence[Piece]) -> Labels:
+        return self._compose([text], pieces, None)
+
+    def _compose(self, texts: list[str], pieces: Sequence[Piece], pos) -> Labels:
+        """Each run's expression: its plan member's text named by its inputs' labels."""
+        columns, sizes = [], []
+        if pos is not None:
+            columns.append(pos)
+            sizes.append(len(texts))
+        for p in pieces:
+            if p.label.codes is not None and len(p.label.names) > 1:
+                columns.append(p.label.codes)
+                sizes.append(len(p.label.names))
+        if not columns:
+            names = tuple(p.label.names[0] for p in pieces)
+            return Labels((_name_expression(texts[0], names),), None)
+        rows, codes = _merge_codes(columns, sizes)
+        out = []
+        for row in rows.tolist():
+            it = iter(row)
+            text = texts[next(it)] if pos is not None else texts[0]
+            names = tuple(
+                p.label.names[next(it)]
+                if p.label.codes is not None and len(p.label.names) > 1
+                else p.label.names[0]
+                for p in pieces
+            )
+            out.append(_name_expression(text, names))
+        return Labels(tuple(out), codes)
+
+    def _mark(self, failed: np.ndarray, why: str) -> None:
+        if failed.any():
+            self.bad |= failed
+            self.why.append(why)
+
+    def clip(self, i: int, lower: np.ndarray, upper: np.ndarray):
+        """ScalarBounds.clip on arrays (the same comparisons, so the same floats)."""
+        if not (lower <= upper).all():
+            raise BoundingError(
+                f"state '{self.engine.layout.states[i]}': inverted interval at "
+                f"t={self.engine.time!r} (a bug in the predictor or the correction)"
+            )
+        layout = self.engine.layout
+        d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
+        if math.isinf(d_lo) and math.isinf(d_hi):
+            return lower, upper, False
+        lower = np.where(d_lo > lower, d_lo, lower)
+        lower = np.where(d_hi < lower, d_hi, lower)
+        upper = np.where(d_hi < upper, d_hi, upper)
+        upper = np.where(d_lo > upper, d_lo, upper)
+        return lower, upper, True
+
+    def wrap(self, lower, upper, period, around: Piece):
+        lo, hi = lower.copy(), upper.copy()
+        dropped = np.zeros(lo.size, dtype=bool)
+        for k, (a, b, c, d) in enumerate(
+            zip(lower.tolist(), upper.tolist(), around.lower.tolist(), around.upper.tolist(),
+                strict=True)
+        ):
+            copy_ = nearest_representative(a, b, period, c, d)
+            if copy_ is None:
+                dropped[k] = True
+            else:
+                lo[k], hi[k] = copy_
+        self._mark(dropped, "a wrapped reading without a usable copy")
+        return lo, hi
+
+    def within(self, lower, upper, d_lo, d_hi):
+        lo = np.where(d_lo > lower, d_lo, lower)
+        hi = np.where(d_hi < upper, d_hi, upper)
+        dropped = lo > hi
+        if dropped.any():  # one run drops this reading there
+            self._mark(dropped, "a reading outside the state domain")
+            hi = np.where(dropped, lo, hi)
+        return lo, hi
+
+    def hull_input(self, old: HeldInput, lower, upper) -> tuple[Any, Any]:
+        return np.minimum(old.lower, lower), np.maximum(old.upper, upper)
+
+    def intersection(self, time: float, name: str, pieces: Sequence[Piece]):
+        lo, hi = pieces[0].lower, pieces[0].upper
+        for p in pieces[1:]:
+            lo = np.maximum(lo, p.lower)
+            hi = np.minimum(hi, p.upper)
+        empty = lo > hi
+        if empty.any():
+            self._mark(empty, "an empty intersection")
+            hi = np.where(empty, lo, hi)
+        return lo, hi
+
+    def union(self, pieces: Sequence[Piece], risks: tuple[float, ...]):
+        lo, hi = pieces[0].lower, pieces[0].upper
+        for p in pieces[1:]:
+            lo = np.minimum(lo, p.lower)
+            hi = np.maximum(hi, p.upper)
+        return lo, hi, reduce(or_risk, risks)
+
+    def search(self, plan: _Plan, pieces: Sequence[Piece], rule: str):
+        """ScalarBounds.search per run, vectorized; the reported risk shared.
+
+        Rows where every member is empty (one run falls back to the union)
+        and, under the paper's rule, rows whose member reports another risk
+        than the most common one are detached.
+        """
+        n = len(pieces)
+        table = candidate_table(n, "paper")
+        low = np.stack([p.lower for p in pieces])  # (n, N)
+        up = np.stack([p.upper for p in pieces])
+        members = plan.order
+        lo = np.empty((len(members), low.shape[1]))
+        hi = np.empty_like(lo)
+        empty = np.zeros(lo.shape, dtype=bool)
+        for row, c in enumerate(members):
+            first, steps = table.rows[c]
+            a, b = low[first], up[first]
+            e = None
+            for is_and, j in steps:
+                if is_and:
+                    a = np.maximum(a, low[j])
+                    b = np.minimum(b, up[j])
+                    e = a > b if e is None else e | (a > b)
+                else:
+                    a = np.minimum(a, low[j])
+                    b = np.maximum(b, up[j])
+            lo[row], hi[row] = a, b
+            if e is not None:
+                empty[row] = e
+        nonempty = ~empty
+        if rule == "paper":
+            pos = np.argmin(np.where(empty, np.inf, hi - lo), axis=0)
+        else:
+            max_lower = low.max(axis=0)
+            min_upper = up.min(axis=0)
+            split = max_lower > min_upper
+            if split.any():  # no common point: the outvoted inputs, run by run
+                for k in np.flatnonzero(split).tolist():
+                    max_lower[k], min_upper[k] = consensus_window(
+                        low[:, k].tolist(), up[:, k].tolist()
+                    )
+            ok = nonempty & (lo <= min_upper) & (hi >= max_lower)
+            pos = np.argmin(np.where(ok, hi - lo, np.inf), axis=0)
+            some = ok.any(axis=0)
+            if not some.all():
+                pos = np.where(some, pos, np.argmax(nonempty, axis=0))
+        none = ~nonempty.any(axis=0)
+        self._mark(none, "every member of the correction search empty")
+        reported = np.asarray(plan.reported)[pos]
+        risk = plan.reported[0]
+        if rule == "paper":
+            alive = reported[~self.bad]
+            if alive.size:
+                risk = Counter(alive.tolist()).most_common(1)[0][0]
+            self._mark(reported != risk, "the paper's rule reports another risk")
+        columns = np.arange(pos.size)
+        texts = [table.texts[c] for c in members]
+        chosen_lo, chosen_hi = lo[pos, columns], hi[pos, columns]
+        if none.any():
+            chosen_hi = np.where(none, chosen_lo, chosen_hi)
+        return chosen_lo, chosen_hi, risk, self._compose(texts, pieces, pos)
+
+    def pair(self, base: Piece, other: Piece, better: Piece):
+        lo = np.maximum(base.lower, other.lower)
+        hi = np.minimum(base.upper, other.upper)
+        meet = lo <= hi
+        size = lo.size
+        # run k's label: "(b &dep o)" where they meet, better's label where not
+        b_codes, o_codes = base.label.code_array(size), other.label.code_array(size)
+        joined = [f"({b} &dep {o})" for b in base.label.names for o in other.label.names]
+        names = tuple(joined) + better.label.names
+        codes = np.where(
+            meet, b_codes * len(other.label.names) + o_codes,
+            len(joined) + better.label.code_array(size),
+        )
+        lo = np.where(meet, lo, better.lower)
+        hi = np.where(meet, hi, better.upper)
+        return lo, hi, Labels(names, codes)
+
+    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], held: Sequence[HeldInput]):
+        """The N boxes propagated: one call (``BoxRunner.propagate_batch``), failed rows detached.
+
+        Each row is bit for bit the one run's ``propagate``; should a row
+        fail, the batch raises, and the rows are run one by one.
+        """
+        layout = self.engine.layout
+        runner = layout.runner
+        size, n = self.ids.size, len(pieces)
+        theta = np.broadcast_to(np.asarray(layout.theta, dtype=float), (size, len(layout.theta)))
+        columns = [p.lower for p in pieces] + [p.upper for p in pieces]
+        columns += [h.lower for h in held] + [h.upper for h in held]
+        boxes = np.hstack([np.column_stack(columns), theta]) if columns else theta
+        try:
+            y = runner.propagate_batch(t0, t1, boxes)
+            failed = np.zeros(size, dtype=bool)
+        except (DivergenceError, BoundingError):
+            failed = np.zeros(size, dtype=bool)
+            nowhere = [math.nan] * (2 * n)
+            out = []
+            for k, box in enumerate(boxes.tolist()):
+                try:
+                    out.append(runner.propagate(t0, t1, box))
+                except (DivergenceError, BoundingError):
+                    failed[k] = True
+                    out.append(nowhere)
+            y = np.array(out, dtype=float).reshape(size, 2 * n)
+        failed |= ~np.isfinite(y).all(axis=1)
+        if failed.any():
+            self._mark(failed, "diverged or bounding failed")
+            keep = self.settle(t1)
+            y = y[keep]
+            if not keep.any():
+                return None
+        return [y[:, i] for i in range(n)], [y[:, n + i] for i in range(n)]
+
+    def invert(self, name: str, columns: list, y_lo, y_hi, target: int):
+        layout = self.engine.layout
+        boxes = np.empty((self.ids.size, len(columns) + len(layout.theta)))
+        for j, column in enumerate(columns):
+            boxes[:, j] = column
+        boxes[:, len(columns):] = layout.theta
+        # one C call for the N boxes, each row the one run's derived call
+        lo, hi, failed = layout.runner.derived_batch(name, boxes, y_lo, y_hi)
+        failed |= ~(np.isfinite(lo) & np.isfinite(hi) & (lo <= hi))
+        d_lo, d_hi = layout.domain_lo[target], layout.domain_hi[target]
+        lo = np.maximum(lo, d_lo)
+        hi = np.minimum(hi, d_hi)
+        failed |= ~(lo <= hi)
+        if failed.any():  # one run notes "not invertible" there
+            self._mark(failed, "a derived reading not invertible")
+            lo = np.where(failed, d_lo, lo)
+            hi = np.where(failed, lo, hi)
+            lo = np.where(np.isfinite(lo), lo, 0.0)
+            hi = np.where(np.isfinite(hi), hi, lo)
+        return lo, hi
+
+    def settle(self, time: float) -> np.ndarray | None:
+        """Detach the rows marked at this instant; the mask of rows kept (None: all)."""
+        if not self.bad.any():
+            return None
+        why = "; ".join(dict.fromkeys(self.why))
+        for run in self.ids[self.bad].tolist():
+            self.detached.setdefault(int(run), (time, why))
+        keep = ~self.bad
+        self.ids = self.ids[keep]
+        self.bad = np.zeros(self.ids.size, dtype=bool)
+        self.why = []
+        self.engine.take(keep)
+        return keep
+
+    @staticmethod
+    def take(piece: Piece, keep: np.ndarray) -> Piece:
+        label = piece.label
+        if label.codes is not None:
+            label = Labels(label.names, label.codes[keep])
+        return Piece(
+            piece.lower[keep], piece.upper[keep], piece.risk, piece.fresh, piece.support,
+            label, piece.events,
+        )
+
+
+def _merge_codes(
+    columns: Sequence[np.ndarray], sizes: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct rows of integer columns (column j in [0, sizes[j])): (unique keys' rows, codes)."""
+    key = np.zeros(columns[0].shape[0], dtype=np.int64)
+    for column, size in zip(columns, sizes, strict=True):
+        key = key * size + column
+    unique, codes = np.unique(key, return_inverse=True)
+    rows = np.empty((unique.size, len(columns)), dtype=np.int64)
+    rest = unique.copy()
+    for j in range(len(columns) - 1, -1, -1):
+        rows[:, j] = rest % sizes[j]
+        rest //= sizes[j]
+    return rows, codes.reshape(-1)
+
+
+# -- the engine --------------------------------------------------------------
+
+
+@dataclass
+class Corrected:
+    """One instant's correction, for the front end to report."""
+
+    pieces: list[Piece]
+    """Each state's corrected piece (clipped to the domain)."""
+    notes: dict[int, str]
+    """State index -> why a derived reading was not used (one run only)."""
+    derived: dict[str, Piece]
+    """Each derived quantity's combined readings (risk below 1)."""
+    horizon: list | None
+    """Horizon fusion's choice per state (None: the rule's result), or None without it."""
+
+
+def dependent_pair(ops: Any, base: Piece, other: Piece, objective: float) -> Piece:
+    """Combine two intervals that may be dependent (eqs. 11, 12).
+
+    The choice looks at risks only, never at the bounds, so the reported
+    risk needs no allowance for selection. When the summed risks (eq. 11)
+    reach the objective: the intersection, or should it be empty (one
+    of them has failed) the one of lower risk, reported with the sum.
+    Otherwise the one of lower risk alone (their union, eq. 12, would be
+    as risky and wider); equal risks go to ``base``, a fixed order. Either
+    fails only if ``base`` or ``other`` does, so the result's fresh risk is
+    at most the sum of theirs (LEANS_ON_PAST when either leans on the past).
+    """
+    better = base if base.risk <= other.risk else other
+    both = min(1.0, base.risk + other.risk)
+    if both <= objective_threshold(objective):
+        fresh = min(1.0, base.fresh + other.fresh)
+        events = merge_events([base.events, other.events])
+        lo, hi, label = ops.pair(base, other, better)
+        return Piece(lo, hi, both, fresh, base.support | other.support, label, events)
+    return better
+
+
+class Engine:
+    """The prediction-correction steps over one bounds backend (see the module docstring).
+
+    Parameters
+    ----------
+    layout : Layout
+    ops : ScalarBounds or ArrayBounds
+    source : str
+        The log's name, for error messages.
+    """
+
+    def __init__(self, layout: Layout, ops: Any, source: str) -> None:
+        self.layout = layout
+        self.ops = ops
+        ops.engine = self
+        self.source = source
+        m = len(layout.inputs)
+        self.held: list[HeldInput] = [_NOT_HELD] * m
+        """Each input as held from its last row on."""
+        self._inputs_held = False
+        # The failure events of the input rows held and of the parameters,
+        # risk > 0 (updated with the inputs).
+        self._risky_items = list(layout.parameter_events)
+        self.time: float | None = None
+        self.pieces: list[Piece] = []
+        self.instant = 0
+        self.condition: Condition | None = None
+        self.horizon = (
+            HorizonFusion(layout.scenario.horizon, layout)
+            if layout.scenario.horizon is not None else None
+        )
+
+    # -- one instant ------------------------------------------------------
+
+    def instant_update(self, time: float, readings: Sequence[Reading]) -> Corrected | None:
+        """Predict to ``time``, apply its input rows, correct with its sensor rows.
+
+        ``readings`` are one instant's rows (their bounds floats, or arrays
+        of every run of the log). None when it has no sensor reading, or
+        after a condition (``self.condition``) or when no row is left.
+        """
+        channels = self.layout.channels
+        inputs: list[Reading] = []
+        sensors: list[Reading] = []
+        first_derived = None
+        for r in readings:
+            kind = channels[r.channel][0]
+            if kind == "input":
+                inputs.append(r)
+            else:
+                sensors.append(r)
+                if first_derived is None and kind == "derived":
+                    first_derived = r
+        if self.time is None:
+            self._start()
+        elif time > self.time:
+            self._check_inputs(sensors[0] if sensors else inputs[0])
+            if not self._predict(self.time, time):
+                return None
+        self.time = time
+        held = self._apply_inputs(inputs)
+        self.instant += 1
+        if not sensors:
+            return None
+        if first_derived is not None:
+            self._check_inputs(first_derived)
+        return self._correct(time, sensors, held)
+
+    def take(self, keep: np.ndarray) -> None:
+        """Keep only the rows ``keep`` of a batch (the backend detached the others)."""
+        take = self.ops.take
+        self.pieces = [take(p, keep) for p in self.pieces]
+        self.held = [
+            h if h.lower is None else HeldInput(h.lower[keep], h.upper[keep], h.risk, h.events)
+            for h in self.held
+        ]
+        if self.horizon is not None:
+            self.horizon.take(keep)
+
+    def _start(self) -> None:
+        layout, ops = self.layout, self.ops
+        self.pieces = []
+        for i, state in enumerate(layout.states):
+            prior = layout.scenario.initial[state]
+            support = frozenset({layout.prior_tag(state)})
+            event = Event(("initial", state), prior.risk, support)
+            lo, hi, _ = clip_value(layout.domain_lo[i], layout.domain_hi[i], prior.lower,
+                                   prior.upper)
+            self.pieces.append(Piece(
+                ops.full(lo), ops.full(hi), prior.risk, LEANS_ON_PAST, support,
+                ops.name("initial"), (event,),
+            ))
+
+    def _check_inputs(self, reading: Reading) -> None:
+        if self._inputs_held:
+            return
+        for h, name in zip(self.held, self.layout.inputs, strict=True):
+            if h.lower is None:
+                raise InputFileError(
+                    self.source,
+                    f"input '{name}' is needed at t={reading.time!r} but has no row before",
+                    line=reading.line or None,
+                    field="time",
+                )
+        self._inputs_held = True  # an input row is finite: every input stays held
+
+    def _clip(self, i: int, piece: Piece) -> Piece:
+        lo, hi, moved = self.ops.clip(i, piece.lower, piece.upper)
+        if not moved:
+            return piece
+        return Piece(lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.events)
+
+    def _predict(self, t0: float, t1: float) -> bool:
+        """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
+        pieces = self.pieces
+        moved = self.ops.propagate(t0, t1, pieces, self.held)
+        if moved is None:
+            return False
+        lo, hi = moved
+        # Müller: the box holds when the corrected box, the inputs held and
+        # the parameters do, so it fails inside the union of their events
+        # (each distinct one counted once), one event all its components share.
+        layout = self.layout
+        extra = self._risky_items
+        events = merge_events([*[p.events for p in pieces], extra])
+        risk = union_risk(events)
+        past = {PAST}
+        prior_tags = layout.prior_tags
+        for event in events:
+            if event.risk > 0.0:
+                past |= event.support & prior_tags
+        support = frozenset(past)
+        # It contains the events it was built from; of those, the parameters'
+        # and the held input rows' may come again (the same events) beside it.
+        covers = frozenset([e.key for e in extra])
+        event = Event(("predicted box", self.instant), risk, support, covers)
+        label = self.ops.name(PREDICTION)
+        self.pieces = [
+            self._clip(i, Piece(lo[i], hi[i], risk, LEANS_ON_PAST, support, label, (event,)))
+            for i in range(len(pieces))
+        ]
+        if self.horizon is not None:
+            self.horizon.propagate(t0, t1, self.held, extra)
+        return True
+
+    def _apply_inputs(self, rows: list[Reading]) -> list[HeldInput]:
+        """Set the inputs from this instant on; return each input's interval *at* it.
+
+        At an instant where an input changes, its value there may be the old
+        or the new one: the hull, holding when both rows do (the events of
+        both). Each row is its own failure event, the same while it is held.
+        """
+        held = list(self.held)
+        if not rows:
+            return held
+        layout, ops = self.layout, self.ops
+        for index, row in enumerate(rows):
+            j = layout.channels[row.channel][1]
+            lower, upper = ops.row(row.lower), ops.row(row.upper)
+            event = Event(("input", row.channel, self.instant, index), row.risk,
+                          layout.input_supports[j])
+            row_events = (event,) if row.risk > 0.0 else ()
+            old = held[j]
+            if old.lower is None:
+                held[j] = HeldInput(lower, upper, row.risk, row_events)
+            else:
+                held[j] = HeldInput(
+                    *ops.hull_input(old, lower, upper), min(1.0, old.risk + row.risk),
+                    old.events + row_events,
+                )
+            self.held[j] = HeldInput(lower, upper, row.risk, row_events)
+        self._risky_items = [
+            event for h in self.held for event in h.events
+        ] + layout.parameter_events
+        return held
+
+    # -- correction -------------------------------------------------------
+
+    def _reading_pieces(
+        self,
+        readings: list[Reading],
+        state: int | None,
+        objective: float,
+        prediction: Piece | None = None,
+    ) -> list[Piece]:
+        """The instant's readings as pieces, one per channel, pairwise independent.
+
+        Readings of different channels are independent (fresh noise). Several
+        readings of one channel at one instant (a duplicated row, say) are
+        not known to be: they share the channel's support tag and are
+        combined by the dependent rules (:func:`dependent_pair`), in log
+        order, so they never count as independent evidence. A reading of a
+        wrapped sensor (``Sensor(period=...)``) is first moved to its copy
+        nearest ``prediction``, the state's interval before the correction
+        (:func:`nearest_representative`), or dropped when no copy is usable.
+        """
+        layout, ops = self.layout, self.ops
+        by_channel: dict[str, Piece] = {}
+        if state is not None:
+            domain_lo, domain_hi = layout.domain_lo[state], layout.domain_hi[state]
+        at = f"@{self.instant}"
+        periods = layout.periods
+        for index, r in enumerate(readings):
+            lo, hi = ops.row(r.lower), ops.row(r.upper)
+            if periods and r.channel in periods and prediction is not None:
+                copy_ = ops.wrap(lo, hi, periods[r.channel], prediction)
+                if copy_ is None:
+                    continue
+                lo, hi = copy_
+            if state is not None:
+                kept = ops.within(lo, hi, domain_lo, domain_hi)
+                if kept is None:
+                    continue
+                lo, hi = kept
+            support = frozenset({r.channel + at})
+            event = Event((r.channel, self.instant, index), r.risk, support)
+            piece = Piece(lo, hi, r.risk, r.risk, support, ops.name(r.channel), (event,))
+            earlier = by_channel.get(r.channel)
+            by_channel[r.channel] = (
+                piece if earlier is None else dependent_pair(ops, earlier, piece, objective)
+            )
+        return list(by_channel.values())
+
+    def _current_tags(self, support: frozenset[str]) -> frozenset[str]:
+        """The tags of the current instant's readings in a support (no prior, no past)."""
+        return support - self.layout.not_current
+
+    def _combine(
+        self, time: float, name: str, pieces: list[Piece], objective: float
+    ) -> Piece | None:
+        """Correct one quantity from independent pieces; None after a condition.
+
+        A single piece is its own correction (its failure event unchanged).
+        Under a search rule, a piece whose risk bound has reached 1
+        guarantees nothing and is left out (unless it is the only one); the
+        ``"intersection"`` rule intersects every piece, risks and all, its
+        risk the joint risk of the pieces (they all must hold).
+        """
+        layout, ops = self.layout, self.ops
+        rule = layout.rule
+        # As floats: what a CI of each piece holds, and what joint_risk (given
+        # no events) and footprint take of each risk anyway.
+        risks = tuple([float(p.risk) for p in pieces])
+        if rule != "intersection" and max(risks) >= 1.0:
+            pieces = [p for p in pieces if p.risk < 1.0] or pieces[:1]
+            risks = tuple([float(p.risk) for p in pieces])
+        if len(pieces) == 1:
+            return pieces[0]
+        n = len(pieces)
+        if rule == "intersection":
+            bounds = ops.intersection(time, name, pieces)
+            if bounds is None:
+                return None
+            lo, hi = bounds
+            # it fails when one of the pieces does: the union of their events
+            events = merge_events([p.events for p in pieces])
+            risk = union_risk(events)
+            label = ops.compose(_joined("&", n), pieces)
+            kind = "intersection"
+        else:
+            try:
+                plan = _plan(n, "paper", rule, risks, layout.threshold[name])
+            except ConfidenceError:  # more intervals than the search takes
+                raise ConfidenceError(
+                    f"'{name}' at t={time!r}: {n} intervals to combine ("
+                    + ", ".join(str(p.label) for p in pieces)
+                    + f"), but the correction search takes at most {PAPER_MAX_N}; "
+                    "correction='intersection' takes any number"
+                ) from None
+            found = ops.search(plan, pieces, rule) if isinstance(plan, _Plan) else None
+            if found is not None:
+                lo, hi, risk, label = found
+                kind = rule
+            else:
+                lo, hi, risk = ops.union(pieces, risks)
+                label = ops.compose(_joined("|", n), pieces)
+                kind = "union"
+        essential, fresh = _footprint(kind, risks, objective, tuple([p.fresh for p in pieces]))
+        if len(essential) == 2:
+            support = pieces[essential[0]].support | pieces[essential[1]].support
+        else:
+            support = frozenset().union(*[pieces[j].support for j in essential])
+        if kind != "intersection":  # a failure event of its own
+            events = (Event(("correction", name, self.instant), risk, support),)
+        return Piece(lo, hi, risk, fresh, support, label, events)
+
+    def _correct(
+        self, time: float, readings: list[Reading], held: list[HeldInput]
+    ) -> Corrected | None:
+        """Correct the predicted box with one instant's sensor readings.
+
+        Directly measured states first; then each derived quantity (its
+        readings combined, inverted through the model); then the targets of
+        derived quantities, from their prediction, direct readings and
+        derived intervals (see docs/observer.md, rule 4). None after a
+        condition.
+        """
+        layout = self.layout
+        by_state: dict[int, list[Reading]] = {}
+        by_derived: dict[str, list[Reading]] = {}
+        for r in readings:
+            kind, key = layout.channels[r.channel]
+            (by_state if kind == "state" else by_derived).setdefault(key, []).append(r)
+        pieces = list(self.pieces)
+        notes: dict[int, str] = {}
+        targets = {layout.target[d] for d in by_derived}
+        for i, rows in by_state.items():
+            if i in targets:
+                continue
+            objective = layout.objective[layout.states[i]]
+            fresh = self._reading_pieces(rows, i, objective, pieces[i])
+            result = self._combine(time, layout.states[i], [pieces[i], *fresh], objective)
+            if result is None:
+                return None
+            pieces[i] = result
+        derived_pieces: dict[int, list[Piece]] = {}
+        combined: dict[str, Piece] = {}
+        for name, rows in by_derived.items():
+            target = layout.target[name]
+            piece = self._derived_piece(time, name, rows, pieces, held, combined)
+            if self.condition is not None:
+                return None
+            if piece is None:
+                notes[target] = f"{name} not invertible"
+                continue
+            derived_pieces.setdefault(target, []).append(piece)
+        for i in sorted(targets):
+            objective = layout.objective[layout.states[i]]
+            rows = by_state.get(i)
+            placed = (
+                [pieces[i], *self._reading_pieces(rows, i, objective, pieces[i])]
+                if rows
+                else [pieces[i]]
+            )
+            for piece in derived_pieces.get(i, []):
+                if layout.rule == "intersection":
+                    placed.append(piece)
+                else:
+                    placed = self._place(placed, piece, objective)
+            result = self._combine(time, layout.states[i], placed, objective)
+            if result is None:
+                return None
+            pieces[i] = result
+        before = self.pieces
+        self.pieces = [self._clip(i, piece) for i, piece in enumerate(pieces)]
+        reported = {name: piece for name, piece in combined.items() if piece.risk < 1.0}
+        keep = self.ops.settle(time)
+        if keep is not None:  # rows left the batch
+            if not keep.any():
+                return None
+            before = [self.ops.take(p, keep) for p in before]
+            reported = {name: self.ops.take(p, keep) for name, p in reported.items()}
+        choices = None
+        if self.horizon is not None:
+            choices = self.horizon.correct(by_state, by_derived, held, before, self.pieces)
+        return Corrected(self.pieces, notes, reported, choices)
+
+    def _derived_piece(
+        self,
+        time: float,
+        name: str,
+        rows: list[Reading],
+        pieces: list[Piece],
+        held: list[HeldInput],
+        combined: dict[str, Piece],
+    ) -> Piece | None:
+        """The target-state interval implied by this instant's readings of a derived quantity.
+
+        The readings' combination is also stored in ``combined[name]``.
+        """
+        layout = self.layout
+        objective = layout.objective[name]
+        readings = self._reading_pieces(rows, None, objective)
+        measured = self._combine(time, name, readings, objective)
+        if measured is None:
+            return None
+        combined[name] = measured
+        target = layout.target[name]
+        columns = [p.lower for p in pieces] + [p.upper for p in pieces]
+        columns += [h.lower for h in held] + [h.upper for h in held]
+        bounds = self.ops.invert(name, columns, measured.lower, measured.upper, target)
+        if bounds is None:
+            return None
+        lo, hi = bounds
+        used = [pieces[i] for i in layout.read_by[name]]
+        extra = [event for h in held for event in h.events]
+        extra += layout.parameter_events
+        supports = [measured.support] + [p.support for p in used] + [e.support for e in extra]
+        fresh = [measured.fresh] + [p.fresh for p in used] + [LEANS_ON_PAST] * len(extra)
+        support = measured.support if measured.risk > 0 else _NO_TAGS
+        for p in used:
+            if p.risk > 0:
+                support = support | p.support
+        for event in extra:
+            support = support | event.support
+        label = self.ops.relabel(name + "[{}]", measured.label)
+        # it holds when the combined readings, the states read, the inputs and
+        # the parameters hold: it fails inside the union of their events
+        events = merge_events([measured.events, *[p.events for p in used], extra])
+        return Piece(
+            lo, hi, union_risk(events), joint_risk(fresh, supports), support, label, events
+        )
+
+    def _place(self, placed: list[Piece], piece: Piece, objective: float) -> list[Piece]:
+        """Add a derived piece to the inputs of the independent search, keeping them independent.
+
+        ``placed[0]`` is the state's prediction (or what it became); the
+        others are pieces of the current readings whose failures lie in
+        events of disjoint sets of readings. A piece leaning on the past is
+        merged with ``placed[0]`` by the dependent rules. Otherwise it
+        enters with its fresh risk (its failure lies in an event of the
+        current readings it holds, of that probability), unless it shares a
+        current reading with placed items: then it is merged with each of
+        them by the dependent rules (eqs. 11, 12), so the inputs stay
+        pairwise disjoint in the current readings they depend on, hence
+        independent.
+        """
+        ops = self.ops
+        if piece.leans_on_past:
+            return [dependent_pair(ops, placed[0], piece, objective), *placed[1:]]
+        event = Event(("fresh", ops.key(piece.label), self.instant), piece.fresh, piece.support)
+        item = Piece(
+            piece.lower, piece.upper, piece.fresh, piece.fresh, piece.support, piece.label,
+            (event,),
+        )
+        tags = self._current_tags(item.support)
+        kept = []
+        first = None
+        for k, other in enumerate(placed):
+            if tags & self._current_tags(other.support):
+                item = dependent_pair(ops, other, item, objective)
+                tags = self._current_tags(item.support)
+                first = k if first is None else first
+            else:
+                kept.append(other)
+        if first is None:
+            return [*kept, item]
+        kept.insert(first, item)
+        return kept
