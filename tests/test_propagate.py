@@ -363,3 +363,101 @@ def test_true_vessel_trajectories_stay_inside_the_bounds(
         x = truth.sol(t1)
         slack = 1e-9 * (1 + np.abs(x))
         assert np.all(lo - slack <= x) and np.all(x <= hi + slack), (t1, lo, x, hi)
+
+
+# -- point boxes: the default mode's hedge holds the true trajectory itself --------
+# A point box (every interval of zero width) comes back as a thin box around
+# the one true trajectory from it, so nothing but the integration hedge
+# (local tolerances plus rounding, rounded outward: runtime/integrate.py)
+# stands between the result and a miss. The truth is solve_ivp's DOP853 at
+# rtol 1e-13, atol 1e-15 (its own error far below the hedge); 0 slack.
+TRUTH_RTOL, TRUTH_ATOL = 1e-13, 1e-15
+
+
+def _model_rates(name):
+    import sympy as sp
+
+    from cdci_gen.model import load_model_file
+
+    model = load_model_file(ROOT / "models" / f"{name}.py")["model"]
+    return [sp.lambdify(model.symbols, f, "numpy") for f in model.rhs]
+
+
+def _point_vessel(rng):
+    x = [0.0, 0.0, rng.uniform(-np.pi, np.pi), rng.uniform(-1, 2), rng.uniform(-0.5, 0.5),
+         rng.uniform(-0.1, 0.1)]
+    u = [rng.uniform(0.0, 1.0), rng.uniform(-0.3, 0.3)]
+    return x, u, [25.8, 33.8, 2.76, 0.72, 0.86, 1.90]
+
+
+def _point_bicycle(rng):
+    x = [0.0, 0.0, rng.uniform(-np.pi, np.pi), rng.uniform(1.0, 30.0)]
+    return x, [rng.uniform(-0.3, 0.3), rng.uniform(-3.0, 3.0)], [1.156, 1.422]
+
+
+def _point_chain(rng):
+    return list(rng.uniform(-0.6, 0.6, 4)), [rng.uniform(-5, 10), rng.uniform(-0.5, 0.5)], [
+        2.8, 4.0, 4.0, 4.0]
+
+
+def _point_car(rng):
+    x = [0.0, 0.0, rng.uniform(-np.pi, np.pi), rng.uniform(3.0, 30.0), rng.uniform(-1.0, 1.0),
+         rng.uniform(-0.5, 0.5), rng.uniform(-0.1, 0.1)]
+    u = [rng.uniform(-0.2, 0.2), rng.uniform(-2000.0, 3000.0)]
+    return x, u, [1225.9, 1538.9, 0.883, 1.508, 1.0, 10.0, 1.3]
+
+
+#: (model, point sampler, horizon (s), points, compiled path): short horizons and
+#: few points on the numpy path (a single-track evaluation is about 0.2 s there).
+POINT_CASES = [
+    pytest.param("vessel", _point_vessel, 1.0, 12, None, id="vessel"),
+    pytest.param("kinematic_bicycle", _point_bicycle, 0.5, 3, False, id="kinematic_bicycle"),
+    pytest.param("trailer_chain", _point_chain, 0.3, 2, False, id="trailer_chain"),
+    pytest.param("single_track", _point_car, 0.01, 1, False, id="single_track"),
+]
+
+
+@pytest.mark.parametrize(("name", "sample", "horizon", "count", "compile"), POINT_CASES)
+def test_a_point_box_holds_its_true_trajectory(name, sample, horizon, count, compile):
+    pred = load_predictor(ROOT / "generated" / f"{name}.py", compile=compile)
+    rates = _model_rates(name)
+    rng = np.random.default_rng(21)
+    for _ in range(count):
+        x0, u, theta = sample(rng)
+        x = np.array(x0, dtype=float)
+        point = [np.array(v, dtype=float) for v in (x0, x0, u, u, theta, theta)]
+        lo, hi = pred.propagate(0.0, horizon, *point)
+
+        def rhs(_t, s, held=(*u, *theta)):
+            return [rate(*s, *held) for rate in rates]
+
+        truth = solve_ivp(rhs, (0.0, horizon), x, method="DOP853", rtol=TRUTH_RTOL,
+                          atol=TRUTH_ATOL).y[:, -1]
+        assert np.all(lo <= truth) and np.all(truth <= hi), (x0, u, lo - truth, hi - truth)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    x0=st.tuples(st.floats(-50, 50), st.floats(1, 40), st.floats(-0.02, 0.02)),
+    fj=st.floats(100, 400),
+    rel=st.floats(-0.05, 0.05),
+)
+def test_a_railway_point_box_across_breakpoints_holds_its_true_trajectory(
+    railway_c, x0, fj, rel
+):
+    # every 5 m a breakpoint of the track: at 1-40 m/s the point crosses 0-8 kinks
+    theta = THETA * (1 + rel)
+    x = np.array(x0)
+    m, a, b, c, g = theta
+    xs, rs = KINKY["r"]
+
+    def f(_t, s):
+        p, v, alpha = s
+        return [v, (fj - a - b * v - c * v**2) / m - g * np.sin(alpha), np.interp(p, xs, rs) * v]
+
+    truth = solve_ivp(f, (0.0, 1.0), x, method="DOP853", rtol=TRUTH_RTOL, atol=TRUTH_ATOL)
+    assume(truth.y[1].min() >= 0.0)
+    lo, hi = railway_c.propagate(0.0, 1.0, x, x, np.array([fj]), np.array([fj]), theta, theta,
+                                 KINKY)
+    end = truth.y[:, -1]
+    assert np.all(lo <= end) and np.all(end <= hi), (x0, lo - end, hi - end)

@@ -89,6 +89,8 @@ def _driver_source(tableau: rk.Tableau) -> str:
         .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
         .replace("@FAIL_FACTOR@", repr(rk.FAIL_FACTOR))
         .replace("@MIN_STEP_FRACTION@", repr(rk.MIN_STEP_FRACTION))
+        .replace("@ROUNDING@", repr(rk.ROUNDING))
+        .replace("@LANDING@", repr(rk.LANDING))
         .replace("@BLOCK@", str(BLOCK))
         .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
         .replace("@REL_TABLE@", repr(REL_SLACK))
@@ -226,6 +228,7 @@ static const double RK_E3[] = @E3@;
 #define COMBINED_ESTIMATE @COMBINED@
 #define STAGES @STAGES@
 #define EXPONENT @EXPONENT@
+#define LANDING @LANDING@
 
 static cdci_int upper_bound(const double* x, cdci_int n, double v) {
   cdci_int lo = 0, hi = n;
@@ -385,6 +388,36 @@ static int box_ok(const double* in) {
   return 1;
 }
 
+/* as integrate.first_crossing: the fraction of the way from a to a_new of the first
+   breakpoint strictly between them within [LANDING, 1 - LANDING], else 1 */
+static double first_crossing(const double* x, cdci_int n, double a, double a_new) {
+  if (!(a_new != a)) return 1.0;
+  int up = a_new > a;
+  cdci_int k = up ? upper_bound(x, n, a) : lower_bound(x, n, a) - 1;
+  while (up ? (k < n && x[k] < a_new) : (k >= 0 && x[k] > a_new)) {
+    double fraction = (x[k] - a) / (a_new - a);
+    if (fraction > 1.0 - LANDING) return 1.0;
+    if (fraction >= LANDING) return fraction;
+    k += up ? 1 : -1;
+  }
+  return 1.0;
+}
+
+/* as Predictor._crossing: the first breakpoint of a state's table crossed by either
+   end of its argument */
+static double crossing(const ctx_t* c, const double* y, const double* y_new) {
+  double m = 1.0;
+  for (int i = 0; i < N_TAB; ++i) {
+    const cdci_table* t = &c->tabs[i];
+    if (t->kind != 0) continue;
+    double a = first_crossing(t->x, t->n, y[t->index], y_new[t->index]);
+    double b = first_crossing(t->x, t->n, y[N_X + t->index], y_new[N_X + t->index]);
+    if (a < m) m = a;
+    if (b < m) m = b;
+  }
+  return m;
+}
+
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
    out: y (2n; on success the widened, clipped result), margin (2n), info (8),
    fail_box (2n) */
@@ -430,7 +463,8 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     }
   }
   double t = t0, min_step = @MIN_STEP_FRACTION@ * span;
-  int after_reject = 0, stage_code = 0;
+  int after_reject = 0, stage_code = 0, have_free = 0;
+  double h_free = 0.0;
   while (t < t1) {
     if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
     int last = (t + h >= t1) || (t1 - (t + h) < min_step);
@@ -477,9 +511,28 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
+    if (norm <= 1.0 && N_TAB > 0) {
+      double fraction = crossing(&c, y, y_new);
+      if (fraction < 1.0) {
+        /* land just past the kink: a retry, counted as a rejected step */
+        rejected += 1;
+        if (!have_free) { h_free = h; have_free = 1; }
+        h *= fraction * (1.0 + 0.5 * LANDING);
+        continue;
+      }
+    }
     if (norm <= 1.0) {
       t = last ? t1 : t + h;
-      for (i = 0; i < D; ++i) { y[i] = y_new[i]; f[i] = k[STAGES][i]; margin[i] += fabs(err[i]); }
+      /* as integrate.step_margin: the local tolerance plus the update's rounding,
+         summed rounding upward */
+      for (i = 0; i < D; ++i) {
+        double size = 0.0;
+        for (r = 0; r < STAGES; ++r) size += fabs(RK_B[r]) * fabs(k[r][i]);
+        double tol = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
+        double step = tol + @ROUNDING@ * (fabs(y_new[i]) + STAGES * h * size);
+        margin[i] = nextafter(margin[i] + step, INFINITY);
+        y[i] = y_new[i]; f[i] = k[STAGES][i];
+      }
       accepted += 1;
       double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -EXPONENT);
       if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
@@ -488,6 +541,11 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       after_reject = 0;
       if (factor > 1.0) stage_code = 0;
       h *= factor;
+      if (have_free) {
+        /* after a landing, resume the step the controller had reached */
+        if (!(h >= h_free)) h = h_free;
+        have_free = 0;
+      }
     } else {
       rejected += 1;
       double factor = @SAFETY@ * pow(norm, -EXPONENT);
@@ -504,10 +562,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
 done:
   for (i = 0; i < D; ++i) res_y[i] = y[i];
   if (code == 0) {
-    /* the result: widened by the error margin, clipped to the domain */
+    /* the result: widened by the error margin, rounded outward (integrate.outward),
+       clipped to the domain */
     for (i = 0; i < N_X; ++i) {
-      res_y[i] = fmin(fmax(y[i] - margin[i], c.dom_lo[i]), c.dom_hi[i]);
-      res_y[N_X + i] = fmin(fmax(y[N_X + i] + margin[N_X + i], c.dom_lo[i]), c.dom_hi[i]);
+      double lo = margin[i] == 0.0 ? y[i] : nextafter(y[i] - margin[i], -INFINITY);
+      double hi = margin[N_X + i] == 0.0 ? y[N_X + i]
+                                         : nextafter(y[N_X + i] + margin[N_X + i], INFINITY);
+      res_y[i] = fmin(fmax(lo, c.dom_lo[i]), c.dom_hi[i]);
+      res_y[N_X + i] = fmin(fmax(hi, c.dom_lo[i]), c.dom_hi[i]);
     }
   }
   c.info[0] = (double)accepted; c.info[1] = (double)rejected; c.info[2] = (double)evaluations;

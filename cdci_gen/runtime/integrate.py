@@ -37,7 +37,7 @@ takes 3212 evaluations from the box (8180 against 10502 from standstill),
 with a result 2e-8 relative from DOP853's; it is not chosen for that model
 (:func:`tableau_for` decides by tables only).
 
-What is and is not guaranteed
+What is and is not guaranteed (the default mode)
     The local error estimate of every accepted step is below ``atol + rtol *
     max(|y|, |y_new|)`` per component (max norm). The estimate of a
     component is, for the 8th-order method, Hairer's combination of its two
@@ -45,19 +45,42 @@ What is and is not guaranteed
     for the 5(4) pair, the difference of its 5th- and 4th-order solutions.
     That is an estimate, not a proof: the global error is not rigorously
     bounded (this is not a validated integrator). As a hedge the result is
-    reported with a margin, the sum over accepted steps of the absolute
-    local error estimates per component, which callers widen the bounds by.
-    With the default tolerances (rtol 1e-11, atol 1e-13) the result agrees
-    with a tight reference solution (scipy's ``solve_ivp``, DOP853 at rtol
-    1e-12/1e-14) to 1e-8 relative over a second of the railway, including a
-    box crossing a dozen table breakpoints (kinks where a min or max
-    switches branch), and of the vessel (tests/test_propagate.py), with
-    either method. Kinks are the weak spot: the embedded estimate of a step
-    that straddles one can understate its error, which is why the defaults
-    are tight (with Dormand-Prince 5(4) at rtol 1e-10, atol 1e-12 the same
-    railway case was off by 8e-8), and why the margin is a hedge and not an
-    enclosure: on y' = max(1/2, y) across its kink the error of 8(5,3) was
-    1.7e-10 against a margin of 2.9e-11.
+    reported with a margin which callers widen the bounds by, and the
+    widened bounds are rounded outward (:func:`outward`):
+
+    - rounding is covered: each accepted step adds a bound on the rounding
+      of its update (:func:`step_margin`), the margin is summed rounding
+      upward and the final ``y -+ margin`` is one float further out, so a
+      point box never comes back narrower than the computed solution's
+      rounding allows (before issue 21 it came back as a point box, which
+      missed true trajectories by up to 6 ulp);
+    - truncation is hedged, not bounded: each accepted step adds its local
+      *tolerance*, which its estimate is below, not the estimate itself
+      (the estimates of steps across a kink understated the error 200 to
+      30 000 times); the margin is a sum of local errors, not their
+      propagation through the flow;
+    - kinks known in advance are located (below), the kinks a min, max or
+      Piecewise switch makes are not: a step across one may still err by
+      more than its tolerance.
+
+    Measured (tests/test_propagate.py, bench/bench_validated.py): sampled
+    true trajectories from point boxes (solve_ivp DOP853 at rtol 1e-13)
+    stay inside the result, 0 slack, on the railway across breakpoints,
+    the vessel, the kinematic bicycle, the trailer chain and the
+    single-track car. The validated mode (issue 21) adds a proof.
+
+Kinks located
+    A table of a state's value (the railway's track) kinks the bound
+    dynamics wherever either end of that state's interval crosses one of
+    its breakpoints. A step that passes the error control but moves an end
+    across a breakpoint (at a fraction in [LANDING, 1 - LANDING] of the way,
+    :func:`first_crossing`) is retried with its size times that fraction
+    (times 1 + LANDING / 2), until the breakpoint falls in its last
+    LANDING sliver; after the landing the controller resumes the step it
+    had. A point box on the paper's parameters crossing breakpoints of a
+    5-m track (tests/test_propagate.py): alpha was 5.6e-12 (2e-9 relative)
+    inside the true value at 1 s before; with the landing the computed
+    solution is 1.8e-13 from it, inside the 3e-12 margin.
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
@@ -252,6 +275,7 @@ def integrate(
     rtol: float = 1e-11,
     atol: float = 1e-13,
     max_steps: int = 100_000,
+    crossing: Callable[[np.ndarray, np.ndarray], float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, Stats]:
     """Integrate dy/dt = rhs(y) (autonomous) from t0 to t1 > t0.
 
@@ -270,13 +294,21 @@ def integrate(
         Relative and absolute tolerances of the local error (max norm).
     max_steps : int
         Budget of accepted plus rejected steps.
+    crossing : callable, optional
+        ``crossing(y, y_new) -> fraction``: where, as a fraction of the
+        straight line from y to y_new, the first kink of rhs known in
+        advance lies (a table breakpoint crossed: :func:`first_crossing`),
+        1.0 for none inside ``[LANDING, 1 - LANDING]``. A step that passes
+        the error control but crosses one is retried shorter, to end just
+        past the kink (see the module docstring, "Kinks located").
 
     Returns
     -------
     y : ndarray, shape (d,)
         The state at t1.
     margin : ndarray, shape (d,)
-        Sum of the absolute local error estimates of the accepted steps.
+        What the accepted steps add up to (:func:`step_margin`): their local
+        tolerances plus a bound on their rounding, summed rounding upward.
     stats : Stats
         Step counters.
 
@@ -306,6 +338,7 @@ def integrate(
     after_reject = False
     k = np.empty((stages + 1, y.size))
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
+    h_free: float | None = None  # the step before it was cut to land on a kink
     while t < t1:
         if accepted + rejected >= max_steps:
             raise DivergenceError(
@@ -332,10 +365,18 @@ def integrate(
         evaluations += stages
         err = local_error(tableau, h, k)
         norm = error_norm(err, y, y_new, rtol, atol)
+        if norm <= 1.0 and crossing is not None:
+            fraction = crossing(y, y_new)
+            if fraction < 1.0:
+                # land just past the kink: a retry, counted as a rejected step
+                rejected += 1
+                h_free = h if h_free is None else h_free
+                h *= fraction * (1.0 + 0.5 * LANDING)
+                continue
         if norm <= 1.0:
             t = t1 if last else t + h
+            margin = np.nextafter(margin + step_margin(tableau, h, k, y, y_new, rtol, atol), np.inf)
             y, f = y_new, k[stages].copy()
-            margin += np.abs(err)
             accepted += 1
             factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** -exponent
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
@@ -345,6 +386,9 @@ def integrate(
             if factor > 1.0:
                 stage_error = None
             h *= factor
+            if h_free is not None:
+                # after a landing, resume the step the controller had reached
+                h, h_free = max(h, h_free), None
         else:
             rejected += 1
             h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
@@ -356,11 +400,89 @@ def integrate(
     return y, margin, Stats(accepted, rejected, evaluations)
 
 
+#: A kink inside a step's first or last LANDING fraction is left there (its
+#: error, of the order of the square of that sliver, is negligible); one
+#: further inside makes the step retry to end LANDING / 2 past it.
+LANDING = 2.0**-7
+
+
+def first_crossing(
+    breakpoints: np.ndarray, a: float, a_new: float
+) -> float:
+    """The fraction of the way from a to a_new at which the first breakpoint
+    strictly between them lies, among those in ``[LANDING, 1 - LANDING]``
+    (1.0 if none): ``(x - a) / (a_new - a)``, the C driver's formula.
+    """
+    if not a_new != a:  # equal, or a NaN (the step fails elsewhere)
+        return 1.0
+    x = breakpoints
+    if a_new > a:
+        k, step = int(np.searchsorted(x, a, side="right")), 1
+        inside = k < x.size and x[k] < a_new
+    else:
+        k, step = int(np.searchsorted(x, a, side="left")) - 1, -1
+        inside = k >= 0 and x[k] > a_new
+    while inside:
+        fraction = (float(x[k]) - a) / (a_new - a)
+        if fraction > 1.0 - LANDING:
+            return 1.0
+        if fraction >= LANDING:
+            return fraction
+        k += step
+        inside = 0 <= k < x.size and (x[k] < a_new if step > 0 else x[k] > a_new)
+    return 1.0
+
+
 def _underflow(min_step: float, t: float) -> DivergenceError:
     return DivergenceError(
         f"the step size fell below {min_step!r} s at t = {t!r} (the bounds blow up, "
         "or the bound dynamics are too stiff or discontinuous)"
     )
+
+
+def step_margin(
+    tableau: Tableau,
+    h: float,
+    k: np.ndarray,
+    y: np.ndarray,
+    y_new: np.ndarray,
+    rtol: float,
+    atol: float,
+) -> np.ndarray:
+    """What an accepted step adds to the margin, per component (>= 0).
+
+    The step's local tolerance ``atol + rtol * max(|y|, |y_new|)`` (which its
+    local error estimate is below; the estimate itself can understate the
+    error by orders of magnitude at a kink) plus a bound on the rounding of
+    the update ``y + h * sum(B[r] k[r])``: ``2**-50 (|y_new| + stages * h *
+    sum(|B[r]| |k[r]|))`` (the weighted sum of ``stages`` terms, the product
+    and the addition, each correctly rounded: Higham's gamma_n bound with
+    room to spare). NaN where a value is NaN (never a finite margin then).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        tol = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
+        size = np.zeros(k.shape[1])
+        for r, w in enumerate(tableau.B):
+            size += abs(w) * np.abs(k[r])
+        return tol + ROUNDING * (np.abs(y_new) + tableau.stages * h * size)
+
+
+#: The relative rounding allowance of a step's update (:func:`step_margin`).
+ROUNDING = 2.0**-50
+
+
+def outward(y: np.ndarray, margin: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds ``y[:n] - margin[:n]``, ``y[n:] + margin[n:]``, each rounded outward.
+
+    One float step further out than the rounded difference (sum), so the
+    result is never narrower than the exact ``y -+ margin`` (a zero margin,
+    exact, leaves ``y`` as it is); a NaN stays NaN (callers treat it as a
+    divergence), an infinite margin gives -inf / +inf.
+    """
+    with np.errstate(invalid="ignore"):
+        lo = np.where(margin[:n] == 0.0, y[:n], np.nextafter(y[:n] - margin[:n], -np.inf))
+        hi = np.where(margin[n:] == 0.0, y[n:], np.nextafter(y[n:] + margin[n:], np.inf))
+    return lo, hi
 
 
 def local_error(tableau: Tableau, h: float, k: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ import ctypes
 import hashlib
 import importlib.util
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -28,7 +29,7 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.runtime import compiled as cpath
-from cdci_gen.runtime.integrate import integrate, tableau_for
+from cdci_gen.runtime.integrate import first_crossing, integrate, outward, tableau_for
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
 
@@ -477,11 +478,14 @@ class Predictor:
 
         Integration error: each accepted step's local error estimate is
         below ``atol + rtol * |y|`` per component; the global error is not
-        rigorously bounded. The result is widened outward by the sum of the
-        accepted steps' local error estimates, a hedge, not a proof. With the
-        defaults the result agrees with scipy's ``solve_ivp`` (rtol 1e-12) on
-        the same system to about 1e-9 relative over 1 s, across kinks where
-        a min or max switches branch (see :mod:`cdci_gen.runtime.integrate`).
+        rigorously bounded. The result is widened by the sum of the accepted
+        steps' local tolerances and rounding bounds and rounded outward, a
+        hedge, not a proof (a point box never comes back narrower than
+        rounding allows); steps land on the breakpoints of state tables.
+        With the defaults the result agrees with scipy's ``solve_ivp`` (rtol
+        1e-12) on the same system to about 1e-9 relative over 1 s, across
+        kinks where a min or max switches branch (see "What is and is not
+        guaranteed" in :mod:`cdci_gen.runtime.integrate`).
 
         Parameters
         ----------
@@ -584,11 +588,35 @@ class Predictor:
 
         y0 = np.concatenate([arrays[0], arrays[1]])
         y, margin, _ = integrate(
-            rhs, t0, t1, y0, tableau=self.tableau, rtol=rtol, atol=atol, max_steps=max_steps
+            rhs, t0, t1, y0, tableau=self.tableau, rtol=rtol, atol=atol, max_steps=max_steps,
+            crossing=self._crossing(tables),
         )
-        lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
-        hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
-        return lo, hi
+        lo, hi = outward(y, margin, n)
+        return (
+            np.minimum(np.maximum(lo, dom_lo), dom_hi),
+            np.minimum(np.maximum(hi, dom_lo), dom_hi),
+        )
+
+    def _crossing(self, tables: list[Table]) -> Callable[[np.ndarray, np.ndarray], float] | None:
+        """``integrate``'s ``crossing``: the first breakpoint of a state's table
+        crossed by either end of its argument (None without state tables)."""
+        n = len(self.states)
+        watched = [
+            (table.x, index, n + index)
+            for table, (kind, index) in zip(tables, self._table_args, strict=True)
+            if kind == "state"
+        ]
+        if not watched:
+            return None
+
+        def crossing(y: np.ndarray, y_new: np.ndarray) -> float:
+            return min(
+                first_crossing(x, float(y[j]), float(y_new[j]))
+                for x, lo, hi in watched
+                for j in (lo, hi)
+            )
+
+        return crossing
 
     def _propagate_batch(
         self,
