@@ -182,12 +182,19 @@ def test_the_command_line_reports_writes_and_exits_by_verdict(tmp_path, capsys):
     assert not math.isnan(data["quantities"]["p"]["p_value"])
 
 
-def test_the_command_line_offers_the_librarys_laws_executors_and_significance():
+def test_the_command_line_offers_the_librarys_laws_executors_significance_and_chunks():
     from cdci_gen.cli import coverage as cli
-    from cdci_gen.coverage.campaign import EXECUTORS
+    from cdci_gen.coverage.campaign import EXECUTORS, LOCKSTEP_CHUNK, LOOP_CHUNK
     from cdci_gen.coverage.statistics import SIGNIFICANCE
 
     assert (cli.LAWS, cli.EXECUTORS, cli.SIGNIFICANCE) == (LAWS, EXECUTORS, SIGNIFICANCE)
+    assert (cli.LOCKSTEP_CHUNK, cli.LOOP_CHUNK) == (LOCKSTEP_CHUNK, LOOP_CHUNK)
+
+
+def test_the_default_runs_catch_an_overclaim_by_two_at_the_default_risk():
+    from cdci_gen.cli import coverage as cli
+
+    assert runs_needed(1e-2, 2.0) <= runs_needed(1e-2, 1.5) <= cli.DEFAULT_RUNS
 
 
 def test_building_the_command_line_imports_no_scipy():
@@ -200,3 +207,28 @@ def test_building_the_command_line_imports_no_scipy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize(
+    ("count", "text"),
+    [
+        pytest.param(Count(61_600, 2, 616.0), "met, conservative: at most 0.02x the claimed rate",
+                     id="far-below-the-claim"),
+        pytest.param(Count(6020, 60, 59.59), "met (consistent with the claim)", id="at-the-claim"),
+        pytest.param(Count(10_000, 150, 100.0), "overclaimed: 1.5x the expected misses",
+                     id="overclaimed"),
+    ],
+)
+def test_a_verdict_says_how_conservative_it_is(count, text):
+    from cdci_gen.coverage.campaign import verdict_text
+
+    assert verdict_text(test_claims("q", count)) == text
+
+
+def test_progress_goes_to_a_log_in_lines_when_stderr_is_no_terminal(capsys):
+    assert main(["coverage", "railway", "--runs", "2", "--duration", "20"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "cdci-gen coverage: railway, 2 runs of 20 s in 1 chunk(s) on 1 process(es)"
+    assert [line.split(" (")[0] for line in err[1:]] == [
+        f"cdci-gen coverage: {10 * k}% of the runs done" for k in range(1, 11)
+    ]

@@ -4,6 +4,7 @@ import contextlib
 import csv
 import io
 import json
+import shlex
 from pathlib import Path
 
 import pytest
@@ -134,22 +135,17 @@ def test_bad_seed_count_is_a_usage_error(value):
     assert exit_info.value.code == 2
 
 
-def test_demo_log_runs_through_cdci_gen_observe_and_the_truth_stays_inside(demo, tmp_path):
-    out = demo[1]
+def test_the_closing_hint_runs_the_demo_log_through_observe_and_the_truth_stays_inside(
+    demo, tmp_path, monkeypatch
+):
+    _, out, _, stderr, _ = demo
+    hint = stderr.splitlines()[-1].split("the observer on this log: ", 1)[1]
+    words = shlex.split(hint)
+    assert words[:3] == ["cdci-gen", "observe", "railway"]  # a name, as from a wheel
+    monkeypatch.chdir(tmp_path)
     estimates = tmp_path / "estimates.csv"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        status = main(
-            [
-                "observe",
-                str(ROOT / "models" / "railway.py"),
-                "--measurements",
-                str(out / "railway_log.csv"),
-                "--table",
-                f"r={out / 'railway_track.csv'}",
-                "--out",
-                str(estimates),
-            ]
-        )
+        status = main([*words[1:], "--out", str(estimates), "--strict"])
     assert status == 0
     with (out / "railway_truth.csv").open() as handle:
         truth = {float(row["time"]): row for row in csv.DictReader(handle)}

@@ -8,6 +8,7 @@ import csv
 import io
 import json
 import math
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -152,14 +153,16 @@ def test_the_demo_writes_its_files_and_tables(demo):
     assert summary["monte_carlo"]["runs_with_a_miss"]["cio-aware"] == 0
 
 
-def test_cdci_gen_observe_on_the_demo_log_reproduces_the_demo_estimates(demo, tmp_path):
-    out, summary = demo[1], demo[4]
+def test_the_closing_hint_on_the_demo_log_reproduces_the_demo_estimates(
+    demo, tmp_path, monkeypatch
+):
+    out, stderr, summary = demo[1], demo[3], demo[4]
+    words = shlex.split(stderr.splitlines()[-1].split("the observer on this log: ", 1)[1])
+    assert words[:3] == ["cdci-gen", "observe", "vessel"]  # a name, as from a wheel
+    monkeypatch.chdir(tmp_path)
     estimates = tmp_path / "estimates.csv"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        status = main(
-            ["observe", str(MODEL), "--measurements", str(out / "vessel_log.csv"),
-             "--out", str(estimates)]
-        )
+        status = main([*words[1:], "--out", str(estimates), "--strict"])
     assert status == 0
     with (out / "vessel_truth.csv").open() as handle:
         truth = {round(float(row["time"]), 10): row for row in csv.DictReader(handle)}

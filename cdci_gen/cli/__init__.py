@@ -1,7 +1,9 @@
 """The ``cdci-gen`` command line: one module per subcommand.
 
-Each subcommand module defines ``HELP`` (one line), ``configure(parser)`` to
-add its arguments and ``run(args) -> int``; it imports its heavy machinery
+Each subcommand module defines ``HELP`` (one line), ``EXAMPLES`` (command
+lines, each with what it does, shown at the end of its ``--help``),
+``configure(parser)`` to add its arguments (every help text states the
+default) and ``run(args) -> int``; it imports its heavy machinery
 inside ``run`` so that ``cdci-gen --help`` stays fast. A :class:`CdciError`
 escaping a subcommand becomes exit status 2 and exactly one line on stderr
 (line breaks in it escaped), with no traceback: those are the user's
@@ -74,17 +76,36 @@ def release_warnings() -> None:
         _held.print_held()
 
 
+def _examples(*examples: tuple[str, str]) -> str:
+    """The ``examples:`` block closing a help screen: what each does as a comment, then it."""
+    lines = ["examples:"]
+    for command, what in examples:
+        lines += [f"  # {what}", "  " + command.replace("\n", "\n  ")]
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, every subcommand configured."""
     parser = argparse.ArgumentParser(
         prog="cdci-gen",
-        description="Continuous-discrete confidence interval observers.",
+        description="Continuous-discrete confidence interval observers: intervals that hold\n"
+        "each state of a vehicle with a stated confidence, from its model and its sensors' log.",
+        epilog=_examples(
+            ("cdci-gen demo railway", "the paper's railway study: tables, figures in out/"),
+            ("cdci-gen models", "the built-in models and the names a log for each uses"),
+            ("cdci-gen COMMAND --help", "a command's options, defaults and examples"),
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"cdci-gen {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(module_name)
-        command_parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        command_parser = sub.add_parser(
+            name, help=module.HELP, description=module.HELP,
+            epilog=_examples(*module.EXAMPLES),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         module.configure(command_parser)
         command_parser.set_defaults(_run=module.run)
     return parser

@@ -19,6 +19,25 @@ import sys
 
 HELP = "measure by Monte Carlo whether the observer delivers the confidence it claims"
 
+EXAMPLES = (
+    ("cdci-gen coverage railway",
+     "100 runs of 600 s, uniform errors at risk 1e-2: is every claimed risk delivered?"),
+    ("cdci-gen coverage railway --runs 400 --law gaussian --jobs 2 --plot reliability.png",
+     "Gaussian errors on 2 processes, and the reliability plot"),
+)
+
+DEFAULT_RUNS = 100
+"""Runs by default: 11.6 s wall for the railway's 600 s (lockstep, one process;
+``time cdci-gen coverage railway`` on 2 cores shared with other jobs, load 4.3),
+enough to catch an overclaim by a factor 2 at the default risk 1e-2 with
+power 0.9 (5 runs needed, docs/coverage.md "How many runs a rare risk needs")
+and by 1.5 (16)."""
+
+# The campaign's chunk sizes (coverage.campaign.LOCKSTEP_CHUNK, LOOP_CHUNK),
+# spelled out for the same reason (tests/test_coverage.py checks them).
+LOCKSTEP_CHUNK = 1000
+LOOP_CHUNK = 50
+
 # The library's LAWS, EXECUTORS and SIGNIFICANCE, spelled out here so that
 # building the parser of every cdci-gen command does not import scipy.stats
 # (tests/test_coverage.py checks that they agree).
@@ -29,8 +48,10 @@ SIGNIFICANCE = 1e-3
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen coverage``."""
-    parser.add_argument("model", help="model file, or a built-in model's name (railway)")
-    parser.add_argument("--runs", type=int, required=True, metavar="N", help="number of runs")
+    parser.add_argument("model", help="model file, or a built-in model's name (cdci-gen models "
+                        "lists them)")
+    parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
+                        help=f"number of runs (default: {DEFAULT_RUNS})")
     parser.add_argument("--law", choices=LAWS, default="uniform",
                         help="sensor error law (default: uniform)")
     parser.add_argument("--risk", type=float, default=1e-2, metavar="R",
@@ -43,21 +64,79 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="report windows F times the calibrated width: F < 1 is "
                         "overconfident on purpose (default: 1)")
     parser.add_argument("--objective", action="append", default=[], metavar="NAME=CONF",
-                        help="replace the scaled objective of a quantity (repeat)")
+                        help="replace the scaled objective of a quantity, repeatable "
+                        "(default: the scenario's objectives scaled to --risk)")
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: 0)")
     parser.add_argument("--significance", type=float, default=SIGNIFICANCE, metavar="A",
                         help=f"of the overclaim test (default: {SIGNIFICANCE:g})")
-    parser.add_argument("--json", metavar="FILE", help="write the report as JSON")
-    parser.add_argument("--plot", metavar="PNG", help="write the reliability plot")
+    parser.add_argument("--json", metavar="FILE",
+                        help="write the report as JSON (default: none)")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="write the reliability plot (default: none)")
     parser.add_argument("--executor", choices=EXECUTORS, default="local",
                         help="where the chunks run (default: local)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a running Dask scheduler (with --executor dask)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="worker processes (local) or LocalCluster workers (dask)")
-    parser.add_argument("--chunk", type=int, metavar="RUNS", help="runs per chunk")
+                        help="a running Dask scheduler, with --executor dask (default: a "
+                        "LocalCluster of --jobs workers)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="J",
+                        help="worker processes (local) or LocalCluster workers (dask) "
+                        "(default: 1)")
+    parser.add_argument("--chunk", type=int, metavar="RUNS",
+                        help=f"runs per chunk (default: up to {LOCKSTEP_CHUNK} in lockstep, "
+                        f"{LOOP_CHUNK} one at a time, and at most runs / jobs)")
     parser.add_argument("--no-lockstep", action="store_true",
-                        help="run one at a time even where lockstep is possible")
+                        help="run one at a time even where lockstep is possible "
+                        "(default: lockstep where the scenario allows it)")
+
+
+class _Progress:
+    """Progress on stderr: a bar on a terminal, else a line at every tenth of the runs.
+
+    Updated with runs done (fractions of a chunk too: see
+    :func:`~cdci_gen.coverage.campaign.run_campaign`); a log (stderr not a
+    terminal) gets a first line saying what runs, then one per tenth with
+    the time elapsed.
+    """
+
+    def __init__(self, campaign, jobs: int, stream=None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.total = campaign.runs
+        self.done = 0.0
+        self.tenths = 0
+        self.bar = None
+        if self.stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="run", file=self.stream,
+                            bar_format="{l_bar}{bar}| {n:.0f}/{total} runs [{elapsed}<{remaining}]")
+        else:
+            import time
+
+            self.start = time.perf_counter()
+            chunks = len(campaign.chunks(jobs))
+            print(f"cdci-gen coverage: {campaign.model}, {self.total} runs of "
+                  f"{campaign.duration:g} s in {chunks} chunk(s) on {jobs} process(es)",
+                  file=self.stream, flush=True)
+
+    def update(self, runs: float) -> None:
+        self.done += runs
+        if self.bar is not None:
+            self.bar.update(runs)
+            return
+        tenths = int(10 * self.done / self.total + 1e-9)
+        if tenths > self.tenths:
+            import time
+
+            self.tenths = tenths
+            print(f"cdci-gen coverage: {10 * tenths}% of the runs done "
+                  f"({time.perf_counter() - self.start:.1f} s)", file=self.stream, flush=True)
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _objectives(specs: list[str]) -> tuple[tuple[str, float], ...]:
@@ -90,13 +169,10 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, lockstep=not args.no_lockstep, chunk=args.chunk,
         objectives=_objectives(args.objective),
     )
-    from tqdm import tqdm
-
-    # on stderr, and only on a terminal (disable=None)
-    with tqdm(total=args.runs, unit="run", file=sys.stderr, disable=None) as bar:
+    with _Progress(campaign, args.jobs) as progress:
         report = run_campaign(
             campaign, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler,
-            significance=args.significance, progress=bar.update,
+            significance=args.significance, progress=progress.update,
         )
     mode = "lockstep" if campaign.in_lockstep else "one run at a time"
     print(

@@ -18,6 +18,13 @@ from pathlib import Path
 
 HELP = "run a study end to end (railway, vessel): summary table, JSON, figures"
 
+EXAMPLES = (
+    ("cdci-gen demo railway",
+     "the paper's railway study: tables on stdout; figures, JSON, log and track in out/"),
+    ("cdci-gen demo vessel --seeds 10 --out vessel",
+     "the vessel study with a 10-seed Monte Carlo, into vessel/"),
+)
+
 STUDIES = ("railway", "vessel")
 
 HORIZON_SEEDS = 20
@@ -46,13 +53,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=Path("out"),
         metavar="DIR",
-        help="folder for figures, JSON and logs (out/)",
+        help="folder for figures, JSON and logs (default: out)",
     )
     parser.add_argument(
         "--seeds",
         type=_positive,
         metavar="N",
-        help=f"Monte Carlo seeds (railway: {DEFAULT_SEEDS}; vessel: 100)",
+        help=f"Monte Carlo seeds (default: railway {DEFAULT_SEEDS}, vessel 100)",
     )
     parser.add_argument(
         "--cio-seeds",
@@ -65,7 +72,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=_positive,
         metavar="J",
         default=os.cpu_count() or 1,
-        help="worker processes for the runs and figures (all cores)",
+        help=f"worker processes for the runs and figures (default: the cores, "
+        f"{os.cpu_count() or 1} here)",
     )
 
 
@@ -169,8 +177,21 @@ def run(args: argparse.Namespace) -> int:
     data = summary(first, second, monte, truth, wall_time=wall)
     write_summary(out / "railway_summary.json", data)
     print(format_tables(data))
-    progress.say(
-        f"done in {wall:.1f} s: {out / 'railway_summary.json'}, {len(written)} figures, "
-        f"log {out / 'railway_log.csv'} (run it through cdci-gen observe)"
-    )
+    progress.say(f"done in {wall:.1f} s: {out / 'railway_summary.json'}, {len(written)} figures")
+    progress.say(observe_hint("railway", out / "railway_log.csv",
+                              {"r": out / "railway_track.csv"}))
     return 0
+
+
+def observe_hint(model: str, log: Path, tables: dict[str, Path] | None = None) -> str:
+    """The closing hint: the command running the observer on a demo's log, as it runs anywhere.
+
+    The model by its built-in name (an installed wheel has no ``models/``
+    folder to point at), every table it needs, paths quoted for a shell.
+    """
+    import shlex
+
+    words = ["cdci-gen", "observe", model, "--measurements", str(log)]
+    for name, path in (tables or {}).items():
+        words += ["--table", f"{name}={path}"]
+    return "the observer on this log: " + shlex.join(words)

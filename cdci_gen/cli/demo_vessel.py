@@ -26,6 +26,7 @@ demo measured 56 s wall on 2 idle cores, docs/vessel-study.md)."""
 
 def run_vessel(args: argparse.Namespace, progress) -> int:
     """Run the vessel study; returns the exit status."""
+    from cdci_gen.cli.demo import observe_hint
     from cdci_gen.errors import InputFileError
     from cdci_gen.studies.common import METHOD_LABELS, write_summary
     from cdci_gen.studies.vessel import figures
@@ -78,8 +79,6 @@ def run_vessel(args: argparse.Namespace, progress) -> int:
     data = summary(run, monte, truth, growth, wall_time=wall)
     write_summary(out / "vessel_summary.json", data)
     print(format_tables(data))
-    progress.say(
-        f"done in {wall:.1f} s: {out / 'vessel_summary.json'}, {len(written)} figures, "
-        f"log {out / 'vessel_log.csv'} (run it through cdci-gen observe models/vessel.py)"
-    )
+    progress.say(f"done in {wall:.1f} s: {out / 'vessel_summary.json'}, {len(written)} figures")
+    progress.say(observe_hint("vessel", out / "vessel_log.csv"))
     return 0

@@ -13,19 +13,35 @@ import argparse
 
 HELP = "generate the Müller predictor of a model file"
 
+EXAMPLES = (
+    ("cdci-gen generate railway --out gen",
+     "write gen/railway.py and print how each bound was derived"),
+    ("cdci-gen generate my_vehicle.py --methods monotone,extension,enclosure",
+     "generated/<name>.py from your model file, with these strategies only, in this order"),
+)
+
+METHODS = ("monotone", "extension", "piecewise", "analytic", "centered", "abs", "enclosure",
+           "optimize")
+"""The registry's strategy names, its default order first, then ``optimize``
+(left out of the default), spelled out so that ``cdci-gen --help`` does not
+import the analysis (tests/test_emit.py checks them against the registry)."""
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen generate``."""
     parser.add_argument(
         "model", help="model file (Python, defines `model`), or a built-in model's name"
     )
-    parser.add_argument("--out", default="generated", help="output folder (default: generated)")
+    parser.add_argument("--out", default="generated", metavar="DIR",
+                        help="output folder (default: generated)")
     parser.add_argument(
         "--methods",
         type=_names,
         default=None,
-        help="bound-derivation strategies, comma-separated, in order of preference "
-        "(default: all of them in the registry's order; an unknown name lists the valid ones)",
+        metavar="A,B,...",
+        help=f"bound-derivation strategies, comma-separated, in order of preference, from: "
+        f"{', '.join(METHODS)} (default: all but {METHODS[-1]}, in this order; "
+        "docs/architecture.md, \"Choosing the derivation strategies\")",
     )
 
 

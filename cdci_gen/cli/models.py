@@ -14,6 +14,13 @@ from typing import Any
 
 HELP = "list the built-in models: states, inputs, sensors, tables"
 
+EXAMPLES = (
+    ("cdci-gen models", "each built-in model with the names its log, tables and scenario use"),
+)
+
+NO_SCENARIO = "(no scenario: generate only; observe and coverage need one)"
+"""Shown for a model whose file defines no ``scenario`` (no sensors to read)."""
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """``cdci-gen models`` takes no arguments."""
@@ -47,7 +54,7 @@ def describe(name: str) -> list[str]:
         ("states", [str(s) for s in model.states]),
         ("inputs", [str(u) for u in model.inputs]),
         ("parameters", [str(q) for q in model.parameters]),
-        ("sensors", _sensors(scenario) if scenario is not None else ["(no scenario)"]),
+        ("sensors", _sensors(scenario) if scenario is not None else [NO_SCENARIO]),
         ("tables", _tables(model)),
     ]
     return [name] + [f"  {label + ':':<12}{', '.join(items) or '-'}" for label, items in rows]

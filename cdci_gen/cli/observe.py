@@ -36,6 +36,14 @@ if TYPE_CHECKING:
 
 HELP = "run the confidence interval observer of a model file on a measurement log"
 
+EXAMPLES = (
+    ("cdci-gen observe railway --measurements out/railway_log.csv \\\n"
+     "    --table r=out/railway_track.csv --plot estimates.png",
+     "the log that cdci-gen demo railway wrote: estimates.csv and a figure of them"),
+    ("cdci-gen observe vessel --measurements out/vessel_log.csv --strict",
+     "exit 1 when a sensor never reads or a state misses its objective where measured"),
+)
+
 MISS_SHARE = 0.1
 """A state missing its objective at more than this share of the instants
 where a sensor reads it is warned about. Between readings a prediction's
@@ -58,31 +66,35 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--table", action="append", default=[], metavar="NAME=CSV",
-        help="data of a model table, header x,y (repeat per table)",
+        help="data of a model table, header x,y, repeated per table (default: none; a "
+        "model with tables needs each: cdci-gen models lists them)",
     )
     parser.add_argument(
         "--out", default="estimates.csv", metavar="CSV",
         help="estimates file (default: estimates.csv)",
     )
-    parser.add_argument("--plot", metavar="PNG", help="also draw each state's interval over time")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="also draw each state's interval over time (default: none)")
     parser.add_argument(
         "--correction", choices=("aware", "paper", "intersection"),
-        help="override the scenario's correction rule",
+        help="override the scenario's correction rule (default: the scenario's, aware for "
+        "the built-in models)",
     )
     parser.add_argument(
         "--horizon", metavar="N[,N...]",
         help="horizon fusion over the last N instants (docs/correction.md): each state the "
-        "narrowest of the rule's result and the horizon estimates meeting its objective",
+        "narrowest of the rule's result and the horizon estimates meeting its objective "
+        "(default: off)",
     )
     parser.add_argument(
         "--faults", default="1", metavar="Q[,Q...]",
-        help="with --horizon: readings allowed to fail in a horizon (default 1)",
+        help="with --horizon: readings allowed to fail in a horizon (default: 1)",
     )
     parser.add_argument(
         "--strict", action="store_true",
         help="exit 1 after a warning: a declared sensor without readings, or a state "
         f"missing its objective at more than {MISS_SHARE:.0%}% of the instants it is "
-        "measured (the estimates are still written)",
+        "measured (the estimates are still written; default: warn, exit 0)",
     )
 
 

@@ -129,20 +129,36 @@ def _setup(model, risk, law, duration, correction, narrow, objectives, thread) -
     )
 
 
-def run_chunk(campaign: Campaign, runs: range) -> Tally:
-    """Run and tally the runs of one chunk."""
+PROGRESS_STEPS = 20
+"""Within a chunk run in the calling process, progress is reported this many times."""
+
+
+def run_chunk(
+    campaign: Campaign, runs: range, advance: Callable[[float], None] | None = None
+) -> Tally:
+    """Run and tally the runs of one chunk.
+
+    ``advance``, if given, is called with the runs done so far in the chunk,
+    fractional in lockstep (the runs times the share of their instants
+    done), about :data:`PROGRESS_STEPS` times.
+    """
     setup = campaign.setup()
     lower, upper = setup.draw(campaign.seed, runs)
     tally = Tally(runs=len(runs))
     if not campaign.in_lockstep:
         for column, run in enumerate(runs):
             _tally_result(tally, setup, run, _run_alone(setup, lower, upper, column), -math.inf)
+            if advance is not None:
+                advance(column + 1.0)
         return tally
     index = {t: k for k, t in enumerate(setup.times.tolist())}
     states = setup.predictor.states
+    every = max(1, len(index) // PROGRESS_STEPS)
 
     def on_instant(instant) -> None:
         k = index[instant.time]
+        if advance is not None and (k + 1) % every == 0:
+            advance(len(runs) * (k + 1) / len(index))
         for i, state in enumerate(states):
             x = setup.truth[state][k]
             miss = ~((instant.lower[:, i] <= x) & (x <= instant.upper[:, i]))
@@ -259,16 +275,37 @@ class CoverageReport:
         }
 
     def table(self) -> str:
-        """The per-quantity verdicts as a text table."""
+        """The per-quantity verdicts as a text table, each saying how conservative it is.
+
+        A met claim is *conservative* when even the upper end of the miss
+        rate's Clopper-Pearson interval lies below the claimed rate; the
+        verdict then gives that end as a multiple of the claim (2 misses
+        against 616 expected: "at most 0.02x the claimed rate").
+        """
         head = f"{'quantity':<14}{'instants':>10}{'misses':>8}{'expected':>11}{'ratio':>8}"
         head += f"{'p-value':>10}  verdict"
         lines = [head]
         for v in self.quantities:
             lines.append(
                 f"{v.name:<14}{v.instants:>10}{v.misses:>8}{v.expected:>11.2f}{v.ratio:>8.2f}"
-                f"{v.p_value:>10.2g}  {'overclaimed' if v.overclaimed else 'met'}"
+                f"{v.p_value:>10.2g}  {verdict_text(v)}"
             )
+        lines.append(
+            f"(ratio: misses over expected misses; a rate 'at most' is the upper end of its "
+            f"Clopper-Pearson interval at {1 - self.significance:g})"
+        )
         return "\n".join(lines)
+
+
+def verdict_text(verdict: Verdict) -> str:
+    """``overclaimed: 3.1x the expected misses``, ``met, conservative: at most 0.02x the
+    claimed rate`` or ``met (consistent with the claim)``."""
+    if verdict.overclaimed:
+        return f"overclaimed: {verdict.ratio:.2g}x the expected misses"
+    claimed = verdict.claimed_rate
+    if claimed > 0 and verdict.rate_high < claimed:
+        return f"met, conservative: at most {verdict.rate_high / claimed:.2g}x the claimed rate"
+    return "met (consistent with the claim)"
 
 
 def run_campaign(
@@ -293,7 +330,10 @@ def run_campaign(
     significance : float
         Of the overclaim test.
     progress : callable, optional
-        Called with the number of runs of each chunk as it completes.
+        Called with the number of runs completed since its last call: each
+        chunk's as it completes, and where the chunks run in this process
+        also fractions of a chunk as its instants go by (their sum is
+        ``campaign.runs`` at the end).
 
     Returns
     -------
@@ -346,9 +386,16 @@ def _map_local(
     if jobs == 1 or len(chunks) == 1:
         parts = []
         for chunk in chunks:
-            parts.append(run_chunk(campaign, chunk))
-            if progress is not None:
-                progress(len(chunk))
+            reported = 0.0
+
+            def advance(done: float) -> None:
+                nonlocal reported
+                if progress is not None and done > reported:
+                    progress(done - reported)
+                    reported = done
+
+            parts.append(run_chunk(campaign, chunk, advance))
+            advance(float(len(chunk)))
         return parts
     import multiprocessing
 
