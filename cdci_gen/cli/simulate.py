@@ -19,12 +19,19 @@ HELP = "simulate a log and its truth for a model with a scenario (rates and wind
 
 LAWS = ("uniform", "gaussian", "student", "skew")  # cdci_gen.coverage.laws.LAWS, without scipy
 
+EXAMPLES = (
+    ("cdci-gen simulate vessel --duration 60 --out log.csv --truth truth.csv",
+     "60 s of the vessel: log.csv for cdci-gen observe vessel, and the true states"),
+    ("cdci-gen simulate railway --duration 120 --table r=out/railway_track.csv --law gaussian",
+     "the railway on the track cdci-gen demo railway wrote, Gaussian errors"),
+)
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen simulate``."""
     parser.add_argument("model", help="model file, or a built-in model's name (cdci-gen models)")
     parser.add_argument("--duration", type=float, required=True, metavar="S",
-                        help="seconds to simulate")
+                        help="seconds to simulate (required)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help="random seed: parameters, initial state, errors (default: 0)")
     parser.add_argument("--law", choices=LAWS, default="uniform",
@@ -32,7 +39,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--risk", type=float, default=1e-4, metavar="R",
                         help="stated risk of every reading: P(window misses) = R (default: 1e-4)")
     parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
-                        help="data of a model table, header x,y (repeat per table)")
+                        help="data of a model table, header x,y, repeated per table "
+                        "(default: none; a model with tables needs each)")
     parser.add_argument("--input-rate", type=float, metavar="HZ",
                         help="truth_inputs calls per second (default: 10, or the fastest "
                         "sensor's rate if slower)")
