@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +24,8 @@ from cdci_gen.coverage.laws import draw_errors, miss_probability
 from cdci_gen.coverage.setup import scaled_objectives
 from cdci_gen.coverage.statistics import test_claims
 from cdci_gen.errors import InputFileError, ScenarioError
+
+UNICYCLE = str(Path(__file__).parent / "fixtures" / "unicycle_rates.py")
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -149,7 +152,7 @@ def test_the_dask_executor_gives_the_local_result():
     ("kwargs", "error", "match"),
     [
         pytest.param({"model": "nosuch"}, InputFileError, "built-in", id="unknown-model"),
-        pytest.param({"model": "vessel"}, ScenarioError, "truth simulator", id="no-simulator"),
+        pytest.param({"model": "single_track"}, ScenarioError, "no scenario", id="no-scenario"),
         pytest.param({"law": "cauchy"}, ScenarioError, "law", id="bad-law"),
         pytest.param({"risk": 1.5}, ScenarioError, "risk", id="bad-risk"),
         pytest.param({"narrow": 0.0}, ScenarioError, "narrowing", id="bad-narrow"),
@@ -232,3 +235,49 @@ def test_progress_goes_to_a_log_in_lines_when_stderr_is_no_terminal(capsys):
     assert [line.split(" (")[0] for line in err[1:]] == [
         f"cdci-gen coverage: {10 * k}% of the runs done" for k in range(1, 11)
     ]
+
+
+@pytest.mark.parametrize("law", ["uniform", "gaussian", "skew"])
+def test_a_users_model_is_audited_on_the_truth_simulator(law):
+    report = run_campaign(Campaign(UNICYCLE, runs=6, law=law, duration=60.0))
+    assert report.met, report.table()
+    assert report.as_dict()["lockstep"]
+    x = report.quantities[0]
+    assert x.name == "x" and x.instants == 6 * 60 and x.expected > 3
+    narrow = run_campaign(Campaign(UNICYCLE, runs=6, law=law, duration=60.0, narrow=0.5))
+    assert not narrow.met, narrow.table()
+
+
+def test_on_the_simulator_lockstep_chunks_and_the_loop_give_the_same_tallies():
+    base = Campaign(UNICYCLE, runs=6, law="gaussian", risk=0.2, duration=20.0, narrow=0.3)
+    one = run_campaign(base)
+    cut = run_campaign(Campaign(**{**base.__dict__, "chunk": 4}))
+    loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
+    assert _totals(one.tally) == _totals(cut.tally) == _totals(loop.tally)
+
+
+def test_each_simulated_run_draws_its_own_truth_whatever_the_chunk():
+    from cdci_gen.coverage.setup import build_setup
+
+    setup = build_setup(UNICYCLE, duration=10.0)
+    whole = setup.sample(3, range(0, 4))
+    part = setup.sample(3, range(2, 4))
+    assert np.array_equal(whole.truth["x"][:, 2:], part.truth["x"])
+    assert np.array_equal(whole.log.lower[:, 2:], part.log.lower)
+    assert not np.array_equal(whole.truth["v"][:, 0], whole.truth["v"][:, 1])
+
+
+def test_a_wrapped_sensor_is_scored_modulo_its_period():
+    # the vessel's compass reads in (-pi, pi], its heading estimate is unwrapped
+    report = run_campaign(Campaign("vessel", runs=2, law="skew", duration=20.0))
+    assert report.met, report.table()
+    narrow = run_campaign(Campaign("vessel", runs=2, law="skew", duration=20.0, narrow=0.5))
+    assert not narrow.met, narrow.table()
+
+
+def test_a_sensor_without_a_rate_cannot_be_audited(tmp_path):
+    text = Path(UNICYCLE).read_text().replace('state="v", rate=1, ', 'state="v", ')
+    model = tmp_path / "unicycle.py"
+    model.write_text(text)
+    with pytest.raises(ScenarioError, match="sensor 'wheel' has no rate="):
+        run_campaign(Campaign(str(model), runs=2, duration=10.0))

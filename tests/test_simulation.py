@@ -274,3 +274,10 @@ def test_bad_input_is_one_line_and_exit_2_with_nothing_written(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_line_offers_the_librarys_laws():
+    from cdci_gen.cli import simulate as cli
+    from cdci_gen.coverage.laws import LAWS
+
+    assert cli.LAWS == LAWS

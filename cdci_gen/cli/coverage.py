@@ -48,8 +48,8 @@ SIGNIFICANCE = 1e-3
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen coverage``."""
-    parser.add_argument("model", help="model file, or a built-in model's name (cdci-gen models "
-                        "lists them)")
+    parser.add_argument("model", help="model file with a scenario whose sensors declare rate= "
+                        "and half_width=, or a built-in model's name (cdci-gen models lists them)")
     parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                         help=f"number of runs (default: {DEFAULT_RUNS})")
     parser.add_argument("--law", choices=LAWS, default="uniform",
@@ -63,6 +63,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--narrow", type=float, default=1.0, metavar="F",
                         help="report windows F times the calibrated width: F < 1 is "
                         "overconfident on purpose (default: 1)")
+    parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
+                        help="data of a model table, header x,y (repeat per table; the "
+                        "railway without it runs on the study's track)")
     parser.add_argument("--objective", action="append", default=[], metavar="NAME=CONF",
                         help="replace the scaled objective of a quantity, repeatable "
                         "(default: the scenario's objectives scaled to --risk)")
@@ -156,6 +159,20 @@ def _objectives(specs: list[str]) -> tuple[tuple[str, float], ...]:
     return tuple(sorted(out.items()))
 
 
+def _tables(specs: list[str]) -> tuple[tuple[str, str], ...]:
+    from cdci_gen.errors import InputFileError
+
+    out: dict[str, str] = {}
+    for spec in specs:
+        name, sep, file = spec.partition("=")
+        if not sep or not name or not file:
+            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
+        if name in out:
+            raise InputFileError(file, f"table '{name}' given twice")
+        out[name] = file
+    return tuple(sorted(out.items()))
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``cdci-gen coverage``; return the exit status."""
     from cdci_gen.coverage.campaign import Campaign, run_campaign
@@ -167,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
         model=args.model, runs=args.runs, law=args.law, risk=args.risk,
         duration=args.duration, correction=args.correction, narrow=args.narrow,
         seed=args.seed, lockstep=not args.no_lockstep, chunk=args.chunk,
-        objectives=_objectives(args.objective),
+        objectives=_objectives(args.objective), tables=_tables(args.table),
     )
     with _Progress(campaign, args.jobs) as progress:
         report = run_campaign(

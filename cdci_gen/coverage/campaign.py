@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from cdci_gen.coverage.setup import CoverageSetup, build_setup
+from cdci_gen.coverage.setup import CoverageSetup, Sample, SimulatedSetup, build_setup, misses
 from cdci_gen.coverage.statistics import SIGNIFICANCE, Tally, Verdict, verdicts
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer.lockstep import lockstep_refusal
@@ -78,6 +78,10 @@ class Campaign:
     objectives : tuple of (str, float)
         Objectives (confidences) replacing the scaled ones of the quantities
         they name.
+    tables : tuple of (str, str)
+        Table name and CSV file (header ``x,y``) of each table of the model,
+        for the truth simulator and the observer (the railway without them
+        runs on its hand-made scenario).
     """
 
     model: str
@@ -91,6 +95,7 @@ class Campaign:
     lockstep: bool = True
     chunk: int | None = None
     objectives: tuple[tuple[str, float], ...] = ()
+    tables: tuple[tuple[str, str], ...] = ()
 
     @property
     def in_lockstep(self) -> bool:
@@ -109,7 +114,7 @@ class Campaign:
         )
         return [range(a, min(a + size, self.runs)) for a in range(0, self.runs, size)]
 
-    def setup(self) -> CoverageSetup:
+    def setup(self) -> CoverageSetup | SimulatedSetup:
         """The campaign's fixed parts, built once per thread.
 
         Per thread, not per process: a compiled predictor shares its call
@@ -117,15 +122,20 @@ class Campaign:
         """
         return _setup(
             self.model, self.risk, self.law, self.duration, self.correction, self.narrow,
-            tuple(self.objectives), threading.get_ident(),
+            tuple(self.objectives), tuple(self.tables), threading.get_ident(),
         )
 
 
 @lru_cache(maxsize=8)
-def _setup(model, risk, law, duration, correction, narrow, objectives, thread) -> CoverageSetup:
+def _setup(
+    model, risk, law, duration, correction, narrow, objectives, tables, thread
+) -> CoverageSetup | SimulatedSetup:
+    from cdci_gen.observer.logs import read_table_arrays
+
     return build_setup(
         model, risk=risk, law=law, duration=duration, correction=correction, narrow=narrow,
         objectives=dict(objectives),
+        tables={name: read_table_arrays(file) for name, file in tables} or None,
     )
 
 
@@ -143,16 +153,18 @@ def run_chunk(
     done), about :data:`PROGRESS_STEPS` times.
     """
     setup = campaign.setup()
-    lower, upper = setup.draw(campaign.seed, runs)
+    sample = setup.sample(campaign.seed, runs)
     tally = Tally(runs=len(runs))
     if not campaign.in_lockstep:
         for column, run in enumerate(runs):
-            _tally_result(tally, setup, run, _run_alone(setup, lower, upper, column), -math.inf)
+            _tally_result(tally, setup, sample, column, run, _run_alone(setup, sample, column),
+                          -math.inf)
             if advance is not None:
                 advance(column + 1.0)
         return tally
     index = {t: k for k, t in enumerate(setup.times.tolist())}
     states = setup.predictor.states
+    periods = setup.periods
     every = max(1, len(index) // PROGRESS_STEPS)
 
     def on_instant(instant) -> None:
@@ -160,28 +172,28 @@ def run_chunk(
         if advance is not None and (k + 1) % every == 0:
             advance(len(runs) * (k + 1) / len(index))
         for i, state in enumerate(states):
-            x = setup.truth[state][k]
-            miss = ~((instant.lower[:, i] <= x) & (x <= instant.upper[:, i]))
+            x = sample.truth[state][k, instant.runs]
+            miss = misses(instant.lower[:, i], instant.upper[:, i], x, periods.get(state))
             tally.add_group(state, miss, instant.risk[i], instant.labels[i], instant.codes[i])
         for name, (lo, hi, risk, labels, codes) in instant.derived.items():
-            x = setup.truth[name][k]
-            tally.add_group(name, ~((lo <= x) & (x <= hi)), risk, labels, codes)
+            x = sample.truth[name][k, instant.runs]
+            tally.add_group(name, misses(lo, hi, x, periods.get(name)), risk, labels, codes)
 
-    result = setup.lockstep().run(setup.lockstep_log(lower, upper), keep=False,
-                                  on_instant=on_instant)
+    result = setup.lockstep().run(sample.log, keep=False, on_instant=on_instant)
     tally.detached = len(result.detached)
     for column, (since, _why) in sorted(result.detached.items()):
-        run = runs[column]
-        _tally_result(tally, setup, run, _run_alone(setup, lower, upper, column), since)
+        _tally_result(tally, setup, sample, column, runs[column],
+                      _run_alone(setup, sample, column), since)
     return tally
 
 
-def _run_alone(setup: CoverageSetup, lower, upper, column: int):
-    return setup.observer().run(setup.readings(lower, upper, column))
+def _run_alone(setup: CoverageSetup | SimulatedSetup, sample: Sample, column: int):
+    return setup.observer().run(sample.readings(column))
 
 
-def _tally_result(tally: Tally, setup: CoverageSetup, run: int, result, since: float) -> None:
-    """Tally one run's estimates at times >= ``since``."""
+def _tally_result(tally: Tally, setup: CoverageSetup | SimulatedSetup, sample: Sample,
+                  column: int, run: int, result, since: float) -> None:
+    """Tally one run's estimates at times >= ``since`` (run ``run``, column ``column``)."""
     if result.condition is not None:
         tally.conditions.append((run, result.condition.kind, float(result.condition.time)))
     keep = result.times >= since
@@ -189,27 +201,29 @@ def _tally_result(tally: Tally, setup: CoverageSetup, run: int, result, since: f
         return
     at = np.searchsorted(setup.times, result.times[keep])
     for i, state in enumerate(result.states):
-        x = setup.truth[state][at]
+        x = sample.truth[state][at, column]
         lo, hi = result.lower[keep, i], result.upper[keep, i]
         labels, codes = np.unique(
             [e[i] for e, kept in zip(result.expressions, keep, strict=True) if kept],
             return_inverse=True,
         )
         tally.add_group(
-            state, ~((lo <= x) & (x <= hi)), result.risk[keep, i], tuple(labels.tolist()), codes
+            state, misses(lo, hi, x, setup.periods.get(state)), result.risk[keep, i],
+            tuple(labels.tolist()), codes,
         )
     for name in setup.scenario.measured_derived:
         lo, hi, risk = result.derived_interval(name)
         read = keep & ~np.isnan(lo)
         if not read.any():
             continue
-        x = setup.truth[name][np.searchsorted(setup.times, result.times[read])]
+        x = sample.truth[name][np.searchsorted(setup.times, result.times[read]), column]
         labels, codes = np.unique(
             [d[name] for d, r in zip(result.derived_expressions, read, strict=True) if r],
             return_inverse=True,
         )
         tally.add_group(
-            name, ~((lo[read] <= x) & (x <= hi[read])), risk[read], tuple(labels.tolist()), codes
+            name, misses(lo[read], hi[read], x, setup.periods.get(name)), risk[read],
+            tuple(labels.tolist()), codes,
         )
 
 

@@ -1,15 +1,20 @@
 """What a coverage campaign runs: a model's scenario, its truth and its sensors.
 
 A campaign needs, besides the model's predictor and scenario, a truth to
-measure against and the sensors' windows. Those come from a *truth
-simulator* registered per model name (:data:`SIMULATORS`); the railway's is
-the study's (:mod:`cdci_gen.studies.railway.simulate`): the train on the
-embedded track under its speed controller, the paper's five sensors.
+measure against and the sensors' windows. Every model whose scenario says
+how its sensors read (``Sensor(..., rate=, half_width=)``) has one: the
+truth simulator of :mod:`cdci_gen.simulation` draws each run's parameters,
+initial state and sensor errors and integrates the model's own right-hand
+side (:class:`SimulatedSetup`, docs/simulation.md). The railway keeps its
+hand-made scenario (:data:`SIMULATORS`): the study's truth
+(:mod:`cdci_gen.studies.railway.simulate`), the train on the embedded track
+under its speed controller, one truth for every run.
 
 The scenario is the model file's, with every sensor's stated risk set to the
 campaign's per-reading risk ``R`` and every objective moved with it: an
-objective of risk ``rho = R0^k`` in the model file, ``R0`` the model's own
-sensor risk (the railway's 1e-4: p and v at ``R0``, the slope at
+objective of risk ``rho = R0^k`` in the model file, ``R0`` = 1e-4 the sensor
+risk the model files' objectives are written for (the studies', and
+``cdci-gen simulate``'s default; the railway: p and v at ``R0``, the slope at
 ``2 R0 = R0^0.925``, the accelerometers' combination at ``R0^1.5``),
 becomes ``R^k``: at ``R = 1e-2``, p and v at 1e-2, the slope at 1.41e-2,
 the acceleration at 1e-3, so the same candidates qualify as in the study.
@@ -59,6 +64,39 @@ class Channel:
 
 
 @dataclass
+class Sample:
+    """The data of a chunk of runs: their logs and their truths.
+
+    Attributes
+    ----------
+    truth : mapping of str to ndarray, shape (K, N)
+        True value of each scored quantity at the setup's instants, per run.
+    log : LockstepLog
+        The runs' logs, sharing every row but the bounds.
+    """
+
+    truth: Mapping[str, np.ndarray]
+    log: LockstepLog
+
+    def readings(self, column: int) -> list[Reading]:
+        """One run's log (column ``column``) as readings."""
+        log = self.log
+        lower = log.lower[:, column].tolist()
+        upper = log.upper[:, column].tolist()
+        return [Reading(t, c, lo, hi, r) for t, c, lo, hi, r
+                in zip(log.times, log.channels, lower, upper, log.risks, strict=True)]
+
+
+def misses(lower: np.ndarray, upper: np.ndarray, value: np.ndarray,
+           period: float | None = None) -> np.ndarray:
+    """True where ``[lower, upper]`` misses ``value``; for an angle of period ``period``,
+    where it misses every copy ``value + k period`` (docs/observer.md, "Angles")."""
+    if period is not None:
+        value = lower + np.mod(value - lower, period)  # the least copy at or above lower
+    return ~((lower <= value) & (value <= upper))
+
+
+@dataclass
 class CoverageSetup:
     """Everything fixed across the runs of a campaign.
 
@@ -83,6 +121,8 @@ class CoverageSetup:
     channels : tuple of Channel
     inputs : list of (time, channel, lower, upper, risk)
         Input rows, the same in every run.
+    periods : mapping of str to float
+        Scored quantities that are angles, with their period (none here).
     """
 
     model: str
@@ -96,6 +136,7 @@ class CoverageSetup:
     truth: Mapping[str, np.ndarray]
     channels: tuple[Channel, ...]
     inputs: list[tuple[float, str, float, float, float]]
+    periods: Mapping[str, float] = field(default_factory=dict)
     _order: list[tuple[float, int, int, int]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -131,6 +172,13 @@ class CoverageSetup:
                 lower[:, j, col] = value + (error - half)
                 upper[:, j, col] = value + (error + half)
         return lower, upper
+
+    def sample(self, seed: int, runs: range) -> Sample:
+        """The given runs' logs and truths (one truth for every run)."""
+        lower, upper = self.draw(seed, runs)
+        truth = {q: np.broadcast_to(x[:, None], (x.size, len(runs)))
+                 for q, x in self.truth.items()}
+        return Sample(truth, self.lockstep_log(lower, upper))
 
     def lockstep_log(self, lower: np.ndarray, upper: np.ndarray) -> LockstepLog:
         """The runs' logs as one :class:`LockstepLog` (bounds of :meth:`draw`)."""
@@ -237,7 +285,122 @@ def _railway_truth(duration: float):
 
 
 SIMULATORS: dict[str, Callable[..., CoverageSetup]] = {"railway": _railway}
-"""Truth simulators by model name: ``f(model_file, risk, law, duration, correction, narrow)``."""
+"""Hand-made truths by model name: ``f(model_file, risk, law, duration, correction, narrow)``;
+every other model with a scenario runs on :class:`SimulatedSetup`."""
+
+
+class SimulatedSetup:
+    """A campaign on the truth simulator (:mod:`cdci_gen.simulation`): any model file.
+
+    Each run draws its parameters, initial state and sensor errors from
+    :meth:`run_rng` (docs/simulation.md), so a run's truth and log do not
+    depend on how the campaign is cut into chunks; the runs of a chunk are
+    integrated together.
+
+    Attributes
+    ----------
+    model : str
+        The model's name.
+    predictor, scenario, tables
+        What the observer is built from (objectives scaled to the risk).
+    risk, law, narrow
+        As for :class:`CoverageSetup`.
+    plan : cdci_gen.simulation.Plan
+    times : ndarray, shape (K,)
+        Sensor instants (s): where the observer estimates.
+    periods : mapping of str to float
+        Scored quantities that are angles (a state a wrapped sensor reads,
+        a wrapped derived quantity), with their period.
+    """
+
+    def __init__(self, model_file: Path, risk: float, law: str, duration: float,
+                 correction: str, narrow: float,
+                 tables: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        from cdci_gen import load_predictor
+        from cdci_gen.emit.locate import find_predictor
+        from cdci_gen.model import load_model_file
+        from cdci_gen.simulation.run import DEFAULT_RISK, Plan
+
+        namespace = load_model_file(model_file)
+        model = namespace["model"]
+        scenario = namespace.get("scenario")
+        if scenario is None:
+            raise ScenarioError(f"model '{model.name}' ({model_file}): the file defines no "
+                                "scenario to audit")
+        self.model = model.name
+        self.plan = Plan(model, scenario, duration=duration,
+                         truth_inputs=namespace.get("truth_inputs"), tables=tables)
+        self.predictor = load_predictor(find_predictor(model_file, model))
+        objectives = scaled_objectives(scenario.objectives, DEFAULT_RISK, risk)
+        self.scenario = scenario.with_correction(correction).with_objectives(objectives)
+        self.tables = dict(tables or {})
+        self.risk, self.law, self.narrow = risk, law, narrow
+        self.times = self.plan.instants
+        self.periods = {s.state: s.period for s in scenario.sensors
+                        if s.state is not None and s.period is not None}
+        self.periods.update({d: p for d, p in self.plan.truth.derived_period.items()
+                             if d in self.scenario.measured_derived})
+        self._order = self._row_order()
+
+    @property
+    def quantities(self) -> tuple[str, ...]:
+        """The scored quantities: the states, then each measured derived quantity."""
+        return tuple(self.predictor.states) + tuple(self.scenario.measured_derived)
+
+    def run_rng(self, seed: int, run: int) -> np.random.Generator:
+        """The generator of run ``run`` of a campaign seeded ``seed`` (independent of chunking)."""
+        return np.random.default_rng([int(seed), int(run)])
+
+    def _row_order(self) -> tuple[list[float], list[str], list[float], np.ndarray]:
+        """The log's rows, sorted as ``cdci-gen simulate`` writes them, as indices into the
+        stacked sources (input updates' rows, then each channel's readings)."""
+        plan = self.plan
+        inputs = plan.truth.inputs
+        rows = []
+        source = 0
+        for t in plan.input_times.tolist():
+            for i, name in enumerate(inputs):
+                rows.append((t, i, name, source))
+                source += 1
+        for c, channel in enumerate(plan.channels):
+            for t in channel.times.tolist():
+                rows.append((t, len(inputs) + c, channel.name, source))
+                source += 1
+        rows.sort(key=lambda row: (row[0], row[1]))
+        times = [row[0] for row in rows]
+        channels = [row[2] for row in rows]
+        risks = [self.risk if row[1] >= len(inputs) else 0.0 for row in rows]
+        return times, channels, risks, np.array([row[3] for row in rows], dtype=np.int64)
+
+    def sample(self, seed: int, runs: range) -> Sample:
+        """The given runs' truths (integrated together) and logs."""
+        from cdci_gen.simulation.run import draw_readings, quantity_at, run_truths
+
+        plan = self.plan
+        rngs = [self.run_rng(seed, run) for run in runs]
+        truths = run_truths(plan, rngs)
+        readings = draw_readings(plan, truths, rngs, self.law, self.risk, self.narrow)
+        n_runs = len(runs)
+        updates, m = truths.input_lower.shape[:2]
+        lower = np.concatenate([truths.input_lower.reshape(updates * m, n_runs),
+                                *(lo for lo, _hi in readings)])
+        upper = np.concatenate([truths.input_upper.reshape(updates * m, n_runs),
+                                *(hi for _lo, hi in readings)])
+        times, channels, risks, order = self._order
+        input_risk = truths.input_risk.reshape(-1).tolist()
+        risks = [input_risk[k] if k < updates * m else r
+                 for k, r in zip(order.tolist(), risks, strict=True)]
+        log = LockstepLog(times, channels, risks, lower[order], upper[order])
+        truth = {q: quantity_at(plan, truths, q, self.times) for q in self.quantities}
+        return Sample(truth, log)
+
+    def observer(self) -> Observer:
+        """A fresh one-run observer."""
+        return Observer(self.predictor, self.scenario, tables=self.tables)
+
+    def lockstep(self) -> LockstepObserver:
+        """The lockstep observer (aware or intersection rule)."""
+        return LockstepObserver(self.predictor, self.scenario, tables=self.tables)
 
 
 def build_setup(
@@ -249,18 +412,24 @@ def build_setup(
     correction: str = "aware",
     narrow: float = 1.0,
     objectives: Mapping[str, float] | None = None,
-) -> CoverageSetup:
+    tables: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> CoverageSetup | SimulatedSetup:
     """The campaign's fixed parts for a model file or built-in model name.
 
-    ``objectives`` replace the scaled objectives of the quantities they name.
+    The railway without ``tables`` runs on its hand-made scenario
+    (:data:`SIMULATORS`), every other model on the truth simulator.
+    ``objectives`` replace the scaled objectives of the quantities they name;
+    ``tables`` give the model's tables (breakpoints, values).
 
     Raises
     ------
     InputFileError
         No such model.
     ScenarioError
-        No truth simulator for the model, a bad law, risk, duration,
-        correction rule or narrowing factor.
+        A sensor without rate or half-width, a table without data, a bad
+        law, risk, duration, correction rule or narrowing factor.
+    SimulationError
+        A run's truth left the model's domain (raised when the runs are drawn).
     """
     check_law(law, risk)
     if not (math.isfinite(narrow) and 0.0 < narrow <= 1.0):
@@ -273,13 +442,13 @@ def build_setup(
     from cdci_gen.model import load_model_file
 
     name = load_model_file(model_file)["model"].name
-    simulator = SIMULATORS.get(name)
-    if simulator is None:
-        raise ScenarioError(
-            f"model '{name}' ({model_file}): no truth simulator for a coverage campaign "
-            f"(available: {', '.join(SIMULATORS)})"
-        )
-    setup = simulator(model_file, float(risk), law, float(duration), correction, float(narrow))
+    simulator = None if tables else SIMULATORS.get(name)
+    setup: CoverageSetup | SimulatedSetup
+    if simulator is not None:
+        setup = simulator(model_file, float(risk), law, float(duration), correction, float(narrow))
+    else:
+        setup = SimulatedSetup(model_file, float(risk), law, float(duration), correction,
+                               float(narrow), tables)
     if objectives:
         unknown = sorted(set(objectives) - set(setup.scenario.objectives))
         if unknown:

@@ -444,8 +444,14 @@ class _Stepper:
         return [np.broadcast_to(np.asarray(v, dtype=float), (runs,)) for v in out]
 
     def span(self, x: list[Any], u: list[Any], theta: list[Any], t0: float, t1: float,
-             step: float | None) -> float:
-        """Integrate from t0 to t1 (into ``self.x``); returns the step size to try next."""
+             step: Any) -> Any:
+        """Integrate from t0 to t1 (into ``self.x``); returns the step size(s) to try next.
+
+        Over many runs each run has its own steps (its own error control), so
+        a run's truth does not depend on the other runs integrated with it.
+        """
+        if not self.scalar:
+            return self._span_runs(x, u, theta, t0, t1, step)
         h = min(t1 - t0, 1e-3) if step is None else step
         t = t0
         k1 = self._f(x, u, theta, t)
@@ -488,18 +494,69 @@ class _Stepper:
         self.x = x
         return h
 
-    def _norm(self, error: list[Any], x: list[Any], new: list[Any]) -> float:
-        if self.scalar:
-            worst = 0.0
-            for e, a, b in zip(error, x, new, strict=True):
-                ratio = abs(e) / (self.atol + self.rtol * max(abs(a), abs(b)))
-                if not ratio <= worst:
-                    worst = ratio
-            return worst
+    def _span_runs(self, x: list[np.ndarray], u: list[Any], theta: list[Any], t0: float,
+                   t1: float, step: np.ndarray | None) -> np.ndarray:
+        """:meth:`span` over N runs: per-run step sizes, accepted or rejected run by run."""
+        runs = self.checker.runs
+        h = np.full(runs, min(t1 - t0, 1e-3)) if step is None else step.copy()
+        t = np.full(runs, t0)
+        k1 = self._f(x, u, theta, t0)
+        n = self.n
+        near = 1e-12 * max(1.0, abs(t1))
+        while True:
+            remaining = t1 - t
+            active = remaining > 0.0
+            if not active.any():
+                break
+            last = h >= remaining - near
+            h_try = np.where(active, np.where(last, remaining, h), 0.0)
+            ks = [k1]
+            for s in range(1, 7):
+                row = _A[s]
+                stage = [x[i] + h_try * sum(row[j] * ks[j][i] for j in range(s) if row[j])
+                         for i in range(n)]
+                ks.append(self._f(stage, u, theta, t0))
+            new = stage
+            with np.errstate(all="ignore"):
+                error = np.zeros(runs)
+                for i in range(n):
+                    e = h_try * sum(_E[j] * ks[j][i] for j in range(7) if _E[j])
+                    ratio = np.abs(e) / (self.atol + self.rtol
+                                         * np.maximum(np.abs(x[i]), np.abs(new[i])))
+                    error = np.where(ratio <= error, error, ratio)  # NaN propagates
+            self.steps += 1
+            if self.steps > MAX_STEPS:
+                raise SimulationError(
+                    f"model '{self.checker.plan.truth.name}': more than {MAX_STEPS} integration "
+                    f"steps by t = {float(np.min(t)):.6g} s (a stiff or diverging truth)"
+                )
+            accept = active & (error <= 1.0)
+            finite = np.isfinite(error)
+            stuck = active & ~finite & (h_try < 1e-12 * np.maximum(1.0, np.abs(t)))
+            if stuck.any():
+                self.checker.check(new, u, float(np.min(t)))  # names a state that is not finite
+                raise SimulationError(
+                    f"model '{self.checker.plan.truth.name}': the truth is undefined after "
+                    f"t = {float(np.min(t[stuck])):.6g} s"
+                )
+            x = [np.where(accept, new[i], x[i]) for i in range(n)]
+            k1 = [np.where(accept, ks[6][i], k1[i]) for i in range(n)]
+            t = np.where(accept, np.where(last, t1, t + h_try), t)
+            if accept.any():
+                self.checker.check(x, u, float(np.min(t)))
+            with np.errstate(all="ignore"):
+                factor = np.where(finite, 0.9 * error ** -0.2, 0.2)
+                grown = h_try * np.where(error == 0.0, 5.0, np.minimum(5.0, factor))
+                shrunk = h_try * np.maximum(0.2, np.where(finite, factor, 0.2))
+            h = np.where(accept, np.where(~last | (h_try >= h), grown, h),
+                         np.where(active, shrunk, h))
+        self.x = x
+        return h
+
+    def _norm(self, error: list[float], x: list[float], new: list[float]) -> float:
         worst = 0.0
         for e, a, b in zip(error, x, new, strict=True):
-            ratio = float(np.max(np.abs(e) / (self.atol + self.rtol
-                                              * np.maximum(np.abs(a), np.abs(b)))))
+            ratio = abs(e) / (self.atol + self.rtol * max(abs(a), abs(b)))
             if not ratio <= worst:
                 worst = ratio
         return worst
