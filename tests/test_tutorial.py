@@ -16,7 +16,7 @@ def test_the_tutorial_runs_from_nothing_to_estimates(tmp_path, monkeypatch):
     folder.mkdir()
     run(TUTORIAL, folder, say=lambda line: None)
     written = {path.name for path in folder.iterdir()}
-    assert {"unicycle.py", "simulate.py", "log.csv", "estimates.csv", "estimates.png"} <= written
+    assert {"unicycle.py", "log.csv", "truth.csv", "estimates.csv", "estimates.png"} <= written
     assert (folder / "generated" / "unicycle.py").is_file()
     assert not (tmp_path / "cache" / "generated").exists(), "observe regenerated the predictor"
 
