@@ -267,6 +267,25 @@ def test_each_simulated_run_draws_its_own_truth_whatever_the_chunk():
     assert not np.array_equal(whole.truth["v"][:, 0], whole.truth["v"][:, 1])
 
 
+def test_an_angle_interval_holds_the_truth_when_it_holds_one_of_its_copies():
+    from cdci_gen.coverage.setup import misses
+
+    lower, upper = np.array([3.0, 3.0, 12.5, -1.0]), np.array([3.3, 3.3, 13.0, 1.0])
+    # copies 3.24 (in), 3.44 (out), 0.3 + 4 pi = 12.87 (in), 0.5 itself (in)
+    truth = np.array([-math.pi + 0.1, -math.pi + 0.3, 0.3, 0.5])
+    assert misses(lower, upper, truth, 2 * math.pi).tolist() == [False, True, False, False]
+    assert misses(lower, upper, truth).tolist() == [True, True, True, False]
+
+
+def test_a_wrapped_sensor_runs_in_lockstep_as_one_run_at_a_time():
+    # the vessel on the simulator: per-run truths, the compass read in (-pi, pi]
+    base = Campaign("vessel", runs=3, law="gaussian", risk=0.2, duration=10.0, narrow=0.3)
+    one = run_campaign(base)
+    assert one.as_dict()["lockstep"]
+    loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
+    assert _totals(one.tally) == _totals(loop.tally)
+
+
 def test_a_wrapped_sensor_is_scored_modulo_its_period():
     # the vessel's compass reads in (-pi, pi], its heading estimate is unwrapped
     report = run_campaign(Campaign("vessel", runs=2, law="skew", duration=20.0))

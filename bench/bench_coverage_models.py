@@ -1,0 +1,95 @@
+"""Benchmark: coverage on every model with a scenario, calibrated and overconfident.
+
+For each model (the railway on its study's truth; the vessel, the car when
+``models/car.py`` exists, and the tutorial's unicycle, docs/your-own-vehicle.md,
+on the truth simulator of docs/simulation.md) and each error law (uniform,
+Gaussian, skew) at per-reading risk 1e-2, a campaign of ``--runs`` runs of
+``--duration`` s: the claims must be met (``cdci-gen coverage`` would exit
+0); then the same with every window half its calibrated width
+(``--narrow 0.5``), which must be caught (exit 1). Prints one row per
+campaign: the verdict, the quantity with the largest misses/expected ratio,
+lockstep or not, and the wall and CPU time (this process and its workers).
+
+Not in CI (minutes). Run: ``python bench/bench_coverage_models.py [--runs 20]
+[--duration 60] [--jobs 2] [--models railway,vessel,car,unicycle]
+[--laws uniform,gaussian,skew]``; exit status 1 when a target is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TUTORIAL = ROOT / "docs" / "your-own-vehicle.md"
+
+
+def tutorial_model(folder: Path) -> Path:
+    """The tutorial's ``unicycle.py``, written into ``folder``."""
+    text = TUTORIAL.read_text(encoding="utf-8")
+    body = re.search(r"^```python file=unicycle.py\n(.*?)^```", text, re.S | re.M).group(1)
+    path = folder / "unicycle.py"
+    path.write_text(body, encoding="utf-8")
+    return path
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process and its finished children (s)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--risk", type=float, default=1e-2)
+    parser.add_argument("--models", default="railway,vessel,car,unicycle")
+    parser.add_argument("--laws", default="uniform,gaussian,skew")
+    args = parser.parse_args()
+
+    from cdci_gen.builtin import model_names
+    from cdci_gen.coverage import Campaign, run_campaign
+
+    folder = Path(tempfile.mkdtemp(prefix="cdci-bench-coverage-"))
+    models = []
+    for name in args.models.split(","):
+        if name == "unicycle":
+            models.append(("unicycle", str(tutorial_model(folder))))
+        elif name in model_names():
+            models.append((name, name))
+        else:
+            print(f"{name}: not a built-in model here, skipped")
+    missed = 0
+    print(f"{args.runs} runs of {args.duration:g} s, risk {args.risk:g}, {args.jobs} job(s)")
+    print(f"{'model':<10}{'law':<10}{'narrow':>7}  {'verdict':<12}{'worst ratio':<24}"
+          f"{'mode':<10}{'wall s':>8}{'cpu s':>8}  target")
+    for name, model in models:
+        for law in args.laws.split(","):
+            for narrow in (1.0, 0.5):
+                campaign = Campaign(model, runs=args.runs, law=law, risk=args.risk,
+                                    duration=args.duration, narrow=narrow)
+                cpu, start = cpu_seconds(), time.perf_counter()
+                report = run_campaign(campaign, jobs=args.jobs)
+                wall, cpu = time.perf_counter() - start, cpu_seconds() - cpu
+                worst = max(report.quantities, key=lambda v: v.ratio)
+                hit = report.met == (narrow == 1.0)
+                missed += not hit
+                mode = "lockstep" if campaign.in_lockstep else "one by one"
+                print(f"{name:<10}{law:<10}{narrow:>7g}  "
+                      f"{'met' if report.met else 'overclaimed':<12}"
+                      f"{f'{worst.name} {worst.misses}/{worst.expected:.1f}':<24}"
+                      f"{mode:<10}{wall:>8.1f}{cpu:>8.1f}  {'ok' if hit else 'MISSED'}")
+                sys.stdout.flush()
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
