@@ -17,7 +17,6 @@ PACKAGE = Path(cdci_gen.__file__).parent
 #: Circles still being taken apart (issue 22), each by the module pair it joins.
 REMAINING = {
     frozenset({"cdci_gen.observer.horizon", "cdci_gen.observer.observer"}),
-    frozenset({"cdci_gen.coverage.campaign", "cdci_gen.coverage.distributed"}),
 }
 
 

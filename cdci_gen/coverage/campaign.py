@@ -377,7 +377,8 @@ def run_campaign(
     chunks = campaign.chunks(jobs)
     if executor == "dask":
         from cdci_gen.coverage.distributed import map_chunks
-        parts = map_chunks(campaign, chunks, jobs=jobs, scheduler=scheduler, progress=progress)
+        parts = map_chunks(run_chunk, campaign, chunks, jobs=jobs, scheduler=scheduler,
+                           progress=progress)
     else:
         parts = _map_local(campaign, chunks, jobs, progress)
     tally = Tally.total(parts)

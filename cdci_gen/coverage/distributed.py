@@ -1,6 +1,8 @@
 """The Dask distributed executor of a coverage campaign (optional extra ``distributed``).
 
-Each chunk of runs is one task (``Client.submit(run_chunk, campaign, runs)``):
+Each chunk of runs is one task (``Client.submit(run, campaign, runs)``, ``run``
+the campaign's chunk runner, passed in so that this module imports nothing
+of the campaign's):
 the campaign description and a range go out, a small tally comes back. A
 worker builds the campaign's fixed parts once (its predictor compiled from
 the shared cache) and keeps them for its next chunks. Chunks complete in any
@@ -12,13 +14,15 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from typing import Any
 
 from cdci_gen.coverage.statistics import Tally
 from cdci_gen.errors import ScenarioError
 
 
 def map_chunks(
-    campaign,
+    run: Callable[[Any, range], Tally],
+    campaign: Any,
     chunks: list[range],
     *,
     jobs: int = 2,
@@ -29,6 +33,9 @@ def map_chunks(
 
     Parameters
     ----------
+    run : callable
+        ``run(campaign, runs) -> Tally``, a module-level function (workers
+        import it by name): :func:`cdci_gen.coverage.campaign.run_chunk`.
     campaign : cdci_gen.coverage.campaign.Campaign
     chunks : list of range
     jobs : int
@@ -50,8 +57,6 @@ def map_chunks(
         raise ScenarioError(
             'the dask executor needs Dask distributed: pip install "cdci-gen[distributed]"'
         ) from error
-    from cdci_gen.coverage.campaign import run_chunk
-
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(
@@ -63,7 +68,7 @@ def map_chunks(
         client = Client(scheduler)
     try:
         futures = [
-            client.submit(run_chunk, campaign, chunk, key=f"coverage-{k}", pure=False)
+            client.submit(run, campaign, chunk, key=f"coverage-{k}", pure=False)
             for k, chunk in enumerate(chunks)
         ]
         position = {future.key: k for k, future in enumerate(futures)}
