@@ -64,8 +64,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="report windows F times the calibrated width: F < 1 is "
                         "overconfident on purpose (default: 1)")
     parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
-                        help="data of a model table, header x,y (repeat per table; the "
-                        "railway without it runs on the study's track)")
+                        help="data of a model table, header x,y, repeated per table "
+                        "(default: none; the railway without it runs on the study's track)")
     parser.add_argument("--objective", action="append", default=[], metavar="NAME=CONF",
                         help="replace the scaled objective of a quantity, repeatable "
                         "(default: the scenario's objectives scaled to --risk)")
