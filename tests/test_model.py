@@ -13,6 +13,12 @@ x, y, u, k = sp.symbols("x y u k")
 h = sp.Function("h")
 
 
+def wrapped(measures=x + y, period=2 * sp.pi):
+    """A derived reading of the angle x + y (target x) read modulo ``period``."""
+    c = sp.Symbol("c")
+    return Derived("d", reading=c, measures=measures, target=x, inverse=c - y, period=period)
+
+
 def build(**changes):
     arguments = dict(
         name="toy",
@@ -87,6 +93,26 @@ INVALID = [
         "undeclared symbol 'w' in inverse of derived 'd'",
         id="derived-inverse-undeclared",
     ),
+    pytest.param(
+        dict(derived=[wrapped(measures=2 * x + y)]),
+        "period 2\\*pi of derived 'd': its measures 2\\*x \\+ y does not turn by 2\\*pi",
+        id="derived-period-not-a-turn",
+    ),
+    pytest.param(
+        dict(derived=[wrapped(measures=sp.sin(x) + y)]),
+        "period 2\\*pi of derived 'd'",
+        id="derived-period-periodic-not-turning",
+    ),
+    pytest.param(
+        dict(derived=[wrapped(period=-2 * sp.pi)]),
+        "period -2\\*pi of derived 'd' is not a positive finite number",
+        id="derived-period-negative",
+    ),
+    pytest.param(
+        dict(derived=[wrapped(period=k)]),
+        "period k of derived 'd' is not a positive finite number",
+        id="derived-period-symbolic",
+    ),
 ]
 
 
@@ -94,6 +120,12 @@ INVALID = [
 def test_an_invalid_model_is_a_model_error_naming_the_culprit(changes, message):
     with pytest.raises(ModelError, match=message.replace("(", r"\(").replace(")", r"\)")):
         build(**changes)
+
+
+def test_a_derived_reading_read_modulo_a_period_keeps_it():
+    model = build(derived=[wrapped()])
+    assert model.derived[0].period == 2 * sp.pi
+    assert build(derived=[wrapped(period=None)]).derived[0].period is None
 
 
 def test_a_missing_model_file_is_an_input_file_error(tmp_path):

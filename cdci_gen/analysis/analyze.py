@@ -48,6 +48,8 @@ class DerivedBound:
     node: object
     exact: bool
     notes: tuple
+    period: float | None = None
+    """The period the reading is read modulo (``Derived.period``), None if not wrapped."""
 
 
 @dataclass(frozen=True)
@@ -261,6 +263,7 @@ def analyze(model: Model, methods: Sequence[str] | None = None) -> Analysis:
                 clip_unit_inverses(bound.node),
                 bound.exact and not mixed,
                 (*mixed, *bound.notes_lo, *capped),
+                None if item.period is None else float(item.period),
             )
         )
     return Analysis(model, tuple(states), tuple(derived), order)

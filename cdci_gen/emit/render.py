@@ -604,10 +604,12 @@ def render(analysis: Analysis, model_path: str | Path | None = None) -> tuple[st
         lo, hi = model.domain.get(state, (-sp.oo, sp.oo))
         domain.append(f"({_float_end(lo, True)!r}, {_float_end(hi, False)!r})")
     header.append(f"STATE_DOMAIN = ({', '.join(domain)}{',' if len(domain) == 1 else ''})")
-    derived = {
-        d.name: {"reading": d.reading, "target": d.target, "target_index": d.target_index}
-        for d in analysis.derived
-    }
+    derived = {}
+    for d in analysis.derived:
+        entry = {"reading": d.reading, "target": d.target, "target_index": d.target_index}
+        if d.period is not None:
+            entry["period"] = d.period
+        derived[d.name] = entry
     header.append(f"DERIVED = {derived!r}")
     header.append("REPORT = (")
     header += [f"    {line!r}," for line in analysis.report()]

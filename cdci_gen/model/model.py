@@ -55,6 +55,14 @@ class Derived:
         states, inputs and parameters (it must not contain ``target``).
         The predictor evaluates its range over the box and the reading
         interval.
+    period : sympy.Expr, optional
+        For a reading of an angle modulo a period (a course over ground:
+        ``2*pi``): a reading ``[lo, hi]`` says the measured quantity lies in
+        ``[lo, hi] + period*k`` for some whole k. The model must satisfy
+        ``measures(x + period e_target) = measures(x) + period`` (a turn of
+        the target turns the reading once), which is checked symbolically:
+        then a reading's copy ``k`` periods away holds the target's interval
+        from ``inverse`` moved by ``k`` periods. None (default): not wrapped.
     """
 
     name: str
@@ -62,6 +70,7 @@ class Derived:
     measures: sp.Expr
     target: sp.Symbol
     inverse: sp.Expr
+    period: sp.Expr | None = None
 
     def __init__(
         self,
@@ -71,12 +80,16 @@ class Derived:
         measures: sp.Expr,
         target: sp.Symbol,
         inverse: sp.Expr,
+        period: object = None,
     ) -> None:
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "reading", reading)
         object.__setattr__(self, "measures", _sympify(measures, f"measures of derived '{name}'"))
         object.__setattr__(self, "target", target)
         object.__setattr__(self, "inverse", _sympify(inverse, f"inverse of derived '{name}'"))
+        if period is not None:
+            period = _sympify(period, f"period of derived '{name}'")
+        object.__setattr__(self, "period", period)
 
 
 class Model:
@@ -323,4 +336,19 @@ def _check_derived(model: Model, item: Derived) -> dict[str, sp.Symbol]:
     if item.target in item.inverse.free_symbols:
         raise ModelError(f"inverse of {where} contains its target '{item.target}'")
     found.update(_check_tables(model, item.inverse, f"inverse of {where}"))
+    if item.period is not None:
+        _check_period(item, where)
     return found
+
+
+def _check_period(item: Derived, where: str) -> None:
+    """A positive finite number P with measures(x + P e_target) = measures(x) + P."""
+    period = item.period
+    if not (period.is_number and period.is_extended_real and period.is_finite and period > 0):
+        raise ModelError(f"period {period} of {where} is not a positive finite number")
+    shifted = item.measures.subs(item.target, item.target + period)
+    if sp.simplify(shifted - item.measures - period) != 0:
+        raise ModelError(
+            f"period {period} of {where}: its measures {item.measures} does not turn by "
+            f"{period} when its target '{item.target}' does"
+        )
