@@ -269,14 +269,11 @@ psi: none needed, an angle is certain on any interval of width 2 pi."""
 
 scenario = Scenario(
     model,
+    # the derived course is read modulo its period: readings in (-pi, pi]
     sensors=[
-        Sensor("gnss_x", state="sx"),
-        Sensor("gnss_y", state="sy"),
-        # readings in (-pi, pi]: the derived course is read modulo its period
-        Sensor("gnss_course", derived="course"),
-        Sensor("wheel_speed", state="v"),
-        Sensor("gyro", state="psi_dot"),
-        Sensor("steering", state="delta"),
+        Sensor(name, **{"derived" if quantity == "course" else "state": quantity},
+               rate=rate, half_width=half_width)
+        for name, (quantity, rate, half_width) in SENSORS.items()
     ],
     inputs=["v_delta", "a_long"],
     initial={
@@ -300,3 +297,27 @@ scenario = Scenario(
     },
     correction="aware",
 )
+
+INPUT_HALF_WIDTH = {"v_delta": 0.005, "a_long": 0.05}
+"""Half-width of each logged input interval (rad/s, m/s^2): the actuators' accuracy."""
+
+CRUISE_SPEED = 15.0
+"""The speed ``truth_inputs`` holds (m/s)."""
+
+
+def truth_inputs(t: float, x: dict[str, float]) -> dict[str, tuple[float, float, float]]:
+    """A drive for ``cdci-gen simulate car``: 15 m/s, steering weaving +-0.05 rad.
+
+    A proportional speed controller (gain 0.5 /s, acceleration in [-3, 2]
+    m/s^2) and a steering controller tracking 0.05 sin(0.2 t) rad (gain
+    2 /s, within the steering rate limit); the true input is the middle of
+    each logged interval (INPUT_HALF_WIDTH, confidence INPUT_CONFIDENCE).
+    The study's drives (urban, country road, highway) are in
+    ``cdci_gen.studies.car``.
+    """
+    accel = min(max(0.5 * (CRUISE_SPEED - x["v"]), -3.0), 2.0)
+    steer = min(max(2.0 * (0.05 * math.sin(0.2 * t) - x["delta"]), -0.3), 0.3)
+    return {
+        name: (value - INPUT_HALF_WIDTH[name], value + INPUT_HALF_WIDTH[name], INPUT_CONFIDENCE)
+        for name, value in (("v_delta", steer), ("a_long", accel))
+    }

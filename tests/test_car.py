@@ -232,3 +232,23 @@ def test_commonroads_trajectories_stay_inside_propagate(centre, half, inputs, ho
         slack = 1e-6 * (1 + np.abs(end))
         outside = (end < x_lo - slack) | (end > x_hi + slack)
         assert not outside.any(), (np.array(MODULE.STATES)[outside], end, x_lo, x_hi)
+
+
+def test_the_sensors_declare_the_scenarios_rates_and_windows():
+    scenario = NAMESPACE["scenario"]
+    declared = {s.name: (s.quantity, s.rate, s.half_width) for s in scenario.sensors}
+    assert declared == NAMESPACE["SENSORS"]
+    assert declared["gnss_course"][0] == "course"
+
+
+def test_truth_inputs_log_intervals_around_a_cruise_controller():
+    inputs = NAMESPACE["truth_inputs"]
+    half = NAMESPACE["INPUT_HALF_WIDTH"]
+    slow = inputs(0.0, {"v": 0.0, "delta": 0.0})
+    cruising = inputs(0.0, {"v": NAMESPACE["CRUISE_SPEED"], "delta": 0.0})
+    for logged in (slow, cruising):
+        for name, (lo, hi, confidence) in logged.items():
+            assert hi - lo == pytest.approx(2 * half[name])
+            assert confidence == NAMESPACE["INPUT_CONFIDENCE"]
+    assert sum(slow["a_long"][:2]) / 2 == pytest.approx(2.0)  # accelerating, at its limit
+    assert sum(cruising["a_long"][:2]) / 2 == pytest.approx(0.0)
