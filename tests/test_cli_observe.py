@@ -320,3 +320,45 @@ def test_strict_turns_warnings_into_exit_1_and_still_writes_the_estimates(
     assert len(err) == warnings + 1
     with out.open() as handle:
         assert {r["time"] for r in csv.DictReader(handle)} == {"0.0", "1.0"}
+
+
+# --- objectives from the command line -----------------------------------------
+
+def test_objective_overrides_the_scenarios_for_that_name_only(files):
+    # at 1 - 1e-4 the 1 - 1e-3 fix is joined with the prediction; at 1 - 1e-2 intersected
+    folder, track = files
+    out = folder / "estimates.csv"
+    log = write_log(folder, at_confidence("0.999", "gps"))
+
+    def rows(*extra):
+        assert observe(log, track, out, *extra) == 0
+        with out.open() as handle:
+            return {(r["time"], r["state"]): r for r in csv.DictReader(handle)}
+
+    before, after = rows(), rows("--objective", "p=0.99", "--objective", "v=0.9999")
+    assert (before[("1.0", "p")]["expression"], after[("1.0", "p")]["expression"]) == (
+        "(pred | gps)", "(pred & gps)"
+    )
+    # the other states at the first instant, before p's estimate reaches them
+    assert [after[("0.0", state)] for state in ("v", "alpha")] == [
+        before[("0.0", state)] for state in ("v", "alpha")
+    ]
+
+
+@pytest.mark.parametrize(
+    ("value", "what"),
+    [("q=0.99", "'q' is not a state or derived measurement of the model (p, v, alpha, "
+      "acceleration)"),
+     ("p=1", "the confidence '1' is not a number in (0, 1)"),
+     ("p=high", "the confidence 'high' is not a number in (0, 1)"),
+     ("p", "give NAME=CONF"),
+     ("=0.9", "give NAME=CONF")],
+    ids=["unknown-name", "confidence-1", "not-a-number", "no-equals", "no-name"],
+)
+def test_a_bad_objective_exits_2_naming_it(files, capsys, value, what):
+    folder, track = files
+    out = folder / "e.csv"
+    status = observe(write_log(folder, [HEADER, *GOOD_ROWS]), track, out, "--objective", value)
+    err = capsys.readouterr().err
+    assert status == 2 and what in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -42,6 +42,8 @@ EXAMPLES = (
      "the log that cdci-gen demo railway wrote: estimates.csv and a figure of them"),
     ("cdci-gen observe vessel --measurements out/vessel_log.csv --strict",
      "exit 1 when a sensor never reads or a state misses its objective where measured"),
+    ("cdci-gen observe car --measurements log.csv --objective psi=0.99 --objective beta=0.99",
+     "other integrity objectives for the heading and the slip angle than the scenario's"),
 )
 
 MISS_SHARE = 0.1
@@ -91,6 +93,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="with --horizon: readings allowed to fail in a horizon (default: 1)",
     )
     parser.add_argument(
+        "--objective", action="append", default=[], metavar="NAME=CONF",
+        help="the integrity objective of a state or derived measurement, a confidence in "
+        "(0, 1), e.g. psi=0.999; repeated per name (default: the scenario's objectives; "
+        "cdci-gen models lists the names)",
+    )
+    parser.add_argument(
         "--strict", action="store_true",
         help="exit 1 after a warning: a declared sensor without readings, or a state "
         f"missing its objective at more than {MISS_SHARE:.0%}% of the instants it is "
@@ -111,6 +119,38 @@ def _tables(specs: list[str]) -> dict[str, object]:
             raise InputFileError(file, f"table '{name}' given twice")
         tables[name] = read_table(file, name)
     return tables
+
+
+def _objectives(scenario: Scenario, specs: list[str]) -> Scenario:
+    """The scenario with each ``--objective NAME=CONF`` in place of its own (validated)."""
+    from cdci_gen.errors import ScenarioError
+
+    objectives = dict(scenario.objectives)
+    given: set[str] = set()
+    for spec in specs:
+        name, sep, text = spec.partition("=")
+        if not sep or not name:
+            raise ScenarioError(f"--objective {spec!r}: give NAME=CONF, e.g. psi=0.999")
+        if name in given:
+            raise ScenarioError(f"--objective: '{name}' given twice")
+        given.add(name)
+        names = scenario.names
+        if name not in names.states and name not in names.derived:
+            known = ", ".join([*names.states, *names.derived])
+            raise ScenarioError(
+                f"--objective {spec!r}: '{name}' is not a state or derived measurement of the "
+                f"model ({known})"
+            )
+        try:
+            level = float(text)
+        except ValueError:
+            level = float("nan")
+        if not 0.0 < level < 1.0:
+            raise ScenarioError(
+                f"--objective {spec!r}: the confidence {text!r} is not a number in (0, 1)"
+            )
+        objectives[name] = level
+    return scenario.with_objectives(objectives)
 
 
 def _whole_numbers(text: str, option: str) -> list[int]:
@@ -156,6 +196,8 @@ def run(args: argparse.Namespace) -> int:
                             "not a cdci_gen Scenario")
     if args.correction:
         scenario = scenario.with_correction(args.correction)
+    if args.objective:
+        scenario = _objectives(scenario, args.objective)
     if args.horizon:
         scenario = scenario.with_horizon(
             _whole_numbers(args.horizon, "--horizon"), _whole_numbers(args.faults, "--faults")
