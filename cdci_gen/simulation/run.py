@@ -63,18 +63,40 @@ ATOL = 1e-9
 MAX_STEPS = 10_000_000
 """Integration steps allowed in one simulation (a stiff or blowing-up model stops there)."""
 
-# Dormand-Prince 5(4) (Hairer, Norsett & Wanner, Solving ODEs I, table 5.2).
-_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
-_A = (
-    (),
-    (1 / 5,),
-    (3 / 40, 9 / 40),
-    (44 / 45, -56 / 15, 32 / 9),
-    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
-    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
-)
-_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
+# Dormand-Prince 5(4) (Hairer, Norsett & Wanner, Solving ODEs I, table 5.2): stage
+# coefficients A_sj, the 5th-order weights B_j (= A_7j, first same as last) and the
+# error weights E_j (5th minus 4th order).
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+_E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
+                                -1 / 40)
+
+
+def _dormand_prince(f: Callable[[list[Any]], list[Any]], x: list[Any], k1: list[Any],
+                    h: Any) -> tuple[list[Any], list[Any], list[Any]]:
+    """One Dormand-Prince 5(4) step of size ``h`` from ``x`` (with ``k1 = f(x)``).
+
+    Returns the 5th-order solution, its rates (the next step's k1) and the
+    error estimate, per state (floats, or arrays over runs with ``h`` an array).
+    """
+    k2 = f([a + h * (_A21 * b1) for a, b1 in zip(x, k1, strict=True)])
+    k3 = f([a + h * (_A31 * b1 + _A32 * b2) for a, b1, b2 in zip(x, k1, k2, strict=True)])
+    k4 = f([a + h * (_A41 * b1 + _A42 * b2 + _A43 * b3)
+            for a, b1, b2, b3 in zip(x, k1, k2, k3, strict=True)])
+    k5 = f([a + h * (_A51 * b1 + _A52 * b2 + _A53 * b3 + _A54 * b4)
+            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)])
+    k6 = f([a + h * (_A61 * b1 + _A62 * b2 + _A63 * b3 + _A64 * b4 + _A65 * b5)
+            for a, b1, b2, b3, b4, b5 in zip(x, k1, k2, k3, k4, k5, strict=True)])
+    new = [a + h * (_B1 * b1 + _B3 * b3 + _B4 * b4 + _B5 * b5 + _B6 * b6)
+           for a, b1, b3, b4, b5, b6 in zip(x, k1, k3, k4, k5, k6, strict=True)]
+    k7 = f(new)
+    error = [h * (_E1 * b1 + _E3 * b3 + _E4 * b4 + _E5 * b5 + _E6 * b6 + _E7 * b7)
+             for b1, b3, b4, b5, b6, b7 in zip(k1, k3, k4, k5, k6, k7, strict=True)]
+    return new, k7, error
 
 
 @dataclass(frozen=True)
@@ -392,6 +414,17 @@ class _Checker:
                        for name, (kind, index) in truth.table_arguments.items()]
 
     def check(self, x: list[Any], u: list[Any], t: float) -> None:
+        """Raise :class:`SimulationError` unless the state ``x`` at ``t`` is admissible."""
+        if self.runs == 1 and isinstance(x[0], float):
+            if (all(map(math.isfinite, x))
+                    and all(lo <= x[i] <= hi for i, lo, hi in self.domain)
+                    and all(lo <= (x[k] if kind == "state" else u[k]) <= hi
+                            for _n, kind, k, lo, hi in self.tables
+                            if kind == "state" or u[k] is not None)):
+                return
+        self._explain(x, u, t)
+
+    def _explain(self, x: list[Any], u: list[Any], t: float) -> None:
         model = self.plan.truth.name
         for i, value in enumerate(x):
             if not np.all(np.isfinite(value)):
@@ -429,17 +462,17 @@ class _Stepper:
         self.steps = 0
         self.x: list[Any] = []
 
-    def _f(self, x: list[Any], u: list[Any], theta: list[Any], t: float) -> list[Any]:
+    def _f(self, x: list[Any], u: list[Any], theta: list[Any], t: Any) -> list[Any]:
         try:
+            if self.scalar:
+                return [float(v) for v in self.rhs(*x, *u, *theta)]
             with np.errstate(all="ignore"):
                 out = self.rhs(*x, *u, *theta)
         except (ValueError, ZeroDivisionError, OverflowError) as error:
             raise SimulationError(
                 f"model '{self.checker.plan.truth.name}': the right-hand side is undefined "
-                f"at t = {t:.6g} s ({error})"
+                f"at t = {float(np.min(t)):.6g} s ({error})"
             ) from None
-        if self.scalar:
-            return [float(v) for v in out]
         runs = self.checker.runs
         return [np.broadcast_to(np.asarray(v, dtype=float), (runs,)) for v in out]
 
@@ -454,22 +487,18 @@ class _Stepper:
             return self._span_runs(x, u, theta, t0, t1, step)
         h = min(t1 - t0, 1e-3) if step is None else step
         t = t0
-        k1 = self._f(x, u, theta, t)
-        n = self.n
+
+        def f(state: list[Any]) -> list[Any]:
+            return self._f(state, u, theta, t)
+
+        k1 = f(x)
         while t < t1:
             if t + h >= t1 or t1 - (t + h) < 1e-12 * max(1.0, abs(t1)):
                 h_try, last = t1 - t, True
             else:
                 h_try, last = h, False
-            ks = [k1]
-            for s in range(1, 7):
-                row = _A[s]
-                stage = [x[i] + h_try * sum(row[j] * ks[j][i] for j in range(s) if row[j])
-                         for i in range(n)]
-                ks.append(self._f(stage, u, theta, t + _C[s] * h_try))
-            new = stage  # the 7th stage point is the 5th-order solution (FSAL)
-            error = self._norm([h_try * sum(_E[j] * ks[j][i] for j in range(7) if _E[j])
-                                for i in range(n)], x, new)
+            new, k7, estimate = _dormand_prince(f, x, k1, h_try)
+            error = self._norm(estimate, x, new)
             self.steps += 1
             if self.steps > MAX_STEPS:
                 raise SimulationError(
@@ -479,7 +508,7 @@ class _Stepper:
             if error <= 1.0:
                 t = t1 if last else t + h_try
                 x = new
-                k1 = ks[6]
+                k1 = k7
                 self.checker.check(x, u, t)
                 if not last or h_try >= h:
                     h = h_try * (5.0 if error == 0.0 else min(5.0, 0.9 * error ** -0.2))
@@ -500,7 +529,11 @@ class _Stepper:
         runs = self.checker.runs
         h = np.full(runs, min(t1 - t0, 1e-3)) if step is None else step.copy()
         t = np.full(runs, t0)
-        k1 = self._f(x, u, theta, t0)
+
+        def f(state: list[Any]) -> list[Any]:
+            return self._f(state, u, theta, t0)
+
+        k1 = f(x)
         n = self.n
         near = 1e-12 * max(1.0, abs(t1))
         while True:
@@ -510,19 +543,11 @@ class _Stepper:
                 break
             last = h >= remaining - near
             h_try = np.where(active, np.where(last, remaining, h), 0.0)
-            ks = [k1]
-            for s in range(1, 7):
-                row = _A[s]
-                stage = [x[i] + h_try * sum(row[j] * ks[j][i] for j in range(s) if row[j])
-                         for i in range(n)]
-                ks.append(self._f(stage, u, theta, t0))
-            new = stage
+            new, k7, estimate = _dormand_prince(f, x, k1, h_try)
             with np.errstate(all="ignore"):
                 error = np.zeros(runs)
-                for i in range(n):
-                    e = h_try * sum(_E[j] * ks[j][i] for j in range(7) if _E[j])
-                    ratio = np.abs(e) / (self.atol + self.rtol
-                                         * np.maximum(np.abs(x[i]), np.abs(new[i])))
+                for e, a, b in zip(estimate, x, new, strict=True):
+                    ratio = np.abs(e) / (self.atol + self.rtol * np.maximum(np.abs(a), np.abs(b)))
                     error = np.where(ratio <= error, error, ratio)  # NaN propagates
             self.steps += 1
             if self.steps > MAX_STEPS:
@@ -540,7 +565,7 @@ class _Stepper:
                     f"t = {float(np.min(t[stuck])):.6g} s"
                 )
             x = [np.where(accept, new[i], x[i]) for i in range(n)]
-            k1 = [np.where(accept, ks[6][i], k1[i]) for i in range(n)]
+            k1 = [np.where(accept, k7[i], k1[i]) for i in range(n)]
             t = np.where(accept, np.where(last, t1, t + h_try), t)
             if accept.any():
                 self.checker.check(x, u, float(np.min(t)))
