@@ -46,6 +46,8 @@ model = Model(
             inverse=sp.asin((Fj - A - B * v - C * v**2 - M * a) / (g * M)),
         )
     ],
+    units={p: "m", v: "m/s", alpha: "rad", Fj: "kN", M: "t", A: "kN", B: "t/s", C: "t/m",
+           g: "m/s²", "acceleration": "m/s²"},
 )
 
 # --- scenario: the paper's numerical study (section 4.2.3; PAPER-NOTES §6). Sensor

@@ -46,6 +46,9 @@ model = Model(
         d22: (0, sp.oo),
         d33: (0, sp.oo),
     },
+    units={x: "m", y: "m", psi: "rad", u: "m/s", v: "m/s", r: "rad/s", tau_u: "N",
+           tau_r: "N m", m11: "kg", m22: "kg", m33: "kg m²", d11: "kg/s", d22: "kg/s",
+           d33: "kg m²/s"},
 )
 
 # --- scenario: the vessel study (docs/vessel-study.md). Cybership II, a 1:70 model

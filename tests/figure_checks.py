@@ -3,8 +3,9 @@
 :func:`check_figure` asserts, for a drawn matplotlib Figure: the axes have
 the expected labels; each legend's entries are the expected ones; and every
 legend entry's artist is *visible* — toggling it off changes the rendered
-pixels (an empty artist, one outside the axes' limits, or one drawn exactly
-under another changes none). Rendered at low resolution to stay cheap.
+pixels of its axes (an empty artist, one outside the axes' limits, or one
+drawn exactly under another changes none). Rendered once at low
+resolution; each check redraws only the artist's axes.
 """
 
 from __future__ import annotations
@@ -47,21 +48,30 @@ def legend_entries(ax) -> dict[str, object]:
     return {label: artists[label] for label in shown}
 
 
-def changed_pixels(figure, handle, before: np.ndarray | None = None) -> int:
-    """How many pixels the artist(s) behind one legend handle change when drawn.
+def changed_pixels(figure, ax, handle) -> int:
+    """How many pixels of ``ax`` the artist(s) behind one legend handle change when drawn.
 
-    ``before``: the figure rendered with everything shown, if already done.
+    The figure must have been rendered (:func:`render`); only ``ax`` is
+    redrawn, without the artists, then with them again.
     """
-    before = render(figure) if before is None else before
+    canvas = figure.canvas
+    renderer = canvas.get_renderer()
+    box = ax.bbox
+    height = canvas.buffer_rgba().shape[0]
+    rows = slice(int(height - box.y1), int(height - box.y0))
+    cols = slice(int(box.x0), int(box.x1))
+    before = np.asarray(canvas.buffer_rgba())[rows, cols].copy()
     artists = _artists(handle)
     states = [a.get_visible() for a in artists]
     for artist in artists:
         artist.set_visible(False)
     try:
-        after = render(figure)
+        ax.draw(renderer)
+        after = np.asarray(canvas.buffer_rgba())[rows, cols].copy()
     finally:
         for artist, state in zip(artists, states, strict=True):
             artist.set_visible(state)
+        ax.draw(renderer)
     return int(np.count_nonzero(np.any(before != after, axis=-1)))
 
 
@@ -98,9 +108,12 @@ def check_figure(
             for e in entries
         ), (wanted, [list(e) for e in entries])
     pixels = {}
-    before = render(figure)
-    for entry in entries:
-        for label, handle in entry.items():
-            pixels[label] = changed = changed_pixels(figure, handle, before)
+    render(figure)
+    figure.set_layout_engine("none")  # laid out once: hiding an artist must not move the axes
+    for ax in axes:
+        if ax.get_legend() is None:
+            continue
+        for label, handle in legend_entries(ax).items():
+            pixels[label] = changed = changed_pixels(figure, ax, handle)
             assert changed >= MIN_PIXELS, f"legend entry {label!r}: its artist is not visible"
     return pixels

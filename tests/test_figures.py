@@ -43,3 +43,46 @@ def test_a_bin_without_a_miss_sits_on_the_floor_not_above_the_allowed_band(cover
     for line in triangles:
         assert line.get_ydata()[0] < 2 * floor
     assert any("bins without a miss (rate 0)" in t.get_text() for t in ax.texts)
+
+
+@pytest.fixture(scope="module")
+def railway_run(tmp_path_factory):
+    """A 12-s railway log through the observer, the radar at 0.5: v misses its objective."""
+    import railway_log_writer as writer
+
+    from cdci_gen import load_predictor
+    from cdci_gen.model import load_model_file
+    from cdci_gen.observer import MeasurementLog, Observer, read_measurements, read_table
+
+    folder = tmp_path_factory.mktemp("railway-figure")
+    run = writer.simulate(seed=3, duration=12)
+    rows = [(t, c, lo, hi, 0.5 if c == "radar" else conf) for t, c, lo, hi, conf in run.rows]
+    log, track = writer.write_files(run, folder, rows)
+    namespace = load_model_file("railway")
+    scenario = namespace["scenario"]
+    observer = Observer(load_predictor("railway"), scenario,
+                        tables={"r": read_table(track, "r")})
+    readings = read_measurements(log, observer.channels)
+    result = observer.run(readings)
+    return result, MeasurementLog(str(log), tuple(readings)), scenario, namespace["model"]
+
+
+def test_the_estimates_figure_has_units_a_title_and_widths_not_blocks(railway_run):
+    from cdci_gen.observer.plot import estimates_figure
+
+    result, log, scenario, model = railway_run
+    figure = estimates_figure(result, log, scenario, units=model.units, dpi=40,
+                              title="railway: 13 estimate times from log.csv")
+    check_figure(
+        figure,
+        titles=["railway: 13 estimate times from log.csv", "interval over time",
+                "interval width over time"],
+        xlabels=["time (s)"],
+        ylabels=["p (m)", "p width (m)", "v (m/s)", "alpha (rad)", "alpha width (rad)"],
+        legends=[["interval", "gps readings (midpoints)"], ["interval width", "gps window"],
+                 ["interval width", "radar window", "objective missed ("], ["interval"],
+                 ["interval width", "objective missed ("]],
+    )
+    # a constant width is a line on an axis from 0, not a band filling its panel
+    width_axes = figure.get_axes()[1::2]
+    assert all(ax.get_ylim()[0] == 0.0 for ax in width_axes)

@@ -164,3 +164,19 @@ def test_an_ill_formed_model_in_a_file_names_the_file_the_line_and_the_symbol(tm
     )
     with pytest.raises(ModelError, match=r"typo.py, line 4: undeclared symbol 'q'"):
         load_model_file(path)
+
+
+def test_units_are_text_per_declared_name_and_a_misspelt_one_is_answered():
+    import sympy as sp
+
+    from cdci_gen import Model
+    from cdci_gen.errors import ModelError
+
+    x, k = sp.symbols("x k")
+    model = Model(name="decay", states=[x], rhs=[-k * x], parameters=[k],
+                  units={x: "m", "k": "1/s"})
+    assert model.units == {"x": "m", "k": "1/s"}
+    with pytest.raises(ModelError, match=r"units: 'xx' is not .*did you mean 'x'\?"):
+        Model(name="decay", states=[x], rhs=[-x], units={"xx": "m"})
+    with pytest.raises(ModelError, match="not text"):
+        Model(name="decay", states=[x], rhs=[-x], units={x: 1})

@@ -225,8 +225,11 @@ def run(args: argparse.Namespace) -> int:
         from cdci_gen.observer.plot import plot_estimates
 
         result = ObserverResult.collect(observer.states, estimates, observer.condition)
+        model = namespace["model"]
         plot_estimates(args.plot, result, MeasurementLog(args.measurements, tuple(drawn)),
-                       scenario)
+                       scenario, units=model.units,
+                       title=f"{model.name}: {watch.instants} estimate times from "
+                       f"{args.measurements}")
     release_warnings()
     for notice in notices:
         print(f"cdci-gen observe: {notice}", file=sys.stderr)

@@ -118,6 +118,10 @@ class Model:
         to prove monotonicity; soundness is promised inside it only.
     derived : sequence of Derived, optional
         Sensors whose readings map to a state through an inverse model.
+    units : mapping, optional
+        Symbol (or its name) or derived measurement name -> its unit as text
+        (``{p: "m", v: "m/s"}``), for figures and reports; nothing computes
+        with it. Names without a unit are shown bare.
 
     Raises
     ------
@@ -135,6 +139,7 @@ class Model:
         tables: Sequence[UndefinedFunction] = (),
         domain: Mapping[sp.Symbol, tuple[object, object]] | None = None,
         derived: Sequence[Derived] = (),
+        units: Mapping[object, str] | None = None,
     ) -> None:
         if not isinstance(name, str) or not name.isidentifier() or name.startswith("_"):
             raise ModelError(f"model name {name!r} is not a Python identifier")
@@ -154,6 +159,7 @@ class Model:
             for state, expr in zip(self.states, self.rhs, strict=True)
         ] + [_check_derived(self, item) for item in self.derived]
         self.table_arguments = _table_arguments(self, found)
+        self.units = _units(self, units or {})
         self.source_file = _caller_file()
 
     @property
@@ -168,6 +174,23 @@ class Model:
             f"parameters={[s.name for s in self.parameters]}, "
             f"tables={[t.__name__ for t in self.tables]})"
         )
+
+
+def _units(model: Model, units: Mapping[object, str]) -> dict[str, str]:
+    """Name -> unit, each key a declared symbol or derived measurement."""
+    from cdci_gen.suggest import valid_names
+
+    known = [s.name for s in model.symbols] + [d.name for d in model.derived]
+    out = {}
+    for key, unit in units.items():
+        name = key.name if isinstance(key, sp.Symbol) else str(key)
+        if name not in known:
+            raise ModelError(f"units: '{name}' is not a symbol or derived measurement of the "
+                             f"model ({valid_names(name, known, 'names')})")
+        if not isinstance(unit, str):
+            raise ModelError(f"units: the unit of '{name}' is {unit!r}, not text")
+        out[name] = unit
+    return out
 
 
 def _caller_file() -> str | None:
