@@ -101,6 +101,17 @@ def test_under_the_paper_rule_runs_reporting_another_risk_leave_the_lockstep():
     _check_runs(setup, lower, upper, result)
 
 
+@pytest.mark.parametrize("narrow", [1.0, 0.3])
+def test_horizon_fusion_in_lockstep_equals_one_run_at_a_time(narrow):
+    setup = build_setup("railway", law="gaussian", risk=1e-4, duration=40.0, narrow=narrow)
+    setup.scenario = setup.scenario.with_horizon((8, 12), (0, 1), 2)
+    lower, upper = setup.draw(seed=5, runs=range(5))
+    result = setup.lockstep().run(setup.lockstep_log(lower, upper))
+    labels = {label for i in result.instants for state in i.labels for label in state}
+    assert any(label.startswith("horizon") for label in labels)
+    _check_runs(setup, lower, upper, result)
+
+
 @pytest.fixture(scope="module")
 def heading_model(tmp_path_factory):
     return build_heading_model(tmp_path_factory.mktemp("heading"))
@@ -122,4 +133,15 @@ def test_wrapped_readings_move_to_each_run_s_own_copy_in_lockstep(heading_model)
     logs = [heading_log(seed)[2] for seed in range(5)]
     result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     assert not result.detached
+    _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
+
+
+def test_wrapped_readings_and_horizons_in_lockstep(heading_model):
+    """Each run's boxes pick their own compass copies; one run's outlier only changes its own."""
+    predictor, model = heading_model
+    scenario = heading_scenario(model, TWO_PI).with_horizon(8, 1, 2)
+    logs = [heading_log(seed)[2] for seed in range(4)]
+    logs[1][40] = logs[1][40]._replace(lower=logs[1][40].lower + 1.5,
+                                       upper=logs[1][40].upper + 1.5)
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)

@@ -20,7 +20,6 @@ scheduler at ``scheduler``; ``pip install "cdci-gen[distributed]"``).
 
 from __future__ import annotations
 
-import logging
 import math
 import threading
 import time
@@ -34,9 +33,6 @@ import numpy as np
 from cdci_gen.coverage.setup import CoverageSetup, Sample, SimulatedSetup, build_setup, misses
 from cdci_gen.coverage.statistics import SIGNIFICANCE, Tally, Verdict, verdicts
 from cdci_gen.errors import ScenarioError
-from cdci_gen.observer.lockstep import lockstep_refusal
-
-log = logging.getLogger(__name__)
 
 EXECUTORS = ("local", "dask")
 """Where a campaign's chunks run."""
@@ -72,7 +68,7 @@ class Campaign:
         Reported windows as this fraction of the calibrated ones (1: calibrated).
     seed : int
     lockstep : bool
-        Run lockstep where the rule allows it (False: one run at a time).
+        Run the chunks in lockstep (False: one run at a time).
     chunk : int or None
         Runs per chunk (default :data:`LOCKSTEP_CHUNK` or :data:`LOOP_CHUNK`).
     objectives : tuple of (str, float)
@@ -99,8 +95,8 @@ class Campaign:
 
     @property
     def in_lockstep(self) -> bool:
-        """True when the chunks run in lockstep (asked for, and the scenario allows it)."""
-        return self.lockstep and lockstep_refusal(self.setup().scenario) is None
+        """True when the chunks run in lockstep (asked for: every scenario allows it)."""
+        return self.lockstep
 
     def chunks(self, jobs: int = 1) -> list[range]:
         """The run indices of each chunk, in order.
@@ -369,10 +365,6 @@ def run_campaign(
     if scheduler is not None and executor != "dask":
         raise ScenarioError("--scheduler needs --executor dask")
     setup = campaign.setup()  # checks the campaign, and warms this process
-    refusal = lockstep_refusal(setup.scenario)
-    if campaign.lockstep and refusal is not None:
-        log.warning("coverage: no lockstep (%s): the runs go one at a time, several times "
-                    "slower", refusal)
     started = time.perf_counter()
     chunks = campaign.chunks(jobs)
     if executor == "dask":

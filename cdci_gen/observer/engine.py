@@ -281,34 +281,26 @@ class Layout:
 # -- the bounds backends -----------------------------------------------------
 
 
-def clip_value(d_lo: float, d_hi: float, lower: float, upper: float) -> tuple[float, float, bool]:
-    """``[lower, upper]`` clipped to ``[d_lo, d_hi]``, and whether it moved.
-
-    ``min(max(lower, d_lo), d_hi)`` and ``max(min(upper, d_hi), d_lo)``, as
-    comparisons (cheaper on the per-instant path; the same operand in every case).
-    """
-    moved = False
-    if d_lo > lower:
-        lower, moved = d_lo, True
-    if d_hi < lower:
-        lower, moved = d_hi, True
-    if d_hi < upper:
-        upper, moved = d_hi, True
-    if d_lo > upper:
-        upper, moved = d_lo, True
-    return lower, upper, moved
-
-
 class ScalarBounds:
     """Bounds as Python floats: one run. Its policy: drop the reading, or stop (a condition)."""
+
+    size = 1
+    """Runs."""
 
     def __init__(self) -> None:
         self.engine: Engine | None = None
 
-    def full(self, value: float) -> float:
-        return value
+    def detach(self, rows: np.ndarray, why: str) -> bool:
+        """The one run cannot leave: False (the caller goes on with the one run's rule)."""
+        return False
 
-    def row(self, value: float) -> float:
+    def label_parts(self, label: str) -> tuple[list[str], np.ndarray]:
+        return [label], np.zeros(1, dtype=np.intp)
+
+    def choice(self, lower: np.ndarray, upper: np.ndarray, names: list[str], codes: np.ndarray):
+        return float(lower[0]), float(upper[0]), names[int(codes[0])]
+
+    def full(self, value: float) -> float:
         return value
 
     def name(self, text: str) -> str:
@@ -323,8 +315,17 @@ class ScalarBounds:
     def compose(self, text: str, pieces: Sequence[Piece]) -> str:
         return _name_expression(text, tuple([p.label for p in pieces]))
 
-    def clip(self, i: int, lower: float, upper: float) -> tuple[float, float, bool]:
-        """Clip state ``i``'s interval to the domain; also whether it moved."""
+    def rows(self, readings: list[Reading]) -> list[Reading]:
+        """The instant's readings, their bounds those of the rows in the batch."""
+        return readings
+
+    def clip(self, i: int, piece: Piece) -> Piece:
+        """State ``i``'s piece clipped to the domain (itself when inside it).
+
+        ``min(max(lower, d_lo), d_hi)`` and ``max(min(upper, d_hi), d_lo)``, as
+        comparisons (cheaper on the per-instant path; the same operand in every case).
+        """
+        lower, upper = piece.lower, piece.upper
         if not lower <= upper:
             engine = self.engine
             raise BoundingError(
@@ -332,7 +333,20 @@ class ScalarBounds:
                 f"at t={engine.time!r} (a bug in the predictor or the correction)"
             )
         layout = self.engine.layout
-        return clip_value(layout.domain_lo[i], layout.domain_hi[i], lower, upper)
+        d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
+        moved = False
+        if d_lo > lower:
+            lower, moved = d_lo, True
+        if d_hi < lower:
+            lower, moved = d_hi, True
+        if d_hi < upper:
+            upper, moved = d_hi, True
+        if d_lo > upper:
+            upper, moved = d_lo, True
+        if not moved:
+            return piece
+        return Piece(lower, upper, piece.risk, piece.fresh, piece.support, piece.label,
+                     piece.events)
 
     def wrap(self, lower, upper, period, around: Piece):
         """The reading's copy nearest the prediction; None: drop the reading."""
@@ -460,11 +474,23 @@ class ArrayBounds:
         self.bad = np.zeros(runs, dtype=bool)
         self.why: list[str] = []
 
+    @property
+    def size(self) -> int:
+        return self.ids.size
+
+    def detach(self, rows: np.ndarray, why: str) -> bool:
+        """Mark ``rows`` to leave at the end of the step: True."""
+        self._mark(rows, why)
+        return True
+
+    def label_parts(self, label: Labels) -> tuple[list[str], np.ndarray]:
+        return list(label.names), label.code_array(self.ids.size)
+
+    def choice(self, lower: np.ndarray, upper: np.ndarray, names: list[str], codes: np.ndarray):
+        return lower, upper, Labels(tuple(names), codes)
+
     def full(self, value: float) -> np.ndarray:
         return np.full(self.ids.size, value)
-
-    def row(self, value: np.ndarray) -> np.ndarray:
-        return value[self.ids]
 
     def name(self, text: str) -> Labels:
         return Labels((text,), None)
@@ -512,8 +538,13 @@ class ArrayBounds:
             self.bad |= failed
             self.why.append(why)
 
-    def clip(self, i: int, lower: np.ndarray, upper: np.ndarray):
+    def rows(self, readings: list[Reading]) -> list[Reading]:
+        ids = self.ids
+        return [r._replace(lower=r.lower[ids], upper=r.upper[ids]) for r in readings]
+
+    def clip(self, i: int, piece: Piece) -> Piece:
         """ScalarBounds.clip on arrays (the same comparisons, so the same floats)."""
+        lower, upper = piece.lower, piece.upper
         if not (lower <= upper).all():
             raise BoundingError(
                 f"state '{self.engine.layout.states[i]}': inverted interval at "
@@ -522,12 +553,13 @@ class ArrayBounds:
         layout = self.engine.layout
         d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
         if math.isinf(d_lo) and math.isinf(d_hi):
-            return lower, upper, False
+            return piece
         lower = np.where(d_lo > lower, d_lo, lower)
         lower = np.where(d_hi < lower, d_hi, lower)
         upper = np.where(d_hi < upper, d_hi, upper)
         upper = np.where(d_lo > upper, d_lo, upper)
-        return lower, upper, True
+        return Piece(lower, upper, piece.risk, piece.fresh, piece.support, piece.label,
+                     piece.events)
 
     def wrap(self, lower, upper, period, around: Piece):
         lo, hi = lower.copy(), upper.copy()
@@ -819,7 +851,7 @@ class Engine:
         self.instant = 0
         self.condition: Condition | None = None
         self.horizon = (
-            HorizonFusion(layout.scenario.horizon, layout)
+            HorizonFusion(layout.scenario.horizon, layout, ops)
             if layout.scenario.horizon is not None else None
         )
 
@@ -851,13 +883,13 @@ class Engine:
             if not self._predict(self.time, time):
                 return None
         self.time = time
-        held = self._apply_inputs(inputs)
+        held = self._apply_inputs(self.ops.rows(inputs))
         self.instant += 1
         if not sensors:
             return None
         if first_derived is not None:
             self._check_inputs(first_derived)
-        return self._correct(time, sensors, held)
+        return self._correct(time, self.ops.rows(sensors), held)
 
     def take(self, keep: np.ndarray) -> None:
         """Keep only the rows ``keep`` of a batch (the backend detached the others)."""
@@ -877,8 +909,9 @@ class Engine:
             prior = layout.scenario.initial[state]
             support = frozenset({layout.prior_tag(state)})
             event = Event(("initial", state), prior.risk, support)
-            lo, hi, _ = clip_value(layout.domain_lo[i], layout.domain_hi[i], prior.lower,
-                                   prior.upper)
+            d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
+            lo = min(max(prior.lower, d_lo), d_hi)
+            hi = max(min(prior.upper, d_hi), d_lo)
             self.pieces.append(Piece(
                 ops.full(lo), ops.full(hi), prior.risk, LEANS_ON_PAST, support,
                 ops.name("initial"), (event,),
@@ -896,12 +929,6 @@ class Engine:
                     field="time",
                 )
         self._inputs_held = True  # an input row is finite: every input stays held
-
-    def _clip(self, i: int, piece: Piece) -> Piece:
-        lo, hi, moved = self.ops.clip(i, piece.lower, piece.upper)
-        if not moved:
-            return piece
-        return Piece(lo, hi, piece.risk, piece.fresh, piece.support, piece.label, piece.events)
 
     def _predict(self, t0: float, t1: float) -> bool:
         """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
@@ -928,12 +955,16 @@ class Engine:
         covers = frozenset([e.key for e in extra])
         event = Event(("predicted box", self.instant), risk, support, covers)
         label = self.ops.name(PREDICTION)
+        clip = self.ops.clip
         self.pieces = [
-            self._clip(i, Piece(lo[i], hi[i], risk, LEANS_ON_PAST, support, label, (event,)))
+            clip(i, Piece(lo[i], hi[i], risk, LEANS_ON_PAST, support, label, (event,)))
             for i in range(len(pieces))
         ]
         if self.horizon is not None:
             self.horizon.propagate(t0, t1, self.held, extra)
+            keep = self.ops.settle(t1)
+            if keep is not None and not keep.any():
+                return False
         return True
 
     def _apply_inputs(self, rows: list[Reading]) -> list[HeldInput]:
@@ -949,7 +980,7 @@ class Engine:
         layout, ops = self.layout, self.ops
         for index, row in enumerate(rows):
             j = layout.channels[row.channel][1]
-            lower, upper = ops.row(row.lower), ops.row(row.upper)
+            lower, upper = row.lower, row.upper
             event = Event(("input", row.channel, self.instant, index), row.risk,
                           layout.input_supports[j])
             row_events = (event,) if row.risk > 0.0 else ()
@@ -991,25 +1022,28 @@ class Engine:
         by_channel: dict[str, Piece] = {}
         if state is not None:
             domain_lo, domain_hi = layout.domain_lo[state], layout.domain_hi[state]
-        at = f"@{self.instant}"
+        instant = self.instant
+        at = f"@{instant}"
         periods = layout.periods
+        within, name = ops.within, ops.name
         for index, r in enumerate(readings):
-            lo, hi = ops.row(r.lower), ops.row(r.upper)
-            if periods and r.channel in periods and prediction is not None:
-                copy_ = ops.wrap(lo, hi, periods[r.channel], prediction)
+            channel = r.channel
+            lo, hi = r.lower, r.upper
+            if periods and channel in periods and prediction is not None:
+                copy_ = ops.wrap(lo, hi, periods[channel], prediction)
                 if copy_ is None:
                     continue
                 lo, hi = copy_
             if state is not None:
-                kept = ops.within(lo, hi, domain_lo, domain_hi)
+                kept = within(lo, hi, domain_lo, domain_hi)
                 if kept is None:
                     continue
                 lo, hi = kept
-            support = frozenset({r.channel + at})
-            event = Event((r.channel, self.instant, index), r.risk, support)
-            piece = Piece(lo, hi, r.risk, r.risk, support, ops.name(r.channel), (event,))
-            earlier = by_channel.get(r.channel)
-            by_channel[r.channel] = (
+            support = frozenset({channel + at})
+            event = Event((channel, instant, index), r.risk, support)
+            piece = Piece(lo, hi, r.risk, r.risk, support, name(channel), (event,))
+            earlier = by_channel.get(channel)
+            by_channel[channel] = (
                 piece if earlier is None else dependent_pair(ops, earlier, piece, objective)
             )
         return list(by_channel.values())
@@ -1135,14 +1169,23 @@ class Engine:
                 return None
             pieces[i] = result
         before = self.pieces
-        self.pieces = [self._clip(i, piece) for i, piece in enumerate(pieces)]
+        clip = self.ops.clip
+        self.pieces = [clip(i, piece) for i, piece in enumerate(pieces)]
         reported = {name: piece for name, piece in combined.items() if piece.risk < 1.0}
         keep = self.ops.settle(time)
         if keep is not None:  # rows left the batch
             if not keep.any():
                 return None
-            before = [self.ops.take(p, keep) for p in before]
-            reported = {name: self.ops.take(p, keep) for name, p in reported.items()}
+            take = self.ops.take
+            before = [take(p, keep) for p in before]
+            reported = {name: take(p, keep) for name, p in reported.items()}
+            if self.horizon is not None:
+                held = [h._replace(lower=h.lower[keep], upper=h.upper[keep]) for h in held]
+                by_state, by_derived = (
+                    {key: [r._replace(lower=r.lower[keep], upper=r.upper[keep]) for r in rows]
+                     for key, rows in group.items()}
+                    for group in (by_state, by_derived)
+                )
         choices = None
         if self.horizon is not None:
             choices = self.horizon.correct(by_state, by_derived, held, before, self.pieces)

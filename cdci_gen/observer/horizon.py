@@ -172,9 +172,9 @@ class HorizonChoice:
 class _Window:
     """One horizon: what its risk is made of (its boxes are a row of :class:`HorizonFusion`'s)."""
 
-    start_lo: list[float]
-    start_hi: list[float]
-    """The box ``B0`` it starts from."""
+    start_lo: np.ndarray
+    start_hi: np.ndarray
+    """The box ``B0`` it starts from, shape (runs, n)."""
     start_risk: float
     length: int = 0
     dead: bool = False
@@ -182,12 +182,14 @@ class _Window:
 
 
 class HorizonFusion:
-    """The horizons beside one observer; see the module docstring.
+    """The horizons beside the observer's engine; see the module docstring.
 
-    The live horizons' boxes are two arrays ``lo[w, k]``, ``hi[w, k]`` of
-    shape (horizons, multisets, n), oldest horizon first, with ``void[w, k]``
-    where no hypothesis of multiset k holds (or horizon w stopped): every
-    step treats all of them at once.
+    The live horizons' boxes are two arrays ``lo[r, w, k]``, ``hi[r, w, k]``
+    of shape (runs, horizons, multisets, n), oldest horizon first, with
+    ``void[r, w, k]`` where no hypothesis of multiset k holds (or horizon w
+    stopped): every step treats all of them at once. One run has one row
+    ``r``; a lockstep one row per run, the horizons, their risks and the
+    family shared (they are decided from risks alone).
 
     Parameters
     ----------
@@ -196,19 +198,21 @@ class HorizonFusion:
     layout : cdci_gen.observer.engine.Layout
         The observer's layout (its predictor runner, domain, channels,
         parameters and objectives).
+    ops : cdci_gen.observer.engine.ScalarBounds or ArrayBounds
+        The engine's bounds backend: its runs (``size``), its policy where a
+        run's data would change a decision (``detach``), its labels.
     """
 
-    def __init__(self, settings: Horizon, layout: Any) -> None:
+    def __init__(self, settings: Horizon, layout: Any, ops: Any) -> None:
         self.settings = settings
         self._layout = layout
+        self._ops = ops
         self._n = len(layout.states)
         self._faults = settings.most_faults
         self._windows: list[_Window] = []
         self._risks: deque[tuple[float, ...]] = deque(maxlen=settings.longest)
         self._sensor_instants = 0
-        self._thresholds = [
-            layout.threshold.get(s) for s in layout.states
-        ]
+        self._thresholds = [layout.threshold.get(s) for s in layout.states]
         self._derived_order = list(layout.target)
         self._targets = set(layout.target.values())
         self._domain_lo = np.array(layout.domain_lo)
@@ -246,11 +250,23 @@ class HorizonFusion:
         self._up_to = [
             sum(1 for combo in self._multisets if len(combo) <= q) for q in range(self._faults + 1)
         ]
-        shape = (0, len(self._multisets))
+        shape = (ops.size, 0, len(self._multisets))
         self._lo = np.empty((*shape, self._n))
         self._hi = np.empty((*shape, self._n))
         self._void = np.empty(shape, dtype=bool)
         self._clipped = bool(np.isfinite([*self._domain_lo, *self._domain_hi]).any())
+
+    def take(self, keep: np.ndarray) -> None:
+        """Keep the runs ``keep`` only (the others left the lockstep)."""
+        self._lo, self._hi, self._void = self._lo[keep], self._hi[keep], self._void[keep]
+
+    def _columns(self, values: Sequence[Any]) -> np.ndarray:
+        """Floats or arrays of the runs as columns of shape (runs, len(values))."""
+        runs = self._lo.shape[0]
+        out = np.empty((runs, len(values)))
+        for j, value in enumerate(values):
+            out[:, j] = value
+        return out
 
     # -- prediction -------------------------------------------------------
 
@@ -259,19 +275,22 @@ class HorizonFusion:
 
         All live boxes go to the predictor in one batch, each distinct box
         once; a horizon with a box that fails to propagate (a bounding
-        failure, a divergence, a non-finite bound) stops.
+        failure, a divergence, a non-finite bound) stops (in a lockstep,
+        the run leaves it instead: the backend's policy).
         """
         for window in self._windows:
             if not window.dead:
                 for event in events:
                     window.inputs[event.key] = event
-        inputs = _inputs(held, self._layout.theta)
+        inputs = self._columns(_inputs(held, self._layout.theta))
         live = ~self._void
         n = self._n
-        full = np.empty((np.count_nonzero(live), 2 * n + len(inputs)))
+        full = np.empty((np.count_nonzero(live), 2 * n + inputs.shape[1]))
         full[:, :n] = self._lo[live]
         full[:, n : 2 * n] = self._hi[live]
-        full[:, 2 * n :] = inputs
+        full[:, 2 * n :] = np.broadcast_to(
+            inputs[:, None, None, :], (*live.shape, inputs.shape[1])
+        )[live]
         distinct, where = _distinct_rows(full)
         moved = self._propagate_rows(t0, t1, distinct)
         if where is not None:
@@ -288,9 +307,11 @@ class HorizonFusion:
         if failed.any():
             dead = np.zeros(live.shape, dtype=bool)
             dead[live] = failed
-            for w in np.flatnonzero(dead.any(axis=1)).tolist():
-                self._windows[w].dead = True
-                void[w] = True
+            dead = dead.any(axis=2)
+            if not self._ops.detach(dead.any(axis=1), "a horizon's box failed to propagate"):
+                for w in np.flatnonzero(dead.any(axis=0)).tolist():
+                    self._windows[w].dead = True
+                    void[:, w] = True
         self._void = void
 
     def _propagate_rows(self, t0: float, t1: float, boxes: np.ndarray) -> np.ndarray:
@@ -319,7 +340,7 @@ class HorizonFusion:
         self,
         by_state: Mapping[int, list],
         by_derived: Mapping[str, list],
-        held: list[tuple],
+        held: list[Any],
         before: Sequence[Any],
         after: Sequence[Any],
     ) -> list[HorizonChoice | None]:
@@ -347,7 +368,7 @@ class HorizonFusion:
         self._sensor_instants += 1
         constraints, risks = self._constraints(by_state, by_derived)
         extra = [event for h in held for event in h.events] + self._layout.parameter_events
-        inputs = _inputs(held, self._layout.theta)
+        inputs = self._columns(_inputs(held, self._layout.theta))
         for window in self._windows:
             window.length += 1
             if not window.dead:
@@ -358,12 +379,15 @@ class HorizonFusion:
         choices = self._choose(after)
         kept = [k for k, w in enumerate(self._windows) if w.length < settings.longest]
         self._windows = [self._windows[k] for k in kept]
-        self._lo, self._hi, self._void = self._lo[kept], self._hi[kept], self._void[kept]
+        self._lo, self._hi = self._lo[:, kept], self._hi[:, kept]
+        self._void = self._void[:, kept]
         return choices
 
     def _new_window(self, before: Sequence[Any], after: Sequence[Any]) -> _Window:
-        lo = [min(b.lower, a.lower) for b, a in zip(before, after, strict=True)]
-        hi = [max(b.upper, a.upper) for b, a in zip(before, after, strict=True)]
+        lo = np.minimum(self._columns([b.lower for b in before]),
+                        self._columns([a.lower for a in after]))
+        hi = np.maximum(self._columns([b.upper for b in before]),
+                        self._columns([a.upper for a in after]))
         # hull_i fails only if before_i fails (past) and after_i fails (inside
         # an event of this instant's readings of probability fresh_i): independent
         risk = math.fsum(
@@ -374,10 +398,15 @@ class HorizonFusion:
     def _start(self, window: _Window) -> None:
         """A new horizon: every multiset's box its start box."""
         self._windows.append(window)
-        shape = (1, *self._lo.shape[1:])
-        self._lo = np.concatenate([self._lo, np.broadcast_to(window.start_lo, shape)])
-        self._hi = np.concatenate([self._hi, np.broadcast_to(window.start_hi, shape)])
-        self._void = np.concatenate([self._void, np.zeros(shape[:2], dtype=bool)])
+        runs, _, multisets, n = self._lo.shape
+        shape = (runs, 1, multisets, n)
+        self._lo = np.concatenate(
+            [self._lo, np.broadcast_to(window.start_lo[:, None, None, :], shape)], axis=1
+        )
+        self._hi = np.concatenate(
+            [self._hi, np.broadcast_to(window.start_hi[:, None, None, :], shape)], axis=1
+        )
+        self._void = np.concatenate([self._void, np.zeros(shape[:3], dtype=bool)], axis=1)
 
     def _constraints(
         self, by_state: Mapping[int, list], by_derived: Mapping[str, list]
@@ -400,19 +429,20 @@ class HorizonFusion:
                 if unit is None:
                     units[r.channel] = [r.lower, r.upper, r.risk]
                 else:
-                    unit[0] = max(unit[0], r.lower)
-                    unit[1] = min(unit[1], r.upper)
+                    unit[0] = np.maximum(unit[0], r.lower)
+                    unit[1] = np.minimum(unit[1], r.upper)
                     unit[2] = min(1.0, unit[2] + r.risk)
             wrapped = []
             plain = []
             for channel, (lo, hi, risk) in units.items():
                 risks.append(risk)
+                lo, hi = self._columns([lo])[:, 0], self._columns([hi])[:, 0]
                 if state is not None and channel in periods:
                     wrapped.append((lo, hi, periods[channel]))
                     continue
                 if state is not None:
-                    lo = max(lo, layout.domain_lo[state])
-                    hi = min(hi, layout.domain_hi[state])
+                    lo = np.maximum(lo, layout.domain_lo[state])
+                    hi = np.minimum(hi, layout.domain_hi[state])
                 plain.append((lo, hi))
             out[key] = _Quantity(len(units), plain, wrapped, self._faults)
         targets = self._targets
@@ -430,7 +460,7 @@ class HorizonFusion:
         )
         return plan, tuple(risks)
 
-    def _fold(self, plan: _Plan, inputs: list[float]) -> None:
+    def _fold(self, plan: _Plan, inputs: np.ndarray) -> None:
         """``X[S'] = hull over S + A = S' of correct(X[S], leaving out A)``, every horizon at once.
 
         S and A are multisets of quantities (the failed readings' classes so
@@ -441,42 +471,47 @@ class HorizonFusion:
             readable = np.array([plan.read.issuperset(failed) for failed in self._step_failed])
             self._readable[plan.read] = readable
         before = self._step_before
-        ok = ~self._void[:, before] & readable
+        ok = ~self._void[:, :, before] & readable
         lo, hi, ok = self._correct_steps(
-            self._lo[:, before], self._hi[:, before], ok, plan, inputs
+            self._lo[:, :, before], self._hi[:, :, before], ok, plan, inputs
         )
         void = ~ok
         lo[void] = math.inf
         hi[void] = -math.inf
         starts = self._fold_starts
-        self._lo = np.minimum.reduceat(lo, starts, axis=1)
-        self._hi = np.maximum.reduceat(hi, starts, axis=1)
-        self._void = ~np.logical_or.reduceat(ok, starts, axis=1)
+        self._lo = np.minimum.reduceat(lo, starts, axis=2)
+        self._hi = np.maximum.reduceat(hi, starts, axis=2)
+        self._void = ~np.logical_or.reduceat(ok, starts, axis=2)
 
-    def _estimate(self, row: int, q: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """The hull of horizon ``row``'s boxes over every failure multiset of at most q readings."""
+    def _estimate(self, row: int, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The hull of horizon ``row``'s boxes over every failure multiset of at most q readings.
+
+        Returns lo, hi of shape (runs, n) and, per run, whether any box is left.
+        """
         count = self._up_to[q]
-        kept = ~self._void[row, :count]
-        if not kept.any():
-            return None
-        return self._lo[row, :count][kept].min(axis=0), self._hi[row, :count][kept].max(axis=0)
+        kept = ~self._void[:, row, :count, None]
+        lo = np.where(kept, self._lo[:, row, :count], math.inf).min(axis=1)
+        hi = np.where(kept, self._hi[:, row, :count], -math.inf).max(axis=1)
+        return lo, hi, kept[..., 0].any(axis=1)
 
     def _correct_steps(
-        self, lo: np.ndarray, hi: np.ndarray, ok: np.ndarray, plan: _Plan, inputs: list[float]
+        self, lo: np.ndarray, hi: np.ndarray, ok: np.ndarray, plan: _Plan, inputs: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The intersection-only correction of each step's box, its readings A left out.
 
         Parameters
         ----------
-        lo, hi : ndarray, shape (horizons, steps, n)
+        lo, hi : ndarray, shape (runs, horizons, steps, n)
             ``X[S]`` of each step (S, A); corrected in place.
-        ok : ndarray of bool, shape (horizons, steps)
+        ok : ndarray of bool, shape (runs, horizons, steps)
             The boxes to correct (the others are void).
+        inputs : ndarray, shape (runs, m)
+            Each run's ``u_lo + u_hi + theta``.
 
         Returns
         -------
-        lo, hi : ndarray, shape (horizons, steps, n)
-        ok : ndarray of bool, shape (horizons, steps)
+        lo, hi : ndarray, shape (runs, horizons, steps, n)
+        ok : ndarray of bool, shape (runs, horizons, steps)
             False where the box is void: no hypothesis of that kind holds
             (the kept readings do not meet).
 
@@ -484,13 +519,13 @@ class HorizonFusion:
         their relaxed intersection at level ``units - a``.
         """
         counts = self._step_counts
-        plain = [(key, q) for key, q in plan.direct if q.levels is not None]
+        plain = [(key, q) for key, q in plan.direct if q.hulls is not None]
         if plain:
             b_lo, b_hi = self._step_bounds(plain)
             np.maximum(lo, b_lo, out=lo)
             np.minimum(hi, b_hi, out=hi)
         for key, quantity in plan.direct:
-            if quantity.levels is None:  # an angle: its copies depend on each box
+            if quantity.hulls is None:  # an angle: its copies depend on each box
                 b_lo, b_hi = quantity.bounds(counts[key], lo[..., key], hi[..., key], ok)
                 lo[..., key] = np.maximum(lo[..., key], b_lo)
                 hi[..., key] = np.minimum(hi[..., key], b_hi)
@@ -501,8 +536,9 @@ class HorizonFusion:
         target_hi: dict = {}
         for name, quantity, target in plan.derived:
             # derived quantities are not angles: one constraint per step
-            levels = [quantity.levels[a] for a in counts[name]]
-            d_lo, d_hi = self._derived(plan.runner, name, lo, hi, inputs, levels, ok)
+            d_lo, d_hi = self._derived(
+                plan.runner, name, lo, hi, inputs, quantity.hulls, counts[name], ok
+            )
             target_lo[target] = np.maximum(target_lo.get(target, -math.inf), d_lo)
             target_hi[target] = np.minimum(target_hi.get(target, math.inf), d_hi)
         for target, quantity in plan.targets:
@@ -519,18 +555,18 @@ class HorizonFusion:
     def _step_bounds(self, quantities: list) -> tuple[np.ndarray, np.ndarray]:
         """Each step's constraint on the states from these quantities.
 
-        Returns (lo, hi), each of shape (steps, n): ``(-inf, inf)`` on the
-        states they do not measure.
+        Returns (lo, hi), each of shape (runs, 1, steps, n): ``(-inf, inf)``
+        on the states they do not measure.
         """
-        n = self._n
-        rows_lo = [[-math.inf] * n for _ in self._step_failed]
-        rows_hi = [[math.inf] * n for _ in self._step_failed]
+        shape = (self._lo.shape[0], 1, len(self._step_failed), self._n)
+        rows_lo = np.full(shape, -math.inf)
+        rows_hi = np.full(shape, math.inf)
         for key, quantity in quantities:
             levels_lo, levels_hi = quantity.hulls
-            for row_lo, row_hi, a in zip(rows_lo, rows_hi, self._step_counts[key], strict=True):
-                row_lo[key] = levels_lo[a]
-                row_hi[key] = levels_hi[a]
-        return np.array(rows_lo), np.array(rows_hi)
+            steps = self._step_counts[key]
+            rows_lo[:, 0, :, key] = levels_lo[steps].T
+            rows_hi[:, 0, :, key] = levels_hi[steps].T
+        return rows_lo, rows_hi
 
     @staticmethod
     def _derived(
@@ -538,35 +574,38 @@ class HorizonFusion:
         name: str,
         lo: np.ndarray,
         hi: np.ndarray,
-        inputs: list[float],
-        levels: list,
+        inputs: np.ndarray,
+        hulls: tuple[np.ndarray, np.ndarray],
+        counts: list[int],
         ok: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The target interval a derived quantity's readings imply on each step's box.
 
-        ``levels`` holds each step's constraint on the quantity ((lo, hi),
-        None or void). The result is ``(-inf, inf)`` (no constraint) where
-        the step has none or the model's inverse is not defined or not
+        ``hulls[0][a, r], hulls[1][a, r]``: run r's constraint on the
+        quantity with ``a`` of its readings left out (none ``(-inf, inf)``,
+        void ``(inf, -inf)``). The result is ``(-inf, inf)`` (no constraint)
+        where the step has none or the model's inverse is not defined or not
         finite on the box, and ``(inf, -inf)`` where it is void.
         """
+        runs, horizons, steps, n = lo.shape
+        y_lo = hulls[0][counts].T  # (runs, steps)
+        y_hi = hulls[1][counts].T
+        void = np.broadcast_to((y_lo > y_hi)[:, None, :], ok.shape)
+        none = np.broadcast_to(((y_lo == -math.inf) & (y_hi == math.inf))[:, None, :], ok.shape)
         d_lo = np.full(ok.shape, -math.inf)
         d_hi = np.full(ok.shape, math.inf)
-        void = [b is _VOID for b in levels]
-        if any(void):
-            d_lo[:, void] = math.inf
-            d_hi[:, void] = -math.inf
-        use = np.flatnonzero(ok & [isinstance(b, tuple) for b in levels])
+        d_lo[void] = math.inf
+        d_hi[void] = -math.inf
+        use = np.flatnonzero(ok & ~void & ~none)
         if not len(use):
             return d_lo, d_hi
-        n = lo.shape[-1]
-        boxes = np.empty((len(use), 2 * n + len(inputs)))
+        boxes = np.empty((len(use), 2 * n + inputs.shape[1]))
         boxes[:, :n] = lo.reshape(-1, n)[use]
         boxes[:, n : 2 * n] = hi.reshape(-1, n)[use]
-        boxes[:, 2 * n :] = inputs
-        step = use % ok.shape[1]
-        y_lo = np.array([b[0] if isinstance(b, tuple) else math.nan for b in levels])[step]
-        y_hi = np.array([b[1] if isinstance(b, tuple) else math.nan for b in levels])[step]
-        a, b, failed = runner.derived_batch(name, boxes, y_lo, y_hi)
+        run = use // (horizons * steps)
+        step = use % steps
+        boxes[:, 2 * n :] = inputs[run]
+        a, b, failed = runner.derived_batch(name, boxes, y_lo[run, step], y_hi[run, step])
         # not invertible, not finite or empty there: no constraint
         with np.errstate(invalid="ignore"):
             kept = ~failed & np.isfinite(a) & np.isfinite(b) & (a <= b)
@@ -624,6 +663,7 @@ class HorizonFusion:
         estimates = {member: self._estimate(*member) for member in members}
         own = None
         choices: list[HorizonChoice | None] = []
+        runs = self._lo.shape[0]
         for i, piece in enumerate(after):
             threshold = self._thresholds[i]
             if threshold is None:
@@ -641,29 +681,42 @@ class HorizonFusion:
                 choices.append(None)
                 continue
             with_rule = risk + float(piece.risk) <= threshold
-            best = None
+            # per run, the narrowest member (the first of equal widths)
+            names: list[str] = []
+            code = np.full(runs, -1)
+            best_lo = np.zeros(runs)
+            best_hi = np.zeros(runs)
             for row, q in family:
-                box = estimates[row, q]
-                if box is None:
-                    continue
-                lower, upper = float(box[0][i]), float(box[1][i])
-                if best is None or upper - lower < best[0]:
-                    length = self._windows[row].length
-                    best = (upper - lower, lower, upper, f"horizon(N={length},q={q})")
+                lower, upper, has = estimates[row, q]
+                lower, upper = lower[:, i], upper[:, i]
+                better = has & ((code < 0) | (upper - lower < best_hi - best_lo))
+                best_lo = np.where(better, lower, best_lo)
+                best_hi = np.where(better, upper, best_hi)
+                code = np.where(better, len(names), code)
+                names.append(f"horizon(N={self._windows[row].length},q={q})")
+            own_names, own_codes = self._ops.label_parts(piece.label)
+            p_lo = self._columns([piece.lower])[:, 0]
+            p_hi = self._columns([piece.upper])[:, 0]
             if with_rule:
                 risk = min(1.0, risk + float(piece.risk))
-                width = piece.upper - piece.lower
-                if best is None or width < best[0]:
-                    best = (width, piece.lower, piece.upper, piece.label)
-            if best is None:
+                better = (code < 0) | (p_hi - p_lo < best_hi - best_lo)
+                best_lo = np.where(better, p_lo, best_lo)
+                best_hi = np.where(better, p_hi, best_hi)
+                code = np.where(better, len(names) + own_codes, code)
+            names += own_names
+            none = code < 0
+            if none.any():
                 # No hypothesis of the family holds: its failure event happened
                 # (unless a horizon died of a bounding failure, then the rule's
                 # own failure counts too). The rule's interval is reported.
                 if any(self._windows[row].dead for row, _ in family):
                     risk = min(1.0, risk + float(piece.risk))
-                label = f"{piece.label} [no horizon hypothesis holds]"
-                best = (0.0, piece.lower, piece.upper, label)
-            choices.append(HorizonChoice(best[1], best[2], risk, best[3], risk <= threshold))
+                best_lo = np.where(none, p_lo, best_lo)
+                best_hi = np.where(none, p_hi, best_hi)
+                code = np.where(none, len(names) + own_codes, code)
+                names += [f"{name} [no horizon hypothesis holds]" for name in own_names]
+            lower, upper, label = self._ops.choice(best_lo, best_hi, names, code)
+            choices.append(HorizonChoice(lower, upper, risk, label, risk <= threshold))
         return choices
 
 
@@ -705,26 +758,27 @@ class _Plan:
 
 
 class _Quantity:
-    """One quantity's units at one instant and their relaxed intersections."""
+    """One quantity's units at one instant and their relaxed intersections, per run."""
 
-    __slots__ = ("hulls", "levels", "plain", "units", "wrapped", "_seen")
+    __slots__ = ("hulls", "plain", "units", "wrapped", "_seen")
 
     def __init__(self, units: int, plain: list, wrapped: list, faults: int) -> None:
         self.units = units
         self.plain = plain
+        """(lo, hi) of each unit not wrapped, arrays over the runs."""
         self.wrapped = wrapped
-        self.levels = None if wrapped else _levels(units, plain, faults)
-        self.hulls = None if wrapped else _as_bounds(self.levels)
-        """Per count a: the constraint's (lo, hi) lists, none (-inf, inf), void (inf, -inf)."""
+        """(lo, hi, period) of each wrapped unit."""
+        self.hulls = None if wrapped else _level_bounds(units, plain, faults)
+        """Per count a and run: the constraint, none (-inf, inf), void (inf, -inf)."""
         self._seen: dict = {}
 
-    def level(self, a: int, around_lo: float, around_hi: float) -> Any:
-        """The constraint with at most ``a`` units left out: (lo, hi), None (none) or void."""
-        if self.levels is not None:
-            return self.levels[a]
-        intervals = list(self.plain)
+    def level(self, run: int, a: int, around_lo: float, around_hi: float) -> Any:
+        """Run ``run``'s constraint with at most ``a`` units left out: (lo, hi), None or void."""
+        intervals = [(float(lo[run]), float(hi[run])) for lo, hi in self.plain]
         for lo, hi, period in self.wrapped:
-            copy_ = nearest_representative(lo, hi, period, around_lo, around_hi)
+            copy_ = nearest_representative(
+                float(lo[run]), float(hi[run]), period, around_lo, around_hi
+            )
             intervals.append((-math.inf, math.inf) if copy_ is None else copy_)
         key = (tuple(intervals), a)
         if key not in self._seen:  # boxes near each other choose the same copies
@@ -732,26 +786,27 @@ class _Quantity:
         return self._seen[key]
 
     def bounds(
-        self, counts: np.ndarray, around_lo: np.ndarray, around_hi: np.ndarray, ok: np.ndarray
+        self, counts: list[int], around_lo: np.ndarray, around_hi: np.ndarray, ok: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`level` on boxes, ``counts`` units left out in each: arrays (lo, hi).
+        """:meth:`level` on boxes (runs, horizons, steps), ``counts`` units left out per step.
 
         ``(-inf, inf)`` where there is no constraint, ``(inf, -inf)`` where it
         is void. An angle's copies depend on each box (``around``, where
-        ``ok``); other quantities give one bound per count.
+        ``ok``); other quantities give one bound per run and count.
         """
         if self.hulls is not None:
-            return np.array(self.hulls[0])[counts], np.array(self.hulls[1])[counts]
+            return self.hulls[0][counts].T[:, None, :], self.hulls[1][counts].T[:, None, :]
         lo = np.full(ok.shape, -math.inf)
         hi = np.full(ok.shape, math.inf)
         rows = np.flatnonzero(ok)
         flat_lo, flat_hi = lo.reshape(-1), hi.reshape(-1)
         steps = np.broadcast_to(counts, ok.shape).ravel()[rows].tolist()
-        for r, a, box_lo, box_hi in zip(
-            rows.tolist(), steps, around_lo.ravel()[rows].tolist(),
+        runs = (rows // (ok.shape[1] * ok.shape[2])).tolist()
+        for r, run, a, box_lo, box_hi in zip(
+            rows.tolist(), runs, steps, around_lo.ravel()[rows].tolist(),
             around_hi.ravel()[rows].tolist(), strict=True,
         ):
-            bound = self.level(a, box_lo, box_hi)
+            bound = self.level(run, a, box_lo, box_hi)
             if bound is _VOID:
                 flat_lo[r], flat_hi[r] = math.inf, -math.inf
             elif bound is not None:
@@ -759,11 +814,42 @@ class _Quantity:
         return lo, hi
 
 
-def _as_bounds(levels: Sequence[Any]) -> tuple[list[float], list[float]]:
-    """Constraints as lists (lo, hi): none is ``(-inf, inf)``, void ``(inf, -inf)``."""
-    lo = [-math.inf if b is None else math.inf if b is _VOID else b[0] for b in levels]
-    hi = [math.inf if b is None else -math.inf if b is _VOID else b[1] for b in levels]
-    return lo, hi
+def _level_bounds(units: int, plain: list, faults: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_levels` of every run at once: arrays (lo, hi) of shape (faults + 1, runs).
+
+    Per run, the sweeps of :func:`~cdci_gen.algebra.kofn.relaxed_levels`
+    over its usable units (``lo <= hi``), an unusable one moved past every
+    end (it never covers a point). No constraint is ``(-inf, inf)``, a void
+    one ``(inf, -inf)``.
+    """
+    lo = np.array([u[0] for u in plain])  # (units, runs)
+    hi = np.array([u[1] for u in plain])
+    usable = lo <= hi
+    count = usable.sum(axis=0)
+    kinds = np.broadcast_to(np.repeat([0, 1], lo.shape[0])[:, None], (2 * lo.shape[0], lo.shape[1]))
+    ends = []
+    for start, stop in ((lo, hi), (-hi, -lo)):
+        values = np.concatenate([np.where(usable, start, math.inf),
+                                 np.where(usable, stop, math.inf)])
+        order = np.lexsort((kinds, values), axis=0)
+        ordered = np.take_along_axis(values, order, axis=0)
+        depth = np.cumsum(np.where(np.take_along_axis(kinds, order, axis=0) == 0, 1, -1), axis=0)
+        ends.append((ordered, depth))
+    (left, depth), (right, _) = ends
+    deepest = np.where(np.isfinite(left), depth, 0).max(axis=0)
+    out_lo = np.empty((faults + 1, lo.shape[1]))
+    out_hi = np.empty_like(out_lo)
+    for a in range(faults + 1):
+        k = units - a
+        if k <= 0:
+            out_lo[a], out_hi[a] = -math.inf, math.inf
+            continue
+        at = np.argmax(depth >= k, axis=0)[None]
+        void = (k > count) | (deepest < k)
+        out_lo[a] = np.where(void, math.inf, np.take_along_axis(left, at, axis=0)[0])
+        reach = np.argmax(ends[1][1] >= k, axis=0)[None]
+        out_hi[a] = np.where(void, -math.inf, -np.take_along_axis(right, reach, axis=0)[0])
+    return out_lo, out_hi
 
 
 def _both(first: float, second: float) -> float:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.errors import InputFileError, ScenarioError
+from cdci_gen.errors import InputFileError
 from cdci_gen.observer.engine import ArrayBounds, Corrected, Engine, Layout
 from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.scenario import Scenario
@@ -122,13 +122,6 @@ class LockstepResult:
     detached: dict[int, tuple[float, str]] = field(default_factory=dict)
 
 
-def lockstep_refusal(scenario: Scenario) -> str | None:
-    """Why runs of this scenario cannot share decisions in lockstep; None when they can."""
-    if getattr(scenario, "horizon", None) is not None:
-        return "horizon fusion (Scenario(horizon=...)) is not mirrored by the lockstep"
-    return None
-
-
 class LockstepObserver:
     """The observer over ``N`` runs at once.
 
@@ -150,9 +143,6 @@ class LockstepObserver:
         tables: Mapping[str, Any] | None = None,
         layout: Layout | None = None,
     ) -> None:
-        refusal = lockstep_refusal(scenario)
-        if refusal is not None:
-            raise ScenarioError(f"lockstep: {refusal}; run them one at a time")
         self.layout = layout if layout is not None else Layout(predictor, scenario, tables)
         self.predictor = predictor
         self.scenario = scenario
@@ -206,21 +196,32 @@ class LockstepObserver:
 
     def _instant(self, time: float, ids: np.ndarray, corrected: Corrected) -> LockstepInstant:
         size = ids.size
-        pieces = corrected.pieces
         threshold = self.layout.threshold
-        met = tuple(
-            p.risk <= threshold[s] if s in threshold else None
-            for s, p in zip(self.states, pieces, strict=True)
-        )
+        lower, upper, risk, labels, met = [], [], [], [], []
+        for i, piece in enumerate(corrected.pieces):
+            state = self.states[i]
+            choice = corrected.horizon[i] if corrected.horizon else None
+            if choice is None:
+                lower.append(piece.lower)
+                upper.append(piece.upper)
+                risk.append(piece.risk)
+                labels.append(piece.label)
+                met.append(piece.risk <= threshold[state] if state in threshold else None)
+            else:
+                lower.append(choice.lower)
+                upper.append(choice.upper)
+                risk.append(choice.risk)
+                labels.append(choice.label)
+                met.append(choice.objective_met)
         return LockstepInstant(
             time=time,
             runs=ids.copy(),
-            lower=np.column_stack([p.lower for p in pieces]),
-            upper=np.column_stack([p.upper for p in pieces]),
-            risk=np.array([p.risk for p in pieces]),
-            labels=tuple(p.label.names for p in pieces),
-            codes=np.stack([p.label.code_array(size) for p in pieces]),
-            objective_met=met,
+            lower=np.column_stack(lower),
+            upper=np.column_stack(upper),
+            risk=np.array(risk),
+            labels=tuple(label.names for label in labels),
+            codes=np.stack([label.code_array(size) for label in labels]),
+            objective_met=tuple(met),
             derived={
                 name: (p.lower, p.upper, p.risk, p.label.names, p.label.code_array(size))
                 for name, p in corrected.derived.items()
