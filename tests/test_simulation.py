@@ -281,3 +281,18 @@ def test_the_command_line_offers_the_librarys_laws():
     from cdci_gen.coverage.laws import LAWS
 
     assert cli.LAWS == LAWS
+
+
+def test_a_truth_inputs_written_for_floats_drives_many_runs_one_by_one(unicycle):
+    model, scenario, _ = unicycle
+
+    def floats_only(t, x):  # min() and math.sin() of a state: no arrays
+        a = min(0.3 * math.sin(0.1 * t), 2.0 - x["v"])
+        return {"a": (a - 0.1, a + 0.1), "b": (0.0, 0.0)}
+
+    plan = Plan(model, scenario, duration=5.0, truth_inputs=floats_only)
+    together = run_truths(plan, [np.random.default_rng([2, r]) for r in range(3)])
+    for r in range(3):
+        alone = run_truths(plan, [np.random.default_rng([2, r])])
+        assert np.allclose(together.states[:, :, r], alone.states[:, :, 0], rtol=0, atol=1e-12)
+        assert np.array_equal(together.input_lower[:, :, r], alone.input_lower[:, :, 0])

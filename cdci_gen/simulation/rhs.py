@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
 
 from cdci_gen.errors import ScenarioError
 
@@ -132,9 +133,26 @@ def _lambdify(
     for name, table in tables.items():
         functions[name] = _interpolator(table, flavour)
     modules: list[Any] = [functions, "math" if flavour == "math" else "numpy"]
+    printer = _WherePrinter({"fully_qualified_modules": False, "inline": True,
+                             "allow_unknown_functions": True}) if flavour == "numpy" else None
     function = sp.lambdify(arguments, expressions[0] if single else expressions,
-                           modules=modules, cse=True)
+                           modules=modules, cse=True, printer=printer)
     return function
+
+
+class _WherePrinter(NumPyPrinter):
+    """numpy code with ``Piecewise`` as nested ``where`` (numpy's ``select`` costs ~30x more
+    on short arrays: it broadcasts every branch and condition first)."""
+
+    def _print_Piecewise(self, expr: sp.Piecewise) -> str:
+        where = self._module_format(self._module + ".where")
+        text = "nan"
+        for value, condition in reversed(expr.args):
+            if condition == sp.true:
+                text = self._print(value)
+            else:
+                text = f"{where}({self._print(condition)}, {self._print(value)}, {text})"
+        return text
 
 
 def _interpolator(table: TableData, flavour: str) -> Callable[[Any], Any]:

@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -212,6 +213,7 @@ class Plan:
         ))
         self.events = self.events[self.events <= duration * (1 + 1e-12)]
         self._constant = _constant_inputs(model, truth_inputs, self.truth.inputs)
+        self._by_run = False
 
     @property
     def fastest_rate(self) -> float:
@@ -219,9 +221,37 @@ class Plan:
         return max(c.rate for c in self.channels)
 
     def inputs_at(self, t: float, x: Mapping[str, Any], runs: int) -> list[tuple[Any, Any, float]]:
-        """The logged (lower, upper, risk) of every input at time ``t`` for the state ``x``."""
+        """The logged (lower, upper, risk) of every input at time ``t`` for the state ``x``.
+
+        Over many runs ``truth_inputs`` is called once with arrays; a function
+        written for floats only (``min``, ``math.sin`` of a state) is then called
+        run by run, for the rest of the simulation.
+        """
         if self.inputs_function is None:
             return self._constant
+        if runs > 1 and not self._by_run:
+            try:
+                given = self.inputs_function(t, x)
+                return _check_inputs(self.model.name, self.truth.inputs, given, t, runs)
+            except (TypeError, ValueError, SimulationError):
+                self._by_run = True
+        if runs > 1:
+            rows = [self._call(t, {s: float(v[r]) for s, v in x.items()}, 1) for r in range(runs)]
+            out = []
+            for i in range(len(self.truth.inputs)):
+                lower = np.array([row[i][0] for row in rows], dtype=float).reshape(runs)
+                upper = np.array([row[i][1] for row in rows], dtype=float).reshape(runs)
+                risks = {row[i][2] for row in rows}
+                if len(risks) > 1:
+                    raise SimulationError(
+                        f"model '{self.model.name}': truth_inputs at t = {t!r}: input "
+                        f"'{self.truth.inputs[i]}' has confidences that differ between runs"
+                    )
+                out.append((lower, upper, risks.pop()))
+            return out
+        return self._call(t, x, runs)
+
+    def _call(self, t: float, x: Mapping[str, Any], runs: int) -> list[tuple[Any, Any, float]]:
         try:
             given = self.inputs_function(t, x)
         except Exception as error:  # the user's function: say where it failed, in one line
@@ -283,11 +313,17 @@ def _check_inputs(
         if isinstance(value, str) or not isinstance(value, Sequence) or len(value) not in (2, 3):
             raise SimulationError(f"{where}: input '{input_name}': {value!r} is not "
                                   "(lower, upper) or (lower, upper, confidence)")
-        lo = np.broadcast_to(np.asarray(value[0], dtype=float), (runs,))
-        hi = np.broadcast_to(np.asarray(value[1], dtype=float), (runs,))
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        if runs == 1 and isinstance(value[0], float | int) and isinstance(value[1], float | int):
+            lo, hi = float(value[0]), float(value[1])  # one run's floats: no numpy needed
+            finite, ordered = math.isfinite(lo) and math.isfinite(hi), lo <= hi
+        else:
+            lo = np.broadcast_to(np.asarray(value[0], dtype=float), (runs,))
+            hi = np.broadcast_to(np.asarray(value[1], dtype=float), (runs,))
+            finite = bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)))
+            ordered = not np.any(lo > hi)
+        if not finite:
             raise SimulationError(f"{where}: input '{input_name}' has a bound that is not finite")
-        if np.any(lo > hi):
+        if not ordered:
             raise SimulationError(f"{where}: input '{input_name}': lower bound above upper")
         risk = 0.0
         if len(value) == 3:
@@ -295,11 +331,17 @@ def _check_inputs(
             if not 0.0 < confidence <= 1.0:
                 raise SimulationError(f"{where}: input '{input_name}': confidence "
                                       f"{confidence!r} is not in (0, 1]")
-            from decimal import Decimal
-
-            risk = float(Decimal(1) - Decimal(repr(confidence)))
+            risk = _risk_of(confidence)
         out.append((lo, hi, risk))
     return out
+
+
+@lru_cache(maxsize=256)
+def _risk_of(confidence: float) -> float:
+    """``1 - confidence`` from the confidence's shortest decimal text, exactly."""
+    from decimal import Decimal
+
+    return float(Decimal(1) - Decimal(repr(confidence)))
 
 
 @dataclass
