@@ -86,3 +86,66 @@ def test_the_estimates_figure_has_units_a_title_and_widths_not_blocks(railway_ru
     # a constant width is a line on an axis from 0, not a band filling its panel
     width_axes = figure.get_axes()[1::2]
     assert all(ax.get_ylim()[0] == 0.0 for ax in width_axes)
+
+
+@pytest.fixture(scope="module")
+def railway_test1():
+    from cdci_gen.studies.railway.study import RailwayStudy, run_test1
+
+    study = RailwayStudy(methods=("cio-aware", "cio-paper"))
+    return study.truth, run_test1(study)
+
+
+def test_fig3_gives_each_rule_its_own_visible_panel_and_the_startup_box_no_scale(
+    railway_test1,
+):
+    import matplotlib.pyplot as plt
+
+    from cdci_gen.studies.railway.figures import error_intervals_figure
+
+    truth, first = railway_test1
+    figure = error_intervals_figure([first["cio-aware"], first["cio-paper"]], truth, "Fig. 3")
+    try:
+        check_figure(
+            figure,
+            titles=["Fig. 3", "CIO (aware)", "CIO (paper rule)"],
+            ylabels=["position error (m)", "velocity error (m/s)", "slope error (rad)",
+                     "acceleration error (m/s²)"],
+            xlabels=["time (s)"],
+            legends=[["CIO (aware)"], ["CIO (paper rule)"]],
+        )
+        position = figure.get_axes()[0]
+        assert position.get_ylim()[1] < 10.0 / 1.5  # the ±10-m start-up box is off scale
+        assert any(text.get_text().startswith("off scale: up to ±10")
+                   for text in position.texts)
+    finally:
+        plt.close(figure)
+
+
+@pytest.fixture(scope="module")
+def vessel_run():
+    from cdci_gen.studies.vessel.simulate import draw_readings
+    from cdci_gen.studies.vessel.study import VesselStudy, run_methods
+
+    study = VesselStudy(methods=("cio-aware", "ekf"), duration=60.0)
+    return study.truth, run_methods(study), draw_readings(study.truth, 0)
+
+
+def test_the_heading_figure_shows_the_ekfs_misses_in_its_own_panel(vessel_run):
+    import matplotlib.pyplot as plt
+
+    from cdci_gen.studies.vessel.figures import heading_figure
+
+    truth, run, readings = vessel_run
+    figure = heading_figure(truth, {m: run[m] for m in ("ekf", "cio-aware")}, readings)
+    try:
+        pixels = check_figure(
+            figure,
+            ylabels=["heading ψ (rad)", "EKF:\ninterval − truth (rad)",
+                     "CIO (aware):\ninterval − truth (rad)"],
+            legends=[["true heading (unwrapped)", "compass reading"], ["EKF", ""],
+                     ["CIO (aware)"]],
+        )
+        assert any(label.endswith(" misses") for label in pixels)  # drawn and visible
+    finally:
+        plt.close(figure)

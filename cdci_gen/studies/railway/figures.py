@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cdci_gen.studies.plotting import save_figure  # noqa: E402
+from cdci_gen.studies.plotting import mark_off_scale, robust_limit, save_figure  # noqa: E402
 from cdci_gen.studies.railway.simulate import Truth  # noqa: E402
 from cdci_gen.studies.railway.study import QUANTITIES, Estimate  # noqa: E402
 
@@ -85,24 +85,62 @@ def _error_band(ax, estimate: Estimate, truth: Truth, quantity: str, colour: str
             color="black",
             ms=3.5,
             label=_count(np.count_nonzero(miss), "miss", "misses"),
+            zorder=4,
         )
     ax.axhline(0.0, color="black", lw=0.8)
+    return lower, upper
+
+
+def error_intervals_figure(estimates: Sequence[Estimate], truth: Truth, title: str):
+    """Figs. 3 and 4: each quantity's error interval over time, one column per method.
+
+    One column per method, not all in one panel: the CIO's rules give
+    nearly the same intervals on Test 1, so one drawn over another would
+    hide it. Rows share their y-scale, set by
+    :func:`~cdci_gen.studies.plotting.robust_limit`.
+    Returns the pyplot figure (:func:`error_intervals` saves and closes it).
+    """
+    columns = len(estimates)
+    fig, axes = plt.subplots(
+        len(QUANTITIES), columns, figsize=(4.0 + 3.6 * columns, 9), sharex=True, sharey="row",
+        squeeze=False,
+    )
+    for row, quantity in enumerate(QUANTITIES):
+        drawn = []
+        for column, estimate in enumerate(estimates):
+            ax = axes[row][column]
+            lower, upper = _error_band(
+                ax, estimate, truth, quantity, COLOURS.get(estimate.method, "gray"),
+                estimate.label,
+            )
+            drawn.append((ax, lower, upper, estimate.times))
+            ax.grid(alpha=0.3)
+            ax.legend(loc="upper right", fontsize=7)
+        axes[row][0].set_ylabel(LABELS[quantity])
+        limit = robust_limit([b for _, lower, upper, _ in drawn for b in (lower, upper)])
+        if limit is not None:
+            axes[row][0].set_ylim(-limit, limit)
+            for ax, lower, upper, at in drawn:
+                mark_off_scale(ax, lower, upper, at, limit)
+    for column, estimate in enumerate(estimates):
+        axes[0][column].set_title(estimate.label, fontsize=10)
+        axes[-1][column].set_xlabel("time (s)")
+    fig.suptitle(title + "\n(interval minus the truth: the truth is inside while the band "
+                 "straddles 0; a dot is a miss)", fontsize=10)
+    fig.subplots_adjust(**_margins(fig))
+    return fig
+
+
+def _margins(fig) -> dict[str, float]:
+    """Margins of :func:`error_intervals_figure`: an inch on the left for the labels."""
+    return {"left": 1.0 / fig.get_figwidth(), "right": 0.98, "top": 0.91, "bottom": 0.06,
+            "hspace": 0.12, "wspace": 0.08}
 
 
 def error_intervals(estimates: Sequence[Estimate], truth: Truth, path: Path, title: str) -> Path:
-    """Figs. 3 and 4: each quantity's error interval over time, misses marked."""
-    fig, axes = plt.subplots(len(QUANTITIES), 1, figsize=(8, 9), sharex=True)
-    for ax, quantity in zip(axes, QUANTITIES, strict=True):
-        for estimate in estimates:
-            _error_band(
-                ax, estimate, truth, quantity, COLOURS.get(estimate.method, "gray"), estimate.label
-            )
-        ax.set_ylabel(LABELS[quantity])
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("time (s)")
-    axes[0].set_title(title)
-    return save_figure(fig, path, left=0.12, hspace=0.12)
+    """Figs. 3 and 4 (:func:`error_intervals_figure`), written to ``path``."""
+    fig = error_intervals_figure(estimates, truth, title)
+    return save_figure(fig, path, **_margins(fig))
 
 
 def outlier_case(

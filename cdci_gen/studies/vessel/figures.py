@@ -1,9 +1,10 @@
 """The vessel study's figures (matplotlib, Agg backend, PNG).
 
 The track (the true path and the CIO's position boxes every 10 s from
-t = 10 s and every 2 s through the GNSS outage), the heading over time (the CIO's and the
-EKF's intervals about the unwrapped truth, the compass readings as the
-representatives nearest it, the wraps at ±pi marked), and the outage
+t = 10 s and every 2 s through the GNSS outage), the heading over time (the
+unwrapped truth and the compass readings, then the CIO's and the EKF's
+intervals about the truth, each in its own panel with its misses marked,
+the wraps at ±pi marked), and the outage
 figure (the x and y widths through the outage for the three bound methods,
 each propagated from the same box).
 """
@@ -23,7 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from cdci_gen.studies.common import Estimate  # noqa: E402
-from cdci_gen.studies.plotting import save_figure  # noqa: E402
+from cdci_gen.studies.plotting import mark_off_scale, robust_limit, save_figure  # noqa: E402
 from cdci_gen.studies.vessel.simulate import Readings, Truth  # noqa: E402
 from cdci_gen.studies.vessel.study import OutageGrowth  # noqa: E402
 
@@ -88,24 +89,14 @@ def track(truth: Truth, estimate: Estimate, path: Path) -> Path:
     return save_figure(fig, path, left=0.1, bottom=0.08)
 
 
-def heading(
-    truth: Truth, estimates: Mapping[str, Estimate], readings: Readings, path: Path
-) -> Path:
-    """Heading intervals over time about the unwrapped truth, wraps of the compass marked."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+def heading_figure(truth: Truth, estimates: Mapping[str, Estimate], readings: Readings):
+    """The heading figure (see :func:`heading`), drawn; returns the pyplot figure."""
+    rows = 1 + len(estimates)
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 3.2 + 2.6 * len(estimates)), sharex=True,
+                             gridspec_kw={"height_ratios": [1.3] + [1.0] * len(estimates)})
+    top = axes[0]
     psi = truth.quantity("psi")
     top.plot(truth.times, psi, color="black", lw=1.0, label="true heading (unwrapped)")
-    for method, estimate in estimates.items():
-        colour = COLOURS.get(method, "gray")
-        top.fill_between(
-            estimate.times,
-            estimate.lower["psi"],
-            estimate.upper["psi"],
-            color=colour,
-            alpha=0.3,
-            lw=0,
-            label=estimate.label,
-        )
     compass = 0.5 * (readings.lower["compass"] + readings.upper["compass"])
     top.plot(
         readings.times["compass"][::5], compass[::5], ".", color="tab:purple", ms=2,
@@ -119,28 +110,43 @@ def heading(
     wraps = np.flatnonzero(np.diff(np.floor((psi + math.pi) / (2 * math.pi))) != 0)
     top.set_title(
         f"Heading: {len(wraps)} crossings of ±π by the compass, "
-        f"{math.degrees(truth.turned):.0f}° turned"
+        f"{math.degrees(truth.turned):.0f}° turned (below: each method about the truth)"
     )
-    for method, estimate in estimates.items():
+    for ax, (method, estimate) in zip(axes[1:], estimates.items(), strict=True):
         value = estimate.truth_at(truth, "psi")
         colour = COLOURS.get(method, "gray")
         lower, upper = estimate.lower["psi"] - value, estimate.upper["psi"] - value
-        bottom.fill_between(estimate.times, lower, upper, color=colour, alpha=0.3, lw=0)
+        ax.fill_between(estimate.times, lower, upper, color=colour, alpha=0.3, lw=0)
+        ax.plot(estimate.times, lower, color=colour, lw=0.5, label=estimate.label)
+        ax.plot(estimate.times, upper, color=colour, lw=0.5)
         miss = ~estimate.holds(truth, "psi")
-        label = f"{estimate.label}: {int(np.count_nonzero(miss))} misses"
-        bottom.plot(estimate.times, lower, color=colour, lw=0.5, label=label)
-        bottom.plot(estimate.times, upper, color=colour, lw=0.5)
         if np.any(miss):
-            bottom.plot(estimate.times[miss], np.zeros(np.count_nonzero(miss)), "o",
-                        color=colour, ms=2.5)
-    for k in wraps:
-        bottom.axvline(truth.times[k], color="gray", lw=0.5, ls=":")
-    bottom.axhline(0.0, color="black", lw=0.8)
-    bottom.set_ylabel("interval − true heading (rad)")
-    bottom.set_xlabel("time (s); dotted: the compass wraps at ±π")
-    bottom.grid(alpha=0.3)
-    bottom.legend(loc="upper right", fontsize=8)
-    return save_figure(fig, path, left=0.1, hspace=0.1, top=0.95)
+            # over the band, in black: each method in its own panel at its own scale, so
+            # a narrow method's misses are not buried under a wide one's band
+            ax.plot(estimate.times[miss], np.zeros(np.count_nonzero(miss)), "o",
+                    color="black", ms=2.5, zorder=4,
+                    label=f"{int(np.count_nonzero(miss))} misses")
+        for k in wraps:
+            ax.axvline(truth.times[k], color="gray", lw=0.5, ls=":")
+        ax.axhline(0.0, color="black", lw=0.8)
+        limit = robust_limit([lower, upper])
+        if limit is not None:
+            ax.set_ylim(-limit, limit)
+            mark_off_scale(ax, lower, upper, estimate.times, limit)
+        ax.set_ylabel(f"{estimate.label}:\ninterval − truth (rad)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time (s); dotted: the compass wraps at ±π")
+    return fig
+
+
+def heading(
+    truth: Truth, estimates: Mapping[str, Estimate], readings: Readings, path: Path
+) -> Path:
+    """Heading over time: the unwrapped truth with the compass readings, then per method
+    its interval about the truth (its own panel and scale) with its misses marked."""
+    return save_figure(heading_figure(truth, estimates, readings), path, left=0.12,
+                       hspace=0.1, top=0.95)
 
 
 def outage(growth: OutageGrowth, path: Path) -> Path:
