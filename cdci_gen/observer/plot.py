@@ -26,6 +26,14 @@ from cdci_gen.observer.scenario import Scenario
 READING_COLOURS = ("tab:orange", "tab:purple", "tab:brown", "tab:pink")
 """One colour per sensor of a state, in the scenario's order."""
 
+MAX_DOTS = 150
+"""At most about this many reading midpoints per sensor are drawn over a band (every
+k-th beyond), so that a long log's dots do not cover the interval they read."""
+
+SCALE_QUANTILE = 0.99
+"""A width panel's scale covers this quantile of the widths, unless the widest is within
+1.5 times it."""
+
 
 def _with_unit(text: str, unit: str | None) -> str:
     return f"{text} ({unit})" if unit else text
@@ -79,8 +87,10 @@ def estimates_figure(
             at = np.array([r.time for r in rows])
             lo = np.array([r.lower for r in rows])
             hi = np.array([r.upper for r in rows])
-            whole.plot(at, (lo + hi) / 2, ".", color=colour, markersize=2.5, zorder=3,
-                       label=f"{channel} readings (midpoints)")
+            every = max(1, -(-len(at) // MAX_DOTS))
+            shown = "midpoints" if every == 1 else f"midpoints, every {every}th"
+            whole.plot(at[::every], ((lo + hi) / 2)[::every], ".", color=colour,
+                       markersize=2.5, zorder=3, label=f"{channel} readings ({shown})")
             width.plot(at, hi - lo, ".", color=colour, markersize=3, zorder=3,
                        label=f"{channel} window")
         missed = np.array([met[i] is False for met in result.objective_met], dtype=bool)
@@ -88,9 +98,18 @@ def estimates_figure(
             width.plot(times[missed], (result.upper[:, i] - result.lower[:, i])[missed], "x",
                        color="tab:red", markersize=4, zorder=4,
                        label=f"objective missed ({int(missed.sum())} of {len(times)} instants)")
-        widest = float(np.max(result.upper[:, i] - result.lower[:, i], initial=0.0))
-        if np.isfinite(widest) and widest > 0:
-            width.set_ylim(0.0, 1.25 * widest)  # from 0: a constant width reads as one
+        widths = result.upper[:, i] - result.lower[:, i]
+        widths = widths[np.isfinite(widths)]
+        if widths.size and widths.max() > 0:
+            # from 0, so that a constant width reads as one; a start-up box far wider
+            # than the rest is cut off and said so, not allowed to set the scale
+            top = float(np.quantile(widths, SCALE_QUANTILE))
+            top = float(widths.max()) if top <= 0 or widths.max() <= 1.5 * top else top
+            width.set_ylim(0.0, 1.25 * top)
+            if widths.max() > 1.25 * top:
+                width.annotate(f"off scale: up to {widths.max():.3g} (start-up)",
+                               xy=(0.01, 0.97), xycoords="axes fraction", ha="left",
+                               va="top", fontsize="small")
         width.ticklabel_format(axis="y", useOffset=False)
         whole.set_ylabel(_with_unit(state, unit))
         width.set_ylabel(_with_unit(f"{state} width", unit))
