@@ -12,7 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_observer_angles import TWO_PI, build_heading_model, heading_log, heading_scenario
+from test_observer_angles import (
+    TWO_PI,
+    build_course_model,
+    build_heading_model,
+    course_log,
+    course_scenario,
+    heading_log,
+    heading_scenario,
+)
 
 from cdci_gen.coverage.setup import build_setup
 from cdci_gen.observer import Observer
@@ -143,5 +151,19 @@ def test_wrapped_readings_and_horizons_in_lockstep(heading_model):
     logs = [heading_log(seed)[2] for seed in range(4)]
     logs[1][40] = logs[1][40]._replace(lower=logs[1][40].lower + 1.5,
                                        upper=logs[1][40].upper + 1.5)
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
+
+
+@pytest.fixture(scope="module")
+def course_model(tmp_path_factory):
+    return build_course_model(tmp_path_factory.mktemp("course"))
+
+
+@pytest.mark.parametrize("horizon", [None, 8])
+def test_wrapped_derived_readings_in_lockstep(course_model, horizon):
+    predictor, model = course_model
+    scenario = course_scenario(model, horizon)
+    logs = [course_log(seed, 30.0)[2] for seed in range(4)]
     result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)

@@ -80,9 +80,7 @@ def test_the_copy_and_its_intersection_with_a_true_prediction_hold_the_truth(
     assert max(lo, prediction[0]) <= truth <= min(hi, prediction[1])
 
 
-def test_a_period_needs_a_state_and_must_be_positive():
-    with pytest.raises(ScenarioError, match="'c'.*needs state="):
-        Sensor("c", derived="d", period=TWO_PI)
+def test_a_period_must_be_positive_and_finite():
     with pytest.raises(ScenarioError, match="'c'.*not positive"):
         Sensor("c", state="psi", period=0.0)
     with pytest.raises(ScenarioError, match="'c' period.*not finite"):
@@ -170,7 +168,39 @@ def test_a_copy_touching_the_prediction_within_rounding_counts_as_meeting_it(k):
         upper = lower + rng.uniform(0.0, 0.2)
         around_upper = lower + k * TWO_PI
         around_lower = upper + (k - 1) * TWO_PI - rng.uniform(0.0, 0.05)
-        assert nearest_representative(lower, upper, TWO_PI, around_lower, around_upper) is None
+        copy_ = nearest_representative(lower, upper, TWO_PI, around_lower, around_upper)
+        if around_upper - around_lower < TWO_PI + (upper - lower):
+            assert copy_ is None
+        else:  # a prediction holding every angle: the copy wholly inside it
+            assert around_lower <= copy_[0] and copy_[1] <= around_upper
+
+
+@given(
+    lower=st.floats(-4.0, 4.0),
+    width=st.floats(0.0, 3.0),
+    around_lower=st.floats(-20.0, 20.0),
+    extra=st.floats(1e-9, 10.0),  # beyond the rounding of the shift
+    truth=st.floats(0.0, 1.0),
+)
+@settings(max_examples=300, deadline=None)
+def test_a_prediction_a_period_wide_takes_the_reading_s_copy_holding_the_angle(
+    lower, width, around_lower, extra, truth
+):
+    """Any interval a period wide holds every angle: the copy inside it holds the reading's."""
+    upper = lower + width
+    around_upper = around_lower + TWO_PI + width + extra
+    copy_ = nearest_representative(lower, upper, TWO_PI, around_lower, around_upper)
+    assert copy_ is not None
+    assert around_lower <= copy_[0] <= copy_[1] <= around_upper
+    angle = lower + truth * width  # an angle the reading holds
+    k = math.floor((copy_[0] - angle) / TWO_PI)
+    assert any(copy_[0] <= angle + j * TWO_PI <= copy_[1] for j in (k, k + 1, k + 2))
+
+
+def test_an_unbounded_prediction_takes_the_reading_itself():
+    assert nearest_representative(0.5, 0.7, TWO_PI, -math.inf, math.inf) == (0.5, 0.7)
+    lo, hi = nearest_representative(0.5, 0.7, TWO_PI, 10.0, math.inf)
+    assert 10.0 <= lo and hi - lo < 0.2 + 1e-12
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -190,3 +220,77 @@ def test_horizon_fusion_holds_the_heading_through_every_wrap(heading_model, seed
     assert np.all((lower <= truth) & (truth <= upper))
     used = np.array([row[0].startswith("horizon") for row in result.expressions])
     assert used[10:].mean() > 0.5  # elsewhere the rule's result, narrower, joins the family
+
+
+# -- a wrapped derived reading: the course over ground psi + beta ---------
+
+SLIP = 0.1  # rad, the constant slip angle beta of the course model
+
+
+@pytest.fixture(scope="module")
+def course_model(tmp_path_factory):
+    """d psi / dt = w, d beta / dt = 0; a course reading psi + beta in (-pi, pi]."""
+    return build_course_model(tmp_path_factory.mktemp("course"))
+
+
+def build_course_model(folder):
+    """The course model's predictor (generated into ``folder``) and model."""
+    import sympy as sp
+
+    from cdci_gen import Derived, Model
+    from cdci_gen.analysis import analyze
+    from cdci_gen.emit import render
+
+    psi, beta, w, course = sp.symbols("psi beta w course")
+    model = Model(
+        name="course", states=[psi, beta], rhs=[w, sp.Integer(0)], inputs=[w],
+        derived=[Derived("course", reading=course, measures=psi + beta, target=psi,
+                         inverse=course - beta, period=2 * sp.pi)],
+    )
+    filename, contents = render(analyze(model))
+    path = folder / filename
+    path.write_text(contents)
+    return load_predictor(path), model
+
+
+def course_scenario(model, horizon=None):
+    return Scenario(
+        model,
+        sensors=[Sensor("gnss", derived="course")],
+        inputs=["w"],
+        initial={"psi": (2.5, 2.9, 1 - 1e-4), "beta": (SLIP - 0.02, SLIP + 0.02, 1.0)},
+        objectives={"psi": 1 - 0.05, "beta": 1 - 0.05, "course": 1 - 0.05},  # 120 readings
+        horizon=horizon,
+    )
+
+
+def course_log(seed: int, duration: float = 60.0):
+    times, truth, rows = heading_log(seed, duration)
+    return times, truth, [r._replace(channel="gnss", lower=wrap(r.lower + SLIP),
+                                     upper=wrap(r.lower + SLIP) + (r.upper - r.lower))
+                          if r.channel == "compass" else r for r in rows]
+
+
+@pytest.mark.parametrize("horizon", [None, 8])
+def test_a_wrapped_course_holds_the_unwrapped_heading_through_every_wrap(course_model, horizon):
+    predictor, model = course_model
+    assert predictor.derived_periods == {"course": TWO_PI}
+    times, truth, rows = course_log(0)
+    result = Observer(predictor, course_scenario(model, horizon)).run(rows)
+    assert result.condition is None and np.array_equal(result.times, times)
+    assert truth[-1] - truth[0] > 3 * TWO_PI
+    lower, upper = result.lower[:, 0], result.upper[:, 0]
+    assert np.all((lower <= truth) & (truth <= upper))
+    assert np.max(upper - lower) < 0.5  # every course reading corrects it
+    assert not any("not invertible" in row[0] for row in result.expressions)
+
+
+def test_a_derived_sensor_s_period_must_be_its_quantity_s(course_model):
+    predictor, model = course_model
+    scenario = course_scenario(model)
+    scenario = Scenario(
+        model, sensors=[Sensor("gnss", derived="course", period=math.pi)], inputs=["w"],
+        initial=scenario.initial, objectives=scenario.objectives,
+    )
+    with pytest.raises(ScenarioError, match="'gnss'.*derived 'course'.*period"):
+        Observer(predictor, scenario)

@@ -23,16 +23,25 @@ def nearest_representative(
     intersection with the prediction is the intersection with the whole set
     of copies only when at most one copy meets it, hence:
 
+    A prediction at least ``period`` wider than the reading holds every
+    angle (any interval a period wide does, whatever its risk): with it the
+    copy is the one lying wholly inside it nearest its mid-point, so that its
+    intersection with the prediction is the whole copy, which holds the
+    angle exactly when the reading does.
+
     Returns
     -------
     (lower, upper) or None
         The chosen copy, widened outwards by the rounding of the shift (a
         few ulps, the float ``period`` included) when it moved; None when
         the reading says nothing usable: it spans a whole period, or two
-        copies meet the prediction (a prediction about a period wide).
+        copies meet the prediction and none lies wholly inside it (a
+        prediction about a period wide).
     """
     if not upper - lower < period:
         return None
+    if math.isinf(around_lower) or math.isinf(around_upper):
+        return _inside(lower, upper, period, around_lower, around_upper)
     # the copies k meeting the prediction, counted with a margin for the
     # rounding of these quotients: a copy that touches the prediction within
     # rounding counts as meeting it (the reading is then dropped, not guessed)
@@ -41,14 +50,44 @@ def nearest_representative(
     first = math.ceil((around_lower - upper - margin) / period)
     last = math.floor((around_upper - lower + margin) / period)
     if last > first:
-        return None
+        return _inside(lower, upper, period, around_lower, around_upper)
     if last == first:
         k = first
     else:
         k = round((around_lower + around_upper - lower - upper) / (2.0 * period))
+    return _shifted(lower, upper, period, k)
+
+
+def _shifted(lower: float, upper: float, period: float, k: int) -> tuple[float, float]:
+    """Copy ``k``, widened by the rounding of its shift."""
     if k == 0:
         return lower, upper
     shift = k * period
     lo, hi = lower + shift, upper + shift
     slack = abs(k) * math.ulp(period) + 2.0 * math.ulp(max(abs(lo), abs(hi)))
     return lo - slack, hi + slack
+
+
+def _inside(
+    lower: float, upper: float, period: float, around_lower: float, around_upper: float
+) -> tuple[float, float] | None:
+    """The copy lying wholly inside ``around`` (checked on the widened floats) nearest its middle.
+
+    None when ``around`` is not at least a period wider than the reading.
+    """
+    if not around_upper - around_lower >= period + (upper - lower):
+        return None
+    if math.isinf(around_lower) or math.isinf(around_upper):
+        if around_lower == -math.inf and around_upper == math.inf:
+            k = 0
+        elif around_lower == -math.inf:
+            k = min(0, math.floor((around_upper - upper) / period))
+        else:
+            k = max(0, math.ceil((around_lower - lower) / period))
+    else:
+        k = round((around_lower + around_upper - lower - upper) / (2.0 * period))
+    for step in (0, 1, -1):  # the rounding of the quotients may miss by one
+        lo, hi = _shifted(lower, upper, period, k + step)
+        if around_lower <= lo and hi <= around_upper:
+            return lo, hi
+    return None

@@ -229,8 +229,23 @@ class Layout:
                 self.channels[sensor.name] = ("derived", sensor.derived)
         for j, name in enumerate(predictor.inputs):
             self.channels[name] = ("input", j)
-        self.periods = {s.name: s.period for s in scenario.sensors if s.period is not None}
-        """Wrapped sensors' periods."""
+        known = getattr(predictor, "derived_periods", {})
+        self.derived_periods = {d: known[d] for d in scenario.measured_derived if d in known}
+        """Derived quantities read modulo a period (``Derived(..., period=)``)."""
+        self.periods: dict[str, float] = {}
+        """Wrapped sensors' periods (a derived one's: its quantity's)."""
+        for sensor in scenario.sensors:
+            period = sensor.period
+            if sensor.derived is not None:
+                period = self.derived_periods.get(sensor.derived)
+                if sensor.period is not None and sensor.period != period:
+                    has = "no period" if period is None else f"period {period!r}"
+                    raise ScenarioError(
+                        f"sensor '{sensor.name}': period {sensor.period!r}, but derived "
+                        f"'{sensor.derived}' of the model has {has}"
+                    )
+            if period is not None:
+                self.periods[sensor.name] = period
         domain_lo, domain_hi = predictor.state_domain
         self.domain_lo = [float(b) for b in domain_lo]
         self.domain_hi = [float(b) for b in domain_hi]
@@ -1206,7 +1221,9 @@ class Engine:
         """
         layout = self.layout
         objective = layout.objective[name]
-        readings = self._reading_pieces(rows, None, objective)
+        period = layout.derived_periods.get(name)
+        # a wrapped quantity's readings: each moved to its copy nearest the first
+        readings = self._reading_pieces(rows, None, objective, rows[0] if period else None)
         measured = self._combine(time, name, readings, objective)
         if measured is None:
             return None
@@ -1215,6 +1232,10 @@ class Engine:
         columns = [p.lower for p in pieces] + [p.upper for p in pieces]
         columns += [h.lower for h in held] + [h.upper for h in held]
         bounds = self.ops.invert(name, columns, measured.lower, measured.upper, target)
+        if bounds is not None and period is not None:
+            # a turn of the target turns the reading once (Derived(period=)): the
+            # target lies in a copy of the inverse's interval, the one nearest its prediction
+            bounds = self.ops.wrap(*bounds, period, pieces[target])
         if bounds is None:
             return None
         lo, hi = bounds

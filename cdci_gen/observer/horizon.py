@@ -434,6 +434,7 @@ class HorizonFusion:
                     unit[2] = min(1.0, unit[2] + r.risk)
             wrapped = []
             plain = []
+            period = None if state is not None else layout.derived_periods.get(key)
             for channel, (lo, hi, risk) in units.items():
                 risks.append(risk)
                 lo, hi = self._columns([lo])[:, 0], self._columns([hi])[:, 0]
@@ -443,6 +444,8 @@ class HorizonFusion:
                 if state is not None:
                     lo = np.maximum(lo, layout.domain_lo[state])
                     hi = np.minimum(hi, layout.domain_hi[state])
+                elif period is not None and plain:  # a wrapped derived reading
+                    lo, hi = _copies(lo, hi, period, *plain[0])
                 plain.append((lo, hi))
             out[key] = _Quantity(len(units), plain, wrapped, self._faults)
         targets = self._targets
@@ -537,7 +540,8 @@ class HorizonFusion:
         for name, quantity, target in plan.derived:
             # derived quantities are not angles: one constraint per step
             d_lo, d_hi = self._derived(
-                plan.runner, name, lo, hi, inputs, quantity.hulls, counts[name], ok
+                plan.runner, name, lo, hi, inputs, quantity.hulls, counts[name], ok,
+                self._layout.derived_periods.get(name), target,
             )
             target_lo[target] = np.maximum(target_lo.get(target, -math.inf), d_lo)
             target_hi[target] = np.minimum(target_hi.get(target, math.inf), d_hi)
@@ -578,8 +582,14 @@ class HorizonFusion:
         hulls: tuple[np.ndarray, np.ndarray],
         counts: list[int],
         ok: np.ndarray,
+        period: float | None = None,
+        target: int = 0,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The target interval a derived quantity's readings imply on each step's box.
+
+        A quantity read modulo ``period``: the inverse's interval moved to
+        its copy nearest the box's ``target`` interval (no constraint where
+        no copy is usable).
 
         ``hulls[0][a, r], hulls[1][a, r]``: run r's constraint on the
         quantity with ``a`` of its readings left out (none ``(-inf, inf)``,
@@ -609,6 +619,9 @@ class HorizonFusion:
         # not invertible, not finite or empty there: no constraint
         with np.errstate(invalid="ignore"):
             kept = ~failed & np.isfinite(a) & np.isfinite(b) & (a <= b)
+        if period is not None:
+            a, b = _copies(a, b, period, boxes[:, target], boxes[:, n + target])
+            kept &= np.isfinite(a)
         d_lo.reshape(-1)[use[kept]] = a[kept]
         d_hi.reshape(-1)[use[kept]] = b[kept]
         return d_lo, d_hi
@@ -718,6 +731,24 @@ class HorizonFusion:
             lower, upper, label = self._ops.choice(best_lo, best_hi, names, code)
             choices.append(HorizonChoice(lower, upper, risk, label, risk <= threshold))
         return choices
+
+
+def _copies(
+    lower: np.ndarray, upper: np.ndarray, period: float, around_lo: np.ndarray,
+    around_hi: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each wrapped interval's copy nearest ``around`` (:func:`nearest_representative`).
+
+    ``(-inf, inf)`` where no copy is usable (no constraint).
+    """
+    lo, hi = np.full(lower.shape, -math.inf), np.full(lower.shape, math.inf)
+    for k, row in enumerate(zip(lower.tolist(), upper.tolist(), around_lo.tolist(),
+                                around_hi.tolist(), strict=True)):
+        if math.isfinite(row[0]):
+            copy_ = nearest_representative(row[0], row[1], period, row[2], row[3])
+            if copy_ is not None:
+                lo[k], hi[k] = copy_
+    return lo, hi
 
 
 def _inputs(held: Sequence[Any], theta: list[float]) -> list[float]:
@@ -836,7 +867,7 @@ def _level_bounds(units: int, plain: list, faults: int) -> tuple[np.ndarray, np.
         depth = np.cumsum(np.where(np.take_along_axis(kinds, order, axis=0) == 0, 1, -1), axis=0)
         ends.append((ordered, depth))
     (left, depth), (right, _) = ends
-    deepest = np.where(np.isfinite(left), depth, 0).max(axis=0)
+    deepest = np.where(left < math.inf, depth, 0).max(axis=0)  # placeholders: +inf
     out_lo = np.empty((faults + 1, lo.shape[1]))
     out_hi = np.empty_like(out_lo)
     for a in range(faults + 1):

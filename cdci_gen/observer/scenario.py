@@ -131,7 +131,10 @@ class Sensor:
         ``[lo, hi] + period*k`` for some whole k. The observer shifts each
         reading to the representative nearest the state's prediction
         before the correction (docs/observer.md, "Angles"); the model must
-        be periodic in that state with this period. None: not wrapped.
+        be periodic in that state with this period. With `derived`: the
+        model's ``Derived`` must have this period (a derived reading with a
+        period is wrapped whether or not its sensor says so). None: not
+        wrapped.
     rate : float, optional
         Readings per second (Hz), > 0 and finite: how often the sensor
         reads, for simulating it (``cdci-gen simulate``, coverage). The
@@ -161,10 +164,6 @@ class Sensor:
                 f"'{self.derived}': give one"
             )
         if self.period is not None:
-            if self.state is None:
-                raise ScenarioError(
-                    f"sensor '{self.name}': period= needs state= (a derived reading is not wrapped)"
-                )
             period = _finite(self.period, f"sensor '{self.name}' period")
             if not period > 0.0:
                 raise ScenarioError(f"sensor '{self.name}': period {period!r} is not positive")

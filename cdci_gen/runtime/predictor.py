@@ -135,6 +135,9 @@ class Predictor:
         (+-inf where none).
     derived_names : tuple of str
         The model's derived readings (``derived``).
+    derived_periods : dict of str to float
+        The period of each derived reading read modulo one (``Derived(...,
+        period=)``, a course over ground: ``2*pi``).
     report : tuple of str
         The derivation report, one line per entry.
     compiled : bool
@@ -168,6 +171,11 @@ class Predictor:
         self.state_domain = (dom[:, 0].copy(), dom[:, 1].copy())
         self._derived = dict(getattr(module, "DERIVED", {}))
         self.derived_names = tuple(self._derived)
+        self.derived_periods = {
+            name: float(entry["period"])
+            for name, entry in self._derived.items()
+            if entry.get("period") is not None
+        }
         self._derived_index = {name: k for k, name in enumerate(self.derived_names)}
         self.report = tuple(module.REPORT)
         self._iv = NumpyOps()
