@@ -116,9 +116,8 @@ def truth_inputs(t, x):
     on average 3 degrees a second, its heading crossing the compass's wrap at +-pi about
     a minute in; each input logged as its value +- 2 %."""
     yaw = 0.1 + 0.2 * math.sin(2 * math.pi * t / 60.0)
-    spread = 1 + INPUT_SPREAD
     return {
-        "tau_u": (THRUST / spread, THRUST * spread, INPUT_CONFIDENCE),
-        "tau_r": (min(yaw / spread, yaw * spread), max(yaw / spread, yaw * spread),
-                  INPUT_CONFIDENCE),
+        name: (value - INPUT_SPREAD * abs(value), value + INPUT_SPREAD * abs(value),
+               INPUT_CONFIDENCE)
+        for name, value in (("tau_u", THRUST), ("tau_r", yaw))
     }
