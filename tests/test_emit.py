@@ -228,3 +228,13 @@ def test_a_model_file_whose_model_is_invalid_is_exit_status_2_naming_the_symbol(
     assert main(["generate", str(path), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "'k'" in error
+
+
+def test_generate_takes_a_built_in_models_name_and_reproduces_its_committed_predictor(
+    tmp_path, monkeypatch
+):
+    import cdci_gen
+
+    monkeypatch.chdir(tmp_path)
+    written = cdci_gen.generate("railway", tmp_path / "out")
+    assert written.read_bytes() == (ROOT / "generated" / "railway.py").read_bytes()

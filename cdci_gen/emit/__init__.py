@@ -57,7 +57,7 @@ def write_atomic(path: Path, contents: str) -> None:
 
 
 def generate(
-    model: Model,
+    model: Model | str | Path,
     out_dir: str | Path = "generated",
     *,
     model_path: str | Path | None = None,
@@ -67,8 +67,9 @@ def generate(
 
     Parameters
     ----------
-    model : Model
-        The model.
+    model : Model, str or pathlib.Path
+        The model; or a model file, or a built-in model's name (``"railway"``,
+        as the command line takes it), whose ``model`` is generated.
     out_dir : str or pathlib.Path, optional
         Where to write the module (created if missing).
     model_path : str or pathlib.Path, optional
@@ -92,6 +93,13 @@ def generate(
         If some bound cannot be derived (the function is named), or
         ``methods`` is invalid (the message lists the valid names).
     """
+    if isinstance(model, str | Path):
+        from cdci_gen.builtin import resolve_model_file
+        from cdci_gen.model import load_model_file
+
+        file = resolve_model_file(model)
+        model = load_model_file(file)["model"]
+        model_path = file if model_path is None else model_path
     if model_path is None:
         model_path = model.source_file
     filename, contents = render(analyze(model, methods), model_path)
