@@ -8,7 +8,9 @@ Gaussian, skew) at per-reading risk 1e-2, a campaign of ``--runs`` runs of
 0); then the same with every window half its calibrated width
 (``--narrow 0.5``), which must be caught (exit 1). Prints one row per
 campaign: the verdict, the quantity with the largest misses/expected ratio,
-lockstep or not, and the wall and CPU time (this process and its workers).
+lockstep or not, and the wall and CPU time (this process and its workers). A
+campaign whose runs stop by a condition (diverged bounds) audits nothing after
+it and misses its target.
 
 Not in CI (minutes). Run: ``python bench/bench_coverage_models.py [--runs 20]
 [--duration 60] [--jobs 2] [--models railway,vessel,car,unicycle]
@@ -80,13 +82,17 @@ def main() -> int:
                 report = run_campaign(campaign, jobs=args.jobs)
                 wall, cpu = time.perf_counter() - start, cpu_seconds() - cpu
                 worst = max(report.quantities, key=lambda v: v.ratio)
-                hit = report.met == (narrow == 1.0)
+                stopped = len(report.tally.conditions)
+                # runs stopped by a condition (diverged) audit nothing after it
+                hit = report.met == (narrow == 1.0) and not stopped
                 missed += not hit
                 mode = "lockstep" if campaign.in_lockstep else "one by one"
                 print(f"{name:<10}{law:<10}{narrow:>7g}  "
                       f"{'met' if report.met else 'overclaimed':<12}"
                       f"{f'{worst.name} {worst.misses}/{worst.expected:.1f}':<24}"
-                      f"{mode:<10}{wall:>8.1f}{cpu:>8.1f}  {'ok' if hit else 'MISSED'}")
+                      f"{mode:<10}{wall:>8.1f}{cpu:>8.1f}  {'ok' if hit else 'MISSED'}"
+                      + (f" ({stopped} run(s) stopped: {report.tally.conditions[0][1]} at "
+                         f"{report.tally.conditions[0][2]:g} s)" if stopped else ""))
                 sys.stdout.flush()
     return 1 if missed else 0
 
