@@ -248,3 +248,82 @@ def test_misses_stay_within_the_claimed_risk_when_readings_fail(predictor, railw
         used += sum(1 for row in result.expressions if row[0].startswith("horizon"))
     assert used > 0.5 * len(SEEDS) * DURATION
     assert (missed <= claimed + 3 * np.sqrt(claimed)).all(), (missed, claimed)
+
+
+# -- finite memory: horizons in seconds from certain bounds ----------------
+
+
+@pytest.fixture(scope="module")
+def course(tmp_path_factory):
+    from test_observer_angles import build_course_model
+
+    return build_course_model(tmp_path_factory.mktemp("course"))
+
+
+def finite_memory(model, seconds=5.0, faults=1, objective=1 - 1e-3):
+    from test_observer_angles import course_scenario
+
+    scenario = course_scenario(model).with_objectives(
+        {"psi": objective, "beta": objective, "course": objective}
+    )
+    return scenario.with_horizon(seconds, faults, 1.0, unit="seconds").with_bounds(
+        {"beta": (-0.5, 0.5)}
+    )
+
+
+def test_a_finite_memory_s_risk_does_not_grow_with_the_log(course):
+    """Risk after 60 s equals risk after 600 s on a steady log; the rule's alone keeps growing."""
+    from test_observer_angles import course_log
+
+    predictor, model = course
+    times, truth, rows = course_log(0, 600.0)
+    result = Observer(predictor, finite_memory(model)).run(rows)
+    assert result.condition is None
+    at60, at600 = np.searchsorted(times, [60.0, 600.0])
+    assert result.expressions[at60][0].startswith("horizon(")
+    assert result.expressions[at600][0].startswith("horizon(")
+    assert result.risk[at60, 0] == result.risk[at600, 0] < 1e-3
+    lower, upper = result.lower[:, 0], result.upper[:, 0]
+    assert np.all((lower <= truth) & (truth <= upper))
+    # beta is never measured: psi = course - beta within the certain beta bound
+    assert np.median(upper[at60:] - lower[at60:]) < 1.1
+
+
+def test_a_finite_memory_holds_the_heading_with_readings_that_really_fail(course):
+    """Readings failing at their stated risk (a quarter turn off): misses within the claims."""
+    from test_observer_angles import course_log
+
+    predictor, model = course
+    scenario = finite_memory(model, seconds=3.0, faults=2, objective=1 - 1e-2)
+    misses = estimates = 0
+    claimed = 0.0
+    for seed in range(10):
+        rng = np.random.default_rng(100 + seed)
+        times, truth, rows = course_log(seed, 60.0)
+        failed = 0
+        for k, row in enumerate(rows):
+            if row.channel == "gnss":
+                rows[k] = row = row._replace(risk=1e-2)
+                if rng.random() < 1e-2:
+                    rows[k] = row._replace(lower=row.lower + 1.5, upper=row.upper + 1.5)
+                    failed += 1
+        result = Observer(predictor, scenario).run(rows)
+        assert result.condition is None
+        lower, upper = result.lower[:, 0], result.upper[:, 0]
+        around = np.mod(truth - lower, 2 * np.pi) <= upper - lower  # on the circle
+        misses += int(np.sum(~around))
+        estimates += around.size
+        claimed += float(np.sum(result.risk[:, 0]))
+    assert claimed < 0.01 * estimates  # the claims: risk at most the objective
+    assert misses <= claimed + 4 * np.sqrt(claimed) + 3, (misses, claimed)
+
+
+def test_finite_memory_needs_a_certain_bound_for_every_state(course):
+    predictor, model = course
+    scenario = finite_memory(model).with_bounds({"psi": (-4.0, 4.0)})
+    with pytest.raises(ScenarioError, match="'beta' has no certain bound"):
+        Observer(predictor, scenario)
+    with pytest.raises(ScenarioError, match="stride"):
+        scenario.with_horizon(2.0, 1, 3.0, unit="seconds")
+    with pytest.raises(ScenarioError, match="bounds: 'gamma' is not a state"):
+        scenario.with_bounds({"gamma": (0.0, 1.0)})

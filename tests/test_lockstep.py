@@ -167,3 +167,15 @@ def test_wrapped_derived_readings_in_lockstep(course_model, horizon):
     logs = [course_log(seed, 30.0)[2] for seed in range(4)]
     result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
+
+
+def test_finite_memory_horizons_in_lockstep(course_model):
+    from test_horizon import finite_memory
+
+    predictor, model = course_model
+    scenario = finite_memory(model, seconds=3.0)
+    logs = [course_log(seed, 30.0)[2] for seed in range(3)]
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    labels = {label for i in result.instants for label in i.labels[0]}
+    assert any(label.startswith("horizon") for label in labels)
+    _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)

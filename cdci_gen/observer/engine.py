@@ -1203,7 +1203,8 @@ class Engine:
                 )
         choices = None
         if self.horizon is not None:
-            choices = self.horizon.correct(by_state, by_derived, held, before, self.pieces)
+            choices = self.horizon.correct(time, by_state, by_derived, held, before,
+                                           self.pieces)
         return Corrected(self.pieces, notes, reported, choices)
 
     def _derived_piece(

@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.algebra.kofn import relaxed_levels
-from cdci_gen.errors import BoundingError, DivergenceError
+from cdci_gen.errors import BoundingError, DivergenceError, ScenarioError
 from cdci_gen.observer.angles import nearest_representative
 from cdci_gen.observer.bookkeeping import Event, union_risk
 from cdci_gen.observer.scenario import Horizon
@@ -176,7 +176,9 @@ class _Window:
     start_hi: np.ndarray
     """The box ``B0`` it starts from, shape (runs, n)."""
     start_risk: float
+    start_time: float = 0.0
     length: int = 0
+    """Instants with sensor readings it holds."""
     dead: bool = False
     inputs: dict = field(default_factory=dict)
 
@@ -210,8 +212,14 @@ class HorizonFusion:
         self._n = len(layout.states)
         self._faults = settings.most_faults
         self._windows: list[_Window] = []
-        self._risks: deque[tuple[float, ...]] = deque(maxlen=settings.longest)
+        self._seconds = settings.unit == "seconds"
+        self._risks: deque[tuple[float, ...]] = deque(
+            maxlen=None if self._seconds else settings.longest
+        )
         self._sensor_instants = 0
+        self._next_start = -math.inf
+        self._time = 0.0
+        self._certain = _certain_start(layout)
         self._thresholds = [layout.threshold.get(s) for s in layout.states]
         self._derived_order = list(layout.target)
         self._targets = set(layout.target.values())
@@ -338,6 +346,7 @@ class HorizonFusion:
 
     def correct(
         self,
+        time: float,
         by_state: Mapping[int, list],
         by_derived: Mapping[str, list],
         held: list[Any],
@@ -348,6 +357,8 @@ class HorizonFusion:
 
         Parameters
         ----------
+        time : float
+            The instant (s).
         by_state, by_derived
             The instant's readings of each directly measured state (index)
             and of each derived quantity (name).
@@ -363,8 +374,14 @@ class HorizonFusion:
             Per state: what to report, or None to keep the rule's result.
         """
         settings = self.settings
-        if self._sensor_instants % settings.stride == 0:
-            self._start(self._new_window(before, after))
+        if self._seconds:
+            if time >= self._next_start:
+                first = time if not self._windows else self._next_start
+                steps = math.floor((time - first) / settings.stride) + 1
+                self._next_start = first + steps * settings.stride
+                self._start(self._new_window(before, after, time))
+        elif self._sensor_instants % settings.stride == 0:
+            self._start(self._new_window(before, after, time))
         self._sensor_instants += 1
         constraints, risks = self._constraints(by_state, by_derived)
         extra = [event for h in held for event in h.events] + self._layout.parameter_events
@@ -376,14 +393,37 @@ class HorizonFusion:
                     window.inputs[event.key] = event
         self._fold(constraints, inputs)
         self._risks.appendleft(risks)
+        self._time = time
         choices = self._choose(after)
-        kept = [k for k, w in enumerate(self._windows) if w.length < settings.longest]
+        kept = [
+            k for k, w in enumerate(self._windows) if self._span(w) < settings.longest
+        ]
         self._windows = [self._windows[k] for k in kept]
+        if self._seconds:  # the risks of the live horizons' instants
+            while len(self._risks) > max((w.length for w in self._windows), default=0):
+                self._risks.pop()
         self._lo, self._hi = self._lo[:, kept], self._hi[:, kept]
         self._void = self._void[:, kept]
         return choices
 
-    def _new_window(self, before: Sequence[Any], after: Sequence[Any]) -> _Window:
+    def _span(self, window: _Window) -> float:
+        """How long a horizon is now: instants, or seconds since its first instant."""
+        return self._time - window.start_time if self._seconds else window.length
+
+    def _new_window(
+        self, before: Sequence[Any], after: Sequence[Any], time: float = 0.0
+    ) -> _Window:
+        if self._certain is not None:
+            # finite memory: the certain bounds, risk 0; an angle on an
+            # interval two periods wide around the rule's estimate (certain)
+            c_lo, c_hi, periods = self._certain
+            lo = np.broadcast_to(c_lo, (self._lo.shape[0], self._n)).copy()
+            hi = np.broadcast_to(c_hi, lo.shape).copy()
+            for i, period in periods.items():
+                mid = (self._columns([after[i].lower])[:, 0]
+                       + self._columns([after[i].upper])[:, 0]) / 2
+                lo[:, i], hi[:, i] = mid - period, mid + period
+            return _Window(lo, hi, 0.0, time)
         lo = np.minimum(self._columns([b.lower for b in before]),
                         self._columns([a.lower for a in after]))
         hi = np.maximum(self._columns([b.upper for b in before]),
@@ -393,7 +433,7 @@ class HorizonFusion:
         risk = math.fsum(
             _both(float(b.risk), float(a.fresh)) for b, a in zip(before, after, strict=True)
         )
-        return _Window(lo, hi, min(1.0, risk))
+        return _Window(lo, hi, min(1.0, risk), time)
 
     def _start(self, window: _Window) -> None:
         """A new horizon: every multiset's box its start box."""
@@ -632,7 +672,8 @@ class HorizonFusion:
         """The (horizon row, q) estimates allowed now.
 
         Per N, the horizon of ``N - stride + 1`` to N instants (one exists once
-        the log is that long), with each q allowed.
+        the log is that long), with each q allowed (in seconds: of more than
+        ``T - stride`` and at most T seconds).
         """
         settings = self.settings
         members = []
@@ -640,8 +681,9 @@ class HorizonFusion:
         for length in settings.lengths:
             best = None
             for row, window in enumerate(self._windows):
-                if length - settings.stride < window.length <= length and (
-                    best is None or window.length > self._windows[best].length
+                span = self._span(window)
+                if length - settings.stride < span <= length and (
+                    best is None or span > self._span(self._windows[best])
                 ):
                     best = row
             if best is not None and best not in seen:
@@ -731,6 +773,42 @@ class HorizonFusion:
             lower, upper, label = self._ops.choice(best_lo, best_hi, names, code)
             choices.append(HorizonChoice(lower, upper, risk, label, risk <= threshold))
         return choices
+
+
+def _certain_start(layout: Any) -> tuple[np.ndarray, np.ndarray, dict[int, float]] | None:
+    """The certain start box of finite-memory horizons (``Scenario(bounds=)``); None without.
+
+    Per state its declared bound, else its finite domain, else (an angle: a
+    wrapped sensor reads it, or a wrapped derived reading targets it) NaN
+    and its period, for an interval two periods wide.
+
+    Raises
+    ------
+    ScenarioError
+        A state with none of these.
+    """
+    bounds = getattr(layout.scenario, "bounds", None)
+    if not bounds:
+        return None
+    periods = {layout.index[s.state]: s.period for s in layout.scenario.sensors
+               if s.state is not None and s.period is not None}
+    periods.update({layout.target[d]: p for d, p in layout.derived_periods.items()})
+    lo, hi, angles = [], [], {}
+    for i, state in enumerate(layout.states):
+        domain = (layout.domain_lo[i], layout.domain_hi[i])
+        if state in bounds:
+            domain = bounds[state]
+        elif not (math.isfinite(domain[0]) and math.isfinite(domain[1])):
+            if i not in periods:
+                raise ScenarioError(
+                    f"finite memory (bounds=): state '{state}' has no certain bound: declare "
+                    "one in bounds= (a position: the size of the Earth will do)"
+                )
+            angles[i] = periods[i]
+            domain = (math.nan, math.nan)
+        lo.append(domain[0])
+        hi.append(domain[1])
+    return np.array(lo), np.array(hi), angles
 
 
 def _copies(

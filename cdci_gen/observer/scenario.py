@@ -196,23 +196,28 @@ class Horizon:
 
     Attributes
     ----------
-    lengths : tuple of int
-        The horizon lengths N allowed, in instants (with sensor readings).
+    lengths : tuple of int or float
+        The horizon lengths N allowed, in instants (with sensor readings),
+        or the lengths T in seconds (`unit`).
     faults : tuple of int
         The numbers q of failed readings allowed.
-    stride : int
+    stride : int or float
         A horizon starts every `stride` instants, so the one used for N
         spans between ``N - stride + 1`` and N instants (1: exactly N, at
-        N times the cost of N // 4).
+        N times the cost of N // 4); in seconds, at the first instant at or
+        after each multiple of `stride` from the first horizon's start, the
+        one used for T spanning more than ``T - stride`` and at most T seconds.
     """
 
-    lengths: tuple[int, ...]
+    lengths: tuple[float, ...]
     faults: tuple[int, ...]
-    stride: int
+    stride: float
+    unit: str = "instants"
+    """``"instants"`` (with sensor readings) or ``"seconds"``: what `lengths` and `stride` count."""
 
     @property
-    def longest(self) -> int:
-        """The longest horizon, in instants."""
+    def longest(self) -> float:
+        """The longest horizon, in `unit`."""
         return max(self.lengths)
 
     @property
@@ -234,7 +239,7 @@ def _whole_numbers(value: Any, what: str, least: int) -> tuple[int, ...]:
 
 
 def horizon_settings(
-    horizon: Any, faults: Any = 1, stride: int | None = None
+    horizon: Any, faults: Any = 1, stride: float | None = None, unit: str = "instants"
 ) -> Horizon | None:
     """Validated :class:`Horizon` settings (None when `horizon` is None).
 
@@ -252,8 +257,21 @@ def horizon_settings(
         return None
     if isinstance(horizon, Horizon):
         return horizon
-    lengths = _whole_numbers(horizon, "horizon", 1)
     counts = _whole_numbers(faults, "faults", 0)
+    if unit == "seconds":
+        values = (horizon,) if isinstance(horizon, int | float | str) else tuple(horizon)
+        lengths = tuple(sorted({_finite(t, "horizon (s)") for t in values}))
+        if not lengths or lengths[0] <= 0.0:
+            raise ScenarioError(f"horizon (s): {horizon!r} is not one or more positive lengths")
+        step = lengths[0] / 4 if stride is None else _finite(stride, "horizon stride (s)")
+        if not 0.0 < step <= lengths[0]:
+            raise ScenarioError(
+                f"horizon stride {stride!r} s is not in (0, the shortest horizon {lengths[0]!r} s]"
+            )
+        return Horizon(lengths, counts, step, unit)
+    if unit != "instants":
+        raise ScenarioError(f"horizon unit {unit!r} is neither 'instants' nor 'seconds'")
+    lengths = _whole_numbers(horizon, "horizon", 1)
     if stride is None:
         stride = max(1, min(lengths) // 4)
     if isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= min(lengths):
@@ -369,8 +387,18 @@ class Scenario:
         objective (docs/correction.md). None (default): off.
     faults : int or sequence of int
         With `horizon`: the numbers q of failed readings allowed (default 1).
-    horizon_stride : int, optional
-        With `horizon`: instants between horizon starts (see :class:`Horizon`).
+    horizon_stride : int or float, optional
+        With `horizon`: instants (or seconds) between horizon starts (see
+        :class:`Horizon`).
+    horizon_unit : {"instants", "seconds"}
+        What `horizon` and `horizon_stride` count (default instants).
+    bounds : mapping state -> (lo, hi), optional
+        Bounds that hold with certainty (physical facts, risk 0). With them
+        every horizon starts from them at risk 0 instead of the correction
+        rule's box: a finite memory, whose risk does not grow with the log
+        (docs/correction.md, "Finite memory"); a state then needs a bound
+        here, a finite domain, or a wrapped sensor (an angle is certain on
+        any interval a period wide).
     """
 
     names: ModelNames
@@ -382,6 +410,7 @@ class Scenario:
     dependent: tuple[frozenset[str], ...] = ()
     correction: str = "aware"
     horizon: Horizon | None = None
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __init__(
         self,
@@ -397,7 +426,9 @@ class Scenario:
         correction: str = "aware",
         horizon: Any = None,
         faults: Any = 1,
-        horizon_stride: int | None = None,
+        horizon_stride: float | None = None,
+        horizon_unit: str = "instants",
+        bounds: Mapping[str, Any] | None = None,
     ) -> None:
         names = model_names(model)
         set_ = object.__setattr__
@@ -409,8 +440,29 @@ class Scenario:
         set_(self, "objectives", dict(objectives))
         set_(self, "dependent", _merged_groups(dependent))
         set_(self, "correction", correction)
-        set_(self, "horizon", horizon_settings(horizon, faults, horizon_stride))
+        set_(self, "horizon", horizon_settings(horizon, faults, horizon_stride, horizon_unit))
+        set_(self, "bounds", self._bounds(names, bounds or {}))
         self._check()
+
+    @staticmethod
+    def _bounds(names: ModelNames, bounds: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
+        out = {}
+        for state, value in bounds.items():
+            if state not in names.states:
+                raise ScenarioError(
+                    f"bounds: '{state}' is not a state of the model "
+                    f"({valid_names(state, names.states, 'states')})",
+                    name=state,
+                )
+            try:
+                lo, hi = value
+            except (TypeError, ValueError):
+                raise ScenarioError(f"bounds: '{state}' is not a pair (lo, hi)") from None
+            lo, hi = _finite(lo, f"bounds {state} lower"), _finite(hi, f"bounds {state} upper")
+            if not lo <= hi:
+                raise ScenarioError(f"bounds: '{state}' has lower {lo!r} above upper {hi!r}")
+            out[state] = (lo, hi)
+        return out
 
     @staticmethod
     def _initial(
@@ -553,11 +605,18 @@ class Scenario:
         return other
 
     def with_horizon(
-        self, horizon: Any, faults: Any = 1, stride: int | None = None
+        self, horizon: Any, faults: Any = 1, stride: float | None = None,
+        unit: str = "instants",
     ) -> Scenario:
         """The same scenario with other horizon fusion settings (None: off), validated."""
         other = copy.copy(self)
-        object.__setattr__(other, "horizon", horizon_settings(horizon, faults, stride))
+        object.__setattr__(other, "horizon", horizon_settings(horizon, faults, stride, unit))
+        return other
+
+    def with_bounds(self, bounds: Mapping[str, Any]) -> Scenario:
+        """The same scenario with these certain bounds (horizons start from them), validated."""
+        other = copy.copy(self)
+        object.__setattr__(other, "bounds", self._bounds(self.names, bounds))
         return other
 
     def group_of(self, source: str) -> str:
