@@ -162,6 +162,7 @@ def test_the_registry_lists_every_strategy_in_the_issues_order():
         "analytic",
         "centered",
         "abs",
+        "collect",
         "optimize",
         "enclosure",
     ]

@@ -51,7 +51,7 @@ def test_generate_lists_the_registrys_strategies():
     from cdci_gen.analysis.strategies.registry import METHODS, ORDER
     from cdci_gen.cli import generate
 
-    assert generate.METHODS[:-1] == ORDER
+    assert generate.DEFAULT_METHODS == ORDER
     assert set(generate.METHODS) == set(METHODS)
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
+from cdci_gen import profiling
 from cdci_gen.analysis.ir import End, TableValue, clip_unit_inverses, uses_optimize
 from cdci_gen.analysis.signs import FULL, domain_range
 from cdci_gen.analysis.strategies import ORDER, context, resolve_order
@@ -133,7 +134,8 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, orde
         replacements[call] = value
         if (expr.subs(call, value)).has(argument):
             mixed.append(f"table {name} bounded by its range while {argument} also appears")
-    return _renamed(expr, replacements), context(varying, ends, box, order, labels), mixed
+    growing = frozenset(model.states) | frozenset(model.inputs)
+    return _renamed(expr, replacements), context(varying, ends, box, order, labels, growing), mixed
 
 
 def _renamed(expr: sp.Basic, mapping: dict) -> sp.Basic:
@@ -244,8 +246,9 @@ def analyze(model: Model, methods: Sequence[str] | None = None) -> Analysis:
         _check_constants(model, real(item.inverse), f"inverse of derived '{item.name}'")
     states = []
     for state, rhs in zip(model.states, rates, strict=True):
-        lower = _side(model, rhs, state, "lo", order)
-        upper = _side(model, rhs, state, "hi", order)
+        with profiling.rate(f"d{state}/dt"):
+            lower = _side(model, rhs, state, "lo", order)
+            upper = _side(model, rhs, state, "hi", order)
         states.append(StateBounds(state.name, lower, upper))
     derived = []
     for item in model.derived:

@@ -35,6 +35,12 @@ FACTOR_TERMS_OPS = 2000
 REWRITE_RESULT_OPS = 240
 #: Largest predicted number of terms of an expansion (see :func:`expanded_terms`).
 EXPAND_TERMS = 256
+#: Largest predicted expansion (terms) whose common factors are collected
+#: (:mod:`cdci_gen.analysis.collect`, about linear in the terms).
+COLLECT_TERMS = 4096
+#: Smallest share of the occurrences of varying symbols that a collected form
+#: must save to be used (it is met with the natural extension: a second enclosure).
+COLLECT_GAIN = 0.25
 #: Largest expression whose partial derivatives are taken for sign proofs.
 DIFF_OPS = 800
 #: Largest derivative whose sign is proved (exact arithmetic, :mod:`.signs`).

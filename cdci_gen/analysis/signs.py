@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from cdci_gen.profiling import timed
+
 oo = sp.oo
 
 
@@ -298,6 +300,11 @@ def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
 
 def prove_sign(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> int | None:
     """+1 if ``expr >= 0`` on the box, -1 if ``<= 0``, 0 if identically 0, else None."""
+    with timed("sign proofs"):
+        return _prove_sign(expr, box)
+
+
+def _prove_sign(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> int | None:
     if expr == 0:
         return 0
     found = enclose(expr, box)

@@ -1,10 +1,13 @@
-"""``cdci-gen generate MODEL.py [--out DIR] [--methods a,b,c]``: write a generated predictor.
+"""``cdci-gen generate MODEL.py [--out DIR] [--methods a,b,c] [--profile]``: write a predictor.
 
 Loads the model file, derives the Müller bound dynamics, writes
 ``DIR/<model name>.py`` and prints the derivation report (per state and
 side: the method and the proved sign of each partial derivative).
 ``--methods`` chooses the bound-derivation strategies by registry name, in
-order of preference (default: the registry's order).
+order of preference (default: the registry's order). ``--profile`` prints,
+after the report, where the generation's CPU time went: per pass (model
+file, each strategy, sign proofs, derivatives, rewrites, collection,
+emission; self time, so the passes add up to the whole) and per rate.
 """
 
 from __future__ import annotations
@@ -20,11 +23,13 @@ EXAMPLES = (
      "generated/<name>.py from your model file, with these strategies only, in this order"),
 )
 
-METHODS = ("monotone", "extension", "piecewise", "analytic", "centered", "abs", "enclosure",
-           "optimize")
-"""The registry's strategy names, its default order first, then ``optimize``
-(left out of the default), spelled out so that ``cdci-gen --help`` does not
-import the analysis (tests/test_emit.py checks them against the registry)."""
+DEFAULT_METHODS = ("monotone", "extension", "piecewise", "analytic", "centered", "abs",
+                   "enclosure")
+METHODS = (*DEFAULT_METHODS, "collect", "optimize")
+"""The registry's strategy names, its default order first, then ``collect`` and
+``optimize`` (left out of the default), spelled out so that ``cdci-gen --help``
+does not import the analysis (tests/test_cli_help.py checks them against the
+registry)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -40,8 +45,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="A,B,...",
         help=f"bound-derivation strategies, comma-separated, in order of preference, from: "
-        f"{', '.join(METHODS)} (default: all but {METHODS[-1]}, in this order; "
+        f"{', '.join(METHODS)} (default: all but collect and optimize, in this order; "
         "docs/architecture.md, \"Choosing the derivation strategies\")",
+    )
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="after the report, print the CPU time of each pass and of each rate (default: off)",
     )
 
 
@@ -59,16 +69,25 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.emit import render, write_atomic
     from cdci_gen.errors import InputFileError
     from cdci_gen.model import load_model_file
+    from cdci_gen.profiling import Profile, profiled, timed
 
-    model_path = resolve_model_file(args.model)
-    model = load_model_file(model_path)["model"]
-    analysis = analyze(model, args.methods)
-    filename, contents = render(analysis, model_path)
-    path = Path(args.out) / filename
-    if path.resolve() == model_path.resolve():
-        raise InputFileError(str(path), "is the model file itself: give --out another folder")
-    write_atomic(path, contents)
+    with profiled(Profile()) as profile:
+        model_path = resolve_model_file(args.model)
+        with timed("model file"):
+            model = load_model_file(model_path)["model"]
+        with timed("analysis (checks, faces, derived sensors)"):
+            analysis = analyze(model, args.methods)
+        with timed("emit"):
+            filename, contents = render(analysis, model_path)
+        path = Path(args.out) / filename
+        if path.resolve() == model_path.resolve():
+            raise InputFileError(str(path), "is the model file itself: give --out another folder")
+        write_atomic(path, contents)
     print(f"wrote {path}")
     for line in analysis.report():
         print(line)
+    if args.profile:
+        print("profile: CPU seconds per pass")
+        for line in profile.table():
+            print(f"    {line}")
     return 0

@@ -4,7 +4,8 @@ The layout is scipy's ``integrate/_ivp``: :mod:`.base` holds the contract
 (:class:`Strategy`, the :class:`Context` it is given, the :class:`Bound` it
 returns), one module per strategy implements it, and :mod:`.registry` maps
 names to strategies (``METHODS``), gives the default order of preference
-(``ORDER``) and builds a context over a chosen order (:func:`context`).
+(``ORDER``; ``collect`` and ``optimize`` are used only by name) and builds
+a context over a chosen order (:func:`context`).
 
 =============  ==========================  ==============================================
 name           module                      bound
@@ -15,6 +16,7 @@ name           module                      bound
 ``analytic``   :mod:`.analytic`            vertices and critical points
 ``centered``   :mod:`.centered`            certified centered forms, compiled
 ``abs``        :mod:`.absolute`            ``|g|`` by the sign of ``g``, met with natural
+``collect``    :mod:`.collect`             common factors collected, met with natural
 ``optimize``   :mod:`.optimize`            run-time branch-and-bound (not compilable)
 ``enclosure``  :mod:`.enclosure`           the natural enclosure, the sound last resort
 =============  ==========================  ==============================================

@@ -104,7 +104,9 @@ class AbsByBox(Strategy):
             branches = [(_collected(value, ctx), cond) for value, cond in folded.args]
             folded = sp.Piecewise(*branches, evaluate=False)
         order = tuple(name for name in ctx.order if name not in ("analytic", "centered"))
-        sub = Context(ctx.varying, ctx.ends, ctx.box, order, ctx.methods, ctx.labels, ctx.budget)
+        sub = Context(
+            ctx.varying, ctx.ends, ctx.box, order, ctx.methods, ctx.labels, ctx.budget, ctx.growing
+        )
         return sub.derive(folded)
 
 

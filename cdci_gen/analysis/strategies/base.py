@@ -30,6 +30,7 @@ from cdci_gen.analysis.budget import Budget
 from cdci_gen.analysis.extension import Extension, point_exact
 from cdci_gen.analysis.ir import Pair, Point, Var
 from cdci_gen.errors import GenerationError
+from cdci_gen.profiling import timed
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,9 @@ class Context:
     ``varying`` maps each varying symbol to its name in generated code;
     ``ends`` maps it to its two :class:`End` symbols; ``box`` holds the
     declared domain of every symbol (varying or end) for sign proofs;
-    ``budget`` the caps met and the work spent on this problem.
+    ``budget`` the caps met and the work spent on this problem; ``growing``
+    the varying symbols whose intervals grow along a trajectory (states and
+    inputs, not parameters), which a rewrite should hold fewest times.
     """
 
     varying: dict
@@ -77,6 +80,7 @@ class Context:
     methods: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)
     budget: Budget = field(default_factory=Budget)
+    growing: frozenset = field(default=frozenset())
 
     def label(self, symbol: sp.Symbol) -> str:
         """How the report names a varying symbol (a table value as ``r(p)``)."""
@@ -87,7 +91,8 @@ class Context:
         for name in self.order:
             if name in skip:
                 continue
-            result = self.methods[name].bound(expr, self)
+            with timed(f"strategy {name}"):
+                result = self.methods[name].bound(expr, self)
             if result is not None:
                 return result
         tried = ", ".join(n for n in self.order if n not in skip)
@@ -147,7 +152,8 @@ class Realized:
 
     def diff(self, symbol: sp.Symbol, n: int = 1) -> sp.Expr:
         """The n-th partial derivative in ``symbol``, over the real copies."""
-        return sp.diff(self.expr, self.copy[symbol], n)
+        with timed("derivatives"):
+            return sp.diff(self.expr, self.copy[symbol], n)
 
 
 def _sign_text(sign: int) -> str:

@@ -21,6 +21,7 @@ from cdci_gen.analysis.strategies.base import (
     occurrences,
     point_bound,
 )
+from cdci_gen.profiling import timed
 
 
 def rational_in(expr: sp.Expr, symbol: sp.Symbol) -> bool:
@@ -67,7 +68,8 @@ def _forms(expr: sp.Expr, symbols: list, ledger: Budget):
     forms = [expr]
     for rewrite in rewrites:
         try:
-            form = rewrite(expr)
+            with timed("rewrites"):
+                form = rewrite(expr)
         except (sp.PolynomialError, NotImplementedError, ValueError, TypeError):
             continue
         if form not in forms and budget.ops(form) <= budget.REWRITE_RESULT_OPS:

@@ -135,4 +135,5 @@ class PiecewiseByBox(Strategy):
             ends[symbol] = (End(f"{name}_lo"), End(f"{name}_hi"))
             box[ends[symbol][0]] = box[ends[symbol][1]] = box[symbol]
             bindings.append((name, node))
-        return Context(varying, ends, box, ctx.order, ctx.methods, labels), tuple(bindings)
+        sub = Context(varying, ends, box, ctx.order, ctx.methods, labels, growing=ctx.growing)
+        return sub, tuple(bindings)

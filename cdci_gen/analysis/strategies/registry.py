@@ -13,6 +13,7 @@ from cdci_gen.analysis.strategies.absolute import AbsByBox
 from cdci_gen.analysis.strategies.analytic import AnalyticCandidates
 from cdci_gen.analysis.strategies.base import Context
 from cdci_gen.analysis.strategies.centered import CenteredForm
+from cdci_gen.analysis.strategies.collect import CollectedForm
 from cdci_gen.analysis.strategies.enclosure import Enclosure
 from cdci_gen.analysis.strategies.extension import ExactExtension
 from cdci_gen.analysis.strategies.monotone import MonotoneElimination
@@ -31,12 +32,16 @@ METHODS = {
         AnalyticCandidates,
         CenteredForm,
         AbsByBox,
+        CollectedForm,
         CertifiedOptimization,
         Enclosure,
     )
 }
 #: Default order of preference. The run-time branch-and-bound ``optimize``
 #: (not compilable) is left out: ``centered`` is certified too, and compiles.
+#: So is ``collect``: it narrows face ranges of rates written term by term,
+#: but on the committed models it costs integration steps and gains no width
+#: along a trajectory (docs/architecture.md).
 ORDER = ("monotone", "extension", "piecewise", "analytic", "centered", "abs", "enclosure")
 
 
@@ -85,14 +90,20 @@ def resolve_order(methods: object = None) -> tuple[str, ...]:
 
 
 def context(
-    varying: dict, ends: dict, box: dict, order: tuple = ORDER, labels: dict | None = None
+    varying: dict,
+    ends: dict,
+    box: dict,
+    order: tuple = ORDER,
+    labels: dict | None = None,
+    growing: frozenset = frozenset(),
 ) -> Context:
     """A strategy context over the registry, in the given order of preference.
 
-    ``order`` holds registry names or :class:`Strategy` subclasses.
+    ``order`` holds registry names or :class:`Strategy` subclasses;
+    ``growing`` the states and inputs (see :class:`Context`).
     """
     methods = {}
     for item in order:
         cls = METHODS[item] if isinstance(item, str) else item
         methods[cls.name] = cls()
-    return Context(varying, ends, box, tuple(methods), methods, labels or {})
+    return Context(varying, ends, box, tuple(methods), methods, labels or {}, growing=growing)
