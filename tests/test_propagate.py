@@ -461,3 +461,18 @@ def test_a_railway_point_box_across_breakpoints_holds_its_true_trajectory(
                                  KINKY)
     end = truth.y[:, -1]
     assert np.all(lo <= end) and np.all(end <= hi), (x0, lo - end, hi - end)
+
+
+
+@pytest.mark.parametrize("compile", [False, True], ids=["python", "compiled"])
+def test_a_jump_of_the_bound_dynamics_is_crossed_and_the_box_holds_the_solution(compile):
+    # tests/fixtures/switch.py: y's rate jumps from 0 to 1000 where x reaches 1/2.
+    # No step straddling the jump passes the error control (before jump steps:
+    # 'the step size fell below 1e-12 s at t = 0.3').
+    pred = load_predictor(FIXTURES / "switch.py", compile=compile)
+    x_lo, x_hi = pred.propagate(0.0, 1.0, [0.1, 0.0], [0.2, 0.0], [], [], [], [])
+    exact_lo, exact_hi = (1.1, 1000 * (1.0 - 0.4)), (1.2, 1000 * (1.0 - 0.3))
+    for i in range(2):
+        assert x_lo[i] <= exact_lo[i] and x_hi[i] >= exact_hi[i]
+        assert x_lo[i] == pytest.approx(exact_lo[i], abs=1e-5)
+        assert x_hi[i] == pytest.approx(exact_hi[i], abs=1e-5)

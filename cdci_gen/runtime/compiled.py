@@ -91,6 +91,9 @@ def _driver_source(tableau: rk.Tableau) -> str:
         .replace("@MIN_STEP_FRACTION@", repr(rk.MIN_STEP_FRACTION))
         .replace("@ROUNDING@", repr(rk.ROUNDING))
         .replace("@LANDING@", repr(rk.LANDING))
+        .replace("@JUMP_FRACTION@", repr(rk.JUMP_FRACTION))
+        .replace("@MAX_JUMPS@", repr(rk.MAX_JUMPS))
+        .replace("@JUMP_TRIES@", repr(rk.JUMP_TRIES))
         .replace("@BLOCK@", str(BLOCK))
         .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
         .replace("@REL_TABLE@", repr(REL_SLACK))
@@ -418,6 +421,41 @@ static double crossing(const ctx_t* c, const double* y, const double* y_new) {
   return m;
 }
 
+/* as integrate.jump_step: a first-order step of size h from y (rates f) across a
+   jump of the bound dynamics, over an a-priori box; writes y_new and what the step
+   adds to the margin; 0 ok, else the code of a failed evaluation, or 5 (no a-priori
+   box: a blow-up) */
+static int jump_step(ctx_t* c, const double* y, const double* f, double h, double* y_new,
+                     double* add, cdci_int* evaluations) {
+  enum { D = 2 * N_X };
+  double d[D], wide[D], g[D];
+  int i, tries, code, fits = 0;
+  for (i = 0; i < D; ++i) d[i] = h * fabs(f[i]);
+  for (tries = 0; tries < @JUMP_TRIES@ && !fits; ++tries) {
+    for (i = 0; i < N_X; ++i) {
+      wide[i] = y[i] - 2.0 * d[i];
+      wide[N_X + i] = y[N_X + i] + 2.0 * d[N_X + i];
+    }
+    code = stage(c, wide, g);
+    *evaluations += 1;
+    if (code) return code;
+    fits = 1;
+    for (i = 0; i < D; ++i) {
+      double reach = h * fmax(fabs(f[i]), fabs(g[i]));
+      if (!(reach <= 2.0 * d[i])) fits = 0;
+    }
+    if (!fits)
+      for (i = 0; i < D; ++i) d[i] = fmax(2.0 * d[i], h * fmax(fabs(f[i]), fabs(g[i])));
+  }
+  if (!fits) { c->info[3] = c->t; return 5; }
+  for (i = 0; i < D; ++i) {
+    double rate = i < N_X ? fmin(f[i], g[i]) : fmax(f[i], g[i]);
+    y_new[i] = y[i] + h * rate;
+    add[i] = h * fabs(g[i] - f[i]) + @ROUNDING@ * (fabs(y_new[i]) + h * fabs(rate));
+  }
+  return 0;
+}
+
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
    out: y (2n; on success the widened, clipped result), margin (2n), info (8),
    fail_box (2n) */
@@ -463,8 +501,8 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     }
   }
   double t = t0, min_step = @MIN_STEP_FRACTION@ * span;
-  int after_reject = 0, stage_code = 0, have_free = 0;
-  double h_free = 0.0;
+  int after_reject = 0, stage_code = 0, have_free = 0, jumps = 0;
+  double h_free = 0.0, h_rejected = h, h_good = h, jump_below = @JUMP_FRACTION@ * span;
   while (t < t1) {
     if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
     int last = (t + h >= t1) || (t1 - (t + h) < min_step);
@@ -534,6 +572,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
         y[i] = y_new[i]; f[i] = k[STAGES][i];
       }
       accepted += 1;
+      h_good = h;
       double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -EXPONENT);
       if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
       if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
@@ -548,9 +587,33 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       }
     } else {
       rejected += 1;
+      h_rejected = h;
       double factor = @SAFETY@ * pow(norm, -EXPONENT);
       h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
       after_reject = 1;
+      if (h < jump_below && stage_code == 0 && jumps < @MAX_JUMPS@) {
+        /* as integrate.integrate: straddling a jump of the bound dynamics */
+        double h_jump = h_rejected < t1 - t ? h_rejected : t1 - t;
+        code = jump_step(&c, y, f, h_jump, y_new, err, &evaluations);
+        if (code) goto done;
+        jumps += 1;
+        accepted += 1;
+        t = h_jump >= t1 - t ? t1 : t + h_jump;
+        for (i = 0; i < D; ++i) {
+          margin[i] = nextafter(margin[i] + err[i], INFINITY);
+          y[i] = y_new[i];
+        }
+        if (t < t1) {
+          c.t = t;
+          code = stage(&c, y, f);
+          evaluations += 1;
+          if (code) goto done;
+        }
+        h = h_good > h_jump ? h_good : h_jump;
+        have_free = 0;
+        after_reject = 0;
+        continue;
+      }
     }
     if (t < t1 && h < min_step) {
       /* driven to a negligible step: by failing stages (report why) or a blow-up */

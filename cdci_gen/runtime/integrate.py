@@ -82,6 +82,24 @@ Kinks located
     inside the true value at 1 s before; with the landing the computed
     solution is 1.8e-13 from it, inside the 3e-12 margin.
 
+Jumps
+    A model whose rates are discontinuous (CommonRoad's single-track car
+    switches to its kinematic model below 0.1 m/s: the car's upper slip
+    rate jumps from 0.01 to 92 rad/s where the box's speed reaches 0.1)
+    has bound dynamics with jumps. No step straddling a jump passes an
+    error control, whatever its size (the error is the jump times the part
+    of the step after it), so the controller would shrink the step until it
+    is negligible and fail. Instead, a step rejected below JUMP_FRACTION of
+    the interval is taken to straddle a jump and is crossed by
+    :func:`jump_step`: a first-order step over an a-priori box, with each
+    end moved at the lesser (lower end) or greater (upper end) of its rates
+    at the start and at the box's outer corner, widened by the rates'
+    difference times the step; then the controller resumes the step it had
+    before. The step is about 1e-9 of the interval, so what it adds is of
+    that order times the rates. Like the rest of the default mode, a hedge,
+    not a proof; a genuine blow-up still fails (no a-priori box, or
+    MAX_JUMPS used up).
+
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
 is quartered and retried, since an overshooting trial stage says nothing of
@@ -219,6 +237,14 @@ MAX_FACTOR = 10.0
 FAIL_FACTOR = 0.25
 # A step below this fraction of the interval counts as negligible.
 MIN_STEP_FRACTION = 1e-12
+#: A step rejected by the error control below this fraction of the interval
+#: is taken to straddle a jump of the bound dynamics: it is crossed by a
+#: first-order step over an a-priori box (:func:`jump_step`; "Jumps" in the
+#: module docstring), at most MAX_JUMPS times per integration.
+JUMP_FRACTION = 2.0**-30
+MAX_JUMPS = 64
+#: Tries of the a-priori box of a jump step, each wider than the last.
+JUMP_TRIES = 8
 
 
 @dataclass(frozen=True)
@@ -339,6 +365,11 @@ def integrate(
     k = np.empty((stages + 1, y.size))
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
     h_free: float | None = None  # the step before it was cut to land on a kink
+    h_rejected = h  # the last step the error control rejected
+    h_good = h  # the last step it accepted
+    jumps = 0
+    n = y.size // 2
+    jump_below = JUMP_FRACTION * span
     while t < t1:
         if accepted + rejected >= max_steps:
             raise DivergenceError(
@@ -378,6 +409,7 @@ def integrate(
             margin = np.nextafter(margin + step_margin(tableau, h, k, y, y_new, rtol, atol), np.inf)
             y, f = y_new, k[stages].copy()
             accepted += 1
+            h_good = h
             factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** -exponent
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
             if after_reject:
@@ -391,8 +423,23 @@ def integrate(
                 h, h_free = max(h, h_free), None
         else:
             rejected += 1
+            h_rejected = h
             h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
             after_reject = True
+            if h < jump_below and stage_error is None and jumps < MAX_JUMPS:
+                h_jump = min(h_rejected, t1 - t)
+                y_new, step = jump_step(rhs, y, f, h_jump, n, t)
+                jumps += 1
+                accepted += 1
+                evaluations += step.evaluations
+                t = t1 if h_jump >= t1 - t else t + h_jump
+                margin = np.nextafter(margin + step.margin, np.inf)
+                y = y_new
+                if t < t1:
+                    f = _stage(rhs, y, t)
+                    evaluations += 1
+                h, h_free, after_reject = max(h_good, h_jump), None, False
+                continue
         if t < t1 and h < min_step:
             # Driven to a negligible step: by stages that fail (report why) or by
             # a blow-up or stiffness.
@@ -431,6 +478,64 @@ def first_crossing(
         k += step
         inside = 0 <= k < x.size and (x[k] < a_new if step > 0 else x[k] > a_new)
     return 1.0
+
+
+@dataclass(frozen=True)
+class JumpStep:
+    """What a jump step adds: its margin per component and its rhs evaluations."""
+
+    margin: np.ndarray
+    evaluations: int
+
+
+def jump_step(
+    rhs: Callable[[np.ndarray], np.ndarray],
+    y: np.ndarray,
+    f: np.ndarray,
+    h: float,
+    n: int,
+    t: float,
+) -> tuple[np.ndarray, JumpStep]:
+    """A first-order step of size ``h`` across a jump of the bound dynamics.
+
+    ``y`` is ``(x_lo, x_hi)`` (``n`` each) and ``f = rhs(y)``. The a-priori
+    box widens every lower end down and every upper end up by ``2 d``, ``d``
+    starting at ``h |f|`` and grown until ``h`` times the rates at both the
+    box and ``y`` fits in it (the ends cannot leave it within the step); the
+    step moves each lower end by ``h`` times the lesser of its rates at ``y``
+    and at the box's outer corner (its face moved down, every other interval
+    wider, so the lesser rate of a wider set: Müller's minimum can only
+    fall), each upper end by ``h`` times the greater. Its margin is ``h |rate
+    at the box - rate at y|`` (the rates' variation over the step, a
+    hedge for the face's own strip, which the corner evaluation does not
+    see) plus the update's rounding.
+
+    Raises
+    ------
+    DivergenceError
+        When no a-priori box is found (the rates grow with every widening: a
+        blow-up, not a jump).
+    """
+    d = h * np.abs(f)
+    evaluations = 0
+    for _ in range(JUMP_TRIES):
+        wide = np.concatenate([y[:n] - 2.0 * d[:n], y[n:] + 2.0 * d[n:]])
+        g = _stage(rhs, wide, t)
+        evaluations += 1
+        reach = h * np.maximum(np.abs(f), np.abs(g))
+        if np.all(reach <= 2.0 * d):
+            break
+        d = np.maximum(2.0 * d, reach)
+    else:
+        raise DivergenceError(
+            f"no a-priori box for a step of {h!r} s at t = {t!r} across a jump of the "
+            "bound dynamics (the bounds blow up)"
+        )
+    rate = np.concatenate([np.minimum(f[:n], g[:n]), np.maximum(f[n:], g[n:])])
+    with np.errstate(over="ignore", invalid="ignore"):
+        y_new = y + h * rate
+        margin = h * np.abs(g - f) + ROUNDING * (np.abs(y_new) + h * np.abs(rate))
+    return y_new, JumpStep(margin, evaluations)
 
 
 def _underflow(min_step: float, t: float) -> DivergenceError:
