@@ -448,9 +448,13 @@ def integrate(
 
 
 #: A kink inside a step's first or last LANDING fraction is left there (its
-#: error, of the order of the square of that sliver, is negligible); one
-#: further inside makes the step retry to end LANDING / 2 past it.
-LANDING = 2.0**-7
+#: error, of the order of the square of that sliver times the jump of the
+#: rate's slope, is negligible); one further inside makes the step retry to
+#: end LANDING / 2 past it. At 2**-7 a railway point box crossing breakpoints
+#: of a 5-m track came out 4.2e-12 below its true alpha (2.5e-10 relative,
+#: outside the margin: the slivers' error); at 2**-14 its computed solution is
+#: within +-5.6e-12 of the truth, inside the margin, for 1 % more evaluations.
+LANDING = 2.0**-14
 
 
 def first_crossing(
