@@ -124,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         return run_vessel(args, _Progress())
     if args.seeds is None:
         args.seeds = DEFAULT_SEEDS
+    from cdci_gen.cli.hints import observe_hint
     from cdci_gen.errors import InputFileError
     from cdci_gen.studies.railway import figures
     from cdci_gen.studies.railway.report import format_tables
@@ -181,17 +182,3 @@ def run(args: argparse.Namespace) -> int:
     progress.say(observe_hint("railway", out / "railway_log.csv",
                               {"r": out / "railway_track.csv"}))
     return 0
-
-
-def observe_hint(model: str, log: Path, tables: dict[str, Path] | None = None) -> str:
-    """The closing hint: the command running the observer on a demo's log, as it runs anywhere.
-
-    The model by its built-in name (an installed wheel has no ``models/``
-    folder to point at), every table it needs, paths quoted for a shell.
-    """
-    import shlex
-
-    words = ["cdci-gen", "observe", model, "--measurements", str(log)]
-    for name, path in (tables or {}).items():
-        words += ["--table", f"{name}={path}"]
-    return "the observer on this log: " + shlex.join(words)

@@ -26,7 +26,7 @@ demo measured 56 s wall on 2 idle cores, docs/vessel-study.md)."""
 
 def run_vessel(args: argparse.Namespace, progress) -> int:
     """Run the vessel study; returns the exit status."""
-    from cdci_gen.cli.demo import observe_hint
+    from cdci_gen.cli.hints import observe_hint
     from cdci_gen.errors import InputFileError
     from cdci_gen.studies.common import METHOD_LABELS, write_summary
     from cdci_gen.studies.vessel import figures

@@ -50,7 +50,7 @@ def reliability_figure(report, dpi: float = 110):
     from cdci_gen.coverage.campaign import verdict_text
 
     significance = report.significance
-    figure = Figure(figsize=(7.5, 6), layout="constrained", dpi=dpi)
+    figure = Figure(figsize=(7.5, 7.5), layout="constrained", dpi=dpi)
     ax = figure.subplots()
     colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
     drawn = []  # (kind, quantity index, claimed, rate or None, low, high, allowed)
@@ -121,8 +121,15 @@ def reliability_figure(report, dpi: float = 110):
         key=lambda entry: (-1 if entry[0].startswith("allowed") else
                            order.get(entry[0].split(":")[0], len(order))),
     )
+    # below the axes: an overclaim's markers sit in the upper left, where a legend would be
     ax.legend([h for _, h in ranked], [label for label, _ in ranked], fontsize="small",
-              loc="upper left")
+              loc="upper left", bbox_to_anchor=(0.0, -0.1))
+    shown = {k for k, *_ in drawn}
+    left_out = [v.name for k, v in enumerate(report.quantities) if k not in shown]
+    if left_out:
+        ax.text(0.01, 0.99, f"not drawn (every bin expects < {MIN_EXPECTED:g} misses): "
+                f"{', '.join(left_out)}", transform=ax.transAxes, ha="left", va="top",
+                fontsize="small")
     return figure
 
 
