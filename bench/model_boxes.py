@@ -4,8 +4,10 @@ Per model (:data:`CASES`): random boxes over the ranges it is used in
 (``boxes(rng, n)``: the six arrays x_lo, x_hi, u_lo, u_hi, th_lo, th_hi,
 each (n, k)), one representative box for ``propagate`` (its scenario's
 initial box where the model file has a scenario, else a car driving at
-10 m/s), the same from standstill for the car models (speeds and wheel
-spins in [0, 0.05]), the tables it needs and the table functions to
+10 m/s; the built-in car's at 15 m/s with the widths its sensors keep:
+from its initial box, v in [0, 40] m/s, the slip angle's bounds reach
+5e7 rad in 10 ms), the same from standstill for the car models (speeds and
+wheel spins in [0, 0.05]), the tables it needs and the table functions to
 lambdify its rates with (for sampling faces).
 
 Run nothing: imported by bench/bench_predictor.py and bench/bench_certified.py.
@@ -242,6 +244,49 @@ def _multibody_box(states: list[str], speed: tuple[float, float]) -> Box:
     return lo, hi, *_arrays([-0.01, 90.0, 90.0], [0.01, 110.0, 110.0], [0.9, 0.35], [1.0, 0.4])
 
 
+# -- car: CommonRoad's single-track model, vehicle 2 (models/car.py) --------------
+#: Per symbol: the range random box centres are drawn from and the largest
+#: half-width (SI units); parameters at vehicle 2's values, spread as the scenario's.
+CAR_RANGES = {
+    "sx": (-50, 50, 2.0),
+    "sy": (-50, 50, 2.0),
+    "delta": (-0.5, 0.5, 0.01),
+    "v": (0.2, 40, 0.2),
+    "psi": (-4, 4, 0.1),
+    "psi_dot": (-0.5, 0.5, 0.02),
+    "beta": (-0.05, 0.05, 0.01),
+    "v_delta": (-0.3, 0.3, 0.005),
+    "a_long": (-3, 2, 0.05),
+}
+
+
+def _car_case() -> Case:
+    """Random boxes over CAR_RANGES; the representative box at 15 m/s, and from rest."""
+    namespace = _namespace("car")
+    nominal = np.array(list(namespace["VEHICLE2"].values()))
+    spread = np.array([namespace["PARAMETER_SPREAD"][q] for q in namespace["VEHICLE2"]])
+    th_lo, th_hi = nominal * (1 - spread), nominal * (1 + spread)
+    states, inputs, _ = _names(namespace["model"])
+    table = _ranged(CAR_RANGES, [*states, *inputs])
+
+    def boxes(rng: np.random.Generator, n: int) -> Box:
+        lo, hi = _random(table, rng, n)
+        k = len(states)
+        return (lo[:, :k], hi[:, :k], lo[:, k:], hi[:, k:],
+                np.broadcast_to(th_lo, (n, th_lo.size)), np.broadcast_to(th_hi, (n, th_hi.size)))
+
+    centre = np.array([0, 0, 0.02, 15, 0.3, 0.1, 0.005])
+    half = np.array([1.5, 1.5, 0.005, 0.1, 0.05, 0.01, 0.01])
+    u = ([-0.005, 0.45], [0.005, 0.55])
+    rest_lo, rest_hi = centre - half, centre + half
+    rest_lo[3], rest_hi[3] = 0.0, 0.05
+    return Case(
+        boxes=boxes,
+        box=_arrays(centre - half, centre + half, *u, th_lo, th_hi),
+        standstill=_arrays(rest_lo, rest_hi, *u, th_lo, th_hi),
+    )
+
+
 def _cases() -> dict[str, Case]:
     bicycle = _namespace("kinematic_bicycle")
     multibody = _namespace("multibody_car")
@@ -304,6 +349,7 @@ def _cases() -> dict[str, Case]:
                 *CHAIN_BOX[4:],
             ),
         ),
+        "car": _car_case(),
         "multibody_car": Case(
             boxes=_split_random(multibody["OPERATING_RANGES"], *multibody_names),
             box=_multibody_box(multibody_names[0], (10.0, 10.1)),

@@ -1,7 +1,7 @@
 """The built-in car (models/car.py) against CommonRoad's own ``vehicle_dynamics_st``.
 
 The truth here is the package the model was transcribed from
-(``commonroad-vehicle-models`` 3.0.2, a test dependency), not the model:
+(``commonroad-vehicle-models`` 3.0.2, a dependency of cdci-gen), not the model:
 
 - the transcription: the model's rates equal ``vehicle_dynamics_st`` at
   random points, on both sides of the kinematic switch and of every input

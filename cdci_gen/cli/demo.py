@@ -1,4 +1,5 @@
-"""``cdci-gen demo railway|vessel``: a study end to end (the vessel's in :mod:`.demo_vessel`).
+"""``cdci-gen demo railway|vessel|car``: a study end to end (the vessel's in
+:mod:`.demo_vessel`, the car's in :mod:`.demo_car`).
 
 Simulates the embedded scenario, runs the confidence interval observer
 (selection-aware and paper rules), the EKF and the guaranteed observer on the
@@ -16,16 +17,21 @@ import sys
 import time
 from pathlib import Path
 
-HELP = "run a study end to end (railway, vessel): summary table, JSON, figures"
+HELP = "run a study end to end (railway, vessel, car): summary table, JSON, figures"
 
 EXAMPLES = (
     ("cdci-gen demo railway",
      "the paper's railway study: tables on stdout; figures, JSON, log and track in out/"),
     ("cdci-gen demo vessel --seeds 10 --out vessel",
      "the vessel study with a 10-seed Monte Carlo, into vessel/"),
+    ("cdci-gen demo car --drive urban --duration 60",
+     "the car study on the first minute of its urban drive (CommonRoad's truth)"),
 )
 
-STUDIES = ("railway", "vessel")
+STUDIES = ("railway", "vessel", "car")
+
+CAR_DRIVES = ("all", "urban", "country", "highway")
+"""``--drive`` choices of the car study."""
 
 HORIZON_SEEDS = 20
 """Monte Carlo seeds of the railway's CIO with horizon fusion, at most (a run costs
@@ -43,6 +49,17 @@ def _positive(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be at least 1")
     return value
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    ticks = round(value * 100)
+    if not value > 0 or abs(ticks - value * 100) > 1e-6 or ticks < 1:
+        raise argparse.ArgumentTypeError(f"{text} is not a positive whole number of 0.01 s")
+    return ticks / 100
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -66,6 +83,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=_positive,
         metavar="K",
         help="Monte Carlo seeds for the CIO, the first K of --seeds (default: all)",
+    )
+    parser.add_argument(
+        "--drive", choices=CAR_DRIVES, default="all",
+        help="car only: the drive to run (default: all, urban with two full stops, country "
+        "road and highway)",
+    )
+    parser.add_argument(
+        "--duration", type=_positive_seconds, default=600.0, metavar="S",
+        help="car only: length of each drive in seconds, a whole number of 0.01-s ticks "
+        "(default: 600)",
     )
     parser.add_argument(
         "--jobs",
@@ -122,6 +149,10 @@ def run(args: argparse.Namespace) -> int:
         from cdci_gen.cli.demo_vessel import run_vessel
 
         return run_vessel(args, _Progress())
+    if args.study == "car":
+        from cdci_gen.cli.demo_car import run_car
+
+        return run_car(args, _Progress())
     if args.seeds is None:
         args.seeds = DEFAULT_SEEDS
     from cdci_gen.cli.hints import observe_hint

@@ -1,0 +1,103 @@
+"""Benchmark: the CIO on the car study's drives, CPU per simulated second and risk over time.
+
+For each drive of the car study (``cdci_gen.studies.car``: urban with two
+full stops, country road, highway; 600 s each unless ``--duration``), the
+log is simulated (CommonRoad's ``vehicle_dynamics_st`` as the truth; not
+timed), then the CIO of the built-in ``car`` scenario runs on it, timed by
+the thread's CPU clock (``time.thread_time``; the predictor is compiled and
+the observer warmed on the first 0.1 s of the log before). Printed per drive:
+
+- CPU seconds of the CIO per simulated second, and per estimate instant;
+- the reported risk of every state at t = 1, 10, 60 s and at the end, and
+  the largest risk in the second minute and in the last minute;
+- the share of instants after 10 s at which each state meets its
+  objective, and the misses of the truth (psi modulo 2 pi).
+
+This is the baseline the finite-memory estimates are measured against
+(issue 19: risks that do not grow with the log, at <= 0.5 CPU-s per
+simulated second with them, <= 0.1 for the CIO alone). The load average
+is printed at the start and the end; on a shared machine compare CPU
+times measured in the same run.
+
+Run: ``python bench/bench_car.py [--drives urban,country,highway] [--duration 600]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+
+from cdci_gen.observer import Observer
+from cdci_gen.studies.car.simulate import DRIVES, STATES
+from cdci_gen.studies.car.study import PERIODS, CarStudy, observer_estimate
+
+CHECKPOINTS = (1.0, 10.0, 60.0)
+"""Times (s) of the risk table, besides the end."""
+
+
+def risk_row(times: np.ndarray, risk: np.ndarray, t: float) -> np.ndarray:
+    """The risks at the last instant at or before t."""
+    k = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+    return risk[max(k, 0)]
+
+
+def window_max(times: np.ndarray, risk: np.ndarray, start: float, end: float) -> np.ndarray:
+    """Per state, the largest risk reported in (start, end]."""
+    inside = (times > start) & (times <= end)
+    return risk[inside].max(axis=0) if inside.any() else np.full(risk.shape[1], np.nan)
+
+
+def bench_drive(drive: str, duration: float) -> None:
+    study = CarStudy(drive, duration=duration)
+    log = study.log()
+    warm = [r for r in log if r.time <= 0.1]
+    Observer(study.predictor, study.scenario).run(warm)  # compile, caches
+    start = time.thread_time()
+    result = Observer(study.predictor, study.scenario).run(log)
+    cpu = time.thread_time() - start
+    simulated = float(result.times[-1]) if result.times.size else 0.0
+    estimate = observer_estimate("cio-aware", result, risk=True)
+    misses = estimate.misses(study.truth)
+    print(f"\n== {drive}: {simulated:g} s simulated, {result.times.size} instants"
+          + (f", stopped: {result.condition}" if result.condition is not None else ""))
+    print(f"CIO CPU {cpu:.2f} s: {cpu / max(simulated, 1e-9):.4f} CPU-s per simulated s, "
+          f"{cpu / max(result.times.size, 1) * 1e3:.3f} ms per instant")
+    header = f"{'t (s)':>10}" + "".join(f"{s:>11}" for s in STATES)
+    print("reported risk")
+    print(header)
+    times, risk = result.times, result.risk
+    marks = [t for t in CHECKPOINTS if t <= simulated] + [simulated]
+    for t in marks:
+        print(f"{t:>10g}" + "".join(f"{r:>11.3g}" for r in risk_row(times, risk, t)))
+    if simulated >= 180.0:
+        for label, (a, b) in (("max 60-120", (60.0, 120.0)),
+                              ("max last 60", (simulated - 60.0, simulated))):
+            print(f"{label:>10}" + "".join(f"{r:>11.3g}" for r in window_max(times, risk, a, b)))
+    objectives = study.scenario.objectives
+    late = times > 10.0
+    print(f"{'met >10 s':>10}" + "".join(
+        f"{np.mean(risk[late, i] <= 1 - objectives[s]):>11.0%}" if late.any() else f"{'-':>11}"
+        for i, s in enumerate(STATES)))
+    print(f"{'misses':>10}" + "".join(f"{misses[s]:>11d}" for s in STATES)
+          + f"   ({', '.join(PERIODS)} modulo 2 pi)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--drives", default=",".join(DRIVES))
+    parser.add_argument("--duration", type=float, default=600.0)
+    args = parser.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for drive in args.drives.split(","):
+            bench_drive(drive, args.duration)
+    print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

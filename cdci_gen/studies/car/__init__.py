@@ -1,0 +1,1 @@
+"""The car study (docs/car-study.md): CommonRoad's single-track car on three drives."""

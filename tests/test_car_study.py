@@ -1,0 +1,108 @@
+"""The car study (cdci_gen/studies/car): CommonRoad's truth, the sensor logs, the demo."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cdci_gen import builtin
+from cdci_gen.cli import main
+from cdci_gen.model import load_model_file
+from cdci_gen.studies.car.simulate import (
+    COURSE_FROM_SPEED,
+    Drive,
+    draw_readings,
+    log_rows,
+    simulate_truth,
+    wrap_angle,
+)
+from cdci_gen.studies.car.study import CarStudy, score
+
+NAMESPACE = load_model_file(builtin.model_file("car"))
+VEHICLE2 = NAMESPACE["VEHICLE2"]
+
+#: 5 m/s, then a full stop from t = 2 s, and the restart at 11 s.
+STOP_AND_GO = Drive(
+    "stop_and_go",
+    speed=[(0.0, 5.0), (2.0, 5.0), (2.5, 0.0), (11.0, 0.0), (11.5, 3.0), (14.0, 3.0)],
+    curvature=[(0.0, 0.02), (14.0, 0.02)],
+    initial=(0.0, 0.0, 0.0, 5.0, 3.0, 0.0, 0.0),
+)
+
+
+@pytest.fixture(scope="module")
+def stop_and_go():
+    return simulate_truth(STOP_AND_GO, VEHICLE2, duration=13.0)
+
+
+def test_the_braking_law_stops_the_car_without_reversing(stop_and_go):
+    speed = stop_and_go.quantity("v")
+    stopped = (stop_and_go.times > 9.0) & (stop_and_go.times <= 11.0)
+    assert speed.min() >= 0.0
+    assert speed[stopped].max() < 0.01  # stopped: the kinematic branch (v < 0.1)
+    assert speed[-1] > 1.0  # and on its way again
+
+
+def test_each_window_holds_the_truth_and_the_course_is_read_wrapped_while_moving(stop_and_go):
+    readings = draw_readings(stop_and_go, NAMESPACE["SENSORS"], seed=3, risk=1e-4)
+    for channel, (quantity, rate, half) in NAMESPACE["SENSORS"].items():
+        times = readings.times[channel]
+        value = stop_and_go.quantity(quantity)[np.rint(times / 0.01).astype(int)]
+        lower, upper = readings.lower[channel], readings.upper[channel]
+        assert np.allclose(upper - lower, 2 * half)
+        if quantity == "course":
+            centre = (lower + upper) / 2
+            assert np.all((centre > -math.pi) & (centre <= math.pi))
+            assert np.all(np.abs(wrap_angle(value - centre)) <= half + 1e-12)
+            speed = stop_and_go.quantity("v")[np.rint(times / 0.01).astype(int)]
+            assert speed.min() >= COURSE_FROM_SPEED
+            assert times.size < 13.0 * rate  # silent at the stop
+        else:
+            assert np.all((lower <= value) & (value <= upper))
+            assert times.size == 13.0 * rate + 1  # from t = 0
+
+
+def test_the_log_holds_the_commanded_inputs_as_intervals(stop_and_go):
+    readings = draw_readings(stop_and_go, NAMESPACE["SENSORS"], seed=3, risk=1e-4)
+    rows = log_rows(stop_and_go, readings, NAMESPACE["INPUT_HALF_WIDTH"], 1e-6)
+    accelerations = [row for row in rows if row[1] == "a_long"]
+    assert len(accelerations) == stop_and_go.input_times.size
+    lo, hi = np.array([row[2:4] for row in accelerations]).T
+    assert np.allclose((lo + hi) / 2, stop_and_go.inputs[:, 1])
+    assert [row[0] for row in rows] == sorted(row[0] for row in rows)
+
+
+def test_the_cio_holds_the_truth_on_a_short_drive():
+    study = CarStudy("country", duration=3.0)
+    data = score(study, {"cio-aware": study.run("cio-aware")})
+    cio = data["methods"]["cio-aware"]
+    assert cio["failure"] is None and cio["estimated_share"] == 1.0
+    assert set(cio["misses"].values()) == {0}
+    assert cio["risk_at"]["1"]["v"] <= 1e-3
+
+
+def test_demo_car_runs_end_to_end(tmp_path, capsys):
+    out = tmp_path / "out"
+    status = main(["demo", "car", "--drive", "highway", "--duration", "2", "--out", str(out),
+                   "--jobs", "1"])
+    assert status == 0
+    summary = json.loads((out / "car_summary.json").read_text())
+    (drive,) = summary["drives"]
+    assert drive["drive"] == "highway" and set(drive["methods"]) == {"cio-aware", "ekf",
+                                                                       "guaranteed"}
+    assert set(drive["methods"]["cio-aware"]["misses"].values()) == {0}
+    for name in ("track", "heading_slip"):
+        assert (out / f"car_highway_{name}.png").stat().st_size > 0
+    assert (out / "car_highway_log.csv").exists() and (out / "car_highway_truth.csv").exists()
+    printed = capsys.readouterr().out
+    assert "highway, 2 s" in printed and "CIO (aware)" in printed
+
+
+@pytest.mark.parametrize(("option", "value"), [("--drive", "moon"), ("--duration", "0.005")])
+def test_bad_car_demo_options_exit_2(tmp_path, option, value):
+    with pytest.raises(SystemExit) as raised:
+        main(["demo", "car", option, value, "--out", str(tmp_path)])
+    assert raised.value.code == 2
