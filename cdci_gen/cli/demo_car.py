@@ -29,8 +29,10 @@ def _drive(drive: str, duration: float, out: Path) -> tuple[dict, dict, object, 
     write_log(out / f"car_{drive}_log.csv", study.rows)
     write_truth(out / f"car_{drive}_truth.csv", study.truth)
     with warnings.catch_warnings():
-        # the EKF's innovation covariance turns singular where it diverges (scored as misses)
+        # where the EKF diverges its covariance turns singular and then NaN (scored as
+        # misses, and said in the table)
         warnings.simplefilter("ignore", LinAlgWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
         runs = run_drive(study)
     estimates = {method: run.estimate for method, run in runs.items()}
     return score(study, runs), estimates, study.truth, study.scenario.objectives["psi"]

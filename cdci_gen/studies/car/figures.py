@@ -1,7 +1,8 @@
 """The car study's figures (matplotlib, Agg backend, PNG), one set per drive.
 
 - ``car_<drive>_track.png``: the true path (CommonRoad's) with the CIO's
-  and the guaranteed observer's position boxes every :data:`BOX_EVERY` s;
+  and the guaranteed observer's position boxes every :data:`BOX_EVERY` s,
+  and beside it each method's sx and sy intervals about the truth over time;
 - ``car_<drive>_heading_slip.png``: the heading and the slip angle over
   time, each method's interval about the truth (the heading's interval
   moved by the whole number of turns that brings its middle nearest the
@@ -41,8 +42,9 @@ def _rows_every(times: np.ndarray, every: float) -> np.ndarray:
 
 
 def track(truth: Truth, runs: Mapping[str, Estimate], path: Path) -> Path:
-    """The true path and the position boxes of the interval methods."""
-    fig, ax = plt.subplots(figsize=(8, 7))
+    """The true path with the position boxes; beside it each method's sx and sy about the truth."""
+    fig = plt.figure(figsize=(13, 6))
+    ax = fig.add_subplot(1, 2, 1)
     ax.plot(truth.quantity("sx"), truth.quantity("sy"), color="black", lw=1.0,
             label="true path (CommonRoad)")
     for method in ("cio-aware", "guaranteed"):
@@ -61,7 +63,23 @@ def track(truth: Truth, runs: Mapping[str, Estimate], path: Path) -> Path:
     ax.set_ylabel("sy (m)")
     ax.set_title(f"{truth.drive}: track")
     ax.legend(loc="best", fontsize=8)
-    return save_figure(fig, path, left=0.12, bottom=0.08)
+    for row, quantity in enumerate(("sx", "sy")):
+        ax = fig.add_subplot(2, 2, 2 * row + 2)
+        for method, estimate in runs.items():
+            if estimate.times.size == 0:
+                continue
+            t, lo, hi = _about_truth(estimate, truth, quantity)
+            ax.fill_between(t, np.clip(lo, -5, 5), np.clip(hi, -5, 5), lw=0, alpha=0.3,
+                            color=COLOURS.get(method, "gray"),
+                            label=METHOD_LABELS.get(method, method))
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_ylim(-5, 5)
+        ax.set_ylabel(f"{quantity}: interval − truth (m)")
+        if row == 0:
+            ax.legend(loc="upper right", fontsize=8)
+        else:
+            ax.set_xlabel("time (s)")
+    return save_figure(fig, path, left=0.07, right=0.98, bottom=0.08, wspace=0.25)
 
 
 def _about_truth(estimate: Estimate, truth: Truth, quantity: str):
