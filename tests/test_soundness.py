@@ -270,7 +270,7 @@ class RecordingOps(NumpyOps):
         self.gaps: list = []
 
     def minimize(self, fn, z_lo, z_hi):
-        result = branch_and_bound(fn, z_lo, z_hi)
+        result = branch_and_bound(fn, z_lo, z_hi, iv=self)
         self.gaps.append(result.upper - result.lower)
         return result.lower
 
@@ -279,7 +279,7 @@ class RecordingOps(NumpyOps):
             f_lo, f_hi = fn(iv, lo, hi)
             return -f_hi, -f_lo
 
-        result = branch_and_bound(negated, z_lo, z_hi)
+        result = branch_and_bound(negated, z_lo, z_hi, iv=self)
         self.gaps.append(result.upper - result.lower)
         return -result.lower
 
