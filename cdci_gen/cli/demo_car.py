@@ -40,7 +40,7 @@ def _drive(drive: str, duration: float, out: Path) -> tuple[dict, dict, object, 
 
 def run_car(args: argparse.Namespace, progress) -> int:
     """Run the car study; returns the exit status."""
-    from cdci_gen.cli.demo import observe_hint
+    from cdci_gen.cli.hints import observe_hint
     from cdci_gen.errors import InputFileError
     from cdci_gen.studies.car import figures
     from cdci_gen.studies.car.report import format_tables
