@@ -300,3 +300,17 @@ def test_a_sensor_without_a_rate_cannot_be_audited(tmp_path):
     model.write_text(text)
     with pytest.raises(ScenarioError, match="sensor 'wheel' has no rate="):
         run_campaign(Campaign(str(model), runs=2, duration=10.0))
+
+
+def test_the_railway_with_a_track_file_runs_on_the_truth_simulator(tmp_path):
+    from cdci_gen.studies.railway.track import default_track
+
+    track = tmp_path / "track.csv"
+    default_track().write_csv(track)
+    out = tmp_path / "report.json"
+    args = ["coverage", "railway", "--runs", "2", "--duration", "10", "--json", str(out)]
+    assert main([*args, "--table", f"r={track}"]) == 0
+    # the simulator reads from t = 1 s; the study's hand-made truth from t = 0
+    assert json.loads(out.read_text())["quantities"]["p"]["instants"] == 2 * 10
+    assert main(args) == 0
+    assert json.loads(out.read_text())["quantities"]["p"]["instants"] == 2 * 11

@@ -296,3 +296,14 @@ def test_a_truth_inputs_written_for_floats_drives_many_runs_one_by_one(unicycle)
         alone = run_truths(plan, [np.random.default_rng([2, r])])
         assert np.allclose(together.states[:, :, r], alone.states[:, :, 0], rtol=0, atol=1e-12)
         assert np.array_equal(together.input_lower[:, :, r], alone.input_lower[:, :, 0])
+
+
+def test_a_wrapped_derived_reading_is_reported_in_its_principal_range():
+    # the car's course over ground psi + beta, read modulo 2 pi (models/car.py)
+    run = cdci_gen.simulate("car", duration=2.0, seed=1)
+    centres = np.array([(lo + hi) / 2 for _t, c, lo, hi, _r in run.rows if c == "gnss_course"])
+    assert centres.size == 20
+    assert np.all((-math.pi < centres) & (centres <= math.pi))
+    course = (run.truth["psi"] + run.truth["beta"])[10::10]  # the truth every 0.1 s
+    gap = np.mod(centres - course + math.pi, 2 * math.pi) - math.pi
+    assert np.all(np.abs(gap) <= 0.02 / (1 - 1e-4))  # within the uniform law's window
