@@ -513,3 +513,35 @@ def test_a_file_named_like_a_built_in_model_is_the_file(tmp_path, monkeypatch):
     (tmp_path / "railway").write_text("x = (\n")
     with pytest.raises(InputFileError, match="railway"):
         load_predictor("railway")
+
+
+@pytest.mark.parametrize("compile", [False, True], ids=["python", "compiled"])
+def test_propagate_inside_a_given_domain_clips_to_it_and_a_wide_one_changes_nothing(compile):
+    # The vessel from rest, surge pushed: u rises. A domain that caps u below
+    # its predicted upper end takes the model domain's place; one wider than
+    # every bound reached gives the same numbers as none.
+    pred = load_predictor(ROOT / "generated" / "vessel.py", compile=compile)
+    x = np.zeros(6)
+    u = np.array([2.0, 0.0])
+    theta = np.array([25.8, 33.8, 2.76, 0.72, 0.86, 1.90])
+    plain = pred.propagate(0.0, 1.0, x, x + 0.01, u, u, theta, theta)
+    cap = np.full(6, np.inf)
+    cap[3] = 0.05
+    lo, hi = pred.propagate(0.0, 1.0, x, x + 0.01, u, u, theta, theta,
+                            domain=(np.full(6, -np.inf), cap))
+    assert plain[1][3] > 0.05 and hi[3] == 0.05
+    wide = pred.propagate(0.0, 1.0, x, x + 0.01, u, u, theta, theta,
+                          domain=(np.full(6, -1e9), np.full(6, 1e9)))
+    assert np.array_equal(wide[0], plain[0]) and np.array_equal(wide[1], plain[1])
+    runner = pred.box_runner()
+    box = [*x, *(x + 0.01), *u, *u, *theta, *theta]
+    flat = runner.propagate(0.0, 1.0, box, domain=(np.full(6, -np.inf), cap))
+    batch = runner.propagate_batch(0.0, 1.0, np.array([box, box]),
+                                   domain=(np.full(6, -np.inf), cap))
+    assert flat == [*lo, *hi] and np.array_equal(batch, [flat, flat])
+
+
+def test_a_domain_that_misses_the_state_domain_is_refused():
+    pred = load_predictor(ROOT / "generated" / "railway.py", compile=False)
+    with pytest.raises(BoundingError, match="does not meet the state domain"):
+        pred.invariant_domain((np.array([0.0, -2.0, 0.0]), np.array([1.0, -1.0, 0.1])))

@@ -34,6 +34,7 @@ is in docs/architecture.md ("The compile contract").
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import logging
@@ -44,6 +45,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -959,20 +961,36 @@ class CompiledPropagator:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: np.ndarray | None = None,
     ) -> tuple[int, np.ndarray]:
         """Run the driver on the box (the concatenation of ``box``: x_lo,
         x_hi, u_lo, u_hi, th_lo, th_hi, each of its (k,) shape) and the
-        address of the ``cdci_table`` array.
+        address of the ``cdci_table`` array; ``domain`` (2n: lo then hi), if
+        given, in place of the model's state domain.
 
         Returns (code, y), y a copy of shape (2n,): on success the result,
         already widened by the margin and clipped to the domain. After a
         failure :meth:`failure` tells where.
         """
         np.concatenate(box, out=self._box)
-        code = self._fn(
-            t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
-        )
+        with self._domain_set(domain):
+            code = self._fn(
+                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+            )
         return code, self._out[: 2 * self.n].copy()
+
+    @contextlib.contextmanager
+    def _domain_set(self, domain: np.ndarray | None) -> Iterator[None]:
+        """The driver's domain (2n: lo, hi) is ``domain`` inside the block (None: the model's)."""
+        if domain is None:
+            yield
+            return
+        tail = self._in[self._in.size - 2 * self.n :]
+        tail[:] = domain
+        try:
+            yield
+        finally:
+            tail[:] = self._domain
 
     def run_batch(
         self,
@@ -983,8 +1001,9 @@ class CompiledPropagator:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`run` on each row of ``boxes`` in one C call.
+        """:meth:`run` on each row of ``boxes`` in one C call (``domain`` as for :meth:`run`).
 
         Parameters
         ----------
@@ -1008,7 +1027,7 @@ class CompiledPropagator:
         d = 2 * self.n
         inputs = np.empty((rows, width + d))
         inputs[:, :width] = boxes
-        inputs[:, width:] = self._domain
+        inputs[:, width:] = self._domain if domain is None else domain
         t0 = np.ascontiguousarray(t0, dtype=np.float64)
         t1 = np.ascontiguousarray(t1, dtype=np.float64)
         out = np.empty((rows, self._out.size))
@@ -1030,14 +1049,16 @@ class CompiledPropagator:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: np.ndarray | None = None,
     ) -> tuple[int, list[float]]:
         """:meth:`run` on a box given as one flat list of its ``2 (n + m + q)``
         numbers in the order of ``box``; y as a list of floats (the same
         values, without the per-call array handling)."""
         self._box[:] = values
-        code = self._fn(
-            t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
-        )
+        with self._domain_set(domain):
+            code = self._fn(
+                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+            )
         return code, self._out[: 2 * self.n].tolist()
 
     def failure(self) -> tuple[np.ndarray, np.ndarray]:

@@ -474,6 +474,7 @@ class Predictor:
         rtol: float = 1e-11,
         atol: float = 1e-13,
         max_steps: int = 100_000,
+        domain: tuple[Any, Any] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the bound dynamics from t0 to t1, inputs held constant.
 
@@ -507,6 +508,12 @@ class Predictor:
             Local error tolerances.
         max_steps : int
             Step budget per box.
+        domain : (array_like, array_like), optional
+            Lower and upper ends, shape (n,), of a box that holds the true
+            state at every time (a scenario's certain bounds): intersected
+            with the declared state domain, it takes the domain's place
+            (each evaluation and the result are clipped to it). Infinite
+            ends for none.
 
         Returns
         -------
@@ -524,12 +531,14 @@ class Predictor:
         if not t1 >= t0:
             raise BoundingError(f"propagate needs t1 >= t0, got t0 = {t0!r}, t1 = {t1!r}")
         prepared = self._prepare_tables(tables)
+        dom = self.invariant_domain(domain)
         box = (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
         if self._plain(box):
             propagator = self._propagator()
             if propagator is not None:
                 code, y = propagator.run(
-                    t0, t1, box, self._c_tables_address(prepared), rtol, atol, max_steps
+                    t0, t1, box, self._c_tables_address(prepared), rtol, atol, max_steps,
+                    _flat(dom),
                 )
                 if code == cpath.CODE_OK:
                     n = len(self.states)
@@ -539,14 +548,40 @@ class Predictor:
             propagator = self._propagator()
             if propagator is not None:
                 return self._propagate_batch(
-                    propagator, t0, t1, arrays, prepared, rtol, atol, max_steps
+                    propagator, t0, t1, arrays, prepared, rtol, atol, max_steps, dom
                 )
             rows = [
-                self._propagate_one(t0, t1, [a[k] for a in arrays], prepared, rtol, atol, max_steps)
+                self._propagate_one(
+                    t0, t1, [a[k] for a in arrays], prepared, rtol, atol, max_steps, dom
+                )
                 for k in range(batch[0])
             ]
             return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
-        return self._propagate_one(t0, t1, arrays, prepared, rtol, atol, max_steps)
+        return self._propagate_one(t0, t1, arrays, prepared, rtol, atol, max_steps, dom)
+
+    def invariant_domain(
+        self, domain: tuple[Any, Any] | None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The declared state domain met with ``domain`` (see :meth:`propagate`); None for none.
+
+        Raises
+        ------
+        BoundingError
+            A ``domain`` of the wrong shape, or one that does not meet the
+            state domain.
+        """
+        if domain is None:
+            return None
+        n = len(self.states)
+        lo = np.asarray(domain[0], dtype=np.float64)
+        hi = np.asarray(domain[1], dtype=np.float64)
+        if lo.shape != (n,) or hi.shape != (n,):
+            raise BoundingError(f"domain has shapes {lo.shape}, {hi.shape}, expected ({n},)")
+        lo = np.maximum(lo, self.state_domain[0])
+        hi = np.minimum(hi, self.state_domain[1])
+        if not np.all(lo <= hi):
+            raise BoundingError("the domain given to propagate does not meet the state domain")
+        return lo, hi
 
     def box_runner(self, tables: dict[str, Any] | None = None) -> BoxRunner:
         """:meth:`propagate` and :meth:`derived` for many unbatched boxes and one set of tables.
@@ -579,12 +614,15 @@ class Predictor:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         n = len(self.states)
-        dom_lo, dom_hi = self.state_domain
+        dom_lo, dom_hi = self.state_domain if domain is None else domain
         propagator = self._propagator()
         if propagator is not None:
-            y = self._run_compiled(propagator, t0, t1, arrays, tables, rtol, atol, max_steps)
+            y = self._run_compiled(
+                propagator, t0, t1, arrays, tables, rtol, atol, max_steps, domain
+            )
             return y[:n], y[n:]
         u_lo, u_hi, th_lo, th_hi = arrays[2:]
 
@@ -636,6 +674,7 @@ class Predictor:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """All rows in one C call; the first failing row is run again alone
         to raise its error (the error row-by-row integration raises)."""
@@ -643,13 +682,13 @@ class Predictor:
         boxes = np.concatenate(arrays, axis=1)
         times = np.full(rows, t0), np.full(rows, t1)
         codes, out = propagator.run_batch(
-            *times, boxes, self._c_tables_address(tables), rtol, atol, max_steps
+            *times, boxes, self._c_tables_address(tables), rtol, atol, max_steps, _flat(domain)
         )
         failed = np.flatnonzero(codes)
         if failed.size:
             k = int(failed[0])
             self._run_compiled(
-                propagator, t0, t1, [a[k] for a in arrays], tables, rtol, atol, max_steps
+                propagator, t0, t1, [a[k] for a in arrays], tables, rtol, atol, max_steps, domain
             )
         n = len(self.states)
         return out[:, :n].copy(), out[:, n : 2 * n].copy()
@@ -673,10 +712,11 @@ class Predictor:
         rtol: float,
         atol: float,
         max_steps: int,
+        domain: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """One C call; the widened, clipped result [x_lo, x_hi], or the error it reports."""
         code, y = propagator.run(
-            t0, t1, arrays, self._c_tables_address(tables), rtol, atol, max_steps
+            t0, t1, arrays, self._c_tables_address(tables), rtol, atol, max_steps, _flat(domain)
         )
         if code == cpath.CODE_OK:
             return y
@@ -762,8 +802,9 @@ class BoxRunner:
         rtol: float = 1e-11,
         atol: float = 1e-13,
         max_steps: int = 100_000,
+        domain: tuple[Any, Any] | None = None,
     ) -> list[float]:
-        """:meth:`Predictor.propagate` of the box from t0 to t1.
+        """:meth:`Predictor.propagate` of the box from t0 to t1 (``domain`` as there).
 
         Returns
         -------
@@ -778,12 +819,15 @@ class BoxRunner:
         t0, t1 = float(t0), float(t1)
         propagator = self._propagator
         if propagator is not None and t1 >= t0:
-            code, y = propagator.run_values(t0, t1, box, self._address, rtol, atol, max_steps)
+            dom = _flat(self._predictor.invariant_domain(domain))
+            code, y = propagator.run_values(
+                t0, t1, box, self._address, rtol, atol, max_steps, dom
+            )
             if code == cpath.CODE_OK:
                 return y
         lo, hi = self._predictor.propagate(
             t0, t1, *self._parts(box), tables=self._tables,
-            rtol=rtol, atol=atol, max_steps=max_steps,
+            rtol=rtol, atol=atol, max_steps=max_steps, domain=domain,
         )
         return [*np.asarray(lo, dtype=float).tolist(), *np.asarray(hi, dtype=float).tolist()]
 
@@ -796,8 +840,11 @@ class BoxRunner:
         rtol: float = 1e-11,
         atol: float = 1e-13,
         max_steps: int = 100_000,
+        domain: tuple[Any, Any] | None = None,
     ) -> np.ndarray:
         """:meth:`propagate` of N boxes at once (lockstep runs), one C call on the compiled path.
+
+        ``domain`` as for :meth:`Predictor.propagate`, for every row.
 
         Parameters
         ----------
@@ -828,7 +875,8 @@ class BoxRunner:
         propagator = self._propagator
         if propagator is not None and bool((t1 >= t0).all()):
             codes, out = propagator.run_batch(
-                t0, t1, boxes, self._address, rtol, atol, max_steps
+                t0, t1, boxes, self._address, rtol, atol, max_steps,
+                _flat(self._predictor.invariant_domain(domain)),
             )
             result = out[:, : 2 * self._n].copy()
             todo = np.flatnonzero(codes)
@@ -839,7 +887,7 @@ class BoxRunner:
             # the Python path, or a failed row: propagate computes it or raises its error
             result[k] = self.propagate(
                 float(t0[k]), float(t1[k]), boxes[k].tolist(),
-                rtol=rtol, atol=atol, max_steps=max_steps,
+                rtol=rtol, atol=atol, max_steps=max_steps, domain=domain,
             )
         return result
 
@@ -949,3 +997,8 @@ def _fingerprint(breakpoints: Any, values: Any, sample: np.ndarray) -> tuple[Any
     if x.size <= sample[-1] or y.size <= sample[-1]:
         return (x.size, y.size)
     return (x.size, y.size, x[sample].tobytes(), y[sample].tobytes())
+
+
+def _flat(domain: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+    """A domain as the driver takes it: lower ends then upper ends (None: the model's)."""
+    return None if domain is None else np.concatenate(domain)
