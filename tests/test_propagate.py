@@ -476,3 +476,16 @@ def test_a_jump_of_the_bound_dynamics_is_crossed_and_the_box_holds_the_solution(
         assert x_lo[i] <= exact_lo[i] and x_hi[i] >= exact_hi[i]
         assert x_lo[i] == pytest.approx(exact_lo[i], abs=1e-5)
         assert x_hi[i] == pytest.approx(exact_hi[i], abs=1e-5)
+
+
+@pytest.mark.parametrize("compile", [False, True], ids=["python", "compiled"])
+def test_bounds_escaping_in_finite_time_are_a_divergence_error_in_plain_numbers(compile):
+    from cdci_gen.errors import DivergenceError
+
+    if compile and cpath.compiler() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(FIXTURES / "blowup.py", compile=compile)
+    with pytest.raises(DivergenceError) as caught:
+        pred.propagate(0.0, 2.0, [1.0], [1.0], [], [], [], [])
+    message = str(caught.value)
+    assert "np.float64" not in message and "t = 0." in message, message

@@ -544,8 +544,8 @@ def jump_step(
 
 def _underflow(min_step: float, t: float) -> DivergenceError:
     return DivergenceError(
-        f"the step size fell below {min_step!r} s at t = {t!r} (the bounds blow up, "
-        "or the bound dynamics are too stiff or discontinuous)"
+        f"the step size fell below {float(min_step):.3g} s at t = {float(t)!r} (the bounds "
+        "blow up, or the bound dynamics are too stiff or discontinuous)"
     )
 
 

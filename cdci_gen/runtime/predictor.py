@@ -743,14 +743,17 @@ class Predictor:
             )
         if code == cpath.CODE_NONFINITE:
             raise DivergenceError(
-                f"the bounds of model '{self._module.MODEL}' became non-finite near t = {t_fail!r}"
+                f"the bounds of model '{self._module.MODEL}' became non-finite near "
+                f"t = {float(t_fail)!r}"
             )
         if code == cpath.CODE_STEPS:
             raise DivergenceError(
-                f"the integrator used its {max_steps} steps before t1 = {t1!r} (at t = {t_fail!r})"
+                f"the integrator used its {max_steps} steps before t1 = {float(t1)!r} "
+                f"(at t = {float(t_fail)!r})"
             )
         raise DivergenceError(
-            f"the step size fell below {1e-12 * (t1 - t0)!r} s at t = {t_fail!r} (the bounds "
+            f"the step size fell below {1e-12 * float(t1 - t0):.3g} s at t = {float(t_fail)!r} "
+            "(the bounds "
             "blow up, or the bound dynamics are too stiff or discontinuous)"
         )
 
