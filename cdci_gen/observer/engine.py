@@ -246,9 +246,22 @@ class Layout:
                     )
             if period is not None:
                 self.periods[sensor.name] = period
+        # The model's state domain met with the scenario's certain bounds
+        # (Scenario(bounds=), risk 0): both hold the true state at every time,
+        # so every box is clipped to them and integrated inside them (the
+        # invariant passed to the runner; None without certain bounds).
         domain_lo, domain_hi = predictor.state_domain
         self.domain_lo = [float(b) for b in domain_lo]
         self.domain_hi = [float(b) for b in domain_hi]
+        certain = getattr(scenario, "bounds", None) or {}
+        for i, state in enumerate(self.states):
+            if state in certain:
+                lo, hi = certain[state]
+                self.domain_lo[i] = max(self.domain_lo[i], float(lo))
+                self.domain_hi[i] = min(self.domain_hi[i], float(hi))
+        self.invariant = (
+            (np.array(self.domain_lo), np.array(self.domain_hi)) if certain else None
+        )
         self.theta = [scenario.parameters[q].lower for q in predictor.parameters] + [
             scenario.parameters[q].upper for q in predictor.parameters
         ]
@@ -430,7 +443,7 @@ class ScalarBounds:
         box = [p.lower for p in pieces] + [p.upper for p in pieces]
         box += [h.lower for h in held] + [h.upper for h in held] + layout.theta
         try:
-            y = layout.runner.propagate(t0, t1, box)
+            y = layout.runner.propagate(t0, t1, box, domain=layout.invariant)
         except DivergenceError as error:
             engine.condition = Condition("diverged", t1, None, str(error))
             return None
@@ -715,7 +728,7 @@ class ArrayBounds:
         columns += [h.lower for h in held] + [h.upper for h in held]
         boxes = np.hstack([np.column_stack(columns), theta]) if columns else theta
         try:
-            y = runner.propagate_batch(t0, t1, boxes)
+            y = runner.propagate_batch(t0, t1, boxes, domain=layout.invariant)
             failed = np.zeros(size, dtype=bool)
         except (DivergenceError, BoundingError):
             failed = np.zeros(size, dtype=bool)
@@ -723,7 +736,7 @@ class ArrayBounds:
             out = []
             for k, box in enumerate(boxes.tolist()):
                 try:
-                    out.append(runner.propagate(t0, t1, box))
+                    out.append(runner.propagate(t0, t1, box, domain=layout.invariant))
                 except (DivergenceError, BoundingError):
                     failed[k] = True
                     out.append(nowhere)

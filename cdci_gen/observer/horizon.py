@@ -220,14 +220,6 @@ class HorizonFusion:
         self._next_start = -math.inf
         self._time = 0.0
         self._certain = _certain_start(layout)
-        # Boxes of horizons that start from certain bounds are integrated
-        # inside them (they hold the truth at every time: clipping to them
-        # keeps every box an enclosure and the bound dynamics bounded).
-        self._invariant = None
-        if self._certain is not None:
-            lo, hi, _ = self._certain
-            self._invariant = (np.where(np.isnan(lo), -np.inf, lo),
-                               np.where(np.isnan(hi), np.inf, hi))
         self._thresholds = [layout.threshold.get(s) for s in layout.states]
         self._derived_order = list(layout.target)
         self._targets = set(layout.target.values())
@@ -339,13 +331,13 @@ class HorizonFusion:
         if not len(boxes):
             return np.empty((0, 2 * self._n))
         try:
-            return runner.propagate_batch(t0, t1, boxes, domain=self._invariant)
+            return runner.propagate_batch(t0, t1, boxes, domain=self._layout.invariant)
         except (DivergenceError, BoundingError):
             # some box fails: box by box, to know which
             moved = np.full((len(boxes), 2 * self._n), np.nan)
             for k, box in enumerate(boxes.tolist()):
                 try:
-                    moved[k] = runner.propagate(t0, t1, box, domain=self._invariant)
+                    moved[k] = runner.propagate(t0, t1, box, domain=self._layout.invariant)
                 except (DivergenceError, BoundingError):
                     pass
             return moved
