@@ -1,0 +1,39 @@
+"""Certain bounds (``Scenario(bounds=)``) in the observer: part of its domain.
+
+They hold the true state at every time (risk 0), so every box is clipped to
+them and integrated inside them; the car's initial box, whose bound dynamics
+blow up within 10 ms on their own, then runs through (docs/observer.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdci_gen import load_predictor, simulate
+from cdci_gen.builtin import model_file
+from cdci_gen.model import load_model_file
+from cdci_gen.observer import Observer
+from cdci_gen.observer.logs import Reading
+
+CAR = load_model_file(model_file("car"))
+
+
+def _car_log(duration: float) -> tuple[list[Reading], dict[str, np.ndarray], np.ndarray]:
+    run = simulate("car", duration=duration, seed=1)
+    return [Reading(*row) for row in run.rows], run.truth, run.times
+
+
+def test_the_cars_initial_box_diverges_without_certain_bounds_and_runs_through_with_them():
+    log, truth, times = _car_log(0.5)
+    predictor = load_predictor("car")
+    plain = CAR["scenario"].with_bounds({})
+    assert Observer(predictor, plain).run(log).condition.kind == "diverged"
+    result = Observer(predictor, plain.with_bounds(CAR["CERTAIN_BOUNDS"])).run(log)
+    assert result.condition is None
+    assert result.times[-1] == max(r.time for r in log)
+    for i, state in enumerate(result.states):
+        at = np.interp(result.times, times, truth[state])
+        assert np.all(result.lower[:, i] <= at + 1e-9) and np.all(at - 1e-9 <= result.upper[:, i])
+        if state in CAR["CERTAIN_BOUNDS"]:
+            lo, hi = CAR["CERTAIN_BOUNDS"][state]
+            assert np.all(result.lower[:, i] >= lo) and np.all(result.upper[:, i] <= hi)
