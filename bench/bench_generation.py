@@ -20,12 +20,26 @@ beside each model as the floor of what any generation costs.
 CPU time is the figure to read on a shared machine (wall time includes
 waiting for a core).
 
-Run: ``python bench/bench_generation.py [--max-states 64]``
+Then (``--large``, issue 24's shape) a synthetic 29-state model of about
+16 000 operations (tree count) with a dozen Piecewise rates and long shared
+subexpressions (:func:`piecewise_heavy`: four tire forces, each a magic
+formula switched on the slip's sign and a stiction speed, reused by the
+body, wheel and suspension rates), generated in a child process stopped
+after ``--timeout`` s of CPU, with the default strategies and with
+``--methods enclosure``: CPU seconds and peak memory, or where it stopped.
+Issue 24's targets: under 120 s and 1 GB (default), under 20 s
+(enclosure). Today's generator is the one measured; a faster one is
+measured beside it by running this file from its checkout.
+
+Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--timeout 300]``
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -67,6 +81,110 @@ def chain(n: int):
     )
 
 
+#: Body rates of :func:`piecewise_heavy` that sum every wheel's force and moment.
+SUMMED = 5
+
+
+def piecewise_heavy(wheels: int = 4, bodies: int = 17):
+    """A 29-state model of about 16 000 operations, 12 rates holding Piecewise switches.
+
+    Per wheel: spin ``om``, slip ``k`` and suspension travel ``z`` (3 states),
+    with a tire force that switches on the sign of the slip speed and below a
+    stiction speed (a Piecewise of 3 branches); the body's ``bodies`` rates
+    (speeds, rates, angles), the first :data:`SUMMED` of them summing every
+    wheel's force and moment, the others coupling neighbours; the
+    parameters are per wheel (stiffness, shape, load, radius). Shared
+    subexpressions (the forces) occur in many rates, so the tree count is far
+    above the number of distinct operations.
+    """
+    from cdci_gen import Model
+
+    body = sp.symbols(f"b0:{bodies}")
+    vx, vy, r = body[0], body[1], body[2]
+    u = sp.symbols("u0:2")
+    states, rhs, parameters, domain = list(body), [], [], {}
+    forces, moments = [], []
+    wheel_rates = []
+    for w in range(wheels):
+        om, k, z = sp.symbols(f"om{w} k{w} z{w}")
+        c_b, c_c, c_d, rad, f_z = sp.symbols(f"B{w} C{w} D{w} R{w} Fz{w}")
+        parameters += [c_b, c_c, c_d, rad, f_z]
+        domain.update({c_b: (0, sp.oo), c_c: (0, 2), c_d: (0, sp.oo), rad: (0, sp.oo)})
+        domain[f_z] = (0, sp.oo)
+        arm = sp.Rational(11 + w, 10)
+        speed = vx + (-1) ** w * arm * r - rad * om
+        load = f_z + sp.Rational(3, 2) * z - sp.Rational(1, 5) * vy * r
+        slip = k + sp.Rational(1, 20) * speed
+        magic = c_d * load * sp.sin(c_c * sp.atan(c_b * slip - sp.Rational(1, 2) * (
+            c_b * slip - sp.atan(c_b * slip))))
+        force = sp.Piecewise(
+            (-magic, speed < -sp.Rational(1, 10)),
+            (magic * speed * 10, speed < sp.Rational(1, 10)),
+            (magic, True),
+        )
+        forces.append(force)
+        angle = body[3 + w % 6]
+        moments.append(arm * force * sp.cos(angle) - rad * force * sp.sin(angle))
+        wheel_rates += [
+            (om, (u[0] - rad * force) / (1 + rad**2)),
+            (k, -speed * k / (1 + sp.Abs(vx)) + force / (1 + f_z)),
+            (z, -z * (1 + z**2) + load * sp.Rational(1, 100) - vy * r * sp.Rational(1, 10)),
+        ]
+    total_force, total_moment = sp.Add(*forces), sp.Add(*moments)
+    for i, s in enumerate(body):
+        neighbour = body[(i + 1) % bodies]
+        if i < SUMMED:
+            mix = sp.cos(neighbour) * total_force + sp.sin(s) * total_moment
+            mix += sp.sin(neighbour - s) * total_force * total_moment / (1 + s**2)
+        else:
+            mix = sp.sin(neighbour - s) * (1 + neighbour**2) - sp.atan(s * neighbour)
+        drive = u[1] if i == 0 else 0
+        rhs.append(mix * sp.Rational(1, 1000 + i) - s * sp.Rational(1, 10) + drive)
+    for s, rate in wheel_rates:
+        states.append(s)
+        rhs.append(rate)
+    return Model(
+        name="piecewise_heavy",
+        states=states,
+        rhs=rhs,
+        inputs=list(u),
+        parameters=parameters,
+        domain=domain,
+    )
+
+
+def _child(methods: str | None) -> None:
+    """Generate :func:`piecewise_heavy` and print CPU seconds (run in a child process)."""
+    model = piecewise_heavy()
+    cpu, _, capped = timed(model, methods.split(",") if methods else None)
+    print(f"{cpu:.1f} {capped}")
+
+
+def large(timeout: float) -> None:
+    """The piecewise-heavy model, default strategies and ``--methods enclosure``, in children."""
+    model = piecewise_heavy()
+    pieces = sum(f.has(sp.Piecewise) for f in model.rhs)
+    distinct = len(sp.cse(list(model.rhs), order="canonical")[0])
+    print(
+        f"piecewise-heavy model: {len(model.states)} states, {total_ops(model)} operations "
+        f"(tree count), {pieces} rates with a Piecewise, {distinct} shared subexpressions (cse)"
+    )
+    for label, methods in (("default", ""), ("enclosure", "enclosure")):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        command = [sys.executable, __file__, "--child", methods or "default"]
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+            result = done.stdout.split()[0] if done.returncode == 0 else done.stderr[-200:]
+        except subprocess.TimeoutExpired:
+            result = f"not finished in {timeout:g} s wall (stopped)"
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        peak = after.ru_maxrss / 1024
+        print(f"   {label:10s} analyze + render: {result} (child CPU {cpu:.1f} s, peak RSS "
+              f"of any child so far {peak:.0f} MB)")
+    print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s")
+
+
 def timed(model, methods=None) -> tuple:
     """(CPU s, wall s, budget lines) of analyze + render of ``model``."""
     from cdci_gen.analysis import analyze
@@ -93,7 +211,16 @@ def total_ops(model) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-states", type=int, default=64)
+    parser.add_argument("--large", action="store_true", help="the piecewise-heavy model only")
+    parser.add_argument("--timeout", type=float, default=300.0)
+    parser.add_argument("--child", help=argparse.SUPPRESS)
     options = parser.parse_args()
+    if options.child:
+        _child(None if options.child == "default" else options.child)
+        return
+    if options.large:
+        large(options.timeout)
+        return
     from cdci_gen.model import load_model_file
 
     models = [chain(n) for n in (4, 8, 16, 30, 32, 64) if n <= options.max_states]
