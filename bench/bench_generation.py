@@ -24,8 +24,8 @@ Then (``--large``, issue 24's shape) a synthetic 29-state model of about
 16 000 operations (tree count) with a dozen Piecewise rates and long shared
 subexpressions (:func:`piecewise_heavy`: four tire forces, each a magic
 formula switched on the slip's sign and a stiction speed, reused by the
-body, wheel and suspension rates), generated in a child process stopped
-after ``--timeout`` s of CPU, with the default strategies and with
+body and wheel rates), generated in a child process stopped after
+``--timeout`` s of CPU (``RLIMIT_CPU``), with the default strategies and with
 ``--methods enclosure``: CPU seconds and peak memory, or where it stopped.
 Issue 24's targets: under 120 s and 1 GB (default), under 20 s
 (enclosure). Today's generator is the one measured; a faster one is
@@ -172,16 +172,22 @@ def large(timeout: float) -> None:
     for label, methods in (("default", ""), ("enclosure", "enclosure")):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         command = [sys.executable, __file__, "--child", methods or "default"]
-        try:
-            done = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
-            result = done.stdout.split()[0] if done.returncode == 0 else done.stderr[-200:]
-        except subprocess.TimeoutExpired:
-            result = f"not finished in {timeout:g} s wall (stopped)"
+
+        def limit() -> None:  # in the child: stopped by SIGXCPU after ``timeout`` s of CPU
+            resource.setrlimit(resource.RLIMIT_CPU, (int(timeout), int(timeout) + 1))
+
+        done = subprocess.run(command, capture_output=True, text=True, preexec_fn=limit)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
         peak = after.ru_maxrss / 1024
+        if done.returncode == 0:
+            result = f"{done.stdout.split()[0]} s CPU"
+        elif done.returncode < 0:
+            result = f"not finished in {timeout:g} s of CPU (stopped)"
+        else:
+            result = f"failed: {done.stderr.strip().splitlines()[-1][:120]}"
         print(f"   {label:10s} analyze + render: {result} (child CPU {cpu:.1f} s, peak RSS "
-              f"of any child so far {peak:.0f} MB)")
+              f"of the children so far {peak:.0f} MB)")
     print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s")
 
 
