@@ -314,3 +314,26 @@ def test_the_railway_with_a_track_file_runs_on_the_truth_simulator(tmp_path):
     assert json.loads(out.read_text())["quantities"]["p"]["instants"] == 2 * 10
     assert main(args) == 0
     assert json.loads(out.read_text())["quantities"]["p"]["instants"] == 2 * 11
+
+
+@pytest.mark.parametrize(("stopped", "status", "said"), [
+    pytest.param(2, 1, "claims NOT AUDITED", id="every-run-stopped"),
+    pytest.param(1, 0, "claims met", id="one-of-two-stopped"),
+])
+def test_runs_stopped_by_a_condition_are_said_and_all_stopped_audits_nothing(
+    monkeypatch, capsys, stopped, status, said
+):
+    from cdci_gen.coverage import campaign as module
+
+    real = module.run_campaign
+
+    def with_conditions(*args, **kwargs):
+        report = real(*args, **kwargs)
+        report.tally.conditions.extend((run, "diverged", 0.5) for run in range(stopped))
+        return report
+
+    monkeypatch.setattr(module, "run_campaign", with_conditions)
+    assert main(["coverage", "railway", "--runs", "2", "--duration", "10"]) == status
+    captured = capsys.readouterr()
+    assert captured.out.strip().splitlines()[-1].startswith(said)
+    assert (f"{stopped} of 2 runs stopped" in captured.err) == (stopped < 2)

@@ -214,5 +214,13 @@ def run(args: argparse.Namespace) -> int:
         from cdci_gen.coverage.plot import plot_reliability
 
         plot_reliability(args.plot, report)
+    stopped = {run for run, *_ in report.tally.conditions}
+    if len(stopped) >= campaign.runs:
+        # every run stopped (diverged, ...): too little was scored to vouch for a claim
+        print("claims NOT AUDITED: every run stopped by a condition")
+        return 1
+    if stopped:
+        print(f"warning: {len(stopped)} of {campaign.runs} runs stopped by a condition; "
+              "their instants after it are not scored", file=sys.stderr)
     print("claims met" if report.met else "claims OVERCLAIMED")
     return 0 if report.met else 1
