@@ -32,6 +32,7 @@ from cdci_gen.runtime import compiled as cpath
 from cdci_gen.runtime.integrate import first_crossing, integrate, outward, tableau_for
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
+from cdci_gen.runtime.validated import validated_propagate
 
 log = logging.getLogger(__name__)
 
@@ -475,6 +476,7 @@ class Predictor:
         atol: float = 1e-13,
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
+        validated: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the bound dynamics from t0 to t1, inputs held constant.
 
@@ -505,7 +507,8 @@ class Predictor:
             integrated on its own (its own steps, the single-row result bit
             for bit); on the compiled path the whole batch is one C call.
         rtol, atol : float
-            Local error tolerances.
+            Local error tolerances (validated: the width a step may add per
+            component, ``atol + rtol |y|``).
         max_steps : int
             Step budget per box.
         domain : (array_like, array_like), optional
@@ -514,6 +517,12 @@ class Predictor:
             with the declared state domain, it takes the domain's place
             (each evaluation and the result are clipped to it). Infinite
             ends for none.
+        validated : bool
+            A rigorous enclosure instead (:mod:`cdci_gen.runtime.validated`):
+            every true trajectory from the box lies in the result, truncation
+            and rounding included (Taylor models of the bounds over each step,
+            verified by a Picard inclusion; Müller's theorem). Numpy path,
+            unbatched rows; far slower than the default.
 
         Returns
         -------
@@ -533,6 +542,8 @@ class Predictor:
         prepared = self._prepare_tables(tables)
         dom = self.invariant_domain(domain)
         box = (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi)
+        if validated:
+            return self._propagate_validated(t0, t1, box, prepared, rtol, atol, max_steps, dom)
         if self._plain(box):
             propagator = self._propagator()
             if propagator is not None:
@@ -558,6 +569,32 @@ class Predictor:
             ]
             return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
         return self._propagate_one(t0, t1, arrays, prepared, rtol, atol, max_steps, dom)
+
+    def _propagate_validated(
+        self,
+        t0: float,
+        t1: float,
+        box: tuple[Any, ...],
+        tables: list[Table],
+        rtol: float,
+        atol: float,
+        max_steps: int,
+        domain: tuple[np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``propagate(..., validated=True)``: each row by the validated integrator."""
+        arrays, batch = self._arrays(*box)
+        rows = [arrays] if not batch else [[a[k] for a in arrays] for k in range(batch[0])]
+        results = [
+            validated_propagate(
+                self._module, t0, t1, row, tables, self._table_args,
+                self.state_domain if domain is None else domain,
+                rtol=rtol, atol=atol, max_steps=max_steps,
+            )[:2]
+            for row in rows
+        ]
+        if not batch:
+            return results[0]
+        return np.stack([r[0] for r in results]), np.stack([r[1] for r in results])
 
     def invariant_domain(
         self, domain: tuple[Any, Any] | None
@@ -806,8 +843,10 @@ class BoxRunner:
         atol: float = 1e-13,
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
+        validated: bool = False,
     ) -> list[float]:
-        """:meth:`Predictor.propagate` of the box from t0 to t1 (``domain`` as there).
+        """:meth:`Predictor.propagate` of the box from t0 to t1 (``domain``, ``validated``
+        as there).
 
         Returns
         -------
@@ -821,7 +860,7 @@ class BoxRunner:
         """
         t0, t1 = float(t0), float(t1)
         propagator = self._propagator
-        if propagator is not None and t1 >= t0:
+        if propagator is not None and t1 >= t0 and not validated:
             dom = _flat(self._predictor.invariant_domain(domain))
             code, y = propagator.run_values(
                 t0, t1, box, self._address, rtol, atol, max_steps, dom
@@ -830,7 +869,7 @@ class BoxRunner:
                 return y
         lo, hi = self._predictor.propagate(
             t0, t1, *self._parts(box), tables=self._tables,
-            rtol=rtol, atol=atol, max_steps=max_steps, domain=domain,
+            rtol=rtol, atol=atol, max_steps=max_steps, domain=domain, validated=validated,
         )
         return [*np.asarray(lo, dtype=float).tolist(), *np.asarray(hi, dtype=float).tolist()]
 
@@ -844,10 +883,12 @@ class BoxRunner:
         atol: float = 1e-13,
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
+        validated: bool = False,
     ) -> np.ndarray:
         """:meth:`propagate` of N boxes at once (lockstep runs), one C call on the compiled path.
 
-        ``domain`` as for :meth:`Predictor.propagate`, for every row.
+        ``domain`` and ``validated`` as for :meth:`Predictor.propagate`, for every
+        row (validated: row by row).
 
         Parameters
         ----------
@@ -876,7 +917,7 @@ class BoxRunner:
         t0 = np.broadcast_to(np.asarray(t0, dtype=np.float64), (rows,))
         t1 = np.broadcast_to(np.asarray(t1, dtype=np.float64), (rows,))
         propagator = self._propagator
-        if propagator is not None and bool((t1 >= t0).all()):
+        if propagator is not None and bool((t1 >= t0).all()) and not validated:
             codes, out = propagator.run_batch(
                 t0, t1, boxes, self._address, rtol, atol, max_steps,
                 _flat(self._predictor.invariant_domain(domain)),
@@ -890,7 +931,7 @@ class BoxRunner:
             # the Python path, or a failed row: propagate computes it or raises its error
             result[k] = self.propagate(
                 float(t0[k]), float(t1[k]), boxes[k].tolist(),
-                rtol=rtol, atol=atol, max_steps=max_steps, domain=domain,
+                rtol=rtol, atol=atol, max_steps=max_steps, domain=domain, validated=validated,
             )
         return result
 

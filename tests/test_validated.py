@@ -1,0 +1,195 @@
+"""Specification of the validated mode (runtime/validated.py).
+
+- Taylor models enclose: every operation, at every tau of the step, holds
+  the exact value of the operation on any values its operands hold
+  (functions through their expansion with a Lagrange remainder; min, max
+  and tables through kinks);
+- ``propagate(..., validated=True)`` is an enclosure of the bound ODE's
+  exact solution: never inside the tight references (scipy DOP853 and RK45
+  at rtol 1e-13 of the same bound ODE) by more than they disagree, on random
+  railway boxes, point boxes and breakpoint crossings included, and on the
+  vessel;
+- errors are the default mode's.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from cdci_gen.errors import BoundingError, TableError
+from cdci_gen.runtime import load_predictor
+from cdci_gen.runtime import validated as v
+
+ROOT = Path(__file__).resolve().parents[1]
+THETA = np.array([816.0, 4.82, 0.23508, 0.013608, 10.0])
+rng = np.random.default_rng(7)
+# a breakpoint every 5 m: a moving box crosses several in a fraction of a second
+KINKY_X = np.arange(-200.0, 400.0, 5.0)
+KINKY = {"r": (KINKY_X, rng.uniform(-2e-3, 2e-3, KINKY_X.size))}
+
+
+@pytest.fixture(scope="module")
+def railway():
+    return load_predictor(ROOT / "generated" / "railway.py", compile=False)
+
+
+@pytest.fixture(scope="module")
+def vessel():
+    return load_predictor(ROOT / "generated" / "vessel.py", compile=False)
+
+
+# -- Taylor models ------------------------------------------------------------------
+def model(ctx, coefficients, width):
+    c = np.asarray(coefficients, float)
+    return v.TM(c - width, c + width, ctx)
+
+
+def holds(tm, tau, value):
+    """The model's interval at tau (exact-enough float evaluation, 1e-12 slack) holds value."""
+    powers = tau ** np.arange(tm.lo.size)
+    lo = float(np.sum(tm.lo * powers))
+    hi = float(np.sum(tm.hi * powers))
+    slack = 1e-12 * (1 + abs(value))
+    return lo - slack <= value <= hi + slack
+
+
+POLY = st.lists(st.floats(-2, 2), min_size=v.ORDER + 1, max_size=v.ORDER + 1)
+FUNCTIONS = [
+    ("sin", math.sin, 0.0), ("cos", math.cos, 0.0), ("exp", math.exp, 0.0),
+    ("atan", math.atan, 0.0), ("log", math.log, 3.0), ("sqrt", math.sqrt, 3.0),
+    ("tan", math.tan, 0.0), ("asin", math.asin, 0.0),
+]
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=POLY, b=POLY, h=st.floats(1e-3, 0.3), tau=st.floats(0, 1), width=st.floats(0, 1e-3))
+def test_arithmetic_of_models_holds_the_values_at_every_tau(a, b, h, tau, width):
+    ctx = v._Context(v.ORDER, h)
+    ta, tb = model(ctx, a, width), model(ctx, b, width)
+    t = tau * h
+    pa, pb = np.polyval(a[::-1], t), np.polyval(b[::-1], t)
+    assert holds(ta + tb, t, pa + pb) and holds(ta - tb, t, pa - pb)
+    assert holds(ta * tb, t, pa * pb) and holds(ta * 3.5, t, pa * 3.5)
+    assert holds(v.tm_min(ta, tb), t, min(pa, pb)) and holds(v.tm_max(ta, tb), t, max(pa, pb))
+    lo, hi = ta.range()
+    assert lo <= pa <= hi
+
+
+@pytest.mark.parametrize(("name", "fn", "shift"), FUNCTIONS, ids=[f[0] for f in FUNCTIONS])
+@settings(max_examples=25, deadline=None)
+@given(a=POLY, h=st.floats(1e-3, 0.2), tau=st.floats(0, 1))
+def test_functions_of_models_hold_the_values_at_every_tau(name, fn, shift, a, h, tau):
+    ctx = v._Context(v.ORDER, h)
+    coefficients = [shift + a[0] * (0.3 if name in ("tan", "asin") else 1.0), *a[1:]]
+    if name in ("tan", "asin"):
+        coefficients = [c * 0.3 for c in coefficients]
+    g = model(ctx, coefficients, 0.0)
+    t = tau * h
+    x = float(np.polyval(coefficients[::-1], t))
+    result = getattr(v._F, name)(g)
+    assert holds(result, t, fn(x))
+
+
+def test_a_kink_inside_the_step_takes_both_sides():
+    ctx = v._Context(v.ORDER, 0.1)
+    g = model(ctx, [-0.05, 1.0, 0, 0, 0], 0.0)  # crosses 0 at tau = 0.05
+    m = v.tm_max(g, g.lift(0.0))
+    for tau in np.linspace(0, 0.1, 11):
+        assert holds(m, tau, max(0.0, -0.05 + tau))
+    cond = g < 0.0
+    assert not cond.certain and cond.possible
+
+
+# -- propagate(..., validated=True) against tight references ------------------------
+def references(pred, span, box, tables):
+    n = len(pred.states)
+    prepared = pred._prepare_tables(tables)
+
+    def rhs(_t, y):
+        # the rates as propagate evaluates them (no check of lo <= hi: a point box's
+        # references cross by rounding)
+        dom_lo, dom_hi = pred.state_domain
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        dlo, dhi = pred._evaluate(prepared, [e_lo, e_hi, *box[2:]])
+        return np.concatenate([dlo, dhi])
+
+    y0 = np.concatenate(box[:2])
+    ends = [solve_ivp(rhs, (0.0, span), y0, method=m, rtol=1e-13, atol=1e-15).y[:, -1]
+            for m in ("DOP853", "RK45")]
+    return ends[0], np.abs(ends[0] - ends[1])
+
+
+def assert_encloses(pred, span, box, tables=None):
+    lo, hi = pred.propagate(0.0, span, *box, tables, validated=True)
+    ref, disagree = references(pred, span, box, tables)
+    n = len(pred.states)
+    slack = disagree + 4 * np.spacing(np.abs(ref))
+    assert np.all(lo - ref[:n] <= slack[:n]), (lo - ref[:n], slack[:n])
+    assert np.all(ref[n:] - hi <= slack[n:]), (ref[n:] - hi, slack[n:])
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                              HealthCheck.function_scoped_fixture])
+@given(
+    p=st.floats(-50, 50), speed=st.floats(1, 40), alpha=st.floats(-0.02, 0.02),
+    half=st.sampled_from([0.0, 0.0, 1e-6, 0.5]), fj=st.floats(100, 400),
+    span=st.floats(0.01, 0.1),
+)
+def test_railway_validated_encloses_the_exact_solution(railway, p, speed, alpha, half, fj, span):
+    centre = np.array([p, speed, alpha])
+    widths = half * np.array([2.0, 0.2, 0.002])
+    box = (centre - widths, centre + widths, np.array([fj]), np.array([fj + 10 * half]), THETA,
+           THETA)
+    assert_encloses(railway, span, box, KINKY)
+
+
+def test_a_railway_point_box_across_breakpoints_is_enclosed(railway):
+    # 40 m/s for 0.15 s: 6 m, the point crossing a 5-m breakpoint or two
+    box = (np.array([1.0, 40.0, 0.0]), np.array([1.0, 40.0, 0.0]), np.array([300.0]),
+           np.array([300.0]), THETA, THETA)
+    assert_encloses(railway, 0.15, box, KINKY)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1", reason="set CDCI_GEN_SLOW=1 (~1 min)")
+def test_the_vessel_validated_encloses_the_exact_solution(vessel):
+    theta = np.array([25.8, 33.8, 2.76, 0.72, 0.86, 1.90])
+    box = (np.array([0.0, 0.0, 0.3, 1.0, -0.2, -0.05]), np.array([0.5, 0.5, 0.5, 1.2, 0.2, 0.05]),
+           np.array([0.4, 0.2]), np.array([0.41, 0.21]), theta * 0.98, theta * 1.02)
+    assert_encloses(vessel, 0.02, box)
+    point = (box[0], box[0], box[2], box[2], theta, theta)
+    assert_encloses(vessel, 0.02, point)
+
+
+def test_validated_errors_are_the_default_modes(railway):
+    box = (np.array([395.0, 30.0, 0.0]), np.array([396.0, 30.0, 0.0]), np.array([300.0]),
+           np.array([300.0]), THETA, THETA)
+    with pytest.raises(TableError):
+        railway.propagate(0.0, 1.0, *box, KINKY, validated=True)
+    with pytest.raises(BoundingError, match="t1 >= t0"):
+        railway.propagate(1.0, 0.0, *box, KINKY, validated=True)
+
+
+def test_a_zero_length_span_returns_the_box(railway):
+    box = (np.array([1.0, 4.0, 0.0]), np.array([2.0, 5.0, 0.01]), np.array([300.0]),
+           np.array([300.0]), THETA, THETA)
+    lo, hi = railway.propagate(2.0, 2.0, *box, KINKY, validated=True)
+    assert np.array_equal(lo, box[0]) and np.array_equal(hi, box[1])
+
+
+def test_box_runner_takes_the_validated_mode(railway):
+    box = [1.0, 4.0, 0.0, 2.0, 5.0, 0.01, 300.0, 300.0, *THETA, *THETA]
+    runner = railway.box_runner(KINKY)
+    parts = (np.array(box[:3]), np.array(box[3:6]), np.array([300.0]), np.array([300.0]), THETA,
+             THETA)
+    lo, hi = railway.propagate(0.0, 0.05, *parts, KINKY, validated=True)
+    assert runner.propagate(0.0, 0.05, box, validated=True) == [*lo.tolist(), *hi.tolist()]
