@@ -258,9 +258,10 @@ CERTAIN_BOUNDS = {
     "psi_dot": (-3.0, 3.0),
     "beta": (-0.5, 0.5),
 }
-"""Bounds that hold with certainty (risk 0), for estimates that start afresh
-from them instead of the whole past (a finite memory; the scenario takes them
-once the observer does). Positions: within the Earth's size (m). delta: the
+"""Bounds that hold with certainty (risk 0): finite-memory horizons start
+from them instead of the whole past (``Scenario(bounds=)``,
+docs/correction.md "Finite memory"; with horizons off they change nothing).
+Positions: within the Earth's size (m). delta: the
 steering limit, which the steering constraint keeps invariant (rad). v: forward
 driving, the acceleration limit stops at 50.8 m/s (m/s). psi_dot: the kinematic
 limit v tan(1.066) / (a + b) and the friction limit mu g / v meet at 2.7 rad/s.
@@ -296,6 +297,7 @@ scenario = Scenario(
         "course": 1 - 1e-3,
     },
     correction="aware",
+    bounds=CERTAIN_BOUNDS,
 )
 
 INPUT_HALF_WIDTH = {"v_delta": 0.005, "a_long": 0.05}

@@ -252,3 +252,9 @@ def test_truth_inputs_log_intervals_around_a_cruise_controller():
             assert confidence == NAMESPACE["INPUT_CONFIDENCE"]
     assert sum(slow["a_long"][:2]) / 2 == pytest.approx(2.0)  # accelerating, at its limit
     assert sum(cruising["a_long"][:2]) / 2 == pytest.approx(0.0)
+
+
+def test_the_scenario_declares_its_certain_bounds():
+    scenario = NAMESPACE["scenario"]
+    assert scenario.bounds == NAMESPACE["CERTAIN_BOUNDS"]
+    assert set(scenario.bounds) == set(MODULE.STATES) - {"psi"}  # an angle needs none
