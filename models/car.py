@@ -268,6 +268,14 @@ limit v tan(1.066) / (a + b) and the friction limit mu g / v meet at 2.7 rad/s.
 beta: a slip angle past 0.5 rad is a spin, outside the model's linear tires.
 psi: none needed, an angle is certain on any interval of width 2 pi."""
 
+MEMORY = {"horizon": 1.0, "faults": 1, "horizon_stride": 0.25, "horizon_unit": "seconds"}
+"""Finite memory (docs/correction.md 6c): estimates from the readings of the
+last second only (horizons of 1 s, one starting every 0.25 s), started from
+CERTAIN_BOUNDS, at most one of the window's readings assumed failed. At about
+280 readings a second at 1e-4 the window's risk is about C(280, 2) 1e-8 =
+3.9e-4 plus the inputs' rows, whatever the log's length; with the rule alone
+the heading's and the slip angle's risk is 0.8 after a minute."""
+
 scenario = Scenario(
     model,
     # the derived course is read modulo its period: readings in (-pi, pi]
@@ -298,6 +306,7 @@ scenario = Scenario(
     },
     correction="aware",
     bounds=CERTAIN_BOUNDS,
+    **MEMORY,
 )
 
 INPUT_HALF_WIDTH = {"v_delta": 0.005, "a_long": 0.05}

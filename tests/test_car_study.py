@@ -91,14 +91,17 @@ def test_demo_car_runs_end_to_end(tmp_path, capsys):
     assert status == 0
     summary = json.loads((out / "car_summary.json").read_text())
     (drive,) = summary["drives"]
-    assert drive["drive"] == "highway" and set(drive["methods"]) == {"cio-aware", "ekf",
-                                                                       "guaranteed"}
-    assert set(drive["methods"]["cio-aware"]["misses"].values()) == {0}
+    assert drive["drive"] == "highway" and set(drive["methods"]) == {
+        "cio-memory", "cio-aware", "ekf", "guaranteed"
+    }
+    for cio in ("cio-memory", "cio-aware"):
+        assert set(drive["methods"][cio]["misses"].values()) == {0}
     for name in ("track", "heading_slip"):
         assert (out / f"car_highway_{name}.png").stat().st_size > 0
     assert (out / "car_highway_log.csv").exists() and (out / "car_highway_truth.csv").exists()
     printed = capsys.readouterr().out
     assert "highway, 2 s" in printed and "CIO (aware)" in printed
+    assert "CIO + finite memory: reported risk" in printed
 
 
 @pytest.mark.parametrize(("option", "value"), [("--drive", "moon"), ("--duration", "0.005")])

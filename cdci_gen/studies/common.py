@@ -25,6 +25,7 @@ METHODS = ("cio-aware", "cio-paper", "ekf", "guaranteed")
 """Every method of a study, in table order."""
 
 METHOD_LABELS = {
+    "cio-memory": "CIO + finite memory",
     "cio-aware": "CIO (aware)",
     "cio-paper": "CIO (paper rule)",
     "cio-horizon": "CIO + horizon",

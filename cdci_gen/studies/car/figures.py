@@ -28,7 +28,8 @@ from cdci_gen.studies.car.simulate import Truth  # noqa: E402
 from cdci_gen.studies.common import METHOD_LABELS, Estimate  # noqa: E402
 from cdci_gen.studies.plotting import save_figure  # noqa: E402
 
-COLOURS = {"cio-aware": "tab:green", "ekf": "tab:red", "guaranteed": "tab:purple"}
+COLOURS = {"cio-memory": "tab:blue", "cio-aware": "tab:green", "ekf": "tab:red",
+           "guaranteed": "tab:purple"}
 """One colour per method, the same in every figure."""
 
 BOX_EVERY = 20.0
@@ -47,7 +48,7 @@ def track(truth: Truth, runs: Mapping[str, Estimate], path: Path) -> Path:
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(truth.quantity("sx"), truth.quantity("sy"), color="black", lw=1.0,
             label="true path (CommonRoad)")
-    for method in ("cio-aware", "guaranteed"):
+    for method in ("cio-memory", "cio-aware", "guaranteed"):
         estimate = runs.get(method)
         if estimate is None or estimate.times.size == 0:
             continue
@@ -112,11 +113,16 @@ def heading_slip(truth: Truth, runs: Mapping[str, Estimate], objective: float,
         ax.set_ylabel(f"{name}: interval − truth ({unit})")
         ax.legend(loc="upper right", fontsize=8)
     ax = axes[2]
-    cio = runs.get("cio-aware")
-    if cio is not None and cio.risk is not None and cio.times.size:
+    drawn = False
+    for method in ("cio-memory", "cio-aware"):
+        cio = runs.get(method)
+        if cio is None or cio.risk is None or not cio.times.size:
+            continue
         for quantity, style in (("psi", "-"), ("beta", "--")):
             ax.semilogy(cio.times, np.maximum(cio.risk[quantity], 1e-12), style,
-                        color=COLOURS["cio-aware"], label=f"CIO risk of {quantity}")
+                        color=COLOURS[method], label=f"{METHOD_LABELS[method]}: risk of {quantity}")
+        drawn = True
+    if drawn:
         ax.axhline(1.0 - objective, color="black", lw=0.8, ls=":", label="objective")
         ax.legend(loc="lower right", fontsize=8)
     ax.set_ylabel("reported risk")

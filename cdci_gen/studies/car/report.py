@@ -40,11 +40,13 @@ def format_drive(data: Mapping) -> str:
             f = entry["failure"]
             parts.append(f"{METHOD_LABELS.get(method, method)} stopped at t = {f['time']:g} s "
                          f"({f['state']}): {f['detail']}")
-    cio = data["methods"].get("cio-aware")
-    if cio and cio.get("risk_at"):
+    for method in ("cio-memory", "cio-aware"):
+        cio = data["methods"].get(method)
+        if not (cio and cio.get("risk_at")):
+            continue
         parts.append("")
-        parts.append("CIO: reported risk (width) at t; share of instants after 10 s meeting "
-                     "the objective")
+        parts.append(f"{METHOD_LABELS[method]}: reported risk (width) at t; share of instants "
+                     "after 10 s meeting the objective")
         header = ["t (s)", *STATES]
         rows = [
             [t, *[f"{risks[q]:.2g} ({_width(cio['width_at'][t][q])})" for q in STATES]]

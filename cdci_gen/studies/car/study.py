@@ -2,8 +2,11 @@
 
 Every method reads the same interval log (:func:`~cdci_gen.studies.car.simulate.log_rows`):
 
-- ``cio-aware``: the confidence interval observer of the built-in ``car``
-  scenario (selection-aware rule);
+- ``cio-memory``: the confidence interval observer of the built-in ``car``
+  scenario, finite memory included (``models/car.py`` ``MEMORY``: estimates
+  from the last second's readings, started from certain bounds);
+- ``cio-aware``: the same observer without the finite memory (the
+  selection-aware rule alone, whose confidence decays with the log);
 - ``ekf``: the extended Kalman filter from the same sympy model
   (:mod:`cdci_gen.baselines.ekf`), vehicle 2's nominal parameters, its
   course innovation wrapped;
@@ -45,7 +48,7 @@ from cdci_gen.studies.car.simulate import (
 )
 from cdci_gen.studies.common import Estimate, Failure
 
-METHODS = ("cio-aware", "ekf", "guaranteed")
+METHODS = ("cio-memory", "cio-aware", "ekf", "guaranteed")
 """The study's methods, in table order."""
 
 PERIODS = {"psi": 2.0 * math.pi}
@@ -124,8 +127,9 @@ class CarStudy:
     def run(self, method: str) -> Run:
         """Run one method on the drive's log."""
         start = time.process_time()
-        if method == "cio-aware":
-            result = Observer(self.predictor, self.scenario).run(self.log())
+        if method in ("cio-memory", "cio-aware"):
+            scenario = self.scenario if method == "cio-memory" else self.scenario.with_horizon(None)
+            result = Observer(self.predictor, scenario).run(self.log())
             estimate = observer_estimate(method, result, _failure(result.condition), risk=True)
         elif method == "guaranteed":
             outcome = GuaranteedObserver(self.predictor, self.scenario).run(self.log())
