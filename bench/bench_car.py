@@ -13,11 +13,13 @@ the observer warmed on the first 0.1 s of the log before). Printed per drive:
 - the share of instants after 10 s at which each state meets its
   objective, and the misses of the truth (psi modulo 2 pi).
 
-This is the baseline the finite-memory estimates are measured against
-(issue 19: risks that do not grow with the log, at <= 0.5 CPU-s per
-simulated second with them, <= 0.1 for the CIO alone). The load average
-is printed at the start and the end; on a shared machine compare CPU
-times measured in the same run.
+Each log is run twice, in the same process: the selection-aware rule alone
+(the paper's CIO, the baseline) and the built-in scenario with its finite
+memory (``models/car.py`` ``MEMORY``; issue 19's targets: risks that do not
+grow with the log, at <= 0.5 CPU-s per simulated second, <= 0.1 for the
+rule alone), with the ratio of their CPU times and the median widths after
+10 s. The load average is printed at the start and the end; on a shared
+machine compare CPU times measured in the same run.
 
 Run: ``python bench/bench_car.py [--drives urban,country,highway] [--duration 600]``
 """
@@ -51,21 +53,45 @@ def window_max(times: np.ndarray, risk: np.ndarray, start: float, end: float) ->
     return risk[inside].max(axis=0) if inside.any() else np.full(risk.shape[1], np.nan)
 
 
+SETTINGS = {
+    "rule alone": lambda scenario: scenario.with_horizon(None),
+    "finite memory": lambda scenario: scenario,
+}
+"""The two observers timed on each log: the selection-aware rule alone (the
+paper's CIO), and the built-in scenario as it is, finite memory included."""
+
+
 def bench_drive(drive: str, duration: float) -> None:
     study = CarStudy(drive, duration=duration)
     log = study.log()
     warm = [r for r in log if r.time <= 0.1]
     Observer(study.predictor, study.scenario).run(warm)  # compile, caches
-    start = time.thread_time()
-    result = Observer(study.predictor, study.scenario).run(log)
-    cpu = time.thread_time() - start
+    baseline = None
+    for name, setting in SETTINGS.items():
+        scenario = setting(study.scenario)
+        start = time.thread_time()
+        result = Observer(study.predictor, scenario).run(log)
+        cpu = time.thread_time() - start
+        baseline = cpu if baseline is None else baseline
+        report(drive, name, study, scenario, result, cpu, baseline)
+
+
+def report(drive: str, name: str, study: CarStudy, scenario, result, cpu: float,
+           baseline: float) -> None:
+    """Print one observer's figures on one drive (CPU, widths, risks over time, misses)."""
     simulated = float(result.times[-1]) if result.times.size else 0.0
-    estimate = observer_estimate("cio-aware", result, risk=True)
+    estimate = observer_estimate("cio", result, risk=True)
     misses = estimate.misses(study.truth)
-    print(f"\n== {drive}: {simulated:g} s simulated, {result.times.size} instants"
+    print(f"\n== {drive}, {name}: {simulated:g} s simulated, {result.times.size} instants"
           + (f", stopped: {result.condition}" if result.condition is not None else ""))
-    print(f"CIO CPU {cpu:.2f} s: {cpu / max(simulated, 1e-9):.4f} CPU-s per simulated s, "
-          f"{cpu / max(result.times.size, 1) * 1e3:.3f} ms per instant")
+    print(f"CPU {cpu:.2f} s: {cpu / max(simulated, 1e-9):.4f} CPU-s per simulated s, "
+          f"{cpu / max(result.times.size, 1) * 1e3:.3f} ms per instant, "
+          f"{cpu / max(baseline, 1e-9):.1f}x the rule alone (same run)")
+    widths = result.upper - result.lower
+    late = result.times > 10.0
+    if late.any():
+        print(f"{'median w':>10}" + "".join(f"{w:>11.3g}" for w in np.median(widths[late], axis=0))
+              + "   (after 10 s)")
     header = f"{'t (s)':>10}" + "".join(f"{s:>11}" for s in STATES)
     print("reported risk")
     print(header)
@@ -77,7 +103,7 @@ def bench_drive(drive: str, duration: float) -> None:
         for label, (a, b) in (("max 60-120", (60.0, 120.0)),
                               ("max last 60", (simulated - 60.0, simulated))):
             print(f"{label:>10}" + "".join(f"{r:>11.3g}" for r in window_max(times, risk, a, b)))
-    objectives = study.scenario.objectives
+    objectives = scenario.objectives
     late = times > 10.0
     print(f"{'met >10 s':>10}" + "".join(
         f"{np.mean(risk[late, i] <= 1 - objectives[s]):>11.0%}" if late.any() else f"{'-':>11}"
