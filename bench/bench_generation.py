@@ -28,8 +28,12 @@ body and wheel rates), generated in a child process stopped after
 ``--timeout`` s of CPU (``RLIMIT_CPU``), with the default strategies and with
 ``--methods enclosure``: CPU seconds and peak memory, or where it stopped.
 Issue 24's targets: under 120 s and 1 GB (default), under 20 s
-(enclosure). Today's generator is the one measured; a faster one is
-measured beside it by running this file from its checkout.
+(enclosure). The generator of the checkout is the one measured (run the
+file from another checkout for a before column). Measured (2-core machine
+at load ~5): before the fold cap (``budget.FOLD_COMBINATIONS``) the default
+strategies did not finish in 200 s of CPU (59 s went to folding the first
+rate's four 3-branch forces); with it 33.9 s of CPU, peak RSS 101 MB;
+``--methods enclosure`` 2.5-2.6 s.
 
 Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--timeout 300]``
 """

@@ -28,8 +28,24 @@ def _many_terms(n: int) -> sp.Expr:
     return sum(sp.sin(j * x + k * y) * (x - j * z) for j in range(1, n + 1))
 
 
+def _switches(n: int) -> sp.Expr:
+    """n Piecewise of 3 branches each, on different conditions: 3**n combinations."""
+    return sum(
+        sp.Piecewise((x, y < -sp.Rational(j, 10)), (x * y, y < sp.Rational(j, 10)), (z, True))
+        for j in range(1, n + 1)
+    )
+
+
 REWRITES = "rewrites (expand, factor, together, cancel, apart) not attempted"
 CASES = [
+    pytest.param(
+        _switches(4) + k * x,
+        (
+            "piecewise: folding not attempted "
+            f"(81 branch combinations > cap {budget.FOLD_COMBINATIONS})",
+        ),
+        id="too-many-branch-combinations-to-fold",
+    ),
     pytest.param(
         (x + y + z) ** 40 - k * x,
         (f"{REWRITES} ({math.comb(42, 2) + 1} predicted terms > cap {budget.EXPAND_TERMS})",),

@@ -35,6 +35,10 @@ FACTOR_TERMS_OPS = 2000
 REWRITE_RESULT_OPS = 240
 #: Largest predicted number of terms of an expansion (see :func:`expanded_terms`).
 EXPAND_TERMS = 256
+#: Largest product of the branch counts of the Piecewise in an expression that
+#: is folded (``piecewise_fold`` is exponential in it; a fold of more than
+#: ``PiecewiseByBox.max_branches`` = 8 branches is not used anyway).
+FOLD_COMBINATIONS = 32
 #: Largest predicted expansion (terms) whose common factors are collected
 #: (:mod:`cdci_gen.analysis.collect`, about linear in the terms).
 COLLECT_TERMS = 4096

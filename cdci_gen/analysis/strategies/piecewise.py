@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import hashlib
+import math
 
 import sympy as sp
 
+from cdci_gen.analysis import budget
 from cdci_gen.analysis.cases import Narrowing, condition, pieces, region
 from cdci_gen.analysis.extension import constant
 from cdci_gen.analysis.ir import Branch, Cases, Const, End, Op, Piece, Var
@@ -42,7 +44,9 @@ class PiecewiseByBox(Strategy):
     """A Piecewise decided per box at run time, each branch bounded by the registry.
 
     ``sympy.piecewise_fold`` lifts the Piecewise to the top (at most
-    ``max_branches`` branches). Each condition is decided on the box in
+    ``max_branches`` branches; not attempted where the product of the
+    branch counts of the Piecewise in the expression exceeds
+    ``budget.FOLD_COMBINATIONS``, noted in the report). Each condition is decided on the box in
     interval logic (certain / possible); only branches that may be taken
     contribute, each evaluated only where it may be (a dead branch raises
     nothing), over the boxes covering its region
@@ -61,6 +65,14 @@ class PiecewiseByBox(Strategy):
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         if not expr.has(sp.Piecewise) or not ctx.free(expr):
+            return None
+        combinations = math.prod(len(p.args) for p in expr.atoms(sp.Piecewise))
+        if combinations > budget.FOLD_COMBINATIONS:
+            # folding is exponential in them (a minute for four 3-branch tire forces)
+            ctx.budget.note(
+                f"piecewise: folding not attempted ({combinations} branch combinations "
+                f"> cap {budget.FOLD_COMBINATIONS})"
+            )
             return None
         folded = sp.piecewise_fold(expr)
         if not isinstance(folded, sp.Piecewise) or len(folded.args) > self.max_branches:
