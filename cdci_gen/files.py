@@ -80,6 +80,24 @@ def check_output(path: str | os.PathLike[str]) -> Path:
     return path
 
 
+def output_folder(path: str | os.PathLike[str]) -> Path:
+    """The folder ``path``, made with its parents if missing (a command's ``--out DIR``).
+
+    Raises
+    ------
+    InputFileError
+        When it cannot be made (a file in the way, no permission), naming it.
+    """
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputFileError(
+            str(folder), f"cannot create the output folder: {error.strerror}"
+        ) from None
+    return folder
+
+
 def open_input(path: Path, *, encoding: str = "utf-8-sig") -> IO[str]:
     """Open a regular file for reading text (newlines as they are, for ``csv``).
 

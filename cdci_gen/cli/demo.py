@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds is None:
         args.seeds = DEFAULT_SEEDS
     from cdci_gen.cli.hints import observe_hint
-    from cdci_gen.errors import InputFileError
+    from cdci_gen.files import output_folder
     from cdci_gen.studies.railway import figures
     from cdci_gen.studies.railway.report import format_tables
     from cdci_gen.studies.railway.simulate import draw_readings, write_log, write_truth
@@ -174,13 +174,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     progress = _Progress()
-    out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise InputFileError(
-            str(out), f"cannot create the output folder: {error.strerror}"
-        ) from None
+    out = output_folder(args.out)
     progress.say("railway: loading the model and its predictor, simulating 600 s of truth")
     study = RailwayStudy()
     truth = study.truth

@@ -41,19 +41,13 @@ def _drive(drive: str, duration: float, out: Path) -> tuple[dict, dict, object, 
 def run_car(args: argparse.Namespace, progress) -> int:
     """Run the car study; returns the exit status."""
     from cdci_gen.cli.hints import observe_hint
-    from cdci_gen.errors import InputFileError
+    from cdci_gen.files import output_folder
     from cdci_gen.studies.car import figures
     from cdci_gen.studies.car.report import format_tables
     from cdci_gen.studies.car.simulate import DRIVES
     from cdci_gen.studies.common import write_summary
 
-    out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise InputFileError(
-            str(out), f"cannot create the output folder: {error.strerror}"
-        ) from None
+    out = output_folder(args.out)
     drives = list(DRIVES) if args.drive == "all" else [args.drive]
     duration = args.duration
     progress.say(f"car: {', '.join(drives)}, {duration:g} s each: CommonRoad's truth, then "

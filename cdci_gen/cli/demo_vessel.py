@@ -27,7 +27,7 @@ demo measured 56 s wall on 2 idle cores, docs/vessel-study.md)."""
 def run_vessel(args: argparse.Namespace, progress) -> int:
     """Run the vessel study; returns the exit status."""
     from cdci_gen.cli.hints import observe_hint
-    from cdci_gen.errors import InputFileError
+    from cdci_gen.files import output_folder
     from cdci_gen.studies.common import METHOD_LABELS, write_summary
     from cdci_gen.studies.vessel import figures
     from cdci_gen.studies.vessel.report import format_tables
@@ -43,13 +43,7 @@ def run_vessel(args: argparse.Namespace, progress) -> int:
         summary,
     )
 
-    out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise InputFileError(
-            str(out), f"cannot create the output folder: {error.strerror}"
-        ) from None
+    out = output_folder(args.out)
     seeds = DEFAULT_SEEDS if args.seeds is None else args.seeds
     cio_seeds = min(DEFAULT_CIO_SEEDS if args.cio_seeds is None else args.cio_seeds, seeds)
     progress.say("vessel: loading the model and its predictor, simulating the manoeuvre")
