@@ -338,7 +338,7 @@ def test_python_and_numpy_paths_agree(monkeypatch, n, search, selection):
 
     def run(python_max_n):
         monkeypatch.setattr(combination, "PYTHON_MAX_N", python_max_n)
-        combination._plan.cache_clear()
+        combination.search_plan.cache_clear()
         out = []
         for intervals, objective in cases:
             try:

@@ -386,7 +386,7 @@ def candidate_table(n: int, search: str = "paper") -> CandidateTable:
 
 
 @dataclass(frozen=True)
-class _Plan:
+class SearchPlan:
     """What one (n, search, selection, risks, objective) asks for, data aside."""
 
     order: tuple[int, ...]
@@ -395,9 +395,9 @@ class _Plan:
 
 
 @lru_cache(maxsize=4096)
-def _plan(
+def search_plan(
     n: int, search: str, selection: str, risks: tuple[float, ...], threshold: float
-) -> _Plan | tuple[float, int]:
+) -> SearchPlan | tuple[float, int]:
     """The candidates to evaluate, in preference order, with the risk each reports.
 
     Returns ``(best reachable risk, its candidate)`` when nothing reaches
@@ -421,12 +421,12 @@ def _plan(
         return (float(own[best]) if joint is None else joint, best)
     order = chosen[np.lexsort((chosen, table.sizes[chosen], own[chosen]))]
     reported = own[order] if joint is None else np.full(len(order), joint)
-    return _Plan(tuple(order.tolist()), order, tuple(reported.tolist()))
+    return SearchPlan(tuple(order.tolist()), order, tuple(reported.tolist()))
 
 
 def _plan_python(
     table: CandidateTable, selection: str, risks: tuple[float, ...], threshold: float
-) -> _Plan | tuple[float, int]:
+) -> SearchPlan | tuple[float, int]:
     own = table.risks_python(risks)
     sizes = table.size_list
     if selection == "paper":
@@ -442,7 +442,7 @@ def _plan_python(
         return (own[best] if joint is None else joint, best)
     chosen.sort(key=lambda c: (own[c], sizes[c], c))
     reported = [own[c] for c in chosen] if joint is None else [joint] * len(chosen)
-    return _Plan(tuple(chosen), np.array(chosen, dtype=np.intp), tuple(reported))
+    return SearchPlan(tuple(chosen), np.array(chosen, dtype=np.intp), tuple(reported))
 
 
 def eligible_candidates(
@@ -474,8 +474,8 @@ def eligible_candidates(
     if selection not in ("paper", "aware"):
         raise ConfidenceError(f"selection={selection!r} is neither 'paper' nor 'aware'")
     threshold = objective_threshold(objective)
-    plan = _plan(len(risks), search, selection, tuple(float(r) for r in risks), threshold)
-    return plan.order if isinstance(plan, _Plan) else ()
+    plan = search_plan(len(risks), search, selection, tuple(float(r) for r in risks), threshold)
+    return plan.order if isinstance(plan, SearchPlan) else ()
 
 
 def best_combination(
@@ -553,8 +553,8 @@ def best_combination(
     found = search_checked(lowers, uppers, tuple(risks), threshold, selection, search)
     if found is not None:
         return CI._unchecked(found[0], found[1], found[2]), found[3]
-    plan = _plan(n, search, selection, tuple(risks), threshold)
-    if not isinstance(plan, _Plan):
+    plan = search_plan(n, search, selection, tuple(risks), threshold)
+    if not isinstance(plan, SearchPlan):
         risk, best = plan
         table = candidate_table(n, search)
         raise ObjectiveUnreachable(
@@ -602,21 +602,31 @@ def search_checked(
         risk, its expression); None where it raises ``ObjectiveUnreachable``.
     """
     n = len(risks)
-    plan = _plan(n, search, selection, risks, threshold)
-    if not isinstance(plan, _Plan):
+    plan = search_plan(n, search, selection, risks, threshold)
+    if not isinstance(plan, SearchPlan):
         return None
     table = candidate_table(n, search)
-    if n <= PYTHON_MAX_N:
-        pos, chosen = _choose_python(table, plan, selection, lowers, uppers)
-    else:
-        pos, chosen = _choose_numpy(table, plan, selection, lowers, uppers)
+    pos, chosen = choose_member(table, plan, selection, lowers, uppers)
     if chosen is None:
         return None
     return chosen[0], chosen[1], plan.reported[pos], table.texts[plan.order[pos]]
 
 
+def choose_member(
+    table: CandidateTable, plan: SearchPlan, selection: str, lowers: list, uppers: list
+) -> tuple[int, tuple[float, float] | None]:
+    """The member of ``plan`` the selection rule picks on these bounds, and its interval.
+
+    ``(-1, None)`` when every member is empty. Pure Python for n <=
+    PYTHON_MAX_N, numpy beyond (the same choice).
+    """
+    if len(lowers) <= PYTHON_MAX_N:
+        return _choose_python(table, plan, selection, lowers, uppers)
+    return _choose_numpy(table, plan, selection, lowers, uppers)
+
+
 def _choose_python(
-    table: CandidateTable, plan: _Plan, selection: str, lowers: list, uppers: list
+    table: CandidateTable, plan: SearchPlan, selection: str, lowers: list, uppers: list
 ) -> tuple[int, tuple[float, float] | None]:
     bounds = table.bounds_python(plan.order, lowers, uppers)
     if selection == "paper":
@@ -630,7 +640,7 @@ def _choose_python(
 
 
 def _choose_numpy(
-    table: CandidateTable, plan: _Plan, selection: str, lowers: list, uppers: list
+    table: CandidateTable, plan: SearchPlan, selection: str, lowers: list, uppers: list
 ) -> tuple[int, tuple[float, float] | None]:
     lo, hi, empty = table.bounds_numpy(lowers, uppers)
     idx = plan.order_array

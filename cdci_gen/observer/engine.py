@@ -39,12 +39,10 @@ import numpy as np
 from cdci_gen.algebra import objective_threshold
 from cdci_gen.algebra.combination import (
     PAPER_MAX_N,
-    PYTHON_MAX_N,
-    _choose_numpy,
-    _choose_python,
-    _Plan,
-    _plan,
+    SearchPlan,
     candidate_table,
+    choose_member,
+    search_plan,
 )
 from cdci_gen.algebra.interval import or_risk
 from cdci_gen.algebra.selection import consensus_window
@@ -414,16 +412,13 @@ class ScalarBounds:
         hi = max(p.upper for p in pieces)
         return lo, hi, reduce(or_risk, risks)
 
-    def search(self, plan: _Plan, pieces: Sequence[Piece], rule: str):
+    def search(self, plan: SearchPlan, pieces: Sequence[Piece], rule: str):
         """The plan member the rule chooses: (lo, hi, risk, label), None: no member holds."""
         n = len(pieces)
         table = candidate_table(n, "paper")
         lowers = [float(p.lower) for p in pieces]
         uppers = [float(p.upper) for p in pieces]
-        if n <= PYTHON_MAX_N:
-            pos, chosen = _choose_python(table, plan, rule, lowers, uppers)
-        else:
-            pos, chosen = _choose_numpy(table, plan, rule, lowers, uppers)
+        pos, chosen = choose_member(table, plan, rule, lowers, uppers)
         if chosen is None:
             return None
         label = _name_expression(table.texts[plan.order[pos]], tuple([p.label for p in pieces]))
@@ -634,7 +629,7 @@ class ArrayBounds:
             hi = np.maximum(hi, p.upper)
         return lo, hi, reduce(or_risk, risks)
 
-    def search(self, plan: _Plan, pieces: Sequence[Piece], rule: str):
+    def search(self, plan: SearchPlan, pieces: Sequence[Piece], rule: str):
         """ScalarBounds.search per run, vectorized; the reported risk shared.
 
         Rows where every member is empty (one run falls back to the union)
@@ -1114,7 +1109,7 @@ class Engine:
             kind = "intersection"
         else:
             try:
-                plan = _plan(n, "paper", rule, risks, layout.threshold[name])
+                plan = search_plan(n, "paper", rule, risks, layout.threshold[name])
             except ConfidenceError:  # more intervals than the search takes
                 raise ConfidenceError(
                     f"'{name}' at t={time!r}: {n} intervals to combine ("
@@ -1122,7 +1117,7 @@ class Engine:
                     + f"), but the correction search takes at most {PAPER_MAX_N}; "
                     "correction='intersection' takes any number"
                 ) from None
-            found = ops.search(plan, pieces, rule) if isinstance(plan, _Plan) else None
+            found = ops.search(plan, pieces, rule) if isinstance(plan, SearchPlan) else None
             if found is not None:
                 lo, hi, risk, label = found
                 kind = rule
