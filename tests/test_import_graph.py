@@ -16,7 +16,6 @@ PACKAGE = Path(cdci_gen.__file__).parent
 
 #: Circles still to be taken apart (issue 22), each by the module pair it joins.
 REMAINING = {
-    frozenset({"cdci_gen.observer.horizon", "cdci_gen.observer.observer"}),
     # new since c48a35c: demo_vessel imports observe_hint back from demo
     frozenset({"cdci_gen.cli.demo", "cdci_gen.cli.demo_vessel"}),
 }

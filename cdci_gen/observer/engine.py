@@ -315,6 +315,19 @@ class ScalarBounds:
 
     def __init__(self) -> None:
         self.engine: Engine | None = None
+        self._runner: Any = None
+        self._domain: list[tuple[float, float]] = []
+
+    def bind(self, engine: Engine) -> None:
+        """Serve ``engine`` (its layout's domain kept at hand for the per-instant clip)."""
+        self.engine = engine
+        layout = engine.layout
+        self._domain = list(zip(layout.domain_lo, layout.domain_hi, strict=True))
+
+    def _box_runner(self) -> Any:
+        if self._runner is None:
+            self._runner = self.engine.layout.runner
+        return self._runner
 
     def detach(self, rows: np.ndarray, why: str) -> bool:
         """The one run cannot leave: False (the caller goes on with the one run's rule)."""
@@ -358,8 +371,7 @@ class ScalarBounds:
                 f"state '{engine.layout.states[i]}': inverted interval [{lower!r}, {upper!r}] "
                 f"at t={engine.time!r} (a bug in the predictor or the correction)"
             )
-        layout = self.engine.layout
-        d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
+        d_lo, d_hi = self._domain[i]
         moved = False
         if d_lo > lower:
             lower, moved = d_lo, True
@@ -438,7 +450,7 @@ class ScalarBounds:
         box = [p.lower for p in pieces] + [p.upper for p in pieces]
         box += [h.lower for h in held] + [h.upper for h in held] + layout.theta
         try:
-            y = layout.runner.propagate(t0, t1, box, domain=layout.invariant)
+            y = self._box_runner().propagate(t0, t1, box, domain=layout.invariant)
         except DivergenceError as error:
             engine.condition = Condition("diverged", t1, None, str(error))
             return None
@@ -465,7 +477,7 @@ class ScalarBounds:
         """The target interval the model's inverse map gives; None: not invertible."""
         layout = self.engine.layout
         try:
-            lo, hi = layout.runner.derived(name, columns + layout.theta, y_lo, y_hi)
+            lo, hi = self._box_runner().derived(name, columns + layout.theta, y_lo, y_hi)
         except BoundingError:
             return None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
@@ -496,6 +508,10 @@ class ArrayBounds:
         """Run -> (time, why) of the runs that left the lockstep."""
         self.bad = np.zeros(runs, dtype=bool)
         self.why: list[str] = []
+
+    def bind(self, engine: Engine) -> None:
+        """Serve ``engine``."""
+        self.engine = engine
 
     @property
     def size(self) -> int:
@@ -860,7 +876,7 @@ class Engine:
     def __init__(self, layout: Layout, ops: Any, source: str) -> None:
         self.layout = layout
         self.ops = ops
-        ops.engine = self
+        ops.bind(self)
         self.source = source
         m = len(layout.inputs)
         self.held: list[HeldInput] = [_NOT_HELD] * m
@@ -873,6 +889,8 @@ class Engine:
         self.pieces: list[Piece] = []
         self.instant = 0
         self.condition: Condition | None = None
+        self._labels: dict[str, Any] = {}
+        """Each channel's label (as the backend writes it)."""
         self.horizon = (
             HorizonFusion(layout.scenario.horizon, layout, ops)
             if layout.scenario.horizon is not None else None
@@ -1048,7 +1066,7 @@ class Engine:
         instant = self.instant
         at = f"@{instant}"
         periods = layout.periods
-        within, name = ops.within, ops.name
+        within, labels = ops.within, self._labels
         for index, r in enumerate(readings):
             channel = r.channel
             lo, hi = r.lower, r.upper
@@ -1064,7 +1082,10 @@ class Engine:
                 lo, hi = kept
             support = frozenset({channel + at})
             event = Event((channel, instant, index), r.risk, support)
-            piece = Piece(lo, hi, r.risk, r.risk, support, name(channel), (event,))
+            label = labels.get(channel)
+            if label is None:
+                label = labels[channel] = ops.name(channel)
+            piece = Piece(lo, hi, r.risk, r.risk, support, label, (event,))
             earlier = by_channel.get(channel)
             by_channel[channel] = (
                 piece if earlier is None else dependent_pair(ops, earlier, piece, objective)

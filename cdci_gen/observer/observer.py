@@ -232,6 +232,7 @@ class Observer:
         """The steps it runs (over floats), with their state: pieces, inputs, horizons."""
         self._pending: list[Reading] = []
         self._pending_time: float | None = None
+        self._channels = self.layout.channels
 
     @property
     def condition(self) -> Condition | None:
@@ -267,7 +268,7 @@ class Observer:
             of :func:`~cdci_gen.observer.logs.read_measurements`).
         """
         check_reading(reading, self.source)
-        if reading.channel not in self.layout.channels:
+        if reading.channel not in self._channels:
             raise InputFileError(
                 self.source,
                 f"unknown channel {reading.channel!r}",
