@@ -14,11 +14,6 @@ import cdci_gen
 
 PACKAGE = Path(cdci_gen.__file__).parent
 
-#: Circles still to be taken apart (issue 22), each by the module pair it joins.
-REMAINING = {
-    # new since c48a35c: demo_vessel imports observe_hint back from demo
-    frozenset({"cdci_gen.cli.demo", "cdci_gen.cli.demo_vessel"}),
-}
 
 
 def _modules() -> dict[str, Path]:
@@ -100,5 +95,5 @@ def test_the_graph_reader_sees_a_function_level_import():
     assert "cdci_gen.runtime.predictor" in found
 
 
-def test_no_module_imports_itself_back_but_the_circles_being_taken_apart():
-    assert {group for group in circles() if group not in REMAINING} == set()
+def test_no_module_imports_itself_back():
+    assert circles() == []
