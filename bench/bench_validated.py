@@ -1,0 +1,239 @@
+"""Issue 21: propagate against tight references of the same bound ODE, per model.
+
+For each model (railway, vessel, kinematic_bicycle, trailer_chain,
+single_track) random boxes from bench/model_boxes.py, every third a point
+box (every interval of the box at its centre), each propagated over a span
+drawn log-uniformly in [0.01, 1] s. The references: scipy's ``solve_ivp``
+on the same bound ODE (the rates on the box clipped to the domain, as
+``propagate`` evaluates them; a CasADi Function of the generated bounds),
+DOP853 and RK45 at rtol 1e-13, atol 1e-15. A *failure* is a result inside
+the exact solution by more than the two references disagree: a lower bound
+above DOP853's by more than |DOP853 - RK45| (an upper bound below it),
+any component.
+
+Modes, side by side in one run:
+
+- ``before``: the default mode as it was before issue 21, emulated on the
+  numpy path (the margin the sum of the local error *estimates*, no
+  landing on table breakpoints, no outward rounding); its cost is not
+  timed (the numpy path);
+- ``default``: ``propagate`` today on the compiled path (local tolerances
+  plus rounding, rounded outward, landing on breakpoints);
+- ``validated``: ``propagate(..., validated=True)`` (numpy path, one run
+  timed, not the best of 3).
+
+Columns: failures / boxes (point boxes among them), the widths as the
+median and largest excess over the reference's (``(ref_lo - lo) + (hi -
+ref_hi)`` over ``1 + |ref|``, the largest over components), the rate
+evaluations per simulated second (median), and the time per propagate as a
+ratio to the compiled default (median over boxes; each time the best of 3).
+
+Run: ``nice python bench/bench_validated.py [--boxes N] [--models a,b] [--seed S]
+[--validated-models a,b]`` (the validated mode on the railway only by default:
+on numpy Taylor models the other models' bounds cost seconds a step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from model_boxes import CASES  # noqa: E402
+
+from cdci_gen import load_predictor  # noqa: E402
+from cdci_gen.builtin import predictor_file  # noqa: E402
+from cdci_gen.errors import CdciError  # noqa: E402
+from cdci_gen.runtime import integrate as rk  # noqa: E402
+from cdci_gen.runtime.compiled import bounds_function  # noqa: E402
+from cdci_gen.runtime.validated import validated_propagate  # noqa: E402
+
+MODELS = ("railway", "vessel", "kinematic_bicycle", "trailer_chain", "single_track")
+#: boxes per model by default (single_track's references cost seconds a box)
+BOXES = {"railway": 30, "vessel": 30, "kinematic_bicycle": 24, "trailer_chain": 18,
+         "single_track": 9}
+REF_RTOL, REF_ATOL = 1e-13, 1e-15
+
+
+def reference_rhs(pred, tables, box):
+    """The bound ODE's rhs (t, y) -> dy of ``pred`` on the held inputs and parameters."""
+    module = pred._module
+    fn = bounds_function(module, short_circuit=False)
+    n = len(pred.states)
+    dom_lo, dom_hi = pred.state_domain
+    prepared = pred._prepare_tables(tables)
+    args = pred._table_args
+    u_lo, u_hi, th_lo, th_hi = box[2:]
+
+    def rhs(_t, y):
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        tab = []
+        for table, (kind, index) in zip(prepared, args, strict=True):
+            lo, hi = (e_lo, e_hi) if kind == "state" else (u_lo, u_hi)
+            tab.extend(float(v) for v in table.query_enclosed(lo[index], hi[index]))
+        out = fn(e_lo, e_hi, u_lo, u_hi, th_lo, th_hi, np.array(tab))
+        return np.concatenate([np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()])
+
+    return rhs
+
+
+def references(rhs, span, y0):
+    ends = []
+    for method in ("DOP853", "RK45"):
+        sol = solve_ivp(rhs, (0.0, span), y0, method=method, rtol=REF_RTOL, atol=REF_ATOL)
+        if not sol.success:
+            return None
+        ends.append(sol.y[:, -1])
+    return ends
+
+
+def before(pred_py, span, box, tables):
+    """The pre-issue-21 default: margin = sum of local error estimates, no landing, no
+    outward rounding (runtime/integrate.py's loop with its old step margin)."""
+    n = len(pred_py.states)
+    prepared = pred_py._prepare_tables(tables)
+    dom_lo, dom_hi = pred_py.state_domain
+    u_lo, u_hi, th_lo, th_hi = box[2:]
+
+    def rhs(y):
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        dlo, dhi = pred_py._evaluate(prepared, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
+        return np.concatenate([dlo, dhi])
+
+    saved = rk.step_margin
+    rk.step_margin = lambda tableau, h, k, *_: rk.local_error(tableau, h, k)
+    try:
+        y, margin, stats = rk.integrate(
+            rhs, 0.0, span, np.concatenate(box[:2]), tableau=pred_py.tableau
+        )
+    finally:
+        rk.step_margin = saved
+    lo = np.minimum(np.maximum(y[:n] - margin[:n], dom_lo), dom_hi)
+    hi = np.minimum(np.maximum(y[n:] + margin[n:], dom_lo), dom_hi)
+    return np.concatenate([lo, hi]), stats.evaluations
+
+
+def best_time(fn, repeat=3):
+    best = np.inf
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def draw(case, rng, count):
+    """``count`` boxes (tuples of six (k,) arrays), every third a point box; spans (s)."""
+    arrays = case.boxes(rng, count)
+    out = []
+    for k in range(count):
+        box = [np.ascontiguousarray(a[k], dtype=float) for a in arrays]
+        if k % 3 == 2:
+            for j in (0, 2, 4):
+                mid = 0.5 * (box[j] + box[j + 1])
+                box[j], box[j + 1] = mid, mid.copy()
+        out.append(tuple(box))
+    spans = np.exp(rng.uniform(np.log(0.01), np.log(1.0), count))
+    return out, spans
+
+
+def excess(res, ref, n):
+    scale = 1.0 + np.abs(ref)
+    grow = np.concatenate([ref[:n] - res[:n], res[n:] - ref[n:]]) / scale
+    return float(np.max(grow))
+
+
+def run_model(name, count, rng, modes, validated_models):
+    case = CASES[name]
+    tables = case.tables() if case.tables else None
+    pred_c = load_predictor(predictor_file(name))
+    pred_py = load_predictor(predictor_file(name), compile=False)
+    n = len(pred_c.states)
+    boxes, spans = draw(case, rng, count)
+    rows = {m: {"fail": 0, "fail_points": 0, "excess": [], "evals": [], "cost": []} for m in modes}
+    used = points = 0
+    for k, (box, span) in enumerate(zip(boxes, spans, strict=True)):
+        rhs = reference_rhs(pred_py, tables, box)
+        try:
+            refs = references(rhs, span, np.concatenate(box[:2]))
+            results = {}
+            start = time.perf_counter()
+            lo, hi = pred_c.propagate(0.0, span, *box, tables)
+            t_default = best_time(lambda b=box, s=span: pred_c.propagate(0.0, s, *b, tables))
+            info, _ = pred_c._propagator().failure()
+            results["default"] = (np.concatenate([lo, hi]), info[2] / span, 1.0)
+            if "before" in modes:
+                y, evals = before(pred_py, span, box, tables)
+                results["before"] = (y, evals / span, np.nan)
+            if "validated" in modes and name in validated_models:
+                start = time.perf_counter()
+                lo, hi, stats = validated_propagate(
+                    pred_py._module, 0.0, span, box, pred_py._prepare_tables(tables),
+                    pred_py._table_args, pred_py.state_domain,
+                )
+                t_val = time.perf_counter() - start
+                results["validated"] = (
+                    np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default
+                )
+        except CdciError as err:  # a box whose bounds diverge: no claim either way
+            print(f"  {name} box {k}: skipped ({type(err).__name__}: {err})", flush=True)
+            continue
+        if refs is None:
+            print(f"  {name} box {k}: a reference failed, skipped", flush=True)
+            continue
+        used += 1
+        is_point = k % 3 == 2
+        points += is_point
+        r1, r2 = refs
+        disagree = np.abs(r1 - r2)
+        for mode, (y, evals, cost) in results.items():
+            inside = np.concatenate([y[:n] - r1[:n], r1[n:] - y[n:]])
+            failed = bool(np.any(inside > disagree))
+            row = rows[mode]
+            row["fail"] += failed
+            row["fail_points"] += failed and is_point
+            row["excess"].append(excess(y, r1, n))
+            row["evals"].append(evals)
+            row["cost"].append(cost)
+    return used, points, rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--boxes", type=int, default=None, help="boxes per model")
+    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--seed", type=int, default=21)
+    parser.add_argument("--modes", default="before,default,validated")
+    parser.add_argument("--validated-models", default="railway",
+                        help="models the validated mode runs on (numpy Taylor models: the "
+                        "vessel's bounds take ~0.6 s an evaluation, single_track's far more)")
+    args = parser.parse_args()
+    modes = args.modes.split(",")
+    rng = np.random.default_rng(args.seed)
+    print(f"{'model':18} {'mode':10} {'failures':>14} {'excess med':>11} {'excess max':>11} "
+          f"{'evals/s':>9} {'cost':>8}")
+    for name in args.models.split(","):
+        used, points, rows = run_model(
+            name, args.boxes or BOXES[name], rng, modes, args.validated_models.split(",")
+        )
+        for mode in modes:
+            row = rows[mode]
+            if not row["excess"]:
+                continue
+            fails = f"{row['fail']}/{used} ({row['fail_points']}/{points} pt)"
+            cost = np.nanmedian(row["cost"]) if np.isfinite(row["cost"]).any() else np.nan
+            print(f"{name:18} {mode:10} {fails:>14} {np.median(row['excess']):11.2e} "
+                  f"{np.max(row['excess']):11.2e} {np.median(row['evals']):9.0f} "
+                  f"{cost:7.1f}x", flush=True)
+
+
+if __name__ == "__main__":
+    main()
