@@ -8,6 +8,7 @@ blow up within 10 ms on their own, then runs through (docs/observer.md).
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cdci_gen import load_predictor, simulate
 from cdci_gen.builtin import model_file
@@ -37,3 +38,11 @@ def test_the_cars_initial_box_diverges_without_certain_bounds_and_runs_through_w
         if state in CAR["CERTAIN_BOUNDS"]:
             lo, hi = CAR["CERTAIN_BOUNDS"][state]
             assert np.all(result.lower[:, i] >= lo) and np.all(result.upper[:, i] <= hi)
+
+
+def test_certain_bounds_outside_the_models_domain_are_refused_by_name():
+    from cdci_gen.errors import ScenarioError
+
+    scenario = CAR["scenario"].with_bounds({**CAR["CERTAIN_BOUNDS"], "v": (-5.0, -1.0)})
+    with pytest.raises(ScenarioError, match="'v'.*does not meet the model's domain"):
+        Observer(load_predictor("car"), scenario)

@@ -257,6 +257,12 @@ class Layout:
                 lo, hi = certain[state]
                 self.domain_lo[i] = max(self.domain_lo[i], float(lo))
                 self.domain_hi[i] = min(self.domain_hi[i], float(hi))
+                if not self.domain_lo[i] <= self.domain_hi[i]:
+                    raise ScenarioError(
+                        f"bounds: '{state}' in [{lo!r}, {hi!r}] does not meet the model's "
+                        f"domain of '{state}' [{predictor.state_domain[0][i]!r}, "
+                        f"{predictor.state_domain[1][i]!r}]"
+                    )
         self.invariant = (
             (np.array(self.domain_lo), np.array(self.domain_hi)) if certain else None
         )
