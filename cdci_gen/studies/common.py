@@ -17,9 +17,11 @@ import multiprocessing
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
+
+from cdci_gen.errors import ScenarioError
 
 METHODS = ("cio-aware", "cio-paper", "ekf", "guaranteed")
 """Every method of a study, in table order."""
@@ -282,6 +284,34 @@ def write_summary(path: str | Path, data: Mapping) -> Path:
     target = Path(path)
     target.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
     return target
+
+
+class TickedTruth:
+    """A simulated truth sampled on a fixed tick, as the car and vessel studies keep it.
+
+    A subclass (a frozen dataclass) has ``times`` (0, tick, 2 tick, ... in s)
+    and ``states`` (one row per tick, one column per name of its
+    ``STATE_NAMES``), and sets the class attributes ``STATE_NAMES`` and
+    ``TICK`` (s).
+    """
+
+    STATE_NAMES: ClassVar[tuple[str, ...]]
+    TICK: ClassVar[float]
+    times: np.ndarray
+    states: np.ndarray
+
+    def quantity(self, name: str) -> np.ndarray:
+        """The true values of one state at ``times``."""
+        if name not in self.STATE_NAMES:
+            raise ScenarioError(f"truth has no quantity '{name}'")
+        return self.states[:, self.STATE_NAMES.index(name)]
+
+    def at(self, times: np.ndarray) -> np.ndarray:
+        """Rows of ``states`` at the given ticks, shape (k, number of states)."""
+        index = np.rint(np.asarray(times) / self.TICK).astype(int)
+        if np.any(np.abs(index * self.TICK - times) > 1e-9) or np.any(index >= self.times.size):
+            raise ScenarioError("truth: a time that is not a sensor tick")
+        return self.states[index]
 
 
 def time_ordered(

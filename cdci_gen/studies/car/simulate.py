@@ -38,11 +38,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import ClassVar
 
 import numpy as np
 
 from cdci_gen.errors import ScenarioError
-from cdci_gen.studies.common import time_ordered, write_log_rows
+from cdci_gen.studies.common import TickedTruth, time_ordered, write_log_rows
 
 STATES = ("sx", "sy", "delta", "v", "psi", "psi_dot", "beta")
 """The car's states, in CommonRoad's order (m, m, rad, m/s, rad, rad/s, rad)."""
@@ -215,7 +216,7 @@ class Driver:
 
 
 @dataclass(frozen=True)
-class Truth:
+class Truth(TickedTruth):
     """The true trajectory at every sensor tick, and the inputs that drove it.
 
     Attributes
@@ -241,20 +242,14 @@ class Truth:
     inputs: np.ndarray
     parameters: Mapping[str, float]
 
+    STATE_NAMES: ClassVar[tuple[str, ...]] = STATES
+    TICK: ClassVar[float] = TICK
+
     def quantity(self, name: str) -> np.ndarray:
         """The true values of one state, or of the course psi + beta, at ``times``."""
         if name == "course":
             return self.quantity("psi") + self.quantity("beta")
-        if name not in STATES:
-            raise ScenarioError(f"truth has no quantity '{name}'")
-        return self.states[:, STATES.index(name)]
-
-    def at(self, times: np.ndarray) -> np.ndarray:
-        """Rows of ``states`` at the given ticks, shape (k, 7)."""
-        index = np.rint(np.asarray(times) / TICK).astype(int)
-        if np.any(np.abs(index * TICK - times) > 1e-9) or np.any(index >= self.times.size):
-            raise ScenarioError("truth: a time that is not a sensor tick")
-        return self.states[index]
+        return super().quantity(name)
 
 
 def simulate_truth(

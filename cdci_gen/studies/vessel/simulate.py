@@ -34,12 +34,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from cdci_gen.errors import ScenarioError
-from cdci_gen.studies.common import time_ordered, write_log_rows
+from cdci_gen.studies.common import TickedTruth, time_ordered, write_log_rows
 
 STATES = ("x", "y", "psi", "u", "v", "r")
 """The vessel's states, in model order (m, m, rad, m/s, m/s, rad/s)."""
@@ -145,7 +146,7 @@ class Autopilot:
 
 
 @dataclass(frozen=True)
-class Truth:
+class Truth(TickedTruth):
     """The true trajectory at every sensor tick, and the inputs that drove it.
 
     Attributes
@@ -171,18 +172,8 @@ class Truth:
     parameters: Mapping[str, float]
     outage: tuple[float, float] = OUTAGE
 
-    def quantity(self, name: str) -> np.ndarray:
-        """The true values of one state at ``times``."""
-        if name not in STATES:
-            raise ScenarioError(f"truth has no quantity '{name}'")
-        return self.states[:, STATES.index(name)]
-
-    def at(self, times: np.ndarray) -> np.ndarray:
-        """Rows of ``states`` at the given ticks, shape (k, 6)."""
-        index = np.rint(np.asarray(times) / TICK).astype(int)
-        if np.any(np.abs(index * TICK - times) > 1e-9) or np.any(index >= self.times.size):
-            raise ScenarioError("truth: a time that is not a sensor tick")
-        return self.states[index]
+    STATE_NAMES: ClassVar[tuple[str, ...]] = STATES
+    TICK: ClassVar[float] = TICK
 
     @property
     def turned(self) -> float:
