@@ -79,8 +79,7 @@ def build_before(path: Path) -> object:
     module = pred._module
     cc = cpath.compiler()
     work = Path(tempfile.mkdtemp(dir=cpath.cache_dir()))
-    driver = cpath._driver_source(rk.tableau_for(module.TABLES))
-    cpath._write_sources(module, cpath.bounds_function(module), driver, work)
+    cpath.write_sources(module, cpath.StraightLine(cpath.bounds_function(module)), work)
     command = [cc[0], "-O2", "-shared", "-fPIC", "-ffp-contract=off", "-o", "lib.so",
                "cdci_bounds_gen.c", "cdci_driver.c", "-lm"]
     subprocess.run(command, cwd=work, check=True)

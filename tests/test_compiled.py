@@ -11,7 +11,9 @@
   are cleaned up; no compiler on PATH is said once on stderr;
 - a batch of boxes (of derived readings) is one C call, each row bit for bit
   its single-row result;
-- the inline fmin/fmax of the C sources give libm's results.
+- the inline fmin/fmax of the C sources give libm's results;
+- the C sources are package data: an install carries every one of them and
+  the compiled path reads them from there (importlib.resources).
 """
 
 from __future__ import annotations
@@ -248,8 +250,9 @@ def test_the_single_track_car_is_built_in_units_of_its_whole_tape():
     module = load_predictor(ROOT / "generated" / "single_track.py", compile=False)._module
     code, _, _ = tape.record_bounds(module)
     assert cpath.UNITS_THRESHOLD < code.shape[0] <= cpath.TAPE_THRESHOLD
-    built = cpath._bounds_to_build(module)
-    assert isinstance(built, units.Units)
+    recipe = cpath.recipe_for(module)
+    assert isinstance(recipe, cpath.InUnits)
+    built = recipe.units
     # every instruction once (none recomputed across units), none in a unit too big
     assert sum(built.sizes) == code.shape[0]
     assert max(built.sizes) <= units.UNIT_SIZE and len(built.files) > 1
@@ -420,7 +423,7 @@ def test_a_batch_of_derived_readings_gives_each_row_bit_for_bit_as_one_call(comp
 
 @needs_cc
 def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
-    # The driver and the bounds use FMIN_FMAX instead of libm's calls: the
+    # The driver and the bounds use c/cdci_fmin_fmax.h instead of libm's calls: the
     # same results, down to the sign of zero glibc gives on x86-64.
     import ctypes
     import ctypes.util
@@ -428,7 +431,8 @@ def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
 
     source = tmp_path / "minmax.c"
     source.write_text(
-        cpath.FMIN_FMAX + "double my_fmin(double x, double y) { return fmin(x, y); }\n"
+        cpath.c_source("cdci_fmin_fmax.h")
+        + "double my_fmin(double x, double y) { return fmin(x, y); }\n"
         "double my_fmax(double x, double y) { return fmax(x, y); }\n"
     )
     cc = cpath.compiler()[0]
@@ -446,3 +450,39 @@ def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
                 assert got == want or (np.isnan(got) and np.isnan(want)), (name, x, y)
                 if platform.machine() == "x86_64" and got == 0.0:
                     assert np.signbit(got) == np.signbit(want), (name, x, y)
+
+
+# -- the C sources are package data -------------------------------------------
+
+
+def test_every_c_file_of_the_package_is_a_source_of_the_build():
+    folder = ROOT / "cdci_gen" / "runtime" / "c"
+    on_disk = sorted(p.name for p in folder.iterdir() if p.suffix in (".c", ".h"))
+    assert on_disk == sorted(cpath.C_FILES)
+
+
+def test_an_install_carries_the_c_sources_and_the_compiled_path_reads_them_there(tmp_path):
+    # setup.py's build_py lays out the files a wheel installs; cdci_gen imported
+    # from that layout (not this checkout) reads each C file through importlib.resources.
+    install = tmp_path / "install"
+    subprocess.run(
+        [sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(install)],
+        cwd=ROOT, check=True, capture_output=True,
+    )
+    script = (
+        "import hashlib, cdci_gen\n"
+        "from cdci_gen.runtime import compiled as c\n"
+        "print(cdci_gen.__file__)\n"
+        "for name in c.C_FILES:\n"
+        "    print(name, hashlib.sha256(c.c_source(name).encode()).hexdigest())\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(install)}
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, check=True,
+                          capture_output=True, text=True)
+    where, *lines = done.stdout.splitlines()
+    assert Path(where).is_relative_to(install)
+    folder = ROOT / "cdci_gen" / "runtime" / "c"
+    assert lines == [
+        f"{name} {hashlib.sha256((folder / name).read_bytes()).hexdigest()}"
+        for name in cpath.C_FILES
+    ]

@@ -66,7 +66,9 @@ def _bits(x: float) -> bytes:
 
 @needs_cc
 def test_each_branch_free_form_is_the_c_expression_it_replaces(tmp_path):
-    lines = [cpath.UNITS_PRELUDE, units.BRANCH_FREE]
+    for name in cpath.C_FILES:
+        (tmp_path / name).write_text(cpath.c_source(name))
+    lines = [cpath.UNITS_PRELUDE]
     for name, form in units._BRANCH_FREE_OPS.items():
         expression = cpath.TAPE_OPS[name].removeprefix("*r = ").removesuffix(";")
         for label, body in (("free", form), ("ref", expression)):
@@ -76,7 +78,7 @@ def test_each_branch_free_form_is_the_c_expression_it_replaces(tmp_path):
     source.write_text("\n".join(lines) + "\n")
     library = tmp_path / "forms.so"
     subprocess.run([cpath.compiler()[0], *cpath._UNIT_CFLAGS, "-shared", "-o", str(library),
-                    str(source)], check=True)
+                    str(source)], check=True, cwd=tmp_path)
     lib = ctypes.CDLL(str(library))
     for name in units._BRANCH_FREE_OPS:
         free, ref = getattr(lib, f"free_{name}"), getattr(lib, f"ref_{name}")

@@ -7,25 +7,31 @@ symbols to build a CasADi Function (``{"cse": True}``) of
         -> (dlo[n], dhi[n], undefined)
 
 whose C code (CasADi's CodeGenerator) is compiled with a small driver of
-ours, :data:`DRIVER`, by the system compiler into a shared library called
+ours, ``c/cdci_driver.c``, by the system compiler into a shared library called
 through ctypes. The driver holds the table range queries (the same two-level
 sparse tables as :mod:`cdci_gen.runtime.tables`, with the same floating-point
 operations) and the embedded Runge-Kutta loop of :mod:`cdci_gen.runtime.integrate`
 (same coefficients, controller and failure handling), so one ``propagate``
 is one C call.
 
-A model with more than :data:`UNITS_THRESHOLD` instructions has its bounds
-compiled in *units* (:mod:`cdci_gen.runtime.units`: the instruction tape
-cut into C functions of a few thousand instructions, in several files
-compiled at once), since gcc's time on one straight-line function grows
-faster than its length; above :data:`TAPE_THRESHOLD` instructions the tape
-is interpreted by the driver (:data:`TAPE_INTERPRETER`), so the build time
-stays bounded whatever the model's size.
+The C is package data (``cdci_gen/runtime/c/``, :data:`C_FILES`), compiled
+as it is: a build configures it only through two headers of ``#define``s and
+declarations that it writes (:func:`write_sources`: ``cdci_build.h``, the
+model's sizes and the integrator's constants; ``cdci_bounds.h``, the build
+recipe's part). How the bounds become C is one of three recipes
+(:func:`recipe_for`): :class:`StraightLine` (CasADi's generated C), and for a
+model with more than :data:`UNITS_THRESHOLD` instructions :class:`InUnits`
+(:mod:`cdci_gen.runtime.units`: the instruction tape cut into C functions of
+a few thousand instructions, in several files compiled at once), since gcc's
+time on one straight-line function grows faster than its length; above
+:data:`TAPE_THRESHOLD` instructions :class:`Taped`, the tape interpreted by
+the driver (``c/cdci_tape.h``), so the build time stays bounded whatever the
+model's size.
 
 Libraries are cached under ``$CDCI_GEN_CACHE`` (default
 ``~/.cache/cdci-gen/``), keyed by the sha256 of the generated module's
 source, of the interval kernels (:mod:`cdci_gen.runtime.interval_ops`), of
-the driver and build recipe, the compiler's identity and the CasADi version;
+the C files and build recipe, the compiler's identity and the CasADi version;
 a cached library is loaded only when its sha256 is the one recorded at
 build time. The compiler is ``$CC`` or ``cc``, run with argument lists (no
 shell), killed with its children past :func:`build_timeout`. The contract
@@ -37,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
+import importlib.resources
 import logging
 import math
 import os
@@ -46,6 +53,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -68,76 +76,8 @@ DERIVED_NOT_COMPILED = 4  # cdci_derived: no compiled inverse of that index
 INFO_SIZE = 8  # accepted, rejected, evaluations, t at failure, table index, lo, hi, spare
 
 
-def _c_list(values: tuple[float, ...]) -> str:
-    return "{" + ", ".join(repr(float(v)) for v in values) + "}" if values else "{0.0}"
-
-
-def _driver_source(tableau: rk.Tableau) -> str:
-    a_rows = "\n".join(
-        f"static const double RK_A{s}[] = {_c_list(row)};" for s, row in enumerate(tableau.A)
-    )
-    a_table = ", ".join(f"RK_A{s}" for s in range(len(tableau.A)))
-    return (
-        DRIVER.replace("@A_ROWS@", a_rows)
-        .replace("@A_TABLE@", a_table)
-        .replace("@B@", _c_list(tableau.B))
-        .replace("@E5@", _c_list(tableau.E))
-        .replace("@E3@", _c_list(tableau.E3 or ()))
-        .replace("@COMBINED@", str(int(tableau.E3 is not None)))
-        .replace("@STAGES@", str(tableau.stages))
-        .replace("@EXPONENT@", repr(1.0 / (tableau.order + 1)))
-        .replace("@SAFETY@", repr(rk.SAFETY))
-        .replace("@MIN_FACTOR@", repr(rk.MIN_FACTOR))
-        .replace("@MAX_FACTOR@", repr(rk.MAX_FACTOR))
-        .replace("@FAIL_FACTOR@", repr(rk.FAIL_FACTOR))
-        .replace("@MIN_STEP_FRACTION@", repr(rk.MIN_STEP_FRACTION))
-        .replace("@ROUNDING@", repr(rk.ROUNDING))
-        .replace("@LANDING@", repr(rk.LANDING))
-        .replace("@JUMP_FRACTION@", repr(rk.JUMP_FRACTION))
-        .replace("@MAX_JUMPS@", repr(rk.MAX_JUMPS))
-        .replace("@JUMP_TRIES@", repr(rk.JUMP_TRIES))
-        .replace("@BLOCK@", str(BLOCK))
-        .replace("@SHORT_LEVELS@", str(SHORT_LEVELS))
-        .replace("@REL_TABLE@", repr(REL_SLACK))
-        .replace("@ABS_TABLE@", repr(ABS_SLACK))
-    )
-
-
-# The bounds of a large model as an instruction tape (CasADi's algorithm of
-# the Function: op, result slot, two operand slots) run by this interpreter
-# instead of straight-line C: gcc's time on straight-line code grows faster
-# than its length (a 29-state car model: 753 s at -O2), the interpreter
-# compiles in constant time. Each case is the C expression CasADi's code
-# generator prints for the op (casadi_fmin is fmin, casadi_sq x*x, ...), and
-# the build uses -ffp-contract=off, so a tape gives the compiled code's
-# results bit for bit. The tape itself is assembled into the library
-# (.incbin of the binary files written beside the driver).
-TAPE_INTERPRETER = r"""
-__asm__(".section .rodata\n.balign 16\n.globl cdci_tape_code\n.hidden cdci_tape_code\n"
-        "cdci_tape_code:\n.incbin \"cdci_tape_code.bin\"\n"
-        ".balign 16\n.globl cdci_tape_const\n.hidden cdci_tape_const\ncdci_tape_const:\n"
-        ".incbin \"cdci_tape_const.bin\"\n.previous\n");
-extern const int cdci_tape_code[];
-extern const double cdci_tape_const[];
-
-static double cdci_sign(double x) { return x < 0 ? -1 : x > 0 ? 1 : x; }
-
-int cdci_bounds(const double** arg, double** res, cdci_int* iw, double* w, int mem) {
-  const int* p = cdci_tape_code;
-  const int* end = cdci_tape_code + 4 * (cdci_int)TAPE_LENGTH;
-  (void)iw; (void)mem;
-  for (; p < end; p += 4) {
-    double* r = w + p[1];
-    switch (p[0]) {
-@TAPE_CASES@
-      default: return 1;
-    }
-  }
-  return 0;
-}
-"""
-
-# op name -> the C statement of the interpreter (x, y: operand slots)
+# op name -> the C statement of the tape interpreter's case for it (X, Y: the
+# operands; c/cdci_tape.h), which the units also write (runtime/units.py)
 TAPE_OPS = {
     "OP_CONST": "w[p[1]] = cdci_tape_const[p[2]];",
     "OP_INPUT": "w[p[1]] = arg[p[2]] ? arg[p[2]][p[3]] : 0;",
@@ -184,529 +124,6 @@ TAPE_OPS = {
     "OP_TANH": "*r = tanh(X);",
     "OP_ERF": "*r = erf(X);",
 }
-
-# gcc turns fmin/fmax into libm calls unless -ffinite-math-only
-# -fno-signed-zeros; the bounds are mostly min/max, and those calls were a
-# third of propagate. These inline functions give glibc's x86-64 results
-# exactly (minsd/maxsd: x < y ? x : y, x > y ? x : y; the other operand where
-# one is NaN), so the results stay bit for bit those of the libm calls. Both
-# the driver and the CasADi-generated bounds start with it.
-FMIN_FMAX = r"""#include <math.h>
-static inline double cdci_fmin(double x, double y) { return (x < y || y != y) ? x : y; }
-static inline double cdci_fmax(double x, double y) { return (x > y || y != y) ? x : y; }
-#define fmin(x, y) cdci_fmin(x, y)
-#define fmax(x, y) cdci_fmax(x, y)
-"""
-
-# What each unit file starts with (runtime/units.py): the driver's fmin and
-# fmax, and the interpreter's sign (OP_SIGN).
-UNITS_PRELUDE = FMIN_FMAX + (
-    "static inline double cdci_sign(double x) { return x < 0 ? -1 : x > 0 ? 1 : x; }\n"
-)
-
-DRIVER = FMIN_FMAX + r"""
-/* cdci-gen propagate driver: table range queries and an embedded Runge-Kutta pair.
-   Mirrors cdci_gen/runtime/tables.py and cdci_gen/runtime/integrate.py. */
-#include <string.h>
-
-typedef long long int cdci_int;
-int cdci_bounds(const double** arg, double** res, cdci_int* iw, double* w, int mem);
-@TAPE@
-#define BLOCK @BLOCK@
-#define SHORT_LEVELS @SHORT_LEVELS@
-#define REL_TABLE @REL_TABLE@
-#define ABS_TABLE @ABS_TABLE@
-#define N1(k) ((k) > 0 ? (k) : 1)
-
-typedef struct {
-  cdci_int n; const double* x; const double* y;
-  const double* short_min; const double* short_max;
-  cdci_int n_blocks; const double* block_min; const double* block_max;
-  cdci_int kind; cdci_int index;
-} cdci_table;
-
-@A_ROWS@
-static const double* RK_A[] = {@A_TABLE@};
-static const double RK_B[] = @B@;
-static const double RK_E5[] = @E5@;
-static const double RK_E3[] = @E3@;
-#define COMBINED_ESTIMATE @COMBINED@
-#define STAGES @STAGES@
-#define EXPONENT @EXPONENT@
-#define LANDING @LANDING@
-
-static cdci_int upper_bound(const double* x, cdci_int n, double v) {
-  cdci_int lo = 0, hi = n;
-  while (lo < hi) {
-    cdci_int mid = lo + (hi - lo) / 2;
-    if (x[mid] > v) hi = mid; else lo = mid + 1;
-  }
-  return lo;
-}
-
-static cdci_int lower_bound(const double* x, cdci_int n, double v) {
-  cdci_int lo = 0, hi = n;
-  while (lo < hi) {
-    cdci_int mid = lo + (hi - lo) / 2;
-    if (x[mid] >= v) hi = mid; else lo = mid + 1;
-  }
-  return lo;
-}
-
-static int log2_floor(cdci_int m) { int k = 0; while (m >>= 1) k++; return k; }
-
-static cdci_int clip_index(cdci_int k, cdci_int hi) { return k < 0 ? 0 : (k > hi ? hi : k); }
-
-static void enclose(const cdci_table* t, double v, cdci_int k, double* at, double* lo, double* hi) {
-  double x0 = t->x[k], x1 = t->x[k + 1], y0 = t->y[k], y1 = t->y[k + 1];
-  double val = y0 + (y1 - y0) * ((v - x0) / (x1 - x0));
-  double slack = REL_TABLE * (fabs(y0) + fabs(y1)) + ABS_TABLE;
-  *at = val;
-  *lo = fmax(val - slack, fmin(y0, y1));
-  *hi = fmin(val + slack, fmax(y0, y1));
-}
-
-static void short_run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double* mx) {
-  int k = log2_floor(j - i + 1);
-  if (k > SHORT_LEVELS - 1) k = SHORT_LEVELS - 1;
-  cdci_int jj = j - ((cdci_int)1 << k) + 1, row = (cdci_int)k * t->n;
-  *mn = fmin(t->short_min[row + i], t->short_min[row + jj]);
-  *mx = fmax(t->short_max[row + i], t->short_max[row + jj]);
-}
-
-static void run(const cdci_table* t, cdci_int i, cdci_int j, double* mn, double* mx) {
-  if (j - i + 1 <= BLOCK) { short_run(t, i, j, mn, mx); return; }
-  cdci_int bi = i / BLOCK, bj = j / BLOCK;
-  double a, b;
-  short_run(t, i, (bi + 1) * BLOCK - 1, mn, mx);
-  short_run(t, bj * BLOCK, j, &a, &b);
-  *mn = fmin(*mn, a); *mx = fmax(*mx, b);
-  if (bj - bi >= 2) {
-    cdci_int lb = bi + 1, rb = bj - 1;
-    int k = log2_floor(rb - lb + 1);
-    cdci_int rr = rb - ((cdci_int)1 << k) + 1, row = (cdci_int)k * t->n_blocks;
-    *mn = fmin(*mn, fmin(t->block_min[row + lb], t->block_min[row + rr]));
-    *mx = fmax(*mx, fmax(t->block_max[row + lb], t->block_max[row + rr]));
-  }
-}
-
-/* hint: the indices of the table's previous query (-1: none), tried before the
-   binary searches (the same indices: a rate evaluation's box moves little) */
-static int query(const cdci_table* t, double lo, double hi, double* out, cdci_int* hint) {
-  cdci_int n = t->n;
-  if (!(lo >= t->x[0] && hi <= t->x[n - 1] && lo <= hi)) return 1;
-  const double* x = t->x;
-  cdci_int i = hint[0], j = hint[1];
-  if (!(i >= 0 && i <= n && (i == 0 || x[i - 1] <= lo) && (i == n || x[i] > lo)))
-    i = hint[0] = upper_bound(x, n, lo);
-  if (!(j >= 0 && j <= n && (j == 0 || x[j - 1] < hi) && (j == n || x[j] >= hi)))
-    j = hint[1] = lower_bound(x, n, hi);
-  j -= 1;
-  double at_lo, lo_lo, lo_hi, at_hi, hi_lo, hi_hi;
-  enclose(t, lo, clip_index(i - 1, n - 2), &at_lo, &lo_lo, &lo_hi);
-  enclose(t, hi, clip_index(j, n - 2), &at_hi, &hi_lo, &hi_hi);
-  double rlo = fmin(lo_lo, hi_lo), rhi = fmax(lo_hi, hi_hi);
-  if (i <= j) {
-    double mn, mx;
-    run(t, i, j, &mn, &mx);
-    rlo = fmin(rlo, mn); rhi = fmax(rhi, mx);
-  }
-  out[0] = rlo; out[1] = rhi; out[2] = at_lo; out[3] = at_hi;
-  out[4] = lo_lo; out[5] = lo_hi; out[6] = hi_lo; out[7] = hi_hi;
-  return 0;
-}
-
-typedef struct {
-  const double *u_lo, *u_hi, *th_lo, *th_hi, *dom_lo, *dom_hi;
-  const cdci_table* tabs;
-  double* info;
-  double* fail_box;
-  double t;
-  cdci_int hint[N1(2 * N_TAB)];
-} ctx_t;
-
-/* 0 ok, 1 undefined, 2 table out of range, 3 not finite */
-static int rhs(ctx_t* c, const double* y, double* dy) {
-  double e_lo[N1(N_X)], e_hi[N1(N_X)], tab[N1(8 * N_TAB)], bad = 0.0;
-  const double* arg[N1(SZ_ARG)];
-  double* res[N1(SZ_RES)];
-  cdci_int iw[N1(SZ_IW)];
-  double w[N1(SZ_W)];
-  int i;
-  for (i = 0; i < N_X; ++i) {
-    e_lo[i] = fmin(fmax(y[i], c->dom_lo[i]), c->dom_hi[i]);
-    e_hi[i] = fmin(fmax(y[N_X + i], c->dom_lo[i]), c->dom_hi[i]);
-  }
-  for (i = 0; i < N_TAB; ++i) {
-    const cdci_table* t = &c->tabs[i];
-    double lo = t->kind == 0 ? e_lo[t->index] : c->u_lo[t->index];
-    double hi = t->kind == 0 ? e_hi[t->index] : c->u_hi[t->index];
-    if (query(t, lo, hi, &tab[8 * i], &c->hint[2 * i])) {
-      c->info[3] = c->t; c->info[4] = i; c->info[5] = lo; c->info[6] = hi;
-      return 2;
-    }
-  }
-  arg[0] = e_lo; arg[1] = e_hi; arg[2] = c->u_lo; arg[3] = c->u_hi;
-  arg[4] = c->th_lo; arg[5] = c->th_hi; arg[6] = tab;
-  res[0] = dy; res[1] = dy + N_X; res[2] = &bad;
-  cdci_bounds(arg, res, iw, w, 0);
-  if (bad != 0.0) {
-    c->info[3] = c->t;
-    for (i = 0; i < N_X; ++i) { c->fail_box[i] = e_lo[i]; c->fail_box[N_X + i] = e_hi[i]; }
-    return 1;
-  }
-  for (i = 0; i < 2 * N_X; ++i) if (!isfinite(dy[i])) { c->info[3] = c->t; return 3; }
-  return 0;
-}
-
-/* rhs at a stage state; an overflowed stage state is a divergence (3) */
-static int stage(ctx_t* c, const double* y, double* dy) {
-  for (int i = 0; i < 2 * N_X; ++i) if (!isfinite(y[i])) { c->info[3] = c->t; return 3; }
-  return rhs(c, y, dy);
-}
-
-static double err_norm(const double* err, const double* y, const double* y_new,
-                       double rtol, double atol) {
-  double m = 0.0;
-  for (int i = 0; i < 2 * N_X; ++i) {
-    double s = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
-    double r = fabs(err[i]) / s;
-    if (r > m || isnan(r)) m = r;
-  }
-  return m;
-}
-
-static double max_scaled(const double* v, const double* scale) {
-  double m = 0.0;
-  for (int i = 0; i < 2 * N_X; ++i) { double r = fabs(v[i]) / scale[i]; if (r > m) m = r; }
-  return m;
-}
-
-/* 1 when every interval of the box in (x_lo, x_hi, u_lo, u_hi, th_lo, th_hi) has
-   lo <= hi (so none is NaN), as the Python path checks */
-static int box_ok(const double* in) {
-  const double *u = in + 2 * N_X, *th = u + 2 * N_U;
-  int i;
-  for (i = 0; i < N_X; ++i) if (!(in[i] <= in[N_X + i])) return 0;
-  for (i = 0; i < N_U; ++i) if (!(u[i] <= u[N_U + i])) return 0;
-  for (i = 0; i < N_TH; ++i) if (!(th[i] <= th[N_TH + i])) return 0;
-  return 1;
-}
-
-/* as integrate.first_crossing: the fraction of the way from a to a_new of the first
-   breakpoint strictly between them within [LANDING, 1 - LANDING], else 1 */
-static double first_crossing(const double* x, cdci_int n, double a, double a_new) {
-  if (!(a_new != a)) return 1.0;
-  int up = a_new > a;
-  cdci_int k = up ? upper_bound(x, n, a) : lower_bound(x, n, a) - 1;
-  while (up ? (k < n && x[k] < a_new) : (k >= 0 && x[k] > a_new)) {
-    double fraction = (x[k] - a) / (a_new - a);
-    if (fraction > 1.0 - LANDING) return 1.0;
-    if (fraction >= LANDING) return fraction;
-    k += up ? 1 : -1;
-  }
-  return 1.0;
-}
-
-/* as Predictor._crossing: the first breakpoint of a state's table crossed by either
-   end of its argument */
-static double crossing(const ctx_t* c, const double* y, const double* y_new) {
-  double m = 1.0;
-  for (int i = 0; i < N_TAB; ++i) {
-    const cdci_table* t = &c->tabs[i];
-    if (t->kind != 0) continue;
-    double a = first_crossing(t->x, t->n, y[t->index], y_new[t->index]);
-    double b = first_crossing(t->x, t->n, y[N_X + t->index], y_new[N_X + t->index]);
-    if (a < m) m = a;
-    if (b < m) m = b;
-  }
-  return m;
-}
-
-/* as integrate.jump_step: a first-order step of size h from y (rates f) across a
-   jump of the bound dynamics, over an a-priori box; writes y_new and what the step
-   adds to the margin; 0 ok, else the code of a failed evaluation, or 5 (no a-priori
-   box: a blow-up) */
-static int jump_step(ctx_t* c, const double* y, const double* f, double h, double* y_new,
-                     double* add, cdci_int* evaluations) {
-  enum { D = 2 * N_X };
-  double d[D], wide[D], g[D];
-  int i, tries, code, fits = 0;
-  for (i = 0; i < D; ++i) d[i] = h * fabs(f[i]);
-  for (tries = 0; tries < @JUMP_TRIES@ && !fits; ++tries) {
-    for (i = 0; i < N_X; ++i) {
-      wide[i] = y[i] - 2.0 * d[i];
-      wide[N_X + i] = y[N_X + i] + 2.0 * d[N_X + i];
-    }
-    code = stage(c, wide, g);
-    *evaluations += 1;
-    if (code) return code;
-    fits = 1;
-    for (i = 0; i < D; ++i) {
-      double reach = h * fmax(fabs(f[i]), fabs(g[i]));
-      if (!(reach <= 2.0 * d[i])) fits = 0;
-    }
-    if (!fits)
-      for (i = 0; i < D; ++i) d[i] = fmax(2.0 * d[i], h * fmax(fabs(f[i]), fabs(g[i])));
-  }
-  if (!fits) { c->info[3] = c->t; return 5; }
-  for (i = 0; i < D; ++i) {
-    double rate = i < N_X ? fmin(f[i], g[i]) : fmax(f[i], g[i]);
-    y_new[i] = y[i] + h * rate;
-    add[i] = h * fabs(g[i] - f[i]) + @ROUNDING@ * (fabs(y_new[i]) + h * fabs(rate));
-  }
-  return 0;
-}
-
-/* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
-   out: y (2n; on success the widened, clipped result), margin (2n), info (8),
-   fail_box (2n) */
-int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
-                   double rtol, double atol, cdci_int max_steps) {
-  enum { D = 2 * N_X };
-  double y[D], y_new[D], f[D], k[STAGES + 1][D], tmp[D], err[D], scale[D];
-  double* res_y = out;
-  double* margin = out + D;
-  ctx_t c;
-  int i, s, r, code;
-  c.u_lo = in + D; c.u_hi = c.u_lo + N_U; c.th_lo = c.u_hi + N_U; c.th_hi = c.th_lo + N_TH;
-  c.dom_lo = c.th_hi + N_TH; c.dom_hi = c.dom_lo + N_X;
-  for (i = 0; i < 2 * N_TAB; ++i) c.hint[i] = -1;
-  c.tabs = tabs; c.info = out + 2 * D; c.fail_box = out + 2 * D + 8; c.t = t0;
-  for (i = 0; i < 8; ++i) c.info[i] = 0.0;
-  if (!box_ok(in)) return 6;
-  for (i = 0; i < D; ++i) { y[i] = in[i]; margin[i] = 0.0; res_y[i] = y[i]; }
-  double span = t1 - t0;
-  if (span <= 0) return 0;
-  for (i = 0; i < D; ++i) if (!isfinite(y[i])) { c.info[3] = t0; return 3; }
-  code = rhs(&c, y, f);
-  if (code) return code;
-  cdci_int evaluations = 2, accepted = 0, rejected = 0;
-  /* initial step (Hairer, Norsett & Wanner), as integrate.initial_step */
-  double h;
-  {
-    for (i = 0; i < D; ++i) scale[i] = atol + rtol * fabs(y[i]);
-    double d0 = max_scaled(y, scale), d1 = max_scaled(f, scale);
-    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    if (h0 > span) h0 = span;
-    for (i = 0; i < D; ++i) tmp[i] = y[i] + h0 * f[i];
-    if (rhs(&c, tmp, k[1])) {
-      h = h0;
-    } else {
-      for (i = 0; i < D; ++i) err[i] = k[1][i] - f[i];
-      double d2 = max_scaled(err, scale) / h0, dm = d1 > d2 ? d1 : d2, h1;
-      if (dm <= 1e-15) h1 = (1e-6 > h0 * 1e-3) ? 1e-6 : h0 * 1e-3;
-      else h1 = pow(0.01 / dm, EXPONENT);
-      h = 100 * h0;
-      if (h1 < h) h = h1;
-      if (span < h) h = span;
-    }
-  }
-  double t = t0, min_step = @MIN_STEP_FRACTION@ * span;
-  int after_reject = 0, stage_code = 0, have_free = 0, jumps = 0;
-  double h_free = 0.0, h_rejected = h, h_good = h, jump_below = @JUMP_FRACTION@ * span;
-  while (t < t1) {
-    if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
-    int last = (t + h >= t1) || (t1 - (t + h) < min_step);
-    if (last) h = t1 - t;
-    c.t = t;
-    memcpy(k[0], f, sizeof f);
-    int failed = 0;
-    for (s = 1; s < STAGES && !failed; ++s) {
-      for (i = 0; i < D; ++i) {
-        double acc = 0.0;
-        for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
-        tmp[i] = y[i] + h * acc;
-      }
-      code = stage(&c, tmp, k[s]);
-      if (code) failed = 1;
-    }
-    if (!failed) {
-      for (i = 0; i < D; ++i) {
-        double acc = 0.0;
-        for (r = 0; r < STAGES; ++r) acc += RK_B[r] * k[r][i];
-        y_new[i] = y[i] + h * acc;
-      }
-      code = stage(&c, y_new, k[STAGES]);
-      if (code) failed = 1;
-    }
-    if (failed) {
-      evaluations += STAGES + 1;
-      stage_code = code;
-      if (h <= min_step) goto done;
-      rejected += 1;
-      h *= @FAIL_FACTOR@;
-      after_reject = 1;
-      continue;
-    }
-    evaluations += STAGES;
-    /* as integrate.local_error: |e5|, or e5^2 / hypot(e5, e3 / 10), per component */
-    for (i = 0; i < D; ++i) {
-      double acc5 = 0.0, acc3 = 0.0;
-      for (r = 0; r <= STAGES; ++r) acc5 += RK_E5[r] * k[r][i];
-      double e5 = h * acc5;
-      if (!COMBINED_ESTIMATE) { err[i] = fabs(e5); continue; }
-      for (r = 0; r <= STAGES; ++r) acc3 += RK_E3[r] * k[r][i];
-      double e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
-      err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
-    }
-    double norm = err_norm(err, y, y_new, rtol, atol);
-    if (norm <= 1.0 && N_TAB > 0) {
-      double fraction = crossing(&c, y, y_new);
-      if (fraction < 1.0) {
-        /* land just past the kink: a retry, counted as a rejected step */
-        rejected += 1;
-        if (!have_free) { h_free = h; have_free = 1; }
-        h *= fraction * (1.0 + 0.5 * LANDING);
-        continue;
-      }
-    }
-    if (norm <= 1.0) {
-      t = last ? t1 : t + h;
-      /* as integrate.step_margin: the local tolerance plus the update's rounding,
-         summed rounding upward */
-      for (i = 0; i < D; ++i) {
-        double size = 0.0;
-        for (r = 0; r < STAGES; ++r) size += fabs(RK_B[r]) * fabs(k[r][i]);
-        double tol = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
-        double step = tol + @ROUNDING@ * (fabs(y_new[i]) + STAGES * h * size);
-        margin[i] = nextafter(margin[i] + step, INFINITY);
-        y[i] = y_new[i]; f[i] = k[STAGES][i];
-      }
-      accepted += 1;
-      h_good = h;
-      double factor = norm == 0.0 ? @MAX_FACTOR@ : @SAFETY@ * pow(norm, -EXPONENT);
-      if (factor < @MIN_FACTOR@) factor = @MIN_FACTOR@;
-      if (factor > @MAX_FACTOR@) factor = @MAX_FACTOR@;
-      if (after_reject && factor > 1.0) factor = 1.0;
-      after_reject = 0;
-      if (factor > 1.0) stage_code = 0;
-      h *= factor;
-      if (have_free) {
-        /* after a landing, resume the step the controller had reached */
-        if (!(h >= h_free)) h = h_free;
-        have_free = 0;
-      }
-    } else {
-      rejected += 1;
-      h_rejected = h;
-      double factor = @SAFETY@ * pow(norm, -EXPONENT);
-      h *= factor > @MIN_FACTOR@ ? factor : @MIN_FACTOR@;
-      after_reject = 1;
-      if (h < jump_below && stage_code == 0 && jumps < @MAX_JUMPS@) {
-        /* as integrate.integrate: straddling a jump of the bound dynamics */
-        double h_jump = h_rejected < t1 - t ? h_rejected : t1 - t;
-        code = jump_step(&c, y, f, h_jump, y_new, err, &evaluations);
-        if (code) goto done;
-        jumps += 1;
-        accepted += 1;
-        t = h_jump >= t1 - t ? t1 : t + h_jump;
-        for (i = 0; i < D; ++i) {
-          margin[i] = nextafter(margin[i] + err[i], INFINITY);
-          y[i] = y_new[i];
-        }
-        if (t < t1) {
-          c.t = t;
-          code = stage(&c, y, f);
-          evaluations += 1;
-          if (code) goto done;
-        }
-        h = h_good > h_jump ? h_good : h_jump;
-        have_free = 0;
-        after_reject = 0;
-        continue;
-      }
-    }
-    if (t < t1 && h < min_step) {
-      /* driven to a negligible step: by failing stages (report why) or a blow-up */
-      if (stage_code) { code = stage_code; goto done; }
-      c.info[3] = t; code = 5; goto done;
-    }
-  }
-  code = 0;
-done:
-  for (i = 0; i < D; ++i) res_y[i] = y[i];
-  if (code == 0) {
-    /* the result: widened by the error margin, rounded outward (integrate.outward),
-       clipped to the domain */
-    for (i = 0; i < N_X; ++i) {
-      double lo = margin[i] == 0.0 ? y[i] : nextafter(y[i] - margin[i], -INFINITY);
-      double hi = margin[N_X + i] == 0.0 ? y[N_X + i]
-                                         : nextafter(y[N_X + i] + margin[N_X + i], INFINITY);
-      res_y[i] = fmin(fmax(lo, c.dom_lo[i]), c.dom_hi[i]);
-      res_y[N_X + i] = fmin(fmax(hi, c.dom_lo[i]), c.dom_hi[i]);
-    }
-  }
-  c.info[0] = (double)accepted; c.info[1] = (double)rejected; c.info[2] = (double)evaluations;
-  return code;
-}
-
-/* cdci_propagate on `rows` boxes: row k reads in + k * in_stride (the layout of
-   cdci_propagate's `in`), writes out + k * out_stride and its code to codes[k].
-   Each row is exactly one cdci_propagate call (its own steps), so its result is
-   bit for bit the single-row result. Returns the number of rows with a nonzero code. */
-cdci_int cdci_propagate_batch(cdci_int rows, const double* t0, const double* t1, const double* in,
-                              cdci_int in_stride, double* out, cdci_int out_stride,
-                              const cdci_table* tabs, double rtol, double atol,
-                              cdci_int max_steps, int* codes) {
-  cdci_int failed = 0;
-  for (cdci_int k = 0; k < rows; ++k) {
-    codes[k] = cdci_propagate(t0[k], t1[k], in + k * in_stride, out + k * out_stride, tabs,
-                              rtol, atol, max_steps);
-    if (codes[k]) failed++;
-  }
-  return failed;
-}
-
-/* the derived readings' inverses, by index (DERIVED order of the module) */
-typedef int (*cdci_fn)(const double** arg, double** res, cdci_int* iw, double* w, int mem);
-@DERIVED_DECLS@
-static const cdci_fn DERIVED_FNS[N1(N_DER)] = {@DERIVED_FNS@};
-
-/* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, y_lo, y_hi; out: lo, hi, undefined flag.
-   0 ok, 1 undefined, 2 table out of range, 3 not finite, 4 no such function,
-   6 empty or NaN interval in the box */
-int cdci_derived(cdci_int which, const double* in, double* out, const cdci_table* tabs) {
-  double tab[N1(8 * N_TAB)];
-  const double* arg[N1(DER_SZ_ARG)];
-  double* res[N1(DER_SZ_RES)];
-  cdci_int iw[N1(DER_SZ_IW)];
-  double w[N1(DER_SZ_W)];
-  const double *x_lo = in, *x_hi = in + N_X, *u_lo = in + 2 * N_X, *u_hi = u_lo + N_U;
-  const double *th_lo = u_hi + N_U, *th_hi = th_lo + N_TH, *y = th_hi + N_TH;
-  int i;
-  if (which < 0 || which >= N_DER || DERIVED_FNS[which] == 0) return 4;
-  if (!box_ok(in)) return 6;
-  for (i = 0; i < N_TAB; ++i) {
-    const cdci_table* t = &tabs[i];
-    double lo = t->kind == 0 ? x_lo[t->index] : u_lo[t->index];
-    double hi = t->kind == 0 ? x_hi[t->index] : u_hi[t->index];
-    cdci_int hint[2] = {-1, -1};
-    if (query(t, lo, hi, &tab[8 * i], hint)) return 2;
-  }
-  arg[0] = x_lo; arg[1] = x_hi; arg[2] = u_lo; arg[3] = u_hi; arg[4] = th_lo; arg[5] = th_hi;
-  arg[6] = y; arg[7] = y + 1; arg[8] = tab;
-  res[0] = out; res[1] = out + 1; res[2] = out + 2;
-  DERIVED_FNS[which](arg, res, iw, w, 0);
-  if (out[2] != 0.0) return 1;
-  if (!isfinite(out[0]) || !isfinite(out[1])) return 3;
-  return 0;
-}
-
-/* cdci_derived on `rows` inputs: row k reads in + k * in_stride (the layout of
-   cdci_derived's `in`), writes out + 3 k and its code to codes[k] (each row
-   exactly one cdci_derived call). Returns the number of rows with a nonzero code. */
-cdci_int cdci_derived_batch(cdci_int which, cdci_int rows, const double* in, cdci_int in_stride,
-                            double* out, const cdci_table* tabs, int* codes) {
-  cdci_int failed = 0;
-  for (cdci_int k = 0; k < rows; ++k) {
-    codes[k] = cdci_derived(which, in + k * in_stride, out + 3 * k, tabs);
-    if (codes[k]) failed++;
-  }
-  return failed;
-}
-"""
-
 
 class CTable(ctypes.Structure):
     """ctypes mirror of the driver's ``cdci_table``."""
@@ -1146,7 +563,7 @@ def tape(function: Any) -> tuple[np.ndarray, np.ndarray] | None:
     :data:`TAPE_OPS` does not cover.
 
     Returns (code, constants): code an int32 array of shape (L, 4), one row
-    ``(op, slot, a, b)`` per instruction (see :data:`TAPE_INTERPRETER`),
+    ``(op, slot, a, b)`` per instruction (run by ``c/cdci_tape.h``),
     constants the float64 values of its ``OP_CONST`` rows.
     """
     import casadi as ca
@@ -1175,15 +592,64 @@ def tape(function: Any) -> tuple[np.ndarray, np.ndarray] | None:
     return code, np.array(constants or [0.0], dtype=np.float64)
 
 
-def _tape_source() -> str:
-    """The interpreter's C source, its cases from :data:`TAPE_OPS`."""
+def _tape_cases() -> str:
+    """``cdci_tape_cases.h``: the interpreter's cases (c/cdci_tape.h), from :data:`TAPE_OPS`."""
     import casadi as ca
 
     cases = []
     for name, statement in TAPE_OPS.items():
         body = statement.replace("X", "w[p[2]]").replace("Y", "w[p[3]]")
-        cases.append(f"      case {getattr(ca, name)}: {body} break;")
-    return TAPE_INTERPRETER.replace("@TAPE_CASES@", "\n".join(cases))
+        cases.append(f"      case {getattr(ca, name)}: {body} break;\n")
+    return "".join(cases)
+
+
+# -- the C sources: package data, configured by generated headers ------------
+
+#: The C files of the build, package data in ``cdci_gen/runtime/c/``: compiled
+#: as they are, configured by the headers each build writes (:func:`defines`).
+C_FILES = ("cdci_driver.c", "cdci_fmin_fmax.h", "cdci_tape.h", "cdci_units.h")
+
+
+def c_source(name: str) -> str:
+    """The text of one of :data:`C_FILES`, read through :mod:`importlib.resources`
+    (so from a wheel as from a checkout)."""
+    return (importlib.resources.files("cdci_gen.runtime.c") / name).read_text(encoding="utf-8")
+
+
+def defines(values: dict[str, Any]) -> str:
+    """C ``#define`` lines, one per item: how a build configures the package's C
+    (the one templating mechanism: the C files are never edited as text)."""
+    return "".join(f"#define {name} {value}\n" for name, value in values.items())
+
+
+def _c_list(values: tuple[float, ...]) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in values) + "}" if values else "{0.0}"
+
+
+def integrator_header(tableau: rk.Tableau) -> str:
+    """The driver's constants: the tables' (:mod:`~cdci_gen.runtime.tables`), the
+    integrator's (:mod:`~cdci_gen.runtime.integrate`) and the Runge-Kutta tableau."""
+    constants = defines({
+        "BLOCK": BLOCK, "SHORT_LEVELS": SHORT_LEVELS,
+        "REL_TABLE": repr(REL_SLACK), "ABS_TABLE": repr(ABS_SLACK),
+        "SAFETY": repr(rk.SAFETY), "MIN_FACTOR": repr(rk.MIN_FACTOR),
+        "MAX_FACTOR": repr(rk.MAX_FACTOR), "FAIL_FACTOR": repr(rk.FAIL_FACTOR),
+        "MIN_STEP_FRACTION": repr(rk.MIN_STEP_FRACTION), "ROUNDING": repr(rk.ROUNDING),
+        "LANDING": repr(rk.LANDING), "JUMP_FRACTION": repr(rk.JUMP_FRACTION),
+        "MAX_JUMPS": repr(rk.MAX_JUMPS), "JUMP_TRIES": repr(rk.JUMP_TRIES),
+        "COMBINED_ESTIMATE": int(tableau.E3 is not None), "STAGES": tableau.stages,
+        "EXPONENT": repr(1.0 / (tableau.order + 1)),
+    })
+    rows = "".join(
+        f"static const double RK_A{s}[] = {_c_list(row)};\n" for s, row in enumerate(tableau.A)
+    )
+    table = ", ".join(f"RK_A{s}" for s in range(len(tableau.A)))
+    return (
+        constants + rows + f"static const double* RK_A[] = {{{table}}};\n"
+        f"static const double RK_B[] = {_c_list(tableau.B)};\n"
+        f"static const double RK_E5[] = {_c_list(tableau.E)};\n"
+        f"static const double RK_E3[] = {_c_list(tableau.E3 or ())};\n"
+    )
 
 
 # Above UNITS_THRESHOLD instructions a model's bounds are compiled in units,
@@ -1399,8 +865,6 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
     OSError
         The cache cannot be written.
     """
-    import casadi as ca
-
     if not getattr(module, "COMPILABLE", False):
         return None
     cc = compiler()
@@ -1408,26 +872,13 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
         _say_no_compiler()
         return None
     n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
-    driver = _driver_source(rk.tableau_for(module.TABLES))
-    key = hashlib.sha256()
-    kernels = Path(interval_ops.__file__).read_bytes()  # CasadiOps shapes the Function
-    from cdci_gen.runtime import tape as recorder  # shapes a recorded tape
-
-    recipe = f"{_CFLAGS} {_UNIT_CFLAGS} units>{UNITS_THRESHOLD} tape>{TAPE_THRESHOLD} "
-    recipe += f"unit {units_module.UNIT_SIZE} file {units_module.FILE_SIZE} "
-    recipe += _tape_source()
-    recipe += Path(recorder.__file__).read_text(encoding="utf-8")
-    recipe += Path(units_module.__file__).read_text(encoding="utf-8")  # the units' C
-    for part in (source, kernels, driver.encode(), recipe.encode(), cc[1].encode(),
-                 ca.__version__.encode()):
-        key.update(hashlib.sha256(part).digest())
-    digest = key.hexdigest()
+    digest = _cache_key(module, source, cc[1])
     directory = cache_dir()
     lib_path = directory / f"{module.MODEL}-{digest[:32]}.so"
     library = load_verified(lib_path)
     if library is None:
         try:
-            bounds = _bounds_to_build(module)
+            recipe = recipe_for(module)
         except GenerationError as err:
             log.info("bounds are not compilable (%s): propagate runs the Python integrator", err)
             return None
@@ -1436,9 +887,9 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
         prefix = f"{_BUILD_PREFIX}{os.getpid()}-"
         with tempfile.TemporaryDirectory(dir=directory, prefix=prefix) as tmp:
             work = Path(tmp)
-            _write_sources(module, bounds, driver, work)
+            write_sources(module, recipe, work)
             run_compiler(
-                _stages(cc[0], _unit_files(bounds)), work, build_timeout(),
+                _stages(cc[0], recipe.unit_stems), work, build_timeout(),
                 f"compiling the bounds of model '{module.MODEL}'",
             )
             _publish(work / "lib.so", lib_path)
@@ -1449,15 +900,121 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
     )
 
 
-def _bounds_to_build(module: ModuleType) -> Any:
-    """The bounds as built: a CasADi Function (code generated) up to
-    :data:`UNITS_THRESHOLD` instructions, else :class:`~cdci_gen.runtime.units.Units`
-    up to :data:`TAPE_THRESHOLD`, else a tape ``(code, constants, slots)``.
+def _cache_key(module: ModuleType, source: bytes, cc_identity: str) -> str:
+    """The sha256 a library is cached under: the generated module's source, what
+    shapes its C (the interval kernels, the tape recorder, the units' writer, this
+    build recipe, the package's C files, the integrator's constants), the
+    compiler's identity and the CasADi version."""
+    import casadi as ca
+
+    from cdci_gen.runtime import tape as recorder
+
+    recipe = f"{_CFLAGS} {_UNIT_CFLAGS} units>{UNITS_THRESHOLD} tape>{TAPE_THRESHOLD} "
+    recipe += f"unit {units_module.UNIT_SIZE} file {units_module.FILE_SIZE} "
+    recipe += integrator_header(rk.tableau_for(module.TABLES)) + _tape_cases()
+    parts = [source, recipe.encode(), cc_identity.encode(), ca.__version__.encode()]
+    parts += [Path(m.__file__).read_bytes() for m in (interval_ops, recorder, units_module)]
+    parts += [Path(__file__).read_bytes()]  # the recipes and the headers they write
+    parts += [c_source(name).encode() for name in C_FILES]
+    key = hashlib.sha256()
+    for part in parts:
+        key.update(hashlib.sha256(part).digest())
+    return key.hexdigest()
+
+
+# -- the build recipes: how the bounds become C --------------------------------
+
+
+@dataclass(frozen=True)
+class StraightLine:
+    """The bounds as straight-line C: CasADi's code generator writes ``cdci_bounds``
+    (up to :data:`UNITS_THRESHOLD` instructions)."""
+
+    function: Any  # the CasADi Function of bounds_function
+
+    unit_stems: tuple[str, ...] = ()
+
+    def generated(self) -> list[Any]:
+        """The CasADi Functions of the recipe written by CasADi's code generator."""
+        return [self.function]
+
+    def sizes(self) -> dict[str, int]:
+        """The work sizes of ``cdci_bounds`` (``SZ_*``) and any other size the driver needs."""
+        f = self.function
+        return {"SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w()}
+
+    def write(self, work: Path) -> str:
+        """Write the recipe's own files into ``work``; return its part of
+        ``cdci_bounds.h`` (C the driver includes)."""
+        return ""
+
+
+@dataclass(frozen=True)
+class InUnits:
+    """The bounds as C in units (:mod:`cdci_gen.runtime.units`), between
+    :data:`UNITS_THRESHOLD` and :data:`TAPE_THRESHOLD` instructions: the unit files
+    compiled at -O1 beside the driver, which holds the dispatcher."""
+
+    units: units_module.Units
+
+    @property
+    def unit_stems(self) -> tuple[str, ...]:
+        return tuple(f"cdci_units_{j}" for j in range(len(self.units.files)))
+
+    def generated(self) -> list[Any]:
+        return []
+
+    def sizes(self) -> dict[str, int]:
+        return {"SZ_ARG": 7, "SZ_RES": 3, "SZ_IW": 0, "SZ_W": self.units.slots}
+
+    def write(self, work: Path) -> str:
+        for stem, text in zip(self.unit_stems, self.units.files, strict=True):
+            (work / f"{stem}.c").write_text(text)
+        return self.units.dispatcher
+
+
+@dataclass(frozen=True)
+class Taped:
+    """The bounds as an instruction tape run by the driver's interpreter
+    (c/cdci_tape.h), above :data:`TAPE_THRESHOLD` instructions."""
+
+    code: np.ndarray  # int32 (L, 4), see :func:`tape`
+    constants: np.ndarray  # float64
+    slots: int  # work slots
+
+    unit_stems: tuple[str, ...] = ()
+
+    def generated(self) -> list[Any]:
+        return []
+
+    def sizes(self) -> dict[str, int]:
+        return {"SZ_ARG": 7, "SZ_RES": 3, "SZ_IW": 0, "SZ_W": self.slots,
+                "TAPE_LENGTH": self.code.shape[0]}
+
+    def write(self, work: Path) -> str:
+        self.code.tofile(work / "cdci_tape_code.bin")
+        self.constants.tofile(work / "cdci_tape_const.bin")
+        (work / "cdci_tape_cases.h").write_text(_tape_cases())
+        return '#include "cdci_tape.h"\n'
+
+
+Recipe = StraightLine | InUnits | Taped
+
+
+def recipe_for(module: ModuleType) -> Recipe:
+    """How the bounds are built: straight-line C (a CasADi Function, code generated)
+    up to :data:`UNITS_THRESHOLD` instructions, else in units up to
+    :data:`TAPE_THRESHOLD`, else as a tape.
 
     The tape (which the units are written from) is recorded without CasADi
     (:mod:`cdci_gen.runtime.tape`, fast for large models); where the
     recorder cannot follow the kernels, the CasADi Function is built and its
     algorithm taped.
+
+    Raises
+    ------
+    GenerationError
+        If the bounds use an operation that cannot be compiled.
     """
     from cdci_gen.runtime.tape import record_bounds
 
@@ -1476,10 +1033,10 @@ def _bounds_to_build(module: ModuleType) -> Any:
             taped = tape(inline)
             if taped is not None:
                 return _large_bounds(module, (*taped, inline.sz_w()))
-    return function
+    return StraightLine(function)
 
 
-def _large_bounds(module: ModuleType, recorded: tuple[np.ndarray, np.ndarray, int]) -> Any:
+def _large_bounds(module: ModuleType, recorded: tuple[np.ndarray, np.ndarray, int]) -> Recipe:
     """A tape above :data:`UNITS_THRESHOLD` instructions as built: its units,
     or itself above :data:`TAPE_THRESHOLD`."""
     import casadi as ca
@@ -1491,86 +1048,70 @@ def _large_bounds(module: ModuleType, recorded: tuple[np.ndarray, np.ndarray, in
             "model '%s': %d instructions, above %d: the bounds run as a tape",
             module.MODEL, length, TAPE_THRESHOLD,
         )
-        return recorded
+        return Taped(code, constants, slots)
     codes = {name: getattr(ca, name) for name in TAPE_OPS}
     split = units_module.split(code, constants, slots, TAPE_OPS, codes, UNITS_PRELUDE)
     log.info(
         "model '%s': %d instructions, above %d: compiled in %d units (%d files)",
         module.MODEL, length, UNITS_THRESHOLD, len(split.sizes), len(split.files),
     )
-    return split
+    return InUnits(split)
 
 
-def _unit_files(bounds: Any) -> list[str]:
-    """The stems of the unit files of a build (none unless built in units)."""
-    if isinstance(bounds, units_module.Units):
-        return [f"cdci_units_{j}" for j in range(len(bounds.files))]
-    return []
+#: What each unit file starts with (c/cdci_units.h: the driver's fmin and fmax,
+#: the interpreter's sign, the branch-free forms).
+UNITS_PRELUDE = '#include "cdci_units.h"\n'
 
 
-def _write_sources(module: ModuleType, bounds: Any, driver: str, work: Path) -> None:
-    """Write the C sources of a build into ``work``: the CasADi-generated
-    functions, the driver and, for a tape, its instructions."""
+def write_sources(module: ModuleType, recipe: Recipe, work: Path) -> None:
+    """Write the C sources of a build into ``work``: the package's C files, the
+    CasADi-generated functions (the derived inverses, and the bounds where the
+    recipe is straight-line C), the recipe's own files, and the two headers
+    that configure the driver (``cdci_build.h``, ``cdci_bounds.h``)."""
     import casadi as ca
 
+    for name in C_FILES:
+        (work / name).write_text(c_source(name))
     derived = _derived_functions(module)
     compiled = [f for f in derived if f is not None]
-    taped = isinstance(bounds, tuple)
-    in_units = isinstance(bounds, units_module.Units)
     generator = ca.CodeGenerator("cdci_bounds_gen.c", {"with_header": False})
-    for f in compiled if taped or in_units else [bounds, *compiled]:
+    for f in [*recipe.generated(), *compiled]:
         generator.add(f)
     generator.generate(str(work) + os.sep)
     generated = work / "cdci_bounds_gen.c"
-    generated.write_text(FMIN_FMAX + generated.read_text())
+    generated.write_text('#include "cdci_fmin_fmax.h"\n' + generated.read_text())
     sizes = {
         "N_X": len(module.STATES),
         "N_U": len(module.INPUTS),
         "N_TH": len(module.PARAMETERS),
         "N_TAB": len(module.TABLES),
         "N_DER": len(derived),
+        **recipe.sizes(),
     }
-    if taped:
-        code, constants, slots = bounds
-        code.tofile(work / "cdci_tape_code.bin")
-        constants.tofile(work / "cdci_tape_const.bin")
-        sizes.update(SZ_ARG=7, SZ_RES=3, SZ_IW=0, SZ_W=slots, TAPE_LENGTH=code.shape[0])
-    elif in_units:
-        for stem, text in zip(_unit_files(bounds), bounds.files, strict=True):
-            (work / f"{stem}.c").write_text(text)
-        sizes.update(SZ_ARG=7, SZ_RES=3, SZ_IW=0, SZ_W=bounds.slots)
-    else:
-        sizes.update(
-            SZ_ARG=bounds.sz_arg(), SZ_RES=bounds.sz_res(), SZ_IW=bounds.sz_iw(),
-            SZ_W=bounds.sz_w(),
-        )
     for size in ("sz_arg", "sz_res", "sz_iw", "sz_w"):
         largest = max((getattr(f, size)() for f in compiled), default=0)
         sizes[f"DER_{size.upper()}"] = largest
-    header = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
+    (work / "cdci_build.h").write_text(
+        defines(sizes) + integrator_header(rk.tableau_for(module.TABLES))
+    )
     declarations = "".join(
         f"int {f.name()}(const double** arg, double** res, cdci_int* iw, double* w, int mem);\n"
         for f in compiled
     )
     table = ", ".join("0" if f is None else f.name() for f in derived) or "0"
-    text = (
-        driver.replace(
-            "@TAPE@", _tape_source() if taped else bounds.dispatcher if in_units else ""
-        )
-        .replace("@DERIVED_DECLS@", declarations)
-        .replace("@DERIVED_FNS@", table)
+    (work / "cdci_bounds.h").write_text(
+        recipe.write(work) + declarations + defines({"CDCI_DERIVED_FNS": table})
     )
-    (work / "cdci_driver.c").write_text(header + text)
 
 
-def _stages(cc: str, unit_files: list[str]) -> list[list[list[str]]]:
+def _stages(cc: str, unit_stems: tuple[str, ...]) -> list[list[list[str]]]:
     """The build: every source (the CasADi-generated one, the driver, the
     unit files) compiled to objects at once, then linked. Paths are relative
     to the build folder (odd cache paths stay out of the commands and of
     ``.incbin``)."""
-    sources = ("cdci_bounds_gen", "cdci_driver", *unit_files)
+    sources = ("cdci_bounds_gen", "cdci_driver", *unit_stems)
     objects = [
-        [cc, *(_UNIT_CFLAGS if stem in unit_files else _CFLAGS), "-c", "-o", f"{stem}.o",
+        [cc, *(_UNIT_CFLAGS if stem in unit_stems else _CFLAGS), "-c", "-o", f"{stem}.o",
          f"{stem}.c"]
         for stem in sources
     ]

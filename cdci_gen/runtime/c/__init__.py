@@ -1,0 +1,5 @@
+"""The C sources of the compiled path, package data (runtime/compiled.py reads
+them through importlib.resources, so a wheel carries them): the propagate driver,
+the inline fmin/fmax, the tape interpreter and the units' header. They are
+compiled as they are, configured by headers of ``#define``s that each build
+writes (docs/architecture.md, "The compile contract")."""
