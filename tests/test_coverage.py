@@ -267,6 +267,30 @@ def test_each_simulated_run_draws_its_own_truth_whatever_the_chunk():
     assert not np.array_equal(whole.truth["v"][:, 0], whole.truth["v"][:, 1])
 
 
+@pytest.mark.parametrize("correction, risk, narrow, detached", [
+    ("aware", 0.2, 0.3, 0),
+    ("intersection", 0.05, 1.0, 2),  # runs 1 (of a group of three) and 3 leave the lockstep
+])
+def test_runs_with_a_silent_sensor_run_in_lockstep_groups_as_one_run_at_a_time(
+    tmp_path, correction, risk, narrow, detached
+):
+    # the wheel reads only while v >= 1 m/s: the runs starting slower have fewer rows
+    wheel = 'Sensor("wheel", state="v", rate=1, half_width=0.05)'
+    text = Path(UNICYCLE).read_text().replace(
+        wheel, wheel[:-1] + ', reads_while={"v": (1.0, np.inf)})')
+    model = tmp_path / "unicycle.py"
+    model.write_text(text)
+    base = Campaign(str(model), runs=6, law="gaussian", risk=risk, duration=20.0,
+                    narrow=narrow, correction=correction)
+    groups = base.setup().sample(0, range(6)).groups()
+    assert [columns.tolist() for columns, _log in groups] == [[0], [1, 4, 5], [2], [3]]
+    one = run_campaign(base)
+    assert one.tally.detached == detached
+    loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
+    assert _totals(one.tally) == _totals(loop.tally)
+    assert one.tally.conditions == loop.tally.conditions
+
+
 def test_an_angle_interval_holds_the_truth_when_it_holds_one_of_its_copies():
     from cdci_gen.coverage.setup import misses
 

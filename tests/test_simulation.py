@@ -307,3 +307,40 @@ def test_a_wrapped_derived_reading_is_reported_in_its_principal_range():
     course = (run.truth["psi"] + run.truth["beta"])[10::10]  # the truth every 0.1 s
     gap = np.mod(centres - course + math.pi, 2 * math.pi) - math.pi
     assert np.all(np.abs(gap) <= 0.02 / (1 - 1e-4))  # within the uniform law's window
+
+
+WHEEL = 'Sensor("wheel", state="v", rate=10, half_width=0.05)'
+
+
+def test_a_sensor_reads_only_while_its_condition_holds(unicycle_file, tmp_path):
+    # the wheel reads only while v >= 1.5 m/s (v starts in [1, 2] and grows)
+    path = tmp_path / "unicycle.py"
+    path.write_text(unicycle_file.read_text().replace(
+        WHEEL, WHEEL[:-1] + ', reads_while={"v": (1.5, np.inf)})'))
+    silent = read = 0
+    for seed in range(4):
+        run = cdci_gen.simulate(path, duration=10.0, seed=seed)
+        every = cdci_gen.simulate(unicycle_file, duration=10.0, seed=seed)
+        wheel = [t for t, c, *_ in run.rows if c == "wheel"]
+        fast = run.times[run.truth["v"] >= 1.5]
+        assert wheel == [t for t in fast.tolist() if t > 0]
+        # the draws do not depend on the truth: every other row is the same
+        assert [r for r in run.rows if r[1] != "wheel"] == [
+            r for r in every.rows if r[1] != "wheel"]
+        silent += len(wheel) < 100
+        read += len(wheel) > 0
+    assert silent and read
+
+
+@pytest.mark.parametrize("reads_while, message", [
+    ({"w": (0, 1)}, "'w' is not a state or derived"),
+    ({"v": (2, 1)}, "is not an interval lower <= upper"),
+    ({"v": ("a", 1)}, "'a' is not a number"),
+    ("v", r"give \{quantity: \(lower, upper\)\}, not 'v'"),
+])
+def test_a_bad_sensor_condition_is_named(unicycle, reads_while, message):
+    model = unicycle[0]
+    with pytest.raises(ScenarioError, match=message):
+        Scenario(model, sensors=[Sensor("wheel", state="v", reads_while=reads_while)],
+                 inputs=["a", "b"], initial={s: (0, 1) for s in ("x", "y", "theta", "v", "omega")},
+                 objectives={"v": 0.99})

@@ -8,7 +8,9 @@ The chunks' tallies are summed in chunk order, so every executor and every
 number of workers gives the same report.
 
 Under the selection-aware (and the intersection) rule a chunk runs in
-lockstep (:class:`~cdci_gen.observer.lockstep.LockstepObserver`); a run that
+lockstep (:class:`~cdci_gen.observer.lockstep.LockstepObserver`), one
+lockstep per group of its runs whose logs have the same rows (all of them,
+unless a sensor with ``reads_while`` is silent in some runs); a run that
 leaves the lockstep is rerun alone by the one-run observer from the instant
 it left. The paper's rule reports risks that depend on the data, so its runs
 go one at a time.
@@ -162,22 +164,28 @@ def run_chunk(
     states = setup.predictor.states
     periods = setup.periods
     every = max(1, len(index) // PROGRESS_STEPS)
+    done = 0
+    detached: list[tuple[int, float]] = []
+    for columns, log in sample.groups():  # runs whose logs have the same rows
 
-    def on_instant(instant) -> None:
-        k = index[instant.time]
-        if advance is not None and (k + 1) % every == 0:
-            advance(len(runs) * (k + 1) / len(index))
-        for i, state in enumerate(states):
-            x = sample.truth[state][k, instant.runs]
-            miss = misses(instant.lower[:, i], instant.upper[:, i], x, periods.get(state))
-            tally.add_group(state, miss, instant.risk[i], instant.labels[i], instant.codes[i])
-        for name, (lo, hi, risk, labels, codes) in instant.derived.items():
-            x = sample.truth[name][k, instant.runs]
-            tally.add_group(name, misses(lo, hi, x, periods.get(name)), risk, labels, codes)
+        def on_instant(instant, columns=columns, done=done) -> None:
+            k = index[instant.time]
+            if advance is not None and (k + 1) % every == 0:
+                advance(done + columns.size * (k + 1) / len(index))
+            at = columns[instant.runs]
+            for i, state in enumerate(states):
+                x = sample.truth[state][k, at]
+                miss = misses(instant.lower[:, i], instant.upper[:, i], x, periods.get(state))
+                tally.add_group(state, miss, instant.risk[i], instant.labels[i], instant.codes[i])
+            for name, (lo, hi, risk, labels, codes) in instant.derived.items():
+                x = sample.truth[name][k, at]
+                tally.add_group(name, misses(lo, hi, x, periods.get(name)), risk, labels, codes)
 
-    result = setup.lockstep().run(sample.log, keep=False, on_instant=on_instant)
-    tally.detached = len(result.detached)
-    for column, (since, _why) in sorted(result.detached.items()):
+        result = setup.lockstep().run(log, keep=False, on_instant=on_instant)
+        detached.extend((int(columns[c]), since) for c, (since, _why) in result.detached.items())
+        done += columns.size
+    tally.detached = len(detached)
+    for column, since in sorted(detached):
         _tally_result(tally, setup, sample, column, runs[column],
                       _run_alone(setup, sample, column), since)
     return tally

@@ -73,18 +73,43 @@ class Sample:
         True value of each scored quantity at the setup's instants, per run.
     log : LockstepLog
         The runs' logs, sharing every row but the bounds.
+    kept : ndarray of bool, shape (R, N), optional
+        Which rows of :attr:`log` each run's log has (a sensor with
+        ``reads_while`` is silent in some runs at some times); None: all.
     """
 
     truth: Mapping[str, np.ndarray]
     log: LockstepLog
+    kept: np.ndarray | None = None
+
+    def groups(self) -> list[tuple[np.ndarray, LockstepLog]]:
+        """The runs cut into groups whose logs have the same rows: each group's
+        columns (ascending) and its :class:`LockstepLog`, groups in order of
+        their first column (one group when every run has every row)."""
+        log = self.log
+        if self.kept is None or self.kept.all():
+            return [(np.arange(log.runs), log)]
+        patterns, first, which = np.unique(self.kept.T, axis=0, return_index=True,
+                                           return_inverse=True)
+        out = []
+        for g in np.argsort(first, kind="stable").tolist():
+            columns = np.flatnonzero(which.reshape(-1) == g)
+            rows = np.flatnonzero(patterns[g])
+            out.append((columns, LockstepLog(
+                [log.times[r] for r in rows.tolist()], [log.channels[r] for r in rows.tolist()],
+                [log.risks[r] for r in rows.tolist()],
+                log.lower[np.ix_(rows, columns)], log.upper[np.ix_(rows, columns)],
+            )))
+        return out
 
     def readings(self, column: int) -> list[Reading]:
         """One run's log (column ``column``) as readings."""
         log = self.log
         lower = log.lower[:, column].tolist()
         upper = log.upper[:, column].tolist()
-        return [Reading(t, c, lo, hi, r) for t, c, lo, hi, r
-                in zip(log.times, log.channels, lower, upper, log.risks, strict=True)]
+        kept = [True] * len(lower) if self.kept is None else self.kept[:, column].tolist()
+        return [Reading(t, c, lo, hi, r) for t, c, lo, hi, r, k
+                in zip(log.times, log.channels, lower, upper, log.risks, kept, strict=True) if k]
 
 
 def misses(lower: np.ndarray, upper: np.ndarray, value: np.ndarray,
@@ -392,7 +417,8 @@ class SimulatedSetup:
                  for k, r in zip(order.tolist(), risks, strict=True)]
         log = LockstepLog(times, channels, risks, lower[order], upper[order])
         truth = {q: quantity_at(plan, truths, q, self.times) for q in self.quantities}
-        return Sample(truth, log)
+        kept = ~np.isnan(log.lower)  # a silent sensor's rows (reads_while)
+        return Sample(truth, log, None if kept.all() else kept)
 
     def observer(self) -> Observer:
         """A fresh one-run observer."""

@@ -41,6 +41,39 @@ def _finite(value: Any, what: str) -> float:
     return number
 
 
+def _conditions(given: Any, sensor: str) -> tuple[tuple[str, float, float], ...]:
+    """``Sensor.reads_while`` as sorted ``(name, lower, upper)`` (ends may be infinite)."""
+    what = f"sensor '{sensor}' reads_while"
+    if given is None:
+        return ()
+    if isinstance(given, Mapping):
+        items = [(name, *ends) if isinstance(ends, Sequence) and not isinstance(ends, str)
+                 else (name, ends) for name, ends in given.items()]
+    elif isinstance(given, Sequence) and not isinstance(given, str):
+        items = [tuple(item) if isinstance(item, Sequence) else (item,) for item in given]
+    else:
+        raise ScenarioError(f"{what}: give {{quantity: (lower, upper)}}, not {given!r}")
+    out = []
+    for item in items:
+        if len(item) != 3 or not isinstance(item[0], str):
+            raise ScenarioError(f"{what}: {item!r} is not a quantity's name and "
+                                "(lower, upper)")
+        name, lower, upper = item
+        ends = []
+        for end in (lower, upper):
+            try:
+                ends.append(float(end))
+            except (TypeError, ValueError):
+                raise ScenarioError(f"{what} '{name}': {end!r} is not a number") from None
+        if math.isnan(ends[0]) or math.isnan(ends[1]) or not ends[0] <= ends[1]:
+            raise ScenarioError(f"{what} '{name}': ({lower!r}, {upper!r}) is not an interval "
+                                "lower <= upper")
+        out.append((name, ends[0], ends[1]))
+    if len({name for name, _lo, _hi in out}) < len(out):
+        raise ScenarioError(f"{what}: a quantity is named twice")
+    return tuple(sorted(out))
+
+
 def _risk(confidence: Any, risk: Any, what: str) -> float:
     if confidence is not None and risk is not None:
         raise ScenarioError(f"{what}: give a confidence or a risk, not both")
@@ -144,6 +177,14 @@ class Sensor:
         > 0 and finite: a reading is reported as ``[y - half_width,
         y + half_width]``, for simulating it. The observer reads each
         window from the log and ignores it.
+    reads_while : mapping of str to (float, float), optional
+        The sensor reads only while every named quantity (a state or a
+        derived quantity of the model) lies in its closed interval (either
+        end may be infinite): a GNSS course over ground only while
+        ``{"v": (2.0, inf)}``. For simulating it (a reading whose true
+        quantities are outside is not in the log); the observer takes
+        whatever readings the log has. Kept as a tuple of
+        ``(name, lower, upper)``.
     """
 
     name: str
@@ -152,6 +193,7 @@ class Sensor:
     period: float | None = None
     rate: float | None = None
     half_width: float | None = None
+    reads_while: Any = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.isidentifier():
@@ -178,6 +220,7 @@ class Sensor:
             if not number > 0.0:
                 raise ScenarioError(f"sensor '{self.name}': {what} {number!r} is not positive")
             object.__setattr__(self, field_name, number)
+        object.__setattr__(self, "reads_while", _conditions(self.reads_while, self.name))
 
     @property
     def quantity(self) -> str:
@@ -533,6 +576,14 @@ class Scenario:
                     f"of the model ({valid_names(sensor.derived, names.derived, 'derived')})",
                     name=sensor.derived,
                 )
+            for name, _lo, _hi in sensor.reads_while:
+                if name not in names.states and name not in names.derived:
+                    known = valid_names(name, [*names.states, *names.derived], "states and derived")
+                    raise ScenarioError(
+                        f"sensor '{sensor.name}' reads_while: '{name}' is not a state or derived "
+                        f"measurement of the model ({known})",
+                        name=name,
+                    )
         for channel in self.inputs:
             if channel not in names.inputs:
                 raise ScenarioError(

@@ -119,6 +119,8 @@ class Channel:
         Readings wrapped into ``(-period/2, period/2]``.
     times : ndarray
         Its reading times (s).
+    reads_while : tuple of (str, float, float)
+        It reads only while each named quantity is in ``[lower, upper]``.
     """
 
     name: str
@@ -128,6 +130,7 @@ class Channel:
     half: float
     period: float | None
     times: np.ndarray
+    reads_while: tuple[tuple[str, float, float], ...] = ()
 
 
 InputsFunction = Callable[[float, Mapping[str, Any]], Mapping[str, Sequence[Any]]]
@@ -192,7 +195,8 @@ class Plan:
             if sensor.derived is not None:
                 period = self.truth.derived_period.get(sensor.derived)
             channels.append(Channel(sensor.name, sensor.quantity, state, float(sensor.rate),
-                                    float(sensor.half_width), period, times))
+                                    float(sensor.half_width), period, times,
+                                    tuple(getattr(sensor, "reads_while", ()))))
         self.channels = tuple(channels)
         fastest = max(c.rate for c in self.channels)
         if input_rate is None:
@@ -658,7 +662,9 @@ def draw_readings(
     Run ``i``'s errors come from ``rngs[i]`` after its priors, channel by
     channel in declaration order (:func:`cdci_gen.coverage.laws.draw_errors`).
     ``narrow`` < 1 reports each window that fraction of its half-width (an
-    overconfident sensor, for coverage's ``--narrow``).
+    overconfident sensor, for coverage's ``--narrow``). Where a channel's
+    ``reads_while`` does not hold (the sensor is silent) both bounds are NaN:
+    no reading.
     """
     from cdci_gen.coverage.laws import draw_errors
 
@@ -672,7 +678,13 @@ def draw_readings(
         if channel.period is not None:
             centre = wrap(centre, channel.period)
         half = channel.half * narrow
-        out.append((centre - half, centre + half))
+        lower, upper = centre - half, centre + half
+        for name, lo, hi in channel.reads_while:
+            at = quantity_at(plan, runs, name, channel.times)
+            silent = ~((lo <= at) & (at <= hi))
+            lower[silent] = np.nan
+            upper[silent] = np.nan
+        out.append((lower, upper))
     return out
 
 
@@ -683,7 +695,7 @@ def log_rows(
     """One run's log as ``(time, channel, lower, upper, risk)`` rows, in time order.
 
     At a shared time the inputs come first, then the sensors in declaration
-    order.
+    order; a silent sensor's reading (NaN bounds, ``reads_while``) is left out.
     """
     rows: list[tuple[float, int, str, float, float, float]] = []
     for j, t in enumerate(plan.input_times.tolist()):
@@ -694,8 +706,9 @@ def log_rows(
     for c, channel in enumerate(plan.channels):
         lower, upper = readings[c]
         for k, t in enumerate(channel.times.tolist()):
-            rows.append((t, rank + c, channel.name, float(lower[k, column]),
-                         float(upper[k, column]), risk))
+            lo, hi = float(lower[k, column]), float(upper[k, column])
+            if lo == lo:  # not NaN: the sensor read
+                rows.append((t, rank + c, channel.name, lo, hi, risk))
     rows.sort(key=lambda row: (row[0], row[1]))
     return [(t, name, lo, hi, r) for t, _rank, name, lo, hi, r in rows]
 
