@@ -222,6 +222,8 @@ model = Model(
 
 import math  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 from cdci_gen.observer import Scenario, Sensor  # noqa: E402
 
 SENSORS = {
@@ -234,7 +236,11 @@ SENSORS = {
 }
 """Channel -> (what it reads: a state or the derived ``course``, readings per
 second, half-width of its window in the quantity's unit). The course is read
-only while v >= 2 m/s (below, a GNSS receiver's course is noise)."""
+only while v >= COURSE_FROM_SPEED (below, a GNSS receiver's course is noise)."""
+
+COURSE_FROM_SPEED = 2.0
+"""The course over ground is read only at or above this speed (m/s), as in the
+study (``cdci_gen.studies.car.simulate``): the scenario's ``reads_while``."""
 
 SENSOR_CONFIDENCE = 1 - 1e-4
 """Confidence of every sensor reading in the study's logs."""
@@ -281,7 +287,8 @@ scenario = Scenario(
     # the derived course is read modulo its period: readings in (-pi, pi]
     sensors=[
         Sensor(name, **{"derived" if quantity == "course" else "state": quantity},
-               rate=rate, half_width=half_width)
+               rate=rate, half_width=half_width,
+               reads_while={"v": (COURSE_FROM_SPEED, math.inf)} if quantity == "course" else None)
         for name, (quantity, rate, half_width) in SENSORS.items()
     ],
     inputs=["v_delta", "a_long"],
@@ -323,11 +330,12 @@ def truth_inputs(t: float, x: dict[str, float]) -> dict[str, tuple[float, float,
     m/s^2) and a steering controller tracking 0.05 sin(0.2 t) rad (gain
     2 /s, within the steering rate limit); the true input is the middle of
     each logged interval (INPUT_HALF_WIDTH, confidence INPUT_CONFIDENCE).
-    The study's drives (urban, country road, highway) are in
-    ``cdci_gen.studies.car``.
+    Written with numpy: ``x`` holds floats for one run, arrays over the runs
+    of a coverage campaign (docs/simulation.md). The study's drives (urban,
+    country road, highway) are in ``cdci_gen.studies.car``.
     """
-    accel = min(max(0.5 * (CRUISE_SPEED - x["v"]), -3.0), 2.0)
-    steer = min(max(2.0 * (0.05 * math.sin(0.2 * t) - x["delta"]), -0.3), 0.3)
+    accel = np.clip(0.5 * (CRUISE_SPEED - x["v"]), -3.0, 2.0)
+    steer = np.clip(2.0 * (0.05 * np.sin(0.2 * t) - x["delta"]), -0.3, 0.3)
     return {
         name: (value - INPUT_HALF_WIDTH[name], value + INPUT_HALF_WIDTH[name], INPUT_CONFIDENCE)
         for name, value in (("v_delta", steer), ("a_long", accel))

@@ -309,6 +309,20 @@ def test_a_wrapped_derived_reading_is_reported_in_its_principal_range():
     assert np.all(np.abs(gap) <= 0.02 / (1 - 1e-4))  # within the uniform law's window
 
 
+
+def test_the_cars_course_is_read_at_2_m_s_and_faster_only_as_in_the_study():
+    from cdci_gen.studies.car.simulate import COURSE_FROM_SPEED
+
+    sensors = {s.name: s for s in load_model_file("car")["scenario"].sensors}
+    assert sensors["gnss_course"].reads_while == (("v", COURSE_FROM_SPEED, math.inf),)
+    assert all(not s.reads_while for name, s in sensors.items() if name != "gnss_course")
+    run = cdci_gen.simulate("car", duration=2.0, seed=0)  # from 0.11 m/s, at 2 m/s^2
+    course = [t for t, c, *_ in run.rows if c == "gnss_course"]
+    speed = dict(zip(run.times.tolist(), run.truth["v"].tolist(), strict=True))
+    assert course == [k / 10 for k in range(1, 21) if speed[k / 10] >= 2.0]
+    assert len(course) == 11
+
+
 WHEEL = 'Sensor("wheel", state="v", rate=10, half_width=0.05)'
 
 
