@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import math
 
 import numpy as np
@@ -135,15 +136,55 @@ def _reference(plan, runs, rhs):
     return np.array(times), np.array(values)
 
 
-@pytest.mark.parametrize("name", ["vessel", "railway"])
-def test_the_truth_agrees_with_scipy_far_inside_the_sensor_windows(name):
+@functools.lru_cache(maxsize=1)
+def _vehicle2():
+    from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
+
+    return parameters_vehicle2()  # reads the package's YAML files: once
+
+
+def _car_rhs(y, u, par):
+    """CommonRoad's own ``vehicle_dynamics_st`` (the package models/car.py transcribes)."""
+    from types import SimpleNamespace
+
+    from vehiclemodels.vehicle_dynamics_st import vehicle_dynamics_st
+
+    a, b, h_s, m, inertia, mu, c_sf, c_sr = par
+    assert c_sf == c_sr  # the package has one cornering stiffness coefficient
+    package = _vehicle2()
+    p = SimpleNamespace(a=a, b=b, h_s=h_s, m=m, I_z=inertia,
+                        tire=SimpleNamespace(p_dy1=mu, p_ky1=-c_sf * mu),
+                        steering=package.steering, longitudinal=package.longitudinal)
+    return vehicle_dynamics_st(list(y), list(u), p)
+
+
+def _car_scenario():
+    """The car's scenario with C_Sf = C_Sr (a point inside their interval), as CommonRoad has."""
+    import copy
+
+    from cdci_gen.observer.scenario import Prior
+
+    scenario = copy.copy(load_model_file("car")["scenario"])
+    parameters = dict(scenario.parameters)
+    prior = parameters["C_Sf"]
+    middle = 0.5 * (prior.lower + prior.upper)
+    point = Prior(middle, middle, risk=prior.risk)
+    parameters.update(C_Sf=point, C_Sr=point)
+    object.__setattr__(scenario, "parameters", parameters)
+    return scenario
+
+
+@pytest.mark.parametrize("name, duration", [("vessel", 60.0), ("railway", 60.0), ("car", 20.0)])
+def test_the_truth_agrees_with_scipy_far_inside_the_sensor_windows(name, duration):
     namespace = load_model_file(name)
     track = default_track()
     tables = {"r": track.table()} if name == "railway" else None
-    plan = Plan(namespace["model"], namespace["scenario"], duration=60.0,
+    scenario = _car_scenario() if name == "car" else namespace["scenario"]
+    plan = Plan(namespace["model"], scenario, duration=duration,
                 truth_inputs=namespace["truth_inputs"], tables=tables)
     runs = run_truths(plan, [np.random.default_rng(5)])
-    rhs = _vessel_rhs if name == "vessel" else (lambda y, u, p: _railway_rhs(y, u, p, track))
+    rhs = {"vessel": _vessel_rhs, "car": _car_rhs,
+           "railway": lambda y, u, p: _railway_rhs(y, u, p, track)}[name]
     times, reference = _reference(plan, runs, rhs)
     assert times.tolist() == plan.truth_times.tolist()
     ours = runs.states[np.searchsorted(plan.events, times), :, 0]
