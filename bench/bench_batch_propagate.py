@@ -1,7 +1,8 @@
 """Benchmark: batched propagate (one C call for N boxes) against row by row (issue 11).
 
-For N = 1, 100 and 10 000 railway boxes (random positions, speeds, slopes
-and traction forces; 0.1 s of simulated time each, an observer step), prints the time of
+For N = 1, 100 and 10 000 railway boxes on the study's track (random
+positions, speeds, slopes and traction forces; 0.1 s of simulated time each,
+an observer step), prints the time of
 
 - ``pred.propagate`` on (N, n) arrays: one ``cdci_propagate_batch`` call;
 - ``runner.propagate_batch``: the same through a BoxRunner (flat boxes);
@@ -17,17 +18,12 @@ Run: ``python bench/bench_batch_propagate.py [--repeat 3]``
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
 import numpy as np
 
-from cdci_gen.runtime import load_predictor
+from _common import railway_log, timed
 
-ROOT = Path(__file__).resolve().parents[1]
 THETA = np.array([816.0, 4.82, 0.23508, 0.013608, 10.0])
-TRACK_X = np.linspace(-1000.0, 5000.0, 601)
-TRACK = {"r": (TRACK_X, 1e-4 * np.sin(TRACK_X / 300.0))}
 T1 = 0.1  # s per box: an observer step between readings
 
 
@@ -44,20 +40,18 @@ def boxes(rows: int, seed: int = 3) -> np.ndarray:
 
 
 def best(repeat: int, job) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = job()
-        times.append(time.perf_counter() - start)
-    return min(times), result
+    """The best wall seconds of ``repeat`` runs of ``job``, and its result."""
+    timing = timed(job, repeat)
+    return timing.best, timing.result
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    pred = load_predictor(ROOT / "generated" / "railway.py", compile=True)
-    runner = pred.box_runner(TRACK)
+    log = railway_log()
+    pred, track = log.predictor, log.tables
+    runner = pred.box_runner(track)
     print(f"railway, {T1} s per box; best of {args.repeat} (ms)")
     print(f"   {'N':>6s} {'pred batch':>11s} {'runner batch':>13s} {'runner rows':>12s} "
           f"{'pred rows':>10s} {'speedup':>8s}  bit for bit")
@@ -65,7 +59,7 @@ def main() -> None:
         b = boxes(rows)
         parts = np.split(b, [3, 6, 7, 8, 13], axis=1)
         t_pred, (lo, hi) = best(
-            args.repeat, lambda parts=parts: pred.propagate(0.0, T1, *parts, TRACK)
+            args.repeat, lambda parts=parts: pred.propagate(0.0, T1, *parts, track)
         )
         t_runner, batch = best(args.repeat, lambda b=b: runner.propagate_batch(0.0, T1, b))
         t_rows, one = best(
@@ -73,7 +67,7 @@ def main() -> None:
         )
 
         def pred_rows(parts=parts, rows=rows):
-            return [pred.propagate(0.0, T1, *(p[k] for p in parts), TRACK) for k in range(rows)]
+            return [pred.propagate(0.0, T1, *(p[k] for p in parts), track) for k in range(rows)]
 
         t_pred_rows, _ = best(1 if rows > 100 else args.repeat, pred_rows)
         same = np.array_equal(batch, np.array(one)) and np.array_equal(np.hstack([lo, hi]), batch)

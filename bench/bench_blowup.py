@@ -27,17 +27,12 @@ library cached; the load average is printed).
 from __future__ import annotations
 
 import os
-import resource
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from model_boxes import CASES  # noqa: E402
+from _common import children_cpu, process_cpu
+from model_boxes import CASES
 
 TIMES = (0.005, 0.01, 0.02, 0.03, 0.05, 0.07, 0.1)
 SHOWN = ("om_fl", "om_rl", "ka_fl", "ka_rl", "vx", "vy", "r")
@@ -114,7 +109,7 @@ def main() -> None:
     from cdci_gen.model.loading import load_model_file
 
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
-    cpu = time.process_time()
+    cpu = process_cpu()
     case = CASES["multibody_car"]
     pred = load_predictor(predictor_file("multibody_car"))
     boxes = widths(pred, case.box)
@@ -146,9 +141,8 @@ def main() -> None:
             f"majorant {leading(majorant(pair))[0]:.1f} /s, any coordinates >= {a + b:.1f} /s; "
             f"W[om, ka] {w[i, k]:.4g}"
         )
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(
-        f"\nCPU {time.process_time() - cpu:.1f} s (+ {children.ru_utime + children.ru_stime:.1f} s "
+        f"\nCPU {process_cpu() - cpu:.1f} s (+ {children_cpu():.1f} s "
         f"in child processes: a C build); load average at end: {os.getloadavg()[0]:.2f}"
     )
 

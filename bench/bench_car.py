@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 import warnings
 
 import numpy as np
@@ -36,6 +35,8 @@ import numpy as np
 from cdci_gen.observer import Observer
 from cdci_gen.studies.car.simulate import DRIVES, STATES
 from cdci_gen.studies.car.study import PERIODS, CarStudy, observer_estimate
+
+from _common import thread_cpu, timed
 
 CHECKPOINTS = (1.0, 10.0, 60.0)
 """Times (s) of the risk table, besides the end."""
@@ -69,9 +70,9 @@ def bench_drive(drive: str, duration: float) -> None:
     baseline = None
     for name, setting in SETTINGS.items():
         scenario = setting(study.scenario)
-        start = time.thread_time()
-        result = Observer(study.predictor, scenario).run(log)
-        cpu = time.thread_time() - start
+        timing = timed(lambda scenario=scenario: Observer(study.predictor, scenario).run(log),
+                       cpu=thread_cpu)
+        result, cpu = timing.result, timing.best_cpu
         baseline = cpu if baseline is None else baseline
         report(drive, name, study, scenario, result, cpu, baseline)
 

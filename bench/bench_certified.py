@@ -36,17 +36,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from looseness import looseness, print_looseness  # noqa: E402
-from model_boxes import CHAIN_BOX, car_boxes, chain_boxes  # noqa: E402
+from _common import per_call, process_cpu, timed, wall
+from looseness import looseness, print_looseness
+from model_boxes import CHAIN_BOX, car_boxes, chain_boxes
 
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = ("monotone", "extension", "analytic", "optimize", "enclosure")
@@ -61,22 +58,16 @@ def load(name: str):
 
 
 def generate_timed(model, folder, methods=None):
+    """Generate the predictor of ``model`` into ``folder``: (path, wall s)."""
     from cdci_gen import generate
 
-    start = time.perf_counter()
-    path = generate(model, folder, methods=methods)
-    return path, time.perf_counter() - start
+    timing = timed(lambda: generate(model, folder, methods=methods))
+    return timing.result, timing.best
 
 
-def per_call(calls: int, job, rounds: int = 3) -> float:
+def cpu_per_call(calls: int, job, rounds: int = 3) -> float:
     """Best of ``rounds`` rounds of the mean CPU time of ``calls`` calls (s)."""
-    times = []
-    for _ in range(rounds):
-        start = time.process_time()
-        for _ in range(calls):
-            job()
-        times.append((time.process_time() - start) / calls)
-    return min(times)
+    return per_call(job, calls, rounds, cpu=process_cpu)
 
 
 def chain_propagate(folder: Path) -> dict:
@@ -101,19 +92,19 @@ def chain_propagate(folder: Path) -> dict:
     before = load_predictor(old, compile=False)
     after_py = load_predictor(new, compile=False)
     after = load_predictor(new)
-    start = time.perf_counter()
+    start = wall()
     compiled = after.compiled
-    print(f"   compile (centered, C path): {time.perf_counter() - start:.2f} s")
+    print(f"   compile (centered, C path): {wall() - start:.2f} s")
     if not compiled:
         print("   (no C compiler: no compiled path)")
         return {}
     # best of many short rounds: this machine's speed drifts by ~1.5x over seconds
-    t_c = per_call(20, lambda: after.propagate(0.0, 1.0, *CHAIN_BOX), 60)
+    t_c = cpu_per_call(20, lambda: after.propagate(0.0, 1.0, *CHAIN_BOX), 60)
     lo, hi = after.propagate(0.0, 1.0, *CHAIN_BOX)
     evaluations = int(after._propagator().failure()[0][2])
-    t_bb = per_call(1, lambda: before.bounds_rhs(*CHAIN_BOX), 2) * evaluations
+    t_bb = cpu_per_call(1, lambda: before.bounds_rhs(*CHAIN_BOX), 2) * evaluations
     span = SHORT_SPANS["python"]
-    t_py = per_call(1, lambda: after_py.propagate(0.0, span, *CHAIN_BOX), 1) / span
+    t_py = cpu_per_call(1, lambda: after_py.propagate(0.0, span, *CHAIN_BOX), 1) / span
     rows = [
         ("centered, compiled (one C call), over 1 s", t_c),
         (f"centered, Python path, over {span:g} s, x{1 / span:g}", t_py),

@@ -20,18 +20,15 @@ Run: ``python bench/bench_collect.py [--models multibody_car] [--span 0.05] [--b
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_predictor import _c_run, instructions  # noqa: E402
-from looseness import looseness, print_looseness  # noqa: E402
-from model_boxes import CASES  # noqa: E402
+from _common import timed
+from bench_predictor import _c_run, instructions
+from looseness import looseness, print_looseness
+from model_boxes import CASES
 
 WITH_COLLECT = ("monotone", "extension", "piecewise", "analytic", "centered", "abs", "collect",
                 "enclosure")
@@ -45,9 +42,8 @@ def variant(name: str, methods, folder: Path) -> tuple[Path, float]:
 
     path = model_file(name)
     model = load_model_file(path)["model"]
-    cpu = time.process_time()
-    out = generate(model, folder, model_path=path, methods=methods)
-    return out, time.process_time() - cpu
+    timing = timed(lambda: generate(model, folder, model_path=path, methods=methods))
+    return timing.result, timing.best_cpu
 
 
 def main() -> None:

@@ -33,6 +33,8 @@ import timeit
 import cdci_gen.algebra.combination as combination
 from cdci_gen.algebra import CI, best_combination
 
+from _common import per_call, timed
+
 RISKS = (3e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)  # a prediction and sensors (railway)
 OBJECTIVE = 1 - 1e-6
 
@@ -64,11 +66,10 @@ def make_inputs(rng: random.Random, n: int) -> list[CI]:
     return out
 
 
-def per_call(fn, repeat: int) -> float:
+def auto_per_call(fn, repeat: int) -> float:
     """Seconds per call, best of ``repeat`` timings of an auto-sized loop."""
-    timer = timeit.Timer(fn)
-    number, _ = timer.autorange()
-    return min(timer.repeat(repeat=repeat, number=max(1, number // 4))) / max(1, number // 4)
+    number, _ = timeit.Timer(fn).autorange()
+    return per_call(fn, max(1, number // 4), repeat)
 
 
 def fresh_risks(intervals, selection: str, repeat: int) -> float:
@@ -85,7 +86,7 @@ def fresh_risks(intervals, selection: str, repeat: int) -> float:
         for ivs in pool[start : start + number]:
             best_combination(ivs, OBJECTIVE, selection=selection)
 
-    return min(timeit.repeat(run, repeat=repeat, number=1)) / number
+    return timed(run, repeat).best / number
 
 
 def forced_path(python_max_n: int, intervals, **options):
@@ -126,15 +127,15 @@ def main() -> None:
         cands = len(combination.candidate_table(n).exprs)
         row = {"n": n, "cands": cands}
         row["naive"] = (
-            per_call(lambda ivs=ivs: naive_best(ivs, OBJECTIVE), repeat) if n <= 5 else None
+            auto_per_call(lambda ivs=ivs: naive_best(ivs, OBJECTIVE), repeat) if n <= 5 else None
         )
-        row["python"] = per_call(forced_path(99, ivs), repeat)
-        row["numpy"] = per_call(forced_path(0, ivs), repeat)
-        row["default"] = per_call(lambda ivs=ivs: best_combination(ivs, OBJECTIVE), repeat)
-        row["aware"] = per_call(
+        row["python"] = auto_per_call(forced_path(99, ivs), repeat)
+        row["numpy"] = auto_per_call(forced_path(0, ivs), repeat)
+        row["default"] = auto_per_call(lambda ivs=ivs: best_combination(ivs, OBJECTIVE), repeat)
+        row["aware"] = auto_per_call(
             lambda ivs=ivs: best_combination(ivs, OBJECTIVE, selection="aware"), repeat
         )
-        row["extended"] = per_call(
+        row["extended"] = auto_per_call(
             lambda ivs=ivs: best_combination(ivs, OBJECTIVE, search="extended"), repeat
         )
         row["new r"] = fresh_risks(ivs, "paper", repeat)
@@ -164,7 +165,7 @@ def main() -> None:
             for ivs, objective in workload:
                 best_combination(ivs, objective, selection=selection)
 
-        t = min(timeit.repeat(run, repeat=repeat, number=1))
+        t = timed(run, repeat).best
         print(
             f"observer-like workload, 3000 calls (n = 2 and 3), selection={selection!r}: "
             f"{t * 1e3:.1f} ms ({t / 3000 * 1e6:.1f} µs a call)"
@@ -204,8 +205,8 @@ def kofn_table(rng: random.Random, draws: int) -> None:
             w_paper += paper.width / draws
             w_ext += ext.width / draws
         first = rows[0]
-        t_paper = per_call(lambda ivs=first, b=objective: best_combination(ivs, b), 3)
-        t_ext = per_call(
+        t_paper = auto_per_call(lambda ivs=first, b=objective: best_combination(ivs, b), 3)
+        t_ext = auto_per_call(
             lambda ivs=first, b=objective: best_combination(ivs, b, search="extended"), 3
         )
         print(

@@ -37,33 +37,23 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cdci_gen.builtin import predictor_file
+from cdci_gen.runtime import compiled as cpath
+from cdci_gen.runtime import integrate as rk
+from cdci_gen.runtime import units
+from cdci_gen.runtime.predictor import load_predictor
 
-from model_boxes import CASES  # noqa: E402
-from synthetic_module import write_module  # noqa: E402
-
-from cdci_gen.builtin import predictor_file  # noqa: E402
-from cdci_gen.runtime import compiled as cpath  # noqa: E402
-from cdci_gen.runtime import integrate as rk  # noqa: E402
-from cdci_gen.runtime import units  # noqa: E402
-from cdci_gen.runtime.predictor import load_predictor  # noqa: E402
+from _common import children_cpu, thread_cpu, timed
+from model_boxes import CASES
+from synthetic_module import write_module
 
 TARGET = 60.0
-
-
-def _cpu() -> tuple[float, float]:
-    me = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime, children.ru_utime + children.ru_stime
 
 
 def build_today(path: Path) -> object:
@@ -94,13 +84,11 @@ def build_before(path: Path) -> object:
 
 
 def timed_build(job, path: Path) -> tuple[object, float, float, float]:
+    """A build in a fresh cache: (propagator, wall s, CPU s of this process, of the compilers)."""
     os.environ["CDCI_GEN_CACHE"] = tempfile.mkdtemp(prefix="bench-compile-")
-    cpu0, cc0 = _cpu()
-    start = time.perf_counter()
-    propagator = job(path)
-    wall = time.perf_counter() - start
-    cpu1, cc1 = _cpu()
-    return propagator, wall, cpu1 - cpu0, cc1 - cc0
+    compilers = children_cpu()
+    timing = timed(lambda: job(path))
+    return timing.result, timing.best, timing.best_cpu, children_cpu() - compilers
 
 
 def propagate_cost(propagator, n: int, repeat: int = 3) -> float:
@@ -108,13 +96,10 @@ def propagate_cost(propagator, n: int, repeat: int = 3) -> float:
     lo = np.linspace(-1.0, 0.0, n)
     box = [lo, lo + 0.01, np.array([0.0, 0.1]), np.array([0.1, 0.2]),
            np.full(8, 0.9), np.full(8, 1.1)]
-    best = np.inf
-    for _ in range(repeat):
-        start = time.perf_counter()
-        code, _ = propagator.run(0.0, 0.01, box, 0, 1e-11, 1e-13, 100_000)
-        best = min(best, time.perf_counter() - start)
-        assert code == cpath.CODE_OK, code
-    return best
+    timing = timed(lambda: propagator.run(0.0, 0.01, box, 0, 1e-11, 1e-13, 100_000), repeat)
+    code, _ = timing.result
+    assert code == cpath.CODE_OK, code
+    return timing.best
 
 
 def row(label: str, figures: tuple) -> None:
@@ -139,11 +124,11 @@ ROUNDS = 3  # rounds of propagates, the libraries in turn (a loaded machine is n
 
 def _propagate_second(propagator, box) -> tuple[float, np.ndarray, np.ndarray]:
     """CPU (s) of a compiled propagate over 1 s, its result and the driver's info."""
-    cpu = time.thread_time()
-    code, y = propagator.run(0.0, 1.0, box, 0, 1e-11, 1e-13, 1_000_000)
-    cpu = time.thread_time() - cpu
+    timing = timed(lambda: propagator.run(0.0, 1.0, box, 0, 1e-11, 1e-13, 1_000_000),
+                   cpu=thread_cpu)
+    code, y = timing.result
     assert code == cpath.CODE_OK, code
-    return cpu, y, propagator.failure()[0]
+    return timing.best_cpu, y, propagator.failure()[0]
 
 
 def single_track() -> None:

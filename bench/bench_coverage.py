@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import argparse
 import resource
-import time
 
 import numpy as np
+
+from _common import Stopwatch, process_cpu, timed
 
 TARGET_RUNS = 10_000
 TARGET_SECONDS = 120.0
@@ -57,29 +58,19 @@ def main() -> None:
     setup.observer().run(setup.readings(lower, upper, 0))  # warm: compile, caches
 
     loop_runs = min(args.loop_runs, args.runs)
-    cpu, start = time.process_time(), time.perf_counter()
-    alone = [setup.observer().run(setup.readings(lower, upper, c)) for c in range(loop_runs)]
-    loop, loop_cpu = time.perf_counter() - start, time.process_time() - cpu
+    one_by_one = timed(lambda: [setup.observer().run(setup.readings(lower, upper, c))
+                                for c in range(loop_runs)])
+    alone, loop, loop_cpu = one_by_one.result, one_by_one.best, one_by_one.best_cpu
 
     observer = setup.lockstep()
-    spent = {"propagate": 0.0, "derived": 0.0}  # CPU seconds
-
-    def timed(name, call):
-        def run(*a, **k):
-            t = time.process_time()
-            try:
-                return call(*a, **k)
-            finally:
-                spent[name] += time.process_time() - t
-        return run
-
+    stopwatch = Stopwatch(process_cpu)  # CPU seconds
+    spent = stopwatch.total
     runner = observer.layout.runner
-    runner.propagate_batch = timed("propagate", runner.propagate_batch)
-    runner.derived_batch = timed("derived", runner.derived_batch)
+    runner.propagate_batch = stopwatch.wrap("propagate", runner.propagate_batch)
+    runner.derived_batch = stopwatch.wrap("derived", runner.derived_batch)
     log = setup.lockstep_log(lower, upper)
-    cpu, start = time.process_time(), time.perf_counter()
-    result = observer.run(log, keep=True)
-    lockstep, lockstep_cpu = time.perf_counter() - start, time.process_time() - cpu
+    in_lockstep = timed(lambda: observer.run(log, keep=True))
+    result, lockstep, lockstep_cpu = in_lockstep.result, in_lockstep.best, in_lockstep.best_cpu
 
     for c, one in enumerate(alone):
         if c in result.detached:

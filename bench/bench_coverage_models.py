@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import argparse
 import re
-import resource
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _common import cpu_with_children, timed
 
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIAL = ROOT / "docs" / "your-own-vehicle.md"
@@ -38,13 +38,6 @@ def tutorial_model(folder: Path) -> Path:
     path = folder / "unicycle.py"
     path.write_text(body, encoding="utf-8")
     return path
-
-
-def cpu_seconds() -> float:
-    """CPU time of this process and its finished children (s)."""
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def main() -> int:
@@ -78,9 +71,9 @@ def main() -> int:
             for narrow in (1.0, 0.5):
                 campaign = Campaign(model, runs=args.runs, law=law, risk=args.risk,
                                     duration=args.duration, narrow=narrow)
-                cpu, start = cpu_seconds(), time.perf_counter()
-                report = run_campaign(campaign, jobs=args.jobs)
-                wall, cpu = time.perf_counter() - start, cpu_seconds() - cpu
+                timing = timed(lambda campaign=campaign: run_campaign(campaign, jobs=args.jobs),
+                               cpu=cpu_with_children)
+                report, wall, cpu = timing.result, timing.best, timing.best_cpu
                 worst = max(report.quantities, key=lambda v: v.ratio)
                 stopped = len(report.tally.conditions)
                 # runs stopped by a condition (diverged) audit nothing after it

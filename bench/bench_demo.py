@@ -30,10 +30,11 @@ import io
 import os
 import pstats
 import tempfile
-import time
 from pathlib import Path
 
-_IMPORT_START = time.process_time()
+from _common import cpu_with_children, process_cpu, timed
+
+_IMPORT_START = process_cpu()
 
 from cdci_gen.cli.demo import BLAS_THREAD_VARIABLES  # noqa: E402
 
@@ -55,7 +56,7 @@ from cdci_gen.studies.railway.study import (  # noqa: E402
     run_test2,
 )
 
-IMPORT_CPU = time.process_time() - _IMPORT_START
+IMPORT_CPU = process_cpu() - _IMPORT_START
 
 TARGET_S = 60.0
 REPEATS = 3
@@ -64,29 +65,17 @@ REPEATS = 3
 def ekf_batch_seed(study: RailwayStudy) -> float:
     """Seconds per seed of one Monte Carlo batch of the EKF (best of 3)."""
     batch = Batch("ekf", tuple(range(EKF_BATCH_SEEDS)))
-    best = float("inf")
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        study.batch_misses(batch)
-        best = min(best, time.perf_counter() - start)
-    return best / EKF_BATCH_SEEDS
+    return timed(lambda: study.batch_misses(batch), REPEATS).best / EKF_BATCH_SEEDS
 
 
 def best_time(study: RailwayStudy, method: str) -> float:
-    best = float("inf")
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        study.estimate(Task(method, 0))
-        best = min(best, time.perf_counter() - start)
-    return best
+    """Best wall seconds of one run of ``method`` (of 3)."""
+    return timed(lambda: study.estimate(Task(method, 0)), REPEATS).best
 
 
 def cpu_of(function, repeat: int = 1) -> float:
     """CPU seconds of one call of ``function`` (mean over ``repeat`` calls)."""
-    start = time.process_time()
-    for _ in range(repeat):
-        function()
-    return (time.process_time() - start) / repeat
+    return timed(function, repeat).mean_cpu
 
 
 def load() -> str:
@@ -150,9 +139,8 @@ def main_bench() -> None:
     parser.add_argument("--profile", action="store_true", help="cProfile one run per method")
     args = parser.parse_args()
 
-    start = time.perf_counter()
-    study = RailwayStudy()
-    build = time.perf_counter() - start
+    building = timed(RailwayStudy)
+    study, build = building.result, building.best
     cio_seeds = args.seeds if args.cio_seeds is None else min(args.cio_seeds, args.seeds)
     cpu_parts(study, build, args.seeds, cio_seeds)
     if args.profile:
@@ -176,32 +164,21 @@ def main_bench() -> None:
     )
     print(f"whole demo starts ({load()})")
     with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
-        cpu_start = os.times()
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-            main(
-                [
-                    "demo",
-                    "railway",
-                    "--out",
-                    out,
-                    "--seeds",
-                    str(args.seeds),
-                    "--cio-seeds",
-                    str(cio_seeds),
-                    "--jobs",
-                    str(args.jobs),
-                ]
-            )
-        wall = time.perf_counter() - start
-        cpu_end = os.times()
-    cpu = sum(getattr(cpu_end, f) - getattr(cpu_start, f)
-              for f in ("user", "system", "children_user", "children_system"))
+        command = ["demo", "railway", "--out", out, "--seeds", str(args.seeds),
+                   "--cio-seeds", str(cio_seeds), "--jobs", str(args.jobs)]
+
+        def demo():
+            with contextlib.redirect_stdout(io.StringIO()), \
+                    contextlib.redirect_stderr(io.StringIO()):
+                main(command)
+
+        whole = timed(demo, cpu=cpu_with_children)
+    cpu, seconds = whole.best_cpu, whole.best
     print(f"whole demo CPU (this process and its workers): {cpu:.1f} s ({load()} at the end)")
-    verdict = "meets" if wall < TARGET_S else "misses"
+    verdict = "meets" if seconds < TARGET_S else "misses"
     print(
-        f"measured demo wall time: {wall:.1f} s ({verdict} the {TARGET_S:.0f}-s target; "
-        f"{wall / baseline:.0f} x the EKF baseline)"
+        f"measured demo wall time: {seconds:.1f} s ({verdict} the {TARGET_S:.0f}-s target; "
+        f"{seconds / baseline:.0f} x the EKF baseline)"
     )
 
 

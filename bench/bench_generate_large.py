@@ -19,8 +19,9 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
+
+from _common import timed
 
 MODEL = '''\
 """One state, an rhs of {n} terms."""
@@ -64,14 +65,13 @@ def _run(n: int, folder: Path) -> tuple[float, float, str]:
     model = folder / f"sum{n}.py"
     model.write_text(MODEL.format(n=n))
     out = folder / "generated"
-    start = time.perf_counter()
-    child = subprocess.run(
+    timing = timed(lambda: subprocess.run(
         [sys.executable, "-c", CHILD, str(model), str(out)],
         capture_output=True,
         text=True,
         check=True,
-    )
-    seconds = time.perf_counter() - start
+    ))
+    child, seconds = timing.result, timing.best
     peak_mb = int(child.stdout.split()[-1]) / 1024
     check = subprocess.run(
         [sys.executable, "-c", CHECK, str(out / f"sum{n}.py"), str(n)],

@@ -44,10 +44,11 @@ import argparse
 import resource
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import sympy as sp
+
+from _common import children_cpu, timed
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -160,7 +161,7 @@ def piecewise_heavy(wheels: int = 4, bodies: int = 17):
 def _child(methods: str | None) -> None:
     """Generate :func:`piecewise_heavy` and print CPU seconds (run in a child process)."""
     model = piecewise_heavy()
-    cpu, _, capped = timed(model, methods.split(",") if methods else None)
+    cpu, _, capped = generation_timed(model, methods.split(",") if methods else None)
     print(f"{cpu:.1f} {capped}")
 
 
@@ -174,16 +175,15 @@ def large(timeout: float) -> None:
         f"(tree count), {pieces} rates with a Piecewise, {distinct} shared subexpressions (cse)"
     )
     for label, methods in (("default", ""), ("enclosure", "enclosure")):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        before = children_cpu()
         command = [sys.executable, __file__, "--child", methods or "default"]
 
         def limit() -> None:  # in the child: stopped by SIGXCPU after ``timeout`` s of CPU
             resource.setrlimit(resource.RLIMIT_CPU, (int(timeout), int(timeout) + 1))
 
         done = subprocess.run(command, capture_output=True, text=True, preexec_fn=limit)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
-        peak = after.ru_maxrss / 1024
+        cpu = children_cpu() - before
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         if done.returncode == 0:
             result = f"{done.stdout.split()[0]} s CPU"
         elif done.returncode < 0:
@@ -195,15 +195,18 @@ def large(timeout: float) -> None:
     print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s")
 
 
-def timed(model, methods=None) -> tuple:
+def generation_timed(model, methods=None) -> tuple:
     """(CPU s, wall s, budget lines) of analyze + render of ``model``."""
     from cdci_gen.analysis import analyze
     from cdci_gen.emit import render
 
-    cpu, wall = time.process_time(), time.perf_counter()
-    analysis = analyze(model, methods)
-    render(analysis)
-    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    def generation():
+        analysis = analyze(model, methods)
+        render(analysis)
+        return analysis
+
+    timing = timed(generation)
+    analysis, cpu, wall = timing.result, timing.best_cpu, timing.best
     capped = sum(
         any(note.startswith("budget:") for note in side.notes)
         for item in analysis.states
@@ -241,8 +244,8 @@ def main() -> None:
         f" {'CPU ms/op':>10s} {'capped faces':>13s} {'enclosure CPU s':>16s}"
     )
     for model in models:
-        cpu, wall, capped = timed(model)
-        floor, _, _ = timed(model, ["enclosure"])
+        cpu, wall, capped = generation_timed(model)
+        floor, _, _ = generation_timed(model, ["enclosure"])
         ops = total_ops(model)
         faces = 2 * len(model.states)
         print(

@@ -28,24 +28,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
-from pathlib import Path
 
 import numpy as np
+
+from _common import Stopwatch, process_cpu, railway_log, timed
 
 TARGET_PER_INSTANT_S = 5e-3
 TARGET_RUN_S = 1.0
 SETTINGS = [(n, q, None) for n in (5, 10, 20) for q in (1, 2)]
-
-
-def cpu_time(run, repeat: int):
-    """Best CPU time of ``repeat`` calls of ``run`` (s), and the last result."""
-    best, result = np.inf, None
-    for _ in range(repeat):
-        start = time.process_time()
-        result = run()
-        best = min(best, time.process_time() - start)
-    return best, result
 
 
 def horizon_cost_per_instant(observer, rows) -> np.ndarray:
@@ -55,23 +45,18 @@ def horizon_cost_per_instant(observer, rows) -> np.ndarray:
     previous one (the observer calls nothing else of the horizons).
     """
     fusion = observer.engine.horizon
+    stopwatch = Stopwatch(process_cpu)
     costs: list[float] = []
-    pending = [0.0]
+    propagate = stopwatch.wrap("propagate", fusion.propagate)
+    correct = stopwatch.wrap("correct", fusion.correct)
 
-    def timed(method, closes_instant):
-        def call(*args, **kwargs):
-            start = time.process_time()
-            out = method(*args, **kwargs)
-            pending[0] += time.process_time() - start
-            if closes_instant:
-                costs.append(pending[0])
-                pending[0] = 0.0
-            return out
+    def correct_closing_the_instant(*args, **kwargs):
+        out = correct(*args, **kwargs)
+        costs.append(sum(stopwatch.total.values()))
+        stopwatch.reset()
+        return out
 
-        return call
-
-    fusion.propagate = timed(fusion.propagate, False)
-    fusion.correct = timed(fusion.correct, True)
+    fusion.propagate, fusion.correct = propagate, correct_closing_the_instant
     observer.run(rows)
     return np.array(costs)
 
@@ -81,29 +66,17 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs of each (default 3)")
     args = parser.parse_args()
 
-    from cdci_gen import load_predictor
-    from cdci_gen.emit.locate import find_predictor
-    from cdci_gen.model import load_model_file
-    from cdci_gen.observer import Observer, Reading
-    from cdci_gen.runtime.tables import Table
-    from cdci_gen.studies.railway.simulate import draw_readings, log_rows, simulate_truth
-    from cdci_gen.studies.railway.study import HORIZON, MODEL_FILE
-    from cdci_gen.studies.railway.track import default_track
+    from cdci_gen.studies.railway.study import HORIZON
 
-    namespace = load_model_file(MODEL_FILE)
-    predictor = load_predictor(find_predictor(Path(MODEL_FILE), namespace["model"]))
-    scenario = namespace["scenario"]
-    truth = simulate_truth(default_track())
-    tables = {"r": Table(*truth.track.table(), name="r")}
-    rows = [Reading(*row) for row in log_rows(truth, draw_readings(truth, 0))]
+    log = railway_log()
+    predictor, scenario, truth, rows = log.predictor, log.scenario, log.truth, log.readings
     values = np.stack([truth.p, truth.v, truth.alpha], axis=1)
     print(
         f"compiled path: {predictor.compiled}; {len(truth.times)} instants; CPU time, "
         f"best of {args.repeat}; load average {os.getloadavg()[0]:.1f}"
     )
-    Observer(predictor, scenario, tables=tables).run(rows)  # warm-up (compiled library, caches)
-    baseline, _ = cpu_time(lambda: Observer(predictor, scenario, tables=tables).run(rows),
-                           args.repeat)
+    log.observer().run(rows)  # warm-up (compiled library, caches)
+    baseline = timed(lambda: log.observer().run(rows), args.repeat).best_cpu
 
     header = (
         f"{'setting':>14} {'run s':>6} {'x CIO':>6} {'ms/inst':>7} {'p95':>6}"
@@ -113,16 +86,12 @@ def main() -> None:
     print(header)
     for setting in [None, *SETTINGS, HORIZON]:
         chosen = scenario if setting is None else scenario.with_horizon(*setting)
-        seconds, result = cpu_time(
-            lambda chosen=chosen: Observer(predictor, chosen, tables=tables).run(rows),
-            args.repeat,
-        )
+        timing = timed(lambda chosen=chosen: log.observer(chosen).run(rows), args.repeat)
+        seconds, result = timing.best_cpu, timing.result
         if setting is None:
             seconds, name, mean, p95 = baseline, "CIO (aware)", 0.0, 0.0
         else:
-            per_instant = horizon_cost_per_instant(
-                Observer(predictor, chosen, tables=tables), rows
-            )
+            per_instant = horizon_cost_per_instant(log.observer(chosen), rows)
             mean, p95 = per_instant.mean() * 1e3, np.percentile(per_instant, 95) * 1e3
             name = f"N={setting[0]} q={setting[1]}"
             if setting is HORIZON:

@@ -14,55 +14,30 @@ Run: ``.venv/bin/python bench/bench_observer.py [--repeat N]``
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 from scipy.stats import norm
 
+from _common import Stopwatch, railway_log, timed
+
 TARGET_SECONDS = 0.3
 
 
-def _timed(repeat: int, job) -> list[float]:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        job()
-        times.append(time.perf_counter() - start)
-    return times
+def stopwatch_on(predictor, names) -> Stopwatch:
+    """A stopwatch on the predictor calls of every box runner the predictor makes
+    from now on: the observer calls the predictor through
+    ``predictor.box_runner(...)`` (its ``propagate`` and ``derived``)."""
+    stopwatch = Stopwatch()
+    make_runner = predictor.box_runner
 
+    def box_runner(*args, **kwargs):
+        runner = make_runner(*args, **kwargs)
+        for name in names:
+            setattr(runner, name, stopwatch.wrap(name, getattr(runner, name)))
+        return runner
 
-class _Stopwatch:
-    """Totals the time spent in the predictor calls of every box runner the predictor makes.
-
-    The observer calls the predictor through ``predictor.box_runner(...)``
-    (its ``propagate`` and ``derived``); each runner made from now on has
-    those methods wrapped.
-    """
-
-    def __init__(self, predictor, names):
-        self.total = dict.fromkeys(names, 0.0)
-        self.calls = dict.fromkeys(names, 0)
-        make_runner = predictor.box_runner
-
-        def box_runner(*args, **kwargs):
-            runner = make_runner(*args, **kwargs)
-            for name in names:
-                setattr(runner, name, self._wrap(name, getattr(runner, name)))
-            return runner
-
-        predictor.box_runner = box_runner
-
-    def _wrap(self, name, method):
-        def timed(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return method(*args, **kwargs)
-            finally:
-                self.total[name] += time.perf_counter() - start
-                self.calls[name] += 1
-
-        return timed
+    predictor.box_runner = box_runner
+    return stopwatch
 
 
 def main() -> None:
@@ -70,36 +45,21 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="runs of each (default 5)")
     args = parser.parse_args()
 
-    from cdci_gen import load_predictor
     from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
-    from cdci_gen.model import load_model_file
-    from cdci_gen.observer import Observer, Reading
-    from cdci_gen.runtime.tables import Table
-    from cdci_gen.studies.railway.simulate import (
-        SENSOR_QUANTITY,
-        TABLE_1,
-        draw_readings,
-        log_rows,
-        simulate_truth,
-    )
+    from cdci_gen.studies.railway.simulate import SENSOR_QUANTITY, TABLE_1
 
-    namespace = load_model_file("models/railway.py")
-    scenario = namespace["scenario"]
-    truth = simulate_truth()
-    rows = log_rows(truth, draw_readings(truth, 0))
-    readings = [Reading(*row) for row in rows]
-    predictor = load_predictor("generated/railway.py")
-    breakpoints, rates = truth.track.table()
-    tables = {"r": Table(breakpoints, rates, name="r")}
+    log = railway_log()
+    scenario, predictor, rows, readings = log.scenario, log.predictor, log.rows, log.readings
+    breakpoints, rates = log.truth.track.table()
 
     def observe():
-        return Observer(predictor, scenario, tables=tables).run(readings)
+        return log.observer().run(readings)
 
     initial = [scenario.initial[state] for state in predictor.states]
     z = np.array([float(norm.isf(prior.risk / 2)) for prior in initial])
     half = np.array([(prior.upper - prior.lower) / 2 for prior in initial])
     ekf = EKFBaseline(
-        compile_model(namespace["model"]),
+        compile_model(log.namespace["model"]),
         sensors=SENSOR_QUANTITY,
         sigma=PAPER_SIGMA,
         parameters=TABLE_1,
@@ -112,30 +72,29 @@ def main() -> None:
     ekf.run(rows)
     instants = len(result.times)
     sensors = len({r.channel for r in readings} - set(predictor.inputs))
-    cio = _timed(args.repeat, observe)
-    kalman = _timed(args.repeat, lambda: ekf.run(rows))
-    stopwatch = _Stopwatch(predictor, ("propagate", "derived"))
+    cio = timed(observe, args.repeat)
+    kalman = timed(lambda: ekf.run(rows), args.repeat)
+    stopwatch = stopwatch_on(predictor, ("propagate", "derived"))
     split = []
     for _ in range(args.repeat):
-        for name in stopwatch.total:
-            stopwatch.total[name], stopwatch.calls[name] = 0.0, 0
-        run_time = _timed(1, observe)[0]
+        stopwatch.reset()
+        run_time = timed(observe).best
         split.append((run_time, dict(stopwatch.total), dict(stopwatch.calls)))
     profiled, totals, calls_of = min(split, key=lambda item: item[0])
 
     print(f"railway log: {instants} instants, {sensors} sensors, {len(readings)} rows;"
           f" compiled predictor: {predictor.compiled}")
     print(f"{'method':<28}{'best (s)':>10}{'median (s)':>12}")
-    print(f"{'CIO, batch API (aware)':<28}{min(cio):>10.3f}{statistics.median(cio):>12.3f}")
-    print(f"{'EKF (filterpy)':<28}{min(kalman):>10.3f}{statistics.median(kalman):>12.3f}")
-    print(f"ratio CIO / EKF (best): {min(cio) / min(kalman):.2f}")
-    verdict = "met" if min(cio) < TARGET_SECONDS else "NOT met"
+    print(f"{'CIO, batch API (aware)':<28}{cio.best:>10.3f}{cio.median:>12.3f}")
+    print(f"{'EKF (filterpy)':<28}{kalman.best:>10.3f}{kalman.median:>12.3f}")
+    print(f"ratio CIO / EKF (best): {cio.best / kalman.best:.2f}")
+    verdict = "met" if cio.best < TARGET_SECONDS else "NOT met"
     print(f"target: CIO under {TARGET_SECONDS} s per run: {verdict}")
     own = profiled - sum(totals.values())
     print(f"where the CIO's time goes (fastest of {args.repeat} timed runs, {profiled:.3f} s):")
     for name in ("propagate", "derived"):
-        calls = calls_of[name]
-        total = totals[name]
+        calls = calls_of.get(name, 0)
+        total = totals.get(name, 0.0)
         print(f"  predictor.{name:<10} {calls:5d} calls {total:7.3f} s"
               f" ({1e3 * total / max(calls, 1):.3f} ms per call)")
     print(f"  observer (search, bookkeeping) {own:7.3f} s"

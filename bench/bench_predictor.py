@@ -51,20 +51,28 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import signal
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cdci_gen.errors import CdciError
 
-from looseness import (  # noqa: E402
+from _common import (
+    children_cpu,
+    cpu_with_children,
+    per_call,
+    process_cpu,
+    railway_log,
+    thread_cpu,
+    timed,
+    wall,
+)
+from looseness import (
     LOOSENESS_TARGET,
     REFINED,
     SAMPLES,
@@ -72,9 +80,7 @@ from looseness import (  # noqa: E402
     print_looseness,
     worst_p95,
 )
-from model_boxes import CASES  # noqa: E402
-
-from cdci_gen.errors import CdciError  # noqa: E402
+from model_boxes import CASES
 
 ROOT = Path(__file__).resolve().parents[1]
 N_BOXES = 100_000
@@ -88,22 +94,7 @@ VESSEL_THETA = np.array([200.0, 250.0, 80.0, 50.0, 100.0, 40.0])
 
 def best(repeat: int, job) -> float:
     """Best wall time of ``repeat`` runs of ``job`` (s)."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        job()
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
-def per_call(repeat: int, calls: int, job) -> float:
-    """Best, over ``repeat`` rounds, of the mean time of ``calls`` calls (s)."""
-
-    def many():
-        for _ in range(calls):
-            job()
-
-    return best(repeat, many) / calls
+    return timed(job, repeat).best
 
 
 # ---------------------------------------------------------------------------
@@ -132,13 +123,6 @@ class Figures:
     python: object = None
 
 
-def _cpu_all() -> float:
-    """CPU seconds of this process and its waited-for children (compilers)."""
-    me = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
-
-
 def generate_child(name: str, methods: str, out: str) -> None:
     """(In a child process) generate a built-in model, print CPU and wall seconds as JSON."""
     from cdci_gen import generate
@@ -147,10 +131,8 @@ def generate_child(name: str, methods: str, out: str) -> None:
 
     model = load_model_file(model_file(name))["model"]
     chosen = tuple(methods.split(",")) if methods else None
-    cpu, wall = time.process_time(), time.perf_counter()
-    path = generate(model, out, methods=chosen, model_path=f"models/{name}.py")
-    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
-    print(json.dumps({"cpu": cpu, "wall": wall, "path": str(path)}))
+    timing = timed(lambda: generate(model, out, methods=chosen, model_path=f"models/{name}.py"))
+    print(json.dumps({"cpu": timing.best_cpu, "wall": timing.best, "path": str(timing.result)}))
 
 
 def generate_timed(name: str, methods, out: Path, timeout: float) -> tuple[Path | None, str, dict]:
@@ -165,7 +147,7 @@ def generate_timed(name: str, methods, out: Path, timeout: float) -> tuple[Path 
         "--child-out",
         str(out),
     ]
-    start, children = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    start, children = wall(), children_cpu()
     child = subprocess.Popen(
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, text=True
     )
@@ -174,10 +156,8 @@ def generate_timed(name: str, methods, out: Path, timeout: float) -> tuple[Path 
     except subprocess.TimeoutExpired:
         os.killpg(child.pid, signal.SIGKILL)
         child.communicate()
-        wall = time.perf_counter() - start
-        used = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = used.ru_utime + used.ru_stime - children.ru_utime - children.ru_stime
-        return None, f"> {cpu:.0f} / > {wall:.0f} (stopped)", {"gen_stopped": wall}
+        seconds, cpu = wall() - start, children_cpu() - children
+        return None, f"> {cpu:.0f} / > {seconds:.0f} (stopped)", {"gen_stopped": seconds}
     if child.returncode != 0:
         last = (stderr.strip().splitlines() or ["?"])[-1]
         return None, f"failed: {last[:60]}", {}
@@ -192,12 +172,11 @@ def build_timed(path: Path, cache: Path) -> tuple[object, str, dict]:
 
     os.environ["CDCI_GEN_CACHE"] = str(cache)
     pred = load_predictor(path)
-    cpu, wall = _cpu_all(), time.perf_counter()
-    compiled = pred.compiled
-    cpu, wall = _cpu_all() - cpu, time.perf_counter() - wall
-    if not compiled:
+    timing = timed(lambda: pred.compiled, cpu=cpu_with_children)
+    if not timing.result:
         return pred, "not compilable (COMPILABLE = False)", {}
-    return pred, f"{cpu:.1f} / {wall:.1f}", {"build_cpu": cpu}
+    cpu = timing.best_cpu
+    return pred, f"{cpu:.1f} / {timing.best:.1f}", {"build_cpu": cpu}
 
 
 def instructions(pred) -> str:
@@ -232,10 +211,11 @@ def bounds_timed(pred, boxes_fn, n: int, tables, budget: float) -> tuple[str, fl
         if done and cpu * count / done > budget:
             break
         boxes = boxes_fn(rng, count)
-        cpu = time.thread_time()
-        for a in range(0, count, CHUNK):
-            pred.bounds_rhs(*(part[a : a + CHUNK] for part in boxes), tables)
-        cpu, done = time.thread_time() - cpu, count
+        def chunks(boxes=boxes, count=count):
+            for a in range(0, count, CHUNK):
+                pred.bounds_rhs(*(part[a : a + CHUNK] for part in boxes), tables)
+
+        cpu, done = timed(chunks, cpu=thread_cpu).best_cpu, count
     if done == n:
         return f"{cpu * 1e3:.1f}", cpu * 1e3
     scaled = cpu * n / done
@@ -256,9 +236,9 @@ def _c_run(pred, t1: float, box, tables, max_steps: int):
 
     propagator = pred._propagator()
     address = pred._c_tables_address(pred._prepare_tables(tables))
-    cpu = time.thread_time()
-    code, y = propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps)
-    cpu = time.thread_time() - cpu
+    timing = timed(lambda: propagator.run(0.0, t1, box, address, 1e-11, 1e-13, max_steps),
+                   cpu=thread_cpu)
+    (code, y), cpu = timing.result, timing.best_cpu
     info, _ = propagator.failure()
     n = y.size // 2
     widest = float(np.max(y[n:] - y[:n]))
@@ -308,11 +288,11 @@ def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | Non
     try:
         for span in SPANS:
             signal.setitimer(signal.ITIMER_PROF, budget)
-            cpu = time.thread_time()
+            cpu = thread_cpu()
             try:
                 pred.propagate(0.0, span, *box, tables)
             except _OutOfTime:
-                cpu = time.thread_time() - cpu
+                cpu = thread_cpu() - cpu
                 if last is None:
                     return f"> {cpu / span * 1e3:.0f} (stopped: {cpu:.0f} s CPU, {span:g} s)", None
                 break
@@ -320,7 +300,7 @@ def propagate_python(pred, box, tables, budget: float) -> tuple[str, float | Non
                 return f"failed over {span:g} s: {type(err).__name__}: {str(err)[:50]}", None
             finally:
                 signal.setitimer(signal.ITIMER_PROF, 0)
-            last = (span, time.thread_time() - cpu)
+            last = (span, thread_cpu() - cpu)
             if last[1] * 10 > budget:
                 break
     finally:
@@ -385,8 +365,7 @@ def looseness_of(name: str, figures: dict, options) -> None:
     model = load_model_file(model_file(name))["model"]
     samples, refined = LOOSE_SAMPLING.get(name, (SAMPLES, REFINED))
     rng = np.random.default_rng(9)
-    cpu = time.thread_time()
-    result, violations = looseness(
+    timing = timed(lambda: looseness(
         model,
         preds,
         case.boxes(rng, options.loose_boxes),
@@ -395,8 +374,8 @@ def looseness_of(name: str, figures: dict, options) -> None:
         functions=case.functions() if case.functions else None,
         samples=samples,
         refined=refined,
-    )
-    cpu = time.thread_time() - cpu
+    ), cpu=thread_cpu)
+    (result, violations), cpu = timing.result, timing.best_cpu
     worst = worst_p95(result)
     for variant in preds:
         f = figures[variant]
@@ -577,10 +556,11 @@ def propagate(repeat: int, tables) -> None:
     compiled = load_predictor(ROOT / "generated" / "railway.py")
     python = load_predictor(ROOT / "generated" / "railway.py", compile=False)
     t_rk4 = best(repeat, lambda: rk4(python, x_lo, x_hi, args, RK4_STEPS))
-    t_py = per_call(repeat, 3, lambda: python.propagate(0.0, 1.0, x_lo, x_hi, *args))
+    t_py = per_call(lambda: python.propagate(0.0, 1.0, x_lo, x_hi, *args), 3, repeat)
     rows = [("railway, Python Dormand-Prince", t_py)]
     if compiled.compiled:
-        t_c = per_call(repeat, 2000, lambda: compiled.propagate(0.0, 1.0, x_lo, x_hi, *args))
+        t_c = per_call(lambda: compiled.propagate(0.0, 1.0, x_lo, x_hi, *args), 2000,
+                       repeat)
         rows.insert(0, ("railway, compiled (one C call)", t_c))
     else:
         print("   (no C compiler: no compiled path)")
@@ -592,22 +572,22 @@ def propagate(repeat: int, tables) -> None:
     v_lo = np.array([0.0, 0.0, 0.3, 1.0, -0.2, -0.05])
     v_hi = np.array([2.0, 1.0, 0.5, 1.2, 0.2, 0.05])
     v_args = (np.array([50.0, -1.0]), np.array([60.0, 1.0]), VESSEL_THETA, VESSEL_THETA)
-    t_v = per_call(repeat, 500, lambda: vessel.propagate(0.0, 1.0, v_lo, v_hi, *v_args))
+    t_v = per_call(lambda: vessel.propagate(0.0, 1.0, v_lo, v_hi, *v_args), 500, repeat)
     path = "compiled" if vessel.compiled else "Python"
     print(f"   vessel, {path:26s} {t_v * 1e3:9.4f} ms")
     reading = (-0.01, 0.02)  # an acceleration interval (m/s^2)
     t_dn = per_call(
-        repeat,
-        500,
         lambda: python.derived("acceleration", x_lo, x_hi, *args[:4], *reading, args[4]),
+        500,
+        repeat,
     )
     print("   derived, railway slope from an acceleration, one unbatched call")
     print(f"   numpy kernels (baseline)           {t_dn * 1e3:9.4f} ms")
     if compiled.compiled:
         t_dc = per_call(
-            repeat,
-            2000,
             lambda: compiled.derived("acceleration", x_lo, x_hi, *args[:4], *reading, args[4]),
+            2000,
+            repeat,
         )
         print(
             f"   compiled (one C call)              {t_dc * 1e3:9.4f} ms"
@@ -706,9 +686,8 @@ def certified_row(vessel, x_lo, x_hi, tau) -> None:
         ("exact, on the same boxes*", vessel),
         ("certified branch-and-bound (--methods ...)*", optimized),
     ):
-        start = time.perf_counter()
-        dlo, dhi = pred.bounds_rhs(lo, hi, *tau, VESSEL_THETA, VESSEL_THETA)
-        t = time.perf_counter() - start
+        timing = timed(lambda pred=pred: pred.bounds_rhs(lo, hi, *tau, VESSEL_THETA, VESSEL_THETA))
+        (dlo, dhi), t = timing.result, timing.best
         rows.append((label, dhi[:, 0] - dlo[:, 0], dhi[:, 1] - dlo[:, 1], t))
     print(f"   -- certified optimisation, first {CERTIFIED_BOXES} boxes, one batched call --")
     for label, wx, wy, t in rows:
@@ -741,10 +720,7 @@ def main() -> None:
     if options.generate_child:
         generate_child(options.generate_child, options.child_methods, options.child_out)
         return
-    from cdci_gen import load_predictor
     from cdci_gen.builtin import model_names
-    from cdci_gen.runtime.tables import Table
-    from cdci_gen.studies.railway.track import default_track
 
     quick = (10_000, 5, 3.0, 2.0, 120.0, 30.0)
     defaults = quick if options.quick else (N_BOXES, 20, 20.0, 10.0, 600.0, 120.0)
@@ -760,22 +736,21 @@ def main() -> None:
     if options.skip_generation:
         sections.discard("1")
     print(f"load average at start: {os.getloadavg()}")
-    start = time.process_time(), time.perf_counter()
+    start = process_cpu(), wall()
     if "1" in sections:
         per_model(options)
-    track = default_track()
-    tables = {"r": Table(*track.table(), name="r")}
-    railway = load_predictor(ROOT / "generated" / "railway.py")
+    log = railway_log()
+    tables = log.tables
     if "2" in sections:
-        bounds_rhs(options.repeat, railway, tables, track.end)
+        bounds_rhs(options.repeat, log.predictor, tables, log.truth.track.end)
     if "3" in sections:
         propagate(options.repeat, tables)
     if "4" in sections:
         tightness(options.repeat)
-    cpu, wall = time.process_time() - start[0], time.perf_counter() - start[1]
+    cpu, seconds = process_cpu() - start[0], wall() - start[1]
     print(
         f"load average at end: {os.getloadavg()}; this run {cpu:.0f} s CPU "
-        f"(this process), {wall:.0f} s wall"
+        f"(this process), {seconds:.0f} s wall"
     )
 
 

@@ -28,10 +28,11 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from _common import wall
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "railway.py"
@@ -86,10 +87,10 @@ def write_inputs(folder: Path, readings: int) -> tuple[Path, Path]:
 
 def measure(command: list[str]) -> tuple[float, float]:
     """Wall time (s) and peak resident memory (MB) of one process."""
-    start = time.perf_counter()
+    start = wall()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(process.pid, 0)
-    elapsed = time.perf_counter() - start
+    elapsed = wall() - start
     process.returncode = os.waitstatus_to_exitcode(status)
     if process.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{process.stderr.read().decode()}")

@@ -36,23 +36,19 @@ on numpy Taylor models the other models' bounds cost seconds a step).
 from __future__ import annotations
 
 import argparse
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cdci_gen import load_predictor
+from cdci_gen.builtin import predictor_file
+from cdci_gen.errors import CdciError
+from cdci_gen.runtime import integrate as rk
+from cdci_gen.runtime.compiled import bounds_function
+from cdci_gen.runtime.validated import validated_propagate
 
-from model_boxes import CASES  # noqa: E402
-
-from cdci_gen import load_predictor  # noqa: E402
-from cdci_gen.builtin import predictor_file  # noqa: E402
-from cdci_gen.errors import CdciError  # noqa: E402
-from cdci_gen.runtime import integrate as rk  # noqa: E402
-from cdci_gen.runtime.compiled import bounds_function  # noqa: E402
-from cdci_gen.runtime.validated import validated_propagate  # noqa: E402
+from _common import timed
+from model_boxes import CASES
 
 MODELS = ("railway", "vessel", "kinematic_bicycle", "trailer_chain", "single_track")
 #: boxes per model by default (single_track's references cost seconds a box)
@@ -122,12 +118,8 @@ def before(pred_py, span, box, tables):
 
 
 def best_time(fn, repeat=3):
-    best = np.inf
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+    """Best wall seconds of ``repeat`` calls of ``fn``."""
+    return timed(fn, repeat).best
 
 
 def draw(case, rng, count):
@@ -165,7 +157,6 @@ def run_model(name, count, rng, modes, validated_models):
         try:
             refs = references(rhs, span, np.concatenate(box[:2]))
             results = {}
-            start = time.perf_counter()
             lo, hi = pred_c.propagate(0.0, span, *box, tables)
             t_default = best_time(lambda b=box, s=span: pred_c.propagate(0.0, s, *b, tables))
             info, _ = pred_c._propagator().failure()
@@ -174,12 +165,11 @@ def run_model(name, count, rng, modes, validated_models):
                 y, evals = before(pred_py, span, box, tables)
                 results["before"] = (y, evals / span, np.nan)
             if "validated" in modes and name in validated_models:
-                start = time.perf_counter()
-                lo, hi, stats = validated_propagate(
+                timing = timed(lambda box=box, span=span: validated_propagate(
                     pred_py._module, 0.0, span, box, pred_py._prepare_tables(tables),
                     pred_py._table_args, pred_py.state_domain,
-                )
-                t_val = time.perf_counter() - start
+                ))
+                (lo, hi, stats), t_val = timing.result, timing.best
                 results["validated"] = (
                     np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default
                 )

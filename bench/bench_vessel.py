@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 from cdci_gen.cli.demo import BLAS_THREAD_VARIABLES
+
+from _common import timed
 
 for _variable in BLAS_THREAD_VARIABLES:  # as the demo does, before numpy loads
     os.environ.setdefault(_variable, "1")
@@ -45,12 +46,7 @@ REPEATS = 3
 def best(function, repeat: int = REPEATS) -> float:
     """Best CPU seconds of ``repeat`` calls (this process; the machine is shared, so CPU
     time, not wall time, says what the code costs)."""
-    times = []
-    for _ in range(repeat):
-        start = time.process_time()
-        function()
-        times.append(time.process_time() - start)
-    return min(times)
+    return timed(function, repeat).best_cpu
 
 
 def load() -> str:
@@ -101,9 +97,8 @@ def main() -> None:
     parser.add_argument("--cio-seeds", type=int, default=10)
     args = parser.parse_args()
     print(f"vessel bench ({load()})")
-    start = time.process_time()
-    study = VesselStudy()
-    build = time.process_time() - start
+    building = timed(VesselStudy)
+    study, build = building.result, building.best_cpu
     instants = study.truth.times.size
     cio = best(lambda: study.estimate(Task("cio-aware", 0)))
     ekf = best(lambda: study.estimate(Task("ekf", 0)))
