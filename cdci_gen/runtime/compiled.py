@@ -40,7 +40,6 @@ is in docs/architecture.md ("The compile contract").
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import hashlib
 import importlib.resources
@@ -52,7 +51,6 @@ import signal
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -390,22 +388,24 @@ class CompiledPropagator:
         failure :meth:`failure` tells where.
         """
         np.concatenate(box, out=self._box)
-        with self._domain_set(domain):
-            code = self._fn(
-                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
-            )
+        code = self._call(t0, t1, tables_address, rtol, atol, max_steps, domain)
         return code, self._out[: 2 * self.n].copy()
 
-    @contextlib.contextmanager
-    def _domain_set(self, domain: np.ndarray | None) -> Iterator[None]:
-        """The driver's domain (2n: lo, hi) is ``domain`` inside the block (None: the model's)."""
+    def _call(self, t0: float, t1: float, tables_address: int, rtol: float, atol: float,
+              max_steps: int, domain: np.ndarray | None) -> int:
+        """One driver call on the box in the input buffer; ``domain`` (2n: lo, hi), if
+        given, in place of the model's for this call only (the per-instant call of
+        the observer, without one, is the bare C call)."""
         if domain is None:
-            yield
-            return
+            return self._fn(
+                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+            )
         tail = self._in[self._in.size - 2 * self.n :]
         tail[:] = domain
         try:
-            yield
+            return self._fn(
+                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+            )
         finally:
             tail[:] = self._domain
 
@@ -472,10 +472,7 @@ class CompiledPropagator:
         numbers in the order of ``box``; y as a list of floats (the same
         values, without the per-call array handling)."""
         self._box[:] = values
-        with self._domain_set(domain):
-            code = self._fn(
-                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
-            )
+        code = self._call(t0, t1, tables_address, rtol, atol, max_steps, domain)
         return code, self._out[: 2 * self.n].tolist()
 
     def failure(self) -> tuple[np.ndarray, np.ndarray]:
