@@ -46,7 +46,7 @@ import sys
 from cdci_gen.emit.locate import find_predictor
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, read_measurements, write_estimates
-from cdci_gen.observer.logs import read_table
+from cdci_gen.logs import read_table
 from cdci_gen.runtime import load_predictor
 model, log, track, out = sys.argv[1:]
 namespace = load_model_file(model)

@@ -12,9 +12,9 @@ import pytest
 
 from cdci_gen import load_predictor, simulate
 from cdci_gen.builtin import model_file
+from cdci_gen.logs import Reading
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer
-from cdci_gen.observer.logs import Reading
 
 CAR = load_model_file(model_file("car"))
 

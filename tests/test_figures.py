@@ -68,7 +68,7 @@ def railway_run(tmp_path_factory):
 
 
 def test_the_estimates_figure_has_units_a_title_and_widths_not_blocks(railway_run):
-    from cdci_gen.observer.plot import estimates_figure
+    from cdci_gen.cli.plot import estimates_figure
 
     result, log, scenario, model = railway_run
     figure = estimates_figure(result, log, scenario, units=model.units, dpi=40,

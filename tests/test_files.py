@@ -11,7 +11,7 @@ import pytest
 from cdci_gen.emit import write_atomic
 from cdci_gen.errors import InputFileError
 from cdci_gen.files import check_output, file_mode, open_input
-from cdci_gen.observer.logs import write_estimates
+from cdci_gen.logs import write_estimates
 
 
 @pytest.fixture(params=[0o022, 0o027, 0o077, 0o002], ids=["022", "027", "077", "002"])

@@ -8,9 +8,9 @@ import pytest
 from cdci_gen import load_predictor
 from cdci_gen.baselines.guaranteed import GuaranteedObserver
 from cdci_gen.emit.locate import find_predictor
+from cdci_gen.logs import Reading
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer
-from cdci_gen.observer.logs import Reading
 from cdci_gen.runtime.tables import Table
 from cdci_gen.studies.railway.simulate import (
     OUTLIER_TIME,

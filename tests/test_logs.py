@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cdci_gen.errors import InputFileError
-from cdci_gen.observer.logs import (
+from cdci_gen.logs import (
     ESTIMATE_COLUMNS,
     confidence_text,
     iter_measurements,

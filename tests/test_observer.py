@@ -222,7 +222,7 @@ def test_prediction_and_a_fresh_reading_combine_as_independent(predictor, railwa
 
 
 def test_a_tiny_risk_is_never_rounded_to_zero(predictor, railway, tables, tmp_path):
-    from cdci_gen.observer.logs import confidence_text
+    from cdci_gen.logs import confidence_text
 
     tiny = 1e-12
     scenario = variant(railway, objectives={**railway.objectives, "p": 1 - 1e-15})

@@ -9,10 +9,9 @@ import railway_log_writer as writer
 
 from cdci_gen.cli import main
 from cdci_gen.emit.locate import find_predictor
+from cdci_gen.logs import estimate_rows, iter_measurements, read_table
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, read_measurements, write_estimates
-from cdci_gen.observer.logs import iter_measurements, read_table
-from cdci_gen.observer.stream import estimate_rows
 from cdci_gen.runtime import load_predictor
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "railway.py"
@@ -49,7 +48,8 @@ def test_streamed_rows_are_the_batch_rows(railway, log_name, rule):
     batch = observer()
     result = batch.run(read_measurements(path, batch.channels))
     streaming = observer()
-    rows = list(estimate_rows(streaming, iter_measurements(path, streaming.channels)))
+    rows = list(estimate_rows(streaming.states,
+                             streaming.estimates(iter_measurements(path, streaming.channels))))
     assert rows == result.rows()
     assert streaming.condition == result.condition
     assert (result.condition is not None) == (rule == "intersection")

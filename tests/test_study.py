@@ -176,8 +176,8 @@ def observer_setting(truth):
 def test_aware_rule_holds_the_truth_at_an_outlier_at_the_same_reported_risk(
     truth, observer_setting, channel, state
 ):
+    from cdci_gen.logs import Reading
     from cdci_gen.observer import Observer
-    from cdci_gen.observer.logs import Reading
     from cdci_gen.studies.railway.simulate import log_rows
 
     predictor, scenario, tables = observer_setting

@@ -519,7 +519,7 @@ class EKFBaseline:
         ----------
         rows : iterable of (time, channel, lower, upper, ...)
             The log, sorted by time, e.g. the readings of a
-            :class:`cdci_gen.observer.logs.MeasurementLog` (fields after
+            :class:`cdci_gen.logs.MeasurementLog` (fields after
             ``upper`` are ignored: the filter has no use for confidences).
             An input row (a model input's name) sets that input, as its
             interval's mid-point, from its time on (at a shared time, before

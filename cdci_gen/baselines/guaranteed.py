@@ -18,8 +18,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from cdci_gen.logs import Reading
 from cdci_gen.observer import Observer, Scenario
-from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.observer import Condition, ObserverResult
 from cdci_gen.observer.scenario import Prior
 

@@ -30,8 +30,8 @@ from collections.abc import Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from cdci_gen.logs import Reading
     from cdci_gen.observer import Scenario
-    from cdci_gen.observer.logs import Reading
     from cdci_gen.observer.observer import Estimate
 
 HELP = "run the confidence interval observer of a model file on a measurement log"
@@ -108,7 +108,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _tables(specs: list[str]) -> dict[str, object]:
     from cdci_gen.errors import InputFileError
-    from cdci_gen.observer.logs import read_table
+    from cdci_gen.logs import read_table
 
     tables: dict[str, object] = {}
     for spec in specs:
@@ -177,10 +177,9 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.emit.locate import find_predictor
     from cdci_gen.errors import InputFileError, ScenarioError
     from cdci_gen.files import check_output
+    from cdci_gen.logs import estimate_rows, iter_measurements
     from cdci_gen.model import load_model_file
     from cdci_gen.observer import Observer, Scenario, write_estimates
-    from cdci_gen.observer.logs import iter_measurements
-    from cdci_gen.observer.stream import estimate_rows
     from cdci_gen.runtime import load_predictor
 
     out = check_output(args.out)
@@ -212,17 +211,19 @@ def run(args: argparse.Namespace) -> int:
     estimates: list = []  # kept for the plot only
     drawn: list = []
 
-    def keep(estimate: Estimate) -> None:
-        watch.estimate(estimate)
-        if args.plot:
-            estimates.append(estimate)
+    def kept(stream: Iterable[Estimate]) -> Iterator[Estimate]:
+        for estimate in stream:
+            watch.estimate(estimate)
+            if args.plot:
+                estimates.append(estimate)
+            yield estimate
 
     readings = watch.readings(readings, drawn if args.plot else None)
-    write_estimates(args.out, estimate_rows(observer, readings, keep))
+    write_estimates(args.out, estimate_rows(observer.states, kept(observer.estimates(readings))))
     if args.plot:
+        from cdci_gen.cli.plot import plot_estimates
+        from cdci_gen.logs import MeasurementLog
         from cdci_gen.observer import ObserverResult
-        from cdci_gen.observer.logs import MeasurementLog
-        from cdci_gen.observer.plot import plot_estimates
 
         result = ObserverResult.collect(observer.states, estimates, observer.condition)
         model = namespace["model"]

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, then write the log and the truth; 0 on success."""
     from cdci_gen.errors import InputFileError
     from cdci_gen.files import check_output
-    from cdci_gen.observer.logs import read_table_arrays
+    from cdci_gen.logs import read_table_arrays
     from cdci_gen.simulation import simulate
 
     tables = {}

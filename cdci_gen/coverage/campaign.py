@@ -128,7 +128,7 @@ class Campaign:
 def _setup(
     model, risk, law, duration, correction, narrow, objectives, tables, thread
 ) -> CoverageSetup | SimulatedSetup:
-    from cdci_gen.observer.logs import read_table_arrays
+    from cdci_gen.logs import read_table_arrays
 
     return build_setup(
         model, risk=risk, law=law, duration=duration, correction=correction, narrow=narrow,

@@ -54,6 +54,7 @@ from cdci_gen.errors import (
     ScenarioError,
     TableError,
 )
+from cdci_gen.logs import Reading
 from cdci_gen.observer.angles import nearest_representative
 from cdci_gen.observer.bookkeeping import (
     PAST,
@@ -64,7 +65,6 @@ from cdci_gen.observer.bookkeeping import (
     union_risk,
 )
 from cdci_gen.observer.horizon import HorizonFusion
-from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.scenario import Scenario
 
 PREDICTION = "pred"

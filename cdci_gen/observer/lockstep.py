@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.errors import InputFileError
+from cdci_gen.logs import Reading
 from cdci_gen.observer.engine import ArrayBounds, Corrected, Engine, Layout
-from cdci_gen.observer.logs import Reading
 from cdci_gen.observer.scenario import Scenario
 
 

@@ -26,7 +26,7 @@ NaN or infinite bounds.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +34,7 @@ import numpy as np
 
 from cdci_gen.algebra import CI
 from cdci_gen.errors import InputFileError
+from cdci_gen.logs import Reading, check_reading
 from cdci_gen.observer.angles import nearest_representative
 from cdci_gen.observer.engine import (
     PREDICTION,
@@ -43,7 +44,6 @@ from cdci_gen.observer.engine import (
     Layout,
     ScalarBounds,
 )
-from cdci_gen.observer.logs import Reading, check_reading
 from cdci_gen.observer.scenario import Scenario
 
 __all__ = [
@@ -169,7 +169,7 @@ class ObserverResult:
         return 1.0 - self.risk
 
     def rows(self) -> list[tuple[float, str, float, float, float, str, bool | None]]:
-        """Rows for :func:`cdci_gen.observer.logs.write_estimates`, time-major."""
+        """Rows for :func:`cdci_gen.logs.write_estimates`, time-major."""
         out = []
         for k, time in enumerate(self.times):
             for i, state in enumerate(self.states):
@@ -265,7 +265,7 @@ class Observer:
             An unknown channel, a time or bound that is not finite, lower >
             upper, a risk outside [0, 1), a time before the previous
             reading's, or an input needed before its first row (the checks
-            of :func:`~cdci_gen.observer.logs.read_measurements`).
+            of :func:`~cdci_gen.logs.read_measurements`).
         """
         check_reading(reading, self.source)
         if reading.channel not in self._channels:
@@ -302,28 +302,39 @@ class Observer:
         corrected = self.engine.instant_update(time, readings)
         return None if corrected is None else self._estimate(time, corrected)
 
+    def estimates(self, readings: Iterable[Reading]) -> Iterator[Estimate]:
+        """Streaming API: each estimate as soon as its instant is complete.
+
+        The readings go through :meth:`push` one at a time and :meth:`flush`
+        at the end, so neither the log nor the estimates are held whole
+        (:func:`cdci_gen.logs.estimate_rows` turns them into estimates.csv
+        rows as they come). After a result condition the remaining readings
+        are still pushed, so that every row is checked as
+        :func:`~cdci_gen.logs.read_measurements` would; :attr:`condition`
+        says afterwards whether one stopped the estimate.
+        """
+        for reading in readings:
+            estimate = self.push(reading)
+            if estimate is not None:
+                yield estimate
+        estimate = self.flush()
+        if estimate is not None:
+            yield estimate
+
     def run(self, readings: Iterable[Reading]) -> ObserverResult:
-        """Batch API: the whole log through :meth:`push` and :meth:`flush`.
+        """Batch API: :meth:`estimates` of the whole log, collected.
 
         Parameters
         ----------
         readings : iterable of Reading
-            A :class:`~cdci_gen.observer.logs.MeasurementLog` or any readings
-            in time order.
+            A :class:`~cdci_gen.logs.MeasurementLog` or any readings in time order.
 
         Returns
         -------
         ObserverResult
             The estimates of this run, and the condition that stopped it, if any.
         """
-        estimates = []
-        for reading in readings:
-            estimate = self.push(reading)
-            if estimate is not None:
-                estimates.append(estimate)
-        estimate = self.flush()
-        if estimate is not None:
-            estimates.append(estimate)
+        estimates = list(self.estimates(readings))
         return ObserverResult.collect(self.states, estimates, self.condition)
 
     def _estimate(self, time: float, corrected: Corrected) -> Estimate:

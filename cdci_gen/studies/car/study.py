@@ -34,8 +34,8 @@ from cdci_gen import builtin
 from cdci_gen.baselines.ekf import Z_9999, EKFBaseline, compile_model
 from cdci_gen.baselines.guaranteed import GuaranteedObserver
 from cdci_gen.errors import ScenarioError
+from cdci_gen.logs import Reading
 from cdci_gen.observer import Observer
-from cdci_gen.observer.logs import Reading
 from cdci_gen.studies.car.simulate import (
     DRIVES,
     DURATION,

@@ -381,7 +381,7 @@ def log_rows(truth: Truth, readings: Readings) -> list[tuple[float, str, float, 
 
     Fj rows (risk 0: the force is known) come first at a shared time, then
     the sensors in :data:`SENSOR_QUANTITY` order. The rows have the field
-    order of :class:`cdci_gen.observer.logs.Reading`; :func:`write_log`
+    order of :class:`cdci_gen.logs.Reading`; :func:`write_log`
     writes them with confidence = 1 - risk.
     """
     rows: list[tuple[float, int, str, float, float, float]] = []

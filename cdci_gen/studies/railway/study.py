@@ -37,8 +37,8 @@ from cdci_gen import builtin
 from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
 from cdci_gen.baselines.guaranteed import GuaranteedObserver
 from cdci_gen.errors import ScenarioError
+from cdci_gen.logs import Reading
 from cdci_gen.observer import Observer
-from cdci_gen.observer.logs import Reading
 from cdci_gen.studies import common
 from cdci_gen.studies.common import (  # re-exported: the railway's names since before
     METHOD_LABELS as METHOD_LABELS,

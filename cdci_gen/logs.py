@@ -1,5 +1,9 @@
 """The observer's files: the measurement log, track tables and estimates.csv.
 
+The observer (:mod:`cdci_gen.observer`) takes :class:`Reading` rows and
+gives estimates; this module reads and writes them as files. It imports
+nothing of the observer.
+
 Formats are docs/reference.md §6:
 
 - measurement log: header ``time,channel,lower,upper,confidence`` (more
@@ -461,3 +465,29 @@ def write_estimates(path: str | os.PathLike[str], rows: Iterable[Sequence[Any]])
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+Row = tuple[float, str, float, float, float, str, "bool | None"]
+"""An estimates.csv row: ``(time, state, lower, upper, risk, expression, objective_met)``."""
+
+
+def estimate_rows(states: Sequence[str], estimates: Iterable[Any]) -> Iterator[Row]:
+    """The estimates.csv rows of estimates as they come, one per state in model order.
+
+    Parameters
+    ----------
+    states : sequence of str
+        The state names (``observer.states``).
+    estimates : iterable of Estimate
+        E.g. :meth:`cdci_gen.observer.Observer.estimates` of a log streamed
+        from :func:`iter_measurements`: neither the log nor the estimates are
+        held whole, memory stays flat in the log's length. The rows are
+        those of ``Observer.run(readings).rows()``, bit for bit.
+    """
+    for estimate in estimates:
+        time = float(estimate.time)
+        for i, state in enumerate(states):
+            yield (
+                time, state, float(estimate.lower[i]), float(estimate.upper[i]),
+                float(estimate.risk[i]), estimate.expression[i], estimate.objective_met[i],
+            )

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from cdci_gen.files import temporary_beside
-from cdci_gen.observer.logs import MeasurementLog
+from cdci_gen.logs import MeasurementLog
 from cdci_gen.observer.observer import ObserverResult
 from cdci_gen.observer.scenario import Scenario
 
