@@ -19,8 +19,8 @@ Modes, side by side in one run:
   timed (the numpy path);
 - ``default``: ``propagate`` today on the compiled path (local tolerances
   plus rounding, rounded outward, landing on breakpoints);
-- ``validated``: ``propagate(..., validated=True)`` (numpy path, one run
-  timed, not the best of 3).
+- ``validated``: ``propagate(..., validated=True)`` with its step in C
+  (runtime/validated_tape.py; best of 3).
 
 Columns: failures / boxes (point boxes among them), the widths as the
 median and largest excess over the reference's (``(ref_lo - lo) + (hi -
@@ -29,8 +29,7 @@ evaluations per simulated second (median), and the time per propagate as a
 ratio to the compiled default (median over boxes; each time the best of 3).
 
 Run: ``nice python bench/bench_validated.py [--boxes N] [--models a,b] [--seed S]
-[--validated-models a,b]`` (the validated mode on the railway only by default:
-on numpy Taylor models the other models' bounds cost seconds a step).
+[--validated-models a,b]`` (the validated mode on every model by default).
 """
 
 from __future__ import annotations
@@ -70,6 +69,8 @@ def reference_rhs(pred, tables, box):
     def rhs(_t, y):
         e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
         e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        # a point box's reference ends cross by an ulp of rounding: their hull
+        e_lo, e_hi = np.minimum(e_lo, e_hi), np.maximum(e_lo, e_hi)
         tab = []
         for table, (kind, index) in zip(prepared, args, strict=True):
             lo, hi = (e_lo, e_hi) if kind == "state" else (u_lo, u_hi)
@@ -165,10 +166,10 @@ def run_model(name, count, rng, modes, validated_models):
                 y, evals = before(pred_py, span, box, tables)
                 results["before"] = (y, evals / span, np.nan)
             if "validated" in modes and name in validated_models:
-                timing = timed(lambda box=box, span=span: validated_propagate(
-                    pred_py._module, 0.0, span, box, pred_py._prepare_tables(tables),
-                    pred_py._table_args, pred_py.state_domain,
-                ))
+                args = (pred_c._module, 0.0, span, box, pred_c._prepare_tables(tables),
+                        pred_c._table_args, pred_c.state_domain)
+                validated_propagate(*args, compiled=True)  # the tape recorded, the library
+                timing = timed(lambda a=args: validated_propagate(*a, compiled=True), repeat=3)
                 (lo, hi, stats), t_val = timing.result, timing.best
                 results["validated"] = (
                     np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default
@@ -202,9 +203,8 @@ def main() -> None:
     parser.add_argument("--models", default=",".join(MODELS))
     parser.add_argument("--seed", type=int, default=21)
     parser.add_argument("--modes", default="before,default,validated")
-    parser.add_argument("--validated-models", default="railway",
-                        help="models the validated mode runs on (numpy Taylor models: the "
-                        "vessel's bounds take ~0.6 s an evaluation, single_track's far more)")
+    parser.add_argument("--validated-models", default=",".join(MODELS),
+                        help="models the validated mode runs on")
     args = parser.parse_args()
     modes = args.modes.split(",")
     rng = np.random.default_rng(args.seed)

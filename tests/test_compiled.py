@@ -31,7 +31,7 @@ import pytest
 
 from cdci_gen.errors import BoundingError, DivergenceError, GenerationError
 from cdci_gen.runtime import compiled as cpath
-from cdci_gen.runtime import load_predictor, tape, units
+from cdci_gen.runtime import load_predictor, tape, units, validated_tape
 
 ROOT = Path(__file__).resolve().parents[1]
 RAILWAY = ROOT / "generated" / "railway.py"
@@ -455,10 +455,11 @@ def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
 # -- the C sources are package data -------------------------------------------
 
 
-def test_every_c_file_of_the_package_is_a_source_of_the_build():
+def test_every_c_file_of_the_package_is_a_source_of_a_build():
+    # the predictors' build, and the validated mode's Taylor-model library
     folder = ROOT / "cdci_gen" / "runtime" / "c"
     on_disk = sorted(p.name for p in folder.iterdir() if p.suffix in (".c", ".h"))
-    assert on_disk == sorted(cpath.C_FILES)
+    assert on_disk == sorted([*cpath.C_FILES, validated_tape.SOURCE])
 
 
 def test_an_install_carries_the_c_sources_and_the_compiled_path_reads_them_there(tmp_path):
@@ -473,7 +474,8 @@ def test_an_install_carries_the_c_sources_and_the_compiled_path_reads_them_there
         "import hashlib, cdci_gen\n"
         "from cdci_gen.runtime import compiled as c\n"
         "print(cdci_gen.__file__)\n"
-        "for name in c.C_FILES:\n"
+        "from cdci_gen.runtime import validated_tape as v\n"
+        "for name in (*c.C_FILES, v.SOURCE):\n"
         "    print(name, hashlib.sha256(c.c_source(name).encode()).hexdigest())\n"
     )
     env = {**os.environ, "PYTHONPATH": str(install)}
@@ -484,5 +486,5 @@ def test_an_install_carries_the_c_sources_and_the_compiled_path_reads_them_there
     folder = ROOT / "cdci_gen" / "runtime" / "c"
     assert lines == [
         f"{name} {hashlib.sha256((folder / name).read_bytes()).hexdigest()}"
-        for name in cpath.C_FILES
+        for name in (*cpath.C_FILES, validated_tape.SOURCE)
     ]

@@ -9,13 +9,14 @@
   at rtol 1e-13 of the same bound ODE) by more than they disagree, on random
   railway boxes, point boxes and breakpoint crossings included, and on the
   vessel;
-- errors are the default mode's.
+- errors are the default mode's;
+- the C step (runtime/validated_tape.py, runtime/c/cdci_taylor.c) is the numpy
+  step: the same steps, results within a few ulps of its.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from cdci_gen.errors import BoundingError, TableError
-from cdci_gen.runtime import load_predictor
+from cdci_gen.runtime import load_predictor, validated_tape
 from cdci_gen.runtime import validated as v
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,14 +37,20 @@ KINKY_X = np.arange(-200.0, 400.0, 5.0)
 KINKY = {"r": (KINKY_X, rng.uniform(-2e-3, 2e-3, KINKY_X.size))}
 
 
-@pytest.fixture(scope="module")
-def railway():
-    return load_predictor(ROOT / "generated" / "railway.py", compile=False)
+@pytest.fixture(scope="module", params=["numpy", "C"])
+def railway(request):
+    """The railway predictor, the validated step on numpy Taylor models or in C."""
+    if request.param == "C" and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    compile_ = False if request.param == "numpy" else None
+    return load_predictor(ROOT / "generated" / "railway.py", compile=compile_)
 
 
 @pytest.fixture(scope="module")
 def vessel():
-    return load_predictor(ROOT / "generated" / "vessel.py", compile=False)
+    if validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    return load_predictor(ROOT / "generated" / "vessel.py")
 
 
 # -- Taylor models ------------------------------------------------------------------
@@ -114,11 +121,12 @@ def references(pred, span, box, tables):
     prepared = pred._prepare_tables(tables)
 
     def rhs(_t, y):
-        # the rates as propagate evaluates them (no check of lo <= hi: a point box's
-        # references cross by rounding)
+        # the rates as propagate evaluates them; a point box's reference ends cross
+        # by an ulp of rounding (the exact ones never do): evaluated on their hull
         dom_lo, dom_hi = pred.state_domain
         e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
         e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        e_lo, e_hi = np.minimum(e_lo, e_hi), np.maximum(e_lo, e_hi)
         dlo, dhi = pred._evaluate(prepared, [e_lo, e_hi, *box[2:]])
         return np.concatenate([dlo, dhi])
 
@@ -153,11 +161,9 @@ def test_railway_validated_encloses_the_exact_solution(railway, p, speed, alpha,
     assert_encloses(railway, span, box, KINKY)
 
 
-@pytest.mark.xfail(strict=True, raises=TableError, reason=(
-    "known bug: a point box's Taylor model of p comes out with its range inverted by "
-    "an ulp ([0.04830522801710266 + 1 ulp, 0.04830522801710266]) and the table query "
-    "refuses it; found by random search in CI"))
 def test_a_railway_point_box_from_the_origin_at_1_m_s_is_enclosed(railway):
+    # found by random search; the TableError it raised came from the references
+    # (their ends crossing by an ulp), not from the validated mode
     box = (np.array([0.0, 1.0, 0.0]), np.array([0.0, 1.0, 0.0]), np.array([100.0]),
            np.array([100.0]), THETA, THETA)
     assert_encloses(railway, 0.0625, box, KINKY)
@@ -170,8 +176,6 @@ def test_a_railway_point_box_across_breakpoints_is_enclosed(railway):
     assert_encloses(railway, 0.15, box, KINKY)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1", reason="set CDCI_GEN_SLOW=1 (~1 min)")
 def test_the_vessel_validated_encloses_the_exact_solution(vessel):
     theta = np.array([25.8, 33.8, 2.76, 0.72, 0.86, 1.90])
     box = (np.array([0.0, 0.0, 0.3, 1.0, -0.2, -0.05]), np.array([0.5, 0.5, 0.5, 1.2, 0.2, 0.05]),
@@ -204,3 +208,22 @@ def test_box_runner_takes_the_validated_mode(railway):
              THETA)
     lo, hi = railway.propagate(0.0, 0.05, *parts, KINKY, validated=True)
     assert runner.propagate(0.0, 0.05, box, validated=True) == [*lo.tolist(), *hi.tolist()]
+
+
+@pytest.mark.parametrize("box", [
+    pytest.param((np.array([1.0, 10.0, 0.0]), np.array([2.0, 10.2, 0.002]), np.array([200.0]),
+                  np.array([210.0]), THETA, THETA), id="box"),
+    pytest.param((np.array([1.0, 40.0, 0.0]), np.array([1.0, 40.0, 0.0]), np.array([300.0]),
+                  np.array([300.0]), THETA, THETA), id="point-across-breakpoints"),
+])
+def test_the_c_step_is_the_numpy_step(box):
+    if validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "railway.py", compile=False)
+    args = (pred._module, 0.0, 0.05, box, pred._prepare_tables(KINKY), pred._table_args,
+            pred.state_domain)
+    lo_n, hi_n, stats_n = v.validated_propagate(*args)
+    lo_c, hi_c, stats_c = v.validated_propagate(*args, compiled=True)
+    assert vars(stats_c) == vars(stats_n)
+    scale = 1e-12 * (1 + np.abs(lo_n))
+    assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)

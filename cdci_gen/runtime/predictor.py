@@ -521,8 +521,11 @@ class Predictor:
             A rigorous enclosure instead (:mod:`cdci_gen.runtime.validated`):
             every true trajectory from the box lies in the result, truncation
             and rounding included (Taylor models of the bounds over each step,
-            verified by a Picard inclusion; Müller's theorem). Numpy path,
-            unbatched rows; far slower than the default.
+            verified by a Picard inclusion; Müller's theorem). Each step in C
+            where a compiler is found (:mod:`cdci_gen.runtime.validated_tape`;
+            unless the predictor was loaded with ``compile=False``), on numpy
+            Taylor models otherwise; rows one by one; slower than the default
+            (bench/bench_validated.py).
 
         Returns
         -------
@@ -588,7 +591,7 @@ class Predictor:
             validated_propagate(
                 self._module, t0, t1, row, tables, self._table_args,
                 self.state_domain if domain is None else domain,
-                rtol=rtol, atol=atol, max_steps=max_steps,
+                rtol=rtol, atol=atol, max_steps=max_steps, compiled=self._compile is not False,
             )[:2]
             for row in rows
         ]

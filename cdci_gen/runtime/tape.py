@@ -271,9 +271,12 @@ def _recording_ops(recorder: Recorder) -> CasadiOps:
     return iv
 
 
-def record_bounds(module: ModuleType) -> tuple[np.ndarray, np.ndarray, int]:
+def record_bounds(
+    module: ModuleType, recorder: Recorder | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
     """The tape of a generated module's bounds Function (layout of
-    :func:`cdci_gen.runtime.compiled.bounds_function`).
+    :func:`cdci_gen.runtime.compiled.bounds_function`), recorded by ``recorder``
+    (a fresh :class:`Recorder` by default).
 
     Returns
     -------
@@ -290,7 +293,7 @@ def record_bounds(module: ModuleType) -> tuple[np.ndarray, np.ndarray, int]:
         The bounds use something the recorder does not provide (the caller
         builds the CasADi Function instead).
     """
-    recorder = Recorder()
+    recorder = Recorder() if recorder is None else recorder
     iv = _recording_ops(recorder)
     sizes = (len(module.STATES), len(module.INPUTS), len(module.PARAMETERS))
     box = [[recorder.input(arg, i) for i in range(sizes[arg // 2])] for arg in range(6)]

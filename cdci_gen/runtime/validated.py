@@ -910,6 +910,7 @@ def validated_propagate(
     atol: float = 1e-13,
     max_steps: int = 100_000,
     order: int = ORDER,
+    compiled: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, ValidatedStats]:
     """A rigorous enclosure at t1 of the bound ODE of ``module`` from the box at t0.
 
@@ -932,6 +933,11 @@ def validated_propagate(
         Budget of accepted plus rejected steps.
     order : int
         Degree of the Taylor models.
+    compiled : bool
+        Each step in C (:mod:`cdci_gen.runtime.validated_tape`; the same
+        step, the same guarantee), where a compiler is found and ``order`` is
+        its degree; an error the C step meets is raised from this module's
+        step (the same error as without).
 
     Returns
     -------
@@ -958,11 +964,17 @@ def validated_propagate(
     if not np.all(np.isfinite(y)):
         raise DivergenceError(f"the bounds are not finite at t = {t0!r}: {y.tolist()}")
     inputs = _input_tables(tables, table_args, held)
+    c_step = None
+    if compiled and order == ORDER:
+        from cdci_gen.runtime.validated_tape import stepper
+
+        c_step = stepper(module, held, list(tables), list(table_args), inputs,
+                         (dom_lo, dom_hi))
     t, h = t0, min(span, 0.05)
     min_step = MIN_STEP_FRACTION * span
     error: CdciError | None = None
     widths = 0
-    pending = None  # a verified step rejected for its width: (z, h, ratio, ratio / h, lo, hi)
+    pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi)
     while t < t1:
         if stats.accepted + stats.rejected >= max_steps:
             raise DivergenceError(
@@ -972,12 +984,21 @@ def validated_propagate(
         last = t + h >= t1 or t1 - (t + h) < min_step
         if last:
             h = t1 - t
-        try:
-            z = _step(module, y, h, order, n, held, tables, table_args, inputs, dom_lo, dom_hi,
-                      stats)
-        except CdciError as err:
-            z, error = None, err
-        if z is None:
+        if c_step is not None:
+            status, ends = c_step.step(y, h)
+            stats.evaluations = c_step.evaluations
+            if status != 0 and h <= min_step:
+                c_step = None  # the numpy step raises the error it meets
+        if c_step is None:
+            try:
+                z = _step(module, y, h, order, n, held, tables, table_args, inputs, dom_lo,
+                          dom_hi, stats)
+            except CdciError as err:
+                z, error = None, err
+            status = 0 if z is not None else 1
+            if z is not None:
+                ends = [zc.at_end() for zc in z]
+        if status != 0:
             stats.rejected += 1
             if h <= min_step:
                 raise error if error is not None else DivergenceError(
@@ -986,7 +1007,6 @@ def validated_propagate(
             h = max(0.25 * h, min_step)
             error = None
             continue
-        ends = [zc.at_end() for zc in z]
         lo = np.array([ends[i][0] for i in range(n)])
         hi = np.array([ends[n + i][1] for i in range(n)])
         width = np.array([e[1] - e[0] for e in ends])
@@ -999,16 +1019,16 @@ def validated_propagate(
                 raise DivergenceError(f"the validated bounds became non-finite near t = {t!r}")
             h *= 0.25
             continue
-        if ratio > 1.0 and pending is not None and ratio / h >= 0.5 * pending[3]:
+        if ratio > 1.0 and pending is not None and ratio / h >= 0.5 * pending[2]:
             # shortening did not narrow the result per second (a width of the first
             # order, from a decision left open): the longer step, as wide, is taken
-            z, h, ratio, lo, hi = pending[0], pending[1], pending[2], pending[4], pending[5]
+            h, ratio, lo, hi = pending[0], pending[1], pending[3], pending[4]
             last = t + h >= t1 or t1 - (t + h) < min_step
             ratio = 0.9 ** (order + 1)  # hold the step
         elif ratio > 1.0 and widths < WIDTH_RETRIES and h > min_step:
             stats.rejected += 1
             widths += 1
-            pending = (z, h, ratio, ratio / h, lo, hi)
+            pending = (h, ratio, ratio / h, lo, hi)
             h *= max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
             continue
         widths = 0

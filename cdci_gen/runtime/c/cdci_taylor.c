@@ -1,0 +1,986 @@
+/* The validated mode's compiled path: one verified Taylor-model step of a
+ * bound ODE whose bounds are an instruction tape (cdci_gen/runtime/validated_tape.py
+ * records it; the semantics are those of cdci_gen/runtime/validated.py, which
+ * the docstrings there state and this file follows operation by operation).
+ *
+ * A Taylor model over a step tau in [0, h] is sum_k [lo_k, hi_k] tau^k,
+ * k <= K. Every coefficient operation rounds outward (nextafter); sums of
+ * several terms carry the recursive summation bound n 2u sum |x|. A slot
+ * whose value is an exact float (a parameter, an input, a constant, or a
+ * result computed from such only) is a *point* and is computed as the
+ * default mode's float tape computes it (the interval kernels' paddings
+ * cover its roundings, as on the numpy path, where such values are plain
+ * floats).
+ *
+ * A condition is a model whose value is 0 (false) or nonzero (true): it is
+ * certain where its range excludes 0, possible unless its range is {0};
+ * comparisons of models are decided on the range of the difference and give
+ * [certain, possible] in {0, 1}. An if-else whose condition is undecided is
+ * the coefficient-wise hull of both sides (min/max: their lower/upper
+ * edges). NaN never becomes a finite bound: it propagates, and a NaN
+ * comparison is undecided.
+ */
+#include <math.h>
+#include <float.h>
+#include <string.h>
+
+#define K 4
+#define NC (K + 1)
+#define NP (2 * K + 2)
+
+typedef struct { double lo[NC], hi[NC]; int pt; } tm;
+typedef struct { double l, h; } iv;
+
+static const double U = 1.1102230246251565e-16; /* 2^-53 */
+static const double TINY = 4.9406564584124654e-324;
+static const double REL_LIBM = 3.552713678800501e-15; /* 2^-48 */
+
+/* the step's h^j rounded up and down: per thread (ctypes releases the GIL) */
+static _Thread_local double hup[NP], hdn[NP];
+
+/* nextafter(x, -+inf), inline: the neighbouring float (NaN and the infinity
+ * in the direction stay; 0 goes to the smallest subnormal) */
+static inline double dn(double x) {
+  union { double d; long long i; } u = {x};
+  if (x != x || x == -INFINITY) return x;
+  if (x == 0) return -4.9406564584124654e-324;
+  u.i += x > 0 ? -1 : 1;
+  return u.d;
+}
+
+static inline double up(double x) {
+  union { double d; long long i; } u = {x};
+  if (x != x || x == INFINITY) return x;
+  if (x == 0) return 4.9406564584124654e-324;
+  u.i += x > 0 ? 1 : -1;
+  return u.d;
+}
+static double mn(double a, double b) { return (a < b || a != a) ? a : b; }
+static double mx(double a, double b) { return (a > b || a != a) ? a : b; }
+
+static double sum_dn(const double *v, int n) {
+  double s = 0.0, e = 0.0;
+  if (n == 1) return v[0] == INFINITY ? DBL_MAX : v[0]; /* no rounding */
+  for (int i = 0; i < n; ++i) { s += v[i]; e += fabs(v[i]); }
+  if (!isfinite(s)) return s == INFINITY ? DBL_MAX : s;
+  return dn(s - n * 2 * U * e);
+}
+
+static double sum_up(const double *v, int n) {
+  double s = 0.0, e = 0.0;
+  if (n == 1) return v[0] == -INFINITY ? -DBL_MAX : v[0];
+  for (int i = 0; i < n; ++i) { s += v[i]; e += fabs(v[i]); }
+  if (!isfinite(s)) return s == -INFINITY ? -DBL_MAX : s;
+  return up(s + n * 2 * U * e);
+}
+
+static void set_h(double h) {
+  double p = 1.0;
+  for (int j = 0; j < NP; ++j) {
+    /* h^j carries at most j roundings: widened by a relative (j + 1) 2^-52 */
+    hup[j] = up(p * (1.0 + (j + 1) * 2 * U));
+    hdn[j] = dn(p * (1.0 - (j + 1) * 2 * U));
+    p *= h;
+  }
+}
+
+/* -- construction ---------------------------------------------------------- */
+static void tm_const(tm *r, double lo, double hi) {
+  memset(r, 0, sizeof *r);
+  r->lo[0] = lo;
+  r->hi[0] = hi;
+  r->pt = 0;
+}
+
+static void tm_point(tm *r, double v) {
+  tm_const(r, v, v);
+  r->pt = 1;
+}
+
+static void tm_nan(tm *r) { tm_const(r, NAN, NAN); }
+
+static int tm_isnan(const tm *x) {
+  for (int k = 0; k < NC; ++k)
+    if (x->lo[k] != x->lo[k] || x->hi[k] != x->hi[k]) return 1;
+  return 0;
+}
+
+/* -- evaluation -------------------------------------------------------------- */
+static void tm_range(const tm *x, double *lo, double *hi) {
+  double low[NC], high[NC];
+  int a = 1, b = 1;
+  low[0] = x->lo[0];
+  high[0] = x->hi[0];
+  for (int k = 1; k < NC; ++k) {
+    double p = x->lo[k] * hup[k], q = x->hi[k] * hup[k];
+    if (p < 0 || p != p) low[a++] = dn(p);
+    if (q > 0 || q != q) high[b++] = up(q);
+  }
+  *lo = sum_dn(low, a);
+  *hi = sum_up(high, b);
+}
+
+static void tm_at_end(const tm *x, double *lo, double *hi) {
+  double low[NC], high[NC];
+  for (int k = 0; k < NC; ++k) {
+    low[k] = dn(x->lo[k] * (x->lo[k] >= 0 ? hdn[k] : hup[k]));
+    high[k] = up(x->hi[k] * (x->hi[k] >= 0 ? hup[k] : hdn[k]));
+  }
+  *lo = sum_dn(low, NC);
+  *hi = sum_up(high, NC);
+}
+
+/* -- arithmetic ---------------------------------------------------------------- */
+static int tm_is_const(const tm *x) {
+  for (int k = 1; k < NC; ++k)
+    if (x->lo[k] != 0.0 || x->hi[k] != 0.0) return 0;
+  return 1;
+}
+
+static void tm_add(tm *r, const tm *a, const tm *b) {
+  if (tm_is_const(a) && a->lo[0] == a->hi[0]) { const tm *t = a; a = b; b = t; }
+  if (tm_is_const(b) && b->lo[0] == b->hi[0]) {
+    /* a point: only the constant term moves (the others are exact) */
+    double c = b->lo[0];
+    *r = *a;
+    r->lo[0] = dn(a->lo[0] + c);
+    r->hi[0] = up(a->hi[0] + c);
+    r->pt = 0;
+    return;
+  }
+  for (int k = 0; k < NC; ++k) {
+    r->lo[k] = dn(a->lo[k] + b->lo[k]);
+    r->hi[k] = up(a->hi[k] + b->hi[k]);
+  }
+  r->pt = 0;
+}
+
+static void tm_neg(tm *r, const tm *a) {
+  for (int k = 0; k < NC; ++k) {
+    double l = a->lo[k];
+    r->lo[k] = -a->hi[k];
+    r->hi[k] = -l;
+  }
+  r->pt = a->pt;
+}
+
+static void tm_sub(tm *r, const tm *a, const tm *b) {
+  tm nb;
+  tm_neg(&nb, b);
+  tm_add(r, a, &nb);
+}
+
+static void tm_addc(tm *r, const tm *a, double c) {
+  *r = *a;
+  r->lo[0] = dn(a->lo[0] + c);
+  r->hi[0] = up(a->hi[0] + c);
+  r->pt = 0;
+}
+
+/* 0 * inf counts as 0; a NaN operand stays NaN */
+static double prod(double a, double b) {
+  double p = a * b;
+  if (p != p && a == a && b == b) return 0.0;
+  return p;
+}
+
+static inline void iprod(double al, double ah, double bl, double bh, double *lo, double *hi);
+
+static void tm_scale(tm *r, const tm *a, double cl, double ch) {
+  for (int k = 0; k < NC; ++k) {
+    double l, h;
+    if (a->lo[k] == 0.0 && a->hi[k] == 0.0 && cl == cl && ch == ch) {
+      r->lo[k] = r->hi[k] = 0.0;  /* 0 times a number, inf included, is 0: exact */
+      continue;
+    }
+    iprod(a->lo[k], a->hi[k], cl, ch, &l, &h);
+    r->lo[k] = dn(l);
+    r->hi[k] = up(h);
+  }
+  r->pt = 0;
+}
+
+/* degrees above K folded into K: c tau^d in (c [0, h^(d-K)]) tau^K */
+static void fold(tm *r, const double *slo, const double *shi, int size) {
+  double el[NP], eh[NP];
+  int n = 1;
+  for (int k = 0; k < NC; ++k) {
+    r->lo[k] = slo[k];
+    r->hi[k] = shi[k];
+  }
+  el[0] = slo[K];
+  eh[0] = shi[K];
+  for (int d = K + 1; d < size; ++d, ++n) {
+    el[n] = mn(0.0, dn(slo[d] * hup[d - K]));
+    eh[n] = mx(0.0, up(shi[d] * hup[d - K]));
+  }
+  if (n > 1) {
+    r->lo[K] = sum_dn(el, n);
+    r->hi[K] = sum_up(eh, n);
+  }
+  r->pt = 0;
+}
+
+/* the highest degree with a nonzero coefficient (0 for a constant) */
+static int top(const tm *x) {
+  for (int k = K; k > 0; --k)
+    if (x->lo[k] != 0.0 || x->hi[k] != 0.0) return k;
+  return 0;
+}
+
+/* [al, ah] [bl, bh]: the ends of the product (unrounded), by the signs */
+static inline void iprod(double al, double ah, double bl, double bh, double *lo, double *hi) {
+  if (al >= 0 && bl >= 0) { *lo = prod(al, bl); *hi = prod(ah, bh); return; }
+  if (ah <= 0 && bh <= 0) { *lo = prod(ah, bh); *hi = prod(al, bl); return; }
+  if (al >= 0 && bh <= 0) { *lo = prod(ah, bl); *hi = prod(al, bh); return; }
+  if (ah <= 0 && bl >= 0) { *lo = prod(al, bh); *hi = prod(ah, bl); return; }
+  double p0 = prod(al, bl), p1 = prod(al, bh), p2 = prod(ah, bl), p3 = prod(ah, bh);
+  *lo = mn(mn(p0, p1), mn(p2, p3));
+  *hi = mx(mx(p0, p1), mx(p2, p3));
+}
+
+static void tm_mul(tm *r, const tm *a, const tm *b) {
+  int da = top(a), db = top(b);
+  if (db == 0) { tm_scale(r, a, b->lo[0], b->hi[0]); return; }
+  if (da == 0) { tm_scale(r, b, a->lo[0], a->hi[0]); return; }
+  double slo[2 * K + 1] = {0}, shi[2 * K + 1] = {0}, elo[2 * K + 1] = {0},
+         ehi[2 * K + 1] = {0}, cnt[2 * K + 1] = {0};
+  for (int i = 0; i <= da; ++i)
+    for (int j = 0; j <= db; ++j) {
+      double l, h;
+      iprod(a->lo[i], a->hi[i], b->lo[j], b->hi[j], &l, &h);
+      l = dn(l);
+      h = up(h);
+      slo[i + j] += l;
+      shi[i + j] += h;
+      elo[i + j] += fabs(l);
+      ehi[i + j] += fabs(h);
+      cnt[i + j] += 1.0;
+    }
+  int size = da + db + 1;
+  for (int d = 0; d < size; ++d) {
+    if (cnt[d] > 1) {
+      slo[d] = dn(slo[d] - cnt[d] * 2 * U * elo[d]);
+      shi[d] = up(shi[d] + cnt[d] * 2 * U * ehi[d]);
+    }
+  }
+  fold(r, slo, shi, size > NC ? size : NC);
+}
+
+static void tm_hull(tm *r, const tm *a, const tm *b) {
+  for (int k = 0; k < NC; ++k) {
+    r->lo[k] = mn(a->lo[k], b->lo[k]);
+    r->hi[k] = mx(a->hi[k], b->hi[k]);
+  }
+  r->pt = 0;
+}
+
+static void tm_min(tm *r, const tm *a, const tm *b) {
+  tm d;
+  double lo, hi;
+  tm_sub(&d, a, b);
+  tm_range(&d, &lo, &hi);
+  if (hi <= 0) { *r = *a; r->pt = 0; return; }
+  if (lo >= 0) { *r = *b; r->pt = 0; return; }
+  if (tm_isnan(a) || tm_isnan(b)) { tm_nan(r); return; }
+  const tm *upper = a->hi[0] <= b->hi[0] ? a : b;
+  tm out;
+  for (int k = 0; k < NC; ++k) {
+    out.lo[k] = mn(a->lo[k], b->lo[k]);
+    out.hi[k] = upper->hi[k];
+  }
+  out.pt = 0;
+  *r = out;
+}
+
+static void tm_max(tm *r, const tm *a, const tm *b) {
+  tm d;
+  double lo, hi;
+  tm_sub(&d, a, b);
+  tm_range(&d, &lo, &hi);
+  if (lo >= 0) { *r = *a; r->pt = 0; return; }
+  if (hi <= 0) { *r = *b; r->pt = 0; return; }
+  if (tm_isnan(a) || tm_isnan(b)) { tm_nan(r); return; }
+  const tm *lower = a->lo[0] >= b->lo[0] ? a : b;
+  tm out;
+  for (int k = 0; k < NC; ++k) {
+    out.lo[k] = lower->lo[k];
+    out.hi[k] = mx(a->hi[k], b->hi[k]);
+  }
+  out.pt = 0;
+  *r = out;
+}
+
+/* -- intervals (outward rounded) ------------------------------------------------ */
+static iv ivp(double l, double h) { iv r = {l, h}; return r; }
+static iv i_add(iv a, iv b) { return ivp(dn(a.l + b.l), up(a.h + b.h)); }
+static iv i_neg(iv a) { return ivp(-a.h, -a.l); }
+static iv i_mul(iv a, iv b) {
+  double p0 = prod(a.l, b.l), p1 = prod(a.l, b.h), p2 = prod(a.h, b.l), p3 = prod(a.h, b.h);
+  return ivp(dn(mn(mn(p0, p1), mn(p2, p3))), up(mx(mx(p0, p1), mx(p2, p3))));
+}
+static iv i_sq(iv a) {
+  iv r = i_mul(a, a);
+  if (a.l <= 0 && a.h >= 0) r.l = 0.0;
+  else if (r.l < 0) r.l = 0.0;
+  return r;
+}
+static iv i_div(iv a, iv b) {
+  if (!(b.l > 0 || b.h < 0)) return ivp(NAN, NAN);
+  double p0 = a.l / b.l, p1 = a.l / b.h, p2 = a.h / b.l, p3 = a.h / b.h;
+  return ivp(dn(mn(mn(p0, p1), mn(p2, p3))), up(mx(mx(p0, p1), mx(p2, p3))));
+}
+static iv i_c(double c) { return ivp(c, c); }
+static int i_ok(iv a) { return isfinite(a.l) && isfinite(a.h) && a.l <= a.h; }
+
+/* a libm value widened by libm's error: relative 2^-48 and a subnormal */
+static double wl(double v) { return dn(v - fabs(v) * REL_LIBM - TINY); }
+static double wh(double v) { return up(v + fabs(v) * REL_LIBM + TINY); }
+
+/* sin / cos over r: 1-Lipschitz about the midpoint, clamped to [-1, 1] */
+static iv i_trig(iv r, int cosine) {
+  if (!(isfinite(r.l) && isfinite(r.h)) || !(r.h - r.l < 6.0)) return ivp(-1.0, 1.0);
+  double m = 0.5 * r.l + 0.5 * r.h;
+  double d = up(mx(up(m - r.l), up(r.h - m)));
+  double v = cosine ? cos(m) : sin(m);
+  return ivp(mx(-1.0, dn(wl(v) - d)), mn(1.0, up(wh(v) + d)));
+}
+
+static iv i_exp(iv r) { return ivp(mx(0.0, wl(exp(r.l))), wh(exp(r.h))); }
+static iv i_log(iv r) {
+  if (!(r.l > 0)) return ivp(NAN, NAN);
+  return ivp(wl(log(r.l)), wh(log(r.h)));
+}
+static iv i_sqrt(iv r) {
+  if (!(r.l >= 0)) return ivp(NAN, NAN);
+  return ivp(mx(0.0, wl(sqrt(r.l))), wh(sqrt(r.h)));
+}
+static iv i_atan(iv r) { return ivp(wl(atan(r.l)), wh(atan(r.h))); }
+/* tan on the principal branch only (elsewhere NaN: the step fails) */
+static iv i_tan(iv r) {
+  if (!(r.l > -1.5707963267 && r.h < 1.5707963267)) return ivp(NAN, NAN);
+  return ivp(wl(tan(r.l)), wh(tan(r.h)));
+}
+/* x^p for x > 0 (x >= 0 when p > 0): monotone */
+static iv i_pow(iv r, double p) {
+  if (!(r.l > 0 || (r.l >= 0 && p > 0))) return ivp(NAN, NAN);
+  if (p >= 0) return ivp(mx(0.0, wl(pow(r.l, p))), wh(pow(r.h, p)));
+  return ivp(mx(0.0, wl(pow(r.h, p))), wh(pow(r.l, p)));
+}
+
+static double fact(int j) { double f = 1.0; for (int i = 2; i <= j; ++i) f *= i; return f; }
+
+/* -- series: out[j] encloses f^(j)(x)/j! over x, j <= k; 0 when not finite ------ */
+enum { F_SIN, F_COS, F_EXP, F_LOG, F_SQRT, F_POW, F_ATAN, F_TAN, F_RECIP };
+
+static int series(int f, iv x, int k, double p, iv *out) {
+  switch (f) {
+    case F_SIN:
+    case F_COS: {
+      iv s = i_trig(x, 0), c = i_trig(x, 1);
+      iv cyc[4];
+      if (f == F_COS) { cyc[0] = c; cyc[1] = i_neg(s); cyc[2] = i_neg(c); cyc[3] = s; }
+      else { cyc[0] = s; cyc[1] = c; cyc[2] = i_neg(s); cyc[3] = i_neg(c); }
+      for (int j = 0; j <= k; ++j) out[j] = i_div(cyc[j % 4], i_c(fact(j)));
+      break;
+    }
+    case F_EXP: {
+      iv e = i_exp(x);
+      for (int j = 0; j <= k; ++j) out[j] = i_div(e, i_c(fact(j)));
+      break;
+    }
+    case F_LOG: {
+      if (!(x.l > 0)) return 0;
+      out[0] = i_log(x);
+      iv pw = i_c(1.0);
+      for (int j = 1; j <= k; ++j) {
+        pw = i_mul(pw, x);
+        out[j] = i_div(i_c(j % 2 ? 1.0 : -1.0), i_mul(i_c(j), pw));
+      }
+      break;
+    }
+    case F_SQRT:
+    case F_POW: {
+      if (!(x.l > 0)) return 0;
+      double q = f == F_SQRT ? 0.5 : p;
+      iv value = f == F_SQRT ? i_sqrt(x) : i_pow(x, q);
+      iv binom = i_c(1.0), power = value;
+      out[0] = value;
+      for (int j = 1; j <= k; ++j) {
+        /* binom(q, j) = binom(q, j - 1) (q - j + 1) / j */
+        iv factor = ivp(dn(q - (j - 1)), up(q - (j - 1)));
+        binom = i_div(i_mul(binom, factor), i_c(j));
+        power = i_div(power, x);
+        out[j] = i_mul(binom, power);
+      }
+      break;
+    }
+    case F_RECIP: {
+      if (!(x.l > 0 || x.h < 0)) return 0;
+      out[0] = i_div(i_c(1.0), x);
+      for (int j = 1; j <= k; ++j) out[j] = i_div(i_neg(out[j - 1]), x);
+      break;
+    }
+    case F_ATAN: {
+      /* atan' = w = 1/q, q(s) = (1 + x^2) + 2x s + s^2: q0 w_n = -(q1 w_{n-1} + q2 w_{n-2}) */
+      iv q0 = i_add(i_c(1.0), i_sq(x)), q1 = i_mul(i_c(2.0), x);
+      iv w[NC + 1];
+      w[0] = i_div(i_c(1.0), q0);
+      for (int n = 1; n < k; ++n) {
+        iv acc = i_mul(q1, w[n - 1]);
+        if (n >= 2) acc = i_add(acc, w[n - 2]);
+        w[n] = i_div(i_neg(acc), q0);
+      }
+      out[0] = i_atan(x);
+      for (int j = 1; j <= k; ++j) out[j] = i_div(w[j - 1], i_c(j));
+      break;
+    }
+    case F_TAN: {
+      out[0] = i_tan(x);
+      if (!i_ok(out[0])) return 0;
+      for (int n = 0; n < k; ++n) {
+        iv acc = i_c(n == 0 ? 1.0 : 0.0);
+        for (int i = 0; i <= n; ++i)
+          acc = i_add(acc, i == n - i ? i_sq(out[i]) : i_mul(out[i], out[n - i]));
+        out[n + 1] = i_div(acc, i_c(n + 1));
+      }
+      break;
+    }
+    default:
+      return 0;
+  }
+  for (int j = 0; j <= k; ++j)
+    if (!i_ok(out[j])) return 0;
+  return 1;
+}
+
+/* f over the interval r (the order-0 model where the expansion is unavailable) */
+static iv range_of(int f, iv r, double p) {
+  switch (f) {
+    case F_SIN: return i_trig(r, 0);
+    case F_COS: return i_trig(r, 1);
+    case F_EXP: return i_exp(r);
+    case F_LOG: return i_log(r);
+    case F_SQRT: return i_sqrt(r);
+    case F_POW: return i_pow(r, p);
+    case F_ATAN: return i_atan(r);
+    case F_TAN: return i_tan(r);
+    case F_RECIP: return i_div(i_c(1.0), r);
+  }
+  return ivp(NAN, NAN);
+}
+
+/* f(g): sum_{j<K} f^(j)(a)/j! (g - a)^j + f^(K)(R)/K! (g - a)^K, R the range of g */
+static void compose(tm *r, const tm *g, int f, double p) {
+  double rl, rh;
+  iv at[NC + 1], over[NC + 1];
+  tm_range(g, &rl, &rh);
+  if (rl != rl || rh != rh) { tm_nan(r); return; }
+  if (!(isfinite(rl) && isfinite(rh))) {
+    iv c = range_of(f, ivp(rl, rh), p);
+    if (c.l != c.l || c.h != c.h) tm_nan(r); else tm_const(r, c.l, c.h);
+    return;
+  }
+  double a = 0.5 * g->lo[0] + 0.5 * g->hi[0];
+  a = mn(mx(a, g->lo[0]), g->hi[0]);
+  if (!series(f, ivp(a, a), K - 1, p, at) || !series(f, ivp(rl, rh), K, p, over)) {
+    iv c = range_of(f, ivp(rl, rh), p);
+    if (c.l != c.l || c.h != c.h) tm_nan(r); else tm_const(r, c.l, c.h);
+    return;
+  }
+  tm delta, acc, t;
+  tm_addc(&delta, g, -a);
+  tm_const(&acc, over[K].l, over[K].h);
+  for (int j = K - 1; j >= 0; --j) {
+    tm_mul(&t, &delta, &acc);
+    t.lo[0] = dn(t.lo[0] + at[j].l);
+    t.hi[0] = up(t.hi[0] + at[j].h);
+    acc = t;
+  }
+  *r = acc;
+  r->pt = 0;
+}
+
+static void tm_div(tm *r, const tm *a, const tm *b) {
+  double lo, hi;
+  tm rec;
+  tm_range(b, &lo, &hi);
+  if (!(lo > 0 || hi < 0)) { tm_nan(r); return; }
+  compose(&rec, b, F_RECIP, 0.0);
+  tm_mul(r, a, &rec);
+}
+
+static void tm_abs(tm *r, const tm *g) {
+  double lo, hi;
+  tm_range(g, &lo, &hi);
+  if (lo >= 0) { *r = *g; r->pt = 0; return; }
+  if (hi <= 0) { tm_neg(r, g); r->pt = 0; return; }
+  tm out;
+  for (int k = 0; k < NC; ++k) {
+    out.lo[k] = 0.0;
+    out.hi[k] = mx(g->hi[k], -g->lo[k]);
+  }
+  out.pt = 0;
+  *r = out;
+}
+
+static void tm_floor(tm *r, const tm *g, int ceiling) {
+  double lo, hi;
+  tm_range(g, &lo, &hi);
+  if (ceiling) tm_const(r, isfinite(lo) ? ceil(lo) : lo, isfinite(hi) ? ceil(hi) : hi);
+  else tm_const(r, isfinite(lo) ? floor(lo) : lo, isfinite(hi) ? floor(hi) : hi);
+}
+
+/* -- conditions ---------------------------------------------------------------------- */
+static void truth(const tm *c, int *certain, int *possible) {
+  double lo, hi;
+  if (c->pt) {
+    *certain = *possible = c->lo[0] != 0.0;
+    return;
+  }
+  tm_range(c, &lo, &hi);
+  if (lo != lo || hi != hi) { *certain = 0; *possible = 1; return; }
+  *certain = lo > 0 || hi < 0;
+  *possible = !(lo == 0 && hi == 0);
+}
+
+static void tri(tm *r, int certain, int possible) {
+  if (certain == possible) tm_point(r, certain ? 1.0 : 0.0);
+  else tm_const(r, 0.0, 1.0);
+}
+
+enum { C_LT, C_LE, C_EQ, C_NE };
+
+static void compare(tm *r, const tm *a, const tm *b, int kind) {
+  tm d;
+  double lo, hi;
+  tm_sub(&d, a, b);
+  tm_range(&d, &lo, &hi);
+  if (lo != lo || hi != hi) { tri(r, 0, 1); return; }
+  switch (kind) {
+    case C_LT: tri(r, hi < 0, lo < 0); break;
+    case C_LE: tri(r, hi <= 0, lo <= 0); break;
+    case C_EQ: tri(r, lo == 0 && hi == 0, lo <= 0 && 0 <= hi); break;
+    default: tri(r, !(lo <= 0 && 0 <= hi), !(lo == 0 && hi == 0)); break;
+  }
+}
+
+/* -- the tape ------------------------------------------------------------------------ */
+/* op codes, in this order, as the caller maps them (validated_tape.py CODES) */
+enum {
+  T_CONST, T_INPUT, T_OUTPUT, T_ADD, T_SUB, T_MUL, T_DIV, T_NEG, T_SQ, T_TWICE,
+  T_FABS, T_FLOOR, T_CEIL, T_LT, T_LE, T_EQ, T_NE, T_NOT, T_AND, T_OR,
+  T_IF_ELSE_ZERO, T_FMIN, T_FMAX, T_SIN, T_COS, T_TAN, T_ATAN, T_ATAN2, T_EXP,
+  T_LOG, T_SQRT, T_CONSTPOW, T_POW, T_SELECT, T_ELSE, T_COUNT
+};
+
+static double point_op(int op, double x, double y) {
+  switch (op) {
+    case T_ADD: return x + y;
+    case T_SUB: return x - y;
+    case T_MUL: return x * y;
+    case T_DIV: return x / y;
+    case T_NEG: return -x;
+    case T_SQ: return x * x;
+    case T_TWICE: return 2. * x;
+    case T_FABS: return fabs(x);
+    case T_FLOOR: return floor(x);
+    case T_CEIL: return ceil(x);
+    case T_LT: return x < y;
+    case T_LE: return x <= y;
+    case T_EQ: return x == y;
+    case T_NE: return x != y;
+    case T_NOT: return !x;
+    case T_AND: return x && y;
+    case T_OR: return x || y;
+    case T_IF_ELSE_ZERO: return x ? y : 0;
+    case T_FMIN: return fmin(x, y);
+    case T_FMAX: return fmax(x, y);
+    case T_SIN: return sin(x);
+    case T_COS: return cos(x);
+    case T_TAN: return tan(x);
+    case T_ATAN: return atan(x);
+    case T_ATAN2: return atan2(x, y);
+    case T_EXP: return exp(x);
+    case T_LOG: return log(x);
+    case T_SQRT: return sqrt(x);
+    case T_CONSTPOW:
+    case T_POW: return pow(x, y);
+  }
+  return NAN;
+}
+
+/* one instruction on models; sel[] holds the SELECT decisions (0 else, 1 then, 2 both) */
+static void tm_op(int op, tm *r, const tm *x, const tm *y, int *sel) {
+  tm t;
+  int c1, p1, c2, p2;
+  switch (op) {
+    case T_ADD: tm_add(r, x, y); break;
+    case T_SUB: tm_sub(r, x, y); break;
+    case T_MUL: tm_mul(r, x, y); break;
+    case T_DIV: tm_div(r, x, y); break;
+    case T_NEG: tm_neg(r, x); r->pt = 0; break;
+    case T_SQ: tm_mul(r, x, x); break;
+    case T_TWICE: tm_scale(r, x, 2.0, 2.0); break;
+    case T_FABS: tm_abs(r, x); break;
+    case T_FLOOR: tm_floor(r, x, 0); break;
+    case T_CEIL: tm_floor(r, x, 1); break;
+    case T_LT: compare(r, x, y, C_LT); break;
+    case T_LE: compare(r, x, y, C_LE); break;
+    case T_EQ: compare(r, x, y, C_EQ); break;
+    case T_NE: compare(r, x, y, C_NE); break;
+    case T_NOT: truth(x, &c1, &p1); tri(r, !p1, !c1); break;
+    case T_AND: truth(x, &c1, &p1); truth(y, &c2, &p2); tri(r, c1 && c2, p1 && p2); break;
+    case T_OR: truth(x, &c1, &p1); truth(y, &c2, &p2); tri(r, c1 || c2, p1 || p2); break;
+    case T_IF_ELSE_ZERO:
+      truth(x, &c1, &p1);
+      if (c1) { *r = *y; r->pt = 0; }
+      else if (!p1) tm_point(r, 0.0);
+      else { tm_point(&t, 0.0); tm_hull(r, y, &t); }
+      break;
+    case T_SELECT:
+      /* the "then" side with the decision; T_ELSE completes it */
+      truth(x, &c1, &p1);
+      *r = *y;
+      r->pt = y->pt;
+      *sel = c1 ? 1 : (p1 ? 2 : 0);
+      break;
+    case T_ELSE:
+      if (*sel == 1) *r = *x;
+      else if (*sel == 0) *r = *y;
+      else tm_hull(r, x, y);
+      break;
+    case T_FMIN: tm_min(r, x, y); break;
+    case T_FMAX: tm_max(r, x, y); break;
+    case T_SIN: compose(r, x, F_SIN, 0.0); break;
+    case T_COS: compose(r, x, F_COS, 0.0); break;
+    case T_TAN: compose(r, x, F_TAN, 0.0); break;
+    case T_ATAN: compose(r, x, F_ATAN, 0.0); break;
+    case T_EXP: compose(r, x, F_EXP, 0.0); break;
+    case T_LOG: {
+      double lo, hi;
+      tm_range(x, &lo, &hi);
+      if (!(lo > 0)) tm_nan(r); else compose(r, x, F_LOG, 0.0);
+      break;
+    }
+    case T_SQRT: {
+      double lo, hi;
+      tm_range(x, &lo, &hi);
+      if (lo > 0) compose(r, x, F_SQRT, 0.0);
+      else {
+        iv c = i_sqrt(ivp(lo, hi));
+        if (c.l != c.l) tm_nan(r); else tm_const(r, c.l, c.h);
+      }
+      break;
+    }
+    case T_ATAN2: {
+      double lo, hi;
+      tm_range(y, &lo, &hi);
+      if (lo > 0) { tm_div(&t, x, y); compose(r, &t, F_ATAN, 0.0); }
+      else if (tm_isnan(x) || tm_isnan(y)) tm_nan(r);
+      else tm_const(r, -up(M_PI), up(M_PI));
+      break;
+    }
+    case T_CONSTPOW:
+    case T_POW: {
+      double lo, hi;
+      if (!y->pt) { tm_nan(r); break; }
+      double p = y->lo[0];
+      tm_range(x, &lo, &hi);
+      if (lo > 0) compose(r, x, F_POW, p);
+      else {
+        iv c = i_pow(ivp(lo, hi), p);
+        if (c.l != c.l) tm_nan(r); else tm_const(r, c.l, c.h);
+      }
+      break;
+    }
+    default: tm_nan(r); break;
+  }
+}
+
+/* -- tables of a state ---------------------------------------------------------------- */
+typedef struct {
+  long long n;
+  const double *x, *y;
+  long long kind;  /* 0 a state's, 1 an input's */
+  long long index;
+  const double *fixed;  /* an input's: its 8 query values */
+} tm_table;
+
+static const double REL_SLACK = 7.105427357601002e-15; /* 2^-47 */
+static const double ABS_SLACK = 16 * 4.9406564584124654e-324;
+
+/* the interpolated value at v on segment k, enclosed (tables.py _enclose) */
+static iv enclose_at(const tm_table *t, double v, long long k) {
+  double y0 = t->y[k], y1 = t->y[k + 1];
+  double val = y0 + (y1 - y0) * ((v - t->x[k]) / (t->x[k + 1] - t->x[k]));
+  double slack = REL_SLACK * (fabs(y0) + fabs(y1)) + ABS_SLACK;
+  return ivp(fmax(val - slack, fmin(y0, y1)), fmin(val + slack, fmax(y0, y1)));
+}
+
+static long long first_above(const tm_table *t, double v) {
+  /* searchsorted(x, v, side="right") */
+  long long lo = 0, hi = t->n;
+  while (lo < hi) {
+    long long mid = (lo + hi) / 2;
+    if (t->x[mid] <= v) lo = mid + 1; else hi = mid;
+  }
+  return lo;
+}
+
+static long long segment(const tm_table *t, double v) {
+  long long k = first_above(t, v) - 1;
+  if (k < 0) k = 0;
+  if (k > t->n - 2) k = t->n - 2;
+  return k;
+}
+
+/* the range of the table over [a, b] (a <= b inside the breakpoints) */
+static iv table_range(const tm_table *t, double a, double b) {
+  long long ka = segment(t, a), kb = segment(t, b);
+  if (b == t->x[kb] && kb > 0) kb -= 1;
+  iv ea = enclose_at(t, a, ka), eb = enclose_at(t, b, kb);
+  iv r = ivp(fmin(ea.l, eb.l), fmax(ea.h, eb.h));
+  for (long long i = ka + 1; i <= kb; ++i)
+    if (t->x[i] > a && t->x[i] < b) {
+      r.l = fmin(r.l, t->y[i]);
+      r.h = fmax(r.h, t->y[i]);
+    }
+  return r;
+}
+
+/* the table's value at the argument p: linear on one segment, else the range */
+static int table_end(tm *r, const tm_table *t, const tm *p) {
+  double a, b;
+  tm_range(p, &a, &b);
+  if (!(a >= t->x[0] && b <= t->x[t->n - 1] && a <= b)) return 0;
+  long long k = segment(t, a);
+  if (b <= t->x[k + 1]) {
+    iv slope = i_div(i_add(i_c(t->y[k + 1]), i_c(-t->y[k])),
+                     i_add(i_c(t->x[k + 1]), i_c(-t->x[k])));
+    tm s;
+    tm_addc(&s, p, -t->x[k]);
+    tm_scale(&s, &s, slope.l, slope.h);
+    tm_addc(r, &s, t->y[k]);
+    return 1;
+  }
+  iv c = table_range(t, a, b);
+  tm_const(r, c.l, c.h);
+  return 1;
+}
+
+static int table_query(tm *out, const tm_table *t, const tm *plo, const tm *phi) {
+  tm at_lo, at_hi, rlo, rhi, v;
+  double a, b, dummy;
+  if (!table_end(&at_lo, t, plo) || !table_end(&at_hi, t, phi)) return 0;
+  tm_min(&rlo, &at_lo, &at_hi);
+  tm_max(&rhi, &at_lo, &at_hi);
+  tm_range(plo, &a, &dummy);
+  tm_range(phi, &dummy, &b);
+  if (a < b) {
+    long long k0 = first_above(t, a);
+    int any = 0;
+    double ymin = INFINITY, ymax = -INFINITY;
+    for (long long i = k0; i < t->n && t->x[i] < b; ++i)
+      if (t->x[i] > a) { any = 1; ymin = fmin(ymin, t->y[i]); ymax = fmax(ymax, t->y[i]); }
+    if (any) {
+      tm_point(&v, ymin);
+      tm_min(&rlo, &rlo, &v);
+      tm_point(&v, ymax);
+      tm_max(&rhi, &rhi, &v);
+    }
+  }
+  out[0] = rlo; out[1] = rhi; out[2] = at_lo; out[3] = at_hi;
+  out[4] = at_lo; out[5] = at_lo; out[6] = at_hi; out[7] = at_hi;
+  return 1;
+}
+
+/* -- one evaluation of the bounds on models -------------------------------------------- */
+typedef struct {
+  const int *code;     /* (L, 4): op (T_*), slot, a, b */
+  long long length;
+  const double *constants;
+  tm *w;               /* work slots */
+  int *sel;            /* per slot: SELECT decisions */
+  long long n, m, q;   /* states, inputs, parameters */
+  const double *held;  /* u_lo[m], u_hi[m], th_lo[q], th_hi[q] */
+  const double *dom_lo, *dom_hi;
+  const tm_table *tables;
+  long long n_tables;
+  tm *tab;             /* 8 per table */
+  tm *e;               /* 2n clipped states */
+  tm *rates;           /* 2n outputs */
+  long long evaluations;
+  tm *models, *image, *cand;  /* 2n each: the step's models */
+  double *rr, *need;          /* 2n each: remainders */
+} tm_tape;
+
+enum { S_OK = 0, S_FAIL = 1, S_TABLE = 2 };
+
+static int rates(tm_tape *T, const tm *y) {
+  long long n = T->n;
+  T->evaluations++;
+  for (long long i = 0; i < 2 * n; ++i) {
+    long long d = i % n;
+    tm v = y[i], c;
+    if (isfinite(T->dom_lo[d])) { tm_point(&c, T->dom_lo[d]); tm_max(&v, &v, &c); }
+    if (isfinite(T->dom_hi[d])) { tm_point(&c, T->dom_hi[d]); tm_min(&v, &v, &c); }
+    v.pt = 0;
+    T->e[i] = v;
+  }
+  for (long long k = 0; k < T->n_tables; ++k) {
+    const tm_table *t = &T->tables[k];
+    tm *out = T->tab + 8 * k;
+    if (t->kind == 0) {
+      if (!table_query(out, t, &T->e[t->index], &T->e[n + t->index])) return S_TABLE;
+    } else {
+      const double *v = t->fixed;
+      tm_point(&out[0], v[0]);
+      tm_point(&out[1], v[1]);
+      tm_const(&out[2], v[4], v[5]);
+      tm_const(&out[3], v[6], v[7]);
+      for (int j = 4; j < 8; ++j) tm_point(&out[j], v[j]);
+    }
+  }
+  tm flag;
+  tm_point(&flag, 0.0);
+  for (long long k = 0; k < T->length; ++k) {
+    const int *p = T->code + 4 * k;
+    int op = p[0];
+    tm *r = &T->w[p[1]];
+    if (op == T_CONST) { tm_point(r, T->constants[p[2]]); continue; }
+    if (op == T_INPUT) {
+      int arg = p[2], nz = p[3];
+      if (arg == 0) *r = T->e[nz];
+      else if (arg == 1) *r = T->e[n + nz];
+      else if (arg == 6) *r = T->tab[nz];
+      else {
+        long long off = arg == 2 ? 0 : arg == 3 ? T->m : arg == 4 ? 2 * T->m : 2 * T->m + T->q;
+        tm_point(r, T->held[off + nz]);
+      }
+      continue;
+    }
+    if (op == T_OUTPUT) {
+      const tm *v = &T->w[p[2]];
+      if (p[1] == 2) flag = *v;
+      else T->rates[p[1] * n + p[3]] = *v;
+      continue;
+    }
+    const tm *x = &T->w[p[2]], *yy = &T->w[p[3]];
+    if (op == T_ELSE) {
+      tm res;
+      tm_op(op, &res, x, yy, &T->sel[p[2]]);
+      res.pt = (T->sel[p[2]] == 1 && x->pt) || (T->sel[p[2]] == 0 && yy->pt);
+      *r = res;
+      continue;
+    }
+    if (op == T_SELECT) {
+      int s;
+      tm res;
+      tm_op(op, &res, x, yy, &s);
+      *r = res;
+      T->sel[p[1]] = s;
+      continue;
+    }
+    if (x->pt && (yy->pt || op == T_NEG || op == T_SQ || op == T_TWICE || op == T_FABS ||
+                  op == T_FLOOR || op == T_CEIL || op == T_NOT || op == T_SIN || op == T_COS ||
+                  op == T_TAN || op == T_ATAN || op == T_EXP || op == T_LOG || op == T_SQRT)) {
+      tm_point(r, point_op(op, x->lo[0], yy->lo[0]));
+      continue;
+    }
+    {
+      tm res;
+      int s = 0;
+      tm xx = *x, yv = *yy;
+      tm_op(op, &res, &xx, &yv, &s);
+      *r = res;
+    }
+  }
+  int c, pz;
+  truth(&flag, &c, &pz);
+  if (pz) return S_FAIL;
+  for (long long i = 0; i < 2 * n; ++i)
+    if (tm_isnan(&T->rates[i])) return S_FAIL;
+  return S_OK;
+}
+
+/* y0 + integral_0^tau of each rate model (degree K+1 folded into K) */
+static void picard(const tm_tape *T, const double *y0, const tm *rt, tm *out) {
+  for (long long i = 0; i < 2 * T->n; ++i) {
+    const tm *r = &rt[i];
+    tm *o = &out[i];
+    o->lo[0] = o->hi[0] = y0[i];
+    for (int k = 1; k <= K; ++k) {
+      o->lo[k] = dn(r->lo[k - 1] / k);
+      o->hi[k] = up(r->hi[k - 1] / k);
+    }
+    double tl = mn(0.0, dn(dn(r->lo[K] * hup[1]) / (K + 1)));
+    double th = mx(0.0, up(up(r->hi[K] * hup[1]) / (K + 1)));
+    double a[2] = {o->lo[K], tl}, b[2] = {o->hi[K], th};
+    o->lo[K] = sum_dn(a, 2);
+    o->hi[K] = sum_up(b, 2);
+    o->pt = 0;
+  }
+}
+
+/* the remainder each candidate needs to hold the image at every tau (NaN: none) */
+static double needed(const tm *a, const tm *b) {
+  double below[NC], above[NC];
+  int nan = 0;
+  for (int k = 1; k < NC; ++k) {
+    below[k - 1] = mn(0.0, dn(dn(a->lo[k] - b->lo[k]) * hup[k]));
+    above[k - 1] = mx(0.0, up(up(a->hi[k] - b->hi[k]) * hup[k]));
+    if (below[k - 1] != below[k - 1] || above[k - 1] != above[k - 1]) nan = 1;
+  }
+  if (nan) return NAN;
+  return mx(-sum_dn(below, K), sum_up(above, K));
+}
+
+#define VERIFY_TRIES 6
+
+/* One verified step of length h from the point y0 (2n): the ends at h (2n x 2).
+ * Returns S_OK, S_FAIL (not verified, NaN, undefined) or S_TABLE (a table left). */
+int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends) {
+  long long n2 = 2 * T->n;
+  tm *models = T->models, *image = T->image, *cand = T->cand;
+  double *rr = T->rr, *need = T->need;
+  int status;
+  set_h(h);
+  for (long long i = 0; i < n2; ++i) tm_const(&models[i], y0[i], y0[i]);
+  for (int it = 0; it < K + 2; ++it) {
+    if ((status = rates(T, models)) != S_OK) return status;
+    picard(T, y0, T->rates, it == K + 1 ? image : models);
+  }
+  for (long long i = 0; i < n2; ++i) {
+    double nd = needed(&image[i], &models[i]);
+    rr[i] = 2.0 * nd + 8.881784197001252e-16 * fabs(y0[i]) + 1e-300;
+  }
+  for (int tries = 0; tries < VERIFY_TRIES; ++tries) {
+    int ok = 1;
+    for (long long i = 0; i < n2; ++i) {
+      if (!isfinite(rr[i])) return S_FAIL;
+      cand[i] = image[i];
+      cand[i].lo[0] = dn(cand[i].lo[0] - rr[i]);
+      cand[i].hi[0] = up(cand[i].hi[0] + rr[i]);
+    }
+    if ((status = rates(T, cand)) != S_OK) return status;
+    picard(T, y0, T->rates, image);
+    for (long long i = 0; i < n2; ++i) {
+      if (tm_isnan(&image[i])) return S_FAIL;
+      need[i] = needed(&image[i], &cand[i]);
+      if (!(need[i] <= rr[i])) ok = 0;
+    }
+    if (ok) {
+      for (long long i = 0; i < n2; ++i) tm_at_end(&image[i], &ends[2 * i], &ends[2 * i + 1]);
+      return S_OK;
+    }
+    for (long long i = 0; i < n2; ++i) rr[i] = mx(2.0 * need[i], rr[i]);
+  }
+  return S_FAIL;
+}
+
+long long cdci_tm_evaluations(const tm_tape *T) { return T->evaluations; }
+int cdci_tm_order(void) { return K; }
+int cdci_tm_slot_size(void) { return (int)sizeof(tm); }
+int cdci_tm_tape_size(void) { return (int)sizeof(tm_tape); }
+int cdci_tm_table_size(void) { return (int)sizeof(tm_table); }

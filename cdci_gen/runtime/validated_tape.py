@@ -1,0 +1,270 @@
+"""The validated mode's compiled path: the Taylor-model step in C over a recorded tape.
+
+Design (docs/architecture.md, ``propagate(..., validated=True)``): the generator emits
+nothing new. The bounds of a generated module are recorded once as an
+instruction tape (:mod:`cdci_gen.runtime.tape`: the interval kernels run on
+recorded nodes), with one change: an ``if_else`` is recorded as a native
+pair of instructions ``SELECT(c, a)``, ``ELSE(s, b)`` rather than CasADi's
+``(c ? a : 0) + (!c ? b : 0)``, whose Taylor-model reading, where ``c`` is
+undecided over a step, would be ``hull(a, 0) + hull(b, 0)`` instead of
+``hull(a, b)``. One C library for every model (``runtime/c/cdci_taylor.c``,
+package data, compiled once and cached like the predictors' libraries)
+interprets the tape on Taylor models with the semantics of :mod:`cdci_gen.runtime.validated`
+and runs the whole verified step (the Picard iterations, the remainder's
+inflation and check, the tables of a state queried on models); the step
+controller stays in :func:`cdci_gen.runtime.validated.validated_propagate`.
+
+A model whose tape uses an operation the library does not take (none of
+the built-in models does) runs on numpy Taylor models
+(:mod:`cdci_gen.runtime.validated`). The library keeps no state between
+calls but the evaluation counter of its tape (thread-local powers of h).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import tempfile
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from cdci_gen.errors import GenerationError
+from cdci_gen.runtime import compiled as cpath
+from cdci_gen.runtime import tape as tape_module
+from cdci_gen.runtime.tape import Node, Recorder
+
+log = logging.getLogger(__name__)
+
+#: The library's source, package data (cdci_gen/runtime/c/).
+SOURCE = "cdci_taylor.c"
+_CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off")
+#: The library's op codes, in the order of its ``enum`` (cdci_taylor.c).
+OPS = (
+    "CONST", "INPUT", "OUTPUT", "ADD", "SUB", "MUL", "DIV", "NEG", "SQ", "TWICE",
+    "FABS", "FLOOR", "CEIL", "LT", "LE", "EQ", "NE", "NOT", "AND", "OR",
+    "IF_ELSE_ZERO", "FMIN", "FMAX", "SIN", "COS", "TAN", "ATAN", "ATAN2", "EXP",
+    "LOG", "SQRT", "CONSTPOW", "POW", "SELECT", "ELSE",
+)
+#: Op codes of the recording for SELECT and ELSE (above CasADi's).
+_SELECT, _ELSE = 1001, 1002
+STATUS_OK, STATUS_FAIL, STATUS_TABLE = 0, 1, 2
+_SLOT_DOUBLES = 2 * 5 + 1  # lo[5], hi[5], pt (int, padded)
+
+
+class _SelectRecorder(Recorder):
+    """A recording whose ``if_else`` is the native SELECT / ELSE pair."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._codes = {**self._codes, "OP_SELECT": _SELECT, "OP_ELSE": _ELSE}
+
+    def if_else(self, c: Any, a: Any, b: Any) -> Node:
+        then = self.op("OP_SELECT", self.value(c), self.value(a))
+        return self.op("OP_ELSE", then, self.value(b))
+
+
+class _Table(ctypes.Structure):
+    _fields_ = [
+        ("n", ctypes.c_longlong),
+        ("x", ctypes.c_void_p),
+        ("y", ctypes.c_void_p),
+        ("kind", ctypes.c_longlong),
+        ("index", ctypes.c_longlong),
+        ("fixed", ctypes.c_void_p),
+    ]
+
+
+class _Tape(ctypes.Structure):
+    _fields_ = [
+        ("code", ctypes.c_void_p),
+        ("length", ctypes.c_longlong),
+        ("constants", ctypes.c_void_p),
+        ("w", ctypes.c_void_p),
+        ("sel", ctypes.c_void_p),
+        ("n", ctypes.c_longlong),
+        ("m", ctypes.c_longlong),
+        ("q", ctypes.c_longlong),
+        ("held", ctypes.c_void_p),
+        ("dom_lo", ctypes.c_void_p),
+        ("dom_hi", ctypes.c_void_p),
+        ("tables", ctypes.c_void_p),
+        ("n_tables", ctypes.c_longlong),
+        ("tab", ctypes.c_void_p),
+        ("e", ctypes.c_void_p),
+        ("rates", ctypes.c_void_p),
+        ("evaluations", ctypes.c_longlong),
+        ("models", ctypes.c_void_p),
+        ("image", ctypes.c_void_p),
+        ("cand", ctypes.c_void_p),
+        ("rr", ctypes.c_void_p),
+        ("need", ctypes.c_void_p),
+    ]
+
+
+@cache
+def library() -> Any | None:
+    """The compiled Taylor-model library (built once, cached), or None without a
+    compiler or when its build fails (one warning line: the numpy step is used)."""
+    try:
+        return _build()
+    except (GenerationError, OSError) as err:
+        log.warning("cdci-gen: the validated mode's C step is unavailable (%s); "
+                    "it runs on numpy Taylor models", err)
+        return None
+
+
+def _build() -> Any | None:
+    cc = cpath.compiler()
+    if cc is None:
+        return None
+    source = cpath.c_source(SOURCE).encode()
+    key = hashlib.sha256()
+    for part in (source, " ".join(_CFLAGS).encode(), cc[1].encode()):
+        key.update(hashlib.sha256(part).digest())
+    directory = cpath.cache_dir()
+    lib_path = directory / f"cdci-taylor-{key.hexdigest()[:32]}.so"
+    lib = cpath.load_verified(lib_path)
+    if lib is None:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory, prefix=f"tmp-build-{os.getpid()}-") as tmp:
+            work = Path(tmp)
+            (work / SOURCE).write_bytes(source)
+            command = [cc[0], *_CFLAGS, "-shared", "-o", "lib.so", SOURCE, "-lm"]
+            cpath.run_compiler([[command]], work, cpath.build_timeout(),
+                               "compiling the validated mode's Taylor models")
+            cpath._publish(work / "lib.so", lib_path)
+        lib = ctypes.CDLL(str(lib_path))
+    lib.cdci_tm_step.restype = ctypes.c_int
+    lib.cdci_tm_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                 ctypes.c_void_p]
+    if lib.cdci_tm_tape_size() != ctypes.sizeof(_Tape) or lib.cdci_tm_table_size() != ctypes.sizeof(
+        _Table
+    ):
+        raise GenerationError("the Taylor-model library's structures do not match (a stale build)")
+    return lib
+
+
+def record(module: ModuleType) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The bounds' tape in the library's op codes, or None where it cannot take them."""
+    import casadi as ca
+
+    try:
+        code, constants, slots = tape_module.record_bounds(module, _SelectRecorder())
+    except (AttributeError, TypeError):
+        return None
+    mapping = {_SELECT: OPS.index("SELECT"), _ELSE: OPS.index("ELSE")}
+    for k, name in enumerate(OPS):
+        op = getattr(ca, f"OP_{name}", None)
+        if op is not None:
+            mapping[op] = k
+    ops = code[:, 0]
+    if not np.isin(ops, list(mapping)).all():
+        return None
+    code = code.copy()
+    code[:, 0] = [mapping[int(o)] for o in ops]
+    return np.ascontiguousarray(code, dtype=np.int32), constants, slots
+
+
+class TaylorStepper:
+    """One model's verified Taylor-model step in C, for a box's held inputs and tables.
+
+    Parameters
+    ----------
+    lib : ctypes.CDLL
+        :func:`library`.
+    recorded : tuple
+        :func:`record` of the module.
+    module : module
+        The generated module.
+    held : sequence of four (k,) arrays
+        u_lo, u_hi, th_lo, th_hi.
+    tables, table_args : sequences
+        Prepared tables and their ``(kind, index)``; ``inputs`` the query
+        values of the tables of an input (8 each, by table index).
+    domain : (ndarray, ndarray)
+        The state domain the rates clip to.
+    """
+
+    def __init__(self, lib: Any, recorded: tuple, module: ModuleType, held: list,
+                 tables: list, table_args: list, inputs: dict, domain: tuple) -> None:
+        code, constants, slots = recorded
+        n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
+        self._lib = lib
+        self.n = n
+        slot_bytes = lib.cdci_tm_slot_size()
+        keep = [code, constants]
+        self._w = ctypes.create_string_buffer(slot_bytes * slots)
+        self._sel = np.zeros(slots, dtype=np.intc)
+        self._held = np.ascontiguousarray(np.concatenate([np.asarray(h, float) for h in held]))
+        self._dom = [np.ascontiguousarray(d, dtype=float) for d in domain]
+        self._tab = ctypes.create_string_buffer(slot_bytes * 8 * max(1, len(tables)))
+        self._e = ctypes.create_string_buffer(slot_bytes * 2 * n)
+        self._rates = ctypes.create_string_buffer(slot_bytes * 2 * n)
+        self._tables = (_Table * max(1, len(tables)))()
+        for k, (slot, table, (kind, index)) in enumerate(
+            zip(self._tables, tables, table_args, strict=False)
+        ):
+            slot.n = table.n
+            slot.x = table.x.ctypes.data
+            slot.y = table.y.ctypes.data
+            slot.kind = 0 if kind == "state" else 1
+            slot.index = index
+            if kind != "state":
+                fixed = np.ascontiguousarray(inputs[k], dtype=float)
+                keep.append(fixed)
+                slot.fixed = fixed.ctypes.data
+        self._keep = keep + list(tables)
+        t = _Tape()
+        t.code, t.length, t.constants = code.ctypes.data, code.shape[0], constants.ctypes.data
+        t.w, t.sel = ctypes.addressof(self._w), self._sel.ctypes.data
+        t.n, t.m, t.q = n, m, q
+        t.held = self._held.ctypes.data
+        t.dom_lo, t.dom_hi = self._dom[0].ctypes.data, self._dom[1].ctypes.data
+        t.tables, t.n_tables = ctypes.addressof(self._tables), len(tables)
+        t.tab, t.e, t.rates = (ctypes.addressof(b) for b in (self._tab, self._e, self._rates))
+        t.evaluations = 0
+        self._models = [ctypes.create_string_buffer(slot_bytes * 2 * n) for _ in range(3)]
+        self._remainders = np.zeros((2, 2 * n))
+        t.models, t.image, t.cand = (ctypes.addressof(b) for b in self._models)
+        t.rr, t.need = (self._remainders[k].ctypes.data for k in range(2))
+        self._tape = t
+        self._y = np.empty(2 * n)
+        self._ends = np.empty(4 * n)
+        # the addresses once: numpy's .ctypes costs ~0.1 ms an access
+        self._args = (ctypes.addressof(t), self._y.ctypes.data, self._ends.ctypes.data)
+
+    @property
+    def evaluations(self) -> int:
+        return int(self._tape.evaluations)
+
+    def step(self, y0: np.ndarray, h: float) -> tuple[int, np.ndarray]:
+        """``(status, ends)``: ends (2n, 2) the enclosures at h of the lower and upper
+        bounds' components (valid with status ``STATUS_OK``)."""
+        self._y[:] = y0
+        tape, y, ends = self._args
+        status = self._lib.cdci_tm_step(tape, y, float(h), ends)
+        return status, self._ends.reshape(2 * self.n, 2)
+
+
+@cache
+def _recorded(module: ModuleType) -> tuple | None:
+    return record(module)
+
+
+def stepper(module: ModuleType, held: list, tables: list, table_args: list, inputs: dict,
+            domain: tuple) -> TaylorStepper | None:
+    """The C step for ``module``'s box, or None (no compiler, a failed build, an op
+    the library lacks)."""
+    lib = library()
+    if lib is None:
+        return None
+    recorded = _recorded(module)
+    if recorded is None:
+        return None
+    return TaylorStepper(lib, recorded, module, held, tables, table_args, inputs, domain)
