@@ -362,3 +362,23 @@ def test_a_bad_objective_exits_2_naming_it(files, capsys, value, what):
     err = capsys.readouterr().err
     assert status == 2 and what in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_validated_predicts_with_the_validated_mode(tmp_path, monkeypatch):
+    from cdci_gen.observer import Scenario
+
+    run = writer.simulate(seed=2, duration=6)
+    log, track = writer.write_files(run, tmp_path)
+    seen = []
+    with_validated = Scenario.with_validated
+
+    def spy(self, validated=True):
+        seen.append(validated)
+        return with_validated(self, validated)
+
+    monkeypatch.setattr(Scenario, "with_validated", spy)
+    default, validated = tmp_path / "default.csv", tmp_path / "validated.csv"
+    assert observe(log, track, default) == 0 and not seen
+    assert observe(log, track, validated, "--validated") == 0 and seen == [True]
+    with default.open() as a, validated.open() as b:
+        assert len(list(csv.reader(a))) == len(list(csv.reader(b)))

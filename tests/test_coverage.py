@@ -361,3 +361,11 @@ def test_runs_stopped_by_a_condition_are_said_and_all_stopped_audits_nothing(
     captured = capsys.readouterr()
     assert captured.out.strip().splitlines()[-1].startswith(said)
     assert (f"{stopped} of 2 runs stopped" in captured.err) == (stopped < 2)
+
+
+def test_a_validated_campaign_observes_with_the_validated_mode(capsys):
+    plain = Campaign(model=UNICYCLE, runs=2, duration=5.0, seed=1)
+    checked = Campaign(**{**plain.__dict__, "validated": True})
+    assert not plain.setup().scenario.validated and checked.setup().scenario.validated
+    assert main(["coverage", UNICYCLE, "--runs", "2", "--duration", "5", "--validated"]) in (0, 1)
+    assert ", validated;" in capsys.readouterr().out

@@ -501,3 +501,32 @@ def test_an_instant_without_derived_readings_reports_no_derived_interval(
     assert (lower[0], upper[0]) == (
         result.derived[0]["acceleration"].lower, result.derived[0]["acceleration"].upper
     )
+
+
+def test_a_validated_scenario_predicts_with_the_validated_mode(
+    predictor, railway, tables, short_log, monkeypatch
+):
+    modes = []
+    propagate = predictor.propagate
+
+    def spy(*args, **kwargs):
+        modes.append(kwargs.get("validated", False))
+        return propagate(*args, **kwargs)
+
+    monkeypatch.setattr(predictor, "propagate", spy)
+    default = Observer(predictor, railway, tables=tables).run(short_log[:60])
+    assert not any(modes)  # the compiled default path (propagate is not called)
+    validated = Observer(predictor, railway.with_validated(), tables=tables).run(short_log[:60])
+    assert modes and all(modes)
+    assert railway.with_validated().validated and not railway.validated
+    # the validated predictions are no wider than the default's margins: same estimates
+    # to far below the readings' windows
+    np.testing.assert_allclose(validated.lower, default.lower, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(validated.upper, default.upper, rtol=0, atol=1e-6)
+
+
+def test_validated_is_true_or_false(railway):
+    with pytest.raises(ScenarioError, match="validated"):
+        railway.with_validated("yes")
+    with pytest.raises(ScenarioError, match="validated"):
+        variant(railway, validated=1)

@@ -69,6 +69,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", action="append", default=[], metavar="NAME=CONF",
                         help="replace the scaled objective of a quantity, repeatable "
                         "(default: the scenario's objectives scaled to --risk)")
+    parser.add_argument("--validated", action="store_true",
+                        help="the observer predicts with the validated mode (docs/reference.md "
+                        "§3; default: the error-controlled integrator)")
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: 0)")
     parser.add_argument("--significance", type=float, default=SIGNIFICANCE, metavar="A",
                         help=f"of the overclaim test (default: {SIGNIFICANCE:g})")
@@ -185,6 +188,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration, correction=args.correction, narrow=args.narrow,
         seed=args.seed, lockstep=not args.no_lockstep, chunk=args.chunk,
         objectives=_objectives(args.objective), tables=_tables(args.table),
+        validated=args.validated,
     )
     with _Progress(campaign, args.jobs) as progress:
         report = run_campaign(
@@ -194,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
     mode = "lockstep" if campaign.in_lockstep else "one run at a time"
     print(
         f"{campaign.model}: {campaign.runs} runs of {campaign.duration:g} s, {campaign.law} "
-        f"errors at risk {campaign.risk:g}, {campaign.correction} rule, {mode}; "
+        f"errors at risk {campaign.risk:g}, {campaign.correction} rule, {mode}"
+        f"{', validated' if campaign.validated else ''}; "
         f"{report.wall_time:.1f} s ({report.runs_per_second:.1f} runs/s)"
     )
     print(report.table())

@@ -99,6 +99,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "cdci-gen models lists the names)",
     )
     parser.add_argument(
+        "--validated", action="store_true",
+        help="predict with the validated mode: a rigorous enclosure of the bound dynamics, "
+        "truncation and rounding included (docs/reference.md §3; default: the "
+        "error-controlled integrator)",
+    )
+    parser.add_argument(
         "--strict", action="store_true",
         help="exit 1 after a warning: a declared sensor without readings, or a state "
         f"missing its objective at more than {MISS_SHARE:.0%}% of the instants it is "
@@ -201,6 +207,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.with_horizon(
             _whole_numbers(args.horizon, "--horizon"), _whole_numbers(args.faults, "--faults")
         )
+    if args.validated:
+        scenario = scenario.with_validated()
     tables = _tables(args.table)
     notices: list[str] = []
     predictor = load_predictor(find_predictor(model_path, namespace["model"],

@@ -80,6 +80,8 @@ class Campaign:
         Table name and CSV file (header ``x,y``) of each table of the model,
         for the truth simulator and the observer (the railway without them
         runs on its hand-made scenario).
+    validated : bool
+        The observer predicts with the validated mode.
     """
 
     model: str
@@ -94,6 +96,7 @@ class Campaign:
     chunk: int | None = None
     objectives: tuple[tuple[str, float], ...] = ()
     tables: tuple[tuple[str, str], ...] = ()
+    validated: bool = False
 
     @property
     def in_lockstep(self) -> bool:
@@ -120,13 +123,13 @@ class Campaign:
         """
         return _setup(
             self.model, self.risk, self.law, self.duration, self.correction, self.narrow,
-            tuple(self.objectives), tuple(self.tables), threading.get_ident(),
+            tuple(self.objectives), tuple(self.tables), self.validated, threading.get_ident(),
         )
 
 
 @lru_cache(maxsize=8)
 def _setup(
-    model, risk, law, duration, correction, narrow, objectives, tables, thread
+    model, risk, law, duration, correction, narrow, objectives, tables, validated, thread
 ) -> CoverageSetup | SimulatedSetup:
     from cdci_gen.logs import read_table_arrays
 
@@ -134,6 +137,7 @@ def _setup(
         model, risk=risk, law=law, duration=duration, correction=correction, narrow=narrow,
         objectives=dict(objectives),
         tables={name: read_table_arrays(file) for name, file in tables} or None,
+        validated=validated,
     )
 
 

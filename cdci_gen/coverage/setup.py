@@ -439,13 +439,15 @@ def build_setup(
     narrow: float = 1.0,
     objectives: Mapping[str, float] | None = None,
     tables: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    validated: bool = False,
 ) -> CoverageSetup | SimulatedSetup:
     """The campaign's fixed parts for a model file or built-in model name.
 
     The railway without ``tables`` runs on its hand-made scenario
     (:data:`SIMULATORS`), every other model on the truth simulator.
     ``objectives`` replace the scaled objectives of the quantities they name;
-    ``tables`` give the model's tables (breakpoints, values).
+    ``tables`` give the model's tables (breakpoints, values); ``validated``
+    makes the observer predict with the validated mode.
 
     Raises
     ------
@@ -485,4 +487,6 @@ def build_setup(
         setup.scenario = setup.scenario.with_objectives(
             {**setup.scenario.objectives, **{k: float(v) for k, v in objectives.items()}}
         )
+    if validated:
+        setup.scenario = setup.scenario.with_validated()
     return setup

@@ -302,7 +302,9 @@ class Layout:
     def runner(self) -> Any:
         """The predictor's box runner for these tables (made on first use)."""
         if self._runner is None:
-            self._runner = self.predictor.box_runner(self.tables)
+            self._runner = self.predictor.box_runner(
+                self.tables, validated=self.scenario.validated
+            )
         return self._runner
 
     def quantity_of(self, channel: str) -> Any:

@@ -41,6 +41,12 @@ def _finite(value: Any, what: str) -> float:
     return number
 
 
+def _flag(value: Any, what: str) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{what}: {value!r} is not True or False")
+    return bool(value)
+
+
 def _conditions(given: Any, sensor: str) -> tuple[tuple[str, float, float], ...]:
     """``Sensor.reads_while`` as sorted ``(name, lower, upper)`` (ends may be infinite)."""
     what = f"sensor '{sensor}' reads_while"
@@ -442,6 +448,11 @@ class Scenario:
         (docs/correction.md, "Finite memory"); a state then needs a bound
         here, a finite domain, or a wrapped sensor (an angle is certain on
         any interval a period wide).
+    validated : bool
+        Predict with the validated mode (``propagate(..., validated=True)``,
+        docs/reference.md §3): a rigorous enclosure of the bound dynamics,
+        truncation and rounding included, instead of the default's
+        error-controlled one (default False).
     """
 
     names: ModelNames
@@ -454,6 +465,7 @@ class Scenario:
     correction: str = "aware"
     horizon: Horizon | None = None
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    validated: bool = False
 
     def __init__(
         self,
@@ -472,6 +484,7 @@ class Scenario:
         horizon_stride: float | None = None,
         horizon_unit: str = "instants",
         bounds: Mapping[str, Any] | None = None,
+        validated: bool = False,
     ) -> None:
         names = model_names(model)
         set_ = object.__setattr__
@@ -485,6 +498,7 @@ class Scenario:
         set_(self, "correction", correction)
         set_(self, "horizon", horizon_settings(horizon, faults, horizon_stride, horizon_unit))
         set_(self, "bounds", self._bounds(names, bounds or {}))
+        set_(self, "validated", _flag(validated, "validated"))
         self._check()
 
     @staticmethod
@@ -646,6 +660,12 @@ class Scenario:
             )
         other = copy.copy(self)
         object.__setattr__(other, "correction", correction)
+        return other
+
+    def with_validated(self, validated: bool = True) -> Scenario:
+        """The same scenario predicting with the validated mode (or not)."""
+        other = copy.copy(self)
+        object.__setattr__(other, "validated", _flag(validated, "validated"))
         return other
 
     def with_objectives(self, objectives: Mapping[str, float]) -> Scenario:

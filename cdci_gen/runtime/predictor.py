@@ -623,7 +623,9 @@ class Predictor:
             raise BoundingError("the domain given to propagate does not meet the state domain")
         return lo, hi
 
-    def box_runner(self, tables: dict[str, Any] | None = None) -> BoxRunner:
+    def box_runner(
+        self, tables: dict[str, Any] | None = None, *, validated: bool = False
+    ) -> BoxRunner:
         """:meth:`propagate` and :meth:`derived` for many unbatched boxes and one set of tables.
 
         Parameters
@@ -631,6 +633,9 @@ class Predictor:
         tables : dict, optional
             As for :meth:`propagate`; prepared now, once (do not modify their
             arrays while the runner is in use).
+        validated : bool
+            The runner's ``propagate`` default: the validated mode (see
+            :meth:`propagate`).
 
         Returns
         -------
@@ -643,7 +648,7 @@ class Predictor:
         GenerationError
             ``compile=True`` and the compiled path is unavailable.
         """
-        return BoxRunner(self, tables)
+        return BoxRunner(self, tables, validated=validated)
 
     def _propagate_one(
         self,
@@ -818,9 +823,15 @@ class BoxRunner:
         The predictor.
     tables : dict, optional
         As for :meth:`Predictor.propagate`.
+    validated : bool
+        What :meth:`propagate` and :meth:`propagate_batch` do when not told:
+        the validated mode (True) or the default.
     """
 
-    def __init__(self, predictor: Predictor, tables: dict[str, Any] | None) -> None:
+    def __init__(
+        self, predictor: Predictor, tables: dict[str, Any] | None, *, validated: bool = False
+    ) -> None:
+        self.validated = bool(validated)
         self._predictor = predictor
         self._tables = tables
         self._prepared = predictor._prepare_tables(tables)
@@ -846,10 +857,10 @@ class BoxRunner:
         atol: float = 1e-13,
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
-        validated: bool = False,
+        validated: bool | None = None,
     ) -> list[float]:
         """:meth:`Predictor.propagate` of the box from t0 to t1 (``domain``, ``validated``
-        as there).
+        as there; ``validated`` None: the runner's :attr:`validated`).
 
         Returns
         -------
@@ -862,6 +873,7 @@ class BoxRunner:
             As for :meth:`Predictor.propagate`.
         """
         t0, t1 = float(t0), float(t1)
+        validated = self.validated if validated is None else validated
         propagator = self._propagator
         if propagator is not None and t1 >= t0 and not validated:
             dom = _flat(self._predictor.invariant_domain(domain))
@@ -886,12 +898,12 @@ class BoxRunner:
         atol: float = 1e-13,
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
-        validated: bool = False,
+        validated: bool | None = None,
     ) -> np.ndarray:
         """:meth:`propagate` of N boxes at once (lockstep runs), one C call on the compiled path.
 
-        ``domain`` and ``validated`` as for :meth:`Predictor.propagate`, for every
-        row (validated: row by row).
+        ``domain`` and ``validated`` as for :meth:`propagate`, for every row
+        (validated: row by row).
 
         Parameters
         ----------
@@ -919,6 +931,7 @@ class BoxRunner:
         rows = boxes.shape[0]
         t0 = np.broadcast_to(np.asarray(t0, dtype=np.float64), (rows,))
         t1 = np.broadcast_to(np.asarray(t1, dtype=np.float64), (rows,))
+        validated = self.validated if validated is None else validated
         propagator = self._propagator
         if propagator is not None and bool((t1 >= t0).all()) and not validated:
             codes, out = propagator.run_batch(
