@@ -144,7 +144,7 @@ def test_push_refuses_a_bad_reading_as_the_log_reader_does(predictor, railway, t
 def test_an_inverted_interval_is_a_bug_raised_never_swapped(predictor, railway, tables):
     observer = Observer(predictor, railway, tables=tables)
     with pytest.raises(BoundingError, match="'v'.*inverted"):
-        observer.engine.ops.clip(1, Piece(0.6, 0.5, 0.0, 0.0, frozenset(), "x", ()))
+        observer.engine.ops.clip(1, 0.6, 0.5)
 
 
 @pytest.mark.parametrize("narrower", ["first", "second"])

@@ -366,13 +366,12 @@ class ScalarBounds:
         """The instant's readings, their bounds those of the rows in the batch."""
         return readings
 
-    def clip(self, i: int, piece: Piece) -> Piece:
-        """State ``i``'s piece clipped to the domain (itself when inside it).
+    def clip(self, i: int, lower: float, upper: float) -> tuple[float, float, bool]:
+        """State ``i``'s interval clipped to the domain, and whether that moved it.
 
         ``min(max(lower, d_lo), d_hi)`` and ``max(min(upper, d_hi), d_lo)``, as
         comparisons (cheaper on the per-instant path; the same operand in every case).
         """
-        lower, upper = piece.lower, piece.upper
         if not lower <= upper:
             engine = self.engine
             raise BoundingError(
@@ -389,10 +388,7 @@ class ScalarBounds:
             upper, moved = d_hi, True
         if d_lo > upper:
             upper, moved = d_lo, True
-        if not moved:
-            return piece
-        return Piece(lower, upper, piece.risk, piece.fresh, piece.support, piece.label,
-                     piece.events)
+        return lower, upper, moved
 
     def wrap(self, lower, upper, period, around: Piece):
         """The reading's copy nearest the prediction; None: drop the reading."""
@@ -451,12 +447,12 @@ class ScalarBounds:
             return lo, hi, f"({base.label} &dep {other.label})"
         return better.lower, better.upper, better.label
 
-    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], held: Sequence[HeldInput]):
-        """The box propagated from t0 to t1: (lower, upper) lists; None after a condition."""
+    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], inputs: list):
+        """The box propagated from t0 to t1 (``inputs``: :attr:`Engine.inputs`): (lower,
+        upper) lists; None after a condition."""
         engine = self.engine
         layout = engine.layout
-        box = [p.lower for p in pieces] + [p.upper for p in pieces]
-        box += [h.lower for h in held] + [h.upper for h in held] + layout.theta
+        box = [p.lower for p in pieces] + [p.upper for p in pieces] + inputs
         try:
             y = self._box_runner().propagate(t0, t1, box, domain=layout.invariant)
         except DivergenceError as error:
@@ -589,9 +585,8 @@ class ArrayBounds:
         ids = self.ids
         return [r._replace(lower=r.lower[ids], upper=r.upper[ids]) for r in readings]
 
-    def clip(self, i: int, piece: Piece) -> Piece:
+    def clip(self, i: int, lower: np.ndarray, upper: np.ndarray) -> tuple[Any, Any, bool]:
         """ScalarBounds.clip on arrays (the same comparisons, so the same floats)."""
-        lower, upper = piece.lower, piece.upper
         if not (lower <= upper).all():
             raise BoundingError(
                 f"state '{self.engine.layout.states[i]}': inverted interval at "
@@ -600,13 +595,12 @@ class ArrayBounds:
         layout = self.engine.layout
         d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
         if math.isinf(d_lo) and math.isinf(d_hi):
-            return piece
+            return lower, upper, False
         lower = np.where(d_lo > lower, d_lo, lower)
         lower = np.where(d_hi < lower, d_hi, lower)
         upper = np.where(d_hi < upper, d_hi, upper)
         upper = np.where(d_lo > upper, d_lo, upper)
-        return Piece(lower, upper, piece.risk, piece.fresh, piece.support, piece.label,
-                     piece.events)
+        return lower, upper, True
 
     def wrap(self, lower, upper, period, around: Piece):
         lo, hi = lower.copy(), upper.copy()
@@ -733,7 +727,7 @@ class ArrayBounds:
         hi = np.where(meet, hi, better.upper)
         return lo, hi, Labels(names, codes)
 
-    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], held: Sequence[HeldInput]):
+    def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], inputs: list):
         """The N boxes propagated: one call (``BoxRunner.propagate_batch``), failed rows detached.
 
         Each row is bit for bit the one run's ``propagate``; should a row
@@ -742,10 +736,10 @@ class ArrayBounds:
         layout = self.engine.layout
         runner = layout.runner
         size, n = self.ids.size, len(pieces)
-        theta = np.broadcast_to(np.asarray(layout.theta, dtype=float), (size, len(layout.theta)))
-        columns = [p.lower for p in pieces] + [p.upper for p in pieces]
-        columns += [h.lower for h in held] + [h.upper for h in held]
-        boxes = np.hstack([np.column_stack(columns), theta]) if columns else theta
+        columns = [p.lower for p in pieces] + [p.upper for p in pieces] + inputs
+        boxes = np.empty((size, len(columns)))
+        for j, column in enumerate(columns):
+            boxes[:, j] = column
         try:
             y = runner.propagate_batch(t0, t1, boxes, domain=layout.invariant)
             failed = np.zeros(size, dtype=bool)
@@ -889,6 +883,10 @@ class Engine:
         m = len(layout.inputs)
         self.held: list[HeldInput] = [_NOT_HELD] * m
         """Each input as held from its last row on."""
+        self.inputs: list[Any] = []
+        """The box's tail for the predictor: the inputs held (lower ends, upper ends),
+        then the parameters (kept with :attr:`held`)."""
+        self._hold()
         self._inputs_held = False
         # The failure events of the input rows held and of the parameters,
         # risk > 0 (updated with the inputs).
@@ -899,6 +897,7 @@ class Engine:
         self.condition: Condition | None = None
         self._labels: dict[str, Any] = {}
         """Each channel's label (as the backend writes it)."""
+        self._prediction_label = ops.name(PREDICTION)
         self.horizon = (
             HorizonFusion(layout.scenario.horizon, layout, ops)
             if layout.scenario.horizon is not None else None
@@ -948,6 +947,7 @@ class Engine:
             h if h.lower is None else HeldInput(h.lower[keep], h.upper[keep], h.risk, h.events)
             for h in self.held
         ]
+        self._hold()
         if self.horizon is not None:
             self.horizon.take(keep)
 
@@ -982,7 +982,7 @@ class Engine:
     def _predict(self, t0: float, t1: float) -> bool:
         """Propagate the box from t0 to t1; False when a condition stopped the estimate."""
         pieces = self.pieces
-        moved = self.ops.propagate(t0, t1, pieces, self.held)
+        moved = self.ops.propagate(t0, t1, pieces, self.inputs)
         if moved is None:
             return False
         lo, hi = moved
@@ -1003,12 +1003,13 @@ class Engine:
         # and the held input rows' may come again (the same events) beside it.
         covers = frozenset([e.key for e in extra])
         event = Event(("predicted box", self.instant), risk, support, covers)
-        label = self.ops.name(PREDICTION)
+        label, events = self._prediction_label, (event,)
         clip = self.ops.clip
-        self.pieces = [
-            clip(i, Piece(lo[i], hi[i], risk, LEANS_ON_PAST, support, label, (event,)))
-            for i in range(len(pieces))
-        ]
+        predicted = []
+        for i in range(len(pieces)):
+            a, b, _ = clip(i, lo[i], hi[i])
+            predicted.append(Piece(a, b, risk, LEANS_ON_PAST, support, label, events))
+        self.pieces = predicted
         if self.horizon is not None:
             self.horizon.propagate(t0, t1, self.held, extra)
             keep = self.ops.settle(t1)
@@ -1045,7 +1046,13 @@ class Engine:
         self._risky_items = [
             event for h in self.held for event in h.events
         ] + layout.parameter_events
+        self._hold()
         return held
+
+    def _hold(self) -> None:
+        """:attr:`inputs` from :attr:`held` (every input held, once ``_check_inputs`` passed)."""
+        held = self.held
+        self.inputs = [h.lower for h in held] + [h.upper for h in held] + self.layout.theta
 
     # -- correction -------------------------------------------------------
 
@@ -1222,7 +1229,11 @@ class Engine:
             pieces[i] = result
         before = self.pieces
         clip = self.ops.clip
-        self.pieces = [clip(i, piece) for i, piece in enumerate(pieces)]
+        for i, p in enumerate(pieces):
+            lo, hi, moved = clip(i, p.lower, p.upper)
+            if moved:
+                pieces[i] = Piece(lo, hi, p.risk, p.fresh, p.support, p.label, p.events)
+        self.pieces = pieces
         reported = {name: piece for name, piece in combined.items() if piece.risk < 1.0}
         keep = self.ops.settle(time)
         if keep is not None:  # rows left the batch

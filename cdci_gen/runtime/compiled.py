@@ -472,7 +472,12 @@ class CompiledPropagator:
         numbers in the order of ``box``; y as a list of floats (the same
         values, without the per-call array handling)."""
         self._box[:] = values
-        code = self._call(t0, t1, tables_address, rtol, atol, max_steps, domain)
+        if domain is None:  # the observer's call on each step: the C call alone
+            code = self._fn(
+                t0, t1, self._in_address, self._out_address, tables_address, rtol, atol, max_steps
+            )
+        else:
+            code = self._call(t0, t1, tables_address, rtol, atol, max_steps, domain)
         return code, self._out[: 2 * self.n].tolist()
 
     def failure(self) -> tuple[np.ndarray, np.ndarray]:

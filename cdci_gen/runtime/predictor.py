@@ -876,7 +876,7 @@ class BoxRunner:
         validated = self.validated if validated is None else validated
         propagator = self._propagator
         if propagator is not None and t1 >= t0 and not validated:
-            dom = _flat(self._predictor.invariant_domain(domain))
+            dom = None if domain is None else _flat(self._predictor.invariant_domain(domain))
             code, y = propagator.run_values(
                 t0, t1, box, self._address, rtol, atol, max_steps, dom
             )
