@@ -45,7 +45,6 @@ class AbsByBox(Strategy):
     """
 
     name = "abs"
-    exact = False
     max_abs = 3
 
     def __init__(self) -> None:

@@ -179,7 +179,6 @@ class AnalyticCandidates(Strategy):
     """
 
     name = "analytic"
-    exact = True
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         symbols = ctx.free(expr)

@@ -6,8 +6,8 @@ bounds an expression over a box of *varying* symbols, the others being
 fixed :class:`~cdci_gen.analysis.ir.End` points. The contract for a
 strategy (like scipy's ``OdeSolver``):
 
-1. ``name`` is its registry key, ``exact`` whether its results are the exact
-   range when every sub-bound it combines is exact;
+1. ``name`` is its registry key (whether a result is the exact range is
+   said per bound, :attr:`Bound.exact_lo`, :attr:`Bound.exact_hi`);
 2. ``bound(expr, ctx)`` returns ``None`` or a sound :class:`Bound`: for every
    value of the varying symbols in their intervals, ``expr`` lies between
    the lower end of ``Bound.lo`` and the upper end of ``Bound.hi``;
@@ -164,7 +164,6 @@ class Strategy:
     """Base class of the strategies; see the module docstring for the contract."""
 
     name = ""
-    exact = False
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         raise NotImplementedError

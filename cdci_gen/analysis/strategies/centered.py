@@ -143,7 +143,6 @@ class CenteredForm(Strategy):
     """
 
     name = "centered"
-    exact = False
     max_centred = 12
     max_derivative_ops = 2000
     max_cells = 4

@@ -25,7 +25,6 @@ class CollectedForm(Strategy):
     """The expression with common factors collected, bounded, met with the natural bound."""
 
     name = "collect"
-    exact = False
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         symbols = ctx.free(expr)

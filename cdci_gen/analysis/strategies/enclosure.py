@@ -11,7 +11,6 @@ class Enclosure(Strategy):
     """The natural interval extension: always sound, exact only by luck."""
 
     name = "enclosure"
-    exact = False
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         node, _ = natural(expr, ctx)

@@ -123,7 +123,6 @@ class ExactExtension(Strategy):
     """
 
     name = "extension"
-    exact = True
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         symbols = ctx.free(expr)

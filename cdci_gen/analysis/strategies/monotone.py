@@ -32,7 +32,6 @@ class MonotoneElimination(Strategy):
     """
 
     name = "monotone"
-    exact = True
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
         if not ctx.free(expr):

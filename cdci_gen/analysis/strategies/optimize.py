@@ -19,7 +19,6 @@ class CertifiedOptimization(Strategy):
     """
 
     name = "optimize"
-    exact = False
     max_symbols = 3
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:

@@ -60,7 +60,6 @@ class PiecewiseByBox(Strategy):
     """
 
     name = "piecewise"
-    exact = True
     max_branches = 8
 
     def bound(self, expr: sp.Expr, ctx: Context) -> Bound | None:
