@@ -8,13 +8,19 @@ Gaussian, skew) at per-reading risk 1e-2, a campaign of ``--runs`` runs of
 0); then the same with every window half its calibrated width
 (``--narrow 0.5``), which must be caught (exit 1). Prints one row per
 campaign: the verdict, the quantity with the largest misses/expected ratio,
-lockstep or not, and the wall and CPU time (this process and its workers). A
-campaign whose runs stop by a condition (diverged bounds) audits nothing after
-it and misses its target.
+the share of the states' instants reported from a finite-memory window
+(the car's scenario; docs/correction.md), lockstep or not, and the wall
+and CPU time (this process and its workers). A campaign whose runs stop by
+a condition (diverged bounds) audits nothing after it and misses its target.
+At ``--risk 1e-2`` no window of the car's can meet its objective (about 280
+readings a second, at most one failed: P(more) about 0.77), so its
+finite-memory estimates are audited at ``--risk 1e-4``, the study's, where
+they are reported.
 
 Not in CI (minutes). Run: ``python bench/bench_coverage_models.py [--runs 20]
 [--duration 60] [--jobs 2] [--models railway,vessel,car,unicycle]
-[--laws uniform,gaussian,skew]``; exit status 1 when a target is missed.
+[--laws uniform,gaussian,skew] [--risk 1e-2]``; exit status 1 when a target is
+missed.
 """
 
 from __future__ import annotations
@@ -65,7 +71,7 @@ def main() -> int:
     missed = 0
     print(f"{args.runs} runs of {args.duration:g} s, risk {args.risk:g}, {args.jobs} job(s)")
     print(f"{'model':<10}{'law':<10}{'narrow':>7}  {'verdict':<12}{'worst ratio':<24}"
-          f"{'mode':<10}{'wall s':>8}{'cpu s':>8}  target")
+          f"{'windows':>8}  {'mode':<10}{'wall s':>8}{'cpu s':>8}  target")
     for name, model in models:
         for law in args.laws.split(","):
             for narrow in (1.0, 0.5):
@@ -75,6 +81,12 @@ def main() -> int:
                                cpu=cpu_with_children)
                 report, wall, cpu = timing.result, timing.best, timing.best_cpu
                 worst = max(report.quantities, key=lambda v: v.ratio)
+                # share of the states' instants reported from a finite-memory window
+                states = {v.name for v in report.quantities} - set(
+                    report.campaign.setup().scenario.measured_derived)
+                windows = sum(c.instants for (q, e), c in report.tally.expressions.items()
+                              if q in states and e.startswith("horizon"))
+                total = sum(report.tally.quantities[q].instants for q in states)
                 stopped = len(report.tally.conditions)
                 # runs stopped by a condition (diverged) audit nothing after it
                 hit = report.met == (narrow == 1.0) and not stopped
@@ -83,7 +95,8 @@ def main() -> int:
                 print(f"{name:<10}{law:<10}{narrow:>7g}  "
                       f"{'met' if report.met else 'overclaimed':<12}"
                       f"{f'{worst.name} {worst.misses}/{worst.expected:.1f}':<24}"
-                      f"{mode:<10}{wall:>8.1f}{cpu:>8.1f}  {'ok' if hit else 'MISSED'}"
+                      f"{100 * windows / max(total, 1):>7.0f}%  {mode:<10}{wall:>8.1f}{cpu:>8.1f}"
+                      f"  {'ok' if hit else 'MISSED'}"
                       + (f" ({stopped} run(s) stopped: {report.tally.conditions[0][1]} at "
                          f"{report.tally.conditions[0][2]:g} s)" if stopped else ""))
                 sys.stdout.flush()
