@@ -75,8 +75,16 @@ class Extension:
         narrow: bool = False,
     ) -> None:
         self.fixed, self.leaf, self.point, self.narrow = fixed, leaf, point, narrow
+        self._memo: dict = {}
 
     def __call__(self, expr: sp.Expr) -> tuple[object, bool]:
+        """The IR of ``expr`` and whether it is exact; a shared sub-expression is built once."""
+        found = self._memo.get(expr)
+        if found is None:
+            found = self._memo[expr] = self._build(expr)
+        return found
+
+    def _build(self, expr: sp.Expr) -> tuple[object, bool]:
         if self.fixed(expr):
             return self.point(expr), point_exact(expr)
         if expr.is_Symbol:
@@ -218,7 +226,9 @@ def _point_fixed(expr: sp.Expr) -> bool:
     return expr.is_number
 
 
-POINTS = Extension(fixed=_point_fixed, leaf=_point_leaf, point=constant)
+def _points(expr: sp.Expr) -> tuple[object, bool]:
+    """The rigorous point extension of ``expr`` (a fresh builder: its memo dies with the call)."""
+    return Extension(fixed=_point_fixed, leaf=_point_leaf, point=constant)(expr)
 
 
 def point_exact(expr: sp.Expr) -> bool:
@@ -229,7 +239,7 @@ def point_exact(expr: sp.Expr) -> bool:
     within rounding of the switch, or inexact) the hull of the branches is
     taken.
     """
-    return not expr.has(sp.Piecewise) or POINTS(expr)[1]
+    return not expr.has(sp.Piecewise) or _points(expr)[1]
 
 
 #: Functions defined everywhere, whose value at an exact point is taken from
@@ -306,7 +316,7 @@ def point_interval(expr: sp.Expr) -> object:
     if ops is not None and not expr.is_number:
         magnitude = _magnitude(expr)
         return Rounded(expr, magnitude, max(ops, _polynomial_ops(magnitude) or 0))
-    return POINTS(expr)[0]
+    return _points(expr)[0]
 
 
 __all__ = ["UNARY", "Extension", "constant", "point_exact", "point_interval", "power"]

@@ -30,6 +30,7 @@ pair ``(certain, possible)`` of point booleans instead of an interval.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import sympy as sp
@@ -46,12 +47,40 @@ class TableValue(sp.Symbol):
     """The value of a table as a varying quantity, its interval being the table's range."""
 
 
-class _Node:
-    """Base of the IR nodes: each hashes once, at construction, from its fields' hashes.
+class _Interned(type):
+    """Hash-consing of the IR: building a node equal to a live one returns that one.
 
-    Children are built before their parents, so hashing never walks a tree
-    (a sum of 10 000 terms); equality tests the hashes before the fields.
+    Children are built (and interned) before their parents, so a node's
+    fields compare by identity and hashing never walks a tree (a sum of
+    10 000 terms); equal nodes being one object, every walk that memoizes
+    by node visits a shared subexpression once (the IR is a DAG, not a
+    tree). The table holds nodes weakly: it never keeps one alive.
     """
+
+    def __call__(cls, *args, **kwargs):
+        node = super().__call__(*args, **kwargs)
+        key = (cls, _key(tuple(getattr(node, name) for name in cls.__dataclass_fields__)))
+        found = _TABLE.get(key)
+        if found is not None:
+            return found
+        _TABLE[key] = node
+        return node
+
+
+def _key(value: object) -> object:
+    """A field as an interning key: floats by their repr (-0.0 is not 0.0), tuples deeply."""
+    if isinstance(value, float):
+        return (float, repr(value))
+    if isinstance(value, tuple):
+        return tuple(_key(item) for item in value)
+    return value
+
+
+_TABLE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+class _Node(metaclass=_Interned):
+    """Base of the IR nodes: each hashes once, at construction, from its fields' hashes."""
 
     def __post_init__(self) -> None:
         _cached_hash(self)

@@ -104,7 +104,15 @@ class AbsByBox(Strategy):
             folded = sp.Piecewise(*branches, evaluate=False)
         order = tuple(name for name in ctx.order if name not in ("analytic", "centered"))
         sub = Context(
-            ctx.varying, ctx.ends, ctx.box, order, ctx.methods, ctx.labels, ctx.budget, ctx.growing
+            ctx.varying,
+            ctx.ends,
+            ctx.box,
+            order,
+            ctx.methods,
+            ctx.labels,
+            ctx.budget,
+            ctx.growing,
+            ctx.symbols_memo,
         )
         return sub.derive(folded)
 

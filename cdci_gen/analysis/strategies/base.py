@@ -22,6 +22,7 @@ report line saying which cap fired.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -81,6 +82,8 @@ class Context:
     labels: dict = field(default_factory=dict)
     budget: Budget = field(default_factory=Budget)
     growing: frozenset = field(default=frozenset())
+    symbols_memo: dict = field(default_factory=dict)
+    """Sub-expression -> its varying symbols; shared by contexts varying the same symbols."""
 
     def label(self, symbol: sp.Symbol) -> str:
         """How the report names a varying symbol (a table value as ``r(p)``)."""
@@ -102,7 +105,35 @@ class Context:
 
     def free(self, expr: sp.Expr) -> list:
         """The varying symbols of ``expr``, sorted by name (reproducible order)."""
-        return sorted((s for s in expr.free_symbols if s in self.varying), key=lambda s: s.name)
+        return sorted(self.varying_in(expr), key=lambda s: s.name)
+
+    def varying_in(self, expr: sp.Basic) -> frozenset:
+        """The varying symbols of ``expr``, each shared sub-expression walked once.
+
+        ``expr.free_symbols`` walks the tree again at every call: asked of
+        every node of a rate (the natural extension asks whether each is
+        fixed), it was quadratic in the rate's size.
+        """
+        memo = self.symbols_memo
+        found = memo.get(expr)
+        if found is None:
+            if expr.args and _unions_its_arguments(type(expr)):
+                found = frozenset().union(*(self.varying_in(arg) for arg in expr.args))
+            else:
+                found = frozenset(s for s in expr.free_symbols if s in self.varying)
+            memo[expr] = found
+        return found
+
+
+@functools.cache
+def _unions_its_arguments(cls: type) -> bool:
+    """Whether ``cls``'s free symbols are the union of its arguments' (``Basic``'s, not overridden).
+
+    Read from the class dictionaries: a function class's own ``free_symbols``
+    (its metaclass's) hides the one its instances use.
+    """
+    owner = next(c for c in cls.__mro__ if "free_symbols" in c.__dict__)
+    return owner is sp.Basic
 
 
 def occurrences(expr: sp.Expr, ctx: Context) -> dict:

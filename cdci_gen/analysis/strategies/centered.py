@@ -159,13 +159,14 @@ class CenteredForm(Strategy):
         centred = [s for s in symbols if counts[s] > 1]
         if not centred or len(centred) > self.max_centred:
             return None
-        derivatives = {}
+        derivatives, sizes = {}, {}
         for s in centred:
             derivative = sp.diff(expr, s)
-            if sp.count_ops(derivative) > self.max_derivative_ops:
+            sizes[s] = sp.count_ops(derivative)
+            if sizes[s] > self.max_derivative_ops:
                 return None
             derivatives[s] = derivative
-        split, pieces = self._grid(expr, centred, counts, derivatives)
+        split, pieces = self._grid(expr, centred, counts, sizes)
         # a grid that cuts only some centred symbols leaves the others' slopes over
         # their whole intervals: the mixed form narrows every slope but the first instead
         mixed = len(split) < len(centred)
@@ -189,9 +190,12 @@ class CenteredForm(Strategy):
         note += ": sound enclosure, compiled"
         return Bound(lower, upper, False, False, (note,), (note,))
 
-    def _grid(self, expr, centred: list, counts: dict, derivatives: dict) -> tuple[list, int]:
-        """The symbols to cut and the pieces per symbol: the most frequent first, within budget."""
-        work = sp.count_ops(expr) + sum(sp.count_ops(d) for d in derivatives.values()) + 1
+    def _grid(self, expr, centred: list, counts: dict, sizes: dict) -> tuple[list, int]:
+        """The symbols to cut and the pieces per symbol: the most frequent first, within budget.
+
+        ``sizes`` holds the operations of each centred symbol's derivative.
+        """
+        work = sp.count_ops(expr) + sum(sizes.values()) + 1
         cells = min(self.max_cells, int(self.cell_ops // work))
         ranked = sorted(centred, key=lambda s: (-counts[s], s.name))
         for k in range(min(len(ranked), self.max_split), 0, -1):
@@ -307,16 +311,24 @@ def _total(node: object, seen: set | None = None) -> bool:
     return isinstance(node, Var | Float | Const | Rounded | Libm)
 
 
-def _within(node: object, replacements: dict) -> object:
+def _within(node: object, replacements: dict, memo: dict | None = None) -> object:
     """``node`` with the intervals of some varying symbols replaced, all at once (by name).
 
     Simultaneous: a replacement is never itself rewritten (a slope over the
-    cell stays over the cell inside a centre).
+    cell stays over the cell inside a centre). Each shared node is rebuilt
+    once (the IR is a DAG).
     """
+    memo = {} if memo is None else memo
+    found = memo.get(node)
+    if found is not None:
+        return found
+    result = node
     if isinstance(node, Var):
-        return replacements.get(node.name, node)
-    if isinstance(node, Op):
-        return Op(node.name, tuple(_within(arg, replacements) for arg in node.args), node.consts)
-    if isinstance(node, Pair):
-        return Pair(_within(node.lo, replacements), _within(node.hi, replacements))
-    return node
+        result = replacements.get(node.name, node)
+    elif isinstance(node, Op):
+        args = tuple(_within(arg, replacements, memo) for arg in node.args)
+        result = Op(node.name, args, node.consts)
+    elif isinstance(node, Pair):
+        result = Pair(_within(node.lo, replacements, memo), _within(node.hi, replacements, memo))
+    memo[node] = result
+    return result

@@ -146,5 +146,6 @@ class PiecewiseByBox(Strategy):
             ends[symbol] = (End(f"{name}_lo"), End(f"{name}_hi"))
             box[ends[symbol][0]] = box[ends[symbol][1]] = box[symbol]
             bindings.append((name, node))
-        sub = Context(varying, ends, box, ctx.order, ctx.methods, labels, growing=ctx.growing)
+        sub = Context(varying, ends, box, ctx.order, ctx.methods, labels, growing=ctx.growing,
+                      symbols_memo=ctx.symbols_memo)
         return sub, tuple(bindings)
