@@ -41,6 +41,7 @@ Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--timeout 3
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import subprocess
 import sys
@@ -90,29 +91,30 @@ def chain(n: int):
 SUMMED = 5
 
 
-def piecewise_heavy(wheels: int = 4, bodies: int = 17):
+def piecewise_heavy(wheels: int = 4, bodies: int = 17, summed: int = SUMMED, suffix: str = ""):
     """A 29-state model of about 16 000 operations, 12 rates holding Piecewise switches.
 
     Per wheel: spin ``om``, slip ``k`` and suspension travel ``z`` (3 states),
     with a tire force that switches on the sign of the slip speed and below a
     stiction speed (a Piecewise of 3 branches); the body's ``bodies`` rates
-    (speeds, rates, angles), the first :data:`SUMMED` of them summing every
+    (speeds, rates, angles), the first ``summed`` of them summing every
     wheel's force and moment, the others coupling neighbours; the
     parameters are per wheel (stiffness, shape, load, radius). Shared
     subexpressions (the forces) occur in many rates, so the tree count is far
-    above the number of distinct operations.
+    above the number of distinct operations. ``suffix`` is appended to every
+    name (the copies of :func:`platoon`).
     """
     from cdci_gen import Model
 
-    body = sp.symbols(f"b0:{bodies}")
+    body = tuple(sp.Symbol(f"b{i}{suffix}") for i in range(bodies))
     vx, vy, r = body[0], body[1], body[2]
-    u = sp.symbols("u0:2")
+    u = sp.symbols(f"u0{suffix} u1{suffix}")
     states, rhs, parameters, domain = list(body), [], [], {}
     forces, moments = [], []
     wheel_rates = []
     for w in range(wheels):
-        om, k, z = sp.symbols(f"om{w} k{w} z{w}")
-        c_b, c_c, c_d, rad, f_z = sp.symbols(f"B{w} C{w} D{w} R{w} Fz{w}")
+        om, k, z = sp.symbols(f"om{w}{suffix} k{w}{suffix} z{w}{suffix}")
+        c_b, c_c, c_d, rad, f_z = (sp.Symbol(f"{n}{w}{suffix}") for n in ("B", "C", "D", "R", "Fz"))
         parameters += [c_b, c_c, c_d, rad, f_z]
         domain.update({c_b: (0, sp.oo), c_c: (0, 2), c_d: (0, sp.oo), rad: (0, sp.oo)})
         domain[f_z] = (0, sp.oo)
@@ -138,7 +140,7 @@ def piecewise_heavy(wheels: int = 4, bodies: int = 17):
     total_force, total_moment = sp.Add(*forces), sp.Add(*moments)
     for i, s in enumerate(body):
         neighbour = body[(i + 1) % bodies]
-        if i < SUMMED:
+        if i < summed:
             mix = sp.cos(neighbour) * total_force + sp.sin(s) * total_moment
             mix += sp.sin(neighbour - s) * total_force * total_moment / (1 + s**2)
         else:
@@ -156,6 +158,127 @@ def piecewise_heavy(wheels: int = 4, bodies: int = 17):
         parameters=parameters,
         domain=domain,
     )
+
+
+def platoon(copies: int):
+    """``copies`` small piecewise-heavy cars (one wheel, five body rates, one summing), in a row.
+
+    Each car's speed rate follows the one ahead (a coupling term), so the
+    model is one system; its size grows linearly with ``copies`` in both the
+    tree count and the number of distinct operations (about 1 200 and 200 per car).
+    """
+    from cdci_gen import Model
+
+    states, rhs, inputs, parameters, domain = [], [], [], [], {}
+    ahead = None
+    for c in range(copies):
+        car = piecewise_heavy(1, 5, summed=1, suffix=f"_{c}")
+        rates = list(car.rhs)
+        if ahead is not None:
+            rates[0] += (ahead - car.states[0]) * sp.Rational(1, 10)
+        ahead = car.states[0]
+        states += car.states
+        rhs += rates
+        inputs += car.inputs
+        parameters += car.parameters
+        domain.update(car.domain)
+    return Model(
+        name=f"platoon{copies}",
+        states=states,
+        rhs=rhs,
+        inputs=inputs,
+        parameters=parameters,
+        domain=domain,
+    )
+
+
+#: The scaling families: name -> (sizes, model of a size).
+FAMILIES = {
+    "wheels": ((1, 2, 4, 8), lambda n: piecewise_heavy(n, 4 * n + 1)),
+    "platoon": ((1, 2, 4, 8, 16, 32), platoon),
+}
+
+
+def distinct_ops(model) -> int:
+    """The distinct operations of the rates: nodes of their DAG that are not atoms."""
+    seen: set = set()
+    stack = list(model.rhs)
+    while stack:
+        node = stack.pop()
+        if node.args and node not in seen:
+            seen.add(node)
+            stack.extend(node.args)
+    return len(seen)
+
+
+def _scale_child(spec: str) -> None:
+    """Generate one model of a family (``name:size``); print CPU s and peak RSS MB."""
+    name, size = spec.split(":")
+    model = FAMILIES[name][1](int(size))
+    cpu, _, _ = timed(model)
+    print(f"{cpu:.2f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f}")
+
+
+def _measured(spec: str, checkout: Path | None, timeout: float) -> tuple | None:
+    """(CPU s, peak MB) of one generation in a child by ``checkout``'s generator (None: stopped)."""
+    env = dict(os.environ)
+    if checkout is not None:
+        env["PYTHONPATH"] = str(checkout)
+
+    def limit() -> None:  # in the child: stopped by SIGXCPU after ``timeout`` s of CPU
+        resource.setrlimit(resource.RLIMIT_CPU, (int(timeout), int(timeout) + 1))
+
+    done = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--scale-child", spec],
+        capture_output=True,
+        text=True,
+        preexec_fn=limit,
+        env=env,
+    )
+    if done.returncode != 0:
+        return None
+    cpu, peak = done.stdout.split()[-2:]
+    return float(cpu), float(peak)
+
+
+def _exponent(sizes: list, values: list) -> float:
+    """The least-squares slope of log(value) against log(size)."""
+    import numpy as np
+
+    return float(np.polyfit(np.log(sizes), np.log(values), 1)[0])
+
+
+def scaling(timeout: float, baseline: Path | None) -> None:
+    """Generation CPU and peak memory against model size, per family, beside a baseline checkout."""
+    columns = [("this", None)] + ([("baseline", baseline)] if baseline else [])
+    print("generation (analyze + render, default strategies) against model size")
+    header = f"   {'family':8s} {'n':>3s} {'states':>6s} {'tree ops':>9s} {'distinct':>8s}"
+    for label, _ in columns:
+        header += f" {label + ' CPU s':>16s} {'MB':>5s}"
+    print(header)
+    for family, (sizes, build) in FAMILIES.items():
+        results: dict = {label: [] for label, _ in columns}
+        for n in sizes:
+            model = build(n)
+            tree, distinct = total_ops(model), distinct_ops(model)
+            line = f"   {family:8s} {n:3d} {len(model.states):6d} {tree:9d} {distinct:8d}"
+            for label, checkout in columns:
+                found = _measured(f"{family}:{n}", checkout, timeout)
+                if found is None:
+                    line += f" {'stopped':>16s} {'':>5s}"
+                else:
+                    line += f" {found[0]:16.1f} {found[1]:5.0f}"
+                    results[label].append((tree, distinct, *found))
+            print(line, flush=True)
+        for label, rows in results.items():
+            if len(rows) < 2:
+                continue
+            tree, distinct, cpu, peak = (list(column) for column in zip(*rows, strict=True))
+            print(
+                f"   {family} {label}: CPU ~ ops^{_exponent(distinct, cpu):.2f} (distinct), "
+                f"^{_exponent(tree, cpu):.2f} (tree); peak RSS ~ "
+                f"ops^{_exponent(distinct, peak):.2f} (over {len(rows)} sizes)"
+            )
 
 
 def _child(methods: str | None) -> None:
@@ -226,10 +349,21 @@ def main() -> None:
     parser.add_argument("--max-states", type=int, default=64)
     parser.add_argument("--large", action="store_true", help="the piecewise-heavy model only")
     parser.add_argument("--timeout", type=float, default=300.0)
+    parser.add_argument("--scaling", action="store_true", help="the scaling families only")
+    parser.add_argument(
+        "--baseline", type=Path, help="a checkout whose generator is measured beside (--scaling)"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--scale-child", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.child:
         _child(None if options.child == "default" else options.child)
+        return
+    if options.scale_child:
+        _scale_child(options.scale_child)
+        return
+    if options.scaling:
+        scaling(options.timeout, options.baseline)
         return
     if options.large:
         large(options.timeout)
