@@ -841,6 +841,33 @@ class Corrected:
     horizon: list | None
     """Horizon fusion's choice per state (None: the rule's result), or None without it."""
 
+    def reported(self, layout: Layout) -> tuple[list, list, list, list, list]:
+        """What the estimate says of the states, as columns (state order): lower,
+        upper (floats, or arrays of the runs), risk, expression (a str, or
+        :class:`Labels`) and whether the risk meets the objective (None: none).
+
+        Horizon fusion's choice where it made one, else the rule's piece (its
+        expression with the note of a derived reading not used).
+        """
+        threshold, notes, states = layout.threshold, self.notes, layout.states
+        lower, upper, risk, label, met = [], [], [], [], []
+        for i, piece in enumerate(self.pieces):
+            choice = self.horizon[i] if self.horizon else None
+            if choice is None:
+                limit = threshold.get(states[i])
+                lower.append(piece.lower)
+                upper.append(piece.upper)
+                risk.append(piece.risk)
+                label.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
+                met.append(None if limit is None else piece.risk <= limit)
+            else:
+                lower.append(choice.lower)
+                upper.append(choice.upper)
+                risk.append(choice.risk)
+                label.append(choice.label)
+                met.append(choice.objective_met)
+        return lower, upper, risk, label, met
+
 
 def dependent_pair(ops: Any, base: Piece, other: Piece, objective: float) -> Piece:
     """Combine two intervals that may be dependent (eqs. 11, 12).

@@ -196,23 +196,7 @@ class LockstepObserver:
 
     def _instant(self, time: float, ids: np.ndarray, corrected: Corrected) -> LockstepInstant:
         size = ids.size
-        threshold = self.layout.threshold
-        lower, upper, risk, labels, met = [], [], [], [], []
-        for i, piece in enumerate(corrected.pieces):
-            state = self.states[i]
-            choice = corrected.horizon[i] if corrected.horizon else None
-            if choice is None:
-                lower.append(piece.lower)
-                upper.append(piece.upper)
-                risk.append(piece.risk)
-                labels.append(piece.label)
-                met.append(piece.risk <= threshold[state] if state in threshold else None)
-            else:
-                lower.append(choice.lower)
-                upper.append(choice.upper)
-                risk.append(choice.risk)
-                labels.append(choice.label)
-                met.append(choice.objective_met)
+        lower, upper, risk, labels, met = corrected.reported(self.layout)
         return LockstepInstant(
             time=time,
             runs=ids.copy(),

@@ -338,29 +338,14 @@ class Observer:
         return ObserverResult.collect(self.states, estimates, self.condition)
 
     def _estimate(self, time: float, corrected: Corrected) -> Estimate:
-        threshold = self.layout.threshold
-        notes = corrected.notes
-        met = []
-        expressions = []
-        for i, piece in enumerate(corrected.pieces):
-            state = self.states[i]
-            met.append(piece.risk <= threshold[state] if state in threshold else None)
-            expressions.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
-        lower = [p.lower for p in corrected.pieces]
-        upper = [p.upper for p in corrected.pieces]
-        risk = [p.risk for p in corrected.pieces]
-        for i, choice in enumerate(corrected.horizon or ()):
-            if choice is not None:
-                lower[i], upper[i], risk[i] = choice.lower, choice.upper, choice.risk
-                expressions[i] = choice.label
-                met[i] = choice.objective_met
+        lower, upper, risk, label, met = corrected.reported(self.layout)
         reported = corrected.derived
         return Estimate(
             time=time,
             lower=np.array(lower),
             upper=np.array(upper),
             risk=np.array(risk),
-            expression=tuple(expressions),
+            expression=tuple(label),
             objective_met=tuple(met),
             derived={
                 name: CI.from_risk(p.lower, p.upper, p.risk) for name, p in reported.items()
