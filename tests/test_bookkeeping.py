@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import random
 
+import numpy as np
 import pytest
 
 from cdci_gen import CI, ObjectiveUnreachable, best_combination
@@ -12,8 +13,6 @@ from cdci_gen.algebra import candidate_table, eligible_candidates
 from cdci_gen.observer.bookkeeping import (
     MAX_EXACT_INPUTS,
     Event,
-    all_fail,
-    any_fails,
     essential_inputs,
     family_failure,
     footprint,
@@ -33,21 +32,32 @@ TIGHT_OBJECTIVE = 1 - 1e-5
 A, B, C = frozenset({"a"}), frozenset({"b"}), frozenset({"c"})
 
 
+def all_fail(n: int) -> np.ndarray:
+    """The failure truth table of the union of n inputs (fails only if all do)."""
+    table = np.zeros(2**n, dtype=bool)
+    table[-1] = True
+    return table
+
+
+def any_fails(n: int) -> np.ndarray:
+    """The failure truth table of the intersection of n inputs (fails if any does)."""
+    table = np.ones(2**n, dtype=bool)
+    table[0] = False
+    return table
+
+
 @pytest.mark.parametrize(
-    ("risks", "supports", "events", "expected"),
+    ("risks", "supports", "expected"),
     [
-        pytest.param([1e-4] * 3, [A, B, C], None, 1 - (1 - 1e-4) ** 3, id="disjoint-product"),
-        pytest.param([1e-4] * 3, [A, A | B, C], None, 1 - (1 - 2e-4) * (1 - 1e-4),
-                     id="overlap-sum"),
-        pytest.param([1e-4] * 3, [A, C, A | C], None, 3e-4, id="bridge-merges-groups"),
-        pytest.param([2e-4, 2e-4, 1e-4], [A, A, B], ["box", "box", None],
-                     1 - (1 - 2e-4) * (1 - 1e-4), id="shared-event-once"),
-        pytest.param([0.0, 1e-4], [A, A], None, 1e-4, id="certain-ignored"),
-        pytest.param([0.7, 0.6], [A, A], None, 1.0, id="capped-at-one"),
+        pytest.param([1e-4] * 3, [A, B, C], 1 - (1 - 1e-4) ** 3, id="disjoint-product"),
+        pytest.param([1e-4] * 3, [A, A | B, C], 1 - (1 - 2e-4) * (1 - 1e-4), id="overlap-sum"),
+        pytest.param([1e-4] * 3, [A, C, A | C], 3e-4, id="bridge-merges-groups"),
+        pytest.param([0.0, 1e-4], [A, A], 1e-4, id="certain-ignored"),
+        pytest.param([0.7, 0.6], [A, A], 1.0, id="capped-at-one"),
     ],
 )
-def test_joint_risk_groups_by_support(risks, supports, events, expected):
-    assert joint_risk(risks, supports, events) == pytest.approx(expected, rel=1e-12)
+def test_joint_risk_groups_by_support(risks, supports, expected):
+    assert joint_risk(risks, supports) == pytest.approx(expected, rel=1e-12)
 
 
 def test_joint_risk_keeps_tiny_risks():

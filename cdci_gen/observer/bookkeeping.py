@@ -120,19 +120,14 @@ def union_risk(events: Iterable[Event]) -> float:
     return _grouped_risk(items)
 
 
-def joint_risk(
-    risks: Sequence[float],
-    supports: Sequence[frozenset[str]],
-    events: Sequence[object | None] | None = None,
-) -> float:
+def joint_risk(risks: Sequence[float], supports: Sequence[frozenset[str]]) -> float:
     """Risk that at least one of several intervals misses the truth.
 
     Intervals whose supports overlap (directly or through a chain) form a
     group whose risk is the sum of its members' risks (dependent rule,
     eq. 11); groups have disjoint supports, hence independent failures, and
-    combine as ``1 - prod(1 - r_group)`` (eq. 9). Intervals known to fail
-    on one and the same event (the components of one predicted box) count
-    once.
+    combine as ``1 - prod(1 - r_group)`` (eq. 9). (Intervals that share a
+    failure event count it once through :func:`union_risk` of their events.)
 
     Parameters
     ----------
@@ -140,30 +135,13 @@ def joint_risk(
         Each interval's risk in [0, 1].
     supports : sequence of frozenset of str
         Each interval's support; an interval of risk 0 is certain and ignored.
-    events : sequence of hashable or None, optional
-        A key naming each interval's failure event when it is shared; None
-        for an event of its own.
 
     Returns
     -------
     float
         The joint risk, in [0, 1], never rounded to 0 when a risk is positive.
     """
-    seen: dict[object, int] = {}
-    items: list[list] = []
-    for k, risk in enumerate(risks):
-        if risk <= 0.0:
-            continue
-        key = None if events is None else events[k]
-        if key is not None:
-            at = seen.get(key)
-            if at is not None:
-                item = items[at]
-                item[0] = max(item[0], risk)
-                item[1] = item[1] | supports[k]
-                continue
-            seen[key] = len(items)
-        items.append([float(risk), supports[k]])
+    items = [[float(r), support] for r, support in zip(risks, supports, strict=True) if r > 0.0]
     return _grouped_risk(items)
 
 
@@ -246,20 +224,6 @@ def _family_failure(risks: tuple[float, ...], objective: float, selection: str) 
     failure = table.fails[members].any(axis=0)
     failure.setflags(write=False)
     return failure
-
-
-def all_fail(n: int) -> np.ndarray:
-    """Failure truth table of the union of all `n` inputs (fails only if all do)."""
-    table = np.zeros(2**n, dtype=bool)
-    table[-1] = True
-    return table
-
-
-def any_fails(n: int) -> np.ndarray:
-    """Failure truth table of the intersection of all `n` inputs (fails if any does)."""
-    table = np.ones(2**n, dtype=bool)
-    table[0] = False
-    return table
 
 
 def essential_inputs(failure: np.ndarray | None, n: int) -> list[int]:
