@@ -274,13 +274,22 @@ limit v tan(1.066) / (a + b) and the friction limit mu g / v meet at 2.7 rad/s.
 beta: a slip angle past 0.5 rad is a spin, outside the model's linear tires.
 psi: none needed, an angle is certain on any interval of width 2 pi."""
 
-MEMORY = {"horizon": 1.0, "faults": 1, "horizon_stride": 0.25, "horizon_unit": "seconds"}
+MEMORY = {"horizon": 3.0, "faults": 2, "horizon_stride": 1.0, "horizon_unit": "seconds",
+          "horizon_classes": "any"}
 """Finite memory (docs/correction.md 6c): estimates from the readings of the
-last second only (horizons of 1 s, one starting every 0.25 s), started from
-CERTAIN_BOUNDS, at most one of the window's readings assumed failed. At about
-280 readings a second at 1e-4 the window's risk is about C(280, 2) 1e-8 =
-3.9e-4 plus the inputs' rows, whatever the log's length; with the rule alone
-the heading's and the slip angle's risk is 0.8 after a minute."""
+last 2 to 3 seconds only (horizons of 3 s, one starting every second),
+started from CERTAIN_BOUNDS, at most two of the window's readings assumed
+failed, one failure class for every reading (3 boxes a horizon). At about
+280 readings a second at 1e-4 the window's risk is about P(more than 2 of
+840 fail) = 9e-5 plus the input rows' and parameters' 7e-5, whatever the
+log's length; with the rule alone the heading's and the slip angle's risk
+is 0.8 after a minute. Why these (bench/bench_car.py, docs/car-study.md):
+beta and psi are never read alone, they contract from their certain bounds
+at the slip dynamics' rate (about 215 / v per second: 6.5 /s at 120 km/h),
+so at highway speed a 1-s window leaves them wide (beta 0.016, psi 0.067
+rad median); q = 2 lets the window be 3 s at a third of the risk of q = 1
+over 1 s, and one class for every reading costs 3 boxes a horizon instead
+of 28 (per quantity) for widths 4-10 % wider at equal T."""
 
 scenario = Scenario(
     model,

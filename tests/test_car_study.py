@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from cdci_gen import builtin
 from cdci_gen.cli import main
 from cdci_gen.model import load_model_file
+from cdci_gen.observer import Observer, Reading
 from cdci_gen.studies.car.simulate import (
     COURSE_FROM_SPEED,
     Drive,
@@ -82,6 +84,72 @@ def test_the_cio_holds_the_truth_on_a_short_drive():
     assert cio["failure"] is None and cio["estimated_share"] == 1.0
     assert set(cio["misses"].values()) == {0}
     assert cio["risk_at"]["1"]["v"] <= 1e-3
+
+
+def test_finite_memory_runs_through_a_stop_and_says_the_heading_is_unknown_there(stop_and_go):
+    """The built-in scenario (finite memory) on a full stop of 8.5 s and the restart.
+
+    At standstill no course is read, so once the last course reading has
+    left every horizon (3 s into the stop) nothing bounds the heading but
+    its certain interval, two turns wide: reported as such, at no risk it
+    does not have, and narrow again once moving.
+    """
+    readings = draw_readings(stop_and_go, NAMESPACE["SENSORS"], seed=3, risk=1e-4)
+    rows = log_rows(stop_and_go, readings, NAMESPACE["INPUT_HALF_WIDTH"], 1e-6)
+    result = Observer(load_builtin_predictor(), NAMESPACE["scenario"]).run(
+        [Reading(*row) for row in rows]
+    )
+    assert result.condition is None and result.times.size == 1301
+    truth = np.array([stop_and_go.quantity(s) for s in result.states]).T
+    truth = truth[np.rint(result.times / 0.01).astype(int)]
+    psi = result.states.index("psi")
+    width = result.upper - result.lower
+    inside = (result.lower <= truth) & (truth <= result.upper)
+    inside[:, psi] = np.mod(truth[:, psi] - result.lower[:, psi], 2 * math.pi) <= width[:, psi]
+    assert inside.all()
+    assert (result.risk[result.times >= 3.0] <= 1e-3).all()
+    stopped = (result.times >= 6.0) & (result.times <= 11.0)
+    assert (width[stopped, psi] >= 4 * math.pi - 1e-9).all()
+    assert np.median(width[result.times >= 2.0, result.states.index("v")]) < 0.1
+
+
+def load_builtin_predictor():
+    from cdci_gen import load_predictor
+    from cdci_gen.emit.locate import find_predictor
+
+    return load_predictor(find_predictor(builtin.model_file("car"), NAMESPACE["model"]))
+
+
+def risk_at(result, t):
+    return result.risk[int(np.searchsorted(result.times, t - 1e-9))]
+
+
+def test_finite_memory_s_risk_is_that_of_its_window_only():
+    """Risks at 5 s and 8 s are equal (same readings' pattern in the window), the rule's grow.
+
+    The finite memory's risk is a function of the risks of the readings,
+    input rows and parameters of its horizon alone, so a later instant
+    whose horizon holds the same pattern reports the same risk, whatever
+    the log's length (tests/test_horizon.py checks 60 s against 600 s on
+    a model with a heading; the car's 600 s are behind CDCI_GEN_SLOW=1).
+    """
+    study = CarStudy("highway", duration=8.0)
+    memory = Observer(study.predictor, study.scenario).run(study.log())
+    rule = Observer(study.predictor, study.scenario.with_horizon(None)).run(study.log())
+    assert np.array_equal(risk_at(memory, 5.0), risk_at(memory, 8.0))
+    assert (risk_at(memory, 8.0) <= 1e-3).all()
+    beta = memory.states.index("beta")
+    assert risk_at(rule, 8.0)[beta] > risk_at(rule, 5.0)[beta] > 1e-2
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1", reason="set CDCI_GEN_SLOW=1 (~5 min)")
+def test_finite_memory_s_risk_after_600_s_is_its_risk_after_60_s():
+    study = CarStudy("country", duration=600.0)
+    memory = Observer(study.predictor, study.scenario).run(study.log())
+    assert memory.condition is None
+    assert np.array_equal(risk_at(memory, 60.0), risk_at(memory, 600.0))
+    assert (risk_at(memory, 600.0) <= 1e-3).all()
 
 
 def test_demo_car_runs_end_to_end(tmp_path, capsys):

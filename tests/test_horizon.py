@@ -108,6 +108,8 @@ def test_a_start_box_s_tiny_risk_is_not_rounded_to_zero(predictor, railway, tabl
         pytest.param((10, 1.5, None), "faults: 1.5", id="fractional-faults"),
         pytest.param((10, 1, 11), "stride 11", id="stride-beyond-horizon"),
         pytest.param(((), 1, None), "horizon: give", id="no-length"),
+        pytest.param((10, 1, None, "instants", "every"), "horizon classes 'every'",
+                     id="unknown-classes"),
     ],
 )
 def test_bad_horizon_settings_are_refused_by_name(railway, args, message):
@@ -136,6 +138,30 @@ def test_horizon_estimates_hold_the_truth_and_are_narrower(predictor, railway, t
     assert all(all(row) for row in fused.objective_met)
     objective = np.array([1 - railway.objectives[s] for s in fused.states])
     assert (fused.risk <= objective * (1 + 1e-9)).all()
+
+
+def test_one_class_for_every_reading_changes_the_boxes_never_the_risk(
+    predictor, railway, tables, run40
+):
+    """``classes="any"``: q + 1 boxes a horizon instead of C(c + q, q); the same risks, sound."""
+    readings = as_readings(run40.rows)
+    per_quantity = Observer(predictor, railway.with_horizon(20, 2, 4), tables=tables)
+    fused = per_quantity.run(readings)
+    one = Observer(predictor, railway.with_horizon(20, 2, 4, classes="any"), tables=tables)
+    pooled = one.run(readings)
+    assert len(per_quantity.engine.horizon._multisets) == 10  # 3 quantities, q = 2
+    assert len(one.engine.horizon._multisets) == 3
+    assert pooled.condition is None and not misses(pooled, run40).any()
+    # the family and its risk are decided from risks alone
+    assert np.array_equal(pooled.risk, fused.risk)
+    assert [row[0].startswith("horizon") for row in pooled.expressions] == [
+        row[0].startswith("horizon") for row in fused.expressions
+    ]
+    # one class: hulls over the classes at every step, so wider, not by much
+    ratio = np.median((pooled.upper - pooled.lower)[25:], axis=0) / np.median(
+        (fused.upper - fused.lower)[25:], axis=0
+    )
+    assert (ratio >= 1.0 - 1e-12).all() and (ratio < 1.5).all(), ratio
 
 
 def test_streaming_and_batch_agree_with_a_horizon(predictor, railway, tables, run40):

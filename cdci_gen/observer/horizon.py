@@ -31,7 +31,11 @@ the horizon once per hypothesis:
   model's inverse map of the relaxed intersection of its readings. A
   correction that comes out empty means no hypothesis of that kind holds:
   it is left out of the hull (not an error). A left-out reading leaves out
-  its whole constraint.
+  its whole constraint. That is ``classes="any"`` (one failure class for
+  every reading); by default (``"quantity"``) the count is kept per
+  measured quantity, a box ``X[S]`` per multiset S of at most q_max
+  quantities, the a readings left out at an instant named by their
+  quantities (tighter, C(c + q, q) boxes for c quantities).
 - Every step treats all live horizons at once: their boxes are arrays
   (horizons x multisets x states); a prediction propagates every distinct
   box in one batch (:meth:`BoxRunner.propagate_batch`, the compiled C path
@@ -181,6 +185,9 @@ class _Window:
     """Instants with sensor readings it holds."""
     dead: bool = False
     inputs: dict = field(default_factory=dict)
+    """The distinct events of the inputs and parameters used over it, by key (only added to)."""
+    inputs_risk: tuple[int, float] = (0, 0.0)
+    """(how many events, their union's risk) when last computed."""
 
 
 class HorizonFusion:
@@ -234,25 +241,37 @@ class HorizonFusion:
             if key not in classes:
                 classes.append(key)
         self._classes = classes
+        # the failure classes' groups: a box per multiset of groups
+        groups = (
+            [list(range(len(classes)))]
+            if settings.classes == "any"
+            else [[c] for c in range(len(classes))]
+        )
         self._multisets = [
             combo
             for size in range(self._faults + 1)
-            for combo in combinations_with_replacement(range(len(classes)), size)
+            for combo in combinations_with_replacement(range(len(groups)), size)
         ]
         index = {combo: k for k, combo in enumerate(self._multisets)}
-        # The fold's steps (S, A): multiset S so far, A failing now, grouped by
-        # S' = S + A (each step feeds one S'), multisets in order of size
-        steps = [
-            (index[tuple(sorted(rest))], tuple(sorted(now)))
-            for combo in self._multisets
-            for now, rest in _splits(combo)
-        ]
+        # The fold's steps (S, A): multiset S of groups so far, A the classes
+        # failing now (each element of a group replaced by one of its classes),
+        # grouped by S' = S + A's groups (each step feeds one S'), in order of size
+        steps = []
+        sizes = []
+        for combo in self._multisets:
+            ways = [
+                (index[tuple(sorted(rest))], failed)
+                for now, rest in _splits(combo)
+                for failed in _members_of(now, groups)
+            ]
+            steps += ways
+            sizes.append(len(ways))
         self._step_before = np.array([before for before, _ in steps])
         self._step_failed = [failed for _, failed in steps]
         self._step_counts = {
             key: [failed.count(c) for failed in self._step_failed] for c, key in enumerate(classes)
         }
-        self._fold_starts = np.cumsum([0] + [len(_splits(c)) for c in self._multisets[:-1]])
+        self._fold_starts = np.cumsum([0] + sizes[:-1])
         self._readable: dict[frozenset, np.ndarray] = {}
         # up to q failures: the first multisets (sorted by size)
         self._up_to = [
@@ -696,19 +715,22 @@ class HorizonFusion:
         if not members:
             return 0.0
         limits: dict[int, int] = {}
-        events: dict = {}
-        start = 0.0
-        for row in dict.fromkeys(row for row, _ in members):
-            window = self._windows[row]
-            start += window.start_risk
-            events.update(window.inputs)
+        rows = list(dict.fromkeys(row for row, _ in members))
+        start = math.fsum(self._windows[row].start_risk for row in rows)
+        if len(rows) == 1:
+            inputs = _window_inputs_risk(self._windows[rows[0]])
+        else:
+            events: dict = {}
+            for row in rows:
+                events.update(self._windows[row].inputs)
+            inputs = union_risk(events.values())
         for row, q in members:
             length = self._windows[row].length
             limits[length] = min(q, limits.get(length, q))
         longest = max(limits)
         instants = tuple(list(self._risks)[:longest])
         tail = _exceed_cached(instants, tuple(sorted(limits.items())))
-        return min(1.0, tail + start + union_risk(events.values()))
+        return min(1.0, tail + start + inputs)
 
     def _choose(self, after: Sequence[Any]) -> list[HorizonChoice | None]:
         members = self._members()
@@ -773,6 +795,19 @@ class HorizonFusion:
             lower, upper, label = self._ops.choice(best_lo, best_hi, names, code)
             choices.append(HorizonChoice(lower, upper, risk, label, risk <= threshold))
         return choices
+
+
+def _window_inputs_risk(window: _Window) -> float:
+    """The risk of the union of a horizon's input and parameter events (:func:`union_risk`).
+
+    Computed again only when events were added since (``inputs`` only grows:
+    one key is one event, of one risk).
+    """
+    count, risk = window.inputs_risk
+    if count != len(window.inputs):
+        risk = union_risk(window.inputs.values())
+        window.inputs_risk = (len(window.inputs), risk)
+    return risk
 
 
 def _certain_start(layout: Any) -> tuple[np.ndarray, np.ndarray, dict[int, float]] | None:
@@ -931,6 +966,15 @@ def _level_bounds(units: int, plain: list, faults: int) -> tuple[np.ndarray, np.
     end (it never covers a point). No constraint is ``(-inf, inf)``, a void
     one ``(inf, -inf)``.
     """
+    if units == 1 and len(plain) == 1:
+        # one unit: itself with none left out (void if empty), no constraint after
+        lo, hi = (np.asarray(end, dtype=float) for end in plain[0])
+        usable = lo <= hi
+        out_lo = np.full((faults + 1, *lo.shape), -math.inf)
+        out_hi = np.full_like(out_lo, math.inf)
+        out_lo[0] = np.where(usable, lo, math.inf)
+        out_hi[0] = np.where(usable, hi, -math.inf)
+        return out_lo, out_hi
     lo = np.array([u[0] for u in plain])  # (units, runs)
     hi = np.array([u[1] for u in plain])
     usable = lo <= hi
@@ -967,6 +1011,14 @@ def _both(first: float, second: float) -> float:
     if both == 0.0 and first > 0.0 and second > 0.0:
         return _TINY
     return min(1.0, both)
+
+
+def _members_of(groups_now: tuple[int, ...], groups: list) -> list[tuple[int, ...]]:
+    """Every class multiset with one class of each group of ``groups_now``, each once."""
+    out = {()}
+    for g in groups_now:
+        out = {tuple(sorted((*so_far, c))) for so_far in out for c in groups[g]}
+    return sorted(out)
 
 
 def _splits(combo: tuple[int, ...]) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:

@@ -263,6 +263,11 @@ class Horizon:
     stride: float
     unit: str = "instants"
     """``"instants"`` (with sensor readings) or ``"seconds"``: what `lengths` and `stride` count."""
+    classes: str = "quantity"
+    """The failure classes a horizon keeps a box for each multiset of
+    (docs/correction.md, "Horizon fusion"): ``"quantity"``, one class per
+    measured quantity (C(c + q, q) boxes for c quantities: tighter), or
+    ``"any"``, one class for every reading (q + 1 boxes: cheaper)."""
 
     @property
     def longest(self) -> float:
@@ -287,8 +292,13 @@ def _whole_numbers(value: Any, what: str, least: int) -> tuple[int, ...]:
     return tuple(sorted(set(out)))
 
 
+HORIZON_CLASSES = ("quantity", "any")
+"""The values of :attr:`Horizon.classes`."""
+
+
 def horizon_settings(
-    horizon: Any, faults: Any = 1, stride: float | None = None, unit: str = "instants"
+    horizon: Any, faults: Any = 1, stride: float | None = None, unit: str = "instants",
+    classes: str = "quantity",
 ) -> Horizon | None:
     """Validated :class:`Horizon` settings (None when `horizon` is None).
 
@@ -301,11 +311,18 @@ def horizon_settings(
     stride : int, optional
         Instants between horizon starts, 1 to the shortest N (default: a
         quarter of the shortest N, at least 1).
+    unit : {"instants", "seconds"}
+    classes : {"quantity", "any"}
+        :attr:`Horizon.classes`.
     """
     if horizon is None:
         return None
     if isinstance(horizon, Horizon):
         return horizon
+    if classes not in HORIZON_CLASSES:
+        raise ScenarioError(
+            f"horizon classes {classes!r} is not one of {', '.join(map(repr, HORIZON_CLASSES))}"
+        )
     counts = _whole_numbers(faults, "faults", 0)
     if unit == "seconds":
         values = (horizon,) if isinstance(horizon, int | float | str) else tuple(horizon)
@@ -317,7 +334,7 @@ def horizon_settings(
             raise ScenarioError(
                 f"horizon stride {stride!r} s is not in (0, the shortest horizon {lengths[0]!r} s]"
             )
-        return Horizon(lengths, counts, step, unit)
+        return Horizon(lengths, counts, step, unit, classes)
     if unit != "instants":
         raise ScenarioError(f"horizon unit {unit!r} is neither 'instants' nor 'seconds'")
     lengths = _whole_numbers(horizon, "horizon", 1)
@@ -328,7 +345,7 @@ def horizon_settings(
             f"horizon stride {stride!r} is not a whole number from 1 to the shortest horizon "
             f"({min(lengths)})"
         )
-    return Horizon(lengths, counts, stride)
+    return Horizon(lengths, counts, stride, classes=classes)
 
 
 @dataclass(frozen=True)
@@ -441,6 +458,10 @@ class Scenario:
         :class:`Horizon`).
     horizon_unit : {"instants", "seconds"}
         What `horizon` and `horizon_stride` count (default instants).
+    horizon_classes : {"quantity", "any"}
+        With `horizon`: a box per failure multiset of the measured
+        quantities (default), or of one class for every reading (q + 1
+        boxes per horizon; :attr:`Horizon.classes`).
     bounds : mapping state -> (lo, hi), optional
         Bounds that hold with certainty (physical facts, risk 0). With them
         every horizon starts from them at risk 0 instead of the correction
@@ -483,6 +504,7 @@ class Scenario:
         faults: Any = 1,
         horizon_stride: float | None = None,
         horizon_unit: str = "instants",
+        horizon_classes: str = "quantity",
         bounds: Mapping[str, Any] | None = None,
         validated: bool = False,
     ) -> None:
@@ -496,7 +518,9 @@ class Scenario:
         set_(self, "objectives", dict(objectives))
         set_(self, "dependent", _merged_groups(dependent))
         set_(self, "correction", correction)
-        set_(self, "horizon", horizon_settings(horizon, faults, horizon_stride, horizon_unit))
+        set_(self, "horizon", horizon_settings(
+            horizon, faults, horizon_stride, horizon_unit, horizon_classes
+        ))
         set_(self, "bounds", self._bounds(names, bounds or {}))
         set_(self, "validated", _flag(validated, "validated"))
         self._check()
@@ -677,11 +701,13 @@ class Scenario:
 
     def with_horizon(
         self, horizon: Any, faults: Any = 1, stride: float | None = None,
-        unit: str = "instants",
+        unit: str = "instants", classes: str = "quantity",
     ) -> Scenario:
         """The same scenario with other horizon fusion settings (None: off), validated."""
         other = copy.copy(self)
-        object.__setattr__(other, "horizon", horizon_settings(horizon, faults, stride, unit))
+        object.__setattr__(
+            other, "horizon", horizon_settings(horizon, faults, stride, unit, classes)
+        )
         return other
 
     def with_bounds(self, bounds: Mapping[str, Any]) -> Scenario:
