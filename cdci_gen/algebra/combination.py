@@ -389,9 +389,32 @@ def candidate_table(n: int, search: str = "paper") -> CandidateTable:
 class SearchPlan:
     """What one (n, search, selection, risks, objective) asks for, data aside."""
 
+    table: CandidateTable
     order: tuple[int, ...]
+    """The members (candidates of ``table``), in preference order."""
     order_array: np.ndarray
     reported: tuple[float, ...]
+    """The risk each member reports."""
+    texts: tuple[str, ...]
+    """Each member's expression (``x1``, ``x2``, ... the inputs)."""
+
+    def choose(
+        self, selection: str, lowers: list, uppers: list
+    ) -> tuple[int, tuple[float, float] | None]:
+        """The member (its position in :attr:`order`) the selection rule picks on these
+        bounds, and its interval; ``(-1, None)`` when every member is empty. Pure
+        Python for n <= PYTHON_MAX_N, numpy beyond (the same choice)."""
+        if len(lowers) <= PYTHON_MAX_N:
+            return _choose_python(self.table, self, selection, lowers, uppers)
+        return _choose_numpy(self.table, self, selection, lowers, uppers)
+
+
+def _search_plan(
+    table: CandidateTable, order: Sequence[int], reported: Sequence[float]
+) -> SearchPlan:
+    order = tuple(order)
+    return SearchPlan(table, order, np.array(order, dtype=np.intp), tuple(reported),
+                      tuple(table.texts[c] for c in order))
 
 
 @lru_cache(maxsize=4096)
@@ -421,7 +444,7 @@ def search_plan(
         return (float(own[best]) if joint is None else joint, best)
     order = chosen[np.lexsort((chosen, table.sizes[chosen], own[chosen]))]
     reported = own[order] if joint is None else np.full(len(order), joint)
-    return SearchPlan(tuple(order.tolist()), order, tuple(reported.tolist()))
+    return _search_plan(table, order.tolist(), reported.tolist())
 
 
 def _plan_python(
@@ -442,7 +465,7 @@ def _plan_python(
         return (own[best] if joint is None else joint, best)
     chosen.sort(key=lambda c: (own[c], sizes[c], c))
     reported = [own[c] for c in chosen] if joint is None else [joint] * len(chosen)
-    return SearchPlan(tuple(chosen), np.array(chosen, dtype=np.intp), tuple(reported))
+    return _search_plan(table, chosen, reported)
 
 
 def eligible_candidates(
@@ -605,24 +628,10 @@ def search_checked(
     plan = search_plan(n, search, selection, risks, threshold)
     if not isinstance(plan, SearchPlan):
         return None
-    table = candidate_table(n, search)
-    pos, chosen = choose_member(table, plan, selection, lowers, uppers)
+    pos, chosen = plan.choose(selection, lowers, uppers)
     if chosen is None:
         return None
-    return chosen[0], chosen[1], plan.reported[pos], table.texts[plan.order[pos]]
-
-
-def choose_member(
-    table: CandidateTable, plan: SearchPlan, selection: str, lowers: list, uppers: list
-) -> tuple[int, tuple[float, float] | None]:
-    """The member of ``plan`` the selection rule picks on these bounds, and its interval.
-
-    ``(-1, None)`` when every member is empty. Pure Python for n <=
-    PYTHON_MAX_N, numpy beyond (the same choice).
-    """
-    if len(lowers) <= PYTHON_MAX_N:
-        return _choose_python(table, plan, selection, lowers, uppers)
-    return _choose_numpy(table, plan, selection, lowers, uppers)
+    return chosen[0], chosen[1], plan.reported[pos], plan.texts[pos]
 
 
 def _choose_python(

@@ -40,8 +40,6 @@ from cdci_gen.algebra import objective_threshold
 from cdci_gen.algebra.combination import (
     PAPER_MAX_N,
     SearchPlan,
-    candidate_table,
-    choose_member,
     search_plan,
 )
 from cdci_gen.algebra.interval import or_risk
@@ -430,14 +428,12 @@ class ScalarBounds:
 
     def search(self, plan: SearchPlan, pieces: Sequence[Piece], rule: str):
         """The plan member the rule chooses: (lo, hi, risk, label), None: no member holds."""
-        n = len(pieces)
-        table = candidate_table(n, "paper")
         lowers = [float(p.lower) for p in pieces]
         uppers = [float(p.upper) for p in pieces]
-        pos, chosen = choose_member(table, plan, rule, lowers, uppers)
+        pos, chosen = plan.choose(rule, lowers, uppers)
         if chosen is None:
             return None
-        label = _name_expression(table.texts[plan.order[pos]], tuple([p.label for p in pieces]))
+        label = _name_expression(plan.texts[pos], tuple([p.label for p in pieces]))
         return chosen[0], chosen[1], plan.reported[pos], label
 
     def pair(self, base: Piece, other: Piece, better: Piece):
@@ -654,8 +650,7 @@ class ArrayBounds:
         and, under the paper's rule, rows whose member reports another risk
         than the most common one are detached.
         """
-        n = len(pieces)
-        table = candidate_table(n, "paper")
+        table = plan.table
         low = np.stack([p.lower for p in pieces])  # (n, N)
         up = np.stack([p.upper for p in pieces])
         members = plan.order
@@ -704,7 +699,7 @@ class ArrayBounds:
                 risk = Counter(alive.tolist()).most_common(1)[0][0]
             self._mark(reported != risk, "the paper's rule reports another risk")
         columns = np.arange(pos.size)
-        texts = [table.texts[c] for c in members]
+        texts = list(plan.texts)
         chosen_lo, chosen_hi = lo[pos, columns], hi[pos, columns]
         if none.any():
             chosen_hi = np.where(none, chosen_lo, chosen_hi)

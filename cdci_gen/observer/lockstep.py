@@ -125,14 +125,8 @@ class LockstepResult:
 class LockstepObserver:
     """The observer over ``N`` runs at once.
 
-    Parameters
-    ----------
-    predictor : cdci_gen.runtime.predictor.Predictor
-    scenario : Scenario
-    tables : mapping name -> Table or (breakpoints, values), optional
-        As for :class:`~cdci_gen.observer.Observer`.
-    layout : Layout, optional
-        A layout already built for these (shared with one-run observers).
+    ``predictor``, ``scenario``, ``tables`` and ``layout`` are those of
+    :class:`~cdci_gen.observer.Observer` (one layout may serve both).
     """
 
     def __init__(
