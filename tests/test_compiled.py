@@ -399,6 +399,18 @@ def test_a_failing_row_raises_the_error_of_that_row_alone():
     assert str(batch_error.value) == str(row_error.value)
 
 
+@needs_cc
+def test_propagate_rows_gives_a_row_of_nan_where_a_box_fails_the_others_bit_for_bit():
+    pred = load_predictor(RAILWAY)
+    boxes = _railway_boxes(5)
+    boxes[3, 1] = boxes[3, 4] = 1e300  # this row diverges
+    runner = pred.box_runner(TRACK)
+    rows = runner.propagate_rows(0.0, 1.0, boxes)
+    assert np.isnan(rows[3]).all()
+    for k in (0, 1, 2, 4):
+        assert rows[k].tolist() == runner.propagate(0.0, 1.0, boxes[k].tolist())
+
+
 @pytest.mark.parametrize("compile", [False, pytest.param(None, marks=needs_cc)],
                          ids=["numpy", "compiled"])
 def test_a_batch_of_derived_readings_gives_each_row_bit_for_bit_as_one_call(compile):

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 
 def nearest_representative(
     lower: float, upper: float, period: float, around_lower: float, around_upper: float
@@ -56,6 +58,33 @@ def nearest_representative(
     else:
         k = round((around_lower + around_upper - lower - upper) / (2.0 * period))
     return _shifted(lower, upper, period, k)
+
+
+def nearest_copies(
+    lower: np.ndarray, upper: np.ndarray, period: float, around_lower: np.ndarray,
+    around_upper: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`nearest_representative` of each element (arrays of one shape).
+
+    Returns
+    -------
+    lo, hi : ndarray
+        Each reading's copy; the reading's own ends where it has none.
+    found : ndarray of bool
+        False where no copy is usable, or the reading is not finite (no reading).
+    """
+    lo, hi = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    found = np.ones(lo.shape, dtype=bool)
+    flat_lo, flat_hi, flat_found = lo.reshape(-1), hi.reshape(-1), found.reshape(-1)
+    rows = zip(flat_lo.tolist(), flat_hi.tolist(), np.ravel(around_lower).tolist(),
+               np.ravel(around_upper).tolist(), strict=True)
+    for k, (a, b, c, d) in enumerate(rows):
+        copy_ = nearest_representative(a, b, period, c, d) if math.isfinite(a) else None
+        if copy_ is None:
+            flat_found[k] = False
+        else:
+            flat_lo[k], flat_hi[k] = copy_
+    return lo, hi, found
 
 
 def _shifted(lower: float, upper: float, period: float, k: int) -> tuple[float, float]:

@@ -53,7 +53,7 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.logs import Reading
-from cdci_gen.observer.angles import nearest_representative
+from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import (
     PAST,
     Event,
@@ -599,18 +599,8 @@ class ArrayBounds:
         return lower, upper, True
 
     def wrap(self, lower, upper, period, around: Piece):
-        lo, hi = lower.copy(), upper.copy()
-        dropped = np.zeros(lo.size, dtype=bool)
-        for k, (a, b, c, d) in enumerate(
-            zip(lower.tolist(), upper.tolist(), around.lower.tolist(), around.upper.tolist(),
-                strict=True)
-        ):
-            copy_ = nearest_representative(a, b, period, c, d)
-            if copy_ is None:
-                dropped[k] = True
-            else:
-                lo[k], hi[k] = copy_
-        self._mark(dropped, "a wrapped reading without a usable copy")
+        lo, hi, found = nearest_copies(lower, upper, period, around.lower, around.upper)
+        self._mark(~found, "a wrapped reading without a usable copy")
         return lo, hi
 
     def within(self, lower, upper, d_lo, d_hi):
@@ -723,11 +713,8 @@ class ArrayBounds:
         return lo, hi, Labels(names, codes)
 
     def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], inputs: list):
-        """The N boxes propagated: one call (``BoxRunner.propagate_batch``), failed rows detached.
-
-        Each row is bit for bit the one run's ``propagate``; should a row
-        fail, the batch raises, and the rows are run one by one.
-        """
+        """The N boxes propagated (``BoxRunner.propagate_rows``: one C call, each row
+        bit for bit the one run's ``propagate``), the rows that fail detached."""
         layout = self.engine.layout
         runner = layout.runner
         size, n = self.ids.size, len(pieces)
@@ -735,21 +722,8 @@ class ArrayBounds:
         boxes = np.empty((size, len(columns)))
         for j, column in enumerate(columns):
             boxes[:, j] = column
-        try:
-            y = runner.propagate_batch(t0, t1, boxes, domain=layout.invariant)
-            failed = np.zeros(size, dtype=bool)
-        except (DivergenceError, BoundingError):
-            failed = np.zeros(size, dtype=bool)
-            nowhere = [math.nan] * (2 * n)
-            out = []
-            for k, box in enumerate(boxes.tolist()):
-                try:
-                    out.append(runner.propagate(t0, t1, box, domain=layout.invariant))
-                except (DivergenceError, BoundingError):
-                    failed[k] = True
-                    out.append(nowhere)
-            y = np.array(out, dtype=float).reshape(size, 2 * n)
-        failed |= ~np.isfinite(y).all(axis=1)
+        y = runner.propagate_rows(t0, t1, boxes, domain=layout.invariant)
+        failed = ~np.isfinite(y).all(axis=1)
         if failed.any():
             self._mark(failed, "diverged or bounding failed")
             keep = self.settle(t1)

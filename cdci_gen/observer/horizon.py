@@ -74,8 +74,8 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.algebra.kofn import relaxed_levels
-from cdci_gen.errors import BoundingError, DivergenceError, ScenarioError
-from cdci_gen.observer.angles import nearest_representative
+from cdci_gen.errors import ScenarioError
+from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import Event, union_risk
 from cdci_gen.observer.scenario import Horizon
 
@@ -319,7 +319,8 @@ class HorizonFusion:
             inputs[:, None, None, :], (*live.shape, inputs.shape[1])
         )[live]
         distinct, where = _distinct_rows(full)
-        moved = self._propagate_rows(t0, t1, distinct)
+        moved = self._layout.runner.propagate_rows(t0, t1, distinct,
+                                                   domain=self._layout.invariant)
         if where is not None:
             moved = moved[where]
         lo, hi = moved[:, :n], moved[:, n:]
@@ -340,26 +341,6 @@ class HorizonFusion:
                     self._windows[w].dead = True
                     void[:, w] = True
         self._void = void
-
-    def _propagate_rows(self, t0: float, t1: float, boxes: np.ndarray) -> np.ndarray:
-        """Each full box (``x_lo + x_hi + u_lo + u_hi + theta``) propagated from t0 to t1.
-
-        A row of NaN where the box failed to propagate.
-        """
-        runner = self._layout.runner
-        if not len(boxes):
-            return np.empty((0, 2 * self._n))
-        try:
-            return runner.propagate_batch(t0, t1, boxes, domain=self._layout.invariant)
-        except (DivergenceError, BoundingError):
-            # some box fails: box by box, to know which
-            moved = np.full((len(boxes), 2 * self._n), np.nan)
-            for k, box in enumerate(boxes.tolist()):
-                try:
-                    moved[k] = runner.propagate(t0, t1, box, domain=self._layout.invariant)
-                except (DivergenceError, BoundingError):
-                    pass
-            return moved
 
     # -- correction -------------------------------------------------------
 
@@ -850,17 +831,12 @@ def _copies(
     lower: np.ndarray, upper: np.ndarray, period: float, around_lo: np.ndarray,
     around_hi: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Each wrapped interval's copy nearest ``around`` (:func:`nearest_representative`).
+    """Each wrapped interval's copy nearest ``around`` (:func:`nearest_copies`).
 
     ``(-inf, inf)`` where no copy is usable (no constraint).
     """
-    lo, hi = np.full(lower.shape, -math.inf), np.full(lower.shape, math.inf)
-    for k, row in enumerate(zip(lower.tolist(), upper.tolist(), around_lo.tolist(),
-                                around_hi.tolist(), strict=True)):
-        if math.isfinite(row[0]):
-            copy_ = nearest_representative(row[0], row[1], period, row[2], row[3])
-            if copy_ is not None:
-                lo[k], hi[k] = copy_
+    lo, hi, found = nearest_copies(lower, upper, period, around_lo, around_hi)
+    lo[~found], hi[~found] = -math.inf, math.inf
     return lo, hi
 
 

@@ -899,11 +899,12 @@ class BoxRunner:
         max_steps: int = 100_000,
         domain: tuple[Any, Any] | None = None,
         validated: bool | None = None,
+        nan_rows: bool = False,
     ) -> np.ndarray:
         """:meth:`propagate` of N boxes at once (lockstep runs), one C call on the compiled path.
 
         ``domain`` and ``validated`` as for :meth:`propagate`, for every row
-        (validated: row by row).
+        (validated: row by row); ``nan_rows``: see :meth:`propagate_rows`.
 
         Parameters
         ----------
@@ -945,11 +946,24 @@ class BoxRunner:
             todo = np.arange(rows)
         for k in todo.tolist():
             # the Python path, or a failed row: propagate computes it or raises its error
-            result[k] = self.propagate(
-                float(t0[k]), float(t1[k]), boxes[k].tolist(),
-                rtol=rtol, atol=atol, max_steps=max_steps, domain=domain, validated=validated,
-            )
+            try:
+                result[k] = self.propagate(
+                    float(t0[k]), float(t1[k]), boxes[k].tolist(),
+                    rtol=rtol, atol=atol, max_steps=max_steps, domain=domain,
+                    validated=validated,
+                )
+            except (DivergenceError, BoundingError):
+                if not nan_rows:
+                    raise
+                result[k] = np.nan
         return result
+
+    def propagate_rows(self, t0: Any, t1: Any, boxes: Any, **options: Any) -> np.ndarray:
+        """:meth:`propagate_batch` with a row of NaN where a box fails to propagate
+        (``DivergenceError``, ``BoundingError``) instead of the error; the other rows
+        bit for bit their :meth:`propagate` (one C call, the failed rows rerun alone
+        to learn that they fail). ``options`` as for :meth:`propagate_batch`."""
+        return self.propagate_batch(t0, t1, boxes, nan_rows=True, **options)
 
     def derived(self, name: str, box: list[float], y_lo: float, y_hi: float) -> tuple[float, float]:
         """:meth:`Predictor.derived` of reading ``[y_lo, y_hi]`` on the box (unbatched).
