@@ -96,6 +96,15 @@ def _risk(confidence: Any, risk: Any, what: str) -> float:
     return value
 
 
+def _known(what: str, name: str, known: Sequence[str], kind: str, plural: str) -> None:
+    """A ScenarioError unless ``name`` is one of ``known`` (the model's names of a kind)."""
+    if name not in known:
+        raise ScenarioError(
+            f"{what}: '{name}' is not {kind} of the model ({valid_names(name, known, plural)})",
+            name=name,
+        )
+
+
 @dataclass(frozen=True)
 class Prior:
     """An interval known before the log starts: an initial state or a parameter.
@@ -529,12 +538,7 @@ class Scenario:
     def _bounds(names: ModelNames, bounds: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
         out = {}
         for state, value in bounds.items():
-            if state not in names.states:
-                raise ScenarioError(
-                    f"bounds: '{state}' is not a state of the model "
-                    f"({valid_names(state, names.states, 'states')})",
-                    name=state,
-                )
+            _known("bounds", state, names.states, "a state", "states")
             try:
                 lo, hi = value
             except (TypeError, ValueError):
@@ -549,13 +553,8 @@ class Scenario:
     def _initial(
         names: ModelNames, initial: Mapping[str, Any], confidence: float | None
     ) -> dict[str, Prior]:
-        unknown = sorted(set(initial) - set(names.states))
-        if unknown:
-            raise ScenarioError(
-                f"initial box: '{unknown[0]}' is not a state of the model "
-                f"({valid_names(unknown[0], names.states, 'states')})",
-                name=unknown[0],
-            )
+        for state in sorted(initial):
+            _known("initial box", state, names.states, "a state", "states")
         box = {}
         for state in names.states:
             if state not in initial:
@@ -573,13 +572,8 @@ class Scenario:
 
     @staticmethod
     def _parameters(names: ModelNames, parameters: Mapping[str, Any]) -> dict[str, Prior]:
-        unknown = sorted(set(parameters) - set(names.parameters))
-        if unknown:
-            raise ScenarioError(
-                f"parameters: '{unknown[0]}' is not a parameter of the model "
-                f"({valid_names(unknown[0], names.parameters, 'parameters')})",
-                name=unknown[0],
-            )
+        for name in sorted(parameters):
+            _known("parameters", name, names.parameters, "a parameter", "parameters")
         values = {}
         for name in names.parameters:
             if name not in parameters:
@@ -602,26 +596,16 @@ class Scenario:
                 raise ScenarioError(f"channel '{channel}' is declared twice")
             seen.add(channel)
         for sensor in self.sensors:
-            if sensor.state is not None and sensor.state not in names.states:
-                raise ScenarioError(
-                    f"sensor '{sensor.name}': '{sensor.state}' is not a state of the model "
-                    f"({valid_names(sensor.state, names.states, 'states')})",
-                    name=sensor.state,
-                )
-            if sensor.derived is not None and sensor.derived not in names.derived:
-                raise ScenarioError(
-                    f"sensor '{sensor.name}': '{sensor.derived}' is not a derived measurement "
-                    f"of the model ({valid_names(sensor.derived, names.derived, 'derived')})",
-                    name=sensor.derived,
-                )
+            if sensor.state is not None:
+                _known(f"sensor '{sensor.name}'", sensor.state, names.states, "a state",
+                       "states")
+            if sensor.derived is not None:
+                _known(f"sensor '{sensor.name}'", sensor.derived, tuple(names.derived),
+                       "a derived measurement", "derived")
             for name, _lo, _hi in sensor.reads_while:
-                if name not in names.states and name not in names.derived:
-                    known = valid_names(name, [*names.states, *names.derived], "states and derived")
-                    raise ScenarioError(
-                        f"sensor '{sensor.name}' reads_while: '{name}' is not a state or derived "
-                        f"measurement of the model ({known})",
-                        name=name,
-                    )
+                _known(f"sensor '{sensor.name}' reads_while", name,
+                       [*names.states, *names.derived], "a state or derived measurement",
+                       "states and derived")
         for channel in self.inputs:
             if channel not in names.inputs:
                 raise ScenarioError(
@@ -682,20 +666,15 @@ class Scenario:
             raise ScenarioError(
                 f"correction rule {correction!r} is not one of {', '.join(CORRECTION_RULES)}"
             )
-        other = copy.copy(self)
-        object.__setattr__(other, "correction", correction)
-        return other
+        return self._replace(correction=correction)
 
     def with_validated(self, validated: bool = True) -> Scenario:
         """The same scenario predicting with the validated mode (or not)."""
-        other = copy.copy(self)
-        object.__setattr__(other, "validated", _flag(validated, "validated"))
-        return other
+        return self._replace(validated=_flag(validated, "validated"))
 
     def with_objectives(self, objectives: Mapping[str, float]) -> Scenario:
         """The same scenario with other objectives (validated as at construction)."""
-        other = copy.copy(self)
-        object.__setattr__(other, "objectives", dict(objectives))
+        other = self._replace(objectives=dict(objectives))
         other._check()
         return other
 
@@ -704,16 +683,17 @@ class Scenario:
         unit: str = "instants", classes: str = "quantity",
     ) -> Scenario:
         """The same scenario with other horizon fusion settings (None: off), validated."""
-        other = copy.copy(self)
-        object.__setattr__(
-            other, "horizon", horizon_settings(horizon, faults, stride, unit, classes)
-        )
-        return other
+        return self._replace(horizon=horizon_settings(horizon, faults, stride, unit, classes))
 
     def with_bounds(self, bounds: Mapping[str, Any]) -> Scenario:
         """The same scenario with these certain bounds (horizons start from them), validated."""
+        return self._replace(bounds=self._bounds(self.names, bounds))
+
+    def _replace(self, **fields: Any) -> Scenario:
+        """A copy with these fields replaced (each already validated by the caller)."""
         other = copy.copy(self)
-        object.__setattr__(other, "bounds", self._bounds(self.names, bounds))
+        for name, value in fields.items():
+            object.__setattr__(other, name, value)
         return other
 
     def group_of(self, source: str) -> str:
