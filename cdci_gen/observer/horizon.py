@@ -719,9 +719,11 @@ class HorizonFusion:
             return [None] * self._n
         everything = self._family_risk(members)
         estimates = {member: self._estimate(*member) for member in members}
+        rule_lo = self._columns([piece.lower for piece in after])
+        rule_hi = self._columns([piece.upper for piece in after])
+        narrowest: dict[tuple, tuple] = {}
         own = None
         choices: list[HorizonChoice | None] = []
-        runs = self._lo.shape[0]
         for i, piece in enumerate(after):
             threshold = self._thresholds[i]
             if threshold is None:
@@ -739,22 +741,14 @@ class HorizonFusion:
                 choices.append(None)
                 continue
             with_rule = risk + float(piece.risk) <= threshold
-            # per run, the narrowest member (the first of equal widths)
-            names: list[str] = []
-            code = np.full(runs, -1)
-            best_lo = np.zeros(runs)
-            best_hi = np.zeros(runs)
-            for row, q in family:
-                lower, upper, has = estimates[row, q]
-                lower, upper = lower[:, i], upper[:, i]
-                better = has & ((code < 0) | (upper - lower < best_hi - best_lo))
-                best_lo = np.where(better, lower, best_lo)
-                best_hi = np.where(better, upper, best_hi)
-                code = np.where(better, len(names), code)
-                names.append(f"horizon(N={self._windows[row].length},q={q})")
+            key = tuple(family)
+            if key not in narrowest:
+                narrowest[key] = self._narrowest(family, estimates)
+            every_lo, every_hi, every_code, family_names = narrowest[key]
+            best_lo, best_hi, code = every_lo[:, i], every_hi[:, i], every_code[:, i]
+            names = list(family_names)
             own_names, own_codes = self._ops.label_parts(piece.label)
-            p_lo = self._columns([piece.lower])[:, 0]
-            p_hi = self._columns([piece.upper])[:, 0]
+            p_lo, p_hi = rule_lo[:, i], rule_hi[:, i]
             if with_rule:
                 risk = min(1.0, risk + float(piece.risk))
                 better = (code < 0) | (p_hi - p_lo < best_hi - best_lo)
@@ -776,6 +770,28 @@ class HorizonFusion:
             lower, upper, label = self._ops.choice(best_lo, best_hi, names, code)
             choices.append(HorizonChoice(lower, upper, risk, label, risk <= threshold))
         return choices
+
+    def _narrowest(
+        self, family: Sequence[tuple[int, int]], estimates: Mapping[tuple[int, int], tuple]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """Per run and state, the family's narrowest estimate (the first of equal widths).
+
+        Returns lo, hi and the member's index (-1: no member has a box left),
+        each of shape (runs, n), and the members' names.
+        """
+        shape = (self._lo.shape[0], self._n)
+        code = np.full(shape, -1)
+        best_lo = np.zeros(shape)
+        best_hi = np.zeros(shape)
+        names: list[str] = []
+        for row, q in family:
+            lower, upper, has = estimates[row, q]
+            better = has[:, None] & ((code < 0) | (upper - lower < best_hi - best_lo))
+            best_lo = np.where(better, lower, best_lo)
+            best_hi = np.where(better, upper, best_hi)
+            code = np.where(better, len(names), code)
+            names.append(f"horizon(N={self._windows[row].length},q={q})")
+        return best_lo, best_hi, code, names
 
 
 def _window_inputs_risk(window: _Window) -> float:
