@@ -19,8 +19,8 @@ this process, one after the other on the same drawn data:
   through the one-run observer (the shape before the lockstep);
 - **observe, lockstep, horizons off**: the same chunk with the scenario's
   finite memory turned off. At risk 1e-2 no window of the car's can meet its
-  objective (1 s holds about 280 readings, P(more than 1 fails) is about
-  0.77 against the objective's 0.032), so the estimates and risks are the
+  objective (3 s hold about 840 readings, P(more than 2 fail) is 0.99
+  against the objective's 0.032), so the estimates and risks are the
   same as with it, which the bench checks instant by instant: this is what
   the campaign would cost if the observer skipped windows that can never be
   chosen (docs/correction.md, "Finite memory").

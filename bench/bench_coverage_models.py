@@ -12,8 +12,8 @@ the share of the states' instants reported from a finite-memory window
 (the car's scenario; docs/correction.md), lockstep or not, and the wall
 and CPU time (this process and its workers). A campaign whose runs stop by
 a condition (diverged bounds) audits nothing after it and misses its target.
-At ``--risk 1e-2`` no window of the car's can meet its objective (about 280
-readings a second, at most one failed: P(more) about 0.77), so its
+At ``--risk 1e-2`` no window of the car's can meet its objective (about 840
+readings in 3 s, at most two failed: P(more) 0.99), so its
 finite-memory estimates are audited at ``--risk 1e-4``, the study's, where
 they are reported.
 
