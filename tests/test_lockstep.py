@@ -169,13 +169,16 @@ def test_wrapped_derived_readings_in_lockstep(course_model, horizon):
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
 
 
-def test_finite_memory_horizons_in_lockstep(course_model):
+@pytest.mark.parametrize("classes", ["quantity", "any"])
+def test_finite_memory_horizons_in_lockstep(course_model, classes):
     from test_horizon import finite_memory
 
     predictor, model = course_model
-    scenario = finite_memory(model, seconds=3.0)
+    scenario = finite_memory(model, seconds=3.0, faults=2).with_horizon(
+        3.0, 2, 1.0, unit="seconds", classes=classes)
     logs = [course_log(seed, 30.0)[2] for seed in range(3)]
     result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     labels = {label for i in result.instants for label in i.labels[0]}
     assert any(label.startswith("horizon") for label in labels)
+    _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
