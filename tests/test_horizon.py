@@ -353,3 +353,77 @@ def test_finite_memory_needs_a_certain_bound_for_every_state(course):
         scenario.with_horizon(2.0, 1, 3.0, unit="seconds")
     with pytest.raises(ScenarioError, match="bounds: 'gamma' is not a state"):
         scenario.with_bounds({"gamma": (0.0, 1.0)})
+
+
+# -- wrapped readings of one angle at one instant ------------------------------------
+def _holds_a_copy(bound, box, angle, period):
+    """``bound`` (None: no constraint) and the box share a copy angle + period k."""
+    lo, hi = (-math.inf, math.inf) if bound is None else bound
+    lo, hi = max(lo, box[0]), min(hi, box[1])
+    if not lo <= hi:
+        return False
+    k = math.ceil((lo - angle) / period - 1e-9)
+    return angle + k * period <= hi + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_several_compasses_keep_a_copy_of_the_angle_whatever_the_box(seed):
+    """Two or three compasses on one angle at one instant, at most ``a`` of them failed:
+    the relaxed intersection with ``a`` left out keeps a copy of the true angle inside
+    the box (it is never void), boxes two periods wide (a finite-memory start) included.
+    Choosing each reading's copy around the box alone splits correct readings between
+    two copies when the box's mid-point is about half a period from the angle."""
+    from cdci_gen.observer.horizon import _VOID, _Quantity
+
+    period = 2 * math.pi
+    rng = np.random.default_rng(seed)
+    for _ in range(400):
+        angle = rng.uniform(-math.pi, math.pi)
+        units = int(rng.integers(2, 4))
+        failed = int(rng.integers(0, units))
+        off = rng.uniform(-0.02, 0.02, units)
+        off[:failed] = rng.uniform(-math.pi, math.pi, failed)  # failed: anywhere
+        half = rng.uniform(0.021, 0.05, units)
+        centre = np.angle(np.exp(1j * (angle + off)))  # read in (-pi, pi]
+        wrapped = [(np.array([c - h]), np.array([c + h]), period)
+                   for c, h in zip(centre, half, strict=True)]
+        mid = angle + rng.choice([rng.uniform(-4, 4), math.pi + rng.uniform(-0.03, 0.03)])
+        width = rng.choice([2 * period, rng.uniform(0.1, 8.0)])
+        box = (mid - width / 2, mid + width / 2)
+        if not _holds_a_copy(None, box, angle, period):
+            continue  # the box holds no copy of the angle: nothing to keep
+        quantity = _Quantity(units, [], wrapped, units)
+        for a in range(failed, units + 1):
+            bound = quantity.level(0, a, *box)
+            assert bound is not _VOID, (angle, centre, half, box, a)
+            assert _holds_a_copy(bound, box, angle, period), (angle, centre, half, box, a, bound)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_several_course_readings_keep_a_copy_of_the_course(seed):
+    """Three or four readings of a wrapped derived quantity at one instant (read in
+    (-pi, pi]), at most ``a`` failed: their relaxed intersection with ``a`` left out
+    holds a copy of the true value for every run. Moving them all to the copies nearest
+    the first reading splits correct ones between two copies when the first failed
+    about half a period away."""
+    from cdci_gen.observer.horizon import _wrapped_level_bounds
+
+    period = 2 * math.pi
+    rng = np.random.default_rng(seed)
+    runs = 300
+    for units in (3, 4):
+        value = rng.uniform(-math.pi, math.pi, runs)
+        failed = rng.integers(0, units, runs)
+        off = rng.uniform(-0.02, 0.02, (units, runs))
+        wild = np.arange(units)[:, None] < failed
+        off[wild] = rng.uniform(-math.pi, math.pi, wild.sum())
+        half = rng.uniform(0.021, 0.05, (units, runs))
+        centre = np.angle(np.exp(1j * (value + off)))
+        plain = [(centre[u] - half[u], centre[u] + half[u]) for u in range(units)]
+        lo, hi = _wrapped_level_bounds(plain, period, units)
+        for r in range(runs):
+            for a in range(int(failed[r]), units + 1):
+                if lo[a, r] == -math.inf and hi[a, r] == math.inf:
+                    continue  # no constraint
+                assert _holds_a_copy((lo[a, r], hi[a, r]), (-math.inf, math.inf), value[r],
+                                     period), (value[r], centre[:, r], a, lo[a, r], hi[a, r])

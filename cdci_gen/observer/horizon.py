@@ -484,10 +484,12 @@ class HorizonFusion:
                 if state is not None:
                     lo = np.maximum(lo, layout.domain_lo[state])
                     hi = np.minimum(hi, layout.domain_hi[state])
-                elif period is not None and plain:  # a wrapped derived reading
-                    lo, hi = _copies(lo, hi, period, *plain[0])
+                elif period is not None and plain and len(units) < 3:  # a wrapped derived
+                    lo, hi = _copies(lo, hi, period, *plain[0])  # reading: near the first
                 plain.append((lo, hi))
-            out[key] = _Quantity(len(units), plain, wrapped, self._faults)
+            hulls = (_wrapped_level_bounds(plain, period, self._faults)
+                     if period is not None and len(units) >= 3 else None)
+            out[key] = _Quantity(len(units), plain, wrapped, self._faults, hulls)
         targets = self._targets
         plan = _Plan(
             out,
@@ -898,27 +900,42 @@ class _Quantity:
 
     __slots__ = ("hulls", "plain", "units", "wrapped", "_seen")
 
-    def __init__(self, units: int, plain: list, wrapped: list, faults: int) -> None:
+    def __init__(
+        self, units: int, plain: list, wrapped: list, faults: int, hulls: Any = None
+    ) -> None:
         self.units = units
         self.plain = plain
         """(lo, hi) of each unit not wrapped, arrays over the runs."""
         self.wrapped = wrapped
         """(lo, hi, period) of each wrapped unit."""
-        self.hulls = None if wrapped else _level_bounds(units, plain, faults)
+        if hulls is None and not wrapped:
+            hulls = _level_bounds(units, plain, faults)
+        self.hulls = hulls
         """Per count a and run: the constraint, none (-inf, inf), void (inf, -inf)."""
         self._seen: dict = {}
 
     def level(self, run: int, a: int, around_lo: float, around_hi: float) -> Any:
-        """Run ``run``'s constraint with at most ``a`` units left out: (lo, hi), None or void."""
-        intervals = [(float(lo[run]), float(hi[run])) for lo, hi in self.plain]
-        for lo, hi, period in self.wrapped:
-            copy_ = nearest_representative(
-                float(lo[run]), float(hi[run]), period, around_lo, around_hi
-            )
-            intervals.append((-math.inf, math.inf) if copy_ is None else copy_)
-        key = (tuple(intervals), a)
+        """Run ``run``'s constraint with at most ``a`` units left out: (lo, hi), None or void.
+
+        Each wrapped unit's copy is chosen around the box (``around``). With
+        several, choosing every one around the box alone can split correct
+        units between two copies of the angle (a box at least a period wide
+        whose mid-point is about half a period from it), and the relaxed
+        intersection would then call a true hypothesis void. So each wrapped
+        unit in turn is the *anchor*: its copy is chosen around the box and
+        every other wrapped unit's around that copy (a correct anchor's copy
+        holds a copy of the angle in the box, and every correct unit then has
+        its copy holding the same one); the result is the hull over the
+        anchors (any anchor without a usable copy: the wrapped units
+        constrain nothing).
+        """
+        plain = tuple((float(lo[run]), float(hi[run])) for lo, hi in self.plain)
+        units = tuple((float(lo[run]), float(hi[run]), period) for lo, hi, period in self.wrapped)
+        anchors = tuple(nearest_representative(lo, hi, period, around_lo, around_hi)
+                        for lo, hi, period in units)
+        key = (plain, units, anchors, a)
         if key not in self._seen:  # boxes near each other choose the same copies
-            self._seen[key] = _levels(self.units, intervals, a)[a]
+            self._seen[key] = _anchored_level(self.units, plain, units, anchors, a)
         return self._seen[key]
 
     def bounds(
@@ -994,6 +1011,60 @@ def _level_bounds(units: int, plain: list, faults: int) -> tuple[np.ndarray, np.
         out_lo[a] = np.where(void, math.inf, np.take_along_axis(left, at, axis=0)[0])
         reach = np.argmax(ends[1][1] >= k, axis=0)[None]
         out_hi[a] = np.where(void, -math.inf, -np.take_along_axis(right, reach, axis=0)[0])
+    return out_lo, out_hi
+
+
+def _anchored_level(units: int, plain: tuple, wrapped: tuple, anchors: tuple, a: int) -> Any:
+    """:meth:`_Quantity.level` from the wrapped units' copies around the box (``anchors``)."""
+    free = (-math.inf, math.inf)
+    if len(wrapped) > 1 and None in anchors:  # an anchor without a copy: they say nothing
+        anchors = (None,) * len(wrapped)
+    if len(wrapped) == 1 or None in anchors:
+        intervals = [*plain, *(free if copy_ is None else copy_ for copy_ in anchors)]
+        return _levels(units, intervals, a)[a]
+    out: Any = _VOID
+    for j, anchor in enumerate(anchors):
+        intervals = list(plain)
+        for i, (lo, hi, period) in enumerate(wrapped):
+            copy_ = anchor if i == j else nearest_representative(lo, hi, period, *anchor)
+            intervals.append(free if copy_ is None else copy_)
+        bound = _levels(units, intervals, a)[a]
+        if bound is None:
+            return None
+        if bound is not _VOID:
+            out = bound if out is _VOID else (min(out[0], bound[0]), max(out[1], bound[1]))
+    return out
+
+
+def _wrapped_level_bounds(plain: list, period: float, faults: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_level_bounds` of three or more readings of a wrapped derived quantity.
+
+    Moving every reading to its copy nearest the first one can split correct
+    readings between two copies when the first failed about half a period
+    away, and their relaxed intersection would then miss (or call void) a
+    true hypothesis. So each reading in turn is the anchor, the others moved
+    to their copies nearest it (a correct anchor: every correct reading on
+    the same copy of the value), and the result is the hull over the
+    anchors, each anchor's bounds moved to their copy nearest the first's
+    (any copy holds the value when one does; no usable copy: no constraint).
+    Two readings need none of this (a correct one is kept whole by the hull
+    of one left out).
+    """
+    units = len(plain)
+    out_lo = out_hi = None
+    for j, (a_lo, a_hi) in enumerate(plain):
+        aligned = [(lo, hi) if i == j else _copies(lo, hi, period, a_lo, a_hi)
+                   for i, (lo, hi) in enumerate(plain)]
+        lo, hi = _level_bounds(units, aligned, faults)
+        if out_lo is None:
+            out_lo, out_hi = lo, hi
+            continue
+        move = np.isfinite(lo) & np.isfinite(out_lo) & (lo <= hi) & (out_lo <= out_hi)
+        if move.any():
+            m_lo, m_hi = _copies(lo[move], hi[move], period, out_lo[move], out_hi[move])
+            lo, hi = lo.copy(), hi.copy()
+            lo[move], hi[move] = m_lo, m_hi
+        out_lo, out_hi = np.minimum(out_lo, lo), np.maximum(out_hi, hi)
     return out_lo, out_hi
 
 
