@@ -56,6 +56,7 @@ REPORT = (
     '    branch 1 (where Abs(vx) < 1/10): centered form over delta (mean value, monotonicity decided per cell), 4 cells (4 in delta): sound enclosure, compiled',
     '    branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, m, mu, r, vx (mean value, monotonicity decided per cell): sound enclosure, compiled',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (397 predicted terms > cap 256)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (349 predicted terms > cap 256)',
     'dvy/dt upper (face vy = vy_hi): sound enclosure',
     '    monotone: d/dv_delta = Piecewise((lr*vx/((lf + lr)*cos(delta)**2), Abs(vx) < 1/10), (0, True)) >= 0',
     '    piecewise by the box: 2 branches, conditions decided per box',
@@ -65,6 +66,7 @@ REPORT = (
     '    branch 1 (where Abs(vx) < 1/10): centered form over delta (mean value, monotonicity decided per cell), 4 cells (4 in delta): sound enclosure, compiled',
     '    branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, m, mu, r, vx (mean value, monotonicity decided per cell): sound enclosure, compiled',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (397 predicted terms > cap 256)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (349 predicted terms > cap 256)',
     'dr/dt lower (face r = r_lo): sound enclosure',
     '    monotone: d/dv_delta = Piecewise((vx/((lf + lr)*cos(delta)**2), Abs(vx) < 1/10), (0, True)) >= 0',
     '    piecewise by the box: 2 branches, conditions decided per box',
@@ -78,6 +80,8 @@ REPORT = (
     '    branch 2 (otherwise): monotone: d/dmu = 1 >= 0',
     '    branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, vx, vy (mean value, monotonicity decided per cell): sound enclosure, compiled',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (396 predicted terms > cap 256)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (348 predicted terms > cap 256)',
+    '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     'dr/dt upper (face r = r_hi): sound enclosure',
     '    monotone: d/dv_delta = Piecewise((vx/((lf + lr)*cos(delta)**2), Abs(vx) < 1/10), (0, True)) >= 0',
     '    piecewise by the box: 2 branches, conditions decided per box',
@@ -91,6 +95,8 @@ REPORT = (
     '    branch 2 (otherwise): monotone: d/dmu = 1 >= 0',
     '    branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, vx, vy (mean value, monotonicity decided per cell): sound enclosure, compiled',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (396 predicted terms > cap 256)',
+    '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (348 predicted terms > cap 256)',
+    '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     'ddelta/dt lower (face delta = delta_lo): exact',
     '    monotone: d/dv_delta = 1 >= 0',
     'ddelta/dt upper (face delta = delta_hi): exact',
@@ -893,6 +899,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where Abs(vx) < 1/10): centered form over delta (mean value, monotonicity decided per cell), 4 cells (4 in delta): sound enclosure, compiled
     #     branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, m, mu, r, vx (mean value, monotonicity decided per cell): sound enclosure, compiled
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (397 predicted terms > cap 256)
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (349 predicted terms > cap 256)
     # dvy_lo = lo end of hull of the live cases: ((1 - (lf_hi / ([lr] + lf_hi))) .. (1 - (lf_lo / ([lr] + lf_lo)))) * (min of 4 candidates .. max of 4 candidates) if (abs([vx]) < 1/10); min of 1 candidates otherwise
     _t699_lo, _t699_hi = iv.abs(vx_lo, vx_hi)
     _q700_c, _q700_p = iv.lt(_t699_lo, _t699_hi, 0.09999999999999999, 0.10000000000000002)
@@ -1458,6 +1465,7 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where Abs(vx) < 1/10): centered form over delta (mean value, monotonicity decided per cell), 4 cells (4 in delta): sound enclosure, compiled
     #     branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, m, mu, r, vx (mean value, monotonicity decided per cell): sound enclosure, compiled
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (397 predicted terms > cap 256)
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (349 predicted terms > cap 256)
     # dvy_hi = hi end of hull of the live cases: ((1 - (lf_hi / ([lr] + lf_hi))) .. (1 - (lf_lo / ([lr] + lf_lo)))) * (min of 4 candidates .. max of 4 candidates) if (abs([vx]) < 1/10); max of 1 candidates otherwise
     _vx_d301bbdb_lo, _vx_d301bbdb_hi = _t701_lo, _t701_hi
     _l1244 = iv.live(True, _q700_p, _vx_d301bbdb_lo, _vx_d301bbdb_hi)
@@ -2024,6 +2032,8 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 2 (otherwise): monotone: d/dmu = 1 >= 0
     #     branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, vx, vy (mean value, monotonicity decided per cell): sound enclosure, compiled
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (396 predicted terms > cap 256)
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (348 predicted terms > cap 256)
+    #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     # dr_lo = lo end of hull of the live cases: ((1/(lf_hi + lr_hi)) .. (1/(lf_lo + lr_lo))) * (min of 4 candidates .. max of 4 candidates) if (abs([vx]) < 1/10); ((1/I_z_hi) .. (1/I_z_lo)) * ((981/100 * (m_lo .. m_hi)) * ((mu_lo .. mu_hi) * (min of 1 candidates .. max of 1 candidates))) otherwise
     _vx_d301bbdb_lo, _vx_d301bbdb_hi = _t701_lo, _t701_hi
     _l1786 = iv.live(True, _q700_p, _vx_d301bbdb_lo, _vx_d301bbdb_hi)
@@ -2710,6 +2720,8 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 2 (otherwise): monotone: d/dmu = 1 >= 0
     #     branch 2 (otherwise): mixed centered form over B, C, delta, lf, lr, vx, vy (mean value, monotonicity decided per cell): sound enclosure, compiled
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (396 predicted terms > cap 256)
+    #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (348 predicted terms > cap 256)
+    #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     # dr_hi = hi end of hull of the live cases: ((1/(lf_hi + lr_hi)) .. (1/(lf_lo + lr_lo))) * (min of 4 candidates .. max of 4 candidates) if (abs([vx]) < 1/10); ((1/I_z_hi) .. (1/I_z_lo)) * ((981/100 * (m_lo .. m_hi)) * ((mu_lo .. mu_hi) * (min of 1 candidates .. max of 1 candidates))) otherwise
     _vx_d301bbdb_lo, _vx_d301bbdb_hi = _t701_lo, _t701_hi
     _l2449 = iv.live(True, _q700_p, _vx_d301bbdb_lo, _vx_d301bbdb_hi)

@@ -119,3 +119,47 @@ def test_rates_under_the_caps_leave_no_budget_line():
 def test_expanded_terms_bounds_what_expand_produces(expr, terms):
     assert budget.expanded_terms(expr) == terms
     assert len(sp.Add.make_args(sp.expand(expr))) <= terms
+
+
+def _bounds_enclose(model, module, index, rng):
+    fn = sp.lambdify(model.symbols, model.rhs[index], "numpy")
+    for _ in range(10):
+        centre = rng.uniform(-1, 1, len(model.symbols))
+        half = rng.choice([0.0, 0.01, 0.2], len(model.symbols))
+        lo, hi = centre - half, centre + half
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        for side, bound in (("lo", dlo[index]), ("hi", dhi[index])):
+            values = face_values(model, fn, index, side, lo, hi, 200, rng)
+            scale = 1 + np.max(np.abs(values))
+            if side == "lo":
+                assert bound <= np.min(values) + 1e-12 * scale
+            else:
+                assert bound >= np.max(values) - 1e-12 * scale
+
+
+def test_a_model_beyond_its_allowance_falls_back_rate_by_rate_says_so_and_stays_sound(
+    monkeypatch, tmp_path
+):
+    # the same rate twice: the centered forms of the first (330 units) leave too
+    # little of an allowance of 400 for the second, which falls back
+    rate = sp.sin(x) * sp.cos(x + y) + x * y
+    model = Model("spent", states=[w, z, x, y], rhs=[rate, rate, 0, 0], parameters=[k])
+    assert "centered form" in " ".join(analyze(model).states[1].lower.notes)
+    monkeypatch.setattr(budget.Allowance, "of", classmethod(lambda cls, size, faces: cls(400)))
+    analysis = analyze(model)
+    spent = "budget: centered form not attempted (the model's allowance of 400 units"
+    first, second = analysis.states[0], analysis.states[1]
+    assert not any(n.startswith(spent) for n in first.lower.notes)
+    assert any(n.startswith(spent) for n in second.lower.notes + second.upper.notes)
+    assert any(line.startswith(f"    {spent}") for line in analysis.report())
+    filename, contents = render(analysis)
+    (tmp_path / filename).write_text(contents)
+    module = load_module(tmp_path / filename)
+    rng = np.random.default_rng(5)
+    for index in (0, 1):
+        _bounds_enclose(model, module, index, rng)
+
+
+def test_the_models_allowance_is_linear_in_its_size_with_a_floor_per_face():
+    assert budget.Allowance.of(10_000, 10).total == 10_000 * budget.MODEL_UNITS_PER_OP
+    assert budget.Allowance.of(3, 10).total == 10 * budget.ALLOWANCE

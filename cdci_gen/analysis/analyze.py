@@ -9,6 +9,7 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 
 from cdci_gen import profiling
+from cdci_gen.analysis.budget import Allowance, ops
 from cdci_gen.analysis.ir import End, TableValue, clip_unit_inverses, uses_optimize
 from cdci_gen.analysis.signs import FULL, domain_range
 from cdci_gen.analysis.strategies import ORDER, context, resolve_order
@@ -98,7 +99,15 @@ def _unique(notes: tuple) -> list:
     return seen
 
 
-def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, order: tuple, extra=()):
+def _problem(
+    model: Model,
+    expr: sp.Expr,
+    face: sp.Symbol | None,
+    end: str,
+    order: tuple,
+    extra=(),
+    allowance: Allowance | None = None,
+):
     """The expression with the face fixed and tables replaced, and its strategy context."""
     varying, ends, box = {}, {}, {}
     replacements = {}
@@ -135,7 +144,8 @@ def _problem(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, orde
         if (expr.subs(call, value)).has(argument):
             mixed.append(f"table {name} bounded by its range while {argument} also appears")
     growing = frozenset(model.states) | frozenset(model.inputs)
-    return _renamed(expr, replacements), context(varying, ends, box, order, labels, growing), mixed
+    ctx = context(varying, ends, box, order, labels, growing, allowance)
+    return _renamed(expr, replacements), ctx, mixed
 
 
 def _renamed(expr: sp.Basic, mapping: dict) -> sp.Basic:
@@ -159,8 +169,15 @@ def _renamed(expr: sp.Basic, mapping: dict) -> sp.Basic:
     return expr.func(*args)
 
 
-def _side(model: Model, expr: sp.Expr, face: sp.Symbol | None, end: str, order: tuple) -> SideBound:
-    problem, ctx, mixed = _problem(model, expr, face, end, order)
+def _side(
+    model: Model,
+    expr: sp.Expr,
+    face: sp.Symbol | None,
+    end: str,
+    order: tuple,
+    allowance: Allowance,
+) -> SideBound:
+    problem, ctx, mixed = _problem(model, expr, face, end, order, allowance=allowance)
     bound = ctx.derive(problem)
     capped = tuple(ctx.budget.notes)
     if end == "lo":
@@ -244,16 +261,19 @@ def analyze(model: Model, methods: Sequence[str] | None = None) -> Analysis:
     for item in model.derived:
         _check_functions(real(item.inverse), f"inverse of derived '{item.name}'")
         _check_constants(model, real(item.inverse), f"inverse of derived '{item.name}'")
+    # one allowance of work for the whole model, linear in its size (docs/architecture.md)
+    faces = 2 * len(rates) + len(model.derived)
+    allowance = Allowance.of(sum(ops(rhs) for rhs in rates), faces)
     states = []
     for state, rhs in zip(model.states, rates, strict=True):
         with profiling.rate(f"d{state}/dt"):
-            lower = _side(model, rhs, state, "lo", order)
-            upper = _side(model, rhs, state, "hi", order)
+            lower = _side(model, rhs, state, "lo", order, allowance)
+            upper = _side(model, rhs, state, "hi", order, allowance)
         states.append(StateBounds(state.name, lower, upper))
     derived = []
     for item in model.derived:
         problem, ctx, mixed = _problem(
-            model, real(item.inverse), None, "lo", order, extra=(item.reading,)
+            model, real(item.inverse), None, "lo", order, (item.reading,), allowance
         )
         bound = ctx.derive(problem)
         capped = tuple(ctx.budget.notes)

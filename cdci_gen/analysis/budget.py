@@ -55,6 +55,12 @@ ANALYTIC_OPS = 120
 SOLVE_OPS = 40
 #: Work units per face problem: operations of expressions differentiated or sign-proved.
 ALLOWANCE = 2000
+#: Work units of the whole model per operation of its rates (tree count): every
+#: face problem draws on it too, and so do the centered forms' derivatives, so
+#: that the symbolic work of a model is at most linear in its size. Once it is
+#: spent, the remaining steps are not attempted and the rates they serve go to
+#: the next strategy (at worst the natural enclosure), each saying so.
+MODEL_UNITS_PER_OP = 1000
 
 
 def ops(expr: sp.Expr) -> int:
@@ -89,16 +95,34 @@ def expanded_terms(expr: sp.Expr) -> int:
 
 
 @dataclass
+class Allowance:
+    """The work units of a whole model: ``total``, of which ``spent`` are used."""
+
+    total: int
+    spent: int = 0
+
+    @classmethod
+    def of(cls, size: int, faces: int) -> Allowance:
+        """The allowance of a model whose rates hold ``size`` operations, over ``faces`` problems.
+
+        ``MODEL_UNITS_PER_OP`` per operation, and at least ``ALLOWANCE`` per face problem.
+        """
+        return cls(max(MODEL_UNITS_PER_OP * size, ALLOWANCE * faces))
+
+
+@dataclass
 class Budget:
     """The caps met and the work spent while bounding one face problem.
 
     ``notes`` are report lines, one per cap that fired (deduplicated, in
-    order); ``spent`` counts work units against ``allowance``.
+    order); ``spent`` counts work units against ``allowance``, and against
+    ``model`` (the whole model's, shared by its face problems) when given.
     """
 
     allowance: int = ALLOWANCE
     spent: int = 0
     notes: list = field(default_factory=list)
+    model: Allowance | None = None
 
     def note(self, text: str) -> None:
         line = f"budget: {text}"
@@ -117,5 +141,20 @@ class Budget:
         if self.spent + units > self.allowance:
             self.note(f"{what} not attempted (allowance of {self.allowance} units spent)")
             return False
+        if not self.draw(what, units):
+            return False
         self.spent += units
+        return True
+
+    def draw(self, what: str, units: int) -> bool:
+        """Charge ``units`` to the model's allowance only; False (noted) once it is spent."""
+        if self.model is None:
+            return True
+        if self.model.spent + units > self.model.total:
+            self.note(
+                f"{what} not attempted (the model's allowance of {self.model.total} units, "
+                f"{MODEL_UNITS_PER_OP} per operation, spent)"
+            )
+            return False
+        self.model.spent += units
         return True

@@ -21,8 +21,10 @@ proved.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 
 import sympy as sp
 
@@ -62,13 +64,36 @@ def _point(value: sp.Expr) -> Range:
     return Range(value, value)
 
 
-def _extreme(
-    candidates: list[tuple[sp.Expr, bool]], pick: Callable[[object], bool]
-) -> tuple[sp.Expr, bool]:
-    """The smallest (pick = lt) candidate value; open only if every tie is open."""
+def _exact_key(value: sp.Expr) -> Fraction | float | None:
+    """``value`` as a Python number that compares exactly (a Fraction, +-inf), else None."""
+    if value.is_Rational:
+        return Fraction(int(value.p), int(value.q))
+    if value is sp.oo:
+        return math.inf
+    if value is sp.S.NegativeInfinity:
+        return -math.inf
+    return None
+
+
+def _extreme(candidates: list[tuple[sp.Expr, bool]], smaller: bool) -> tuple[sp.Expr, bool]:
+    """The smallest (``smaller``) or largest candidate value; open only if every tie is open.
+
+    Rationals and infinities are compared as Python numbers (exactly, and a
+    hundred times faster than sympy's relations); any other value by sympy.
+    """
+    keys = [_exact_key(value) for value, _ in candidates]
+    if None not in keys:
+        best, best_open = candidates[0]
+        best_key = keys[0]
+        for (value, is_open), key in zip(candidates[1:], keys[1:], strict=True):
+            if (key < best_key) if smaller else (key > best_key):
+                best, best_open, best_key = value, is_open, key
+            elif key == best_key:
+                best_open = best_open and is_open
+        return best, best_open
     best, best_open = candidates[0]
     for value, is_open in candidates[1:]:
-        if _true(pick(value, best)):
+        if _true(value < best if smaller else value > best):
             best, best_open = value, is_open
         elif _true(sp.Eq(value, best)):
             best_open = best_open and is_open
@@ -76,8 +101,8 @@ def _extreme(
 
 
 def _span(candidates: list[tuple[sp.Expr, bool]]) -> Range:
-    lo, lo_open = _extreme(candidates, lambda a, b: a < b)
-    hi, hi_open = _extreme(candidates, lambda a, b: a > b)
+    lo, lo_open = _extreme(candidates, smaller=True)
+    hi, hi_open = _extreme(candidates, smaller=False)
     return Range(lo, hi, lo_open, hi_open)
 
 
@@ -207,8 +232,8 @@ def _unary(name: str, a: Range) -> Range:
 def _hull(ranges: list[Range]) -> Range:
     candidates_lo = [(r.lo, r.lo_open) for r in ranges]
     candidates_hi = [(r.hi, r.hi_open) for r in ranges]
-    lo, lo_open = _extreme(candidates_lo, lambda a, b: a < b)
-    hi, hi_open = _extreme(candidates_hi, lambda a, b: a > b)
+    lo, lo_open = _extreme(candidates_lo, smaller=True)
+    hi, hi_open = _extreme(candidates_hi, smaller=False)
     return Range(lo, hi, lo_open, hi_open)
 
 
@@ -234,9 +259,9 @@ def _enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range:
         return _unary("exp", _mul(_enclose(exponent, box), _unary("log", _enclose(base, box))))
     if isinstance(expr, sp.Min | sp.Max):
         ranges = [_enclose(arg, box) for arg in expr.args]
-        pick = (lambda a, b: a < b) if isinstance(expr, sp.Min) else (lambda a, b: a > b)
-        lo, lo_open = _extreme([(r.lo, r.lo_open) for r in ranges], pick)
-        hi, hi_open = _extreme([(r.hi, r.hi_open) for r in ranges], pick)
+        smaller = isinstance(expr, sp.Min)
+        lo, lo_open = _extreme([(r.lo, r.lo_open) for r in ranges], smaller)
+        hi, hi_open = _extreme([(r.hi, r.hi_open) for r in ranges], smaller)
         return Range(lo, hi, lo_open, hi_open)
     if isinstance(expr, sp.Piecewise):
         return _hull([_enclose(branch, box) for branch, _ in expr.args])

@@ -159,6 +159,9 @@ class CenteredForm(Strategy):
         centred = [s for s in symbols if counts[s] > 1]
         if not centred or len(centred) > self.max_centred:
             return None
+        # the derivatives, then the forms over them: work drawn on the model's allowance
+        if not ctx.budget.draw("centered form", budget.ops(expr) * len(centred)):
+            return None
         derivatives, sizes = {}, {}
         for s in centred:
             derivative = sp.diff(expr, s)
@@ -172,6 +175,10 @@ class CenteredForm(Strategy):
         mixed = len(split) < len(centred)
         if mixed:
             split, pieces = [], 1
+        # per cell and side, f and every slope; the mixed form's slopes once per centre
+        forms = 2 * len(centred) if mixed else 2 * pieces ** len(split)
+        if not ctx.budget.draw("centered form", forms * sum(sizes.values())):
+            return None
         lower, upper = self._forms(expr, ctx, centred, derivatives, split, pieces, mixed)
         labels = ", ".join(ctx.label(s) for s in centred)
         kind = "mixed centered form" if mixed else "centered form"

@@ -8,6 +8,7 @@ import math
 import sympy as sp
 
 from cdci_gen.analysis import budget
+from cdci_gen.analysis.budget import Budget
 from cdci_gen.analysis.cases import Narrowing, condition, pieces, region
 from cdci_gen.analysis.extension import constant
 from cdci_gen.analysis.ir import Branch, Cases, Const, End, Op, Piece, Var
@@ -146,6 +147,18 @@ class PiecewiseByBox(Strategy):
             ends[symbol] = (End(f"{name}_lo"), End(f"{name}_hi"))
             box[ends[symbol][0]] = box[ends[symbol][1]] = box[symbol]
             bindings.append((name, node))
-        sub = Context(varying, ends, box, ctx.order, ctx.methods, labels, growing=ctx.growing,
-                      symbols_memo=ctx.symbols_memo)
+        # a piece is a face problem of its own (its own allowance), whose caps are
+        # reported with its rate's and whose work is drawn on the model's allowance
+        ledger = Budget(notes=ctx.budget.notes, model=ctx.budget.model)
+        sub = Context(
+            varying,
+            ends,
+            box,
+            ctx.order,
+            ctx.methods,
+            labels,
+            ledger,
+            ctx.growing,
+            ctx.symbols_memo,
+        )
         return sub, tuple(bindings)

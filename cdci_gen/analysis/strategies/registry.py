@@ -9,6 +9,7 @@ resort. The run-time branch-and-bound ``optimize`` stays available by name.
 
 from __future__ import annotations
 
+from cdci_gen.analysis.budget import Allowance, Budget
 from cdci_gen.analysis.strategies.absolute import AbsByBox
 from cdci_gen.analysis.strategies.analytic import AnalyticCandidates
 from cdci_gen.analysis.strategies.base import Context
@@ -96,14 +97,26 @@ def context(
     order: tuple = ORDER,
     labels: dict | None = None,
     growing: frozenset = frozenset(),
+    allowance: Allowance | None = None,
 ) -> Context:
     """A strategy context over the registry, in the given order of preference.
 
     ``order`` holds registry names or :class:`Strategy` subclasses;
-    ``growing`` the states and inputs (see :class:`Context`).
+    ``growing`` the states and inputs (see :class:`Context`); ``allowance``
+    the whole model's work units, which the problem draws on too (None: no
+    model-wide limit).
     """
     methods = {}
     for item in order:
         cls = METHODS[item] if isinstance(item, str) else item
         methods[cls.name] = cls()
-    return Context(varying, ends, box, tuple(methods), methods, labels or {}, growing=growing)
+    return Context(
+        varying,
+        ends,
+        box,
+        tuple(methods),
+        methods,
+        labels or {},
+        Budget(model=allowance),
+        growing=growing,
+    )
