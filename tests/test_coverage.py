@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -289,6 +290,20 @@ def test_runs_with_a_silent_sensor_run_in_lockstep_groups_as_one_run_at_a_time(
     loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
     assert _totals(one.tally) == _totals(loop.tally)
     assert one.tally.conditions == loop.tally.conditions
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1", reason="set CDCI_GEN_SLOW=1 (~10 s)")
+def test_the_car_runs_in_lockstep_groups_as_one_run_at_a_time():
+    # its default scenario (finite memory, the course wrapped and read only at v >= 2 m/s):
+    # run 0 starts below 2 m/s, its course silent at first (a group of its own); run 4
+    # leaves the lockstep at the first course reading (two copies meet the heading)
+    base = Campaign("car", runs=5, duration=1.0)
+    one = run_campaign(base)
+    assert one.tally.detached == 1
+    loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
+    assert _totals(one.tally) == _totals(loop.tally)
+    assert one.met, one.table()
 
 
 def test_an_angle_interval_holds_the_truth_when_it_holds_one_of_its_copies():
