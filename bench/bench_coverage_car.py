@@ -21,9 +21,10 @@ this process, one after the other on the same drawn data:
   finite memory turned off. At risk 1e-2 no window of the car's can meet its
   objective (3 s hold about 840 readings, P(more than 2 fail) is 0.99
   against the objective's 0.032), so the estimates and risks are the
-  same as with it, which the bench checks instant by instant: this is what
-  the campaign would cost if the observer skipped windows that can never be
-  chosen (docs/correction.md, "Finite memory").
+  same as with it, which the bench checks instant by instant: the floor of
+  what skipping windows that can never be chosen buys (the observer drops
+  a window once its risk passes the objective, docs/correction.md §6c, but
+  integrates it until then).
 
 It prints each one's CPU time per simulated second of a run and what it
 makes of the target (both cores busy, no other job). CPU times, because the

@@ -427,3 +427,25 @@ def test_several_course_readings_keep_a_copy_of_the_course(seed):
                     continue  # no constraint
                 assert _holds_a_copy((lo[a, r], hi[a, r]), (-math.inf, math.inf), value[r],
                                      period), (value[r], centre[:, r], a, lo[a, r], hi[a, r])
+
+
+@pytest.mark.parametrize("risk", [1e-2, 3e-3])
+def test_a_horizon_that_can_never_be_chosen_is_dropped_and_no_estimate_changes(
+    predictor, railway, tables, run40, monkeypatch, risk
+):
+    """Readings too risky for any horizon to meet an objective: the horizons stop at once."""
+    readings = [r._replace(risk=risk) if r.risk > 0 else r for r in as_readings(run40.rows)[:400]]
+    scenario = railway.with_horizon(*HORIZON)
+    pruned = Observer(predictor, scenario, tables=tables)
+    result = pruned.run(readings)
+    assert len(pruned.engine.horizon._windows) <= 1
+    from cdci_gen.observer import horizon
+
+    monkeypatch.setattr(horizon._Window, "hopeless", lambda window, threshold: False)
+    kept = Observer(predictor, scenario, tables=tables)
+    reference = kept.run(readings)
+    assert len(kept.engine.horizon._windows) > 1
+    np.testing.assert_array_equal(result.lower, reference.lower)
+    np.testing.assert_array_equal(result.upper, reference.upper)
+    np.testing.assert_array_equal(result.risk, reference.risk)
+    assert result.expressions == reference.expressions

@@ -188,6 +188,33 @@ class _Window:
     """The distinct events of the inputs and parameters used over it, by key (only added to)."""
     inputs_risk: tuple[int, float] = (0, 0.0)
     """(how many events, their union's risk) when last computed."""
+    miss_counts: list[float] = field(default_factory=list)
+    """P(c of its readings failed) for c = 0..q_max, and P(more than q_max) last."""
+
+    def count(self, risks: Sequence[float]) -> None:
+        """Add one instant's readings (their risks) to the miss-count distribution."""
+        counts = self.miss_counts
+        cap = len(counts) - 1
+        for r in risks:
+            if r <= 0.0:
+                continue
+            keep = 1.0 - r
+            counts[cap] += counts[cap - 1] * r
+            for c in range(cap - 1, 0, -1):
+                counts[c] = counts[c] * keep + counts[c - 1] * r
+            counts[0] *= keep
+
+    def hopeless(self, threshold: float) -> bool:
+        """Whether no estimate of this horizon can ever meet ``threshold``.
+
+        P(more than q_max of its readings failed) and its start box's risk
+        only grow as it holds more readings, and any family it joins fails
+        at least as often (:meth:`HorizonFusion._family_risk`), so once
+        they pass the largest objective the horizon can never be chosen.
+        A relative margin of 1e-9 keeps the float sums here from deciding
+        what the exact risk would not.
+        """
+        return self.miss_counts[-1] + self.start_risk > threshold * (1.0 + 1e-9)
 
 
 class HorizonFusion:
@@ -228,6 +255,9 @@ class HorizonFusion:
         self._time = 0.0
         self._certain = _certain_start(layout)
         self._thresholds = [layout.threshold.get(s) for s in layout.states]
+        self._largest_threshold = max(
+            (t for t in self._thresholds if t is not None), default=math.inf
+        )
         self._derived_order = list(layout.target)
         self._targets = set(layout.target.values())
         self._domain_lo = np.array(layout.domain_lo)
@@ -388,6 +418,7 @@ class HorizonFusion:
         inputs = self._columns(_inputs(held, self._layout.theta))
         for window in self._windows:
             window.length += 1
+            window.count(risks)
             if not window.dead:
                 for event in extra:
                     window.inputs[event.key] = event
@@ -395,8 +426,11 @@ class HorizonFusion:
         self._risks.appendleft(risks)
         self._time = time
         choices = self._choose(after)
+        # no work for a horizon that has run its length or can never be chosen
         kept = [
-            k for k, w in enumerate(self._windows) if self._span(w) < settings.longest
+            k
+            for k, w in enumerate(self._windows)
+            if self._span(w) < settings.longest and not w.hopeless(self._largest_threshold)
         ]
         self._windows = [self._windows[k] for k in kept]
         if self._seconds:  # the risks of the live horizons' instants
@@ -423,7 +457,7 @@ class HorizonFusion:
                 mid = (self._columns([after[i].lower])[:, 0]
                        + self._columns([after[i].upper])[:, 0]) / 2
                 lo[:, i], hi[:, i] = mid - period, mid + period
-            return _Window(lo, hi, 0.0, time)
+            return _Window(lo, hi, 0.0, time, miss_counts=self._no_misses())
         lo = np.minimum(self._columns([b.lower for b in before]),
                         self._columns([a.lower for a in after]))
         hi = np.maximum(self._columns([b.upper for b in before]),
@@ -433,7 +467,11 @@ class HorizonFusion:
         risk = math.fsum(
             _both(float(b.risk), float(a.fresh)) for b, a in zip(before, after, strict=True)
         )
-        return _Window(lo, hi, min(1.0, risk), time)
+        return _Window(lo, hi, min(1.0, risk), time, miss_counts=self._no_misses())
+
+    def _no_misses(self) -> list[float]:
+        """The miss-count distribution of a horizon holding no reading yet."""
+        return [1.0] + [0.0] * (self._faults + 1)
 
     def _start(self, window: _Window) -> None:
         """A new horizon: every multiset's box its start box."""
