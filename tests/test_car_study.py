@@ -15,13 +15,16 @@ from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, Reading
 from cdci_gen.studies.car.simulate import (
     COURSE_FROM_SPEED,
+    STATES,
     Drive,
+    Truth,
     draw_readings,
     log_rows,
     simulate_truth,
     wrap_angle,
 )
-from cdci_gen.studies.car.study import CarStudy, score
+from cdci_gen.studies.car.study import CarStudy, Run, score
+from cdci_gen.studies.common import Estimate
 
 NAMESPACE = load_model_file(builtin.model_file("car"))
 VEHICLE2 = NAMESPACE["VEHICLE2"]
@@ -150,6 +153,25 @@ def test_finite_memory_s_risk_after_600_s_is_its_risk_after_60_s():
     assert memory.condition is None
     assert np.array_equal(risk_at(memory, 60.0), risk_at(memory, 600.0))
     assert (risk_at(memory, 600.0) <= 1e-3).all()
+
+
+def test_the_score_compares_the_second_minute_s_risk_with_the_last_s():
+    """On a 200-s drive: the largest risk in (60, 120] and in the last 60 s; all states at once."""
+    times = np.arange(0.0, 200.5, 0.5)
+    truth = Truth("flat", times, np.zeros((times.size, 7)), np.zeros(1), np.zeros((1, 2)), {})
+    risk = {q: np.full(times.size, 1e-4) for q in STATES}
+    risk["beta"][(times > 60) & (times <= 120)] = 2e-4
+    risk["psi"][times == 190.0] = 2e-3  # one instant past the objective, late
+    estimate = Estimate("cio-memory", times, {q: -np.ones(times.size) for q in STATES},
+                        {q: np.ones(times.size) for q in STATES}, risk=risk)
+    study = type("Study", (), {})()
+    study.truth, study.drive = truth, "flat"
+    study.readings = type("Readings", (), {"times": {"gyro": times}})()
+    study.scenario = NAMESPACE["scenario"]
+    cio = score(study, {"cio-memory": Run(estimate, 1.0)})["methods"]["cio-memory"]
+    assert cio["risk_max"]["60-120"]["beta"] == 2e-4 and cio["risk_max"]["60-120"]["psi"] == 1e-4
+    assert cio["risk_max"]["last 60"]["psi"] == 2e-3 and cio["risk_max"]["last 60"]["beta"] == 1e-4
+    assert cio["all_met_after_10s"] == pytest.approx(1 - 1 / np.count_nonzero(times > 10))
 
 
 def test_demo_car_runs_end_to_end(tmp_path, capsys):

@@ -52,9 +52,14 @@ def format_drive(data: Mapping) -> str:
             [t, *[f"{risks[q]:.2g} ({_width(cio['width_at'][t][q])})" for q in STATES]]
             for t, risks in cio["risk_at"].items()
         ]
+        for label, risks in cio.get("risk_max", {}).items():
+            rows.append([f"max {label} s", *[f"{risks[q]:.2g}" for q in STATES]])
         met = cio["objective_met_after_10s"]
         rows.append(["met > 10 s", *["-" if met[q] is None else f"{met[q]:.0%}" for q in STATES]])
         parts.append(text_table(header, rows))
+        if cio.get("all_met_after_10s") is not None:
+            parts.append(f"every state meeting its objective at once: "
+                         f"{cio['all_met_after_10s']:.1%} of the instants after 10 s")
     return "\n".join(parts)
 
 

@@ -16,8 +16,10 @@ Every method reads the same interval log (:func:`~cdci_gen.studies.car.simulate.
 Scores per state: instants whose interval misses the truth (the heading and
 the course modulo 2 pi: an interval holds an angle when one of its copies
 shifted by 2 pi k does), median widths, and for the CIO its reported risk at
-:data:`CHECKPOINTS` and the share of instants after 10 s at which the risk
-meets the objective; the CIO's CPU time per simulated second.
+:data:`CHECKPOINTS`, the share of instants after 10 s at which the risk
+meets the objective (per state, and every state at once) and, on a drive
+of 3 minutes or more, the largest risk in the second minute and in the
+last; the CIO's CPU time per simulated second.
 """
 
 from __future__ import annotations
@@ -234,6 +236,16 @@ def score(study: CarStudy, runs: Mapping[str, Run]) -> dict:
                 q: float(np.mean(e.risk[q][late] <= 1.0 - objectives[q])) if late.any() else None
                 for q in STATES
             }
+            every = np.all([e.risk[q][late] <= 1.0 - objectives[q] for q in STATES], axis=0)
+            entry["all_met_after_10s"] = float(np.mean(every)) if late.any() else None
+            end = float(e.times[-1])
+            if end >= 180.0:  # the second minute against the last
+                entry["risk_max"] = {
+                    label: {q: float(e.risk[q][(e.times > a) & (e.times <= b)].max())
+                            for q in STATES}
+                    for label, (a, b) in (("60-120", (60.0, 120.0)),
+                                          ("last 60", (end - 60.0, end)))
+                }
         out["methods"][method] = entry
     return out
 
