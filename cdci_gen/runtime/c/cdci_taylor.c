@@ -889,10 +889,9 @@ static int rates(tm_tape *T, const tm *y) {
       continue;
     }
     {
-      tm res;
+      tm res;  /* r may be an operand's slot: the result is written after */
       int s = 0;
-      tm xx = *x, yv = *yy;
-      tm_op(op, &res, &xx, &yv, &s);
+      tm_op(op, &res, x, yy, &s);
       *r = res;
     }
   }
