@@ -227,3 +227,32 @@ def test_the_c_step_is_the_numpy_step(box):
     assert vars(stats_c) == vars(stats_n)
     scale = 1e-12 * (1 + np.abs(lo_n))
     assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
+
+
+def test_the_c_range_of_a_model_keeps_a_negative_term_that_underflows(tmp_path):
+    """x(tau) = -1e-300 tau over a step of 1e-30 s is negative on (0, h]; its term's
+    product with h underflows to -0: the C range's lower end is still below 0 (the
+    numpy range's is), so no comparison decides x >= 0 from it."""
+    import subprocess
+
+    from cdci_gen.runtime import compiled as cpath
+
+    cc = cpath.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    (tmp_path / validated_tape.SOURCE).write_text(cpath.c_source(validated_tape.SOURCE))
+    (tmp_path / "probe.c").write_text(
+        f'#include "{validated_tape.SOURCE}"\n#include <stdio.h>\n'
+        "int main(void) {\n  tm x; double lo, hi;\n  set_h(1e-30);\n"
+        "  tm_const(&x, 0.0, 0.0);\n  x.lo[1] = x.hi[1] = -1e-300;\n"
+        '  tm_range(&x, &lo, &hi);\n  printf("%.17g %.17g", lo, hi);\n  return 0;\n}\n'
+    )
+    subprocess.run([cc[0], *validated_tape._CFLAGS, "-o", "probe", "probe.c", "-lm"],
+                   cwd=tmp_path, check=True, capture_output=True, timeout=120)
+    lo, hi = map(float, subprocess.run([str(tmp_path / "probe")], check=True,
+                                       capture_output=True, text=True).stdout.split())
+    assert lo < 0.0 <= hi
+    ctx = v._Context(v.ORDER, 1e-30)
+    c = np.zeros(v.ORDER + 1)
+    c[1] = -1e-300
+    assert v.TM(c.copy(), c.copy(), ctx).range()[0] < 0.0

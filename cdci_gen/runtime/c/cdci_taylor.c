@@ -113,8 +113,9 @@ static void tm_range(const tm *x, double *lo, double *hi) {
   high[0] = x->hi[0];
   for (int k = 1; k < NC; ++k) {
     double p = x->lo[k] * hup[k], q = x->hi[k] * hup[k];
-    if (p < 0 || p != p) low[a++] = dn(p);
-    if (q > 0 || q != q) high[b++] = up(q);
+    /* by the coefficient's sign: a product underflowing to -0 still counts */
+    if (x->lo[k] < 0 || p != p) low[a++] = dn(p);
+    if (x->hi[k] > 0 || q != q) high[b++] = up(q);
   }
   *lo = sum_dn(low, a);
   *hi = sum_up(high, b);
