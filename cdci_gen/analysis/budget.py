@@ -8,7 +8,9 @@ guarded by a **size cap** on its input (in operations, ``sympy.count_ops``)
 and, for expansions, on a prediction of its output; and every face problem
 (one state, one side) gets an **allowance** of work units, spent by the
 differentiations and sign proofs (one unit per operation of the expression
-handled). A step over a cap or beyond the allowance is not attempted: the
+handled), and the whole model an allowance linear in its size
+(:class:`Allowance`, ``MODEL_UNITS_PER_OP``) on which every face problem and
+the centered forms draw. A step over a cap or beyond an allowance is not attempted: the
 strategy skips it, or does not apply, and the next strategy in the order of
 preference bounds the expression (the natural interval enclosure is always
 there). Soundness is never at stake, only tightness.
