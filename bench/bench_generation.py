@@ -248,8 +248,11 @@ def _exponent(sizes: list, values: list) -> float:
     return float(np.polyfit(np.log(sizes), np.log(values), 1)[0])
 
 
-def scaling(timeout: float, baseline: Path | None) -> None:
-    """Generation CPU and peak memory against model size, per family, beside a baseline checkout."""
+def scaling(timeout: float, baseline: Path | None, largest: int = 32) -> None:
+    """Generation CPU and peak memory against model size, per family, beside a baseline checkout.
+
+    Sizes above ``largest`` (wheels or cars) are skipped.
+    """
     columns = [("this", None)] + ([("baseline", baseline)] if baseline else [])
     print("generation (analyze + render, default strategies) against model size")
     header = f"   {'family':8s} {'n':>3s} {'states':>6s} {'tree ops':>9s} {'distinct':>8s}"
@@ -258,7 +261,7 @@ def scaling(timeout: float, baseline: Path | None) -> None:
     print(header)
     for family, (sizes, build) in FAMILIES.items():
         results: dict = {label: [] for label, _ in columns}
-        for n in sizes:
+        for n in (n for n in sizes if n <= largest):
             model = build(n)
             tree, distinct = total_ops(model), distinct_ops(model)
             line = f"   {family:8s} {n:3d} {len(model.states):6d} {tree:9d} {distinct:8d}"
@@ -353,6 +356,9 @@ def main() -> None:
     parser.add_argument(
         "--baseline", type=Path, help="a checkout whose generator is measured beside (--scaling)"
     )
+    parser.add_argument(
+        "--largest", type=int, default=32, help="largest size of a family (--scaling)"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--scale-child", help=argparse.SUPPRESS)
     options = parser.parse_args()
@@ -363,7 +369,7 @@ def main() -> None:
         _scale_child(options.scale_child)
         return
     if options.scaling:
-        scaling(options.timeout, options.baseline)
+        scaling(options.timeout, options.baseline, options.largest)
         return
     if options.large:
         large(options.timeout)
