@@ -215,7 +215,7 @@ def _scale_child(spec: str) -> None:
     """Generate one model of a family (``name:size``); print CPU s and peak RSS MB."""
     name, size = spec.split(":")
     model = FAMILIES[name][1](int(size))
-    cpu, _, _ = timed(model)
+    cpu, _, _ = generation_timed(model)
     print(f"{cpu:.2f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f}")
 
 
