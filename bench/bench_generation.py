@@ -33,9 +33,26 @@ file from another checkout for a before column). Measured (2-core machine
 at load ~5): before the fold cap (``budget.FOLD_COMBINATIONS``) the default
 strategies did not finish in 200 s of CPU (59 s went to folding the first
 rate's four 3-branch forces); with it 33.9 s of CPU, peak RSS 101 MB;
-``--methods enclosure`` 2.5-2.6 s.
+``--methods enclosure`` 2.5-2.6 s; with the IR a DAG and the model-wide
+allowance (issue 24, load ~9) 29.8 s and 89 MB, enclosure 1.2 s.
 
-Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--timeout 300]``
+Then (``--scaling``) two families of that shape from 1k to 35k operations,
+each size generated in a child (CPU s, peak RSS), beside ``--baseline``'s
+generator (another checkout), with the fitted exponent of CPU time and
+memory against the distinct and the tree count of operations. Measured
+(load ~9; CPU s, this / the session's start, 53a706d, in the same run):
+wheels 1-8 (4 072-32 441 tree, 119-761 distinct operations) 25.8 / 128.3,
+31.1 / 31.8, 28.8 / 35.6, 63.5 / 80.8 s, peak 93 / 103 ... 114 / 138 MB;
+platoon 1-2 (1 083-2 168) 13.3 / 45.5, 25.6 / 98.8 s. A later run of the
+final code alone: wheels 24.7, 32.6, 29.8, 66.7 s (CPU ~ ops^0.47 distinct,
+^0.42 tree; peak RSS ^0.16); platoon 1, 2, 4 (1 083-4 338 operations) 14.8,
+25.6, 40.4 s (CPU ~ ops^0.72). The wheels family's cost is that of its
+wheel rates (a 133-operation tire slip rate takes 4.5 s: sign proofs and
+derivatives of its Piecewise branches), so it is linear in the wheels; the
+summed body rates past the caps cost little.
+
+Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--scaling
+[--baseline CHECKOUT] [--largest 8]] [--timeout 300]``
 """
 
 from __future__ import annotations
