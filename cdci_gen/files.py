@@ -61,6 +61,24 @@ def temporary_beside(path: Path) -> tuple[int, str]:
     return handle, name
 
 
+def write_png(figure, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+    """Save a matplotlib figure as a PNG at ``path``, replacing it only once complete.
+
+    The figure is written to a temporary file beside ``path`` and renamed
+    over it, so a failure leaves no half-written image. Returns the path.
+    """
+    path = Path(path)
+    handle, temporary = temporary_beside(path)
+    os.close(handle)
+    try:
+        figure.savefig(temporary, dpi=dpi, format="png")
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def check_output(path: str | os.PathLike[str]) -> Path:
     """Refuse, before any work, an output path that cannot become a file.
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdci_gen.files import temporary_beside
+from cdci_gen.files import write_png
 from cdci_gen.logs import MeasurementLog
 from cdci_gen.observer.observer import ObserverResult
 from cdci_gen.observer.scenario import Scenario
@@ -144,14 +144,4 @@ def plot_estimates(
     pathlib.Path
         The written file.
     """
-    figure = estimates_figure(result, log, scenario, title=title, units=units)
-    path = Path(path)
-    handle, temporary = temporary_beside(path)
-    os.close(handle)
-    try:
-        figure.savefig(temporary, dpi=110, format="png")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return write_png(estimates_figure(result, log, scenario, title=title, units=units), path)

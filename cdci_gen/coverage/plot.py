@@ -19,10 +19,10 @@ atomically.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from cdci_gen.coverage.statistics import claim_band, clopper_pearson
+from cdci_gen.files import write_png
 
 MIN_EXPECTED = 0.5
 """Bins expecting fewer misses than this under their claims are left out (they say little)."""
@@ -141,15 +141,4 @@ def plot_reliability(path: str | os.PathLike[str], report) -> Path:
     pathlib.Path
         The PNG written (replaced only once complete).
     """
-    figure = reliability_figure(report)
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                                         prefix=f".{path.name}.", suffix=".png")
-    os.close(handle)
-    try:
-        figure.savefig(temporary, dpi=110, format="png")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return write_png(reliability_figure(report), path)
