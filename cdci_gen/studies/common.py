@@ -314,6 +314,35 @@ class TickedTruth:
         return self.states[index]
 
 
+@dataclass(frozen=True)
+class Readings:
+    """The sensor readings of one simulated run, as intervals.
+
+    Attributes
+    ----------
+    times, lower, upper : dict of str to numpy.ndarray
+        Per channel: its reading instants (s) and interval bounds (an angle's
+        window centred on its reading's representative in (-pi, pi]).
+    risk : float
+        Claimed risk of every interval.
+    seed : int
+        Seed of the reading errors.
+    """
+
+    times: dict[str, np.ndarray]
+    lower: dict[str, np.ndarray]
+    upper: dict[str, np.ndarray]
+    risk: float
+    seed: int
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
+    """The representative of an angle in (-pi, pi] (rad); a float for a float."""
+    wrapped = np.remainder(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+    wrapped = np.where(wrapped <= -math.pi, wrapped + 2.0 * math.pi, wrapped)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
 def time_ordered(
     rows: Iterable[tuple[float, int, str, float, float, float]],
 ) -> list[tuple[float, str, float, float, float]]:

@@ -43,7 +43,13 @@ from typing import ClassVar
 import numpy as np
 
 from cdci_gen.errors import ScenarioError
-from cdci_gen.studies.common import TickedTruth, time_ordered, write_log_rows
+from cdci_gen.studies.common import (
+    Readings,
+    TickedTruth,
+    time_ordered,
+    wrap_angle,
+    write_log_rows,
+)
 
 STATES = ("sx", "sy", "delta", "v", "psi", "psi_dot", "beta")
 """The car's states, in CommonRoad's order (m, m, rad, m/s, rad, rad/s, rad)."""
@@ -324,32 +330,6 @@ def simulate_truth(
     return Truth(drive.name, times, states, np.array(input_times), np.array(inputs),
                  dict(parameters))
 
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """The representative of an angle in (-pi, pi] (rad)."""
-    wrapped = np.remainder(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    return np.where(wrapped <= -math.pi, wrapped + 2.0 * math.pi, wrapped)
-
-
-@dataclass(frozen=True)
-class Readings:
-    """The sensor readings of one run, as intervals.
-
-    Attributes
-    ----------
-    times, lower, upper : dict of str to numpy.ndarray
-        Per channel: its reading instants (s) and interval bounds (the
-        course's centred on a reading in (-pi, pi]).
-    risk : float
-        Claimed risk of every interval.
-    seed : int
-    """
-
-    times: dict[str, np.ndarray]
-    lower: dict[str, np.ndarray]
-    upper: dict[str, np.ndarray]
-    risk: float
-    seed: int
 
 
 def draw_readings(

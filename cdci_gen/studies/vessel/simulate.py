@@ -40,7 +40,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from cdci_gen.errors import ScenarioError
-from cdci_gen.studies.common import TickedTruth, time_ordered, write_log_rows
+from cdci_gen.studies.common import (
+    Readings,
+    TickedTruth,
+    time_ordered,
+    wrap_angle,
+    write_log_rows,
+)
 
 STATES = ("x", "y", "psi", "u", "v", "r")
 """The vessel's states, in model order (m, m, rad, m/s, m/s, rad/s)."""
@@ -105,13 +111,6 @@ INTEGRATION_ATOL = 1e-12
 
 TICK = 0.1
 """The sensor clock (s): every reading time is a whole number of ticks."""
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """The representative of an angle in (-pi, pi] (rad)."""
-    wrapped = np.remainder(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    wrapped = np.where(wrapped <= -math.pi, wrapped + 2.0 * math.pi, wrapped)
-    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
 @dataclass(frozen=True)
@@ -282,26 +281,6 @@ def channel_times(truth: Truth, channel: str) -> np.ndarray:
         times = times[~((times > start) & (times < end))]
     return times
 
-
-@dataclass(frozen=True)
-class Readings:
-    """The sensor readings of one run, as intervals.
-
-    Attributes
-    ----------
-    times, lower, upper : dict of str to numpy.ndarray
-        Per channel: its reading instants (s) and interval bounds (the
-        compass's in (-pi, pi] up to the window's half-width).
-    risk : float
-        Claimed risk of every interval.
-    seed : int
-    """
-
-    times: dict[str, np.ndarray]
-    lower: dict[str, np.ndarray]
-    upper: dict[str, np.ndarray]
-    risk: float
-    seed: int
 
 
 def draw_readings(truth: Truth, seed: int) -> Readings:
