@@ -41,7 +41,7 @@ _LAZY = {
     "Derived": "cdci_gen.model",
     "generate": "cdci_gen.emit",
     "load_predictor": "cdci_gen.runtime",
-    "Scenario": "cdci_gen.observer",
+    "Scenario": "cdci_gen.scenario",
     "Observer": "cdci_gen.observer",
     "simulate": "cdci_gen.simulation",
 }

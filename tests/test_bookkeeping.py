@@ -11,6 +11,7 @@ import pytest
 from cdci_gen import CI, ObjectiveUnreachable, best_combination
 from cdci_gen.algebra import candidate_table, eligible_candidates
 from cdci_gen.observer.bookkeeping import (
+    LEANS_ON_PAST,
     MAX_EXACT_INPUTS,
     Event,
     essential_inputs,
@@ -93,8 +94,7 @@ def test_merged_events_are_the_union_of_the_lists_in_first_seen_order():
 def test_fixed_kinds_take_any_number_of_inputs(kind):
     """Closed forms, no 2**n table: 60 inputs are immediate."""
     n = 60
-    essential, fresh = footprint(kind, (SENSOR_RISK,) * n, OBJECTIVE, (SENSOR_RISK,) * n,
-                                 (False,) * n)
+    essential, fresh = footprint(kind, (SENSOR_RISK,) * n, OBJECTIVE, (SENSOR_RISK,) * n)
     assert essential == tuple(range(n))
     expected = SENSOR_RISK**n if kind == "union" else n * SENSOR_RISK
     assert fresh == pytest.approx(expected, rel=1e-9)
@@ -104,11 +104,11 @@ def test_fixed_kinds_take_any_number_of_inputs(kind):
 @pytest.mark.parametrize("n", [2, 3, 4])
 @pytest.mark.parametrize("kind", ["union", "intersection"])
 def test_fixed_kinds_bound_their_truth_tables(kind, n):
-    fresh = tuple(0.01 * (k + 1) for k in range(n))
-    for leans in ((False,) * n, (True,) + (False,) * (n - 1)):
+    own = tuple(0.01 * (k + 1) for k in range(n))
+    for fresh in (own, (LEANS_ON_PAST, *own[1:])):  # the first leaning on the past, or not
         table = all_fail(n) if kind == "union" else any_fails(n)
-        exact = fresh_risk(table, fresh, leans)
-        assert footprint(kind, fresh, OBJECTIVE, fresh, leans)[1] >= exact * (1 - 1e-12)
+        exact = fresh_risk(table, fresh)
+        assert footprint(kind, own, OBJECTIVE, fresh)[1] >= exact * (1 - 1e-12)
 
 
 def test_the_railway_speed_correction_fails_only_with_its_radar():
@@ -116,7 +116,7 @@ def test_the_railway_speed_correction_fails_only_with_its_radar():
     for selection in ("aware", "paper"):
         failure = family_failure([PREDICTED_RISK, SENSOR_RISK], OBJECTIVE, selection)
         assert essential_inputs(failure, 2) == [1]
-        assert fresh_risk(failure, [1.0, SENSOR_RISK], [True, False]) == SENSOR_RISK
+        assert fresh_risk(failure, [LEANS_ON_PAST, SENSOR_RISK]) == SENSOR_RISK
 
 
 def test_a_union_needs_both_inputs_and_fails_only_when_both_do():
@@ -124,30 +124,30 @@ def test_a_union_needs_both_inputs_and_fails_only_when_both_do():
     failure = family_failure([PREDICTED_RISK, SENSOR_RISK], TIGHT_OBJECTIVE, "aware")
     assert list(failure) == list(all_fail(2))
     assert essential_inputs(failure, 2) == [0, 1]
-    assert fresh_risk(failure, [1.0, SENSOR_RISK], [True, False]) == SENSOR_RISK
+    assert fresh_risk(failure, [LEANS_ON_PAST, SENSOR_RISK]) == SENSOR_RISK
 
 
 def test_an_intersection_with_the_past_leaves_no_fresh_guarantee():
-    assert fresh_risk(any_fails(2), [1.0, SENSOR_RISK], [True, False]) == 1.0
+    assert fresh_risk(any_fails(2), [LEANS_ON_PAST, SENSOR_RISK]) == 1.0
 
 
 def test_three_accelerometers_fail_together_only_when_two_do():
     """1 - 1e-6 from three 1 - 1e-4 sensors: about 3e-8, at least two must miss."""
     failure = family_failure([SENSOR_RISK] * 3, 1 - 1e-6, "aware")
-    risk = fresh_risk(failure, [SENSOR_RISK] * 3, [False] * 3)
+    risk = fresh_risk(failure, [SENSOR_RISK] * 3)
     assert 2e-8 < risk < 4e-8
     assert not failure[0b001] and failure[0b011]
 
 
 def test_footprint_is_unknown_beyond_the_enumerated_sizes():
     n = MAX_EXACT_INPUTS + 1
-    essential, fresh = footprint("aware", (SENSOR_RISK,) * n, OBJECTIVE, (1.0,) * n, (True,) * n)
+    essential, fresh = footprint("aware", (SENSOR_RISK,) * n, OBJECTIVE, (LEANS_ON_PAST,) * n)
     assert essential == tuple(range(n)) and fresh == 1.0
 
 
 def test_a_certain_fresh_input_makes_a_union_certain():
-    assert fresh_risk(all_fail(2), [1.0, 0.0], [True, False]) == 0.0
-    assert math.isclose(fresh_risk(all_fail(3), [1.0, 0.1, 0.2], [True, False, False]), 0.02)
+    assert fresh_risk(all_fail(2), [LEANS_ON_PAST, 0.0]) == 0.0
+    assert math.isclose(fresh_risk(all_fail(3), [LEANS_ON_PAST, 0.1, 0.2]), 0.02)
 
 
 @pytest.mark.parametrize("selection", ["aware", "paper"])

@@ -162,7 +162,7 @@ def _car_scenario():
     """The car's scenario with C_Sf = C_Sr (a point inside their interval), as CommonRoad has."""
     import copy
 
-    from cdci_gen.observer.scenario import Prior
+    from cdci_gen.scenario import Prior
 
     scenario = copy.copy(load_model_file("car")["scenario"])
     parameters = dict(scenario.parameters)

@@ -21,7 +21,7 @@ from typing import Any
 from cdci_gen.logs import Reading
 from cdci_gen.observer import Observer, Scenario
 from cdci_gen.observer.observer import Condition, ObserverResult
-from cdci_gen.observer.scenario import Prior
+from cdci_gen.scenario import Prior
 
 RULE = "intersection"
 """The observer correction rule of the guaranteed observer."""

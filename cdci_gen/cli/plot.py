@@ -21,7 +21,7 @@ import numpy as np
 from cdci_gen.files import write_png
 from cdci_gen.logs import MeasurementLog
 from cdci_gen.observer.observer import ObserverResult
-from cdci_gen.observer.scenario import Scenario
+from cdci_gen.scenario import Scenario
 
 READING_COLOURS = ("tab:orange", "tab:purple", "tab:brown", "tab:pink")
 """One colour per sensor of a state, in the scenario's order."""

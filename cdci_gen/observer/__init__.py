@@ -17,7 +17,7 @@ from cdci_gen.logs import (
     write_estimates,
 )
 from cdci_gen.observer.observer import Condition, Estimate, Observer, ObserverResult
-from cdci_gen.observer.scenario import (
+from cdci_gen.scenario import (
     CORRECTION_RULES,
     ModelNames,
     Prior,

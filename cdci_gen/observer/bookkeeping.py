@@ -51,6 +51,9 @@ from cdci_gen.algebra.rules import pattern_probabilities
 PAST = "past"
 """The support tag of everything observed before the current instant."""
 
+LEANS_ON_PAST = 1.0
+"""The fresh risk of an interval whose failure may lie in the past (docs/observer.md)."""
+
 MAX_EXACT_INPUTS = 6
 """Above this many inputs the candidate truth tables are not evaluated and a
 correction is taken to depend on all its inputs (sound, coarser)."""
@@ -237,38 +240,22 @@ def essential_inputs(failure: np.ndarray | None, n: int) -> list[int]:
     ]
 
 
-def fresh_risk(failure: np.ndarray | None, fresh: Sequence[float], past: Sequence[bool]) -> float:
-    """Probability of the failure event once every past-leaning input is taken as failed.
+def fresh_risk(failure: np.ndarray | None, fresh: Sequence[float]) -> float:
+    """Probability of an event of current readings alone that contains the failure.
 
-    Parameters
-    ----------
-    failure : ndarray of bool, shape (2**n,), or None
-        The failure truth table (None: unknown, the answer is 1).
-    fresh : sequence of float
-        Each input's fresh risk ``q`` (its failure lies in an event of
-        current readings of that probability).
-    past : sequence of bool
-        True for inputs that lean on the past (``q`` taken as 1).
-
-    Returns
-    -------
-    float
-        An upper bound of the probability of an event of current readings
-        alone that contains the failure.
+    ``failure``: the failure truth table (None: unknown, the answer is 1);
+    ``fresh``: each input's fresh risk ``q`` (its failure lies in an event of
+    current readings of that probability; :data:`LEANS_ON_PAST`, 1, for an
+    input leaning on the past, which is then taken as failed).
     """
     if failure is None:
         return 1.0
-    risks = [1.0 if leans else float(q) for q, leans in zip(fresh, past, strict=True)]
-    return min(1.0, float(failure @ pattern_probabilities(risks)))
+    return min(1.0, float(failure @ pattern_probabilities([float(q) for q in fresh])))
 
 
 @lru_cache(maxsize=8192)
 def footprint(
-    kind: str,
-    risks: tuple[float, ...],
-    objective: float,
-    fresh: tuple[float, ...],
-    past: tuple[bool, ...],
+    kind: str, risks: tuple[float, ...], objective: float, fresh: tuple[float, ...]
 ) -> tuple[tuple[int, ...], float]:
     """What a correction's failure depends on: its essential inputs and fresh risk.
 
@@ -280,7 +267,7 @@ def footprint(
         inputs.
     risks, objective
         As for :func:`family_failure` (`objective` unused for the fixed kinds).
-    fresh, past
+    fresh
         As for :func:`fresh_risk`.
 
     Returns
@@ -291,20 +278,12 @@ def footprint(
         See :func:`fresh_risk`.
     """
     n = len(risks)
-    if kind == "union":
-        # fails only when every input does: P = prod of the (independent) fresh risks
-        if any(past):
-            return tuple(range(n)), 1.0 if all(past) else _product(
-                [q for q, leans in zip(fresh, past, strict=True) if not leans]
-            )
+    if kind == "union":  # fails only when every input does: the product
         return tuple(range(n)), _product(fresh)
-    if kind == "intersection":
-        # fails when any input does: the union bound, no independence assumed
-        if any(past):
-            return tuple(range(n)), 1.0
+    if kind == "intersection":  # fails when any input does: the union bound
         return tuple(range(n)), min(1.0, math.fsum(fresh))
     failure = family_failure(risks, objective, kind)
-    return tuple(essential_inputs(failure, n)), fresh_risk(failure, fresh, past)
+    return tuple(essential_inputs(failure, n)), fresh_risk(failure, fresh)
 
 
 def _product(risks: Iterable[float]) -> float:

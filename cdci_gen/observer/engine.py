@@ -55,6 +55,7 @@ from cdci_gen.errors import (
 from cdci_gen.logs import Reading
 from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import (
+    LEANS_ON_PAST,
     PAST,
     Event,
     footprint,
@@ -63,15 +64,10 @@ from cdci_gen.observer.bookkeeping import (
     union_risk,
 )
 from cdci_gen.observer.horizon import HorizonFusion
-from cdci_gen.observer.scenario import Scenario
+from cdci_gen.scenario import Scenario
 
 PREDICTION = "pred"
 """How estimates name the prediction in their expression column."""
-
-LEANS_ON_PAST = 1.0
-"""The fresh risk of a piece whose failure may lie in the past (docs/observer.md)."""
-
-_NO_TAGS: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True)
@@ -148,14 +144,6 @@ class Piece:
     @property
     def leans_on_past(self) -> bool:
         return self.fresh >= LEANS_ON_PAST
-
-
-@lru_cache(maxsize=8192)
-def _footprint(
-    kind: str, risks: tuple[float, ...], objective: float, fresh: tuple[float, ...]
-) -> tuple[tuple[int, ...], float]:
-    """:func:`footprint` of pieces of these fresh risks (LEANS_ON_PAST: leans on the past)."""
-    return footprint(kind, risks, objective, fresh, tuple([q >= LEANS_ON_PAST for q in fresh]))
 
 
 @lru_cache(maxsize=8192)
@@ -321,7 +309,6 @@ class ScalarBounds:
 
     def __init__(self) -> None:
         self.engine: Engine | None = None
-        self._runner: Any = None
         self._domain: list[tuple[float, float]] = []
 
     def bind(self, engine: Engine) -> None:
@@ -329,11 +316,6 @@ class ScalarBounds:
         self.engine = engine
         layout = engine.layout
         self._domain = list(zip(layout.domain_lo, layout.domain_hi, strict=True))
-
-    def _box_runner(self) -> Any:
-        if self._runner is None:
-            self._runner = self.engine.layout.runner
-        return self._runner
 
     def detach(self, rows: np.ndarray, why: str) -> bool:
         """The one run cannot leave: False (the caller goes on with the one run's rule)."""
@@ -450,7 +432,7 @@ class ScalarBounds:
         layout = engine.layout
         box = [p.lower for p in pieces] + [p.upper for p in pieces] + inputs
         try:
-            y = self._box_runner().propagate(t0, t1, box, domain=layout.invariant)
+            y = layout.runner.propagate(t0, t1, box, domain=layout.invariant)
         except DivergenceError as error:
             engine.condition = Condition("diverged", t1, None, str(error))
             return None
@@ -477,7 +459,7 @@ class ScalarBounds:
         """The target interval the model's inverse map gives; None: not invertible."""
         layout = self.engine.layout
         try:
-            lo, hi = self._box_runner().derived(name, columns + layout.theta, y_lo, y_hi)
+            lo, hi = layout.runner.derived(name, columns + layout.theta, y_lo, y_hi)
         except BoundingError:
             return None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
@@ -1157,7 +1139,7 @@ class Engine:
                 lo, hi, risk = ops.union(pieces, risks)
                 label = ops.compose(_joined("|", n), pieces)
                 kind = "union"
-        essential, fresh = _footprint(kind, risks, objective, tuple([p.fresh for p in pieces]))
+        essential, fresh = footprint(kind, risks, objective, tuple([p.fresh for p in pieces]))
         if len(essential) == 2:
             support = pieces[essential[0]].support | pieces[essential[1]].support
         else:
@@ -1285,16 +1267,11 @@ class Engine:
             return None
         lo, hi = bounds
         used = [pieces[i] for i in layout.read_by[name]]
-        extra = [event for h in held for event in h.events]
-        extra += layout.parameter_events
-        supports = [measured.support] + [p.support for p in used] + [e.support for e in extra]
-        fresh = [measured.fresh] + [p.fresh for p in used] + [LEANS_ON_PAST] * len(extra)
-        support = measured.support if measured.risk > 0 else _NO_TAGS
-        for p in used:
-            if p.risk > 0:
-                support = support | p.support
-        for event in extra:
-            support = support | event.support
+        extra = [event for h in held for event in h.events] + layout.parameter_events
+        parts = [measured, *used, *extra]  # pieces and events (risk > 0, leaning on the past)
+        fresh = [p.fresh for p in (measured, *used)] + [LEANS_ON_PAST] * len(extra)
+        supports = [p.support for p in parts]
+        support = frozenset().union(*[p.support for p in parts if p.risk > 0])
         label = self.ops.relabel(name + "[{}]", measured.label)
         # it holds when the combined readings, the states read, the inputs and
         # the parameters hold: it fails inside the union of their events

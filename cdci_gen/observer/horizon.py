@@ -77,7 +77,7 @@ from cdci_gen.algebra.kofn import relaxed_levels
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import Event, union_risk
-from cdci_gen.observer.scenario import Horizon
+from cdci_gen.scenario import Horizon
 
 __all__ = ["HorizonChoice", "HorizonFusion", "exceed_risk"]
 

@@ -34,7 +34,7 @@ import numpy as np
 from cdci_gen.errors import InputFileError
 from cdci_gen.logs import Reading
 from cdci_gen.observer.engine import ArrayBounds, Corrected, Engine, Layout
-from cdci_gen.observer.scenario import Scenario
+from cdci_gen.scenario import Scenario
 
 
 @dataclass(frozen=True)

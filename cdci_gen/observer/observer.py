@@ -44,7 +44,7 @@ from cdci_gen.observer.engine import (
     Layout,
     ScalarBounds,
 )
-from cdci_gen.observer.scenario import Scenario
+from cdci_gen.scenario import Scenario
 
 __all__ = [
     "PREDICTION",

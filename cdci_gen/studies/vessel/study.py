@@ -36,7 +36,7 @@ from cdci_gen.baselines.guaranteed import GuaranteedObserver
 from cdci_gen.errors import ScenarioError
 from cdci_gen.logs import Reading
 from cdci_gen.observer import Observer, Scenario
-from cdci_gen.observer.scenario import Prior
+from cdci_gen.scenario import Prior
 from cdci_gen.studies import common
 from cdci_gen.studies.common import (
     METHODS,
