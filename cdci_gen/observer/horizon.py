@@ -1,64 +1,23 @@
 """Horizon fusion: relaxed intersections over a sliding horizon of readings.
 
-Over the last N instants, assume at most q of the m readings there fail.
-Under that hypothesis the truth is consistent with every reading but at
-most q of them, so the hull, over every way of leaving out at most q
-readings, of the intersection-only (guaranteed) estimate started from a box
-holding the truth at the horizon's start holds the truth. The hypothesis
-fails with probability at most the Poisson-binomial tail P(more than q of
-the m readings fail), and the start box, the inputs and the parameters
-fail with their own risks: the estimate's risk is the sum (union bound).
-This is the relaxed intersection on a data horizon of Drevelle & Bonnifait
-(IROS 2010; IEEE T-RO 29(5), 2013), with this package's risk bookkeeping.
+Over the last N instants, assume at most q of the m readings there fail:
+the hull, over every way of leaving out at most q readings, of the
+intersection-only estimate started from a box holding the truth at the
+horizon's start then holds the truth, at the risk P(more than q of the m
+readings fail) plus the start box's, the inputs' and the parameters' (the
+relaxed intersection on a data horizon of Drevelle & Bonnifait, IROS 2010,
+with this package's risk bookkeeping). docs/correction.md §6b states and
+proves the method (start boxes, one box per multiset of failure classes
+folded instant by instant, the family of members and its exact risk by
+:func:`exceed_risk`), §6c the finite memory (``Scenario(bounds=)``).
 
-How it is computed (docs/correction.md, "Horizon fusion"), without running
-the horizon once per hypothesis:
-
-- A *horizon* starts every ``stride`` instants from the box
-  ``B0 = hull(CIO box before the correction, CIO box after it)``, which
-  fails only if both do: with probability at most
-  ``sum_i r_before_i * q_after_i`` (the prediction's failure is an event of
-  the past, the correction's lies in an event of the instant's readings of
-  probability ``q``, its fresh risk; independent).
-- Inside a horizon, ``X[c]`` (c = 0..q_max) encloses the truth under every
-  hypothesis leaving out at most c of the horizon's readings so far. One
-  box per c is propagated (q_max + 1 propagations per horizon and instant,
-  whatever the number of hypotheses), and at an instant
-  ``X[c] = hull over a <= c of correct(pred(X[c - a]), leaving out <= a)``,
-  where leaving out at most a readings of a state is the relaxed
-  intersection of its readings at level ``n - a`` (k-of-n fusion), and a
-  derived measurement (the railway's slope from its accelerometers) is the
-  model's inverse map of the relaxed intersection of its readings. A
-  correction that comes out empty means no hypothesis of that kind holds:
-  it is left out of the hull (not an error). A left-out reading leaves out
-  its whole constraint. That is ``classes="any"`` (one failure class for
-  every reading); by default (``"quantity"``) the count is kept per
-  measured quantity, a box ``X[S]`` per multiset S of at most q_max
-  quantities, the a readings left out at an instant named by their
-  quantities (tighter, C(c + q, q) boxes for c quantities).
-- Every step treats all live horizons at once: their boxes are arrays
-  (horizons x multisets x states); a prediction propagates every distinct
-  box in one batch (:meth:`BoxRunner.propagate_batch`, the compiled C path
-  when there is one), and a correction computes every needed
-  ``correct(X[S], leaving out A)`` as one array operation per quantity
-  (a derived measurement's inverse map in one
-  :meth:`BoxRunner.derived_batch` call), then each ``X[S']`` as a
-  reduction over its ways S + A. Each box's numbers are those of the
-  same computation done box by box.
-- A *reading* is a unit of the count: the rows of one channel at one
-  instant are one unit (they are not known to be independent), failing
-  with the sum of their risks; different channels and instants are
-  independent (fresh noise), as the scenario declares.
-
-The estimate reported for a state is chosen among the members of a
-*family* fixed from risks alone (never from the bounds): the horizon
-estimates of the allowed (N, q), and the correction rule's own result, as
-long as the probability that *any* member fails meets the state's
-objective. Nested horizons ending at one instant share their failure
-events, so that probability is computed exactly over the readings' miss
-counts (:func:`exceed_risk`), plus the start boxes' risks, the inputs' and
-the parameters'. The narrowest member is reported, with the family's risk,
-which holds whichever member the data select.
+Every step treats all live horizons at once: their boxes are arrays (runs x
+horizons x multisets x states), a prediction propagates every distinct box
+in one :meth:`BoxRunner.propagate_rows` call, a correction computes every
+``correct(X[S], leaving out A)`` as array operations (a derived quantity's
+inverse in one :meth:`BoxRunner.derived_batch` call) and each ``X[S']`` as
+a reduction over its ways S + A, with the numbers of the box-by-box
+computation.
 """
 
 from __future__ import annotations
@@ -118,16 +77,7 @@ def exceed_risk(instants: Sequence[Sequence[float]], limits: Mapping[int, int]) 
     for length, risks in enumerate(instants, start=1):
         if length > longest:
             break
-        for r in risks:
-            if r <= 0.0:
-                continue
-            seen += 1
-            keep = 1.0 - r
-            top = counts[cap] + counts[cap - 1] * r
-            for c in range(cap - 1, 0, -1):
-                counts[c] = counts[c] * keep + counts[c - 1] * r
-            counts[0] *= keep
-            counts[cap] = top
+        seen += _add_misses(counts, risks)
         allowed = limits.get(length)
         if allowed is not None:
             if seen > allowed:
@@ -138,6 +88,26 @@ def exceed_risk(instants: Sequence[Sequence[float]], limits: Mapping[int, int]) 
     if exceeded == 0.0 and possible:
         return _TINY
     return min(1.0, exceeded)
+
+
+def _add_misses(counts: list[float], risks: Sequence[float]) -> int:
+    """Add independent readings of these risks to a miss-count distribution, in place.
+
+    ``counts[c]``: P(c misses), the last entry P(at least that many). Returns
+    how many readings of positive risk were added.
+    """
+    cap = len(counts) - 1
+    added = 0
+    for r in risks:
+        if r <= 0.0:
+            continue
+        added += 1
+        keep = 1.0 - r
+        counts[cap] += counts[cap - 1] * r
+        for c in range(cap - 1, 0, -1):
+            counts[c] = counts[c] * keep + counts[c - 1] * r
+        counts[0] *= keep
+    return added
 
 
 @lru_cache(maxsize=4096)
@@ -191,18 +161,6 @@ class _Window:
     miss_counts: list[float] = field(default_factory=list)
     """P(c of its readings failed) for c = 0..q_max, and P(more than q_max) last."""
 
-    def count(self, risks: Sequence[float]) -> None:
-        """Add one instant's readings (their risks) to the miss-count distribution."""
-        counts = self.miss_counts
-        cap = len(counts) - 1
-        for r in risks:
-            if r <= 0.0:
-                continue
-            keep = 1.0 - r
-            counts[cap] += counts[cap - 1] * r
-            for c in range(cap - 1, 0, -1):
-                counts[c] = counts[c] * keep + counts[c - 1] * r
-            counts[0] *= keep
 
     def hopeless(self, threshold: float) -> bool:
         """Whether no estimate of this horizon can ever meet ``threshold``.
@@ -418,7 +376,7 @@ class HorizonFusion:
         inputs = self._columns(_inputs(held, self._layout.theta))
         for window in self._windows:
             window.length += 1
-            window.count(risks)
+            _add_misses(window.miss_counts, risks)
             if not window.dead:
                 for event in extra:
                     window.inputs[event.key] = event
