@@ -259,7 +259,6 @@ PARAMETER_CONFIDENCE = 1 - 1e-6
 CERTAIN_BOUNDS = {
     "sx": (-2e7, 2e7),
     "sy": (-2e7, 2e7),
-    "delta": (-1.066, 1.066),
     "v": (0.0, 70.0),
     "psi_dot": (-3.0, 3.0),
     "beta": (-0.5, 0.5),
@@ -267,8 +266,7 @@ CERTAIN_BOUNDS = {
 """Bounds that hold with certainty (risk 0): finite-memory horizons start
 from them instead of the whole past (``Scenario(bounds=)``,
 docs/correction.md "Finite memory"; with horizons off they change nothing).
-Positions: within the Earth's size (m). delta: the
-steering limit, which the steering constraint keeps invariant (rad). v: forward
+Positions: within the Earth's size (m). v: forward
 driving, the acceleration limit stops at 50.8 m/s (m/s). psi_dot: the kinematic
 limit v tan(1.066) / (a + b) and the friction limit mu g / v meet at 2.7 rad/s.
 beta: a slip angle past 0.5 rad is a spin, outside the model's linear tires.

@@ -257,4 +257,6 @@ def test_truth_inputs_log_intervals_around_a_cruise_controller():
 def test_the_scenario_declares_its_certain_bounds():
     scenario = NAMESPACE["scenario"]
     assert scenario.bounds == NAMESPACE["CERTAIN_BOUNDS"]
-    assert set(scenario.bounds) == set(MODULE.STATES) - {"psi"}  # an angle needs none
+    # an angle needs none; the steering angle's domain is finite (and proved
+    # invariant: tests/test_invariance.py)
+    assert set(scenario.bounds) == set(MODULE.STATES) - {"psi", "delta"}

@@ -29,6 +29,7 @@ COMMANDS = {
     "models": "cdci_gen.cli.models",
     "coverage": "cdci_gen.cli.coverage",
     "simulate": "cdci_gen.cli.simulate",
+    "check": "cdci_gen.cli.check",
 }
 
 

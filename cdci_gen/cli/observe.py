@@ -27,7 +27,8 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Iterable, Iterator, Sequence
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from cdci_gen.logs import Reading
@@ -112,7 +113,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _tables(specs: list[str]) -> dict[str, object]:
+def read_tables(specs: list[str]) -> dict[str, object]:
+    """The ``--table NAME=CSV`` options read into tables by name."""
     from cdci_gen.errors import InputFileError
     from cdci_gen.logs import read_table
 
@@ -125,6 +127,28 @@ def _tables(specs: list[str]) -> dict[str, object]:
             raise InputFileError(file, f"table '{name}' given twice")
         tables[name] = read_table(file, name)
     return tables
+
+
+def model_scenario(model_path: Path) -> tuple[dict[str, Any], Scenario]:
+    """A model file's namespace and its ``scenario``.
+
+    Raises
+    ------
+    ScenarioError
+        The file defines no scenario, or something else under that name.
+    """
+    from cdci_gen.errors import ScenarioError
+    from cdci_gen.model import load_model_file
+    from cdci_gen.observer import Scenario
+
+    namespace = load_model_file(model_path)
+    scenario = namespace.get("scenario")
+    if scenario is None:
+        raise ScenarioError(f"model file {model_path} defines no 'scenario'")
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"'scenario' in {model_path} is a {type(scenario).__name__}, "
+                            "not a cdci_gen Scenario")
+    return namespace, scenario
 
 
 def _objectives(scenario: Scenario, specs: list[str]) -> Scenario:
@@ -180,25 +204,19 @@ def run(args: argparse.Namespace) -> int:
     """
     from cdci_gen.builtin import resolve_model_file
     from cdci_gen.cli import release_warnings
+    from cdci_gen.cli.check import bounds_warning
     from cdci_gen.emit.locate import find_predictor
-    from cdci_gen.errors import InputFileError, ScenarioError
+    from cdci_gen.errors import InputFileError
     from cdci_gen.files import check_output
     from cdci_gen.logs import estimate_rows, iter_measurements
-    from cdci_gen.model import load_model_file
-    from cdci_gen.observer import Observer, Scenario, write_estimates
+    from cdci_gen.observer import Observer, write_estimates
     from cdci_gen.runtime import load_predictor
 
     out = check_output(args.out)
     if args.plot is not None and check_output(args.plot).resolve() == out.resolve():
         raise InputFileError(args.plot, "is the --out file too: give the plot its own name")
     model_path = resolve_model_file(args.model)
-    namespace = load_model_file(model_path)
-    scenario = namespace.get("scenario")
-    if scenario is None:
-        raise ScenarioError(f"model file {model_path} defines no 'scenario'")
-    if not isinstance(scenario, Scenario):
-        raise ScenarioError(f"'scenario' in {model_path} is a {type(scenario).__name__}, "
-                            "not a cdci_gen Scenario")
+    namespace, scenario = model_scenario(model_path)
     if args.correction:
         scenario = scenario.with_correction(args.correction)
     if args.objective:
@@ -209,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.validated:
         scenario = scenario.with_validated()
-    tables = _tables(args.table)
+    tables = read_tables(args.table)
     notices: list[str] = []
     predictor = load_predictor(find_predictor(model_path, namespace["model"],
                                               notify=notices.append))
@@ -245,6 +263,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"{watch.instants} estimate times, {len(observer.states)} states: wrote {args.out}"
           + (f" and {args.plot}" if args.plot else ""))
     warnings = watch.warnings(args.measurements)
+    bounds = bounds_warning(predictor, scenario, namespace["model"], tables)
+    if bounds is not None:
+        warnings.append(bounds)
     for warning in warnings:
         print(f"cdci-gen observe: warning: {warning}", file=sys.stderr)
     if observer.condition is not None:
