@@ -446,7 +446,7 @@ class HorizonFusion:
 
     def _constraints(
         self, by_state: Mapping[int, list], by_derived: Mapping[str, list]
-    ) -> tuple[_Plan, tuple[float, ...]]:
+    ) -> tuple[dict, tuple[float, ...]]:
         """Each quantity's readings as units, and every unit's risk.
 
         A unit is one channel's rows at this instant: its constraint is their
@@ -486,35 +486,23 @@ class HorizonFusion:
             hulls = (_wrapped_level_bounds(plain, period, self._faults)
                      if period is not None and len(units) >= 3 else None)
             out[key] = _Quantity(len(units), plain, wrapped, self._faults, hulls)
-        targets = self._targets
-        plan = _Plan(
-            out,
-            [(key, q) for key, q in out.items() if isinstance(key, int) and key not in targets],
-            [
-                (name, out[name], layout.target[name])
-                for name in self._derived_order
-                if name in out
-            ],
-            [(target, out.get(target)) for target in sorted(targets)],
-            frozenset(k for k, key in enumerate(self._classes) if key in out),
-            layout.runner,
-        )
-        return plan, tuple(risks)
+        return out, tuple(risks)
 
-    def _fold(self, plan: _Plan, inputs: np.ndarray) -> None:
+    def _fold(self, quantities: dict, inputs: np.ndarray) -> None:
         """``X[S'] = hull over S + A = S' of correct(X[S], leaving out A)``, every horizon at once.
 
         S and A are multisets of quantities (the failed readings' classes so
         far, and at this instant); A only names quantities read now.
         """
-        readable = self._readable.get(plan.read)
+        read = frozenset(k for k, key in enumerate(self._classes) if key in quantities)
+        readable = self._readable.get(read)
         if readable is None:  # no reading of a quantity now: it cannot fail now
-            readable = np.array([plan.read.issuperset(failed) for failed in self._step_failed])
-            self._readable[plan.read] = readable
+            readable = np.array([read.issuperset(failed) for failed in self._step_failed])
+            self._readable[read] = readable
         before = self._step_before
         ok = ~self._void[:, :, before] & readable
         lo, hi, ok = self._correct_steps(
-            self._lo[:, :, before], self._hi[:, :, before], ok, plan, inputs
+            self._lo[:, :, before], self._hi[:, :, before], ok, quantities, inputs
         )
         void = ~ok
         lo[void] = math.inf
@@ -536,7 +524,8 @@ class HorizonFusion:
         return lo, hi, kept[..., 0].any(axis=1)
 
     def _correct_steps(
-        self, lo: np.ndarray, hi: np.ndarray, ok: np.ndarray, plan: _Plan, inputs: np.ndarray
+        self, lo: np.ndarray, hi: np.ndarray, ok: np.ndarray, quantities: dict,
+        inputs: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The intersection-only correction of each step's box, its readings A left out.
 
@@ -560,31 +549,27 @@ class HorizonFusion:
         their relaxed intersection at level ``units - a``.
         """
         counts = self._step_counts
-        plain = [(key, q) for key, q in plan.direct if q.hulls is not None]
-        if plain:
-            b_lo, b_hi = self._step_bounds(plain)
-            np.maximum(lo, b_lo, out=lo)
-            np.minimum(hi, b_hi, out=hi)
-        for key, quantity in plan.direct:
-            if quantity.hulls is None:  # an angle: its copies depend on each box
+        targets = self._targets
+        for key, quantity in quantities.items():  # the states no derived reading targets
+            if isinstance(key, int) and key not in targets:
                 b_lo, b_hi = quantity.bounds(counts[key], lo[..., key], hi[..., key], ok)
-                lo[..., key] = np.maximum(lo[..., key], b_lo)
-                hi[..., key] = np.minimum(hi[..., key], b_hi)
-        if not plan.targets:
-            return lo, hi, ok & (lo <= hi).all(axis=-1)
+                np.maximum(lo[..., key], b_lo, out=lo[..., key])
+                np.minimum(hi[..., key], b_hi, out=hi[..., key])
         ok = ok & (lo <= hi).all(axis=-1)
+        if not targets:
+            return lo, hi, ok
         target_lo: dict = {}
         target_hi: dict = {}
-        for name, quantity, target in plan.derived:
-            # derived quantities are not angles: one constraint per step
-            d_lo, d_hi = self._derived(
-                plan.runner, name, lo, hi, inputs, quantity.hulls, counts[name], ok,
-                self._layout.derived_periods.get(name), target,
-            )
-            target_lo[target] = np.maximum(target_lo.get(target, -math.inf), d_lo)
-            target_hi[target] = np.minimum(target_hi.get(target, math.inf), d_hi)
-        for target, quantity in plan.targets:
+        for name in self._derived_order:
+            if name in quantities:  # derived quantities are not angles: one constraint per step
+                target = self._layout.target[name]
+                d_lo, d_hi = self._derived(name, lo, hi, inputs, quantities[name].hulls,
+                                           counts[name], ok, target)
+                target_lo[target] = np.maximum(target_lo.get(target, -math.inf), d_lo)
+                target_hi[target] = np.minimum(target_hi.get(target, math.inf), d_hi)
+        for target in sorted(targets):
             t_lo, t_hi = target_lo.get(target, -math.inf), target_hi.get(target, math.inf)
+            quantity = quantities.get(target)
             if quantity is not None:
                 b_lo, b_hi = quantity.bounds(counts[target], lo[..., target], hi[..., target], ok)
                 t_lo, t_hi = np.maximum(t_lo, b_lo), np.minimum(t_hi, b_hi)
@@ -594,40 +579,15 @@ class HorizonFusion:
             hi[..., target] = np.minimum(hi[..., target], t_hi)
         return lo, hi, ok & (lo <= hi).all(axis=-1)
 
-    def _step_bounds(self, quantities: list) -> tuple[np.ndarray, np.ndarray]:
-        """Each step's constraint on the states from these quantities.
-
-        Returns (lo, hi), each of shape (runs, 1, steps, n): ``(-inf, inf)``
-        on the states they do not measure.
-        """
-        shape = (self._lo.shape[0], 1, len(self._step_failed), self._n)
-        rows_lo = np.full(shape, -math.inf)
-        rows_hi = np.full(shape, math.inf)
-        for key, quantity in quantities:
-            levels_lo, levels_hi = quantity.hulls
-            steps = self._step_counts[key]
-            rows_lo[:, 0, :, key] = levels_lo[steps].T
-            rows_hi[:, 0, :, key] = levels_hi[steps].T
-        return rows_lo, rows_hi
-
-    @staticmethod
     def _derived(
-        runner: Any,
-        name: str,
-        lo: np.ndarray,
-        hi: np.ndarray,
-        inputs: np.ndarray,
-        hulls: tuple[np.ndarray, np.ndarray],
-        counts: list[int],
-        ok: np.ndarray,
-        period: float | None = None,
-        target: int = 0,
+        self, name: str, lo: np.ndarray, hi: np.ndarray, inputs: np.ndarray,
+        hulls: tuple[np.ndarray, np.ndarray], counts: list[int], ok: np.ndarray, target: int,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The target interval a derived quantity's readings imply on each step's box.
+        """The interval of state ``target`` a derived quantity's readings imply on each step's box.
 
-        A quantity read modulo ``period``: the inverse's interval moved to
-        its copy nearest the box's ``target`` interval (no constraint where
-        no copy is usable).
+        A quantity read modulo a period: the inverse's interval moved to its
+        copy nearest the box's ``target`` interval (no constraint where no
+        copy is usable).
 
         ``hulls[0][a, r], hulls[1][a, r]``: run r's constraint on the
         quantity with ``a`` of its readings left out (none ``(-inf, inf)``,
@@ -653,10 +613,12 @@ class HorizonFusion:
         run = use // (horizons * steps)
         step = use % steps
         boxes[:, 2 * n :] = inputs[run]
+        runner = self._layout.runner
         a, b, failed = runner.derived_batch(name, boxes, y_lo[run, step], y_hi[run, step])
         # not invertible, not finite or empty there: no constraint
         with np.errstate(invalid="ignore"):
             kept = ~failed & np.isfinite(a) & np.isfinite(b) & (a <= b)
+        period = self._layout.derived_periods.get(name)
         if period is not None:
             a, b = _copies(a, b, period, boxes[:, target], boxes[:, n + target])
             kept &= np.isfinite(a)
@@ -872,23 +834,6 @@ def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         if first[copy_] is None:
             first[copy_] = k
     return rows[list(first.values())], np.array(where)
-
-
-@dataclass(frozen=True)
-class _Plan:
-    """One instant's constraints, laid out for :meth:`HorizonFusion._correct_steps`."""
-
-    quantities: dict
-    direct: list
-    """(state index, _Quantity) of the directly measured states that no derived reading targets."""
-    derived: list
-    """(derived name, _Quantity, target index) of the derived quantities read now."""
-    targets: list
-    """(target index, _Quantity or None) of every target of a derived measurement."""
-    read: frozenset
-    """Indices (into the classes) of the quantities read now."""
-    runner: Any
-    """The predictor's box runner."""
 
 
 class _Quantity:
