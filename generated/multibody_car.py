@@ -43,7 +43,7 @@ REPORT = (
     '    interval extension, each of c_a once: exact',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)',
@@ -54,7 +54,7 @@ REPORT = (
     '    interval extension, each of c_a once: exact',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)',
@@ -64,7 +64,7 @@ REPORT = (
     '    interval extension, each of r, vx once: exact',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)',
@@ -74,7 +74,7 @@ REPORT = (
     '    interval extension, each of r, vx once: exact',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)',
@@ -82,14 +82,14 @@ REPORT = (
     'dr/dt lower (face r = r_lo): sound enclosure',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)',
     'dr/dt upper (face r = r_hi): sound enclosure',
     '    common factor taken out: mul of 3 parts over disjoint symbols',
     '    monotone: d/dmu = 1 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)',
@@ -98,11 +98,11 @@ REPORT = (
     'dphi/dt upper (face phi = phi_hi): exact',
     '    monotone: d/dp = 1 >= 0',
     'dp/dt lower (face p = p_lo): sound enclosure',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)',
     'dp/dt upper (face p = p_hi): sound enclosure',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)',
     'dtheta/dt lower (face theta = theta_lo): exact',
@@ -114,7 +114,7 @@ REPORT = (
     '    add of 4 parts over disjoint symbols',
     '    monotone: d/dz = 326353/782900 >= 0',
     '    monotone: d/dwr = 23466693/7829000 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
@@ -123,7 +123,7 @@ REPORT = (
     '    add of 4 parts over disjoint symbols',
     '    monotone: d/dz = 326353/782900 >= 0',
     '    monotone: d/dwr = 23466693/7829000 >= 0',
-    '    interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
+    '    interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact',
     '    budget: monotone: sign proofs not attempted (allowance of 2000 units spent)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)',
@@ -182,26 +182,26 @@ REPORT = (
     'dal_fl/dt lower (face al_fl = al_fl_lo): sound enclosure',
     '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fl/dt upper (face al_fl = al_fl_hi): sound enclosure',
     '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fr/dt lower (face al_fr = al_fr_lo): sound enclosure',
     '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_fr/dt upper (face al_fr = al_fr_hi): sound enclosure',
     '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)',
     'dal_rl/dt lower (face al_rl = al_rl_lo): sound enclosure',
     '    monotone: d/dvy = -2 <= 0',
@@ -231,29 +231,29 @@ REPORT = (
     '    monotone: d/dom_fl = 86/75 >= 0',
     '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)',
     'dka_fl/dt upper (face ka_fl = ka_fl_hi): sound enclosure',
     '    monotone: d/dom_fl = 86/75 >= 0',
     '    abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)',
     'dka_fr/dt lower (face ka_fr = ka_fr_lo): sound enclosure',
     '    monotone: d/dom_fr = 86/75 >= 0',
     '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)',
     'dka_fr/dt upper (face ka_fr = ka_fr_hi): sound enclosure',
     '    monotone: d/dom_fr = 86/75 >= 0',
     '    abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension',
     '    piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull',
-    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
-    '    branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact',
+    '    branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
+    '    branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact',
     '    budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)',
     'dka_rl/dt lower (face ka_rl = ka_rl_lo): sound enclosure',
     '    monotone: d/dom_rl = 86/75 >= 0',
@@ -656,12 +656,12 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     interval extension, each of c_a once: exact
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)
-    # dvx_lo = lo end of (([r] * [vy]) + ((-10*vx_lo*Abs(vx_lo)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))))
+    # dvx_lo = lo end of (([r] * [vy]) + ((-10*vx_lo*Abs(vx_lo)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * ((((((11739 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) - ((10489 * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((11739 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr])))))))) - ((10489 * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) + (((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))))))
     _t301_lo, _t301_hi = iv.mul(r_lo, r_hi, vy_lo, vy_hi)
     _t302_lo, _t302_hi = iv.abs(vx_lo, vx_lo)
     _t303_lo, _t303_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t302_lo, _t302_hi)
@@ -669,172 +669,169 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     _t305_lo, _t305_hi = iv.mul(_t304_lo, _t304_hi, c_a_lo, c_a_hi)
     _t306_lo, _t306_hi = iv.add(_t301_lo, _t301_hi, _t305_lo, _t305_hi)
     _t307_lo, _t307_hi = iv.mul(9.146620323790358e-08, 9.14662032379036e-08, mu_lo, mu_hi)
-    _t308_lo, _t308_hi = iv.mul(158240, 158240, zr_lo, zr_hi)
-    _t309_lo, _t309_hi = iv.mul(13386.977999999997, 13386.978000000001, phi_lo, phi_hi)
-    _t310_lo, _t310_hi = iv.add(_t308_lo, _t308_hi, _t309_lo, _t309_hi)
-    _t311_lo, _t311_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_hi)
-    _t312_lo, _t312_hi = iv.add(_t310_lo, _t310_hi, _t311_lo, _t311_hi)
-    _t313_lo, _t313_hi = iv.sub(2436.123500193873, 2436.123500193874, _t312_lo, _t312_hi)
-    _t314_lo, _t314_hi = iv.max2(0, 0, _t313_lo, _t313_hi)
-    _t315_lo, _t315_hi = iv.mul(11739, 11739, _t314_lo, _t314_hi)
-    _t316_lo, _t316_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rl_lo, al_rl_hi)
-    _t317_lo, _t317_hi = iv.pow_int(ka_rl_lo, ka_rl_hi, 2)
-    _t318_lo, _t318_hi = iv.mul(189.83328399999996, 189.83328400000002, _t317_lo, _t317_hi)
-    _t319_lo, _t319_hi = iv.add(1, 1, _t318_lo, _t318_hi)
-    _t320_lo, _t320_hi = iv.sqrt(_t319_lo, _t319_hi)
-    _t321_lo, _t321_hi = iv.div(_t316_lo, _t316_hi, _t320_lo, _t320_hi)
-    _t322_lo, _t322_hi = iv.atan(_t321_lo, _t321_hi)
-    _t323_lo, _t323_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t322_lo, _t322_hi)
-    _t324_lo, _t324_hi = iv.cos(_t323_lo, _t323_hi)
-    _t325_lo, _t325_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rl_lo, ka_rl_hi)
-    _t326_lo, _t326_hi = iv.atan(_t325_lo, _t325_hi)
-    _t327_lo, _t327_hi = iv.mul(2320150, 2320150, _t326_lo, _t326_hi)
-    _t328_lo, _t328_hi = iv.mul(31032663, 31032663, ka_rl_lo, ka_rl_hi)
-    _t329_lo, _t329_hi = iv.add(_t327_lo, _t327_hi, _t328_lo, _t328_hi)
-    _t330_lo, _t330_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t329_lo, _t329_hi)
-    _t331_lo, _t331_hi = iv.atan(_t330_lo, _t330_hi)
-    _t332_lo, _t332_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t331_lo, _t331_hi)
-    _t333_lo, _t333_hi = iv.sin(_t332_lo, _t332_hi)
-    _t334_lo, _t334_hi = iv.mul(_t324_lo, _t324_hi, _t333_lo, _t333_hi)
-    _t335_lo, _t335_hi = iv.mul(_t315_lo, _t315_hi, _t334_lo, _t334_hi)
-    _t336_lo, _t336_hi = iv.add(2436.123500193873, 2436.123500193874, _t311_lo, _t311_hi)
-    _t337_lo, _t337_hi = iv.add(_t336_lo, _t336_hi, _t309_lo, _t309_hi)
-    _t338_lo, _t338_hi = iv.sub(_t337_lo, _t337_hi, _t308_lo, _t308_hi)
-    _t339_lo, _t339_hi = iv.max2(0, 0, _t338_lo, _t338_hi)
-    _t340_lo, _t340_hi = iv.mul(11739, 11739, _t339_lo, _t339_hi)
-    _t341_lo, _t341_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rr_lo, al_rr_hi)
-    _t342_lo, _t342_hi = iv.pow_int(ka_rr_lo, ka_rr_hi, 2)
-    _t343_lo, _t343_hi = iv.mul(189.83328399999996, 189.83328400000002, _t342_lo, _t342_hi)
-    _t344_lo, _t344_hi = iv.add(1, 1, _t343_lo, _t343_hi)
-    _t345_lo, _t345_hi = iv.sqrt(_t344_lo, _t344_hi)
-    _t346_lo, _t346_hi = iv.div(_t341_lo, _t341_hi, _t345_lo, _t345_hi)
-    _t347_lo, _t347_hi = iv.atan(_t346_lo, _t346_hi)
-    _t348_lo, _t348_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t347_lo, _t347_hi)
-    _t349_lo, _t349_hi = iv.cos(_t348_lo, _t348_hi)
-    _t350_lo, _t350_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rr_lo, ka_rr_hi)
-    _t351_lo, _t351_hi = iv.atan(_t350_lo, _t350_hi)
-    _t352_lo, _t352_hi = iv.mul(2320150, 2320150, _t351_lo, _t351_hi)
-    _t353_lo, _t353_hi = iv.mul(31032663, 31032663, ka_rr_lo, ka_rr_hi)
-    _t354_lo, _t354_hi = iv.add(_t352_lo, _t352_hi, _t353_lo, _t353_hi)
-    _t355_lo, _t355_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t354_lo, _t354_hi)
-    _t356_lo, _t356_hi = iv.atan(_t355_lo, _t355_hi)
-    _t357_lo, _t357_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t356_lo, _t356_hi)
-    _t358_lo, _t358_hi = iv.sin(_t357_lo, _t357_hi)
-    _t359_lo, _t359_hi = iv.mul(_t349_lo, _t349_hi, _t358_lo, _t358_hi)
-    _t360_lo, _t360_hi = iv.mul(_t340_lo, _t340_hi, _t359_lo, _t359_hi)
-    _t361_lo, _t361_hi = iv.add(_t335_lo, _t335_hi, _t360_lo, _t360_hi)
-    _t362_lo, _t362_hi = iv.mul(158240, 158240, zf_lo, zf_hi)
-    _t363_lo, _t363_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_hi)
-    _t364_lo, _t364_hi = iv.add(_t362_lo, _t362_hi, _t363_lo, _t363_hi)
-    _t365_lo, _t365_hi = iv.mul(16952.607499999995, 16952.607500000002, phi_lo, phi_hi)
-    _t366_lo, _t366_hi = iv.add(_t364_lo, _t364_hi, _t365_lo, _t365_hi)
-    _t367_lo, _t367_hi = iv.sub(2926.512999806126, 2926.512999806127, _t366_lo, _t366_hi)
-    _t368_lo, _t368_hi = iv.max2(0, 0, _t367_lo, _t367_hi)
-    _t369_lo, _t369_hi = iv.mul(11739, 11739, _t368_lo, _t368_hi)
-    _t370_lo, _t370_hi = iv.cos(delta_lo, delta_hi)
-    _t371_lo, _t371_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fl_lo, al_fl_hi)
-    _t372_lo, _t372_hi = iv.pow_int(ka_fl_lo, ka_fl_hi, 2)
-    _t373_lo, _t373_hi = iv.mul(189.83328399999996, 189.83328400000002, _t372_lo, _t372_hi)
-    _t374_lo, _t374_hi = iv.add(1, 1, _t373_lo, _t373_hi)
-    _t375_lo, _t375_hi = iv.sqrt(_t374_lo, _t374_hi)
-    _t376_lo, _t376_hi = iv.div(_t371_lo, _t371_hi, _t375_lo, _t375_hi)
-    _t377_lo, _t377_hi = iv.atan(_t376_lo, _t376_hi)
-    _t378_lo, _t378_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t377_lo, _t377_hi)
-    _t379_lo, _t379_hi = iv.cos(_t378_lo, _t378_hi)
-    _t380_lo, _t380_hi = iv.mul(_t370_lo, _t370_hi, _t379_lo, _t379_hi)
-    _t381_lo, _t381_hi = iv.mul(_t369_lo, _t369_hi, _t380_lo, _t380_hi)
-    _t382_lo, _t382_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fl_lo, ka_fl_hi)
-    _t383_lo, _t383_hi = iv.atan(_t382_lo, _t382_hi)
-    _t384_lo, _t384_hi = iv.mul(2320150, 2320150, _t383_lo, _t383_hi)
-    _t385_lo, _t385_hi = iv.mul(31032663, 31032663, ka_fl_lo, ka_fl_hi)
-    _t386_lo, _t386_hi = iv.add(_t384_lo, _t384_hi, _t385_lo, _t385_hi)
-    _t387_lo, _t387_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t386_lo, _t386_hi)
-    _t388_lo, _t388_hi = iv.atan(_t387_lo, _t387_hi)
-    _t389_lo, _t389_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t388_lo, _t388_hi)
-    _t390_lo, _t390_hi = iv.sin(_t389_lo, _t389_hi)
-    _t391_lo, _t391_hi = iv.mul(_t381_lo, _t381_hi, _t390_lo, _t390_hi)
-    _t392_lo, _t392_hi = iv.add(2926.512999806126, 2926.512999806127, _t365_lo, _t365_hi)
-    _t393_lo, _t393_hi = iv.add(_t392_lo, _t392_hi, _t363_lo, _t363_hi)
-    _t394_lo, _t394_hi = iv.sub(_t393_lo, _t393_hi, _t362_lo, _t362_hi)
-    _t395_lo, _t395_hi = iv.max2(0, 0, _t394_lo, _t394_hi)
-    _t396_lo, _t396_hi = iv.mul(11739, 11739, _t395_lo, _t395_hi)
-    _t397_lo, _t397_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fr_lo, al_fr_hi)
-    _t398_lo, _t398_hi = iv.pow_int(ka_fr_lo, ka_fr_hi, 2)
-    _t399_lo, _t399_hi = iv.mul(189.83328399999996, 189.83328400000002, _t398_lo, _t398_hi)
-    _t400_lo, _t400_hi = iv.add(1, 1, _t399_lo, _t399_hi)
-    _t401_lo, _t401_hi = iv.sqrt(_t400_lo, _t400_hi)
-    _t402_lo, _t402_hi = iv.div(_t397_lo, _t397_hi, _t401_lo, _t401_hi)
-    _t403_lo, _t403_hi = iv.atan(_t402_lo, _t402_hi)
-    _t404_lo, _t404_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t403_lo, _t403_hi)
-    _t405_lo, _t405_hi = iv.cos(_t404_lo, _t404_hi)
-    _t406_lo, _t406_hi = iv.mul(_t370_lo, _t370_hi, _t405_lo, _t405_hi)
-    _t407_lo, _t407_hi = iv.mul(_t396_lo, _t396_hi, _t406_lo, _t406_hi)
-    _t408_lo, _t408_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fr_lo, ka_fr_hi)
-    _t409_lo, _t409_hi = iv.atan(_t408_lo, _t408_hi)
-    _t410_lo, _t410_hi = iv.mul(2320150, 2320150, _t409_lo, _t409_hi)
-    _t411_lo, _t411_hi = iv.mul(31032663, 31032663, ka_fr_lo, ka_fr_hi)
-    _t412_lo, _t412_hi = iv.add(_t410_lo, _t410_hi, _t411_lo, _t411_hi)
-    _t413_lo, _t413_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t412_lo, _t412_hi)
-    _t414_lo, _t414_hi = iv.atan(_t413_lo, _t413_hi)
-    _t415_lo, _t415_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t414_lo, _t414_hi)
-    _t416_lo, _t416_hi = iv.sin(_t415_lo, _t415_hi)
-    _t417_lo, _t417_hi = iv.mul(_t407_lo, _t407_hi, _t416_lo, _t416_hi)
-    _t418_lo, _t418_hi = iv.add(_t391_lo, _t391_hi, _t417_lo, _t417_hi)
-    _t419_lo, _t419_hi = iv.add(_t361_lo, _t361_hi, _t418_lo, _t418_hi)
-    _t420_lo, _t420_hi = iv.mul(10489, 10489, _t368_lo, _t368_hi)
-    _t421_lo, _t421_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fl_lo, ka_fl_hi)
-    _t422_lo, _t422_hi = iv.mul(62500, 62500, al_fl_lo, al_fl_hi)
-    _t423_lo, _t423_hi = iv.add(1741, 1741, _t422_lo, _t422_hi)
-    _t424_lo, _t424_hi = iv.pow_int(_t423_lo, _t423_hi, 2)
-    _t425_lo, _t425_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t424_lo, _t424_hi)
-    _t426_lo, _t426_hi = iv.add(1, 1, _t425_lo, _t425_hi)
-    _t427_lo, _t427_hi = iv.sqrt(_t426_lo, _t426_hi)
-    _t428_lo, _t428_hi = iv.div(_t421_lo, _t421_hi, _t427_lo, _t427_hi)
-    _t429_lo, _t429_hi = iv.atan(_t428_lo, _t428_hi)
-    _t430_lo, _t430_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t429_lo, _t429_hi)
-    _t431_lo, _t431_hi = iv.cos(_t430_lo, _t430_hi)
-    _t432_lo, _t432_hi = iv.sin(delta_lo, delta_hi)
-    _t433_lo, _t433_hi = iv.mul(_t431_lo, _t431_hi, _t432_lo, _t432_hi)
-    _t434_lo, _t434_hi = iv.mul(_t420_lo, _t420_hi, _t433_lo, _t433_hi)
-    _t435_lo, _t435_hi = iv.mul(7792797467, 7792797467, al_fl_lo, al_fl_hi)
-    _t436_lo, _t436_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fl_lo, al_fl_hi)
-    _t437_lo, _t437_hi = iv.atan(_t436_lo, _t436_hi)
-    _t438_lo, _t438_hi = iv.mul(3736100, 3736100, _t437_lo, _t437_hi)
-    _t439_lo, _t439_hi = iv.sub(_t435_lo, _t435_hi, _t438_lo, _t438_hi)
-    _t440_lo, _t440_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t439_lo, _t439_hi)
-    _t441_lo, _t441_hi = iv.atan(_t440_lo, _t440_hi)
-    _t442_lo, _t442_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t441_lo, _t441_hi)
-    _t443_lo, _t443_hi = iv.sin(_t442_lo, _t442_hi)
-    _t444_lo, _t444_hi = iv.mul(_t434_lo, _t434_hi, _t443_lo, _t443_hi)
-    _t445_lo, _t445_hi = iv.mul(10489, 10489, _t395_lo, _t395_hi)
-    _t446_lo, _t446_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fr_lo, ka_fr_hi)
-    _t447_lo, _t447_hi = iv.mul(62500, 62500, al_fr_lo, al_fr_hi)
-    _t448_lo, _t448_hi = iv.add(1741, 1741, _t447_lo, _t447_hi)
-    _t449_lo, _t449_hi = iv.pow_int(_t448_lo, _t448_hi, 2)
-    _t450_lo, _t450_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t449_lo, _t449_hi)
-    _t451_lo, _t451_hi = iv.add(1, 1, _t450_lo, _t450_hi)
-    _t452_lo, _t452_hi = iv.sqrt(_t451_lo, _t451_hi)
-    _t453_lo, _t453_hi = iv.div(_t446_lo, _t446_hi, _t452_lo, _t452_hi)
-    _t454_lo, _t454_hi = iv.atan(_t453_lo, _t453_hi)
-    _t455_lo, _t455_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t454_lo, _t454_hi)
-    _t456_lo, _t456_hi = iv.cos(_t455_lo, _t455_hi)
-    _t457_lo, _t457_hi = iv.mul(_t456_lo, _t456_hi, _t432_lo, _t432_hi)
-    _t458_lo, _t458_hi = iv.mul(_t445_lo, _t445_hi, _t457_lo, _t457_hi)
-    _t459_lo, _t459_hi = iv.mul(7792797467, 7792797467, al_fr_lo, al_fr_hi)
-    _t460_lo, _t460_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fr_lo, al_fr_hi)
+    _t308_lo, _t308_hi = iv.cos(delta_lo, delta_hi)
+    _t309_lo, _t309_hi = iv.mul(11739, 11739, _t308_lo, _t308_hi)
+    _t310_lo, _t310_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fl_lo, al_fl_hi)
+    _t311_lo, _t311_hi = iv.pow_int(ka_fl_lo, ka_fl_hi, 2)
+    _t312_lo, _t312_hi = iv.mul(189.83328399999996, 189.83328400000002, _t311_lo, _t311_hi)
+    _t313_lo, _t313_hi = iv.add(1, 1, _t312_lo, _t312_hi)
+    _t314_lo, _t314_hi = iv.sqrt(_t313_lo, _t313_hi)
+    _t315_lo, _t315_hi = iv.div(_t310_lo, _t310_hi, _t314_lo, _t314_hi)
+    _t316_lo, _t316_hi = iv.atan(_t315_lo, _t315_hi)
+    _t317_lo, _t317_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t316_lo, _t316_hi)
+    _t318_lo, _t318_hi = iv.cos(_t317_lo, _t317_hi)
+    _t319_lo, _t319_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fl_lo, ka_fl_hi)
+    _t320_lo, _t320_hi = iv.atan(_t319_lo, _t319_hi)
+    _t321_lo, _t321_hi = iv.mul(2320150, 2320150, _t320_lo, _t320_hi)
+    _t322_lo, _t322_hi = iv.mul(31032663, 31032663, ka_fl_lo, ka_fl_hi)
+    _t323_lo, _t323_hi = iv.add(_t321_lo, _t321_hi, _t322_lo, _t322_hi)
+    _t324_lo, _t324_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t323_lo, _t323_hi)
+    _t325_lo, _t325_hi = iv.atan(_t324_lo, _t324_hi)
+    _t326_lo, _t326_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t325_lo, _t325_hi)
+    _t327_lo, _t327_hi = iv.sin(_t326_lo, _t326_hi)
+    _t328_lo, _t328_hi = iv.mul(_t318_lo, _t318_hi, _t327_lo, _t327_hi)
+    _t329_lo, _t329_hi = iv.mul(_t309_lo, _t309_hi, _t328_lo, _t328_hi)
+    _t330_lo, _t330_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fl_lo, ka_fl_hi)
+    _t331_lo, _t331_hi = iv.mul(62500, 62500, al_fl_lo, al_fl_hi)
+    _t332_lo, _t332_hi = iv.add(1741, 1741, _t331_lo, _t331_hi)
+    _t333_lo, _t333_hi = iv.pow_int(_t332_lo, _t332_hi, 2)
+    _t334_lo, _t334_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t333_lo, _t333_hi)
+    _t335_lo, _t335_hi = iv.add(1, 1, _t334_lo, _t334_hi)
+    _t336_lo, _t336_hi = iv.sqrt(_t335_lo, _t335_hi)
+    _t337_lo, _t337_hi = iv.div(_t330_lo, _t330_hi, _t336_lo, _t336_hi)
+    _t338_lo, _t338_hi = iv.atan(_t337_lo, _t337_hi)
+    _t339_lo, _t339_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t338_lo, _t338_hi)
+    _t340_lo, _t340_hi = iv.cos(_t339_lo, _t339_hi)
+    _t341_lo, _t341_hi = iv.mul(10489, 10489, _t340_lo, _t340_hi)
+    _t342_lo, _t342_hi = iv.sin(delta_lo, delta_hi)
+    _t343_lo, _t343_hi = iv.mul(7792797467, 7792797467, al_fl_lo, al_fl_hi)
+    _t344_lo, _t344_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fl_lo, al_fl_hi)
+    _t345_lo, _t345_hi = iv.atan(_t344_lo, _t344_hi)
+    _t346_lo, _t346_hi = iv.mul(3736100, 3736100, _t345_lo, _t345_hi)
+    _t347_lo, _t347_hi = iv.sub(_t343_lo, _t343_hi, _t346_lo, _t346_hi)
+    _t348_lo, _t348_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t347_lo, _t347_hi)
+    _t349_lo, _t349_hi = iv.atan(_t348_lo, _t348_hi)
+    _t350_lo, _t350_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t349_lo, _t349_hi)
+    _t351_lo, _t351_hi = iv.sin(_t350_lo, _t350_hi)
+    _t352_lo, _t352_hi = iv.mul(_t342_lo, _t342_hi, _t351_lo, _t351_hi)
+    _t353_lo, _t353_hi = iv.mul(_t341_lo, _t341_hi, _t352_lo, _t352_hi)
+    _t354_lo, _t354_hi = iv.sub(_t329_lo, _t329_hi, _t353_lo, _t353_hi)
+    _t355_lo, _t355_hi = iv.mul(158240, 158240, zf_lo, zf_hi)
+    _t356_lo, _t356_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_hi)
+    _t357_lo, _t357_hi = iv.add(_t355_lo, _t355_hi, _t356_lo, _t356_hi)
+    _t358_lo, _t358_hi = iv.mul(16952.607499999995, 16952.607500000002, phi_lo, phi_hi)
+    _t359_lo, _t359_hi = iv.add(_t357_lo, _t357_hi, _t358_lo, _t358_hi)
+    _t360_lo, _t360_hi = iv.sub(2926.512999806126, 2926.512999806127, _t359_lo, _t359_hi)
+    _t361_lo, _t361_hi = iv.max2(0, 0, _t360_lo, _t360_hi)
+    _t362_lo, _t362_hi = iv.mul(_t354_lo, _t354_hi, _t361_lo, _t361_hi)
+    _t363_lo, _t363_hi = iv.mul(13.275999999999998, 13.276000000000002, al_fr_lo, al_fr_hi)
+    _t364_lo, _t364_hi = iv.pow_int(ka_fr_lo, ka_fr_hi, 2)
+    _t365_lo, _t365_hi = iv.mul(189.83328399999996, 189.83328400000002, _t364_lo, _t364_hi)
+    _t366_lo, _t366_hi = iv.add(1, 1, _t365_lo, _t365_hi)
+    _t367_lo, _t367_hi = iv.sqrt(_t366_lo, _t366_hi)
+    _t368_lo, _t368_hi = iv.div(_t363_lo, _t363_hi, _t367_lo, _t367_hi)
+    _t369_lo, _t369_hi = iv.atan(_t368_lo, _t368_hi)
+    _t370_lo, _t370_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t369_lo, _t369_hi)
+    _t371_lo, _t371_hi = iv.cos(_t370_lo, _t370_hi)
+    _t372_lo, _t372_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_fr_lo, ka_fr_hi)
+    _t373_lo, _t373_hi = iv.atan(_t372_lo, _t372_hi)
+    _t374_lo, _t374_hi = iv.mul(2320150, 2320150, _t373_lo, _t373_hi)
+    _t375_lo, _t375_hi = iv.mul(31032663, 31032663, ka_fr_lo, ka_fr_hi)
+    _t376_lo, _t376_hi = iv.add(_t374_lo, _t374_hi, _t375_lo, _t375_hi)
+    _t377_lo, _t377_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t376_lo, _t376_hi)
+    _t378_lo, _t378_hi = iv.atan(_t377_lo, _t377_hi)
+    _t379_lo, _t379_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t378_lo, _t378_hi)
+    _t380_lo, _t380_hi = iv.sin(_t379_lo, _t379_hi)
+    _t381_lo, _t381_hi = iv.mul(_t371_lo, _t371_hi, _t380_lo, _t380_hi)
+    _t382_lo, _t382_hi = iv.mul(_t309_lo, _t309_hi, _t381_lo, _t381_hi)
+    _t383_lo, _t383_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_fr_lo, ka_fr_hi)
+    _t384_lo, _t384_hi = iv.mul(62500, 62500, al_fr_lo, al_fr_hi)
+    _t385_lo, _t385_hi = iv.add(1741, 1741, _t384_lo, _t384_hi)
+    _t386_lo, _t386_hi = iv.pow_int(_t385_lo, _t385_hi, 2)
+    _t387_lo, _t387_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t386_lo, _t386_hi)
+    _t388_lo, _t388_hi = iv.add(1, 1, _t387_lo, _t387_hi)
+    _t389_lo, _t389_hi = iv.sqrt(_t388_lo, _t388_hi)
+    _t390_lo, _t390_hi = iv.div(_t383_lo, _t383_hi, _t389_lo, _t389_hi)
+    _t391_lo, _t391_hi = iv.atan(_t390_lo, _t390_hi)
+    _t392_lo, _t392_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t391_lo, _t391_hi)
+    _t393_lo, _t393_hi = iv.cos(_t392_lo, _t392_hi)
+    _t394_lo, _t394_hi = iv.mul(10489, 10489, _t393_lo, _t393_hi)
+    _t395_lo, _t395_hi = iv.mul(7792797467, 7792797467, al_fr_lo, al_fr_hi)
+    _t396_lo, _t396_hi = iv.mul(15.469999999999999, 15.470000000000002, al_fr_lo, al_fr_hi)
+    _t397_lo, _t397_hi = iv.atan(_t396_lo, _t396_hi)
+    _t398_lo, _t398_hi = iv.mul(3736100, 3736100, _t397_lo, _t397_hi)
+    _t399_lo, _t399_hi = iv.sub(_t395_lo, _t395_hi, _t398_lo, _t398_hi)
+    _t400_lo, _t400_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t399_lo, _t399_hi)
+    _t401_lo, _t401_hi = iv.atan(_t400_lo, _t400_hi)
+    _t402_lo, _t402_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t401_lo, _t401_hi)
+    _t403_lo, _t403_hi = iv.sin(_t402_lo, _t402_hi)
+    _t404_lo, _t404_hi = iv.mul(_t342_lo, _t342_hi, _t403_lo, _t403_hi)
+    _t405_lo, _t405_hi = iv.mul(_t394_lo, _t394_hi, _t404_lo, _t404_hi)
+    _t406_lo, _t406_hi = iv.sub(_t382_lo, _t382_hi, _t405_lo, _t405_hi)
+    _t407_lo, _t407_hi = iv.add(2926.512999806126, 2926.512999806127, _t358_lo, _t358_hi)
+    _t408_lo, _t408_hi = iv.add(_t407_lo, _t407_hi, _t356_lo, _t356_hi)
+    _t409_lo, _t409_hi = iv.sub(_t408_lo, _t408_hi, _t355_lo, _t355_hi)
+    _t410_lo, _t410_hi = iv.max2(0, 0, _t409_lo, _t409_hi)
+    _t411_lo, _t411_hi = iv.mul(_t406_lo, _t406_hi, _t410_lo, _t410_hi)
+    _t412_lo, _t412_hi = iv.add(_t362_lo, _t362_hi, _t411_lo, _t411_hi)
+    _t413_lo, _t413_hi = iv.mul(158240, 158240, zr_lo, zr_hi)
+    _t414_lo, _t414_hi = iv.mul(13386.977999999997, 13386.978000000001, phi_lo, phi_hi)
+    _t415_lo, _t415_hi = iv.add(_t413_lo, _t413_hi, _t414_lo, _t414_hi)
+    _t416_lo, _t416_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_hi)
+    _t417_lo, _t417_hi = iv.add(_t415_lo, _t415_hi, _t416_lo, _t416_hi)
+    _t418_lo, _t418_hi = iv.sub(2436.123500193873, 2436.123500193874, _t417_lo, _t417_hi)
+    _t419_lo, _t419_hi = iv.max2(0, 0, _t418_lo, _t418_hi)
+    _t420_lo, _t420_hi = iv.mul(11739, 11739, _t419_lo, _t419_hi)
+    _t421_lo, _t421_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rl_lo, al_rl_hi)
+    _t422_lo, _t422_hi = iv.pow_int(ka_rl_lo, ka_rl_hi, 2)
+    _t423_lo, _t423_hi = iv.mul(189.83328399999996, 189.83328400000002, _t422_lo, _t422_hi)
+    _t424_lo, _t424_hi = iv.add(1, 1, _t423_lo, _t423_hi)
+    _t425_lo, _t425_hi = iv.sqrt(_t424_lo, _t424_hi)
+    _t426_lo, _t426_hi = iv.div(_t421_lo, _t421_hi, _t425_lo, _t425_hi)
+    _t427_lo, _t427_hi = iv.atan(_t426_lo, _t426_hi)
+    _t428_lo, _t428_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t427_lo, _t427_hi)
+    _t429_lo, _t429_hi = iv.cos(_t428_lo, _t428_hi)
+    _t430_lo, _t430_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rl_lo, ka_rl_hi)
+    _t431_lo, _t431_hi = iv.atan(_t430_lo, _t430_hi)
+    _t432_lo, _t432_hi = iv.mul(2320150, 2320150, _t431_lo, _t431_hi)
+    _t433_lo, _t433_hi = iv.mul(31032663, 31032663, ka_rl_lo, ka_rl_hi)
+    _t434_lo, _t434_hi = iv.add(_t432_lo, _t432_hi, _t433_lo, _t433_hi)
+    _t435_lo, _t435_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t434_lo, _t434_hi)
+    _t436_lo, _t436_hi = iv.atan(_t435_lo, _t435_hi)
+    _t437_lo, _t437_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t436_lo, _t436_hi)
+    _t438_lo, _t438_hi = iv.sin(_t437_lo, _t437_hi)
+    _t439_lo, _t439_hi = iv.mul(_t429_lo, _t429_hi, _t438_lo, _t438_hi)
+    _t440_lo, _t440_hi = iv.mul(_t420_lo, _t420_hi, _t439_lo, _t439_hi)
+    _t441_lo, _t441_hi = iv.add(2436.123500193873, 2436.123500193874, _t416_lo, _t416_hi)
+    _t442_lo, _t442_hi = iv.add(_t441_lo, _t441_hi, _t414_lo, _t414_hi)
+    _t443_lo, _t443_hi = iv.sub(_t442_lo, _t442_hi, _t413_lo, _t413_hi)
+    _t444_lo, _t444_hi = iv.max2(0, 0, _t443_lo, _t443_hi)
+    _t445_lo, _t445_hi = iv.mul(11739, 11739, _t444_lo, _t444_hi)
+    _t446_lo, _t446_hi = iv.mul(13.275999999999998, 13.276000000000002, al_rr_lo, al_rr_hi)
+    _t447_lo, _t447_hi = iv.pow_int(ka_rr_lo, ka_rr_hi, 2)
+    _t448_lo, _t448_hi = iv.mul(189.83328399999996, 189.83328400000002, _t447_lo, _t447_hi)
+    _t449_lo, _t449_hi = iv.add(1, 1, _t448_lo, _t448_hi)
+    _t450_lo, _t450_hi = iv.sqrt(_t449_lo, _t449_hi)
+    _t451_lo, _t451_hi = iv.div(_t446_lo, _t446_hi, _t450_lo, _t450_hi)
+    _t452_lo, _t452_hi = iv.atan(_t451_lo, _t451_hi)
+    _t453_lo, _t453_hi = iv.mul(1.2567999999999997, 1.2568000000000001, _t452_lo, _t452_hi)
+    _t454_lo, _t454_hi = iv.cos(_t453_lo, _t453_hi)
+    _t455_lo, _t455_hi = iv.mul(11.579999999999998, 11.580000000000002, ka_rr_lo, ka_rr_hi)
+    _t456_lo, _t456_hi = iv.atan(_t455_lo, _t455_hi)
+    _t457_lo, _t457_hi = iv.mul(2320150, 2320150, _t456_lo, _t456_hi)
+    _t458_lo, _t458_hi = iv.mul(31032663, 31032663, ka_rr_lo, ka_rr_hi)
+    _t459_lo, _t459_hi = iv.add(_t457_lo, _t457_hi, _t458_lo, _t458_hi)
+    _t460_lo, _t460_hi = iv.mul(1.9999999999999996e-07, 2.0000000000000002e-07, _t459_lo, _t459_hi)
     _t461_lo, _t461_hi = iv.atan(_t460_lo, _t460_hi)
-    _t462_lo, _t462_hi = iv.mul(3736100, 3736100, _t461_lo, _t461_hi)
-    _t463_lo, _t463_hi = iv.sub(_t459_lo, _t459_hi, _t462_lo, _t462_hi)
-    _t464_lo, _t464_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t463_lo, _t463_hi)
-    _t465_lo, _t465_hi = iv.atan(_t464_lo, _t464_hi)
-    _t466_lo, _t466_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t465_lo, _t465_hi)
-    _t467_lo, _t467_hi = iv.sin(_t466_lo, _t466_hi)
-    _t468_lo, _t468_hi = iv.mul(_t458_lo, _t458_hi, _t467_lo, _t467_hi)
-    _t469_lo, _t469_hi = iv.add(_t444_lo, _t444_hi, _t468_lo, _t468_hi)
-    _t470_lo, _t470_hi = iv.sub(_t419_lo, _t419_hi, _t469_lo, _t469_hi)
-    _t471_lo, _t471_hi = iv.mul(_t307_lo, _t307_hi, _t470_lo, _t470_hi)
-    _t472_lo, _t472_hi = iv.add(_t306_lo, _t306_hi, _t471_lo, _t471_hi)
-    dvx_lo = _t472_lo
+    _t462_lo, _t462_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t461_lo, _t461_hi)
+    _t463_lo, _t463_hi = iv.sin(_t462_lo, _t462_hi)
+    _t464_lo, _t464_hi = iv.mul(_t454_lo, _t454_hi, _t463_lo, _t463_hi)
+    _t465_lo, _t465_hi = iv.mul(_t445_lo, _t445_hi, _t464_lo, _t464_hi)
+    _t466_lo, _t466_hi = iv.add(_t440_lo, _t440_hi, _t465_lo, _t465_hi)
+    _t467_lo, _t467_hi = iv.add(_t412_lo, _t412_hi, _t466_lo, _t466_hi)
+    _t468_lo, _t468_hi = iv.mul(_t307_lo, _t307_hi, _t467_lo, _t467_hi)
+    _t469_lo, _t469_hi = iv.add(_t306_lo, _t306_hi, _t468_lo, _t468_hi)
+    dvx_lo = _t469_lo
 
     # dvx/dt, upper bound, face vx = vx_hi: sound enclosure
     #     add of 3 parts over disjoint symbols
@@ -842,177 +839,171 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     interval extension, each of c_a once: exact
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (265 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (257 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (239 ops > cap 60)
-    # dvx_hi = hi end of (([r] * [vy]) + ((-10*vx_hi*Abs(vx_hi)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))))
-    _t473_lo, _t473_hi = iv.abs(vx_hi, vx_hi)
-    _t474_lo, _t474_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t473_lo, _t473_hi)
-    _t475_lo, _t475_hi = iv.mul(_t474_lo, _t474_hi, vx_hi, vx_hi)
-    _t476_lo, _t476_hi = iv.mul(_t475_lo, _t475_hi, c_a_lo, c_a_hi)
-    _t477_lo, _t477_hi = iv.add(_t301_lo, _t301_hi, _t476_lo, _t476_hi)
-    _t478_lo, _t478_hi = iv.add(_t477_lo, _t477_hi, _t471_lo, _t471_hi)
-    dvx_hi = _t478_hi
+    # dvx_hi = hi end of (([r] * [vy]) + ((-10*vx_hi*Abs(vx_hi)/10933) * [c_a])) + ((1/10933000 * (mu_lo .. mu_hi)) * ((((((11739 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) - ((10489 * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((11739 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr])))))))) - ((10489 * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) + (((11739 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + ((11739 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))))))
+    _t470_lo, _t470_hi = iv.abs(vx_hi, vx_hi)
+    _t471_lo, _t471_hi = iv.mul(-0.0009146620323790361, -0.0009146620323790359, _t470_lo, _t470_hi)
+    _t472_lo, _t472_hi = iv.mul(_t471_lo, _t471_hi, vx_hi, vx_hi)
+    _t473_lo, _t473_hi = iv.mul(_t472_lo, _t472_hi, c_a_lo, c_a_hi)
+    _t474_lo, _t474_hi = iv.add(_t301_lo, _t301_hi, _t473_lo, _t473_hi)
+    _t475_lo, _t475_hi = iv.add(_t474_lo, _t474_hi, _t468_lo, _t468_hi)
+    dvx_hi = _t475_hi
 
     # dvy/dt, lower bound, face vy = vy_lo: sound enclosure
     #     add of 2 parts over disjoint symbols
     #     interval extension, each of r, vx once: exact
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)
-    # dvy_lo = lo end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))))
-    _t479_lo, _t479_hi = iv.mul(r_lo, r_hi, vx_lo, vx_hi)
-    _t480_lo, _t480_hi = iv.neg(_t479_lo, _t479_hi)
-    _t481_lo, _t481_hi = iv.mul(10489, 10489, _t314_lo, _t314_hi)
-    _t482_lo, _t482_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rl_lo, ka_rl_hi)
-    _t483_lo, _t483_hi = iv.mul(62500, 62500, al_rl_lo, al_rl_hi)
-    _t484_lo, _t484_hi = iv.add(1741, 1741, _t483_lo, _t483_hi)
-    _t485_lo, _t485_hi = iv.pow_int(_t484_lo, _t484_hi, 2)
-    _t486_lo, _t486_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t485_lo, _t485_hi)
-    _t487_lo, _t487_hi = iv.add(1, 1, _t486_lo, _t486_hi)
-    _t488_lo, _t488_hi = iv.sqrt(_t487_lo, _t487_hi)
-    _t489_lo, _t489_hi = iv.div(_t482_lo, _t482_hi, _t488_lo, _t488_hi)
-    _t490_lo, _t490_hi = iv.atan(_t489_lo, _t489_hi)
-    _t491_lo, _t491_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t490_lo, _t490_hi)
-    _t492_lo, _t492_hi = iv.cos(_t491_lo, _t491_hi)
-    _t493_lo, _t493_hi = iv.mul(7792797467, 7792797467, al_rl_lo, al_rl_hi)
-    _t494_lo, _t494_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rl_lo, al_rl_hi)
-    _t495_lo, _t495_hi = iv.atan(_t494_lo, _t494_hi)
-    _t496_lo, _t496_hi = iv.mul(3736100, 3736100, _t495_lo, _t495_hi)
-    _t497_lo, _t497_hi = iv.sub(_t493_lo, _t493_hi, _t496_lo, _t496_hi)
-    _t498_lo, _t498_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t497_lo, _t497_hi)
-    _t499_lo, _t499_hi = iv.atan(_t498_lo, _t498_hi)
-    _t500_lo, _t500_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t499_lo, _t499_hi)
-    _t501_lo, _t501_hi = iv.sin(_t500_lo, _t500_hi)
-    _t502_lo, _t502_hi = iv.mul(_t492_lo, _t492_hi, _t501_lo, _t501_hi)
-    _t503_lo, _t503_hi = iv.mul(_t481_lo, _t481_hi, _t502_lo, _t502_hi)
-    _t504_lo, _t504_hi = iv.mul(10489, 10489, _t339_lo, _t339_hi)
-    _t505_lo, _t505_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rr_lo, ka_rr_hi)
-    _t506_lo, _t506_hi = iv.mul(62500, 62500, al_rr_lo, al_rr_hi)
-    _t507_lo, _t507_hi = iv.add(1741, 1741, _t506_lo, _t506_hi)
-    _t508_lo, _t508_hi = iv.pow_int(_t507_lo, _t507_hi, 2)
-    _t509_lo, _t509_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t508_lo, _t508_hi)
-    _t510_lo, _t510_hi = iv.add(1, 1, _t509_lo, _t509_hi)
-    _t511_lo, _t511_hi = iv.sqrt(_t510_lo, _t510_hi)
-    _t512_lo, _t512_hi = iv.div(_t505_lo, _t505_hi, _t511_lo, _t511_hi)
-    _t513_lo, _t513_hi = iv.atan(_t512_lo, _t512_hi)
-    _t514_lo, _t514_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t513_lo, _t513_hi)
-    _t515_lo, _t515_hi = iv.cos(_t514_lo, _t514_hi)
-    _t516_lo, _t516_hi = iv.mul(7792797467, 7792797467, al_rr_lo, al_rr_hi)
-    _t517_lo, _t517_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rr_lo, al_rr_hi)
-    _t518_lo, _t518_hi = iv.atan(_t517_lo, _t517_hi)
-    _t519_lo, _t519_hi = iv.mul(3736100, 3736100, _t518_lo, _t518_hi)
-    _t520_lo, _t520_hi = iv.sub(_t516_lo, _t516_hi, _t519_lo, _t519_hi)
-    _t521_lo, _t521_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t520_lo, _t520_hi)
-    _t522_lo, _t522_hi = iv.atan(_t521_lo, _t521_hi)
-    _t523_lo, _t523_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t522_lo, _t522_hi)
-    _t524_lo, _t524_hi = iv.sin(_t523_lo, _t523_hi)
-    _t525_lo, _t525_hi = iv.mul(_t515_lo, _t515_hi, _t524_lo, _t524_hi)
-    _t526_lo, _t526_hi = iv.mul(_t504_lo, _t504_hi, _t525_lo, _t525_hi)
-    _t527_lo, _t527_hi = iv.add(_t503_lo, _t503_hi, _t526_lo, _t526_hi)
-    _t528_lo, _t528_hi = iv.mul(_t370_lo, _t370_hi, _t431_lo, _t431_hi)
-    _t529_lo, _t529_hi = iv.mul(_t420_lo, _t420_hi, _t528_lo, _t528_hi)
-    _t530_lo, _t530_hi = iv.mul(_t529_lo, _t529_hi, _t443_lo, _t443_hi)
-    _t531_lo, _t531_hi = iv.mul(_t370_lo, _t370_hi, _t456_lo, _t456_hi)
-    _t532_lo, _t532_hi = iv.mul(_t445_lo, _t445_hi, _t531_lo, _t531_hi)
-    _t533_lo, _t533_hi = iv.mul(_t532_lo, _t532_hi, _t467_lo, _t467_hi)
-    _t534_lo, _t534_hi = iv.add(_t530_lo, _t530_hi, _t533_lo, _t533_hi)
-    _t535_lo, _t535_hi = iv.add(_t527_lo, _t527_hi, _t534_lo, _t534_hi)
-    _t536_lo, _t536_hi = iv.mul(_t379_lo, _t379_hi, _t432_lo, _t432_hi)
-    _t537_lo, _t537_hi = iv.mul(_t369_lo, _t369_hi, _t536_lo, _t536_hi)
-    _t538_lo, _t538_hi = iv.mul(_t537_lo, _t537_hi, _t390_lo, _t390_hi)
-    _t539_lo, _t539_hi = iv.mul(_t405_lo, _t405_hi, _t432_lo, _t432_hi)
-    _t540_lo, _t540_hi = iv.mul(_t396_lo, _t396_hi, _t539_lo, _t539_hi)
-    _t541_lo, _t541_hi = iv.mul(_t540_lo, _t540_hi, _t416_lo, _t416_hi)
-    _t542_lo, _t542_hi = iv.add(_t538_lo, _t538_hi, _t541_lo, _t541_hi)
-    _t543_lo, _t543_hi = iv.add(_t535_lo, _t535_hi, _t542_lo, _t542_hi)
-    _t544_lo, _t544_hi = iv.mul(_t307_lo, _t307_hi, _t543_lo, _t543_hi)
-    _t545_lo, _t545_hi = iv.add(_t480_lo, _t480_hi, _t544_lo, _t544_hi)
-    dvy_lo = _t545_lo
+    # dvy_lo = lo end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * ((((((10489 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((11739 * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((10489 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))) + ((11739 * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) + (((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr])))))))))))))
+    _t476_lo, _t476_hi = iv.mul(r_lo, r_hi, vx_lo, vx_hi)
+    _t477_lo, _t477_hi = iv.neg(_t476_lo, _t476_hi)
+    _t478_lo, _t478_hi = iv.mul(10489, 10489, _t308_lo, _t308_hi)
+    _t479_lo, _t479_hi = iv.mul(_t340_lo, _t340_hi, _t351_lo, _t351_hi)
+    _t480_lo, _t480_hi = iv.mul(_t478_lo, _t478_hi, _t479_lo, _t479_hi)
+    _t481_lo, _t481_hi = iv.mul(11739, 11739, _t318_lo, _t318_hi)
+    _t482_lo, _t482_hi = iv.mul(_t342_lo, _t342_hi, _t327_lo, _t327_hi)
+    _t483_lo, _t483_hi = iv.mul(_t481_lo, _t481_hi, _t482_lo, _t482_hi)
+    _t484_lo, _t484_hi = iv.add(_t480_lo, _t480_hi, _t483_lo, _t483_hi)
+    _t485_lo, _t485_hi = iv.mul(_t484_lo, _t484_hi, _t361_lo, _t361_hi)
+    _t486_lo, _t486_hi = iv.mul(_t393_lo, _t393_hi, _t403_lo, _t403_hi)
+    _t487_lo, _t487_hi = iv.mul(_t478_lo, _t478_hi, _t486_lo, _t486_hi)
+    _t488_lo, _t488_hi = iv.mul(11739, 11739, _t371_lo, _t371_hi)
+    _t489_lo, _t489_hi = iv.mul(_t342_lo, _t342_hi, _t380_lo, _t380_hi)
+    _t490_lo, _t490_hi = iv.mul(_t488_lo, _t488_hi, _t489_lo, _t489_hi)
+    _t491_lo, _t491_hi = iv.add(_t487_lo, _t487_hi, _t490_lo, _t490_hi)
+    _t492_lo, _t492_hi = iv.mul(_t491_lo, _t491_hi, _t410_lo, _t410_hi)
+    _t493_lo, _t493_hi = iv.add(_t485_lo, _t485_hi, _t492_lo, _t492_hi)
+    _t494_lo, _t494_hi = iv.mul(10489, 10489, _t419_lo, _t419_hi)
+    _t495_lo, _t495_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rl_lo, ka_rl_hi)
+    _t496_lo, _t496_hi = iv.mul(62500, 62500, al_rl_lo, al_rl_hi)
+    _t497_lo, _t497_hi = iv.add(1741, 1741, _t496_lo, _t496_hi)
+    _t498_lo, _t498_hi = iv.pow_int(_t497_lo, _t497_hi, 2)
+    _t499_lo, _t499_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t498_lo, _t498_hi)
+    _t500_lo, _t500_hi = iv.add(1, 1, _t499_lo, _t499_hi)
+    _t501_lo, _t501_hi = iv.sqrt(_t500_lo, _t500_hi)
+    _t502_lo, _t502_hi = iv.div(_t495_lo, _t495_hi, _t501_lo, _t501_hi)
+    _t503_lo, _t503_hi = iv.atan(_t502_lo, _t502_hi)
+    _t504_lo, _t504_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t503_lo, _t503_hi)
+    _t505_lo, _t505_hi = iv.cos(_t504_lo, _t504_hi)
+    _t506_lo, _t506_hi = iv.mul(7792797467, 7792797467, al_rl_lo, al_rl_hi)
+    _t507_lo, _t507_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rl_lo, al_rl_hi)
+    _t508_lo, _t508_hi = iv.atan(_t507_lo, _t507_hi)
+    _t509_lo, _t509_hi = iv.mul(3736100, 3736100, _t508_lo, _t508_hi)
+    _t510_lo, _t510_hi = iv.sub(_t506_lo, _t506_hi, _t509_lo, _t509_hi)
+    _t511_lo, _t511_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t510_lo, _t510_hi)
+    _t512_lo, _t512_hi = iv.atan(_t511_lo, _t511_hi)
+    _t513_lo, _t513_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t512_lo, _t512_hi)
+    _t514_lo, _t514_hi = iv.sin(_t513_lo, _t513_hi)
+    _t515_lo, _t515_hi = iv.mul(_t505_lo, _t505_hi, _t514_lo, _t514_hi)
+    _t516_lo, _t516_hi = iv.mul(_t494_lo, _t494_hi, _t515_lo, _t515_hi)
+    _t517_lo, _t517_hi = iv.mul(10489, 10489, _t444_lo, _t444_hi)
+    _t518_lo, _t518_hi = iv.mul(7.143299999999999, 7.143300000000001, ka_rr_lo, ka_rr_hi)
+    _t519_lo, _t519_hi = iv.mul(62500, 62500, al_rr_lo, al_rr_hi)
+    _t520_lo, _t520_hi = iv.add(1741, 1741, _t519_lo, _t519_hi)
+    _t521_lo, _t521_hi = iv.pow_int(_t520_lo, _t520_hi, 2)
+    _t522_lo, _t522_hi = iv.mul(2.1628290703359996e-08, 2.1628290703360003e-08, _t521_lo, _t521_hi)
+    _t523_lo, _t523_hi = iv.add(1, 1, _t522_lo, _t522_hi)
+    _t524_lo, _t524_hi = iv.sqrt(_t523_lo, _t523_hi)
+    _t525_lo, _t525_hi = iv.div(_t518_lo, _t518_hi, _t524_lo, _t524_hi)
+    _t526_lo, _t526_hi = iv.atan(_t525_lo, _t525_hi)
+    _t527_lo, _t527_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t526_lo, _t526_hi)
+    _t528_lo, _t528_hi = iv.cos(_t527_lo, _t527_hi)
+    _t529_lo, _t529_hi = iv.mul(7792797467, 7792797467, al_rr_lo, al_rr_hi)
+    _t530_lo, _t530_hi = iv.mul(15.469999999999999, 15.470000000000002, al_rr_lo, al_rr_hi)
+    _t531_lo, _t531_hi = iv.atan(_t530_lo, _t530_hi)
+    _t532_lo, _t532_hi = iv.mul(3736100, 3736100, _t531_lo, _t531_hi)
+    _t533_lo, _t533_hi = iv.sub(_t529_lo, _t529_hi, _t532_lo, _t532_hi)
+    _t534_lo, _t534_hi = iv.mul(1.9999999999999997e-09, 2.0000000000000005e-09, _t533_lo, _t533_hi)
+    _t535_lo, _t535_hi = iv.atan(_t534_lo, _t534_hi)
+    _t536_lo, _t536_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t535_lo, _t535_hi)
+    _t537_lo, _t537_hi = iv.sin(_t536_lo, _t536_hi)
+    _t538_lo, _t538_hi = iv.mul(_t528_lo, _t528_hi, _t537_lo, _t537_hi)
+    _t539_lo, _t539_hi = iv.mul(_t517_lo, _t517_hi, _t538_lo, _t538_hi)
+    _t540_lo, _t540_hi = iv.add(_t516_lo, _t516_hi, _t539_lo, _t539_hi)
+    _t541_lo, _t541_hi = iv.add(_t493_lo, _t493_hi, _t540_lo, _t540_hi)
+    _t542_lo, _t542_hi = iv.mul(_t307_lo, _t307_hi, _t541_lo, _t541_hi)
+    _t543_lo, _t543_hi = iv.add(_t477_lo, _t477_hi, _t542_lo, _t542_hi)
+    dvy_lo = _t543_lo
 
     # dvy/dt, upper bound, face vy = vy_hi: sound enclosure
     #     add of 2 parts over disjoint symbols
     #     interval extension, each of r, vx once: exact
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (261 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (243 ops > cap 60)
-    # dvy_hi = hi end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * (((((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + ((((10489 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))) + (((10489 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))))) + ((((11739 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + (((11739 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))))
-    dvy_hi = _t545_hi
+    # dvy_hi = hi end of -([r] * [vx]) + ((1/10933000 * (mu_lo .. mu_hi)) * ((((((10489 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((11739 * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((10489 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))) + ((11739 * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) + (((10489 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((10489 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr])))))))))))))
+    dvy_hi = _t543_hi
 
     # dr/dt, lower bound, face r = r_lo: sound enclosure
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)
-    # dr_lo = lo end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((((16011996 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))) + (((14548243 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((((16281993 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))) + (((24250568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) + (((((24250568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + (((27140568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) + (((27140568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - (((((29851694 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((29851694 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + (((16011996 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + (((16281993 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) + (((14548243 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))))
-    _t546_lo, _t546_hi = iv.mul(2.7908015181960256e-11, 2.7908015181960262e-11, mu_lo, mu_hi)
-    _t547_lo, _t547_hi = iv.mul(16011996, 16011996, _t339_lo, _t339_hi)
-    _t548_lo, _t548_hi = iv.mul(_t547_lo, _t547_hi, _t359_lo, _t359_hi)
-    _t549_lo, _t549_hi = iv.mul(14548243, 14548243, _t368_lo, _t368_hi)
-    _t550_lo, _t550_hi = iv.mul(_t549_lo, _t549_hi, _t433_lo, _t433_hi)
-    _t551_lo, _t551_hi = iv.mul(_t550_lo, _t550_hi, _t443_lo, _t443_hi)
-    _t552_lo, _t552_hi = iv.add(_t548_lo, _t548_hi, _t551_lo, _t551_hi)
-    _t553_lo, _t553_hi = iv.mul(16281993, 16281993, _t395_lo, _t395_hi)
-    _t554_lo, _t554_hi = iv.mul(_t553_lo, _t553_hi, _t406_lo, _t406_hi)
-    _t555_lo, _t555_hi = iv.mul(_t554_lo, _t554_hi, _t416_lo, _t416_hi)
-    _t556_lo, _t556_hi = iv.mul(24250568, 24250568, _t368_lo, _t368_hi)
-    _t557_lo, _t557_hi = iv.mul(_t556_lo, _t556_hi, _t528_lo, _t528_hi)
-    _t558_lo, _t558_hi = iv.mul(_t557_lo, _t557_hi, _t443_lo, _t443_hi)
-    _t559_lo, _t559_hi = iv.add(_t555_lo, _t555_hi, _t558_lo, _t558_hi)
-    _t560_lo, _t560_hi = iv.add(_t552_lo, _t552_hi, _t559_lo, _t559_hi)
-    _t561_lo, _t561_hi = iv.mul(24250568, 24250568, _t395_lo, _t395_hi)
-    _t562_lo, _t562_hi = iv.mul(_t561_lo, _t561_hi, _t531_lo, _t531_hi)
-    _t563_lo, _t563_hi = iv.mul(_t562_lo, _t562_hi, _t467_lo, _t467_hi)
-    _t564_lo, _t564_hi = iv.mul(27140568, 27140568, _t368_lo, _t368_hi)
-    _t565_lo, _t565_hi = iv.mul(_t564_lo, _t564_hi, _t536_lo, _t536_hi)
-    _t566_lo, _t566_hi = iv.mul(_t565_lo, _t565_hi, _t390_lo, _t390_hi)
-    _t567_lo, _t567_hi = iv.add(_t563_lo, _t563_hi, _t566_lo, _t566_hi)
-    _t568_lo, _t568_hi = iv.mul(27140568, 27140568, _t395_lo, _t395_hi)
-    _t569_lo, _t569_hi = iv.mul(_t568_lo, _t568_hi, _t539_lo, _t539_hi)
-    _t570_lo, _t570_hi = iv.mul(_t569_lo, _t569_hi, _t416_lo, _t416_hi)
-    _t571_lo, _t571_hi = iv.add(_t567_lo, _t567_hi, _t570_lo, _t570_hi)
-    _t572_lo, _t572_hi = iv.add(_t560_lo, _t560_hi, _t571_lo, _t571_hi)
-    _t573_lo, _t573_hi = iv.mul(29851694, 29851694, _t314_lo, _t314_hi)
-    _t574_lo, _t574_hi = iv.mul(_t573_lo, _t573_hi, _t502_lo, _t502_hi)
-    _t575_lo, _t575_hi = iv.mul(29851694, 29851694, _t339_lo, _t339_hi)
-    _t576_lo, _t576_hi = iv.mul(_t575_lo, _t575_hi, _t525_lo, _t525_hi)
-    _t577_lo, _t577_hi = iv.add(_t574_lo, _t574_hi, _t576_lo, _t576_hi)
-    _t578_lo, _t578_hi = iv.mul(16011996, 16011996, _t314_lo, _t314_hi)
-    _t579_lo, _t579_hi = iv.mul(_t578_lo, _t578_hi, _t334_lo, _t334_hi)
-    _t580_lo, _t580_hi = iv.mul(16281993, 16281993, _t368_lo, _t368_hi)
-    _t581_lo, _t581_hi = iv.mul(_t580_lo, _t580_hi, _t380_lo, _t380_hi)
-    _t582_lo, _t582_hi = iv.mul(_t581_lo, _t581_hi, _t390_lo, _t390_hi)
-    _t583_lo, _t583_hi = iv.add(_t579_lo, _t579_hi, _t582_lo, _t582_hi)
-    _t584_lo, _t584_hi = iv.add(_t577_lo, _t577_hi, _t583_lo, _t583_hi)
-    _t585_lo, _t585_hi = iv.mul(14548243, 14548243, _t395_lo, _t395_hi)
-    _t586_lo, _t586_hi = iv.mul(_t585_lo, _t585_hi, _t457_lo, _t457_hi)
-    _t587_lo, _t587_hi = iv.mul(_t586_lo, _t586_hi, _t467_lo, _t467_hi)
-    _t588_lo, _t588_hi = iv.add(_t584_lo, _t584_hi, _t587_lo, _t587_hi)
-    _t589_lo, _t589_hi = iv.sub(_t572_lo, _t572_hi, _t588_lo, _t588_hi)
-    _t590_lo, _t590_hi = iv.mul(_t546_lo, _t546_hi, _t589_lo, _t589_hi)
-    dr_lo = _t590_lo
+    # dr_lo = lo end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((-((29851694 * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl]))))))))) - ((16011996 * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) + ((((16011996 * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))) - ((29851694 * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr])))))))))) * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))))) + (((((((27140568 * sin([delta])) - (16281993 * cos([delta]))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + ((((14548243 * sin([delta])) + (24250568 * cos([delta]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((((24250568 * cos([delta])) - (14548243 * sin([delta]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + ((((16281993 * cos([delta])) + (27140568 * sin([delta]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr])))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))))
+    _t544_lo, _t544_hi = iv.mul(2.7908015181960256e-11, 2.7908015181960262e-11, mu_lo, mu_hi)
+    _t545_lo, _t545_hi = iv.mul(29851694, 29851694, _t505_lo, _t505_hi)
+    _t546_lo, _t546_hi = iv.mul(_t545_lo, _t545_hi, _t514_lo, _t514_hi)
+    _t547_lo, _t547_hi = iv.neg(_t546_lo, _t546_hi)
+    _t548_lo, _t548_hi = iv.mul(16011996, 16011996, _t429_lo, _t429_hi)
+    _t549_lo, _t549_hi = iv.mul(_t548_lo, _t548_hi, _t438_lo, _t438_hi)
+    _t550_lo, _t550_hi = iv.sub(_t547_lo, _t547_hi, _t549_lo, _t549_hi)
+    _t551_lo, _t551_hi = iv.mul(_t550_lo, _t550_hi, _t419_lo, _t419_hi)
+    _t552_lo, _t552_hi = iv.mul(16011996, 16011996, _t454_lo, _t454_hi)
+    _t553_lo, _t553_hi = iv.mul(_t552_lo, _t552_hi, _t463_lo, _t463_hi)
+    _t554_lo, _t554_hi = iv.mul(29851694, 29851694, _t528_lo, _t528_hi)
+    _t555_lo, _t555_hi = iv.mul(_t554_lo, _t554_hi, _t537_lo, _t537_hi)
+    _t556_lo, _t556_hi = iv.sub(_t553_lo, _t553_hi, _t555_lo, _t555_hi)
+    _t557_lo, _t557_hi = iv.mul(_t556_lo, _t556_hi, _t444_lo, _t444_hi)
+    _t558_lo, _t558_hi = iv.add(_t551_lo, _t551_hi, _t557_lo, _t557_hi)
+    _t559_lo, _t559_hi = iv.mul(27140568, 27140568, _t342_lo, _t342_hi)
+    _t560_lo, _t560_hi = iv.mul(16281993, 16281993, _t308_lo, _t308_hi)
+    _t561_lo, _t561_hi = iv.sub(_t559_lo, _t559_hi, _t560_lo, _t560_hi)
+    _t562_lo, _t562_hi = iv.mul(_t561_lo, _t561_hi, _t318_lo, _t318_hi)
+    _t563_lo, _t563_hi = iv.mul(_t562_lo, _t562_hi, _t327_lo, _t327_hi)
+    _t564_lo, _t564_hi = iv.mul(14548243, 14548243, _t342_lo, _t342_hi)
+    _t565_lo, _t565_hi = iv.mul(24250568, 24250568, _t308_lo, _t308_hi)
+    _t566_lo, _t566_hi = iv.add(_t564_lo, _t564_hi, _t565_lo, _t565_hi)
+    _t567_lo, _t567_hi = iv.mul(_t566_lo, _t566_hi, _t340_lo, _t340_hi)
+    _t568_lo, _t568_hi = iv.mul(_t567_lo, _t567_hi, _t351_lo, _t351_hi)
+    _t569_lo, _t569_hi = iv.add(_t563_lo, _t563_hi, _t568_lo, _t568_hi)
+    _t570_lo, _t570_hi = iv.mul(_t569_lo, _t569_hi, _t361_lo, _t361_hi)
+    _t571_lo, _t571_hi = iv.sub(_t565_lo, _t565_hi, _t564_lo, _t564_hi)
+    _t572_lo, _t572_hi = iv.mul(_t571_lo, _t571_hi, _t393_lo, _t393_hi)
+    _t573_lo, _t573_hi = iv.mul(_t572_lo, _t572_hi, _t403_lo, _t403_hi)
+    _t574_lo, _t574_hi = iv.add(_t560_lo, _t560_hi, _t559_lo, _t559_hi)
+    _t575_lo, _t575_hi = iv.mul(_t574_lo, _t574_hi, _t371_lo, _t371_hi)
+    _t576_lo, _t576_hi = iv.mul(_t575_lo, _t575_hi, _t380_lo, _t380_hi)
+    _t577_lo, _t577_hi = iv.add(_t573_lo, _t573_hi, _t576_lo, _t576_hi)
+    _t578_lo, _t578_hi = iv.mul(_t577_lo, _t577_hi, _t410_lo, _t410_hi)
+    _t579_lo, _t579_hi = iv.add(_t570_lo, _t570_hi, _t578_lo, _t578_hi)
+    _t580_lo, _t580_hi = iv.add(_t558_lo, _t558_hi, _t579_lo, _t579_hi)
+    _t581_lo, _t581_hi = iv.mul(_t544_lo, _t544_hi, _t580_lo, _t580_hi)
+    dr_lo = _t581_lo
 
     # dr/dt, upper bound, face r = r_hi: sound enclosure
     #     common factor taken out: mul of 3 parts over disjoint symbols
     #     monotone: d/dmu = 1 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (519 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (483 ops > cap 60)
-    # dr_hi = hi end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((((16011996 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr])))))))) + (((14548243 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) + ((((16281993 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))) + (((24250568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl]))))))))))) + (((((24250568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos([delta]) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + (((27140568 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl])))))))) + (((27140568 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin([delta]))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr]))))))))) - (((((29851694 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl])))))))))) + ((29851694 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr]))))))))))) + (((16011996 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) + (((16281993 * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) * (cos([delta]) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))))) + (((14548243 * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2))))))) * sin([delta]))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr])))))))))))
-    dr_hi = _t590_hi
+    # dr_hi = hi end of (1/35832000000 * (mu_lo .. mu_hi)) * ((((-((29851694 * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rl]) - (3736100 * atan((1547/100 * [al_rl]))))))))) - ((16011996 * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rl]))) + (31032663 * [ka_rl])))))))) * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) + ((((16011996 * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_rr]))) + (31032663 * [ka_rr]))))))) - ((29851694 * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_rr]) - (3736100 * atan((1547/100 * [al_rr])))))))))) * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))))) + (((((((27140568 * sin([delta])) - (16281993 * cos([delta]))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fl]))) + (31032663 * [ka_fl]))))))) + ((((14548243 * sin([delta])) + (24250568 * cos([delta]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fl]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fl]) - (3736100 * atan((1547/100 * [al_fl])))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((((24250568 * cos([delta])) - (14548243 * sin([delta]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (528034441/24414062500000000 * (1741 + (62500 * [al_fr]))**2)))))))) * sin((13507/10000 * atan((1/500000000 * ((7792797467 * [al_fr]) - (3736100 * atan((1547/100 * [al_fr]))))))))) + ((((16281993 * cos([delta])) + (27140568 * sin([delta]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * sin((16411/10000 * atan((1/5000000 * ((2320150 * atan((579/50 * [ka_fr]))) + (31032663 * [ka_fr])))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))))
+    dr_hi = _t581_hi
 
     # dphi/dt, lower bound, face phi = phi_lo: exact
     #     monotone: d/dp = 1 >= 0
@@ -1025,181 +1016,164 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     dphi_hi = p_hi
 
     # dp/dt, lower bound, face p = p_lo: sound enclosure
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)
-    # dp_lo = lo end of ((((((64370993/20730000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_lo/5000)))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431*p_lo/5000)) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((24014081/6910000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_lo/20000)) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((24014081/6910000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_lo/20000)) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((64370993/20730000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_lo/20000)) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_lo/20000)) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_lo/4146000000))
-    _t591_lo, _t591_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, mu_lo, mu_hi)
-    _t592_lo, _t592_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_lo)
-    _t593_lo, _t593_hi = iv.add(_t310_lo, _t310_hi, _t592_lo, _t592_hi)
-    _t594_lo, _t594_hi = iv.sub(2436.123500193873, 2436.123500193874, _t593_lo, _t593_hi)
-    _t595_lo, _t595_hi = iv.max2(0, 0, _t594_lo, _t594_hi)
-    _t596_lo, _t596_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rl_lo, al_rl_hi)
-    _t597_lo, _t597_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t596_lo, _t596_hi)
-    _t598_lo, _t598_hi = iv.pow_int(_t597_lo, _t597_hi, 2)
-    _t599_lo, _t599_hi = iv.add(1, 1, _t598_lo, _t598_hi)
-    _t600_lo, _t600_hi = iv.sqrt(_t599_lo, _t599_hi)
-    _t601_lo, _t601_hi = iv.div(_t482_lo, _t482_hi, _t600_lo, _t600_hi)
-    _t602_lo, _t602_hi = iv.atan(_t601_lo, _t601_hi)
-    _t603_lo, _t603_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t602_lo, _t602_hi)
-    _t604_lo, _t604_hi = iv.cos(_t603_lo, _t603_hi)
-    _t605_lo, _t605_hi = iv.mul(_t595_lo, _t595_hi, _t604_lo, _t604_hi)
-    _t606_lo, _t606_hi = iv.mul(_t591_lo, _t591_hi, _t605_lo, _t605_hi)
-    _t607_lo, _t607_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rl_lo, al_rl_hi)
-    _t608_lo, _t608_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t495_lo, _t495_hi)
-    _t609_lo, _t609_hi = iv.sub(_t607_lo, _t607_hi, _t608_lo, _t608_hi)
-    _t610_lo, _t610_hi = iv.atan(_t609_lo, _t609_hi)
-    _t611_lo, _t611_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t610_lo, _t610_hi)
-    _t612_lo, _t612_hi = iv.sin(_t611_lo, _t611_hi)
-    _t613_lo, _t613_hi = iv.mul(_t606_lo, _t606_hi, _t612_lo, _t612_hi)
-    _t614_lo, _t614_hi = iv.add(2436.123500193873, 2436.123500193874, _t592_lo, _t592_hi)
-    _t615_lo, _t615_hi = iv.add(_t614_lo, _t614_hi, _t309_lo, _t309_hi)
-    _t616_lo, _t616_hi = iv.sub(_t615_lo, _t615_hi, _t308_lo, _t308_hi)
-    _t617_lo, _t617_hi = iv.max2(0, 0, _t616_lo, _t616_hi)
-    _t618_lo, _t618_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rr_lo, al_rr_hi)
-    _t619_lo, _t619_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t618_lo, _t618_hi)
-    _t620_lo, _t620_hi = iv.pow_int(_t619_lo, _t619_hi, 2)
-    _t621_lo, _t621_hi = iv.add(1, 1, _t620_lo, _t620_hi)
-    _t622_lo, _t622_hi = iv.sqrt(_t621_lo, _t621_hi)
-    _t623_lo, _t623_hi = iv.div(_t505_lo, _t505_hi, _t622_lo, _t622_hi)
-    _t624_lo, _t624_hi = iv.atan(_t623_lo, _t623_hi)
-    _t625_lo, _t625_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t624_lo, _t624_hi)
-    _t626_lo, _t626_hi = iv.cos(_t625_lo, _t625_hi)
-    _t627_lo, _t627_hi = iv.mul(_t617_lo, _t617_hi, _t626_lo, _t626_hi)
-    _t628_lo, _t628_hi = iv.mul(_t591_lo, _t591_hi, _t627_lo, _t627_hi)
-    _t629_lo, _t629_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rr_lo, al_rr_hi)
-    _t630_lo, _t630_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t518_lo, _t518_hi)
-    _t631_lo, _t631_hi = iv.sub(_t629_lo, _t629_hi, _t630_lo, _t630_hi)
-    _t632_lo, _t632_hi = iv.atan(_t631_lo, _t631_hi)
-    _t633_lo, _t633_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t632_lo, _t632_hi)
-    _t634_lo, _t634_hi = iv.sin(_t633_lo, _t633_hi)
-    _t635_lo, _t635_hi = iv.mul(_t628_lo, _t628_hi, _t634_lo, _t634_hi)
-    _t636_lo, _t636_hi = iv.add(_t613_lo, _t613_hi, _t635_lo, _t635_hi)
-    _t637_lo, _t637_hi = iv.mul(0.0034752649782923296, 0.0034752649782923304, mu_lo, mu_hi)
-    _t638_lo, _t638_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_lo)
-    _t639_lo, _t639_hi = iv.add(_t362_lo, _t362_hi, _t638_lo, _t638_hi)
-    _t640_lo, _t640_hi = iv.add(_t639_lo, _t639_hi, _t365_lo, _t365_hi)
-    _t641_lo, _t641_hi = iv.sub(2926.512999806126, 2926.512999806127, _t640_lo, _t640_hi)
-    _t642_lo, _t642_hi = iv.max2(0, 0, _t641_lo, _t641_hi)
-    _t643_lo, _t643_hi = iv.mul(_t642_lo, _t642_hi, _t379_lo, _t379_hi)
-    _t644_lo, _t644_hi = iv.mul(_t637_lo, _t637_hi, _t643_lo, _t643_hi)
-    _t645_lo, _t645_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t383_lo, _t383_hi)
-    _t646_lo, _t646_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fl_lo, ka_fl_hi)
-    _t647_lo, _t647_hi = iv.add(_t645_lo, _t645_hi, _t646_lo, _t646_hi)
-    _t648_lo, _t648_hi = iv.atan(_t647_lo, _t647_hi)
-    _t649_lo, _t649_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t648_lo, _t648_hi)
-    _t650_lo, _t650_hi = iv.sin(_t649_lo, _t649_hi)
-    _t651_lo, _t651_hi = iv.mul(_t432_lo, _t432_hi, _t650_lo, _t650_hi)
-    _t652_lo, _t652_hi = iv.mul(_t644_lo, _t644_hi, _t651_lo, _t651_hi)
-    _t653_lo, _t653_hi = iv.add(_t392_lo, _t392_hi, _t638_lo, _t638_hi)
-    _t654_lo, _t654_hi = iv.sub(_t653_lo, _t653_hi, _t362_lo, _t362_hi)
-    _t655_lo, _t655_hi = iv.max2(0, 0, _t654_lo, _t654_hi)
-    _t656_lo, _t656_hi = iv.mul(_t655_lo, _t655_hi, _t405_lo, _t405_hi)
-    _t657_lo, _t657_hi = iv.mul(_t637_lo, _t637_hi, _t656_lo, _t656_hi)
-    _t658_lo, _t658_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t409_lo, _t409_hi)
-    _t659_lo, _t659_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fr_lo, ka_fr_hi)
-    _t660_lo, _t660_hi = iv.add(_t658_lo, _t658_hi, _t659_lo, _t659_hi)
-    _t661_lo, _t661_hi = iv.atan(_t660_lo, _t660_hi)
-    _t662_lo, _t662_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t661_lo, _t661_hi)
-    _t663_lo, _t663_hi = iv.sin(_t662_lo, _t662_hi)
-    _t664_lo, _t664_hi = iv.mul(_t432_lo, _t432_hi, _t663_lo, _t663_hi)
-    _t665_lo, _t665_hi = iv.mul(_t657_lo, _t657_hi, _t664_lo, _t664_hi)
-    _t666_lo, _t666_hi = iv.add(_t652_lo, _t652_hi, _t665_lo, _t665_hi)
-    _t667_lo, _t667_hi = iv.add(_t636_lo, _t636_hi, _t666_lo, _t666_hi)
-    _t668_lo, _t668_hi = iv.mul(_t642_lo, _t642_hi, _t370_lo, _t370_hi)
-    _t669_lo, _t669_hi = iv.mul(_t591_lo, _t591_hi, _t668_lo, _t668_hi)
-    _t670_lo, _t670_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fl_lo, al_fl_hi)
-    _t671_lo, _t671_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t670_lo, _t670_hi)
-    _t672_lo, _t672_hi = iv.pow_int(_t671_lo, _t671_hi, 2)
-    _t673_lo, _t673_hi = iv.add(1, 1, _t672_lo, _t672_hi)
-    _t674_lo, _t674_hi = iv.sqrt(_t673_lo, _t673_hi)
-    _t675_lo, _t675_hi = iv.div(_t421_lo, _t421_hi, _t674_lo, _t674_hi)
-    _t676_lo, _t676_hi = iv.atan(_t675_lo, _t675_hi)
-    _t677_lo, _t677_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t676_lo, _t676_hi)
-    _t678_lo, _t678_hi = iv.cos(_t677_lo, _t677_hi)
-    _t679_lo, _t679_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fl_lo, al_fl_hi)
-    _t680_lo, _t680_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t437_lo, _t437_hi)
-    _t681_lo, _t681_hi = iv.sub(_t679_lo, _t679_hi, _t680_lo, _t680_hi)
-    _t682_lo, _t682_hi = iv.atan(_t681_lo, _t681_hi)
-    _t683_lo, _t683_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t682_lo, _t682_hi)
-    _t684_lo, _t684_hi = iv.sin(_t683_lo, _t683_hi)
-    _t685_lo, _t685_hi = iv.mul(_t678_lo, _t678_hi, _t684_lo, _t684_hi)
-    _t686_lo, _t686_hi = iv.mul(_t669_lo, _t669_hi, _t685_lo, _t685_hi)
-    _t687_lo, _t687_hi = iv.mul(_t655_lo, _t655_hi, _t370_lo, _t370_hi)
-    _t688_lo, _t688_hi = iv.mul(_t591_lo, _t591_hi, _t687_lo, _t687_hi)
-    _t689_lo, _t689_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fr_lo, al_fr_hi)
-    _t690_lo, _t690_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t689_lo, _t689_hi)
-    _t691_lo, _t691_hi = iv.pow_int(_t690_lo, _t690_hi, 2)
-    _t692_lo, _t692_hi = iv.add(1, 1, _t691_lo, _t691_hi)
-    _t693_lo, _t693_hi = iv.sqrt(_t692_lo, _t692_hi)
-    _t694_lo, _t694_hi = iv.div(_t446_lo, _t446_hi, _t693_lo, _t693_hi)
-    _t695_lo, _t695_hi = iv.atan(_t694_lo, _t694_hi)
-    _t696_lo, _t696_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t695_lo, _t695_hi)
-    _t697_lo, _t697_hi = iv.cos(_t696_lo, _t696_hi)
-    _t698_lo, _t698_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fr_lo, al_fr_hi)
-    _t699_lo, _t699_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t461_lo, _t461_hi)
-    _t700_lo, _t700_hi = iv.sub(_t698_lo, _t698_hi, _t699_lo, _t699_hi)
-    _t701_lo, _t701_hi = iv.atan(_t700_lo, _t700_hi)
-    _t702_lo, _t702_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t701_lo, _t701_hi)
-    _t703_lo, _t703_hi = iv.sin(_t702_lo, _t702_hi)
-    _t704_lo, _t704_hi = iv.mul(_t697_lo, _t697_hi, _t703_lo, _t703_hi)
-    _t705_lo, _t705_hi = iv.mul(_t688_lo, _t688_hi, _t704_lo, _t704_hi)
-    _t706_lo, _t706_hi = iv.add(_t686_lo, _t686_hi, _t705_lo, _t705_hi)
-    _t707_lo, _t707_hi = iv.add(_t667_lo, _t667_hi, _t706_lo, _t706_hi)
-    _t708_lo, _t708_hi = iv.mul(173.46457892715867, 173.46457892715873, phi_lo, phi_hi)
-    _t709_lo, _t709_hi = iv.mul(15.688790444524841, 15.688790444524845, p_lo, p_lo)
-    _t710_lo, _t710_hi = iv.add(_t708_lo, _t708_hi, _t709_lo, _t709_hi)
-    _t711_lo, _t711_hi = iv.sub(_t707_lo, _t707_hi, _t710_lo, _t710_hi)
-    dp_lo = _t711_lo
+    # dp_lo = lo end of ([mu] * ((((((24014081/6910000000 * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + ((64370993/20730000000 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_lo/20000)) + (6781043/400 * [phi]))))) + ((((24014081/6910000000 * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))) + ((64370993/20730000000 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_lo/20000)) - (158240 * [zf]))))) + (((64370993/20730000000 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_lo/5000))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl]))))))))) + ((64370993/20730000000 * max2(0, (((6282762507/2579000 + (5623431*p_lo/5000)) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr])))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_lo/4146000000))
+    _t582_lo, _t582_hi = iv.mul(0.0034752649782923296, 0.0034752649782923304, _t318_lo, _t318_hi)
+    _t583_lo, _t583_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t320_lo, _t320_hi)
+    _t584_lo, _t584_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fl_lo, ka_fl_hi)
+    _t585_lo, _t585_hi = iv.add(_t583_lo, _t583_hi, _t584_lo, _t584_hi)
+    _t586_lo, _t586_hi = iv.atan(_t585_lo, _t585_hi)
+    _t587_lo, _t587_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t586_lo, _t586_hi)
+    _t588_lo, _t588_hi = iv.sin(_t587_lo, _t587_hi)
+    _t589_lo, _t589_hi = iv.mul(_t342_lo, _t342_hi, _t588_lo, _t588_hi)
+    _t590_lo, _t590_hi = iv.mul(_t582_lo, _t582_hi, _t589_lo, _t589_hi)
+    _t591_lo, _t591_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, _t308_lo, _t308_hi)
+    _t592_lo, _t592_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fl_lo, al_fl_hi)
+    _t593_lo, _t593_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t592_lo, _t592_hi)
+    _t594_lo, _t594_hi = iv.pow_int(_t593_lo, _t593_hi, 2)
+    _t595_lo, _t595_hi = iv.add(1, 1, _t594_lo, _t594_hi)
+    _t596_lo, _t596_hi = iv.sqrt(_t595_lo, _t595_hi)
+    _t597_lo, _t597_hi = iv.div(_t330_lo, _t330_hi, _t596_lo, _t596_hi)
+    _t598_lo, _t598_hi = iv.atan(_t597_lo, _t597_hi)
+    _t599_lo, _t599_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t598_lo, _t598_hi)
+    _t600_lo, _t600_hi = iv.cos(_t599_lo, _t599_hi)
+    _t601_lo, _t601_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fl_lo, al_fl_hi)
+    _t602_lo, _t602_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t345_lo, _t345_hi)
+    _t603_lo, _t603_hi = iv.sub(_t601_lo, _t601_hi, _t602_lo, _t602_hi)
+    _t604_lo, _t604_hi = iv.atan(_t603_lo, _t603_hi)
+    _t605_lo, _t605_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t604_lo, _t604_hi)
+    _t606_lo, _t606_hi = iv.sin(_t605_lo, _t605_hi)
+    _t607_lo, _t607_hi = iv.mul(_t600_lo, _t600_hi, _t606_lo, _t606_hi)
+    _t608_lo, _t608_hi = iv.mul(_t591_lo, _t591_hi, _t607_lo, _t607_hi)
+    _t609_lo, _t609_hi = iv.add(_t590_lo, _t590_hi, _t608_lo, _t608_hi)
+    _t610_lo, _t610_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_lo, p_lo)
+    _t611_lo, _t611_hi = iv.add(_t355_lo, _t355_hi, _t610_lo, _t610_hi)
+    _t612_lo, _t612_hi = iv.add(_t611_lo, _t611_hi, _t358_lo, _t358_hi)
+    _t613_lo, _t613_hi = iv.sub(2926.512999806126, 2926.512999806127, _t612_lo, _t612_hi)
+    _t614_lo, _t614_hi = iv.max2(0, 0, _t613_lo, _t613_hi)
+    _t615_lo, _t615_hi = iv.mul(_t609_lo, _t609_hi, _t614_lo, _t614_hi)
+    _t616_lo, _t616_hi = iv.mul(0.0034752649782923296, 0.0034752649782923304, _t371_lo, _t371_hi)
+    _t617_lo, _t617_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t373_lo, _t373_hi)
+    _t618_lo, _t618_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_fr_lo, ka_fr_hi)
+    _t619_lo, _t619_hi = iv.add(_t617_lo, _t617_hi, _t618_lo, _t618_hi)
+    _t620_lo, _t620_hi = iv.atan(_t619_lo, _t619_hi)
+    _t621_lo, _t621_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t620_lo, _t620_hi)
+    _t622_lo, _t622_hi = iv.sin(_t621_lo, _t621_hi)
+    _t623_lo, _t623_hi = iv.mul(_t342_lo, _t342_hi, _t622_lo, _t622_hi)
+    _t624_lo, _t624_hi = iv.mul(_t616_lo, _t616_hi, _t623_lo, _t623_hi)
+    _t625_lo, _t625_hi = iv.mul(9.191599999999998, 9.191600000000001, al_fr_lo, al_fr_hi)
+    _t626_lo, _t626_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t625_lo, _t625_hi)
+    _t627_lo, _t627_hi = iv.pow_int(_t626_lo, _t626_hi, 2)
+    _t628_lo, _t628_hi = iv.add(1, 1, _t627_lo, _t627_hi)
+    _t629_lo, _t629_hi = iv.sqrt(_t628_lo, _t628_hi)
+    _t630_lo, _t630_hi = iv.div(_t383_lo, _t383_hi, _t629_lo, _t629_hi)
+    _t631_lo, _t631_hi = iv.atan(_t630_lo, _t630_hi)
+    _t632_lo, _t632_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t631_lo, _t631_hi)
+    _t633_lo, _t633_hi = iv.cos(_t632_lo, _t632_hi)
+    _t634_lo, _t634_hi = iv.mul(15.585594933999998, 15.585594934000001, al_fr_lo, al_fr_hi)
+    _t635_lo, _t635_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t397_lo, _t397_hi)
+    _t636_lo, _t636_hi = iv.sub(_t634_lo, _t634_hi, _t635_lo, _t635_hi)
+    _t637_lo, _t637_hi = iv.atan(_t636_lo, _t636_hi)
+    _t638_lo, _t638_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t637_lo, _t637_hi)
+    _t639_lo, _t639_hi = iv.sin(_t638_lo, _t638_hi)
+    _t640_lo, _t640_hi = iv.mul(_t633_lo, _t633_hi, _t639_lo, _t639_hi)
+    _t641_lo, _t641_hi = iv.mul(_t591_lo, _t591_hi, _t640_lo, _t640_hi)
+    _t642_lo, _t642_hi = iv.add(_t624_lo, _t624_hi, _t641_lo, _t641_hi)
+    _t643_lo, _t643_hi = iv.add(_t407_lo, _t407_hi, _t610_lo, _t610_hi)
+    _t644_lo, _t644_hi = iv.sub(_t643_lo, _t643_hi, _t355_lo, _t355_hi)
+    _t645_lo, _t645_hi = iv.max2(0, 0, _t644_lo, _t644_hi)
+    _t646_lo, _t646_hi = iv.mul(_t642_lo, _t642_hi, _t645_lo, _t645_hi)
+    _t647_lo, _t647_hi = iv.add(_t615_lo, _t615_hi, _t646_lo, _t646_hi)
+    _t648_lo, _t648_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_lo, p_lo)
+    _t649_lo, _t649_hi = iv.add(_t415_lo, _t415_hi, _t648_lo, _t648_hi)
+    _t650_lo, _t650_hi = iv.sub(2436.123500193873, 2436.123500193874, _t649_lo, _t649_hi)
+    _t651_lo, _t651_hi = iv.max2(0, 0, _t650_lo, _t650_hi)
+    _t652_lo, _t652_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, _t651_lo, _t651_hi)
+    _t653_lo, _t653_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rl_lo, al_rl_hi)
+    _t654_lo, _t654_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t653_lo, _t653_hi)
+    _t655_lo, _t655_hi = iv.pow_int(_t654_lo, _t654_hi, 2)
+    _t656_lo, _t656_hi = iv.add(1, 1, _t655_lo, _t655_hi)
+    _t657_lo, _t657_hi = iv.sqrt(_t656_lo, _t656_hi)
+    _t658_lo, _t658_hi = iv.div(_t495_lo, _t495_hi, _t657_lo, _t657_hi)
+    _t659_lo, _t659_hi = iv.atan(_t658_lo, _t658_hi)
+    _t660_lo, _t660_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t659_lo, _t659_hi)
+    _t661_lo, _t661_hi = iv.cos(_t660_lo, _t660_hi)
+    _t662_lo, _t662_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rl_lo, al_rl_hi)
+    _t663_lo, _t663_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t508_lo, _t508_hi)
+    _t664_lo, _t664_hi = iv.sub(_t662_lo, _t662_hi, _t663_lo, _t663_hi)
+    _t665_lo, _t665_hi = iv.atan(_t664_lo, _t664_hi)
+    _t666_lo, _t666_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t665_lo, _t665_hi)
+    _t667_lo, _t667_hi = iv.sin(_t666_lo, _t666_hi)
+    _t668_lo, _t668_hi = iv.mul(_t661_lo, _t661_hi, _t667_lo, _t667_hi)
+    _t669_lo, _t669_hi = iv.mul(_t652_lo, _t652_hi, _t668_lo, _t668_hi)
+    _t670_lo, _t670_hi = iv.add(2436.123500193873, 2436.123500193874, _t648_lo, _t648_hi)
+    _t671_lo, _t671_hi = iv.add(_t670_lo, _t670_hi, _t414_lo, _t414_hi)
+    _t672_lo, _t672_hi = iv.sub(_t671_lo, _t671_hi, _t413_lo, _t413_hi)
+    _t673_lo, _t673_hi = iv.max2(0, 0, _t672_lo, _t672_hi)
+    _t674_lo, _t674_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, _t673_lo, _t673_hi)
+    _t675_lo, _t675_hi = iv.mul(9.191599999999998, 9.191600000000001, al_rr_lo, al_rr_hi)
+    _t676_lo, _t676_hi = iv.add(0.25604120959999993, 0.25604120960000004, _t675_lo, _t675_hi)
+    _t677_lo, _t677_hi = iv.pow_int(_t676_lo, _t676_hi, 2)
+    _t678_lo, _t678_hi = iv.add(1, 1, _t677_lo, _t677_hi)
+    _t679_lo, _t679_hi = iv.sqrt(_t678_lo, _t678_hi)
+    _t680_lo, _t680_hi = iv.div(_t518_lo, _t518_hi, _t679_lo, _t679_hi)
+    _t681_lo, _t681_hi = iv.atan(_t680_lo, _t680_hi)
+    _t682_lo, _t682_hi = iv.mul(1.0718999999999999, 1.0719000000000003, _t681_lo, _t681_hi)
+    _t683_lo, _t683_hi = iv.cos(_t682_lo, _t682_hi)
+    _t684_lo, _t684_hi = iv.mul(15.585594933999998, 15.585594934000001, al_rr_lo, al_rr_hi)
+    _t685_lo, _t685_hi = iv.mul(0.007472199999999999, 0.007472200000000001, _t531_lo, _t531_hi)
+    _t686_lo, _t686_hi = iv.sub(_t684_lo, _t684_hi, _t685_lo, _t685_hi)
+    _t687_lo, _t687_hi = iv.atan(_t686_lo, _t686_hi)
+    _t688_lo, _t688_hi = iv.mul(1.3506999999999998, 1.3507000000000002, _t687_lo, _t687_hi)
+    _t689_lo, _t689_hi = iv.sin(_t688_lo, _t688_hi)
+    _t690_lo, _t690_hi = iv.mul(_t683_lo, _t683_hi, _t689_lo, _t689_hi)
+    _t691_lo, _t691_hi = iv.mul(_t674_lo, _t674_hi, _t690_lo, _t690_hi)
+    _t692_lo, _t692_hi = iv.add(_t669_lo, _t669_hi, _t691_lo, _t691_hi)
+    _t693_lo, _t693_hi = iv.add(_t647_lo, _t647_hi, _t692_lo, _t692_hi)
+    _t694_lo, _t694_hi = iv.mul(mu_lo, mu_hi, _t693_lo, _t693_hi)
+    _t695_lo, _t695_hi = iv.mul(173.46457892715867, 173.46457892715873, phi_lo, phi_hi)
+    _t696_lo, _t696_hi = iv.mul(15.688790444524841, 15.688790444524845, p_lo, p_lo)
+    _t697_lo, _t697_hi = iv.add(_t695_lo, _t695_hi, _t696_lo, _t696_hi)
+    _t698_lo, _t698_hi = iv.sub(_t694_lo, _t694_hi, _t697_lo, _t697_hi)
+    dp_lo = _t698_lo
 
     # dp/dt, upper bound, face p = p_hi: sound enclosure
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (267 ops > cap 60)
-    # dp_hi = hi end of ((((((64370993/20730000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_hi/5000)))) * cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl])))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431*p_hi/5000)) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr]))))))))) + ((((24014081/6910000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_hi/20000)) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + (((24014081/6910000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_hi/20000)) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))) + ((((64370993/20730000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_hi/20000)) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) + (((64370993/20730000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_hi/20000)) - (158240 * [zf]))) * cos([delta]))) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_hi/4146000000))
-    _t712_lo, _t712_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_hi, p_hi)
-    _t713_lo, _t713_hi = iv.add(_t310_lo, _t310_hi, _t712_lo, _t712_hi)
-    _t714_lo, _t714_hi = iv.sub(2436.123500193873, 2436.123500193874, _t713_lo, _t713_hi)
-    _t715_lo, _t715_hi = iv.max2(0, 0, _t714_lo, _t714_hi)
-    _t716_lo, _t716_hi = iv.mul(_t715_lo, _t715_hi, _t604_lo, _t604_hi)
-    _t717_lo, _t717_hi = iv.mul(_t591_lo, _t591_hi, _t716_lo, _t716_hi)
-    _t718_lo, _t718_hi = iv.mul(_t717_lo, _t717_hi, _t612_lo, _t612_hi)
-    _t719_lo, _t719_hi = iv.add(2436.123500193873, 2436.123500193874, _t712_lo, _t712_hi)
-    _t720_lo, _t720_hi = iv.add(_t719_lo, _t719_hi, _t309_lo, _t309_hi)
-    _t721_lo, _t721_hi = iv.sub(_t720_lo, _t720_hi, _t308_lo, _t308_hi)
-    _t722_lo, _t722_hi = iv.max2(0, 0, _t721_lo, _t721_hi)
-    _t723_lo, _t723_hi = iv.mul(_t722_lo, _t722_hi, _t626_lo, _t626_hi)
-    _t724_lo, _t724_hi = iv.mul(_t591_lo, _t591_hi, _t723_lo, _t723_hi)
-    _t725_lo, _t725_hi = iv.mul(_t724_lo, _t724_hi, _t634_lo, _t634_hi)
-    _t726_lo, _t726_hi = iv.add(_t718_lo, _t718_hi, _t725_lo, _t725_hi)
-    _t727_lo, _t727_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_hi, p_hi)
-    _t728_lo, _t728_hi = iv.add(_t362_lo, _t362_hi, _t727_lo, _t727_hi)
-    _t729_lo, _t729_hi = iv.add(_t728_lo, _t728_hi, _t365_lo, _t365_hi)
-    _t730_lo, _t730_hi = iv.sub(2926.512999806126, 2926.512999806127, _t729_lo, _t729_hi)
-    _t731_lo, _t731_hi = iv.max2(0, 0, _t730_lo, _t730_hi)
-    _t732_lo, _t732_hi = iv.mul(_t731_lo, _t731_hi, _t379_lo, _t379_hi)
-    _t733_lo, _t733_hi = iv.mul(_t637_lo, _t637_hi, _t732_lo, _t732_hi)
-    _t734_lo, _t734_hi = iv.mul(_t733_lo, _t733_hi, _t651_lo, _t651_hi)
-    _t735_lo, _t735_hi = iv.add(_t392_lo, _t392_hi, _t727_lo, _t727_hi)
-    _t736_lo, _t736_hi = iv.sub(_t735_lo, _t735_hi, _t362_lo, _t362_hi)
-    _t737_lo, _t737_hi = iv.max2(0, 0, _t736_lo, _t736_hi)
-    _t738_lo, _t738_hi = iv.mul(_t737_lo, _t737_hi, _t405_lo, _t405_hi)
-    _t739_lo, _t739_hi = iv.mul(_t637_lo, _t637_hi, _t738_lo, _t738_hi)
-    _t740_lo, _t740_hi = iv.mul(_t739_lo, _t739_hi, _t664_lo, _t664_hi)
-    _t741_lo, _t741_hi = iv.add(_t734_lo, _t734_hi, _t740_lo, _t740_hi)
-    _t742_lo, _t742_hi = iv.add(_t726_lo, _t726_hi, _t741_lo, _t741_hi)
-    _t743_lo, _t743_hi = iv.mul(_t731_lo, _t731_hi, _t370_lo, _t370_hi)
-    _t744_lo, _t744_hi = iv.mul(_t591_lo, _t591_hi, _t743_lo, _t743_hi)
-    _t745_lo, _t745_hi = iv.mul(_t744_lo, _t744_hi, _t685_lo, _t685_hi)
-    _t746_lo, _t746_hi = iv.mul(_t737_lo, _t737_hi, _t370_lo, _t370_hi)
-    _t747_lo, _t747_hi = iv.mul(_t591_lo, _t591_hi, _t746_lo, _t746_hi)
-    _t748_lo, _t748_hi = iv.mul(_t747_lo, _t747_hi, _t704_lo, _t704_hi)
-    _t749_lo, _t749_hi = iv.add(_t745_lo, _t745_hi, _t748_lo, _t748_hi)
-    _t750_lo, _t750_hi = iv.add(_t742_lo, _t742_hi, _t749_lo, _t749_hi)
-    _t751_lo, _t751_hi = iv.mul(15.688790444524841, 15.688790444524845, p_hi, p_hi)
-    _t752_lo, _t752_hi = iv.add(_t708_lo, _t708_hi, _t751_lo, _t751_hi)
-    _t753_lo, _t753_hi = iv.sub(_t750_lo, _t750_hi, _t752_lo, _t752_hi)
-    dp_hi = _t753_hi
+    # dp_hi = hi end of ([mu] * ((((((24014081/6910000000 * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))) + ((64370993/20730000000 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981*p_hi/20000)) + (6781043/400 * [phi]))))) + ((((24014081/6910000000 * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2)))))))) * (sin([delta]) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))) + ((64370993/20730000000 * cos([delta])) * (cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981*p_hi/20000)) - (158240 * [zf]))))) + (((64370993/20730000000 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431*p_hi/5000))))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rl]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rl]) - (37361/5000000 * atan((1547/100 * [al_rl]))))))))) + ((64370993/20730000000 * max2(0, (((6282762507/2579000 + (5623431*p_hi/5000)) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((10719/10000 * atan(((71433/10000 * [ka_rr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_rr]))**2)))))) * sin((13507/10000 * atan(((7792797467/500000000 * [al_rr]) - (37361/5000000 * atan((1547/100 * [al_rr])))))))))))) - ((89898018029/518250000 * [phi]) + (65045725183*p_hi/4146000000))
+    _t699_lo, _t699_hi = iv.mul(1238.7990499999999, 1238.7990500000003, p_hi, p_hi)
+    _t700_lo, _t700_hi = iv.add(_t355_lo, _t355_hi, _t699_lo, _t699_hi)
+    _t701_lo, _t701_hi = iv.add(_t700_lo, _t700_hi, _t358_lo, _t358_hi)
+    _t702_lo, _t702_hi = iv.sub(2926.512999806126, 2926.512999806127, _t701_lo, _t701_hi)
+    _t703_lo, _t703_hi = iv.max2(0, 0, _t702_lo, _t702_hi)
+    _t704_lo, _t704_hi = iv.mul(_t609_lo, _t609_hi, _t703_lo, _t703_hi)
+    _t705_lo, _t705_hi = iv.add(_t407_lo, _t407_hi, _t699_lo, _t699_hi)
+    _t706_lo, _t706_hi = iv.sub(_t705_lo, _t705_hi, _t355_lo, _t355_hi)
+    _t707_lo, _t707_hi = iv.max2(0, 0, _t706_lo, _t706_hi)
+    _t708_lo, _t708_hi = iv.mul(_t642_lo, _t642_hi, _t707_lo, _t707_hi)
+    _t709_lo, _t709_hi = iv.add(_t704_lo, _t704_hi, _t708_lo, _t708_hi)
+    _t710_lo, _t710_hi = iv.mul(1124.6861999999999, 1124.6862000000003, p_hi, p_hi)
+    _t711_lo, _t711_hi = iv.add(_t415_lo, _t415_hi, _t710_lo, _t710_hi)
+    _t712_lo, _t712_hi = iv.sub(2436.123500193873, 2436.123500193874, _t711_lo, _t711_hi)
+    _t713_lo, _t713_hi = iv.max2(0, 0, _t712_lo, _t712_hi)
+    _t714_lo, _t714_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, _t713_lo, _t713_hi)
+    _t715_lo, _t715_hi = iv.mul(_t714_lo, _t714_hi, _t668_lo, _t668_hi)
+    _t716_lo, _t716_hi = iv.add(2436.123500193873, 2436.123500193874, _t710_lo, _t710_hi)
+    _t717_lo, _t717_hi = iv.add(_t716_lo, _t716_hi, _t414_lo, _t414_hi)
+    _t718_lo, _t718_hi = iv.sub(_t717_lo, _t717_hi, _t413_lo, _t413_hi)
+    _t719_lo, _t719_hi = iv.max2(0, 0, _t718_lo, _t718_hi)
+    _t720_lo, _t720_hi = iv.mul(0.0031052095031355517, 0.0031052095031355526, _t719_lo, _t719_hi)
+    _t721_lo, _t721_hi = iv.mul(_t720_lo, _t720_hi, _t690_lo, _t690_hi)
+    _t722_lo, _t722_hi = iv.add(_t715_lo, _t715_hi, _t721_lo, _t721_hi)
+    _t723_lo, _t723_hi = iv.add(_t709_lo, _t709_hi, _t722_lo, _t722_hi)
+    _t724_lo, _t724_hi = iv.mul(mu_lo, mu_hi, _t723_lo, _t723_hi)
+    _t725_lo, _t725_hi = iv.mul(15.688790444524841, 15.688790444524845, p_hi, p_hi)
+    _t726_lo, _t726_hi = iv.add(_t695_lo, _t695_hi, _t725_lo, _t725_hi)
+    _t727_lo, _t727_hi = iv.sub(_t724_lo, _t724_hi, _t726_lo, _t726_hi)
+    dp_hi = _t727_hi
 
     # dtheta/dt, lower bound, face theta = theta_lo: exact
     #     monotone: d/dq = 1 >= 0
@@ -1216,94 +1190,90 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     add of 4 parts over disjoint symbols
     #     monotone: d/dz = 326353/782900 >= 0
     #     monotone: d/dwr = 23466693/7829000 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
-    # dq_lo = lo end of ((-57264074107*q_lo/7829000000 - 1390142323391*theta_hi/15658000000 - 563413*w_hi/1565800 - 5162407*wf_hi/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + ((((27932067/782900 * [zr]) + (((64370993/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) + (((64370993/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) - ((((1412921/39145 * [zf]) + (((72042243/156580000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((((72042243/156580000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((72042243/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))) + (((72042243/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))))
-    _t754_lo, _t754_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_hi, theta_hi)
-    _t755_lo, _t755_hi = iv.neg(_t754_lo, _t754_hi)
-    _t756_lo, _t756_hi = iv.mul(7.314353570954144, 7.314353570954146, q_lo, q_lo)
-    _t757_lo, _t757_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_hi, wf_hi)
-    _t758_lo, _t758_hi = iv.add(_t756_lo, _t756_hi, _t757_lo, _t757_hi)
-    _t759_lo, _t759_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_hi, w_hi)
-    _t760_lo, _t760_hi = iv.add(_t758_lo, _t758_hi, _t759_lo, _t759_hi)
-    _t761_lo, _t761_hi = iv.sub(_t755_lo, _t755_hi, _t760_lo, _t760_hi)
-    _t762_lo, _t762_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_lo, z_lo)
-    _t763_lo, _t763_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_hi, z_hi)
-    _t764_lo, _t764_hi = iv.add(_t761_lo, _t761_hi, _t762_lo, _t763_hi)
-    _t765_lo, _t765_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_lo, wr_lo)
-    _t766_lo, _t766_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_hi, wr_hi)
-    _t767_lo, _t767_hi = iv.mul(35.67769446928087, 35.67769446928089, zr_lo, zr_hi)
-    _t768_lo, _t768_hi = iv.mul(0.0004111060991186613, 0.0004111060991186614, mu_lo, mu_hi)
-    _t769_lo, _t769_hi = iv.mul(_t368_lo, _t368_hi, _t678_lo, _t678_hi)
-    _t770_lo, _t770_hi = iv.mul(_t768_lo, _t768_hi, _t769_lo, _t769_hi)
-    _t771_lo, _t771_hi = iv.mul(_t432_lo, _t432_hi, _t684_lo, _t684_hi)
-    _t772_lo, _t772_hi = iv.mul(_t770_lo, _t770_hi, _t771_lo, _t771_hi)
-    _t773_lo, _t773_hi = iv.add(_t767_lo, _t767_hi, _t772_lo, _t772_hi)
-    _t774_lo, _t774_hi = iv.mul(_t395_lo, _t395_hi, _t697_lo, _t697_hi)
-    _t775_lo, _t775_hi = iv.mul(_t768_lo, _t768_hi, _t774_lo, _t774_hi)
-    _t776_lo, _t776_hi = iv.mul(_t432_lo, _t432_hi, _t703_lo, _t703_hi)
-    _t777_lo, _t777_hi = iv.mul(_t775_lo, _t775_hi, _t776_lo, _t776_hi)
-    _t778_lo, _t778_hi = iv.add(_t773_lo, _t773_hi, _t777_lo, _t777_hi)
-    _t779_lo, _t779_hi = iv.mul(36.094545919019026, 36.09454591901904, zf_lo, zf_hi)
-    _t780_lo, _t780_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, mu_lo, mu_hi)
-    _t781_lo, _t781_hi = iv.mul(_t314_lo, _t314_hi, _t324_lo, _t324_hi)
-    _t782_lo, _t782_hi = iv.mul(_t780_lo, _t780_hi, _t781_lo, _t781_hi)
-    _t783_lo, _t783_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t326_lo, _t326_hi)
-    _t784_lo, _t784_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rl_lo, ka_rl_hi)
-    _t785_lo, _t785_hi = iv.add(_t783_lo, _t783_hi, _t784_lo, _t784_hi)
-    _t786_lo, _t786_hi = iv.atan(_t785_lo, _t785_hi)
-    _t787_lo, _t787_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t786_lo, _t786_hi)
-    _t788_lo, _t788_hi = iv.sin(_t787_lo, _t787_hi)
-    _t789_lo, _t789_hi = iv.mul(_t782_lo, _t782_hi, _t788_lo, _t788_hi)
-    _t790_lo, _t790_hi = iv.add(_t779_lo, _t779_hi, _t789_lo, _t789_hi)
-    _t791_lo, _t791_hi = iv.mul(_t339_lo, _t339_hi, _t349_lo, _t349_hi)
-    _t792_lo, _t792_hi = iv.mul(_t780_lo, _t780_hi, _t791_lo, _t791_hi)
-    _t793_lo, _t793_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t351_lo, _t351_hi)
-    _t794_lo, _t794_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rr_lo, ka_rr_hi)
-    _t795_lo, _t795_hi = iv.add(_t793_lo, _t793_hi, _t794_lo, _t794_hi)
-    _t796_lo, _t796_hi = iv.atan(_t795_lo, _t795_hi)
-    _t797_lo, _t797_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t796_lo, _t796_hi)
-    _t798_lo, _t798_hi = iv.sin(_t797_lo, _t797_hi)
-    _t799_lo, _t799_hi = iv.mul(_t792_lo, _t792_hi, _t798_lo, _t798_hi)
-    _t800_lo, _t800_hi = iv.mul(_t368_lo, _t368_hi, _t370_lo, _t370_hi)
-    _t801_lo, _t801_hi = iv.mul(_t780_lo, _t780_hi, _t800_lo, _t800_hi)
-    _t802_lo, _t802_hi = iv.mul(_t379_lo, _t379_hi, _t650_lo, _t650_hi)
-    _t803_lo, _t803_hi = iv.mul(_t801_lo, _t801_hi, _t802_lo, _t802_hi)
-    _t804_lo, _t804_hi = iv.add(_t799_lo, _t799_hi, _t803_lo, _t803_hi)
-    _t805_lo, _t805_hi = iv.add(_t790_lo, _t790_hi, _t804_lo, _t804_hi)
-    _t806_lo, _t806_hi = iv.mul(_t395_lo, _t395_hi, _t370_lo, _t370_hi)
-    _t807_lo, _t807_hi = iv.mul(_t780_lo, _t780_hi, _t806_lo, _t806_hi)
-    _t808_lo, _t808_hi = iv.mul(_t405_lo, _t405_hi, _t663_lo, _t663_hi)
-    _t809_lo, _t809_hi = iv.mul(_t807_lo, _t807_hi, _t808_lo, _t808_hi)
-    _t810_lo, _t810_hi = iv.add(_t805_lo, _t805_hi, _t809_lo, _t809_hi)
-    _t811_lo, _t811_hi = iv.sub(_t778_lo, _t778_hi, _t810_lo, _t810_hi)
-    _t812_lo, _t812_hi = iv.add(_t765_lo, _t766_hi, _t811_lo, _t811_hi)
-    _t813_lo, _t813_hi = iv.add(_t764_lo, _t764_hi, _t812_lo, _t812_hi)
-    dq_lo = _t813_lo
+    # dq_lo = lo end of ((-57264074107*q_lo/7829000000 - 1390142323391*theta_hi/15658000000 - 563413*w_hi/1565800 - 5162407*wf_hi/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + (((27932067/782900 * [zr]) + ([mu] * ((((((64370993/156580000000 * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) - ((72042243/156580000000 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl])))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((64370993/156580000000 * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))) - ((72042243/156580000000 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr])))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) - (((72042243/156580000000 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((72042243/156580000000 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))))))) - (1412921/39145 * [zf])))
+    _t728_lo, _t728_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_hi, theta_hi)
+    _t729_lo, _t729_hi = iv.neg(_t728_lo, _t728_hi)
+    _t730_lo, _t730_hi = iv.mul(7.314353570954144, 7.314353570954146, q_lo, q_lo)
+    _t731_lo, _t731_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_hi, wf_hi)
+    _t732_lo, _t732_hi = iv.add(_t730_lo, _t730_hi, _t731_lo, _t731_hi)
+    _t733_lo, _t733_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_hi, w_hi)
+    _t734_lo, _t734_hi = iv.add(_t732_lo, _t732_hi, _t733_lo, _t733_hi)
+    _t735_lo, _t735_hi = iv.sub(_t729_lo, _t729_hi, _t734_lo, _t734_hi)
+    _t736_lo, _t736_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_lo, z_lo)
+    _t737_lo, _t737_hi = iv.mul(0.41685144973815297, 0.4168514497381531, z_hi, z_hi)
+    _t738_lo, _t738_hi = iv.add(_t735_lo, _t735_hi, _t736_lo, _t737_hi)
+    _t739_lo, _t739_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_lo, wr_lo)
+    _t740_lo, _t740_hi = iv.mul(2.9974061821433127, 2.9974061821433136, wr_hi, wr_hi)
+    _t741_lo, _t741_hi = iv.mul(35.67769446928087, 35.67769446928089, zr_lo, zr_hi)
+    _t742_lo, _t742_hi = iv.mul(0.0004111060991186613, 0.0004111060991186614, _t600_lo, _t600_hi)
+    _t743_lo, _t743_hi = iv.mul(_t342_lo, _t342_hi, _t606_lo, _t606_hi)
+    _t744_lo, _t744_hi = iv.mul(_t742_lo, _t742_hi, _t743_lo, _t743_hi)
+    _t745_lo, _t745_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, _t308_lo, _t308_hi)
+    _t746_lo, _t746_hi = iv.mul(_t318_lo, _t318_hi, _t588_lo, _t588_hi)
+    _t747_lo, _t747_hi = iv.mul(_t745_lo, _t745_hi, _t746_lo, _t746_hi)
+    _t748_lo, _t748_hi = iv.sub(_t744_lo, _t744_hi, _t747_lo, _t747_hi)
+    _t749_lo, _t749_hi = iv.mul(_t748_lo, _t748_hi, _t361_lo, _t361_hi)
+    _t750_lo, _t750_hi = iv.mul(0.0004111060991186613, 0.0004111060991186614, _t633_lo, _t633_hi)
+    _t751_lo, _t751_hi = iv.mul(_t342_lo, _t342_hi, _t639_lo, _t639_hi)
+    _t752_lo, _t752_hi = iv.mul(_t750_lo, _t750_hi, _t751_lo, _t751_hi)
+    _t753_lo, _t753_hi = iv.mul(_t371_lo, _t371_hi, _t622_lo, _t622_hi)
+    _t754_lo, _t754_hi = iv.mul(_t745_lo, _t745_hi, _t753_lo, _t753_hi)
+    _t755_lo, _t755_hi = iv.sub(_t752_lo, _t752_hi, _t754_lo, _t754_hi)
+    _t756_lo, _t756_hi = iv.mul(_t755_lo, _t755_hi, _t410_lo, _t410_hi)
+    _t757_lo, _t757_hi = iv.add(_t749_lo, _t749_hi, _t756_lo, _t756_hi)
+    _t758_lo, _t758_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, _t419_lo, _t419_hi)
+    _t759_lo, _t759_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t431_lo, _t431_hi)
+    _t760_lo, _t760_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rl_lo, ka_rl_hi)
+    _t761_lo, _t761_hi = iv.add(_t759_lo, _t759_hi, _t760_lo, _t760_hi)
+    _t762_lo, _t762_hi = iv.atan(_t761_lo, _t761_hi)
+    _t763_lo, _t763_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t762_lo, _t762_hi)
+    _t764_lo, _t764_hi = iv.sin(_t763_lo, _t763_hi)
+    _t765_lo, _t765_hi = iv.mul(_t429_lo, _t429_hi, _t764_lo, _t764_hi)
+    _t766_lo, _t766_hi = iv.mul(_t758_lo, _t758_hi, _t765_lo, _t765_hi)
+    _t767_lo, _t767_hi = iv.mul(0.00046009862689998715, 0.00046009862689998726, _t444_lo, _t444_hi)
+    _t768_lo, _t768_hi = iv.mul(0.46402999999999994, 0.46403000000000005, _t456_lo, _t456_hi)
+    _t769_lo, _t769_hi = iv.mul(6.206532599999999, 6.206532600000001, ka_rr_lo, ka_rr_hi)
+    _t770_lo, _t770_hi = iv.add(_t768_lo, _t768_hi, _t769_lo, _t769_hi)
+    _t771_lo, _t771_hi = iv.atan(_t770_lo, _t770_hi)
+    _t772_lo, _t772_hi = iv.mul(1.6410999999999998, 1.6411000000000002, _t771_lo, _t771_hi)
+    _t773_lo, _t773_hi = iv.sin(_t772_lo, _t772_hi)
+    _t774_lo, _t774_hi = iv.mul(_t454_lo, _t454_hi, _t773_lo, _t773_hi)
+    _t775_lo, _t775_hi = iv.mul(_t767_lo, _t767_hi, _t774_lo, _t774_hi)
+    _t776_lo, _t776_hi = iv.add(_t766_lo, _t766_hi, _t775_lo, _t775_hi)
+    _t777_lo, _t777_hi = iv.sub(_t757_lo, _t757_hi, _t776_lo, _t776_hi)
+    _t778_lo, _t778_hi = iv.mul(mu_lo, mu_hi, _t777_lo, _t777_hi)
+    _t779_lo, _t779_hi = iv.add(_t741_lo, _t741_hi, _t778_lo, _t778_hi)
+    _t780_lo, _t780_hi = iv.mul(36.094545919019026, 36.09454591901904, zf_lo, zf_hi)
+    _t781_lo, _t781_hi = iv.sub(_t779_lo, _t779_hi, _t780_lo, _t780_hi)
+    _t782_lo, _t782_hi = iv.add(_t739_lo, _t740_hi, _t781_lo, _t781_hi)
+    _t783_lo, _t783_hi = iv.add(_t738_lo, _t738_hi, _t782_lo, _t782_hi)
+    dq_lo = _t783_lo
 
     # dq/dt, upper bound, face q = q_hi: sound enclosure
     #     monotone: d/dtheta = -1390142323391/15658000000 <= 0; d/dw = -563413/1565800 <= 0; d/dwf = -5162407/1957250 <= 0
     #     add of 4 parts over disjoint symbols
     #     monotone: d/dz = 326353/782900 >= 0
     #     monotone: d/dwr = 23466693/7829000 >= 0
-    #     interval enclosure (natural extension) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
+    #     interval enclosure (natural extension, common factors taken out) over al_fl, al_fr, al_rl, al_rr, delta, ka_fl, ka_fr, ka_rl, ka_rr, mu, p, phi, zf, zr: not exact
     #     budget: monotone: sign proofs not attempted (allowance of 2000 units spent)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (281 ops > cap 60)
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (263 ops > cap 60)
-    # dq_hi = hi end of ((-57264074107*q_hi/7829000000 - 1390142323391*theta_lo/15658000000 - 563413*w_lo/1565800 - 5162407*wf_lo/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + ((((27932067/782900 * [zr]) + (((64370993/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl])))))))))) + (((64370993/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2)))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr])))))))))) - ((((1412921/39145 * [zf]) + (((72042243/156580000000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((((72042243/156580000000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr])))))) + (((72042243/156580000000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))))) + (((72042243/156580000000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos([delta]))) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))))))
-    _t814_lo, _t814_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_lo, theta_lo)
-    _t815_lo, _t815_hi = iv.neg(_t814_lo, _t814_hi)
-    _t816_lo, _t816_hi = iv.mul(7.314353570954144, 7.314353570954146, q_hi, q_hi)
-    _t817_lo, _t817_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_lo, wf_lo)
-    _t818_lo, _t818_hi = iv.add(_t816_lo, _t816_hi, _t817_lo, _t817_hi)
-    _t819_lo, _t819_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_lo, w_lo)
-    _t820_lo, _t820_hi = iv.add(_t818_lo, _t818_hi, _t819_lo, _t819_hi)
-    _t821_lo, _t821_hi = iv.sub(_t815_lo, _t815_hi, _t820_lo, _t820_hi)
-    _t822_lo, _t822_hi = iv.add(_t821_lo, _t821_hi, _t762_lo, _t763_hi)
-    _t823_lo, _t823_hi = iv.add(_t822_lo, _t822_hi, _t812_lo, _t812_hi)
-    dq_hi = _t823_hi
+    # dq_hi = hi end of ((-57264074107*q_hi/7829000000 - 1390142323391*theta_lo/15658000000 - 563413*w_lo/1565800 - 5162407*wf_lo/1957250) + ((326353*z_lo/782900) .. (326353*z_hi/782900))) + (((23466693*wr_lo/7829000) .. (23466693*wr_hi/7829000)) + (((27932067/782900 * [zr]) + ([mu] * ((((((64370993/156580000000 * cos((10719/10000 * atan(((71433/10000 * [ka_fl]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fl]))**2))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fl]) - (37361/5000000 * atan((1547/100 * [al_fl]))))))))) - ((72042243/156580000000 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl])))))))) * max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi]))))) + ((((64370993/156580000000 * cos((10719/10000 * atan(((71433/10000 * [ka_fr]) / sqrt((1 + (40006439/156250000 + (22979/2500 * [al_fr]))**2))))))) * (sin([delta]) * sin((13507/10000 * atan(((7792797467/500000000 * [al_fr]) - (37361/5000000 * atan((1547/100 * [al_fr]))))))))) - ((72042243/156580000000 * cos([delta])) * (cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr])))))))) * max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))))) - (((72042243/156580000000 * max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p]))))) * (cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))) + ((72042243/156580000000 * max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr])))) * (cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))))))) - (1412921/39145 * [zf])))
+    _t784_lo, _t784_hi = iv.mul(88.78160195369777, 88.7816019536978, theta_lo, theta_lo)
+    _t785_lo, _t785_hi = iv.neg(_t784_lo, _t784_hi)
+    _t786_lo, _t786_hi = iv.mul(7.314353570954144, 7.314353570954146, q_hi, q_hi)
+    _t787_lo, _t787_hi = iv.mul(2.637581811214714, 2.637581811214715, wf_lo, wf_lo)
+    _t788_lo, _t788_hi = iv.add(_t786_lo, _t786_hi, _t787_lo, _t787_hi)
+    _t789_lo, _t789_hi = iv.mul(0.35982437092859876, 0.35982437092859887, w_lo, w_lo)
+    _t790_lo, _t790_hi = iv.add(_t788_lo, _t788_hi, _t789_lo, _t789_hi)
+    _t791_lo, _t791_hi = iv.sub(_t785_lo, _t785_hi, _t790_lo, _t790_hi)
+    _t792_lo, _t792_hi = iv.add(_t791_lo, _t791_hi, _t736_lo, _t737_hi)
+    _t793_lo, _t793_hi = iv.add(_t792_lo, _t792_hi, _t782_lo, _t782_hi)
+    dq_hi = _t793_hi
 
     # dz/dt, lower bound, face z = z_lo: exact
     #     monotone: d/dw = 1 >= 0
@@ -1318,42 +1288,42 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dw/dt, lower bound, face w = w_lo: exact
     #     monotone: d/dq = -563413/965700 <= 0; d/dtheta = 326353/482850 >= 0; d/dwf = 35726/9657 >= 0; d/dwr = 10994/3219 >= 0; d/dz = -881480/9657 <= 0; d/dzf = 488900/9657 >= 0; d/dzr = 43620/1073 >= 0
     # dw_lo = lo end of -563413*q_hi/965700 + 326353*theta_lo/482850 - 68708*w_lo/9657 + 35726*wf_lo/9657 + 10994*wr_lo/3219 - 881480*z_hi/9657 + 488900*zf_lo/9657 + 43620*zr_lo/1073
-    _t824_lo, _t824_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_lo, wr_lo)
-    _t825_lo, _t825_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_lo, wf_lo)
-    _t826_lo, _t826_hi = iv.add(_t824_lo, _t824_hi, _t825_lo, _t825_hi)
-    _t827_lo, _t827_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_lo, zr_lo)
-    _t828_lo, _t828_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_lo, theta_lo)
-    _t829_lo, _t829_hi = iv.add(_t827_lo, _t827_hi, _t828_lo, _t828_hi)
-    _t830_lo, _t830_hi = iv.add(_t826_lo, _t826_hi, _t829_lo, _t829_hi)
-    _t831_lo, _t831_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_lo, zf_lo)
-    _t832_lo, _t832_hi = iv.add(_t830_lo, _t830_hi, _t831_lo, _t831_hi)
-    _t833_lo, _t833_hi = iv.mul(91.27886507196851, 91.27886507196854, z_hi, z_hi)
-    _t834_lo, _t834_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_hi, q_hi)
-    _t835_lo, _t835_hi = iv.add(_t833_lo, _t833_hi, _t834_lo, _t834_hi)
-    _t836_lo, _t836_hi = iv.mul(7.114838976907942, 7.114838976907944, w_lo, w_lo)
-    _t837_lo, _t837_hi = iv.add(_t835_lo, _t835_hi, _t836_lo, _t836_hi)
-    _t838_lo, _t838_hi = iv.sub(_t832_lo, _t832_hi, _t837_lo, _t837_hi)
-    dw_lo = _t838_lo
+    _t794_lo, _t794_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_lo, wr_lo)
+    _t795_lo, _t795_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_lo, wf_lo)
+    _t796_lo, _t796_hi = iv.add(_t794_lo, _t794_hi, _t795_lo, _t795_hi)
+    _t797_lo, _t797_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_lo, zr_lo)
+    _t798_lo, _t798_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_lo, theta_lo)
+    _t799_lo, _t799_hi = iv.add(_t797_lo, _t797_hi, _t798_lo, _t798_hi)
+    _t800_lo, _t800_hi = iv.add(_t796_lo, _t796_hi, _t799_lo, _t799_hi)
+    _t801_lo, _t801_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_lo, zf_lo)
+    _t802_lo, _t802_hi = iv.add(_t800_lo, _t800_hi, _t801_lo, _t801_hi)
+    _t803_lo, _t803_hi = iv.mul(91.27886507196851, 91.27886507196854, z_hi, z_hi)
+    _t804_lo, _t804_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_hi, q_hi)
+    _t805_lo, _t805_hi = iv.add(_t803_lo, _t803_hi, _t804_lo, _t804_hi)
+    _t806_lo, _t806_hi = iv.mul(7.114838976907942, 7.114838976907944, w_lo, w_lo)
+    _t807_lo, _t807_hi = iv.add(_t805_lo, _t805_hi, _t806_lo, _t806_hi)
+    _t808_lo, _t808_hi = iv.sub(_t802_lo, _t802_hi, _t807_lo, _t807_hi)
+    dw_lo = _t808_lo
 
     # dw/dt, upper bound, face w = w_hi: exact
     #     monotone: d/dq = -563413/965700 <= 0; d/dtheta = 326353/482850 >= 0; d/dwf = 35726/9657 >= 0; d/dwr = 10994/3219 >= 0; d/dz = -881480/9657 <= 0; d/dzf = 488900/9657 >= 0; d/dzr = 43620/1073 >= 0
     # dw_hi = hi end of -563413*q_lo/965700 + 326353*theta_hi/482850 - 68708*w_hi/9657 + 35726*wf_hi/9657 + 10994*wr_hi/3219 - 881480*z_lo/9657 + 488900*zf_hi/9657 + 43620*zr_hi/1073
-    _t839_lo, _t839_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_hi, wr_hi)
-    _t840_lo, _t840_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_hi, wf_hi)
-    _t841_lo, _t841_hi = iv.add(_t839_lo, _t839_hi, _t840_lo, _t840_hi)
-    _t842_lo, _t842_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_hi, zr_hi)
-    _t843_lo, _t843_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_hi, theta_hi)
-    _t844_lo, _t844_hi = iv.add(_t842_lo, _t842_hi, _t843_lo, _t843_hi)
-    _t845_lo, _t845_hi = iv.add(_t841_lo, _t841_hi, _t844_lo, _t844_hi)
-    _t846_lo, _t846_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_hi, zf_hi)
-    _t847_lo, _t847_hi = iv.add(_t845_lo, _t845_hi, _t846_lo, _t846_hi)
-    _t848_lo, _t848_hi = iv.mul(91.27886507196851, 91.27886507196854, z_lo, z_lo)
-    _t849_lo, _t849_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_lo, q_lo)
-    _t850_lo, _t850_hi = iv.add(_t848_lo, _t848_hi, _t849_lo, _t849_hi)
-    _t851_lo, _t851_hi = iv.mul(7.114838976907942, 7.114838976907944, w_hi, w_hi)
-    _t852_lo, _t852_hi = iv.add(_t850_lo, _t850_hi, _t851_lo, _t851_hi)
-    _t853_lo, _t853_hi = iv.sub(_t847_lo, _t847_hi, _t852_lo, _t852_hi)
-    dw_hi = _t853_hi
+    _t809_lo, _t809_hi = iv.mul(3.415346380863622, 3.415346380863623, wr_hi, wr_hi)
+    _t810_lo, _t810_hi = iv.mul(3.69949259604432, 3.699492596044321, wf_hi, wf_hi)
+    _t811_lo, _t811_hi = iv.add(_t809_lo, _t809_hi, _t810_lo, _t810_hi)
+    _t812_lo, _t812_hi = iv.mul(40.65237651444547, 40.652376514445486, zr_hi, zr_hi)
+    _t813_lo, _t813_hi = iv.mul(0.6758889924407164, 0.6758889924407167, theta_hi, theta_hi)
+    _t814_lo, _t814_hi = iv.add(_t812_lo, _t812_hi, _t813_lo, _t813_hi)
+    _t815_lo, _t815_hi = iv.add(_t811_lo, _t811_hi, _t814_lo, _t814_hi)
+    _t816_lo, _t816_hi = iv.mul(50.62648855752303, 50.62648855752305, zf_hi, zf_hi)
+    _t817_lo, _t817_hi = iv.add(_t815_lo, _t815_hi, _t816_lo, _t816_hi)
+    _t818_lo, _t818_hi = iv.mul(91.27886507196851, 91.27886507196854, z_lo, z_lo)
+    _t819_lo, _t819_hi = iv.mul(0.5834244589417003, 0.5834244589417005, q_lo, q_lo)
+    _t820_lo, _t820_hi = iv.add(_t818_lo, _t818_hi, _t819_lo, _t819_hi)
+    _t821_lo, _t821_hi = iv.mul(7.114838976907942, 7.114838976907944, w_hi, w_hi)
+    _t822_lo, _t822_hi = iv.add(_t820_lo, _t820_hi, _t821_lo, _t821_hi)
+    _t823_lo, _t823_hi = iv.sub(_t817_lo, _t817_hi, _t822_lo, _t822_hi)
+    dw_hi = _t823_hi
 
     # dzf/dt, lower bound, face zf = zf_lo: exact
     #     monotone: d/dwf = 1 >= 0
@@ -1368,34 +1338,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dwf/dt, lower bound, face wf = wf_lo: exact
     #     monotone: d/dq = -5162407/79750 <= 0; d/dtheta = -1412921/1595 <= 0; d/dw = 17863/319 >= 0; d/dz = 244450/319 >= 0; d/dzf = -1826850/319 <= 0
     # dwf_lo = lo end of -5162407*q_hi/79750 - 1412921*theta_hi/1595 + 17863*w_lo/319 - 17863*wf_lo/319 + 244450*z_lo/319 - 1826850*zf_hi/319
-    _t854_lo, _t854_hi = iv.mul(55.99686520376175, 55.996865203761764, w_lo, w_lo)
-    _t855_lo, _t855_hi = iv.mul(766.3009404388714, 766.3009404388716, z_lo, z_lo)
-    _t856_lo, _t856_hi = iv.add(_t854_lo, _t854_hi, _t855_lo, _t855_hi)
-    _t857_lo, _t857_hi = iv.mul(64.73237617554858, 64.73237617554861, q_hi, q_hi)
-    _t858_lo, _t858_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_hi, zf_hi)
-    _t859_lo, _t859_hi = iv.add(_t857_lo, _t857_hi, _t858_lo, _t858_hi)
-    _t860_lo, _t860_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_hi, theta_hi)
-    _t861_lo, _t861_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_lo, wf_lo)
-    _t862_lo, _t862_hi = iv.add(_t860_lo, _t860_hi, _t861_lo, _t861_hi)
-    _t863_lo, _t863_hi = iv.add(_t859_lo, _t859_hi, _t862_lo, _t862_hi)
-    _t864_lo, _t864_hi = iv.sub(_t856_lo, _t856_hi, _t863_lo, _t863_hi)
-    dwf_lo = _t864_lo
+    _t824_lo, _t824_hi = iv.mul(55.99686520376175, 55.996865203761764, w_lo, w_lo)
+    _t825_lo, _t825_hi = iv.mul(766.3009404388714, 766.3009404388716, z_lo, z_lo)
+    _t826_lo, _t826_hi = iv.add(_t824_lo, _t824_hi, _t825_lo, _t825_hi)
+    _t827_lo, _t827_hi = iv.mul(64.73237617554858, 64.73237617554861, q_hi, q_hi)
+    _t828_lo, _t828_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_hi, zf_hi)
+    _t829_lo, _t829_hi = iv.add(_t827_lo, _t827_hi, _t828_lo, _t828_hi)
+    _t830_lo, _t830_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_hi, theta_hi)
+    _t831_lo, _t831_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_lo, wf_lo)
+    _t832_lo, _t832_hi = iv.add(_t830_lo, _t830_hi, _t831_lo, _t831_hi)
+    _t833_lo, _t833_hi = iv.add(_t829_lo, _t829_hi, _t832_lo, _t832_hi)
+    _t834_lo, _t834_hi = iv.sub(_t826_lo, _t826_hi, _t833_lo, _t833_hi)
+    dwf_lo = _t834_lo
 
     # dwf/dt, upper bound, face wf = wf_hi: exact
     #     monotone: d/dq = -5162407/79750 <= 0; d/dtheta = -1412921/1595 <= 0; d/dw = 17863/319 >= 0; d/dz = 244450/319 >= 0; d/dzf = -1826850/319 <= 0
     # dwf_hi = hi end of -5162407*q_lo/79750 - 1412921*theta_lo/1595 + 17863*w_hi/319 - 17863*wf_hi/319 + 244450*z_hi/319 - 1826850*zf_lo/319
-    _t865_lo, _t865_hi = iv.mul(55.99686520376175, 55.996865203761764, w_hi, w_hi)
-    _t866_lo, _t866_hi = iv.mul(766.3009404388714, 766.3009404388716, z_hi, z_hi)
-    _t867_lo, _t867_hi = iv.add(_t865_lo, _t865_hi, _t866_lo, _t866_hi)
-    _t868_lo, _t868_hi = iv.mul(64.73237617554858, 64.73237617554861, q_lo, q_lo)
-    _t869_lo, _t869_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_lo, zf_lo)
-    _t870_lo, _t870_hi = iv.add(_t868_lo, _t868_hi, _t869_lo, _t869_hi)
-    _t871_lo, _t871_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_lo, theta_lo)
-    _t872_lo, _t872_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_hi, wf_hi)
-    _t873_lo, _t873_hi = iv.add(_t871_lo, _t871_hi, _t872_lo, _t872_hi)
-    _t874_lo, _t874_hi = iv.add(_t870_lo, _t870_hi, _t873_lo, _t873_hi)
-    _t875_lo, _t875_hi = iv.sub(_t867_lo, _t867_hi, _t874_lo, _t874_hi)
-    dwf_hi = _t875_hi
+    _t835_lo, _t835_hi = iv.mul(55.99686520376175, 55.996865203761764, w_hi, w_hi)
+    _t836_lo, _t836_hi = iv.mul(766.3009404388714, 766.3009404388716, z_hi, z_hi)
+    _t837_lo, _t837_hi = iv.add(_t835_lo, _t835_hi, _t836_lo, _t836_hi)
+    _t838_lo, _t838_hi = iv.mul(64.73237617554858, 64.73237617554861, q_lo, q_lo)
+    _t839_lo, _t839_hi = iv.mul(5726.80250783699, 5726.802507836992, zf_lo, zf_lo)
+    _t840_lo, _t840_hi = iv.add(_t838_lo, _t838_hi, _t839_lo, _t839_hi)
+    _t841_lo, _t841_hi = iv.mul(885.8438871473353, 885.8438871473355, theta_lo, theta_lo)
+    _t842_lo, _t842_hi = iv.mul(55.99686520376175, 55.996865203761764, wf_hi, wf_hi)
+    _t843_lo, _t843_hi = iv.add(_t841_lo, _t841_hi, _t842_lo, _t842_hi)
+    _t844_lo, _t844_hi = iv.add(_t840_lo, _t840_hi, _t843_lo, _t843_hi)
+    _t845_lo, _t845_hi = iv.sub(_t837_lo, _t837_hi, _t844_lo, _t844_hi)
+    dwf_hi = _t845_hi
 
     # dzr/dt, lower bound, face zr = zr_lo: exact
     #     monotone: d/dwr = 1 >= 0
@@ -1410,34 +1380,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     # dwr/dt, lower bound, face wr = wr_lo: exact
     #     monotone: d/dq = 23466693/319000 >= 0; d/dtheta = 27932067/31900 >= 0; d/dw = 16491/319 >= 0; d/dz = 196290/319 >= 0; d/dzr = -1778690/319 <= 0
     # dwr_lo = lo end of 23466693*q_lo/319000 + 27932067*theta_lo/31900 + 16491*w_lo/319 - 16491*wr_lo/319 + 196290*z_lo/319 - 1778690*zr_hi/319
-    _t876_lo, _t876_hi = iv.mul(51.69592476489027, 51.695924764890286, w_lo, w_lo)
-    _t877_lo, _t877_hi = iv.mul(615.3291536050156, 615.3291536050158, z_lo, z_lo)
-    _t878_lo, _t878_hi = iv.add(_t876_lo, _t876_hi, _t877_lo, _t877_hi)
-    _t879_lo, _t879_hi = iv.mul(73.56330094043885, 73.56330094043888, q_lo, q_lo)
-    _t880_lo, _t880_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_lo, theta_lo)
-    _t881_lo, _t881_hi = iv.add(_t879_lo, _t879_hi, _t880_lo, _t880_hi)
-    _t882_lo, _t882_hi = iv.add(_t878_lo, _t878_hi, _t881_lo, _t881_hi)
-    _t883_lo, _t883_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_hi, zr_hi)
-    _t884_lo, _t884_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_lo, wr_lo)
-    _t885_lo, _t885_hi = iv.add(_t883_lo, _t883_hi, _t884_lo, _t884_hi)
-    _t886_lo, _t886_hi = iv.sub(_t882_lo, _t882_hi, _t885_lo, _t885_hi)
-    dwr_lo = _t886_lo
+    _t846_lo, _t846_hi = iv.mul(51.69592476489027, 51.695924764890286, w_lo, w_lo)
+    _t847_lo, _t847_hi = iv.mul(615.3291536050156, 615.3291536050158, z_lo, z_lo)
+    _t848_lo, _t848_hi = iv.add(_t846_lo, _t846_hi, _t847_lo, _t847_hi)
+    _t849_lo, _t849_hi = iv.mul(73.56330094043885, 73.56330094043888, q_lo, q_lo)
+    _t850_lo, _t850_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_lo, theta_lo)
+    _t851_lo, _t851_hi = iv.add(_t849_lo, _t849_hi, _t850_lo, _t850_hi)
+    _t852_lo, _t852_hi = iv.add(_t848_lo, _t848_hi, _t851_lo, _t851_hi)
+    _t853_lo, _t853_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_hi, zr_hi)
+    _t854_lo, _t854_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_lo, wr_lo)
+    _t855_lo, _t855_hi = iv.add(_t853_lo, _t853_hi, _t854_lo, _t854_hi)
+    _t856_lo, _t856_hi = iv.sub(_t852_lo, _t852_hi, _t855_lo, _t855_hi)
+    dwr_lo = _t856_lo
 
     # dwr/dt, upper bound, face wr = wr_hi: exact
     #     monotone: d/dq = 23466693/319000 >= 0; d/dtheta = 27932067/31900 >= 0; d/dw = 16491/319 >= 0; d/dz = 196290/319 >= 0; d/dzr = -1778690/319 <= 0
     # dwr_hi = hi end of 23466693*q_hi/319000 + 27932067*theta_hi/31900 + 16491*w_hi/319 - 16491*wr_hi/319 + 196290*z_hi/319 - 1778690*zr_lo/319
-    _t887_lo, _t887_hi = iv.mul(51.69592476489027, 51.695924764890286, w_hi, w_hi)
-    _t888_lo, _t888_hi = iv.mul(615.3291536050156, 615.3291536050158, z_hi, z_hi)
-    _t889_lo, _t889_hi = iv.add(_t887_lo, _t887_hi, _t888_lo, _t888_hi)
-    _t890_lo, _t890_hi = iv.mul(73.56330094043885, 73.56330094043888, q_hi, q_hi)
-    _t891_lo, _t891_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_hi, theta_hi)
-    _t892_lo, _t892_hi = iv.add(_t890_lo, _t890_hi, _t891_lo, _t891_hi)
-    _t893_lo, _t893_hi = iv.add(_t889_lo, _t889_hi, _t892_lo, _t892_hi)
-    _t894_lo, _t894_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_lo, zr_lo)
-    _t895_lo, _t895_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_hi, wr_hi)
-    _t896_lo, _t896_hi = iv.add(_t894_lo, _t894_hi, _t895_lo, _t895_hi)
-    _t897_lo, _t897_hi = iv.sub(_t893_lo, _t893_hi, _t896_lo, _t896_hi)
-    dwr_hi = _t897_hi
+    _t857_lo, _t857_hi = iv.mul(51.69592476489027, 51.695924764890286, w_hi, w_hi)
+    _t858_lo, _t858_hi = iv.mul(615.3291536050156, 615.3291536050158, z_hi, z_hi)
+    _t859_lo, _t859_hi = iv.add(_t857_lo, _t857_hi, _t858_lo, _t858_hi)
+    _t860_lo, _t860_hi = iv.mul(73.56330094043885, 73.56330094043888, q_hi, q_hi)
+    _t861_lo, _t861_hi = iv.mul(875.6133855799372, 875.6133855799375, theta_hi, theta_hi)
+    _t862_lo, _t862_hi = iv.add(_t860_lo, _t860_hi, _t861_lo, _t861_hi)
+    _t863_lo, _t863_hi = iv.add(_t859_lo, _t859_hi, _t862_lo, _t862_hi)
+    _t864_lo, _t864_hi = iv.mul(5575.8307210031335, 5575.830721003135, zr_lo, zr_lo)
+    _t865_lo, _t865_hi = iv.mul(51.69592476489027, 51.695924764890286, wr_hi, wr_hi)
+    _t866_lo, _t866_hi = iv.add(_t864_lo, _t864_hi, _t865_lo, _t865_hi)
+    _t867_lo, _t867_hi = iv.sub(_t863_lo, _t863_hi, _t866_lo, _t866_hi)
+    dwr_hi = _t867_hi
 
     # ddelta/dt, lower bound, face delta = delta_lo: exact
     #     monotone: d/dv_delta = 1 >= 0
@@ -1453,347 +1423,339 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fl, ka_fl, mu, p, phi, zf: not exact
     # dom_fl_lo = lo end of (5*T_f_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))
-    _t898_lo, _t898_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_lo, T_f_lo)
-    _t899_lo, _t899_hi = iv.mul(0.2375421176470588, 0.23754211764705885, mu_lo, mu_hi)
-    _t900_lo, _t900_hi = iv.mul(_t368_lo, _t368_hi, _t379_lo, _t379_hi)
-    _t901_lo, _t901_hi = iv.mul(_t899_lo, _t899_hi, _t900_lo, _t900_hi)
-    _t902_lo, _t902_hi = iv.mul(_t901_lo, _t901_hi, _t650_lo, _t650_hi)
-    _t903_lo, _t903_hi = iv.sub(_t898_lo, _t898_hi, _t902_lo, _t902_hi)
-    dom_fl_lo = _t903_lo
+    _t868_lo, _t868_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_lo, T_f_lo)
+    _t869_lo, _t869_hi = iv.mul(0.2375421176470588, 0.23754211764705885, mu_lo, mu_hi)
+    _t870_lo, _t870_hi = iv.mul(_t361_lo, _t361_hi, _t318_lo, _t318_hi)
+    _t871_lo, _t871_hi = iv.mul(_t869_lo, _t869_hi, _t870_lo, _t870_hi)
+    _t872_lo, _t872_hi = iv.mul(_t871_lo, _t871_hi, _t588_lo, _t588_hi)
+    _t873_lo, _t873_hi = iv.sub(_t868_lo, _t868_hi, _t872_lo, _t872_hi)
+    dom_fl_lo = _t873_lo
 
     # dom_fl/dt, upper bound, face om_fl = om_fl_hi: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fl, ka_fl, mu, p, phi, zf: not exact
     # dom_fl_hi = hi end of (5*T_f_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (15094954053/5158000 - (((158240 * [zf]) + (24775981/20000 * [p])) + (6781043/400 * [phi])))) * cos((1571/1250 * atan(((3319/250 * [al_fl]) / sqrt((1 + (47458321/250000 * [ka_fl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fl]))) + (31032663/5000000 * [ka_fl]))))))
-    _t904_lo, _t904_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_hi, T_f_hi)
-    _t905_lo, _t905_hi = iv.sub(_t904_lo, _t904_hi, _t902_lo, _t902_hi)
-    dom_fl_hi = _t905_hi
+    _t874_lo, _t874_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_f_hi, T_f_hi)
+    _t875_lo, _t875_hi = iv.sub(_t874_lo, _t874_hi, _t872_lo, _t872_hi)
+    dom_fl_hi = _t875_hi
 
     # dom_fr/dt, lower bound, face om_fr = om_fr_lo: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fr, ka_fr, mu, p, phi, zf: not exact
     # dom_fr_lo = lo end of (5*T_f_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))
-    _t906_lo, _t906_hi = iv.mul(_t395_lo, _t395_hi, _t405_lo, _t405_hi)
-    _t907_lo, _t907_hi = iv.mul(_t899_lo, _t899_hi, _t906_lo, _t906_hi)
-    _t908_lo, _t908_hi = iv.mul(_t907_lo, _t907_hi, _t663_lo, _t663_hi)
-    _t909_lo, _t909_hi = iv.sub(_t898_lo, _t898_hi, _t908_lo, _t908_hi)
-    dom_fr_lo = _t909_lo
+    _t876_lo, _t876_hi = iv.mul(_t410_lo, _t410_hi, _t371_lo, _t371_hi)
+    _t877_lo, _t877_hi = iv.mul(_t869_lo, _t869_hi, _t876_lo, _t876_hi)
+    _t878_lo, _t878_hi = iv.mul(_t877_lo, _t877_hi, _t622_lo, _t622_hi)
+    _t879_lo, _t879_hi = iv.sub(_t868_lo, _t868_hi, _t878_lo, _t878_hi)
+    dom_fr_lo = _t879_lo
 
     # dom_fr/dt, upper bound, face om_fr = om_fr_hi: sound enclosure
     #     monotone: d/dT_f = 5/17 >= 0
     #     interval enclosure (natural extension) over al_fr, ka_fr, mu, p, phi, zf: not exact
     # dom_fr_hi = hi end of (5*T_f_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (((15094954053/5158000 + (6781043/400 * [phi])) + (24775981/20000 * [p])) - (158240 * [zf]))) * cos((1571/1250 * atan(((3319/250 * [al_fr]) / sqrt((1 + (47458321/250000 * [ka_fr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_fr]))) + (31032663/5000000 * [ka_fr]))))))
-    _t910_lo, _t910_hi = iv.sub(_t904_lo, _t904_hi, _t908_lo, _t908_hi)
-    dom_fr_hi = _t910_hi
+    _t880_lo, _t880_hi = iv.sub(_t874_lo, _t874_hi, _t878_lo, _t878_hi)
+    dom_fr_hi = _t880_hi
 
     # dom_rl/dt, lower bound, face om_rl = om_rl_lo: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rl, ka_rl, mu, p, phi, zr: not exact
     # dom_rl_lo = lo end of (5*T_r_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))
-    _t911_lo, _t911_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_lo, T_r_lo)
-    _t912_lo, _t912_hi = iv.mul(_t899_lo, _t899_hi, _t781_lo, _t781_hi)
-    _t913_lo, _t913_hi = iv.mul(_t912_lo, _t912_hi, _t788_lo, _t788_hi)
-    _t914_lo, _t914_hi = iv.sub(_t911_lo, _t911_hi, _t913_lo, _t913_hi)
-    dom_rl_lo = _t914_lo
+    _t881_lo, _t881_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_lo, T_r_lo)
+    _t882_lo, _t882_hi = iv.mul(_t419_lo, _t419_hi, _t429_lo, _t429_hi)
+    _t883_lo, _t883_hi = iv.mul(_t869_lo, _t869_hi, _t882_lo, _t882_hi)
+    _t884_lo, _t884_hi = iv.mul(_t883_lo, _t883_hi, _t764_lo, _t764_hi)
+    _t885_lo, _t885_hi = iv.sub(_t881_lo, _t881_hi, _t884_lo, _t884_hi)
+    dom_rl_lo = _t885_lo
 
     # dom_rl/dt, upper bound, face om_rl = om_rl_hi: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rl, ka_rl, mu, p, phi, zr: not exact
     # dom_rl_hi = hi end of (5*T_r_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (6282762507/2579000 - (((158240 * [zr]) + (6693489/500 * [phi])) + (5623431/5000 * [p])))) * cos((1571/1250 * atan(((3319/250 * [al_rl]) / sqrt((1 + (47458321/250000 * [ka_rl]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rl]))) + (31032663/5000000 * [ka_rl]))))))
-    _t915_lo, _t915_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_hi, T_r_hi)
-    _t916_lo, _t916_hi = iv.sub(_t915_lo, _t915_hi, _t913_lo, _t913_hi)
-    dom_rl_hi = _t916_hi
+    _t886_lo, _t886_hi = iv.mul(0.2941176470588235, 0.2941176470588236, T_r_hi, T_r_hi)
+    _t887_lo, _t887_hi = iv.sub(_t886_lo, _t886_hi, _t884_lo, _t884_hi)
+    dom_rl_hi = _t887_hi
 
     # dom_rr/dt, lower bound, face om_rr = om_rr_lo: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rr, ka_rr, mu, p, phi, zr: not exact
     # dom_rr_lo = lo end of (5*T_r_lo/17) - (((504777/2125000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))
-    _t917_lo, _t917_hi = iv.mul(_t899_lo, _t899_hi, _t791_lo, _t791_hi)
-    _t918_lo, _t918_hi = iv.mul(_t917_lo, _t917_hi, _t798_lo, _t798_hi)
-    _t919_lo, _t919_hi = iv.sub(_t911_lo, _t911_hi, _t918_lo, _t918_hi)
-    dom_rr_lo = _t919_lo
+    _t888_lo, _t888_hi = iv.mul(_t444_lo, _t444_hi, _t454_lo, _t454_hi)
+    _t889_lo, _t889_hi = iv.mul(_t869_lo, _t869_hi, _t888_lo, _t888_hi)
+    _t890_lo, _t890_hi = iv.mul(_t889_lo, _t889_hi, _t773_lo, _t773_hi)
+    _t891_lo, _t891_hi = iv.sub(_t881_lo, _t881_hi, _t890_lo, _t890_hi)
+    dom_rr_lo = _t891_lo
 
     # dom_rr/dt, upper bound, face om_rr = om_rr_hi: sound enclosure
     #     monotone: d/dT_r = 5/17 >= 0
     #     interval enclosure (natural extension) over al_rr, ka_rr, mu, p, phi, zr: not exact
     # dom_rr_hi = hi end of (5*T_r_hi/17) - (((504777/2125000 * [mu]) * (max2(0, (((6282762507/2579000 + (5623431/5000 * [p])) + (6693489/500 * [phi])) - (158240 * [zr]))) * cos((1571/1250 * atan(((3319/250 * [al_rr]) / sqrt((1 + (47458321/250000 * [ka_rr]**2))))))))) * sin((16411/10000 * atan(((46403/100000 * atan((579/50 * [ka_rr]))) + (31032663/5000000 * [ka_rr]))))))
-    _t920_lo, _t920_hi = iv.sub(_t915_lo, _t915_hi, _t918_lo, _t918_hi)
-    dom_rr_hi = _t920_hi
+    _t892_lo, _t892_hi = iv.sub(_t886_lo, _t886_hi, _t890_lo, _t890_hi)
+    dom_rr_hi = _t892_hi
 
     # dal_fl/dt, lower bound, face al_fl = al_fl_lo: sound enclosure
     #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
-    # dal_fl_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_lo) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_lo/125) * sin([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((1387*al_fl_lo/1000) * cos([delta]))))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (((2*al_fl_lo) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fl_lo/1000) * cos([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((289*al_fl_lo/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_lo) * sin([delta])))) otherwise))
-    _t921_lo, _t921_hi = iv.mul(1.1559999999999997, 1.1560000000000001, r_lo, r_hi)
-    _t922_lo, _t922_hi = iv.add(vy_lo, vy_hi, _t921_lo, _t921_hi)
-    _t923_lo, _t923_hi = iv.mul(2, 2, _t922_lo, _t922_hi)
-    _t924_lo, _t924_hi = iv.mul(_t923_lo, _t923_hi, _t370_lo, _t370_hi)
-    _t925_lo, _t925_hi = iv.neg(_t924_lo, _t924_hi)
-    _t926_lo, _t926_hi = iv.mul(0.6934999999999999, 0.6935000000000001, r_lo, r_hi)
-    _t927_lo, _t927_hi = iv.sub(_t926_lo, _t926_hi, vx_lo, vx_hi)
-    _t928_lo, _t928_hi = iv.mul(2, 2, _t927_lo, _t927_hi)
-    _t929_lo, _t929_hi = iv.mul(_t928_lo, _t928_hi, _t432_lo, _t432_hi)
-    _c930 = 2*al_fl_lo
-    _e931 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_lo)) + 1.5e-323
-    _t932_lo, _t932_hi = iv.mul(_t927_lo, _t927_hi, _t370_lo, _t370_hi)
-    _t933_lo, _t933_hi = iv.mul(_t922_lo, _t922_hi, _t432_lo, _t432_hi)
-    _t934_lo, _t934_hi = iv.sub(_t932_lo, _t932_hi, _t933_lo, _t933_hi)
-    _t935_lo, _t935_hi = iv.abs(_t934_lo, _t934_hi)
-    _t936_lo, _t936_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t935_lo, _t935_hi)
-    _t937_lo, _t937_hi = iv.add(_t929_lo, _t929_hi, _t936_lo, _t936_hi)
-    _t938_lo, _t938_hi = iv.sub(_t925_lo, _t925_hi, _t937_lo, _t937_hi)
-    _q939_c, _q939_p = iv.ge(_t934_lo, _t934_hi, 0, 0)
-    _l940 = iv.live(True, _q939_p)
-    with iv.masked(_l940):
-        _t941_lo, _t941_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
-        _t942_lo, _t942_hi = iv.mul(_t941_lo, _t941_hi, _t432_lo, _t432_hi)
-        _t943_lo, _t943_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t944_lo, _t944_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t945_lo, _t945_hi = iv.add(_t943_lo, _t943_hi, _t944_lo, _t944_hi)
-        _t946_lo, _t946_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
-        _t947_lo, _t947_hi = iv.mul(_t946_lo, _t946_hi, _t370_lo, _t370_hi)
-        _t948_lo, _t948_hi = iv.add(_t945_lo, _t945_hi, _t947_lo, _t947_hi)
-        _t949_lo, _t949_hi = iv.sub(_t942_lo, _t942_hi, _t948_lo, _t948_hi)
-        _t950_lo, _t950_hi = iv.mul(r_lo, r_hi, _t949_lo, _t949_hi)
-        _t951_lo, _t951_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t952_lo, _t952_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t370_lo, _t370_hi)
-        _t953_lo, _t953_hi = iv.add(_t951_lo, _t951_hi, _t952_lo, _t952_hi)
-        _t954_lo, _t954_hi = iv.mul(vx_lo, vx_hi, _t953_lo, _t953_hi)
-        _t955_lo, _t955_hi = iv.add(_t950_lo, _t950_hi, _t954_lo, _t954_hi)
-        _t956_lo, _t956_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t432_lo, _t432_hi)
-        _t957_lo, _t957_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t958_lo, _t958_hi = iv.sub(_t956_lo, _t956_hi, _t957_lo, _t957_hi)
-        _t959_lo, _t959_hi = iv.mul(vy_lo, vy_hi, _t958_lo, _t958_hi)
-        _t960_lo, _t960_hi = iv.add(_t955_lo, _t955_hi, _t959_lo, _t959_hi)
-    _r961 = iv.reach(True, _q939_c)
-    with iv.masked(_r961):
-        _l962 = iv.live(_r961, True)
-    with iv.masked(_l962):
-        _t963_lo, _t963_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
-        _t964_lo, _t964_hi = iv.mul(_t963_lo, _t963_hi, _t370_lo, _t370_hi)
-        _t965_lo, _t965_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t966_lo, _t966_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t967_lo, _t967_hi = iv.add(_t965_lo, _t965_hi, _t966_lo, _t966_hi)
-        _t968_lo, _t968_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
-        _t969_lo, _t969_hi = iv.mul(_t968_lo, _t968_hi, _t432_lo, _t432_hi)
-        _t970_lo, _t970_hi = iv.add(_t967_lo, _t967_hi, _t969_lo, _t969_hi)
-        _t971_lo, _t971_hi = iv.sub(_t964_lo, _t964_hi, _t970_lo, _t970_hi)
-        _t972_lo, _t972_hi = iv.mul(r_lo, r_hi, _t971_lo, _t971_hi)
-        _t973_lo, _t973_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t974_lo, _t974_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t370_lo, _t370_hi)
-        _t975_lo, _t975_hi = iv.sub(_t973_lo, _t973_hi, _t974_lo, _t974_hi)
-        _t976_lo, _t976_hi = iv.mul(vx_lo, vx_hi, _t975_lo, _t975_hi)
-        _t977_lo, _t977_hi = iv.add(_t972_lo, _t972_hi, _t976_lo, _t976_hi)
-        _t978_lo, _t978_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t979_lo, _t979_hi = iv.neg(_t978_lo, _t978_hi)
-        _t980_lo, _t980_hi = iv.mul(iv.where((_e931 < iv.inf), _c930 - _e931, -iv.inf), iv.where((_e931 < iv.inf), _c930 + _e931, iv.inf), _t432_lo, _t432_hi)
-        _t981_lo, _t981_hi = iv.sub(_t979_lo, _t979_hi, _t980_lo, _t980_hi)
-        _t982_lo, _t982_hi = iv.mul(vy_lo, vy_hi, _t981_lo, _t981_hi)
-        _t983_lo, _t983_hi = iv.add(_t977_lo, _t977_hi, _t982_lo, _t982_hi)
-    _t984_lo, _t984_hi = iv.select(_l940, _t960_lo, _t960_hi, _l962, _t983_lo, _t983_hi)
-    _t985_lo, _t985_hi = iv.intersect(_t938_lo, _t938_hi, _t984_lo, _t984_hi)
-    dal_fl_lo = _t985_lo
+    # dal_fl_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_lo) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_lo/125 - 1387/1000) * sin([delta])) + ((-1387*al_fl_lo/1000 - 289/125) * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (((2*al_fl_lo) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((-289*al_fl_lo/125 - 1387/1000) * sin([delta])) + ((1387*al_fl_lo/1000 - 289/125) * cos([delta])))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_lo) * sin([delta])))) otherwise))
+    _t893_lo, _t893_hi = iv.mul(1.1559999999999997, 1.1560000000000001, r_lo, r_hi)
+    _t894_lo, _t894_hi = iv.add(vy_lo, vy_hi, _t893_lo, _t893_hi)
+    _t895_lo, _t895_hi = iv.mul(2, 2, _t894_lo, _t894_hi)
+    _t896_lo, _t896_hi = iv.mul(_t895_lo, _t895_hi, _t308_lo, _t308_hi)
+    _t897_lo, _t897_hi = iv.neg(_t896_lo, _t896_hi)
+    _t898_lo, _t898_hi = iv.mul(0.6934999999999999, 0.6935000000000001, r_lo, r_hi)
+    _t899_lo, _t899_hi = iv.sub(_t898_lo, _t898_hi, vx_lo, vx_hi)
+    _t900_lo, _t900_hi = iv.mul(2, 2, _t899_lo, _t899_hi)
+    _t901_lo, _t901_hi = iv.mul(_t900_lo, _t900_hi, _t342_lo, _t342_hi)
+    _c902 = 2*al_fl_lo
+    _e903 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_lo)) + 1.5e-323
+    _t904_lo, _t904_hi = iv.mul(_t899_lo, _t899_hi, _t308_lo, _t308_hi)
+    _t905_lo, _t905_hi = iv.mul(_t894_lo, _t894_hi, _t342_lo, _t342_hi)
+    _t906_lo, _t906_hi = iv.sub(_t904_lo, _t904_hi, _t905_lo, _t905_hi)
+    _t907_lo, _t907_hi = iv.abs(_t906_lo, _t906_hi)
+    _t908_lo, _t908_hi = iv.mul(iv.where((_e903 < iv.inf), _c902 - _e903, -iv.inf), iv.where((_e903 < iv.inf), _c902 + _e903, iv.inf), _t907_lo, _t907_hi)
+    _t909_lo, _t909_hi = iv.add(_t901_lo, _t901_hi, _t908_lo, _t908_hi)
+    _t910_lo, _t910_hi = iv.sub(_t897_lo, _t897_hi, _t909_lo, _t909_hi)
+    _q911_c, _q911_p = iv.ge(_t906_lo, _t906_hi, 0, 0)
+    _l912 = iv.live(True, _q911_p)
+    with iv.masked(_l912):
+        _t913_lo, _t913_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
+        _t914_lo, _t914_hi = iv.sub(_t913_lo, _t913_hi, 1.3869999999999998, 1.3870000000000002)
+        _t915_lo, _t915_hi = iv.mul(_t914_lo, _t914_hi, _t342_lo, _t342_hi)
+        _t916_lo, _t916_hi = iv.neg(2.3119999999999994, 2.3120000000000003)
+        _t917_lo, _t917_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
+        _t918_lo, _t918_hi = iv.sub(_t916_lo, _t916_hi, _t917_lo, _t917_hi)
+        _t919_lo, _t919_hi = iv.mul(_t918_lo, _t918_hi, _t308_lo, _t308_hi)
+        _t920_lo, _t920_hi = iv.add(_t915_lo, _t915_hi, _t919_lo, _t919_hi)
+        _t921_lo, _t921_hi = iv.mul(r_lo, r_hi, _t920_lo, _t920_hi)
+        _t922_lo, _t922_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t923_lo, _t923_hi = iv.mul(iv.where((_e903 < iv.inf), _c902 - _e903, -iv.inf), iv.where((_e903 < iv.inf), _c902 + _e903, iv.inf), _t308_lo, _t308_hi)
+        _t924_lo, _t924_hi = iv.add(_t922_lo, _t922_hi, _t923_lo, _t923_hi)
+        _t925_lo, _t925_hi = iv.mul(vx_lo, vx_hi, _t924_lo, _t924_hi)
+        _t926_lo, _t926_hi = iv.add(_t921_lo, _t921_hi, _t925_lo, _t925_hi)
+        _t927_lo, _t927_hi = iv.mul(iv.where((_e903 < iv.inf), _c902 - _e903, -iv.inf), iv.where((_e903 < iv.inf), _c902 + _e903, iv.inf), _t342_lo, _t342_hi)
+        _t928_lo, _t928_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t929_lo, _t929_hi = iv.sub(_t927_lo, _t927_hi, _t928_lo, _t928_hi)
+        _t930_lo, _t930_hi = iv.mul(vy_lo, vy_hi, _t929_lo, _t929_hi)
+        _t931_lo, _t931_hi = iv.add(_t926_lo, _t926_hi, _t930_lo, _t930_hi)
+    _r932 = iv.reach(True, _q911_c)
+    with iv.masked(_r932):
+        _l933 = iv.live(_r932, True)
+    with iv.masked(_l933):
+        _t934_lo, _t934_hi = iv.neg(1.3869999999999998, 1.3870000000000002)
+        _t935_lo, _t935_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_lo, al_fl_lo)
+        _t936_lo, _t936_hi = iv.sub(_t934_lo, _t934_hi, _t935_lo, _t935_hi)
+        _t937_lo, _t937_hi = iv.mul(_t936_lo, _t936_hi, _t342_lo, _t342_hi)
+        _t938_lo, _t938_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_lo, al_fl_lo)
+        _t939_lo, _t939_hi = iv.sub(_t938_lo, _t938_hi, 2.3119999999999994, 2.3120000000000003)
+        _t940_lo, _t940_hi = iv.mul(_t939_lo, _t939_hi, _t308_lo, _t308_hi)
+        _t941_lo, _t941_hi = iv.add(_t937_lo, _t937_hi, _t940_lo, _t940_hi)
+        _t942_lo, _t942_hi = iv.mul(r_lo, r_hi, _t941_lo, _t941_hi)
+        _t943_lo, _t943_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t944_lo, _t944_hi = iv.mul(iv.where((_e903 < iv.inf), _c902 - _e903, -iv.inf), iv.where((_e903 < iv.inf), _c902 + _e903, iv.inf), _t308_lo, _t308_hi)
+        _t945_lo, _t945_hi = iv.sub(_t943_lo, _t943_hi, _t944_lo, _t944_hi)
+        _t946_lo, _t946_hi = iv.mul(vx_lo, vx_hi, _t945_lo, _t945_hi)
+        _t947_lo, _t947_hi = iv.add(_t942_lo, _t942_hi, _t946_lo, _t946_hi)
+        _t948_lo, _t948_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t949_lo, _t949_hi = iv.neg(_t948_lo, _t948_hi)
+        _t950_lo, _t950_hi = iv.mul(iv.where((_e903 < iv.inf), _c902 - _e903, -iv.inf), iv.where((_e903 < iv.inf), _c902 + _e903, iv.inf), _t342_lo, _t342_hi)
+        _t951_lo, _t951_hi = iv.sub(_t949_lo, _t949_hi, _t950_lo, _t950_hi)
+        _t952_lo, _t952_hi = iv.mul(vy_lo, vy_hi, _t951_lo, _t951_hi)
+        _t953_lo, _t953_hi = iv.add(_t947_lo, _t947_hi, _t952_lo, _t952_hi)
+    _t954_lo, _t954_hi = iv.select(_l912, _t931_lo, _t931_hi, _l933, _t953_lo, _t953_hi)
+    _t955_lo, _t955_hi = iv.intersect(_t910_lo, _t910_hi, _t954_lo, _t954_hi)
+    dal_fl_lo = _t955_lo
 
     # dal_fl/dt, upper bound, face al_fl = al_fl_hi: sound enclosure
     #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
-    # dal_fl_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_hi) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_hi/125) * sin([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((1387*al_fl_hi/1000) * cos([delta]))))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (((2*al_fl_hi) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fl_hi/1000) * cos([delta])) - (((1387/1000 * sin([delta])) + (289/125 * cos([delta]))) + ((289*al_fl_hi/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_hi) * sin([delta])))) otherwise))
-    _c986 = 2*al_fl_hi
-    _e987 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
-    _t988_lo, _t988_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t935_lo, _t935_hi)
-    _t989_lo, _t989_hi = iv.add(_t929_lo, _t929_hi, _t988_lo, _t988_hi)
-    _t990_lo, _t990_hi = iv.sub(_t925_lo, _t925_hi, _t989_lo, _t989_hi)
-    _l991 = iv.live(True, _q939_p)
-    with iv.masked(_l991):
-        _t992_lo, _t992_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
-        _t993_lo, _t993_hi = iv.mul(_t992_lo, _t992_hi, _t432_lo, _t432_hi)
-        _t994_lo, _t994_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t995_lo, _t995_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t996_lo, _t996_hi = iv.add(_t994_lo, _t994_hi, _t995_lo, _t995_hi)
-        _t997_lo, _t997_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
-        _t998_lo, _t998_hi = iv.mul(_t997_lo, _t997_hi, _t370_lo, _t370_hi)
-        _t999_lo, _t999_hi = iv.add(_t996_lo, _t996_hi, _t998_lo, _t998_hi)
-        _t1000_lo, _t1000_hi = iv.sub(_t993_lo, _t993_hi, _t999_lo, _t999_hi)
-        _t1001_lo, _t1001_hi = iv.mul(r_lo, r_hi, _t1000_lo, _t1000_hi)
-        _t1002_lo, _t1002_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1003_lo, _t1003_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t370_lo, _t370_hi)
-        _t1004_lo, _t1004_hi = iv.add(_t1002_lo, _t1002_hi, _t1003_lo, _t1003_hi)
-        _t1005_lo, _t1005_hi = iv.mul(vx_lo, vx_hi, _t1004_lo, _t1004_hi)
-        _t1006_lo, _t1006_hi = iv.add(_t1001_lo, _t1001_hi, _t1005_lo, _t1005_hi)
-        _t1007_lo, _t1007_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t432_lo, _t432_hi)
-        _t1008_lo, _t1008_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1009_lo, _t1009_hi = iv.sub(_t1007_lo, _t1007_hi, _t1008_lo, _t1008_hi)
-        _t1010_lo, _t1010_hi = iv.mul(vy_lo, vy_hi, _t1009_lo, _t1009_hi)
-        _t1011_lo, _t1011_hi = iv.add(_t1006_lo, _t1006_hi, _t1010_lo, _t1010_hi)
-    _r1012 = iv.reach(True, _q939_c)
-    with iv.masked(_r1012):
-        _l1013 = iv.live(_r1012, True)
-    with iv.masked(_l1013):
-        _t1014_lo, _t1014_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
-        _t1015_lo, _t1015_hi = iv.mul(_t1014_lo, _t1014_hi, _t370_lo, _t370_hi)
-        _t1016_lo, _t1016_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t1017_lo, _t1017_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t1018_lo, _t1018_hi = iv.add(_t1016_lo, _t1016_hi, _t1017_lo, _t1017_hi)
-        _t1019_lo, _t1019_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
-        _t1020_lo, _t1020_hi = iv.mul(_t1019_lo, _t1019_hi, _t432_lo, _t432_hi)
-        _t1021_lo, _t1021_hi = iv.add(_t1018_lo, _t1018_hi, _t1020_lo, _t1020_hi)
-        _t1022_lo, _t1022_hi = iv.sub(_t1015_lo, _t1015_hi, _t1021_lo, _t1021_hi)
-        _t1023_lo, _t1023_hi = iv.mul(r_lo, r_hi, _t1022_lo, _t1022_hi)
-        _t1024_lo, _t1024_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1025_lo, _t1025_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t370_lo, _t370_hi)
-        _t1026_lo, _t1026_hi = iv.sub(_t1024_lo, _t1024_hi, _t1025_lo, _t1025_hi)
-        _t1027_lo, _t1027_hi = iv.mul(vx_lo, vx_hi, _t1026_lo, _t1026_hi)
-        _t1028_lo, _t1028_hi = iv.add(_t1023_lo, _t1023_hi, _t1027_lo, _t1027_hi)
-        _t1029_lo, _t1029_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1030_lo, _t1030_hi = iv.neg(_t1029_lo, _t1029_hi)
-        _t1031_lo, _t1031_hi = iv.mul(iv.where((_e987 < iv.inf), _c986 - _e987, -iv.inf), iv.where((_e987 < iv.inf), _c986 + _e987, iv.inf), _t432_lo, _t432_hi)
-        _t1032_lo, _t1032_hi = iv.sub(_t1030_lo, _t1030_hi, _t1031_lo, _t1031_hi)
-        _t1033_lo, _t1033_hi = iv.mul(vy_lo, vy_hi, _t1032_lo, _t1032_hi)
-        _t1034_lo, _t1034_hi = iv.add(_t1028_lo, _t1028_hi, _t1033_lo, _t1033_hi)
-    _t1035_lo, _t1035_hi = iv.select(_l991, _t1011_lo, _t1011_hi, _l1013, _t1034_lo, _t1034_hi)
-    _t1036_lo, _t1036_hi = iv.intersect(_t990_lo, _t990_hi, _t1035_lo, _t1035_hi)
-    dal_fl_hi = _t1036_hi
+    # dal_fl_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * ((1387/2000 * [r]) - [vx])) * sin([delta])) + ((2*al_fl_hi) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((289*al_fl_hi/125 - 1387/1000) * sin([delta])) + ((-1387*al_fl_hi/1000 - 289/125) * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (((2*al_fl_hi) * sin([delta])) - (2 * cos([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((-289*al_fl_hi/125 - 1387/1000) * sin([delta])) + ((1387*al_fl_hi/1000 - 289/125) * cos([delta])))) + ([vx] * ((2 * sin([delta])) - ((2*al_fl_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fl_hi) * sin([delta])))) otherwise))
+    _c956 = 2*al_fl_hi
+    _e957 = 6.661338147750939e-16*(2*iv.f.abs(al_fl_hi)) + 1.5e-323
+    _t958_lo, _t958_hi = iv.mul(iv.where((_e957 < iv.inf), _c956 - _e957, -iv.inf), iv.where((_e957 < iv.inf), _c956 + _e957, iv.inf), _t907_lo, _t907_hi)
+    _t959_lo, _t959_hi = iv.add(_t901_lo, _t901_hi, _t958_lo, _t958_hi)
+    _t960_lo, _t960_hi = iv.sub(_t897_lo, _t897_hi, _t959_lo, _t959_hi)
+    _l961 = iv.live(True, _q911_p)
+    with iv.masked(_l961):
+        _t962_lo, _t962_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
+        _t963_lo, _t963_hi = iv.sub(_t962_lo, _t962_hi, 1.3869999999999998, 1.3870000000000002)
+        _t964_lo, _t964_hi = iv.mul(_t963_lo, _t963_hi, _t342_lo, _t342_hi)
+        _t965_lo, _t965_hi = iv.neg(2.3119999999999994, 2.3120000000000003)
+        _t966_lo, _t966_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
+        _t967_lo, _t967_hi = iv.sub(_t965_lo, _t965_hi, _t966_lo, _t966_hi)
+        _t968_lo, _t968_hi = iv.mul(_t967_lo, _t967_hi, _t308_lo, _t308_hi)
+        _t969_lo, _t969_hi = iv.add(_t964_lo, _t964_hi, _t968_lo, _t968_hi)
+        _t970_lo, _t970_hi = iv.mul(r_lo, r_hi, _t969_lo, _t969_hi)
+        _t971_lo, _t971_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t972_lo, _t972_hi = iv.mul(iv.where((_e957 < iv.inf), _c956 - _e957, -iv.inf), iv.where((_e957 < iv.inf), _c956 + _e957, iv.inf), _t308_lo, _t308_hi)
+        _t973_lo, _t973_hi = iv.add(_t971_lo, _t971_hi, _t972_lo, _t972_hi)
+        _t974_lo, _t974_hi = iv.mul(vx_lo, vx_hi, _t973_lo, _t973_hi)
+        _t975_lo, _t975_hi = iv.add(_t970_lo, _t970_hi, _t974_lo, _t974_hi)
+        _t976_lo, _t976_hi = iv.mul(iv.where((_e957 < iv.inf), _c956 - _e957, -iv.inf), iv.where((_e957 < iv.inf), _c956 + _e957, iv.inf), _t342_lo, _t342_hi)
+        _t977_lo, _t977_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t978_lo, _t978_hi = iv.sub(_t976_lo, _t976_hi, _t977_lo, _t977_hi)
+        _t979_lo, _t979_hi = iv.mul(vy_lo, vy_hi, _t978_lo, _t978_hi)
+        _t980_lo, _t980_hi = iv.add(_t975_lo, _t975_hi, _t979_lo, _t979_hi)
+    _r981 = iv.reach(True, _q911_c)
+    with iv.masked(_r981):
+        _l982 = iv.live(_r981, True)
+    with iv.masked(_l982):
+        _t983_lo, _t983_hi = iv.neg(1.3869999999999998, 1.3870000000000002)
+        _t984_lo, _t984_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fl_hi, al_fl_hi)
+        _t985_lo, _t985_hi = iv.sub(_t983_lo, _t983_hi, _t984_lo, _t984_hi)
+        _t986_lo, _t986_hi = iv.mul(_t985_lo, _t985_hi, _t342_lo, _t342_hi)
+        _t987_lo, _t987_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fl_hi, al_fl_hi)
+        _t988_lo, _t988_hi = iv.sub(_t987_lo, _t987_hi, 2.3119999999999994, 2.3120000000000003)
+        _t989_lo, _t989_hi = iv.mul(_t988_lo, _t988_hi, _t308_lo, _t308_hi)
+        _t990_lo, _t990_hi = iv.add(_t986_lo, _t986_hi, _t989_lo, _t989_hi)
+        _t991_lo, _t991_hi = iv.mul(r_lo, r_hi, _t990_lo, _t990_hi)
+        _t992_lo, _t992_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t993_lo, _t993_hi = iv.mul(iv.where((_e957 < iv.inf), _c956 - _e957, -iv.inf), iv.where((_e957 < iv.inf), _c956 + _e957, iv.inf), _t308_lo, _t308_hi)
+        _t994_lo, _t994_hi = iv.sub(_t992_lo, _t992_hi, _t993_lo, _t993_hi)
+        _t995_lo, _t995_hi = iv.mul(vx_lo, vx_hi, _t994_lo, _t994_hi)
+        _t996_lo, _t996_hi = iv.add(_t991_lo, _t991_hi, _t995_lo, _t995_hi)
+        _t997_lo, _t997_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t998_lo, _t998_hi = iv.neg(_t997_lo, _t997_hi)
+        _t999_lo, _t999_hi = iv.mul(iv.where((_e957 < iv.inf), _c956 - _e957, -iv.inf), iv.where((_e957 < iv.inf), _c956 + _e957, iv.inf), _t342_lo, _t342_hi)
+        _t1000_lo, _t1000_hi = iv.sub(_t998_lo, _t998_hi, _t999_lo, _t999_hi)
+        _t1001_lo, _t1001_hi = iv.mul(vy_lo, vy_hi, _t1000_lo, _t1000_hi)
+        _t1002_lo, _t1002_hi = iv.add(_t996_lo, _t996_hi, _t1001_lo, _t1001_hi)
+    _t1003_lo, _t1003_hi = iv.select(_l961, _t980_lo, _t980_hi, _l982, _t1002_lo, _t1002_hi)
+    _t1004_lo, _t1004_hi = iv.intersect(_t960_lo, _t960_hi, _t1003_lo, _t1003_hi)
+    dal_fl_hi = _t1004_hi
 
     # dal_fr/dt, lower bound, face al_fr = al_fr_lo: sound enclosure
     #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
-    # dal_fr_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_lo) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * ((1387/1000 * sin([delta])) - (((289/125 * cos([delta])) + ((1387*al_fr_lo/1000) * cos([delta]))) + ((289*al_fr_lo/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_lo) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((1387/1000 * sin([delta])) + ((289*al_fr_lo/125) * sin([delta]))) + ((1387*al_fr_lo/1000) * cos([delta]))) - (289/125 * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (((2*al_fr_lo) * sin([delta])) - (2 * cos([delta])))) otherwise))
-    _t1037_lo, _t1037_hi = iv.neg(vx_lo, vx_hi)
-    _t1038_lo, _t1038_hi = iv.sub(_t1037_lo, _t1037_hi, _t926_lo, _t926_hi)
-    _t1039_lo, _t1039_hi = iv.mul(2, 2, _t1038_lo, _t1038_hi)
-    _t1040_lo, _t1040_hi = iv.mul(_t1039_lo, _t1039_hi, _t432_lo, _t432_hi)
-    _c1041 = 2*al_fr_lo
-    _e1042 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
-    _t1043_lo, _t1043_hi = iv.add(vx_lo, vx_hi, _t926_lo, _t926_hi)
-    _t1044_lo, _t1044_hi = iv.mul(_t1043_lo, _t1043_hi, _t370_lo, _t370_hi)
-    _t1045_lo, _t1045_hi = iv.add(_t1044_lo, _t1044_hi, _t933_lo, _t933_hi)
-    _t1046_lo, _t1046_hi = iv.abs(_t1045_lo, _t1045_hi)
-    _t1047_lo, _t1047_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t1046_lo, _t1046_hi)
-    _t1048_lo, _t1048_hi = iv.add(_t1040_lo, _t1040_hi, _t1047_lo, _t1047_hi)
-    _t1049_lo, _t1049_hi = iv.sub(_t925_lo, _t925_hi, _t1048_lo, _t1048_hi)
-    _q1050_c, _q1050_p = iv.ge(_t1045_lo, _t1045_hi, 0, 0)
-    _l1051 = iv.live(True, _q1050_p)
-    with iv.masked(_l1051):
-        _t1052_lo, _t1052_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t1053_lo, _t1053_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t1054_lo, _t1054_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
-        _t1055_lo, _t1055_hi = iv.mul(_t1054_lo, _t1054_hi, _t370_lo, _t370_hi)
-        _t1056_lo, _t1056_hi = iv.add(_t1053_lo, _t1053_hi, _t1055_lo, _t1055_hi)
-        _t1057_lo, _t1057_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
-        _t1058_lo, _t1058_hi = iv.mul(_t1057_lo, _t1057_hi, _t432_lo, _t432_hi)
-        _t1059_lo, _t1059_hi = iv.add(_t1056_lo, _t1056_hi, _t1058_lo, _t1058_hi)
-        _t1060_lo, _t1060_hi = iv.sub(_t1052_lo, _t1052_hi, _t1059_lo, _t1059_hi)
-        _t1061_lo, _t1061_hi = iv.mul(r_lo, r_hi, _t1060_lo, _t1060_hi)
-        _t1062_lo, _t1062_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1063_lo, _t1063_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t370_lo, _t370_hi)
-        _t1064_lo, _t1064_hi = iv.sub(_t1062_lo, _t1062_hi, _t1063_lo, _t1063_hi)
-        _t1065_lo, _t1065_hi = iv.mul(vx_lo, vx_hi, _t1064_lo, _t1064_hi)
-        _t1066_lo, _t1066_hi = iv.add(_t1061_lo, _t1061_hi, _t1065_lo, _t1065_hi)
-        _t1067_lo, _t1067_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1068_lo, _t1068_hi = iv.neg(_t1067_lo, _t1067_hi)
-        _t1069_lo, _t1069_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t432_lo, _t432_hi)
-        _t1070_lo, _t1070_hi = iv.sub(_t1068_lo, _t1068_hi, _t1069_lo, _t1069_hi)
-        _t1071_lo, _t1071_hi = iv.mul(vy_lo, vy_hi, _t1070_lo, _t1070_hi)
-        _t1072_lo, _t1072_hi = iv.add(_t1066_lo, _t1066_hi, _t1071_lo, _t1071_hi)
-    _r1073 = iv.reach(True, _q1050_c)
-    with iv.masked(_r1073):
-        _l1074 = iv.live(_r1073, True)
-    with iv.masked(_l1074):
-        _t1075_lo, _t1075_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t1076_lo, _t1076_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
-        _t1077_lo, _t1077_hi = iv.mul(_t1076_lo, _t1076_hi, _t432_lo, _t432_hi)
-        _t1078_lo, _t1078_hi = iv.add(_t1075_lo, _t1075_hi, _t1077_lo, _t1077_hi)
-        _t1079_lo, _t1079_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
-        _t1080_lo, _t1080_hi = iv.mul(_t1079_lo, _t1079_hi, _t370_lo, _t370_hi)
-        _t1081_lo, _t1081_hi = iv.add(_t1078_lo, _t1078_hi, _t1080_lo, _t1080_hi)
-        _t1082_lo, _t1082_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t1083_lo, _t1083_hi = iv.sub(_t1081_lo, _t1081_hi, _t1082_lo, _t1082_hi)
-        _t1084_lo, _t1084_hi = iv.mul(r_lo, r_hi, _t1083_lo, _t1083_hi)
-        _t1085_lo, _t1085_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1086_lo, _t1086_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t370_lo, _t370_hi)
-        _t1087_lo, _t1087_hi = iv.add(_t1085_lo, _t1085_hi, _t1086_lo, _t1086_hi)
-        _t1088_lo, _t1088_hi = iv.mul(vx_lo, vx_hi, _t1087_lo, _t1087_hi)
-        _t1089_lo, _t1089_hi = iv.add(_t1084_lo, _t1084_hi, _t1088_lo, _t1088_hi)
-        _t1090_lo, _t1090_hi = iv.mul(iv.where((_e1042 < iv.inf), _c1041 - _e1042, -iv.inf), iv.where((_e1042 < iv.inf), _c1041 + _e1042, iv.inf), _t432_lo, _t432_hi)
-        _t1091_lo, _t1091_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1092_lo, _t1092_hi = iv.sub(_t1090_lo, _t1090_hi, _t1091_lo, _t1091_hi)
-        _t1093_lo, _t1093_hi = iv.mul(vy_lo, vy_hi, _t1092_lo, _t1092_hi)
-        _t1094_lo, _t1094_hi = iv.add(_t1089_lo, _t1089_hi, _t1093_lo, _t1093_hi)
-    _t1095_lo, _t1095_hi = iv.select(_l1051, _t1072_lo, _t1072_hi, _l1074, _t1094_lo, _t1094_hi)
-    _t1096_lo, _t1096_hi = iv.intersect(_t1049_lo, _t1049_hi, _t1095_lo, _t1095_hi)
-    dal_fr_lo = _t1096_lo
+    # dal_fr_lo = lo end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_lo) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((-1387*al_fr_lo/1000 - 289/125) * cos([delta])) + ((1387/1000 - 289*al_fr_lo/125) * sin([delta])))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_lo) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fr_lo/1000 - 289/125) * cos([delta])) + ((289*al_fr_lo/125 + 1387/1000) * sin([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_lo) * cos([delta]))))) + ([vy] * (((2*al_fr_lo) * sin([delta])) - (2 * cos([delta])))) otherwise))
+    _t1005_lo, _t1005_hi = iv.neg(vx_lo, vx_hi)
+    _t1006_lo, _t1006_hi = iv.sub(_t1005_lo, _t1005_hi, _t898_lo, _t898_hi)
+    _t1007_lo, _t1007_hi = iv.mul(2, 2, _t1006_lo, _t1006_hi)
+    _t1008_lo, _t1008_hi = iv.mul(_t1007_lo, _t1007_hi, _t342_lo, _t342_hi)
+    _c1009 = 2*al_fr_lo
+    _e1010 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_lo)) + 1.5e-323
+    _t1011_lo, _t1011_hi = iv.add(vx_lo, vx_hi, _t898_lo, _t898_hi)
+    _t1012_lo, _t1012_hi = iv.mul(_t1011_lo, _t1011_hi, _t308_lo, _t308_hi)
+    _t1013_lo, _t1013_hi = iv.add(_t1012_lo, _t1012_hi, _t905_lo, _t905_hi)
+    _t1014_lo, _t1014_hi = iv.abs(_t1013_lo, _t1013_hi)
+    _t1015_lo, _t1015_hi = iv.mul(iv.where((_e1010 < iv.inf), _c1009 - _e1010, -iv.inf), iv.where((_e1010 < iv.inf), _c1009 + _e1010, iv.inf), _t1014_lo, _t1014_hi)
+    _t1016_lo, _t1016_hi = iv.add(_t1008_lo, _t1008_hi, _t1015_lo, _t1015_hi)
+    _t1017_lo, _t1017_hi = iv.sub(_t897_lo, _t897_hi, _t1016_lo, _t1016_hi)
+    _q1018_c, _q1018_p = iv.ge(_t1013_lo, _t1013_hi, 0, 0)
+    _l1019 = iv.live(True, _q1018_p)
+    with iv.masked(_l1019):
+        _t1020_lo, _t1020_hi = iv.neg(2.3119999999999994, 2.3120000000000003)
+        _t1021_lo, _t1021_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
+        _t1022_lo, _t1022_hi = iv.sub(_t1020_lo, _t1020_hi, _t1021_lo, _t1021_hi)
+        _t1023_lo, _t1023_hi = iv.mul(_t1022_lo, _t1022_hi, _t308_lo, _t308_hi)
+        _t1024_lo, _t1024_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
+        _t1025_lo, _t1025_hi = iv.sub(1.3869999999999998, 1.3870000000000002, _t1024_lo, _t1024_hi)
+        _t1026_lo, _t1026_hi = iv.mul(_t1025_lo, _t1025_hi, _t342_lo, _t342_hi)
+        _t1027_lo, _t1027_hi = iv.add(_t1023_lo, _t1023_hi, _t1026_lo, _t1026_hi)
+        _t1028_lo, _t1028_hi = iv.mul(r_lo, r_hi, _t1027_lo, _t1027_hi)
+        _t1029_lo, _t1029_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t1030_lo, _t1030_hi = iv.mul(iv.where((_e1010 < iv.inf), _c1009 - _e1010, -iv.inf), iv.where((_e1010 < iv.inf), _c1009 + _e1010, iv.inf), _t308_lo, _t308_hi)
+        _t1031_lo, _t1031_hi = iv.sub(_t1029_lo, _t1029_hi, _t1030_lo, _t1030_hi)
+        _t1032_lo, _t1032_hi = iv.mul(vx_lo, vx_hi, _t1031_lo, _t1031_hi)
+        _t1033_lo, _t1033_hi = iv.add(_t1028_lo, _t1028_hi, _t1032_lo, _t1032_hi)
+        _t1034_lo, _t1034_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t1035_lo, _t1035_hi = iv.neg(_t1034_lo, _t1034_hi)
+        _t1036_lo, _t1036_hi = iv.mul(iv.where((_e1010 < iv.inf), _c1009 - _e1010, -iv.inf), iv.where((_e1010 < iv.inf), _c1009 + _e1010, iv.inf), _t342_lo, _t342_hi)
+        _t1037_lo, _t1037_hi = iv.sub(_t1035_lo, _t1035_hi, _t1036_lo, _t1036_hi)
+        _t1038_lo, _t1038_hi = iv.mul(vy_lo, vy_hi, _t1037_lo, _t1037_hi)
+        _t1039_lo, _t1039_hi = iv.add(_t1033_lo, _t1033_hi, _t1038_lo, _t1038_hi)
+    _r1040 = iv.reach(True, _q1018_c)
+    with iv.masked(_r1040):
+        _l1041 = iv.live(_r1040, True)
+    with iv.masked(_l1041):
+        _t1042_lo, _t1042_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_lo, al_fr_lo)
+        _t1043_lo, _t1043_hi = iv.sub(_t1042_lo, _t1042_hi, 2.3119999999999994, 2.3120000000000003)
+        _t1044_lo, _t1044_hi = iv.mul(_t1043_lo, _t1043_hi, _t308_lo, _t308_hi)
+        _t1045_lo, _t1045_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_lo, al_fr_lo)
+        _t1046_lo, _t1046_hi = iv.add(1.3869999999999998, 1.3870000000000002, _t1045_lo, _t1045_hi)
+        _t1047_lo, _t1047_hi = iv.mul(_t1046_lo, _t1046_hi, _t342_lo, _t342_hi)
+        _t1048_lo, _t1048_hi = iv.add(_t1044_lo, _t1044_hi, _t1047_lo, _t1047_hi)
+        _t1049_lo, _t1049_hi = iv.mul(r_lo, r_hi, _t1048_lo, _t1048_hi)
+        _t1050_lo, _t1050_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t1051_lo, _t1051_hi = iv.mul(iv.where((_e1010 < iv.inf), _c1009 - _e1010, -iv.inf), iv.where((_e1010 < iv.inf), _c1009 + _e1010, iv.inf), _t308_lo, _t308_hi)
+        _t1052_lo, _t1052_hi = iv.add(_t1050_lo, _t1050_hi, _t1051_lo, _t1051_hi)
+        _t1053_lo, _t1053_hi = iv.mul(vx_lo, vx_hi, _t1052_lo, _t1052_hi)
+        _t1054_lo, _t1054_hi = iv.add(_t1049_lo, _t1049_hi, _t1053_lo, _t1053_hi)
+        _t1055_lo, _t1055_hi = iv.mul(iv.where((_e1010 < iv.inf), _c1009 - _e1010, -iv.inf), iv.where((_e1010 < iv.inf), _c1009 + _e1010, iv.inf), _t342_lo, _t342_hi)
+        _t1056_lo, _t1056_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t1057_lo, _t1057_hi = iv.sub(_t1055_lo, _t1055_hi, _t1056_lo, _t1056_hi)
+        _t1058_lo, _t1058_hi = iv.mul(vy_lo, vy_hi, _t1057_lo, _t1057_hi)
+        _t1059_lo, _t1059_hi = iv.add(_t1054_lo, _t1054_hi, _t1058_lo, _t1058_hi)
+    _t1060_lo, _t1060_hi = iv.select(_l1019, _t1039_lo, _t1039_hi, _l1041, _t1059_lo, _t1059_hi)
+    _t1061_lo, _t1061_hi = iv.intersect(_t1017_lo, _t1017_hi, _t1060_lo, _t1060_hi)
+    dal_fr_lo = _t1061_lo
 
     # dal_fr/dt, upper bound, face al_fr = al_fr_hi: sound enclosure
     #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (81 ops > cap 60)
-    # dal_fr_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_hi) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * ((1387/1000 * sin([delta])) - (((289/125 * cos([delta])) + ((1387*al_fr_hi/1000) * cos([delta]))) + ((289*al_fr_hi/125) * sin([delta]))))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_hi) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((1387/1000 * sin([delta])) + ((289*al_fr_hi/125) * sin([delta]))) + ((1387*al_fr_hi/1000) * cos([delta]))) - (289/125 * cos([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (((2*al_fr_hi) * sin([delta])) - (2 * cos([delta])))) otherwise))
-    _c1097 = 2*al_fr_hi
-    _e1098 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
-    _t1099_lo, _t1099_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t1046_lo, _t1046_hi)
-    _t1100_lo, _t1100_hi = iv.add(_t1040_lo, _t1040_hi, _t1099_lo, _t1099_hi)
-    _t1101_lo, _t1101_hi = iv.sub(_t925_lo, _t925_hi, _t1100_lo, _t1100_hi)
-    _l1102 = iv.live(True, _q1050_p)
-    with iv.masked(_l1102):
-        _t1103_lo, _t1103_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t1104_lo, _t1104_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t1105_lo, _t1105_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
-        _t1106_lo, _t1106_hi = iv.mul(_t1105_lo, _t1105_hi, _t370_lo, _t370_hi)
-        _t1107_lo, _t1107_hi = iv.add(_t1104_lo, _t1104_hi, _t1106_lo, _t1106_hi)
-        _t1108_lo, _t1108_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
-        _t1109_lo, _t1109_hi = iv.mul(_t1108_lo, _t1108_hi, _t432_lo, _t432_hi)
-        _t1110_lo, _t1110_hi = iv.add(_t1107_lo, _t1107_hi, _t1109_lo, _t1109_hi)
-        _t1111_lo, _t1111_hi = iv.sub(_t1103_lo, _t1103_hi, _t1110_lo, _t1110_hi)
-        _t1112_lo, _t1112_hi = iv.mul(r_lo, r_hi, _t1111_lo, _t1111_hi)
-        _t1113_lo, _t1113_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1114_lo, _t1114_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t370_lo, _t370_hi)
-        _t1115_lo, _t1115_hi = iv.sub(_t1113_lo, _t1113_hi, _t1114_lo, _t1114_hi)
-        _t1116_lo, _t1116_hi = iv.mul(vx_lo, vx_hi, _t1115_lo, _t1115_hi)
-        _t1117_lo, _t1117_hi = iv.add(_t1112_lo, _t1112_hi, _t1116_lo, _t1116_hi)
-        _t1118_lo, _t1118_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1119_lo, _t1119_hi = iv.neg(_t1118_lo, _t1118_hi)
-        _t1120_lo, _t1120_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t432_lo, _t432_hi)
-        _t1121_lo, _t1121_hi = iv.sub(_t1119_lo, _t1119_hi, _t1120_lo, _t1120_hi)
-        _t1122_lo, _t1122_hi = iv.mul(vy_lo, vy_hi, _t1121_lo, _t1121_hi)
-        _t1123_lo, _t1123_hi = iv.add(_t1117_lo, _t1117_hi, _t1122_lo, _t1122_hi)
-    _r1124 = iv.reach(True, _q1050_c)
-    with iv.masked(_r1124):
-        _l1125 = iv.live(_r1124, True)
-    with iv.masked(_l1125):
-        _t1126_lo, _t1126_hi = iv.mul(1.3869999999999998, 1.3870000000000002, _t432_lo, _t432_hi)
-        _t1127_lo, _t1127_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
-        _t1128_lo, _t1128_hi = iv.mul(_t1127_lo, _t1127_hi, _t432_lo, _t432_hi)
-        _t1129_lo, _t1129_hi = iv.add(_t1126_lo, _t1126_hi, _t1128_lo, _t1128_hi)
-        _t1130_lo, _t1130_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
-        _t1131_lo, _t1131_hi = iv.mul(_t1130_lo, _t1130_hi, _t370_lo, _t370_hi)
-        _t1132_lo, _t1132_hi = iv.add(_t1129_lo, _t1129_hi, _t1131_lo, _t1131_hi)
-        _t1133_lo, _t1133_hi = iv.mul(2.3119999999999994, 2.3120000000000003, _t370_lo, _t370_hi)
-        _t1134_lo, _t1134_hi = iv.sub(_t1132_lo, _t1132_hi, _t1133_lo, _t1133_hi)
-        _t1135_lo, _t1135_hi = iv.mul(r_lo, r_hi, _t1134_lo, _t1134_hi)
-        _t1136_lo, _t1136_hi = iv.mul(2, 2, _t432_lo, _t432_hi)
-        _t1137_lo, _t1137_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t370_lo, _t370_hi)
-        _t1138_lo, _t1138_hi = iv.add(_t1136_lo, _t1136_hi, _t1137_lo, _t1137_hi)
-        _t1139_lo, _t1139_hi = iv.mul(vx_lo, vx_hi, _t1138_lo, _t1138_hi)
-        _t1140_lo, _t1140_hi = iv.add(_t1135_lo, _t1135_hi, _t1139_lo, _t1139_hi)
-        _t1141_lo, _t1141_hi = iv.mul(iv.where((_e1098 < iv.inf), _c1097 - _e1098, -iv.inf), iv.where((_e1098 < iv.inf), _c1097 + _e1098, iv.inf), _t432_lo, _t432_hi)
-        _t1142_lo, _t1142_hi = iv.mul(2, 2, _t370_lo, _t370_hi)
-        _t1143_lo, _t1143_hi = iv.sub(_t1141_lo, _t1141_hi, _t1142_lo, _t1142_hi)
-        _t1144_lo, _t1144_hi = iv.mul(vy_lo, vy_hi, _t1143_lo, _t1143_hi)
-        _t1145_lo, _t1145_hi = iv.add(_t1140_lo, _t1140_hi, _t1144_lo, _t1144_hi)
-    _t1146_lo, _t1146_hi = iv.select(_l1102, _t1123_lo, _t1123_hi, _l1125, _t1145_lo, _t1145_hi)
-    _t1147_lo, _t1147_hi = iv.intersect(_t1101_lo, _t1101_hi, _t1146_lo, _t1146_hi)
-    dal_fr_hi = _t1147_hi
+    # dal_fr_hi = hi end of intersect((-((2 * ([vy] + (289/250 * [r]))) * cos([delta])) - (((2 * (-[vx] - (1387/2000 * [r]))) * sin([delta])) + ((2*al_fr_hi) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), (hull of the live cases: (([r] * (((-1387*al_fr_hi/1000 - 289/125) * cos([delta])) + ((1387/1000 - 289*al_fr_hi/125) * sin([delta])))) + ([vx] * ((2 * sin([delta])) - ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (-(2 * cos([delta])) - ((2*al_fr_hi) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387*al_fr_hi/1000 - 289/125) * cos([delta])) + ((289*al_fr_hi/125 + 1387/1000) * sin([delta])))) + ([vx] * ((2 * sin([delta])) + ((2*al_fr_hi) * cos([delta]))))) + ([vy] * (((2*al_fr_hi) * sin([delta])) - (2 * cos([delta])))) otherwise))
+    _c1062 = 2*al_fr_hi
+    _e1063 = 6.661338147750939e-16*(2*iv.f.abs(al_fr_hi)) + 1.5e-323
+    _t1064_lo, _t1064_hi = iv.mul(iv.where((_e1063 < iv.inf), _c1062 - _e1063, -iv.inf), iv.where((_e1063 < iv.inf), _c1062 + _e1063, iv.inf), _t1014_lo, _t1014_hi)
+    _t1065_lo, _t1065_hi = iv.add(_t1008_lo, _t1008_hi, _t1064_lo, _t1064_hi)
+    _t1066_lo, _t1066_hi = iv.sub(_t897_lo, _t897_hi, _t1065_lo, _t1065_hi)
+    _l1067 = iv.live(True, _q1018_p)
+    with iv.masked(_l1067):
+        _t1068_lo, _t1068_hi = iv.neg(2.3119999999999994, 2.3120000000000003)
+        _t1069_lo, _t1069_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
+        _t1070_lo, _t1070_hi = iv.sub(_t1068_lo, _t1068_hi, _t1069_lo, _t1069_hi)
+        _t1071_lo, _t1071_hi = iv.mul(_t1070_lo, _t1070_hi, _t308_lo, _t308_hi)
+        _t1072_lo, _t1072_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
+        _t1073_lo, _t1073_hi = iv.sub(1.3869999999999998, 1.3870000000000002, _t1072_lo, _t1072_hi)
+        _t1074_lo, _t1074_hi = iv.mul(_t1073_lo, _t1073_hi, _t342_lo, _t342_hi)
+        _t1075_lo, _t1075_hi = iv.add(_t1071_lo, _t1071_hi, _t1074_lo, _t1074_hi)
+        _t1076_lo, _t1076_hi = iv.mul(r_lo, r_hi, _t1075_lo, _t1075_hi)
+        _t1077_lo, _t1077_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t1078_lo, _t1078_hi = iv.mul(iv.where((_e1063 < iv.inf), _c1062 - _e1063, -iv.inf), iv.where((_e1063 < iv.inf), _c1062 + _e1063, iv.inf), _t308_lo, _t308_hi)
+        _t1079_lo, _t1079_hi = iv.sub(_t1077_lo, _t1077_hi, _t1078_lo, _t1078_hi)
+        _t1080_lo, _t1080_hi = iv.mul(vx_lo, vx_hi, _t1079_lo, _t1079_hi)
+        _t1081_lo, _t1081_hi = iv.add(_t1076_lo, _t1076_hi, _t1080_lo, _t1080_hi)
+        _t1082_lo, _t1082_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t1083_lo, _t1083_hi = iv.neg(_t1082_lo, _t1082_hi)
+        _t1084_lo, _t1084_hi = iv.mul(iv.where((_e1063 < iv.inf), _c1062 - _e1063, -iv.inf), iv.where((_e1063 < iv.inf), _c1062 + _e1063, iv.inf), _t342_lo, _t342_hi)
+        _t1085_lo, _t1085_hi = iv.sub(_t1083_lo, _t1083_hi, _t1084_lo, _t1084_hi)
+        _t1086_lo, _t1086_hi = iv.mul(vy_lo, vy_hi, _t1085_lo, _t1085_hi)
+        _t1087_lo, _t1087_hi = iv.add(_t1081_lo, _t1081_hi, _t1086_lo, _t1086_hi)
+    _r1088 = iv.reach(True, _q1018_c)
+    with iv.masked(_r1088):
+        _l1089 = iv.live(_r1088, True)
+    with iv.masked(_l1089):
+        _t1090_lo, _t1090_hi = iv.mul(1.3869999999999998, 1.3870000000000002, al_fr_hi, al_fr_hi)
+        _t1091_lo, _t1091_hi = iv.sub(_t1090_lo, _t1090_hi, 2.3119999999999994, 2.3120000000000003)
+        _t1092_lo, _t1092_hi = iv.mul(_t1091_lo, _t1091_hi, _t308_lo, _t308_hi)
+        _t1093_lo, _t1093_hi = iv.mul(2.3119999999999994, 2.3120000000000003, al_fr_hi, al_fr_hi)
+        _t1094_lo, _t1094_hi = iv.add(1.3869999999999998, 1.3870000000000002, _t1093_lo, _t1093_hi)
+        _t1095_lo, _t1095_hi = iv.mul(_t1094_lo, _t1094_hi, _t342_lo, _t342_hi)
+        _t1096_lo, _t1096_hi = iv.add(_t1092_lo, _t1092_hi, _t1095_lo, _t1095_hi)
+        _t1097_lo, _t1097_hi = iv.mul(r_lo, r_hi, _t1096_lo, _t1096_hi)
+        _t1098_lo, _t1098_hi = iv.mul(2, 2, _t342_lo, _t342_hi)
+        _t1099_lo, _t1099_hi = iv.mul(iv.where((_e1063 < iv.inf), _c1062 - _e1063, -iv.inf), iv.where((_e1063 < iv.inf), _c1062 + _e1063, iv.inf), _t308_lo, _t308_hi)
+        _t1100_lo, _t1100_hi = iv.add(_t1098_lo, _t1098_hi, _t1099_lo, _t1099_hi)
+        _t1101_lo, _t1101_hi = iv.mul(vx_lo, vx_hi, _t1100_lo, _t1100_hi)
+        _t1102_lo, _t1102_hi = iv.add(_t1097_lo, _t1097_hi, _t1101_lo, _t1101_hi)
+        _t1103_lo, _t1103_hi = iv.mul(iv.where((_e1063 < iv.inf), _c1062 - _e1063, -iv.inf), iv.where((_e1063 < iv.inf), _c1062 + _e1063, iv.inf), _t342_lo, _t342_hi)
+        _t1104_lo, _t1104_hi = iv.mul(2, 2, _t308_lo, _t308_hi)
+        _t1105_lo, _t1105_hi = iv.sub(_t1103_lo, _t1103_hi, _t1104_lo, _t1104_hi)
+        _t1106_lo, _t1106_hi = iv.mul(vy_lo, vy_hi, _t1105_lo, _t1105_hi)
+        _t1107_lo, _t1107_hi = iv.add(_t1102_lo, _t1102_hi, _t1106_lo, _t1106_hi)
+    _t1108_lo, _t1108_hi = iv.select(_l1067, _t1087_lo, _t1087_hi, _l1089, _t1107_lo, _t1107_hi)
+    _t1109_lo, _t1109_hi = iv.intersect(_t1066_lo, _t1066_hi, _t1108_lo, _t1108_hi)
+    dal_fr_hi = _t1109_hi
 
     # dal_rl/dt, lower bound, face al_rl = al_rl_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
@@ -1802,40 +1764,40 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dal_rl_lo = lo end of intersect(((1423/500 * [r]) - ((2*vy_hi) + ((2*al_rl_lo) * abs(((341/500 * [r]) - [vx]))))), ((-2*vy_hi) + (hull of the live cases: ((1423/500 - 341*al_rl_lo/250) * [r]) + ((2*al_rl_lo) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*al_rl_lo/250 + 1423/500) * [r]) - ((2*al_rl_lo) * [vx]) otherwise)))
-    _t1148_lo, _t1148_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
-    _c1149 = 2*vy_hi
-    _e1150 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
-    _c1151 = 2*al_rl_lo
-    _e1152 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
-    _t1153_lo, _t1153_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
-    _t1154_lo, _t1154_hi = iv.sub(_t1153_lo, _t1153_hi, vx_lo, vx_hi)
-    _t1155_lo, _t1155_hi = iv.abs(_t1154_lo, _t1154_hi)
-    _t1156_lo, _t1156_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), _t1155_lo, _t1155_hi)
-    _t1157_lo, _t1157_hi = iv.add(iv.where((_e1150 < iv.inf), _c1149 - _e1150, -iv.inf), iv.where((_e1150 < iv.inf), _c1149 + _e1150, iv.inf), _t1156_lo, _t1156_hi)
-    _t1158_lo, _t1158_hi = iv.sub(_t1148_lo, _t1148_hi, _t1157_lo, _t1157_hi)
-    _c1159 = -2*vy_hi
-    _e1160 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
-    _q1161_c, _q1161_p = iv.ge(_t1154_lo, _t1154_hi, 0, 0)
-    _l1162 = iv.live(True, _q1161_p)
-    with iv.masked(_l1162):
-        _t1163_lo, _t1163_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
-        _t1164_lo, _t1164_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1163_lo, _t1163_hi)
-        _t1165_lo, _t1165_hi = iv.mul(_t1164_lo, _t1164_hi, r_lo, r_hi)
-        _t1166_lo, _t1166_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), vx_lo, vx_hi)
-        _t1167_lo, _t1167_hi = iv.add(_t1165_lo, _t1165_hi, _t1166_lo, _t1166_hi)
-    _r1168 = iv.reach(True, _q1161_c)
-    with iv.masked(_r1168):
-        _l1169 = iv.live(_r1168, True)
-    with iv.masked(_l1169):
-        _t1170_lo, _t1170_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
-        _t1171_lo, _t1171_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1170_lo, _t1170_hi)
-        _t1172_lo, _t1172_hi = iv.mul(_t1171_lo, _t1171_hi, r_lo, r_hi)
-        _t1173_lo, _t1173_hi = iv.mul(iv.where((_e1152 < iv.inf), _c1151 - _e1152, -iv.inf), iv.where((_e1152 < iv.inf), _c1151 + _e1152, iv.inf), vx_lo, vx_hi)
-        _t1174_lo, _t1174_hi = iv.sub(_t1172_lo, _t1172_hi, _t1173_lo, _t1173_hi)
-    _t1175_lo, _t1175_hi = iv.select(_l1162, _t1167_lo, _t1167_hi, _l1169, _t1174_lo, _t1174_hi)
-    _t1176_lo, _t1176_hi = iv.add(iv.where((_e1160 < iv.inf), _c1159 - _e1160, -iv.inf), iv.where((_e1160 < iv.inf), _c1159 + _e1160, iv.inf), _t1175_lo, _t1175_hi)
-    _t1177_lo, _t1177_hi = iv.intersect(_t1158_lo, _t1158_hi, _t1176_lo, _t1176_hi)
-    dal_rl_lo = _t1177_lo
+    _t1110_lo, _t1110_hi = iv.mul(2.8459999999999996, 2.8460000000000005, r_lo, r_hi)
+    _c1111 = 2*vy_hi
+    _e1112 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
+    _c1113 = 2*al_rl_lo
+    _e1114 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_lo)) + 1.5e-323
+    _t1115_lo, _t1115_hi = iv.mul(0.6819999999999999, 0.6820000000000002, r_lo, r_hi)
+    _t1116_lo, _t1116_hi = iv.sub(_t1115_lo, _t1115_hi, vx_lo, vx_hi)
+    _t1117_lo, _t1117_hi = iv.abs(_t1116_lo, _t1116_hi)
+    _t1118_lo, _t1118_hi = iv.mul(iv.where((_e1114 < iv.inf), _c1113 - _e1114, -iv.inf), iv.where((_e1114 < iv.inf), _c1113 + _e1114, iv.inf), _t1117_lo, _t1117_hi)
+    _t1119_lo, _t1119_hi = iv.add(iv.where((_e1112 < iv.inf), _c1111 - _e1112, -iv.inf), iv.where((_e1112 < iv.inf), _c1111 + _e1112, iv.inf), _t1118_lo, _t1118_hi)
+    _t1120_lo, _t1120_hi = iv.sub(_t1110_lo, _t1110_hi, _t1119_lo, _t1119_hi)
+    _c1121 = -2*vy_hi
+    _e1122 = 6.661338147750939e-16*(2*iv.f.abs(vy_hi)) + 1.5e-323
+    _q1123_c, _q1123_p = iv.ge(_t1116_lo, _t1116_hi, 0, 0)
+    _l1124 = iv.live(True, _q1123_p)
+    with iv.masked(_l1124):
+        _t1125_lo, _t1125_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
+        _t1126_lo, _t1126_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1125_lo, _t1125_hi)
+        _t1127_lo, _t1127_hi = iv.mul(_t1126_lo, _t1126_hi, r_lo, r_hi)
+        _t1128_lo, _t1128_hi = iv.mul(iv.where((_e1114 < iv.inf), _c1113 - _e1114, -iv.inf), iv.where((_e1114 < iv.inf), _c1113 + _e1114, iv.inf), vx_lo, vx_hi)
+        _t1129_lo, _t1129_hi = iv.add(_t1127_lo, _t1127_hi, _t1128_lo, _t1128_hi)
+    _r1130 = iv.reach(True, _q1123_c)
+    with iv.masked(_r1130):
+        _l1131 = iv.live(_r1130, True)
+    with iv.masked(_l1131):
+        _t1132_lo, _t1132_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_lo, al_rl_lo)
+        _t1133_lo, _t1133_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1132_lo, _t1132_hi)
+        _t1134_lo, _t1134_hi = iv.mul(_t1133_lo, _t1133_hi, r_lo, r_hi)
+        _t1135_lo, _t1135_hi = iv.mul(iv.where((_e1114 < iv.inf), _c1113 - _e1114, -iv.inf), iv.where((_e1114 < iv.inf), _c1113 + _e1114, iv.inf), vx_lo, vx_hi)
+        _t1136_lo, _t1136_hi = iv.sub(_t1134_lo, _t1134_hi, _t1135_lo, _t1135_hi)
+    _t1137_lo, _t1137_hi = iv.select(_l1124, _t1129_lo, _t1129_hi, _l1131, _t1136_lo, _t1136_hi)
+    _t1138_lo, _t1138_hi = iv.add(iv.where((_e1122 < iv.inf), _c1121 - _e1122, -iv.inf), iv.where((_e1122 < iv.inf), _c1121 + _e1122, iv.inf), _t1137_lo, _t1137_hi)
+    _t1139_lo, _t1139_hi = iv.intersect(_t1120_lo, _t1120_hi, _t1138_lo, _t1138_hi)
+    dal_rl_lo = _t1139_lo
 
     # dal_rl/dt, upper bound, face al_rl = al_rl_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
@@ -1844,35 +1806,35 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dal_rl_hi = hi end of intersect(((1423/500 * [r]) - ((2*vy_lo) + ((2*al_rl_hi) * abs(((341/500 * [r]) - [vx]))))), ((-2*vy_lo) + (hull of the live cases: ((1423/500 - 341*al_rl_hi/250) * [r]) + ((2*al_rl_hi) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*al_rl_hi/250 + 1423/500) * [r]) - ((2*al_rl_hi) * [vx]) otherwise)))
-    _c1178 = 2*vy_lo
-    _e1179 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
-    _c1180 = 2*al_rl_hi
-    _e1181 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
-    _t1182_lo, _t1182_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), _t1155_lo, _t1155_hi)
-    _t1183_lo, _t1183_hi = iv.add(iv.where((_e1179 < iv.inf), _c1178 - _e1179, -iv.inf), iv.where((_e1179 < iv.inf), _c1178 + _e1179, iv.inf), _t1182_lo, _t1182_hi)
-    _t1184_lo, _t1184_hi = iv.sub(_t1148_lo, _t1148_hi, _t1183_lo, _t1183_hi)
-    _c1185 = -2*vy_lo
-    _e1186 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
-    _l1187 = iv.live(True, _q1161_p)
-    with iv.masked(_l1187):
-        _t1188_lo, _t1188_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
-        _t1189_lo, _t1189_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1188_lo, _t1188_hi)
-        _t1190_lo, _t1190_hi = iv.mul(_t1189_lo, _t1189_hi, r_lo, r_hi)
-        _t1191_lo, _t1191_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), vx_lo, vx_hi)
-        _t1192_lo, _t1192_hi = iv.add(_t1190_lo, _t1190_hi, _t1191_lo, _t1191_hi)
-    _r1193 = iv.reach(True, _q1161_c)
-    with iv.masked(_r1193):
-        _l1194 = iv.live(_r1193, True)
-    with iv.masked(_l1194):
-        _t1195_lo, _t1195_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
-        _t1196_lo, _t1196_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1195_lo, _t1195_hi)
-        _t1197_lo, _t1197_hi = iv.mul(_t1196_lo, _t1196_hi, r_lo, r_hi)
-        _t1198_lo, _t1198_hi = iv.mul(iv.where((_e1181 < iv.inf), _c1180 - _e1181, -iv.inf), iv.where((_e1181 < iv.inf), _c1180 + _e1181, iv.inf), vx_lo, vx_hi)
-        _t1199_lo, _t1199_hi = iv.sub(_t1197_lo, _t1197_hi, _t1198_lo, _t1198_hi)
-    _t1200_lo, _t1200_hi = iv.select(_l1187, _t1192_lo, _t1192_hi, _l1194, _t1199_lo, _t1199_hi)
-    _t1201_lo, _t1201_hi = iv.add(iv.where((_e1186 < iv.inf), _c1185 - _e1186, -iv.inf), iv.where((_e1186 < iv.inf), _c1185 + _e1186, iv.inf), _t1200_lo, _t1200_hi)
-    _t1202_lo, _t1202_hi = iv.intersect(_t1184_lo, _t1184_hi, _t1201_lo, _t1201_hi)
-    dal_rl_hi = _t1202_hi
+    _c1140 = 2*vy_lo
+    _e1141 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
+    _c1142 = 2*al_rl_hi
+    _e1143 = 6.661338147750939e-16*(2*iv.f.abs(al_rl_hi)) + 1.5e-323
+    _t1144_lo, _t1144_hi = iv.mul(iv.where((_e1143 < iv.inf), _c1142 - _e1143, -iv.inf), iv.where((_e1143 < iv.inf), _c1142 + _e1143, iv.inf), _t1117_lo, _t1117_hi)
+    _t1145_lo, _t1145_hi = iv.add(iv.where((_e1141 < iv.inf), _c1140 - _e1141, -iv.inf), iv.where((_e1141 < iv.inf), _c1140 + _e1141, iv.inf), _t1144_lo, _t1144_hi)
+    _t1146_lo, _t1146_hi = iv.sub(_t1110_lo, _t1110_hi, _t1145_lo, _t1145_hi)
+    _c1147 = -2*vy_lo
+    _e1148 = 6.661338147750939e-16*(2*iv.f.abs(vy_lo)) + 1.5e-323
+    _l1149 = iv.live(True, _q1123_p)
+    with iv.masked(_l1149):
+        _t1150_lo, _t1150_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
+        _t1151_lo, _t1151_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1150_lo, _t1150_hi)
+        _t1152_lo, _t1152_hi = iv.mul(_t1151_lo, _t1151_hi, r_lo, r_hi)
+        _t1153_lo, _t1153_hi = iv.mul(iv.where((_e1143 < iv.inf), _c1142 - _e1143, -iv.inf), iv.where((_e1143 < iv.inf), _c1142 + _e1143, iv.inf), vx_lo, vx_hi)
+        _t1154_lo, _t1154_hi = iv.add(_t1152_lo, _t1152_hi, _t1153_lo, _t1153_hi)
+    _r1155 = iv.reach(True, _q1123_c)
+    with iv.masked(_r1155):
+        _l1156 = iv.live(_r1155, True)
+    with iv.masked(_l1156):
+        _t1157_lo, _t1157_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rl_hi, al_rl_hi)
+        _t1158_lo, _t1158_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1157_lo, _t1157_hi)
+        _t1159_lo, _t1159_hi = iv.mul(_t1158_lo, _t1158_hi, r_lo, r_hi)
+        _t1160_lo, _t1160_hi = iv.mul(iv.where((_e1143 < iv.inf), _c1142 - _e1143, -iv.inf), iv.where((_e1143 < iv.inf), _c1142 + _e1143, iv.inf), vx_lo, vx_hi)
+        _t1161_lo, _t1161_hi = iv.sub(_t1159_lo, _t1159_hi, _t1160_lo, _t1160_hi)
+    _t1162_lo, _t1162_hi = iv.select(_l1149, _t1154_lo, _t1154_hi, _l1156, _t1161_lo, _t1161_hi)
+    _t1163_lo, _t1163_hi = iv.add(iv.where((_e1148 < iv.inf), _c1147 - _e1148, -iv.inf), iv.where((_e1148 < iv.inf), _c1147 + _e1148, iv.inf), _t1162_lo, _t1162_hi)
+    _t1164_lo, _t1164_hi = iv.intersect(_t1146_lo, _t1146_hi, _t1163_lo, _t1163_hi)
+    dal_rl_hi = _t1164_hi
 
     # dal_rr/dt, lower bound, face al_rr = al_rr_lo: sound enclosure
     #     monotone: d/dvy = -2 <= 0
@@ -1881,34 +1843,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dal_rr_lo = lo end of intersect(((1423/500 * [r]) - ((2*vy_hi) + ((2*al_rr_lo) * abs(([vx] + (341/500 * [r])))))), ((-2*vy_hi) + (hull of the live cases: ((1423/500 - 341*al_rr_lo/250) * [r]) - ((2*al_rr_lo) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*al_rr_lo/250 + 1423/500) * [r]) + ((2*al_rr_lo) * [vx]) otherwise)))
-    _c1203 = 2*al_rr_lo
-    _e1204 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
-    _t1205_lo, _t1205_hi = iv.add(vx_lo, vx_hi, _t1153_lo, _t1153_hi)
-    _t1206_lo, _t1206_hi = iv.abs(_t1205_lo, _t1205_hi)
-    _t1207_lo, _t1207_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), _t1206_lo, _t1206_hi)
-    _t1208_lo, _t1208_hi = iv.add(iv.where((_e1150 < iv.inf), _c1149 - _e1150, -iv.inf), iv.where((_e1150 < iv.inf), _c1149 + _e1150, iv.inf), _t1207_lo, _t1207_hi)
-    _t1209_lo, _t1209_hi = iv.sub(_t1148_lo, _t1148_hi, _t1208_lo, _t1208_hi)
-    _q1210_c, _q1210_p = iv.ge(_t1205_lo, _t1205_hi, 0, 0)
-    _l1211 = iv.live(True, _q1210_p)
-    with iv.masked(_l1211):
-        _t1212_lo, _t1212_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
-        _t1213_lo, _t1213_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1212_lo, _t1212_hi)
-        _t1214_lo, _t1214_hi = iv.mul(_t1213_lo, _t1213_hi, r_lo, r_hi)
-        _t1215_lo, _t1215_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), vx_lo, vx_hi)
-        _t1216_lo, _t1216_hi = iv.sub(_t1214_lo, _t1214_hi, _t1215_lo, _t1215_hi)
-    _r1217 = iv.reach(True, _q1210_c)
-    with iv.masked(_r1217):
-        _l1218 = iv.live(_r1217, True)
-    with iv.masked(_l1218):
-        _t1219_lo, _t1219_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
-        _t1220_lo, _t1220_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1219_lo, _t1219_hi)
-        _t1221_lo, _t1221_hi = iv.mul(_t1220_lo, _t1220_hi, r_lo, r_hi)
-        _t1222_lo, _t1222_hi = iv.mul(iv.where((_e1204 < iv.inf), _c1203 - _e1204, -iv.inf), iv.where((_e1204 < iv.inf), _c1203 + _e1204, iv.inf), vx_lo, vx_hi)
-        _t1223_lo, _t1223_hi = iv.add(_t1221_lo, _t1221_hi, _t1222_lo, _t1222_hi)
-    _t1224_lo, _t1224_hi = iv.select(_l1211, _t1216_lo, _t1216_hi, _l1218, _t1223_lo, _t1223_hi)
-    _t1225_lo, _t1225_hi = iv.add(iv.where((_e1160 < iv.inf), _c1159 - _e1160, -iv.inf), iv.where((_e1160 < iv.inf), _c1159 + _e1160, iv.inf), _t1224_lo, _t1224_hi)
-    _t1226_lo, _t1226_hi = iv.intersect(_t1209_lo, _t1209_hi, _t1225_lo, _t1225_hi)
-    dal_rr_lo = _t1226_lo
+    _c1165 = 2*al_rr_lo
+    _e1166 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_lo)) + 1.5e-323
+    _t1167_lo, _t1167_hi = iv.add(vx_lo, vx_hi, _t1115_lo, _t1115_hi)
+    _t1168_lo, _t1168_hi = iv.abs(_t1167_lo, _t1167_hi)
+    _t1169_lo, _t1169_hi = iv.mul(iv.where((_e1166 < iv.inf), _c1165 - _e1166, -iv.inf), iv.where((_e1166 < iv.inf), _c1165 + _e1166, iv.inf), _t1168_lo, _t1168_hi)
+    _t1170_lo, _t1170_hi = iv.add(iv.where((_e1112 < iv.inf), _c1111 - _e1112, -iv.inf), iv.where((_e1112 < iv.inf), _c1111 + _e1112, iv.inf), _t1169_lo, _t1169_hi)
+    _t1171_lo, _t1171_hi = iv.sub(_t1110_lo, _t1110_hi, _t1170_lo, _t1170_hi)
+    _q1172_c, _q1172_p = iv.ge(_t1167_lo, _t1167_hi, 0, 0)
+    _l1173 = iv.live(True, _q1172_p)
+    with iv.masked(_l1173):
+        _t1174_lo, _t1174_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
+        _t1175_lo, _t1175_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1174_lo, _t1174_hi)
+        _t1176_lo, _t1176_hi = iv.mul(_t1175_lo, _t1175_hi, r_lo, r_hi)
+        _t1177_lo, _t1177_hi = iv.mul(iv.where((_e1166 < iv.inf), _c1165 - _e1166, -iv.inf), iv.where((_e1166 < iv.inf), _c1165 + _e1166, iv.inf), vx_lo, vx_hi)
+        _t1178_lo, _t1178_hi = iv.sub(_t1176_lo, _t1176_hi, _t1177_lo, _t1177_hi)
+    _r1179 = iv.reach(True, _q1172_c)
+    with iv.masked(_r1179):
+        _l1180 = iv.live(_r1179, True)
+    with iv.masked(_l1180):
+        _t1181_lo, _t1181_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_lo, al_rr_lo)
+        _t1182_lo, _t1182_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1181_lo, _t1181_hi)
+        _t1183_lo, _t1183_hi = iv.mul(_t1182_lo, _t1182_hi, r_lo, r_hi)
+        _t1184_lo, _t1184_hi = iv.mul(iv.where((_e1166 < iv.inf), _c1165 - _e1166, -iv.inf), iv.where((_e1166 < iv.inf), _c1165 + _e1166, iv.inf), vx_lo, vx_hi)
+        _t1185_lo, _t1185_hi = iv.add(_t1183_lo, _t1183_hi, _t1184_lo, _t1184_hi)
+    _t1186_lo, _t1186_hi = iv.select(_l1173, _t1178_lo, _t1178_hi, _l1180, _t1185_lo, _t1185_hi)
+    _t1187_lo, _t1187_hi = iv.add(iv.where((_e1122 < iv.inf), _c1121 - _e1122, -iv.inf), iv.where((_e1122 < iv.inf), _c1121 + _e1122, iv.inf), _t1186_lo, _t1186_hi)
+    _t1188_lo, _t1188_hi = iv.intersect(_t1171_lo, _t1171_hi, _t1187_lo, _t1187_hi)
+    dal_rr_lo = _t1188_lo
 
     # dal_rr/dt, upper bound, face al_rr = al_rr_hi: sound enclosure
     #     monotone: d/dvy = -2 <= 0
@@ -1917,306 +1879,258 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dal_rr_hi = hi end of intersect(((1423/500 * [r]) - ((2*vy_lo) + ((2*al_rr_hi) * abs(([vx] + (341/500 * [r])))))), ((-2*vy_lo) + (hull of the live cases: ((1423/500 - 341*al_rr_hi/250) * [r]) - ((2*al_rr_hi) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*al_rr_hi/250 + 1423/500) * [r]) + ((2*al_rr_hi) * [vx]) otherwise)))
-    _c1227 = 2*al_rr_hi
-    _e1228 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
-    _t1229_lo, _t1229_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), _t1206_lo, _t1206_hi)
-    _t1230_lo, _t1230_hi = iv.add(iv.where((_e1179 < iv.inf), _c1178 - _e1179, -iv.inf), iv.where((_e1179 < iv.inf), _c1178 + _e1179, iv.inf), _t1229_lo, _t1229_hi)
-    _t1231_lo, _t1231_hi = iv.sub(_t1148_lo, _t1148_hi, _t1230_lo, _t1230_hi)
-    _l1232 = iv.live(True, _q1210_p)
-    with iv.masked(_l1232):
-        _t1233_lo, _t1233_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
-        _t1234_lo, _t1234_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1233_lo, _t1233_hi)
-        _t1235_lo, _t1235_hi = iv.mul(_t1234_lo, _t1234_hi, r_lo, r_hi)
-        _t1236_lo, _t1236_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), vx_lo, vx_hi)
-        _t1237_lo, _t1237_hi = iv.sub(_t1235_lo, _t1235_hi, _t1236_lo, _t1236_hi)
-    _r1238 = iv.reach(True, _q1210_c)
-    with iv.masked(_r1238):
-        _l1239 = iv.live(_r1238, True)
-    with iv.masked(_l1239):
-        _t1240_lo, _t1240_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
-        _t1241_lo, _t1241_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1240_lo, _t1240_hi)
-        _t1242_lo, _t1242_hi = iv.mul(_t1241_lo, _t1241_hi, r_lo, r_hi)
-        _t1243_lo, _t1243_hi = iv.mul(iv.where((_e1228 < iv.inf), _c1227 - _e1228, -iv.inf), iv.where((_e1228 < iv.inf), _c1227 + _e1228, iv.inf), vx_lo, vx_hi)
-        _t1244_lo, _t1244_hi = iv.add(_t1242_lo, _t1242_hi, _t1243_lo, _t1243_hi)
-    _t1245_lo, _t1245_hi = iv.select(_l1232, _t1237_lo, _t1237_hi, _l1239, _t1244_lo, _t1244_hi)
-    _t1246_lo, _t1246_hi = iv.add(iv.where((_e1186 < iv.inf), _c1185 - _e1186, -iv.inf), iv.where((_e1186 < iv.inf), _c1185 + _e1186, iv.inf), _t1245_lo, _t1245_hi)
-    _t1247_lo, _t1247_hi = iv.intersect(_t1231_lo, _t1231_hi, _t1246_lo, _t1246_hi)
-    dal_rr_hi = _t1247_hi
+    _c1189 = 2*al_rr_hi
+    _e1190 = 6.661338147750939e-16*(2*iv.f.abs(al_rr_hi)) + 1.5e-323
+    _t1191_lo, _t1191_hi = iv.mul(iv.where((_e1190 < iv.inf), _c1189 - _e1190, -iv.inf), iv.where((_e1190 < iv.inf), _c1189 + _e1190, iv.inf), _t1168_lo, _t1168_hi)
+    _t1192_lo, _t1192_hi = iv.add(iv.where((_e1141 < iv.inf), _c1140 - _e1141, -iv.inf), iv.where((_e1141 < iv.inf), _c1140 + _e1141, iv.inf), _t1191_lo, _t1191_hi)
+    _t1193_lo, _t1193_hi = iv.sub(_t1110_lo, _t1110_hi, _t1192_lo, _t1192_hi)
+    _l1194 = iv.live(True, _q1172_p)
+    with iv.masked(_l1194):
+        _t1195_lo, _t1195_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
+        _t1196_lo, _t1196_hi = iv.sub(2.8459999999999996, 2.8460000000000005, _t1195_lo, _t1195_hi)
+        _t1197_lo, _t1197_hi = iv.mul(_t1196_lo, _t1196_hi, r_lo, r_hi)
+        _t1198_lo, _t1198_hi = iv.mul(iv.where((_e1190 < iv.inf), _c1189 - _e1190, -iv.inf), iv.where((_e1190 < iv.inf), _c1189 + _e1190, iv.inf), vx_lo, vx_hi)
+        _t1199_lo, _t1199_hi = iv.sub(_t1197_lo, _t1197_hi, _t1198_lo, _t1198_hi)
+    _r1200 = iv.reach(True, _q1172_c)
+    with iv.masked(_r1200):
+        _l1201 = iv.live(_r1200, True)
+    with iv.masked(_l1201):
+        _t1202_lo, _t1202_hi = iv.mul(1.3639999999999999, 1.3640000000000003, al_rr_hi, al_rr_hi)
+        _t1203_lo, _t1203_hi = iv.add(2.8459999999999996, 2.8460000000000005, _t1202_lo, _t1202_hi)
+        _t1204_lo, _t1204_hi = iv.mul(_t1203_lo, _t1203_hi, r_lo, r_hi)
+        _t1205_lo, _t1205_hi = iv.mul(iv.where((_e1190 < iv.inf), _c1189 - _e1190, -iv.inf), iv.where((_e1190 < iv.inf), _c1189 + _e1190, iv.inf), vx_lo, vx_hi)
+        _t1206_lo, _t1206_hi = iv.add(_t1204_lo, _t1204_hi, _t1205_lo, _t1205_hi)
+    _t1207_lo, _t1207_hi = iv.select(_l1194, _t1199_lo, _t1199_hi, _l1201, _t1206_lo, _t1206_hi)
+    _t1208_lo, _t1208_hi = iv.add(iv.where((_e1148 < iv.inf), _c1147 - _e1148, -iv.inf), iv.where((_e1148 < iv.inf), _c1147 + _e1148, iv.inf), _t1207_lo, _t1207_hi)
+    _t1209_lo, _t1209_hi = iv.intersect(_t1193_lo, _t1193_hi, _t1208_lo, _t1208_hi)
+    dal_rr_hi = _t1209_hi
 
     # dka_fl/dt, lower bound, face ka_fl = ka_fl_lo: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
     #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)
-    # dka_fl_lo = lo end of intersect(((86*om_fl_lo/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_lo/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_lo/75) + (hull of the live cases: (([r] * (((1387/600 * cos([delta])) + ((289*ka_fl_lo/75) * sin([delta]))) - ((289/75 * sin([delta])) + ((1387*ka_fl_lo/600) * cos([delta]))))) + ([vx] * (((10*ka_fl_lo/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fl_lo/3) * sin([delta])) - (10/3 * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387/600 * cos([delta])) + ((1387*ka_fl_lo/600) * cos([delta]))) - ((289/75 * sin([delta])) + ((289*ka_fl_lo/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fl_lo/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fl_lo/3) * sin([delta])))) otherwise)))
-    _t1248_lo, _t1248_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
-    _t1249_lo, _t1249_hi = iv.sub(vx_lo, vx_hi, _t926_lo, _t926_hi)
-    _t1250_lo, _t1250_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1249_lo, _t1249_hi)
-    _t1251_lo, _t1251_hi = iv.mul(_t1250_lo, _t1250_hi, _t370_lo, _t370_hi)
-    _t1252_lo, _t1252_hi = iv.mul(3.333333333333333, 3.333333333333334, _t922_lo, _t922_hi)
-    _t1253_lo, _t1253_hi = iv.mul(_t1252_lo, _t1252_hi, _t432_lo, _t432_hi)
-    _t1254_lo, _t1254_hi = iv.add(_t1251_lo, _t1251_hi, _t1253_lo, _t1253_hi)
-    _t1255_lo, _t1255_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
-    _t1256_lo, _t1256_hi = iv.mul(_t1255_lo, _t1255_hi, _t935_lo, _t935_hi)
-    _t1257_lo, _t1257_hi = iv.add(_t1254_lo, _t1254_hi, _t1256_lo, _t1256_hi)
-    _t1258_lo, _t1258_hi = iv.sub(_t1248_lo, _t1248_hi, _t1257_lo, _t1257_hi)
-    _l1259 = iv.live(True, _q939_p)
-    with iv.masked(_l1259):
-        _t1260_lo, _t1260_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1261_lo, _t1261_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
-        _t1262_lo, _t1262_hi = iv.mul(_t1261_lo, _t1261_hi, _t432_lo, _t432_hi)
-        _t1263_lo, _t1263_hi = iv.add(_t1260_lo, _t1260_hi, _t1262_lo, _t1262_hi)
-        _t1264_lo, _t1264_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1265_lo, _t1265_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
-        _t1266_lo, _t1266_hi = iv.mul(_t1265_lo, _t1265_hi, _t370_lo, _t370_hi)
-        _t1267_lo, _t1267_hi = iv.add(_t1264_lo, _t1264_hi, _t1266_lo, _t1266_hi)
-        _t1268_lo, _t1268_hi = iv.sub(_t1263_lo, _t1263_hi, _t1267_lo, _t1267_hi)
-        _t1269_lo, _t1269_hi = iv.mul(r_lo, r_hi, _t1268_lo, _t1268_hi)
-        _t1270_lo, _t1270_hi = iv.mul(_t1255_lo, _t1255_hi, _t370_lo, _t370_hi)
-        _t1271_lo, _t1271_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1272_lo, _t1272_hi = iv.sub(_t1270_lo, _t1270_hi, _t1271_lo, _t1271_hi)
-        _t1273_lo, _t1273_hi = iv.mul(vx_lo, vx_hi, _t1272_lo, _t1272_hi)
-        _t1274_lo, _t1274_hi = iv.add(_t1269_lo, _t1269_hi, _t1273_lo, _t1273_hi)
-        _t1275_lo, _t1275_hi = iv.mul(_t1255_lo, _t1255_hi, _t432_lo, _t432_hi)
-        _t1276_lo, _t1276_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1277_lo, _t1277_hi = iv.sub(_t1275_lo, _t1275_hi, _t1276_lo, _t1276_hi)
-        _t1278_lo, _t1278_hi = iv.mul(vy_lo, vy_hi, _t1277_lo, _t1277_hi)
-        _t1279_lo, _t1279_hi = iv.add(_t1274_lo, _t1274_hi, _t1278_lo, _t1278_hi)
-    _r1280 = iv.reach(True, _q939_c)
-    with iv.masked(_r1280):
-        _l1281 = iv.live(_r1280, True)
-    with iv.masked(_l1281):
-        _t1282_lo, _t1282_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1283_lo, _t1283_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
-        _t1284_lo, _t1284_hi = iv.mul(_t1283_lo, _t1283_hi, _t370_lo, _t370_hi)
-        _t1285_lo, _t1285_hi = iv.add(_t1282_lo, _t1282_hi, _t1284_lo, _t1284_hi)
-        _t1286_lo, _t1286_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1287_lo, _t1287_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
-        _t1288_lo, _t1288_hi = iv.mul(_t1287_lo, _t1287_hi, _t432_lo, _t432_hi)
-        _t1289_lo, _t1289_hi = iv.add(_t1286_lo, _t1286_hi, _t1288_lo, _t1288_hi)
-        _t1290_lo, _t1290_hi = iv.sub(_t1285_lo, _t1285_hi, _t1289_lo, _t1289_hi)
-        _t1291_lo, _t1291_hi = iv.mul(r_lo, r_hi, _t1290_lo, _t1290_hi)
-        _t1292_lo, _t1292_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1293_lo, _t1293_hi = iv.neg(_t1292_lo, _t1292_hi)
-        _t1294_lo, _t1294_hi = iv.mul(_t1255_lo, _t1255_hi, _t370_lo, _t370_hi)
-        _t1295_lo, _t1295_hi = iv.sub(_t1293_lo, _t1293_hi, _t1294_lo, _t1294_hi)
-        _t1296_lo, _t1296_hi = iv.mul(vx_lo, vx_hi, _t1295_lo, _t1295_hi)
-        _t1297_lo, _t1297_hi = iv.add(_t1291_lo, _t1291_hi, _t1296_lo, _t1296_hi)
-        _t1298_lo, _t1298_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1299_lo, _t1299_hi = iv.neg(_t1298_lo, _t1298_hi)
-        _t1300_lo, _t1300_hi = iv.mul(_t1255_lo, _t1255_hi, _t432_lo, _t432_hi)
-        _t1301_lo, _t1301_hi = iv.sub(_t1299_lo, _t1299_hi, _t1300_lo, _t1300_hi)
-        _t1302_lo, _t1302_hi = iv.mul(vy_lo, vy_hi, _t1301_lo, _t1301_hi)
-        _t1303_lo, _t1303_hi = iv.add(_t1297_lo, _t1297_hi, _t1302_lo, _t1302_hi)
-    _t1304_lo, _t1304_hi = iv.select(_l1259, _t1279_lo, _t1279_hi, _l1281, _t1303_lo, _t1303_hi)
-    _t1305_lo, _t1305_hi = iv.add(_t1248_lo, _t1248_hi, _t1304_lo, _t1304_hi)
-    _t1306_lo, _t1306_hi = iv.intersect(_t1258_lo, _t1258_hi, _t1305_lo, _t1305_hi)
-    dka_fl_lo = _t1306_lo
+    # dka_fl_lo = lo end of intersect(((86*om_fl_lo/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_lo/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_lo/75) + (hull of the live cases: ([r] * (((289*ka_fl_lo/75 - 289/75) * sin([delta])) + ((1387/600 - 1387*ka_fl_lo/600) * cos([delta])))) + ((10*ka_fl_lo/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); ([r] * (((-289*ka_fl_lo/75 - 289/75) * sin([delta])) + ((1387*ka_fl_lo/600 + 1387/600) * cos([delta])))) + ((-10*ka_fl_lo/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) otherwise)))
+    _t1210_lo, _t1210_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_lo, om_fl_lo)
+    _t1211_lo, _t1211_hi = iv.sub(vx_lo, vx_hi, _t898_lo, _t898_hi)
+    _t1212_lo, _t1212_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1211_lo, _t1211_hi)
+    _t1213_lo, _t1213_hi = iv.mul(_t1212_lo, _t1212_hi, _t308_lo, _t308_hi)
+    _t1214_lo, _t1214_hi = iv.mul(3.333333333333333, 3.333333333333334, _t894_lo, _t894_hi)
+    _t1215_lo, _t1215_hi = iv.mul(_t1214_lo, _t1214_hi, _t342_lo, _t342_hi)
+    _t1216_lo, _t1216_hi = iv.add(_t1213_lo, _t1213_hi, _t1215_lo, _t1215_hi)
+    _t1217_lo, _t1217_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_lo, ka_fl_lo)
+    _t1218_lo, _t1218_hi = iv.mul(_t1217_lo, _t1217_hi, _t907_lo, _t907_hi)
+    _t1219_lo, _t1219_hi = iv.add(_t1216_lo, _t1216_hi, _t1218_lo, _t1218_hi)
+    _t1220_lo, _t1220_hi = iv.sub(_t1210_lo, _t1210_hi, _t1219_lo, _t1219_hi)
+    _l1221 = iv.live(True, _q911_p)
+    with iv.masked(_l1221):
+        _t1222_lo, _t1222_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
+        _t1223_lo, _t1223_hi = iv.sub(_t1222_lo, _t1222_hi, 3.853333333333333, 3.853333333333334)
+        _t1224_lo, _t1224_hi = iv.mul(_t1223_lo, _t1223_hi, _t342_lo, _t342_hi)
+        _t1225_lo, _t1225_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
+        _t1226_lo, _t1226_hi = iv.sub(2.311666666666666, 2.311666666666667, _t1225_lo, _t1225_hi)
+        _t1227_lo, _t1227_hi = iv.mul(_t1226_lo, _t1226_hi, _t308_lo, _t308_hi)
+        _t1228_lo, _t1228_hi = iv.add(_t1224_lo, _t1224_hi, _t1227_lo, _t1227_hi)
+        _t1229_lo, _t1229_hi = iv.mul(r_lo, r_hi, _t1228_lo, _t1228_hi)
+        _t1230_lo, _t1230_hi = iv.sub(_t1217_lo, _t1217_hi, 3.333333333333333, 3.333333333333334)
+        _t1231_lo, _t1231_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1232_lo, _t1232_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1233_lo, _t1233_hi = iv.add(_t1231_lo, _t1231_hi, _t1232_lo, _t1232_hi)
+        _t1234_lo, _t1234_hi = iv.mul(_t1230_lo, _t1230_hi, _t1233_lo, _t1233_hi)
+        _t1235_lo, _t1235_hi = iv.add(_t1229_lo, _t1229_hi, _t1234_lo, _t1234_hi)
+    _r1236 = iv.reach(True, _q911_c)
+    with iv.masked(_r1236):
+        _l1237 = iv.live(_r1236, True)
+    with iv.masked(_l1237):
+        _t1238_lo, _t1238_hi = iv.neg(3.853333333333333, 3.853333333333334)
+        _t1239_lo, _t1239_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_lo, ka_fl_lo)
+        _t1240_lo, _t1240_hi = iv.sub(_t1238_lo, _t1238_hi, _t1239_lo, _t1239_hi)
+        _t1241_lo, _t1241_hi = iv.mul(_t1240_lo, _t1240_hi, _t342_lo, _t342_hi)
+        _t1242_lo, _t1242_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_lo, ka_fl_lo)
+        _t1243_lo, _t1243_hi = iv.add(2.311666666666666, 2.311666666666667, _t1242_lo, _t1242_hi)
+        _t1244_lo, _t1244_hi = iv.mul(_t1243_lo, _t1243_hi, _t308_lo, _t308_hi)
+        _t1245_lo, _t1245_hi = iv.add(_t1241_lo, _t1241_hi, _t1244_lo, _t1244_hi)
+        _t1246_lo, _t1246_hi = iv.mul(r_lo, r_hi, _t1245_lo, _t1245_hi)
+        _t1247_lo, _t1247_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1248_lo, _t1248_hi = iv.sub(_t1247_lo, _t1247_hi, _t1217_lo, _t1217_hi)
+        _t1249_lo, _t1249_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1250_lo, _t1250_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1251_lo, _t1251_hi = iv.add(_t1249_lo, _t1249_hi, _t1250_lo, _t1250_hi)
+        _t1252_lo, _t1252_hi = iv.mul(_t1248_lo, _t1248_hi, _t1251_lo, _t1251_hi)
+        _t1253_lo, _t1253_hi = iv.add(_t1246_lo, _t1246_hi, _t1252_lo, _t1252_hi)
+    _t1254_lo, _t1254_hi = iv.select(_l1221, _t1235_lo, _t1235_hi, _l1237, _t1253_lo, _t1253_hi)
+    _t1255_lo, _t1255_hi = iv.add(_t1210_lo, _t1210_hi, _t1254_lo, _t1254_hi)
+    _t1256_lo, _t1256_hi = iv.intersect(_t1220_lo, _t1220_hi, _t1255_lo, _t1255_hi)
+    dka_fl_lo = _t1256_lo
 
     # dka_fl/dt, upper bound, face ka_fl = ka_fl_hi: sound enclosure
     #     monotone: d/dom_fl = 86/75 >= 0
     #     abs by the box: |(1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 - vx)*cos(delta) - (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (90 ops > cap 60)
-    # dka_fl_hi = hi end of intersect(((86*om_fl_hi/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_hi/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_hi/75) + (hull of the live cases: (([r] * (((1387/600 * cos([delta])) + ((289*ka_fl_hi/75) * sin([delta]))) - ((289/75 * sin([delta])) + ((1387*ka_fl_hi/600) * cos([delta]))))) + ([vx] * (((10*ka_fl_hi/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fl_hi/3) * sin([delta])) - (10/3 * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * (((1387/600 * cos([delta])) + ((1387*ka_fl_hi/600) * cos([delta]))) - ((289/75 * sin([delta])) + ((289*ka_fl_hi/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fl_hi/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fl_hi/3) * sin([delta])))) otherwise)))
-    _t1307_lo, _t1307_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
-    _t1308_lo, _t1308_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
-    _t1309_lo, _t1309_hi = iv.mul(_t1308_lo, _t1308_hi, _t935_lo, _t935_hi)
-    _t1310_lo, _t1310_hi = iv.add(_t1254_lo, _t1254_hi, _t1309_lo, _t1309_hi)
-    _t1311_lo, _t1311_hi = iv.sub(_t1307_lo, _t1307_hi, _t1310_lo, _t1310_hi)
-    _l1312 = iv.live(True, _q939_p)
-    with iv.masked(_l1312):
-        _t1313_lo, _t1313_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1314_lo, _t1314_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
-        _t1315_lo, _t1315_hi = iv.mul(_t1314_lo, _t1314_hi, _t432_lo, _t432_hi)
-        _t1316_lo, _t1316_hi = iv.add(_t1313_lo, _t1313_hi, _t1315_lo, _t1315_hi)
-        _t1317_lo, _t1317_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1318_lo, _t1318_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
-        _t1319_lo, _t1319_hi = iv.mul(_t1318_lo, _t1318_hi, _t370_lo, _t370_hi)
-        _t1320_lo, _t1320_hi = iv.add(_t1317_lo, _t1317_hi, _t1319_lo, _t1319_hi)
-        _t1321_lo, _t1321_hi = iv.sub(_t1316_lo, _t1316_hi, _t1320_lo, _t1320_hi)
-        _t1322_lo, _t1322_hi = iv.mul(r_lo, r_hi, _t1321_lo, _t1321_hi)
-        _t1323_lo, _t1323_hi = iv.mul(_t1308_lo, _t1308_hi, _t370_lo, _t370_hi)
-        _t1324_lo, _t1324_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1325_lo, _t1325_hi = iv.sub(_t1323_lo, _t1323_hi, _t1324_lo, _t1324_hi)
-        _t1326_lo, _t1326_hi = iv.mul(vx_lo, vx_hi, _t1325_lo, _t1325_hi)
-        _t1327_lo, _t1327_hi = iv.add(_t1322_lo, _t1322_hi, _t1326_lo, _t1326_hi)
-        _t1328_lo, _t1328_hi = iv.mul(_t1308_lo, _t1308_hi, _t432_lo, _t432_hi)
-        _t1329_lo, _t1329_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1330_lo, _t1330_hi = iv.sub(_t1328_lo, _t1328_hi, _t1329_lo, _t1329_hi)
-        _t1331_lo, _t1331_hi = iv.mul(vy_lo, vy_hi, _t1330_lo, _t1330_hi)
-        _t1332_lo, _t1332_hi = iv.add(_t1327_lo, _t1327_hi, _t1331_lo, _t1331_hi)
-    _r1333 = iv.reach(True, _q939_c)
-    with iv.masked(_r1333):
-        _l1334 = iv.live(_r1333, True)
-    with iv.masked(_l1334):
-        _t1335_lo, _t1335_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1336_lo, _t1336_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
-        _t1337_lo, _t1337_hi = iv.mul(_t1336_lo, _t1336_hi, _t370_lo, _t370_hi)
-        _t1338_lo, _t1338_hi = iv.add(_t1335_lo, _t1335_hi, _t1337_lo, _t1337_hi)
-        _t1339_lo, _t1339_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1340_lo, _t1340_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
-        _t1341_lo, _t1341_hi = iv.mul(_t1340_lo, _t1340_hi, _t432_lo, _t432_hi)
-        _t1342_lo, _t1342_hi = iv.add(_t1339_lo, _t1339_hi, _t1341_lo, _t1341_hi)
-        _t1343_lo, _t1343_hi = iv.sub(_t1338_lo, _t1338_hi, _t1342_lo, _t1342_hi)
-        _t1344_lo, _t1344_hi = iv.mul(r_lo, r_hi, _t1343_lo, _t1343_hi)
-        _t1345_lo, _t1345_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1346_lo, _t1346_hi = iv.neg(_t1345_lo, _t1345_hi)
-        _t1347_lo, _t1347_hi = iv.mul(_t1308_lo, _t1308_hi, _t370_lo, _t370_hi)
-        _t1348_lo, _t1348_hi = iv.sub(_t1346_lo, _t1346_hi, _t1347_lo, _t1347_hi)
-        _t1349_lo, _t1349_hi = iv.mul(vx_lo, vx_hi, _t1348_lo, _t1348_hi)
-        _t1350_lo, _t1350_hi = iv.add(_t1344_lo, _t1344_hi, _t1349_lo, _t1349_hi)
-        _t1351_lo, _t1351_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1352_lo, _t1352_hi = iv.neg(_t1351_lo, _t1351_hi)
-        _t1353_lo, _t1353_hi = iv.mul(_t1308_lo, _t1308_hi, _t432_lo, _t432_hi)
-        _t1354_lo, _t1354_hi = iv.sub(_t1352_lo, _t1352_hi, _t1353_lo, _t1353_hi)
-        _t1355_lo, _t1355_hi = iv.mul(vy_lo, vy_hi, _t1354_lo, _t1354_hi)
-        _t1356_lo, _t1356_hi = iv.add(_t1350_lo, _t1350_hi, _t1355_lo, _t1355_hi)
-    _t1357_lo, _t1357_hi = iv.select(_l1312, _t1332_lo, _t1332_hi, _l1334, _t1356_lo, _t1356_hi)
-    _t1358_lo, _t1358_hi = iv.add(_t1307_lo, _t1307_hi, _t1357_lo, _t1357_hi)
-    _t1359_lo, _t1359_hi = iv.intersect(_t1311_lo, _t1311_hi, _t1358_lo, _t1358_hi)
-    dka_fl_hi = _t1359_hi
+    # dka_fl_hi = hi end of intersect(((86*om_fl_hi/75) - ((((10/3 * ([vx] - (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fl_hi/3) * abs(((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fl_hi/75) + (hull of the live cases: ([r] * (((289*ka_fl_hi/75 - 289/75) * sin([delta])) + ((1387/600 - 1387*ka_fl_hi/600) * cos([delta])))) + ((10*ka_fl_hi/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) if (((((1387/2000 * [r]) - [vx]) * cos([delta])) - (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); ([r] * (((-289*ka_fl_hi/75 - 289/75) * sin([delta])) + ((1387*ka_fl_hi/600 + 1387/600) * cos([delta])))) + ((-10*ka_fl_hi/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) otherwise)))
+    _t1257_lo, _t1257_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fl_hi, om_fl_hi)
+    _t1258_lo, _t1258_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fl_hi, ka_fl_hi)
+    _t1259_lo, _t1259_hi = iv.mul(_t1258_lo, _t1258_hi, _t907_lo, _t907_hi)
+    _t1260_lo, _t1260_hi = iv.add(_t1216_lo, _t1216_hi, _t1259_lo, _t1259_hi)
+    _t1261_lo, _t1261_hi = iv.sub(_t1257_lo, _t1257_hi, _t1260_lo, _t1260_hi)
+    _l1262 = iv.live(True, _q911_p)
+    with iv.masked(_l1262):
+        _t1263_lo, _t1263_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
+        _t1264_lo, _t1264_hi = iv.sub(_t1263_lo, _t1263_hi, 3.853333333333333, 3.853333333333334)
+        _t1265_lo, _t1265_hi = iv.mul(_t1264_lo, _t1264_hi, _t342_lo, _t342_hi)
+        _t1266_lo, _t1266_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
+        _t1267_lo, _t1267_hi = iv.sub(2.311666666666666, 2.311666666666667, _t1266_lo, _t1266_hi)
+        _t1268_lo, _t1268_hi = iv.mul(_t1267_lo, _t1267_hi, _t308_lo, _t308_hi)
+        _t1269_lo, _t1269_hi = iv.add(_t1265_lo, _t1265_hi, _t1268_lo, _t1268_hi)
+        _t1270_lo, _t1270_hi = iv.mul(r_lo, r_hi, _t1269_lo, _t1269_hi)
+        _t1271_lo, _t1271_hi = iv.sub(_t1258_lo, _t1258_hi, 3.333333333333333, 3.333333333333334)
+        _t1272_lo, _t1272_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1273_lo, _t1273_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1274_lo, _t1274_hi = iv.add(_t1272_lo, _t1272_hi, _t1273_lo, _t1273_hi)
+        _t1275_lo, _t1275_hi = iv.mul(_t1271_lo, _t1271_hi, _t1274_lo, _t1274_hi)
+        _t1276_lo, _t1276_hi = iv.add(_t1270_lo, _t1270_hi, _t1275_lo, _t1275_hi)
+    _r1277 = iv.reach(True, _q911_c)
+    with iv.masked(_r1277):
+        _l1278 = iv.live(_r1277, True)
+    with iv.masked(_l1278):
+        _t1279_lo, _t1279_hi = iv.neg(3.853333333333333, 3.853333333333334)
+        _t1280_lo, _t1280_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fl_hi, ka_fl_hi)
+        _t1281_lo, _t1281_hi = iv.sub(_t1279_lo, _t1279_hi, _t1280_lo, _t1280_hi)
+        _t1282_lo, _t1282_hi = iv.mul(_t1281_lo, _t1281_hi, _t342_lo, _t342_hi)
+        _t1283_lo, _t1283_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fl_hi, ka_fl_hi)
+        _t1284_lo, _t1284_hi = iv.add(2.311666666666666, 2.311666666666667, _t1283_lo, _t1283_hi)
+        _t1285_lo, _t1285_hi = iv.mul(_t1284_lo, _t1284_hi, _t308_lo, _t308_hi)
+        _t1286_lo, _t1286_hi = iv.add(_t1282_lo, _t1282_hi, _t1285_lo, _t1285_hi)
+        _t1287_lo, _t1287_hi = iv.mul(r_lo, r_hi, _t1286_lo, _t1286_hi)
+        _t1288_lo, _t1288_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1289_lo, _t1289_hi = iv.sub(_t1288_lo, _t1288_hi, _t1258_lo, _t1258_hi)
+        _t1290_lo, _t1290_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1291_lo, _t1291_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1292_lo, _t1292_hi = iv.add(_t1290_lo, _t1290_hi, _t1291_lo, _t1291_hi)
+        _t1293_lo, _t1293_hi = iv.mul(_t1289_lo, _t1289_hi, _t1292_lo, _t1292_hi)
+        _t1294_lo, _t1294_hi = iv.add(_t1287_lo, _t1287_hi, _t1293_lo, _t1293_hi)
+    _t1295_lo, _t1295_hi = iv.select(_l1262, _t1276_lo, _t1276_hi, _l1278, _t1294_lo, _t1294_hi)
+    _t1296_lo, _t1296_hi = iv.add(_t1257_lo, _t1257_hi, _t1295_lo, _t1295_hi)
+    _t1297_lo, _t1297_hi = iv.intersect(_t1261_lo, _t1261_hi, _t1296_lo, _t1296_hi)
+    dka_fl_hi = _t1297_hi
 
     # dka_fr/dt, lower bound, face ka_fr = ka_fr_lo: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
     #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)
-    # dka_fr_lo = lo end of intersect(((86*om_fr_lo/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_lo/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_lo/75) + (hull of the live cases: (([r] * (-(1387/600 * cos([delta])) - (((289/75 * sin([delta])) + ((1387*ka_fr_lo/600) * cos([delta]))) + ((289*ka_fr_lo/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fr_lo/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fr_lo/3) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((289*ka_fr_lo/75) * sin([delta])) + ((1387*ka_fr_lo/600) * cos([delta]))) - ((1387/600 * cos([delta])) + (289/75 * sin([delta]))))) + ([vx] * (((10*ka_fr_lo/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fr_lo/3) * sin([delta])) - (10/3 * sin([delta])))) otherwise)))
-    _t1360_lo, _t1360_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
-    _t1361_lo, _t1361_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1043_lo, _t1043_hi)
-    _t1362_lo, _t1362_hi = iv.mul(_t1361_lo, _t1361_hi, _t370_lo, _t370_hi)
-    _t1363_lo, _t1363_hi = iv.add(_t1362_lo, _t1362_hi, _t1253_lo, _t1253_hi)
-    _t1364_lo, _t1364_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
-    _t1365_lo, _t1365_hi = iv.mul(_t1364_lo, _t1364_hi, _t1046_lo, _t1046_hi)
-    _t1366_lo, _t1366_hi = iv.add(_t1363_lo, _t1363_hi, _t1365_lo, _t1365_hi)
-    _t1367_lo, _t1367_hi = iv.sub(_t1360_lo, _t1360_hi, _t1366_lo, _t1366_hi)
-    _l1368 = iv.live(True, _q1050_p)
-    with iv.masked(_l1368):
-        _t1369_lo, _t1369_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1370_lo, _t1370_hi = iv.neg(_t1369_lo, _t1369_hi)
-        _t1371_lo, _t1371_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1372_lo, _t1372_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
-        _t1373_lo, _t1373_hi = iv.mul(_t1372_lo, _t1372_hi, _t370_lo, _t370_hi)
-        _t1374_lo, _t1374_hi = iv.add(_t1371_lo, _t1371_hi, _t1373_lo, _t1373_hi)
-        _t1375_lo, _t1375_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
-        _t1376_lo, _t1376_hi = iv.mul(_t1375_lo, _t1375_hi, _t432_lo, _t432_hi)
-        _t1377_lo, _t1377_hi = iv.add(_t1374_lo, _t1374_hi, _t1376_lo, _t1376_hi)
-        _t1378_lo, _t1378_hi = iv.sub(_t1370_lo, _t1370_hi, _t1377_lo, _t1377_hi)
-        _t1379_lo, _t1379_hi = iv.mul(r_lo, r_hi, _t1378_lo, _t1378_hi)
-        _t1380_lo, _t1380_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1381_lo, _t1381_hi = iv.neg(_t1380_lo, _t1380_hi)
-        _t1382_lo, _t1382_hi = iv.mul(_t1364_lo, _t1364_hi, _t370_lo, _t370_hi)
-        _t1383_lo, _t1383_hi = iv.sub(_t1381_lo, _t1381_hi, _t1382_lo, _t1382_hi)
-        _t1384_lo, _t1384_hi = iv.mul(vx_lo, vx_hi, _t1383_lo, _t1383_hi)
-        _t1385_lo, _t1385_hi = iv.add(_t1379_lo, _t1379_hi, _t1384_lo, _t1384_hi)
-        _t1386_lo, _t1386_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1387_lo, _t1387_hi = iv.neg(_t1386_lo, _t1386_hi)
-        _t1388_lo, _t1388_hi = iv.mul(_t1364_lo, _t1364_hi, _t432_lo, _t432_hi)
-        _t1389_lo, _t1389_hi = iv.sub(_t1387_lo, _t1387_hi, _t1388_lo, _t1388_hi)
-        _t1390_lo, _t1390_hi = iv.mul(vy_lo, vy_hi, _t1389_lo, _t1389_hi)
-        _t1391_lo, _t1391_hi = iv.add(_t1385_lo, _t1385_hi, _t1390_lo, _t1390_hi)
-    _r1392 = iv.reach(True, _q1050_c)
-    with iv.masked(_r1392):
-        _l1393 = iv.live(_r1392, True)
-    with iv.masked(_l1393):
-        _t1394_lo, _t1394_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
-        _t1395_lo, _t1395_hi = iv.mul(_t1394_lo, _t1394_hi, _t432_lo, _t432_hi)
-        _t1396_lo, _t1396_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
-        _t1397_lo, _t1397_hi = iv.mul(_t1396_lo, _t1396_hi, _t370_lo, _t370_hi)
-        _t1398_lo, _t1398_hi = iv.add(_t1395_lo, _t1395_hi, _t1397_lo, _t1397_hi)
-        _t1399_lo, _t1399_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1400_lo, _t1400_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1401_lo, _t1401_hi = iv.add(_t1399_lo, _t1399_hi, _t1400_lo, _t1400_hi)
-        _t1402_lo, _t1402_hi = iv.sub(_t1398_lo, _t1398_hi, _t1401_lo, _t1401_hi)
-        _t1403_lo, _t1403_hi = iv.mul(r_lo, r_hi, _t1402_lo, _t1402_hi)
-        _t1404_lo, _t1404_hi = iv.mul(_t1364_lo, _t1364_hi, _t370_lo, _t370_hi)
-        _t1405_lo, _t1405_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1406_lo, _t1406_hi = iv.sub(_t1404_lo, _t1404_hi, _t1405_lo, _t1405_hi)
-        _t1407_lo, _t1407_hi = iv.mul(vx_lo, vx_hi, _t1406_lo, _t1406_hi)
-        _t1408_lo, _t1408_hi = iv.add(_t1403_lo, _t1403_hi, _t1407_lo, _t1407_hi)
-        _t1409_lo, _t1409_hi = iv.mul(_t1364_lo, _t1364_hi, _t432_lo, _t432_hi)
-        _t1410_lo, _t1410_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1411_lo, _t1411_hi = iv.sub(_t1409_lo, _t1409_hi, _t1410_lo, _t1410_hi)
-        _t1412_lo, _t1412_hi = iv.mul(vy_lo, vy_hi, _t1411_lo, _t1411_hi)
-        _t1413_lo, _t1413_hi = iv.add(_t1408_lo, _t1408_hi, _t1412_lo, _t1412_hi)
-    _t1414_lo, _t1414_hi = iv.select(_l1368, _t1391_lo, _t1391_hi, _l1393, _t1413_lo, _t1413_hi)
-    _t1415_lo, _t1415_hi = iv.add(_t1360_lo, _t1360_hi, _t1414_lo, _t1414_hi)
-    _t1416_lo, _t1416_hi = iv.intersect(_t1367_lo, _t1367_hi, _t1415_lo, _t1415_hi)
-    dka_fr_lo = _t1416_lo
+    # dka_fr_lo = lo end of intersect(((86*om_fr_lo/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_lo/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_lo/75) + (hull of the live cases: ([r] * (((-1387*ka_fr_lo/600 - 1387/600) * cos([delta])) + ((-289*ka_fr_lo/75 - 289/75) * sin([delta])))) + ((-10*ka_fr_lo/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); ([r] * (((1387*ka_fr_lo/600 - 1387/600) * cos([delta])) + ((289*ka_fr_lo/75 - 289/75) * sin([delta])))) + ((10*ka_fr_lo/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) otherwise)))
+    _t1298_lo, _t1298_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_lo, om_fr_lo)
+    _t1299_lo, _t1299_hi = iv.mul(3.333333333333333, 3.333333333333334, _t1011_lo, _t1011_hi)
+    _t1300_lo, _t1300_hi = iv.mul(_t1299_lo, _t1299_hi, _t308_lo, _t308_hi)
+    _t1301_lo, _t1301_hi = iv.add(_t1300_lo, _t1300_hi, _t1215_lo, _t1215_hi)
+    _t1302_lo, _t1302_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_lo, ka_fr_lo)
+    _t1303_lo, _t1303_hi = iv.mul(_t1302_lo, _t1302_hi, _t1014_lo, _t1014_hi)
+    _t1304_lo, _t1304_hi = iv.add(_t1301_lo, _t1301_hi, _t1303_lo, _t1303_hi)
+    _t1305_lo, _t1305_hi = iv.sub(_t1298_lo, _t1298_hi, _t1304_lo, _t1304_hi)
+    _l1306 = iv.live(True, _q1018_p)
+    with iv.masked(_l1306):
+        _t1307_lo, _t1307_hi = iv.neg(2.311666666666666, 2.311666666666667)
+        _t1308_lo, _t1308_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
+        _t1309_lo, _t1309_hi = iv.sub(_t1307_lo, _t1307_hi, _t1308_lo, _t1308_hi)
+        _t1310_lo, _t1310_hi = iv.mul(_t1309_lo, _t1309_hi, _t308_lo, _t308_hi)
+        _t1311_lo, _t1311_hi = iv.neg(3.853333333333333, 3.853333333333334)
+        _t1312_lo, _t1312_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
+        _t1313_lo, _t1313_hi = iv.sub(_t1311_lo, _t1311_hi, _t1312_lo, _t1312_hi)
+        _t1314_lo, _t1314_hi = iv.mul(_t1313_lo, _t1313_hi, _t342_lo, _t342_hi)
+        _t1315_lo, _t1315_hi = iv.add(_t1310_lo, _t1310_hi, _t1314_lo, _t1314_hi)
+        _t1316_lo, _t1316_hi = iv.mul(r_lo, r_hi, _t1315_lo, _t1315_hi)
+        _t1317_lo, _t1317_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1318_lo, _t1318_hi = iv.sub(_t1317_lo, _t1317_hi, _t1302_lo, _t1302_hi)
+        _t1319_lo, _t1319_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1320_lo, _t1320_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1321_lo, _t1321_hi = iv.add(_t1319_lo, _t1319_hi, _t1320_lo, _t1320_hi)
+        _t1322_lo, _t1322_hi = iv.mul(_t1318_lo, _t1318_hi, _t1321_lo, _t1321_hi)
+        _t1323_lo, _t1323_hi = iv.add(_t1316_lo, _t1316_hi, _t1322_lo, _t1322_hi)
+    _r1324 = iv.reach(True, _q1018_c)
+    with iv.masked(_r1324):
+        _l1325 = iv.live(_r1324, True)
+    with iv.masked(_l1325):
+        _t1326_lo, _t1326_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_lo, ka_fr_lo)
+        _t1327_lo, _t1327_hi = iv.sub(_t1326_lo, _t1326_hi, 2.311666666666666, 2.311666666666667)
+        _t1328_lo, _t1328_hi = iv.mul(_t1327_lo, _t1327_hi, _t308_lo, _t308_hi)
+        _t1329_lo, _t1329_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_lo, ka_fr_lo)
+        _t1330_lo, _t1330_hi = iv.sub(_t1329_lo, _t1329_hi, 3.853333333333333, 3.853333333333334)
+        _t1331_lo, _t1331_hi = iv.mul(_t1330_lo, _t1330_hi, _t342_lo, _t342_hi)
+        _t1332_lo, _t1332_hi = iv.add(_t1328_lo, _t1328_hi, _t1331_lo, _t1331_hi)
+        _t1333_lo, _t1333_hi = iv.mul(r_lo, r_hi, _t1332_lo, _t1332_hi)
+        _t1334_lo, _t1334_hi = iv.sub(_t1302_lo, _t1302_hi, 3.333333333333333, 3.333333333333334)
+        _t1335_lo, _t1335_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1336_lo, _t1336_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1337_lo, _t1337_hi = iv.add(_t1335_lo, _t1335_hi, _t1336_lo, _t1336_hi)
+        _t1338_lo, _t1338_hi = iv.mul(_t1334_lo, _t1334_hi, _t1337_lo, _t1337_hi)
+        _t1339_lo, _t1339_hi = iv.add(_t1333_lo, _t1333_hi, _t1338_lo, _t1338_hi)
+    _t1340_lo, _t1340_hi = iv.select(_l1306, _t1323_lo, _t1323_hi, _l1325, _t1339_lo, _t1339_hi)
+    _t1341_lo, _t1341_hi = iv.add(_t1298_lo, _t1298_hi, _t1340_lo, _t1340_hi)
+    _t1342_lo, _t1342_hi = iv.intersect(_t1305_lo, _t1305_hi, _t1341_lo, _t1341_hi)
+    dka_fr_lo = _t1342_lo
 
     # dka_fr/dt, upper bound, face ka_fr = ka_fr_hi: sound enclosure
     #     monotone: d/dom_fr = 86/75 >= 0
     #     abs by the box: |(1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta)| by the sign of the argument, met with the natural extension
     #     piecewise by the box: 2 branches, conditions decided per box; a branch region that is not a union of boxes is bounded over a hull
-    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension) over delta, r, vx, vy: not exact
-    #     branch 2 (otherwise): interval enclosure (natural extension) over delta, r, vx, vy: not exact
+    #     branch 1 (where (1387*r/2000 + vx)*cos(delta) + (289*r/250 + vy)*sin(delta) >= 0): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
+    #     branch 2 (otherwise): interval enclosure (natural extension, common factors taken out) over delta, r, vx, vy: not exact
     #     budget: rewrites (expand, factor, together, cancel, apart) not attempted (91 ops > cap 60)
-    # dka_fr_hi = hi end of intersect(((86*om_fr_hi/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_hi/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_hi/75) + (hull of the live cases: (([r] * (-(1387/600 * cos([delta])) - (((289/75 * sin([delta])) + ((1387*ka_fr_hi/600) * cos([delta]))) + ((289*ka_fr_hi/75) * sin([delta]))))) + ([vx] * (-(10/3 * cos([delta])) - ((10*ka_fr_hi/3) * cos([delta]))))) + ([vy] * (-(10/3 * sin([delta])) - ((10*ka_fr_hi/3) * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); (([r] * ((((289*ka_fr_hi/75) * sin([delta])) + ((1387*ka_fr_hi/600) * cos([delta]))) - ((1387/600 * cos([delta])) + (289/75 * sin([delta]))))) + ([vx] * (((10*ka_fr_hi/3) * cos([delta])) - (10/3 * cos([delta]))))) + ([vy] * (((10*ka_fr_hi/3) * sin([delta])) - (10/3 * sin([delta])))) otherwise)))
-    _t1417_lo, _t1417_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
-    _t1418_lo, _t1418_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
-    _t1419_lo, _t1419_hi = iv.mul(_t1418_lo, _t1418_hi, _t1046_lo, _t1046_hi)
-    _t1420_lo, _t1420_hi = iv.add(_t1363_lo, _t1363_hi, _t1419_lo, _t1419_hi)
-    _t1421_lo, _t1421_hi = iv.sub(_t1417_lo, _t1417_hi, _t1420_lo, _t1420_hi)
-    _l1422 = iv.live(True, _q1050_p)
-    with iv.masked(_l1422):
-        _t1423_lo, _t1423_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1424_lo, _t1424_hi = iv.neg(_t1423_lo, _t1423_hi)
-        _t1425_lo, _t1425_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1426_lo, _t1426_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
-        _t1427_lo, _t1427_hi = iv.mul(_t1426_lo, _t1426_hi, _t370_lo, _t370_hi)
-        _t1428_lo, _t1428_hi = iv.add(_t1425_lo, _t1425_hi, _t1427_lo, _t1427_hi)
-        _t1429_lo, _t1429_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
-        _t1430_lo, _t1430_hi = iv.mul(_t1429_lo, _t1429_hi, _t432_lo, _t432_hi)
-        _t1431_lo, _t1431_hi = iv.add(_t1428_lo, _t1428_hi, _t1430_lo, _t1430_hi)
-        _t1432_lo, _t1432_hi = iv.sub(_t1424_lo, _t1424_hi, _t1431_lo, _t1431_hi)
-        _t1433_lo, _t1433_hi = iv.mul(r_lo, r_hi, _t1432_lo, _t1432_hi)
-        _t1434_lo, _t1434_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1435_lo, _t1435_hi = iv.neg(_t1434_lo, _t1434_hi)
-        _t1436_lo, _t1436_hi = iv.mul(_t1418_lo, _t1418_hi, _t370_lo, _t370_hi)
-        _t1437_lo, _t1437_hi = iv.sub(_t1435_lo, _t1435_hi, _t1436_lo, _t1436_hi)
-        _t1438_lo, _t1438_hi = iv.mul(vx_lo, vx_hi, _t1437_lo, _t1437_hi)
-        _t1439_lo, _t1439_hi = iv.add(_t1433_lo, _t1433_hi, _t1438_lo, _t1438_hi)
-        _t1440_lo, _t1440_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1441_lo, _t1441_hi = iv.neg(_t1440_lo, _t1440_hi)
-        _t1442_lo, _t1442_hi = iv.mul(_t1418_lo, _t1418_hi, _t432_lo, _t432_hi)
-        _t1443_lo, _t1443_hi = iv.sub(_t1441_lo, _t1441_hi, _t1442_lo, _t1442_hi)
-        _t1444_lo, _t1444_hi = iv.mul(vy_lo, vy_hi, _t1443_lo, _t1443_hi)
-        _t1445_lo, _t1445_hi = iv.add(_t1439_lo, _t1439_hi, _t1444_lo, _t1444_hi)
-    _r1446 = iv.reach(True, _q1050_c)
-    with iv.masked(_r1446):
-        _l1447 = iv.live(_r1446, True)
-    with iv.masked(_l1447):
-        _t1448_lo, _t1448_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
-        _t1449_lo, _t1449_hi = iv.mul(_t1448_lo, _t1448_hi, _t432_lo, _t432_hi)
-        _t1450_lo, _t1450_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
-        _t1451_lo, _t1451_hi = iv.mul(_t1450_lo, _t1450_hi, _t370_lo, _t370_hi)
-        _t1452_lo, _t1452_hi = iv.add(_t1449_lo, _t1449_hi, _t1451_lo, _t1451_hi)
-        _t1453_lo, _t1453_hi = iv.mul(2.311666666666666, 2.311666666666667, _t370_lo, _t370_hi)
-        _t1454_lo, _t1454_hi = iv.mul(3.853333333333333, 3.853333333333334, _t432_lo, _t432_hi)
-        _t1455_lo, _t1455_hi = iv.add(_t1453_lo, _t1453_hi, _t1454_lo, _t1454_hi)
-        _t1456_lo, _t1456_hi = iv.sub(_t1452_lo, _t1452_hi, _t1455_lo, _t1455_hi)
-        _t1457_lo, _t1457_hi = iv.mul(r_lo, r_hi, _t1456_lo, _t1456_hi)
-        _t1458_lo, _t1458_hi = iv.mul(_t1418_lo, _t1418_hi, _t370_lo, _t370_hi)
-        _t1459_lo, _t1459_hi = iv.mul(3.333333333333333, 3.333333333333334, _t370_lo, _t370_hi)
-        _t1460_lo, _t1460_hi = iv.sub(_t1458_lo, _t1458_hi, _t1459_lo, _t1459_hi)
-        _t1461_lo, _t1461_hi = iv.mul(vx_lo, vx_hi, _t1460_lo, _t1460_hi)
-        _t1462_lo, _t1462_hi = iv.add(_t1457_lo, _t1457_hi, _t1461_lo, _t1461_hi)
-        _t1463_lo, _t1463_hi = iv.mul(_t1418_lo, _t1418_hi, _t432_lo, _t432_hi)
-        _t1464_lo, _t1464_hi = iv.mul(3.333333333333333, 3.333333333333334, _t432_lo, _t432_hi)
-        _t1465_lo, _t1465_hi = iv.sub(_t1463_lo, _t1463_hi, _t1464_lo, _t1464_hi)
-        _t1466_lo, _t1466_hi = iv.mul(vy_lo, vy_hi, _t1465_lo, _t1465_hi)
-        _t1467_lo, _t1467_hi = iv.add(_t1462_lo, _t1462_hi, _t1466_lo, _t1466_hi)
-    _t1468_lo, _t1468_hi = iv.select(_l1422, _t1445_lo, _t1445_hi, _l1447, _t1467_lo, _t1467_hi)
-    _t1469_lo, _t1469_hi = iv.add(_t1417_lo, _t1417_hi, _t1468_lo, _t1468_hi)
-    _t1470_lo, _t1470_hi = iv.intersect(_t1421_lo, _t1421_hi, _t1469_lo, _t1469_hi)
-    dka_fr_hi = _t1470_hi
+    # dka_fr_hi = hi end of intersect(((86*om_fr_hi/75) - ((((10/3 * ([vx] + (1387/2000 * [r]))) * cos([delta])) + ((10/3 * ([vy] + (289/250 * [r]))) * sin([delta]))) + ((10*ka_fr_hi/3) * abs(((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))))))), ((86*om_fr_hi/75) + (hull of the live cases: ([r] * (((-1387*ka_fr_hi/600 - 1387/600) * cos([delta])) + ((-289*ka_fr_hi/75 - 289/75) * sin([delta])))) + ((-10*ka_fr_hi/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) if (((([vx] + (1387/2000 * [r])) * cos([delta])) + (([vy] + (289/250 * [r])) * sin([delta]))) >= 0); ([r] * (((1387*ka_fr_hi/600 - 1387/600) * cos([delta])) + ((289*ka_fr_hi/75 - 289/75) * sin([delta])))) + ((10*ka_fr_hi/3 - 10/3) * (([vx] * cos([delta])) + ([vy] * sin([delta])))) otherwise)))
+    _t1343_lo, _t1343_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_fr_hi, om_fr_hi)
+    _t1344_lo, _t1344_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_fr_hi, ka_fr_hi)
+    _t1345_lo, _t1345_hi = iv.mul(_t1344_lo, _t1344_hi, _t1014_lo, _t1014_hi)
+    _t1346_lo, _t1346_hi = iv.add(_t1301_lo, _t1301_hi, _t1345_lo, _t1345_hi)
+    _t1347_lo, _t1347_hi = iv.sub(_t1343_lo, _t1343_hi, _t1346_lo, _t1346_hi)
+    _l1348 = iv.live(True, _q1018_p)
+    with iv.masked(_l1348):
+        _t1349_lo, _t1349_hi = iv.neg(2.311666666666666, 2.311666666666667)
+        _t1350_lo, _t1350_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
+        _t1351_lo, _t1351_hi = iv.sub(_t1349_lo, _t1349_hi, _t1350_lo, _t1350_hi)
+        _t1352_lo, _t1352_hi = iv.mul(_t1351_lo, _t1351_hi, _t308_lo, _t308_hi)
+        _t1353_lo, _t1353_hi = iv.neg(3.853333333333333, 3.853333333333334)
+        _t1354_lo, _t1354_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
+        _t1355_lo, _t1355_hi = iv.sub(_t1353_lo, _t1353_hi, _t1354_lo, _t1354_hi)
+        _t1356_lo, _t1356_hi = iv.mul(_t1355_lo, _t1355_hi, _t342_lo, _t342_hi)
+        _t1357_lo, _t1357_hi = iv.add(_t1352_lo, _t1352_hi, _t1356_lo, _t1356_hi)
+        _t1358_lo, _t1358_hi = iv.mul(r_lo, r_hi, _t1357_lo, _t1357_hi)
+        _t1359_lo, _t1359_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1360_lo, _t1360_hi = iv.sub(_t1359_lo, _t1359_hi, _t1344_lo, _t1344_hi)
+        _t1361_lo, _t1361_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1362_lo, _t1362_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1363_lo, _t1363_hi = iv.add(_t1361_lo, _t1361_hi, _t1362_lo, _t1362_hi)
+        _t1364_lo, _t1364_hi = iv.mul(_t1360_lo, _t1360_hi, _t1363_lo, _t1363_hi)
+        _t1365_lo, _t1365_hi = iv.add(_t1358_lo, _t1358_hi, _t1364_lo, _t1364_hi)
+    _r1366 = iv.reach(True, _q1018_c)
+    with iv.masked(_r1366):
+        _l1367 = iv.live(_r1366, True)
+    with iv.masked(_l1367):
+        _t1368_lo, _t1368_hi = iv.mul(2.311666666666666, 2.311666666666667, ka_fr_hi, ka_fr_hi)
+        _t1369_lo, _t1369_hi = iv.sub(_t1368_lo, _t1368_hi, 2.311666666666666, 2.311666666666667)
+        _t1370_lo, _t1370_hi = iv.mul(_t1369_lo, _t1369_hi, _t308_lo, _t308_hi)
+        _t1371_lo, _t1371_hi = iv.mul(3.853333333333333, 3.853333333333334, ka_fr_hi, ka_fr_hi)
+        _t1372_lo, _t1372_hi = iv.sub(_t1371_lo, _t1371_hi, 3.853333333333333, 3.853333333333334)
+        _t1373_lo, _t1373_hi = iv.mul(_t1372_lo, _t1372_hi, _t342_lo, _t342_hi)
+        _t1374_lo, _t1374_hi = iv.add(_t1370_lo, _t1370_hi, _t1373_lo, _t1373_hi)
+        _t1375_lo, _t1375_hi = iv.mul(r_lo, r_hi, _t1374_lo, _t1374_hi)
+        _t1376_lo, _t1376_hi = iv.sub(_t1344_lo, _t1344_hi, 3.333333333333333, 3.333333333333334)
+        _t1377_lo, _t1377_hi = iv.mul(vx_lo, vx_hi, _t308_lo, _t308_hi)
+        _t1378_lo, _t1378_hi = iv.mul(vy_lo, vy_hi, _t342_lo, _t342_hi)
+        _t1379_lo, _t1379_hi = iv.add(_t1377_lo, _t1377_hi, _t1378_lo, _t1378_hi)
+        _t1380_lo, _t1380_hi = iv.mul(_t1376_lo, _t1376_hi, _t1379_lo, _t1379_hi)
+        _t1381_lo, _t1381_hi = iv.add(_t1375_lo, _t1375_hi, _t1380_lo, _t1380_hi)
+    _t1382_lo, _t1382_hi = iv.select(_l1348, _t1365_lo, _t1365_hi, _l1367, _t1381_lo, _t1381_hi)
+    _t1383_lo, _t1383_hi = iv.add(_t1343_lo, _t1343_hi, _t1382_lo, _t1382_hi)
+    _t1384_lo, _t1384_hi = iv.intersect(_t1347_lo, _t1347_hi, _t1383_lo, _t1383_hi)
+    dka_fr_hi = _t1384_hi
 
     # dka_rl/dt, lower bound, face ka_rl = ka_rl_lo: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
@@ -2225,37 +2139,37 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dka_rl_lo = lo end of intersect((((86*om_rl_lo/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_lo/3) * abs(((341/500 * [r]) - [vx]))))), ((86*om_rl_lo/75) + (hull of the live cases: ((341/150 - 341*ka_rl_lo/150) * [r]) + ((10*ka_rl_lo/3 - 10/3) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*ka_rl_lo/150 + 341/150) * [r]) + ((-10*ka_rl_lo/3 - 10/3) * [vx]) otherwise)))
-    _t1471_lo, _t1471_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
-    _t1472_lo, _t1472_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
-    _t1473_lo, _t1473_hi = iv.add(_t1471_lo, _t1471_hi, _t1472_lo, _t1472_hi)
-    _t1474_lo, _t1474_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
-    _t1475_lo, _t1475_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
-    _t1476_lo, _t1476_hi = iv.mul(_t1475_lo, _t1475_hi, _t1155_lo, _t1155_hi)
-    _t1477_lo, _t1477_hi = iv.add(_t1474_lo, _t1474_hi, _t1476_lo, _t1476_hi)
-    _t1478_lo, _t1478_hi = iv.sub(_t1473_lo, _t1473_hi, _t1477_lo, _t1477_hi)
-    _l1479 = iv.live(True, _q1161_p)
-    with iv.masked(_l1479):
-        _t1480_lo, _t1480_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
-        _t1481_lo, _t1481_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1480_lo, _t1480_hi)
-        _t1482_lo, _t1482_hi = iv.mul(_t1481_lo, _t1481_hi, r_lo, r_hi)
-        _t1483_lo, _t1483_hi = iv.sub(_t1475_lo, _t1475_hi, 3.333333333333333, 3.333333333333334)
-        _t1484_lo, _t1484_hi = iv.mul(_t1483_lo, _t1483_hi, vx_lo, vx_hi)
-        _t1485_lo, _t1485_hi = iv.add(_t1482_lo, _t1482_hi, _t1484_lo, _t1484_hi)
-    _r1486 = iv.reach(True, _q1161_c)
-    with iv.masked(_r1486):
-        _l1487 = iv.live(_r1486, True)
-    with iv.masked(_l1487):
-        _t1488_lo, _t1488_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
-        _t1489_lo, _t1489_hi = iv.add(2.273333333333333, 2.273333333333334, _t1488_lo, _t1488_hi)
-        _t1490_lo, _t1490_hi = iv.mul(_t1489_lo, _t1489_hi, r_lo, r_hi)
-        _t1491_lo, _t1491_hi = iv.neg(3.333333333333333, 3.333333333333334)
-        _t1492_lo, _t1492_hi = iv.sub(_t1491_lo, _t1491_hi, _t1475_lo, _t1475_hi)
-        _t1493_lo, _t1493_hi = iv.mul(_t1492_lo, _t1492_hi, vx_lo, vx_hi)
-        _t1494_lo, _t1494_hi = iv.add(_t1490_lo, _t1490_hi, _t1493_lo, _t1493_hi)
-    _t1495_lo, _t1495_hi = iv.select(_l1479, _t1485_lo, _t1485_hi, _l1487, _t1494_lo, _t1494_hi)
-    _t1496_lo, _t1496_hi = iv.add(_t1471_lo, _t1471_hi, _t1495_lo, _t1495_hi)
-    _t1497_lo, _t1497_hi = iv.intersect(_t1478_lo, _t1478_hi, _t1496_lo, _t1496_hi)
-    dka_rl_lo = _t1497_lo
+    _t1385_lo, _t1385_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_lo, om_rl_lo)
+    _t1386_lo, _t1386_hi = iv.mul(2.273333333333333, 2.273333333333334, r_lo, r_hi)
+    _t1387_lo, _t1387_hi = iv.add(_t1385_lo, _t1385_hi, _t1386_lo, _t1386_hi)
+    _t1388_lo, _t1388_hi = iv.mul(3.333333333333333, 3.333333333333334, vx_lo, vx_hi)
+    _t1389_lo, _t1389_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_lo, ka_rl_lo)
+    _t1390_lo, _t1390_hi = iv.mul(_t1389_lo, _t1389_hi, _t1117_lo, _t1117_hi)
+    _t1391_lo, _t1391_hi = iv.add(_t1388_lo, _t1388_hi, _t1390_lo, _t1390_hi)
+    _t1392_lo, _t1392_hi = iv.sub(_t1387_lo, _t1387_hi, _t1391_lo, _t1391_hi)
+    _l1393 = iv.live(True, _q1123_p)
+    with iv.masked(_l1393):
+        _t1394_lo, _t1394_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
+        _t1395_lo, _t1395_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1394_lo, _t1394_hi)
+        _t1396_lo, _t1396_hi = iv.mul(_t1395_lo, _t1395_hi, r_lo, r_hi)
+        _t1397_lo, _t1397_hi = iv.sub(_t1389_lo, _t1389_hi, 3.333333333333333, 3.333333333333334)
+        _t1398_lo, _t1398_hi = iv.mul(_t1397_lo, _t1397_hi, vx_lo, vx_hi)
+        _t1399_lo, _t1399_hi = iv.add(_t1396_lo, _t1396_hi, _t1398_lo, _t1398_hi)
+    _r1400 = iv.reach(True, _q1123_c)
+    with iv.masked(_r1400):
+        _l1401 = iv.live(_r1400, True)
+    with iv.masked(_l1401):
+        _t1402_lo, _t1402_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_lo, ka_rl_lo)
+        _t1403_lo, _t1403_hi = iv.add(2.273333333333333, 2.273333333333334, _t1402_lo, _t1402_hi)
+        _t1404_lo, _t1404_hi = iv.mul(_t1403_lo, _t1403_hi, r_lo, r_hi)
+        _t1405_lo, _t1405_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1406_lo, _t1406_hi = iv.sub(_t1405_lo, _t1405_hi, _t1389_lo, _t1389_hi)
+        _t1407_lo, _t1407_hi = iv.mul(_t1406_lo, _t1406_hi, vx_lo, vx_hi)
+        _t1408_lo, _t1408_hi = iv.add(_t1404_lo, _t1404_hi, _t1407_lo, _t1407_hi)
+    _t1409_lo, _t1409_hi = iv.select(_l1393, _t1399_lo, _t1399_hi, _l1401, _t1408_lo, _t1408_hi)
+    _t1410_lo, _t1410_hi = iv.add(_t1385_lo, _t1385_hi, _t1409_lo, _t1409_hi)
+    _t1411_lo, _t1411_hi = iv.intersect(_t1392_lo, _t1392_hi, _t1410_lo, _t1410_hi)
+    dka_rl_lo = _t1411_lo
 
     # dka_rl/dt, upper bound, face ka_rl = ka_rl_hi: sound enclosure
     #     monotone: d/dom_rl = 86/75 >= 0
@@ -2264,35 +2178,35 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 - vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dka_rl_hi = hi end of intersect((((86*om_rl_hi/75) + (341/150 * [r])) - ((10/3 * [vx]) + ((10*ka_rl_hi/3) * abs(((341/500 * [r]) - [vx]))))), ((86*om_rl_hi/75) + (hull of the live cases: ((341/150 - 341*ka_rl_hi/150) * [r]) + ((10*ka_rl_hi/3 - 10/3) * [vx]) if (((341/500 * [r]) - [vx]) >= 0); ((341*ka_rl_hi/150 + 341/150) * [r]) + ((-10*ka_rl_hi/3 - 10/3) * [vx]) otherwise)))
-    _t1498_lo, _t1498_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
-    _t1499_lo, _t1499_hi = iv.add(_t1498_lo, _t1498_hi, _t1472_lo, _t1472_hi)
-    _t1500_lo, _t1500_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
-    _t1501_lo, _t1501_hi = iv.mul(_t1500_lo, _t1500_hi, _t1155_lo, _t1155_hi)
-    _t1502_lo, _t1502_hi = iv.add(_t1474_lo, _t1474_hi, _t1501_lo, _t1501_hi)
-    _t1503_lo, _t1503_hi = iv.sub(_t1499_lo, _t1499_hi, _t1502_lo, _t1502_hi)
-    _l1504 = iv.live(True, _q1161_p)
-    with iv.masked(_l1504):
-        _t1505_lo, _t1505_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
-        _t1506_lo, _t1506_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1505_lo, _t1505_hi)
-        _t1507_lo, _t1507_hi = iv.mul(_t1506_lo, _t1506_hi, r_lo, r_hi)
-        _t1508_lo, _t1508_hi = iv.sub(_t1500_lo, _t1500_hi, 3.333333333333333, 3.333333333333334)
-        _t1509_lo, _t1509_hi = iv.mul(_t1508_lo, _t1508_hi, vx_lo, vx_hi)
-        _t1510_lo, _t1510_hi = iv.add(_t1507_lo, _t1507_hi, _t1509_lo, _t1509_hi)
-    _r1511 = iv.reach(True, _q1161_c)
-    with iv.masked(_r1511):
-        _l1512 = iv.live(_r1511, True)
-    with iv.masked(_l1512):
-        _t1513_lo, _t1513_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
-        _t1514_lo, _t1514_hi = iv.add(2.273333333333333, 2.273333333333334, _t1513_lo, _t1513_hi)
-        _t1515_lo, _t1515_hi = iv.mul(_t1514_lo, _t1514_hi, r_lo, r_hi)
-        _t1516_lo, _t1516_hi = iv.neg(3.333333333333333, 3.333333333333334)
-        _t1517_lo, _t1517_hi = iv.sub(_t1516_lo, _t1516_hi, _t1500_lo, _t1500_hi)
-        _t1518_lo, _t1518_hi = iv.mul(_t1517_lo, _t1517_hi, vx_lo, vx_hi)
-        _t1519_lo, _t1519_hi = iv.add(_t1515_lo, _t1515_hi, _t1518_lo, _t1518_hi)
-    _t1520_lo, _t1520_hi = iv.select(_l1504, _t1510_lo, _t1510_hi, _l1512, _t1519_lo, _t1519_hi)
-    _t1521_lo, _t1521_hi = iv.add(_t1498_lo, _t1498_hi, _t1520_lo, _t1520_hi)
-    _t1522_lo, _t1522_hi = iv.intersect(_t1503_lo, _t1503_hi, _t1521_lo, _t1521_hi)
-    dka_rl_hi = _t1522_hi
+    _t1412_lo, _t1412_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rl_hi, om_rl_hi)
+    _t1413_lo, _t1413_hi = iv.add(_t1412_lo, _t1412_hi, _t1386_lo, _t1386_hi)
+    _t1414_lo, _t1414_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rl_hi, ka_rl_hi)
+    _t1415_lo, _t1415_hi = iv.mul(_t1414_lo, _t1414_hi, _t1117_lo, _t1117_hi)
+    _t1416_lo, _t1416_hi = iv.add(_t1388_lo, _t1388_hi, _t1415_lo, _t1415_hi)
+    _t1417_lo, _t1417_hi = iv.sub(_t1413_lo, _t1413_hi, _t1416_lo, _t1416_hi)
+    _l1418 = iv.live(True, _q1123_p)
+    with iv.masked(_l1418):
+        _t1419_lo, _t1419_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
+        _t1420_lo, _t1420_hi = iv.sub(2.273333333333333, 2.273333333333334, _t1419_lo, _t1419_hi)
+        _t1421_lo, _t1421_hi = iv.mul(_t1420_lo, _t1420_hi, r_lo, r_hi)
+        _t1422_lo, _t1422_hi = iv.sub(_t1414_lo, _t1414_hi, 3.333333333333333, 3.333333333333334)
+        _t1423_lo, _t1423_hi = iv.mul(_t1422_lo, _t1422_hi, vx_lo, vx_hi)
+        _t1424_lo, _t1424_hi = iv.add(_t1421_lo, _t1421_hi, _t1423_lo, _t1423_hi)
+    _r1425 = iv.reach(True, _q1123_c)
+    with iv.masked(_r1425):
+        _l1426 = iv.live(_r1425, True)
+    with iv.masked(_l1426):
+        _t1427_lo, _t1427_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rl_hi, ka_rl_hi)
+        _t1428_lo, _t1428_hi = iv.add(2.273333333333333, 2.273333333333334, _t1427_lo, _t1427_hi)
+        _t1429_lo, _t1429_hi = iv.mul(_t1428_lo, _t1428_hi, r_lo, r_hi)
+        _t1430_lo, _t1430_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1431_lo, _t1431_hi = iv.sub(_t1430_lo, _t1430_hi, _t1414_lo, _t1414_hi)
+        _t1432_lo, _t1432_hi = iv.mul(_t1431_lo, _t1431_hi, vx_lo, vx_hi)
+        _t1433_lo, _t1433_hi = iv.add(_t1429_lo, _t1429_hi, _t1432_lo, _t1432_hi)
+    _t1434_lo, _t1434_hi = iv.select(_l1418, _t1424_lo, _t1424_hi, _l1426, _t1433_lo, _t1433_hi)
+    _t1435_lo, _t1435_hi = iv.add(_t1412_lo, _t1412_hi, _t1434_lo, _t1434_hi)
+    _t1436_lo, _t1436_hi = iv.intersect(_t1417_lo, _t1417_hi, _t1435_lo, _t1435_hi)
+    dka_rl_hi = _t1436_hi
 
     # dka_rr/dt, lower bound, face ka_rr = ka_rr_lo: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
@@ -2301,36 +2215,36 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dka_rr_lo = lo end of intersect(((86*om_rr_lo/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_lo/3) * abs(([vx] + (341/500 * [r])))))), ((86*om_rr_lo/75) + (hull of the live cases: ((-341*ka_rr_lo/150 - 341/150) * [r]) + ((-10*ka_rr_lo/3 - 10/3) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*ka_rr_lo/150 - 341/150) * [r]) + ((10*ka_rr_lo/3 - 10/3) * [vx]) otherwise)))
-    _t1523_lo, _t1523_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
-    _t1524_lo, _t1524_hi = iv.add(_t1472_lo, _t1472_hi, _t1474_lo, _t1474_hi)
-    _t1525_lo, _t1525_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
-    _t1526_lo, _t1526_hi = iv.mul(_t1525_lo, _t1525_hi, _t1206_lo, _t1206_hi)
-    _t1527_lo, _t1527_hi = iv.add(_t1524_lo, _t1524_hi, _t1526_lo, _t1526_hi)
-    _t1528_lo, _t1528_hi = iv.sub(_t1523_lo, _t1523_hi, _t1527_lo, _t1527_hi)
-    _l1529 = iv.live(True, _q1210_p)
-    with iv.masked(_l1529):
-        _t1530_lo, _t1530_hi = iv.neg(2.273333333333333, 2.273333333333334)
-        _t1531_lo, _t1531_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
-        _t1532_lo, _t1532_hi = iv.sub(_t1530_lo, _t1530_hi, _t1531_lo, _t1531_hi)
-        _t1533_lo, _t1533_hi = iv.mul(_t1532_lo, _t1532_hi, r_lo, r_hi)
-        _t1534_lo, _t1534_hi = iv.neg(3.333333333333333, 3.333333333333334)
-        _t1535_lo, _t1535_hi = iv.sub(_t1534_lo, _t1534_hi, _t1525_lo, _t1525_hi)
-        _t1536_lo, _t1536_hi = iv.mul(_t1535_lo, _t1535_hi, vx_lo, vx_hi)
-        _t1537_lo, _t1537_hi = iv.add(_t1533_lo, _t1533_hi, _t1536_lo, _t1536_hi)
-    _r1538 = iv.reach(True, _q1210_c)
-    with iv.masked(_r1538):
-        _l1539 = iv.live(_r1538, True)
-    with iv.masked(_l1539):
-        _t1540_lo, _t1540_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
-        _t1541_lo, _t1541_hi = iv.sub(_t1540_lo, _t1540_hi, 2.273333333333333, 2.273333333333334)
-        _t1542_lo, _t1542_hi = iv.mul(_t1541_lo, _t1541_hi, r_lo, r_hi)
-        _t1543_lo, _t1543_hi = iv.sub(_t1525_lo, _t1525_hi, 3.333333333333333, 3.333333333333334)
-        _t1544_lo, _t1544_hi = iv.mul(_t1543_lo, _t1543_hi, vx_lo, vx_hi)
-        _t1545_lo, _t1545_hi = iv.add(_t1542_lo, _t1542_hi, _t1544_lo, _t1544_hi)
-    _t1546_lo, _t1546_hi = iv.select(_l1529, _t1537_lo, _t1537_hi, _l1539, _t1545_lo, _t1545_hi)
-    _t1547_lo, _t1547_hi = iv.add(_t1523_lo, _t1523_hi, _t1546_lo, _t1546_hi)
-    _t1548_lo, _t1548_hi = iv.intersect(_t1528_lo, _t1528_hi, _t1547_lo, _t1547_hi)
-    dka_rr_lo = _t1548_lo
+    _t1437_lo, _t1437_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_lo, om_rr_lo)
+    _t1438_lo, _t1438_hi = iv.add(_t1386_lo, _t1386_hi, _t1388_lo, _t1388_hi)
+    _t1439_lo, _t1439_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_lo, ka_rr_lo)
+    _t1440_lo, _t1440_hi = iv.mul(_t1439_lo, _t1439_hi, _t1168_lo, _t1168_hi)
+    _t1441_lo, _t1441_hi = iv.add(_t1438_lo, _t1438_hi, _t1440_lo, _t1440_hi)
+    _t1442_lo, _t1442_hi = iv.sub(_t1437_lo, _t1437_hi, _t1441_lo, _t1441_hi)
+    _l1443 = iv.live(True, _q1172_p)
+    with iv.masked(_l1443):
+        _t1444_lo, _t1444_hi = iv.neg(2.273333333333333, 2.273333333333334)
+        _t1445_lo, _t1445_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
+        _t1446_lo, _t1446_hi = iv.sub(_t1444_lo, _t1444_hi, _t1445_lo, _t1445_hi)
+        _t1447_lo, _t1447_hi = iv.mul(_t1446_lo, _t1446_hi, r_lo, r_hi)
+        _t1448_lo, _t1448_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1449_lo, _t1449_hi = iv.sub(_t1448_lo, _t1448_hi, _t1439_lo, _t1439_hi)
+        _t1450_lo, _t1450_hi = iv.mul(_t1449_lo, _t1449_hi, vx_lo, vx_hi)
+        _t1451_lo, _t1451_hi = iv.add(_t1447_lo, _t1447_hi, _t1450_lo, _t1450_hi)
+    _r1452 = iv.reach(True, _q1172_c)
+    with iv.masked(_r1452):
+        _l1453 = iv.live(_r1452, True)
+    with iv.masked(_l1453):
+        _t1454_lo, _t1454_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_lo, ka_rr_lo)
+        _t1455_lo, _t1455_hi = iv.sub(_t1454_lo, _t1454_hi, 2.273333333333333, 2.273333333333334)
+        _t1456_lo, _t1456_hi = iv.mul(_t1455_lo, _t1455_hi, r_lo, r_hi)
+        _t1457_lo, _t1457_hi = iv.sub(_t1439_lo, _t1439_hi, 3.333333333333333, 3.333333333333334)
+        _t1458_lo, _t1458_hi = iv.mul(_t1457_lo, _t1457_hi, vx_lo, vx_hi)
+        _t1459_lo, _t1459_hi = iv.add(_t1456_lo, _t1456_hi, _t1458_lo, _t1458_hi)
+    _t1460_lo, _t1460_hi = iv.select(_l1443, _t1451_lo, _t1451_hi, _l1453, _t1459_lo, _t1459_hi)
+    _t1461_lo, _t1461_hi = iv.add(_t1437_lo, _t1437_hi, _t1460_lo, _t1460_hi)
+    _t1462_lo, _t1462_hi = iv.intersect(_t1442_lo, _t1442_hi, _t1461_lo, _t1461_hi)
+    dka_rr_lo = _t1462_lo
 
     # dka_rr/dt, upper bound, face ka_rr = ka_rr_hi: sound enclosure
     #     monotone: d/dom_rr = 86/75 >= 0
@@ -2339,34 +2253,34 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     #     branch 1 (where 341*r/500 + vx >= 0): interval extension, each of r, vx once: exact
     #     branch 2 (otherwise): interval extension, each of r, vx once: exact
     # dka_rr_hi = hi end of intersect(((86*om_rr_hi/75) - (((341/150 * [r]) + (10/3 * [vx])) + ((10*ka_rr_hi/3) * abs(([vx] + (341/500 * [r])))))), ((86*om_rr_hi/75) + (hull of the live cases: ((-341*ka_rr_hi/150 - 341/150) * [r]) + ((-10*ka_rr_hi/3 - 10/3) * [vx]) if (([vx] + (341/500 * [r])) >= 0); ((341*ka_rr_hi/150 - 341/150) * [r]) + ((10*ka_rr_hi/3 - 10/3) * [vx]) otherwise)))
-    _t1549_lo, _t1549_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
-    _t1550_lo, _t1550_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
-    _t1551_lo, _t1551_hi = iv.mul(_t1550_lo, _t1550_hi, _t1206_lo, _t1206_hi)
-    _t1552_lo, _t1552_hi = iv.add(_t1524_lo, _t1524_hi, _t1551_lo, _t1551_hi)
-    _t1553_lo, _t1553_hi = iv.sub(_t1549_lo, _t1549_hi, _t1552_lo, _t1552_hi)
-    _l1554 = iv.live(True, _q1210_p)
-    with iv.masked(_l1554):
-        _t1555_lo, _t1555_hi = iv.neg(2.273333333333333, 2.273333333333334)
-        _t1556_lo, _t1556_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
-        _t1557_lo, _t1557_hi = iv.sub(_t1555_lo, _t1555_hi, _t1556_lo, _t1556_hi)
-        _t1558_lo, _t1558_hi = iv.mul(_t1557_lo, _t1557_hi, r_lo, r_hi)
-        _t1559_lo, _t1559_hi = iv.neg(3.333333333333333, 3.333333333333334)
-        _t1560_lo, _t1560_hi = iv.sub(_t1559_lo, _t1559_hi, _t1550_lo, _t1550_hi)
-        _t1561_lo, _t1561_hi = iv.mul(_t1560_lo, _t1560_hi, vx_lo, vx_hi)
-        _t1562_lo, _t1562_hi = iv.add(_t1558_lo, _t1558_hi, _t1561_lo, _t1561_hi)
-    _r1563 = iv.reach(True, _q1210_c)
-    with iv.masked(_r1563):
-        _l1564 = iv.live(_r1563, True)
-    with iv.masked(_l1564):
-        _t1565_lo, _t1565_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
-        _t1566_lo, _t1566_hi = iv.sub(_t1565_lo, _t1565_hi, 2.273333333333333, 2.273333333333334)
-        _t1567_lo, _t1567_hi = iv.mul(_t1566_lo, _t1566_hi, r_lo, r_hi)
-        _t1568_lo, _t1568_hi = iv.sub(_t1550_lo, _t1550_hi, 3.333333333333333, 3.333333333333334)
-        _t1569_lo, _t1569_hi = iv.mul(_t1568_lo, _t1568_hi, vx_lo, vx_hi)
-        _t1570_lo, _t1570_hi = iv.add(_t1567_lo, _t1567_hi, _t1569_lo, _t1569_hi)
-    _t1571_lo, _t1571_hi = iv.select(_l1554, _t1562_lo, _t1562_hi, _l1564, _t1570_lo, _t1570_hi)
-    _t1572_lo, _t1572_hi = iv.add(_t1549_lo, _t1549_hi, _t1571_lo, _t1571_hi)
-    _t1573_lo, _t1573_hi = iv.intersect(_t1553_lo, _t1553_hi, _t1572_lo, _t1572_hi)
-    dka_rr_hi = _t1573_hi
+    _t1463_lo, _t1463_hi = iv.mul(1.1466666666666665, 1.146666666666667, om_rr_hi, om_rr_hi)
+    _t1464_lo, _t1464_hi = iv.mul(3.333333333333333, 3.333333333333334, ka_rr_hi, ka_rr_hi)
+    _t1465_lo, _t1465_hi = iv.mul(_t1464_lo, _t1464_hi, _t1168_lo, _t1168_hi)
+    _t1466_lo, _t1466_hi = iv.add(_t1438_lo, _t1438_hi, _t1465_lo, _t1465_hi)
+    _t1467_lo, _t1467_hi = iv.sub(_t1463_lo, _t1463_hi, _t1466_lo, _t1466_hi)
+    _l1468 = iv.live(True, _q1172_p)
+    with iv.masked(_l1468):
+        _t1469_lo, _t1469_hi = iv.neg(2.273333333333333, 2.273333333333334)
+        _t1470_lo, _t1470_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
+        _t1471_lo, _t1471_hi = iv.sub(_t1469_lo, _t1469_hi, _t1470_lo, _t1470_hi)
+        _t1472_lo, _t1472_hi = iv.mul(_t1471_lo, _t1471_hi, r_lo, r_hi)
+        _t1473_lo, _t1473_hi = iv.neg(3.333333333333333, 3.333333333333334)
+        _t1474_lo, _t1474_hi = iv.sub(_t1473_lo, _t1473_hi, _t1464_lo, _t1464_hi)
+        _t1475_lo, _t1475_hi = iv.mul(_t1474_lo, _t1474_hi, vx_lo, vx_hi)
+        _t1476_lo, _t1476_hi = iv.add(_t1472_lo, _t1472_hi, _t1475_lo, _t1475_hi)
+    _r1477 = iv.reach(True, _q1172_c)
+    with iv.masked(_r1477):
+        _l1478 = iv.live(_r1477, True)
+    with iv.masked(_l1478):
+        _t1479_lo, _t1479_hi = iv.mul(2.273333333333333, 2.273333333333334, ka_rr_hi, ka_rr_hi)
+        _t1480_lo, _t1480_hi = iv.sub(_t1479_lo, _t1479_hi, 2.273333333333333, 2.273333333333334)
+        _t1481_lo, _t1481_hi = iv.mul(_t1480_lo, _t1480_hi, r_lo, r_hi)
+        _t1482_lo, _t1482_hi = iv.sub(_t1464_lo, _t1464_hi, 3.333333333333333, 3.333333333333334)
+        _t1483_lo, _t1483_hi = iv.mul(_t1482_lo, _t1482_hi, vx_lo, vx_hi)
+        _t1484_lo, _t1484_hi = iv.add(_t1481_lo, _t1481_hi, _t1483_lo, _t1483_hi)
+    _t1485_lo, _t1485_hi = iv.select(_l1468, _t1476_lo, _t1476_hi, _l1478, _t1484_lo, _t1484_hi)
+    _t1486_lo, _t1486_hi = iv.add(_t1463_lo, _t1463_hi, _t1485_lo, _t1485_hi)
+    _t1487_lo, _t1487_hi = iv.intersect(_t1467_lo, _t1467_hi, _t1486_lo, _t1486_hi)
+    dka_rr_hi = _t1487_hi
 
     return (dx_lo, dy_lo, dpsi_lo, dvx_lo, dvy_lo, dr_lo, dphi_lo, dp_lo, dtheta_lo, dq_lo, dz_lo, dw_lo, dzf_lo, dwf_lo, dzr_lo, dwr_lo, ddelta_lo, dom_fl_lo, dom_fr_lo, dom_rl_lo, dom_rr_lo, dal_fl_lo, dal_fr_lo, dal_rl_lo, dal_rr_lo, dka_fl_lo, dka_fr_lo, dka_rl_lo, dka_rr_lo), (dx_hi, dy_hi, dpsi_hi, dvx_hi, dvy_hi, dr_hi, dphi_hi, dp_hi, dtheta_hi, dq_hi, dz_hi, dw_hi, dzf_hi, dwf_hi, dzr_hi, dwr_hi, ddelta_hi, dom_fl_hi, dom_fr_hi, dom_rl_hi, dom_rr_hi, dal_fl_hi, dal_fr_hi, dal_rl_hi, dal_rr_hi, dka_fl_hi, dka_fr_hi, dka_rl_hi, dka_rr_hi)

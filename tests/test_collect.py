@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from cdci_gen import Model
 from cdci_gen.analysis import analyze, budget
 from cdci_gen.analysis.collect import collected, held, occurrences
+from cdci_gen.analysis.strategies import enclosure
 from cdci_gen.emit import render
 
 v, beta, delta, psi_dot, a_long = sp.symbols("v beta delta psi_dot a_long")
@@ -140,6 +141,12 @@ def modules(tmp_path_factory):
         _, contents = render(analyze(CAR, methods=methods))
         (folder / f"{label}.py").write_text(contents)
         found[label] = load_module(folder / f"{label}.py")
+    with pytest.MonkeyPatch.context() as patch:
+        # the natural extension of the rate as written, no common factor taken out
+        patch.setattr(enclosure, "factored", lambda expr, ledger=None: expr)
+        _, contents = render(analyze(CAR, methods=("enclosure",)))
+    (folder / "written.py").write_text(contents)
+    found["written"] = load_module(folder / "written.py")
     return found
 
 
@@ -181,11 +188,12 @@ def test_the_bound_encloses_every_face_point_and_is_never_looser(modules, box, s
             assert plain_hi[0] >= bound >= np.max(values) - scale
 
 
-def test_on_a_car_driving_straight_the_bound_is_narrower_than_the_natural_one(modules):
+def test_on_a_car_driving_straight_the_bound_is_narrower_than_the_natural_one_as_written(modules):
+    # the enclosure's common factors taken out (cdci_gen.analysis.factor) narrow it as much
     state = [0.05, 0.02, 0.11, 10.0, 0.95]
     lo = np.array([s - 0.005 * abs(s) for s in state] + list(NOMINAL * 0.98))
     hi = np.array([s + 0.005 * abs(s) for s in state] + list(NOMINAL * 1.02))
     dlo, dhi = bounds_of(modules["collect"], CAR, lo, hi)
-    plain_lo, plain_hi = bounds_of(modules["plain"], CAR, lo, hi)
+    plain_lo, plain_hi = bounds_of(modules["written"], CAR, lo, hi)
     assert dlo[0] - plain_lo[0] > 0.2 * (plain_hi[0] - plain_lo[0]) / 2
     assert plain_hi[0] - dhi[0] > 0.2 * (plain_hi[0] - plain_lo[0]) / 2

@@ -33,6 +33,9 @@ import sympy as sp
 REWRITE_OPS = 60
 #: Largest sum whose common factors are taken out (``factor_terms``, about linear).
 FACTOR_TERMS_OPS = 2000
+#: Largest sum (terms) whose shared factors are taken out as written
+#: (:mod:`cdci_gen.analysis.factor`: quadratic in the terms of one sum).
+FACTOR_SUM_TERMS = 64
 #: Largest rewritten form kept (operations); a bigger one cannot be a cheaper bound.
 REWRITE_RESULT_OPS = 240
 #: Largest predicted number of terms of an expansion (see :func:`expanded_terms`).

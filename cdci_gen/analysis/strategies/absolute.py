@@ -24,7 +24,8 @@ import sympy as sp
 
 from cdci_gen.analysis import budget
 from cdci_gen.analysis.ir import Op, Point
-from cdci_gen.analysis.strategies.base import Bound, Context, Strategy, natural
+from cdci_gen.analysis.strategies.base import Bound, Context, Strategy
+from cdci_gen.analysis.strategies.enclosure import enclosure
 
 
 def _tied(absolute: sp.Abs, expr: sp.Expr, ctx: Context) -> bool:
@@ -68,9 +69,9 @@ class AbsByBox(Strategy):
         if points:
             point = Point(sp.Add(*points))
             lower, upper = Op("add", (point, lower)), Op("add", (point, upper))
-        # met with the natural extension of ``expr`` itself: never wider than the
-        # enclosure this strategy precedes, to the last bit
-        whole, _ = natural(expr, ctx)
+        # met with the enclosure of ``expr`` itself (strategy enclosure's node): never
+        # wider than the enclosure this strategy precedes, to the last bit
+        whole, _ = enclosure(expr, ctx)
         labels = ", ".join(f"|{sp.sstr(a.args[0])}|" for a in tied)
         note = f"abs by the box: {labels} by the sign of the argument"
         note += ", met with the natural extension"

@@ -7,7 +7,8 @@ subexpressions held whole (:mod:`cdci_gen.analysis.collect`: an identity,
 the states and inputs collected first, used where it saves at least a
 quarter of the occurrences of varying symbols), and the rewritten form is
 bounded by the registry (but this strategy). Both that bound and the
-natural extension of the expression as given enclose the same range, so
+natural extension of the expression as given (the ``enclosure``
+strategy's node: common factors taken out) enclose the same range, so
 their intersection is sound and never wider than the ``enclosure`` this
 strategy precedes (docs/architecture.md: the multi-body car's yaw rate).
 """
@@ -18,7 +19,8 @@ import sympy as sp
 
 from cdci_gen.analysis.collect import collected
 from cdci_gen.analysis.ir import Op
-from cdci_gen.analysis.strategies.base import Bound, Context, Strategy, natural
+from cdci_gen.analysis.strategies.base import Bound, Context, Strategy
+from cdci_gen.analysis.strategies.enclosure import enclosure
 
 
 class CollectedForm(Strategy):
@@ -34,7 +36,7 @@ class CollectedForm(Strategy):
         if form is None:
             return None
         inner = ctx.derive(form, skip=(self.name,))
-        whole, _ = natural(expr, ctx)
+        whole, _ = enclosure(expr, ctx)
         note = "common factors collected, repeated subexpressions held"
         note += ", met with the natural extension"
         return Bound(

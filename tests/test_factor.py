@@ -1,0 +1,177 @@
+"""Specification of common factors taken out as written (cdci_gen.analysis.factor).
+
+A sum whose terms share whole factors (CommonRoad's single-track yaw rate
+writes mu m / (I_z (a + b)) into each of its three terms) is rewritten with
+them taken out, nothing expanded, no power split, no number moved: the same
+function (sampled points), each shared factor once, and a natural interval
+extension that is never wider (subdistributivity; hypothesis, sampled
+faces) and narrower where the factor's interval is wide. The ``enclosure``
+strategy bounds that form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+from generated_helpers import bounds_of, face_values, load_module
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cdci_gen import Model
+from cdci_gen.analysis import analyze, budget
+from cdci_gen.analysis.factor import factored
+from cdci_gen.analysis.strategies import enclosure
+from cdci_gen.emit import render
+
+v, beta, delta, psi_dot, a_long, x, y, z = sp.symbols("v beta delta psi_dot a_long x y z")
+a, b, h, m, I_z, mu, C_Sf, C_Sr = sp.symbols("a b h m I_z mu C_Sf C_Sr")
+G = sp.Rational("9.81")
+U = sp.Piecewise((0, sp.And(v >= 50, a_long >= 0)), (-11, a_long <= -11), (a_long, True))
+F_F, F_R = G * b - U * h, G * a + U * h
+#: vehicle_dynamics_st's yaw rate above 0.1 m/s, as published (models/car.py).
+YAW = (
+    -mu * m / (v * I_z * (b + a)) * (a**2 * C_Sf * F_F + b**2 * C_Sr * F_R) * psi_dot
+    + mu * m / (I_z * (b + a)) * (b * C_Sr * F_R - a * C_Sf * F_F) * beta
+    + mu * m / (I_z * (b + a)) * a * C_Sf * F_F * delta
+)
+#: The same with mu m / (I_z (a + b)) taken out by hand (bench/car_simplified.py).
+YAW_BY_HAND = mu * m / (I_z * (a + b)) * (
+    (b * C_Sr * F_R - a * C_Sf * F_F) * beta
+    + a * C_Sf * F_F * delta
+    - (a**2 * C_Sf * F_F + b**2 * C_Sr * F_R) * psi_dot / v
+)
+
+
+def _same_function(one: sp.Expr, other: sp.Expr, rng: np.random.Generator) -> bool:
+    symbols = sorted(one.free_symbols | other.free_symbols, key=lambda s: s.name)
+    points = rng.uniform(0.2, 3.0, (200, len(symbols))) * rng.choice([-1.0, 1.0], (200, 1))
+    f, g = (sp.lambdify(symbols, e, "numpy") for e in (one, other))
+    return bool(np.allclose(f(*points.T), g(*points.T), rtol=1e-10, atol=1e-12))
+
+
+def test_the_published_yaw_rate_gets_its_hand_simplified_form():
+    assert factored(YAW) == YAW_BY_HAND
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        pytest.param(YAW, id="yaw-rate"),
+        pytest.param(x * y * sp.sin(z) + x * y / z + x * z - y, id="nested-groups"),
+        pytest.param(sp.Piecewise((a * b + a * h, v < 1), (YAW, True)), id="piecewise"),
+        pytest.param(sp.sin(a * x + a * y) + a / (x * z + x * y), id="inside-calls-and-powers"),
+    ],
+)
+def test_the_form_is_the_same_function(expr):
+    assert _same_function(factored(expr), expr, np.random.default_rng(5))
+
+
+def test_the_factor_shared_by_most_terms_is_taken_out_first_with_all_its_group_shares():
+    # x is in three terms, y in two of them: x (y (sin z + 1/z) + z) - y
+    form = factored(x * y * sp.sin(z) + x * y / z + x * z - y)
+    assert form == x * (y * (sp.sin(z) + 1 / z) + z) - y
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        pytest.param(x**2 * a + x * b, id="a-power-is-not-split"),
+        pytest.param(2 * x + 4 * y, id="a-number-is-not-taken-out"),
+        pytest.param(x * y + z, id="nothing-shared"),
+    ],
+)
+def test_only_whole_factors_are_taken_out(expr):
+    assert factored(expr) == expr
+
+
+def test_piecewise_conditions_are_kept_as_written():
+    condition = a * x + a * y < 1
+    form = factored(sp.Piecewise((a * x + a * y, condition), (0, True)))
+    assert form.args[0] == (a * (x + y), condition)
+
+
+def test_a_sum_over_the_cap_is_left_as_written_and_says_so():
+    n = budget.FACTOR_SUM_TERMS + 1
+    big = sp.Add(*(x * s for s in sp.symbols(f"s0:{n}")))
+    ledger = budget.Budget()
+    assert factored(big, ledger) == big
+    assert ledger.notes == [
+        f"budget: common factors not taken out of a sum of {n} terms "
+        f"(> cap {budget.FACTOR_SUM_TERMS})"
+    ]
+
+
+PARAMETERS = (a, b, h, m, I_z, mu, C_Sf, C_Sr)
+#: The published yaw rate as a model (the face is psi_dot's own).
+CAR = Model(
+    name="yaw",
+    states=[psi_dot, beta, delta, v],
+    rhs=[YAW, 0, 0, 0],
+    inputs=[a_long],
+    parameters=list(PARAMETERS),
+    domain={v: (sp.Rational(1, 10), 60), **dict.fromkeys(PARAMETERS, (0, sp.oo))},
+)
+NOMINAL = np.array([1.16, 1.42, 0.61, 1093.0, 1792.0, 1.05, 20.9, 20.9])
+RATE = sp.lambdify(CAR.symbols, CAR.rhs[0], "numpy")
+
+
+@pytest.fixture(scope="module")
+def modules(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("factor")
+    found = {}
+    _, contents = render(analyze(CAR, methods=("enclosure",)))
+    (folder / "factored.py").write_text(contents)
+    found["factored"] = load_module(folder / "factored.py")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(enclosure, "factored", lambda expr, ledger=None: expr)
+        _, contents = render(analyze(CAR, methods=("enclosure",)))
+    (folder / "written.py").write_text(contents)
+    found["written"] = load_module(folder / "written.py")
+    return found
+
+
+def test_the_report_says_the_factors_were_taken_out(modules):
+    report = "\n".join(modules["factored"].REPORT)
+    assert "natural extension, common factors taken out" in report
+    assert "common factors taken out" not in "\n".join(modules["written"].REPORT)
+
+
+@st.composite
+def car_boxes(draw):
+    centre = [
+        draw(st.floats(-0.5, 0.5)),
+        draw(st.floats(-0.1, 0.1)),
+        draw(st.floats(-0.3, 0.3)),
+        draw(st.floats(1.0, 55.0)),
+        draw(st.floats(-12.0, 4.0)),
+    ]
+    half = [draw(st.sampled_from([0.0, 0.01, 0.1])) * abs(c) + 1e-3 for c in centre]
+    spread = draw(st.sampled_from([0.0, 0.02, 0.1]))
+    lo = np.array([c - w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 - spread)))
+    hi = np.array([c + w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 + spread)))
+    return lo, hi
+
+
+@settings(max_examples=15, deadline=None)
+@given(car_boxes(), st.integers(0, 2**32 - 1))
+def test_the_bound_encloses_every_face_point_and_is_never_wider_than_as_written(
+    modules, box, seed
+):
+    lo, hi = box
+    rng = np.random.default_rng(seed)
+    dlo, dhi = bounds_of(modules["factored"], CAR, lo, hi)
+    written_lo, written_hi = bounds_of(modules["written"], CAR, lo, hi)
+    values = {side: face_values(CAR, RATE, 0, side, lo, hi, 300, rng) for side in ("lo", "hi")}
+    rounding = 1e-12 * (1.0 + abs(written_lo[0]) + abs(written_hi[0]))
+    assert written_lo[0] - rounding <= dlo[0] <= np.min(values["lo"])
+    assert written_hi[0] + rounding >= dhi[0] >= np.max(values["hi"])
+
+
+def test_with_the_parameters_known_to_10_percent_the_bound_is_narrower(modules):
+    state = [0.05, 0.02, 0.11, 10.0, 0.95]
+    lo = np.array([s - 0.005 * abs(s) for s in state] + list(NOMINAL * 0.9))
+    hi = np.array([s + 0.005 * abs(s) for s in state] + list(NOMINAL * 1.1))
+    dlo, dhi = bounds_of(modules["factored"], CAR, lo, hi)
+    written_lo, written_hi = bounds_of(modules["written"], CAR, lo, hi)
+    assert dhi[0] - dlo[0] < 0.9 * (written_hi[0] - written_lo[0])
