@@ -801,23 +801,18 @@ class Corrected:
         expression with the note of a derived reading not used).
         """
         threshold, notes, states = layout.threshold, self.notes, layout.states
-        lower, upper, risk, label, met = [], [], [], [], []
+        rows = []
         for i, piece in enumerate(self.pieces):
             choice = self.horizon[i] if self.horizon else None
             if choice is None:
                 limit = threshold.get(states[i])
-                lower.append(piece.lower)
-                upper.append(piece.upper)
-                risk.append(piece.risk)
-                label.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
-                met.append(None if limit is None else piece.risk <= limit)
+                label = f"{piece.label} [{notes[i]}]" if i in notes else piece.label
+                met = None if limit is None else piece.risk <= limit
+                rows.append((piece.lower, piece.upper, piece.risk, label, met))
             else:
-                lower.append(choice.lower)
-                upper.append(choice.upper)
-                risk.append(choice.risk)
-                label.append(choice.label)
-                met.append(choice.objective_met)
-        return lower, upper, risk, label, met
+                rows.append((choice.lower, choice.upper, choice.risk, choice.label,
+                             choice.objective_met))
+        return tuple(list(column) for column in zip(*rows, strict=True))
 
 
 def dependent_pair(ops: Any, base: Piece, other: Piece, objective: float) -> Piece:

@@ -268,25 +268,17 @@ class Observer:
             of :func:`~cdci_gen.logs.read_measurements`).
         """
         check_reading(reading, self.source)
-        if reading.channel not in self._channels:
-            raise InputFileError(
-                self.source,
-                f"unknown channel {reading.channel!r}",
-                line=reading.line or None,
-                field="channel",
-            )
         pending, time = self._pending_time, reading.time
-        estimate = None
-        if pending is not None:
-            if time < pending:
-                raise InputFileError(
-                    self.source,
-                    f"time {time!r} is before {pending!r}",
-                    line=reading.line or None,
-                    field="time",
-                )
-            if time > pending:
-                estimate = self.flush()
+        problem = None
+        if reading.channel not in self._channels:
+            problem = (f"unknown channel {reading.channel!r}", "channel")
+        elif pending is not None and time < pending:
+            problem = (f"time {time!r} is before {pending!r}", "time")
+        if problem is not None:
+            raise InputFileError(
+                self.source, problem[0], line=reading.line or None, field=problem[1]
+            )
+        estimate = self.flush() if pending is not None and time > pending else None
         self._pending_time = time
         self._pending.append(reading)
         return estimate
