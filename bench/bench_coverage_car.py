@@ -23,8 +23,9 @@ this process, one after the other on the same drawn data:
   against the objective's 0.032), so the estimates and risks are the
   same as with it, which the bench checks instant by instant: the floor of
   what skipping windows that can never be chosen buys (the observer drops
-  a window once its risk passes the objective, docs/correction.md §6c, but
-  integrates it until then).
+  a window once its risk passes the objective and computes a window's
+  boxes only once it may be chosen, docs/correction.md §6c, so at 1e-2 it
+  propagates none).
 
 It prints each one's CPU time per simulated second of a run and what it
 makes of the target (both cores busy, no other job). CPU times, because the

@@ -449,3 +449,58 @@ def test_a_horizon_that_can_never_be_chosen_is_dropped_and_no_estimate_changes(
     np.testing.assert_array_equal(result.upper, reference.upper)
     np.testing.assert_array_equal(result.risk, reference.risk)
     assert result.expressions == reference.expressions
+
+
+def test_a_deferred_horizon_is_computed_as_it_would_have_been_at_once(
+    predictor, railway, tables, run40, monkeypatch
+):
+    """A horizon's boxes wait until it may be chosen, then its kept steps are replayed
+    (docs/correction.md §6c): the estimates, risks and expressions bit for bit those of
+    horizons computed from their start, a horizon stopping in the replay included (every
+    horizon box fails to propagate at the 7th instant: the first horizon stops there)."""
+    from cdci_gen.observer import horizon
+
+    readings = as_readings(run40.rows)[:150]
+    times = sorted({r.time for r in readings})
+    scenario = railway.with_horizon(*HORIZON)
+
+    def run():
+        observer = Observer(predictor, scenario, tables=tables)
+        runner = observer.engine.layout.runner
+        propagate_rows = runner.propagate_rows
+        starts = []
+
+        def failing(t0, t1, boxes, **options):
+            starts.append((t0, observer.engine.time))  # the clock: t0 but in a replay
+            out = propagate_rows(t0, t1, boxes, **options)
+            if t0 == times[6]:
+                out[:] = np.nan
+            return out
+
+        monkeypatch.setattr(runner, "propagate_rows", failing)
+        return observer.run(readings), starts
+
+    stop_inputs = horizon.HorizonFusion._stop_inputs
+    stopped = []
+
+    def spy(self, window, stop):
+        stopped.append(stop)
+        stop_inputs(self, window, stop)
+
+    monkeypatch.setattr(horizon.HorizonFusion, "_stop_inputs", spy)
+    deferred, replayed = run()
+    assert stopped, "no horizon stopped in a replay: the test does not test it"
+    start = horizon.HorizonFusion._start
+
+    def at_once(self, window):
+        self._defer = False
+        start(self, window)
+
+    monkeypatch.setattr(horizon.HorizonFusion, "_start", at_once)
+    reference, in_order = run()
+    assert any(t0 < now for t0, now in replayed)
+    assert all(t0 == now for t0, now in in_order)
+    np.testing.assert_array_equal(deferred.lower, reference.lower)
+    np.testing.assert_array_equal(deferred.upper, reference.upper)
+    np.testing.assert_array_equal(deferred.risk, reference.risk)
+    assert deferred.expressions == reference.expressions

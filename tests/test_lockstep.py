@@ -120,6 +120,22 @@ def test_horizon_fusion_in_lockstep_equals_one_run_at_a_time(narrow):
     _check_runs(setup, lower, upper, result)
 
 
+def test_a_run_leaving_while_horizons_are_deferred_leaves_the_others_bit_for_bit():
+    """Horizons are computed only once they may be chosen, their steps kept until then
+    (docs/correction.md §6c): a run that leaves before (a radar reading wholly below
+    v = 0 at t = 10 s, the first horizon a member from 17 instants on) takes its share of
+    the kept steps with it, and every run still gets the one-run observer's estimates."""
+    setup = build_setup("railway", law="gaussian", risk=1e-4, duration=40.0)
+    setup.scenario = setup.scenario.with_horizon(20, 1, 4)
+    lower, upper = setup.draw(seed=5, runs=range(4))
+    lower[10, 1, 2], upper[10, 1, 2] = -3.0, -2.0
+    result = setup.lockstep().run(setup.lockstep_log(lower, upper))
+    assert result.detached == {2: (10.0, "a reading outside the state domain")}
+    labels = {label for i in result.instants for state in i.labels for label in state}
+    assert any(label.startswith("horizon") for label in labels)
+    _check_runs(setup, lower, upper, result)
+
+
 @pytest.fixture(scope="module")
 def heading_model(tmp_path_factory):
     return build_heading_model(tmp_path_factory.mktemp("heading"))

@@ -18,6 +18,15 @@ in one :meth:`BoxRunner.propagate_rows` call, a correction computes every
 inverse in one :meth:`BoxRunner.derived_batch` call) and each ``X[S']`` as
 a reduction over its ways S + A, with the numbers of the box-by-box
 computation.
+
+A horizon's boxes are computed only once it may be chosen (docs/correction.md
+§6c): it starts *deferred*, its risks kept and its boxes not, the instants'
+predictions and constraints kept in a journal; when a step ends where it may
+be a member of the family, the journal is replayed on every deferred horizon
+at once (the same computation later, so the same numbers). A horizon that
+can never be chosen is dropped before that, its boxes never computed.
+Horizons start deferred while the last one to end was dropped that way, at
+once otherwise (a log's risks change little: no replay at every start).
 """
 
 from __future__ import annotations
@@ -160,6 +169,10 @@ class _Window:
     """(how many events, their union's risk) when last computed."""
     miss_counts: list[float] = field(default_factory=list)
     """P(c of its readings failed) for c = 0..q_max, and P(more than q_max) last."""
+    joins: int | None = None
+    """Deferred: the journal entry it joins the computation at (None: its boxes are computed)."""
+    reached: bool = False
+    """Whether a step has ended where it may be a member of the family."""
 
 
     def hopeless(self, threshold: float) -> bool:
@@ -270,10 +283,28 @@ class HorizonFusion:
         self._hi = np.empty((*shape, self._n))
         self._void = np.empty(shape, dtype=bool)
         self._clipped = bool(np.isfinite([*self._domain_lo, *self._domain_hi]).any())
+        self._journal: list[tuple] = []
+        """Since the oldest deferred horizon's start: ("propagate", t0, t1, inputs, events)
+        and ("fold", quantities, inputs, events) entries, the steps its boxes are to go through."""
+        self._journal_base = 0
+        """The index (counted from the log's first entry) of the journal's first entry."""
+        self._defer = True
+        """Whether a new horizon starts deferred (the last one to end could never be chosen)."""
+        self._youngest = min(settings.lengths) - settings.stride
+        """A horizon may be a member once its span passes this (instants or seconds)."""
 
     def take(self, keep: np.ndarray) -> None:
         """Keep the runs ``keep`` only (the others left the lockstep)."""
         self._lo, self._hi, self._void = self._lo[keep], self._hi[keep], self._void[keep]
+        for window in self._windows:
+            if window.joins is not None:
+                window.start_lo, window.start_hi = window.start_lo[keep], window.start_hi[keep]
+        self._journal = [
+            (kind, *entry[:-2], entry[-2][keep], entry[-1]) if kind == "propagate"
+            else (kind, {key: q.take(keep) for key, q in entry[0].items()}, entry[1][keep],
+                  entry[2])
+            for kind, *entry in self._journal
+        ]
 
     def _columns(self, values: Sequence[Any]) -> np.ndarray:
         """Floats or arrays of the runs as columns of shape (runs, len(values))."""
@@ -291,18 +322,45 @@ class HorizonFusion:
         All live boxes go to the predictor in one batch, each distinct box
         once; a horizon with a box that fails to propagate (a bounding
         failure, a divergence, a non-finite bound) stops (in a lockstep,
-        the run leaves it instead: the backend's policy).
+        the run leaves it instead: the backend's policy). Deferred horizons
+        are computed first if at t1 one of them may be a member of the
+        family; otherwise the step is kept in the journal.
         """
         for window in self._windows:
             if not window.dead:
                 for event in events:
                     window.inputs[event.key] = event
         inputs = self._columns(_inputs(held, self._layout.theta))
-        live = ~self._void
+        due = False
+        for window in self._windows:
+            span = t1 - window.start_time if self._seconds else window.length + 1
+            if span > self._youngest:
+                window.reached = True
+                due = due or window.joins is not None
+        if due:
+            self._materialize()
+        elif self._journal or any(w.joins is not None for w in self._windows):
+            self._journal.append(("propagate", t0, t1, inputs, tuple(events)))
+        self._propagate_boxes(self._lo, self._hi, self._void, t0, t1, inputs, self._windows)
+
+    def _propagate_boxes(
+        self, lo: np.ndarray, hi: np.ndarray, void: np.ndarray, t0: float, t1: float,
+        inputs: np.ndarray, windows: Sequence[_Window],
+    ) -> list[int]:
+        """Propagate the boxes ``lo, hi`` (runs, horizons, multisets, n) not ``void``, in place.
+
+        A box that fails to propagate becomes void; in one run its horizon
+        (``windows[w]``) stops, all its boxes void. Returns the horizons
+        that stopped.
+        """
+        live = ~void
+        count = np.count_nonzero(live)
+        if not count:
+            return []
         n = self._n
-        full = np.empty((np.count_nonzero(live), 2 * n + inputs.shape[1]))
-        full[:, :n] = self._lo[live]
-        full[:, n : 2 * n] = self._hi[live]
+        full = np.empty((count, 2 * n + inputs.shape[1]))
+        full[:, :n] = lo[live]
+        full[:, n : 2 * n] = hi[live]
         full[:, 2 * n :] = np.broadcast_to(
             inputs[:, None, None, :], (*live.shape, inputs.shape[1])
         )[live]
@@ -311,24 +369,72 @@ class HorizonFusion:
                                                    domain=self._layout.invariant)
         if where is not None:
             moved = moved[where]
-        lo, hi = moved[:, :n], moved[:, n:]
+        m_lo, m_hi = moved[:, :n], moved[:, n:]
         if self._clipped:
-            lo = np.maximum(lo, self._domain_lo)
-            hi = np.minimum(hi, self._domain_hi)
-        self._lo[live] = lo
-        self._hi[live] = hi
-        void = ~live
-        void[live] = (lo > hi).any(axis=1)
+            m_lo = np.maximum(m_lo, self._domain_lo)
+            m_hi = np.minimum(m_hi, self._domain_hi)
+        lo[live] = m_lo
+        hi[live] = m_hi
         failed = ~np.isfinite(moved).all(axis=1)
-        if failed.any():
-            dead = np.zeros(live.shape, dtype=bool)
-            dead[live] = failed
-            dead = dead.any(axis=2)
-            if not self._ops.detach(dead.any(axis=1), "a horizon's box failed to propagate"):
-                for w in np.flatnonzero(dead.any(axis=0)).tolist():
-                    self._windows[w].dead = True
-                    void[:, w] = True
-        self._void = void
+        void[live] = (m_lo > m_hi).any(axis=1) | failed
+        if not failed.any():
+            return []
+        dead = np.zeros(live.shape, dtype=bool)
+        dead[live] = failed
+        dead = dead.any(axis=2)
+        if self._ops.detach(dead.any(axis=1), "a horizon's box failed to propagate"):
+            return []
+        stopped = np.flatnonzero(dead.any(axis=0)).tolist()
+        for w in stopped:
+            windows[w].dead = True
+            void[:, w] = True
+        return stopped
+
+    def _materialize(self) -> None:
+        """Compute every deferred horizon's boxes: the journal replayed on them, all at once.
+
+        Each joins at the entry of its first instant, from its start box; a
+        horizon that stops in the replay keeps the input events of the
+        steps up to its stop only, as it would have computed at once.
+        """
+        rows = [k for k, w in enumerate(self._windows) if w.joins is not None]
+        if not rows:
+            return
+        windows = [self._windows[k] for k in rows]
+        runs, _, multisets, n = self._lo.shape
+        lo = np.empty((runs, 0, multisets, n))
+        hi = np.empty_like(lo)
+        void = np.empty((runs, 0, multisets), dtype=bool)
+        base = self._journal_base
+        joined = 0
+        for j, (kind, *entry) in enumerate(self._journal, start=base):
+            while joined < len(windows) and windows[joined].joins <= j:
+                lo, hi, void = _appended(lo, hi, void, windows[joined])
+                joined += 1
+            if kind == "propagate":
+                t0, t1, inputs, _ = entry
+                for w in self._propagate_boxes(lo, hi, void, t0, t1, inputs, windows[:joined]):
+                    self._stop_inputs(windows[w], j)
+            elif not void.all():
+                quantities, inputs, _ = entry
+                lo, hi, void = self._fold(lo, hi, void, quantities, inputs)
+        for window in windows[joined:]:
+            lo, hi, void = _appended(lo, hi, void, window)
+        self._lo[:, rows], self._hi[:, rows], self._void[:, rows] = lo, hi, void
+        for window in windows:
+            window.joins = None
+        self._journal_base += len(self._journal)
+        self._journal = []
+        self._defer = False
+
+    def _stop_inputs(self, window: _Window, stop: int) -> None:
+        """A horizon stopped in a replay at entry ``stop``: its input events up to there only."""
+        window.inputs = {}
+        for _kind, *entry in self._journal[window.joins - self._journal_base : stop + 1
+                                           - self._journal_base]:
+            for event in entry[-1]:
+                window.inputs[event.key] = event
+        window.inputs_risk = (-1, 0.0)
 
     # -- correction -------------------------------------------------------
 
@@ -380,23 +486,39 @@ class HorizonFusion:
             if not window.dead:
                 for event in extra:
                     window.inputs[event.key] = event
-        self._fold(constraints, inputs)
+        if self._journal or any(w.joins is not None for w in self._windows):
+            self._journal.append(("fold", constraints, inputs, tuple(extra)))
+        if not self._void.all():
+            self._lo, self._hi, self._void = self._fold(
+                self._lo, self._hi, self._void, constraints, inputs
+            )
         self._risks.appendleft(risks)
         self._time = time
         choices = self._choose(after)
         # no work for a horizon that has run its length or can never be chosen
-        kept = [
-            k
-            for k, w in enumerate(self._windows)
-            if self._span(w) < settings.longest and not w.hopeless(self._largest_threshold)
-        ]
+        kept = []
+        for k, w in enumerate(self._windows):
+            if w.hopeless(self._largest_threshold):
+                self._defer = self._defer or not w.reached
+            elif self._span(w) < settings.longest:
+                kept.append(k)
         self._windows = [self._windows[k] for k in kept]
+        self._trim_journal()
         if self._seconds:  # the risks of the live horizons' instants
             while len(self._risks) > max((w.length for w in self._windows), default=0):
                 self._risks.pop()
         self._lo, self._hi = self._lo[:, kept], self._hi[:, kept]
         self._void = self._void[:, kept]
         return choices
+
+    def _trim_journal(self) -> None:
+        """Forget the journal's entries before the oldest deferred horizon's first."""
+        joins = [w.joins for w in self._windows if w.joins is not None]
+        drop = (min(joins) if joins else self._journal_base + len(self._journal)) \
+            - self._journal_base
+        if drop:
+            del self._journal[:drop]
+            self._journal_base += drop
 
     def _span(self, window: _Window) -> float:
         """How long a horizon is now: instants, or seconds since its first instant."""
@@ -432,17 +554,12 @@ class HorizonFusion:
         return [1.0] + [0.0] * (self._faults + 1)
 
     def _start(self, window: _Window) -> None:
-        """A new horizon: every multiset's box its start box."""
+        """A new horizon: every multiset's box its start box (deferred: void for now)."""
         self._windows.append(window)
-        runs, _, multisets, n = self._lo.shape
-        shape = (runs, 1, multisets, n)
-        self._lo = np.concatenate(
-            [self._lo, np.broadcast_to(window.start_lo[:, None, None, :], shape)], axis=1
-        )
-        self._hi = np.concatenate(
-            [self._hi, np.broadcast_to(window.start_hi[:, None, None, :], shape)], axis=1
-        )
-        self._void = np.concatenate([self._void, np.zeros(shape[:3], dtype=bool)], axis=1)
+        self._lo, self._hi, self._void = _appended(self._lo, self._hi, self._void, window)
+        if self._defer:
+            window.joins = self._journal_base + len(self._journal)
+            self._void[:, -1] = True
 
     def _constraints(
         self, by_state: Mapping[int, list], by_derived: Mapping[str, list]
@@ -488,11 +605,15 @@ class HorizonFusion:
             out[key] = _Quantity(len(units), plain, wrapped, self._faults, hulls)
         return out, tuple(risks)
 
-    def _fold(self, quantities: dict, inputs: np.ndarray) -> None:
+    def _fold(
+        self, lo: np.ndarray, hi: np.ndarray, void: np.ndarray, quantities: dict,
+        inputs: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``X[S'] = hull over S + A = S' of correct(X[S], leaving out A)``, every horizon at once.
 
         S and A are multisets of quantities (the failed readings' classes so
-        far, and at this instant); A only names quantities read now.
+        far, and at this instant); A only names quantities read now. Returns
+        the new ``lo, hi, void`` (runs, horizons, multisets, ...).
         """
         read = frozenset(k for k, key in enumerate(self._classes) if key in quantities)
         readable = self._readable.get(read)
@@ -500,17 +621,14 @@ class HorizonFusion:
             readable = np.array([read.issuperset(failed) for failed in self._step_failed])
             self._readable[read] = readable
         before = self._step_before
-        ok = ~self._void[:, :, before] & readable
-        lo, hi, ok = self._correct_steps(
-            self._lo[:, :, before], self._hi[:, :, before], ok, quantities, inputs
-        )
-        void = ~ok
-        lo[void] = math.inf
-        hi[void] = -math.inf
+        ok = ~void[:, :, before] & readable
+        lo, hi, ok = self._correct_steps(lo[:, :, before], hi[:, :, before], ok, quantities,
+                                         inputs)
+        lo[~ok] = math.inf
+        hi[~ok] = -math.inf
         starts = self._fold_starts
-        self._lo = np.minimum.reduceat(lo, starts, axis=2)
-        self._hi = np.maximum.reduceat(hi, starts, axis=2)
-        self._void = ~np.logical_or.reduceat(ok, starts, axis=2)
+        return (np.minimum.reduceat(lo, starts, axis=2), np.maximum.reduceat(hi, starts, axis=2),
+                ~np.logical_or.reduceat(ok, starts, axis=2))
 
     def _estimate(self, row: int, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The hull of horizon ``row``'s boxes over every failure multiset of at most q readings.
@@ -677,6 +795,8 @@ class HorizonFusion:
         members = self._members()
         if not members:
             return [None] * self._n
+        if any(self._windows[row].joins is not None for row, _ in members):
+            self._materialize()  # propagate() computes them earlier: the step's end was known
         everything = self._family_risk(members)
         estimates = {member: self._estimate(*member) for member in members}
         rule_lo = self._columns([piece.lower for piece in after])
@@ -752,6 +872,19 @@ class HorizonFusion:
             code = np.where(better, len(names), code)
             names.append(f"horizon(N={self._windows[row].length},q={q})")
         return best_lo, best_hi, code, names
+
+
+def _appended(
+    lo: np.ndarray, hi: np.ndarray, void: np.ndarray, window: _Window
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The boxes with one more horizon, every multiset's box its start box."""
+    runs, _, multisets, n = lo.shape
+    shape = (runs, 1, multisets, n)
+    return (
+        np.concatenate([lo, np.broadcast_to(window.start_lo[:, None, None, :], shape)], axis=1),
+        np.concatenate([hi, np.broadcast_to(window.start_hi[:, None, None, :], shape)], axis=1),
+        np.concatenate([void, np.zeros(shape[:3], dtype=bool)], axis=1),
+    )
 
 
 def _window_inputs_risk(window: _Window) -> float:
@@ -854,6 +987,16 @@ class _Quantity:
         self.hulls = hulls
         """Per count a and run: the constraint, none (-inf, inf), void (inf, -inf)."""
         self._seen: dict = {}
+
+    def take(self, keep: np.ndarray) -> _Quantity:
+        """These units in the runs ``keep`` only."""
+        return _Quantity(
+            self.units,
+            [(lo[keep], hi[keep]) for lo, hi in self.plain],
+            [(lo[keep], hi[keep], period) for lo, hi, period in self.wrapped],
+            0,
+            None if self.hulls is None else (self.hulls[0][:, keep], self.hulls[1][:, keep]),
+        )
 
     def level(self, run: int, a: int, around_lo: float, around_hi: float) -> Any:
         """Run ``run``'s constraint with at most ``a`` units left out: (lo, hi), None or void.
