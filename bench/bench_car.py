@@ -21,7 +21,13 @@ rule alone), with the ratio of their CPU times and the median widths after
 10 s. The load average is printed at the start and the end; on a shared
 machine compare CPU times measured in the same run.
 
-Run: ``python bench/bench_car.py [--drives urban,country,highway] [--duration 600]``
+With ``--bounds STATE=LO,HI`` (repeatable) a third observer runs: the
+finite memory with those certain bounds in place of the scenario's (how
+the widths depend on them: ``cdci-gen check car`` shows beta's and
+psi_dot's are operating assumptions, docs/car-study.md).
+
+Run: ``python bench/bench_car.py [--drives urban,country,highway] [--duration 600]
+[--bounds beta=-0.8,0.8]``
 """
 
 from __future__ import annotations
@@ -62,13 +68,18 @@ SETTINGS = {
 paper's CIO), and the built-in scenario as it is, finite memory included."""
 
 
-def bench_drive(drive: str, duration: float) -> None:
+def bench_drive(drive: str, duration: float, bounds: dict | None = None) -> None:
     study = CarStudy(drive, duration=duration)
     log = study.log()
     warm = [r for r in log if r.time <= 0.1]
     Observer(study.predictor, study.scenario).run(warm)  # compile, caches
     baseline = None
-    for name, setting in SETTINGS.items():
+    settings = dict(SETTINGS)
+    if bounds:
+        label = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in bounds.items())
+        settings[f"finite memory, {label}"] = (
+            lambda scenario: scenario.with_bounds({**scenario.bounds, **bounds}))
+    for name, setting in settings.items():
         scenario = setting(study.scenario)
         timing = timed(lambda scenario=scenario: Observer(study.predictor, scenario).run(log),
                        cpu=thread_cpu)
@@ -117,12 +128,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--drives", default=",".join(DRIVES))
     parser.add_argument("--duration", type=float, default=600.0)
+    parser.add_argument("--bounds", action="append", default=[], metavar="STATE=LO,HI",
+                        help="also run the finite memory with this certain bound in place of "
+                        "the scenario's (repeatable; default: none)")
     args = parser.parse_args()
+    bounds = {}
+    for spec in args.bounds:
+        state, _, pair = spec.partition("=")
+        lo, hi = (float(v) for v in pair.split(","))
+        bounds[state] = (lo, hi)
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for drive in args.drives.split(","):
-            bench_drive(drive, args.duration)
+            bench_drive(drive, args.duration, bounds)
     print(f"\nload average at end: {os.getloadavg()[0]:.2f}")
 
 

@@ -59,3 +59,41 @@ def bounds_of(module, model, lo, hi, tab=None):
     (xl, xh), (ul, uh), (tl, th) = split(model, np.asarray(lo, float), np.asarray(hi, float))
     dlo, dhi = module.bounds(IV, xl, xh, ul, uh, tl, th, tab or {})
     return np.array(dlo, dtype=float), np.array(dhi, dtype=float)
+
+
+TOY = '''
+import sympy as sp
+from cdci_gen import Model
+from cdci_gen.observer import Scenario, Sensor
+
+x, y, u, k = sp.symbols("x y u k")
+model = Model(name="toy", states=[x, y], rhs=[-k * x + u, x - y], inputs=[u],
+              parameters=[k], domain={u: (-1, 1), k: (0, sp.oo)})
+scenario = Scenario(model, sensors=[Sensor("meter", state="y"), Sensor("probe", state="x")],
+                    inputs=["u"], initial={"x": (-0.1, 0.1), "y": (-0.1, 0.1)},
+                    parameters={"k": (0.9, 1.1)}, objectives={"x": 0.99, "y": 0.99},
+                    bounds=BOUNDS)
+'''
+"""x' = -k x + u, y' = x - y, |u| <= 1, k in [0.9, 1.1]: |x| <= 1 / 0.9 and
+|y| <= |x|'s bound are invariant, anything tighter is left."""
+
+
+def toy(folder: Path, bounds: dict) -> tuple:
+    """The toy model file with these certain bounds in ``folder``: (path, its
+    namespace, its predictor generated into ``folder``/generated)."""
+    from cdci_gen import load_predictor
+    from cdci_gen.model import load_model_file
+
+    path = folder / "toy.py"
+    path.write_text(TOY.replace("BOUNDS", repr(bounds)))
+    namespace = load_model_file(path)
+    predictor = load_predictor(_generated(folder, namespace["model"]))
+    return path, namespace, predictor
+
+
+def _generated(folder: Path, model) -> Path:
+    filename, contents = render(analyze(model))
+    out = folder / "generated" / filename
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(contents)
+    return out

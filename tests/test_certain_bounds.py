@@ -46,3 +46,27 @@ def test_certain_bounds_outside_the_models_domain_are_refused_by_name():
     scenario = CAR["scenario"].with_bounds({**CAR["CERTAIN_BOUNDS"], "v": (-5.0, -1.0)})
     with pytest.raises(ScenarioError, match="'v'.*does not meet the model's domain"):
         Observer(load_predictor("car"), scenario)
+
+
+def _toy_observer(tmp_path):
+    from generated_helpers import toy
+
+    _, namespace, predictor = toy(tmp_path, {"x": (-2.0, 2.0)})
+    return Observer(predictor, namespace["scenario"])
+
+
+def test_a_reading_outside_the_certain_bounds_is_noted_and_claims_nothing_there(tmp_path):
+    # x is certain to lie in [-2, 2]; at t = 1 the probe reads [5, 5.1]: either
+    # it failed or the bound does not hold, and which one no reading tells
+    rows = [(0.0, "u", 0.0, 0.0, 0.0), (0.0, "probe", -0.1, 0.1, 1e-3),
+            (0.0, "meter", -0.1, 0.1, 1e-3), (1.0, "probe", 5.0, 5.1, 1e-3),
+            (1.0, "meter", -0.1, 0.1, 1e-3), (2.0, "probe", 1.5, 2.5, 1e-3),
+            (2.0, "meter", -0.1, 0.1, 1e-3)]
+    result = _toy_observer(tmp_path).run([Reading(*row) for row in rows])
+    x, y = result.states.index("x"), result.states.index("y")
+    assert result.risk[1, x] == 1.0 and result.objective_met[1][x] is False
+    assert "[probe [5.0, 5.1] outside the certain bounds [-2.0, 2.0]]" in result.expressions[1][x]
+    # the other state, and the instants whose readings meet the bounds, claim as before
+    assert result.risk[1, y] < 1e-2 and result.objective_met[1][y]
+    for k in (0, 2):
+        assert result.risk[k, x] < 1e-2 and "outside" not in result.expressions[k][x]

@@ -11,47 +11,13 @@ import os
 
 import pytest
 import sympy as sp
+from generated_helpers import toy
 
-from cdci_gen import Model, load_predictor
+from cdci_gen import load_predictor
 from cdci_gen.builtin import model_file
 from cdci_gen.cli import main
 from cdci_gen.model import load_model_file
 from cdci_gen.observer.invariance import check_bounds
-
-TOY = '''
-import sympy as sp
-from cdci_gen import Model
-from cdci_gen.observer import Scenario, Sensor
-
-x, y, u, k = sp.symbols("x y u k")
-model = Model(name="toy", states=[x, y], rhs=[-k * x + u, x - y], inputs=[u],
-              parameters=[k], domain={u: (-1, 1), k: (0, sp.oo)})
-scenario = Scenario(model, sensors=[Sensor("meter", state="y")], inputs=["u"],
-                    initial={"x": (-0.1, 0.1), "y": (-0.1, 0.1)},
-                    parameters={"k": (0.9, 1.1)}, objectives={"y": 0.99},
-                    bounds=BOUNDS)
-'''
-"""x' = -k x + u, y' = x - y, |u| <= 1, k in [0.9, 1.1]: |x| <= 1 / 0.9 and
-|y| <= |x|'s bound are invariant, anything tighter is left."""
-
-
-def _toy(tmp_path, bounds: dict) -> tuple:
-    path = tmp_path / "toy.py"
-    path.write_text(TOY.replace("BOUNDS", repr(bounds)))
-    namespace = load_model_file(path)
-    predictor = load_predictor(_generated(tmp_path, namespace["model"]))
-    return path, namespace, predictor
-
-
-def _generated(folder, model: Model):
-    from cdci_gen.analysis import analyze
-    from cdci_gen.emit import render
-
-    filename, contents = render(analyze(model))
-    out = folder / "generated" / filename
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(contents)
-    return out
 
 
 def _verdicts(faces) -> dict[tuple[str, str], str]:
@@ -59,7 +25,7 @@ def _verdicts(faces) -> dict[tuple[str, str], str]:
 
 
 def test_a_box_every_face_of_which_the_rate_points_into_is_proved(tmp_path):
-    _, ns, predictor = _toy(tmp_path, {"x": (-1.2, 1.2), "y": (-1.3, 1.3)})
+    _, ns, predictor = toy(tmp_path, {"x": (-1.2, 1.2), "y": (-1.3, 1.3)})
     faces = check_bounds(predictor, ns["scenario"], inputs={"u": (-1.0, 1.0)})
     assert _verdicts(faces) == {(s, side): "proved" for s in "xy" for side in ("lower", "upper")}
     assert all(f.reach <= 0 and f.witness is None for f in faces)
@@ -67,7 +33,7 @@ def test_a_box_every_face_of_which_the_rate_points_into_is_proved(tmp_path):
 
 
 def test_a_face_the_model_leaves_is_disproved_at_a_point_where_the_rate_points_out(tmp_path):
-    _, ns, predictor = _toy(tmp_path, {"x": (-0.5, 0.5), "y": (-1.3, 1.3)})
+    _, ns, predictor = toy(tmp_path, {"x": (-0.5, 0.5), "y": (-1.3, 1.3)})
     faces = check_bounds(predictor, ns["scenario"], inputs={"u": (-1.0, 1.0)})
     upper = next(f for f in faces if (f.state, f.side) == ("x", "upper"))
     assert upper.verdict == "disproved" and upper.origin == "bound"
@@ -80,7 +46,7 @@ def test_a_face_the_model_leaves_is_disproved_at_a_point_where_the_rate_points_o
 
 
 def test_inputs_range_over_every_real_value_unless_their_limits_are_given(tmp_path):
-    _, ns, predictor = _toy(tmp_path, {"x": (-1.2, 1.2)})
+    _, ns, predictor = toy(tmp_path, {"x": (-1.2, 1.2)})
     faces = check_bounds(predictor, ns["scenario"])
     assert _verdicts(faces)[("x", "upper")] == "disproved"
     assert faces[1].witness["u"] > 1.2 * 0.9
@@ -104,18 +70,18 @@ def test_the_car_leaves_its_slip_and_yaw_rate_bounds_and_keeps_its_speed_limit()
 
 
 def test_check_prints_a_verdict_per_face_and_exits_1_when_one_is_not_proved(tmp_path, capsys):
-    path, _, _ = _toy(tmp_path, {"x": (-0.5, 0.5)})
+    path, _, _ = toy(tmp_path, {"x": (-0.5, 0.5)})
     assert main(["check", str(path)]) == 1
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("certain bound x >= -0.5: disproved")
     assert out[-1].startswith("2 of 2 faces not proved invariant")
-    path, _, _ = _toy(tmp_path, {"x": (-1.2, 1.2)})
+    path, _, _ = toy(tmp_path, {"x": (-1.2, 1.2)})
     assert main(["check", str(path)]) == 0  # u within its domain [-1, 1]
     assert capsys.readouterr().out.splitlines()[-1] == "all 2 faces proved invariant"
 
 
 def test_observe_warns_of_certain_bounds_the_model_leaves(tmp_path, capsys):
-    path, _, _ = _toy(tmp_path, {"x": (-0.5, 0.5)})
+    path, _, _ = toy(tmp_path, {"x": (-0.5, 0.5)})
     log = tmp_path / "log.csv"
     log.write_text("time,channel,lower,upper,confidence\n0,u,0,0,1\n0,meter,-0.1,0.1,0.999\n"
                    "1,meter,-0.1,0.1,0.999\n")

@@ -30,7 +30,7 @@ import math
 import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache, reduce
 from typing import Any, NamedTuple
 
@@ -464,11 +464,13 @@ class ScalarBounds:
             return None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             return None
-        lo = max(lo, layout.domain_lo[target])
-        hi = min(hi, layout.domain_hi[target])
-        if lo > hi:
+        if layout.domain_lo[target] > hi or lo > layout.domain_hi[target]:
+            # the reading failed, or the bounds do not hold (Corrected.outside)
+            engine = self.engine
+            engine._outside.setdefault(target, engine._outside_note(
+                target, f"{name}[{y_lo!r}, {y_hi!r}] as", lo, hi))
             return None
-        return lo, hi
+        return max(lo, layout.domain_lo[target]), min(hi, layout.domain_hi[target])
 
     def settle(self, time: float) -> None:
         """Rows to keep after this instant's correction (one run: no row ever leaves)."""
@@ -791,6 +793,11 @@ class Corrected:
     """Each derived quantity's combined readings (risk below 1)."""
     horizon: list | None
     """Horizon fusion's choice per state (None: the rule's result), or None without it."""
+    outside: dict[int, str] = field(default_factory=dict)
+    """State index -> a reading of it wholly outside its domain and certain
+    bounds: either the reading failed or the bounds do not hold, which the
+    readings cannot tell, so the state's estimate claims nothing there
+    (risk 1; docs/correction.md §6c)."""
 
     def reported(self, layout: Layout) -> tuple[list, list, list, list, list]:
         """What the estimate says of the states, as columns (state order): lower,
@@ -798,7 +805,9 @@ class Corrected:
         :class:`Labels`) and whether the risk meets the objective (None: none).
 
         Horizon fusion's choice where it made one, else the rule's piece (its
-        expression with the note of a derived reading not used).
+        expression with the note of a derived reading not used); a state
+        read outside its domain and certain bounds (:attr:`outside`) at
+        risk 1, the note in its expression.
         """
         threshold, notes, states = layout.threshold, self.notes, layout.states
         rows = []
@@ -812,6 +821,10 @@ class Corrected:
             else:
                 rows.append((choice.lower, choice.upper, choice.risk, choice.label,
                              choice.objective_met))
+            if i in self.outside:
+                lower, upper, _, label, met = rows[i]
+                rows[i] = (lower, upper, 1.0, f"{label} [{self.outside[i]}]",
+                           None if met is None else False)
         return tuple(list(column) for column in zip(*rows, strict=True))
 
 
@@ -869,6 +882,10 @@ class Engine:
         self.instant = 0
         self.condition: Condition | None = None
         self._labels: dict[str, Any] = {}
+        self._outside: dict[int, str] = {}
+        """State index -> the first of this instant's readings of it wholly
+        outside its domain and certain bounds (one run only: the lockstep
+        detaches such a run)."""
         """Each channel's label (as the backend writes it)."""
         self._prediction_label = ops.name(PREDICTION)
         self.horizon = (
@@ -1065,7 +1082,8 @@ class Engine:
                 lo, hi = copy_
             if state is not None:
                 kept = within(lo, hi, domain_lo, domain_hi)
-                if kept is None:
+                if kept is None:  # the reading failed, or the bounds do not hold
+                    self._outside.setdefault(state, self._outside_note(state, channel, lo, hi))
                     continue
                 lo, hi = kept
             support = frozenset({channel + at})
@@ -1143,6 +1161,13 @@ class Engine:
             events = (Event(("correction", name, self.instant), risk, support),)
         return Piece(lo, hi, risk, fresh, support, label, events)
 
+    def _outside_note(self, state: int, channel: str, lower: float, upper: float) -> str:
+        layout = self.layout
+        what = ("the certain bounds" if layout.states[state] in layout.scenario.bounds
+                else "the model's domain")
+        return (f"{channel} [{lower!r}, {upper!r}] outside {what} "
+                f"[{layout.domain_lo[state]!r}, {layout.domain_hi[state]!r}]")
+
     def _correct(
         self, time: float, readings: list[Reading], held: list[HeldInput]
     ) -> Corrected | None:
@@ -1162,6 +1187,7 @@ class Engine:
             (by_state if kind == "state" else by_derived).setdefault(key, []).append(r)
         pieces = list(self.pieces)
         notes: dict[int, str] = {}
+        self._outside = {}
         targets = {layout.target[d] for d in by_derived}
         for i, rows in by_state.items():
             if i in targets:
@@ -1226,7 +1252,7 @@ class Engine:
         if self.horizon is not None:
             choices = self.horizon.correct(time, by_state, by_derived, held, before,
                                            self.pieces)
-        return Corrected(self.pieces, notes, reported, choices)
+        return Corrected(self.pieces, notes, reported, choices, self._outside)
 
     def _derived_piece(
         self,
