@@ -238,3 +238,41 @@ def test_generate_takes_a_built_in_models_name_and_reproduces_its_committed_pred
     monkeypatch.chdir(tmp_path)
     written = cdci_gen.generate("railway", tmp_path / "out")
     assert written.read_bytes() == (ROOT / "generated" / "railway.py").read_bytes()
+
+
+def test_a_piecewise_nested_in_a_switch_is_decided_once_for_every_bound(tmp_path):
+    # the limited input (a Piecewise in a) inside the same speed switch of two
+    # rates, on both faces of each: its conditions and value are computed once
+    # (under the switch's mask) and reused, and every bound still encloses
+    import sympy as sp
+
+    from cdci_gen.model import Model
+
+    x, y, v, a = sp.symbols("x y v a")
+    limited = sp.Piecewise((-2, a <= -2), (2, a >= 2), (a, True))
+
+    def switched(slow, fast):
+        return sp.Piecewise((slow, v < 1), (fast, True))
+
+    model = Model(
+        name="switched",
+        states=[x, y, v],
+        rhs=[switched(0, limited * y - x**2), switched(0, limited * x + y**2), limited],
+        inputs=[a],
+    )
+    _, source = render(analyze(model, methods=("enclosure",)))
+    assert source.count("iv.le(a_lo, a_hi, -2, -2)") == 2  # the switch's and the third rate's
+    (tmp_path / "switched.py").write_text(source)
+    module = load_module(tmp_path / "switched.py")
+    rng = np.random.default_rng(3)
+    rates = sp.lambdify([x, y, v, a], model.rhs, "numpy")
+    for _ in range(20):
+        lo = rng.uniform(-3, 3, 4)
+        hi = lo + rng.uniform(0, 2, 4)
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        for i in range(2):
+            for side, end in (("lo", lo), ("hi", hi)):
+                points = rng.uniform(lo, hi, (200, 4))
+                points[:, i] = end[i]
+                values = np.asarray(rates(*points.T)[i], dtype=float) * np.ones(200)
+                assert dlo[i] <= values.min() if side == "lo" else dhi[i] >= values.max()

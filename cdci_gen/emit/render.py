@@ -65,19 +65,45 @@ class _Block:
     shared by several bounds (or several candidates) is computed once.
     """
 
-    def __init__(self, counter: list, memo: dict | None = None) -> None:
+    def __init__(self, counter: list, memo: dict | None = None, frame: int = 1) -> None:
         self.lines: list = []
         self.counter = counter
         self.memo: dict = {} if memo is None else memo
+        self.frame = frame  # the maps of ``memo`` (from the first) of this function's body
 
     def child(self) -> _Block:
-        """A block of statements run under a mask: it reads this block's values.
+        """The body of a local function: it reads this block's values, keeps its own."""
+        return _Block(self.counter, ChainMap({}, *self._maps()), 1)
+
+    def _maps(self) -> list:
+        return self.memo.maps if isinstance(self.memo, ChainMap) else [self.memo]
+
+    def under(self, mask: str) -> _Block:
+        """A block of statements run under ``mask``: it reads this block's values.
 
         What it computes stays its own: a value computed where only some rows
-        count (a branch of a Piecewise) must not be reused where all do.
+        count (a branch of a Piecewise) must not be reused where all do. It
+        is reused by every later block under the same mask (the same
+        decision of the same condition, in another bound): those run
+        within this block's masks, so on rows where it was computed, and
+        its domain errors were flagged there.
         """
-        maps = self.memo.maps if isinstance(self.memo, ChainMap) else [self.memo]
-        return _Block(self.counter, ChainMap({}, *maps))
+        key = ("under", mask)
+        maps = self._maps()
+        # only within this function's body: a local function's names are its own
+        local = next((m[key] for m in maps[: self.frame] if key in m), None)
+        if local is None:
+            local = self.memo[key] = {}
+        return _Block(self.counter, ChainMap(local, *maps), self.frame + 1)
+
+    def decision(self, prefix: str, call: str) -> str:
+        """The name of a mask ``call`` (``iv.live``, ``iv.reach``), computed once where seen."""
+        key = ("decision", call)
+        if key not in self.memo:
+            name = self.fresh(prefix)
+            self.lines.append(f"{name} = {call}")
+            self.memo[key] = name
+        return self.memo[key]
 
     def fresh(self, prefix: str) -> str:
         self.counter[0] += 1
@@ -172,13 +198,11 @@ class _Block:
                         scope.lines.append(f"{name}_lo, {name}_hi = {lo}, {hi}")
                         lo, hi = f"{name}_lo", f"{name}_hi"
                     ends += [lo, hi]
-                live = self.fresh("l")
-                scope.lines.append(f"{live} = iv.live({', '.join([reach, possible, *ends])})")
-                lives.append(live)
+                lives.append(scope.decision("l", f"iv.live({', '.join([reach, possible, *ends])})"))
             if scope is not self:
                 self._masked(reach, scope)
             for piece, live in zip(branch.pieces, lives, strict=True):
-                inner = scope.child()
+                inner = scope.under(live)
                 inner.locations(piece.value)
                 lo, hi = inner.interval(piece.value)
                 self._masked(live, inner)
@@ -186,9 +210,8 @@ class _Block:
             if branch.condition is None:
                 reach = None
                 break
-            following = self.fresh("r")
-            self.lines.append(f"{following} = iv.reach({reach}, {certain})")
-            reach, scope = following, scope.child()
+            following = self.decision("r", f"iv.reach({reach}, {certain})")
+            reach, scope = following, scope.under(following)
         if reach is not None:
             self.lines.append(f"iv.uncovered({reach})")
         name = self.fresh("t")
