@@ -63,19 +63,24 @@ def bounds_of(module, model, lo, hi, tab=None):
 
 TOY = '''
 import sympy as sp
-from cdci_gen import Model
+from cdci_gen import Derived, Model
 from cdci_gen.observer import Scenario, Sensor
 
-x, y, u, k = sp.symbols("x y u k")
+x, y, u, k, total = sp.symbols("x y u k total")
 model = Model(name="toy", states=[x, y], rhs=[-k * x + u, x - y], inputs=[u],
-              parameters=[k], domain={u: (-1, 1), k: (0, sp.oo)})
-scenario = Scenario(model, sensors=[Sensor("meter", state="y"), Sensor("probe", state="x")],
+              parameters=[k], domain={u: (-1, 1), k: (0, sp.oo)},
+              derived=[Derived("total", reading=total, measures=x + y, target=x,
+                               inverse=total - y)])
+scenario = Scenario(model, sensors=[Sensor("meter", state="y"), Sensor("probe", state="x"),
+                                    Sensor("adder", derived="total")],
                     inputs=["u"], initial={"x": (-0.1, 0.1), "y": (-0.1, 0.1)},
-                    parameters={"k": (0.9, 1.1)}, objectives={"x": 0.99, "y": 0.99},
+                    parameters={"k": (0.9, 1.1)},
+                    objectives={"x": 0.99, "y": 0.99, "total": 0.99},
                     bounds=BOUNDS)
 '''
 """x' = -k x + u, y' = x - y, |u| <= 1, k in [0.9, 1.1]: |x| <= 1 / 0.9 and
-|y| <= |x|'s bound are invariant, anything tighter is left."""
+|y| <= |x|'s bound are invariant, anything tighter is left. Sensors: y,
+x, and x + y (a derived reading of x)."""
 
 
 def toy(folder: Path, bounds: dict) -> tuple:

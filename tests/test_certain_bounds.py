@@ -70,3 +70,16 @@ def test_a_reading_outside_the_certain_bounds_is_noted_and_claims_nothing_there(
     assert result.risk[1, y] < 1e-2 and result.objective_met[1][y]
     for k in (0, 2):
         assert result.risk[k, x] < 1e-2 and "outside" not in result.expressions[k][x]
+
+
+def test_a_derived_reading_whose_target_interval_is_outside_the_bounds_claims_nothing(tmp_path):
+    # total = x + y read at [6, 6.1] with y in [-0.1, 0.1]: x in [5.9, 6.2], outside [-2, 2]
+    rows = [(0.0, "u", 0.0, 0.0, 0.0), (0.0, "meter", -0.1, 0.1, 1e-3),
+            (0.0, "probe", -0.1, 0.1, 1e-3), (1.0, "meter", -0.1, 0.1, 1e-3),
+            (1.0, "adder", 6.0, 6.1, 1e-3)]
+    result = _toy_observer(tmp_path).run([Reading(*row) for row in rows])
+    x = result.states.index("x")
+    assert result.risk[1, x] == 1.0 and result.objective_met[1][x] is False
+    assert "[total[6.0, 6.1] as [" in result.expressions[1][x]
+    assert "outside the certain bounds [-2.0, 2.0]]" in result.expressions[1][x]
+    assert result.risk[0, x] < 1e-2
