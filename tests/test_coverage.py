@@ -270,7 +270,7 @@ def test_each_simulated_run_draws_its_own_truth_whatever_the_chunk():
 
 @pytest.mark.parametrize("correction, risk, narrow, detached", [
     ("aware", 0.2, 0.3, 0),
-    ("intersection", 0.05, 1.0, 2),  # runs 1 (of a group of three) and 3 leave the lockstep
+    ("intersection", 0.05, 1.0, 1),  # run 1 leaves the group of three; 0, 2, 3 run alone
 ])
 def test_runs_with_a_silent_sensor_run_in_lockstep_groups_as_one_run_at_a_time(
     tmp_path, correction, risk, narrow, detached

@@ -10,10 +10,10 @@ number of workers gives the same report.
 Under the selection-aware (and the intersection) rule a chunk runs in
 lockstep (:class:`~cdci_gen.observer.lockstep.LockstepObserver`), one
 lockstep per group of its runs whose logs have the same rows (all of them,
-unless a sensor with ``reads_while`` is silent in some runs); a run that
-leaves the lockstep is rerun alone by the one-run observer from the instant
-it left. The paper's rule reports risks that depend on the data, so its runs
-go one at a time.
+unless a sensor with ``reads_while`` is silent in some runs), a group of one
+run by the one-run observer; a run that leaves the lockstep is rerun alone
+by the one-run observer from the instant it left. The paper's rule reports
+risks that depend on the data, so its runs go one at a time.
 
 Executors: ``"local"`` (this process, or ``jobs`` worker processes) and
 ``"dask"`` (Dask distributed: a ``LocalCluster`` of ``jobs`` workers, or the
@@ -170,7 +170,14 @@ def run_chunk(
     every = max(1, len(index) // PROGRESS_STEPS)
     done = 0
     detached: list[tuple[int, float]] = []
+    alone: list[int] = []
     for columns, log in sample.groups():  # runs whose logs have the same rows
+        if columns.size == 1:
+            # a lockstep of one run costs more than the one-run observer (the same
+            # estimates): a car run whose course reading starts at its own time
+            alone.append(int(columns[0]))
+            done += 1
+            continue
 
         def on_instant(instant, columns=columns, done=done) -> None:
             k = index[instant.time]
@@ -189,7 +196,7 @@ def run_chunk(
         detached.extend((int(columns[c]), since) for c, (since, _why) in result.detached.items())
         done += columns.size
     tally.detached = len(detached)
-    for column, since in sorted(detached):
+    for column, since in sorted(detached + [(column, -math.inf) for column in alone]):
         _tally_result(tally, setup, sample, column, runs[column],
                       _run_alone(setup, sample, column), since)
     return tally
