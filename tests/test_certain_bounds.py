@@ -83,3 +83,18 @@ def test_a_derived_reading_whose_target_interval_is_outside_the_bounds_claims_no
     assert "[total[6.0, 6.1] as [" in result.expressions[1][x]
     assert "outside the certain bounds [-2.0, 2.0]]" in result.expressions[1][x]
     assert result.risk[0, x] < 1e-2
+
+
+def test_observe_warns_of_readings_outside_the_certain_bounds(tmp_path, capsys):
+    from generated_helpers import toy
+
+    from cdci_gen.cli import main
+
+    path, _, _ = toy(tmp_path, {"x": (-2.0, 2.0)})
+    log = tmp_path / "log.csv"
+    log.write_text("time,channel,lower,upper,confidence\n0,u,0,0,1\n0,probe,-0.1,0.1,0.999\n"
+                   "1,probe,5,5.1,0.999\n2,probe,-3,-2.5,0.999\n")
+    main(["observe", str(path), "--measurements", str(log), "--out", str(tmp_path / "e.csv")])
+    assert ("warning: 'x' read outside its domain and certain bounds at 2 instant(s), which "
+            "claim nothing for it (first t=1.0: probe [5.0, 5.1] outside the certain bounds "
+            "[-2.0, 2.0])") in capsys.readouterr().err

@@ -307,6 +307,8 @@ class _Watch:
         self.measured = dict.fromkeys(self.states, 0)
         self.missed_measured = dict.fromkeys(self.states, 0)
         self.missed = dict.fromkeys(self.states, 0)
+        self.outside: dict[str, list] = {}
+        """State -> [instants read outside its domain and certain bounds, the first note]."""
 
     def readings(self, readings: Iterable[Reading], kept: list | None) -> Iterator[Reading]:
         """The readings, passed through and counted; those the plot draws appended to ``kept``."""
@@ -322,6 +324,8 @@ class _Watch:
     def estimate(self, estimate: Estimate) -> None:
         """Count one estimate: for each state, measured at its instant or not, objective met."""
         self.instants += 1
+        for state, note in estimate.outside.items():
+            self.outside.setdefault(state, [0, f"t={estimate.time!r}: {note}"])[0] += 1
         read = self.pending.pop(estimate.time, set())
         for state, met in zip(self.states, estimate.objective_met, strict=True):
             measured = state in read
@@ -331,7 +335,8 @@ class _Watch:
                 self.missed_measured[state] += measured
 
     def warnings(self, log: str) -> list[str]:
-        """One line per sensor without readings and per state missing its objective too often."""
+        """One line per sensor without readings, per state missing its objective too
+        often and per state read outside its domain and certain bounds."""
         out = []
         for channel, state in self.target.items():
             if self.count[channel] == 0:
@@ -349,4 +354,7 @@ class _Watch:
                     f"the {measured} instants a sensor reads it ({missed / measured:.1%}; "
                     f"warned above {MISS_SHARE:.0%})"
                 )
+        for state, (count, first) in self.outside.items():
+            out.append(f"'{state}' read outside its domain and certain bounds at {count} "
+                       f"instant(s), which claim nothing for it (first {first})")
         return out

@@ -82,6 +82,9 @@ class Estimate:
         left out).
     derived_expression : mapping of str to str
         How each of ``derived`` was obtained, e.g. ``"((acc2 & acc3) | acc1)"``.
+    outside : mapping of str to str
+        Each state read at this time wholly outside its domain and certain
+        bounds, and the reading (its estimate claims nothing here: risk 1).
     """
 
     time: float
@@ -92,6 +95,7 @@ class Estimate:
     objective_met: tuple[bool | None, ...]
     derived: Mapping[str, CI] = field(default_factory=dict)
     derived_expression: Mapping[str, str] = field(default_factory=dict)
+    outside: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def confidence(self) -> np.ndarray:
@@ -343,4 +347,5 @@ class Observer:
                 name: CI.from_risk(p.lower, p.upper, p.risk) for name, p in reported.items()
             },
             derived_expression={name: piece.label for name, piece in reported.items()},
+            outside={self.states[i]: note for i, note in corrected.outside.items()},
         )
