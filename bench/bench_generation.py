@@ -52,7 +52,7 @@ derivatives of its Piecewise branches), so it is linear in the wheels; the
 summed body rates past the caps cost little.
 
 Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--scaling
-[--baseline CHECKOUT] [--largest 8]] [--timeout 300]``
+[--baseline CHECKOUT] [--largest 8] [--families platoon]] [--timeout 300]``
 """
 
 from __future__ import annotations
@@ -265,10 +265,12 @@ def _exponent(sizes: list, values: list) -> float:
     return float(np.polyfit(np.log(sizes), np.log(values), 1)[0])
 
 
-def scaling(timeout: float, baseline: Path | None, largest: int = 32) -> None:
+def scaling(
+    timeout: float, baseline: Path | None, largest: int = 32, families: tuple = tuple(FAMILIES)
+) -> None:
     """Generation CPU and peak memory against model size, per family, beside a baseline checkout.
 
-    Sizes above ``largest`` (wheels or cars) are skipped.
+    Sizes above ``largest`` (wheels or cars) are skipped, and families not in ``families``.
     """
     columns = [("this", None)] + ([("baseline", baseline)] if baseline else [])
     print("generation (analyze + render, default strategies) against model size")
@@ -277,6 +279,8 @@ def scaling(timeout: float, baseline: Path | None, largest: int = 32) -> None:
         header += f" {label + ' CPU s':>16s} {'MB':>5s}"
     print(header)
     for family, (sizes, build) in FAMILIES.items():
+        if family not in families:
+            continue
         results: dict = {label: [] for label, _ in columns}
         for n in (n for n in sizes if n <= largest):
             model = build(n)
@@ -376,6 +380,9 @@ def main() -> None:
     parser.add_argument(
         "--largest", type=int, default=32, help="largest size of a family (--scaling)"
     )
+    parser.add_argument(
+        "--families", default=",".join(FAMILIES), help="families measured, comma-separated"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--scale-child", help=argparse.SUPPRESS)
     options = parser.parse_args()
@@ -386,7 +393,8 @@ def main() -> None:
         _scale_child(options.scale_child)
         return
     if options.scaling:
-        scaling(options.timeout, options.baseline, options.largest)
+        scaling(options.timeout, options.baseline, options.largest,
+                tuple(options.families.split(",")))
         return
     if options.large:
         large(options.timeout)

@@ -68,9 +68,20 @@ ALLOWANCE = 2000
 MODEL_UNITS_PER_OP = 1000
 
 
+#: Results of :func:`ops` by expression (a pure function, asked of the same
+#: expressions by every strategy and cap); emptied when full.
+_OPS: dict = {}
+_OPS_SIZE = 50_000
+
+
 def ops(expr: sp.Expr) -> int:
-    """The size of ``expr`` in operations (``sympy.count_ops``)."""
-    return int(sp.count_ops(expr))
+    """The size of ``expr`` in operations (``sympy.count_ops``), each expression counted once."""
+    found = _OPS.get(expr)
+    if found is None:
+        if len(_OPS) >= _OPS_SIZE:
+            _OPS.clear()
+        found = _OPS[expr] = int(sp.count_ops(expr))
+    return found
 
 
 def expanded_terms(expr: sp.Expr) -> int:

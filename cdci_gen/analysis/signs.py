@@ -237,36 +237,45 @@ def _hull(ranges: list[Range]) -> Range:
     return Range(lo, hi, lo_open, hi_open)
 
 
-def _enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range:
+def _enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range], memo: dict) -> Range:
+    """The enclosure of ``expr``; ``memo`` holds those of the subexpressions met (a DAG walk)."""
+    found = memo.get(expr)
+    if found is None:
+        found = memo[expr] = _enclosed(expr, box, memo)
+    return found
+
+
+def _enclosed(expr: sp.Expr, box: Mapping[sp.Symbol, Range], memo: dict) -> Range:
     if expr.is_Symbol:
         return box.get(expr, FULL)
     if expr.is_number:
         return _point(expr)
     if expr.is_Add:
-        result = _enclose(expr.args[0], box)
+        result = _enclose(expr.args[0], box, memo)
         for arg in expr.args[1:]:
-            result = _add(result, _enclose(arg, box))
+            result = _add(result, _enclose(arg, box, memo))
         return result
     if expr.is_Mul:
-        result = _enclose(expr.args[0], box)
+        result = _enclose(expr.args[0], box, memo)
         for arg in expr.args[1:]:
-            result = _mul(result, _enclose(arg, box))
+            result = _mul(result, _enclose(arg, box, memo))
         return result
     if expr.is_Pow:
         base, exponent = expr.args
         if exponent.is_number:
-            return _power(_enclose(base, box), exponent)
-        return _unary("exp", _mul(_enclose(exponent, box), _unary("log", _enclose(base, box))))
+            return _power(_enclose(base, box, memo), exponent)
+        logarithm = _unary("log", _enclose(base, box, memo))
+        return _unary("exp", _mul(_enclose(exponent, box, memo), logarithm))
     if isinstance(expr, sp.Min | sp.Max):
-        ranges = [_enclose(arg, box) for arg in expr.args]
+        ranges = [_enclose(arg, box, memo) for arg in expr.args]
         smaller = isinstance(expr, sp.Min)
         lo, lo_open = _extreme([(r.lo, r.lo_open) for r in ranges], smaller)
         hi, hi_open = _extreme([(r.hi, r.hi_open) for r in ranges], smaller)
         return Range(lo, hi, lo_open, hi_open)
     if isinstance(expr, sp.Piecewise):
-        return _hull([_enclose(branch, box) for branch, _ in expr.args])
+        return _hull([_enclose(branch, box, memo) for branch, _ in expr.args])
     if isinstance(expr, sp.Function) and len(expr.args) == 1:
-        return _unary(type(expr).__name__, _enclose(expr.args[0], box))
+        return _unary(type(expr).__name__, _enclose(expr.args[0], box, memo))
     raise _Unknown
 
 
@@ -314,7 +323,7 @@ def enclose(expr: sp.Expr, box: Mapping[sp.Symbol, Range]) -> Range | None:
     if key in _ENCLOSED:
         return _ENCLOSED[key]
     try:
-        found = _enclose(exact, dict(ranges))
+        found = _enclose(exact, dict(ranges), {})
     except (_Unknown, TypeError, ValueError):
         found = None
     if len(_ENCLOSED) >= _ENCLOSED_SIZE:
