@@ -155,6 +155,12 @@ def _grouped_risk(items: list[list]) -> float:
     if len(items) == 1:
         risk = items[0][0]
         return 1.0 if risk > 1.0 else risk
+    if len(items) == 2:  # the common case, as the loop below computes it
+        (a, a_support), (b, b_support) = items
+        if a_support.isdisjoint(b_support):
+            return independent_risk([1.0 if a > 1.0 else a, 1.0 if b > 1.0 else b])
+        both = b + a
+        return independent_risk([1.0 if both > 1.0 else both])
     groups: list[list] = []
     for risk, support in items:
         if not groups:

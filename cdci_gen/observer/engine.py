@@ -279,6 +279,8 @@ class Layout:
         self.rule = scenario.correction
         self.objective = {name: float(level) for name, level in scenario.objectives.items()}
         self.threshold = {k: objective_threshold(b) for k, b in self.objective.items()}
+        self.limits = [self.threshold.get(state) for state in self.states]
+        """Each state's risk threshold (None: no objective)."""
         self._runner: Any = None
 
     def prior_tag(self, name: str) -> str:
@@ -809,23 +811,28 @@ class Corrected:
         read outside its domain and certain bounds (:attr:`outside`) at
         risk 1, the note in its expression.
         """
-        threshold, notes, states = layout.threshold, self.notes, layout.states
-        rows = []
+        notes, horizon, limits = self.notes, self.horizon, layout.limits
+        lower, upper, risk, label, met = [], [], [], [], []
         for i, piece in enumerate(self.pieces):
-            choice = self.horizon[i] if self.horizon else None
+            choice = horizon[i] if horizon else None
             if choice is None:
-                limit = threshold.get(states[i])
-                label = f"{piece.label} [{notes[i]}]" if i in notes else piece.label
-                met = None if limit is None else piece.risk <= limit
-                rows.append((piece.lower, piece.upper, piece.risk, label, met))
+                limit = limits[i]
+                lower.append(piece.lower)
+                upper.append(piece.upper)
+                risk.append(piece.risk)
+                label.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
+                met.append(None if limit is None else piece.risk <= limit)
             else:
-                rows.append((choice.lower, choice.upper, choice.risk, choice.label,
-                             choice.objective_met))
-            if i in self.outside:
-                lower, upper, _, label, met = rows[i]
-                rows[i] = (lower, upper, 1.0, f"{label} [{self.outside[i]}]",
-                           None if met is None else False)
-        return tuple(list(column) for column in zip(*rows, strict=True))
+                lower.append(choice.lower)
+                upper.append(choice.upper)
+                risk.append(choice.risk)
+                label.append(choice.label)
+                met.append(choice.objective_met)
+        for i, note in self.outside.items():
+            risk[i] = 1.0
+            label[i] = f"{label[i]} [{note}]"
+            met[i] = None if met[i] is None else False
+        return lower, upper, risk, label, met
 
 
 def dependent_pair(ops: Any, base: Piece, other: Piece, objective: float) -> Piece:
@@ -881,12 +888,12 @@ class Engine:
         self.pieces: list[Piece] = []
         self.instant = 0
         self.condition: Condition | None = None
-        self._labels: dict[str, Any] = {}
+        self._labels = {channel: ops.name(channel) for channel in layout.channels}
+        """Each channel's label (as the backend writes it)."""
         self._outside: dict[int, str] = {}
         """State index -> the first of this instant's readings of it wholly
         outside its domain and certain bounds (one run only: the lockstep
         detaches such a run)."""
-        """Each channel's label (as the backend writes it)."""
         self._prediction_label = ops.name(PREDICTION)
         self.horizon = (
             HorizonFusion(layout.scenario.horizon, layout, ops)
@@ -917,7 +924,8 @@ class Engine:
         if self.time is None:
             self._start()
         elif time > self.time:
-            self._check_inputs(sensors[0] if sensors else inputs[0])
+            if not self._inputs_held:
+                self._check_inputs(sensors[0] if sensors else inputs[0])
             if not self._predict(self.time, time):
                 return None
         self.time = time
@@ -925,7 +933,7 @@ class Engine:
         self.instant += 1
         if not sensors:
             return None
-        if first_derived is not None:
+        if first_derived is not None and not self._inputs_held:
             self._check_inputs(first_derived)
         return self._correct(time, self.ops.rows(sensors), held)
 
@@ -957,8 +965,7 @@ class Engine:
             ))
 
     def _check_inputs(self, reading: Reading) -> None:
-        if self._inputs_held:
-            return
+        """Every input has a row before ``reading`` (checked until it first holds)."""
         for h, name in zip(self.held, self.layout.inputs, strict=True):
             if h.lower is None:
                 raise InputFileError(
@@ -1066,8 +1073,10 @@ class Engine:
         """
         layout, ops = self.layout, self.ops
         by_channel: dict[str, Piece] = {}
+        bounded = False  # a state's domain with a finite end (else clipping changes nothing)
         if state is not None:
             domain_lo, domain_hi = layout.domain_lo[state], layout.domain_hi[state]
+            bounded = domain_lo > -math.inf or domain_hi < math.inf
         instant = self.instant
         at = f"@{instant}"
         periods = layout.periods
@@ -1080,7 +1089,7 @@ class Engine:
                 if copy_ is None:
                     continue
                 lo, hi = copy_
-            if state is not None:
+            if bounded:
                 kept = within(lo, hi, domain_lo, domain_hi)
                 if kept is None:  # the reading failed, or the bounds do not hold
                     self._outside.setdefault(state, self._outside_note(state, channel, lo, hi))
@@ -1088,10 +1097,7 @@ class Engine:
                 lo, hi = kept
             support = frozenset({channel + at})
             event = Event((channel, instant, index), r.risk, support)
-            label = labels.get(channel)
-            if label is None:
-                label = labels[channel] = ops.name(channel)
-            piece = Piece(lo, hi, r.risk, r.risk, support, label, (event,))
+            piece = Piece(lo, hi, r.risk, r.risk, support, labels[channel], (event,))
             earlier = by_channel.get(channel)
             by_channel[channel] = (
                 piece if earlier is None else dependent_pair(ops, earlier, piece, objective)

@@ -272,20 +272,21 @@ class Observer:
             of :func:`~cdci_gen.logs.read_measurements`).
         """
         check_reading(reading, self.source)
-        pending, time = self._pending_time, reading.time
-        problem = None
         if reading.channel not in self._channels:
-            problem = (f"unknown channel {reading.channel!r}", "channel")
-        elif pending is not None and time < pending:
-            problem = (f"time {time!r} is before {pending!r}", "time")
-        if problem is not None:
-            raise InputFileError(
-                self.source, problem[0], line=reading.line or None, field=problem[1]
-            )
-        estimate = self.flush() if pending is not None and time > pending else None
+            raise self._error(reading, f"unknown channel {reading.channel!r}", "channel")
+        pending, time = self._pending_time, reading.time
+        estimate = None
+        if pending is not None:
+            if time < pending:
+                raise self._error(reading, f"time {time!r} is before {pending!r}", "time")
+            if time > pending:
+                estimate = self.flush()
         self._pending_time = time
         self._pending.append(reading)
         return estimate
+
+    def _error(self, reading: Reading, message: str, field: str) -> InputFileError:
+        return InputFileError(self.source, message, line=reading.line or None, field=field)
 
     def flush(self) -> Estimate | None:
         """Process the readings of the pending instant; its estimate, if it had a sensor."""
