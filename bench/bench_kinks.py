@@ -1,0 +1,241 @@
+"""Issue 21: the default propagate's cost through kinks, per simulated second, with widths.
+
+For each model (single_track, car, and for reference railway, vessel) the
+representative box of bench/model_boxes.py, its standstill box (cars) and
+``--boxes`` random boxes, each propagated over 1 s by the default mode:
+accepted and rejected steps and rate evaluations per simulated second, on
+the compiled path and (``--numpy``) on the numpy path, where the numpy
+path runs ``runtime/integrate.py`` on the predictor's numpy rates (slow on
+the cars: minutes). Boxes whose bounds diverge within the second are
+skipped (named).
+
+``--save FILE`` writes every box's result (lower and upper bounds at 1 s)
+to a JSON file; ``--against FILE`` compares this run's results with a
+saved one: per box the largest relative change of a component's width,
+``|w - w_saved| / w_saved`` (the "same width to 1e-8 relative" of issue
+21), and how far an end moved, over the saved width. Run once on the
+baseline, save, change the integrator, run again against the file.
+
+``--switches`` also counts, along the computed solution from the
+representative box, the branch switches of the bounds: the sign changes
+between consecutive accepted steps of ``a - b`` over every min and max
+(``fmin``/``fmax``) the bounds take and of every condition they select
+on (CasADi's ``if_else``), recorded as extra outputs of a CasADi Function
+of the generated ``bounds``; a switch counts as real when the value is
+above 1e-10 on both sides (below, ties flicker by rounding on every step).
+
+Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]
+[--save FILE | --against FILE] [--switches]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+
+import numpy as np
+
+from cdci_gen import load_predictor
+from cdci_gen.builtin import predictor_file
+from cdci_gen.errors import CdciError
+from cdci_gen.runtime import integrate as rk
+
+from model_boxes import CASES
+
+MODELS = ("single_track", "car", "railway", "vessel")
+SPAN = 1.0  # s
+#: A branch switch is real when |a - b| is above this on both sides (--switches).
+SWITCH_FLOOR = 1e-10
+RANDOM_DRAW = 16
+
+
+def boxes_of(name: str, count: int, seed: int) -> list[tuple[str, tuple[np.ndarray, ...]]]:
+    """(label, box) pairs: the representative box, the standstill box, random boxes."""
+    case = CASES[name]
+    out = [("box", tuple(np.asarray(a, float).ravel() for a in case.box))]
+    if case.standstill is not None:
+        out.append(("standstill", tuple(np.asarray(a, float).ravel() for a in case.standstill)))
+    if count:
+        # drawn RANDOM_DRAW at a time, so that a box is the same whatever ``count``
+        arrays = case.boxes(np.random.default_rng(seed), max(count, RANDOM_DRAW))
+        for k in range(count):
+            out.append((f"random {k}", tuple(np.ascontiguousarray(a[k], float) for a in arrays)))
+    return out
+
+
+def numpy_rhs(pred, tables, box):
+    """The predictor's numpy rates y -> dy on the held inputs and parameters."""
+    n = len(pred.states)
+    prepared = pred._prepare_tables(tables)
+    dom_lo, dom_hi = pred.state_domain
+    u_lo, u_hi, th_lo, th_hi = box[2:]
+
+    def rhs(y):
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        dlo, dhi = pred._evaluate(prepared, [e_lo, e_hi, u_lo, u_hi, th_lo, th_hi])
+        return np.concatenate([dlo, dhi])
+
+    return rhs, prepared
+
+
+def run_compiled(pred, tables, box):
+    """(lo, hi, (accepted, rejected, evaluations)) of the compiled default propagate."""
+    lo, hi = pred.propagate(0.0, SPAN, *box, tables)
+    info, _ = pred._propagator().failure()
+    return lo, hi, tuple(int(v) for v in info[:3])
+
+
+def run_numpy(pred, tables, box):
+    """(lo, hi, (accepted, rejected, evaluations)) of the numpy path's integrator."""
+    rhs, prepared = numpy_rhs(pred, tables, box)
+    n = len(pred.states)
+    y, margin, stats = rk.integrate(
+        rhs, 0.0, SPAN, np.concatenate(box[:2]), tableau=pred.tableau,
+        crossing=pred._crossing(prepared),
+    )
+    lo, hi = rk.outward(y, margin, n)
+    dom_lo, dom_hi = pred.state_domain
+    lo, hi = np.clip(lo, dom_lo, dom_hi), np.clip(hi, dom_lo, dom_hi)
+    return lo, hi, (stats.accepted, stats.rejected, stats.evaluations)
+
+
+def switch_function(module):
+    """A CasADi Function of the box -> (dlo, dhi, switching values) of ``bounds``."""
+    import casadi as ca
+
+    from cdci_gen.runtime import compiled as cpath
+    from cdci_gen.runtime.interval_ops import CasadiOps
+
+    values = []
+    fmin, fmax, if_else = ca.fmin, ca.fmax, ca.if_else
+
+    def rec_fmin(a, b):
+        values.append(ca.SX(a) - ca.SX(b))
+        return fmin(a, b)
+
+    def rec_fmax(a, b):
+        values.append(ca.SX(a) - ca.SX(b))
+        return fmax(a, b)
+
+    def rec_if_else(c, a, b, *rest):
+        values.append(ca.SX(c) - 0.5)
+        return if_else(c, a, b, *rest)
+
+    ca.fmin, ca.fmax, ca.if_else = rec_fmin, rec_fmax, rec_if_else
+    try:
+        iv = CasadiOps(short_circuit=False)
+        sym, tab_sx, tab = cpath._symbols(module)
+        dlo, dhi = module.bounds(iv, *(cpath._parts(sym[k]) for k in cpath._BOX), tab)
+    finally:
+        ca.fmin, ca.fmax, ca.if_else = fmin, fmax, if_else
+    ins = [sym[k] for k in cpath._BOX] + [tab_sx]
+    outs = [ca.vertcat(*[ca.SX(d) for d in dlo]), ca.vertcat(*[ca.SX(d) for d in dhi]),
+            ca.vertcat(*values)]
+    return ca.Function("cdci_switches", ins, outs, {"cse": True})
+
+
+def count_switches(pred, tables, box) -> str:
+    """Branch switches of the bounds along the computed solution from ``box``."""
+    fn = switch_function(pred._module)
+    n = len(pred.states)
+    prepared = pred._prepare_tables(tables)
+    dom_lo, dom_hi = pred.state_domain
+    u_lo, u_hi, th_lo, th_hi = box[2:]
+
+    def evaluate(y):
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        tab = []
+        for table, (kind, index) in zip(prepared, pred._table_args, strict=True):
+            lo, hi = (e_lo, e_hi) if kind == "state" else (u_lo, u_hi)
+            tab.extend(float(v) for v in table.query_enclosed(lo[index], hi[index]))
+        out = fn(e_lo, e_hi, u_lo, u_hi, th_lo, th_hi, np.array(tab))
+        rates = np.concatenate([np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()])
+        return rates, np.asarray(out[2]).ravel()
+
+    ends = []
+    norm_of = rk.error_norm
+
+    def error_norm(err, y, y_new, rtol, atol):
+        norm = norm_of(err, y, y_new, rtol, atol)
+        if norm <= 1.0:
+            ends.append((y.copy(), y_new.copy()))
+        return norm
+
+    rk.error_norm = error_norm
+    try:
+        rk.integrate(lambda y: evaluate(y)[0], 0.0, SPAN, np.concatenate(box[:2]),
+                     tableau=pred.tableau, crossing=pred._crossing(prepared))
+    finally:
+        rk.error_norm = norm_of
+    flicker = real = switching_steps = 0
+    which = Counter()
+    for a, b in ends:
+        va, vb = evaluate(a)[1], evaluate(b)[1]
+        changed = np.sign(va) != np.sign(vb)
+        strong = changed & (np.abs(va) > SWITCH_FLOOR) & (np.abs(vb) > SWITCH_FLOOR)
+        flicker += int(np.count_nonzero(changed & ~strong))
+        real += int(np.count_nonzero(strong))
+        switching_steps += bool(strong.any())
+        which.update(np.flatnonzero(strong).tolist())
+    return (f"{fn.numel_out(2)} switching values; over {len(ends)} accepted steps: "
+            f"{real / SPAN:.0f} real switches per s ({len(which)} distinct) in "
+            f"{switching_steps} steps, {flicker / SPAN:.0f} flickers per s (below "
+            f"{SWITCH_FLOOR:g})")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--boxes", type=int, default=4, help="random boxes per model")
+    parser.add_argument("--seed", type=int, default=21)
+    parser.add_argument("--numpy", action="store_true", help="the numpy path too (slow)")
+    parser.add_argument("--save", help="write the results to this JSON file")
+    parser.add_argument("--against", help="compare the widths with this saved JSON file")
+    parser.add_argument("--switches", action="store_true",
+                        help="count the bounds' branch switches from the representative box")
+    args = parser.parse_args()
+    saved = json.loads(open(args.against).read()) if args.against else {}
+    results: dict[str, list] = {}
+    paths = ("compiled", "numpy") if args.numpy else ("compiled",)
+    print(f"{'model':13} {'box':11} {'path':9} {'accepted/s':>10} {'rejected/s':>10} "
+          f"{'evals/s':>8} {'width chg':>10} {'end moved':>10}")
+    for name in args.models.split(","):
+        case = CASES[name]
+        tables = case.tables() if case.tables else None
+        preds = {"compiled": load_predictor(predictor_file(name)),
+                 "numpy": load_predictor(predictor_file(name), compile=False)}
+        for label, box in boxes_of(name, args.boxes, args.seed):
+            for path in paths:
+                key = f"{name}/{label}/{path}"
+                run = run_compiled if path == "compiled" else run_numpy
+                try:
+                    lo, hi, (acc, rej, evals) = run(preds[path], tables, box)
+                except CdciError as err:
+                    print(f"{name:13} {label:11} {path:9} skipped ({type(err).__name__})")
+                    continue
+                results[key] = [lo.tolist(), hi.tolist()]
+                change = moved = ""
+                if key in saved:
+                    s_lo, s_hi = (np.array(v) for v in saved[key])
+                    width = s_hi - s_lo
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        rel = np.abs((hi - lo) - width) / width
+                        shift = np.maximum(np.abs(lo - s_lo), np.abs(hi - s_hi)) / width
+                    change = f"{np.nanmax(rel):10.1e}"
+                    moved = f"{np.nanmax(shift):10.1e}"
+                print(f"{name:13} {label:11} {path:9} {acc / SPAN:10.0f} {rej / SPAN:10.0f} "
+                      f"{evals / SPAN:8.0f} {change:>10} {moved:>10}", flush=True)
+        if args.switches:
+            box = boxes_of(name, 0, args.seed)[0][1]
+            print(f"  {name} switches: {count_switches(preds['numpy'], tables, box)}",
+                  flush=True)
+    if args.save:
+        with open(args.save, "w") as out:
+            json.dump(results, out)
+
+
+if __name__ == "__main__":
+    main()
