@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -436,29 +436,66 @@ def test_a_point_box_holds_its_true_trajectory(name, sample, horizon, count, com
         assert np.all(lo <= truth) and np.all(truth <= hi), (x0, u, lo - truth, hi - truth)
 
 
-def _kink_to_kink(f, x0, t1: float, breakpoints: np.ndarray):
-    """solve_ivp of the railway from kink to kink: a terminal event where p reaches
-    the next breakpoint, so that no step of the reference straddles a kink of the
-    track (stepping over them, scipy's own error reached 7e-10 in alpha, 5e-9 in v)."""
+def _kink_to_kink(rates, x0, t1: float, xs: np.ndarray, rs: np.ndarray):
+    """solve_ivp of the railway from kink to kink: each segment of the track with its
+    own linear r, ended by a terminal event where p leaves it. The segment's r is
+    extended past its ends, so no stage of the reference's steps sees another
+    segment's slope (with ``np.interp`` the step that finds the event straddles the
+    kink: 6.6e-10 of error in alpha on the example below, 3.2e-10 in v)."""
     t, x, speeds = 0.0, np.array(x0, dtype=float), []
+    k = int(np.searchsorted(xs, x[0], side="right")) - 1
     while t < t1:
-        ahead = breakpoints[breakpoints > x[0] + 1e-9]
-        events = None
-        if ahead.size:
-            def events(_t, s, nxt=float(ahead[0])):
-                return s[0] - nxt
-            events.terminal, events.direction = True, 1
+        x_a, x_b = float(xs[k]), float(xs[k + 1])
+        slope = (rs[k + 1] - rs[k]) / (x_b - x_a)
+
+        def f(_t, s, r0=float(rs[k]), x_a=x_a, slope=slope):
+            return rates(s, r0 + slope * (s[0] - x_a))
+
+        def ahead(_t, s, x_b=x_b):
+            return s[0] - x_b
+
+        def behind(_t, s, x_a=x_a):
+            return s[0] - x_a
+
+        ahead.terminal, ahead.direction = True, 1
+        behind.terminal, behind.direction = True, -1
         part = solve_ivp(f, (t, t1), x, method="DOP853", rtol=TRUTH_RTOL, atol=TRUTH_ATOL,
-                         events=events)
+                         events=(ahead, behind))
         speeds.append(part.y[1].min())
         t, x = part.t[-1], part.y[:, -1]
+        if part.status == 1:
+            k += 1 if part.t_events[0].size else -1
     return x, min(speeds)
 
 
-# Derandomized: the examples are the same in every run. Random search finds
-# rare point boxes whose computed alpha misses the truth by up to 1.6e-10
-# (relative 1e-8; the default mode's margin is a hedge, not a proof:
-# runtime/integrate.py), which the validated mode is for.
+def _railway_rates(fj, theta):
+    m, a, b, c, g = theta
+
+    def rates(s, r):
+        p, v, alpha = s
+        return [v, (fj - a - b * v - c * v**2) / m - g * np.sin(alpha), r * v]
+
+    return rates
+
+
+#: A point box the reference with ``np.interp`` found 6.5e-10 outside in alpha; its
+#: true end (fourth-order Runge-Kutta in 30-digit mpmath from kink to kink, the
+#: breakpoints found by bisection, steps 1/200 and 1/400 s agreeing to 2e-17).
+MISSED_BEFORE = ([17.5499266644955, 23.124658849619983, 0.009596163574223264],
+                 225.8533207419697, -0.03917340738647604)
+MISSED_BEFORE_TRUTH = [40.746621110116708743, 23.273606846205395254, 0.010530889801395508238]
+
+
+def test_the_kink_to_kink_reference_is_the_true_trajectory():
+    x0, fj, rel = MISSED_BEFORE
+    theta = THETA * (1 + rel)
+    xs, rs = KINKY["r"]
+    end, _ = _kink_to_kink(_railway_rates(fj, theta), x0, 1.0, np.asarray(xs), rs)
+    np.testing.assert_allclose(end, MISSED_BEFORE_TRUTH, rtol=1e-14, atol=1e-13)
+
+
+# Derandomized: the examples are the same in every run. 2500 random point boxes
+# of these ranges (seed 2) all held their true end, the closest 6.8e-13 inside.
 @settings(max_examples=30, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(
@@ -466,25 +503,19 @@ def _kink_to_kink(f, x0, t1: float, breakpoints: np.ndarray):
     fj=st.floats(100, 400),
     rel=st.floats(-0.05, 0.05),
 )
+@example(x0=tuple(MISSED_BEFORE[0]), fj=MISSED_BEFORE[1], rel=MISSED_BEFORE[2])
 def test_a_railway_point_box_across_breakpoints_holds_its_true_trajectory(
     railway_c, x0, fj, rel
 ):
     # every 5 m a breakpoint of the track: at 1-40 m/s the point crosses 0-8 kinks
     theta = THETA * (1 + rel)
     x = np.array(x0)
-    m, a, b, c, g = theta
     xs, rs = KINKY["r"]
-
-    def f(_t, s):
-        p, v, alpha = s
-        return [v, (fj - a - b * v - c * v**2) / m - g * np.sin(alpha), np.interp(p, xs, rs) * v]
-
-    end, slowest = _kink_to_kink(f, x, 1.0, np.asarray(xs))
+    end, slowest = _kink_to_kink(_railway_rates(fj, theta), x, 1.0, np.asarray(xs), rs)
     assume(slowest >= 0.0)
     lo, hi = railway_c.propagate(0.0, 1.0, x, x, np.array([fj]), np.array([fj]), theta, theta,
                                  KINKY)
     assert np.all(lo <= end) and np.all(end <= hi), (x0, lo - end, hi - end)
-
 
 
 @pytest.mark.parametrize("compile", [False, True], ids=["python", "compiled"])
