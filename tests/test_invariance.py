@@ -97,3 +97,8 @@ def test_observe_warns_of_certain_bounds_the_model_leaves(tmp_path, capsys):
 def test_check_refuses_a_budget_below_one_piece(pieces, capsys):
     assert main(["check", "car", "--pieces", pieces]) == 2
     assert "--pieces" in capsys.readouterr().err
+
+
+def test_check_needs_the_models_tables(capsys):
+    assert main(["check", "railway"]) == 2
+    assert "table 'r' is needed" in capsys.readouterr().err

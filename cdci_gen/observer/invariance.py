@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.errors import CdciError
+from cdci_gen.errors import CdciError, TableError
 
 __all__ = ["FaceCheck", "check_bounds"]
 
@@ -138,7 +138,7 @@ def check_bounds(
     inputs : mapping input -> (lo, hi), optional
         Declared limits of the inputs (default: every real value).
     tables : mapping, optional
-        The model's tables, as for ``bounds_rhs``.
+        The model's tables, as for ``bounds_rhs`` (every one is needed).
     pieces : int
         Most pieces of one face held at once (the budget).
 
@@ -147,7 +147,18 @@ def check_bounds(
     tuple of FaceCheck
         One per finite face of the box the observer clips to (the certain
         bounds met with the model's domain), in state order, lower first.
+
+    Raises
+    ------
+    TableError
+        A table of the model not given.
+    CdciError
+        An input limit for a name that is not an input.
     """
+    missing = [name for name in predictor.tables if name not in (tables or {})]
+    if missing:
+        raise TableError(f"the model's table '{missing[0]}' is needed to bound its rates: "
+                         "give its data (--table NAME=CSV)")
     lo, hi = _certain_box(predictor, scenario)
     u_lo, u_hi = _input_box(predictor, inputs or {})
     th_lo = np.array([scenario.parameters[q].lower for q in predictor.parameters], dtype=float)
@@ -265,18 +276,20 @@ def _face(
 
 
 def _bounded(box: _Box, lo: np.ndarray, hi: np.ndarray, i: int, side: str) -> np.ndarray:
-    """The outward bound of each piece; inf where it cannot be evaluated (or is NaN)."""
+    """The outward bound of each piece; inf where it cannot be evaluated (or is NaN).
+
+    A batch the predictor refuses (a function undefined on one of its pieces)
+    is halved until the pieces it refuses are found, one call per half.
+    """
     try:
         out = box.outward(lo, hi, i, side)[0]
         return np.where(np.isnan(out), math.inf, out)
-    except CdciError:  # a function undefined on some piece: bound them one by one
-        out = np.full(len(lo), math.inf)
-        for k in range(len(lo)):
-            try:
-                out[k] = box.outward(lo[k:k + 1], hi[k:k + 1], i, side)[0][0]
-            except CdciError:
-                pass
-        return out
+    except CdciError:
+        if len(lo) == 1:
+            return np.array([math.inf])
+        half = len(lo) // 2
+        return np.concatenate([_bounded(box, lo[:half], hi[:half], i, side),
+                               _bounded(box, lo[half:], hi[half:], i, side)])
 
 
 def _witness(box: _Box, names, lo: np.ndarray, hi: np.ndarray, i: int, side: str, rng):
