@@ -183,7 +183,10 @@ def run_model(name, count, rng, modes, validated_models):
         used += 1
         is_point = k % 3 == 2
         points += is_point
-        r1, r2 = refs
+        # the true trajectories stay in the domain, to which propagate clips its result:
+        # the references clipped likewise (a speed bound reaching below 0 is no failure)
+        dom_lo, dom_hi = (np.tile(d, 2) for d in pred_c.state_domain)
+        r1, r2 = (np.minimum(np.maximum(r, dom_lo), dom_hi) for r in refs)
         disagree = np.abs(r1 - r2)
         for mode, (y, evals, cost) in results.items():
             inside = np.concatenate([y[:n] - r1[:n], r1[n:] - y[n:]])

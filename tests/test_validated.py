@@ -256,3 +256,55 @@ def test_the_c_range_of_a_model_keeps_a_negative_term_that_underflows(tmp_path):
     c = np.zeros(v.ORDER + 1)
     c[1] = -1e-300
     assert v.TM(c.copy(), c.copy(), ctx).range()[0] < 0.0
+
+
+# -- values of parameters, inputs and constants only: rigorous, not trusted ----------
+def _probe_module(rate):
+    """A one-state module whose bounds are ``rate(iv, th_lo, th_hi)`` (the lower and
+    the upper rate) of its one parameter, with no padding (what a generated kernel
+    would add): only the validated evaluation's own rounding can make it enclose."""
+    import types
+
+    module = types.ModuleType(f"probe_{rate.__name__}")
+    module.STATES, module.INPUTS, module.PARAMETERS, module.TABLES = ("x",), (), ("th",), ()
+
+    def bounds(iv, x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tab):
+        lo, hi = rate(iv, th_lo[0], th_hi[0])
+        return [lo], [hi]
+
+    module.bounds = bounds
+    return module
+
+
+def _cancelling(iv, th, _):
+    r = (1.0 + th) - 1.0  # th exactly, 0 in floats for th = 2**-60
+    return r, r
+
+
+def _exp_minus_one(iv, th, _):
+    r = iv.f.exp(th) - 1.0  # expm1(th), 0 in floats for th = 1e-17
+    return r, r
+
+
+def _tan_kernel_of_a_point(iv, th_lo, th_hi):
+    # its pole test compares tan(th_lo) with tan(th_hi), one real for a point: decided
+    return iv.tan(th_lo, th_hi)
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "C"])
+@pytest.mark.parametrize(("rate", "th", "exact"), [
+    (_cancelling, 2.0**-60, 2.0**-60), (_exp_minus_one, 1e-17, math.expm1(1e-17)),
+    (_tan_kernel_of_a_point, 0.3, math.tan(0.3)),
+])
+def test_values_of_parameters_only_are_enclosed_not_rounded(compiled, rate, th, exact):
+    """x' = rate(th) from x = 0 over 1 s is x(1) = the rate's exact value, which its
+    round-to-nearest evaluation loses (0): the result still holds it; and a kernel
+    comparing a function of a point with itself decides (no step fails)."""
+    if compiled and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    box = (np.zeros(1), np.zeros(1), np.zeros(0), np.zeros(0), np.array([th]), np.array([th]))
+    domain = (np.array([-np.inf]), np.array([np.inf]))
+    lo, hi, stats = v.validated_propagate(_probe_module(rate), 0.0, 1.0, box, [], [], domain,
+                                          compiled=compiled)
+    assert lo[0] <= exact <= hi[0]
+    assert stats.rejected == 0  # every step decided (on the C path: by the C step)

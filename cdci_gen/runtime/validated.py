@@ -28,7 +28,11 @@ Taylor models as the ``iv`` backend
     ``_TaylorBackend``) runs it with every end value a :class:`TM`: each
     interval kernel then encloses the range over every box the Taylor models
     hold, and every point expression of the ends (the generator's paddings
-    included) is evaluated in Taylor-model arithmetic. Rules:
+    included) is evaluated in Taylor-model arithmetic. The held inputs and
+    parameters enter as constant models, so an expression of them only
+    (which plain floats would round to nearest) is rounded outward too: the
+    result encloses the bounds' real-arithmetic values, with no appeal to
+    the generator's paddings. Rules:
 
     - every coefficient operation rounds outward (``np.nextafter`` on
       products and quotients; sums of several terms by the recursive
@@ -110,12 +114,33 @@ def _up(x: Any) -> Any:
     return np.nextafter(x, np.inf)
 
 
+def _add_down(x: Any, y: Any) -> Any:
+    """``x + y`` rounded down: the float sum where TwoSum shows it at most the exact
+    one (an exact sum is not widened), else the float below."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        s = np.add(x, y)
+        bb = s - x
+        e = (x - (s - bb)) + (y - bb)
+        return np.where(np.isfinite(s) & (e >= 0), s, _down(s))
+
+
+def _add_up(x: Any, y: Any) -> Any:
+    """``x + y`` rounded up (see :func:`_add_down`)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        s = np.add(x, y)
+        bb = s - x
+        e = (x - (s - bb)) + (y - bb)
+        return np.where(np.isfinite(s) & (e <= 0), s, _up(s))
+
+
 def _sum_down(terms: Any) -> float:
     """A float at most the exact sum of ``terms`` (NaN if one is NaN)."""
     values = terms.tolist() if isinstance(terms, np.ndarray) else terms
     s = sum(values)
     if not math.isfinite(s):
         return s if s != _INF else _HUGE
+    if len(values) == 1:
+        return s  # one term: no rounding
     err = len(values) * 2 * _U * sum(map(abs, values))
     return math.nextafter(s - err, -_INF)
 
@@ -126,6 +151,8 @@ def _sum_up(terms: Any) -> float:
     s = sum(values)
     if not math.isfinite(s):
         return s if s != -_INF else -_HUGE
+    if len(values) == 1:
+        return s  # one term: no rounding
     err = len(values) * 2 * _U * sum(map(abs, values))
     return math.nextafter(s + err, _INF)
 
@@ -169,6 +196,8 @@ class _Context:
         i, j = np.indices((size, size))
         self.degree = (i + j).ravel()
         self.zeros = np.zeros(size)
+        #: point functions' values on models of this step, by the model's identity
+        self.memo: dict[tuple[int, int], tuple[Any, Any]] = {}
 
 
 class TM:
@@ -200,6 +229,13 @@ class TM:
         x = float(x)
         return TM.const(x, x, self.ctx)
 
+    def is_finite(self) -> bool:
+        return bool(np.isfinite(self.lo).all() and np.isfinite(self.hi).all())
+
+    def is_constant(self) -> bool:
+        """Whether every term above the constant one is exactly zero."""
+        return not (self.lo[1:].any() or self.hi[1:].any())
+
     # -- evaluation ------------------------------------------------------
     def range(self) -> tuple[float, float]:
         """An interval holding every value of the model over the step."""
@@ -208,9 +244,10 @@ class TM:
         low, high = [lo[0]], [hi[0]]
         for k in range(1, len(lo)):
             a, b = lo[k] * h[k], hi[k] * h[k]
-            if a < 0 or a != a:
+            # by the coefficient's sign: a product underflowing to -0 still counts
+            if lo[k] < 0 or a != a:
                 low.append(math.nextafter(a, -_INF))
-            if b > 0 or b != b:
+            if hi[k] > 0 or b != b:
                 high.append(math.nextafter(b, _INF))
         return _sum_down(low), _sum_up(high)
 
@@ -229,16 +266,19 @@ class TM:
 
     def __add__(self, other: Any) -> TM:
         if isinstance(other, TM):
-            return TM(_down(self.lo + other.lo), _up(self.hi + other.hi), self.ctx)
+            # an exact sum (0 + 0: a constant model's zero terms) is not widened
+            return TM(_add_down(self.lo, other.lo), _add_up(self.hi, other.hi), self.ctx)
         c = float(other)
         lo, hi = self.lo.copy(), self.hi.copy()
-        lo[0] = _down(lo[0] + c)
-        hi[0] = _up(hi[0] + c)
+        lo[0] = _add_down(lo[0], c)
+        hi[0] = _add_up(hi[0], c)
         return TM(lo, hi, self.ctx)
 
     __radd__ = __add__
 
     def __sub__(self, other: Any) -> TM:
+        if other is self and self.is_finite():
+            return TM(self.ctx.zeros.copy(), self.ctx.zeros.copy(), self.ctx)  # x - x = 0
         return self + (-other if isinstance(other, TM) else -float(other))
 
     def __rsub__(self, other: Any) -> TM:
@@ -252,12 +292,21 @@ class TM:
         p = [_zero_inf(v, a, b) for v, (a, b) in zip(p, pairs, strict=True)]
         lo = _down(np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3])))
         hi = _up(np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3])))
+        if not (math.isnan(cl) or math.isnan(ch)):
+            # a zero term times a number (inf included) is exactly zero
+            zero = (self.lo == 0) & (self.hi == 0)
+            lo[zero] = 0.0
+            hi[zero] = 0.0
         return TM(lo, hi, self.ctx)
 
     def __mul__(self, other: Any) -> TM:
         if not isinstance(other, TM):
             c = float(other)
             return self.scale(c, c)
+        if other.is_constant():
+            return self.scale(float(other.lo[0]), float(other.hi[0]))
+        if self.is_constant():
+            return other.scale(float(self.lo[0]), float(self.hi[0]))
         ctx = self.ctx
         outer = np.multiply.outer
         with np.errstate(invalid="ignore", over="ignore"):
@@ -286,6 +335,9 @@ class TM:
 
     def __truediv__(self, other: Any) -> TM:
         if isinstance(other, TM):
+            if self.is_constant() and other.is_constant():
+                return _constant(lambda a, b: _NUM.div(float(self.lo[0]), float(self.hi[0]), a, b),
+                                 (float(other.lo[0]), float(other.hi[0])), self)
             return self * _reciprocal(other)
         c = float(other)
         if c == 0.0 or not math.isfinite(c):
@@ -502,7 +554,7 @@ def _compose(g: TM, series: Callable[[Interval, int], list[Interval]],
     """``f(g)`` for ``series(x, k)`` the coefficients ``f^(j)(x)/j!``, j <= k, over ``x``."""
     ctx = g.ctx
     r = g.range()
-    if not (math.isfinite(r[0]) and math.isfinite(r[1])):
+    if not (math.isfinite(r[0]) and math.isfinite(r[1])) or g.is_constant():
         return _constant(fallback, r, g)
     a = float(0.5 * g.lo[0] + 0.5 * g.hi[0])
     a = min(max(a, float(g.lo[0])), float(g.hi[0]))
@@ -545,7 +597,9 @@ def _reciprocal(g: TM) -> TM:
 
 def _power(g: TM, n: Any) -> TM:
     if isinstance(n, TM):
-        raise BoundingError("a power with a Taylor-model exponent")
+        if not (n.is_constant() and n.lo[0] == n.hi[0]):
+            raise BoundingError("a power with a Taylor-model exponent")
+        n = n.lo[0]  # an exact float (a parameter's value)
     p = float(n)
     if p.is_integer() and abs(p) <= 64:
         m = int(abs(p))
@@ -588,11 +642,25 @@ def _inside_unit(series: Callable) -> Callable:
 
 
 def _point(fn: Callable[[TM], TM], numpy_fn: Callable) -> Callable:
-    """A point function of ``iv.f``: on models ``fn``, on plain numbers numpy's."""
+    """A point function of ``iv.f``: on models ``fn``, on plain numbers numpy's.
+
+    On one model object, or on two points of one value (a point box's u_lo and
+    u_hi), twice in a step it returns one model object: ``f(x)`` against
+    ``f(x)`` is then decided exactly (``x - x = 0``, :meth:`TM.__sub__`), as a
+    kernel given ``(x, x)`` expects (``tan``'s pole test ``tan(lo) > tan(hi)``)."""
 
     def apply(x: Any, *rest: Any) -> Any:
         if isinstance(x, TM):
-            return fn(x, *rest)
+            if rest:
+                return fn(x, *rest)
+            memo = x.ctx.memo
+            point = x.is_constant() and x.lo[0] == x.hi[0]
+            key = (id(apply), True, float(x.lo[0])) if point else (id(apply), False, id(x))
+            hit = memo.get(key)
+            if hit is None or (not point and hit[0] is not x):
+                hit = (x, fn(x))
+                memo[key] = hit
+            return hit[1]
         with np.errstate(all="ignore"):
             return numpy_fn(x, *rest)
 
@@ -1077,8 +1145,9 @@ def _rates(module, ops, y_tm, n, held, tables, table_args, inputs, dom_lo, dom_h
         else:
             v = inputs[k]
             ctx = ops._b.ctx
-            values = (v[0], v[1], TM.const(v[4], v[5], ctx), TM.const(v[6], v[7], ctx))
-            at = (v[4], v[5], v[6], v[7])
+            point = [TM.const(x, x, ctx) for x in v]
+            values = (point[0], point[1], TM.const(v[4], v[5], ctx), TM.const(v[6], v[7], ctx))
+            at = tuple(point[4:8])
         tab[name], tab[f"{name}.at"] = values, at
     with np.errstate(all="ignore"):
         dlo, dhi = module.bounds(ops, e_lo, e_hi, *held, tab)
@@ -1139,6 +1208,8 @@ def _step(module, y0, h, order, n, held, tables, table_args, inputs, dom_lo, dom
     """The verified Taylor models of one step of length h from the point y0, or None."""
     ctx = _Context(order, h)
     ops = TaylorOps(ctx)
+    # the held values as constant models: every operation on them rounds outward
+    held = [[TM.const(x, x, ctx) for x in part] for part in held]
 
     def picard(models):
         return _picard(y0, _rates(module, ops, models, n, held, tables, table_args, inputs,

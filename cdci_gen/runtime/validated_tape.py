@@ -54,7 +54,6 @@ OPS = (
 #: Op codes of the recording for SELECT and ELSE (above CasADi's).
 _SELECT, _ELSE = 1001, 1002
 STATUS_OK, STATUS_FAIL, STATUS_TABLE = 0, 1, 2
-_SLOT_DOUBLES = 2 * 5 + 1  # lo[5], hi[5], pt (int, padded)
 
 
 class _SelectRecorder(Recorder):
@@ -104,6 +103,9 @@ class _Tape(ctypes.Structure):
         ("cand", ctypes.c_void_p),
         ("rr", ctypes.c_void_p),
         ("need", ctypes.c_void_p),
+        ("vn", ctypes.c_void_p),
+        ("vn_cap", ctypes.c_longlong),
+        ("gen", ctypes.c_longlong),
     ]
 
 
@@ -233,6 +235,10 @@ class TaylorStepper:
         self._remainders = np.zeros((2, 2 * n))
         t.models, t.image, t.cand = (ctypes.addressof(b) for b in self._models)
         t.rr, t.need = (self._remainders[k].ctypes.data for k in range(2))
+        # value numbering: at most one entry per instruction an evaluation, a quarter full
+        capacity = 1 << max(4, int(4 * code.shape[0]).bit_length())
+        self._vn = ctypes.create_string_buffer(lib.cdci_tm_vn_entry_size() * capacity)
+        t.vn, t.vn_cap, t.gen = ctypes.addressof(self._vn), capacity, 0
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)

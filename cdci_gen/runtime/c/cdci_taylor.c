@@ -6,11 +6,15 @@
  * A Taylor model over a step tau in [0, h] is sum_k [lo_k, hi_k] tau^k,
  * k <= K. Every coefficient operation rounds outward (nextafter); sums of
  * several terms carry the recursive summation bound n 2u sum |x|. A slot
- * whose value is an exact float (a parameter, an input, a constant, or a
- * result computed from such only) is a *point* and is computed as the
- * default mode's float tape computes it (the interval kernels' paddings
- * cover its roundings, as on the numpy path, where such values are plain
- * floats).
+ * is a *point* when its value is known to be an exact float: a parameter,
+ * an input, a constant, or an operation on points whose float result is
+ * the exact real one (point_value: TwoSum for sums, fma for products,
+ * quotients and square roots, the exact cases of the functions). Any other
+ * operation on points gives a constant model holding the real result (one
+ * ulp either side of a correctly rounded operation, libm's error of a
+ * function). Nothing relies on the generator's paddings: every slot holds
+ * the real-arithmetic value of the tape on whatever values its operands
+ * hold (tests/test_validated.py: a rate that rounds to 0 in floats).
  *
  * A condition is a model whose value is 0 (false) or nonzero (true): it is
  * certain where its range excludes 0, possible unless its range is {0};
@@ -28,7 +32,9 @@
 #define NC (K + 1)
 #define NP (2 * K + 2)
 
-typedef struct { double lo[NC], hi[NC]; int pt; } tm;
+/* pt: the value is the exact float lo[0]; vid (set by the tape's loop only): nonzero
+ * when the value is a known function of points, equal vids meaning equal reals */
+typedef struct { double lo[NC], hi[NC]; int pt; long long vid; } tm;
 typedef struct { double l, h; } iv;
 
 static const double U = 1.1102230246251565e-16; /* 2^-53 */
@@ -55,6 +61,18 @@ static inline double up(double x) {
   u.i += x > 0 ? 1 : -1;
   return u.d;
 }
+/* x + y rounded down / up: the float sum itself where TwoSum shows it is on the
+ * right side of the exact one (an exact sum is not widened), else one float out */
+static inline double add_dn(double x, double y) {
+  double s = x + y, bb = s - x, e = (x - (s - bb)) + (y - bb);
+  return isfinite(s) && e >= 0 ? s : dn(s);
+}
+
+static inline double add_up(double x, double y) {
+  double s = x + y, bb = s - x, e = (x - (s - bb)) + (y - bb);
+  return isfinite(s) && e <= 0 ? s : up(s);
+}
+
 static double mn(double a, double b) { return (a < b || a != a) ? a : b; }
 static double mx(double a, double b) { return (a > b || a != a) ? a : b; }
 
@@ -98,6 +116,12 @@ static void tm_point(tm *r, double v) {
 }
 
 static void tm_nan(tm *r) { tm_const(r, NAN, NAN); }
+
+static int tm_finite(const tm *x) {
+  for (int k = 0; k < NC; ++k)
+    if (!isfinite(x->lo[k]) || !isfinite(x->hi[k])) return 0;
+  return 1;
+}
 
 static int tm_isnan(const tm *x) {
   for (int k = 0; k < NC; ++k)
@@ -144,14 +168,15 @@ static void tm_add(tm *r, const tm *a, const tm *b) {
     /* a point: only the constant term moves (the others are exact) */
     double c = b->lo[0];
     *r = *a;
-    r->lo[0] = dn(a->lo[0] + c);
-    r->hi[0] = up(a->hi[0] + c);
+    r->lo[0] = add_dn(a->lo[0], c);
+    r->hi[0] = add_up(a->hi[0], c);
     r->pt = 0;
     return;
   }
   for (int k = 0; k < NC; ++k) {
-    r->lo[k] = dn(a->lo[k] + b->lo[k]);
-    r->hi[k] = up(a->hi[k] + b->hi[k]);
+    /* an exact sum (0 + 0: a constant model's zero terms) is not widened */
+    r->lo[k] = add_dn(a->lo[k], b->lo[k]);
+    r->hi[k] = add_up(a->hi[k], b->hi[k]);
   }
   r->pt = 0;
 }
@@ -173,8 +198,8 @@ static void tm_sub(tm *r, const tm *a, const tm *b) {
 
 static void tm_addc(tm *r, const tm *a, double c) {
   *r = *a;
-  r->lo[0] = dn(a->lo[0] + c);
-  r->hi[0] = up(a->hi[0] + c);
+  r->lo[0] = add_dn(a->lo[0], c);
+  r->hi[0] = add_up(a->hi[0], c);
   r->pt = 0;
 }
 
@@ -482,6 +507,12 @@ static void compose(tm *r, const tm *g, int f, double p) {
     if (c.l != c.l || c.h != c.h) tm_nan(r); else tm_const(r, c.l, c.h);
     return;
   }
+  if (top(g) == 0) {
+    /* a constant: the function's range over it */
+    iv c = range_of(f, ivp(rl, rh), p);
+    if (c.l != c.l || c.h != c.h) tm_nan(r); else tm_const(r, c.l, c.h);
+    return;
+  }
   double a = 0.5 * g->lo[0] + 0.5 * g->hi[0];
   a = mn(mx(a, g->lo[0]), g->hi[0]);
   if (!series(f, ivp(a, a), K - 1, p, at) || !series(f, ivp(rl, rh), K, p, over)) {
@@ -507,6 +538,11 @@ static void tm_div(tm *r, const tm *a, const tm *b) {
   tm rec;
   tm_range(b, &lo, &hi);
   if (!(lo > 0 || hi < 0)) { tm_nan(r); return; }
+  if (top(a) == 0 && top(b) == 0) {
+    iv c = i_div(ivp(a->lo[0], a->hi[0]), ivp(b->lo[0], b->hi[0]));
+    tm_const(r, c.l, c.h);
+    return;
+  }
   compose(&rec, b, F_RECIP, 0.0);
   tm_mul(r, a, &rec);
 }
@@ -530,6 +566,7 @@ static void tm_floor(tm *r, const tm *g, int ceiling) {
   tm_range(g, &lo, &hi);
   if (ceiling) tm_const(r, isfinite(lo) ? ceil(lo) : lo, isfinite(hi) ? ceil(hi) : hi);
   else tm_const(r, isfinite(lo) ? floor(lo) : lo, isfinite(hi) ? floor(hi) : hi);
+  if (r->lo[0] == r->hi[0] && isfinite(r->lo[0])) r->pt = 1;  /* one integer: exact */
 }
 
 /* -- conditions ---------------------------------------------------------------------- */
@@ -609,6 +646,92 @@ static double point_op(int op, double x, double y) {
     case T_POW: return pow(x, y);
   }
   return NAN;
+}
+
+/* where v = fl(x op y) lies from the exact real result: 0 equal, 1 above, -1 below,
+ * 2 not known (operands finite, v finite). fma gives a product's, a quotient's and a
+ * square root's residual exactly when no value is below 2^-960 (an exact product of
+ * normal floats of magnitude >= 2^-960 has no bit below 2^-1066, so fma's one
+ * rounding cannot lose it); TwoSum (Knuth) a sum's. */
+static const double EXACT_MIN = 0x1p-960;
+
+static int sign_of(double e) { return e > 0 ? 1 : e < 0 ? -1 : 0; }
+
+static int large(double a, double b, double c) {
+  return fabs(a) >= EXACT_MIN && fabs(b) >= EXACT_MIN && fabs(c) >= EXACT_MIN;
+}
+
+/* p against x y */
+static int product_side(double x, double y, double p) {
+  if (x == 0 || y == 0) return 0;
+  return large(x, y, p) ? sign_of(-fma(x, y, -p)) : 2;
+}
+
+static int rounding_side(int op, double x, double y, double v) {
+  switch (op) {
+    case T_ADD:
+    case T_SUB: {
+      double b = op == T_SUB ? -y : y, bb = v - x;
+      return sign_of(-((x - (v - bb)) + (b - bb)));  /* exact = v + error */
+    }
+    case T_MUL: return product_side(x, y, v);
+    case T_SQ: return product_side(x, x, v);
+    case T_DIV:
+      /* v - x / y has the sign of (v y - x) / y */
+      if (x == 0) return 0;
+      return large(x, y, v) ? sign_of(fma(v, y, -x)) * (y > 0 ? 1 : -1) : 2;
+    case T_SQRT:
+      if (x == 0) return 0;
+      return large(x, v, v) ? sign_of(fma(v, v, -x)) : 2;
+    case T_SIN: case T_TAN: case T_ATAN: case T_COS: case T_EXP:
+      return x == 0 ? 0 : 2;
+    case T_LOG: return x == 1 ? 0 : 2;
+    case T_ATAN2: return x == 0 && y > 0 ? 0 : 2;
+    case T_CONSTPOW:
+    case T_POW:
+      if (y == 0 || y == 1) return 0;
+      if (y == 2) return product_side(x, x, v);
+      if (y == 0.5) return x == 0 ? 0 : large(x, v, v) ? sign_of(fma(v, v, -x)) : 2;
+      return 2;
+    case T_TWICE: case T_NEG: case T_FABS: case T_FLOOR: case T_CEIL: case T_LT: case T_LE:
+    case T_EQ: case T_NE: case T_NOT: case T_AND: case T_OR: case T_IF_ELSE_ZERO: case T_FMIN:
+    case T_FMAX:
+      return 0;
+  }
+  return 2;
+}
+
+/* An operation on points (exact floats): a point where the float result is the exact
+ * real one, else a constant model holding the real result (the float and its
+ * neighbour on the exact side of a correctly rounded operation, libm's error of a
+ * function). Non-finite operands (the kernels' +-inf) give IEEE's result as a
+ * point; an overflow [DBL_MAX, inf]. */
+static void point_value(tm *r, int op, double x, double y) {
+  double v = point_op(op, x, y);
+  int libm = op >= T_SIN && op <= T_POW && op != T_SQRT;
+  if (v != v || !isfinite(x) || ((op == T_ADD || op == T_SUB || op == T_MUL || op == T_DIV ||
+      op == T_LT || op == T_LE || op == T_EQ || op == T_NE || op == T_AND || op == T_OR ||
+      op == T_IF_ELSE_ZERO || op == T_FMIN || op == T_FMAX || op == T_ATAN2 ||
+      op == T_CONSTPOW || op == T_POW) && !isfinite(y))) {
+    tm_point(r, v);
+    return;
+  }
+  if (!isfinite(v)) {
+    /* finite operands: an overflow (or a pole, which the kernels flag) */
+    if (v > 0) tm_const(r, DBL_MAX, INFINITY); else tm_const(r, -INFINITY, -DBL_MAX);
+    return;
+  }
+  int side = rounding_side(op, x, y, v);
+  if (side == 0) { tm_point(r, v); return; }
+  if (!libm || side != 2) {
+    tm_const(r, side == -1 ? v : dn(v), side == 1 ? v : up(v));
+    return;
+  }
+  double lo = wl(v), hi = wh(v);
+  if (op == T_SIN || op == T_COS) { lo = mx(-1.0, lo); hi = mn(1.0, hi); }
+  if (op == T_EXP || ((op == T_POW || op == T_CONSTPOW) && x >= 0)) lo = mx(0.0, lo);
+  if (op == T_ATAN2) { lo = mx(-up(M_PI), lo); hi = mn(up(M_PI), hi); }
+  tm_const(r, lo, hi);
 }
 
 /* one instruction on models; sel[] holds the SELECT decisions (0 else, 1 then, 2 both) */
@@ -814,13 +937,54 @@ typedef struct {
   long long evaluations;
   tm *models, *image, *cand;  /* 2n each: the step's models */
   double *rr, *need;          /* 2n each: remainders */
+  void *vn;                   /* value numbering: vn_cap entries (a power of 2) */
+  long long vn_cap;
+  long long gen;              /* the evaluation the entries belong to */
 } tm_tape;
+
+/* -- value numbering -------------------------------------------------------------------
+ * A slot computed from points only holds a function of their exact values; two such
+ * slots of one instruction on the same values hold the same real (tan(u_lo) and
+ * tan(u_hi) of a point box), which their enclosures alone cannot show. Each such
+ * value gets a number from the key (op, operands' identities) within one
+ * evaluation: a point's identity is its float, another value's its number. */
+typedef struct { unsigned long long a, b; long long gen; long long op; } vn_entry;
+
+static unsigned long long identity(const tm *x, int *known) {
+  union { double d; unsigned long long u; } c = {x->lo[0]};
+  if (x->pt) { *known = 1; return c.u; }
+  *known = x->vid != 0;
+  return (unsigned long long)x->vid;
+}
+
+static long long value_number(tm_tape *T, int op, const tm *x, const tm *y, int unary) {
+  int kx, ky = 1;
+  unsigned long long a = identity(x, &kx), b = 0;
+  if (!unary) b = identity(y, &ky);
+  if (!kx || !ky || !T->vn_cap) return 0;
+  /* the tags: which operands are points (a float and a number may share bits) */
+  long long key = op * 8 + (x->pt ? 1 : 0) + (!unary && y->pt ? 2 : 0) + (unary ? 4 : 0);
+  unsigned long long h = a * 0x9E3779B97F4A7C15ULL ^ (b + 0x632BE59BD9B4E019ULL) * 0xC2B2AE3D27D4EB4FULL;
+  h ^= (unsigned long long)key * 0x165667B19E3779F9ULL;
+  h ^= h >> 29;
+  vn_entry *e = (vn_entry *)T->vn;
+  long long mask = T->vn_cap - 1;
+  for (long long i = 0, j = (long long)(h & mask); i < T->vn_cap; ++i, j = (j + 1) & mask) {
+    if (e[j].gen != T->gen) {
+      e[j].gen = T->gen; e[j].a = a; e[j].b = b; e[j].op = key;
+      return j + 1;
+    }
+    if (e[j].a == a && e[j].b == b && e[j].op == key) return j + 1;
+  }
+  return 0;  /* full: unknown, which is always safe */
+}
 
 enum { S_OK = 0, S_FAIL = 1, S_TABLE = 2 };
 
 static int rates(tm_tape *T, const tm *y) {
   long long n = T->n;
   T->evaluations++;
+  T->gen++;
   for (long long i = 0; i < 2 * n; ++i) {
     long long d = i % n;
     tm v = y[i], c;
@@ -852,9 +1016,9 @@ static int rates(tm_tape *T, const tm *y) {
     if (op == T_CONST) { tm_point(r, T->constants[p[2]]); continue; }
     if (op == T_INPUT) {
       int arg = p[2], nz = p[3];
-      if (arg == 0) *r = T->e[nz];
-      else if (arg == 1) *r = T->e[n + nz];
-      else if (arg == 6) *r = T->tab[nz];
+      if (arg == 0) { *r = T->e[nz]; r->vid = 0; }
+      else if (arg == 1) { *r = T->e[n + nz]; r->vid = 0; }
+      else if (arg == 6) { *r = T->tab[nz]; r->vid = 0; }
       else {
         long long off = arg == 2 ? 0 : arg == 3 ? T->m : arg == 4 ? 2 * T->m : 2 * T->m + T->q;
         tm_point(r, T->held[off + nz]);
@@ -868,11 +1032,21 @@ static int rates(tm_tape *T, const tm *y) {
       continue;
     }
     const tm *x = &T->w[p[2]], *yy = &T->w[p[3]];
+    int unary = op == T_NEG || op == T_SQ || op == T_TWICE || op == T_FABS || op == T_FLOOR ||
+                op == T_CEIL || op == T_NOT || op == T_SIN || op == T_COS || op == T_TAN ||
+                op == T_ATAN || op == T_EXP || op == T_LOG || op == T_SQRT;
+    if ((op == T_SUB || (op >= T_LT && op <= T_NE)) && tm_finite(x) &&
+        (p[2] == p[3] || (x->vid != 0 && x->vid == yy->vid))) {
+      /* one value against itself: x - x = 0 exactly (an interval would not know) */
+      tm_point(r, op == T_SUB || op == T_LT || op == T_NE ? 0.0 : 1.0);
+      continue;
+    }
     if (op == T_ELSE) {
       tm res;
       tm_op(op, &res, x, yy, &T->sel[p[2]]);
       res.pt = (T->sel[p[2]] == 1 && x->pt) || (T->sel[p[2]] == 0 && yy->pt);
       *r = res;
+      r->vid = 0;
       continue;
     }
     if (op == T_SELECT) {
@@ -880,13 +1054,14 @@ static int rates(tm_tape *T, const tm *y) {
       tm res;
       tm_op(op, &res, x, yy, &s);
       *r = res;
+      r->vid = 0;
       T->sel[p[1]] = s;
       continue;
     }
-    if (x->pt && (yy->pt || op == T_NEG || op == T_SQ || op == T_TWICE || op == T_FABS ||
-                  op == T_FLOOR || op == T_CEIL || op == T_NOT || op == T_SIN || op == T_COS ||
-                  op == T_TAN || op == T_ATAN || op == T_EXP || op == T_LOG || op == T_SQRT)) {
-      tm_point(r, point_op(op, x->lo[0], yy->lo[0]));
+    long long vid = value_number(T, op, x, yy, unary);  /* before r, maybe an operand, moves */
+    if (x->pt && (unary || yy->pt)) {
+      point_value(r, op, x->lo[0], yy->lo[0]);
+      r->vid = r->pt ? 0 : vid;
       continue;
     }
     {
@@ -894,6 +1069,7 @@ static int rates(tm_tape *T, const tm *y) {
       int s = 0;
       tm_op(op, &res, x, yy, &s);
       *r = res;
+      r->vid = r->pt ? 0 : vid;
     }
   }
   int c, pz;
@@ -984,3 +1160,4 @@ int cdci_tm_order(void) { return K; }
 int cdci_tm_slot_size(void) { return (int)sizeof(tm); }
 int cdci_tm_tape_size(void) { return (int)sizeof(tm_tape); }
 int cdci_tm_table_size(void) { return (int)sizeof(tm_table); }
+int cdci_tm_vn_entry_size(void) { return (int)sizeof(vn_entry); }
