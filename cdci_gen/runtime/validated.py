@@ -1038,6 +1038,13 @@ def validated_propagate(
 
         c_step = stepper(module, held, list(tables), list(table_args), inputs,
                          (dom_lo, dom_hi))
+        whole = None if c_step is None else c_step.propagate(
+            y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION, WIDTH_RETRIES)
+        if whole is not None:
+            # the loop below, run in C (no Python between steps)
+            y, stats.accepted, stats.rejected = whole
+            stats.evaluations = c_step.evaluations
+            return y[:n].copy(), y[n:].copy(), stats
     t, h = t0, min(span, 0.05)
     min_step = MIN_STEP_FRACTION * span
     error: CdciError | None = None

@@ -145,6 +145,11 @@ def _build() -> Any | None:
     lib.cdci_tm_step.restype = ctypes.c_int
     lib.cdci_tm_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
                                  ctypes.c_void_p]
+    lib.cdci_tm_propagate.restype = ctypes.c_int
+    lib.cdci_tm_propagate.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                      ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                      ctypes.c_longlong, ctypes.c_double, ctypes.c_int,
+                                      ctypes.c_void_p]
     if lib.cdci_tm_tape_size() != ctypes.sizeof(_Tape) or lib.cdci_tm_table_size() != ctypes.sizeof(
         _Table
     ):
@@ -235,8 +240,8 @@ class TaylorStepper:
         self._remainders = np.zeros((2, 2 * n))
         t.models, t.image, t.cand = (ctypes.addressof(b) for b in self._models)
         t.rr, t.need = (self._remainders[k].ctypes.data for k in range(2))
-        # value numbering: at most one entry per instruction an evaluation, a quarter full
-        capacity = 1 << max(4, int(4 * code.shape[0]).bit_length())
+        # value numbering: at most one entry per instruction an evaluation, half full
+        capacity = 1 << max(4, int(2 * code.shape[0]).bit_length())
         self._vn = ctypes.create_string_buffer(lib.cdci_tm_vn_entry_size() * capacity)
         t.vn, t.vn_cap, t.gen = ctypes.addressof(self._vn), capacity, 0
         self._tape = t
@@ -248,6 +253,24 @@ class TaylorStepper:
     @property
     def evaluations(self) -> int:
         return int(self._tape.evaluations)
+
+    def propagate(self, y0: np.ndarray, t0: float, t1: float, rtol: float, atol: float,
+                  max_steps: int, min_fraction: float,
+                  width_retries: int) -> tuple[np.ndarray, int, int] | None:
+        """The whole integration from t0 to t1 with the step controller in C (that of
+        :func:`cdci_gen.runtime.validated.validated_propagate`, decision for decision):
+        ``(y, accepted, rejected)``, or None where that controller would raise or hand a
+        step to numpy (the caller then integrates step by step, counters reset)."""
+        y = np.ascontiguousarray(y0, dtype=float).copy()
+        counts = np.zeros(2, dtype=np.int64)
+        status = self._lib.cdci_tm_propagate(self._args[0], float(t0), float(t1),
+                                             y.ctypes.data, float(rtol), float(atol),
+                                             int(max_steps), float(min_fraction),
+                                             int(width_retries), counts.ctypes.data)
+        if status != 0:
+            self._tape.evaluations = 0
+            return None
+        return y, int(counts[0]), int(counts[1])
 
     def step(self, y0: np.ndarray, h: float) -> tuple[int, np.ndarray]:
         """``(status, ends)``: ends (2n, 2) the enclosures at h of the lower and upper

@@ -129,10 +129,22 @@ static int tm_isnan(const tm *x) {
   return 0;
 }
 
+static inline int tm_is_const(const tm *x) {
+  for (int k = 1; k < NC; ++k)
+    if (x->lo[k] != 0.0 || x->hi[k] != 0.0) return 0;
+  return 1;
+}
+
 /* -- evaluation -------------------------------------------------------------- */
 static void tm_range(const tm *x, double *lo, double *hi) {
   double low[NC], high[NC];
   int a = 1, b = 1;
+  if (tm_is_const(x)) {
+    /* the loop below with no term: the constant's ends (one-term sums) */
+    *lo = x->lo[0] == INFINITY ? DBL_MAX : x->lo[0];
+    *hi = x->hi[0] == -INFINITY ? -DBL_MAX : x->hi[0];
+    return;
+  }
   low[0] = x->lo[0];
   high[0] = x->hi[0];
   for (int k = 1; k < NC; ++k) {
@@ -156,13 +168,13 @@ static void tm_at_end(const tm *x, double *lo, double *hi) {
 }
 
 /* -- arithmetic ---------------------------------------------------------------- */
-static int tm_is_const(const tm *x) {
-  for (int k = 1; k < NC; ++k)
-    if (x->lo[k] != 0.0 || x->hi[k] != 0.0) return 0;
-  return 1;
-}
-
 static void tm_add(tm *r, const tm *a, const tm *b) {
+  if (tm_is_const(a) && tm_is_const(b)) {
+    /* two constants: the loop below, whose other terms are 0 + 0 */
+    double lo = add_dn(a->lo[0], b->lo[0]), hi = add_up(a->hi[0], b->hi[0]);
+    tm_const(r, lo, hi);
+    return;
+  }
   if (tm_is_const(a) && a->lo[0] == a->hi[0]) { const tm *t = a; a = b; b = t; }
   if (tm_is_const(b) && b->lo[0] == b->hi[0]) {
     /* a point: only the constant term moves (the others are exact) */
@@ -957,13 +969,25 @@ static unsigned long long identity(const tm *x, int *known) {
   return (unsigned long long)x->vid;
 }
 
-static long long value_number(tm_tape *T, int op, const tm *x, const tm *y, int unary) {
+typedef struct { unsigned long long a, b; long long key; int known; } vn_key;
+
+/* the key of op on x (and y): known when every operand's identity is */
+static vn_key value_key(int op, const tm *x, const tm *y, int unary) {
+  vn_key k;
   int kx, ky = 1;
-  unsigned long long a = identity(x, &kx), b = 0;
-  if (!unary) b = identity(y, &ky);
-  if (!kx || !ky || !T->vn_cap) return 0;
+  k.a = identity(x, &kx);
+  k.b = 0;
+  if (!unary) k.b = identity(y, &ky);
+  k.known = kx && ky;
   /* the tags: which operands are points (a float and a number may share bits) */
-  long long key = op * 8 + (x->pt ? 1 : 0) + (!unary && y->pt ? 2 : 0) + (unary ? 4 : 0);
+  k.key = op * 8 + (x->pt ? 1 : 0) + (!unary && y->pt ? 2 : 0) + (unary ? 4 : 0);
+  return k;
+}
+
+static long long value_number(tm_tape *T, vn_key k) {
+  unsigned long long a = k.a, b = k.b;
+  long long key = k.key;
+  if (!k.known || !T->vn_cap) return 0;
   unsigned long long h = a * 0x9E3779B97F4A7C15ULL ^ (b + 0x632BE59BD9B4E019ULL) * 0xC2B2AE3D27D4EB4FULL;
   h ^= (unsigned long long)key * 0x165667B19E3779F9ULL;
   h ^= h >> 29;
@@ -1058,18 +1082,14 @@ static int rates(tm_tape *T, const tm *y) {
       T->sel[p[1]] = s;
       continue;
     }
-    long long vid = value_number(T, op, x, yy, unary);  /* before r, maybe an operand, moves */
-    if (x->pt && (unary || yy->pt)) {
-      point_value(r, op, x->lo[0], yy->lo[0]);
-      r->vid = r->pt ? 0 : vid;
-      continue;
-    }
     {
       tm res;  /* r may be an operand's slot: the result is written after */
       int s = 0;
-      tm_op(op, &res, x, yy, &s);
+      if (x->pt && (unary || yy->pt)) point_value(&res, op, x->lo[0], yy->lo[0]);
+      else tm_op(op, &res, x, yy, &s);
+      /* a point is known by its value; another result of known operands is numbered */
+      res.vid = res.pt ? 0 : value_number(T, value_key(op, x, yy, unary));
       *r = res;
-      r->vid = r->pt ? 0 : vid;
     }
   }
   int c, pz;
@@ -1161,3 +1181,98 @@ int cdci_tm_slot_size(void) { return (int)sizeof(tm); }
 int cdci_tm_tape_size(void) { return (int)sizeof(tm_tape); }
 int cdci_tm_table_size(void) { return (int)sizeof(tm_table); }
 int cdci_tm_vn_entry_size(void) { return (int)sizeof(vn_entry); }
+
+/* The step controller of validated.py's validated_propagate, the same decisions in
+ * the same float arithmetic (its loop, line for line), with every step in C: y (2n)
+ * from t0 to t1, in place (min_fraction, width_retries: its MIN_STEP_FRACTION and
+ * WIDTH_RETRIES; VERIFY_TRIES is this file's). counts: accepted, rejected (in and
+ * out). Returns 0 at t1; else 1 and y, counts as they were: validated.py then reruns
+ * the propagation step by step and raises the error it meets (or takes a step the C
+ * could not). */
+int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, double atol,
+                      long long max_steps, double min_fraction, int width_retries,
+                      long long *counts) {
+  long long n = T->n, n2 = 2 * n;
+  double span = t1 - t0, t = t0, h = span < 0.05 ? span : 0.05;
+  double min_step = min_fraction * span;
+  double ends[4 * n], z[n2], lo[n], hi[n], width[n2], p_lo[n], p_hi[n];
+  double p_h = 0, p_ratio = 0, p_rate = 0;
+  int pending = 0, widths = 0, order = K;
+  long long accepted = counts[0], rejected = counts[1];
+  memcpy(z, y, sizeof(double) * n2);
+  while (t < t1) {
+    if (accepted + rejected >= max_steps) return 1;
+    int last = t + h >= t1 || t1 - (t + h) < min_step;
+    if (last) h = t1 - t;
+    int status = cdci_tm_step(T, z, h, ends);
+    if (status != S_OK) {
+      if (h <= min_step) return 1;
+      rejected++;
+      h = mx(0.25 * h, min_step);
+      continue;
+    }
+    double ratio = -INFINITY;
+    int finite = 1, nan_ratio = 0;
+    for (long long i = 0; i < n; ++i) {
+      lo[i] = ends[2 * i];
+      hi[i] = ends[2 * (n + i) + 1];
+      if (!isfinite(lo[i]) || !isfinite(hi[i])) finite = 0;
+    }
+    for (long long i = 0; i < n2; ++i) {
+      width[i] = ends[2 * i + 1] - ends[2 * i];
+      double q = width[i] / (atol + rtol * fabs(z[i]));
+      if (q != q) nan_ratio = 1;
+      else if (q > ratio) ratio = q;
+    }
+    if (nan_ratio) ratio = NAN;
+    if (!finite) {
+      rejected++;
+      if (h <= min_step) return 1;
+      h *= 0.25;
+      continue;
+    }
+    if (ratio > 1.0 && pending && ratio / h >= 0.5 * p_rate) {
+      h = p_h;
+      ratio = p_ratio;
+      memcpy(lo, p_lo, sizeof(double) * n);
+      memcpy(hi, p_hi, sizeof(double) * n);
+      last = t + h >= t1 || t1 - (t + h) < min_step;
+      ratio = pow(0.9, order + 1);
+    } else if (ratio > 1.0 && widths < width_retries && h > min_step) {
+      rejected++;
+      widths++;
+      pending = 1;
+      p_h = h; p_ratio = ratio; p_rate = ratio / h;
+      memcpy(p_lo, lo, sizeof(double) * n);
+      memcpy(p_hi, hi, sizeof(double) * n);
+      double f = 0.9 * pow(ratio, -1.0 / (order + 1));
+      h *= f > 0.1 ? f : 0.1;
+      continue;
+    }
+    widths = 0;
+    pending = 0;
+    accepted++;
+    t = last ? t1 : t + h;
+    const double *dl = T->dom_lo, *dh = T->dom_hi;
+    for (long long i = 0; i < n; ++i) {
+      /* np.minimum(np.maximum(v, lo), hi): NaN-free here */
+      double a = lo[i] > dl[i] ? lo[i] : dl[i], b = hi[i] > dl[i] ? hi[i] : dl[i];
+      z[i] = a < dh[i] ? a : dh[i];
+      z[n + i] = b < dh[i] ? b : dh[i];
+    }
+    for (long long i = 0; i < n; ++i)
+      if (!(z[i] <= z[n + i])) return 1;
+    double grow;
+    if (ratio == 0.0) grow = 4.0;
+    else {
+      double f = 0.9 * pow(ratio, -1.0 / (order + 1));
+      double g = 0.2 >= f || f != f ? 0.2 : f;  /* Python's max(0.2, f) */
+      grow = 4.0 <= g ? 4.0 : g;                /* min(4.0, g) */
+    }
+    h *= grow;
+  }
+  memcpy(y, z, sizeof(double) * n2);
+  counts[0] = accepted;
+  counts[1] = rejected;
+  return 0;
+}
