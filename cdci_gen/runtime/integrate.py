@@ -61,13 +61,25 @@ What is and is not guaranteed (the default mode)
       propagation through the flow;
     - kinks known in advance are located (below), the kinks a min, max or
       Piecewise switch makes are not: a step across one may still err by
-      more than its tolerance.
+      more than its tolerance. They are many: along the single-track car's
+      solution from its representative box the bounds switch about 680
+      times per simulated second (sign changes of the arguments' difference
+      above 1e-10 between accepted steps, in 105 of its 223 steps; ties
+      flicker by rounding far more often: bench/bench_kinks.py --switches).
+      Landing on them as on breakpoints does not pay: with the switching
+      values given free (an experiment of issue 21: this module's crossing
+      hook on the earliest sign change along the step), the vessel's box
+      took 1.35 to 2.3 times today's evaluations over a second, and the
+      single-track car's, landing only where a step was rejected, used 3000
+      steps in its first 0.08 s (483 in the whole second without).
 
-    Measured (tests/test_propagate.py, bench/bench_validated.py): sampled
+    Measured (tests/test_propagate.py, bench/bench_points.py): sampled
     true trajectories from point boxes (solve_ivp DOP853 at rtol 1e-13)
-    stay inside the result, 0 slack, on the railway across breakpoints,
-    the vessel, the kinematic bicycle, the trailer chain and the
-    single-track car. The validated mode (issue 21) adds a proof.
+    stay inside the result on the railway across breakpoints (2500 random
+    point boxes crossing a 5-m track's breakpoints, the reference from kink
+    to kink: the closest 6.8e-13 inside), the vessel, the kinematic
+    bicycle, the trailer chain (300 each) and the single-track car (100).
+    The validated mode (issue 21) adds a proof.
 
 Kinks located
     A table of a state's value (the railway's track) kinks the bound
