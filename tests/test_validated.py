@@ -115,6 +115,17 @@ def test_a_kink_inside_the_step_takes_both_sides():
     assert not cond.certain and cond.possible
 
 
+@pytest.mark.parametrize("compile", [False, True], ids=["numpy", "compiled"])
+def test_a_switch_and_its_switch_back_inside_one_step_are_enclosed(compile):
+    # tests/fixtures/pulse.py: y's rate is 1000 on x in [1/2, 1/2 + 1e-3] only, so from
+    # the point (0, 0) y(1) = 1. The default mode steps over the pulse unseen (every
+    # stage outside it: y in [-9e-13, 9e-13]; runtime/integrate.py); the validated
+    # mode's Picard inclusion bounds the rates over the whole step.
+    pred = load_predictor(Path(__file__).parent / "fixtures" / "pulse.py", compile=compile)
+    lo, hi = pred.propagate(0.0, 1.0, [0.0, 0.0], [0.0, 0.0], [], [], [], [], validated=True)
+    assert lo[0] <= 1.0 <= hi[0] and lo[1] <= 1.0 <= hi[1]
+
+
 # -- propagate(..., validated=True) against tight references ------------------------
 def references(pred, span, box, tables):
     n = len(pred.states)

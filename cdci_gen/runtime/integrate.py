@@ -72,6 +72,11 @@ What is and is not guaranteed (the default mode)
       took 1.35 to 2.3 times today's evaluations over a second, and the
       single-track car's, landing only where a step was rejected, used 3000
       steps in its first 0.08 s (483 in the whole second without).
+      A switch and its switch back between two stages of a step are not
+      seen at all: y' = 1000 on x in [1/2, 1/2 + 1e-3] only, from the
+      point x = y = 0 with x' = 1, comes back as y(1) in [-9e-13, 9e-13]
+      against the exact 1 (tests/fixtures/pulse.py; the validated mode
+      encloses it, tests/test_validated.py).
 
     Measured (tests/test_propagate.py, bench/bench_points.py): sampled
     true trajectories from point boxes (solve_ivp DOP853 at rtol 1e-13)
