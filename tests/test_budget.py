@@ -163,3 +163,21 @@ def test_a_model_beyond_its_allowance_falls_back_rate_by_rate_says_so_and_stays_
 def test_the_models_allowance_is_linear_in_its_size_with_a_floor_per_face():
     assert budget.Allowance.of(10_000, 10).total == 10_000 * budget.MODEL_UNITS_PER_OP
     assert budget.Allowance.of(3, 10).total == 10 * budget.ALLOWANCE
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        pytest.param(-x / (3 * y) - 2 * x * y + sp.Rational(-1, 3), id="negatives-and-divisions"),
+        pytest.param(sp.exp(x) * sp.E ** y - sp.sin(x) ** -1, id="exp-and-reciprocals"),
+        pytest.param(
+            sp.Piecewise((x, sp.And(x < 1, sp.Or(y > 2, y < -2))), (sp.Max(x, y), True)),
+            id="piecewise-and-logic",
+        ),
+        pytest.param(sp.Abs(x - y) ** sp.Rational(3, 2) / (1 + x**2) ** 2, id="powers"),
+    ],
+)
+def test_the_dag_count_is_sympys_count_ops(expr):
+    shared = sp.atan(expr) + expr * sp.cos(expr) - sp.diff(expr * y, x)
+    for e in (expr, shared):
+        assert budget.counted(e, {}) == sp.count_ops(e)

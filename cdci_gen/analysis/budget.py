@@ -75,13 +75,95 @@ _OPS_SIZE = 50_000
 
 
 def ops(expr: sp.Expr) -> int:
-    """The size of ``expr`` in operations (``sympy.count_ops``), each expression counted once."""
+    """The size of ``expr`` in operations: ``sympy.count_ops(expr)``, counted over its DAG.
+
+    :func:`counted` gives ``count_ops``'s number (its tree count) with each
+    distinct subexpression visited once; results are kept by expression.
+    """
     found = _OPS.get(expr)
     if found is None:
         if len(_OPS) >= _OPS_SIZE:
             _OPS.clear()
-        found = _OPS[expr] = int(sp.count_ops(expr))
+        expr = sp.sympify(expr)
+        try:
+            plain = isinstance(expr, sp.Expr) and not expr.is_Relational
+            found = counted(expr, {}) if plain else int(sp.count_ops(expr))
+        except RecursionError:
+            found = int(sp.count_ops(expr))
+        _OPS[expr] = found
     return found
+
+
+def counted(a: sp.Basic, memo: dict) -> int:
+    """``sympy.count_ops(a)`` (sympy 1.12's rules, ``visual=False``), each node counted once.
+
+    count_ops pops items off a stack, each adding operations of its own and
+    pushing others (its arguments, a negated term, a numerator and
+    denominator): the total is the sum over items of their own operations,
+    which this computes per item and memoizes in ``memo``, so a subexpression
+    shared in the DAG is walked once (the tree walk was a sixth of a
+    multi-wheel model's generation). Relational and Boolean expressions
+    are counted by ``count_ops`` itself (:func:`ops`).
+    """
+    found = memo.get(a)
+    if found is not None:
+        return found
+    own, pushed = _own_ops(a)
+    found = memo[a] = own + sum(counted(p, memo) for p in pushed)
+    return found
+
+
+def _own_ops(a: sp.Basic) -> tuple[int, list]:
+    """The operations ``count_ops`` charges to item ``a`` itself, and the items it pushes."""
+    from sympy.core.function import _coeff_isneg
+    from sympy.core.operations import LatticeOp
+    from sympy.simplify.radsimp import fraction
+
+    own, pushed = 0, []
+    if a.is_Rational:
+        if a is not sp.S.One:
+            own += (a.p < 0) + (a.q != 1)
+            return own, pushed
+    elif a.is_Mul:
+        if _coeff_isneg(a):
+            own += 1
+            a = a.as_two_terms()[1] if a.args[0] is sp.S.NegativeOne else -a
+        n, d = fraction(a)
+        if n.is_Integer:
+            own += 1 + bool(n < 0)
+            return own, [d]
+        if d is not sp.S.One:
+            if not d.is_Integer:
+                pushed.append(d)
+            return own + 1, [*pushed, n]
+    elif a.is_Add:
+        terms = list(a.args)
+        negs = 0
+        for i, term in enumerate(terms):
+            if _coeff_isneg(term):
+                negs += 1
+                pushed.append(-term)
+            else:
+                pushed.append(term)
+            own += i > 0
+        if negs == len(terms):
+            own += 1
+        return own, pushed
+    if a.is_Pow and a.exp is sp.S.NegativeOne:
+        return own + 1, [a.base]
+    if a == sp.S.Exp1:
+        return own + 1, pushed
+    if a.is_Pow and a.base == sp.S.Exp1:
+        return own + 1, [a.exp]
+    if a.is_Mul or isinstance(a, LatticeOp):
+        own += len(a.args) - 1
+    elif a.args and (
+        a.is_Pow or a.is_Function or isinstance(a, sp.Derivative | sp.Integral | sp.Sum)
+    ):
+        own += 1
+    if not a.is_Symbol:
+        pushed.extend(a.args)
+    return own, pushed
 
 
 def expanded_terms(expr: sp.Expr) -> int:

@@ -165,7 +165,7 @@ class CenteredForm(Strategy):
         derivatives, sizes = {}, {}
         for s in centred:
             derivative = sp.diff(expr, s)
-            sizes[s] = sp.count_ops(derivative)
+            sizes[s] = budget.ops(derivative)
             if sizes[s] > self.max_derivative_ops:
                 return None
             derivatives[s] = derivative
@@ -202,7 +202,7 @@ class CenteredForm(Strategy):
 
         ``sizes`` holds the operations of each centred symbol's derivative.
         """
-        work = sp.count_ops(expr) + sum(sizes.values()) + 1
+        work = budget.ops(expr) + sum(sizes.values()) + 1
         cells = min(self.max_cells, int(self.cell_ops // work))
         ranked = sorted(centred, key=lambda s: (-counts[s], s.name))
         for k in range(min(len(ranked), self.max_split), 0, -1):
