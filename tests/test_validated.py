@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -319,3 +320,29 @@ def test_values_of_parameters_only_are_enclosed_not_rounded(compiled, rate, th, 
                                           compiled=compiled)
     assert lo[0] <= exact <= hi[0]
     assert stats.rejected == 0  # every step decided (on the C path: by the C step)
+
+
+_SLOW = [pytest.mark.slow, pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1",
+                                              reason="set CDCI_GEN_SLOW=1 (~7 s)")]
+
+
+@pytest.mark.parametrize("compiled", [pytest.param(False, marks=_SLOW), True], ids=["numpy", "C"])
+def test_steps_after_the_first_start_from_the_last_polynomial(compiled, monkeypatch):
+    """A cold step takes ORDER + 2 evaluations before its check, a warm one (from the
+    last verified polynomial) WARM_ITERATIONS: the same steps, the same widths."""
+    if compiled and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "railway.py", compile=False)
+    smooth = {"r": (np.array([-200.0, 400.0]), np.array([1e-3, -1e-3]))}
+    box = (np.array([1.0, 10.0, 0.0]), np.array([2.0, 10.2, 0.002]), np.array([200.0]),
+           np.array([210.0]), THETA, THETA)
+    args = (pred._module, 0.0, 1.0, box, pred._prepare_tables(smooth), pred._table_args,
+            pred.state_domain)
+    lo, hi, warm = v.validated_propagate(*args, compiled=compiled)
+    iterations = v.WARM_ITERATIONS
+    monkeypatch.setattr(v, "WARM_ITERATIONS", 0)
+    lo_c, hi_c, cold = v.validated_propagate(*args, compiled=compiled)
+    assert (warm.accepted, warm.rejected) == (cold.accepted, cold.rejected) == (11, 0)
+    assert cold.evaluations == (v.ORDER + 3) * 11
+    assert warm.evaluations == v.ORDER + 3 + (iterations + 1) * 10
+    assert np.allclose(hi - lo, hi_c - lo_c, rtol=1e-9, atol=0)

@@ -67,8 +67,13 @@ Taylor models as the ``iv`` backend
     and the breakpoints possibly inside.
 
 Step control
-    ``ORDER`` Picard iterations from the constant model give the polynomial
-    part; the model is inflated and iterated until ``P(Y) within Y``
+    ``ORDER + 1`` Picard iterations from the constant model give the
+    polynomial part; a step after a verified one starts instead from that
+    step's polynomial (its midpoints, re-expanded about the new start, or
+    as they are when the same start is retried shorter) and takes
+    ``WARM_ITERATIONS`` (each iteration makes one more coefficient the
+    Picard operator's; the start is only a guess, the inclusion below is
+    the proof). The model is inflated and iterated until ``P(Y) within Y``
     (coefficient-wise, which implies it at every ``tau``), at most
     ``VERIFY_TRIES`` times, else the step is quartered. The width of each
     component's enclosure at ``h`` (all of it is loss: the step starts from a
@@ -97,6 +102,8 @@ from cdci_gen.runtime.interval_ops import IntervalOps, NumpyOps
 ORDER = 4
 VERIFY_TRIES = 6
 WIDTH_RETRIES = 3
+#: Picard iterations of a step started from the last step's polynomial (0: none).
+WARM_ITERATIONS = 2
 MIN_STEP_FRACTION = 1e-12
 
 _NUM = NumpyOps()
@@ -1039,7 +1046,8 @@ def validated_propagate(
         c_step = stepper(module, held, list(tables), list(table_args), inputs,
                          (dom_lo, dom_hi))
         whole = None if c_step is None else c_step.propagate(
-            y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION, WIDTH_RETRIES)
+            y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION, WIDTH_RETRIES,
+            WARM_ITERATIONS)
         if whole is not None:
             # the loop below, run in C (no Python between steps)
             y, stats.accepted, stats.rejected = whole
@@ -1050,6 +1058,7 @@ def validated_propagate(
     error: CdciError | None = None
     widths = 0
     pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi)
+    guess = None  # the warm start of the next step (2n, order + 1), or None: cold
     while t < t1:
         if stats.accepted + stats.rejected >= max_steps:
             raise DivergenceError(
@@ -1060,20 +1069,23 @@ def validated_propagate(
         if last:
             h = t1 - t
         if c_step is not None:
-            status, ends = c_step.step(y, h)
+            status, ends, poly = c_step.step(y, h, guess, WARM_ITERATIONS)
             stats.evaluations = c_step.evaluations
             if status != 0 and h <= min_step:
                 c_step = None  # the numpy step raises the error it meets
         if c_step is None:
             try:
                 z = _step(module, y, h, order, n, held, tables, table_args, inputs, dom_lo,
-                          dom_hi, stats)
+                          dom_hi, stats, guess)
             except CdciError as err:
                 z, error = None, err
             status = 0 if z is not None else 1
             if z is not None:
                 ends = [zc.at_end() for zc in z]
+                poly = np.array([0.5 * m.lo + 0.5 * m.hi for m in z])
+        taken = False
         if status != 0:
+            guess = None
             stats.rejected += 1
             if h <= min_step:
                 raise error if error is not None else DivergenceError(
@@ -1092,6 +1104,7 @@ def validated_propagate(
             stats.rejected += 1
             if h <= min_step:
                 raise DivergenceError(f"the validated bounds became non-finite near t = {t!r}")
+            guess = None
             h *= 0.25
             continue
         if ratio > 1.0 and pending is not None and ratio / h >= 0.5 * pending[2]:
@@ -1100,16 +1113,19 @@ def validated_propagate(
             h, ratio, lo, hi = pending[0], pending[1], pending[3], pending[4]
             last = t + h >= t1 or t1 - (t + h) < min_step
             ratio = 0.9 ** (order + 1)  # hold the step
+            taken = True  # poly is the shorter step's: no warm start from it
         elif ratio > 1.0 and widths < WIDTH_RETRIES and h > min_step:
             stats.rejected += 1
             widths += 1
             pending = (h, ratio, ratio / h, lo, hi)
             h *= max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
+            guess = poly if WARM_ITERATIONS > 0 else None  # the same start, the same tau
             continue
         widths = 0
         pending = None
         stats.accepted += 1
         t = t1 if last else t + h
+        guess = None if taken or WARM_ITERATIONS == 0 else _shift(poly, h)
         y = np.concatenate([np.minimum(np.maximum(lo, dom_lo), dom_hi),
                             np.minimum(np.maximum(hi, dom_lo), dom_hi)])
         if not np.all(y[:n] <= y[n:]):
@@ -1211,8 +1227,31 @@ def _needed(image: list[TM], candidate: list[TM]) -> np.ndarray:
     return out
 
 
-def _step(module, y0, h, order, n, held, tables, table_args, inputs, dom_lo, dom_hi, stats):
-    """The verified Taylor models of one step of length h from the point y0, or None."""
+def _shift(poly: np.ndarray, h: float) -> np.ndarray | None:
+    """The polynomials ``poly`` (2n, K + 1) in tau re-expanded about tau = h (the next
+    step's warm start), in the C step's order of operations; None if not finite."""
+    rows = poly.tolist()
+    size = poly.shape[1]
+    out = np.empty_like(poly)
+    for i, p in enumerate(rows):
+        for j in range(size):
+            total, power = 0.0, 1.0
+            for k in range(j, size):
+                total += p[k] * float(math.comb(k, j)) * power
+                power *= h
+            if not math.isfinite(total):
+                return None
+            out[i, j] = total
+    return out
+
+
+def _step(module, y0, h, order, n, held, tables, table_args, inputs, dom_lo, dom_hi, stats,
+          guess=None):
+    """The verified Taylor models of one step of length h from the point y0, or None.
+
+    ``guess`` (2n, order + 1): the polynomial parts to start the Picard iterations
+    from (``WARM_ITERATIONS`` of them), else the constant y0 (``order + 2``); any
+    start is sound, the inclusion check decides."""
     ctx = _Context(order, h)
     ops = TaylorOps(ctx)
     # the held values as constant models: every operation on them rounds outward
@@ -1222,8 +1261,17 @@ def _step(module, y0, h, order, n, held, tables, table_args, inputs, dom_lo, dom
         return _picard(y0, _rates(module, ops, models, n, held, tables, table_args, inputs,
                                   dom_lo, dom_hi, stats), ctx)
 
-    models = [TM.const(v, v, ctx) for v in y0]
-    for _ in range(order + 1):
+    if guess is None:
+        models = [TM.const(v, v, ctx) for v in y0]
+        iterations = order + 2
+    else:
+        models = []
+        for v, g in zip(y0, guess, strict=True):
+            c = np.array(g, dtype=float)
+            c[0] = v
+            models.append(TM(c, c.copy(), ctx))
+        iterations = WARM_ITERATIONS
+    for _ in range(iterations - 1):
         models = picard(models)
     image = picard(models)
     r = 2.0 * _needed(image, models) + 2.0**-50 * np.abs(y0) + 1e-300

@@ -144,12 +144,13 @@ def _build() -> Any | None:
         lib = ctypes.CDLL(str(lib_path))
     lib.cdci_tm_step.restype = ctypes.c_int
     lib.cdci_tm_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                  ctypes.c_void_p]
     lib.cdci_tm_propagate.restype = ctypes.c_int
     lib.cdci_tm_propagate.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                                       ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                                       ctypes.c_longlong, ctypes.c_double, ctypes.c_int,
-                                      ctypes.c_void_p]
+                                      ctypes.c_int, ctypes.c_void_p]
     if lib.cdci_tm_tape_size() != ctypes.sizeof(_Tape) or lib.cdci_tm_table_size() != ctypes.sizeof(
         _Table
     ):
@@ -247,6 +248,9 @@ class TaylorStepper:
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)
+        order = lib.cdci_tm_order()
+        self._guess = np.zeros((2 * n, order + 1))
+        self._poly = np.zeros((2 * n, order + 1))
         # the addresses once: numpy's .ctypes costs ~0.1 ms an access
         self._args = (ctypes.addressof(t), self._y.ctypes.data, self._ends.ctypes.data)
 
@@ -255,8 +259,8 @@ class TaylorStepper:
         return int(self._tape.evaluations)
 
     def propagate(self, y0: np.ndarray, t0: float, t1: float, rtol: float, atol: float,
-                  max_steps: int, min_fraction: float,
-                  width_retries: int) -> tuple[np.ndarray, int, int] | None:
+                  max_steps: int, min_fraction: float, width_retries: int,
+                  warm_iterations: int) -> tuple[np.ndarray, int, int] | None:
         """The whole integration from t0 to t1 with the step controller in C (that of
         :func:`cdci_gen.runtime.validated.validated_propagate`, decision for decision):
         ``(y, accepted, rejected)``, or None where that controller would raise or hand a
@@ -266,19 +270,28 @@ class TaylorStepper:
         status = self._lib.cdci_tm_propagate(self._args[0], float(t0), float(t1),
                                              y.ctypes.data, float(rtol), float(atol),
                                              int(max_steps), float(min_fraction),
-                                             int(width_retries), counts.ctypes.data)
+                                             int(width_retries), int(warm_iterations),
+                                             counts.ctypes.data)
         if status != 0:
             self._tape.evaluations = 0
             return None
         return y, int(counts[0]), int(counts[1])
 
-    def step(self, y0: np.ndarray, h: float) -> tuple[int, np.ndarray]:
-        """``(status, ends)``: ends (2n, 2) the enclosures at h of the lower and upper
-        bounds' components (valid with status ``STATUS_OK``)."""
+    def step(self, y0: np.ndarray, h: float, guess: np.ndarray | None = None,
+             warm_iterations: int = 0) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(status, ends, poly)``: ends (2n, 2) the enclosures at h of the lower and
+        upper bounds' components, poly (2n, K + 1) the verified image's midpoint
+        coefficients (both valid with status ``STATUS_OK``); ``guess`` (2n, K + 1) a
+        warm start of ``warm_iterations`` Picard iterations (None: cold)."""
         self._y[:] = y0
         tape, y, ends = self._args
-        status = self._lib.cdci_tm_step(tape, y, float(h), ends)
-        return status, self._ends.reshape(2 * self.n, 2)
+        start = None
+        if guess is not None:
+            self._guess[:] = guess
+            start = self._guess.ctypes.data
+        status = self._lib.cdci_tm_step(tape, y, float(h), ends, start, int(warm_iterations),
+                                        self._poly.ctypes.data)
+        return status, self._ends.reshape(2 * self.n, 2), self._poly.copy()
 
 
 @cache

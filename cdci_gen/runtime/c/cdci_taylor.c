@@ -23,6 +23,12 @@
  * the coefficient-wise hull of both sides (min/max: their lower/upper
  * edges). NaN never becomes a finite bound: it propagates, and a NaN
  * comparison is undecided.
+ *
+ * Speed without loss: an exact result is not rounded (0 + 0, a product with a
+ * factor 0, TwoSum-exact sums), so constants' zero terms stay 0 rather than
+ * subnormals (whose arithmetic is ~100 times slower on x86); the whole step
+ * controller runs here (cdci_tm_propagate); a step after a verified one starts
+ * its Picard iterations from that step's polynomial.
  */
 #include <math.h>
 #include <float.h>
@@ -76,11 +82,30 @@ static inline double add_up(double x, double y) {
 static double mn(double a, double b) { return (a < b || a != a) ? a : b; }
 static double mx(double a, double b) { return (a > b || a != a) ? a : b; }
 
+/* 0 * inf counts as 0; a NaN operand stays NaN */
+static double prod(double a, double b) {
+  double p = a * b;
+  if (p != p && a == a && b == b) return 0.0;
+  return p;
+}
+
+/* a b rounded down / up: exact (no rounding) where a factor is 0 */
+static inline double mul_dn(double a, double b) {
+  double p = prod(a, b);
+  return a == 0 || b == 0 ? p : dn(p);
+}
+
+static inline double mul_up(double a, double b) {
+  double p = prod(a, b);
+  return a == 0 || b == 0 ? p : up(p);
+}
+
 static double sum_dn(const double *v, int n) {
   double s = 0.0, e = 0.0;
   if (n == 1) return v[0] == INFINITY ? DBL_MAX : v[0]; /* no rounding */
   for (int i = 0; i < n; ++i) { s += v[i]; e += fabs(v[i]); }
   if (!isfinite(s)) return s == INFINITY ? DBL_MAX : s;
+  if (e == 0) return s;  /* every term 0: exact */
   return dn(s - n * 2 * U * e);
 }
 
@@ -89,6 +114,7 @@ static double sum_up(const double *v, int n) {
   if (n == 1) return v[0] == -INFINITY ? -DBL_MAX : v[0];
   for (int i = 0; i < n; ++i) { s += v[i]; e += fabs(v[i]); }
   if (!isfinite(s)) return s == -INFINITY ? -DBL_MAX : s;
+  if (e == 0) return s;  /* every term 0: exact */
   return up(s + n * 2 * U * e);
 }
 
@@ -160,8 +186,8 @@ static void tm_range(const tm *x, double *lo, double *hi) {
 static void tm_at_end(const tm *x, double *lo, double *hi) {
   double low[NC], high[NC];
   for (int k = 0; k < NC; ++k) {
-    low[k] = dn(x->lo[k] * (x->lo[k] >= 0 ? hdn[k] : hup[k]));
-    high[k] = up(x->hi[k] * (x->hi[k] >= 0 ? hup[k] : hdn[k]));
+    low[k] = mul_dn(x->lo[k], x->lo[k] >= 0 ? hdn[k] : hup[k]);
+    high[k] = mul_up(x->hi[k], x->hi[k] >= 0 ? hup[k] : hdn[k]);
   }
   *lo = sum_dn(low, NC);
   *hi = sum_up(high, NC);
@@ -215,12 +241,6 @@ static void tm_addc(tm *r, const tm *a, double c) {
   r->pt = 0;
 }
 
-/* 0 * inf counts as 0; a NaN operand stays NaN */
-static double prod(double a, double b) {
-  double p = a * b;
-  if (p != p && a == a && b == b) return 0.0;
-  return p;
-}
 
 static inline void iprod(double al, double ah, double bl, double bh, double *lo, double *hi);
 
@@ -232,8 +252,8 @@ static void tm_scale(tm *r, const tm *a, double cl, double ch) {
       continue;
     }
     iprod(a->lo[k], a->hi[k], cl, ch, &l, &h);
-    r->lo[k] = dn(l);
-    r->hi[k] = up(h);
+    r->lo[k] = l;
+    r->hi[k] = h;
   }
   r->pt = 0;
 }
@@ -249,8 +269,8 @@ static void fold(tm *r, const double *slo, const double *shi, int size) {
   el[0] = slo[K];
   eh[0] = shi[K];
   for (int d = K + 1; d < size; ++d, ++n) {
-    el[n] = mn(0.0, dn(slo[d] * hup[d - K]));
-    eh[n] = mx(0.0, up(shi[d] * hup[d - K]));
+    el[n] = mn(0.0, mul_dn(slo[d], hup[d - K]));
+    eh[n] = mx(0.0, mul_up(shi[d], hup[d - K]));
   }
   if (n > 1) {
     r->lo[K] = sum_dn(el, n);
@@ -266,15 +286,17 @@ static int top(const tm *x) {
   return 0;
 }
 
-/* [al, ah] [bl, bh]: the ends of the product (unrounded), by the signs */
+
+/* [al, ah] [bl, bh] rounded outward: the ends of the products of the ends, each
+ * rounded (a product with a factor 0 is exact, so constants' zero terms stay 0) */
 static inline void iprod(double al, double ah, double bl, double bh, double *lo, double *hi) {
-  if (al >= 0 && bl >= 0) { *lo = prod(al, bl); *hi = prod(ah, bh); return; }
-  if (ah <= 0 && bh <= 0) { *lo = prod(ah, bh); *hi = prod(al, bl); return; }
-  if (al >= 0 && bh <= 0) { *lo = prod(ah, bl); *hi = prod(al, bh); return; }
-  if (ah <= 0 && bl >= 0) { *lo = prod(al, bh); *hi = prod(ah, bl); return; }
-  double p0 = prod(al, bl), p1 = prod(al, bh), p2 = prod(ah, bl), p3 = prod(ah, bh);
-  *lo = mn(mn(p0, p1), mn(p2, p3));
-  *hi = mx(mx(p0, p1), mx(p2, p3));
+  /* by the signs: the two products that are the ends */
+  if (al >= 0 && bl >= 0) { *lo = mul_dn(al, bl); *hi = mul_up(ah, bh); return; }
+  if (ah <= 0 && bh <= 0) { *lo = mul_dn(ah, bh); *hi = mul_up(al, bl); return; }
+  if (al >= 0 && bh <= 0) { *lo = mul_dn(ah, bl); *hi = mul_up(al, bh); return; }
+  if (ah <= 0 && bl >= 0) { *lo = mul_dn(al, bh); *hi = mul_up(ah, bl); return; }
+  *lo = mn(mn(mul_dn(al, bl), mul_dn(al, bh)), mn(mul_dn(ah, bl), mul_dn(ah, bh)));
+  *hi = mx(mx(mul_up(al, bl), mul_up(al, bh)), mx(mul_up(ah, bl), mul_up(ah, bh)));
 }
 
 static void tm_mul(tm *r, const tm *a, const tm *b) {
@@ -287,8 +309,6 @@ static void tm_mul(tm *r, const tm *a, const tm *b) {
     for (int j = 0; j <= db; ++j) {
       double l, h;
       iprod(a->lo[i], a->hi[i], b->lo[j], b->hi[j], &l, &h);
-      l = dn(l);
-      h = up(h);
       slo[i + j] += l;
       shi[i + j] += h;
       elo[i + j] += fabs(l);
@@ -297,10 +317,9 @@ static void tm_mul(tm *r, const tm *a, const tm *b) {
     }
   int size = da + db + 1;
   for (int d = 0; d < size; ++d) {
-    if (cnt[d] > 1) {
-      slo[d] = dn(slo[d] - cnt[d] * 2 * U * elo[d]);
-      shi[d] = up(shi[d] + cnt[d] * 2 * U * ehi[d]);
-    }
+    /* several terms: the summation bound (none where every term is 0: exact) */
+    if (cnt[d] > 1 && elo[d] != 0) slo[d] = dn(slo[d] - cnt[d] * 2 * U * elo[d]);
+    if (cnt[d] > 1 && ehi[d] != 0) shi[d] = up(shi[d] + cnt[d] * 2 * U * ehi[d]);
   }
   fold(r, slo, shi, size > NC ? size : NC);
 }
@@ -1107,11 +1126,12 @@ static void picard(const tm_tape *T, const double *y0, const tm *rt, tm *out) {
     tm *o = &out[i];
     o->lo[0] = o->hi[0] = y0[i];
     for (int k = 1; k <= K; ++k) {
-      o->lo[k] = dn(r->lo[k - 1] / k);
-      o->hi[k] = up(r->hi[k - 1] / k);
+      /* 0 / k is exact */
+      o->lo[k] = r->lo[k - 1] == 0 ? 0.0 : dn(r->lo[k - 1] / k);
+      o->hi[k] = r->hi[k - 1] == 0 ? 0.0 : up(r->hi[k - 1] / k);
     }
-    double tl = mn(0.0, dn(dn(r->lo[K] * hup[1]) / (K + 1)));
-    double th = mx(0.0, up(up(r->hi[K] * hup[1]) / (K + 1)));
+    double tl = r->lo[K] == 0 ? 0.0 : mn(0.0, dn(dn(r->lo[K] * hup[1]) / (K + 1)));
+    double th = r->hi[K] == 0 ? 0.0 : mx(0.0, up(up(r->hi[K] * hup[1]) / (K + 1)));
     double a[2] = {o->lo[K], tl}, b[2] = {o->hi[K], th};
     o->lo[K] = sum_dn(a, 2);
     o->hi[K] = sum_up(b, 2);
@@ -1124,8 +1144,8 @@ static double needed(const tm *a, const tm *b) {
   double below[NC], above[NC];
   int nan = 0;
   for (int k = 1; k < NC; ++k) {
-    below[k - 1] = mn(0.0, dn(dn(a->lo[k] - b->lo[k]) * hup[k]));
-    above[k - 1] = mx(0.0, up(up(a->hi[k] - b->hi[k]) * hup[k]));
+    below[k - 1] = mn(0.0, mul_dn(add_dn(a->lo[k], -b->lo[k]), hup[k]));
+    above[k - 1] = mx(0.0, mul_up(add_up(a->hi[k], -b->hi[k]), hup[k]));
     if (below[k - 1] != below[k - 1] || above[k - 1] != above[k - 1]) nan = 1;
   }
   if (nan) return NAN;
@@ -1134,18 +1154,46 @@ static double needed(const tm *a, const tm *b) {
 
 #define VERIFY_TRIES 6
 
+/* A warm start: p (2n x NC, a polynomial in tau from the last start) re-expanded
+ * about tau = h: q_j = sum_k p_k binom(k, j) h^(k - j), in validated.py's order.
+ * Returns 0 where a coefficient is not finite (no warm start then). */
+static int shift_poly(const double *p, double h, double *q, long long n2) {
+  static const double binom[NC][NC] = {
+      {1, 0, 0, 0, 0}, {1, 1, 0, 0, 0}, {1, 2, 1, 0, 0}, {1, 3, 3, 1, 0}, {1, 4, 6, 4, 1}};
+  for (long long i = 0; i < n2; ++i)
+    for (int j = 0; j < NC; ++j) {
+      double sum = 0.0, power = 1.0;
+      for (int k = j; k < NC; ++k) {
+        sum += p[i * NC + k] * binom[k][j] * power;
+        power *= h;
+      }
+      if (!isfinite(sum)) return 0;
+      q[i * NC + j] = sum;
+    }
+  return 1;
+}
+
 /* One verified step of length h from the point y0 (2n): the ends at h (2n x 2).
+ * guess (2n x NC) or NULL: the polynomial parts to start the Picard iterations from
+ * (warm_iterations of them), else the constant y0 (K + 2 of them); any start is
+ * sound, the inclusion check below decides. poly (or NULL): the verified image's
+ * midpoint coefficients (2n x NC), the next step's guess.
  * Returns S_OK, S_FAIL (not verified, NaN, undefined) or S_TABLE (a table left). */
-int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends) {
+int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
+                 int warm_iterations, double *poly) {
   long long n2 = 2 * T->n;
   tm *models = T->models, *image = T->image, *cand = T->cand;
   double *rr = T->rr, *need = T->need;
-  int status;
+  int status, iterations = guess ? warm_iterations : K + 2;
   set_h(h);
-  for (long long i = 0; i < n2; ++i) tm_const(&models[i], y0[i], y0[i]);
-  for (int it = 0; it < K + 2; ++it) {
+  for (long long i = 0; i < n2; ++i) {
+    tm_const(&models[i], y0[i], y0[i]);
+    if (guess)
+      for (int k = 1; k < NC; ++k) models[i].lo[k] = models[i].hi[k] = guess[i * NC + k];
+  }
+  for (int it = 0; it < iterations; ++it) {
     if ((status = rates(T, models)) != S_OK) return status;
-    picard(T, y0, T->rates, it == K + 1 ? image : models);
+    picard(T, y0, T->rates, it == iterations - 1 ? image : models);
   }
   for (long long i = 0; i < n2; ++i) {
     double nd = needed(&image[i], &models[i]);
@@ -1168,6 +1216,9 @@ int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends) {
     }
     if (ok) {
       for (long long i = 0; i < n2; ++i) tm_at_end(&image[i], &ends[2 * i], &ends[2 * i + 1]);
+      if (poly)
+        for (long long i = 0; i < n2; ++i)
+          for (int k = 0; k < NC; ++k) poly[i * NC + k] = 0.5 * image[i].lo[k] + 0.5 * image[i].hi[k];
       return S_OK;
     }
     for (long long i = 0; i < n2; ++i) rr[i] = mx(2.0 * need[i], rr[i]);
@@ -1191,28 +1242,29 @@ int cdci_tm_vn_entry_size(void) { return (int)sizeof(vn_entry); }
  * could not). */
 int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, double atol,
                       long long max_steps, double min_fraction, int width_retries,
-                      long long *counts) {
+                      int warm_iterations, long long *counts) {
   long long n = T->n, n2 = 2 * n;
   double span = t1 - t0, t = t0, h = span < 0.05 ? span : 0.05;
   double min_step = min_fraction * span;
   double ends[4 * n], z[n2], lo[n], hi[n], width[n2], p_lo[n], p_hi[n];
-  double p_h = 0, p_ratio = 0, p_rate = 0;
-  int pending = 0, widths = 0, order = K;
+  double p_h = 0, p_ratio = 0, p_rate = 0, guess[n2 * NC], poly[n2 * NC];
+  int pending = 0, widths = 0, order = K, warm = 0;
   long long accepted = counts[0], rejected = counts[1];
   memcpy(z, y, sizeof(double) * n2);
   while (t < t1) {
     if (accepted + rejected >= max_steps) return 1;
     int last = t + h >= t1 || t1 - (t + h) < min_step;
     if (last) h = t1 - t;
-    int status = cdci_tm_step(T, z, h, ends);
+    int status = cdci_tm_step(T, z, h, ends, warm ? guess : NULL, warm_iterations, poly);
     if (status != S_OK) {
       if (h <= min_step) return 1;
       rejected++;
+      warm = 0;
       h = mx(0.25 * h, min_step);
       continue;
     }
     double ratio = -INFINITY;
-    int finite = 1, nan_ratio = 0;
+    int finite = 1, nan_ratio = 0, taken = 0;
     for (long long i = 0; i < n; ++i) {
       lo[i] = ends[2 * i];
       hi[i] = ends[2 * (n + i) + 1];
@@ -1228,6 +1280,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
     if (!finite) {
       rejected++;
       if (h <= min_step) return 1;
+      warm = 0;
       h *= 0.25;
       continue;
     }
@@ -1238,6 +1291,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       memcpy(hi, p_hi, sizeof(double) * n);
       last = t + h >= t1 || t1 - (t + h) < min_step;
       ratio = pow(0.9, order + 1);
+      taken = 1;  /* poly is the shorter step's: no warm start from it */
     } else if (ratio > 1.0 && widths < width_retries && h > min_step) {
       rejected++;
       widths++;
@@ -1247,12 +1301,16 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       memcpy(p_hi, hi, sizeof(double) * n);
       double f = 0.9 * pow(ratio, -1.0 / (order + 1));
       h *= f > 0.1 ? f : 0.1;
+      /* the same start: the same polynomial in tau */
+      memcpy(guess, poly, sizeof(double) * n2 * NC);
+      warm = warm_iterations > 0;
       continue;
     }
     widths = 0;
     pending = 0;
     accepted++;
     t = last ? t1 : t + h;
+    warm = !taken && warm_iterations > 0 && shift_poly(poly, h, guess, n2);
     const double *dl = T->dom_lo, *dh = T->dom_hi;
     for (long long i = 0; i < n; ++i) {
       /* np.minimum(np.maximum(v, lo), hi): NaN-free here */
