@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 HELP = "check the scenario's certain bounds (and domain) for invariance under the model"
 
@@ -46,34 +45,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def input_limits(model: object) -> dict[str, tuple[float, float]]:
-    """Each input's domain in the model (its declared limits), as floats."""
-    inputs = {str(u) for u in model.inputs}
-    return {str(s): (float(lo), float(hi)) for s, (lo, hi) in model.domain.items()
-            if str(s) in inputs}
-
-
-def bounds_warning(predictor: Any, scenario: Any, model: Any, tables: Any) -> str | None:
-    """One line naming the scenario's certain bounds not proved invariant; None if all are.
-
-    For ``cdci-gen observe``: the estimates' risks hold only while the truth
-    stays within those bounds, which then is an assumption about the log.
-    """
-    from cdci_gen.observer.invariance import check_bounds
-
-    if not scenario.bounds:
-        return None
-    faces = check_bounds(predictor, scenario, inputs=input_limits(model), tables=tables)
-    left = [f for f in faces if f.origin == "bound" and not f.proved]
-    if not left:
-        return None
-    names = ", ".join(f"{f.state} {'>=' if f.side == 'lower' else '<='} {f.bound:g}"
-                      f"{' (disproved)' if f.verdict == 'disproved' else ''}" for f in left)
-    return (f"certain bounds not proved invariant on the model: {names}; the estimates' risks "
-            f"assume the truth stays within them (cdci-gen check {model.name} says where the "
-            "model leaves them)")
-
-
 def run(args: argparse.Namespace) -> int:
     """Print one verdict per face; 0 when every face is proved, 1 otherwise."""
     from cdci_gen.builtin import resolve_model_file
@@ -81,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.cli.observe import model_scenario, read_tables
     from cdci_gen.emit.locate import find_predictor
     from cdci_gen.errors import InputFileError
-    from cdci_gen.observer.invariance import check_bounds
+    from cdci_gen.observer.invariance import check_bounds, input_limits
     from cdci_gen.runtime import load_predictor
 
     if args.pieces < 1:

@@ -192,6 +192,27 @@ def _whole_numbers(text: str, option: str) -> list[int]:
         raise ScenarioError(f"{option} {text!r}: give whole numbers, e.g. 20 or 10,20") from None
 
 
+def bounds_warning(predictor: Any, scenario: Any, model: Any, tables: Any) -> str | None:
+    """One line naming the scenario's certain bounds not proved invariant; None if all are.
+
+    For ``cdci-gen observe``: the estimates' risks hold only while the truth
+    stays within those bounds, which then is an assumption about the log.
+    """
+    from cdci_gen.observer.invariance import check_bounds, input_limits
+
+    if not scenario.bounds:
+        return None
+    faces = check_bounds(predictor, scenario, inputs=input_limits(model), tables=tables)
+    left = [f for f in faces if f.origin == "bound" and not f.proved]
+    if not left:
+        return None
+    names = ", ".join(f"{f.state} {'>=' if f.side == 'lower' else '<='} {f.bound:g}"
+                      f"{' (disproved)' if f.verdict == 'disproved' else ''}" for f in left)
+    return (f"certain bounds not proved invariant on the model: {names}; the estimates' risks "
+            f"assume the truth stays within them (cdci-gen check {model.name} says where the "
+            "model leaves them)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the observer; returns the exit status (0, or 1 on a result condition).
 
@@ -204,7 +225,6 @@ def run(args: argparse.Namespace) -> int:
     """
     from cdci_gen.builtin import resolve_model_file
     from cdci_gen.cli import release_warnings
-    from cdci_gen.cli.check import bounds_warning
     from cdci_gen.emit.locate import find_predictor
     from cdci_gen.errors import InputFileError
     from cdci_gen.files import check_output

@@ -48,7 +48,7 @@ import numpy as np
 
 from cdci_gen.errors import CdciError, TableError
 
-__all__ = ["FaceCheck", "check_bounds"]
+__all__ = ["FaceCheck", "check_bounds", "input_limits"]
 
 PIECES = 20000
 """Most pieces of one face bounded (the budget of the branch and bound)."""
@@ -354,3 +354,10 @@ def _halved(box: _Box, lo: np.ndarray, hi: np.ndarray, i: int, side: str):
     return (np.concatenate([cand_lo[first], cand_lo[second]]),
             np.concatenate([cand_hi[first], cand_hi[second]]),
             np.concatenate([flat_bound[first], flat_bound[second]]))
+
+
+def input_limits(model: object) -> dict[str, tuple[float, float]]:
+    """Each input's domain in the model (its declared limits), as floats."""
+    inputs = {str(u) for u in model.inputs}
+    return {str(s): (float(lo), float(hi)) for s, (lo, hi) in model.domain.items()
+            if str(s) in inputs}
