@@ -108,11 +108,23 @@ def _totals(tally):
     }
 
 
-def test_lockstep_chunking_and_the_loop_give_the_same_tallies():
-    # windows a fifth of their calibrated width: some runs leave the lockstep
+def test_lockstep_chunking_and_the_loop_give_the_same_tallies(monkeypatch):
+    # windows a fifth of their calibrated width: some runs leave the lockstep, several
+    # at one instant (rerun in a lockstep of their own, tallied from that instant on)
+    from cdci_gen.observer.lockstep import LockstepObserver
+
     base = Campaign("railway", runs=12, law="gaussian", risk=0.2, duration=30.0, narrow=0.2)
+    runs = []
+    lockstep = LockstepObserver.run
+
+    def counted(self, log, **options):
+        runs.append(log.runs)
+        return lockstep(self, log, **options)
+
+    monkeypatch.setattr(LockstepObserver, "run", counted)
     one = run_campaign(base)
     assert one.tally.detached > 0  # the detached runs' path is exercised
+    assert len(runs) > 1 and 1 < runs[1] < runs[0]
     cut = run_campaign(Campaign(**{**base.__dict__, "chunk": 5}))
     loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
     assert _totals(one.tally) == _totals(cut.tally) == _totals(loop.tally)

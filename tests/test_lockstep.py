@@ -176,6 +176,47 @@ def course_model(tmp_path_factory):
     return build_course_model(tmp_path_factory.mktemp("course"))
 
 
+@pytest.mark.parametrize("kind", ["compass", "course"])
+def test_a_wrapped_reading_no_run_can_use_is_dropped_by_every_run_in_lockstep(
+    heading_model, course_model, kind
+):
+    """The initial heading box about a period wide, the first reading of the heading near
+    +-pi in every run (a compass, or a course less the slip): two copies meet the box,
+    none lies inside it, so each run alone drops the reading (a course reading noted "not
+    invertible"), and the lockstep drops it for all of them, none leaving."""
+    import math
+
+    from test_observer_angles import SLIP, wrap
+
+    from cdci_gen.observer import Scenario, Sensor
+
+    initial = {"psi": (-math.pi, math.pi + 0.02, 1 - 1e-4)}
+    objectives = {"psi": 1 - 1e-3}
+    if kind == "compass":
+        predictor, model = heading_model
+        sensor, make_log, shift = Sensor("compass", state="psi", period=TWO_PI), heading_log, 0.0
+    else:
+        predictor, model = course_model
+        sensor, make_log, shift = Sensor("gnss", derived="course"), course_log, SLIP
+        initial["beta"] = (SLIP - 0.02, SLIP + 0.02, 1.0)
+        objectives |= {"beta": 1 - 1e-3, "course": 1 - 1e-3}
+    scenario = Scenario(model, sensors=[sensor], inputs=["w"], initial=initial,
+                        objectives=objectives)
+    logs = []
+    for seed in range(3):
+        log = make_log(seed, 5.0)[2]
+        lower = wrap(math.pi + shift - 0.06 - 0.01 * seed)
+        log[1] = log[1]._replace(lower=lower, upper=lower + 0.1)
+        logs.append(log)
+    alone = [Observer(predictor, scenario).run(log) for log in logs]
+    first = [result.expressions[0][0] for result in alone]
+    assert all(("course not invertible" in e) if kind == "course" else ("compass" not in e)
+               for e in first), first
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    assert not result.detached
+    _check_alone(alone, result)
+
+
 @pytest.mark.parametrize("horizon", [None, 8])
 def test_wrapped_derived_readings_in_lockstep(course_model, horizon):
     predictor, model = course_model

@@ -11,8 +11,9 @@ Under the selection-aware (and the intersection) rule a chunk runs in
 lockstep (:class:`~cdci_gen.observer.lockstep.LockstepObserver`), one
 lockstep per group of its runs whose logs have the same rows (all of them,
 unless a sensor with ``reads_while`` is silent in some runs), a group of one
-run by the one-run observer; a run that leaves the lockstep is rerun alone
-by the one-run observer from the instant it left. The paper's rule reports
+run by the one-run observer; the runs that leave a lockstep at one instant
+are rerun in a lockstep of their own (alone when one, or when every run left)
+and tallied from the instant they left. The paper's rule reports
 risks that depend on the data, so its runs go one at a time.
 
 Executors: ``"local"`` (this process, or ``jobs`` worker processes) and
@@ -35,6 +36,7 @@ import numpy as np
 from cdci_gen.coverage.setup import CoverageSetup, Sample, SimulatedSetup, build_setup, misses
 from cdci_gen.coverage.statistics import SIGNIFICANCE, Tally, Verdict, verdicts
 from cdci_gen.errors import ScenarioError
+from cdci_gen.observer.lockstep import LockstepLog
 
 EXECUTORS = ("local", "dask")
 """Where a campaign's chunks run."""
@@ -170,18 +172,25 @@ def run_chunk(
     every = max(1, len(index) // PROGRESS_STEPS)
     done = 0
     detached: list[tuple[int, float]] = []
-    alone: list[int] = []
-    for columns, log in sample.groups():  # runs whose logs have the same rows
+    alone: list[tuple[int, float]] = []
+    # runs whose logs have the same rows; then the runs that left a lockstep at
+    # one instant, in a lockstep of their own from the start (their estimates
+    # tallied from that instant on: before, the lockstep they left gave them)
+    pending = [(columns, log, -math.inf, True) for columns, log in sample.groups()]
+    while pending:
+        columns, log, since, first = pending.pop(0)
         if columns.size == 1:
             # a lockstep of one run costs more than the one-run observer (the same
             # estimates): a car run whose course reading starts at its own time
-            alone.append(int(columns[0]))
-            done += 1
+            alone.append((int(columns[0]), since))
+            done += first
             continue
 
-        def on_instant(instant, columns=columns, done=done) -> None:
+        def on_instant(instant, columns=columns, done=done, since=since, first=first) -> None:
+            if instant.time < since:
+                return
             k = index[instant.time]
-            if advance is not None and (k + 1) % every == 0:
+            if first and advance is not None and (k + 1) % every == 0:
                 advance(done + columns.size * (k + 1) / len(index))
             at = columns[instant.runs]
             for i, state in enumerate(states):
@@ -193,10 +202,21 @@ def run_chunk(
                 tally.add_group(name, misses(lo, hi, x, periods.get(name)), risk, labels, codes)
 
         result = setup.lockstep().run(log, keep=False, on_instant=on_instant)
-        detached.extend((int(columns[c]), since) for c, (since, _why) in result.detached.items())
-        done += columns.size
+        if first:
+            detached.extend((int(columns[c]), t) for c, (t, _why) in result.detached.items())
+            done += columns.size
+        left: dict[float, list[int]] = {}
+        for c, (t, _why) in sorted(result.detached.items()):
+            left.setdefault(max(t, since), []).append(c)
+        for t, rows in left.items():
+            if len(rows) == columns.size:  # all of them left at once: alone
+                alone.extend((int(columns[c]), t) for c in rows)
+                continue
+            pending.append((columns[rows], LockstepLog(
+                log.times, log.channels, log.risks, log.lower[:, rows], log.upper[:, rows],
+            ), t, False))
     tally.detached = len(detached)
-    for column, since in sorted(detached + [(column, -math.inf) for column in alone]):
+    for column, since in sorted(alone):
         _tally_result(tally, setup, sample, column, runs[column],
                       _run_alone(setup, sample, column), since)
     return tally

@@ -586,6 +586,8 @@ class ArrayBounds:
 
     def wrap(self, lower, upper, period, around: Piece):
         lo, hi, found = nearest_copies(lower, upper, period, around.lower, around.upper)
+        if not found.any():  # every run drops the reading, as one run does
+            return None
         self._mark(~found, "a wrapped reading without a usable copy")
         return lo, hi
 
@@ -790,7 +792,8 @@ class Corrected:
     pieces: list[Piece]
     """Each state's corrected piece (clipped to the domain)."""
     notes: dict[int, str]
-    """State index -> why a derived reading was not used (one run only)."""
+    """State index -> why a derived reading was not used (by the one run, or by
+    every run of a lockstep)."""
     derived: dict[str, Piece]
     """Each derived quantity's combined readings (risk below 1)."""
     horizon: list | None
@@ -820,7 +823,7 @@ class Corrected:
                 lower.append(piece.lower)
                 upper.append(piece.upper)
                 risk.append(piece.risk)
-                label.append(f"{piece.label} [{notes[i]}]" if i in notes else piece.label)
+                label.append(_noted(piece.label, notes[i]) if i in notes else piece.label)
                 met.append(None if limit is None else piece.risk <= limit)
             else:
                 lower.append(choice.lower)
@@ -830,9 +833,16 @@ class Corrected:
                 met.append(choice.objective_met)
         for i, note in self.outside.items():
             risk[i] = 1.0
-            label[i] = f"{label[i]} [{note}]"
+            label[i] = _noted(label[i], note)
             met[i] = None if met[i] is None else False
         return lower, upper, risk, label, met
+
+
+def _noted(label: Any, note: str) -> Any:
+    """An expression with a note: a str (one run), or each name of a :class:`Labels`."""
+    if isinstance(label, Labels):
+        return Labels(tuple(f"{name} [{note}]" for name in label.names), label.codes)
+    return f"{label} [{note}]"
 
 
 def dependent_pair(ops: Any, base: Piece, other: Piece, objective: float) -> Piece:
