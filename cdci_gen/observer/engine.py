@@ -565,7 +565,8 @@ class ArrayBounds:
 
     def rows(self, readings: list[Reading]) -> list[Reading]:
         ids = self.ids
-        return [r._replace(lower=r.lower[ids], upper=r.upper[ids]) for r in readings]
+        return [Reading(r.time, r.channel, r.lower[ids], r.upper[ids], r.risk, r.line)
+                for r in readings]
 
     def clip(self, i: int, lower: np.ndarray, upper: np.ndarray) -> tuple[Any, Any, bool]:
         """ScalarBounds.clip on arrays (the same comparisons, so the same floats)."""
