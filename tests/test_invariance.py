@@ -1,4 +1,4 @@
-"""Certain bounds checked against the model (cdci_gen.observer.invariance, ``cdci-gen check``).
+"""Certain bounds checked against the model (cdci_gen.invariance, ``cdci-gen check``).
 
 A face is proved when the predictor's sound face bound has the inward sign
 (Nagumo), disproved at a point of the face where the rate points outwards,
@@ -16,8 +16,8 @@ from generated_helpers import toy
 from cdci_gen import load_predictor
 from cdci_gen.builtin import model_file
 from cdci_gen.cli import main
+from cdci_gen.invariance import check_bounds
 from cdci_gen.model import load_model_file
-from cdci_gen.observer.invariance import check_bounds
 
 
 def _verdicts(faces) -> dict[tuple[str, str], str]:

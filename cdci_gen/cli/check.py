@@ -4,7 +4,7 @@ The observer clips every box to the box of the scenario's certain bounds
 (``Scenario(bounds=)``) met with the model's domain, at risk 0, and
 finite-memory horizons start from it (docs/correction.md §6c). This
 command checks that box for forward invariance, face by face
-(:func:`cdci_gen.observer.invariance.check_bounds`: Nagumo's condition,
+(:func:`cdci_gen.invariance.check_bounds`: Nagumo's condition,
 bounded soundly by the generated predictor): one line per face, "proved
 invariant", "disproved" with a point of the face where the model leaves it,
 or "not proved" with the largest outward rate it could not exclude. The
@@ -27,7 +27,7 @@ EXAMPLES = (
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen check``."""
-    from cdci_gen.observer.invariance import PIECES
+    from cdci_gen.invariance import PIECES
 
     parser.add_argument(
         "model",
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.cli.observe import model_scenario, read_tables
     from cdci_gen.emit.locate import find_predictor
     from cdci_gen.errors import InputFileError
-    from cdci_gen.observer.invariance import check_bounds, input_limits
+    from cdci_gen.invariance import check_bounds, input_limits
     from cdci_gen.runtime import load_predictor
 
     if args.pieces < 1:

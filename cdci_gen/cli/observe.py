@@ -198,7 +198,7 @@ def bounds_warning(predictor: Any, scenario: Any, model: Any, tables: Any) -> st
     For ``cdci-gen observe``: the estimates' risks hold only while the truth
     stays within those bounds, which then is an assumption about the log.
     """
-    from cdci_gen.observer.invariance import check_bounds, input_limits
+    from cdci_gen.invariance import check_bounds, input_limits
 
     if not scenario.bounds:
         return None
