@@ -93,7 +93,7 @@ def run_numpy(pred, tables, box):
     n = len(pred.states)
     y, margin, stats = rk.integrate(
         rhs, 0.0, SPAN, np.concatenate(box[:2]), tableau=pred.tableau,
-        crossing=pred._crossing(prepared),
+        crossing=pred._crossing(prepared), recovery=rk.recovery_for(pred.tableau),
     )
     lo, hi = rk.outward(y, margin, n)
     dom_lo, dom_hi = pred.state_domain
@@ -167,7 +167,8 @@ def count_switches(pred, tables, box) -> str:
     rk.error_norm = error_norm
     try:
         rk.integrate(lambda y: evaluate(y)[0], 0.0, SPAN, np.concatenate(box[:2]),
-                     tableau=pred.tableau, crossing=pred._crossing(prepared))
+                     tableau=pred.tableau, crossing=pred._crossing(prepared),
+                     recovery=rk.recovery_for(pred.tableau))
     finally:
         rk.error_norm = norm_of
     flicker = real = switching_steps = 0

@@ -96,3 +96,30 @@ def test_a_smooth_problem_takes_few_evaluations_and_its_margin_encloses_the_trut
 )
 def test_a_model_with_tables_integrates_with_the_low_order_pair(tables, tableau):
     assert rk.tableau_for(tables) is tableau
+
+
+def test_only_the_eighth_order_method_has_a_recovery_pair():
+    assert rk.recovery_for(rk.DORMAND_PRINCE_853) is rk.DORMAND_PRINCE_54
+    assert rk.recovery_for(rk.DORMAND_PRINCE_54) is None
+
+
+def _kinks(y):
+    # x' = 1, z' = |sin(20 x)|: a kink of z's rate wherever x crosses a multiple
+    # of pi/20 (six in a second), the step cut at each
+    return np.array([1.0, abs(math.sin(20.0 * y[0]))])
+
+
+def test_after_a_rejected_step_the_recovery_pair_takes_the_steps_for_fewer_evaluations():
+    # z(1) = integral of |sin(20 t)| over [0, 1]: 6 full arches of 2/20 each plus
+    # the part of the seventh arch up to t = 1
+    arches = math.floor(20.0 / math.pi)
+    exact = (arches * 2.0 + (1.0 - math.cos(20.0 - arches * math.pi))) / 20.0
+    runs = {
+        label: rk.integrate(_kinks, 0.0, 1.0, np.zeros(2), recovery=recovery)
+        for label, recovery in (("alone", None), ("recovery", rk.DORMAND_PRINCE_54))
+    }
+    for y, margin, _ in runs.values():
+        assert abs(y[1] - exact) <= margin[1]
+    alone, recovered = runs["alone"][2], runs["recovery"][2]
+    assert alone.rejected > 0
+    assert recovered.evaluations < 0.8 * alone.evaluations

@@ -630,7 +630,9 @@ def _c_list(values: tuple[float, ...]) -> str:
 
 def integrator_header(tableau: rk.Tableau) -> str:
     """The driver's constants: the tables' (:mod:`~cdci_gen.runtime.tables`), the
-    integrator's (:mod:`~cdci_gen.runtime.integrate`) and the Runge-Kutta tableau."""
+    integrator's (:mod:`~cdci_gen.runtime.integrate`), the Runge-Kutta tableau and
+    its recovery pair (``integrate.recovery_for``; LO_*, RECOVERY 0 for none)."""
+    low = rk.recovery_for(tableau)
     constants = defines({
         "BLOCK": BLOCK, "SHORT_LEVELS": SHORT_LEVELS,
         "REL_TABLE": repr(REL_SLACK), "ABS_TABLE": repr(ABS_SLACK),
@@ -641,16 +643,25 @@ def integrator_header(tableau: rk.Tableau) -> str:
         "MAX_JUMPS": repr(rk.MAX_JUMPS), "JUMP_TRIES": repr(rk.JUMP_TRIES),
         "COMBINED_ESTIMATE": int(tableau.E3 is not None), "STAGES": tableau.stages,
         "EXPONENT": repr(1.0 / (tableau.order + 1)),
+        "RECOVERY": int(low is not None), "RECOVERY_STEPS": rk.RECOVERY_STEPS,
+        "LO_STAGES": (low or tableau).stages,
+        "LO_EXPONENT": repr(1.0 / ((low or tableau).order + 1)),
     })
+    return constants + _tableau_arrays("RK", tableau) + _tableau_arrays("LO", low or tableau)
+
+
+def _tableau_arrays(prefix: str, tableau: rk.Tableau) -> str:
+    """C arrays ``<prefix>_A`` (rows), ``_B``, ``_E5``, ``_E3`` of a tableau."""
     rows = "".join(
-        f"static const double RK_A{s}[] = {_c_list(row)};\n" for s, row in enumerate(tableau.A)
+        f"static const double {prefix}_A{s}[] = {_c_list(row)};\n"
+        for s, row in enumerate(tableau.A)
     )
-    table = ", ".join(f"RK_A{s}" for s in range(len(tableau.A)))
+    table = ", ".join(f"{prefix}_A{s}" for s in range(len(tableau.A)))
     return (
-        constants + rows + f"static const double* RK_A[] = {{{table}}};\n"
-        f"static const double RK_B[] = {_c_list(tableau.B)};\n"
-        f"static const double RK_E5[] = {_c_list(tableau.E)};\n"
-        f"static const double RK_E3[] = {_c_list(tableau.E3 or ())};\n"
+        rows + f"static const double* const {prefix}_A[] = {{{table}}};\n"
+        f"static const double {prefix}_B[] = {_c_list(tableau.B)};\n"
+        f"static const double {prefix}_E5[] = {_c_list(tableau.E)};\n"
+        f"static const double {prefix}_E3[] = {_c_list(tableau.E3 or ())};\n"
     )
 
 

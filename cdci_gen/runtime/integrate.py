@@ -117,6 +117,27 @@ Jumps
     not a proof; a genuine blow-up still fails (no a-priori box, or
     MAX_JUMPS used up).
 
+Through kinks
+    The 8th-order method's steps are recovered by the 5(4) pair
+    (:func:`recovery_for`): after a step the error control rejects, its
+    retries and the next RECOVERY_STEPS accepted steps take the 5(4) pair's
+    7 stages (6 evaluations, first-same-as-last) instead of 12 (the step
+    size its estimate proposes, by its own order), then the 8th order
+    resumes. A rejection marks a kink inside the step (on single_track from
+    its box the accepted steps' estimates are tiny, median 1e-7 of the
+    tolerance, and the rejected ones large): the steps around a kink are
+    set by the kink, not by the smooth error, and the low order takes them
+    for half the evaluations; where the solution is smooth again the high
+    order takes its long steps. Over a second (bench/bench_kinks.py,
+    compiled, against the 8th order alone): single_track from its box 3248
+    evaluations against 5798 (0.56; from standstill 0.69, random boxes
+    0.49-0.51), the car 0.60-0.78 from random boxes (1.02 from its box,
+    0.94 from standstill, where the steps are short for stiffness, not
+    kinks), the vessel 0.52 from its box; the widths within 1.1e-8 of
+    their width on single_track, up to 5.4e-8 wider on the car's random
+    boxes (more accepted steps, each adding its tolerance to the margin).
+    Every step still passes the same error control.
+
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
 is quartered and retried, since an overshooting trial stage says nothing of
@@ -248,6 +269,22 @@ def tableau_for(tables: Mapping[str, object]) -> Tableau:
     return DORMAND_PRINCE_54 if tables else DORMAND_PRINCE_853
 
 
+#: After a step the error control rejects, this many accepted steps (and every
+#: retry before them) are taken by the recovery pair (:func:`recovery_for`).
+RECOVERY_STEPS = 3
+
+
+def recovery_for(tableau: Tableau) -> Tableau | None:
+    """The pair of the steps after a rejection: 5(4) for the 8th-order method, else None.
+
+    A rejected step marks a kink the step crossed (see "Through kinks" in the
+    module docstring): the steps around it are short, set by the kink and not
+    by the smooth error, and the 5(4) pair takes them for half the 8th-order
+    method's evaluations.
+    """
+    return DORMAND_PRINCE_54 if tableau is DORMAND_PRINCE_853 else None
+
+
 SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -319,6 +356,7 @@ def integrate(
     atol: float = 1e-13,
     max_steps: int = 100_000,
     crossing: Callable[[np.ndarray, np.ndarray], float] | None = None,
+    recovery: Tableau | None = None,
 ) -> tuple[np.ndarray, np.ndarray, Stats]:
     """Integrate dy/dt = rhs(y) (autonomous) from t0 to t1 > t0.
 
@@ -344,6 +382,10 @@ def integrate(
         1.0 for none inside ``[LANDING, 1 - LANDING]``. A step that passes
         the error control but crosses one is retried shorter, to end just
         past the kink (see the module docstring, "Kinks located").
+    recovery : Tableau, optional
+        The pair of the retries after a step the error control rejects and
+        of the RECOVERY_STEPS accepted steps after it (:func:`recovery_for`;
+        "Through kinks" in the module docstring); None: ``tableau`` always.
 
     Returns
     -------
@@ -373,13 +415,14 @@ def integrate(
     f = _finite(rhs(y), t0)
     evaluations = 1
     h = initial_step(rhs, y, f, span, rtol, atol, tableau.order)
-    stages, exponent = tableau.stages, 1 / (tableau.order + 1)
+    main = tableau
     evaluations += 1
     t = t0
     accepted = rejected = 0
     min_step = MIN_STEP_FRACTION * span
     after_reject = False
-    k = np.empty((stages + 1, y.size))
+    k = np.empty((max(main.stages, recovery.stages if recovery else 0) + 1, y.size))
+    recovering = 0  # accepted steps left to the recovery pair
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
     h_free: float | None = None  # the step before it was cut to land on a kink
     h_rejected = h  # the last step the error control rejected
@@ -395,6 +438,8 @@ def integrate(
         last = t + h >= t1 or t1 - (t + h) < min_step
         if last:
             h = t1 - t
+        tableau = recovery if recovery is not None and (after_reject or recovering) else main
+        stages, exponent = tableau.stages, 1 / (tableau.order + 1)
         k[0] = f
         try:
             for s in range(1, stages):
@@ -426,6 +471,7 @@ def integrate(
             margin = np.nextafter(margin + step_margin(tableau, h, k, y, y_new, rtol, atol), np.inf)
             y, f = y_new, k[stages].copy()
             accepted += 1
+            recovering = max(0, recovering - 1)
             h_good = h
             factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** -exponent
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
@@ -443,6 +489,7 @@ def integrate(
             h_rejected = h
             h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
             after_reject = True
+            recovering = RECOVERY_STEPS
             if h < jump_below and stage_error is None and jumps < MAX_JUMPS:
                 h_jump = min(h_rejected, t1 - t)
                 y_new, step = jump_step(rhs, y, f, h_jump, n, t)

@@ -29,7 +29,13 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.runtime import compiled as cpath
-from cdci_gen.runtime.integrate import first_crossing, integrate, outward, tableau_for
+from cdci_gen.runtime.integrate import (
+    first_crossing,
+    integrate,
+    outward,
+    recovery_for,
+    tableau_for,
+)
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
 from cdci_gen.runtime.validated import validated_propagate
@@ -482,7 +488,8 @@ class Predictor:
 
         The 2n bound equations are integrated with the embedded pair
         :attr:`tableau`, Dormand-Prince 8(5,3), or 5(4) for a model with
-        tables (see :mod:`cdci_gen.runtime.integrate`); each evaluation clips the
+        tables, 8(5,3) recovered by 5(4) after a rejected step (see
+        :mod:`cdci_gen.runtime.integrate`); each evaluation clips the
         box to the declared state domain (the true state lies in it, so the
         clipped box still holds it on every face the truth touches), and the
         result is clipped to the domain too.
@@ -680,7 +687,7 @@ class Predictor:
         y0 = np.concatenate([arrays[0], arrays[1]])
         y, margin, _ = integrate(
             rhs, t0, t1, y0, tableau=self.tableau, rtol=rtol, atol=atol, max_steps=max_steps,
-            crossing=self._crossing(tables),
+            crossing=self._crossing(tables), recovery=recovery_for(self.tableau),
         )
         lo, hi = outward(y, margin, n)
         return (

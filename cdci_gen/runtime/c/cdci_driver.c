@@ -254,8 +254,8 @@ static int jump_step(ctx_t* c, const double* y, const double* f, double h, doubl
    fail_box (2n) */
 int cdci_propagate(double t0, double t1, const double* in, double* out, const cdci_table* tabs,
                    double rtol, double atol, cdci_int max_steps) {
-  enum { D = 2 * N_X };
-  double y[D], y_new[D], f[D], k[STAGES + 1][D], tmp[D], err[D], scale[D];
+  enum { D = 2 * N_X, MAX_STAGES = STAGES > LO_STAGES ? STAGES : LO_STAGES };
+  double y[D], y_new[D], f[D], k[MAX_STAGES + 1][D], tmp[D], err[D], scale[D];
   double* res_y = out;
   double* margin = out + D;
   ctx_t c;
@@ -294,19 +294,25 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     }
   }
   double t = t0, min_step = MIN_STEP_FRACTION * span;
-  int after_reject = 0, stage_code = 0, have_free = 0, jumps = 0;
+  int after_reject = 0, stage_code = 0, have_free = 0, jumps = 0, recovering = 0;
   double h_free = 0.0, h_rejected = h, h_good = h, jump_below = JUMP_FRACTION * span;
   while (t < t1) {
     if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
     int last = (t + h >= t1) || (t1 - (t + h) < min_step);
     if (last) h = t1 - t;
     c.t = t;
+    /* as integrate.integrate: the recovery pair after a rejection (RECOVERY) */
+    int low = RECOVERY && (after_reject || recovering);
+    const double* const* A = low ? LO_A : RK_A;
+    const double *B = low ? LO_B : RK_B, *E5 = low ? LO_E5 : RK_E5;
+    int stages = low ? LO_STAGES : STAGES, combined = low ? 0 : COMBINED_ESTIMATE;
+    double exponent = low ? LO_EXPONENT : EXPONENT;
     memcpy(k[0], f, sizeof f);
     int failed = 0;
-    for (s = 1; s < STAGES && !failed; ++s) {
+    for (s = 1; s < stages && !failed; ++s) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
-        for (r = 0; r < s; ++r) acc += RK_A[s][r] * k[r][i];
+        for (r = 0; r < s; ++r) acc += A[s][r] * k[r][i];
         tmp[i] = y[i] + h * acc;
       }
       code = stage(&c, tmp, k[s]);
@@ -315,14 +321,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     if (!failed) {
       for (i = 0; i < D; ++i) {
         double acc = 0.0;
-        for (r = 0; r < STAGES; ++r) acc += RK_B[r] * k[r][i];
+        for (r = 0; r < stages; ++r) acc += B[r] * k[r][i];
         y_new[i] = y[i] + h * acc;
       }
-      code = stage(&c, y_new, k[STAGES]);
+      code = stage(&c, y_new, k[stages]);
       if (code) failed = 1;
     }
     if (failed) {
-      evaluations += STAGES + 1;
+      evaluations += stages + 1;
       stage_code = code;
       if (h <= min_step) goto done;
       rejected += 1;
@@ -330,14 +336,14 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       after_reject = 1;
       continue;
     }
-    evaluations += STAGES;
+    evaluations += stages;
     /* as integrate.local_error: |e5|, or e5^2 / hypot(e5, e3 / 10), per component */
     for (i = 0; i < D; ++i) {
       double acc5 = 0.0, acc3 = 0.0;
-      for (r = 0; r <= STAGES; ++r) acc5 += RK_E5[r] * k[r][i];
+      for (r = 0; r <= stages; ++r) acc5 += E5[r] * k[r][i];
       double e5 = h * acc5;
-      if (!COMBINED_ESTIMATE) { err[i] = fabs(e5); continue; }
-      for (r = 0; r <= STAGES; ++r) acc3 += RK_E3[r] * k[r][i];
+      if (!combined) { err[i] = fabs(e5); continue; }
+      for (r = 0; r <= stages; ++r) acc3 += RK_E3[r] * k[r][i];
       double e3 = h * acc3, scale_e = hypot(e5, 0.1 * e3);
       err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
@@ -358,15 +364,16 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
          summed rounding upward */
       for (i = 0; i < D; ++i) {
         double size = 0.0;
-        for (r = 0; r < STAGES; ++r) size += fabs(RK_B[r]) * fabs(k[r][i]);
+        for (r = 0; r < stages; ++r) size += fabs(B[r]) * fabs(k[r][i]);
         double tol = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
-        double step = tol + ROUNDING * (fabs(y_new[i]) + STAGES * h * size);
+        double step = tol + ROUNDING * (fabs(y_new[i]) + stages * h * size);
         margin[i] = nextafter(margin[i] + step, INFINITY);
-        y[i] = y_new[i]; f[i] = k[STAGES][i];
+        y[i] = y_new[i]; f[i] = k[stages][i];
       }
       accepted += 1;
+      if (recovering > 0) recovering -= 1;
       h_good = h;
-      double factor = norm == 0.0 ? MAX_FACTOR : SAFETY * pow(norm, -EXPONENT);
+      double factor = norm == 0.0 ? MAX_FACTOR : SAFETY * pow(norm, -exponent);
       if (factor < MIN_FACTOR) factor = MIN_FACTOR;
       if (factor > MAX_FACTOR) factor = MAX_FACTOR;
       if (after_reject && factor > 1.0) factor = 1.0;
@@ -381,9 +388,10 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     } else {
       rejected += 1;
       h_rejected = h;
-      double factor = SAFETY * pow(norm, -EXPONENT);
+      double factor = SAFETY * pow(norm, -exponent);
       h *= factor > MIN_FACTOR ? factor : MIN_FACTOR;
       after_reject = 1;
+      recovering = RECOVERY_STEPS;
       if (h < jump_below && stage_code == 0 && jumps < MAX_JUMPS) {
         /* as integrate.integrate: straddling a jump of the bound dynamics */
         double h_jump = h_rejected < t1 - t ? h_rejected : t1 - t;
