@@ -8,7 +8,13 @@ the ratio, the target (under 0.3 s per observer run), and where the
 observer's time goes (the predictor's ``propagate`` and ``derived`` calls,
 through its box runner, versus the observer's own bookkeeping and search).
 
-Run: ``.venv/bin/python bench/bench_observer.py [--repeat N]``
+``--validated``: instead, the observer run with the validated mode
+(``scenario.with_validated()``, what ``cdci-gen observe --validated`` runs)
+against the default run, side by side: the time of each (best of N, wall
+and CPU), their ratio (issue 21's target: at most 3) and the predictor's
+share of each.
+
+Run: ``.venv/bin/python bench/bench_observer.py [--repeat N] [--validated]``
 """
 
 from __future__ import annotations
@@ -43,7 +49,12 @@ def stopwatch_on(predictor, names) -> Stopwatch:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="runs of each (default 5)")
+    parser.add_argument("--validated", action="store_true",
+                        help="the validated mode's run against the default's")
     args = parser.parse_args()
+    if args.validated:
+        compare_validated(args.repeat)
+        return
 
     from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
     from cdci_gen.studies.railway.simulate import SENSOR_QUANTITY, TABLE_1
@@ -99,6 +110,37 @@ def main() -> None:
               f" ({1e3 * total / max(calls, 1):.3f} ms per call)")
     print(f"  observer (search, bookkeeping) {own:7.3f} s"
           f" ({1e3 * own / max(instants, 1):.3f} ms per instant)")
+
+
+def compare_validated(repeat: int) -> None:
+    """The railway log's observer run, default and validated, side by side."""
+    import time
+
+    log = railway_log()
+    modes = {"default": log.scenario, "validated": log.scenario.with_validated()}
+    best = {}
+    for name, scenario in modes.items():
+        log.observer(scenario).run(log.readings)  # warm-up: libraries, tapes
+        stopwatch = stopwatch_on(log.predictor, ("propagate",))
+        wall, cpu, share = [], [], []
+        for _ in range(repeat):
+            stopwatch.reset()
+            start, start_cpu = time.perf_counter(), time.process_time()
+            log.observer(scenario).run(log.readings)
+            wall.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+            share.append(stopwatch.total.get("propagate", 0.0) / wall[-1])
+        log.predictor.box_runner = type(log.predictor).box_runner.__get__(log.predictor)
+        best[name] = (min(wall), min(cpu), float(np.median(share)))
+    print(f"{'railway observer run':<24}{'wall best (s)':>14}{'CPU best (s)':>14}"
+          f"{'propagate share':>17}")
+    for name, (wall, cpu, share) in best.items():
+        print(f"{name:<24}{wall:>14.3f}{cpu:>14.3f}{share:>16.0%}")
+    ratio_wall = best["validated"][0] / best["default"][0]
+    ratio_cpu = best["validated"][1] / best["default"][1]
+    verdict = "met" if ratio_cpu <= 3.0 else "NOT met"
+    print(f"validated / default: {ratio_wall:.2f} (wall), {ratio_cpu:.2f} (CPU); "
+          f"target at most 3: {verdict}")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ import hashlib
 import logging
 import os
 import tempfile
+import threading
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -207,10 +208,11 @@ class TaylorStepper:
         self.n = n
         slot_bytes = lib.cdci_tm_slot_size()
         keep = [code, constants]
+        self._fixed: dict[int, np.ndarray] = {}  # the tables of an input: their 8 values
         self._w = ctypes.create_string_buffer(slot_bytes * slots)
         self._sel = np.zeros(slots, dtype=np.intc)
         self._held = np.ascontiguousarray(np.concatenate([np.asarray(h, float) for h in held]))
-        self._dom = [np.ascontiguousarray(d, dtype=float) for d in domain]
+        self._dom = [np.array(d, dtype=float) for d in domain]
         self._tab = ctypes.create_string_buffer(slot_bytes * 8 * max(1, len(tables)))
         self._e = ctypes.create_string_buffer(slot_bytes * 2 * n)
         self._rates = ctypes.create_string_buffer(slot_bytes * 2 * n)
@@ -224,8 +226,8 @@ class TaylorStepper:
             slot.kind = 0 if kind == "state" else 1
             slot.index = index
             if kind != "state":
-                fixed = np.ascontiguousarray(inputs[k], dtype=float)
-                keep.append(fixed)
+                fixed = np.array(inputs[k], dtype=float)
+                self._fixed[k] = fixed
                 slot.fixed = fixed.ctypes.data
         self._keep = keep + list(tables)
         t = _Tape()
@@ -253,6 +255,16 @@ class TaylorStepper:
         self._poly = np.zeros((2 * n, order + 1))
         # the addresses once: numpy's .ctypes costs ~0.1 ms an access
         self._args = (ctypes.addressof(t), self._y.ctypes.data, self._ends.ctypes.data)
+
+    def rebind(self, held: list, inputs: dict, domain: tuple) -> None:
+        """The same model and tables for another box: its held inputs and parameters,
+        the values of its tables of an input, the domain (in place, counters reset)."""
+        self._held[:] = np.concatenate([np.asarray(h, float) for h in held])
+        for k, fixed in self._fixed.items():
+            fixed[:] = inputs[k]
+        self._dom[0][:] = domain[0]
+        self._dom[1][:] = domain[1]
+        self._tape.evaluations = 0
 
     @property
     def evaluations(self) -> int:
@@ -299,14 +311,34 @@ def _recorded(module: ModuleType) -> tuple | None:
     return record(module)
 
 
+#: Per thread, the steppers of the last few (module, tables): an observer propagates
+#: ~1200 boxes of one model and tables, whose buffers are then built once.
+_STEPPERS = threading.local()
+_KEPT = 8
+
+
 def stepper(module: ModuleType, held: list, tables: list, table_args: list, inputs: dict,
             domain: tuple) -> TaylorStepper | None:
     """The C step for ``module``'s box, or None (no compiler, a failed build, an op
-    the library lacks)."""
+    the library lacks). One stepper per thread, model and tables, rebound to each box
+    (a stepper is used by one propagation at a time: validated_propagate keeps none)."""
     lib = library()
     if lib is None:
         return None
     recorded = _recorded(module)
     if recorded is None:
         return None
-    return TaylorStepper(lib, recorded, module, held, tables, table_args, inputs, domain)
+    kept = getattr(_STEPPERS, "kept", None)
+    if kept is None:
+        kept = _STEPPERS.kept = {}
+    key = (id(module), tuple(id(t) for t in tables), tuple(map(tuple, table_args)))
+    found = kept.pop(key, None)
+    if found is not None and found[0] is module:
+        found[1].rebind(held, inputs, domain)
+    else:
+        found = (module, TaylorStepper(lib, recorded, module, held, tables, table_args,
+                                       inputs, domain))
+    kept[key] = found  # the most recent last
+    while len(kept) > _KEPT:
+        kept.pop(next(iter(kept)))
+    return found[1]
