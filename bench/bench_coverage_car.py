@@ -12,9 +12,13 @@ this process, one after the other on the same drawn data:
   lockstep per group of runs with the same rows (the course is silent
   below 2 m/s), with the CPU time in the predictor's batched ``propagate``
   (of the lockstep itself), and the runs that leave the lockstep rerun
-  alone by the one-run observer as a campaign does (at the first course
-  reading the heading's prediction is about a period wide, and a run whose
-  reading then has two copies meeting it leaves);
+  alone by the one-run observer (at the first course reading the heading's
+  prediction is about a period wide, and a run whose reading then has two
+  copies meeting it leaves);
+- **campaign chunk**: :func:`~cdci_gen.coverage.campaign.run_chunk` on the
+  same runs, simulation included, as a campaign runs them: a group of one
+  run by the one-run observer, the runs that leave a lockstep at one
+  instant in a lockstep of their own;
 - baseline, **observe, one run at a time**: ``--loop-runs`` of the same runs
   through the one-run observer (the shape before the lockstep);
 - **observe, lockstep, horizons off**: the same chunk with the scenario's
@@ -106,6 +110,15 @@ def main() -> None:
         row("observe, one run at a time (baseline)", process_cpu() - start,
             loop * args.duration, f"{loop} run(s)")
 
+    from cdci_gen.coverage.campaign import run_chunk
+
+    chunk = Campaign("car", runs=args.runs, risk=args.risk, duration=args.duration)
+    chunk.setup().observer().run(sample.readings(0)[:50])  # warm its own setup
+    start = process_cpu()
+    tally = run_chunk(chunk, range(args.runs))
+    row("campaign chunk (run_chunk)", process_cpu() - start, run_seconds,
+        f"simulate included; {tally.detached} run(s) left a lockstep")
+
     scenario = setup.scenario
     setup.scenario = scenario.with_horizon(None)
     cpu, propagate, without, _ = lockstep()
@@ -125,7 +138,9 @@ def main() -> None:
         print(f"{label:40}{cpu:9.2f}{per:12.1f}  {note}")
     budget = 1e3 * TARGET_SECONDS * CORES / (TARGET_RUNS * TARGET_DURATION)
     simulate, observe, off = rows[0][2], rows[1][2], rows[-1][2]
-    for label, per in (("today", simulate + observe), ("horizons skipped", simulate + off)):
+    chunk_row = rows[-2][2]
+    for label, per in (("today", simulate + observe), ("campaign chunk", chunk_row),
+                       ("horizons skipped", simulate + off)):
         wall = per * 1e-3 * TARGET_RUNS * TARGET_DURATION / CORES
         print(f"target {TARGET_RUNS} runs of {TARGET_DURATION:g} s on {CORES} cores in "
               f"{TARGET_SECONDS:.0f} s ({budget:.0f} ms / run-s): {label} {per:.1f} ms / run-s, "
