@@ -326,6 +326,8 @@ class HorizonFusion:
         are computed first if at t1 one of them may be a member of the
         family; otherwise the step is kept in the journal.
         """
+        if not self._windows:
+            return
         for window in self._windows:
             if not window.dead:
                 for event in events:
@@ -477,6 +479,9 @@ class HorizonFusion:
         elif self._sensor_instants % settings.stride == 0:
             self._start(self._new_window(before, after, time))
         self._sensor_instants += 1
+        if not self._windows:  # no horizon to fold the readings into (none chosen)
+            self._time = time
+            return [None] * self._n
         constraints, risks = self._constraints(by_state, by_derived)
         extra = [event for h in held for event in h.events] + self._layout.parameter_events
         inputs = self._columns(_inputs(held, self._layout.theta))
