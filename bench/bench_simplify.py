@@ -12,6 +12,17 @@ standstill); then the face-range looseness median / p95 per bound on
 The generator's target (issue 24): "published" as fast as "hand" and at
 most as loose.
 
+Measured (2-core machine, load ~5, ``--boxes 10``), before the common
+factors were taken out (analysis/factor.py) / after: published 11 983 /
+11 797 instructions, 5.80 / 5.44 us per evaluation from the box at 15 m/s,
+worst looseness p95 of psi_dot 1.28 / 0.70, of beta 0.54 / 0.40; hand
+11 847 / 11 797, 5.35 / 5.46 us, 0.70 / 0.70 and 0.40 / 0.40: the
+generator now writes the hand form, to the instruction. ``--committed all
+--against`` main's generated/ before the change: car and multibody_car
+changed (multi-body 24 462 -> 23 746 instructions, r's p95 0.68 -> 0.32,
+86 -> 78 steps over 0.05 s), the five others identical; largest increase
+of a box's looseness 6e-15 (rounding).
+
 With ``--committed a,b`` (``all``: every built-in model), instead: per
 model, the committed predictor ``generated/NAME.py`` ("committed"; with
 ``--against DIR`` the one in DIR, e.g. another checkout's) beside the one
