@@ -24,6 +24,18 @@ on (CasADi's ``if_else``), recorded as extra outputs of a CasADi Function
 of the generated ``bounds``; a switch counts as real when the value is
 above 1e-10 on both sides (below, ties flicker by rounding on every step).
 
+Measured (seed 21, compiled; evaluations per simulated second, the
+8th-order method alone, then recovered by 5(4) after rejections, issue 21):
+single_track from its box 5798 -> 3248, from standstill 10195 -> 7043,
+three random boxes 12314 -> 6044, 13814 -> 7106, 12326 -> 6188 (widths
+within 1.1e-8 relative); the car from its box 734 -> 746, standstill 14551
+-> 13681, four random boxes 6602 -> 4670, 2522 -> 1910, 1658 -> 1292, 4430
+-> 2660 (up to 5.4e-8 wider); the vessel from its box 782 -> 404; the
+railway (5(4) throughout) unchanged, 32 from its box. The numpy path takes
+the same steps. ``--switches`` from single_track's box: 681 real switches
+per s (630 distinct of 21 666 switching values) in 105 of 223 steps; the
+car's 23 in 3 of 64; the vessel's 14 in 6 of 25.
+
 Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]
 [--save FILE | --against FILE] [--switches]``
 """
