@@ -51,6 +51,15 @@ wheel rates (a 133-operation tire slip rate takes 4.5 s: sign proofs and
 derivatives of its Piecewise branches), so it is linear in the wheels; the
 summed body rates past the caps cost little.
 
+Platoon to 32 cars (``--families platoon``, this = a69c001's generator,
+baseline = the session's start afb5680, second worktrees, one run, load
+5-14, CPU s / peak MB): 1 083 tree ops 10.9 / 74 and 11.5 / 73; 2 168 21.2
+/ 87, 22.5 / 85; 4 338 44.7 / 106, 40.2 / 102; 8 678 76.0 / 143, 87.3 /
+133; 17 358 153.0 / 220, 173.2 / 199; 34 718 (3 583 distinct) 319.2 / 372
+(a child of its own, beside the others), 340.2 / 327. CPU ~ ops^0.96
+(this) and ^0.98 (start); peak RSS ~ ops^0.46 and ^0.42, ^0.88 and ^0.86
+above the interpreter's 60 MB: linear, nothing faster.
+
 Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--scaling
 [--baseline CHECKOUT] [--largest 8] [--families platoon]] [--timeout 300]``
 """
