@@ -674,7 +674,13 @@ static double point_op(int op, double x, double y) {
     case T_LOG: return log(x);
     case T_SQRT: return sqrt(x);
     case T_CONSTPOW:
-    case T_POW: return pow(x, y);
+    case T_POW:
+      /* the powers rounding_side takes as exact or correctly rounded are computed by
+       * IEEE's correctly rounded operations: C promises no accuracy of pow */
+      if (y == 1) return x;
+      if (y == 2) return x * x;
+      if (y == 0.5 && x > 0 && isfinite(x)) return sqrt(x);
+      return pow(x, y);
   }
   return NAN;
 }
