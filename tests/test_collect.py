@@ -17,26 +17,35 @@ import sympy as sp
 from generated_helpers import bounds_of, face_values, load_module
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from yaw_rate import (
+    F_F,
+    F_R,
+    NOMINAL,
+    YAW,
+    C_Sf,
+    C_Sr,
+    I_z,
+    U,
+    a,
+    a_long,
+    b,
+    beta,
+    car_boxes,
+    delta,
+    h,
+    m,
+    mu,
+    psi_dot,
+    same_function,
+    v,
+    yaw_model,
+)
 
-from cdci_gen import Model
 from cdci_gen.analysis import analyze, budget
 from cdci_gen.analysis.collect import collected, held, occurrences
 from cdci_gen.analysis.strategies import enclosure
 from cdci_gen.emit import render
 
-v, beta, delta, psi_dot, a_long = sp.symbols("v beta delta psi_dot a_long")
-a, b, h, m, I_z, mu, C_Sf, C_Sr = sp.symbols("a b h m I_z mu C_Sf C_Sr")
-G = sp.Rational("9.81")
-#: An acceleration limit of CommonRoad's shape: a Piecewise in the speed and the input.
-U = sp.Piecewise((0, sp.And(v >= 50, a_long >= 0)), (-11, a_long <= -11), (a_long, True))
-F_F, F_R = G * b - U * h, G * a + U * h
-#: vehicle_dynamics_st's yaw rate above 0.1 m/s, term by term as published.
-YAW = (
-    -mu * m / (v * I_z * (b + a)) * (a**2 * C_Sf * F_F + b**2 * C_Sr * F_R) * psi_dot
-    + mu * m / (I_z * (b + a)) * (b * C_Sr * F_R - a * C_Sf * F_F) * beta
-    + mu * m / (I_z * (b + a)) * a * C_Sf * F_F * delta
-)
-#: The same, collected by hand: one term per axle.
 #: The same written out term by term: each state in two terms.
 K = mu * m / (I_z * (a + b))
 YAW_TERMS = (
@@ -48,17 +57,11 @@ YAW_TERMS = (
 )
 FRONT = a * C_Sf * F_F * (delta - beta - a * psi_dot / v)
 REAR = b * C_Sr * F_R * (beta - b * psi_dot / v)
+#: The same, collected by hand: one term per axle.
 YAW_BY_AXLE = mu * m / (I_z * (a + b)) * (FRONT + REAR)
 VARYING = {v, beta, delta, a_long, a, b, h, m, I_z, mu, C_Sf, C_Sr}
 #: The states and the input: their intervals grow along a trajectory.
 GROWING = frozenset({v, beta, delta, psi_dot, a_long})
-
-
-def _same_function(one: sp.Expr, other: sp.Expr, rng: np.random.Generator) -> bool:
-    symbols = sorted(one.free_symbols | other.free_symbols, key=lambda s: s.name)
-    points = rng.uniform(0.2, 3.0, (200, len(symbols))) * rng.choice([-1.0, 1.0], (200, 1))
-    f, g = (sp.lambdify(symbols, e, "numpy") for e in (one, other))
-    return bool(np.allclose(f(*points.T), g(*points.T), rtol=1e-10, atol=1e-12))
 
 
 def test_with_every_symbol_alike_the_yaw_rate_collects_to_its_form_by_axle():
@@ -79,7 +82,7 @@ def test_a_rate_written_term_by_term_collects_to_one_term_per_state():
     for state in (beta, delta):
         assert occurrences(form, {state}) == 1
     assert occurrences(form, {v}) == occurrences(YAW, {v})
-    assert _same_function(form, YAW_TERMS, np.random.default_rng(6))
+    assert same_function(form, YAW_TERMS, np.random.default_rng(6))
 
 
 @pytest.mark.parametrize(
@@ -91,10 +94,10 @@ def test_a_rate_written_term_by_term_collects_to_one_term_per_state():
         pytest.param(a * b / v**2 + a * b / v + sp.sin(b + h) * a - sp.sin(b + h) * v, id="powers"),
     ],
 )
-def test_the_collected_form_is_the_same_function(expr):
+def test_the_collected_form_is_thesame_function(expr):
     form = collected(expr, VARYING, budget.Budget())
     assert form is not None
-    assert _same_function(form, expr, np.random.default_rng(5))
+    assert same_function(form, expr, np.random.default_rng(5))
 
 
 def test_a_repeated_sum_is_held_once_and_the_largest_first():
@@ -120,17 +123,8 @@ def test_an_expansion_over_the_cap_is_not_attempted_and_says_so():
     ]
 
 
-PARAMETERS = (a, b, h, m, I_z, mu, C_Sf, C_Sr)
-#: The yaw rate written term by term as a model (the face is psi_dot's own).
-CAR = Model(
-    name="yaw",
-    states=[psi_dot, beta, delta, v],
-    rhs=[YAW_TERMS, 0, 0, 0],
-    inputs=[a_long],
-    parameters=list(PARAMETERS),
-    domain={v: (sp.Rational(1, 10), 60), **dict.fromkeys(PARAMETERS, (0, sp.oo))},
-)
-NOMINAL = np.array([1.16, 1.42, 0.61, 1093.0, 1792.0, 1.05, 20.9, 20.9])
+#: The yaw rate written term by term as a model.
+CAR = yaw_model(YAW_TERMS)
 
 
 @pytest.fixture(scope="module")
@@ -153,22 +147,6 @@ def modules(tmp_path_factory):
 def test_the_report_says_the_factors_were_collected(modules):
     report = "\n".join(modules["collect"].REPORT)
     assert "common factors collected, repeated subexpressions held" in report
-
-
-@st.composite
-def car_boxes(draw):
-    centre = [
-        draw(st.floats(-0.5, 0.5)),
-        draw(st.floats(-0.1, 0.1)),
-        draw(st.floats(-0.3, 0.3)),
-        draw(st.floats(1.0, 55.0)),
-        draw(st.floats(-12.0, 4.0)),
-    ]
-    half = [draw(st.sampled_from([0.0, 0.01, 0.1])) * abs(c) + 1e-3 for c in centre]
-    spread = draw(st.sampled_from([0.0, 0.02, 0.1]))
-    lo = np.array([c - w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 - spread)))
-    hi = np.array([c + w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 + spread)))
-    return lo, hi
 
 
 @settings(max_examples=60, deadline=None)

@@ -17,37 +17,40 @@ import sympy as sp
 from generated_helpers import bounds_of, face_values, load_module
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from yaw_rate import (
+    F_F,
+    F_R,
+    NOMINAL,
+    YAW,
+    C_Sf,
+    C_Sr,
+    I_z,
+    a,
+    b,
+    beta,
+    car_boxes,
+    delta,
+    h,
+    m,
+    mu,
+    psi_dot,
+    same_function,
+    v,
+    yaw_model,
+)
 
-from cdci_gen import Model
 from cdci_gen.analysis import analyze, budget
 from cdci_gen.analysis.factor import factored
 from cdci_gen.analysis.strategies import enclosure
 from cdci_gen.emit import render
 
-v, beta, delta, psi_dot, a_long, x, y, z = sp.symbols("v beta delta psi_dot a_long x y z")
-a, b, h, m, I_z, mu, C_Sf, C_Sr = sp.symbols("a b h m I_z mu C_Sf C_Sr")
-G = sp.Rational("9.81")
-U = sp.Piecewise((0, sp.And(v >= 50, a_long >= 0)), (-11, a_long <= -11), (a_long, True))
-F_F, F_R = G * b - U * h, G * a + U * h
-#: vehicle_dynamics_st's yaw rate above 0.1 m/s, as published (models/car.py).
-YAW = (
-    -mu * m / (v * I_z * (b + a)) * (a**2 * C_Sf * F_F + b**2 * C_Sr * F_R) * psi_dot
-    + mu * m / (I_z * (b + a)) * (b * C_Sr * F_R - a * C_Sf * F_F) * beta
-    + mu * m / (I_z * (b + a)) * a * C_Sf * F_F * delta
-)
+x, y, z = sp.symbols("x y z")
 #: The same with mu m / (I_z (a + b)) taken out by hand (bench/car_simplified.py).
 YAW_BY_HAND = mu * m / (I_z * (a + b)) * (
     (b * C_Sr * F_R - a * C_Sf * F_F) * beta
     + a * C_Sf * F_F * delta
     - (a**2 * C_Sf * F_F + b**2 * C_Sr * F_R) * psi_dot / v
 )
-
-
-def _same_function(one: sp.Expr, other: sp.Expr, rng: np.random.Generator) -> bool:
-    symbols = sorted(one.free_symbols | other.free_symbols, key=lambda s: s.name)
-    points = rng.uniform(0.2, 3.0, (200, len(symbols))) * rng.choice([-1.0, 1.0], (200, 1))
-    f, g = (sp.lambdify(symbols, e, "numpy") for e in (one, other))
-    return bool(np.allclose(f(*points.T), g(*points.T), rtol=1e-10, atol=1e-12))
 
 
 def test_the_published_yaw_rate_gets_its_hand_simplified_form():
@@ -63,8 +66,8 @@ def test_the_published_yaw_rate_gets_its_hand_simplified_form():
         pytest.param(sp.sin(a * x + a * y) + a / (x * z + x * y), id="inside-calls-and-powers"),
     ],
 )
-def test_the_form_is_the_same_function(expr):
-    assert _same_function(factored(expr), expr, np.random.default_rng(5))
+def test_the_form_is_thesame_function(expr):
+    assert same_function(factored(expr), expr, np.random.default_rng(5))
 
 
 def test_the_factor_shared_by_most_terms_is_taken_out_first_with_all_its_group_shares():
@@ -102,17 +105,8 @@ def test_a_sum_over_the_cap_is_left_as_written_and_says_so():
     ]
 
 
-PARAMETERS = (a, b, h, m, I_z, mu, C_Sf, C_Sr)
-#: The published yaw rate as a model (the face is psi_dot's own).
-CAR = Model(
-    name="yaw",
-    states=[psi_dot, beta, delta, v],
-    rhs=[YAW, 0, 0, 0],
-    inputs=[a_long],
-    parameters=list(PARAMETERS),
-    domain={v: (sp.Rational(1, 10), 60), **dict.fromkeys(PARAMETERS, (0, sp.oo))},
-)
-NOMINAL = np.array([1.16, 1.42, 0.61, 1093.0, 1792.0, 1.05, 20.9, 20.9])
+#: The published yaw rate as a model.
+CAR = yaw_model(YAW)
 RATE = sp.lambdify(CAR.symbols, CAR.rhs[0], "numpy")
 
 
@@ -135,22 +129,6 @@ def test_the_report_says_the_factors_were_taken_out(modules):
     report = "\n".join(modules["factored"].REPORT)
     assert "natural extension, common factors taken out" in report
     assert "common factors taken out" not in "\n".join(modules["written"].REPORT)
-
-
-@st.composite
-def car_boxes(draw):
-    centre = [
-        draw(st.floats(-0.5, 0.5)),
-        draw(st.floats(-0.1, 0.1)),
-        draw(st.floats(-0.3, 0.3)),
-        draw(st.floats(1.0, 55.0)),
-        draw(st.floats(-12.0, 4.0)),
-    ]
-    half = [draw(st.sampled_from([0.0, 0.01, 0.1])) * abs(c) + 1e-3 for c in centre]
-    spread = draw(st.sampled_from([0.0, 0.02, 0.1]))
-    lo = np.array([c - w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 - spread)))
-    hi = np.array([c + w for c, w in zip(centre, half, strict=True)] + list(NOMINAL * (1 + spread)))
-    return lo, hi
 
 
 @settings(max_examples=15, deadline=None)
