@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cdci_gen.cli.arguments import add_model, add_tables
+
 HELP = "check the scenario's certain bounds (and domain) for invariance under the model"
 
 EXAMPLES = (
@@ -29,16 +31,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen check``."""
     from cdci_gen.invariance import PIECES
 
-    parser.add_argument(
-        "model",
-        help="model file (Python, defines `model` and `scenario`), or a built-in model's name "
-        "(cdci-gen models lists them)",
-    )
-    parser.add_argument(
-        "--table", action="append", default=[], metavar="NAME=CSV",
-        help="data of a model table, header x,y, repeated per table (default: none; a face "
-        "whose bound needs a missing table is not proved)",
-    )
+    add_model(parser)
+    add_tables(parser, "none; a face whose bound needs a missing table is not proved")
     parser.add_argument(
         "--pieces", type=int, default=PIECES, metavar="N",
         help=f"most pieces of one face bounded before giving up on it (default: {PIECES})",

@@ -17,6 +17,8 @@ import json
 import math
 import sys
 
+from cdci_gen.cli.arguments import add_model, add_tables, table_files
+
 HELP = "measure by Monte Carlo whether the observer delivers the confidence it claims"
 
 EXAMPLES = (
@@ -48,8 +50,8 @@ SIGNIFICANCE = 1e-3
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen coverage``."""
-    parser.add_argument("model", help="model file with a scenario whose sensors declare rate= "
-                        "and half_width=, or a built-in model's name (cdci-gen models lists them)")
+    add_model(parser, "model file with a scenario whose sensors declare rate= and half_width=, "
+              "or a built-in model's name (cdci-gen models lists them)")
     parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                         help=f"number of runs (default: {DEFAULT_RUNS})")
     parser.add_argument("--law", choices=LAWS, default="uniform",
@@ -63,9 +65,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--narrow", type=float, default=1.0, metavar="F",
                         help="report windows F times the calibrated width: F < 1 is "
                         "overconfident on purpose (default: 1)")
-    parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
-                        help="data of a model table, header x,y, repeated per table "
-                        "(default: none; the railway without it runs on the study's track)")
+    add_tables(parser, "none; the railway without it runs on the study's track")
     parser.add_argument("--objective", action="append", default=[], metavar="NAME=CONF",
                         help="replace the scaled objective of a quantity, repeatable "
                         "(default: the scenario's objectives scaled to --risk)")
@@ -162,20 +162,6 @@ def _objectives(specs: list[str]) -> tuple[tuple[str, float], ...]:
     return tuple(sorted(out.items()))
 
 
-def _tables(specs: list[str]) -> tuple[tuple[str, str], ...]:
-    from cdci_gen.errors import InputFileError
-
-    out: dict[str, str] = {}
-    for spec in specs:
-        name, sep, file = spec.partition("=")
-        if not sep or not name or not file:
-            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
-        if name in out:
-            raise InputFileError(file, f"table '{name}' given twice")
-        out[name] = file
-    return tuple(sorted(out.items()))
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``cdci-gen coverage``; return the exit status."""
     from cdci_gen.coverage.campaign import Campaign, run_campaign
@@ -187,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
         model=args.model, runs=args.runs, law=args.law, risk=args.risk,
         duration=args.duration, correction=args.correction, narrow=args.narrow,
         seed=args.seed, lockstep=not args.no_lockstep, chunk=args.chunk,
-        objectives=_objectives(args.objective), tables=_tables(args.table),
+        objectives=_objectives(args.objective),
+        tables=tuple(sorted(table_files(args.table).items())),
         validated=args.validated,
     )
     with _Progress(campaign, args.jobs) as progress:

@@ -30,6 +30,8 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cdci_gen.cli.arguments import add_model, add_tables, table_files
+
 if TYPE_CHECKING:
     from cdci_gen.logs import Reading
     from cdci_gen.observer import Scenario
@@ -58,20 +60,12 @@ the railway and vessel studies' logs)."""
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen observe``."""
-    parser.add_argument(
-        "model",
-        help="model file (Python, defines `model` and `scenario`), or a built-in model's name "
-        "(cdci-gen models lists them)",
-    )
+    add_model(parser)
     parser.add_argument(
         "--measurements", required=True, metavar="CSV",
         help="log: time,channel,lower,upper,confidence (sensor readings and input rows)",
     )
-    parser.add_argument(
-        "--table", action="append", default=[], metavar="NAME=CSV",
-        help="data of a model table, header x,y, repeated per table (default: none; a "
-        "model with tables needs each: cdci-gen models lists them)",
-    )
+    add_tables(parser, "none; a model with tables needs each: cdci-gen models lists them")
     parser.add_argument(
         "--out", default="estimates.csv", metavar="CSV",
         help="estimates file (default: estimates.csv)",
@@ -115,18 +109,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def read_tables(specs: list[str]) -> dict[str, object]:
     """The ``--table NAME=CSV`` options read into tables by name."""
-    from cdci_gen.errors import InputFileError
     from cdci_gen.logs import read_table
 
-    tables: dict[str, object] = {}
-    for spec in specs:
-        name, sep, file = spec.partition("=")
-        if not sep or not name.isidentifier() or not file:
-            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
-        if name in tables:
-            raise InputFileError(file, f"table '{name}' given twice")
-        tables[name] = read_table(file, name)
-    return tables
+    return {name: read_table(file, name) for name, file in table_files(specs).items()}
 
 
 def model_scenario(model_path: Path) -> tuple[dict[str, Any], Scenario]:

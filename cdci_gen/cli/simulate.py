@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 
+from cdci_gen.cli.arguments import add_model, add_tables, table_files
+
 HELP = "simulate a log and its truth for a model with a scenario (rates and windows declared)"
 
 LAWS = ("uniform", "gaussian", "student", "skew")  # cdci_gen.coverage.laws.LAWS, without scipy
@@ -29,7 +31,7 @@ EXAMPLES = (
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``cdci-gen simulate``."""
-    parser.add_argument("model", help="model file, or a built-in model's name (cdci-gen models)")
+    add_model(parser)
     parser.add_argument("--duration", type=float, required=True, metavar="S",
                         help="seconds to simulate (required)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
@@ -38,9 +40,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="sensor error law (default: uniform, inside a window 1/(1-R) wide)")
     parser.add_argument("--risk", type=float, default=1e-4, metavar="R",
                         help="stated risk of every reading: P(window misses) = R (default: 1e-4)")
-    parser.add_argument("--table", action="append", default=[], metavar="NAME=CSV",
-                        help="data of a model table, header x,y, repeated per table "
-                        "(default: none; a model with tables needs each)")
+    add_tables(parser, "none; a model with tables needs each")
     parser.add_argument("--input-rate", type=float, metavar="HZ",
                         help="truth_inputs calls per second (default: 10, or the fastest "
                         "sensor's rate if slower)")
@@ -57,14 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from cdci_gen.logs import read_table_arrays
     from cdci_gen.simulation import simulate
 
-    tables = {}
-    for spec in args.table:
-        name, sep, file = spec.partition("=")
-        if not sep or not name or not file:
-            raise InputFileError(spec, "--table expects NAME=FILE, e.g. r=track.csv")
-        if name in tables:
-            raise InputFileError(file, f"table '{name}' given twice")
-        tables[name] = read_table_arrays(file)
+    tables = {name: read_table_arrays(file) for name, file in table_files(args.table).items()}
     out, truth = check_output(args.out), check_output(args.truth)
     if out.resolve() == truth.resolve():
         raise InputFileError(str(out), "--out and --truth name the same file")
