@@ -356,9 +356,9 @@ def test_casadi_minimize_is_not_compilable():
 
 def _widenings(backend: str, kind: str, x: float) -> tuple[float, float]:
     if backend == "numpy":
-        b = NumpyOps()._b
+        b = NumpyOps().backend
         return float(getattr(b, f"down_{kind}")(x)), float(getattr(b, f"up_{kind}")(x))
-    b = CasadiOps()._b
+    b = CasadiOps().backend
     s = ca.SX.sym("x")
     f = ca.Function("f", [s], [getattr(b, f"down_{kind}")(s), getattr(b, f"up_{kind}")(s)])
     lo, hi = f(x)

@@ -51,7 +51,14 @@ from itertools import combinations
 
 import numpy as np
 
-from cdci_gen.algebra.interval import CI, ROUND_UP, and_risk, or_risk, risk_of_confidence
+from cdci_gen.algebra.interval import (
+    CI,
+    ROUND_UP,
+    and_risk,
+    or_risk,
+    risk_of_confidence,
+    trusted_ci,
+)
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.algebra.rules import (
     AtLeast,
@@ -575,7 +582,7 @@ def best_combination(
     threshold = objective_threshold(objective)
     found = search_checked(lowers, uppers, tuple(risks), threshold, selection, search)
     if found is not None:
-        return CI._unchecked(found[0], found[1], found[2]), found[3]
+        return trusted_ci(found[0], found[1], found[2]), found[3]
     plan = search_plan(n, search, selection, tuple(risks), threshold)
     if not isinstance(plan, SearchPlan):
         risk, best = plan

@@ -220,7 +220,7 @@ class CI:
             and 0.0 <= risk < 1.0
             and -math.inf < lower <= upper < math.inf
         ):
-            return cls._unchecked(lower, upper, risk)
+            return trusted_ci(lower, upper, risk)
         r = _number(risk, "risk")
         if not 0.0 <= r < 1.0:
             raise ConfidenceError(f"CI: risk={r!r} is outside [0, 1)")
@@ -241,15 +241,6 @@ class CI:
         self._upper = math.nan
         self._risk = _checked_risk(risk, "CI.empty")
         self._empty = True
-        return self
-
-    @classmethod
-    def _unchecked(cls, lower: float, upper: float, risk: float) -> CI:
-        self = object.__new__(cls)
-        self._lower = lower
-        self._upper = upper
-        self._risk = risk
-        self._empty = False
         return self
 
     def _set(self, lower: float, upper: float, risk: float) -> None:
@@ -321,6 +312,20 @@ class CI:
         return f"CI.from_risk({self._lower!r}, {self._upper!r}, risk={self._risk!r})"
 
 
+def trusted_ci(lower: float, upper: float, risk: float) -> CI:
+    """A :class:`CI` of values known valid, unchecked (the algebra's rules, on their hot paths).
+
+    ``lower <= upper`` finite floats and ``risk`` a float in [0, 1), as
+    :meth:`CI.from_risk` would check; nothing is checked here.
+    """
+    ci = object.__new__(CI)
+    ci._lower = lower
+    ci._upper = upper
+    ci._risk = risk
+    ci._empty = False
+    return ci
+
+
 def intersect_dependent(a: CI, b: CI) -> CI:
     """Intersection of two intervals whatever their dependence (eq. 11).
 
@@ -347,7 +352,7 @@ def _intersect(a: CI, b: CI, risk: float) -> CI:
     hi = min(a._upper, b._upper)
     if lo > hi:
         return CI.empty(risk)
-    return CI._unchecked(lo, hi, risk)
+    return trusted_ci(lo, hi, risk)
 
 
 def _hull(a: CI, b: CI, risk: float) -> CI:
@@ -355,8 +360,8 @@ def _hull(a: CI, b: CI, risk: float) -> CI:
         if a._empty and b._empty:
             return CI.empty(risk)
         keep = b if a._empty else a
-        return CI._unchecked(keep._lower, keep._upper, risk)
-    return CI._unchecked(min(a._lower, b._lower), max(a._upper, b._upper), risk)
+        return trusted_ci(keep._lower, keep._upper, risk)
+    return trusted_ci(min(a._lower, b._lower), max(a._upper, b._upper), risk)
 
 
 def _ci(value: Any) -> CI:

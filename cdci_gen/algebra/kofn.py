@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from cdci_gen.algebra.interval import CI
+from cdci_gen.algebra.interval import CI, trusted_ci
 from cdci_gen.errors import ConfidenceError
 
 __all__ = ["at_least_risk", "relaxed_intersection", "relaxed_intersections"]
@@ -109,7 +109,7 @@ def relaxed_intersections(intervals: Sequence[CI]) -> list[CI]:
     out = []
     for k, hull in enumerate(levels, start=1):
         risk = at_least_risk(risks, k)
-        out.append(CI.empty(risk) if hull is None else CI._unchecked(hull[0], hull[1], risk))
+        out.append(CI.empty(risk) if hull is None else trusted_ci(hull[0], hull[1], risk))
     return out
 
 

@@ -29,7 +29,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from cdci_gen.algebra.interval import CI, and_risk, or_risk
+from cdci_gen.algebra.interval import CI, and_risk, or_risk, trusted_ci
 from cdci_gen.algebra.kofn import at_least_risk, relaxed_levels
 from cdci_gen.errors import ConfidenceError
 
@@ -333,7 +333,7 @@ def evaluate(expr: Expr, intervals: Sequence[CI], *, risk: str = "exact") -> CI:
     risks = [iv.risk for iv in intervals]
     r = exact_risk(expr, risks) if risk == "exact" else rule_risk(expr, risks)
     hull = _bounds(expr, intervals)
-    return CI.empty(r) if hull is None else CI._unchecked(hull[0], hull[1], r)
+    return CI.empty(r) if hull is None else trusted_ci(hull[0], hull[1], r)
 
 
 def _bounds(expr: Expr, intervals: Sequence[CI]) -> tuple[float, float] | None:

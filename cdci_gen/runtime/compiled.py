@@ -795,7 +795,7 @@ def load_verified(lib_path: Path) -> Any | None:
     return ctypes.CDLL(str(lib_path))
 
 
-def _publish(tmp_lib: Path, lib_path: Path) -> None:
+def publish(tmp_lib: Path, lib_path: Path) -> None:
     """Move a built library into the cache: its record first, then the library.
 
     Both are renames (atomic); a reader between the two sees a mismatch
@@ -905,7 +905,7 @@ def build(module: ModuleType, source: bytes) -> CompiledPropagator | None:
                 _stages(cc[0], recipe.unit_stems), work, build_timeout(),
                 f"compiling the bounds of model '{module.MODEL}'",
             )
-            _publish(work / "lib.so", lib_path)
+            publish(work / "lib.so", lib_path)
         library = ctypes.CDLL(str(lib_path))
     domain = np.array(module.STATE_DOMAIN, dtype=np.float64).reshape(n, 2)
     return CompiledPropagator(

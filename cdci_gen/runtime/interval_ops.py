@@ -281,8 +281,9 @@ class _CasadiBackend:
 
     name = "casadi"
 
-    def __init__(self, short_circuit: bool = False) -> None:
-        import casadi
+    def __init__(self, short_circuit: bool = False, casadi: Any = None) -> None:
+        if casadi is None:
+            import casadi
 
         self._ca = casadi
         self.flags: list[Any] = []
@@ -438,31 +439,30 @@ class IntervalOps:
     inf = math.inf
 
     def __init__(self, backend: Any) -> None:
-        self._b = backend
+        self.backend = backend
         self.f = backend.f
-        self.backend = backend.name
 
     # -- point helpers -------------------------------------------------
     def where(self, cond: Any, a: Any, b: Any) -> Any:
         """Point-wise ``a`` where ``cond`` holds, else ``b``."""
-        return self._b.where(cond, a, b)
+        return self.backend.where(cond, a, b)
 
     def fmin(self, a: Any, b: Any) -> Any:
         """Point-wise minimum."""
-        return self._b.fmin(a, b)
+        return self.backend.fmin(a, b)
 
     def fmax(self, a: Any, b: Any) -> Any:
         """Point-wise maximum."""
-        return self._b.fmax(a, b)
+        return self.backend.fmax(a, b)
 
     # -- arithmetic ----------------------------------------------------
     def add(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] + [bl, bh]``."""
-        return self._b.down_exact(al + bl), self._b.up_exact(ah + bh)
+        return self.backend.down_exact(al + bl), self.backend.up_exact(ah + bh)
 
     def sub(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] - [bl, bh]``."""
-        return self._b.down_exact(al - bh), self._b.up_exact(ah - bl)
+        return self.backend.down_exact(al - bh), self.backend.up_exact(ah - bl)
 
     def neg(self, al: Any, ah: Any) -> Interval:
         """``-[al, ah]`` (exact)."""
@@ -470,13 +470,13 @@ class IntervalOps:
 
     def mul(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] * [bl, bh]`` (0 times an infinite end counts as 0)."""
-        b = self._b
+        b = self.backend
         lo, hi = b.products(_ends(al, ah), _ends(bl, bh))
         return b.down_exact(lo), b.up_exact(hi)
 
     def div(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``[al, ah] / [bl, bh]``; an error where ``[bl, bh]`` holds 0."""
-        b = self._b
+        b = self.backend
         holds_zero = b.f.logical_and(bl <= 0, bh >= 0)
         token = b.guard(holds_zero, "division", bl, bh, "the divisor holds 0")
         lo, hi = b.hull_of([a / d for a in _ends(al, ah) for d in _ends(bl, bh)])
@@ -485,7 +485,7 @@ class IntervalOps:
     def pow_int(self, al: Any, ah: Any, n: int) -> Interval:
         """``[al, ah] ** n`` for an integer ``n`` (negative: an error where 0 is inside)."""
         n = int(n)
-        b = self._b
+        b = self.backend
         if n == 0:
             return 1.0, 1.0
         if n < 0:
@@ -506,7 +506,7 @@ class IntervalOps:
         p = float(p)
         if p.is_integer():
             return self.pow_int(al, ah, int(p))
-        b = self._b
+        b = self.backend
         if p > 0:
             token = b.guard(al < 0, "pow", al, ah, f"a real power ({p!r}) of a negative number")
         else:
@@ -519,7 +519,7 @@ class IntervalOps:
 
     def sqrt(self, al: Any, ah: Any) -> Interval:
         """``sqrt([al, ah])``; an error where the interval reaches below 0."""
-        b = self._b
+        b = self.backend
         token = b.guard(al < 0, "sqrt", al, ah, "the argument reaches below 0")
         lo = b.fmax(b.down_exact(b.f.sqrt(b.fmax(al, 0.0))), 0.0)
         hi = b.up_exact(b.f.sqrt(b.fmax(ah, 0.0)))
@@ -527,12 +527,12 @@ class IntervalOps:
 
     def exp(self, al: Any, ah: Any) -> Interval:
         """``exp([al, ah])``."""
-        b = self._b
+        b = self.backend
         return b.fmax(b.down_libm(b.f.exp(al)), 0.0), b.up_libm(b.f.exp(ah))
 
     def log(self, al: Any, ah: Any) -> Interval:
         """``log([al, ah])``; an error where the interval reaches below 0."""
-        b = self._b
+        b = self.backend
         token = b.guard(al < 0, "log", al, ah, "the argument reaches below 0")
         lo = b.down_libm(b.f.log(b.fmax(al, 0.0)))
         hi = b.up_libm(b.f.log(b.fmax(ah, 0.0)))
@@ -546,7 +546,7 @@ class IntervalOps:
         the maxima (minima): an extremum lies in ``[al, ah]`` iff
         ``floor(k(ah)) > floor(k(al))`` or ``k(al)`` is an integer.
         """
-        b = self._b
+        b = self.backend
         f = b.f
         wide = (ah - al) >= _TWO_PI
         kal, kah = k_max(al), k_max(ah)
@@ -561,7 +561,7 @@ class IntervalOps:
 
     def sin(self, al: Any, ah: Any) -> Interval:
         """``sin([al, ah])``, extrema at pi/2 + 2k pi (max) and -pi/2 + 2k pi (min)."""
-        f = self._b.f
+        f = self.backend.f
         return self._periodic(
             al,
             ah,
@@ -573,7 +573,7 @@ class IntervalOps:
 
     def cos(self, al: Any, ah: Any) -> Interval:
         """``cos([al, ah])``, extrema at 2k pi (max) and pi + 2k pi (min)."""
-        f = self._b.f
+        f = self.backend.f
         return self._periodic(
             al,
             ah,
@@ -593,22 +593,22 @@ class IntervalOps:
         any interval (an infinite or NaN end gives [-1, 1] or NaN), tight for
         a narrow one: one libm call and no extremum logic.
         """
-        b = self._b
+        b = self.backend
         s = fn(al)
         r = ((ah - al) + b.f.abs(s) * 2.0**-48) * (1.0 + 2.0**-49) + 4 * _TINY
         return b.fmax(s - r, -1.0), b.fmin(s + r, 1.0)
 
     def sin_narrow(self, al: Any, ah: Any) -> Interval:
         """``sin([al, ah])`` for a narrow interval (a point up to rounding): see :meth:`_narrow`."""
-        return self._narrow(self._b.f.sin, al, ah)
+        return self._narrow(self.backend.f.sin, al, ah)
 
     def cos_narrow(self, al: Any, ah: Any) -> Interval:
         """``cos([al, ah])`` for a narrow interval (a point up to rounding): see :meth:`_narrow`."""
-        return self._narrow(self._b.f.cos, al, ah)
+        return self._narrow(self.backend.f.cos, al, ah)
 
     def tan(self, al: Any, ah: Any) -> Interval:
         """``tan([al, ah])``; an error where the interval holds a pole pi/2 + k pi."""
-        b = self._b
+        b = self.backend
         f = b.f
         tl, th = f.tan(al), f.tan(ah)
         k_lo = f.floor((al - _HALF_PI) / math.pi)
@@ -621,11 +621,11 @@ class IntervalOps:
 
     def atan(self, al: Any, ah: Any) -> Interval:
         """``atan([al, ah])``."""
-        b = self._b
+        b = self.backend
         return b.down_bounded(b.f.atan(al)), b.up_bounded(b.f.atan(ah))
 
     def _unit_clip(self, name: str, al: Any, ah: Any, clip: bool) -> tuple[Any, Any, Any]:
-        b = self._b
+        b = self.backend
         if clip:
             bad = b.f.logical_or(al > 1.0, ah < -1.0)
             reason = "the interval lies outside [-1, 1]"
@@ -636,12 +636,12 @@ class IntervalOps:
         return token, b.fmin(b.fmax(al, -1.0), 1.0), b.fmin(b.fmax(ah, -1.0), 1.0)
 
     def _asin(self, al: Any, ah: Any, clip: bool) -> Interval:
-        b = self._b
+        b = self.backend
         token, xl, xh = self._unit_clip("asin", al, ah, clip)
         return b.poison(token, b.down_bounded(b.f.asin(xl)), b.up_bounded(b.f.asin(xh)))
 
     def _acos(self, al: Any, ah: Any, clip: bool) -> Interval:
-        b = self._b
+        b = self.backend
         token, xl, xh = self._unit_clip("acos", al, ah, clip)
         lo = b.fmax(b.down_bounded(b.f.acos(xh)), 0.0)
         return b.poison(token, lo, b.up_bounded(b.f.acos(xl)))
@@ -665,22 +665,22 @@ class IntervalOps:
     # -- exact lattice operations --------------------------------------
     def abs(self, al: Any, ah: Any) -> Interval:
         """``|[al, ah]|`` (exact)."""
-        b = self._b
+        b = self.backend
         lo = b.where(al >= 0, al, b.where(ah <= 0, -ah, 0.0))
         hi = b.fmax(b.f.abs(al), b.f.abs(ah))
         return lo, hi
 
     def min2(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``min([al, ah], [bl, bh])`` (exact)."""
-        return self._b.fmin(al, bl), self._b.fmin(ah, bh)
+        return self.backend.fmin(al, bl), self.backend.fmin(ah, bh)
 
     def max2(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """``max([al, ah], [bl, bh])`` (exact)."""
-        return self._b.fmax(al, bl), self._b.fmax(ah, bh)
+        return self.backend.fmax(al, bl), self.backend.fmax(ah, bh)
 
     def hull(self, al: Any, ah: Any, bl: Any, bh: Any) -> Interval:
         """Convex hull of two intervals (exact)."""
-        return self._b.fmin(al, bl), self._b.fmax(ah, bh)
+        return self.backend.fmin(al, bl), self.backend.fmax(ah, bh)
 
     # -- interval logic: Piecewise by the box --------------------------
     # A condition over a box is a pair (certain, possible) of point booleans:
@@ -706,7 +706,7 @@ class IntervalOps:
 
     def eq(self, al: Any, ah: Any, bl: Any, bh: Any) -> tuple[Any, Any]:
         """``[al, ah] == [bl, bh]`` as (certainly, possibly)."""
-        f = self._b.f
+        f = self.backend.f
         certain = f.logical_and(f.logical_and(al == ah, bl == bh), al == bl)
         return certain, f.logical_and(al <= bh, bl <= ah)
 
@@ -716,30 +716,30 @@ class IntervalOps:
 
     def logic_and(self, ac: Any, ap: Any, bc: Any, bp: Any) -> tuple[Any, Any]:
         """Both conditions, as (certainly, possibly)."""
-        f = self._b.f
+        f = self.backend.f
         return f.logical_and(ac, bc), f.logical_and(ap, bp)
 
     def logic_or(self, ac: Any, ap: Any, bc: Any, bp: Any) -> tuple[Any, Any]:
         """Either condition, as (certainly, possibly)."""
-        f = self._b.f
+        f = self.backend.f
         return f.logical_or(ac, bc), f.logical_or(ap, bp)
 
     def logic_not(self, ac: Any, ap: Any) -> tuple[Any, Any]:
         """The negated condition, as (certainly, possibly)."""
-        f = self._b.f
+        f = self.backend.f
         return f.logical_not(ap), f.logical_not(ac)
 
     def narrow_le(self, sl: Any, sh: Any, el: Any, eh: Any) -> Interval:
         """``[sl, sh]`` met with ``s <= [el, eh]`` (exact; empty, lo > hi, if disjoint)."""
-        return sl, self._b.fmin(sh, eh)
+        return sl, self.backend.fmin(sh, eh)
 
     def narrow_ge(self, sl: Any, sh: Any, el: Any, eh: Any) -> Interval:
         """``[sl, sh]`` met with ``s >= [el, eh]`` (exact; empty, lo > hi, if disjoint)."""
-        return self._b.fmax(sl, el), sh
+        return self.backend.fmax(sl, el), sh
 
     def live(self, reach: Any, possible: Any, *ends: Any) -> Any:
         """Where a branch's piece may be taken: reached, condition possible, boxes non-empty."""
-        f = self._b.f
+        f = self.backend.f
         live = f.logical_and(reach, possible)
         for lo, hi in zip(ends[::2], ends[1::2], strict=True):
             live = f.logical_and(live, lo <= hi)
@@ -747,12 +747,12 @@ class IntervalOps:
 
     def reach(self, reach: Any, certain: Any) -> Any:
         """Where the next branch's condition is reached: this one not certain."""
-        f = self._b.f
+        f = self.backend.f
         return f.logical_and(reach, f.logical_not(certain))
 
     def uncovered(self, reach: Any) -> None:
         """An error where no condition of a Piecewise is certain (it may be undefined there)."""
-        self._b.uncovered(reach)
+        self.backend.uncovered(reach)
 
     @contextmanager
     def masked(self, live: Any) -> Iterator[None]:
@@ -763,15 +763,15 @@ class IntervalOps:
         :class:`~cdci_gen.errors.BoundingError` there (and no warning), and
         CasADi's undefined flag ignores those points. Masks nest.
         """
-        self._b.push(live)
+        self.backend.push(live)
         try:
             yield
         finally:
-            self._b.pop()
+            self.backend.pop()
 
     def select(self, *triples: Any) -> Interval:
         """The hull of the live branches: ``select(live1, lo1, hi1, live2, lo2, hi2, ...)``."""
-        b = self._b
+        b = self.backend
         lo, hi = math.inf, -math.inf
         for live, blo, bhi in zip(triples[::3], triples[1::3], triples[2::3], strict=True):
             lo = b.fmin(lo, b.where(live, blo, math.inf))
@@ -785,7 +785,7 @@ class IntervalOps:
         A NaN end of the second enclosure is ignored (the first is kept), so
         a centered form that overflows never spoils the natural extension.
         """
-        b = self._b
+        b = self.backend
         return b.where(bl > al, bl, al), b.where(bh < ah, bh, ah)
 
     def cell(self, al: Any, ah: Any, k: int, m: int) -> Interval:
@@ -805,14 +805,14 @@ class IntervalOps:
             return al
         if j == m:
             return ah
-        b = self._b
+        b = self.backend
         width = ah - al
         finite = width < math.inf
         point = al + b.where(finite, width, 0.0) * (j / m)
         return b.fmin(b.fmax(point, al), ah)
 
     def _centre(self, gl: Any, gh: Any, al: Any, ah: Any, upper: bool) -> Interval:
-        b = self._b
+        b = self.backend
         f = b.f
         finite_g = f.logical_and(gl > -math.inf, gh < math.inf)
         gl_, gh_ = b.where(finite_g, gl, -1.0), b.where(finite_g, gh, 1.0)
@@ -856,7 +856,7 @@ class IntervalOps:
         An interval has a sign where ``gl >= 0`` or ``gh <= 0``; a NaN end
         has none (the comparisons are false).
         """
-        f = self._b.f
+        f = self.backend.f
         pairs = zip(ends[::2], ends[1::2], strict=True)
         signs = [f.logical_or(gl >= 0.0, gh <= 0.0) for gl, gh in pairs]
         signed = signs[0]
@@ -876,7 +876,7 @@ class IntervalOps:
         with ``short_circuit``, runs only the taken one (a CasADi
         conditional, on the compiled path).
         """
-        return self._b.switch(self, index, tuple(variants), args)
+        return self.backend.switch(self, index, tuple(variants), args)
 
 
 class NumpyOps(IntervalOps):
@@ -907,23 +907,25 @@ class CasadiOps(IntervalOps):
     """Interval operations on CasADi SX scalars.
 
     Undefined operations yield NaN; the conditions under which they do are
-    collected and returned, or-ed, by :meth:`undefined_flag`.
+    collected and returned, or-ed, by :meth:`undefined_flag`. ``casadi``:
+    what the operations call, the ``casadi`` module by default (the tape's
+    recorder, :mod:`cdci_gen.runtime.tape`, records them instead).
     """
 
-    def __init__(self, short_circuit: bool = False) -> None:
-        super().__init__(_CasadiBackend(short_circuit))
+    def __init__(self, short_circuit: bool = False, *, casadi: Any = None) -> None:
+        super().__init__(_CasadiBackend(short_circuit, casadi))
 
     @property
     def switches(self) -> list[Switch] | None:
         """The switches recorded so far (``short_circuit``), else None."""
-        return self._b.switches
+        return self.backend.switches
 
     def undefined_flag(self) -> Any:
         """SX scalar, nonzero where some operation built so far is undefined."""
         import casadi
 
         flag = casadi.SX(0)
-        for token in self._b.flags:
+        for token in self.backend.flags:
             flag = casadi.logic_or(flag, token)
         return flag
 

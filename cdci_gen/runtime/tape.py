@@ -21,7 +21,7 @@ simplification either).
 from __future__ import annotations
 
 import struct
-from types import ModuleType, SimpleNamespace
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -256,19 +256,11 @@ def _op_names() -> tuple[str, ...]:
 
 
 def _recording_ops(recorder: Recorder) -> CasadiOps:
-    """CasadiOps whose backend calls the recorder instead of CasADi."""
-    iv = CasadiOps()
-    backend = iv._b
-    backend._ca = recorder
-    names = {}
-    for key, fn in vars(backend.f).items():
-        if getattr(fn, "__module__", "").startswith("casadi"):
-            names[key] = getattr(recorder, fn.__name__)  # AttributeError: not recordable
-        else:
-            names[key] = fn  # e.g. power = lambda x, p: x ** p
-    backend.f = SimpleNamespace(**names)
-    iv.f = backend.f
-    return iv
+    """CasadiOps whose backend calls the recorder instead of CasADi.
+
+    Raises AttributeError for an operation the recorder cannot record.
+    """
+    return CasadiOps(casadi=recorder)
 
 
 def record_bounds(
@@ -303,7 +295,7 @@ def record_bounds(
         tab[f"{name}.at"] = tuple(recorder.input(6, 8 * k + j) for j in range(4, 8))
     dlo, dhi = module.bounds(iv, *box, tab)
     flag = recorder.const(0.0)
-    for token in iv._b.flags:
+    for token in iv.backend.flags:
         flag = recorder.logic_or(flag, token)
     outputs = [(0, i, recorder.value(v)) for i, v in enumerate(dlo)]
     outputs += [(1, i, recorder.value(v)) for i, v in enumerate(dhi)]

@@ -825,7 +825,7 @@ class _TaylorBackend:
                 if isinstance(a_, TM) or isinstance(b_, TM):
                     values.append(a_ * b_ if isinstance(a_, TM) else b_ * a_)
                 else:
-                    values.append(_NUM._b.products((np.float64(a_),), (np.float64(b_),))[0])
+                    values.append(_NUM.backend.products((np.float64(a_),), (np.float64(b_),))[0])
         return self.hull_of(values)
 
     def hull_of(self, values: list) -> tuple[Any, Any]:
@@ -836,7 +836,7 @@ class _TaylorBackend:
 
     def _widen(self, x: Any, rel: float, downward: bool) -> Any:
         if not isinstance(x, TM):
-            b = _NUM._b
+            b = _NUM.backend
             x = np.float64(x)
             return (b.down_libm(x) if rel > 2.0**-50 else b.down_exact(x)) if downward else (
                 b.up_libm(x) if rel > 2.0**-50 else b.up_exact(x))
@@ -906,7 +906,7 @@ class TaylorOps(IntervalOps):
 
     def select(self, *triples: Any) -> tuple[Any, Any]:
         """The hull of the branches possibly live (one undecided counts as live)."""
-        b = self._b
+        b = self.backend
         lo = hi = None
         for live, blo, bhi in zip(triples[::3], triples[1::3], triples[2::3], strict=True):
             if not _tri(live).possible:
@@ -917,7 +917,7 @@ class TaylorOps(IntervalOps):
 
     def intersect(self, al: Any, ah: Any, bl: Any, bh: Any) -> tuple[Any, Any]:
         """``[al, ah] & [bl, bh]``; a NaN end of the second is ignored."""
-        b = self._b
+        b = self.backend
         return (al if _is_nan(bl) else b.fmax(al, bl)), (ah if _is_nan(bh) else b.fmin(ah, bh))
 
     def minimize(self, *args: Any, **kwargs: Any) -> Any:
@@ -1167,7 +1167,7 @@ def _rates(module, ops, y_tm, n, held, tables, table_args, inputs, dom_lo, dom_h
             values, at = _table_query(table, e_lo[index], e_hi[index])
         else:
             v = inputs[k]
-            ctx = ops._b.ctx
+            ctx = ops.backend.ctx
             point = [TM.const(x, x, ctx) for x in v]
             values = (point[0], point[1], TM.const(v[4], v[5], ctx), TM.const(v[6], v[7], ctx))
             at = tuple(point[4:8])

@@ -141,7 +141,7 @@ def _build() -> Any | None:
             command = [cc[0], *_CFLAGS, "-shared", "-o", "lib.so", SOURCE, "-lm"]
             cpath.run_compiler([[command]], work, cpath.build_timeout(),
                                "compiling the validated mode's Taylor models")
-            cpath._publish(work / "lib.so", lib_path)
+            cpath.publish(work / "lib.so", lib_path)
         lib = ctypes.CDLL(str(lib_path))
     lib.cdci_tm_step.restype = ctypes.c_int
     lib.cdci_tm_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
