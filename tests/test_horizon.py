@@ -6,7 +6,6 @@ Run on the generated railway predictor with the test folder's own simulator
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -15,11 +14,9 @@ import railway_log_writer as writer
 from scipy.stats import norm
 
 from cdci_gen import load_predictor
-from cdci_gen.algebra.kofn import at_least_risk
 from cdci_gen.errors import ScenarioError
 from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, Reading, Scenario
-from cdci_gen.observer.horizon import exceed_risk
 from cdci_gen.runtime.tables import Table
 
 SENSOR_RISK = 1e-4
@@ -56,35 +53,7 @@ def misses(result, run):
     return (truth < result.lower) | (truth > result.upper)
 
 
-# -- the tail ------------------------------------------------------------
-
-
-@pytest.mark.parametrize("q", [0, 1, 2, 3])
-def test_one_horizon_s_tail_is_the_poisson_binomial_tail(q):
-    risks = [[1e-4, 2e-4, 3e-3], [1e-2, 5e-4], [1e-4] * 3]
-    flat = [r for instant in risks for r in instant]
-    expected = at_least_risk(flat, len(flat) - q)
-    assert exceed_risk(risks, {3: q}) == pytest.approx(expected, rel=1e-12)
-
-
-def test_nested_horizons_share_their_failures_exactly():
-    """P(some horizon exceeds its allowance), by enumerating every miss pattern."""
-    risks = [[0.1, 0.2], [0.05], [0.3, 0.01]]
-    limits = {1: 0, 2: 1, 3: 1}
-    flat = [(k, r) for k, instant in enumerate(risks) for r in instant]
-    exact = 0.0
-    for pattern in itertools.product([0, 1], repeat=len(flat)):
-        p = math.prod(r if m else 1 - r for m, (_, r) in zip(pattern, flat, strict=True))
-        failed = [k for m, (k, _) in zip(pattern, flat, strict=True) if m]
-        if any(sum(1 for k in failed if k < length) > q for length, q in limits.items()):
-            exact += p
-    assert exceed_risk(risks, limits) == pytest.approx(exact, rel=1e-12)
-
-
-def test_tiny_tails_keep_their_digits():
-    assert exceed_risk([[1e-10] * 3], {1: 1}) == pytest.approx(3e-20, rel=1e-9)
-    assert exceed_risk([[1e-200] * 3], {1: 1}) > 0.0
-    assert exceed_risk([[1e-4] * 3], {1: 3}) == 0.0
+# -- the start box -------------------------------------------------------
 
 
 def test_a_start_box_s_tiny_risk_is_not_rounded_to_zero(predictor, railway, tables):
@@ -392,7 +361,7 @@ def test_several_compasses_keep_a_copy_of_the_angle_whatever_the_box(seed):
         box = (mid - width / 2, mid + width / 2)
         if not _holds_a_copy(None, box, angle, period):
             continue  # the box holds no copy of the angle: nothing to keep
-        quantity = _Quantity(units, [], wrapped, units)
+        quantity = _Quantity([], wrapped, units)
         for a in range(failed, units + 1):
             bound = quantity.level(0, a, *box)
             assert bound is not _VOID, (angle, centre, half, box, a)

@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from cdci_gen import CI
-from cdci_gen.algebra.kofn import at_least_risk, relaxed_intersection, relaxed_intersections
+from cdci_gen.algebra.kofn import (
+    at_least_risk,
+    exceed_risk,
+    relaxed_intersection,
+    relaxed_intersections,
+    relaxed_level_arrays,
+    relaxed_levels,
+)
 from cdci_gen.errors import ConfidenceError
 
 ACCELEROMETER_RISK = 1e-4  # each of the railway's three accelerometers: 1 - 1e-4
@@ -106,3 +113,57 @@ def test_a_positive_tail_that_underflows_is_never_rounded_to_zero(k):
 
 def test_a_tail_needing_a_certain_interval_to_miss_is_zero():
     assert at_least_risk([1e-200, 0.0], 1) == 0.0
+
+
+# -- over nested horizons (horizon fusion's family) -----------------------
+
+
+@pytest.mark.parametrize("q", [0, 1, 2, 3])
+def test_one_horizon_s_tail_is_the_poisson_binomial_tail(q):
+    risks = [[1e-4, 2e-4, 3e-3], [1e-2, 5e-4], [1e-4] * 3]
+    flat = [r for instant in risks for r in instant]
+    expected = at_least_risk(flat, len(flat) - q)
+    assert exceed_risk(risks, {3: q}) == pytest.approx(expected, rel=1e-12)
+
+
+def test_nested_horizons_share_their_failures_exactly():
+    """P(some horizon exceeds its allowance), by enumerating every miss pattern."""
+    risks = [[0.1, 0.2], [0.05], [0.3, 0.01]]
+    limits = {1: 0, 2: 1, 3: 1}
+    flat = [(k, r) for k, instant in enumerate(risks) for r in instant]
+    exact = 0.0
+    for pattern in itertools.product([0, 1], repeat=len(flat)):
+        p = math.prod(r if m else 1 - r for m, (_, r) in zip(pattern, flat, strict=True))
+        failed = [k for m, (k, _) in zip(pattern, flat, strict=True) if m]
+        if any(sum(1 for k in failed if k < length) > q for length, q in limits.items()):
+            exact += p
+    assert exceed_risk(risks, limits) == pytest.approx(exact, rel=1e-12)
+
+
+def test_tiny_tails_keep_their_digits():
+    assert exceed_risk([[1e-10] * 3], {1: 1}) == pytest.approx(3e-20, rel=1e-9)
+    assert exceed_risk([[1e-200] * 3], {1: 1}) > 0.0
+    assert exceed_risk([[1e-4] * 3], {1: 3}) == 0.0
+
+
+# -- many runs at once ---------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_the_array_levels_are_each_run_s_relaxed_levels(n):
+    rng = np.random.default_rng(n)
+    lower = rng.uniform(-1.0, 1.0, (n, 40))
+    upper = lower + rng.uniform(-0.3, 1.0, (n, 40))  # some intervals cover no point
+    out_lo, out_hi = relaxed_level_arrays(list(zip(lower, upper, strict=True)), 2)
+    for run in range(40):
+        usable = [(a, b) for a, b in zip(lower[:, run], upper[:, run], strict=True) if a <= b]
+        levels = relaxed_levels([u[0] for u in usable], [u[1] for u in usable])
+        for left_out in range(3):
+            k = n - left_out
+            if k <= 0:
+                expected = (-math.inf, math.inf)  # no constraint
+            elif k > len(usable) or levels[k - 1] is None:
+                expected = (math.inf, -math.inf)  # no point covered k times
+            else:
+                expected = levels[k - 1]
+            assert (out_lo[left_out, run], out_hi[left_out, run]) == expected

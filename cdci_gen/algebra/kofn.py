@@ -15,12 +15,21 @@ advance. One sweep yields every level at once, in O(n log n).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+
+import numpy as np
 
 from cdci_gen.algebra.interval import CI, trusted_ci
 from cdci_gen.errors import ConfidenceError
 
-__all__ = ["at_least_risk", "relaxed_intersection", "relaxed_intersections"]
+__all__ = [
+    "add_misses",
+    "at_least_risk",
+    "exceed_risk",
+    "relaxed_intersection",
+    "relaxed_level_arrays",
+    "relaxed_intersections",
+]
 
 _TINY = math.ulp(0.0)
 
@@ -58,6 +67,73 @@ def at_least_risk(risks: Sequence[float], k: int) -> float:
     return risk
 
 
+def exceed_risk(instants: Sequence[Sequence[float]], limits: Mapping[int, int]) -> float:
+    """Probability that some horizon holds more missing intervals than it allows.
+
+    Over nested horizons, :func:`at_least_risk`'s tail: the risk of horizon
+    fusion's family (docs/correction.md §6b).
+
+    Parameters
+    ----------
+    instants : sequence of sequence of float
+        The intervals' (readings') risks at each instant, newest instant
+        first; they miss independently.
+    limits : mapping int -> int
+        Horizon length L (the newest L instants) -> the number of missing
+        intervals allowed in it.
+
+    Returns
+    -------
+    float
+        ``P(exists L: #failed in the newest L instants > limits[L])``,
+        exact (a dynamic programme over the miss count, in risk space: the
+        result is a sum of non-negative products, tiny risks keep their
+        digits; a positive result that underflows is the smallest float).
+    """
+    if not limits:
+        return 0.0
+    cap = max(limits.values()) + 1
+    counts = [1.0] + [0.0] * cap  # P(count = c so far, no horizon exceeded); c = cap: c >= cap
+    exceeded = 0.0
+    possible = False
+    seen = 0
+    longest = max(limits)
+    for length, risks in enumerate(instants, start=1):
+        if length > longest:
+            break
+        seen += add_misses(counts, risks)
+        allowed = limits.get(length)
+        if allowed is not None:
+            if seen > allowed:
+                possible = True
+            exceeded += math.fsum(counts[allowed + 1 :])
+            for c in range(allowed + 1, cap + 1):
+                counts[c] = 0.0
+    if exceeded == 0.0 and possible:
+        return _TINY
+    return min(1.0, exceeded)
+
+
+def add_misses(counts: list[float], risks: Sequence[float]) -> int:
+    """Add independent intervals of these risks to a miss-count distribution, in place.
+
+    ``counts[c]``: P(c misses), the last entry P(at least that many). Returns
+    how many intervals of positive risk were added.
+    """
+    cap = len(counts) - 1
+    added = 0
+    for r in risks:
+        if r <= 0.0:
+            continue
+        added += 1
+        keep = 1.0 - r
+        counts[cap] += counts[cap - 1] * r
+        for c in range(cap - 1, 0, -1):
+            counts[c] = counts[c] * keep + counts[c - 1] * r
+        counts[0] *= keep
+    return added
+
+
 def relaxed_levels(
     lowers: Sequence[float], uppers: Sequence[float]
 ) -> list[tuple[float, float] | None]:
@@ -86,6 +162,67 @@ def relaxed_levels(
         else:
             depth -= 1
     return [(left[k], right[k]) if k < len(left) else None for k in range(n)]
+
+
+def relaxed_level_arrays(
+    intervals: Sequence[tuple[np.ndarray, np.ndarray]], most: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`relaxed_levels` of many runs at once, at the levels ``n - a``, a = 0..most.
+
+    Parameters
+    ----------
+    intervals : sequence of (lower, upper)
+        The ``n`` intervals, each end an array over the runs; one with
+        ``lower > upper`` covers no point.
+    most : int
+        How many of them may be left out.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (most + 1, runs)
+        Row ``a``, per run: the hull of the points at least ``n - a`` of the
+        intervals cover (the sweeps of :func:`relaxed_levels`, an interval
+        covering no point moved past every end); ``(inf, -inf)`` where no
+        point is covered that often, ``(-inf, inf)`` where ``n - a <= 0``.
+    """
+    units, faults, plain = len(intervals), most, intervals
+    if units == 1:
+        # one interval: itself with none left out (void if empty), no constraint after
+        lo, hi = (np.asarray(end, dtype=float) for end in plain[0])
+        usable = lo <= hi
+        out_lo = np.full((faults + 1, *lo.shape), -math.inf)
+        out_hi = np.full_like(out_lo, math.inf)
+        out_lo[0] = np.where(usable, lo, math.inf)
+        out_hi[0] = np.where(usable, hi, -math.inf)
+        return out_lo, out_hi
+    lo = np.array([u[0] for u in plain])  # (units, runs)
+    hi = np.array([u[1] for u in plain])
+    usable = lo <= hi
+    count = usable.sum(axis=0)
+    kinds = np.broadcast_to(np.repeat([0, 1], lo.shape[0])[:, None], (2 * lo.shape[0], lo.shape[1]))
+    ends = []
+    for start, stop in ((lo, hi), (-hi, -lo)):
+        values = np.concatenate([np.where(usable, start, math.inf),
+                                 np.where(usable, stop, math.inf)])
+        order = np.lexsort((kinds, values), axis=0)
+        ordered = np.take_along_axis(values, order, axis=0)
+        depth = np.cumsum(np.where(np.take_along_axis(kinds, order, axis=0) == 0, 1, -1), axis=0)
+        ends.append((ordered, depth))
+    (left, depth), (right, _) = ends
+    deepest = np.where(left < math.inf, depth, 0).max(axis=0)  # placeholders: +inf
+    out_lo = np.empty((faults + 1, lo.shape[1]))
+    out_hi = np.empty_like(out_lo)
+    for a in range(faults + 1):
+        k = units - a
+        if k <= 0:
+            out_lo[a], out_hi[a] = -math.inf, math.inf
+            continue
+        at = np.argmax(depth >= k, axis=0)[None]
+        void = (k > count) | (deepest < k)
+        out_lo[a] = np.where(void, math.inf, np.take_along_axis(left, at, axis=0)[0])
+        reach = np.argmax(ends[1][1] >= k, axis=0)[None]
+        out_hi[a] = np.where(void, -math.inf, -np.take_along_axis(right, reach, axis=0)[0])
+    return out_lo, out_hi
 
 
 def relaxed_intersections(intervals: Sequence[CI]) -> list[CI]:

@@ -9,7 +9,8 @@ relaxed intersection on a data horizon of Drevelle & Bonnifait, IROS 2010,
 with this package's risk bookkeeping). docs/correction.md §6b states and
 proves the method (start boxes, one box per multiset of failure classes
 folded instant by instant, the family of members and its exact risk by
-:func:`exceed_risk`), §6c the finite memory (``Scenario(bounds=)``).
+:func:`~cdci_gen.algebra.kofn.exceed_risk`), §6c the finite memory
+(``Scenario(bounds=)``).
 
 Every step treats all live horizons at once: their boxes are arrays (runs x
 horizons x multisets x states), a prediction propagates every distinct box
@@ -41,82 +42,23 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.algebra.kofn import relaxed_levels
+from cdci_gen.algebra.kofn import (
+    add_misses,
+    exceed_risk,
+    relaxed_level_arrays,
+    relaxed_levels,
+)
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import Event, union_risk
 from cdci_gen.scenario import Horizon
 
-__all__ = ["HorizonChoice", "HorizonFusion", "exceed_risk"]
+__all__ = ["HorizonChoice", "HorizonFusion"]
 
 _TINY = math.ulp(0.0)
 
 _VOID = "void"
 """A constraint no hypothesis of its kind satisfies (the readings kept do not meet)."""
-
-
-def exceed_risk(instants: Sequence[Sequence[float]], limits: Mapping[int, int]) -> float:
-    """Probability that some horizon holds more failed readings than it allows.
-
-    Parameters
-    ----------
-    instants : sequence of sequence of float
-        The readings' risks at each instant, newest instant first; readings
-        fail independently.
-    limits : mapping int -> int
-        Horizon length L (the newest L instants) -> the number of failed
-        readings allowed in it.
-
-    Returns
-    -------
-    float
-        ``P(exists L: #failed in the newest L instants > limits[L])``,
-        exact (a dynamic programme over the miss count, in risk space: the
-        result is a sum of non-negative products, tiny risks keep their
-        digits; a positive result that underflows is the smallest float).
-    """
-    if not limits:
-        return 0.0
-    cap = max(limits.values()) + 1
-    counts = [1.0] + [0.0] * cap  # P(count = c so far, no horizon exceeded); c = cap: c >= cap
-    exceeded = 0.0
-    possible = False
-    seen = 0
-    longest = max(limits)
-    for length, risks in enumerate(instants, start=1):
-        if length > longest:
-            break
-        seen += _add_misses(counts, risks)
-        allowed = limits.get(length)
-        if allowed is not None:
-            if seen > allowed:
-                possible = True
-            exceeded += math.fsum(counts[allowed + 1 :])
-            for c in range(allowed + 1, cap + 1):
-                counts[c] = 0.0
-    if exceeded == 0.0 and possible:
-        return _TINY
-    return min(1.0, exceeded)
-
-
-def _add_misses(counts: list[float], risks: Sequence[float]) -> int:
-    """Add independent readings of these risks to a miss-count distribution, in place.
-
-    ``counts[c]``: P(c misses), the last entry P(at least that many). Returns
-    how many readings of positive risk were added.
-    """
-    cap = len(counts) - 1
-    added = 0
-    for r in risks:
-        if r <= 0.0:
-            continue
-        added += 1
-        keep = 1.0 - r
-        counts[cap] += counts[cap - 1] * r
-        for c in range(cap - 1, 0, -1):
-            counts[c] = counts[c] * keep + counts[c - 1] * r
-        counts[0] *= keep
-    return added
 
 
 @lru_cache(maxsize=4096)
@@ -487,7 +429,7 @@ class HorizonFusion:
         inputs = self._columns(_inputs(held, self._layout.theta))
         for window in self._windows:
             window.length += 1
-            _add_misses(window.miss_counts, risks)
+            add_misses(window.miss_counts, risks)
             if not window.dead:
                 for event in extra:
                     window.inputs[event.key] = event
@@ -607,7 +549,7 @@ class HorizonFusion:
                 plain.append((lo, hi))
             hulls = (_wrapped_level_bounds(plain, period, self._faults)
                      if period is not None and len(units) >= 3 else None)
-            out[key] = _Quantity(len(units), plain, wrapped, self._faults, hulls)
+            out[key] = _Quantity(plain, wrapped, self._faults, hulls)
         return out, tuple(risks)
 
     def _fold(
@@ -977,18 +919,15 @@ def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
 class _Quantity:
     """One quantity's units at one instant and their relaxed intersections, per run."""
 
-    __slots__ = ("hulls", "plain", "units", "wrapped", "_seen")
+    __slots__ = ("hulls", "plain", "wrapped", "_seen")
 
-    def __init__(
-        self, units: int, plain: list, wrapped: list, faults: int, hulls: Any = None
-    ) -> None:
-        self.units = units
+    def __init__(self, plain: list, wrapped: list, faults: int, hulls: Any = None) -> None:
         self.plain = plain
         """(lo, hi) of each unit not wrapped, arrays over the runs."""
         self.wrapped = wrapped
         """(lo, hi, period) of each wrapped unit."""
         if hulls is None and not wrapped:
-            hulls = _level_bounds(units, plain, faults)
+            hulls = relaxed_level_arrays(plain, faults)
         self.hulls = hulls
         """Per count a and run: the constraint, none (-inf, inf), void (inf, -inf)."""
         self._seen: dict = {}
@@ -996,7 +935,6 @@ class _Quantity:
     def take(self, keep: np.ndarray) -> _Quantity:
         """These units in the runs ``keep`` only."""
         return _Quantity(
-            self.units,
             [(lo[keep], hi[keep]) for lo, hi in self.plain],
             [(lo[keep], hi[keep], period) for lo, hi, period in self.wrapped],
             0,
@@ -1024,7 +962,7 @@ class _Quantity:
                         for lo, hi, period in units)
         key = (plain, units, anchors, a)
         if key not in self._seen:  # boxes near each other choose the same copies
-            self._seen[key] = _anchored_level(self.units, plain, units, anchors, a)
+            self._seen[key] = _anchored_level(plain, units, anchors, a)
         return self._seen[key]
 
     def bounds(
@@ -1056,68 +994,21 @@ class _Quantity:
         return lo, hi
 
 
-def _level_bounds(units: int, plain: list, faults: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_levels` of every run at once: arrays (lo, hi) of shape (faults + 1, runs).
-
-    Per run, the sweeps of :func:`~cdci_gen.algebra.kofn.relaxed_levels`
-    over its usable units (``lo <= hi``), an unusable one moved past every
-    end (it never covers a point). No constraint is ``(-inf, inf)``, a void
-    one ``(inf, -inf)``.
-    """
-    if units == 1 and len(plain) == 1:
-        # one unit: itself with none left out (void if empty), no constraint after
-        lo, hi = (np.asarray(end, dtype=float) for end in plain[0])
-        usable = lo <= hi
-        out_lo = np.full((faults + 1, *lo.shape), -math.inf)
-        out_hi = np.full_like(out_lo, math.inf)
-        out_lo[0] = np.where(usable, lo, math.inf)
-        out_hi[0] = np.where(usable, hi, -math.inf)
-        return out_lo, out_hi
-    lo = np.array([u[0] for u in plain])  # (units, runs)
-    hi = np.array([u[1] for u in plain])
-    usable = lo <= hi
-    count = usable.sum(axis=0)
-    kinds = np.broadcast_to(np.repeat([0, 1], lo.shape[0])[:, None], (2 * lo.shape[0], lo.shape[1]))
-    ends = []
-    for start, stop in ((lo, hi), (-hi, -lo)):
-        values = np.concatenate([np.where(usable, start, math.inf),
-                                 np.where(usable, stop, math.inf)])
-        order = np.lexsort((kinds, values), axis=0)
-        ordered = np.take_along_axis(values, order, axis=0)
-        depth = np.cumsum(np.where(np.take_along_axis(kinds, order, axis=0) == 0, 1, -1), axis=0)
-        ends.append((ordered, depth))
-    (left, depth), (right, _) = ends
-    deepest = np.where(left < math.inf, depth, 0).max(axis=0)  # placeholders: +inf
-    out_lo = np.empty((faults + 1, lo.shape[1]))
-    out_hi = np.empty_like(out_lo)
-    for a in range(faults + 1):
-        k = units - a
-        if k <= 0:
-            out_lo[a], out_hi[a] = -math.inf, math.inf
-            continue
-        at = np.argmax(depth >= k, axis=0)[None]
-        void = (k > count) | (deepest < k)
-        out_lo[a] = np.where(void, math.inf, np.take_along_axis(left, at, axis=0)[0])
-        reach = np.argmax(ends[1][1] >= k, axis=0)[None]
-        out_hi[a] = np.where(void, -math.inf, -np.take_along_axis(right, reach, axis=0)[0])
-    return out_lo, out_hi
-
-
-def _anchored_level(units: int, plain: tuple, wrapped: tuple, anchors: tuple, a: int) -> Any:
+def _anchored_level(plain: tuple, wrapped: tuple, anchors: tuple, a: int) -> Any:
     """:meth:`_Quantity.level` from the wrapped units' copies around the box (``anchors``)."""
     free = (-math.inf, math.inf)
     if len(wrapped) > 1 and None in anchors:  # an anchor without a copy: they say nothing
         anchors = (None,) * len(wrapped)
     if len(wrapped) == 1 or None in anchors:
         intervals = [*plain, *(free if copy_ is None else copy_ for copy_ in anchors)]
-        return _levels(units, intervals, a)[a]
+        return _level(intervals, a)
     out: Any = _VOID
     for j, anchor in enumerate(anchors):
         intervals = list(plain)
         for i, (lo, hi, period) in enumerate(wrapped):
             copy_ = anchor if i == j else nearest_representative(lo, hi, period, *anchor)
             intervals.append(free if copy_ is None else copy_)
-        bound = _levels(units, intervals, a)[a]
+        bound = _level(intervals, a)
         if bound is None:
             return None
         if bound is not _VOID:
@@ -1126,7 +1017,9 @@ def _anchored_level(units: int, plain: tuple, wrapped: tuple, anchors: tuple, a:
 
 
 def _wrapped_level_bounds(plain: list, period: float, faults: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_level_bounds` of three or more readings of a wrapped derived quantity.
+    """:func:`~cdci_gen.algebra.kofn.relaxed_level_arrays` of three or more wrapped readings.
+
+    (Of a quantity read modulo a period: a wrapped derived quantity.)
 
     Moving every reading to its copy nearest the first one can split correct
     readings between two copies when the first failed about half a period
@@ -1139,12 +1032,11 @@ def _wrapped_level_bounds(plain: list, period: float, faults: int) -> tuple[np.n
     Two readings need none of this (a correct one is kept whole by the hull
     of one left out).
     """
-    units = len(plain)
     out_lo = out_hi = None
     for j, (a_lo, a_hi) in enumerate(plain):
         aligned = [(lo, hi) if i == j else _copies(lo, hi, period, a_lo, a_hi)
                    for i, (lo, hi) in enumerate(plain)]
-        lo, hi = _level_bounds(units, aligned, faults)
+        lo, hi = relaxed_level_arrays(aligned, faults)
         if out_lo is None:
             out_lo, out_hi = lo, hi
             continue
@@ -1183,17 +1075,14 @@ def _splits(combo: tuple[int, ...]) -> list[tuple[tuple[int, ...], tuple[int, ..
     return sorted(out, key=lambda pair: (len(pair[0]), pair))
 
 
-def _levels(units: int, intervals: list, faults: int) -> list:
-    """Per a = 0..faults: the hull of the points at least ``units - a`` units cover."""
+def _level(intervals: list, a: int) -> Any:
+    """The hull of the points at least ``len(intervals) - a`` intervals cover (``lo <= hi``
+    ones); None (no constraint) when that is 0 or less, _VOID when no point is."""
+    k = len(intervals) - a
+    if k <= 0:
+        return None
     usable = [(lo, hi) for lo, hi in intervals if lo <= hi]
-    hulls = relaxed_levels([u[0] for u in usable], [u[1] for u in usable]) if usable else []
-    out: list = []
-    for a in range(faults + 1):
-        k = units - a
-        if k <= 0:
-            out.append(None)
-        elif k > len(usable) or hulls[k - 1] is None:
-            out.append(_VOID)
-        else:
-            out.append(hulls[k - 1])
-    return out
+    if k > len(usable):
+        return _VOID
+    hull = relaxed_levels([u[0] for u in usable], [u[1] for u in usable])[k - 1]
+    return _VOID if hull is None else hull

@@ -109,7 +109,14 @@ def _quiet(fn: Any) -> Any:
 
 
 def _ends(lo: Any, hi: Any) -> tuple:
-    """The distinct ends of an interval: one for a point passed as (x, x)."""
+    """The distinct ends of an interval: one for a point passed as (x, x).
+
+    An identity test on purpose, not a flag: the emitter writes a point
+    operand as the same name or literal for both ends (``iv.mul(r_lo, r_lo,
+    v_lo, v_hi)``), so the call's own arguments say it. Identity implies
+    equal ends and a missed one costs two products, never a bound, so the
+    test is sound whatever it decides (a CasADi SX or an array works alike).
+    """
     return (lo,) if lo is hi else (lo, hi)
 
 
