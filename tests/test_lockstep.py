@@ -109,6 +109,18 @@ def test_under_the_paper_rule_runs_reporting_another_risk_leave_the_lockstep():
     _check_runs(setup, lower, upper, result)
 
 
+def test_an_objective_no_member_reaches_gives_every_run_the_union_in_lockstep():
+    # readings at risk 0.05 and an objective of 1 - 1e-12 on v: no member of the
+    # search reaches it, so v is the union of its prediction and readings, as alone
+    setup = build_setup("railway", law="gaussian", risk=0.05, duration=20.0,
+                        objectives={"v": 1 - 1e-12})
+    lower, upper = setup.draw(seed=7, runs=range(4))
+    result = setup.lockstep().run(setup.lockstep_log(lower, upper))
+    v = list(setup.predictor.states).index("v")
+    assert any(" | " in label for i in result.instants for label in i.labels[v])
+    _check_runs(setup, lower, upper, result)
+
+
 @pytest.mark.parametrize("narrow", [1.0, 0.3])
 def test_horizon_fusion_in_lockstep_equals_one_run_at_a_time(narrow):
     setup = build_setup("railway", law="gaussian", risk=1e-4, duration=40.0, narrow=narrow)
