@@ -688,18 +688,10 @@ class ArrayBounds:
         lo = np.maximum(base.lower, other.lower)
         hi = np.minimum(base.upper, other.upper)
         meet = lo <= hi
-        size = lo.size
         # run k's label: "(b &dep o)" where they meet, better's label where not
-        b_codes, o_codes = base.label.code_array(size), other.label.code_array(size)
-        joined = [f"({b} &dep {o})" for b in base.label.names for o in other.label.names]
-        names = tuple(joined) + better.label.names
-        codes = np.where(
-            meet, b_codes * len(other.label.names) + o_codes,
-            len(joined) + better.label.code_array(size),
-        )
-        lo = np.where(meet, lo, better.lower)
-        hi = np.where(meet, hi, better.upper)
-        return lo, hi, Labels(names, codes)
+        label = self._compose(["(x1 &dep x2)", "x3"], [base, other, better],
+                              (~meet).astype(np.intp))
+        return np.where(meet, lo, better.lower), np.where(meet, hi, better.upper), label
 
     def propagate(self, t0: float, t1: float, pieces: Sequence[Piece], inputs: list):
         """The N boxes propagated (``BoxRunner.propagate_rows``: one C call, each row
