@@ -144,8 +144,6 @@ def _widen(x: Any, rel: float, pick: Any, tiny: float, capped: bool = True) -> A
 class _NumpyBackend:
     """Array primitives over numpy; undefined operations raise."""
 
-    name = "numpy"
-
     def __init__(self) -> None:
         self.masks: list[Any] = []
         self._quiet: list[Any] = []
@@ -285,8 +283,6 @@ def _select(ops: IntervalOps, taken: list, variants: tuple, args: tuple, used: l
 
 class _CasadiBackend:
     """Array primitives over CasADi SX; undefined operations yield NaN."""
-
-    name = "casadi"
 
     def __init__(self, short_circuit: bool = False, casadi: Any = None) -> None:
         if casadi is None:

@@ -783,8 +783,6 @@ def _pick_max(a: Any, b: Any) -> Any:
 class _TaylorBackend:
     """The array primitives of :class:`IntervalOps` over Taylor models of one step."""
 
-    name = "taylor"
-
     def __init__(self, ctx: _Context) -> None:
         self.ctx = ctx
         self.masks: list[TriBool] = []
