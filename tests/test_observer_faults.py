@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import railway_log_writer as writer
 
-from cdci_gen import load_predictor
+from cdci_gen import generate, load_predictor
 from cdci_gen.cli import main
 from cdci_gen.errors import ConfidenceError
 from cdci_gen.model import load_model_file
@@ -82,20 +82,29 @@ import sympy as sp
 from cdci_gen import Model
 from cdci_gen.observer import Scenario, Sensor
 
-x = sp.Symbol("x")
-model = Model(name="blowup", states=[x], rhs=[x**2])  # x(t) = 1 / (1/x0 - t): finite-time escape
-scenario = Scenario(model, sensors=[Sensor("s", state="x")], initial={"x": (0.9, 1.1, 0.99)},
-                    objectives={"x": 0.99})
+x, y = sp.symbols("x y")
+# x(t) = 1 / (1/x0 - t): finite-time escape; y follows it and no sensor reads y
+model = Model(name="blowup", states=[x, y], rhs=[x**2, x])
+scenario = Scenario(model, sensors=[Sensor("s", state="x")],
+                    initial={"x": (0.9, 1.1, 0.99), "y": (0, 1, 0.99)},
+                    objectives={"x": 0.99, "y": 0.99})
 """
+
+READ_BOTH = BLOWUP_MODEL.replace("rhs=[x**2, x]", "rhs=[x**2, -y]").replace(
+    'sensors=[Sensor("s", state="x")]', 'sensors=[Sensor("s", state="x"), Sensor("t", state="y")]'
+)  # y decays and a sensor t reads it: every state read, a restart can bound the box
+
+BLOWUP_LOG = ("time,channel,lower,upper,confidence\n"
+              "0,s,0.9,1.1,0.99\n0.5,s,1.5,2.5,0.99\n5,s,0,1,0.99\n6,s,0,1,0.99\n")
 
 
 def test_diverging_bounds_are_a_clear_condition_never_nan_or_inf(tmp_path, capsys, monkeypatch):
+    # y is read by no sensor and has no finite domain: no restart can bound it
     monkeypatch.setenv("CDCI_GEN_CACHE", str(tmp_path / "cache"))
     model = tmp_path / "blowup.py"
     model.write_text(BLOWUP_MODEL)
     log = tmp_path / "log.csv"
-    log.write_text("time,channel,lower,upper,confidence\n"
-                   "0,s,0.9,1.1,0.99\n0.5,s,1.5,2.5,0.99\n5,s,0,1,0.99\n6,s,0,1,0.99\n")
+    log.write_text(BLOWUP_LOG)
     out = tmp_path / "estimates.csv"
     status = main(["observe", str(model), "--measurements", str(log), "--out", str(out)])
     assert status == 1
@@ -103,8 +112,52 @@ def test_diverging_bounds_are_a_clear_condition_never_nan_or_inf(tmp_path, capsy
     assert "diverged at t=5.0" in err.splitlines()[-1]
     with out.open() as handle:
         rows = list(csv.DictReader(handle))
-    assert [r["time"] for r in rows] == ["0.0", "0.5"]
+    assert [r["time"] for r in rows] == ["0.0", "0.0", "0.5", "0.5"]
     assert all(np.isfinite(float(r[k])) for r in rows for k in ("lower", "upper", "risk"))
+
+
+def test_a_run_restarts_from_the_readings_after_its_box_diverged(tmp_path, capsys, monkeypatch):
+    """Every state read: the box restarts from the first instant's readings after the
+    divergence, each state its reading at its risk, and the divergence is a warning."""
+    monkeypatch.setenv("CDCI_GEN_CACHE", str(tmp_path / "cache"))
+    model = tmp_path / "blowup.py"
+    model.write_text(READ_BOTH)
+    log = tmp_path / "log.csv"
+    # x escapes before t = 5; at 5 only s reads (y unread: still lost), at 6 both do
+    log.write_text(BLOWUP_LOG.replace("6,s,0,1,0.99\n", "6,s,0,0.5,0.99\n6,t,2,3,0.99\n"
+                                      "6.5,s,0,0.6,0.99\n"))
+    out = tmp_path / "estimates.csv"
+    args = ["observe", str(model), "--measurements", str(log), "--out", str(out)]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "warning: diverged at t=5.0" in err and "restarted from the readings at t=6.0" in err
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert sorted({r["time"] for r in rows}) == ["0.0", "0.5", "6.0", "6.5"]
+    at_restart = {r["state"]: r for r in rows if r["time"] == "6.0"}
+    assert (float(at_restart["x"]["lower"]), float(at_restart["x"]["upper"])) == (0.0, 0.5)
+    assert (float(at_restart["y"]["lower"]), float(at_restart["y"]["upper"])) == (2.0, 3.0)
+    for r in at_restart.values():
+        assert float(r["risk"]) == pytest.approx(0.01, rel=1e-12)
+        assert "restarted: the box diverged at t=5.0" in r["expression"]
+    assert all(np.isfinite(float(r[k])) for r in rows for k in ("lower", "upper", "risk"))
+    # a recovered divergence is a warning: --strict makes it exit status 1
+    assert main([*args, "--strict"]) == 1
+
+
+def test_a_log_ending_before_a_restart_ends_with_the_divergence(tmp_path):
+    """Lost at t = 5 and no instant reads y after it: the run ends stopped there."""
+    model = tmp_path / "blowup.py"
+    model.write_text(READ_BOTH)
+    namespace = load_model_file(model)
+    predictor = load_predictor(generate(namespace["model"], out_dir=tmp_path / "generated"))
+    log = [Reading(0.0, "s", 0.9, 1.1, 0.01), Reading(0.0, "t", 0.0, 1.0, 0.01),
+           Reading(5.0, "s", 0.0, 1.0, 0.01), Reading(6.0, "s", 0.0, 1.0, 0.01)]
+    observer = Observer(predictor, namespace["scenario"])
+    result = observer.run(log)
+    assert list(result.times) == [0.0]
+    assert (result.condition.kind, result.condition.time) == ("diverged", 5.0)
+    assert result.restarts == [] and observer.restarts == []
 
 
 @pytest.mark.parametrize("channel", ["gps", "radar", "acc1"])
@@ -161,3 +214,40 @@ def test_more_intervals_than_the_search_takes_is_an_error_naming_the_state(setti
     message = r"'p' at t=0.0: 9 intervals to combine \(initial, gps"
     with pytest.raises(ConfidenceError, match=message):
         Observer(predictor, scenario=crowded, tables=tables).run(log)
+
+
+def test_the_vessel_at_a_reading_risk_above_its_objectives_restarts_and_holds_the_truth():
+    """The review's log: readings at risk 1e-2 against the scenario's objectives 1e-4.
+    No reading can narrow a box at that objective (an intersection with one is at
+    least 1e-2 risky), so every correction keeps its prediction (the union), whose
+    bound dynamics escape in finite time: the run used to stop at t = 4.45 s. Now
+    it restarts from the readings at the next instant reading every state (the
+    whole seconds, where the GNSS reads) and goes on to the end of the log."""
+    import math
+
+    from cdci_gen import simulate
+    from cdci_gen.builtin import model_file
+
+    run = simulate("vessel", duration=30, seed=4, risk=1e-2)
+    scenario = load_model_file(model_file("vessel"))["scenario"]
+    result = Observer(load_predictor("vessel"), scenario).run([Reading(*r) for r in run.rows])
+    assert result.condition is None
+    lost, restart = result.restarts[0]
+    assert lost.kind == "diverged" and 4.0 < lost.time < 5.0 and restart == 5.0
+    assert len(result.restarts) >= 2
+    assert all(time == int(time) for _, time in result.restarts)
+    at = int(np.flatnonzero(result.times == 5.0)[0])
+    # no estimate between the divergence and the restart
+    assert result.times[at - 1] == pytest.approx(lost.time - 0.1)
+    assert np.all(result.risk[at] == 1e-2)
+    windows = [1.0, 1.0, 0.05, 0.04, 0.04, 0.02]  # each state's reading alone
+    assert np.allclose(result.upper[at] - result.lower[at], windows, rtol=1e-9)
+    note = f"restarted: the box diverged at t={lost.time!r}"
+    assert all(note in e for e in result.expressions[at])
+    k = np.searchsorted(run.times, result.times - 1e-9)
+    for i, state in enumerate(result.states):
+        truth = run.truth[state][k]
+        if state == "psi":  # on the circle: the copy nearest the interval
+            mid = (result.lower[:, i] + result.upper[:, i]) / 2
+            truth = truth + 2 * math.pi * np.round((mid - truth) / (2 * math.pi))
+        assert np.all((result.lower[:, i] <= truth) & (truth <= result.upper[:, i])), state

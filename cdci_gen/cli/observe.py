@@ -8,10 +8,11 @@ generated into the cache, ``$CDCI_GEN_CACHE`` or ``~/.cache/cdci-gen``, and
 stderr says so), reads the tables and the log, runs the observer and writes
 estimates.csv atomically (and the ``--plot`` figure).
 
-Warnings (docs/reference.md §5, "Warnings"): a line on stderr for
-each declared sensor without a reading in the log, and for each state that
-misses its objective at more than :data:`MISS_SHARE` of the instants where
-a sensor reads it; ``--strict`` turns them into exit status 1 (the
+Warnings (docs/reference.md §5, "Warnings"): a line on stderr for each
+divergence the observer recovered from (it restarted from the readings of a
+later instant), for each declared sensor without a reading in the log, and
+for each state that misses its objective at more than :data:`MISS_SHARE` of
+the instants where a sensor reads it; ``--strict`` turns them into exit status 1 (the
 estimates still written).
 
 Exit status: 0 on success; 2 on bad input (one line on stderr naming the
@@ -177,6 +178,12 @@ def _whole_numbers(text: str, option: str) -> list[int]:
         raise ScenarioError(f"{option} {text!r}: give whole numbers, e.g. 20 or 10,20") from None
 
 
+def restart_warning(lost: Any, time: float) -> str:
+    """The warning of a divergence the observer recovered from (docs/observer.md, "Faults")."""
+    return (f"{lost}; restarted from the readings at t={time!r}, no estimate in between "
+            '(docs/observer.md, "Faults")')
+
+
 def bounds_warning(predictor: Any, scenario: Any, model: Any, tables: Any) -> str | None:
     """One line naming the scenario's certain bounds not proved invariant; None if all are.
 
@@ -256,7 +263,8 @@ def run(args: argparse.Namespace) -> int:
         from cdci_gen.logs import MeasurementLog
         from cdci_gen.observer import ObserverResult
 
-        result = ObserverResult.collect(observer.states, estimates, observer.condition)
+        result = ObserverResult.collect(observer.states, estimates, observer.condition,
+                                        observer.restarts)
         model = namespace["model"]
         plot_estimates(args.plot, result, MeasurementLog(args.measurements, tuple(drawn)),
                        scenario, units=model.units,
@@ -267,7 +275,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"cdci-gen observe: {notice}", file=sys.stderr)
     print(f"{watch.instants} estimate times, {len(observer.states)} states: wrote {args.out}"
           + (f" and {args.plot}" if args.plot else ""))
-    warnings = watch.warnings(args.measurements)
+    warnings = [restart_warning(lost, time) for lost, time in observer.restarts]
+    warnings += watch.warnings(args.measurements)
     bounds = bounds_warning(predictor, scenario, namespace["model"], tables)
     if bounds is not None:
         warnings.append(bounds)

@@ -891,6 +891,11 @@ class Engine:
         self.pieces: list[Piece] = []
         self.instant = 0
         self.condition: Condition | None = None
+        self.restarts: list[tuple[Condition, float]] = []
+        """Each divergence the one run recovered from (docs/observer.md, "Faults"):
+        the condition and the time of the instant it restarted at."""
+        self.lost: Condition | None = None
+        """The divergence that lost the box, until a restart (None: the box is held)."""
         self._labels = {channel: ops.name(channel) for channel in layout.channels}
         """Each channel's label (as the backend writes it)."""
         self._outside: dict[int, str] = {}
@@ -926,10 +931,10 @@ class Engine:
                     first_derived = r
         if self.time is None:
             self._start()
-        elif time > self.time:
+        elif time > self.time and self.lost is None:
             if not self._inputs_held:
                 self._check_inputs(sensors[0] if sensors else inputs[0])
-            if not self._predict(self.time, time):
+            if not self._predict(self.time, time) and not self._lose():
                 return None
         self.time = time
         held = self._apply_inputs(self.ops.rows(inputs))
@@ -938,7 +943,83 @@ class Engine:
             return None
         if first_derived is not None and not self._inputs_held:
             self._check_inputs(first_derived)
+        if self.lost is not None:
+            return self._restart(time, sensors)
         return self._correct(time, self.ops.rows(sensors), held)
+
+    # -- a lost box: restart from the readings alone ----------------------
+
+    def _lose(self) -> bool:
+        """After a failed prediction: True when the run goes on without a box (a
+        divergence of one run, without horizon fusion, whose every state a
+        restart can bound), to restart at the first instant reading every state
+        (:meth:`_restart`); False when the condition stops the estimate."""
+        condition = self.condition
+        if (
+            condition is None
+            or condition.kind != "diverged"
+            or not isinstance(self.ops, ScalarBounds)
+            or self.horizon is not None
+            or not self._restartable()
+        ):
+            return False
+        self.lost, self.condition = condition, None
+        return True
+
+    def _restartable(self) -> bool:
+        """Whether every state is read directly by a sensor or has a finite domain."""
+        layout = self.layout
+        read = {key for kind, key in layout.channels.values() if kind == "state"}
+        return all(
+            i in read or (math.isfinite(layout.domain_lo[i]) and math.isfinite(layout.domain_hi[i]))
+            for i in range(len(layout.states))
+        )
+
+    def _restart(self, time: float, readings: list[Reading]) -> Corrected | None:
+        """The box from this instant's readings alone, if they read every state
+        without a finite domain (else None: no estimate, still lost).
+
+        A state's interval is its readings' combination under the rule, a
+        state no reading reads its finite domain (and certain bounds, risk 0).
+        Sound whatever made the box diverge: the readings' errors are fresh,
+        independent of everything before, so the box fails only inside the
+        events of the readings it is made of (docs/observer.md, "Faults").
+        Derived readings, which need a box to invert, wait for the next instant.
+        """
+        layout = self.layout
+        by_state: dict[int, list[Reading]] = {}
+        for r in readings:
+            kind, key = layout.channels[r.channel]
+            if kind == "state":
+                by_state.setdefault(key, []).append(r)
+        self._outside = {}
+        pieces: list[Piece] = []
+        for i, state in enumerate(layout.states):
+            rows = by_state.get(i)
+            if rows is None:
+                lo, hi = layout.domain_lo[i], layout.domain_hi[i]
+                if not (math.isfinite(lo) and math.isfinite(hi)):
+                    return None
+                pieces.append(Piece(lo, hi, 0.0, 0.0, frozenset(), self.ops.name("domain"), ()))
+                continue
+            objective = layout.objective[state]
+            # a wrapped state's readings: each moved to its copy nearest the first
+            near = rows[0] if rows[0].channel in layout.periods else None
+            fresh = self._reading_pieces(rows, i, objective, near)
+            if not fresh:  # every reading outside the domain, or without a usable copy
+                return None
+            result = self._combine(time, state, fresh, objective)
+            if result is None:
+                return None
+            lo, hi, _ = self.ops.clip(i, result.lower, result.upper)
+            pieces.append(Piece(lo, hi, result.risk, result.fresh, result.support,
+                                result.label, result.events))
+        lost, self.lost = self.lost, None
+        self.restarts.append((lost, time))
+        self.pieces = pieces
+        note = f"restarted: the box diverged at t={lost.time!r}"
+        notes = dict.fromkeys(range(len(pieces)), note)
+        return Corrected(pieces, notes, {}, None, self._outside)
 
     def take(self, keep: np.ndarray) -> None:
         """Keep only the rows ``keep`` of a batch (the backend detached the others)."""

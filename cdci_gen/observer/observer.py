@@ -20,7 +20,10 @@ The confidence bookkeeping is in :mod:`cdci_gen.observer.bookkeeping` and
 stated in docs/observer.md. A result condition (bounds that diverge, an empty
 intersection under the ``"intersection"`` rule, a bound that cannot be
 evaluated) stops the estimate and is reported as :class:`Condition`, never as
-NaN or infinite bounds.
+NaN or infinite bounds. A divergence of one run whose every state a
+sensor reads (or whose domain bounds) is recovered from instead: the box
+restarts from the readings of the first instant that reads every such state
+(:attr:`Observer.restarts`).
 """
 
 from __future__ import annotations
@@ -121,6 +124,10 @@ class ObserverResult:
         :attr:`Estimate.derived` of each row (empty where none was read).
     derived_expressions : list of mapping of str to str, length K
         :attr:`Estimate.derived_expression` of each row.
+    restarts : list of (Condition, float)
+        Each divergence the run recovered from: the ``"diverged"``
+        condition and the time it restarted at, from that instant's
+        readings alone (:attr:`Observer.restarts`).
     """
 
     states: tuple[str, ...]
@@ -133,10 +140,15 @@ class ObserverResult:
     condition: Condition | None = None
     derived: list[Mapping[str, CI]] = field(default_factory=list)
     derived_expressions: list[Mapping[str, str]] = field(default_factory=list)
+    restarts: list[tuple[Condition, float]] = field(default_factory=list)
 
     @classmethod
     def collect(
-        cls, states: Sequence[str], estimates: Sequence[Estimate], condition: Condition | None
+        cls,
+        states: Sequence[str],
+        estimates: Sequence[Estimate],
+        condition: Condition | None,
+        restarts: Sequence[tuple[Condition, float]] = (),
     ) -> ObserverResult:
         """Stack estimates into arrays."""
         n = len(states)
@@ -151,6 +163,7 @@ class ObserverResult:
             condition=condition,
             derived=[e.derived for e in estimates],
             derived_expressions=[e.derived_expression for e in estimates],
+            restarts=list(restarts),
         )
 
     def derived_interval(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -240,8 +253,17 @@ class Observer:
 
     @property
     def condition(self) -> Condition | None:
-        """The condition that stopped the estimate, if any."""
-        return self.engine.condition
+        """The condition that stopped the estimate, if any: a divergence not (yet)
+        recovered from is one."""
+        engine = self.engine
+        return engine.condition if engine.condition is not None else engine.lost
+
+    @property
+    def restarts(self) -> list[tuple[Condition, float]]:
+        """Each divergence recovered from so far: the ``"diverged"`` condition and
+        the time of the instant the box restarted at, from its readings alone
+        (docs/observer.md, "Faults"); the instants in between have no estimate."""
+        return list(self.engine.restarts)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -332,7 +354,7 @@ class Observer:
             The estimates of this run, and the condition that stopped it, if any.
         """
         estimates = list(self.estimates(readings))
-        return ObserverResult.collect(self.states, estimates, self.condition)
+        return ObserverResult.collect(self.states, estimates, self.condition, self.restarts)
 
     def _estimate(self, time: float, corrected: Corrected) -> Estimate:
         lower, upper, risk, label, met = corrected.reported(self.layout)
