@@ -1004,8 +1004,7 @@ class Engine:
                 continue
             objective = layout.objective[state]
             # a wrapped state's readings: each moved to its copy nearest the first
-            near = rows[0] if rows[0].channel in layout.periods else None
-            fresh = self._reading_pieces(rows, i, objective, near)
+            fresh = self._reading_pieces(rows, i, objective, rows[0])
             if not fresh:  # every reading outside the domain, or without a usable copy
                 return None
             result = self._combine(time, state, fresh, objective)
