@@ -47,6 +47,17 @@ CASES = [
         id="too-many-branch-combinations-to-fold",
     ),
     pytest.param(
+        _switches(4) + sp.Abs(x - y) * k,
+        (
+            "piecewise: folding not attempted "
+            f"(81 branch combinations > cap {budget.FOLD_COMBINATIONS})",
+            # each |g| tied to the rest doubles the branches of the abs strategy's fold
+            "abs: folding not attempted "
+            f"(162 branch combinations > cap {budget.FOLD_COMBINATIONS})",
+        ),
+        id="an-absolute-value-among-too-many-branch-combinations",
+    ),
+    pytest.param(
         (x + y + z) ** 40 - k * x,
         (f"{REWRITES} ({math.comb(42, 2) + 1} predicted terms > cap {budget.EXPAND_TERMS})",),
         id="expansion-predicted-too-large",

@@ -20,6 +20,8 @@ gives a wider bound than the ``enclosure`` it precedes.
 
 from __future__ import annotations
 
+import math
+
 import sympy as sp
 
 from cdci_gen.analysis import budget
@@ -42,7 +44,10 @@ class AbsByBox(Strategy):
 
     Applies to expressions with at most ``max_abs`` absolute values whose
     argument shares a varying symbol with the rest of the expression (each
-    doubles the branches of the folded Piecewise). See the module docstring.
+    doubles the branches of the folded Piecewise), and not where that fold
+    has more than ``budget.FOLD_COMBINATIONS`` branch combinations (the
+    Piecewise already in the expression multiply them; noted in the report).
+    See the module docstring.
     """
 
     name = "abs"
@@ -59,6 +64,14 @@ class AbsByBox(Strategy):
         found = sorted(expr.atoms(sp.Abs), key=sp.default_sort_key)
         tied = [a for a in found if _tied(a, expr, ctx)]
         if not tied or len(tied) > self.max_abs:
+            return None
+        # each |g| doubles the branches of the fold: capped as the piecewise strategy's
+        combinations = 2 ** len(tied) * math.prod(len(p.args) for p in expr.atoms(sp.Piecewise))
+        if combinations > budget.FOLD_COMBINATIONS:
+            ctx.budget.note(
+                f"abs: folding not attempted ({combinations} branch combinations "
+                f"> cap {budget.FOLD_COMBINATIONS})"
+            )
             return None
         points = [t for t in expr.args if not ctx.free(t)] if expr.is_Add else []
         rest = sp.Add(*[t for t in expr.args if ctx.free(t)]) if points else expr
