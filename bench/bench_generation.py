@@ -351,6 +351,167 @@ def large(timeout: float) -> None:
     print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s")
 
 
+def _commonroad_generate(spec: str) -> None:
+    """Generate bench/commonroad_mb.py (``methods`` or ``default``) into ``out``; print CPU, MB.
+
+    Run in a child; ``spec`` is ``methods:out``. The model is built before the
+    clock starts (its sympy construction, ~1.8 s, is the model file's).
+    """
+    import commonroad_mb
+
+    from cdci_gen.analysis import analyze
+    from cdci_gen.emit import render
+
+    methods, out = spec.split(":", 1)
+    model = commonroad_mb.model
+
+    def generation():
+        filename, contents = render(analyze(model, None if methods == "default" else [methods]))
+        (Path(out) / filename).write_text(contents)
+
+    cpu = timed(generation).best_cpu
+    print(f"{cpu:.2f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f}")
+
+
+def _commonroad_compile(path: str) -> None:
+    """Build a generated module's C path in a fresh cache; print wall and CPU s (with compilers)."""
+    import tempfile
+    import time
+
+    os.environ["CDCI_GEN_CACHE"] = tempfile.mkdtemp(prefix="bench-generation-cache-")
+    from cdci_gen.runtime import load_predictor
+
+    start = time.perf_counter()
+    compiled = load_predictor(path, compile=True).compiled
+    wall = time.perf_counter() - start
+    cpu = sum(
+        getattr(resource.getrusage(who), part)
+        for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        for part in ("ru_utime", "ru_stime")
+    )
+    print(f"{wall:.2f} {cpu:.2f} {compiled}")
+
+
+def _child_run(flag: str, spec: str, checkout: Path | None, timeout: float) -> list | None:
+    """This script's ``flag spec`` in a child stopped after ``timeout`` s of CPU: its last line."""
+    env = dict(os.environ)
+    if checkout is not None:
+        env["PYTHONPATH"] = str(checkout)
+
+    def limit() -> None:  # in the child: stopped by SIGXCPU after ``timeout`` s of CPU
+        resource.setrlimit(resource.RLIMIT_CPU, (int(timeout), int(timeout) + 1))
+
+    done = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), flag, spec],
+        capture_output=True, text=True, preexec_fn=limit, env=env,
+    )
+    if done.returncode != 0:
+        return None
+    return done.stdout.split("\n")[-2].split()
+
+
+def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple[int, int, int, int]:
+    """Sampled faces of the generated CommonRoad car against its lambdified rates.
+
+    Random boxes around the package's own initial states (``init_mb``) of a
+    car at 5-25 m/s (widths 1e-4 to 1e-2 of each quantity's scale, inputs
+    and parameters too), each face sampled at ``samples`` points and its
+    corners. Returns (boxes checked, boxes refused: a bound undefined there,
+    faces whose bound misses a sampled rate, faces whose bound is infinite).
+    """
+    import commonroad_mb
+    import numpy as np
+    from vehiclemodels.init_mb import init_mb
+
+    from cdci_gen.errors import BoundingError
+    from cdci_gen.runtime import load_predictor
+
+    model = commonroad_mb.model
+    def select(conditions, choices, default=np.nan):
+        # numpy.select wants arrays of booleans: a constant True broadcast, and a
+        # condition that is itself a Piecewise of booleans (a select of floats) cast
+        shaped = np.broadcast_arrays(*conditions, *choices)
+        flags = [c.astype(bool) for c in shaped[: len(conditions)]]
+        return np.select(flags, shaped[len(conditions):], default)
+
+    fn = sp.lambdify(model.symbols, model.rhs, [{"select": select}, "numpy"], cse=True)
+    predictor = load_predictor(path, compile=False)
+    rng = np.random.default_rng(seed)
+    n, checked, refused, misses, infinite = len(model.states), 0, 0, 0, 0
+    p = commonroad_mb._vehicle2()
+    for _ in range(boxes):
+        start = [0, 0, rng.uniform(-0.1, 0.1), rng.uniform(5, 25), 0.3, rng.uniform(-0.3, 0.3),
+                 rng.uniform(-0.05, 0.05)]
+        centre = np.array(list(init_mb(start, p)) + [rng.uniform(-0.4, 0.4), rng.uniform(-5, 5)])
+        width = 10 ** rng.uniform(-4, -2) * (np.abs(centre) + 0.1)
+        lo, hi = centre - width, centre + width
+        try:
+            dlo, dhi = predictor.bounds_rhs(lo[:n], hi[:n], lo[n:], hi[n:], [], [])
+        except BoundingError:
+            refused += 1
+            continue
+        checked += 1
+        infinite += int(np.sum(~np.isfinite(dlo)) + np.sum(~np.isfinite(dhi)))
+        for i in range(n):
+            for side in ("lo", "hi"):
+                points = rng.uniform(lo, hi, size=(samples, len(lo)))
+                points[:, i] = lo[i] if side == "lo" else hi[i]
+                values = np.broadcast_to(np.asarray(fn(*points.T)[i], float), (samples,))
+                scale = 1 + np.max(np.abs(values))
+                if side == "lo" and dlo[i] > np.min(values) + 1e-9 * scale:
+                    misses += 1
+                if side == "hi" and dhi[i] < np.max(values) - 1e-9 * scale:
+                    misses += 1
+    return checked, refused, misses, infinite
+
+
+def commonroad(timeout: float, baseline: Path | None, boxes: int) -> None:
+    """Issue 24's figures on CommonRoad's multi-body car (bench/commonroad_mb.py), per checkout."""
+    import tempfile
+
+    import commonroad_mb
+
+    model = commonroad_mb.model
+    pieces = sum(f.has(sp.Piecewise) for f in model.rhs)
+    print(
+        f"CommonRoad vehicle_dynamics_mb (vehicle 2): {len(model.states)} states, "
+        f"{total_ops(model)} operations (tree count), {distinct_ops(model)} distinct, "
+        f"{pieces} rates with a Piecewise, largest rate {max(map(total_ops_of, model.rhs))}"
+    )
+    columns = [("this", None)] + ([("baseline", baseline)] if baseline else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, checkout in columns:
+            for methods in ("default", "enclosure"):
+                out = Path(tmp) / f"{label}-{methods}"
+                out.mkdir()
+                found = _child_run("--commonroad-generate", f"{methods}:{out}", checkout, timeout)
+                if found is None:
+                    print(f"   {label:8s} {methods:9s} generation: not finished in {timeout:g} s "
+                          "of CPU (stopped) or failed")
+                    continue
+                line = (f"   {label:8s} {methods:9s} generation {float(found[0]):7.1f} s CPU, "
+                        f"peak RSS {float(found[1]):5.0f} MB")
+                path = out / "commonroad_mb.py"
+                built = _child_run("--commonroad-compile", str(path), checkout, timeout)
+                if built is None:
+                    line += "; compile failed or stopped"
+                else:
+                    line += f"; compile {float(built[0]):5.1f} s wall, {float(built[1]):5.1f} s CPU"
+                if label == "this" and boxes:
+                    checked, refused, misses, infinite = commonroad_faces(path, boxes, 200, 5)
+                    line += (f"; faces of {checked} boxes ({refused} refused): {misses} misses, "
+                             f"{infinite} infinite")
+                print(line, flush=True)
+    print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s, "
+          "compile under 60 s")
+
+
+def total_ops_of(rate) -> int:
+    from cdci_gen.analysis.budget import ops
+
+    return ops(rate)
+
+
 def generation_timed(model, methods=None) -> tuple:
     """(CPU s, wall s, budget lines) of analyze + render of ``model``."""
     from cdci_gen.analysis import analyze
@@ -392,7 +553,15 @@ def main() -> None:
     parser.add_argument(
         "--families", default=",".join(FAMILIES), help="families measured, comma-separated"
     )
+    parser.add_argument(
+        "--commonroad", action="store_true", help="CommonRoad's multi-body car (issue 24) only"
+    )
+    parser.add_argument(
+        "--boxes", type=int, default=20, help="boxes of sampled faces (--commonroad)"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--commonroad-generate", help=argparse.SUPPRESS)
+    parser.add_argument("--commonroad-compile", help=argparse.SUPPRESS)
     parser.add_argument("--scale-child", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.child:
@@ -400,6 +569,15 @@ def main() -> None:
         return
     if options.scale_child:
         _scale_child(options.scale_child)
+        return
+    if options.commonroad_generate:
+        _commonroad_generate(options.commonroad_generate)
+        return
+    if options.commonroad_compile:
+        _commonroad_compile(options.commonroad_compile)
+        return
+    if options.commonroad:
+        commonroad(options.timeout, options.baseline, options.boxes)
         return
     if options.scaling:
         scaling(options.timeout, options.baseline, options.largest,
