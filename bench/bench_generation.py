@@ -410,14 +410,16 @@ def _child_run(flag: str, spec: str, checkout: Path | None, timeout: float) -> l
     return done.stdout.split("\n")[-2].split()
 
 
-def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple[int, int, int, int]:
+def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple:
     """Sampled faces of the generated CommonRoad car against its lambdified rates.
 
     Random boxes around the package's own initial states (``init_mb``) of a
     car at 5-25 m/s (widths 1e-4 to 1e-2 of each quantity's scale, inputs
     and parameters too), each face sampled at ``samples`` points and its
     corners. Returns (boxes checked, boxes refused: a bound undefined there,
-    faces whose bound misses a sampled rate, faces whose bound is infinite).
+    faces whose bound misses a sampled rate, faces whose bound is infinite,
+    boxes where the compiled path's CasADi Function, ``compiled.bounds_function``,
+    differs from the numpy bounds by more than 1e-12 relative).
     """
     import commonroad_mb
     import numpy as np
@@ -435,9 +437,17 @@ def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple[i
         return np.select(flags, shaped[len(conditions):], default)
 
     fn = sp.lambdify(model.symbols, model.rhs, [{"select": select}, "numpy"], cse=True)
+    import importlib.util
+
+    from cdci_gen.runtime.compiled import bounds_function
+
     predictor = load_predictor(path, compile=False)
+    spec = importlib.util.spec_from_file_location("commonroad_mb_generated", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    function = bounds_function(module)
     rng = np.random.default_rng(seed)
-    n, checked, refused, misses, infinite = len(model.states), 0, 0, 0, 0
+    n, checked, refused, misses, infinite, differ = len(model.states), 0, 0, 0, 0, 0
     p = commonroad_mb._vehicle2()
     for _ in range(boxes):
         start = [0, 0, rng.uniform(-0.1, 0.1), rng.uniform(5, 25), 0.3, rng.uniform(-0.3, 0.3),
@@ -452,6 +462,10 @@ def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple[i
             continue
         checked += 1
         infinite += int(np.sum(~np.isfinite(dlo)) + np.sum(~np.isfinite(dhi)))
+        values = function(lo[:n], hi[:n], lo[n:], hi[n:], [], [], [])
+        clo, chi = (np.array(v).ravel() for v in values[:2])
+        differ += not (np.allclose(clo, dlo, rtol=1e-12, atol=0)
+                       and np.allclose(chi, dhi, rtol=1e-12, atol=0))
         for i in range(n):
             for side in ("lo", "hi"):
                 points = rng.uniform(lo, hi, size=(samples, len(lo)))
@@ -462,7 +476,7 @@ def commonroad_faces(path: Path, boxes: int, samples: int, seed: int) -> tuple[i
                     misses += 1
                 if side == "hi" and dhi[i] < np.max(values) - 1e-9 * scale:
                     misses += 1
-    return checked, refused, misses, infinite
+    return checked, refused, misses, infinite, differ
 
 
 def commonroad(timeout: float, baseline: Path | None, boxes: int) -> None:
@@ -498,9 +512,11 @@ def commonroad(timeout: float, baseline: Path | None, boxes: int) -> None:
                 else:
                     line += f"; compile {float(built[0]):5.1f} s wall, {float(built[1]):5.1f} s CPU"
                 if label == "this" and boxes:
-                    checked, refused, misses, infinite = commonroad_faces(path, boxes, 200, 5)
+                    checked, refused, misses, infinite, differ = commonroad_faces(
+                        path, boxes, 200, 5
+                    )
                     line += (f"; faces of {checked} boxes ({refused} refused): {misses} misses, "
-                             f"{infinite} infinite")
+                             f"{infinite} infinite, compiled bounds differing on {differ}")
                 print(line, flush=True)
     print("   targets (issue 24): default under 120 s and 1 GB, enclosure under 20 s, "
           "compile under 60 s")
