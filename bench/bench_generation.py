@@ -60,8 +60,27 @@ baseline = the session's start afb5680, second worktrees, one run, load
 (this) and ^0.98 (start); peak RSS ~ ops^0.46 and ^0.42, ^0.88 and ^0.86
 above the interpreter's 60 MB: linear, nothing faster.
 
+Then (``--commonroad [--baseline CHECKOUT] [--boxes 20]``) issue 24's own
+model: CommonRoad's ``vehicle_dynamics_mb`` as a user transcribes it
+(bench/commonroad_mb.py: 29 states, 17 917 operations, 923 distinct, the
+yaw rate's 4 601 the largest, 15 rates holding Piecewise), generated in a
+child with the default strategies and with ``--methods enclosure`` (CPU s of
+analyze + render + write, peak RSS), its C path built in a fresh cache (wall
+and CPU s, the compilers' included), and for this checkout ``--boxes``
+random boxes around the package's initial states (``init_mb``, 5-25 m/s)
+whose faces are sampled against the lambdified rates (misses, infinite
+bounds) and whose compiled CasADi bounds are compared with numpy's.
+Measured (one run, load 6-12, this = the abs strategy's fold capped,
+baseline = the session's start afb5680, second worktree): default 14.6 s CPU,
+92 MB, compile 6.4 s wall / 2.4 s CPU, against 160.3 s, 203 MB, 93.8 s wall
+/ 16.4 s CPU (its abs strategy folded the wheel rates' camber |gamma| among
+their switches into branches of up to 39 424 operations); enclosure 4.0 s,
+134 MB, compile 7.9 s wall, against 4.3 s, 138 MB, 8.3 s; faces of 20
+boxes: 0 misses, 0 infinite bounds, compiled bounds equal to numpy's on all.
+
 Run: ``python bench/bench_generation.py [--max-states 64] [--large] [--scaling
-[--baseline CHECKOUT] [--largest 8] [--families platoon]] [--timeout 300]``
+[--baseline CHECKOUT] [--largest 8] [--families platoon]] [--commonroad
+[--baseline CHECKOUT]] [--timeout 300]``
 """
 
 from __future__ import annotations
