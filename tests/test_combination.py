@@ -4,6 +4,7 @@ import itertools
 import math
 import random
 
+import numpy as np
 import pytest
 
 import cdci_gen.algebra.combination as combination
@@ -290,6 +291,20 @@ def random_inputs(rng, n, risks=None):
         risk = risks[i] if risks else rng.choice([1e-4, 3e-4, 1e-3, 0.01, 0.05])
         out.append(CI.from_risk(lo, lo + rng.uniform(0.2, 2.0), risk))
     return out
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_the_table_s_bounds_over_many_runs_are_each_run_s_own(n):
+    rng = random.Random(10 + n)
+    runs = [random_inputs(rng, n) for _ in range(25)]
+    lowers = [[iv.lower for iv in run] for run in runs]
+    uppers = [[iv.upper for iv in run] for run in runs]
+    table = candidate_table(n)
+    lo, hi, empty = table.bounds_numpy(np.transpose(lowers), np.transpose(uppers))
+    for k in range(len(runs)):
+        own = table.bounds_numpy(lowers[k], uppers[k])
+        assert all(bool((mine[:, k] == theirs).all()) for mine, theirs in zip(
+            (lo, hi, empty), own, strict=True))
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])

@@ -227,6 +227,20 @@ def test_consensus_choice_on_arrays_agrees_with_the_python_rule():
         )
 
 
+def test_consensus_choice_over_many_runs_is_each_run_s_own():
+    rng = np.random.default_rng(12)
+    n, m, runs = 3, 6, 200
+    lowers = rng.uniform(0.0, 3.0, (n, runs))
+    uppers = lowers + rng.uniform(0.1, 1.0, (n, runs))
+    lo = rng.uniform(-1.0, 3.0, (m, runs))
+    hi = lo + rng.uniform(0.0, 3.0, (m, runs))
+    empty = rng.random((m, runs)) < 0.3
+    pos = consensus_choice_arrays(lo, hi, empty, lowers, uppers)
+    for k in range(runs):
+        own = consensus_choice_arrays(lo[:, k], hi[:, k], empty[:, k], lowers[:, k], uppers[:, k])
+        assert pos[k] == max(own, 0)  # 0 where every member is empty (the caller detaches it)
+
+
 def test_aware_extended_search_scales_past_the_papers_enumeration():
     eight = [CI.from_risk(0.05 * i, 0.05 * i + 1.0, 1e-3) for i in range(8)]
     ci, expression = best_combination(eight, 1 - 1e-9, selection="aware", search="extended")

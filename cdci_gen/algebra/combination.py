@@ -281,14 +281,22 @@ class CandidateTable:
         return np.vstack([f, *tail]) if tail else f
 
     def bounds_numpy(
-        self, lowers: Sequence[float], uppers: Sequence[float]
+        self, lowers: Sequence[float] | np.ndarray, uppers: Sequence[float] | np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every candidate's bounds, vectorised: ``(lo, hi, empty)``, each shape (C,)."""
+        """Every candidate's bounds, vectorised: ``(lo, hi, empty)``, each shape (C,).
+
+        Ends of shape (n, N), the inputs of N runs (a table without
+        :attr:`levels`), give each of shape (C, N): the lockstep observer's
+        search. ``max``/``min`` only, so every run's floats are those of
+        its own call.
+        """
         low = np.asarray(lowers, dtype=float)
         up = np.asarray(uppers, dtype=float)
+        if self.levels and low.ndim > 1:
+            raise ValueError("bounds_numpy: the at_least candidates take one run's ends")
         lo = low[self.first]
         hi = up[self.first]
-        empty = np.zeros(len(lo), dtype=bool)
+        empty = np.zeros(lo.shape, dtype=bool)
         for and_rows, and_inputs, or_rows, or_inputs in self.steps:
             a = np.maximum(lo[and_rows], low[and_inputs])
             b = np.minimum(hi[and_rows], up[and_inputs])

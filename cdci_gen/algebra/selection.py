@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -190,13 +191,26 @@ def consensus_choice_arrays(
     lo: np.ndarray,
     hi: np.ndarray,
     empty: np.ndarray,
-    lowers: Sequence[float],
-    uppers: Sequence[float],
-) -> int:
-    """:func:`consensus_choice` on arrays of member bounds (same result, vectorised)."""
-    max_lower, min_upper = consensus_window(lowers, uppers)
-    ok = ~empty & (lo <= min_upper) & (hi >= max_lower)
-    if ok.any():
-        return int(np.argmin(np.where(ok, hi - lo, np.inf)))
-    nonempty = np.flatnonzero(~empty)
-    return int(nonempty[0]) if nonempty.size else -1
+    lowers: Sequence[float] | np.ndarray,
+    uppers: Sequence[float] | np.ndarray,
+) -> Any:
+    """:func:`consensus_choice` on arrays of member bounds (same result, vectorised).
+
+    ``lo, hi, empty`` of shape (C,) and the n inputs give an int; of shape
+    (C, N) with inputs of shape (n, N), N runs (the lockstep observer's),
+    an int array (N,): each run's choice, 0 where every member is empty.
+    """
+    low = np.asarray(lowers, dtype=float).reshape(len(lowers), -1)  # (n, N)
+    up = np.asarray(uppers, dtype=float).reshape(len(uppers), -1)
+    max_lower, min_upper = low.max(axis=0), up.min(axis=0)
+    for k in np.flatnonzero(max_lower > min_upper).tolist():  # the outvoted inputs, run by run
+        max_lower[k], min_upper[k] = consensus_window(low[:, k].tolist(), up[:, k].tolist())
+    nonempty = ~empty
+    ok = nonempty & (lo <= min_upper) & (hi >= max_lower)
+    pos = np.argmin(np.where(ok, hi - lo, np.inf), axis=0)
+    some = ok.any(axis=0)
+    if not some.all():  # no member meets them all: the first non-empty one
+        pos = np.where(some, pos, np.argmax(nonempty, axis=0))
+    if lo.ndim > 1:
+        return pos
+    return int(pos) if nonempty.any() else -1

@@ -43,7 +43,7 @@ from cdci_gen.algebra.combination import (
     search_plan,
 )
 from cdci_gen.algebra.interval import or_risk
-from cdci_gen.algebra.selection import consensus_window
+from cdci_gen.algebra.selection import consensus_choice_arrays
 from cdci_gen.errors import (
     BoundingError,
     ConfidenceError,
@@ -629,45 +629,16 @@ class ArrayBounds:
         and, under the paper's rule, rows whose member reports another risk
         than the most common one are detached.
         """
-        table = plan.table
         low = np.stack([p.lower for p in pieces])  # (n, N)
         up = np.stack([p.upper for p in pieces])
-        members = plan.order
-        lo = np.empty((len(members), low.shape[1]))
-        hi = np.empty_like(lo)
-        empty = np.zeros(lo.shape, dtype=bool)
-        for row, c in enumerate(members):
-            first, steps = table.rows[c]
-            a, b = low[first], up[first]
-            e = None
-            for is_and, j in steps:
-                if is_and:
-                    a = np.maximum(a, low[j])
-                    b = np.minimum(b, up[j])
-                    e = a > b if e is None else e | (a > b)
-                else:
-                    a = np.minimum(a, low[j])
-                    b = np.maximum(b, up[j])
-            lo[row], hi[row] = a, b
-            if e is not None:
-                empty[row] = e
+        lo, hi, empty = plan.table.bounds_numpy(low, up)  # every candidate, every run
+        members = plan.order_array
+        lo, hi, empty = lo[members], hi[members], empty[members]
         nonempty = ~empty
         if rule == "paper":
             pos = np.argmin(np.where(empty, np.inf, hi - lo), axis=0)
         else:
-            max_lower = low.max(axis=0)
-            min_upper = up.min(axis=0)
-            split = max_lower > min_upper
-            if split.any():  # no common point: the outvoted inputs, run by run
-                for k in np.flatnonzero(split).tolist():
-                    max_lower[k], min_upper[k] = consensus_window(
-                        low[:, k].tolist(), up[:, k].tolist()
-                    )
-            ok = nonempty & (lo <= min_upper) & (hi >= max_lower)
-            pos = np.argmin(np.where(ok, hi - lo, np.inf), axis=0)
-            some = ok.any(axis=0)
-            if not some.all():
-                pos = np.where(some, pos, np.argmax(nonempty, axis=0))
+            pos = consensus_choice_arrays(lo, hi, empty, low, up)
         none = ~nonempty.any(axis=0)
         self._mark(none, "every member of the correction search empty")
         reported = np.asarray(plan.reported)[pos]
