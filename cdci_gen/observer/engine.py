@@ -924,12 +924,12 @@ class Engine:
         """After a failed prediction: True when the run goes on without a box (a
         divergence of one run, without horizon fusion, whose every state a
         restart can bound), to restart at the first instant reading every state
-        (:meth:`_restart`); False when the condition stops the estimate."""
+        (:meth:`_restart`); False when the condition stops the estimate. (Only
+        :class:`ScalarBounds` states a condition: a batch detaches its rows.)"""
         condition = self.condition
         if (
             condition is None
             or condition.kind != "diverged"
-            or not isinstance(self.ops, ScalarBounds)
             or self.horizon is not None
             or not self._restartable()
         ):
