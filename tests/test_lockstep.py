@@ -251,3 +251,42 @@ def test_finite_memory_horizons_in_lockstep(course_model, classes):
     assert any(label.startswith("horizon") for label in labels)
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
     _check_alone([Observer(predictor, scenario).run(log) for log in logs], result)
+
+
+@pytest.mark.parametrize("horizon", [None, 8])
+def test_a_heading_read_directly_and_through_a_course_in_lockstep(course_model, horizon):
+    """psi read by a compass and, as the course less the slip, by a GNSS: a derived
+    reading's target a sensor also reads (horizon fusion intersects both constraints
+    on each step's box); every run's truth held, each run as alone."""
+    from test_observer_angles import SLIP, wrap
+
+    from cdci_gen.observer import Scenario, Sensor
+
+    predictor, model = course_model
+    base = course_scenario(model, horizon)
+    scenario = Scenario(
+        model, sensors=[Sensor("compass", state="psi", period=TWO_PI), *base.sensors],
+        inputs=["w"], initial=base.initial, objectives=base.objectives, horizon=horizon,
+    )
+    logs, truths = [], []
+    for seed in range(4):
+        times, truth, compass = heading_log(seed, 30.0)
+        course = course_log(seed + 10, 30.0)[2][1:]
+        rows = sorted(compass + course, key=lambda r: (r.time, r.channel))
+        if seed == 1:  # one run's outlier: a compass reading half a radian off
+            k = next(i for i, r in enumerate(rows) if r.channel == "compass" and r.time == 10.0)
+            rows[k] = rows[k]._replace(lower=wrap(rows[k].lower + 0.5),
+                                       upper=wrap(rows[k].lower + 0.5) + 2 * 0.05)
+        logs.append(rows)
+        truths.append(truth)
+    alone = [Observer(predictor, scenario).run(log) for log in logs]
+    for result, truth in zip(alone, truths, strict=True):
+        assert result.condition is None
+        psi = truth[: result.times.size]
+        assert np.all((result.lower[:, 0] <= psi) & (psi <= result.upper[:, 0]))
+        assert np.all((result.lower[:, 1] <= SLIP) & (SLIP <= result.upper[:, 1]))
+    if horizon is not None:
+        labels = {label for result in alone for row in result.expressions for label in row}
+        assert any("horizon" in label for label in labels), sorted(labels)[:5]
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    _check_alone(alone, result)
