@@ -145,6 +145,47 @@ def test_a_run_restarts_from_the_readings_after_its_box_diverged(tmp_path, capsy
     assert main([*args, "--strict"]) == 1
 
 
+WRAPPED_BLOWUP = """
+import math
+import sympy as sp
+from cdci_gen import Model
+from cdci_gen.observer import Scenario, Sensor
+
+psi, w = sp.symbols("psi w")
+# w escapes in finite time (dw/dt = w^2); psi turns with w, read by three compasses
+model = Model(name="wrapblow", states=[psi, w], rhs=[w, w**2])
+compasses = [Sensor(c, state="psi", period=2 * math.pi) for c in ("c1", "c2", "c3")]
+scenario = Scenario(model, sensors=[*compasses, Sensor("g", state="w")],
+                    initial={"psi": (-0.1, 0.1, 0.99), "w": (0.9, 1.1, 0.99)},
+                    objectives={"psi": 0.97, "w": 0.99})
+"""
+
+
+def test_a_restart_moves_wrapped_readings_around_a_correct_one(tmp_path):
+    """Three compasses read psi = 0 at the restart: c1 failed, half a turn off,
+    c2 and c3 (a wide one, reaching c1's copy at -pi) hold the truth. Moved next
+    to c1 alone, c2 stays at 0 and c3 goes a turn up: the two correct readings
+    on different copies, the rule's interval (c1 | c2) & c3 is c1's copy with
+    c3's, and missed the truth though only c1 failed. Each reading in turn is
+    the anchor; the hull holds the truth whenever the rule's event does."""
+    model = tmp_path / "wrapblow.py"
+    model.write_text(WRAPPED_BLOWUP)
+    namespace = load_model_file(model)
+    predictor = load_predictor(generate(namespace["model"], out_dir=tmp_path / "generated"))
+    pi = np.pi
+    log = [Reading(0.0, "c1", -0.1, 0.1, 0.01), Reading(0.0, "c2", -0.1, 0.1, 0.01),
+           Reading(0.0, "c3", -0.1, 0.1, 0.01), Reading(0.0, "g", 0.9, 1.1, 0.01),
+           Reading(5.0, "c1", pi - 0.05, pi + 0.05, 0.01),
+           Reading(5.0, "c2", -0.02, 0.08, 0.01), Reading(5.0, "c3", -pi - 0.01, 0.01, 0.01),
+           Reading(5.0, "g", 0.0, 1.0, 0.01)]
+    result = Observer(predictor, namespace["scenario"]).run(log)
+    assert [time for _, time in result.restarts] == [5.0]
+    lo, hi = result.lower[-1, 0], result.upper[-1, 0]
+    # the truth psi = 0 on the circle: some copy 2 pi k inside the interval
+    assert np.floor(hi / (2 * pi)) >= np.ceil(lo / (2 * pi)), (lo, hi)
+    assert result.risk[-1, 0] < 0.03  # what the rule claims: (c1 | c2) & c3 at risk 1e-2 each
+
+
 def test_a_log_ending_before_a_restart_ends_with_the_divergence(tmp_path):
     """Lost at t = 5 and no instant reads y after it: the run ends stopped there."""
     model = tmp_path / "blowup.py"

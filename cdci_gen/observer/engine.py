@@ -974,11 +974,18 @@ class Engine:
                 pieces.append(Piece(lo, hi, 0.0, 0.0, frozenset(), self.ops.name("domain"), ()))
                 continue
             objective = layout.objective[state]
-            # a wrapped state's readings: each moved to its copy nearest the first
-            fresh = self._reading_pieces(rows, i, objective, rows[0])
-            if not fresh:  # every reading outside the domain, or without a usable copy
-                return None
-            result = self._combine(time, state, fresh, objective)
+            if len({r.channel for r in rows}) > 2 and any(r.channel in layout.periods
+                                                          for r in rows):
+                result = self._restart_wrapped(time, i, rows, objective)
+            else:
+                # a wrapped state's readings: each moved to its copy nearest the
+                # first (with two channels a failed first reading moves the other
+                # to a copy of its own angle: any union, and an intersection that
+                # needs both to hold, stay sound)
+                fresh = self._reading_pieces(rows, i, objective, rows[0])
+                if not fresh:  # every reading outside the domain, or without a usable copy
+                    return None
+                result = self._combine(time, state, fresh, objective)
             if result is None:
                 return None
             lo, hi, _ = self.ops.clip(i, result.lower, result.upper)
@@ -990,6 +997,55 @@ class Engine:
         note = f"restarted: the box diverged at t={lost.time!r}"
         notes = dict.fromkeys(range(len(pieces)), note)
         return Corrected(pieces, notes, {}, None, self._outside)
+
+    def _restart_wrapped(
+        self, time: float, i: int, rows: list[Reading], objective: float
+    ) -> Piece | None:
+        """A wrapped state read by three channels or more at a restart (no box to move
+        the readings next to): each channel's first reading in turn the anchor.
+
+        Moved next to a failed anchor, two correct readings may land on
+        different copies, and a rule's interval whose event holds (only the
+        anchor failed) miss the truth. Next to a correct anchor every correct
+        reading keeps the truth's copy (it meets the anchor there; when two
+        copies meet it the reading is dropped). So: when no anchor drops a
+        reading, the hull of each anchor's combination, at the largest of
+        their risks (the rule's, the same plan for each): the rule's event
+        needs a correct reading, so it holds the truth whenever that event
+        does; else the union of the readings as read (any copy holds the angle
+        when the reading does), at the union's risk (docs/observer.md, "Faults").
+        """
+        layout, ops = self.layout, self.ops
+        state = layout.states[i]
+        plain = self._reading_pieces(rows, i, objective)  # as read: only the domain's drops
+        if not plain:
+            return None
+        anchors = {r.channel: r for r in reversed(rows)}  # each channel's first reading
+        results = []
+        for anchor in anchors.values():
+            moved = self._reading_pieces(rows, i, objective, anchor)
+            if len(moved) < len(plain):  # a reading without a usable copy
+                results = []
+                break
+            result = self._combine(time, state, moved, objective)
+            if result is None:
+                return None
+            results.append(result)
+        if results:
+            lo = min(r.lower for r in results)
+            hi = max(r.upper for r in results)
+            risk = max(r.risk for r in results)
+            fresh = max(r.fresh for r in results)
+            labels = list(dict.fromkeys(r.label for r in results))
+            label = labels[0] if len(labels) == 1 else "hull(" + "; ".join(labels) + ")"
+        else:
+            risks = tuple([float(p.risk) for p in plain])
+            lo, hi, risk = ops.union(plain, risks)
+            _, fresh = footprint("union", risks, objective, tuple([p.fresh for p in plain]))
+            label = ops.compose(_joined("|", len(plain)), plain)
+        support = frozenset().union(*[p.support for p in plain])
+        events = (Event(("correction", state, self.instant), risk, support),)
+        return Piece(lo, hi, risk, fresh, support, label, events)
 
     def take(self, keep: np.ndarray) -> None:
         """Keep only the rows ``keep`` of a batch (the backend detached the others)."""
