@@ -390,6 +390,27 @@ def test_runs_stopped_by_a_condition_are_said_and_all_stopped_audits_nothing(
     assert (f"{stopped} of 2 runs stopped" in captured.err) == (stopped < 2)
 
 
+def test_restarts_after_a_divergence_are_scored_and_said(tmp_path, capsys):
+    # the vessel's own objectives 1 - 1e-4 against readings at 1e-2: no reading can
+    # narrow a box, every run's box escapes near 4.4 s and restarts at t = 5 s
+    states = ("x", "y", "psi", "u", "v", "r")
+    out = tmp_path / "report.json"
+    args = ["coverage", "vessel", "--runs", "2", "--duration", "8", "--json", str(out)]
+    for state in states:
+        args += ["--objective", f"{state}=0.9999"]
+    assert main(args) == 0
+    said = capsys.readouterr().out
+    assert "2 run(s) restarted from their readings after their box diverged" in said
+    report = json.loads(out.read_text())
+    assert report["conditions"] == []
+    assert sorted(r["run"] for r in report["restarts"]) == [0, 1]
+    assert all(4 < r["diverged"] < 5 and r["restarted"] == 5.0 for r in report["restarts"])
+    # every 10-Hz instant but those from the divergence (an input row's time, or a
+    # reading's) to the restart is scored
+    lost = sum(math.floor(round((5.0 - r["diverged"]) * 10, 9)) for r in report["restarts"])
+    assert report["quantities"]["psi"]["instants"] == 2 * 80 - lost
+
+
 def test_a_validated_campaign_observes_with_the_validated_mode(capsys):
     plain = Campaign(model=UNICYCLE, runs=2, duration=5.0, seed=1)
     checked = Campaign(**{**plain.__dict__, "validated": True})

@@ -192,6 +192,10 @@ def run(args: argparse.Namespace) -> int:
     print(report.table())
     if report.tally.detached:
         print(f"{report.tally.detached} run(s) left the lockstep and were rerun alone")
+    if report.tally.restarts:
+        restarted = len({run for run, *_ in report.tally.restarts})
+        print(f"{restarted} run(s) restarted from their readings after their box diverged "
+              f"({len(report.tally.restarts)} restarts; the instants in between not scored)")
     if report.tally.conditions:
         print(f"{len(report.tally.conditions)} run(s) stopped by a condition "
               f"(first: run {report.tally.conditions[0][0]}, {report.tally.conditions[0][1]})")

@@ -231,6 +231,7 @@ def _tally_result(tally: Tally, setup: CoverageSetup | SimulatedSetup, sample: S
     """Tally one run's estimates at times >= ``since`` (run ``run``, column ``column``)."""
     if result.condition is not None:
         tally.conditions.append((run, result.condition.kind, float(result.condition.time)))
+    tally.restarts.extend((run, float(lost.time), float(time)) for lost, time in result.restarts)
     keep = result.times >= since
     if not keep.any():
         return
@@ -313,6 +314,9 @@ class CoverageReport:
             "detached_runs": self.tally.detached,
             "conditions": [
                 {"run": r, "kind": k, "time": t} for r, k, t in self.tally.conditions
+            ],
+            "restarts": [
+                {"run": r, "diverged": d, "restarted": t} for r, d, t in self.tally.restarts
             ],
             "verdict": "met" if self.met else "overclaimed",
             "quantities": {v.name: v.as_dict() for v in self.quantities},

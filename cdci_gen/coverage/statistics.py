@@ -77,6 +77,10 @@ class Tally:
         Runs that left the lockstep and were rerun alone.
     conditions : list of (int, str, float)
         ``(run, kind, time)`` of every run a result condition stopped.
+    restarts : list of (int, float, float)
+        ``(run, divergence time, restart time)`` of every divergence a run
+        recovered from (docs/observer.md, "Faults"; the instants in between
+        have no estimate, the others are scored).
     """
 
     runs: int = 0
@@ -85,6 +89,7 @@ class Tally:
     bins: dict[tuple[str, int], Count] = field(default_factory=dict)
     detached: int = 0
     conditions: list[tuple[int, str, float]] = field(default_factory=list)
+    restarts: list[tuple[int, float, float]] = field(default_factory=list)
 
     def add_group(
         self,
@@ -146,6 +151,7 @@ class Tally:
         self.runs += other.runs
         self.detached += other.detached
         self.conditions.extend(other.conditions)
+        self.restarts.extend(other.restarts)
         for mine, theirs in (
             (self.quantities, other.quantities),
             (self.expressions, other.expressions),
