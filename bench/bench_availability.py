@@ -23,6 +23,8 @@ Run: ``.venv/bin/python bench/bench_availability.py [--seeds 50] [--jobs 2]
 and 600 s, 50 seeds; the car at 1e-2 over 120 s, 10 seeds, and at 1e-4 over
 30 s, 4 seeds, its finite memory being costly there). CPU seconds are the
 workers' own; the load average is printed.
+
+Measured figures (session 4, load average 12-13): docs/observer.md, "Faults".
 """
 
 from __future__ import annotations
