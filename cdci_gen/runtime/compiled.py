@@ -644,6 +644,7 @@ def integrator_header(tableau: rk.Tableau) -> str:
         "COMBINED_ESTIMATE": int(tableau.E3 is not None), "STAGES": tableau.stages,
         "EXPONENT": repr(1.0 / (tableau.order + 1)),
         "RECOVERY": int(low is not None), "RECOVERY_STEPS": rk.RECOVERY_STEPS,
+        "RECOVERY_MAX": rk.RECOVERY_MAX,
         "LO_STAGES": (low or tableau).stages,
         "LO_EXPONENT": repr(1.0 / ((low or tableau).order + 1)),
     })

@@ -271,7 +271,11 @@ def tableau_for(tables: Mapping[str, object]) -> Tableau:
 
 #: After a step the error control rejects, this many accepted steps (and every
 #: retry before them) are taken by the recovery pair (:func:`recovery_for`).
-RECOVERY_STEPS = 3
+RECOVERY_STEPS = 6
+#: The most accepted steps a recovery lasts: each time the main pair's first
+#: step after a recovery (its probe) is rejected, the next recovery is twice
+#: as long, up to this; a probe accepted restores RECOVERY_STEPS.
+RECOVERY_MAX = 48
 
 
 def recovery_for(tableau: Tableau) -> Tableau | None:
@@ -423,6 +427,8 @@ def integrate(
     after_reject = False
     k = np.empty((max(main.stages, recovery.stages if recovery else 0) + 1, y.size))
     recovering = 0  # accepted steps left to the recovery pair
+    recovery_length = RECOVERY_STEPS  # the accepted steps of the next recovery
+    probing = False  # the next step is the main pair's first after a recovery
     stage_error: CdciError | None = None  # the last stage failure since the step last grew
     h_free: float | None = None  # the step before it was cut to land on a kink
     h_rejected = h  # the last step the error control rejected
@@ -472,6 +478,9 @@ def integrate(
             y, f = y_new, k[stages].copy()
             accepted += 1
             recovering = max(0, recovering - 1)
+            if probing and tableau is main:
+                recovery_length = RECOVERY_STEPS
+            probing = tableau is not main and recovering == 0
             h_good = h
             factor = MAX_FACTOR if norm == 0.0 else SAFETY * norm ** -exponent
             factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
@@ -489,7 +498,10 @@ def integrate(
             h_rejected = h
             h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
             after_reject = True
-            recovering = RECOVERY_STEPS
+            if probing and tableau is main:
+                recovery_length = min(2 * recovery_length, RECOVERY_MAX)
+            probing = False
+            recovering = recovery_length
             if h < jump_below and stage_error is None and jumps < MAX_JUMPS:
                 h_jump = min(h_rejected, t1 - t)
                 y_new, step = jump_step(rhs, y, f, h_jump, n, t)

@@ -295,6 +295,9 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
   }
   double t = t0, min_step = MIN_STEP_FRACTION * span;
   int after_reject = 0, stage_code = 0, have_free = 0, jumps = 0, recovering = 0;
+  /* as integrate.integrate: the next recovery's length, and whether the next step is
+     the main pair's first after a recovery (its probe) */
+  int recovery_length = RECOVERY_STEPS, probing = 0;
   double h_free = 0.0, h_rejected = h, h_good = h, jump_below = JUMP_FRACTION * span;
   while (t < t1) {
     if (accepted + rejected >= max_steps) { c.info[3] = t; code = 4; goto done; }
@@ -372,6 +375,8 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       }
       accepted += 1;
       if (recovering > 0) recovering -= 1;
+      if (probing && !low) recovery_length = RECOVERY_STEPS;
+      probing = low && recovering == 0;
       h_good = h;
       double factor = norm == 0.0 ? MAX_FACTOR : SAFETY * pow(norm, -exponent);
       if (factor < MIN_FACTOR) factor = MIN_FACTOR;
@@ -391,7 +396,10 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       double factor = SAFETY * pow(norm, -exponent);
       h *= factor > MIN_FACTOR ? factor : MIN_FACTOR;
       after_reject = 1;
-      recovering = RECOVERY_STEPS;
+      if (probing && !low)
+        recovery_length = 2 * recovery_length < RECOVERY_MAX ? 2 * recovery_length : RECOVERY_MAX;
+      probing = 0;
+      recovering = recovery_length;
       if (h < jump_below && stage_code == 0 && jumps < MAX_JUMPS) {
         /* as integrate.integrate: straddling a jump of the bound dynamics */
         double h_jump = h_rejected < t1 - t ? h_rejected : t1 - t;
