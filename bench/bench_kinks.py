@@ -36,6 +36,19 @@ the same steps. ``--switches`` from single_track's box: 681 real switches
 per s (630 distinct of 21 666 switching values) in 105 of 223 steps; the
 car's 23 in 3 of 64; the vessel's 14 in 6 of 25.
 
+Session 4 (seed 21, compiled, load ~3-10; the baseline, session 3's start,
+afb5680 in a worktree of its own with its own venv, ``--save``, then this
+tree ``--against`` it in the same session), recoveries of 6 steps doubled
+after each failed probe of the 8th order (integrate.py, "Through kinks"):
+single_track from its box 5798 -> 2672 (0.46), standstill 10195 -> 6791
+(0.67), random boxes 12314 -> 5438, 13814 -> 6326, 12326 -> 5444
+(0.44-0.46), widths 1.6e-8 to 1.9e-8 relative wider (the margin of the
+extra accepted steps); the car 1058 -> 752 (0.71), standstill 13579 ->
+13567 (1.00), random boxes 5810 -> 4604, 2870 -> 1922, 1814 -> 1244, 4418
+-> 2756 (0.62-0.79), but afb5680's car predictor is another (its widths
+33-48 % apart; on today's predictor against the 8th order alone: 1.02,
+0.93, 0.62-0.76); the vessel 782 -> 368 (0.47).
+
 Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]
 [--save FILE | --against FILE] [--switches]``
 """

@@ -120,23 +120,36 @@ Jumps
 Through kinks
     The 8th-order method's steps are recovered by the 5(4) pair
     (:func:`recovery_for`): after a step the error control rejects, its
-    retries and the next RECOVERY_STEPS accepted steps take the 5(4) pair's
-    7 stages (6 evaluations, first-same-as-last) instead of 12 (the step
-    size its estimate proposes, by its own order), then the 8th order
+    retries and the next RECOVERY_STEPS (6) accepted steps take the 5(4)
+    pair's 7 stages (6 evaluations, first-same-as-last) instead of 12 (the
+    step size its estimate proposes, by its own order), then the 8th order
     resumes. A rejection marks a kink inside the step (on single_track from
     its box the accepted steps' estimates are tiny, median 1e-7 of the
     tolerance, and the rejected ones large): the steps around a kink are
     set by the kink, not by the smooth error, and the low order takes them
     for half the evaluations; where the solution is smooth again the high
-    order takes its long steps. Over a second (bench/bench_kinks.py,
-    compiled, against the 8th order alone): single_track from its box 3248
-    evaluations against 5798 (0.56; from standstill 0.69, random boxes
-    0.49-0.51), the car 0.60-0.78 from random boxes (1.02 from its box,
-    0.94 from standstill, where the steps are short for stiffness, not
-    kinks), the vessel 0.52 from its box; the widths within 1.1e-8 of
-    their width on single_track, up to 5.4e-8 wider on the car's random
-    boxes (more accepted steps, each adding its tolerance to the margin).
-    Every step still passes the same error control.
+    order takes its long steps. Where kinks come every few milliseconds
+    (single_track: slope jumps of the rates, 0.2 /s on a rate of 0.7, about
+    every 1.3 ms) the 8th order's first step after a recovery, grown tenfold
+    from its tiny estimate, is rejected at once (12 evaluations and a 5(4)
+    retry lost every few steps); so each such rejection doubles the next
+    recovery's length, up to RECOVERY_MAX (48) accepted steps, and an
+    accepted one restores RECOVERY_STEPS. Over a second
+    (bench/bench_kinks.py, compiled, against the 8th order alone, session
+    3's start afb5680): single_track from its box 2672 evaluations against
+    5798 (0.46; from standstill 6791 against 10195, 0.67; random boxes
+    0.44-0.46), the vessel 368 against 782 (0.47); the car, on its current
+    predictor against the 8th order alone, 0.62-0.76 from random boxes, 1.02
+    from its box and 0.93 from standstill, where the steps are set by the
+    smooth error, not kinks (after 0.09 s: accepted steps' estimates at a
+    median 0.42 of the tolerance, 105 rejections in 1251 steps, the
+    Jacobian's spectral radius times the step 0.7-1.3, far inside DOP853's
+    stability region; the 5(4) pair alone takes 17983). The widths grow with
+    the accepted steps, each adding its tolerance to the margin: single_track
+    up to 1.9e-8 of its width wider than the 8th order alone (its vx: 270
+    against 223 accepted steps, each adding 1.1e-10 to each end), the car's
+    random boxes up to 1.5e-7. Every step still passes the same error
+    control.
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
