@@ -72,11 +72,22 @@ What is and is not guaranteed (the default mode)
       took 1.35 to 2.3 times today's evaluations over a second, and the
       single-track car's, landing only where a step was rejected, used 3000
       steps in its first 0.08 s (483 in the whole second without).
-      A switch and its switch back between two stages of a step are not
+      All a step knows of the rates, for its update and its estimate
+      alike, is their values at its stage states: for the 8th order at the
+      fractions 0, 0.053, 0.079, 0.118, 0.25, 0.28, 0.31, 1/3, 0.6, 0.65,
+      0.86 and 1 of the step, for the 5(4) pair at 0, 0.2, 0.3, 0.8, 0.89
+      and 1. A switch and its switch back between two consecutive stages
+      (for the 8th order within up to 0.27 of the step, between 1/3 and
+      0.6; for 5(4) within up to half of it, between 0.3 and 0.8) are not
       seen at all: y' = 1000 on x in [1/2, 1/2 + 1e-3] only, from the
       point x = y = 0 with x' = 1, comes back as y(1) in [-9e-13, 9e-13]
       against the exact 1 (tests/fixtures/pulse.py; the validated mode
-      encloses it, tests/test_validated.py).
+      encloses it, tests/test_validated.py). Seeing it soundly takes the
+      rates' enclosure over an a-priori box of the whole step (the
+      validated mode's Picard inclusion); the rates at the outer corner of
+      the hull of a step's ends, as a jump step takes them, would not do
+      (that hull need not hold the path between the ends), and the default
+      mode makes no such check.
 
     Measured (tests/test_propagate.py, bench/bench_points.py): sampled
     true trajectories from point boxes (solve_ivp DOP853 at rtol 1e-13)
