@@ -290,3 +290,51 @@ def test_a_heading_read_directly_and_through_a_course_in_lockstep(course_model, 
         assert any("horizon" in label for label in labels), sorted(labels)[:5]
     result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
     _check_alone(alone, result)
+
+
+def _three_courses(model):
+    """The course model read by three course sensors k1, k2, k3."""
+    from test_observer_angles import SLIP
+
+    from cdci_gen.observer import Scenario, Sensor
+
+    return Scenario(
+        model, sensors=[Sensor(k, derived="course") for k in ("k1", "k2", "k3")], inputs=["w"],
+        initial={"psi": (-0.1, 0.1, 1 - 1e-4), "beta": (SLIP - 0.02, SLIP + 0.02, 1.0)},
+        objectives={"psi": 0.97, "beta": 0.97, "course": 0.97},
+    )
+
+
+def _three_course_log(k1_lower):
+    from test_observer_angles import SLIP
+
+    from cdci_gen.observer import Reading
+
+    pi = np.pi  # the true course psi + beta = 0 + SLIP; k2 and k3 (a wide one) hold it
+    return [Reading(0.0, "w", 0.0, 0.0, 0.0),
+            Reading(1.0, "k1", k1_lower, k1_lower + 0.1, 0.01),
+            Reading(1.0, "k2", SLIP - 0.02, SLIP + 0.08, 0.01),
+            Reading(1.0, "k3", SLIP - pi - 0.01, SLIP + 0.01, 0.01)]
+
+
+def test_three_wrapped_course_readings_hold_the_course_whatever_reads_first(course_model):
+    """k1 failed, half a turn off: moved next to it alone, k2 stayed and k3 went a turn
+    up, so the rule's interval ((k1 | k2) & k3), whose event held, was k1's copy with
+    k3's and missed the course (0.1 not in [3.23, 3.29]). Each channel's first reading
+    in turn the anchor: the hull holds it, in lockstep as alone."""
+    from test_observer_angles import SLIP
+
+    predictor, model = course_model
+    scenario = _three_courses(model)
+    logs = [_three_course_log(SLIP + np.pi - 0.05), _three_course_log(SLIP - 0.05),
+            _three_course_log(SLIP - 0.04)]
+    alone = [Observer(predictor, scenario).run(log) for log in logs]
+    for result in alone:
+        lo, hi, risk = (a[-1] for a in result.derived_interval("course"))
+        assert np.floor((hi - SLIP) / TWO_PI) >= np.ceil((lo - SLIP) / TWO_PI), (lo, hi)
+        assert risk < 0.03
+    result = LockstepObserver(predictor, scenario).run(_heading_lockstep(logs))
+    # run 0's hull, about a turn wide, has no usable copy next to psi's box: alone
+    # it is noted "not invertible", in lockstep the run leaves
+    assert list(result.detached) == [0]
+    _check_alone(alone, result)

@@ -976,7 +976,7 @@ class Engine:
             objective = layout.objective[state]
             if len({r.channel for r in rows}) > 2 and any(r.channel in layout.periods
                                                           for r in rows):
-                result = self._restart_wrapped(time, i, rows, objective)
+                result = self._anchored(time, state, i, rows, objective)
             else:
                 # a wrapped state's readings: each moved to its copy nearest the
                 # first (with two channels a failed first reading moves the other
@@ -998,11 +998,13 @@ class Engine:
         notes = dict.fromkeys(range(len(pieces)), note)
         return Corrected(pieces, notes, {}, None, self._outside)
 
-    def _restart_wrapped(
-        self, time: float, i: int, rows: list[Reading], objective: float
+    def _anchored(
+        self, time: float, name: str, state: int | None, rows: list[Reading], objective: float
     ) -> Piece | None:
-        """A wrapped state read by three channels or more at a restart (no box to move
-        the readings next to): each channel's first reading in turn the anchor.
+        """Wrapped readings of three channels or more combined without a box to move
+        them next to (a restart; a derived quantity's readings, before the
+        inverse): each channel's first reading in turn the anchor. None after
+        a condition or when no reading is left.
 
         Moved next to a failed anchor, two correct readings may land on
         different copies, and a rule's interval whose event holds (only the
@@ -1013,38 +1015,38 @@ class Engine:
         their risks (the rule's, the same plan for each): the rule's event
         needs a correct reading, so it holds the truth whenever that event
         does; else the union of the readings as read (any copy holds the angle
-        when the reading does), at the union's risk (docs/observer.md, "Faults").
+        when the reading does), at the union's risk (docs/observer.md, "Angles").
+        ``state``: the state read (its domain clips the readings), or None.
         """
-        layout, ops = self.layout, self.ops
-        state = layout.states[i]
-        plain = self._reading_pieces(rows, i, objective)  # as read: only the domain's drops
+        ops = self.ops
+        plain = self._reading_pieces(rows, state, objective)  # as read: only the domain's drops
         if not plain:
             return None
         anchors = {r.channel: r for r in reversed(rows)}  # each channel's first reading
         results = []
         for anchor in anchors.values():
-            moved = self._reading_pieces(rows, i, objective, anchor)
+            moved = self._reading_pieces(rows, state, objective, anchor)
             if len(moved) < len(plain):  # a reading without a usable copy
                 results = []
                 break
-            result = self._combine(time, state, moved, objective)
+            result = self._combine(time, name, moved, objective)
             if result is None:
                 return None
             results.append(result)
         if results:
-            lo = min(r.lower for r in results)
-            hi = max(r.upper for r in results)
+            lo, hi, _ = ops.union(results, tuple([float(r.risk) for r in results]))
             risk = max(r.risk for r in results)
             fresh = max(r.fresh for r in results)
-            labels = list(dict.fromkeys(r.label for r in results))
-            label = labels[0] if len(labels) == 1 else "hull(" + "; ".join(labels) + ")"
+            label = ops.compose(
+                "hull(" + "; ".join(f"x{j + 1}" for j in range(len(results))) + ")", results
+            )
         else:
             risks = tuple([float(p.risk) for p in plain])
             lo, hi, risk = ops.union(plain, risks)
             _, fresh = footprint("union", risks, objective, tuple([p.fresh for p in plain]))
             label = ops.compose(_joined("|", len(plain)), plain)
         support = frozenset().union(*[p.support for p in plain])
-        events = (Event(("correction", state, self.instant), risk, support),)
+        events = (Event(("correction", name, self.instant), risk, support),)
         return Piece(lo, hi, risk, fresh, support, label, events)
 
     def take(self, keep: np.ndarray) -> None:
@@ -1386,9 +1388,12 @@ class Engine:
         layout = self.layout
         objective = layout.objective[name]
         period = layout.derived_periods.get(name)
-        # a wrapped quantity's readings: each moved to its copy nearest the first
-        readings = self._reading_pieces(rows, None, objective, rows[0] if period else None)
-        measured = self._combine(time, name, readings, objective)
+        if period is not None and len({r.channel for r in rows}) > 2:
+            measured = self._anchored(time, name, None, rows, objective)
+        else:
+            # a wrapped quantity's readings: each moved to its copy nearest the first
+            readings = self._reading_pieces(rows, None, objective, rows[0] if period else None)
+            measured = self._combine(time, name, readings, objective)
         if measured is None:
             return None
         combined[name] = measured
