@@ -192,17 +192,18 @@ def course_model(tmp_path_factory):
 def test_a_wrapped_reading_no_run_can_use_is_dropped_by_every_run_in_lockstep(
     heading_model, course_model, kind
 ):
-    """The initial heading box about a period wide, the first reading of the heading near
-    +-pi in every run (a compass, or a course less the slip): two copies meet the box,
-    none lies inside it, so each run alone drops the reading (a course reading noted "not
-    invertible"), and the lockstep drops it for all of them, none leaving."""
+    """The initial heading box a little less than a period wide (one a period wide or more
+    starts two periods wide), the first reading of the heading near +-pi in every run (a
+    compass, or a course less the slip): two copies meet the box, none lies inside it, so
+    each run alone drops the reading (a course reading noted "not invertible"), and the
+    lockstep drops it for all of them, none leaving."""
     import math
 
     from test_observer_angles import SLIP, wrap
 
     from cdci_gen.observer import Scenario, Sensor
 
-    initial = {"psi": (-math.pi, math.pi + 0.02, 1 - 1e-4)}
+    initial = {"psi": (-math.pi + 0.01, math.pi, 1 - 1e-4)}
     objectives = {"psi": 1 - 1e-3}
     if kind == "compass":
         predictor, model = heading_model

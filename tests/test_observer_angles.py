@@ -294,3 +294,29 @@ def test_a_derived_sensor_s_period_must_be_its_quantity_s(course_model):
     )
     with pytest.raises(ScenarioError, match="'gnss'.*derived 'course'.*period"):
         Observer(predictor, scenario)
+
+
+def test_an_initial_heading_a_period_wide_takes_the_first_course_reading(course_model):
+    """An initial interval a period wide holds every angle, so does one two periods wide.
+
+    Predicted half a second, (-pi, pi) would be a period and 0.18 rad wide:
+    the first reading's copies (0.14 rad wide) would both meet it and
+    neither lie inside, and the reading would be dropped. The observer
+    starts the heading two periods wide instead (docs/observer.md,
+    "Angles"), and the reading's copy holding the truth corrects it.
+    """
+    predictor, model = course_model
+    base = course_scenario(model)
+    scenario = Scenario(
+        model, sensors=base.sensors, inputs=base.inputs,
+        initial={**base.initial, "psi": (-math.pi, math.pi, 1 - 1e-4)},
+        objectives=base.objectives,
+    )
+    truth = -3.135 + RATE * 0.5  # psi at 0.5 s, -2.96 rad: course -2.86 rad
+    course = truth + SLIP
+    rows = [Reading(0.0, "w", RATE - 0.01, RATE + 0.01, 0.0),
+            Reading(0.5, "gnss", course - HALF, course + HALF, 1e-4)]
+    result = Observer(predictor, scenario).run(rows)
+    assert result.condition is None and result.times.tolist() == [0.5]
+    lower, upper = result.lower[0, 0], result.upper[0, 0]
+    assert lower <= truth <= upper and upper - lower < 0.2

@@ -273,6 +273,11 @@ class Layout:
         measured = scenario.measured_derived
         self.target = {d: self.index[names.derived[d]] for d in measured}
         """Derived quantity -> the index of the state its inverse map bounds."""
+        self.angle_periods = {self.index[s.state]: s.period for s in scenario.sensors
+                              if s.state is not None and s.period is not None}
+        """State index -> period, of the angles (read by a wrapped sensor, or the
+        target of a wrapped derived reading: docs/observer.md, "Angles")."""
+        self.angle_periods.update({self.target[d]: p for d, p in self.derived_periods.items()})
         self.read_by = {
             d: tuple(self.index[s] for s in names.states_read_by(d)) for d in measured
         }
@@ -1071,6 +1076,15 @@ class Engine:
             d_lo, d_hi = layout.domain_lo[i], layout.domain_hi[i]
             lo = min(max(prior.lower, d_lo), d_hi)
             hi = max(min(prior.upper, d_hi), d_lo)
+            period = layout.angle_periods.get(i)
+            if period is not None and hi - lo >= period and d_lo == -math.inf \
+                    and d_hi == math.inf:
+                # an angle's interval a period wide holds every angle, as does
+                # one two periods wide: on it every reading has a copy wholly
+                # inside the prediction (docs/observer.md, "Angles"), where a
+                # period and a little would leave the first one dropped
+                mid = lo / 2 + hi / 2
+                lo, hi = min(lo, mid - period), max(hi, mid + period)
             self.pieces.append(Piece(
                 ops.full(lo), ops.full(hi), prior.risk, LEANS_ON_PAST, support,
                 ops.name("initial"), (event,),
