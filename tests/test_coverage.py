@@ -23,7 +23,7 @@ from cdci_gen.cli import main
 from cdci_gen.coverage import LAWS, Campaign, Count, run_campaign, runs_needed
 from cdci_gen.coverage.laws import draw_errors, miss_probability
 from cdci_gen.coverage.setup import scaled_objectives
-from cdci_gen.coverage.statistics import test_claims
+from cdci_gen.coverage.statistics import Tally, test_claims
 from cdci_gen.errors import InputFileError, ScenarioError
 
 UNICYCLE = str(Path(__file__).parent / "fixtures" / "unicycle_rates.py")
@@ -106,6 +106,24 @@ def _totals(tally):
         table: {key: (c.instants, c.misses) for key, c in getattr(tally, table).items()}
         for table in ("quantities", "expressions", "bins")
     }
+
+
+@pytest.mark.parametrize("labels", [None, ("a",), ("a", "b", "c")])
+def test_a_risk_shared_by_every_instant_tallies_as_that_risk_repeated(labels):
+    """A lockstep instant's one risk (0-d) counts as the same risk given per instant."""
+    rng = np.random.default_rng(3)
+    shared, repeated = Tally(), Tally()
+    for risk in (0.01, 0.013, 0.5):
+        miss = rng.uniform(size=97) < 0.3
+        codes = None if labels is None else rng.integers(0, len(labels), 97)
+        shared.add_group("q", miss, np.float64(risk), labels, codes)
+        repeated.add_group("q", miss, np.full(97, risk), labels, codes)
+    for table in ("quantities", "expressions", "bins"):
+        mine, theirs = getattr(shared, table), getattr(repeated, table)
+        assert mine.keys() == theirs.keys()
+        for key, count in mine.items():
+            assert (count.instants, count.misses) == (theirs[key].instants, theirs[key].misses)
+            assert count.expected == pytest.approx(theirs[key].expected, rel=1e-13)
 
 
 def test_lockstep_chunking_and_the_loop_give_the_same_tallies(monkeypatch):

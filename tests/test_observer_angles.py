@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from cdci_gen import load_predictor
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer import Observer, Reading, Scenario, Sensor
+from cdci_gen.observer.angles import nearest_copies
 from cdci_gen.observer.observer import nearest_representative
 
 TWO_PI = 2.0 * math.pi
@@ -78,6 +79,28 @@ def test_the_copy_and_its_intersection_with_a_true_prediction_hold_the_truth(
         return
     lo, hi = copy_
     assert max(lo, prediction[0]) <= truth <= min(hi, prediction[1])
+
+
+def test_the_copies_of_many_readings_are_each_reading_s_own_to_the_bit():
+    """nearest_copies (numpy, the lockstep's) = nearest_representative element by element:
+    moved copies, touching ones, wide and unbounded predictions, wide readings, no reading."""
+    rng = np.random.default_rng(7)
+    n = 4000
+    lower = rng.uniform(-4.0, 4.0, n) * rng.choice([1.0, 10.0, 1e3], n)
+    upper = lower + rng.choice([0.01, 0.2, 3.0, 6.3, 7.0], n) * rng.uniform(0.0, 1.0, n)
+    centre = rng.uniform(-30.0, 30.0, n)
+    width = rng.choice([0.1, 1.0, 6.0, 6.28, 6.3, 6.5, 13.0], n) * rng.uniform(0.5, 1.5, n)
+    around_lower, around_upper = centre - width / 2, centre + width / 2
+    touch = rng.uniform(size=n) < 0.05  # a copy's end on the prediction's
+    upper[touch] = around_lower[touch] - TWO_PI * rng.integers(-2, 3, touch.sum())
+    around_lower[rng.uniform(size=n) < 0.02] = -math.inf
+    around_upper[rng.uniform(size=n) < 0.02] = math.inf
+    lower[rng.uniform(size=n) < 0.02] = math.nan
+    lo, hi, found = nearest_copies(lower, upper, TWO_PI, around_lower, around_upper)
+    for i in range(n):
+        one = (nearest_representative(lower[i], upper[i], TWO_PI, around_lower[i],
+                                      around_upper[i]) if math.isfinite(lower[i]) else None)
+        assert (not found[i]) if one is None else (found[i] and (lo[i], hi[i]) == one), i
 
 
 def test_a_period_must_be_positive_and_finite():

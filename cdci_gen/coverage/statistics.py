@@ -99,15 +99,20 @@ class Tally:
         labels: tuple[str, ...] | None = None,
         codes: np.ndarray | None = None,
     ) -> None:
-        """Count instants of one quantity: ``miss`` and ``risk`` (same shape), their expressions.
+        """Count instants of one quantity: ``miss`` and ``risk`` (same shape, or one risk
+        for all), their expressions.
 
         ``labels[codes[k]]`` is instant ``k``'s expression (all ``labels[0]``
         when ``codes`` is None).
         """
         miss = np.asarray(miss, dtype=bool).reshape(-1)
-        risk = np.broadcast_to(np.asarray(risk, dtype=float), miss.shape)
         if not miss.size:
             return
+        risk = np.asarray(risk, dtype=float)
+        if risk.ndim == 0:  # one risk for every instant (a lockstep's instant)
+            self._add_shared(quantity, miss, float(risk), labels, codes)
+            return
+        risk = np.broadcast_to(risk, miss.shape)
         self._count(self.quantities, quantity, miss.size, int(miss.sum()), float(risk.sum()))
         if labels is not None:
             if codes is None or len(labels) == 1:
@@ -135,6 +140,24 @@ class Tally:
             at = bins == b
             self._count(self.bins, (quantity, int(b)), int(at.sum()), int(miss[at].sum()),
                         float(risk[at].sum()))
+
+    def _add_shared(self, quantity: str, miss: np.ndarray, risk: float,
+                    labels: tuple[str, ...] | None, codes: np.ndarray | None) -> None:
+        """:meth:`add_group` with one risk for every instant: the same counts, the
+        expected misses as ``risk`` times the instants (not a sum of copies)."""
+        size, missed = miss.size, int(np.count_nonzero(miss))
+        self._count(self.quantities, quantity, size, missed, risk * size)
+        if labels is not None:
+            if codes is None or len(labels) == 1:
+                self._count(self.expressions, (quantity, labels[0]), size, missed, risk * size)
+            else:
+                codes = np.asarray(codes).reshape(-1)
+                n = np.bincount(codes, minlength=len(labels))
+                k = np.bincount(codes[miss], minlength=len(labels)) if missed else n * 0
+                for c in np.flatnonzero(n).tolist():
+                    self._count(self.expressions, (quantity, labels[c]), int(n[c]), int(k[c]),
+                                risk * int(n[c]))
+        self._count(self.bins, (quantity, int(risk_bin(risk))), size, missed, risk * size)
 
     @staticmethod
     def _count(table: dict, key, instants: int, misses: int, expected: float) -> None:

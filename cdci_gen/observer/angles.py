@@ -66,6 +66,11 @@ def nearest_copies(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`nearest_representative` of each element (arrays of one shape).
 
+    The same floats as :func:`nearest_representative` element by element:
+    the common case (a finite prediction meeting at most one copy) in numpy
+    with the same operations in the same order, the others element by
+    element.
+
     Returns
     -------
     lo, hi : ndarray
@@ -74,12 +79,32 @@ def nearest_copies(
         False where no copy is usable, or the reading is not finite (no reading).
     """
     lo, hi = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    a_lo = np.broadcast_to(np.asarray(around_lower, dtype=float), lo.shape)
+    a_hi = np.broadcast_to(np.asarray(around_upper, dtype=float), lo.shape)
+    with np.errstate(invalid="ignore", over="ignore"):
+        usual = (np.isfinite(lo) & (hi - lo < period) & np.isfinite(a_lo) & np.isfinite(a_hi))
+        largest = np.maximum(np.maximum(np.maximum(np.abs(a_lo), np.abs(a_hi)),
+                                        np.maximum(np.abs(lo), np.abs(hi))), period)
+        margin = 4.0 * np.spacing(largest)
+        first = np.ceil((a_lo - hi - margin) / period)
+        last = np.floor((a_hi - lo + margin) / period)
+        usual &= last <= first
+        k = np.where(last == first, first,
+                     np.rint((a_lo + a_hi - lo - hi) / (2.0 * period)))
     found = np.ones(lo.shape, dtype=bool)
+    if usual.any():
+        moved = usual & (k != 0)
+        if moved.any():
+            k, low, high = k[moved], lo[moved], hi[moved]
+            low, high = low + k * period, high + k * period
+            slack = np.abs(k) * math.ulp(period) \
+                + 2.0 * np.spacing(np.maximum(np.abs(low), np.abs(high)))
+            lo[moved], hi[moved] = low - slack, high + slack
     flat_lo, flat_hi, flat_found = lo.reshape(-1), hi.reshape(-1), found.reshape(-1)
-    rows = zip(flat_lo.tolist(), flat_hi.tolist(), np.ravel(around_lower).tolist(),
-               np.ravel(around_upper).tolist(), strict=True)
-    for k, (a, b, c, d) in enumerate(rows):
-        copy_ = nearest_representative(a, b, period, c, d) if math.isfinite(a) else None
+    for k in np.flatnonzero(~usual.reshape(-1)).tolist():
+        a = float(flat_lo[k])
+        copy_ = nearest_representative(a, float(flat_hi[k]), period, float(a_lo.flat[k]),
+                                       float(a_hi.flat[k])) if math.isfinite(a) else None
         if copy_ is None:
             flat_found[k] = False
         else:
