@@ -12,9 +12,9 @@ this process, one after the other on the same drawn data:
   lockstep per group of runs with the same rows (the course is silent
   below 2 m/s), with the CPU time in the predictor's batched ``propagate``
   (of the lockstep itself), and the runs that leave the lockstep rerun
-  alone by the one-run observer (at the first course reading the heading's
-  prediction is about a period wide, and a run whose reading then has two
-  copies meeting it leaves);
+  alone by the one-run observer (none since the heading's initial (-pi, pi)
+  starts two periods wide, docs/observer.md "Angles": before, 7 % left at
+  the first course reading);
 - **campaign chunk**: :func:`~cdci_gen.coverage.campaign.run_chunk` on the
   same runs, simulation included, as a campaign runs them: a group of one
   run by the one-run observer, the runs that leave a lockstep at one

@@ -21,6 +21,7 @@ from scipy.stats import binomtest
 
 from cdci_gen.cli import main
 from cdci_gen.coverage import LAWS, Campaign, Count, run_campaign, runs_needed
+from cdci_gen.coverage import campaign as campaign_module
 from cdci_gen.coverage.laws import draw_errors, miss_probability
 from cdci_gen.coverage.setup import scaled_objectives
 from cdci_gen.coverage.statistics import Tally, test_claims
@@ -302,9 +303,14 @@ def test_each_simulated_run_draws_its_own_truth_whatever_the_chunk():
     ("aware", 0.2, 0.3, 0),
     ("intersection", 0.05, 1.0, 1),  # run 1 leaves the group of three; 0, 2, 3 run alone
 ])
+@pytest.mark.parametrize("lockstep_from", [2, campaign_module.LOCKSTEP_FROM])
 def test_runs_with_a_silent_sensor_run_in_lockstep_groups_as_one_run_at_a_time(
-    tmp_path, correction, risk, narrow, detached
+    tmp_path, monkeypatch, correction, risk, narrow, detached, lockstep_from
 ):
+    # groups of fewer than LOCKSTEP_FROM runs run alone (5: every group here)
+    monkeypatch.setattr(campaign_module, "LOCKSTEP_FROM", lockstep_from)
+    if lockstep_from > 3:
+        detached = 0
     # the wheel reads only while v >= 1 m/s: the runs starting slower have fewer rows
     wheel = 'Sensor("wheel", state="v", rate=1, half_width=0.05)'
     text = Path(UNICYCLE).read_text().replace(
@@ -324,13 +330,15 @@ def test_runs_with_a_silent_sensor_run_in_lockstep_groups_as_one_run_at_a_time(
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1", reason="set CDCI_GEN_SLOW=1 (~10 s)")
-def test_the_car_runs_in_lockstep_groups_as_one_run_at_a_time():
+def test_the_car_runs_in_lockstep_groups_as_one_run_at_a_time(monkeypatch):
     # its default scenario (finite memory, the course wrapped and read only at v >= 2 m/s):
-    # run 0 starts below 2 m/s, its course silent at first (a group of its own); run 4
-    # leaves the lockstep at the first course reading (two copies meet the heading)
+    # run 0 starts below 2 m/s, its course silent at first (a group of its own); runs 1-4
+    # in lockstep (run 4 left it at the first course reading while the heading started
+    # (-pi, pi) wide: two copies met it; none leaves since it starts two periods wide)
+    monkeypatch.setattr(campaign_module, "LOCKSTEP_FROM", 2)
     base = Campaign("car", runs=5, duration=1.0)
     one = run_campaign(base)
-    assert one.tally.detached == 1
+    assert one.tally.detached == 0
     loop = run_campaign(Campaign(**{**base.__dict__, "lockstep": False}))
     assert _totals(one.tally) == _totals(loop.tally)
     assert one.met, one.table()
