@@ -82,6 +82,8 @@ def main() -> None:
     row("simulate", process_cpu() - start, run_seconds,
         f"{len(sample.groups())} group(s) of runs with the same rows")
 
+    groups: list[tuple[int, float]] = []  # (runs, CPU s) of each group's lockstep
+
     def lockstep() -> tuple[float, float, list, int]:
         observer = setup.lockstep()
         stopwatch = Stopwatch(process_cpu)
@@ -89,8 +91,11 @@ def main() -> None:
         runner.propagate_batch = stopwatch.wrap("propagate", runner.propagate_batch)
         start = process_cpu()
         instants, detached = [], 0
+        groups.clear()
         for columns, log in sample.groups():
+            began = process_cpu()
             result = observer.run(log, keep=True)
+            groups.append((columns.size, process_cpu() - began))
             instants.extend(result.instants)
             detached += len(result.detached)
             for column in result.detached:  # as a campaign does: rerun alone
@@ -101,6 +106,9 @@ def main() -> None:
     row("observe, lockstep", cpu, run_seconds,
         f"propagate {100 * propagate / cpu:.0f} %, {detached} run(s) left it (rerun alone, "
         "included)")
+    by_group = ", ".join(f"{n}: {1e3 * c / (n * args.duration):.0f}" for n, c in groups)
+    print(f"lockstep of each group (runs: ms / run-s; campaign.LOCKSTEP_FROM sets the "
+          f"smallest): {by_group}")
 
     loop = min(args.loop_runs, args.runs)
     if loop:

@@ -129,9 +129,11 @@ def test_a_risk_shared_by_every_instant_tallies_as_that_risk_repeated(labels):
 
 def test_lockstep_chunking_and_the_loop_give_the_same_tallies(monkeypatch):
     # windows a fifth of their calibrated width: some runs leave the lockstep, several
-    # at one instant (rerun in a lockstep of their own, tallied from that instant on)
+    # at one instant (rerun in a lockstep of their own, tallied from that instant on,
+    # however few: LOCKSTEP_FROM 2)
     from cdci_gen.observer.lockstep import LockstepObserver
 
+    monkeypatch.setattr(campaign_module, "LOCKSTEP_FROM", 2)
     base = Campaign("railway", runs=12, law="gaussian", risk=0.2, duration=30.0, narrow=0.2)
     runs = []
     lockstep = LockstepObserver.run

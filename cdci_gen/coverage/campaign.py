@@ -147,8 +147,9 @@ PROGRESS_STEPS = 20
 """Within a chunk run in the calling process, progress is reported this many times."""
 
 LOCKSTEP_FROM = 5
-"""A group of fewer runs goes through the one-run observer, run by run (the
-same estimates): a lockstep's per-instant bookkeeping costs about what three
+"""A group of fewer runs, not the whole chunk, goes through the one-run
+observer, run by run (the same estimates; a chunk of a few runs keeps its
+lockstep and its progress): a lockstep's per-instant bookkeeping costs about what three
 or four car runs alone do (the car's groups of runs whose course starts at
 their own time, ``run_chunk`` car 500 runs of 10 s, load about 12: a
 lockstep of 2 runs 107 ms of CPU per run-second, of 3 84-94, of 4 77, of 5
@@ -187,9 +188,9 @@ def run_chunk(
     pending = [(columns, log, -math.inf, True) for columns, log in sample.groups()]
     while pending:
         columns, log, since, first = pending.pop(0)
-        if columns.size < LOCKSTEP_FROM:
-            # a small lockstep costs more than its runs alone (the same estimates):
-            # car runs whose course reading starts at their own time
+        if columns.size == 1 or (columns.size < min(LOCKSTEP_FROM, len(runs))):
+            # a small lockstep beside others costs more than its runs alone (the same
+            # estimates): car runs whose course reading starts at their own time
             alone.extend((int(c), since) for c in columns.tolist())
             done += first * columns.size
             continue
