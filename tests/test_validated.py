@@ -241,6 +241,29 @@ def test_the_c_step_is_the_numpy_step(box):
     assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
 
 
+def test_the_held_values_instructions_run_once_per_box_as_a_prologue():
+    """The kinematic bicycle's slip angle is a function of its inputs and parameters
+    only: its instructions (most of the tape) form the prologue, run once per box,
+    and the C step, evaluating only the rest per evaluation, is still numpy's."""
+    if validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "kinematic_bicycle.py", compile=False)
+    code, _, slots = validated_tape.record(pred._module)
+    hoisted, prologue, more = validated_tape.hoist(code, slots, ())
+    keeps = int(np.sum(hoisted[:prologue, 0] == validated_tape.OPS.index("KEEP")))
+    assert prologue - keeps > 0.9 * code.shape[0] and hoisted.shape[0] == code.shape[0] + keeps
+    assert more == slots + keeps
+    box = (np.array([0.0, 1.0, 0.3, 10.0]), np.array([0.5, 1.5, 0.32, 10.5]),
+           np.array([0.1, 0.5]), np.array([0.12, 0.6]), np.array([1.156, 1.422]),
+           np.array([1.16, 1.43]))
+    args = (pred._module, 0.0, 0.01, box, [], [], pred.state_domain)
+    lo_n, hi_n, stats_n = v.validated_propagate(*args)
+    lo_c, hi_c, stats_c = v.validated_propagate(*args, compiled=True)
+    assert vars(stats_c) == vars(stats_n)
+    scale = 1e-12 * (1 + np.abs(lo_n))
+    assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
+
+
 def test_the_c_range_of_a_model_keeps_a_negative_term_that_underflows(tmp_path):
     """x(tau) = -1e-300 tau over a step of 1e-30 s is negative on (0, h]; its term's
     product with h underflows to -0: the C range's lower end is still below 0 (the

@@ -50,8 +50,13 @@ OPS = (
     "CONST", "INPUT", "OUTPUT", "ADD", "SUB", "MUL", "DIV", "NEG", "SQ", "TWICE",
     "FABS", "FLOOR", "CEIL", "LT", "LE", "EQ", "NE", "NOT", "AND", "OR",
     "IF_ELSE_ZERO", "FMIN", "FMAX", "SIN", "COS", "TAN", "ATAN", "ATAN2", "EXP",
-    "LOG", "SQRT", "CONSTPOW", "POW", "SELECT", "ELSE",
+    "LOG", "SQRT", "CONSTPOW", "POW", "SELECT", "ELSE", "KEEP",
 )
+#: Ops whose second operand field is not a slot.
+_UNARY = frozenset(OPS.index(name) for name in (
+    "NEG", "SQ", "TWICE", "FABS", "FLOOR", "CEIL", "NOT", "SIN", "COS", "TAN", "ATAN", "EXP",
+    "LOG", "SQRT",
+))
 #: Op codes of the recording for SELECT and ELSE (above CasADi's).
 _SELECT, _ELSE = 1001, 1002
 STATUS_OK, STATUS_FAIL, STATUS_TABLE = 0, 1, 2
@@ -107,6 +112,9 @@ class _Tape(ctypes.Structure):
         ("vn", ctypes.c_void_p),
         ("vn_cap", ctypes.c_longlong),
         ("gen", ctypes.c_longlong),
+        ("prologue", ctypes.c_longlong),
+        ("ready", ctypes.c_longlong),
+        ("pgen", ctypes.c_longlong),
     ]
 
 
@@ -180,6 +188,57 @@ def record(module: ModuleType) -> tuple[np.ndarray, np.ndarray, int] | None:
     return np.ascontiguousarray(code, dtype=np.int32), constants, slots
 
 
+def hoist(code: np.ndarray, slots: int, kinds: tuple[str, ...]) -> tuple[np.ndarray, int, int]:
+    """The tape with the instructions on held values first, as a prologue.
+
+    An instruction whose operands are all constants, inputs, parameters or
+    tables of an input (``kinds[k] == "input"``) computes the same constant
+    model at every evaluation of a box (its value does not depend on the
+    step nor on the states): the C library runs it once per box. The
+    prologue is those instructions in their order, on their slots; a value of
+    it that a later instruction reads is copied (``KEEP``) to a slot of its
+    own, beyond ``slots``, which the remaining instructions (in their order)
+    read instead. Returns ``(code, prologue_length, slots)``.
+    """
+    const, inp, out = OPS.index("CONST"), OPS.index("INPUT"), OPS.index("OUTPUT")
+    keep = OPS.index("KEEP")
+    rows = code.tolist()
+    held = [False] * len(rows)
+    writer = [-1] * slots  # the row whose value each slot holds
+    reads: list[tuple[int, ...]] = []
+    for k, (op, slot, a, b) in enumerate(rows):
+        if op == const:
+            held[k], used = True, ()
+        elif op == inp:
+            held[k], used = a >= 2 and (a != 6 or kinds[b // 8] != "state"), ()
+        else:
+            used = (a,) if op in _UNARY or op == out else (a, b)
+            held[k] = op != out and all(held[writer[u]] for u in used)
+        reads.append(tuple(writer[u] for u in used))
+        if op != out:
+            writer[slot] = k
+    own: dict[int, int] = {}  # a prologue row the rest reads: its own slot
+    for k, row in enumerate(rows):
+        if not held[k]:
+            for w in reads[k]:
+                if held[w] and w not in own:
+                    own[w] = slots + len(own)
+    prologue, rest = [], []
+    for k, (op, slot, a, b) in enumerate(rows):
+        if held[k]:
+            prologue.append((op, slot, a, b))
+            if k in own:
+                prologue.append((keep, own[k], slot, 0))
+            continue
+        fields = [a, b]
+        for position, w in enumerate(reads[k]):
+            if held[w]:
+                fields[position] = own[w]
+        rest.append((op, slot, *fields))
+    out_code = np.array(prologue + rest, dtype=np.int32).reshape(-1, 4)
+    return np.ascontiguousarray(out_code), len(prologue), slots + len(own)
+
+
 class TaylorStepper:
     """One model's verified Taylor-model step in C, for a box's held inputs and tables.
 
@@ -203,6 +262,7 @@ class TaylorStepper:
     def __init__(self, lib: Any, recorded: tuple, module: ModuleType, held: list,
                  tables: list, table_args: list, inputs: dict, domain: tuple) -> None:
         code, constants, slots = recorded
+        code, prologue, slots = hoist(code, slots, tuple(kind for kind, _ in table_args))
         n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
         self._lib = lib
         self.n = n
@@ -245,8 +305,9 @@ class TaylorStepper:
         t.rr, t.need = (self._remainders[k].ctypes.data for k in range(2))
         # value numbering: at most one entry per instruction an evaluation, half full
         capacity = 1 << max(4, int(2 * code.shape[0]).bit_length())
-        self._vn = ctypes.create_string_buffer(lib.cdci_tm_vn_entry_size() * capacity)
+        self._vn = ctypes.create_string_buffer(lib.cdci_tm_vn_entry_size() * 2 * capacity)
         t.vn, t.vn_cap, t.gen = ctypes.addressof(self._vn), capacity, 0
+        t.prologue, t.ready, t.pgen = prologue, 0, 0
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)
@@ -265,6 +326,7 @@ class TaylorStepper:
         self._dom[0][:] = domain[0]
         self._dom[1][:] = domain[1]
         self._tape.evaluations = 0
+        self._tape.ready = 0  # the prologue runs again, on these values
 
     @property
     def evaluations(self) -> int:

@@ -640,7 +640,7 @@ enum {
   T_CONST, T_INPUT, T_OUTPUT, T_ADD, T_SUB, T_MUL, T_DIV, T_NEG, T_SQ, T_TWICE,
   T_FABS, T_FLOOR, T_CEIL, T_LT, T_LE, T_EQ, T_NE, T_NOT, T_AND, T_OR,
   T_IF_ELSE_ZERO, T_FMIN, T_FMAX, T_SIN, T_COS, T_TAN, T_ATAN, T_ATAN2, T_EXP,
-  T_LOG, T_SQRT, T_CONSTPOW, T_POW, T_SELECT, T_ELSE, T_COUNT
+  T_LOG, T_SQRT, T_CONSTPOW, T_POW, T_SELECT, T_ELSE, T_KEEP, T_COUNT
 };
 
 static double point_op(int op, double x, double y) {
@@ -974,17 +974,24 @@ typedef struct {
   long long evaluations;
   tm *models, *image, *cand;  /* 2n each: the step's models */
   double *rr, *need;          /* 2n each: remainders */
-  void *vn;                   /* value numbering: vn_cap entries (a power of 2) */
+  void *vn;                   /* value numbering: 2 vn_cap entries (vn_cap a power of 2) */
   long long vn_cap;
-  long long gen;              /* the evaluation the entries belong to */
+  long long gen;              /* the evaluation the main half's entries belong to */
+  long long prologue;         /* code[0, prologue): the held values' instructions */
+  long long ready;            /* 0: the prologue has not run for the bound box */
+  long long pgen;             /* the prologue run the first half's entries belong to */
 } tm_tape;
 
 /* -- value numbering -------------------------------------------------------------------
  * A slot computed from points only holds a function of their exact values; two such
  * slots of one instruction on the same values hold the same real (tan(u_lo) and
  * tan(u_hi) of a point box), which their enclosures alone cannot show. Each such
- * value gets a number from the key (op, operands' identities) within one
- * evaluation: a point's identity is its float, another value's its number. */
+ * value gets a number from the key (op, operands' identities): a point's identity is
+ * its float, another value's its number. The prologue's values (functions of the held
+ * inputs, parameters and constants, computed once per box) are numbered in the first
+ * half of the table, 1..vn_cap, kept while the box is bound; an evaluation's in the
+ * second half, vn_cap + 1..2 vn_cap, renewed each evaluation: two numbers are equal
+ * only for one key, whose real value is a function of the key alone. */
 typedef struct { unsigned long long a, b; long long gen; long long op; } vn_entry;
 
 static unsigned long long identity(const tm *x, int *known) {
@@ -1009,31 +1016,33 @@ static vn_key value_key(int op, const tm *x, const tm *y, int unary) {
   return k;
 }
 
-static long long value_number(tm_tape *T, vn_key k) {
+static long long value_number(tm_tape *T, vn_key k, int main_half) {
   unsigned long long a = k.a, b = k.b;
   long long key = k.key;
   if (!k.known || !T->vn_cap) return 0;
   unsigned long long h = a * 0x9E3779B97F4A7C15ULL ^ (b + 0x632BE59BD9B4E019ULL) * 0xC2B2AE3D27D4EB4FULL;
   h ^= (unsigned long long)key * 0x165667B19E3779F9ULL;
   h ^= h >> 29;
-  vn_entry *e = (vn_entry *)T->vn;
+  long long base = main_half ? T->vn_cap : 0, gen = main_half ? T->gen : T->pgen;
+  vn_entry *e = (vn_entry *)T->vn + base;
   long long mask = T->vn_cap - 1;
   for (long long i = 0, j = (long long)(h & mask); i < T->vn_cap; ++i, j = (j + 1) & mask) {
-    if (e[j].gen != T->gen) {
-      e[j].gen = T->gen; e[j].a = a; e[j].b = b; e[j].op = key;
-      return j + 1;
+    if (e[j].gen != gen) {
+      e[j].gen = gen; e[j].a = a; e[j].b = b; e[j].op = key;
+      return base + j + 1;
     }
-    if (e[j].a == a && e[j].b == b && e[j].op == key) return j + 1;
+    if (e[j].a == a && e[j].b == b && e[j].op == key) return base + j + 1;
   }
   return 0;  /* full: unknown, which is always safe */
 }
 
 enum { S_OK = 0, S_FAIL = 1, S_TABLE = 2 };
 
+static void run(tm_tape *T, long long from, long long to, tm *flag, int main_half);
+
 static int rates(tm_tape *T, const tm *y) {
   long long n = T->n;
   T->evaluations++;
-  T->gen++;
   for (long long i = 0; i < 2 * n; ++i) {
     long long d = i % n;
     tm v = y[i], c;
@@ -1058,10 +1067,37 @@ static int rates(tm_tape *T, const tm *y) {
   }
   tm flag;
   tm_point(&flag, 0.0);
-  for (long long k = 0; k < T->length; ++k) {
+  if (!T->ready) {
+    /* the held values' instructions, once per box (their values are constant
+     * models, the same at every evaluation and every step) */
+    T->pgen++;
+    run(T, 0, T->prologue, &flag, 0);
+    T->ready = 1;
+  }
+  T->gen++;
+  run(T, T->prologue, T->length, &flag, 1);
+  int c, pz;
+  truth(&flag, &c, &pz);
+  if (pz) return S_FAIL;
+  for (long long i = 0; i < 2 * n; ++i)
+    if (tm_isnan(&T->rates[i])) return S_FAIL;
+  return S_OK;
+}
+
+/* code[from, to) on the work slots (main_half: the value numbers' half) */
+static void run(tm_tape *T, long long from, long long to, tm *flag_out, int main_half) {
+  long long n = T->n;
+  tm flag = *flag_out;
+  for (long long k = from; k < to; ++k) {
     const int *p = T->code + 4 * k;
     int op = p[0];
     tm *r = &T->w[p[1]];
+    if (op == T_KEEP) {
+      /* a prologue value the evaluations read: into a slot of its own */
+      *r = T->w[p[2]];
+      T->sel[p[1]] = T->sel[p[2]];
+      continue;
+    }
     if (op == T_CONST) { tm_point(r, T->constants[p[2]]); continue; }
     if (op == T_INPUT) {
       int arg = p[2], nz = p[3];
@@ -1113,16 +1149,11 @@ static int rates(tm_tape *T, const tm *y) {
       if (x->pt && (unary || yy->pt)) point_value(&res, op, x->lo[0], yy->lo[0]);
       else tm_op(op, &res, x, yy, &s);
       /* a point is known by its value; another result of known operands is numbered */
-      res.vid = res.pt ? 0 : value_number(T, value_key(op, x, yy, unary));
+      res.vid = res.pt ? 0 : value_number(T, value_key(op, x, yy, unary), main_half);
       *r = res;
     }
   }
-  int c, pz;
-  truth(&flag, &c, &pz);
-  if (pz) return S_FAIL;
-  for (long long i = 0; i < 2 * n; ++i)
-    if (tm_isnan(&T->rates[i])) return S_FAIL;
-  return S_OK;
+  *flag_out = flag;
 }
 
 /* y0 + integral_0^tau of each rate model (degree K+1 folded into K) */
