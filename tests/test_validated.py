@@ -241,10 +241,11 @@ def test_the_c_step_is_the_numpy_step(box):
     assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
 
 
-def test_the_held_values_instructions_run_once_per_box_as_a_prologue():
+def test_the_held_values_instructions_run_once_per_box_as_a_prologue(monkeypatch):
     """The kinematic bicycle's slip angle is a function of its inputs and parameters
-    only: its instructions (most of the tape) form the prologue, run once per box,
-    and the C step, evaluating only the rest per evaluation, is still numpy's."""
+    only: its instructions (most of the tape) form the prologue, run once per box;
+    the C step, evaluating only the rest per evaluation, gives bit for bit what the
+    whole tape evaluated each time gives."""
     if validated_tape.library() is None:
         pytest.skip("no C compiler")
     pred = load_predictor(ROOT / "generated" / "kinematic_bicycle.py", compile=False)
@@ -256,12 +257,15 @@ def test_the_held_values_instructions_run_once_per_box_as_a_prologue():
     box = (np.array([0.0, 1.0, 0.3, 10.0]), np.array([0.5, 1.5, 0.32, 10.5]),
            np.array([0.1, 0.5]), np.array([0.12, 0.6]), np.array([1.156, 1.422]),
            np.array([1.16, 1.43]))
-    args = (pred._module, 0.0, 0.01, box, [], [], pred.state_domain)
-    lo_n, hi_n, stats_n = v.validated_propagate(*args)
-    lo_c, hi_c, stats_c = v.validated_propagate(*args, compiled=True)
-    assert vars(stats_c) == vars(stats_n)
-    scale = 1e-12 * (1 + np.abs(lo_n))
-    assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
+    args = (pred._module, 0.0, 0.2, box, [], [], pred.state_domain)
+    runs = []
+    for whole in (False, True):
+        if whole:
+            monkeypatch.setattr(validated_tape, "hoist", lambda c, k, _: (c, 0, k))
+        monkeypatch.setattr(validated_tape._STEPPERS, "kept", {}, raising=False)
+        lo, hi, stats = v.validated_propagate(*args, compiled=True)
+        runs.append((lo.tolist(), hi.tolist(), vars(stats)))
+    assert runs[0] == runs[1] and runs[0][2]["accepted"] > 5
 
 
 def test_the_c_range_of_a_model_keeps_a_negative_term_that_underflows(tmp_path):
