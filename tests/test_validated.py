@@ -106,6 +106,34 @@ def test_functions_of_models_hold_the_values_at_every_tau(name, fn, shift, a, h,
     assert holds(result, t, fn(x))
 
 
+@settings(max_examples=80, deadline=None)
+@given(a=POLY, b=POLY, h=st.floats(1e-3, 0.3), tau=st.floats(0, 1))
+def test_atan2_of_models_holds_the_values_on_every_branch(a, b, h, tau):
+    """atan2(y, x) on models: atan(y / x) (x > 0), +-pi/2 - atan(x / y) (y of one
+    sign), atan(y / x) + pi (x < 0 <= y), else [-pi, pi] (y crosses 0 with x < 0)."""
+    ctx = v._Context(v.ORDER, h)
+    y, x = model(ctx, a, 0.0), model(ctx, b, 0.0)
+    t = tau * h
+    py, px = float(np.polyval(a[::-1], t)), float(np.polyval(b[::-1], t))
+    result = v._F.atan2(y, x)
+    # (an infinite coefficient, of a quotient by a model near 0, holds everything)
+    assert not result.is_finite() or holds(result, t, math.atan2(py, px))
+
+
+def test_min_and_max_at_a_tie_keep_the_order_of_the_models():
+    """Two models equal at the start of the step (a point box's ends) diverge at once:
+    their min and max are smooth relaxations (a - [0, d] ...), not the edges, whose
+    width would grow as tau (the order dropping to one)."""
+    h = 0.01
+    ctx = v._Context(v.ORDER, h)
+    a, b = model(ctx, [1.0, 1.0, 0.5, 0, 0], 1e-16), model(ctx, [1.0, 2.0, 0, 0, 0], 1e-16)
+    for m, pick in ((v.tm_min(a, b), min), (v.tm_max(a, b), max)):
+        for tau in np.linspace(0, h, 11):
+            assert holds(m, tau, pick(1 + tau + 0.5 * tau**2, 1 + 2 * tau))
+        lo, hi = m.at_end()
+        assert hi - lo < 1e-14
+
+
 def test_a_kink_inside_the_step_takes_both_sides():
     ctx = v._Context(v.ORDER, 0.1)
     g = model(ctx, [-0.05, 1.0, 0, 0, 0], 0.0)  # crosses 0 at tau = 0.05

@@ -121,6 +121,18 @@ def _up(x: Any) -> Any:
     return np.nextafter(x, np.inf)
 
 
+def _mul_down(x: float, y: float) -> float:
+    """``x y`` rounded down (exact where a factor is 0, as the C library's)."""
+    p = x * y
+    return p if x == 0 or y == 0 else math.nextafter(p, -_INF)
+
+
+def _mul_up(x: float, y: float) -> float:
+    """``x y`` rounded up (see :func:`_mul_down`)."""
+    p = x * y
+    return p if x == 0 or y == 0 else math.nextafter(p, _INF)
+
+
 def _add_down(x: Any, y: Any) -> Any:
     """``x + y`` rounded down: the float sum where TwoSum shows it at most the exact
     one (an exact sum is not widened), else the float below."""
@@ -256,7 +268,16 @@ class TM:
                 low.append(math.nextafter(a, -_INF))
             if hi[k] > 0 or b != b:
                 high.append(math.nextafter(b, _INF))
-        return _sum_down(low), _sum_up(high)
+        s_lo, s_hi = _sum_down(low), _sum_up(high)
+        if not any(lo[1:]) and not any(hi[1:]):  # a constant: its ends
+            return s_lo, s_hi
+        # and Horner's scheme over tau in [0, h], where terms of both signs cancel:
+        # the intersection of the two (a NaN keeps the sum's NaN)
+        a_lo, a_hi = lo[-1], hi[-1]
+        for k in range(len(lo) - 2, -1, -1):
+            a_lo = float(_add_down(lo[k], float(_mul_down(a_lo, h[1])) if a_lo < 0 else 0.0))
+            a_hi = float(_add_up(hi[k], float(_mul_up(a_hi, h[1])) if a_hi > 0 else 0.0))
+        return (a_lo if a_lo > s_lo else s_lo), (a_hi if a_hi < s_hi else s_hi)
 
     def at_end(self) -> tuple[float, float]:
         """An interval holding every value of the model at tau = h."""
@@ -433,9 +454,22 @@ def _nan(a: TM, b: TM) -> bool:
                 or np.isnan(b.hi).any())
 
 
+def _spread(x: TM) -> float:
+    """A measure of the model's width over the step (to choose between enclosures),
+    summed in the C library's order."""
+    w = 0.0
+    for lo, hi, h in zip(x.lo.tolist(), x.hi.tolist(), x.ctx.h_up_list, strict=False):
+        w += (hi - lo) * h
+    return w
+
+
 def tm_min(a: TM, b: TM) -> TM:
-    """A model of ``min(a, b)``: the one below where decided, else their lower edges'
-    minimum with the upper edge of the one whose constant term is lower."""
+    """A model of ``min(a, b)``: the one below where decided, else the narrower of two
+    enclosures, with ``d = a - b`` in ``[lo, hi]`` over the step (``lo < 0 < hi``):
+    their lower edges' minimum with the upper edge of the one whose constant term is
+    lower; or smooth, ``min(a, b) = a - max(0, d)`` in ``a - [0, hi]`` (``= b - max(0,
+    -d)`` in ``b - [0, -lo]``), which at a tie (a and b equal at the start of the
+    step) keeps the order of the model where the edges would drop it to one."""
     lo, hi = (a - b).range()
     if hi <= 0:
         return a
@@ -444,11 +478,16 @@ def tm_min(a: TM, b: TM) -> TM:
     if _nan(a, b):
         return _nan_like(a)
     upper = a.hi if a.hi[0] <= b.hi[0] else b.hi
-    return TM(np.minimum(a.lo, b.lo), upper.copy(), a.ctx)
+    edges = TM(np.minimum(a.lo, b.lo), upper.copy(), a.ctx)
+    base, by = (a, -hi) if hi <= -lo else (b, lo)
+    smooth = TM(base.lo.copy(), base.hi.copy(), a.ctx)
+    smooth.lo[0] = _add_down(smooth.lo[0], by)
+    return smooth if math.isfinite(smooth.lo[0]) and _spread(smooth) < _spread(edges) else edges
 
 
 def tm_max(a: TM, b: TM) -> TM:
-    """A model of ``max(a, b)`` (see :func:`tm_min`)."""
+    """A model of ``max(a, b)`` (see :func:`tm_min`; smooth: ``a + [0, -lo]`` or ``b +
+    [0, hi]``)."""
     lo, hi = (a - b).range()
     if lo >= 0:
         return a
@@ -457,7 +496,11 @@ def tm_max(a: TM, b: TM) -> TM:
     if _nan(a, b):
         return _nan_like(a)
     lower = a.lo if a.lo[0] >= b.lo[0] else b.lo
-    return TM(lower.copy(), np.maximum(a.hi, b.hi), a.ctx)
+    edges = TM(lower.copy(), np.maximum(a.hi, b.hi), a.ctx)
+    base, by = (a, -lo) if -lo <= hi else (b, hi)
+    smooth = TM(base.lo.copy(), base.hi.copy(), a.ctx)
+    smooth.hi[0] = _add_up(smooth.hi[0], by)
+    return smooth if math.isfinite(smooth.hi[0]) and _spread(smooth) < _spread(edges) else edges
 
 
 # -- functions of a model: Taylor expansion with a Lagrange remainder -----------
@@ -695,10 +738,28 @@ def _atan2(y: Any, x: Any) -> Any:
     ref = y if isinstance(y, TM) else x
     x = ref.lift(x)
     y = ref.lift(y)
-    if x.range()[0] > 0:
+    if _nan(x, y):
+        return _nan_like(ref)
+    x_lo, x_hi = x.range()
+    y_lo, y_hi = y.range()
+    pi = float(_up(math.pi))  # pi in [math.pi, pi], pi / 2 in [math.pi / 2, pi / 2]
+    if x_lo > 0:
         return _f_atan(y / x)
-    pi = float(_up(math.pi))
+    if y_lo > 0 or y_hi < 0:  # +-pi/2 - atan(x / y)
+        m = -_f_atan(x / y)
+        c = (math.pi / 2, pi / 2) if y_lo > 0 else (-(pi / 2), -(math.pi / 2))
+        return _shifted(m, *c)
+    if x_hi < 0 and y_lo >= 0:  # atan(y / x) + pi
+        return _shifted(_f_atan(y / x), math.pi, pi)
     return TM.const(-pi, pi, ref.ctx)
+
+
+def _shifted(m: TM, c_lo: float, c_hi: float) -> TM:
+    """The model plus the interval ``[c_lo, c_hi]``."""
+    lo, hi = m.lo.copy(), m.hi.copy()
+    lo[0] = _add_down(lo[0], c_lo)
+    hi[0] = _add_up(hi[0], c_hi)
+    return TM(lo, hi, m.ctx)
 
 
 def _f_sqrt(g: TM) -> TM:

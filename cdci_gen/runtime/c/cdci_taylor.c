@@ -34,7 +34,9 @@
 #include <float.h>
 #include <string.h>
 
+#ifndef K
 #define K 4
+#endif
 #define NC (K + 1)
 #define NP (2 * K + 2)
 
@@ -181,6 +183,16 @@ static void tm_range(const tm *x, double *lo, double *hi) {
   }
   *lo = sum_dn(low, a);
   *hi = sum_up(high, b);
+  /* and Horner's scheme over tau in [0, h]: c_0 + [0, h] (c_1 + [0, h] (...)), where
+   * terms of both signs cancel (a - b at a tie: [-e, e] - tau + tau^2 / 2); the
+   * intersection of the two enclosures (a NaN keeps the sum's NaN) */
+  double al = x->lo[K], ah = x->hi[K];
+  for (int k = K - 1; k >= 0; --k) {
+    al = add_dn(x->lo[k], al < 0 ? mul_dn(al, hup[1]) : 0.0);
+    ah = add_up(x->hi[k], ah > 0 ? mul_up(ah, hup[1]) : 0.0);
+  }
+  if (al > *lo) *lo = al;
+  if (ah < *hi) *hi = ah;
 }
 
 static void tm_at_end(const tm *x, double *lo, double *hi) {
@@ -332,6 +344,18 @@ static void tm_hull(tm *r, const tm *a, const tm *b) {
   r->pt = 0;
 }
 
+/* a measure of a model's width over the step (to choose between two enclosures) */
+static double spread(const tm *x) {
+  double w = 0.0;
+  for (int k = 0; k < NC; ++k) w += (x->hi[k] - x->lo[k]) * hup[k];
+  return w;
+}
+
+/* min(a, b) undecided over the step, d = a - b in [lo, hi] (lo < 0 < hi), two ways:
+ * the edges (the lower edges' minimum, the upper edge of the one whose constant term is
+ * lower), or smooth: min(a, b) = a - max(0, d) in a - [0, hi], = b - max(0, -d) in
+ * b - [0, -lo], the one of a tie (a and b equal at the start, d small) keeping the
+ * order of the model; the narrower of the two (both enclose). */
 static void tm_min(tm *r, const tm *a, const tm *b) {
   tm d;
   double lo, hi;
@@ -341,15 +365,19 @@ static void tm_min(tm *r, const tm *a, const tm *b) {
   if (lo >= 0) { *r = *b; r->pt = 0; return; }
   if (tm_isnan(a) || tm_isnan(b)) { tm_nan(r); return; }
   const tm *upper = a->hi[0] <= b->hi[0] ? a : b;
-  tm out;
+  tm out, smooth;
   for (int k = 0; k < NC; ++k) {
     out.lo[k] = mn(a->lo[k], b->lo[k]);
     out.hi[k] = upper->hi[k];
   }
   out.pt = 0;
-  *r = out;
+  smooth = hi <= -lo ? *a : *b;
+  smooth.lo[0] = add_dn(smooth.lo[0], hi <= -lo ? -hi : lo);
+  smooth.pt = 0;
+  *r = isfinite(smooth.lo[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
+/* max(a, b) likewise: = a + max(0, -d) in a + [0, -lo], = b + max(0, d) in b + [0, hi] */
 static void tm_max(tm *r, const tm *a, const tm *b) {
   tm d;
   double lo, hi;
@@ -359,13 +387,16 @@ static void tm_max(tm *r, const tm *a, const tm *b) {
   if (hi <= 0) { *r = *b; r->pt = 0; return; }
   if (tm_isnan(a) || tm_isnan(b)) { tm_nan(r); return; }
   const tm *lower = a->lo[0] >= b->lo[0] ? a : b;
-  tm out;
+  tm out, smooth;
   for (int k = 0; k < NC; ++k) {
     out.lo[k] = lower->lo[k];
     out.hi[k] = mx(a->hi[k], b->hi[k]);
   }
   out.pt = 0;
-  *r = out;
+  smooth = -lo <= hi ? *a : *b;
+  smooth.hi[0] = add_up(smooth.hi[0], -lo <= hi ? -lo : hi);
+  smooth.pt = 0;
+  *r = isfinite(smooth.hi[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
 /* -- intervals (outward rounded) ------------------------------------------------ */
@@ -835,11 +866,31 @@ static void tm_op(int op, tm *r, const tm *x, const tm *y, int *sel) {
       break;
     }
     case T_ATAN2: {
-      double lo, hi;
-      tm_range(y, &lo, &hi);
-      if (lo > 0) { tm_div(&t, x, y); compose(r, &t, F_ATAN, 0.0); }
-      else if (tm_isnan(x) || tm_isnan(y)) tm_nan(r);
-      else tm_const(r, -up(M_PI), up(M_PI));
+      /* atan2(x, y) on the branch its operands' signs decide over the step:
+       * atan(x / y) (y > 0), +-pi/2 - atan(y / x) (x > 0, x < 0), atan(x / y) + pi
+       * (y < 0 <= x); else (x crosses 0 with y <= 0, the branch cut) [-pi, pi].
+       * pi is in [M_PI, up(M_PI)], pi/2 in [M_PI / 2, up(M_PI) / 2]. */
+      double xl, xh, yl, yh;
+      tm_range(x, &xl, &xh);
+      tm_range(y, &yl, &yh);
+      if (tm_isnan(x) || tm_isnan(y)) tm_nan(r);
+      else if (yl > 0) { tm_div(&t, x, y); compose(r, &t, F_ATAN, 0.0); }
+      else if (xl > 0 || xh < 0) {
+        tm a;
+        tm_div(&t, y, x);
+        compose(&a, &t, F_ATAN, 0.0);
+        tm_neg(r, &a);
+        double cl = xl > 0 ? M_PI / 2 : -(up(M_PI) / 2), ch = xl > 0 ? up(M_PI) / 2 : -(M_PI / 2);
+        r->lo[0] = add_dn(r->lo[0], cl);
+        r->hi[0] = add_up(r->hi[0], ch);
+        r->pt = 0;
+      } else if (yh < 0 && xl >= 0) {
+        tm_div(&t, x, y);
+        compose(r, &t, F_ATAN, 0.0);
+        r->lo[0] = add_dn(r->lo[0], M_PI);
+        r->hi[0] = add_up(r->hi[0], up(M_PI));
+        r->pt = 0;
+      } else tm_const(r, -up(M_PI), up(M_PI));
       break;
     }
     case T_CONSTPOW:
@@ -1195,8 +1246,11 @@ static double needed(const tm *a, const tm *b) {
  * about tau = h: q_j = sum_k p_k binom(k, j) h^(k - j), in validated.py's order.
  * Returns 0 where a coefficient is not finite (no warm start then). */
 static int shift_poly(const double *p, double h, double *q, long long n2) {
-  static const double binom[NC][NC] = {
-      {1, 0, 0, 0, 0}, {1, 1, 0, 0, 0}, {1, 2, 1, 0, 0}, {1, 3, 3, 1, 0}, {1, 4, 6, 4, 1}};
+  double binom[NC][NC];
+  for (int k = 0; k < NC; ++k) {
+    binom[k][0] = 1.0;
+    for (int j = 1; j < NC; ++j) binom[k][j] = j > k ? 0.0 : binom[k][j - 1] * (k - j + 1) / j;
+  }
   for (long long i = 0; i < n2; ++i)
     for (int j = 0; j < NC; ++j) {
       double sum = 0.0, power = 1.0;
