@@ -377,6 +377,36 @@ def test_values_of_parameters_only_are_enclosed_not_rounded(compiled, rate, th, 
     assert stats.rejected == 0  # every step decided (on the C path: by the C step)
 
 
+def _kink_module():
+    """x' = 1, y' = max(x - 0.3, 0) from the origin: y's rate kinks at t = 0.3."""
+    import types
+
+    module = types.ModuleType("probe_kink")
+    module.STATES, module.INPUTS, module.PARAMETERS, module.TABLES = ("x", "y"), (), (), ()
+
+    def bounds(iv, x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, tab):
+        return [1.0, iv.fmax(x_lo[0] - 0.3, 0.0)], [1.0, iv.fmax(x_hi[0] - 0.3, 0.0)]
+
+    module.bounds = bounds
+    return module
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "C"])
+def test_a_step_rejected_across_a_kink_is_retaken_to_end_on_it(compiled):
+    """The step that crosses t = 0.3 is rejected for its width (max(x - 0.3, 0) of the
+    first order over it) and retaken to end where x - 0.3 provably keeps its sign; the
+    next starts at the tie, which the smooth max takes at full order: one rejected
+    step, y(1) = 0.245 to 1e-13 (without the landing: 15 rejected, 4e-10 wide)."""
+    if compiled and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    box = (np.zeros(2), np.zeros(2), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    domain = (np.full(2, -np.inf), np.full(2, np.inf))
+    lo, hi, stats = v.validated_propagate(_kink_module(), 0.0, 1.0, box, [], [], domain,
+                                          compiled=compiled)
+    assert lo[1] <= 0.7**2 / 2 <= hi[1] and hi[1] - lo[1] < 1e-13
+    assert stats.rejected == 1
+
+
 _SLOW = [pytest.mark.slow, pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1",
                                               reason="set CDCI_GEN_SLOW=1 (~7 s)")]
 

@@ -217,6 +217,9 @@ class _Context:
         self.zeros = np.zeros(size)
         #: point functions' values on models of this step, by the model's identity
         self.memo: dict[tuple[int, int], tuple[Any, Any]] = {}
+        #: the earliest time up to which a decision not taken over the step holds
+        #: (a kink: the step controller's landing point; see :func:`_note_kink`)
+        self.kink = _INF
 
 
 class TM:
@@ -381,7 +384,12 @@ class TM:
 
     # -- comparisons: decided on the range of the difference --------------
     def _diff(self, other: Any) -> tuple[float, float]:
-        return (self - other).range()
+        d = self - other
+        lo, hi = d.range()
+        if lo < 0 < hi:
+            o = float(other.lo[0]) if isinstance(other, TM) else float(other)
+            _note_kink(d, max(abs(float(self.lo[0])), abs(o)))  # a switch inside the step
+        return lo, hi
 
     def __lt__(self, other: Any) -> TriBool:
         lo, hi = self._diff(other)
@@ -454,6 +462,52 @@ def _nan(a: TM, b: TM) -> bool:
                 or np.isnan(b.hi).any())
 
 
+def _keeps_sign(x: TM, t: float, positive: bool) -> bool:
+    """Whether ``x`` keeps the sign of its constant term over ``[0, t]`` (Horner)."""
+    tu = math.nextafter(t, _INF)
+    lo, hi = x.lo.tolist(), x.hi.tolist()
+    a = lo[-1] if positive else hi[-1]
+    for k in range(len(lo) - 2, -1, -1):
+        if positive:
+            a = float(_add_down(lo[k], _mul_down(a, tu) if a < 0 else 0.0))
+        else:
+            a = float(_add_up(hi[k], _mul_up(a, tu) if a > 0 else 0.0))
+    return a > 0 if positive else a < 0
+
+
+def _note_kink(d: TM, scale: float) -> None:
+    """``d`` changes sign somewhere over the step: where it starts and reaches beyond
+    ``2**-44 (1 + |scale|)`` on either side of 0 (a kink that costs width, not
+    rounding noise about a tie), the time up to which it provably keeps its sign
+    (bisection over [0, h], to 2**-40 of it) becomes the step's landing point if
+    earlier. A heuristic of the step controller only: where a step ends decides
+    nothing about its enclosure."""
+    floor = 2.0**-44 * (1.0 + abs(float(scale)))
+    if d.lo[0] > floor:
+        positive = True
+    elif d.hi[0] < -floor:
+        positive = False
+    else:
+        return  # a tie at the start (to rounding): no landing point
+    r_lo, r_hi = d.range()
+    if not (-r_lo > floor and r_hi > floor):
+        return
+    ctx = d.ctx
+    lo, hi = 0.0, ctx.h
+    if not (hi > 0 and ctx.kink > 0) or _keeps_sign(d, min(ctx.kink, hi), positive):
+        return
+    for _ in range(40):
+        mid = 0.5 * lo + 0.5 * hi
+        if not lo < mid < hi:
+            break
+        if _keeps_sign(d, mid, positive):
+            lo = mid
+        else:
+            hi = mid
+    if 0 < lo < ctx.kink:
+        ctx.kink = lo
+
+
 def _spread(x: TM) -> float:
     """A measure of the model's width over the step (to choose between enclosures),
     summed in the C library's order."""
@@ -470,7 +524,8 @@ def tm_min(a: TM, b: TM) -> TM:
     lower; or smooth, ``min(a, b) = a - max(0, d)`` in ``a - [0, hi]`` (``= b - max(0,
     -d)`` in ``b - [0, -lo]``), which at a tie (a and b equal at the start of the
     step) keeps the order of the model where the edges would drop it to one."""
-    lo, hi = (a - b).range()
+    d = a - b
+    lo, hi = d.range()
     if hi <= 0:
         return a
     if lo >= 0:
@@ -482,13 +537,16 @@ def tm_min(a: TM, b: TM) -> TM:
     base, by = (a, -hi) if hi <= -lo else (b, lo)
     smooth = TM(base.lo.copy(), base.hi.copy(), a.ctx)
     smooth.lo[0] = _add_down(smooth.lo[0], by)
+    # either way a kink where d starts off 0: the step controller's landing point
+    _note_kink(d, max(abs(float(a.lo[0])), abs(float(b.lo[0]))))
     return smooth if math.isfinite(smooth.lo[0]) and _spread(smooth) < _spread(edges) else edges
 
 
 def tm_max(a: TM, b: TM) -> TM:
     """A model of ``max(a, b)`` (see :func:`tm_min`; smooth: ``a + [0, -lo]`` or ``b +
     [0, hi]``)."""
-    lo, hi = (a - b).range()
+    d = a - b
+    lo, hi = d.range()
     if lo >= 0:
         return a
     if hi <= 0:
@@ -500,6 +558,8 @@ def tm_max(a: TM, b: TM) -> TM:
     base, by = (a, -lo) if -lo <= hi else (b, hi)
     smooth = TM(base.lo.copy(), base.hi.copy(), a.ctx)
     smooth.hi[0] = _add_up(smooth.hi[0], by)
+    # either way a kink where d starts off 0: the step controller's landing point
+    _note_kink(d, max(abs(float(a.lo[0])), abs(float(b.lo[0]))))
     return smooth if math.isfinite(smooth.hi[0]) and _spread(smooth) < _spread(edges) else edges
 
 
@@ -723,6 +783,7 @@ def _abs(g: TM) -> TM:
         return g
     if hi <= 0:
         return -g
+    _note_kink(g, 0.0)
     return TM(g.ctx.zeros.copy(), np.maximum(g.hi, -g.lo), g.ctx)
 
 
@@ -999,13 +1060,36 @@ def _table_end(table: Any, p: TM) -> TM:
     x, y = table.x, table.y
     if not (a >= x[0] and b <= x[-1]):
         raise TableError(f"table '{table.name}' queried on [{a!r}, {b!r}] over a step")
-    k = min(max(int(np.searchsorted(x, a, side="right")) - 1, 0), x.size - 2)
+    k = _segment(x, a)
     if b <= x[k + 1]:
-        slope = _i_div(_i_add((float(y[k + 1]),) * 2, (-float(y[k]),) * 2),
-                       _i_add((float(x[k + 1]),) * 2, (-float(x[k]),) * 2))
-        return (p - float(x[k])).scale(*slope) + float(y[k])
+        return _line(table, p, k, _slope(table, k))
+    if k + 2 <= x.size - 1 and b <= x[k + 2]:
+        s0, s1 = _slope(table, k), _slope(table, k + 1)
+        if s1[0] >= s0[1] or s1[1] <= s0[0]:
+            # across one breakpoint: the max (convex) or min (concave) of the lines
+            l0, l1 = _line(table, p, k, s0), _line(table, p, k + 1, s1)
+            return tm_max(l0, l1) if s1[0] >= s0[1] else tm_min(l0, l1)
+    # the argument reaches a breakpoint: where its start is off them, when
+    k0 = _segment(x, float(p.lo[0]))
+    _note_kink(p - float(x[k0]), x[k0])
+    _note_kink(p - float(x[k0 + 1]), x[k0 + 1])
     lo, hi = table.range(a, b)
     return TM.const(float(lo), float(hi), p.ctx)
+
+
+def _segment(x: np.ndarray, v: float) -> int:
+    return min(max(int(np.searchsorted(x, v, side="right")) - 1, 0), x.size - 2)
+
+
+def _slope(table: Any, k: int) -> Interval:
+    x, y = table.x, table.y
+    return _i_div(_i_add((float(y[k + 1]),) * 2, (-float(y[k]),) * 2),
+                  _i_add((float(x[k + 1]),) * 2, (-float(x[k]),) * 2))
+
+
+def _line(table: Any, p: TM, k: int, slope: Interval) -> TM:
+    """Segment k's line ``y_k + s_k (p - x_k)`` on the model ``p``."""
+    return (p - float(table.x[k])).scale(*slope) + float(table.y[k])
 
 
 def _table_query(table: Any, p_lo: TM, p_hi: TM) -> tuple[tuple, tuple]:
@@ -1118,6 +1202,7 @@ def validated_propagate(
     widths = 0
     pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi)
     guess = None  # the warm start of the next step (2n, order + 1), or None: cold
+    resume = 0.0  # after a landing on a kink: the rest of the step that found it
     while t < t1:
         if stats.accepted + stats.rejected >= max_steps:
             raise DivergenceError(
@@ -1128,16 +1213,18 @@ def validated_propagate(
         if last:
             h = t1 - t
         if c_step is not None:
-            status, ends, poly = c_step.step(y, h, guess, WARM_ITERATIONS)
+            status, ends, poly, kink = c_step.step(y, h, guess, WARM_ITERATIONS)
             stats.evaluations = c_step.evaluations
             if status != 0 and h <= min_step:
                 c_step = None  # the numpy step raises the error it meets
         if c_step is None:
+            ctx = _Context(order, h)
             try:
-                z = _step(module, y, h, order, n, held, tables, table_args, inputs, dom_lo,
-                          dom_hi, stats, guess)
+                z = _step(module, y, ctx, n, held, tables, table_args, inputs, dom_lo, dom_hi,
+                          stats, guess)
             except CdciError as err:
                 z, error = None, err
+            kink = ctx.kink
             status = 0 if z is not None else 1
             if z is not None:
                 ends = [zc.at_end() for zc in z]
@@ -1151,6 +1238,7 @@ def validated_propagate(
                     f"no validated step could be taken at t = {t!r} (the bounds blow up)"
                 )
             h = max(0.25 * h, min_step)
+            resume = 0.0
             error = None
             continue
         lo = np.array([ends[i][0] for i in range(n)])
@@ -1165,6 +1253,7 @@ def validated_propagate(
                 raise DivergenceError(f"the validated bounds became non-finite near t = {t!r}")
             guess = None
             h *= 0.25
+            resume = 0.0
             continue
         if ratio > 1.0 and pending is not None and ratio / h >= 0.5 * pending[2]:
             # shortening did not narrow the result per second (a width of the first
@@ -1173,11 +1262,15 @@ def validated_propagate(
             last = t + h >= t1 or t1 - (t + h) < min_step
             ratio = 0.9 ** (order + 1)  # hold the step
             taken = True  # poly is the shorter step's: no warm start from it
+            resume = 0.0
         elif ratio > 1.0 and widths < WIDTH_RETRIES and h > min_step:
             stats.rejected += 1
             widths += 1
             pending = (h, ratio, ratio / h, lo, hi)
-            h *= max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
+            # the first kink of the step, where one is found, is the next end (the step
+            # then smooth, the next starting at a tie); else shorter by the width
+            shrink = max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
+            resume, h = (h - kink, kink) if min_step < kink < h else (0.0, h * shrink)
             guess = poly if WARM_ITERATIONS > 0 else None  # the same start, the same tau
             continue
         widths = 0
@@ -1191,6 +1284,9 @@ def validated_propagate(
             raise DivergenceError(f"the validated bounds crossed near t = {t!r}")
         grow = 4.0 if ratio == 0.0 else min(4.0, max(0.2, 0.9 * ratio ** (-1.0 / (order + 1))))
         h *= grow
+        if resume > h:
+            h = resume  # past the kink, the step that found it goes on
+        resume = 0.0
     return y[:n].copy(), y[n:].copy(), stats
 
 
@@ -1304,14 +1400,15 @@ def _shift(poly: np.ndarray, h: float) -> np.ndarray | None:
     return out
 
 
-def _step(module, y0, h, order, n, held, tables, table_args, inputs, dom_lo, dom_hi, stats,
+def _step(module, y0, ctx, n, held, tables, table_args, inputs, dom_lo, dom_hi, stats,
           guess=None):
-    """The verified Taylor models of one step of length h from the point y0, or None.
+    """The verified Taylor models of one step (``ctx``: its length and degree) from the
+    point y0, or None; ``ctx.kink`` then holds the step's first kink (or inf).
 
     ``guess`` (2n, order + 1): the polynomial parts to start the Picard iterations
     from (``WARM_ITERATIONS`` of them), else the constant y0 (``order + 2``); any
     start is sound, the inclusion check decides."""
-    ctx = _Context(order, h)
+    order = ctx.order
     ops = TaylorOps(ctx)
     # the held values as constant models: every operation on them rounds outward
     held = [[TM.const(x, x, ctx) for x in part] for part in held]

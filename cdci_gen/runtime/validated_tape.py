@@ -115,6 +115,7 @@ class _Tape(ctypes.Structure):
         ("prologue", ctypes.c_longlong),
         ("ready", ctypes.c_longlong),
         ("pgen", ctypes.c_longlong),
+        ("kink", ctypes.c_double),
     ]
 
 
@@ -352,11 +353,13 @@ class TaylorStepper:
         return y, int(counts[0]), int(counts[1])
 
     def step(self, y0: np.ndarray, h: float, guess: np.ndarray | None = None,
-             warm_iterations: int = 0) -> tuple[int, np.ndarray, np.ndarray]:
-        """``(status, ends, poly)``: ends (2n, 2) the enclosures at h of the lower and
-        upper bounds' components, poly (2n, K + 1) the verified image's midpoint
-        coefficients (both valid with status ``STATUS_OK``); ``guess`` (2n, K + 1) a
-        warm start of ``warm_iterations`` Picard iterations (None: cold)."""
+             warm_iterations: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
+        """``(status, ends, poly, kink)``: ends (2n, 2) the enclosures at h of the lower
+        and upper bounds' components, poly (2n, K + 1) the verified image's midpoint
+        coefficients (both valid with status ``STATUS_OK``), kink the step's first kink
+        (the time up to which a decision it could not take holds; inf: none);
+        ``guess`` (2n, K + 1) a warm start of ``warm_iterations`` Picard iterations
+        (None: cold)."""
         self._y[:] = y0
         tape, y, ends = self._args
         start = None
@@ -365,7 +368,7 @@ class TaylorStepper:
             start = self._guess.ctypes.data
         status = self._lib.cdci_tm_step(tape, y, float(h), ends, start, int(warm_iterations),
                                         self._poly.ctypes.data)
-        return status, self._ends.reshape(2 * self.n, 2), self._poly.copy()
+        return status, self._ends.reshape(2 * self.n, 2), self._poly.copy(), self._tape.kink
 
 
 @cache

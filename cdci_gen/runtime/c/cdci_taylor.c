@@ -120,8 +120,16 @@ static double sum_up(const double *v, int n) {
   return up(s + n * 2 * U * e);
 }
 
+/* The step's length, and the earliest time up to which a decision this step could
+ * not take over [0, h] holds (a kink: a min/max or a comparison switching, a table's
+ * argument reaching a breakpoint, ...): the step controller's landing point. A
+ * heuristic only: where a step ends decides nothing about its enclosure. */
+static _Thread_local double step_h, kink_at;
+
 static void set_h(double h) {
   double p = 1.0;
+  step_h = h;
+  kink_at = INFINITY;
   for (int j = 0; j < NP; ++j) {
     /* h^j carries at most j roundings: widened by a relative (j + 1) 2^-52 */
     hup[j] = up(p * (1.0 + (j + 1) * 2 * U));
@@ -193,6 +201,38 @@ static void tm_range(const tm *x, double *lo, double *hi) {
   }
   if (al > *lo) *lo = al;
   if (ah < *hi) *hi = ah;
+}
+
+/* whether x keeps the sign of its constant term (positive or not) over [0, t] (Horner) */
+static int keeps_sign(const tm *x, double t, int positive) {
+  double tu = up(t), a = positive ? x->lo[K] : x->hi[K];
+  for (int k = K - 1; k >= 0; --k) {
+    if (positive) a = add_dn(x->lo[k], a < 0 ? mul_dn(a, tu) : 0.0);
+    else a = add_up(x->hi[k], a > 0 ? mul_up(a, tu) : 0.0);
+  }
+  return positive ? a > 0 : a < 0;
+}
+
+/* d changes sign somewhere over the step: where it starts and reaches beyond
+ * 2^-44 (1 + scale) on either side of 0 (a kink that costs width, not rounding
+ * noise about a tie), the time up to which it provably keeps its sign
+ * (bisection over [0, h], to 2^-40 of it), the earliest such time of the step kept */
+static void note_kink(const tm *d, double scale) {
+  int positive;
+  double rl, rh, floor_ = 0x1p-44 * (1.0 + fabs(scale));
+  if (d->lo[0] > floor_) positive = 1;
+  else if (d->hi[0] < -floor_) positive = 0;
+  else return;  /* a tie at the start (to rounding): no landing point */
+  tm_range(d, &rl, &rh);
+  if (!(-rl > floor_ && rh > floor_)) return;
+  double lo = 0.0, hi = step_h;
+  if (!(hi > 0) || !(kink_at > 0) || keeps_sign(d, kink_at < hi ? kink_at : hi, positive)) return;
+  for (int i = 0; i < 40; ++i) {
+    double mid = 0.5 * lo + 0.5 * hi;
+    if (!(mid > lo && mid < hi)) break;
+    if (keeps_sign(d, mid, positive)) lo = mid; else hi = mid;
+  }
+  if (lo > 0 && lo < kink_at) kink_at = lo;
 }
 
 static void tm_at_end(const tm *x, double *lo, double *hi) {
@@ -374,6 +414,8 @@ static void tm_min(tm *r, const tm *a, const tm *b) {
   smooth = hi <= -lo ? *a : *b;
   smooth.lo[0] = add_dn(smooth.lo[0], hi <= -lo ? -hi : lo);
   smooth.pt = 0;
+  /* either way a kink where d starts off 0: the controller's landing point */
+  note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
   *r = isfinite(smooth.lo[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
@@ -396,6 +438,8 @@ static void tm_max(tm *r, const tm *a, const tm *b) {
   smooth = -lo <= hi ? *a : *b;
   smooth.hi[0] = add_up(smooth.hi[0], -lo <= hi ? -lo : hi);
   smooth.pt = 0;
+  /* either way a kink where d starts off 0: the controller's landing point */
+  note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
   *r = isfinite(smooth.hi[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
@@ -614,6 +658,7 @@ static void tm_abs(tm *r, const tm *g) {
   tm_range(g, &lo, &hi);
   if (lo >= 0) { *r = *g; r->pt = 0; return; }
   if (hi <= 0) { tm_neg(r, g); r->pt = 0; return; }
+  note_kink(g, 0.0);
   tm out;
   for (int k = 0; k < NC; ++k) {
     out.lo[k] = 0.0;
@@ -657,6 +702,7 @@ static void compare(tm *r, const tm *a, const tm *b, int kind) {
   tm_sub(&d, a, b);
   tm_range(&d, &lo, &hi);
   if (lo != lo || hi != hi) { tri(r, 0, 1); return; }
+  if (lo < 0 && hi > 0) note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
   switch (kind) {
     case C_LT: tri(r, hi < 0, lo < 0); break;
     case C_LE: tri(r, hi <= 0, lo <= 0); break;
@@ -961,21 +1007,49 @@ static iv table_range(const tm_table *t, double a, double b) {
   return r;
 }
 
-/* the table's value at the argument p: linear on one segment, else the range */
+/* segment k's slope, enclosed */
+static iv slope_of(const tm_table *t, long long k) {
+  return i_div(i_add(i_c(t->y[k + 1]), i_c(-t->y[k])), i_add(i_c(t->x[k + 1]), i_c(-t->x[k])));
+}
+
+/* segment k's line y_k + s_k (p - x_k) on the model p */
+static void line_of(tm *r, const tm_table *t, const tm *p, long long k, iv slope) {
+  tm s;
+  tm_addc(&s, p, -t->x[k]);
+  tm_scale(&s, &s, slope.l, slope.h);
+  tm_addc(r, &s, t->y[k]);
+}
+
+/* the table's value at the argument p: linear on one segment; across one breakpoint
+ * the max (a convex kink, the next slope above) or the min (concave) of the two
+ * segments' lines, which is the interpolant on both; else the range */
 static int table_end(tm *r, const tm_table *t, const tm *p) {
   double a, b;
   tm_range(p, &a, &b);
   if (!(a >= t->x[0] && b <= t->x[t->n - 1] && a <= b)) return 0;
   long long k = segment(t, a);
   if (b <= t->x[k + 1]) {
-    iv slope = i_div(i_add(i_c(t->y[k + 1]), i_c(-t->y[k])),
-                     i_add(i_c(t->x[k + 1]), i_c(-t->x[k])));
-    tm s;
-    tm_addc(&s, p, -t->x[k]);
-    tm_scale(&s, &s, slope.l, slope.h);
-    tm_addc(r, &s, t->y[k]);
+    line_of(r, t, p, k, slope_of(t, k));
     return 1;
   }
+  if (k + 2 <= t->n - 1 && b <= t->x[k + 2]) {
+    iv s0 = slope_of(t, k), s1 = slope_of(t, k + 1);
+    if (s1.l >= s0.h || s1.h <= s0.l) {
+      tm l0, l1;
+      line_of(&l0, t, p, k, s0);
+      line_of(&l1, t, p, k + 1, s1);
+      if (s1.l >= s0.h) tm_max(r, &l0, &l1); else tm_min(r, &l0, &l1);
+      r->pt = 0;
+      return 1;
+    }
+  }
+  /* the argument reaches a breakpoint: where its start is off them, when */
+  long long k0 = segment(t, p->lo[0]);
+  tm d;
+  tm_addc(&d, p, -t->x[k0]);
+  note_kink(&d, t->x[k0]);
+  tm_addc(&d, p, -t->x[k0 + 1]);
+  note_kink(&d, t->x[k0 + 1]);
   iv c = table_range(t, a, b);
   tm_const(r, c.l, c.h);
   return 1;
@@ -1031,6 +1105,7 @@ typedef struct {
   long long prologue;         /* code[0, prologue): the held values' instructions */
   long long ready;            /* 0: the prologue has not run for the bound box */
   long long pgen;             /* the prologue run the first half's entries belong to */
+  double kink;                /* the last step's landing point (kink_at), or inf */
 } tm_tape;
 
 /* -- value numbering -------------------------------------------------------------------
@@ -1270,8 +1345,18 @@ static int shift_poly(const double *p, double h, double *q, long long n2) {
  * sound, the inclusion check below decides. poly (or NULL): the verified image's
  * midpoint coefficients (2n x NC), the next step's guess.
  * Returns S_OK, S_FAIL (not verified, NaN, undefined) or S_TABLE (a table left). */
+static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
+                   int warm_iterations, double *poly);
+
 int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
                  int warm_iterations, double *poly) {
+  int status = tm_step(T, y0, h, ends, guess, warm_iterations, poly);
+  T->kink = kink_at;
+  return status;
+}
+
+static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
+                   int warm_iterations, double *poly) {
   long long n2 = 2 * T->n;
   tm *models = T->models, *image = T->image, *cand = T->cand;
   double *rr = T->rr, *need = T->need;
@@ -1340,6 +1425,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
   double ends[4 * n], z[n2], lo[n], hi[n], width[n2], p_lo[n], p_hi[n];
   double p_h = 0, p_ratio = 0, p_rate = 0, guess[n2 * NC], poly[n2 * NC];
   int pending = 0, widths = 0, order = K, warm = 0;
+  double resume = 0.0;  /* after a landing on a kink: the rest of the step that found it */
   long long accepted = counts[0], rejected = counts[1];
   memcpy(z, y, sizeof(double) * n2);
   while (t < t1) {
@@ -1352,6 +1438,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       rejected++;
       warm = 0;
       h = mx(0.25 * h, min_step);
+      resume = 0.0;
       continue;
     }
     double ratio = -INFINITY;
@@ -1373,6 +1460,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       if (h <= min_step) return 1;
       warm = 0;
       h *= 0.25;
+      resume = 0.0;
       continue;
     }
     if (ratio > 1.0 && pending && ratio / h >= 0.5 * p_rate) {
@@ -1383,6 +1471,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       last = t + h >= t1 || t1 - (t + h) < min_step;
       ratio = pow(0.9, order + 1);
       taken = 1;  /* poly is the shorter step's: no warm start from it */
+      resume = 0.0;
     } else if (ratio > 1.0 && widths < width_retries && h > min_step) {
       rejected++;
       widths++;
@@ -1390,8 +1479,9 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       p_h = h; p_ratio = ratio; p_rate = ratio / h;
       memcpy(p_lo, lo, sizeof(double) * n);
       memcpy(p_hi, hi, sizeof(double) * n);
-      double f = 0.9 * pow(ratio, -1.0 / (order + 1));
-      h *= f > 0.1 ? f : 0.1;
+      double f = 0.9 * pow(ratio, -1.0 / (order + 1)), kink = T->kink;
+      if (kink > min_step && kink < h) { resume = h - kink; h = kink; }  /* land on a kink */
+      else { resume = 0.0; h *= f > 0.1 ? f : 0.1; }
       /* the same start: the same polynomial in tau */
       memcpy(guess, poly, sizeof(double) * n2 * NC);
       warm = warm_iterations > 0;
@@ -1419,6 +1509,8 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       grow = 4.0 <= g ? 4.0 : g;                /* min(4.0, g) */
     }
     h *= grow;
+    if (resume > h) h = resume;  /* past the kink, the step that found it goes on */
+    resume = 0.0;
   }
   memcpy(y, z, sizeof(double) * n2);
   counts[0] = accepted;
