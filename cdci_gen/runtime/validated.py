@@ -476,22 +476,26 @@ def _keeps_sign(x: TM, t: float, positive: bool) -> bool:
 
 
 def _note_kink(d: TM, scale: float) -> None:
-    """``d`` changes sign somewhere over the step: where it starts and reaches beyond
-    ``2**-44 (1 + |scale|)`` on either side of 0 (a kink that costs width, not
-    rounding noise about a tie), the time up to which it provably keeps its sign
+    """``d`` changes sign somewhere over the step: where it reaches beyond ``2**-44 (1 +
+    |scale|)`` on either side of 0 (a kink that costs width, not rounding noise about a
+    tie) and starts off 0 (by that, by 2**-20 of its swing and by its width), the time up to which it provably keeps its sign
     (bisection over [0, h], to 2**-40 of it) becomes the step's landing point if
     earlier. A heuristic of the step controller only: where a step ends decides
     nothing about its enclosure."""
     floor = 2.0**-44 * (1.0 + abs(float(scale)))
-    if d.lo[0] > floor:
-        positive = True
-    elif d.hi[0] < -floor:
-        positive = False
-    else:
-        return  # a tie at the start (to rounding): no landing point
     r_lo, r_hi = d.range()
     if not (-r_lo > floor and r_hi > floor):
         return
+    # a start within 2**-20 of the swing, or within its own width, is a tie too: there
+    # the enclosure's edges, not d, cross first, and landings would not reach d's
+    # switch (steps of ever less)
+    start = max(max(floor, 2.0**-20 * max(-r_lo, r_hi)), float(d.hi[0] - d.lo[0]))
+    if d.lo[0] > start:
+        positive = True
+    elif d.hi[0] < -start:
+        positive = False
+    else:
+        return  # a tie at the start: no landing point
     ctx = d.ctx
     lo, hi = 0.0, ctx.h
     if not (hi > 0 and ctx.kink > 0) or _keeps_sign(d, min(ctx.kink, hi), positive):

@@ -213,18 +213,22 @@ static int keeps_sign(const tm *x, double t, int positive) {
   return positive ? a > 0 : a < 0;
 }
 
-/* d changes sign somewhere over the step: where it starts and reaches beyond
- * 2^-44 (1 + scale) on either side of 0 (a kink that costs width, not rounding
- * noise about a tie), the time up to which it provably keeps its sign
+/* d changes sign somewhere over the step: where it reaches beyond 2^-44 (1 + scale)
+ * on either side of 0 (a kink that costs width, not rounding noise about a tie) and
+ * starts off 0 (by that, by 2^-20 of its swing and by its width), the time up to which it provably keeps its sign
  * (bisection over [0, h], to 2^-40 of it), the earliest such time of the step kept */
 static void note_kink(const tm *d, double scale) {
   int positive;
   double rl, rh, floor_ = 0x1p-44 * (1.0 + fabs(scale));
-  if (d->lo[0] > floor_) positive = 1;
-  else if (d->hi[0] < -floor_) positive = 0;
-  else return;  /* a tie at the start (to rounding): no landing point */
   tm_range(d, &rl, &rh);
   if (!(-rl > floor_ && rh > floor_)) return;
+  /* a start within 2^-20 of the swing, or within its own width, is a tie too: there
+   * the enclosure's edges, not d, cross first, and landings would not reach d's
+   * switch (steps of ever less) */
+  double start = mx(mx(floor_, 0x1p-20 * mx(-rl, rh)), d->hi[0] - d->lo[0]);
+  if (d->lo[0] > start) positive = 1;
+  else if (d->hi[0] < -start) positive = 0;
+  else return;  /* a tie at the start: no landing point */
   double lo = 0.0, hi = step_h;
   if (!(hi > 0) || !(kink_at > 0) || keeps_sign(d, kink_at < hi ? kink_at : hi, positive)) return;
   for (int i = 0; i < 40; ++i) {
