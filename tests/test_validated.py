@@ -180,7 +180,11 @@ def assert_encloses(pred, span, box, tables=None):
     lo, hi = pred.propagate(0.0, span, *box, tables, validated=True)
     ref, disagree = references(pred, span, box, tables)
     n = len(pred.states)
-    slack = disagree + 4 * np.spacing(np.abs(ref))
+    # the references integrate the generated bounds with their outward paddings; the
+    # validated result encloses the real-arithmetic bounds, so it may lie inside a
+    # reference by their effect (a railway point box: 3e-19 on alpha = -3.2e-5 at
+    # p = -1, whose exact value, by mpmath at 40 digits, it holds)
+    slack = disagree + 4 * np.spacing(np.abs(ref)) + 2.0**-40 * np.abs(ref)
     assert np.all(lo - ref[:n] <= slack[:n]), (lo - ref[:n], slack[:n])
     assert np.all(ref[n:] - hi <= slack[n:]), (ref[n:] - hi, slack[n:])
 
@@ -405,6 +409,28 @@ def test_a_step_rejected_across_a_kink_is_retaken_to_end_on_it(compiled):
                                           compiled=compiled)
     assert lo[1] <= 0.7**2 / 2 <= hi[1] and hi[1] - lo[1] < 1e-13
     assert stats.rejected == 1
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "C"])
+def test_a_point_box_across_breakpoints_stays_a_point_and_steps_end_on_them(
+        compiled, monkeypatch):
+    """40 m/s for 0.3 s across the 5-m breakpoints: a step ends where the last
+    polynomial puts an end of the position past a breakpoint (not rejected for the
+    crossing), and a breakpoint an end crosses enters the range as the value at the
+    box's point nearest it: the point box stays ~1e-11 wide (5e-6 with the
+    breakpoint's value held over the whole step)."""
+    if compiled and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "railway.py", compile=False)
+    box = (np.array([1.0, 40.0, 0.0]), np.array([1.0, 40.0, 0.0]), np.array([300.0]),
+           np.array([300.0]), THETA, THETA)
+    args = (pred._module, 0.0, 0.3, box, pred._prepare_tables(KINKY), pred._table_args,
+            pred.state_domain)
+    lo, hi, stats = v.validated_propagate(*args, compiled=compiled)
+    assert np.all(hi - lo < 1e-10)
+    monkeypatch.setattr(v, "_predict_crossing", lambda *a: a[-1])
+    _, _, unpredicted = v.validated_propagate(*args)
+    assert stats.rejected < unpredicted.rejected
 
 
 _SLOW = [pytest.mark.slow, pytest.mark.skipif(os.environ.get("CDCI_GEN_SLOW") != "1",

@@ -47,13 +47,24 @@ Taylor models as the ``iv`` backend
       the step (derivatives by interval Taylor recurrences); where a
       derivative is undefined on ``R`` the model is the constant range
       (order 0, still an enclosure);
+    - a model's range over the step is the intersection of two enclosures:
+      the constant term plus each other term's extreme over ``[0, h]``, and
+      Horner's scheme ``c_0 + [0, h] (c_1 + [0, h] (...))``, in which terms
+      of opposite signs cancel;
     - a comparison is decided on the range of the difference over the step:
       ``TriBool(certain, possible)``; where it cannot be decided (a kink:
       min/max, a Piecewise test, a form switch, a table segment) both sides
-      are kept: ``where`` gives the coefficient-wise hull, ``min``/``max``
-      their lower / upper edge (``tm_min``), a switch or a Piecewise the hull
-      of every variant possibly taken. That step's coefficients widen (its
-      order drops there), the step controller shortens it;
+      are kept: ``where`` gives the coefficient-wise hull, a switch or a
+      Piecewise the hull of every variant possibly taken; ``min``/``max``
+      the narrower of their edges (``tm_min``) and a smooth relaxation,
+      ``min(a, b) = a - max(0, a - b)`` in ``a - [0, max(a - b)]`` (or the
+      same about ``b``), which at a tie (the ends of a point box, equal at
+      the start of the step) keeps the order of the models where the edges
+      would drop it to one. Where the order drops, the step controller
+      shortens the step, or ends it on the kink (below);
+    - ``atan2(y, x)`` by the branch the operands' signs decide over the step
+      (``atan(y / x)``, ``+-pi/2 - atan(x / y)``, ``atan(y / x) + pi``), the
+      constant ``[-pi, pi]`` only where ``y`` crosses 0 with ``x < 0``;
     - a function undefined where the condition is possible (and its mask
       possibly live) raises, which shortens the step; at a negligible step
       the error is raised (``BoundingError``, ``TableError``);
@@ -62,9 +73,13 @@ Taylor models as the ``iv`` backend
 
     Tables of a state: a table end whose argument stays in one segment over
     the step is its linear interpolant (interval slope) of the argument's
-    model; one that crosses a breakpoint is the constant range over what it
-    sweeps; the range over the box is ``tm_min``/``tm_max`` of the two ends
-    and the breakpoints possibly inside.
+    model; one that crosses one breakpoint is the max (a convex kink: the
+    next slope certainly above) or the min (concave) of the two segments'
+    lines, which is the interpolant on both; one that crosses more (or a
+    kink whose convexity the rounded slopes leave open) is the constant
+    range over what it sweeps; the range over the box is
+    ``tm_min``/``tm_max`` of the two ends and the breakpoints possibly
+    inside.
 
 Step control
     ``ORDER + 1`` Picard iterations from the constant model give the
@@ -80,6 +95,21 @@ Step control
     point) must stay below ``atol + rtol |y|``, else the step is retried
     shorter (at most ``WIDTH_RETRIES`` times, then accepted as it is: wider,
     still rigorous).
+
+    Landing on kinks: a decision a step could not take (a min/max whose
+    relaxation costs width, a comparison, ``abs`` through 0, a table's
+    argument reaching a breakpoint) notes the time up to which its
+    difference provably keeps the sign it starts with (bisection of
+    Horner's range over ``[0, tau]``); a step rejected for its width is
+    retaken to end at the earliest such time, so that it is smooth and the
+    next starts at a tie (which the smooth min/max take at full order), and
+    the step after resumes the rest of the step that found it. Only
+    differences that swing beyond ``2**-44 (1 + scale)`` either side of 0
+    and start off 0 by that, by ``2**-20`` of their swing and by their own
+    width are kinks (else it is rounding about a tie, or the enclosure's
+    edges that cross, and landings would creep). Where a step ends decides
+    nothing about its enclosure: the landing is a heuristic, the Picard
+    inclusion the proof.
 
 Not covered: bounds that call ``iv.minimize`` (the ``optimize`` strategy):
 :class:`BoundingError`. Cost: numpy, unbatched; see bench/bench_validated.py.
@@ -1097,14 +1127,27 @@ def _line(table: Any, p: TM, k: int, slope: Interval) -> TM:
 
 
 def _table_query(table: Any, p_lo: TM, p_hi: TM) -> tuple[tuple, tuple]:
+    """The range over ``[p_lo, p_hi]``: the ends' values and those at the breakpoints
+    inside; one possibly but not certainly inside over the step (an end crossing it)
+    enters as the value at the box's point nearest it, ``table(max(p_lo, min(x_i,
+    p_hi)))``, which is y_i where x_i is inside and an end's value where not (a
+    breakpoint's value held over the whole step would loosen the rates where it is
+    outside)."""
     at_lo, at_hi = _table_end(table, p_lo), _table_end(table, p_hi)
     r_lo, r_hi = tm_min(at_lo, at_hi), tm_max(at_lo, at_hi)
-    a, b = p_lo.range()[0], p_hi.range()[1]
-    inside = (table.x > a) & (table.x < b)
-    if inside.any():
-        values = table.y[inside]
-        r_lo = tm_min(r_lo, r_lo.lift(float(values.min())))
-        r_hi = tm_max(r_hi, r_hi.lift(float(values.max())))
+    a, a2 = p_lo.range()
+    b2, b = p_hi.range()
+    certain = []
+    for i in np.flatnonzero((table.x > a) & (table.x < b)).tolist():
+        xi = float(table.x[i])
+        if a2 < xi < b2:
+            certain.append(float(table.y[i]))
+            continue
+        g = _table_end(table, tm_max(p_lo, tm_min(p_lo.lift(xi), p_hi)))
+        r_lo, r_hi = tm_min(r_lo, g), tm_max(r_hi, g)
+    if certain:
+        r_lo = tm_min(r_lo, r_lo.lift(min(certain)))
+        r_hi = tm_max(r_hi, r_hi.lift(max(certain)))
     return (r_lo, r_hi, at_lo, at_hi), (at_lo, at_lo, at_hi, at_hi)
 
 
@@ -1216,6 +1259,12 @@ def validated_propagate(
         last = t + h >= t1 or t1 - (t + h) < min_step
         if last:
             h = t1 - t
+        if guess is not None:
+            hk = _predict_crossing(tables, table_args, n, y, guess, h)
+            # (not within 2**-10 of the start: an end a hair behind a breakpoint, which
+            # the verified steps' landings take)
+            if min_step < hk < h and hk >= 2.0**-10 * h and t1 - (t + hk) >= min_step:
+                resume, h, last = h - hk, hk, False  # past the breakpoint, the step goes on
         if c_step is not None:
             status, ends, poly, kink = c_step.step(y, h, guess, WARM_ITERATIONS)
             stats.evaluations = c_step.evaluations
@@ -1292,6 +1341,49 @@ def validated_propagate(
             h = resume  # past the kink, the step that found it goes on
         resume = 0.0
     return y[:n].copy(), y[n:].copy(), stats
+
+
+def _poly_at(p0: float, q: list[float], tau: float) -> float:
+    v = q[-1]
+    for k in range(len(q) - 2, 0, -1):
+        v = v * tau + q[k]
+    return p0 + v * tau
+
+
+def _predict_crossing(tables, table_args, n, y, guess, h) -> float:
+    """The first time in (0, h) just past which an end of a state table's argument,
+    as the warm start's polynomials predict it from y, reaches a breakpoint other than
+    the one it starts on (bisection of the polynomial; the C controller's, operation
+    for operation); h where none. A step ending there crosses the breakpoint by a
+    hair (a tie the two lines' max or min takes at full order) rather than being
+    rejected for the width of the crossing."""
+    first = h
+    for table, (kind, index) in zip(tables, table_args, strict=True):
+        if kind != "state":
+            continue
+        x = table.x
+        for c in (index, n + index):
+            q = guess[c].tolist()
+            p0 = float(y[c])
+            seg = _segment(x, p0)
+            ph = _poly_at(p0, q, first)
+            if ph > x[seg + 1]:
+                b = float(x[seg + 1])
+            elif ph < x[seg] and p0 > x[seg]:
+                b = float(x[seg])
+            else:
+                continue
+            a, e = 0.0, first
+            for _ in range(60):
+                m = 0.5 * a + 0.5 * e
+                if not a < m < e:
+                    break
+                if (_poly_at(p0, q, m) - b) * (p0 - b) > 0:
+                    a = m
+                else:
+                    e = m
+            first = min(first, e)
+    return first
 
 
 def _input_tables(tables, table_args, held) -> dict[int, tuple[tuple, tuple]]:

@@ -14,6 +14,11 @@ and runs the whole verified step (the Picard iterations, the remainder's
 inflation and check, the tables of a state queried on models); the step
 controller stays in :func:`cdci_gen.runtime.validated.validated_propagate`.
 
+The instructions on held values only (constants, inputs, parameters and
+tables of an input: :func:`hoist`) give the same constant model at every
+evaluation of a box; they run once per box as the tape's prologue (most of
+the kinematic bicycle's: its slip angle), the rest at every evaluation.
+
 A model whose tape uses an operation the library does not take (none of
 the built-in models does) runs on numpy Taylor models
 (:mod:`cdci_gen.runtime.validated`). The library keeps no state between

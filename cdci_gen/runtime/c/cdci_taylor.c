@@ -1059,20 +1059,39 @@ static int table_end(tm *r, const tm_table *t, const tm *p) {
   return 1;
 }
 
+/* The range over [plo, phi]: the ends' values and those at the breakpoints inside;
+ * one possibly but not certainly inside over the step (an end crossing it) enters as
+ * the value at the box's point nearest it, table(max(plo, min(x_i, phi))), which is
+ * y_i where x_i is inside and an end's value where not (a breakpoint's value held over
+ * the whole step would loosen the rates where it is outside) */
 static int table_query(tm *out, const tm_table *t, const tm *plo, const tm *phi) {
   tm at_lo, at_hi, rlo, rhi, v;
-  double a, b, dummy;
+  double a, b, a2, b2;
   if (!table_end(&at_lo, t, plo) || !table_end(&at_hi, t, phi)) return 0;
   tm_min(&rlo, &at_lo, &at_hi);
   tm_max(&rhi, &at_lo, &at_hi);
-  tm_range(plo, &a, &dummy);
-  tm_range(phi, &dummy, &b);
+  tm_range(plo, &a, &a2);
+  tm_range(phi, &b2, &b);
   if (a < b) {
     long long k0 = first_above(t, a);
     int any = 0;
     double ymin = INFINITY, ymax = -INFINITY;
-    for (long long i = k0; i < t->n && t->x[i] < b; ++i)
-      if (t->x[i] > a) { any = 1; ymin = fmin(ymin, t->y[i]); ymax = fmax(ymax, t->y[i]); }
+    for (long long i = k0; i < t->n && t->x[i] < b; ++i) {
+      if (!(t->x[i] > a)) continue;
+      if (t->x[i] > a2 && t->x[i] < b2) {
+        any = 1;
+        ymin = fmin(ymin, t->y[i]);
+        ymax = fmax(ymax, t->y[i]);
+        continue;
+      }
+      tm xi, m, arg, g;
+      tm_point(&xi, t->x[i]);
+      tm_min(&m, &xi, phi);
+      tm_max(&arg, plo, &m);
+      if (!table_end(&g, t, &arg)) return 0;
+      tm_min(&rlo, &rlo, &g);
+      tm_max(&rhi, &rhi, &g);
+    }
     if (any) {
       tm_point(&v, ymin);
       tm_min(&rlo, &rlo, &v);
@@ -1413,6 +1432,44 @@ int cdci_tm_tape_size(void) { return (int)sizeof(tm_tape); }
 int cdci_tm_table_size(void) { return (int)sizeof(tm_table); }
 int cdci_tm_vn_entry_size(void) { return (int)sizeof(vn_entry); }
 
+/* a polynomial's value at tau from its start p0 (its other coefficients q[1..K]) */
+static double poly_at(double p0, const double *q, double tau) {
+  double v = q[K];
+  for (int k = K - 1; k >= 1; --k) v = v * tau + q[k];
+  return p0 + v * tau;
+}
+
+/* The first time in (0, h) just past which an end of a state table's argument, as
+ * the warm start's polynomials predict it from y (2n), reaches a breakpoint other
+ * than the one it starts on (bisection of the polynomial); h where none. A step
+ * ending there crosses the breakpoint by a hair (a tie the two lines' max or min
+ * takes at full order) rather than being rejected for the width of the crossing. */
+static double predict_crossing(const tm_tape *T, const double *y, const double *g, double h) {
+  double first = h;
+  for (long long k = 0; k < T->n_tables; ++k) {
+    const tm_table *t = &T->tables[k];
+    if (t->kind != 0) continue;
+    for (int side = 0; side < 2; ++side) {
+      long long c = t->index + side * T->n;
+      const double *q = g + c * NC;
+      double p0 = y[c], b;
+      long long seg = segment(t, p0);
+      double ph = poly_at(p0, q, first);
+      if (ph > t->x[seg + 1]) b = t->x[seg + 1];
+      else if (ph < t->x[seg] && p0 > t->x[seg]) b = t->x[seg];
+      else continue;
+      double a = 0.0, e = first;
+      for (int i = 0; i < 60; ++i) {
+        double m = 0.5 * a + 0.5 * e;
+        if (!(m > a && m < e)) break;
+        if ((poly_at(p0, q, m) - b) * (p0 - b) > 0) a = m; else e = m;
+      }
+      if (e < first) first = e;
+    }
+  }
+  return first;
+}
+
 /* The step controller of validated.py's validated_propagate, the same decisions in
  * the same float arithmetic (its loop, line for line), with every step in C: y (2n)
  * from t0 to t1, in place (min_fraction, width_retries: its MIN_STEP_FRACTION and
@@ -1436,6 +1493,16 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
     if (accepted + rejected >= max_steps) return 1;
     int last = t + h >= t1 || t1 - (t + h) < min_step;
     if (last) h = t1 - t;
+    if (warm) {
+      double hk = predict_crossing(T, z, guess, h);
+      /* not within 2^-10 of the start (an end a hair behind a breakpoint: the verified
+       * steps' landings take it) */
+      if (hk < h && hk >= 0x1p-10 * h && hk > min_step && t1 - (t + hk) >= min_step) {
+        resume = h - hk;  /* past the breakpoint, the step goes on */
+        h = hk;
+        last = 0;
+      }
+    }
     int status = cdci_tm_step(T, z, h, ends, warm ? guess : NULL, warm_iterations, poly);
     if (status != S_OK) {
       if (h <= min_step) return 1;
