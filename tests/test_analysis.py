@@ -140,6 +140,27 @@ def test_monotone_elimination_records_each_proved_sign():
     assert "d/dM" not in notes and "d/dg" not in notes  # not monotone: left to the extension
 
 
+def test_a_face_derives_only_the_substitution_of_the_end_it_reads(monkeypatch):
+    """Monotone in y: its lower face bounds the rate with y_lo in, its upper face with y_hi."""
+    from cdci_gen.analysis.strategies.base import Context
+
+    derived = []
+    derive = Context.derive
+
+    def recorded(self, expr, *args, **kwargs):
+        derived.append({s.name for s in expr.free_symbols})
+        return derive(self, expr, *args, **kwargs)
+
+    monkeypatch.setattr(Context, "derive", recorded)
+    model = Model("monotone", states=[w, y], rhs=[y**3 + k * y - w, 0], parameters=[k],
+                  domain={k: POSITIVE})
+    analysis = analyze(model)
+    assert "d/dy = k + 3*y**2 >= 0" in "\n".join(analysis.states[0].lower.notes)
+    assert any({"w_lo", "y_lo"} <= names for names in derived)
+    assert any({"w_hi", "y_hi"} <= names for names in derived)
+    assert not any({"w_lo", "y_hi"} <= names or {"w_hi", "y_lo"} <= names for names in derived)
+
+
 def test_a_sign_depending_on_an_undeclared_domain_is_not_claimed():
     # Without y >= 0, d/dk (k*y) = y has no sign: k is not eliminated.
     notes = "\n".join(analyze(single(k * y, {}, [k])).states[0].lower.notes)

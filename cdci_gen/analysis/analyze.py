@@ -178,7 +178,7 @@ def _side(
     allowance: Allowance,
 ) -> SideBound:
     problem, ctx, mixed = _problem(model, expr, face, end, order, allowance=allowance)
-    bound = ctx.derive(problem)
+    bound = ctx.derive(problem, side=end)  # one face problem reads one end
     capped = tuple(ctx.budget.notes)
     if end == "lo":
         return SideBound(bound.lo, bound.exact_lo and not mixed, (*mixed, *bound.notes_lo, *capped))

@@ -84,20 +84,32 @@ class Context:
     growing: frozenset = field(default=frozenset())
     symbols_memo: dict = field(default_factory=dict)
     """Sub-expression -> its varying symbols; shared by contexts varying the same symbols."""
+    side: str | None = None
+    """The end the caller of the current :meth:`derive` reads ("lo", "hi"), None for both."""
 
     def label(self, symbol: sp.Symbol) -> str:
         """How the report names a varying symbol (a table value as ``r(p)``)."""
         return self.labels.get(symbol, self.varying[symbol])
 
-    def derive(self, expr: sp.Expr, skip: tuple = ()) -> Bound:
-        """Bound ``expr`` with the first strategy (in ``order``) that applies."""
-        for name in self.order:
-            if name in skip:
-                continue
-            with timed(f"strategy {name}"):
-                result = self.methods[name].bound(expr, self)
-            if result is not None:
-                return result
+    def derive(self, expr: sp.Expr, skip: tuple = (), side: str | None = None) -> Bound:
+        """Bound ``expr`` with the first strategy (in ``order``) that applies.
+
+        ``side`` ("lo" or "hi"): the caller reads only that end of the result
+        (a face problem's), so a strategy may spend no work on the other end,
+        which is then the natural enclosure (still sound, never emitted);
+        None (the default, every nested derivation): both ends.
+        """
+        outer, self.side = self.side, side
+        try:
+            for name in self.order:
+                if name in skip:
+                    continue
+                with timed(f"strategy {name}"):
+                    result = self.methods[name].bound(expr, self)
+                if result is not None:
+                    return result
+        finally:
+            self.side = outer
         tried = ", ".join(n for n in self.order if n not in skip)
         raise GenerationError(
             f"no strategy of ({tried}) bounds {expr}; 'enclosure' is the sound last resort"

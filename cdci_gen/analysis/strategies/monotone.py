@@ -11,6 +11,7 @@ from cdci_gen.analysis.strategies.base import (
     Context,
     Realized,
     Strategy,
+    natural,
     nonsmooth,
     occurrences,
 )
@@ -25,7 +26,9 @@ class MonotoneElimination(Strategy):
 
     A sign proved over the declared domain holds for every value of the
     other symbols, so the substitutions are sound one by one and together;
-    the remaining symbols go to the other strategies. A derivative's sign
+    the remaining symbols go to the other strategies (of the end a face
+    problem reads only: its lower face derives the expression with the
+    minimizing ends substituted, its upper face the maximizing). A derivative's sign
     says nothing across a pole sympy simplified away (d/dy atan(tan(y)) is
     1), so the strategy applies only where ``expr`` itself has an enclosure
     over the proof box (no pole, no undefined point there).
@@ -70,8 +73,18 @@ class MonotoneElimination(Strategy):
         if not proved:
             return None
         note = "monotone: " + "; ".join(text for _, text in sorted(proved))
-        lower = ctx.derive(expr.xreplace(low), skip=(self.name,))
-        upper = ctx.derive(expr.xreplace(high), skip=(self.name,))
+        # a face problem reads one end (ctx.side): the other end's substitution is not
+        # derived, that end being the natural enclosure of expr (sound; never emitted)
+        side = ctx.side
+        lower = upper = None
+        if side != "hi":
+            lower = ctx.derive(expr.xreplace(low), skip=(self.name,))
+        if side != "lo":
+            upper = ctx.derive(expr.xreplace(high), skip=(self.name,))
+        if lower is None or upper is None:
+            node, _ = natural(expr, ctx)
+            either = Bound(node, node, False, False)
+            lower, upper = lower or either, upper or either
         return Bound(
             lower.lo,
             upper.hi,
