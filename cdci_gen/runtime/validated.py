@@ -103,7 +103,8 @@ Step control
     Horner's range over ``[0, tau]``); a step rejected for its width is
     retaken to end at the earliest such time, so that it is smooth and the
     next starts at a tie (which the smooth min/max take at full order), and
-    the step after resumes the rest of the step that found it. Only
+    the step after resumes the rest of the step that found it (not a third
+    landing in a row: a kink that slides ahead would take them all). Only
     differences that swing beyond ``2**-44 (1 + scale)`` either side of 0
     and start off 0 by that, by ``2**-20`` of their swing and by their own
     width are kinks (else it is rounding about a tie, or the enclosure's
@@ -1250,6 +1251,7 @@ def validated_propagate(
     pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi)
     guess = None  # the warm start of the next step (2n, order + 1), or None: cold
     resume = 0.0  # after a landing on a kink: the rest of the step that found it
+    landing, landed = False, 0  # the step is a landing; landings in a row
     while t < t1:
         if stats.accepted + stats.rejected >= max_steps:
             raise DivergenceError(
@@ -1323,7 +1325,10 @@ def validated_propagate(
             # the first kink of the step, where one is found, is the next end (the step
             # then smooth, the next starting at a tie); else shorter by the width
             shrink = max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
-            resume, h = (h - kink, kink) if min_step < kink < h else (0.0, h * shrink)
+            # (not a third time in a row: a kink that slides ahead)
+            landing = min_step < kink < h and landed < 2
+            resume, h = (h - kink, kink) if landing else (0.0, h * shrink)
+            landed += landing
             guess = poly if WARM_ITERATIONS > 0 else None  # the same start, the same tau
             continue
         widths = 0
@@ -1340,6 +1345,9 @@ def validated_propagate(
         if resume > h:
             h = resume  # past the kink, the step that found it goes on
         resume = 0.0
+        if not landing:
+            landed = 0
+        landing = False
     return y[:n].copy(), y[n:].copy(), stats
 
 

@@ -1487,6 +1487,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
   double p_h = 0, p_ratio = 0, p_rate = 0, guess[n2 * NC], poly[n2 * NC];
   int pending = 0, widths = 0, order = K, warm = 0;
   double resume = 0.0;  /* after a landing on a kink: the rest of the step that found it */
+  int landing = 0, landed = 0;  /* the step is a landing; landings in a row */
   long long accepted = counts[0], rejected = counts[1];
   memcpy(z, y, sizeof(double) * n2);
   while (t < t1) {
@@ -1551,8 +1552,17 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       memcpy(p_lo, lo, sizeof(double) * n);
       memcpy(p_hi, hi, sizeof(double) * n);
       double f = 0.9 * pow(ratio, -1.0 / (order + 1)), kink = T->kink;
-      if (kink > min_step && kink < h) { resume = h - kink; h = kink; }  /* land on a kink */
-      else { resume = 0.0; h *= f > 0.1 ? f : 0.1; }
+      /* land on a kink; not a third time in a row (a kink that slides ahead) */
+      if (kink > min_step && kink < h && landed < 2) {
+        resume = h - kink;
+        h = kink;
+        landing = 1;
+        landed++;
+      } else {
+        resume = 0.0;
+        landing = 0;
+        h *= f > 0.1 ? f : 0.1;
+      }
       /* the same start: the same polynomial in tau */
       memcpy(guess, poly, sizeof(double) * n2 * NC);
       warm = warm_iterations > 0;
@@ -1582,6 +1592,8 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
     h *= grow;
     if (resume > h) h = resume;  /* past the kink, the step that found it goes on */
     resume = 0.0;
+    if (!landing) landed = 0;
+    landing = 0;
   }
   memcpy(y, z, sizeof(double) * n2);
   counts[0] = accepted;
