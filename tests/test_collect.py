@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import bounds_of, face_values, load_module
+from generated_helpers import bounds_of, face_values
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from yaw_rate import (
@@ -30,6 +30,7 @@ from yaw_rate import (
     a_long,
     b,
     beta,
+    bound_modules,
     car_boxes,
     delta,
     h,
@@ -41,10 +42,8 @@ from yaw_rate import (
     yaw_model,
 )
 
-from cdci_gen.analysis import analyze, budget
+from cdci_gen.analysis import budget
 from cdci_gen.analysis.collect import collected, held, occurrences
-from cdci_gen.analysis.strategies import enclosure
-from cdci_gen.emit import render
 
 #: The same written out term by term: each state in two terms.
 K = mu * m / (I_z * (a + b))
@@ -130,18 +129,8 @@ CAR = yaw_model(YAW_TERMS)
 @pytest.fixture(scope="module")
 def modules(tmp_path_factory):
     folder = tmp_path_factory.mktemp("collect")
-    found = {}
-    for label, methods in (("collect", ("collect", "enclosure")), ("plain", ("enclosure",))):
-        _, contents = render(analyze(CAR, methods=methods))
-        (folder / f"{label}.py").write_text(contents)
-        found[label] = load_module(folder / f"{label}.py")
-    with pytest.MonkeyPatch.context() as patch:
-        # the natural extension of the rate as written, no common factor taken out
-        patch.setattr(enclosure, "factored", lambda expr, ledger=None: expr)
-        _, contents = render(analyze(CAR, methods=("enclosure",)))
-    (folder / "written.py").write_text(contents)
-    found["written"] = load_module(folder / "written.py")
-    return found
+    methods = {"collect": ("collect", "enclosure"), "plain": ("enclosure",)}
+    return bound_modules(CAR, folder, methods)
 
 
 def test_the_report_says_the_factors_were_collected(modules):

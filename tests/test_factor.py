@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from generated_helpers import bounds_of, face_values, load_module
+from generated_helpers import bounds_of, face_values
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from yaw_rate import (
@@ -28,6 +28,7 @@ from yaw_rate import (
     a,
     b,
     beta,
+    bound_modules,
     car_boxes,
     delta,
     h,
@@ -39,10 +40,8 @@ from yaw_rate import (
     yaw_model,
 )
 
-from cdci_gen.analysis import analyze, budget
+from cdci_gen.analysis import budget
 from cdci_gen.analysis.factor import factored
-from cdci_gen.analysis.strategies import enclosure
-from cdci_gen.emit import render
 
 x, y, z = sp.symbols("x y z")
 #: The same with mu m / (I_z (a + b)) taken out by hand (bench/car_simplified.py).
@@ -112,17 +111,7 @@ RATE = sp.lambdify(CAR.symbols, CAR.rhs[0], "numpy")
 
 @pytest.fixture(scope="module")
 def modules(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("factor")
-    found = {}
-    _, contents = render(analyze(CAR, methods=("enclosure",)))
-    (folder / "factored.py").write_text(contents)
-    found["factored"] = load_module(folder / "factored.py")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(enclosure, "factored", lambda expr, ledger=None: expr)
-        _, contents = render(analyze(CAR, methods=("enclosure",)))
-    (folder / "written.py").write_text(contents)
-    found["written"] = load_module(folder / "written.py")
-    return found
+    return bound_modules(CAR, tmp_path_factory.mktemp("factor"), {"factored": ("enclosure",)})
 
 
 def test_the_report_says_the_factors_were_taken_out(modules):

@@ -8,11 +8,19 @@ car on the road and a check that two forms are the same function.
 
 from __future__ import annotations
 
+from pathlib import Path
+from types import ModuleType
+
 import numpy as np
+import pytest
 import sympy as sp
+from generated_helpers import load_module
 from hypothesis import strategies as st
 
 from cdci_gen import Model
+from cdci_gen.analysis import analyze
+from cdci_gen.analysis.strategies import enclosure
+from cdci_gen.emit import render
 
 v, beta, delta, psi_dot, a_long = sp.symbols("v beta delta psi_dot a_long")
 a, b, h, m, I_z, mu, C_Sf, C_Sr = sp.symbols("a b h m I_z mu C_Sf C_Sr")
@@ -41,6 +49,25 @@ def yaw_model(rate: sp.Expr) -> Model:
         parameters=list(PARAMETERS),
         domain={v: (sp.Rational(1, 10), 60), **dict.fromkeys(PARAMETERS, (0, sp.oo))},
     )
+
+
+def bound_modules(
+    model: Model, folder: Path, methods: dict[str, tuple[str, ...]]
+) -> dict[str, ModuleType]:
+    """The model's generated module for each label's strategies, written into ``folder``,
+    and ``"written"``: the natural extension of the rate as written, no common factor
+    taken out (cdci_gen.analysis.factor bypassed)."""
+    found = {}
+    for label, strategies in methods.items():
+        _, contents = render(analyze(model, methods=strategies))
+        (folder / f"{label}.py").write_text(contents)
+        found[label] = load_module(folder / f"{label}.py")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(enclosure, "factored", lambda expr, ledger=None: expr)
+        _, contents = render(analyze(model, methods=("enclosure",)))
+    (folder / "written.py").write_text(contents)
+    found["written"] = load_module(folder / "written.py")
+    return found
 
 
 def same_function(one: sp.Expr, other: sp.Expr, rng: np.random.Generator) -> bool:
