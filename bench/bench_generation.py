@@ -58,7 +58,13 @@ baseline = the session's start afb5680, second worktrees, one run, load
 133; 17 358 153.0 / 220, 173.2 / 199; 34 718 (3 583 distinct) 319.2 / 372
 (a child of its own, beside the others), 340.2 / 327. CPU ~ ops^0.96
 (this) and ^0.98 (start); peak RSS ~ ops^0.46 and ^0.42, ^0.88 and ^0.86
-above the interpreter's 60 MB: linear, nothing faster.
+above the interpreter's 60 MB: linear, nothing faster. Again at the end
+of session 4 (87d92bd: the abs fold capped, one-end face problems; one
+run, ``--scaling --families platoon --largest 32``, the test suite on the
+other core for the first five sizes): 1 083 ops 7.8 s / 76 MB, 2 168 14.1
+/ 92, 4 338 32.4 / 125, 8 678 70.3 / 188, 17 358 134.8 / 314, 34 718
+275.6 / 563: faster at every size, CPU ~ ops^1.04 (the smallest sizes
+gained most), peak RSS ~ ops^0.58, ^0.99 above the interpreter's 60 MB.
 
 Then (``--commonroad [--baseline CHECKOUT] [--boxes 20]``) issue 24's own
 model: CommonRoad's ``vehicle_dynamics_mb`` as a user transcribes it
