@@ -50,7 +50,7 @@ model = Model(
            g: "m/s²", "acceleration": "m/s²"},
 )
 
-# --- scenario: the paper's numerical study (section 4.2.3; PAPER-NOTES §6). Sensor
+# --- scenario: the paper's numerical study (section 4.2.3; docs/railway-study.md). Sensor
 # confidences (1 - 1e-4 in the study) come with each reading of the log. ---
 
 from cdci_gen.observer import Scenario, Sensor  # noqa: E402

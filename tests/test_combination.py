@@ -19,7 +19,7 @@ from cdci_gen.algebra import (
 )
 from cdci_gen.errors import ConfidenceError
 
-# Worked example of section 3.2 (PAPER-NOTES §4): three intervals, each 1 - 1e-3.
+# The paper's worked example of section 3.2 (docs/correction.md §3): three intervals, each 1 - 1e-3.
 EXAMPLE_RISK = 1e-3
 X1 = (5.3, 14.1)
 X2 = (4.4, 13.6)
@@ -50,7 +50,7 @@ WORKED_TABLE = {
     "((x2 | x3) & x1)": ((5.3, 14.1), 1 - (1 - UNION_RISK) * (1 - r)),
 }
 
-# Railway correction (PAPER-NOTES §5).
+# Railway correction (the paper's section 4.2.3; docs/railway-study.md).
 PREDICTOR_RISK = 3e-4
 SENSOR_RISK = 1e-4
 OBJECTIVE_PV = 1 - 1e-4

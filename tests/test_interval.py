@@ -13,7 +13,7 @@ from cdci_gen.algebra import joint_risk_dependent, joint_risk_independent
 from cdci_gen.algebra.interval import and_risk, or_risk
 from cdci_gen.errors import ConfidenceError
 
-SENSOR_RISK = 1e-4  # railway sensors and initial box: 1 - 1e-4 (PAPER-NOTES §5-6)
+SENSOR_RISK = 1e-4  # railway sensors and initial box: 1 - 1e-4 (models/railway.py)
 PREDICTOR_RISK = 3e-4  # railway prediction: (1 - 1e-4)^3 >= 1 - 3e-4
 
 

@@ -25,7 +25,7 @@ from cdci_gen.logs import (
 
 HEADER = "time,channel,lower,upper,confidence\n"
 CHANNELS = ("gps", "radar", "Fj")
-SENSOR_CONFIDENCE = "0.9999"  # PAPER-NOTES §6: each sensor interval 1 - 1e-4
+SENSOR_CONFIDENCE = "0.9999"  # models/railway.py: each sensor interval 1 - 1e-4
 
 
 def write(tmp_path, text, name="data.csv"):

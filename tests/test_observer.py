@@ -21,7 +21,7 @@ from cdci_gen.observer.bookkeeping import Event, independent_risk
 from cdci_gen.observer.engine import Piece, ScalarBounds, dependent_pair
 from cdci_gen.runtime.tables import Table
 
-SENSOR_RISK = 1e-4  # PAPER-NOTES §6: each sensor interval 1 - 1e-4
+SENSOR_RISK = 1e-4  # models/railway.py: each sensor interval 1 - 1e-4
 PARAMETER_RISK = 1e-5
 FORCE = 210.0  # kN, about what holds a slow train on the test track
 

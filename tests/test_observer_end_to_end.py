@@ -15,7 +15,7 @@ import railway_log_writer as writer
 
 from cdci_gen.cli import main
 
-INSTANTS = 601  # t = 0, 1, ..., 600 s (PAPER-NOTES §6)
+INSTANTS = 601  # t = 0, 1, ..., 600 s (docs/railway-study.md)
 STATES = ("p", "v", "alpha")
 SENSOR_RISK = 1e-4
 STATE_OBJECTIVE_RISK = 1e-4

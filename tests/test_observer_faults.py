@@ -21,7 +21,7 @@ from cdci_gen.runtime.tables import Table
 SENSOR_RISK = 1e-4
 STATE_OBJECTIVE_RISK = 1e-4
 GAP = (100.0, 160.0)  # the sensor is silent on (100, 160] s: 60 s
-OUTLIER_TIME = 25.0  # PAPER-NOTES §6
+OUTLIER_TIME = 25.0  # the paper's outlier instant (docs/railway-study.md)
 OUTLIER_OFFSET = {"gps": 25.0, "radar": 5.0, "acc1": 0.5}  # beyond each window: disjoint
 
 

@@ -9,7 +9,7 @@ import pytest
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer import ModelNames, Prior, Scenario, Sensor, model_names
 
-# PAPER-NOTES §6: initial intervals, each 1 - 1e-4; objectives.
+# models/railway.py: initial intervals, each 1 - 1e-4; objectives.
 INITIAL = {"p": (-10.0, 10.0), "v": (0.0, 0.1), "alpha": (-0.05, 0.05)}
 INITIAL_CONFIDENCE = 1 - 1e-4
 STATE_OBJECTIVE = 1 - 1e-4

@@ -24,7 +24,7 @@ MC_DRAWS = 50_000
 MC_SEED = 2013
 SIGNIFICANCE = 1e-3
 
-# Railway (PAPER-NOTES §5)
+# Railway (models/railway.py)
 PREDICTOR_RISK = 3e-4
 SENSOR_RISK = 1e-4
 OBJECTIVE_PV = 1 - 1e-4

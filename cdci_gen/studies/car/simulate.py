@@ -391,7 +391,7 @@ def log_rows(
 
 
 def write_log(path: str | Path, rows: Sequence[tuple]) -> Path:
-    """Write the measurement log (docs/reference.md §5); numbers with ``repr``."""
+    """Write the measurement log (docs/reference.md §6); numbers with ``repr``."""
     return write_log_rows(path, rows)
 
 

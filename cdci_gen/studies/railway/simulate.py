@@ -1,6 +1,6 @@
 """The truth of the railway study: the train, its speed controller, its sensors.
 
-The true trajectory integrates the model of PAPER-NOTES §5,
+The true trajectory integrates the paper's model (docs/railway-study.md),
 
     dp/dt = v
     dv/dt = (Fj - A - B v - C v^2) / M - g sin(alpha)
@@ -14,7 +14,7 @@ instants t = 0, 1, ..., 600 s: no reading ever falls on a jump of Fj, so
 the acceleration an accelerometer measures at a reading time is unambiguous
 (the log's Fj rows say exactly which force held there).
 
-The sensors are the paper's (PAPER-NOTES §6): a GPS (p), a radar (v) and
+The sensors are the paper's (section 4.2.3; docs/railway-study.md): a GPS (p), a radar (v) and
 three accelerometers (dv/dt), each sampled every second with a uniform error
 over a window of 5 m, 1 m/s and 0.1 m/s^2; each reading is reported as the
 window around it, with confidence 1 - 1e-4. Optional outliers displace one
