@@ -16,6 +16,14 @@ saved one: per box the largest relative change of a component's width,
 21), and how far an end moved, over the saved width. Run once on the
 baseline, save, change the integrator, run again against the file.
 
+``--multistep`` also runs, on each box of a model without tables, scipy's
+LSODA (Adams, BDF where it finds stiffness) and BDF on the same bound ODE
+at the default mode's rtol and atol (their norm a weighted RMS, not the
+max norm, and no margin): the rates' calls per simulated second, finite-
+difference Jacobians included, their steps, and how far their ends are
+from the default propagate's result over its width (a measure of what a
+multistep method would take, not a result).
+
 ``--switches`` also counts, along the computed solution from the
 representative box, the branch switches of the bounds: the sign changes
 between consecutive accepted steps of ``a - b`` over every min and max
@@ -49,8 +57,25 @@ extra accepted steps); the car 1058 -> 752 (0.71), standstill 13579 ->
 33-48 % apart; on today's predictor against the 8th order alone: 1.02,
 0.93, 0.62-0.76); the vessel 782 -> 368 (0.47).
 
+Session 5 (seed 21, compiled, load ~3-13; afb5680 in /tmp/kinks-base with
+its own venv running this script with ``--save``, then this tree
+``--against`` it, in the same session; today's integrator unchanged):
+single_track 5798 -> 2672 (0.46), standstill 10195 -> 6791 (0.67), random
+boxes 0.44, 0.46, 0.44, widths 1.6e-8 to 1.9e-8 relative wider
+(standstill 2.8e-9); the car 1058 -> 752 (0.71), standstill 13579 -> 13567
+(1.00), random boxes 0.79, 0.67, 0.69, 0.62 (widths 33-48 % apart: another
+predictor); the vessel 782 -> 368 (0.47), random boxes 0.80, 0.65, 0.81,
+0.64. ``--multistep`` (LSODA / BDF calls per s, against today's
+evaluations): the car's box 415 / 813 (752), standstill 4369 / 4555
+(13567), random 0 1910 / 3284 (4604); single_track's box 2269 / 2854
+(2672), standstill 3843 / 6102 (6791), random 0 and 1 4632 / 5567 (5438)
+and 4811 / 5906 (6326); their ends 9e-9 to 1e-7 of the width from the
+default's (8.7e-5 from the car's standstill, where the default crosses the
+low-speed jump by jump steps). What did not pay, and why the car's steps
+are short: ``integrate``'s "Through kinks".
+
 Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]
-[--save FILE | --against FILE] [--switches]``
+[--save FILE | --against FILE] [--switches] [--multistep]``
 """
 
 from __future__ import annotations
@@ -212,6 +237,67 @@ def count_switches(pred, tables, box) -> str:
             f"{SWITCH_FLOOR:g})")
 
 
+def casadi_rhs(pred, box):
+    """The bound rates y -> dy through the CasADi Function of the generated
+    ``bounds`` (faster than the numpy rates on the cars), for a model without
+    tables; a box where they are undefined raises ``BoundingError``."""
+    from cdci_gen.errors import BoundingError
+    from cdci_gen.runtime import compiled as cpath
+
+    fn = cpath.bounds_function(pred._module)
+    n = len(pred.states)
+    dom_lo, dom_hi = pred.state_domain
+    u_lo, u_hi, th_lo, th_hi = box[2:]
+    calls = [0]
+
+    def rhs(t, y):
+        calls[0] += 1
+        e_lo = np.minimum(np.maximum(y[:n], dom_lo), dom_hi)
+        e_hi = np.minimum(np.maximum(y[n:], dom_lo), dom_hi)
+        out = fn(e_lo, e_hi, u_lo, u_hi, th_lo, th_hi, np.zeros(0))
+        if float(out[2]) != 0.0:
+            raise BoundingError(f"the bounds are undefined at t = {t!r}")
+        return np.concatenate([np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()])
+
+    return rhs, calls
+
+
+def run_multistep(pred, box, lo, hi) -> str:
+    """scipy's variable-order multistep solvers on the same bound ODE (--multistep).
+
+    LSODA (Adams, switching to BDF where it finds the problem stiff) and BDF
+    at the default mode's rtol and atol, from the same box over SPAN: every
+    call of the rates per simulated second (the finite-difference Jacobians'
+    included), the steps, and how far their ends are from the default
+    propagate's result (lo, hi) over its width (which includes its margin).
+    Their error norm is a weighted RMS, not the default mode's max norm, and
+    they carry no margin: a measure of the evaluations a multistep method
+    needs, not a candidate result.
+    """
+    from scipy.integrate import solve_ivp
+
+    n = len(pred.states)
+    parts = []
+    for method in ("LSODA", "BDF"):
+        rhs, calls = casadi_rhs(pred, box)
+        try:
+            sol = solve_ivp(rhs, (0.0, SPAN), np.concatenate(box[:2]), method=method,
+                            rtol=1e-11, atol=1e-13)
+        except CdciError as err:
+            parts.append(f"{method} failed ({type(err).__name__})")
+            continue
+        if sol.status != 0:
+            parts.append(f"{method} failed ({sol.message})")
+            continue
+        end = sol.y[:, -1]
+        width = hi - lo
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.nanmax(np.maximum(np.abs(end[:n] - lo), np.abs(end[n:] - hi)) / width)
+        parts.append(f"{method} {calls[0] / SPAN:.0f} evals/s, {sol.t.size - 1} steps, "
+                     f"ends {off:.1e} of the width from the default's")
+    return "; ".join(parts)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default=",".join(MODELS))
@@ -220,6 +306,8 @@ def main() -> None:
     parser.add_argument("--numpy", action="store_true", help="the numpy path too (slow)")
     parser.add_argument("--save", help="write the results to this JSON file")
     parser.add_argument("--against", help="compare the widths with this saved JSON file")
+    parser.add_argument("--multistep", action="store_true",
+                        help="scipy's LSODA and BDF on the same bound ODE (no tables)")
     parser.add_argument("--switches", action="store_true",
                         help="count the bounds' branch switches from the representative box")
     args = parser.parse_args()
@@ -254,6 +342,8 @@ def main() -> None:
                     moved = f"{np.nanmax(shift):10.1e}"
                 print(f"{name:13} {label:11} {path:9} {acc / SPAN:10.0f} {rej / SPAN:10.0f} "
                       f"{evals / SPAN:8.0f} {change:>10} {moved:>10}", flush=True)
+                if args.multistep and path == "compiled" and not preds[path].tables:
+                    print(f"  multistep: {run_multistep(preds[path], box, lo, hi)}", flush=True)
         if args.switches:
             box = boxes_of(name, 0, args.seed)[0][1]
             print(f"  {name} switches: {count_switches(preds['numpy'], tables, box)}",

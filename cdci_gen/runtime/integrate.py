@@ -162,6 +162,49 @@ Through kinks
     random boxes up to 1.5e-7. Every step still passes the same error
     control.
 
+    What did not pay (issue 21, session 5; this module's loop on the
+    bounds' CasADi Function, one run each, evaluations over a second
+    against the above from single_track's box, its standstill box and its
+    random box 0): leaving a recovery at its first 5(4) step whose estimate
+    is above 0.05 of the tolerance (1.58, 1.08, 1.46: the 8th order's
+    probes fail); after a second rejection in a row, the step from the
+    order the two estimates show (1.08, 1.03, 1.06); recoveries of 12 steps
+    up to 96 (1.07, 1.06, 1.01) or of 3 (1.13, 1.02, 1.06); the 5(4) steps'
+    growth capped at 4 (1.12, 1.04, 1.05); Gustafsson's PI control, beta
+    0.04 (1.16, 1.09, 1.10) or 0.08 (1.59, 2.52, 1.31). Landing on every
+    switch cost more (above) because switches come in clusters: from
+    single_track's box 681 per second in 105 of 223 steps, 6.5 a switching
+    step, each a landing of its own where they do not coincide.
+
+    From the car's standstill box the steps are not set by kinks: 11 784
+    of its 13 567 evaluations are accepted steps of 0.1 ms or more (0.4 to
+    1.6 ms), set by the smooth error of a fast mode (after 0.1 s the
+    Jacobian's largest eigenvalues, by central differences, are real, their
+    product with the step -0.7 to -1.2). There the 8th order's estimate is
+    about 110 times the step's true local error (at 0.5 s, on psi_dot's
+    lower end: 0.43 of the tolerance against 0.0038, the error against
+    scipy's DOP853 at rtol 1e-14 over the same step, which Radau confirms
+    to 1e-5 of the tolerance; on y' = lambda y, with h lambda in [-1.2,
+    -0.5], the estimate is 21 to 24 times the error). A tolerance from the
+    state's scale (rtol times the larger magnitude of its interval's two
+    ends, for both ends, in the error control and the margin alike): 0.84
+    of today's evaluations from standstill, 0.95 from the box, 0.93 from
+    random box 0, widths up to 2.4e-8 relative apart; not taken. A
+    multistep method would take far fewer evaluations: scipy's LSODA
+    (Adams, BDF where it finds stiffness) on the same bound ODE at the same
+    rtol and atol (its norm a weighted RMS, no margin: bench/bench_kinks.py
+    --multistep) calls the rates per second 4369 times from the car's
+    standstill box (today 13 567), 415 from its box (752), 1910 from its
+    random box 0 (4604), 2269 from single_track's box (2672), 3843 from its
+    standstill box (6791), 4632 from its random box 0 (5438), in 1.7 to 3.6
+    times as many steps, each of which would add its tolerance to a margin
+    summed per step. The widths: single_track's change of 1.8e-8 relative
+    from its box (vx) is 1.3e-8 of margin (270 against 223 accepted steps,
+    each adding 2.2e-10 to a width of 0.77) and 5e-9 of computed solution,
+    the two methods' own integration errors: with a margin summed per step,
+    a method whose step count differs by a fifth moves the widths by more
+    than 1e-8.
+
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
 is quartered and retried, since an overshooting trial stage says nothing of
