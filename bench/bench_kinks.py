@@ -71,7 +71,8 @@ evaluations): the car's box 415 / 813 (752), standstill 4369 / 4555
 (2672), standstill 3843 / 6102 (6791), random 0 and 1 4632 / 5567 (5438)
 and 4811 / 5906 (6326); their ends 9e-9 to 1e-7 of the width from the
 default's (8.7e-5 from the car's standstill, where the default crosses the
-low-speed jump by jump steps). What did not pay, and why the car's steps
+low-speed jump by jump steps); the vessel's box 302 / 416 (368), random
+boxes 841, 592, 576, 513 by LSODA (1208, 902, 992, 662). What did not pay, and why the car's steps
 are short: ``integrate``'s "Through kinks".
 
 Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]

@@ -172,9 +172,16 @@ Through kinks
     up to 96 (1.07, 1.06, 1.01) or of 3 (1.13, 1.02, 1.06); the 5(4) steps'
     growth capped at 4 (1.12, 1.04, 1.05); Gustafsson's PI control, beta
     0.04 (1.16, 1.09, 1.10) or 0.08 (1.59, 2.52, 1.31). Landing on every
-    switch cost more (above) because switches come in clusters: from
-    single_track's box 681 per second in 105 of 223 steps, 6.5 a switching
-    step, each a landing of its own where they do not coincide.
+    switch cost more (above) because most switches do not matter: from
+    single_track's box today's 270 accepted steps cross 664 switches, in
+    112 of the steps, at 269 distinct times (each switching value
+    interpolated linearly between a step's ends; times 1e-3 of the step
+    apart), where 117 steps are rejected; from its standstill box 847
+    switches at 480 times in 170 of 618 steps, 239 rejected; the vessel's
+    box 14 at 6 times in 6 of 33, 20 rejected. A landing is a retried step
+    at every such time, where today only a switch that breaks the error
+    control costs one; which switch does would take its slope jump through
+    the bounds' sensitivity to it.
 
     From the car's standstill box the steps are not set by kinks: 11 784
     of its 13 567 evaluations are accepted steps of 0.1 ms or more (0.4 to
