@@ -18,11 +18,12 @@ baseline, save, change the integrator, run again against the file.
 
 ``--multistep`` also runs, on each box of a model without tables, scipy's
 LSODA (Adams, BDF where it finds stiffness) and BDF on the same bound ODE
-at the default mode's rtol and atol (their norm a weighted RMS, not the
-max norm, and no margin): the rates' calls per simulated second, finite-
-difference Jacobians included, their steps, and how far their ends are
-from the default propagate's result over its width (a measure of what a
-multistep method would take, not a result).
+at the default mode's rtol and atol divided by sqrt(2 n) (so that their
+weighted RMS norm bounds the default's max norm; no margin): the rates'
+calls per simulated second, finite-difference Jacobians included, their
+steps, and how far their ends are from the default propagate's result
+over its width (a measure of what a multistep method would take, not a
+result).
 
 ``--switches`` also counts, along the computed solution from the
 representative box, the branch switches of the bounds: the sign changes
@@ -65,14 +66,16 @@ boxes 0.44, 0.46, 0.44, widths 1.6e-8 to 1.9e-8 relative wider
 (standstill 2.8e-9); the car 1058 -> 752 (0.71), standstill 13579 -> 13567
 (1.00), random boxes 0.79, 0.67, 0.69, 0.62 (widths 33-48 % apart: another
 predictor); the vessel 782 -> 368 (0.47), random boxes 0.80, 0.65, 0.81,
-0.64. ``--multistep`` (LSODA / BDF calls per s, against today's
-evaluations): the car's box 415 / 813 (752), standstill 4369 / 4555
-(13567), random 0 1910 / 3284 (4604); single_track's box 2269 / 2854
-(2672), standstill 3843 / 6102 (6791), random 0 and 1 4632 / 5567 (5438)
-and 4811 / 5906 (6326); their ends 9e-9 to 1e-7 of the width from the
+0.64. ``--multistep`` (LSODA / BDF calls per s, against afb5680's and
+today's evaluations): the car's box 461 / 978 (1058, 752), standstill 3518
+/ 5123 (13579, 13567), random boxes 2074, 1163, 779, 1754 by LSODA (0.36,
+0.41, 0.43, 0.40 of afb5680's); single_track's box 2521 / 3289 (5798,
+2672), standstill 4410 / 6719 (10195, 6791), random boxes 5220, 5341, 4523
+by LSODA (0.42, 0.39, 0.37); the vessel's box 323 / 506 (782, 368), random
+boxes 883, 705, 647, 507 by LSODA (0.58, 0.51, 0.53, 0.49); LSODA in 1.2 to
+4.5 times today's steps, its ends 3e-10 to 3e-7 of the width from the
 default's (8.7e-5 from the car's standstill, where the default crosses the
-low-speed jump by jump steps); the vessel's box 302 / 416 (368), random
-boxes 841, 592, 576, 513 by LSODA (1208, 902, 992, 662). What did not pay, and why the car's steps
+low-speed jump by jump steps). What did not pay, and why the car's steps
 are short: ``integrate``'s "Through kinks".
 
 Run: ``nice python bench/bench_kinks.py [--models a,b] [--boxes N] [--numpy]
@@ -96,6 +99,8 @@ from model_boxes import CASES
 
 MODELS = ("single_track", "car", "railway", "vessel")
 SPAN = 1.0  # s
+#: The default mode's tolerances (Predictor.propagate), for --multistep.
+RTOL, ATOL = 1e-11, 1e-13
 #: A branch switch is real when |a - b| is above this on both sides (--switches).
 SWITCH_FLOOR = 1e-10
 RANDOM_DRAW = 16
@@ -267,23 +272,25 @@ def run_multistep(pred, box, lo, hi) -> str:
     """scipy's variable-order multistep solvers on the same bound ODE (--multistep).
 
     LSODA (Adams, switching to BDF where it finds the problem stiff) and BDF
-    at the default mode's rtol and atol, from the same box over SPAN: every
+    at the default mode's rtol and atol divided by sqrt(2 n) (their weighted
+    RMS norm of the 2 n ends below 1 then bounds the default mode's max norm
+    below 1), from the same box over SPAN: every
     call of the rates per simulated second (the finite-difference Jacobians'
     included), the steps, and how far their ends are from the default
     propagate's result (lo, hi) over its width (which includes its margin).
-    Their error norm is a weighted RMS, not the default mode's max norm, and
-    they carry no margin: a measure of the evaluations a multistep method
+    They carry no margin: a measure of the evaluations a multistep method
     needs, not a candidate result.
     """
     from scipy.integrate import solve_ivp
 
     n = len(pred.states)
+    tighter = np.sqrt(2 * n)
     parts = []
     for method in ("LSODA", "BDF"):
         rhs, calls = casadi_rhs(pred, box)
         try:
             sol = solve_ivp(rhs, (0.0, SPAN), np.concatenate(box[:2]), method=method,
-                            rtol=1e-11, atol=1e-13)
+                            rtol=RTOL / tighter, atol=ATOL / tighter)
         except CdciError as err:
             parts.append(f"{method} failed ({type(err).__name__})")
             continue

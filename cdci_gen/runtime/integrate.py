@@ -197,20 +197,22 @@ Through kinks
     ends, for both ends, in the error control and the margin alike): 0.84
     of today's evaluations from standstill, 0.95 from the box, 0.93 from
     random box 0, widths up to 2.4e-8 relative apart; not taken. A
-    multistep method would take far fewer evaluations: scipy's LSODA
-    (Adams, BDF where it finds stiffness) on the same bound ODE at the same
-    rtol and atol (its norm a weighted RMS, no margin: bench/bench_kinks.py
-    --multistep) calls the rates per second 4369 times from the car's
-    standstill box (today 13 567), 415 from its box (752), 1910 from its
-    random box 0 (4604), 2269 from single_track's box (2672), 3843 from its
-    standstill box (6791), 4632 from its random box 0 (5438), in 1.7 to 3.6
-    times as many steps, each of which would add its tolerance to a margin
-    summed per step. The widths: single_track's change of 1.8e-8 relative
-    from its box (vx) is 1.3e-8 of margin (270 against 223 accepted steps,
-    each adding 2.2e-10 to a width of 0.77) and 5e-9 of computed solution,
-    the two methods' own integration errors: with a margin summed per step,
-    a method whose step count differs by a fifth moves the widths by more
-    than 1e-8.
+    multistep method would meet the evaluation target: scipy's LSODA
+    (Adams, BDF where it finds stiffness) on the same bound ODE at rtol
+    and atol divided by sqrt(2 n), so that its weighted RMS norm bounds
+    this module's max norm (no margin; bench/bench_kinks.py --multistep),
+    calls the rates per second 3518 times from the car's standstill box
+    (afb5680 13 579, today 13 567), 461 from its box (1058, 752), 779 to
+    2074 from its random boxes (0.36 to 0.43 of afb5680's), 2521 from
+    single_track's box (5798, 2672), 4410 from its standstill box (10 195,
+    6791), 4523 to 5341 from its random boxes (0.37 to 0.42 of afb5680's),
+    in 1.2 to 4.1 times as many steps as today, each of which would add its
+    tolerance to a margin summed per step. The widths: single_track's
+    change of 1.8e-8 relative from its box (vx) is 1.3e-8 of margin (270
+    against 223 accepted steps, each adding 2.2e-10 to a width of 0.77)
+    and 5e-9 of computed solution, the two methods' own integration
+    errors: with a margin summed per step, a method whose step count
+    differs by a fifth moves the widths by more than 1e-8.
 
 A stage that cannot be evaluated (a trial state beyond a table, an undefined
 function, a non-finite rate) is first treated as a rejected step: the step
