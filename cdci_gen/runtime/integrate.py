@@ -171,7 +171,10 @@ Through kinks
     order the two estimates show (1.08, 1.03, 1.06); recoveries of 12 steps
     up to 96 (1.07, 1.06, 1.01) or of 3 (1.13, 1.02, 1.06); the 5(4) steps'
     growth capped at 4 (1.12, 1.04, 1.05); Gustafsson's PI control, beta
-    0.04 (1.16, 1.09, 1.10) or 0.08 (1.59, 2.52, 1.31). Landing on every
+    0.04 (1.16, 1.09, 1.10) or 0.08 (1.59, 2.52, 1.31); Bogacki and
+    Shampine's 3(2) pair as the recovery (3.20, 1.51 from the box and
+    standstill: between kinks its steps are set by its smooth error at
+    rtol 1e-11, 1101 accepted against 270). Landing on every
     switch cost more (above) because most switches do not matter: from
     single_track's box today's 270 accepted steps cross 664 switches, in
     112 of the steps, at 269 distinct times (each switching value
