@@ -10,12 +10,25 @@ track: 1-40 m/s cross 0-8 kinks a second); its truth is integrated from kink
 to kink, each segment with its own linear r (a terminal event where p
 leaves it), so that no step of the reference straddles a kink. A *miss* is
 a true end outside the result; "closest" is the least of ``min(truth - lo,
-hi - truth) / (1 + |truth|)`` over components and points (negative: a miss).
+hi - truth) / (1 + |truth|)`` over components and points (negative: a miss);
+"used" the largest of ``|truth - mid| / half`` (mid and half the midpoint
+and half-width of a component's result), the share of the result's
+half-width, which from a point box is the margin and the ends' drift apart
+by the bounds' roundings, that the truth is off the midpoint (above 1: a
+miss): how much room the default mode's margin, a sum of per-step
+tolerances, leaves (issue 21).
 
 Measured (seed 5, 1 s, this machine): 0 misses in 2500 railway points
 (closest 6.8e-13 inside, seed 2), 300 each of the vessel, the kinematic
 bicycle and the trailer chain (closest 5.8e-13, 4.5e-13, 6.9e-13) and 100 of
 the single-track car (6.0e-12).
+
+Session 5 (seed 5, 100 points each, 1 s; the railway 500 points, seed 2):
+0 misses; "used" 2.0e-2 on the single-track car, 9.1e-2 on the vessel,
+3.5e-3 on the kinematic bicycle, 3.5e-2 on the trailer chain, 4.1e-2 on the
+railway: the truth takes at most a tenth of the half-width, so a margin
+below a tenth of today's sum (on the vessel's ~33 steps a second, one
+step's tolerance per second would be a thirtieth) would have missed.
 
 Run: ``nice python bench/bench_points.py [--models a,b] [--points N]
 [--horizon S] [--seed S]``
@@ -127,7 +140,7 @@ def run_model(name, points, horizon, rng):
     truth = railway_truth if name == "railway" else model_truth(name)
     tables = {"r": (TRACK_X, TRACK_R)} if name == "railway" else None
     used = misses = 0
-    closest = np.inf
+    closest, share = np.inf, 0.0
     for k in range(points):
         x0, u, theta = SAMPLERS[name](rng)
         point = [np.array(v, dtype=float) for v in (x0, x0, u, u, theta, theta)]
@@ -142,10 +155,13 @@ def run_model(name, points, horizon, rng):
         used += 1
         inside = float(np.min(np.minimum(end - lo, hi - end) / (1.0 + np.abs(end))))
         closest = min(closest, inside)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = max(share, float(np.max(np.abs(end - mid) / half)))
         if inside < 0.0:
             misses += 1
             print(f"  {name} point {k} missed: x0 {x0}, u {u}, theta {theta}", flush=True)
-    return used, misses, closest
+    return used, misses, closest, share
 
 
 def main() -> None:
@@ -155,12 +171,12 @@ def main() -> None:
     parser.add_argument("--horizon", type=float, default=1.0, help="s")
     parser.add_argument("--seed", type=int, default=5)
     args = parser.parse_args()
-    print(f"{'model':18} {'points':>7} {'misses':>7} {'closest':>10}")
+    print(f"{'model':18} {'points':>7} {'misses':>7} {'closest':>10} {'used':>9}")
     for name in args.models.split(","):
-        used, misses, closest = run_model(
+        used, misses, closest, share = run_model(
             name, args.points, args.horizon, np.random.default_rng(args.seed)
         )
-        print(f"{name:18} {used:7d} {misses:7d} {closest:10.1e}", flush=True)
+        print(f"{name:18} {used:7d} {misses:7d} {closest:10.1e} {share:9.1e}", flush=True)
 
 
 if __name__ == "__main__":
