@@ -481,6 +481,52 @@ def test_monotone_elimination_is_not_trusted_across_a_pole_sympy_simplified_away
     assert dlo[0] <= 0.2 and dhi[0] >= 1.0
 
 
+def _trig_range(a, b, rest, t_lo, t_hi):
+    """The exact range of a cos t + b sin t + rest over [t_lo, t_hi] (mpmath, 50 digits)."""
+    import mpmath
+
+    mpmath.mp.dps = 50
+    a, b, rest, t_lo, t_hi = (mpmath.mpf(v) for v in (a, b, rest, t_lo, t_hi))
+    g = lambda t: a * mpmath.cos(t) + b * mpmath.sin(t) + rest  # noqa: E731
+    values = [g(t_lo), g(t_hi)]
+    top = mpmath.atan2(b, a)
+    for s in (top, top + mpmath.pi):
+        k = mpmath.ceil((t_lo - s) / (2 * mpmath.pi))
+        if s + 2 * mpmath.pi * k <= t_hi:
+            values.append(g(s + 2 * mpmath.pi * k))
+    return min(values), max(values)
+
+
+def test_a_trigonometric_family_takes_its_extremes_where_the_box_holds_their_angles(tmp_path):
+    # g = k cos(y) + z sin(y) + z: the extreme values z -+ sqrt(k^2 + z^2) where the box of
+    # y holds their angle, tested at the awkward boxes: widths 0, pi and 2 pi to a few ulps,
+    # an extremum's angle at an end (the float nearest it), the angle across atan2's cut
+    # (a = k < 0, b = z through 0), a point box antipodal to an extremum
+    model = single(k * sp.cos(y) + z * sp.sin(y) + z, parameters=[k])
+    assert "analytic" in "\n".join(analyze(model).states[0].lower.notes)
+    module = build(model, tmp_path)
+    rng = np.random.default_rng(21)
+    pi = math.pi
+    for _ in range(400):
+        kv = rng.choice([rng.uniform(-2, 2), -1.0, 0.0])
+        z_lo = rng.choice([rng.uniform(-1, 1), 0.0, -1e-300])
+        z_hi = z_lo + rng.choice([0.0, rng.uniform(0, 1)])
+        width = rng.choice([0.0, 1e-12, pi, math.nextafter(pi, 0), math.nextafter(pi, 4),
+                            2 * pi, math.nextafter(2 * pi, 0), rng.uniform(0, 7), 1e-6])
+        corner = (kv, rng.choice([z_lo, z_hi]))
+        top = math.atan2(corner[1], corner[0]) + rng.choice([0.0, pi]) + 2 * pi * rng.integers(-2, 3)
+        # (5e-7 inside: the end's value misses the extreme one by ~1e-13, past its rounding)
+        y_lo = rng.choice([top, top - width, rng.uniform(-7, 7), top + pi, top - 5e-7])
+        y_hi = y_lo + width
+        lo, hi = [0.0, y_lo, z_lo, kv], [0.0, y_hi, z_hi, kv]
+        dlo, dhi = bounds_of(module, model, lo, hi)
+        ranges = [_trig_range(kv, zv, zv, y_lo, y_hi) for zv in (z_lo, z_hi)]
+        true_lo, true_hi = float(min(r[0] for r in ranges)), float(max(r[1] for r in ranges))
+        scale = 1 + abs(true_lo) + abs(true_hi)
+        assert dlo[0] <= true_lo and dhi[0] >= true_hi
+        assert true_lo - dlo[0] <= 1e-13 * scale and dhi[0] - true_hi <= 1e-13 * scale
+
+
 def test_critical_points_are_not_trusted_across_a_pole(tmp_path):
     # d/dy (y + 1/y) = 0 at y = +-1 only, yet over [-1, 2] the rate is unbounded.
     model = single(y + 1 / y)

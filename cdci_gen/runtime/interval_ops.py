@@ -732,6 +732,14 @@ class IntervalOps:
         f = self.backend.f
         return f.logical_not(ap), f.logical_not(ac)
 
+    def gate(self, cc: Any, cp: Any, vl: Any, vh: Any, fl: Any, fh: Any) -> Interval:
+        """``[vl, vh]`` where a condition (certain ``cc``, possible ``cp``) holds, else
+        ``[fl, fh]``; the hull of both where it is possible but not certain (exact)."""
+        b = self.backend
+        lo = b.where(cc, vl, b.where(cp, b.fmin(vl, fl), fl))
+        hi = b.where(cc, vh, b.where(cp, b.fmax(vh, fh), fh))
+        return lo, hi
+
     def narrow_le(self, sl: Any, sh: Any, el: Any, eh: Any) -> Interval:
         """``[sl, sh]`` met with ``s <= [el, eh]`` (exact; empty, lo > hi, if disjoint)."""
         return sl, self.backend.fmin(sh, eh)

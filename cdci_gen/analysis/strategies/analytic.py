@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import sympy as sp
 
 from cdci_gen.analysis import budget
-from cdci_gen.analysis.ir import Candidates, End, Float, Pair, Point, substitute
+from cdci_gen.analysis.extension import constant, point_interval
+from cdci_gen.analysis.ir import Candidates, End, Float, Op, Pair, Point, substitute
 from cdci_gen.analysis.strategies.base import (
     Bound,
     Context,
@@ -23,7 +24,7 @@ MAX_VERTEX_SYMBOLS = 4
 
 #: Relative widening of a critical point's location, computed in floating
 #: point from exact ends by a few correctly rounded or libm operations
-#: (trigonometric families, roots of parameter-free derivatives).
+#: (roots of parameter-free derivatives).
 LOCATION_WIDENING = 2.0**-40
 #: The same for a root of a quadratic with computed coefficients, whose
 #: location may suffer cancellation.
@@ -66,20 +67,82 @@ def entire_in(g: sp.Expr, t: sp.Symbol) -> bool:
     return False
 
 
-def _critical_points(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
-    """Critical points of ``g`` in t, as run-time locations; None if unknown."""
+def _trig_family(g: sp.Expr, t: sp.Symbol) -> tuple | None:
+    """``(a, b, rest)`` with ``g = a cos t + b sin t + rest``, none of them holding t; or None."""
     if not entire_in(g, t) or budget.expanded_terms(g) > budget.EXPAND_TERMS:
         return None
     expanded = sp.expand(g)
     a, b = expanded.coeff(sp.cos(t)), expanded.coeff(sp.sin(t))
     rest = sp.expand(expanded - a * sp.cos(t) - b * sp.sin(t))
     if (a != 0 or b != 0) and not ({t} & (a.free_symbols | b.free_symbols | rest.free_symbols)):
-        # g = a cos t + b sin t + rest: critical points atan2(b, a) + k pi, period 2 pi.
-        # Over a box wider than 2 pi the range is the range over [t_lo, t_lo + 2 pi];
-        # there each family holds at most two points (t_lo + 2 pi repeats t_lo).
-        top = sp.Min(t_hi, t_lo + 2 * sp.pi)
-        first = sp.atan2(b, a) - sp.pi * sp.floor((sp.atan2(b, a) - t_lo) / sp.pi)
-        return [_Critical(first + k * sp.pi, sp.true, LOCATION_WIDENING, top) for k in range(2)]
+        return a, b, rest
+    return None
+
+
+def _at_least(x: sp.Expr, c: sp.Expr) -> Op:
+    """The condition ``x >= c`` of a point expression, decided on rigorous enclosures."""
+    return Op("ge", (point_interval(x), constant(c)))
+
+
+def _trig_extrema(family: tuple, t_lo: End, t_hi: End, fallback: object) -> list:
+    """The extreme values of ``a cos t + b sin t + rest`` over ``[t_lo, t_hi]`` (two entries).
+
+    ``a cos t + b sin t = R cos(t - t+)`` with ``R = sqrt(a**2 + b**2)``: the
+    maximum ``rest + R`` is taken at ``t+`` (direction ``(a, b) / R``), the
+    minimum ``rest - R`` at ``t+ + pi``, wherever the box holds that angle
+    (mod 2 pi). Each entry is that value where the box holds its angle, else
+    ``fallback`` (a value of the box: an end), the hull of both where the
+    test is undecided: ``iv.gate``. No angle is computed (no atan2, no floor:
+    the value and the test are smooth in the ends, which Taylor models of
+    the validated mode keep at full order). The test, for an angle ``s`` of
+    direction ``(c, d)`` (``(a, b)`` or ``(-a, -b)``), with ``w = t_hi -
+    t_lo``, ``p = R sin(s - t_lo) = d cos t_lo - c sin t_lo``, ``q = R
+    sin(t_hi - s) = c sin t_hi - d cos t_hi`` and ``g = R (cos(s - t_lo) +
+    cos(t_hi - s))``: the box holds ``s`` iff ``w >= 2 pi``, or ``w >= pi``
+    and (``p >= 0`` or ``q >= 0``), or ``p >= 0``, ``q >= 0`` and ``g >=
+    0``. (With ``x = s - t_lo`` and ``y = t_hi - s`` mod 2 pi, ``x + y = w``
+    mod 2 pi; ``p, q >= 0`` puts both in [0, pi], so ``x + y = w`` -- the
+    box holds ``s`` -- unless ``w = 0`` and ``x = y = pi``, which ``g = -2
+    R`` excludes (R = 0 makes every value equal); for ``w < pi`` the box
+    holding ``s`` gives ``g = 2 R cos(w / 2) cos((x - y) / 2) >= 0``; for
+    ``pi <= w < 2 pi`` a point outside has ``x, y`` in ``(pi, 2 pi)``.) Each
+    comparison is decided on rigorous enclosures of its operands (interval
+    logic): possible wherever true, so no extremum is ever dropped.
+    """
+    a, b, rest = family
+    cos_lo, sin_lo, cos_hi, sin_hi = sp.cos(t_lo), sp.sin(t_lo), sp.cos(t_hi), sp.sin(t_hi)
+    width = t_hi - t_lo
+    wide = _at_least(width, 2 * sp.pi)
+    half = _at_least(width, sp.pi)
+    # |R| = sqrt(|a^2 + b^2|): the enclosure of a^2 + b^2 may reach below 0 by rounding
+    radius = Op("sqrt", (Op("abs", (point_interval(a**2 + b**2),)),))
+    shift = None if rest == 0 else point_interval(rest)
+    entries = []
+    for sign in (1, -1):
+        c, d = sign * a, sign * b
+        p = _at_least(d * cos_lo - c * sin_lo, sp.S.Zero)
+        q = _at_least(c * sin_hi - d * cos_hi, sp.S.Zero)
+        g = _at_least(c * (cos_lo + cos_hi) + d * (sin_lo + sin_hi), sp.S.Zero)
+        inside = Op("logic_or", (
+            wide,
+            Op("logic_or", (
+                Op("logic_and", (half, Op("logic_or", (p, q)))),
+                Op("logic_and", (Op("logic_and", (p, q)), g)),
+            )),
+        ))
+        value = radius if sign > 0 else Op("neg", (radius,))
+        if shift is not None:
+            value = Op("add", (shift, value))
+        entries.append(Op("gate", (inside, value, fallback)))
+    return entries
+
+
+def _critical_points(g: sp.Expr, t: sp.Symbol, t_lo: End, t_hi: End) -> list | None:
+    """Critical points of ``g`` in t (not of a trigonometric family: :func:`_trig_extrema`),
+    as run-time locations; None if unknown."""
+    if not entire_in(g, t) or budget.expanded_terms(g) > budget.EXPAND_TERMS:
+        return None
+    expanded = sp.expand(g)
     derivative = sp.diff(g, t)
     if derivative.free_symbols == {t} and budget.ops(derivative) <= budget.SOLVE_OPS:
         return _numeric_critical_points(derivative, t, t_hi)
@@ -171,11 +234,13 @@ class AnalyticCandidates(Strategy):
     zero) take their extrema at the vertices of their box; if at most one
     other symbol remains and each vertex function is smooth in it on the
     whole line (:func:`entire_in`), its extrema over its interval are at the
-    interval's ends or its critical points, found symbolically (periodic
-    families ``c + k T`` resolved at run time). Each candidate is
-    evaluated in interval arithmetic: the ends exactly, a critical point over
-    a tiny interval around its floating-point location, so that rounding
-    never loses the optimum.
+    interval's ends or its critical points, found symbolically. Each
+    candidate is evaluated in interval arithmetic: the ends exactly, a
+    critical point over a tiny interval around its floating-point location,
+    so that rounding never loses the optimum. A trigonometric family ``a cos
+    t + b sin t + rest`` takes its extreme values ``rest -+ sqrt(a**2 +
+    b**2)`` where the box holds their angles (:func:`_trig_extrema`: no
+    angle computed, so nothing crosses atan2's branch cut).
     """
 
     name = "analytic"
@@ -199,10 +264,15 @@ class AnalyticCandidates(Strategy):
                 continue
             t = rest[0]
             t_lo, t_hi = ctx.ends[t]
+            ends = [Point(vertex.xreplace({t: t_lo})), Point(vertex.xreplace({t: t_hi}))]
+            family = _trig_family(vertex, t)
+            if family is not None:
+                entries += ends + _trig_extrema(family, t_lo, t_hi, ends[0])
+                continue
             critical = _critical_points(vertex, t, t_lo, t_hi)
             if critical is None:
                 return None
-            entries += [Point(vertex.xreplace({t: t_lo})), Point(vertex.xreplace({t: t_hi}))]
+            entries += ends
             entries += [_over(vertex, t, _around(point, t_lo, t_hi)) for point in critical]
         node = Candidates(tuple(entries))
         names = ", ".join(ctx.label(s) for s in affine)
