@@ -1139,6 +1139,8 @@ def derived_course(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, _y_hi,
     # psi in (-beta_hi + course_lo) .. (-beta_lo + course_hi)
     _c792 = -beta_hi + course_lo
     _e793 = 8.881784197001252e-16*(iv.f.abs(beta_hi) + iv.f.abs(course_lo)) + 2e-323
-    _c794 = -beta_lo + course_hi
-    _e795 = 8.881784197001252e-16*(iv.f.abs(beta_lo) + iv.f.abs(course_hi)) + 2e-323
-    return iv.where((_e793 < iv.inf), _c792 - _e793, -iv.inf), iv.where((_e795 < iv.inf), _c794 + _e795, iv.inf)
+    _t794_lo, _t794_hi = iv.padded(_c792, _e793)
+    _c795 = -beta_lo + course_hi
+    _e796 = 8.881784197001252e-16*(iv.f.abs(beta_lo) + iv.f.abs(course_hi)) + 2e-323
+    _t797_lo, _t797_hi = iv.padded(_c795, _e796)
+    return _t794_lo, _t797_hi

@@ -78,40 +78,44 @@ def bounds(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _tab):
     _s1 = iv.f.abs(v_lo)
     _c2 = -A_hi - v_lo**2*C_hi - B_hi*v_lo + Fj_lo
     _e3 = 1.9984014443252818e-15*(_s1*iv.f.abs(B_hi) + _s1**2*iv.f.abs(C_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4.4e-323
-    _t4_lo, _t4_hi = iv.div(iv.where((_e3 < iv.inf), _c2 - _e3, -iv.inf), iv.where((_e3 < iv.inf), _c2 + _e3, iv.inf), M_lo, M_hi)
-    _c5 = iv.f.sin(alpha_hi)
-    _e6 = 3.552713678800501e-15*iv.f.abs(_c5) + 2e-323
-    _t7_lo, _t7_hi = iv.mul(iv.where((_e6 < iv.inf), _c5 - _e6, -iv.inf), iv.where((_e6 < iv.inf), _c5 + _e6, iv.inf), g_lo, g_hi)
-    _t8_lo, _t8_hi = iv.sub(_t4_lo, _t4_hi, _t7_lo, _t7_hi)
-    dv_lo = _t8_lo
+    _t4_lo, _t4_hi = iv.padded(_c2, _e3)
+    _t5_lo, _t5_hi = iv.div(_t4_lo, _t4_hi, M_lo, M_hi)
+    _c6 = iv.f.sin(alpha_hi)
+    _e7 = 3.552713678800501e-15*iv.f.abs(_c6) + 2e-323
+    _t8_lo, _t8_hi = iv.padded(_c6, _e7)
+    _t9_lo, _t9_hi = iv.mul(_t8_lo, _t8_hi, g_lo, g_hi)
+    _t10_lo, _t10_hi = iv.sub(_t5_lo, _t5_hi, _t9_lo, _t9_hi)
+    dv_lo = _t10_lo
 
     # dv/dt, upper bound, face v = v_hi: exact
     #     monotone: d/dA = -1/M <= 0; d/dB = -v_hi/M <= 0; d/dC = -v_hi**2/M <= 0; d/dFj = 1/M >= 0; d/dalpha = -g*cos(alpha) <= 0
     #     interval extension, each of M, g once: exact
     # dv_hi = hi end of ((-A_lo - B_lo*v_hi - C_lo*v_hi**2 + Fj_hi) / [M]) - (sin(alpha_lo) * [g])
-    _s9 = iv.f.abs(v_hi)
-    _c10 = -A_lo - v_hi**2*C_lo - B_lo*v_hi + Fj_hi
-    _e11 = 1.9984014443252818e-15*(_s9*iv.f.abs(B_lo) + _s9**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4.4e-323
-    _t12_lo, _t12_hi = iv.div(iv.where((_e11 < iv.inf), _c10 - _e11, -iv.inf), iv.where((_e11 < iv.inf), _c10 + _e11, iv.inf), M_lo, M_hi)
-    _c13 = iv.f.sin(alpha_lo)
-    _e14 = 3.552713678800501e-15*iv.f.abs(_c13) + 2e-323
-    _t15_lo, _t15_hi = iv.mul(iv.where((_e14 < iv.inf), _c13 - _e14, -iv.inf), iv.where((_e14 < iv.inf), _c13 + _e14, iv.inf), g_lo, g_hi)
-    _t16_lo, _t16_hi = iv.sub(_t12_lo, _t12_hi, _t15_lo, _t15_hi)
-    dv_hi = _t16_hi
+    _s11 = iv.f.abs(v_hi)
+    _c12 = -A_lo - v_hi**2*C_lo - B_lo*v_hi + Fj_hi
+    _e13 = 1.9984014443252818e-15*(_s11*iv.f.abs(B_lo) + _s11**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4.4e-323
+    _t14_lo, _t14_hi = iv.padded(_c12, _e13)
+    _t15_lo, _t15_hi = iv.div(_t14_lo, _t14_hi, M_lo, M_hi)
+    _c16 = iv.f.sin(alpha_lo)
+    _e17 = 3.552713678800501e-15*iv.f.abs(_c16) + 2e-323
+    _t18_lo, _t18_hi = iv.padded(_c16, _e17)
+    _t19_lo, _t19_hi = iv.mul(_t18_lo, _t18_hi, g_lo, g_hi)
+    _t20_lo, _t20_hi = iv.sub(_t15_lo, _t15_hi, _t19_lo, _t19_hi)
+    dv_hi = _t20_hi
 
     # dalpha/dt, lower bound, face alpha = alpha_lo: exact
     #     monotone: d/dr(p) = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_lo = lo end of r_lo * [v]
-    _t17_lo, _t17_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
-    dalpha_lo = _t17_lo
+    _t21_lo, _t21_hi = iv.mul(r_lo, r_lo, v_lo, v_hi)
+    dalpha_lo = _t21_lo
 
     # dalpha/dt, upper bound, face alpha = alpha_hi: exact
     #     monotone: d/dr(p) = v >= 0
     #     interval extension, each of v once: exact
     # dalpha_hi = hi end of r_hi * [v]
-    _t18_lo, _t18_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
-    dalpha_hi = _t18_hi
+    _t22_lo, _t22_hi = iv.mul(r_hi, r_hi, v_lo, v_hi)
+    dalpha_hi = _t22_hi
 
     return (dp_lo, dv_lo, dalpha_lo), (dp_hi, dv_hi, dalpha_hi)
 
@@ -133,21 +137,23 @@ def derived_acceleration(iv, _x_lo, _x_hi, _u_lo, _u_hi, _th_lo, _th_hi, _y_lo, 
     #     monotone: d/dg = -1/g**2 <= 0
     #     interval extension, each of M once: exact
     # alpha in asin_clipped(((((1/g_hi) .. (1/g_lo)) * (-a_hi - ((A_hi + B_hi*v_hi + C_hi*v_hi**2 - Fj_lo) / [M]))) .. (((1/g_hi) .. (1/g_lo)) * (-a_lo - ((A_lo + B_lo*v_lo + C_lo*v_lo**2 - Fj_hi) / [M])))))
-    _t19_lo, _t19_hi = iv.div(1, 1, g_hi, g_hi)
-    _t20_lo, _t20_hi = iv.div(1, 1, g_lo, g_lo)
-    _t21_lo, _t21_hi = iv.neg(a_hi, a_hi)
-    _s22 = iv.f.abs(v_hi)
-    _c23 = -Fj_lo + v_hi**2*C_hi + B_hi*v_hi + A_hi
-    _e24 = 1.7763568394002505e-15*(_s22*iv.f.abs(B_hi) + _s22**2*iv.f.abs(C_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4e-323
-    _t25_lo, _t25_hi = iv.div(iv.where((_e24 < iv.inf), _c23 - _e24, -iv.inf), iv.where((_e24 < iv.inf), _c23 + _e24, iv.inf), M_lo, M_hi)
-    _t26_lo, _t26_hi = iv.sub(_t21_lo, _t21_hi, _t25_lo, _t25_hi)
-    _t27_lo, _t27_hi = iv.mul(_t19_lo, _t20_hi, _t26_lo, _t26_hi)
-    _t28_lo, _t28_hi = iv.neg(a_lo, a_lo)
-    _s29 = iv.f.abs(v_lo)
-    _c30 = -Fj_hi + v_lo**2*C_lo + B_lo*v_lo + A_lo
-    _e31 = 1.7763568394002505e-15*(_s29*iv.f.abs(B_lo) + _s29**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4e-323
-    _t32_lo, _t32_hi = iv.div(iv.where((_e31 < iv.inf), _c30 - _e31, -iv.inf), iv.where((_e31 < iv.inf), _c30 + _e31, iv.inf), M_lo, M_hi)
-    _t33_lo, _t33_hi = iv.sub(_t28_lo, _t28_hi, _t32_lo, _t32_hi)
-    _t34_lo, _t34_hi = iv.mul(_t19_lo, _t20_hi, _t33_lo, _t33_hi)
-    _t35_lo, _t35_hi = iv.asin_clipped(_t27_lo, _t34_hi)
-    return _t35_lo, _t35_hi
+    _t23_lo, _t23_hi = iv.div(1, 1, g_hi, g_hi)
+    _t24_lo, _t24_hi = iv.div(1, 1, g_lo, g_lo)
+    _t25_lo, _t25_hi = iv.neg(a_hi, a_hi)
+    _s26 = iv.f.abs(v_hi)
+    _c27 = -Fj_lo + v_hi**2*C_hi + B_hi*v_hi + A_hi
+    _e28 = 1.7763568394002505e-15*(_s26*iv.f.abs(B_hi) + _s26**2*iv.f.abs(C_hi) + iv.f.abs(A_hi) + iv.f.abs(Fj_lo)) + 4e-323
+    _t29_lo, _t29_hi = iv.padded(_c27, _e28)
+    _t30_lo, _t30_hi = iv.div(_t29_lo, _t29_hi, M_lo, M_hi)
+    _t31_lo, _t31_hi = iv.sub(_t25_lo, _t25_hi, _t30_lo, _t30_hi)
+    _t32_lo, _t32_hi = iv.mul(_t23_lo, _t24_hi, _t31_lo, _t31_hi)
+    _t33_lo, _t33_hi = iv.neg(a_lo, a_lo)
+    _s34 = iv.f.abs(v_lo)
+    _c35 = -Fj_hi + v_lo**2*C_lo + B_lo*v_lo + A_lo
+    _e36 = 1.7763568394002505e-15*(_s34*iv.f.abs(B_lo) + _s34**2*iv.f.abs(C_lo) + iv.f.abs(A_lo) + iv.f.abs(Fj_hi)) + 4e-323
+    _t37_lo, _t37_hi = iv.padded(_c35, _e36)
+    _t38_lo, _t38_hi = iv.div(_t37_lo, _t37_hi, M_lo, M_hi)
+    _t39_lo, _t39_hi = iv.sub(_t33_lo, _t33_hi, _t38_lo, _t38_hi)
+    _t40_lo, _t40_hi = iv.mul(_t23_lo, _t24_hi, _t39_lo, _t39_hi)
+    _t41_lo, _t41_hi = iv.asin_clipped(_t32_lo, _t40_hi)
+    return _t41_lo, _t41_hi

@@ -514,7 +514,8 @@ def test_a_trigonometric_family_takes_its_extremes_where_the_box_holds_their_ang
         width = rng.choice([0.0, 1e-12, pi, math.nextafter(pi, 0), math.nextafter(pi, 4),
                             2 * pi, math.nextafter(2 * pi, 0), rng.uniform(0, 7), 1e-6])
         corner = (kv, rng.choice([z_lo, z_hi]))
-        top = math.atan2(corner[1], corner[0]) + rng.choice([0.0, pi]) + 2 * pi * rng.integers(-2, 3)
+        top = math.atan2(corner[1], corner[0]) + rng.choice([0.0, pi])
+        top += 2 * pi * rng.integers(-2, 3)
         # (5e-7 inside: the end's value misses the extreme one by ~1e-13, past its rounding)
         y_lo = rng.choice([top, top - width, rng.uniform(-7, 7), top + pi, top - 5e-7])
         y_hi = y_lo + width

@@ -413,3 +413,8 @@ def test_the_narrow_kernels_are_as_tight_as_the_interval_ones_on_a_point(name, w
         assert narrow[1] - narrow[0] <= 8 * (interval_[1] - interval_[0]) + 1e-320
         casadi_lo, casadi_hi, _ = casadi_unary(name)(x, x)
         assert (float(casadi_lo), float(casadi_hi)) == (float(narrow[0]), float(narrow[1]))
+
+
+def test_padded_is_the_value_widened_by_its_rounding_bound_or_the_whole_line():
+    lo, hi = NumpyOps().padded(np.array([1.0, 2.0, 3.0]), np.array([0.25, np.inf, np.nan]))
+    assert lo.tolist() == [0.75, -np.inf, -np.inf] and hi.tolist() == [1.25, np.inf, np.inf]

@@ -381,6 +381,30 @@ def test_values_of_parameters_only_are_enclosed_not_rounded(compiled, rate, th, 
     assert stats.rejected == 0  # every step decided (on the C path: by the C step)
 
 
+def _padded_rate(iv, th_lo, th_hi):
+    # a point expression with a (deliberately huge) rounding bound: the generator's form
+    return iv.padded(3.0 * th_lo, 0.5)
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "C"])
+def test_a_padded_point_expression_is_its_real_value_on_models(compiled):
+    """Every value of the Taylor models is the real result of its operations, so
+    ``iv.padded(value, error)`` is the value itself (the padding, for floating-point
+    rounding, would only widen it): x' = 3 th from 0 over 1 s is [3 th] to a few ulps,
+    not [3 th - 0.5, 3 th + 0.5]; the C tape records no padding."""
+    if compiled and validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    th = 0.1
+    box = (np.zeros(1), np.zeros(1), np.zeros(0), np.zeros(0), np.array([th]), np.array([th]))
+    domain = (np.array([-np.inf]), np.array([np.inf]))
+    module = _probe_module(_padded_rate)
+    lo, hi, _ = v.validated_propagate(module, 0.0, 1.0, box, [], [], domain, compiled=compiled)
+    assert lo[0] <= 3 * th <= hi[0] and hi[0] - lo[0] < 1e-13
+    if compiled:
+        code, _, _ = validated_tape.record(module)
+        assert validated_tape.OPS.index("LT") not in code[:, 0]  # no `error < inf`
+
+
 def _kink_module():
     """x' = 1, y' = max(x - 0.3, 0) from the origin: y's rate kinks at t = 0.3."""
     import types

@@ -236,11 +236,9 @@ class _Block:
         return self._widened(value, error)
 
     def _widened(self, value: str, error: str) -> tuple[str, str]:
-        finite = f"({error} < iv.inf)"
-        return (
-            f"iv.where({finite}, {value} - {error}, -iv.inf)",
-            f"iv.where({finite}, {value} + {error}, iv.inf)",
-        )
+        name = self.fresh("t")
+        self.lines.append(f"{name}_lo, {name}_hi = iv.padded({value}, {error})")
+        return f"{name}_lo", f"{name}_hi"
 
     def _libm(self, node: Libm) -> tuple[str, str]:
         # libm's sin, cos, exp, atan are within a few ulps (glibc: 1-2, numpy SIMD: 4);

@@ -206,6 +206,10 @@ class _NumpyBackend:
                 lo, hi = np.minimum(lo, v), np.maximum(hi, v)
         return lo, hi
 
+    def padded(self, value: Any, error: Any) -> Interval:
+        return (np.where(error < math.inf, value - error, -math.inf),
+                np.where(error < math.inf, value + error, math.inf))
+
     def down_exact(self, x: Any) -> Any:
         return _widen(x, _REL_EXACT, np.minimum, -_TINY)
 
@@ -339,6 +343,13 @@ class _CasadiBackend:
     def _up(self, x: Any, rel: float, capped: bool = True) -> Any:
         a = self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
         return self._ca.if_else(a < -_HUGE, -_HUGE, a) if capped else a
+
+    def padded(self, value: Any, error: Any) -> Interval:
+        if getattr(self._ca, "exact_reals", False):
+            return value, value  # every value the real result (see IntervalOps.padded)
+        finite = error < math.inf
+        return (self.where(finite, value - error, -math.inf),
+                self.where(finite, value + error, math.inf))
 
     def down_exact(self, x: Any) -> Any:
         return self._down(x, _REL_EXACT)
@@ -739,6 +750,15 @@ class IntervalOps:
         lo = b.where(cc, vl, b.where(cp, b.fmin(vl, fl), fl))
         hi = b.where(cc, vh, b.where(cp, b.fmax(vh, fh), fh))
         return lo, hi
+
+    def padded(self, value: Any, error: Any) -> Interval:
+        """``value -+ error`` (the whole line where ``error`` is not finite): the enclosure
+        of a point expression computed in floating point as ``value``, ``error`` a bound
+        on its rounding (the generator's :class:`~cdci_gen.analysis.ir.Rounded` and
+        libm values). A backend whose every value is the real result of its operations
+        (the validated mode's Taylor models) returns ``value`` itself: it encloses the
+        real value already, and the padding would only widen it."""
+        return self.backend.padded(value, error)
 
     def narrow_le(self, sl: Any, sh: Any, el: Any, eh: Any) -> Interval:
         """``[sl, sh]`` met with ``s <= [el, eh]`` (exact; empty, lo > hi, if disjoint)."""

@@ -958,6 +958,13 @@ class _TaylorBackend:
             return lo if lo == hi else TM.const(min(lo, hi), max(lo, hi), self.ctx)
         return hull(ref.lift(a), ref.lift(b))
 
+    def padded(self, value: Any, error: Any) -> tuple[Any, Any]:
+        # a model holds the real value of its expression already (every operation on
+        # models rounds outward); a float (no model among its operands) is padded
+        if isinstance(value, TM):
+            return value, value
+        return _NUM.backend.padded(np.float64(value), np.float64(error))
+
     def where(self, cond: Any, a: Any, b: Any) -> Any:
         c = _tri(cond)
         if c.certain:

@@ -68,7 +68,14 @@ STATUS_OK, STATUS_FAIL, STATUS_TABLE = 0, 1, 2
 
 
 class _SelectRecorder(Recorder):
-    """A recording whose ``if_else`` is the native SELECT / ELSE pair."""
+    """A recording whose ``if_else`` is the native SELECT / ELSE pair.
+
+    ``exact_reals``: the library holds every value as the real result of its
+    operation (module docstring of cdci_taylor.c), so ``iv.padded`` records the
+    value alone, not the generator's padding for floating-point rounding.
+    """
+
+    exact_reals = True
 
     def __init__(self) -> None:
         super().__init__()
