@@ -26,7 +26,8 @@ Columns: failures / boxes (point boxes among them), the widths as the
 median and largest excess over the reference's (``(ref_lo - lo) + (hi -
 ref_hi)`` over ``1 + |ref|``, the largest over components), the rate
 evaluations per simulated second (median), and the time per propagate as a
-ratio to the compiled default (median over boxes; each time the best of 3).
+ratio to the compiled default (median over boxes; CPU seconds: the default's the best of
+3 rounds' means of 20 calls, the validated mode's the best of 3 calls).
 
 Run: ``nice python bench/bench_validated.py [--boxes N] [--models a,b] [--seed S]
 [--validated-models a,b]`` (the validated mode on every model by default).
@@ -46,7 +47,7 @@ from cdci_gen.runtime import integrate as rk
 from cdci_gen.runtime.compiled import bounds_function
 from cdci_gen.runtime.validated import validated_propagate
 
-from _common import timed
+from _common import per_call, process_cpu, timed
 from model_boxes import CASES
 
 MODELS = ("railway", "vessel", "kinematic_bicycle", "trailer_chain", "single_track")
@@ -118,9 +119,11 @@ def before(pred_py, span, box, tables):
     return np.concatenate([lo, hi]), stats.evaluations
 
 
-def best_time(fn, repeat=3):
-    """Best wall seconds of ``repeat`` calls of ``fn``."""
-    return timed(fn, repeat).best
+def cpu_per_call(fn, calls=20, repeat=3):
+    """CPU seconds per call of ``fn``: the best of ``repeat`` rounds' means of ``calls``
+    calls (CPU, not wall: the machine is shared, and a 50-us call is mostly noise on a
+    wall clock)."""
+    return per_call(fn, calls, repeat, cpu=process_cpu)
 
 
 def draw(case, rng, count):
@@ -159,7 +162,7 @@ def run_model(name, count, rng, modes, validated_models):
             refs = references(rhs, span, np.concatenate(box[:2]))
             results = {}
             lo, hi = pred_c.propagate(0.0, span, *box, tables)
-            t_default = best_time(lambda b=box, s=span: pred_c.propagate(0.0, s, *b, tables))
+            t_default = cpu_per_call(lambda b=box, s=span: pred_c.propagate(0.0, s, *b, tables))
             info, _ = pred_c._propagator().failure()
             results["default"] = (np.concatenate([lo, hi]), info[2] / span, 1.0)
             if "before" in modes:
@@ -170,7 +173,7 @@ def run_model(name, count, rng, modes, validated_models):
                         pred_c._table_args, pred_c.state_domain)
                 validated_propagate(*args, compiled=True)  # the tape recorded, the library
                 timing = timed(lambda a=args: validated_propagate(*a, compiled=True), repeat=3)
-                (lo, hi, stats), t_val = timing.result, timing.best
+                (lo, hi, stats), t_val = timing.result, timing.best_cpu
                 results["validated"] = (
                     np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default
                 )
