@@ -26,9 +26,13 @@ the single-track car (6.0e-12).
 Session 5 (seed 5, 100 points each, 1 s; the railway 500 points, seed 2):
 0 misses; "used" 2.0e-2 on the single-track car, 9.1e-2 on the vessel,
 3.5e-3 on the kinematic bicycle, 3.5e-2 on the trailer chain, 4.1e-2 on the
-railway: the truth takes at most a tenth of the half-width, so a margin
-below a tenth of today's sum (on the vessel's ~33 steps a second, one
-step's tolerance per second would be a thirtieth) would have missed.
+railway. The truth takes at most a tenth of the half-width, which from a
+point box is nearly all margin: on the vessel's worst point (its first, v)
+it is 5.8e-13 off the midpoint, the margin 6.4e-12 (9 accepted steps), the
+ends' drift 2e-15; a margin under a tenth of today's sum would have missed
+there, one step's tolerance (a ninth of it) would have held by 20 %. The
+single-track car's worst (point 86, vy): 7.9e-12 off, margin 4.0e-10 over
+67 steps.
 
 Run: ``nice python bench/bench_points.py [--models a,b] [--points N]
 [--horizon S] [--seed S]``
