@@ -254,6 +254,25 @@ def test_box_runner_takes_the_validated_mode(railway):
     assert runner.propagate(0.0, 0.05, box, validated=True) == [*lo.tolist(), *hi.tolist()]
 
 
+def test_the_runners_validated_flat_path_hands_what_it_does_not_take_to_propagate(railway):
+    """BoxRunner.propagate's validated C path (validated.validated_flat) takes only a
+    span its controller finishes; a zero span, a crossed interval, a NaN state are
+    propagate's: the box back, the same errors."""
+    runner = railway.box_runner(KINKY, validated=True)
+    box = [1.0, 4.0, 0.0, 2.0, 5.0, 0.01, 300.0, 300.0, *THETA, *THETA]
+    assert runner.propagate(2.0, 2.0, box) == box[:6]
+    crossed = [*box[:6], 300.0, 299.0, *THETA, *THETA]
+    with pytest.raises(BoundingError):
+        runner.propagate(0.0, 0.05, crossed)
+    with pytest.raises(BoundingError):
+        railway.propagate(0.0, 0.05, *(np.array(p) for p in (
+            box[:3], box[3:6], [300.0], [299.0], THETA, THETA)), KINKY, validated=True)
+    assert v.validated_flat(
+        railway._module, 0.0, 0.05, [math.nan, *box[1:]], railway._prepare_tables(KINKY),
+        railway._table_args, railway.state_domain, rtol=1e-11, atol=1e-13, max_steps=10,
+    ) is None
+
+
 @pytest.mark.parametrize("box", [
     pytest.param((np.array([1.0, 10.0, 0.0]), np.array([2.0, 10.2, 0.002]), np.array([200.0]),
                   np.array([210.0]), THETA, THETA), id="box"),

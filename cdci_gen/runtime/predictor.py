@@ -38,7 +38,7 @@ from cdci_gen.runtime.integrate import (
 )
 from cdci_gen.runtime.interval_ops import NumpyOps
 from cdci_gen.runtime.tables import Table
-from cdci_gen.runtime.validated import validated_propagate
+from cdci_gen.runtime.validated import validated_flat, validated_propagate
 
 log = logging.getLogger(__name__)
 
@@ -888,6 +888,17 @@ class BoxRunner:
                 t0, t1, box, self._address, rtol, atol, max_steps, dom
             )
             if code == cpath.CODE_OK:
+                return y
+        if validated and self._predictor._compile is not False:
+            # the C controller on the flat box (no arrays per box); where it does not
+            # take the span, propagate below gives the result or the error
+            predictor = self._predictor
+            dom = predictor.state_domain if domain is None else predictor.invariant_domain(domain)
+            y = validated_flat(
+                predictor._module, t0, t1, list(box), self._prepared, predictor._table_args,
+                dom, rtol=rtol, atol=atol, max_steps=max_steps,
+            )
+            if y is not None:
                 return y
         lo, hi = self._predictor.propagate(
             t0, t1, *self._parts(box), tables=self._tables,

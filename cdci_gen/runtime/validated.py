@@ -1358,6 +1358,52 @@ def validated_propagate(
     return y[:n].copy(), y[n:].copy(), stats
 
 
+def validated_flat(
+    module: Any,
+    t0: float,
+    t1: float,
+    box: list[float],
+    tables: Sequence[Any],
+    table_args: Sequence[tuple[str, int]],
+    domain: tuple[np.ndarray, np.ndarray],
+    *,
+    rtol: float,
+    atol: float,
+    max_steps: int,
+) -> list[float] | None:
+    """:func:`validated_propagate` (``compiled=True``) of one flat box where its C
+    controller takes the whole span: ``x_lo + x_hi`` at t1, bit for bit its result.
+
+    ``box`` is ``x_lo + x_hi + u_lo + u_hi + th_lo + th_hi`` (floats), the
+    other arguments as there. None wherever that call would do anything else
+    (``t1 <= t0``, a state not finite, an interval not ordered or NaN, no C
+    step, an error or a step the C hands to numpy): the caller then runs
+    :func:`validated_propagate`, which gives the result or raises. The
+    observer's per-box path (``BoxRunner.propagate``): no arrays built per box.
+    """
+    n, m, q = len(module.STATES), len(module.INPUTS), len(module.PARAMETERS)
+    if not t1 > t0 or len(box) != 2 * (n + m + q):
+        return None
+    cuts = (0, n, 2 * n, 2 * n + m, 2 * (n + m), 2 * (n + m) + q, 2 * (n + m + q))
+    for k in (0, 2, 4):
+        a, b, c = cuts[k], cuts[k + 1], cuts[k + 2]
+        if not all(lo <= hi for lo, hi in zip(box[a:b], box[b:c], strict=True)):
+            return None
+    y = box[: 2 * n]
+    if not all(map(math.isfinite, y)):
+        return None
+    from cdci_gen.runtime.validated_tape import stepper
+
+    held = [box[cuts[k] : cuts[k + 1]] for k in range(2, 6)]
+    c_step = stepper(module, held, tables, table_args, _input_tables(tables, table_args, held),
+                     domain)
+    if c_step is None:
+        return None
+    whole = c_step.propagate(y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION,
+                             WIDTH_RETRIES, WARM_ITERATIONS)
+    return None if whole is None else whole[0].tolist()
+
+
 def _poly_at(p0: float, q: list[float], tau: float) -> float:
     v = q[-1]
     for k in range(len(q) - 2, 0, -1):

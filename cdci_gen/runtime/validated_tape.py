@@ -329,11 +329,13 @@ class TaylorStepper:
         self._poly = np.zeros((2 * n, order + 1))
         # the addresses once: numpy's .ctypes costs ~0.1 ms an access
         self._args = (ctypes.addressof(t), self._y.ctypes.data, self._ends.ctypes.data)
+        self._io = (np.empty(2 * n), np.zeros(2, dtype=np.int64))  # propagate's y, counts
+        self._io_addresses = tuple(a.ctypes.data for a in self._io)
 
     def rebind(self, held: list, inputs: dict, domain: tuple) -> None:
         """The same model and tables for another box: its held inputs and parameters,
         the values of its tables of an input, the domain (in place, counters reset)."""
-        self._held[:] = np.concatenate([np.asarray(h, float) for h in held])
+        self._held[:] = [float(x) for part in held for x in part]
         for k, fixed in self._fixed.items():
             fixed[:] = inputs[k]
         self._dom[0][:] = domain[0]
@@ -352,17 +354,18 @@ class TaylorStepper:
         :func:`cdci_gen.runtime.validated.validated_propagate`, decision for decision):
         ``(y, accepted, rejected)``, or None where that controller would raise or hand a
         step to numpy (the caller then integrates step by step, counters reset)."""
-        y = np.ascontiguousarray(y0, dtype=float).copy()
-        counts = np.zeros(2, dtype=np.int64)
+        y, counts = self._io
+        y[:] = y0
+        counts[:] = 0
         status = self._lib.cdci_tm_propagate(self._args[0], float(t0), float(t1),
-                                             y.ctypes.data, float(rtol), float(atol),
+                                             self._io_addresses[0], float(rtol), float(atol),
                                              int(max_steps), float(min_fraction),
                                              int(width_retries), int(warm_iterations),
-                                             counts.ctypes.data)
+                                             self._io_addresses[1])
         if status != 0:
             self._tape.evaluations = 0
             return None
-        return y, int(counts[0]), int(counts[1])
+        return y.copy(), int(counts[0]), int(counts[1])
 
     def step(self, y0: np.ndarray, h: float, guess: np.ndarray | None = None,
              warm_iterations: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
