@@ -19,6 +19,7 @@ from cdci_gen.model import load_model_file
 from cdci_gen.observer import Observer, Reading, Scenario, Sensor
 from cdci_gen.observer.bookkeeping import Event, independent_risk
 from cdci_gen.observer.engine import Piece, ScalarBounds, dependent_pair
+from cdci_gen.runtime import predictor as predictor_module
 from cdci_gen.runtime.tables import Table
 
 SENSOR_RISK = 1e-4  # models/railway.py: each sensor interval 1 - 1e-4
@@ -513,7 +514,14 @@ def test_a_validated_scenario_predicts_with_the_validated_mode(
         modes.append(kwargs.get("validated", False))
         return propagate(*args, **kwargs)
 
+    flat = predictor_module.validated_flat
+
+    def spy_flat(*args, **kwargs):  # the runner's validated C path (no propagate call)
+        modes.append(True)
+        return flat(*args, **kwargs)
+
     monkeypatch.setattr(predictor, "propagate", spy)
+    monkeypatch.setattr(predictor_module, "validated_flat", spy_flat)
     default = Observer(predictor, railway, tables=tables).run(short_log[:60])
     assert not any(modes)  # the compiled default path (propagate is not called)
     validated = Observer(predictor, railway.with_validated(), tables=tables).run(short_log[:60])
