@@ -279,17 +279,45 @@ def test_the_runners_validated_flat_path_hands_what_it_does_not_take_to_propagat
     pytest.param((np.array([1.0, 40.0, 0.0]), np.array([1.0, 40.0, 0.0]), np.array([300.0]),
                   np.array([300.0]), THETA, THETA), id="point-across-breakpoints"),
 ])
-def test_the_c_step_is_the_numpy_step(box):
+def test_the_c_step_is_the_numpy_step(box, monkeypatch):
+    """Without its float guess, the C step is the numpy step: the same steps and
+    evaluations, results within 1e-12."""
     if validated_tape.library() is None:
         pytest.skip("no C compiler")
     pred = load_predictor(ROOT / "generated" / "railway.py", compile=False)
     args = (pred._module, 0.0, 0.05, box, pred._prepare_tables(KINKY), pred._table_args,
             pred.state_domain)
     lo_n, hi_n, stats_n = v.validated_propagate(*args)
+    monkeypatch.setattr(v, "GUESS_ITERATIONS", (0, 0))
     lo_c, hi_c, stats_c = v.validated_propagate(*args, compiled=True)
     assert vars(stats_c) == vars(stats_n)
     scale = 1e-12 * (1 + np.abs(lo_n))
     assert np.all(np.abs(lo_c - lo_n) <= scale) and np.all(np.abs(hi_c - hi_n) <= scale)
+
+
+@pytest.mark.parametrize(("box", "span"), [
+    pytest.param((np.array([1.0, 10.0, 0.0]), np.array([2.0, 10.2, 0.002]), np.array([200.0]),
+                  np.array([210.0]), THETA, THETA), 0.5, id="box"),
+    pytest.param((np.array([1.0, 40.0, 0.0]), np.array([1.0, 40.0, 0.0]), np.array([300.0]),
+                  np.array([300.0]), THETA, THETA), 0.3, id="point-across-breakpoints"),
+])
+def test_the_c_steps_float_guess_saves_evaluations_not_width(box, span, monkeypatch):
+    """The C step's guess (GUESS_ITERATIONS Picard iterations on float polynomials
+    before the Taylor-model ones): fewer evaluations on Taylor models (measured: 197
+    against 225, 120 against 170), the same steps, widths within 10% (the box's to
+    1e-12; the point box's, ~1e-11 of rounding, 5% wider); a guess only, the
+    inclusion check is the proof."""
+    if validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "railway.py")
+    args = (pred._module, 0.0, span, box, pred._prepare_tables(KINKY), pred._table_args,
+            pred.state_domain)
+    lo, hi, guessed = v.validated_propagate(*args, compiled=True)
+    monkeypatch.setattr(v, "GUESS_ITERATIONS", (0, 0))
+    lo_p, hi_p, plain = v.validated_propagate(*args, compiled=True)
+    assert (guessed.accepted, guessed.rejected) == (plain.accepted, plain.rejected)
+    assert guessed.evaluations < 0.9 * plain.evaluations
+    assert np.all(hi - lo <= 1.1 * (hi_p - lo_p))
 
 
 def test_the_held_values_instructions_run_once_per_box_as_a_prologue(monkeypatch):
@@ -492,6 +520,7 @@ def test_steps_after_the_first_start_from_the_last_polynomial(compiled, monkeypa
            np.array([210.0]), THETA, THETA)
     args = (pred._module, 0.0, 1.0, box, pred._prepare_tables(smooth), pred._table_args,
             pred.state_domain)
+    monkeypatch.setattr(v, "GUESS_ITERATIONS", (0, 0))  # the C step's float guess: none
     lo, hi, warm = v.validated_propagate(*args, compiled=compiled)
     iterations = v.WARM_ITERATIONS
     monkeypatch.setattr(v, "WARM_ITERATIONS", 0)

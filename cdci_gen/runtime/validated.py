@@ -88,7 +88,15 @@ Step control
     as they are when the same start is retried shorter) and takes
     ``WARM_ITERATIONS`` (each iteration makes one more coefficient the
     Picard operator's; the start is only a guess, the inclusion below is
-    the proof). The model is inflated and iterated until ``P(Y) within Y``
+    the proof). The C step first iterates the Picard operator ``GUESS_ITERATIONS``
+    times on plain float polynomials (each decision as the exact polynomials
+    take it just after ``tau = 0``; runtime/c/cdci_taylor.c, "the guess"), then
+    the Taylor-model iterations start from that polynomial and stop once one
+    moves no component by more than its own width and ``2**-44 (1 + |y0|)``
+    (as many as without the guess at most; usually one): fewer evaluations on
+    Taylor models, the same inclusion check; the numpy step takes no guess
+    (the C step with ``GUESS_ITERATIONS = (0, 0)`` is the numpy step, step for
+    step). The model is inflated and iterated until ``P(Y) within Y``
     (coefficient-wise, which implies it at every ``tau``), at most
     ``VERIFY_TRIES`` times, else the step is quartered. The width of each
     component's enclosure at ``h`` (all of it is loss: the step starts from a
@@ -135,6 +143,10 @@ VERIFY_TRIES = 6
 WIDTH_RETRIES = 3
 #: Picard iterations of a step started from the last step's polynomial (0: none).
 WARM_ITERATIONS = 2
+#: The C step's guess (cold, warm): Picard iterations in plain floating point before
+#: the Taylor-model ones, from the constant model and from the last step's polynomial
+#: (runtime/c/cdci_taylor.c, "the guess"; (0, 0): none, the numpy step's iterations).
+GUESS_ITERATIONS = (ORDER + 1, 2)
 MIN_STEP_FRACTION = 1e-12
 
 _NUM = NumpyOps()
@@ -1245,7 +1257,7 @@ def validated_propagate(
                          (dom_lo, dom_hi))
         whole = None if c_step is None else c_step.propagate(
             y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION, WIDTH_RETRIES,
-            WARM_ITERATIONS)
+            WARM_ITERATIONS, GUESS_ITERATIONS)
         if whole is not None:
             # the loop below, run in C (no Python between steps)
             y, stats.accepted, stats.rejected = whole
@@ -1275,7 +1287,8 @@ def validated_propagate(
             if min_step < hk < h and hk >= 2.0**-10 * h and t1 - (t + hk) >= min_step:
                 resume, h, last = h - hk, hk, False  # past the breakpoint, the step goes on
         if c_step is not None:
-            status, ends, poly, kink = c_step.step(y, h, guess, WARM_ITERATIONS)
+            status, ends, poly, kink = c_step.step(y, h, guess, WARM_ITERATIONS,
+                                                   GUESS_ITERATIONS)
             stats.evaluations = c_step.evaluations
             if status != 0 and h <= min_step:
                 c_step = None  # the numpy step raises the error it meets
@@ -1400,7 +1413,7 @@ def validated_flat(
     if c_step is None:
         return None
     whole = c_step.propagate(y, t0, t1, rtol, atol, max_steps, MIN_STEP_FRACTION,
-                             WIDTH_RETRIES, WARM_ITERATIONS)
+                             WIDTH_RETRIES, WARM_ITERATIONS, GUESS_ITERATIONS)
     return None if whole is None else whole[0].tolist()
 
 

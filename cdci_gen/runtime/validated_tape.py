@@ -128,6 +128,12 @@ class _Tape(ctypes.Structure):
         ("ready", ctypes.c_longlong),
         ("pgen", ctypes.c_longlong),
         ("kink", ctypes.c_double),
+        ("fw", ctypes.c_void_p),
+        ("fsel", ctypes.c_void_p),
+        ("guess_cold", ctypes.c_longlong),
+        ("guess_warm", ctypes.c_longlong),
+        ("guesses", ctypes.c_longlong),
+        ("fready", ctypes.c_longlong),
     ]
 
 
@@ -321,6 +327,11 @@ class TaylorStepper:
         self._vn = ctypes.create_string_buffer(lib.cdci_tm_vn_entry_size() * 2 * capacity)
         t.vn, t.vn_cap, t.gen = ctypes.addressof(self._vn), capacity, 0
         t.prologue, t.ready, t.pgen = prologue, 0, 0
+        # the guess's float slots and decisions (validated.GUESS_ITERATIONS)
+        self._fw = ctypes.create_string_buffer(lib.cdci_tm_fp_size() * slots)
+        self._fsel = np.zeros(slots, dtype=np.intc)
+        t.fw, t.fsel = ctypes.addressof(self._fw), self._fsel.ctypes.data
+        t.guess_cold, t.guess_warm, t.guesses, t.fready = 0, 0, 0, 0
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)
@@ -340,20 +351,29 @@ class TaylorStepper:
             fixed[:] = inputs[k]
         self._dom[0][:] = domain[0]
         self._dom[1][:] = domain[1]
-        self._tape.evaluations = 0
-        self._tape.ready = 0  # the prologue runs again, on these values
+        self._tape.evaluations = self._tape.guesses = 0
+        self._tape.ready = self._tape.fready = 0  # the prologues run again, on these values
 
     @property
     def evaluations(self) -> int:
         return int(self._tape.evaluations)
 
+    @property
+    def guesses(self) -> int:
+        """Float evaluations of the tape (the guesses' Picard iterations)."""
+        return int(self._tape.guesses)
+
     def propagate(self, y0: np.ndarray, t0: float, t1: float, rtol: float, atol: float,
                   max_steps: int, min_fraction: float, width_retries: int,
-                  warm_iterations: int) -> tuple[np.ndarray, int, int] | None:
+                  warm_iterations: int, guess_iterations: tuple[int, int] = (0, 0),
+                  ) -> tuple[np.ndarray, int, int] | None:
         """The whole integration from t0 to t1 with the step controller in C (that of
         :func:`cdci_gen.runtime.validated.validated_propagate`, decision for decision):
         ``(y, accepted, rejected)``, or None where that controller would raise or hand a
-        step to numpy (the caller then integrates step by step, counters reset)."""
+        step to numpy (the caller then integrates step by step, counters reset).
+        ``guess_iterations``: (cold, warm) float Picard iterations of each step's guess
+        (``validated.GUESS_ITERATIONS``; 0: none)."""
+        self._tape.guess_cold, self._tape.guess_warm = guess_iterations
         y, counts = self._io
         y[:] = y0
         counts[:] = 0
@@ -368,13 +388,15 @@ class TaylorStepper:
         return y.copy(), int(counts[0]), int(counts[1])
 
     def step(self, y0: np.ndarray, h: float, guess: np.ndarray | None = None,
-             warm_iterations: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
+             warm_iterations: int = 0, guess_iterations: tuple[int, int] = (0, 0),
+             ) -> tuple[int, np.ndarray, np.ndarray, float]:
         """``(status, ends, poly, kink)``: ends (2n, 2) the enclosures at h of the lower
         and upper bounds' components, poly (2n, K + 1) the verified image's midpoint
         coefficients (both valid with status ``STATUS_OK``), kink the step's first kink
         (the time up to which a decision it could not take holds; inf: none);
         ``guess`` (2n, K + 1) a warm start of ``warm_iterations`` Picard iterations
-        (None: cold)."""
+        (None: cold), ``guess_iterations`` as for :meth:`propagate`."""
+        self._tape.guess_cold, self._tape.guess_warm = guess_iterations
         self._y[:] = y0
         tape, y, ends = self._args
         start = None

@@ -1129,6 +1129,12 @@ typedef struct {
   long long ready;            /* 0: the prologue has not run for the bound box */
   long long pgen;             /* the prologue run the first half's entries belong to */
   double kink;                /* the last step's landing point (kink_at), or inf */
+  void *fw;                   /* the guess's slots (fp), one per work slot */
+  int *fsel;                  /* the guess's SELECT decisions, one per work slot */
+  long long guess_cold;       /* float Picard iterations of a cold start's guess (0: none) */
+  long long guess_warm;       /* ... of a warm start's (from the last step's polynomial) */
+  long long guesses;          /* float evaluations of the tape (the guesses') */
+  long long fready;           /* 0: the guess's prologue has not run for the bound box */
 } tm_tape;
 
 /* -- value numbering -------------------------------------------------------------------
@@ -1338,7 +1344,326 @@ static double needed(const tm *a, const tm *b) {
   return mx(-sum_dn(below, K), sum_up(above, K));
 }
 
+/* -- the guess: the Picard iterations in plain floating point ------------------------
+ * A guess only (the inclusion check of tm_step is the proof): the polynomial parts
+ * the rigorous iterations start from, the Picard operator iterated on float
+ * polynomials (degree K, higher terms dropped) with each decision taken as the exact
+ * polynomials' would be just after tau = 0: by the sign of the first nonzero
+ * coefficient of a difference (min, max, comparisons, abs, a table's segment), a
+ * condition by its value at 0, functions by their expansion about the value at 0.
+ * validated.py's _Guess is the same interpreter, operation for operation. */
+typedef struct { double c[NC]; } fp;
+
+static void fp_const(fp *r, double v) { memset(r, 0, sizeof *r); r->c[0] = v; }
+
+/* the sign of x just after 0: of its first nonzero coefficient (0: all are) */
+static int fp_sign(const fp *x) {
+  for (int k = 0; k < NC; ++k)
+    if (x->c[k] != 0.0) return x->c[k] > 0 ? 1 : (x->c[k] < 0 ? -1 : 0);
+  return 0;
+}
+
+static int fp_cmp(const fp *a, const fp *b) {
+  fp d;
+  for (int k = 0; k < NC; ++k) d.c[k] = a->c[k] - b->c[k];
+  return fp_sign(&d);
+}
+
+static void fp_mul(fp *r, const fp *a, const fp *b) {
+  fp o;
+  for (int k = 0; k < NC; ++k) {
+    double s = 0.0;
+    for (int i = 0; i <= k; ++i) s += a->c[i] * b->c[k - i];
+    o.c[k] = s;
+  }
+  *r = o;
+}
+
+static void fp_div(fp *r, const fp *a, const fp *b) {
+  fp o;
+  for (int k = 0; k < NC; ++k) {
+    double s = a->c[k];
+    for (int i = 0; i < k; ++i) s -= o.c[i] * b->c[k - i];
+    o.c[k] = s / b->c[0];
+  }
+  *r = o;
+}
+
+/* sum_j f[j] (g - g_0)^j */
+static void fp_compose(fp *r, const fp *g, const double *f) {
+  fp d = *g, acc;
+  d.c[0] = 0.0;
+  fp_const(&acc, f[K]);
+  for (int j = K - 1; j >= 0; --j) {
+    fp_mul(&acc, &acc, &d);
+    acc.c[0] += f[j];
+  }
+  *r = acc;
+}
+
+/* r with r' = q (the series q of degree K - 1 used), r_0 = v */
+static void fp_integral(fp *r, const fp *q, double v) {
+  fp o;
+  o.c[0] = v;
+  for (int k = 1; k < NC; ++k) o.c[k] = q->c[k - 1] / k;
+  *r = o;
+}
+
+static void fp_deriv(fp *r, const fp *x) {
+  fp o;
+  for (int k = 0; k < K; ++k) o.c[k] = (k + 1) * x->c[k + 1];
+  o.c[K] = 0.0;
+  *r = o;
+}
+
+static void fp_function(fp *r, int op, const fp *x, double p) {
+  double a = x->c[0], f[NC];
+  switch (op) {
+    case T_SIN: case T_COS: {
+      double s = sin(a), c = cos(a), cyc[4], fac = 1.0;
+      if (op == T_COS) { cyc[0] = c; cyc[1] = -s; cyc[2] = -c; cyc[3] = s; }
+      else { cyc[0] = s; cyc[1] = c; cyc[2] = -s; cyc[3] = -c; }
+      for (int j = 0; j < NC; ++j) { if (j) fac *= j; f[j] = cyc[j % 4] / fac; }
+      break;
+    }
+    case T_EXP: {
+      double e = exp(a), fac = 1.0;
+      for (int j = 0; j < NC; ++j) { if (j) fac *= j; f[j] = e / fac; }
+      break;
+    }
+    case T_LOG: {
+      double pw = 1.0;
+      f[0] = log(a);
+      for (int j = 1; j < NC; ++j) { pw *= a; f[j] = (j % 2 ? 1.0 : -1.0) / (j * pw); }
+      break;
+    }
+    case T_SQRT: case T_POW: case T_CONSTPOW: {
+      double q = op == T_SQRT ? 0.5 : p, binom = 1.0;
+      f[0] = op == T_SQRT ? sqrt(a) : pow(a, q);
+      for (int j = 1; j < NC; ++j) {
+        binom = binom * (q - (j - 1)) / j;
+        f[j] = binom * pow(a, q - j);
+      }
+      break;
+    }
+    case T_ATAN: {
+      /* atan(x)' = x' / (1 + x^2) */
+      fp d, q, one;
+      fp_deriv(&d, x);
+      fp_mul(&q, x, x);
+      q.c[0] += 1.0;
+      fp_div(&one, &d, &q);
+      fp_integral(r, &one, atan(a));
+      return;
+    }
+    case T_TAN: {
+      /* tan(x)' = x' (1 + tan(x)^2), coefficient by coefficient */
+      fp d, t, q;
+      fp_deriv(&d, x);
+      fp_const(&t, tan(a));
+      for (int k = 1; k < NC; ++k) {
+        fp_mul(&q, &t, &t);
+        q.c[0] += 1.0;
+        fp_mul(&q, &q, &d);
+        t.c[k] = q.c[k - 1] / k;
+      }
+      *r = t;
+      return;
+    }
+    default:
+      for (int j = 0; j < NC; ++j) f[j] = NAN;
+  }
+  fp_compose(r, x, f);
+}
+
+static void fp_table_end(fp *r, const tm_table *t, const fp *p) {
+  long long k = segment(t, p->c[0]);
+  if (p->c[0] == t->x[k] && k > 0) {
+    /* on a breakpoint: the segment the argument moves into */
+    fp d = *p;
+    d.c[0] = 0.0;
+    if (fp_sign(&d) < 0) k -= 1;
+  }
+  double slope = (t->y[k + 1] - t->y[k]) / (t->x[k + 1] - t->x[k]);
+  *r = *p;
+  r->c[0] -= t->x[k];
+  for (int j = 0; j < NC; ++j) r->c[j] *= slope;
+  r->c[0] += t->y[k];
+}
+
+static void fp_table_query(fp *out, const tm_table *t, const fp *plo, const fp *phi) {
+  fp at_lo, at_hi, lo, hi;
+  fp_table_end(&at_lo, t, plo);
+  fp_table_end(&at_hi, t, phi);
+  lo = fp_cmp(&at_lo, &at_hi) <= 0 ? at_lo : at_hi;
+  hi = fp_cmp(&at_lo, &at_hi) >= 0 ? at_lo : at_hi;
+  double a = plo->c[0], b = phi->c[0];
+  for (long long i = first_above(t, a); i < t->n && t->x[i] < b; ++i) {
+    if (!(t->x[i] > a)) continue;
+    fp v;
+    fp_const(&v, t->y[i]);
+    if (fp_cmp(&v, &lo) < 0) lo = v;
+    if (fp_cmp(&v, &hi) > 0) hi = v;
+  }
+  out[0] = lo; out[1] = hi; out[2] = at_lo; out[3] = at_hi;
+  out[4] = at_lo; out[5] = at_lo; out[6] = at_hi; out[7] = at_hi;
+}
+
+/* code[from, to) on the guess's slots; rates (2n) written; 0 where an OUTPUT of the
+ * undefined flag is true (the guess is then not taken) */
+static int fp_run(tm_tape *T, long long from, long long to, const fp *e, const fp *tab, fp *rates) {
+  long long n = T->n;
+  fp *w = (fp *)T->fw;
+  int *sel = T->fsel;
+  for (long long k = from; k < to; ++k) {
+    const int *p = T->code + 4 * k;
+    int op = p[0];
+    fp *r = &w[p[1]], res;
+    const fp *x = &w[p[2]], *y = &w[p[3]];
+    switch (op) {
+      case T_KEEP: *r = *x; continue;
+      case T_CONST: fp_const(r, T->constants[p[2]]); continue;
+      case T_INPUT: {
+        int arg = p[2], nz = p[3];
+        if (arg == 0) *r = e[nz];
+        else if (arg == 1) *r = e[n + nz];
+        else if (arg == 6) *r = tab[nz];
+        else {
+          long long off = arg == 2 ? 0 : arg == 3 ? T->m : arg == 4 ? 2 * T->m : 2 * T->m + T->q;
+          fp_const(r, T->held[off + nz]);
+        }
+        continue;
+      }
+      case T_OUTPUT:
+        if (p[1] == 2) { if (w[p[2]].c[0] != 0.0) return 0; }
+        else if (rates) rates[p[1] * n + p[3]] = w[p[2]];
+        continue;
+      case T_ADD: for (int j = 0; j < NC; ++j) res.c[j] = x->c[j] + y->c[j]; break;
+      case T_SUB: for (int j = 0; j < NC; ++j) res.c[j] = x->c[j] - y->c[j]; break;
+      case T_NEG: for (int j = 0; j < NC; ++j) res.c[j] = -x->c[j]; break;
+      case T_TWICE: for (int j = 0; j < NC; ++j) res.c[j] = 2.0 * x->c[j]; break;
+      case T_MUL: fp_mul(&res, x, y); break;
+      case T_SQ: fp_mul(&res, x, x); break;
+      case T_DIV: fp_div(&res, x, y); break;
+      case T_FABS:
+        if (fp_sign(x) < 0) for (int j = 0; j < NC; ++j) res.c[j] = -x->c[j];
+        else res = *x;
+        break;
+      case T_FLOOR: fp_const(&res, floor(x->c[0])); break;
+      case T_CEIL: fp_const(&res, ceil(x->c[0])); break;
+      case T_LT: fp_const(&res, fp_cmp(x, y) < 0); break;
+      case T_LE: fp_const(&res, fp_cmp(x, y) <= 0); break;
+      case T_EQ: fp_const(&res, fp_cmp(x, y) == 0); break;
+      case T_NE: fp_const(&res, fp_cmp(x, y) != 0); break;
+      case T_NOT: fp_const(&res, x->c[0] == 0.0); break;
+      case T_AND: fp_const(&res, x->c[0] != 0.0 && y->c[0] != 0.0); break;
+      case T_OR: fp_const(&res, x->c[0] != 0.0 || y->c[0] != 0.0); break;
+      case T_IF_ELSE_ZERO: if (x->c[0] != 0.0) res = *y; else fp_const(&res, 0.0); break;
+      case T_SELECT: res = *y; sel[p[1]] = x->c[0] != 0.0; break;
+      case T_ELSE: res = sel[p[2]] ? *x : *y; break;
+      case T_FMIN: res = fp_cmp(x, y) <= 0 ? *x : *y; break;
+      case T_FMAX: res = fp_cmp(x, y) >= 0 ? *x : *y; break;
+      case T_ATAN2: {
+        /* atan2(x, y)' = (y x' - x y') / (x^2 + y^2) */
+        fp dx, dy, a, b, q;
+        fp_deriv(&dx, x);
+        fp_deriv(&dy, y);
+        fp_mul(&a, y, &dx);
+        fp_mul(&b, x, &dy);
+        for (int j = 0; j < NC; ++j) a.c[j] -= b.c[j];
+        fp_mul(&b, x, x);
+        fp_mul(&q, y, y);
+        for (int j = 0; j < NC; ++j) b.c[j] += q.c[j];
+        fp_div(&q, &a, &b);
+        fp_integral(&res, &q, atan2(x->c[0], y->c[0]));
+        break;
+      }
+      case T_CONSTPOW: case T_POW: {
+        int constant = 1;
+        for (int j = 1; j < NC; ++j) if (y->c[j] != 0.0) constant = 0;
+        if (!constant) { for (int j = 0; j < NC; ++j) res.c[j] = NAN; break; }
+        fp_function(&res, op, x, y->c[0]);
+        break;
+      }
+      default: fp_function(&res, op, x, 0.0); break;
+    }
+    *r = res;
+  }
+  return 1;
+}
+
+/* the bounds on the float polynomials y (2n): rates (2n); 0 where not finite */
+static int fp_rates(tm_tape *T, const fp *y, fp *rates) {
+  long long n = T->n;
+  fp e[2 * n], tab[8 * (T->n_tables > 0 ? T->n_tables : 1)];
+  T->guesses++;
+  for (long long i = 0; i < 2 * n; ++i) {
+    long long d = i % n;
+    fp v = y[i], c;
+    if (isfinite(T->dom_lo[d])) { fp_const(&c, T->dom_lo[d]); if (fp_cmp(&v, &c) < 0) v = c; }
+    if (isfinite(T->dom_hi[d])) { fp_const(&c, T->dom_hi[d]); if (fp_cmp(&v, &c) > 0) v = c; }
+    e[i] = v;
+  }
+  for (long long k = 0; k < T->n_tables; ++k) {
+    const tm_table *t = &T->tables[k];
+    fp *out = tab + 8 * k;
+    if (t->kind == 0) fp_table_query(out, t, &e[t->index], &e[n + t->index]);
+    else {
+      const double *v = t->fixed;
+      fp_const(&out[0], v[0]);
+      fp_const(&out[1], v[1]);
+      fp_const(&out[2], 0.5 * v[4] + 0.5 * v[5]);
+      fp_const(&out[3], 0.5 * v[6] + 0.5 * v[7]);
+      for (int j = 4; j < 8; ++j) fp_const(&out[j], v[j]);
+    }
+  }
+  if (!T->fready) {
+    if (!fp_run(T, 0, T->prologue, e, tab, NULL)) return 0;
+    T->fready = 1;
+  }
+  if (!fp_run(T, T->prologue, T->length, e, tab, rates)) return 0;
+  for (long long i = 0; i < 2 * n; ++i)
+    for (int j = 0; j < NC; ++j)
+      if (!isfinite(rates[i].c[j])) return 0;
+  return 1;
+}
+
+/* The guess (2n x NC, its constant terms y0's): `iterations` float Picard iterations
+ * from `start` (2n x NC; NULL: the constant y0). Returns 0 where it is not finite
+ * (or an iteration fails): no guess then. */
+static int fp_guess(tm_tape *T, const double *y0, const double *start, int iterations,
+                    double *guess) {
+  long long n2 = 2 * T->n;
+  fp g[n2], rt[n2];
+  for (long long i = 0; i < n2; ++i) {
+    fp_const(&g[i], y0[i]);
+    if (start)
+      for (int k = 1; k < NC; ++k) g[i].c[k] = start[i * NC + k];
+  }
+  for (int it = 0; it < iterations; ++it) {
+    if (!fp_rates(T, g, rt)) return 0;
+    for (long long i = 0; i < n2; ++i) fp_integral(&g[i], &rt[i], y0[i]);
+  }
+  for (long long i = 0; i < n2; ++i)
+    for (int k = 0; k < NC; ++k) {
+      if (!isfinite(g[i].c[k])) return 0;
+      guess[i * NC + k] = g[i].c[k];
+    }
+  return 1;
+}
+
 #define VERIFY_TRIES 6
+
+/* how far the iteration a -> b moved the polynomial beyond b's own width over the step
+ * (sum over the terms above the constant of |mid b_k - mid a_k| - width b_k, times h^k) */
+static double shift_of(const tm *b, const tm *a) {
+  double s = 0.0;
+  for (int k = 1; k < NC; ++k) {
+    double move = fabs((0.5 * b->lo[k] + 0.5 * b->hi[k]) - (0.5 * a->lo[k] + 0.5 * a->hi[k]));
+    s += (move - (b->hi[k] - b->lo[k])) * hup[k];
+  }
+  return s;
+}
 
 /* A warm start: p (2n x NC, a polynomial in tau from the last start) re-expanded
  * about tau = h: q_j = sum_k p_k binom(k, j) h^(k - j), in validated.py's order.
@@ -1383,14 +1708,37 @@ static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const d
   long long n2 = 2 * T->n;
   tm *models = T->models, *image = T->image, *cand = T->cand;
   double *rr = T->rr, *need = T->need;
-  int status, iterations = guess ? warm_iterations : K + 2;
-  set_h(h);
-  for (long long i = 0; i < n2; ++i) {
-    tm_const(&models[i], y0[i], y0[i]);
-    if (guess)
-      for (int k = 1; k < NC; ++k) models[i].lo[k] = models[i].hi[k] = guess[i * NC + k];
+  int status, iterations = guess ? warm_iterations : K + 2, settled = 0;
+  long long guessing = guess ? T->guess_warm : T->guess_cold;
+  const double *start = guess;
+  double refined[n2 * NC];
+  if (guessing > 0 && warm_iterations > 0 && T->fw &&
+      fp_guess(T, y0, guess, (int)guessing, refined)) {
+    /* one Taylor-model iteration from the float iterations' polynomial, taken if it
+     * moves no component by more than its own width and 2^-44 (1 + |y0|) (shift_of);
+     * else (a decision the float iterations took one way that the models leave open:
+     * a tie, a crossing) the iterations without the guess, from the start */
+    guess = refined;
+    settled = 1;
   }
-  for (int it = 0; it < iterations; ++it) {
+  set_h(h);
+  for (;;) {
+    for (long long i = 0; i < n2; ++i) {
+      tm_const(&models[i], y0[i], y0[i]);
+      if (guess)
+        for (int k = 1; k < NC; ++k) models[i].lo[k] = models[i].hi[k] = guess[i * NC + k];
+    }
+    if (!settled) break;
+    if ((status = rates(T, models)) != S_OK) return status;
+    picard(T, y0, T->rates, image);
+    int moved = 0;
+    for (long long i = 0; i < n2 && !moved; ++i)
+      if (!(shift_of(&image[i], &models[i]) <= 0x1p-44 * (1.0 + fabs(y0[i])))) moved = 1;
+    if (!moved) break;
+    settled = 0;
+    guess = start;
+  }
+  for (int it = 0; !settled && it < iterations; ++it) {
     if ((status = rates(T, models)) != S_OK) return status;
     picard(T, y0, T->rates, it == iterations - 1 ? image : models);
   }
@@ -1431,6 +1779,7 @@ int cdci_tm_slot_size(void) { return (int)sizeof(tm); }
 int cdci_tm_tape_size(void) { return (int)sizeof(tm_tape); }
 int cdci_tm_table_size(void) { return (int)sizeof(tm_table); }
 int cdci_tm_vn_entry_size(void) { return (int)sizeof(vn_entry); }
+int cdci_tm_fp_size(void) { return (int)sizeof(fp); }
 
 /* a polynomial's value at tau from its start p0 (its other coefficients q[1..K]) */
 static double poly_at(double p0, const double *q, double tau) {
