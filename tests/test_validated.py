@@ -302,11 +302,11 @@ def test_the_c_step_is_the_numpy_step(box, monkeypatch):
                   np.array([300.0]), THETA, THETA), 0.3, id="point-across-breakpoints"),
 ])
 def test_the_c_steps_float_guess_saves_evaluations_not_width(box, span, monkeypatch):
-    """The C step's guess (GUESS_ITERATIONS Picard iterations on float polynomials
-    before the Taylor-model ones): fewer evaluations on Taylor models (measured: 197
-    against 225, 120 against 170), the same steps, widths within 10% (the box's to
-    1e-12; the point box's, ~1e-11 of rounding, 5% wider); a guess only, the
-    inclusion check is the proof."""
+    """The C step's guess (GUESS_ITERATIONS Picard iterations on float polynomials,
+    checked first): fewer evaluations on Taylor models (measured: 168 against 225,
+    85 against 170), the same steps, widths within 10% (the box's to 1e-12; the
+    point box's, ~1e-11 of rounding, 5% wider); a guess only, the inclusion check
+    is the proof."""
     if validated_tape.library() is None:
         pytest.skip("no C compiler")
     pred = load_predictor(ROOT / "generated" / "railway.py")
@@ -316,7 +316,7 @@ def test_the_c_steps_float_guess_saves_evaluations_not_width(box, span, monkeypa
     monkeypatch.setattr(v, "GUESS_ITERATIONS", (0, 0))
     lo_p, hi_p, plain = v.validated_propagate(*args, compiled=True)
     assert (guessed.accepted, guessed.rejected) == (plain.accepted, plain.rejected)
-    assert guessed.evaluations < 0.9 * plain.evaluations
+    assert guessed.evaluations < 0.8 * plain.evaluations
     assert np.all(hi - lo <= 1.1 * (hi_p - lo_p))
 
 

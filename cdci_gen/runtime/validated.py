@@ -90,13 +90,15 @@ Step control
     Picard operator's; the start is only a guess, the inclusion below is
     the proof). The C step first iterates the Picard operator ``GUESS_ITERATIONS``
     times on plain float polynomials (each decision as the exact polynomials
-    take it just after ``tau = 0``; runtime/c/cdci_taylor.c, "the guess"), then
-    the Taylor-model iterations start from that polynomial and stop once one
-    moves no component by more than its own width and ``2**-44 (1 + |y0|)``
-    (as many as without the guess at most; usually one): fewer evaluations on
-    Taylor models, the same inclusion check; the numpy step takes no guess
-    (the C step with ``GUESS_ITERATIONS = (0, 0)`` is the numpy step, step for
-    step). The model is inflated and iterated until ``P(Y) within Y``
+    take it just after ``tau = 0``; runtime/c/cdci_taylor.c, "the guess") and
+    checks that polynomial, with remainders of twice its next term's estimate
+    and ``2**-50 (1 + |y0|)``, by one inclusion check (below); only where it
+    fails (a tie or a crossing the float iterations decided one way, a
+    remainder estimated short) does it take the Taylor-model iterations
+    above. Usually one evaluation on Taylor models a step instead of
+    ``ORDER + 3`` or ``WARM_ITERATIONS + 1``, the same proof; the numpy step
+    takes no guess (the C step with ``GUESS_ITERATIONS = (0, 0)`` is the numpy
+    step, step for step). The model is inflated and iterated until ``P(Y) within Y``
     (coefficient-wise, which implies it at every ``tau``), at most
     ``VERIFY_TRIES`` times, else the step is quartered. The width of each
     component's enclosure at ``h`` (all of it is loss: the step starts from a
@@ -143,9 +145,10 @@ VERIFY_TRIES = 6
 WIDTH_RETRIES = 3
 #: Picard iterations of a step started from the last step's polynomial (0: none).
 WARM_ITERATIONS = 2
-#: The C step's guess (cold, warm): Picard iterations in plain floating point before
-#: the Taylor-model ones, from the constant model and from the last step's polynomial
-#: (runtime/c/cdci_taylor.c, "the guess"; (0, 0): none, the numpy step's iterations).
+#: The C step's guess (cold, warm): Picard iterations in plain floating point, from
+#: the constant model and from the last step's polynomial, whose polynomial one
+#: inclusion check tries first (runtime/c/cdci_taylor.c, "the guess"; (0, 0): none,
+#: the numpy step's iterations).
 GUESS_ITERATIONS = (ORDER + 1, 2)
 MIN_STEP_FRACTION = 1e-12
 

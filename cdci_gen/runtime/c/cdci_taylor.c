@@ -28,7 +28,9 @@
  * factor 0, TwoSum-exact sums), so constants' zero terms stay 0 rather than
  * subnormals (whose arithmetic is ~100 times slower on x86); the whole step
  * controller runs here (cdci_tm_propagate); a step after a verified one starts
- * its Picard iterations from that step's polynomial.
+ * its Picard iterations from that step's polynomial; a step first checks a guess,
+ * the Picard iterations on float polynomials (fp_guess), which usually verifies in
+ * one evaluation on Taylor models.
  */
 #include <math.h>
 #include <float.h>
@@ -1346,7 +1348,7 @@ static double needed(const tm *a, const tm *b) {
 
 /* -- the guess: the Picard iterations in plain floating point ------------------------
  * A guess only (the inclusion check of tm_step is the proof): the polynomial parts
- * the rigorous iterations start from, the Picard operator iterated on float
+ * tm_step checks first, the Picard operator iterated on float
  * polynomials (degree K, higher terms dropped) with each decision taken as the exact
  * polynomials' would be just after tau = 0: by the sign of the first nonzero
  * coefficient of a difference (min, max, comparisons, abs, a table's segment), a
@@ -1632,7 +1634,7 @@ static int fp_rates(tm_tape *T, const fp *y, fp *rates) {
  * from `start` (2n x NC; NULL: the constant y0). Returns 0 where it is not finite
  * (or an iteration fails): no guess then. */
 static int fp_guess(tm_tape *T, const double *y0, const double *start, int iterations,
-                    double *guess) {
+                    double *guess, double *top) {
   long long n2 = 2 * T->n;
   fp g[n2], rt[n2];
   for (long long i = 0; i < n2; ++i) {
@@ -1644,26 +1646,17 @@ static int fp_guess(tm_tape *T, const double *y0, const double *start, int itera
     if (!fp_rates(T, g, rt)) return 0;
     for (long long i = 0; i < n2; ++i) fp_integral(&g[i], &rt[i], y0[i]);
   }
-  for (long long i = 0; i < n2; ++i)
+  for (long long i = 0; i < n2; ++i) {
     for (int k = 0; k < NC; ++k) {
       if (!isfinite(g[i].c[k])) return 0;
       guess[i * NC + k] = g[i].c[k];
     }
+    top[i] = iterations > 0 ? rt[i].c[K] : 0.0;
+  }
   return 1;
 }
 
 #define VERIFY_TRIES 6
-
-/* how far the iteration a -> b moved the polynomial beyond b's own width over the step
- * (sum over the terms above the constant of |mid b_k - mid a_k| - width b_k, times h^k) */
-static double shift_of(const tm *b, const tm *a) {
-  double s = 0.0;
-  for (int k = 1; k < NC; ++k) {
-    double move = fabs((0.5 * b->lo[k] + 0.5 * b->hi[k]) - (0.5 * a->lo[k] + 0.5 * a->hi[k]));
-    s += (move - (b->hi[k] - b->lo[k])) * hup[k];
-  }
-  return s;
-}
 
 /* A warm start: p (2n x NC, a polynomial in tau from the last start) re-expanded
  * about tau = h: q_j = sum_k p_k binom(k, j) h^(k - j), in validated.py's order.
@@ -1703,50 +1696,16 @@ int cdci_tm_step(tm_tape *T, const double *y0, double h, double *ends, const dou
   return status;
 }
 
-static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
-                   int warm_iterations, double *poly) {
+/* The inclusion check from image (2n) and the remainders rr: at most `tries` times
+ * the candidate image + [-rr, rr] (constant terms), its Picard image, and rr raised
+ * where the image needs more. S_OK: verified (ends, poly written); S_FAIL: not within
+ * the tries (or not finite); another status: the bounds' own. */
+static int verify(tm_tape *T, const double *y0, int tries_max, double *ends, double *poly) {
   long long n2 = 2 * T->n;
-  tm *models = T->models, *image = T->image, *cand = T->cand;
+  tm *image = T->image, *cand = T->cand;
   double *rr = T->rr, *need = T->need;
-  int status, iterations = guess ? warm_iterations : K + 2, settled = 0;
-  long long guessing = guess ? T->guess_warm : T->guess_cold;
-  const double *start = guess;
-  double refined[n2 * NC];
-  if (guessing > 0 && warm_iterations > 0 && T->fw &&
-      fp_guess(T, y0, guess, (int)guessing, refined)) {
-    /* one Taylor-model iteration from the float iterations' polynomial, taken if it
-     * moves no component by more than its own width and 2^-44 (1 + |y0|) (shift_of);
-     * else (a decision the float iterations took one way that the models leave open:
-     * a tie, a crossing) the iterations without the guess, from the start */
-    guess = refined;
-    settled = 1;
-  }
-  set_h(h);
-  for (;;) {
-    for (long long i = 0; i < n2; ++i) {
-      tm_const(&models[i], y0[i], y0[i]);
-      if (guess)
-        for (int k = 1; k < NC; ++k) models[i].lo[k] = models[i].hi[k] = guess[i * NC + k];
-    }
-    if (!settled) break;
-    if ((status = rates(T, models)) != S_OK) return status;
-    picard(T, y0, T->rates, image);
-    int moved = 0;
-    for (long long i = 0; i < n2 && !moved; ++i)
-      if (!(shift_of(&image[i], &models[i]) <= 0x1p-44 * (1.0 + fabs(y0[i])))) moved = 1;
-    if (!moved) break;
-    settled = 0;
-    guess = start;
-  }
-  for (int it = 0; !settled && it < iterations; ++it) {
-    if ((status = rates(T, models)) != S_OK) return status;
-    picard(T, y0, T->rates, it == iterations - 1 ? image : models);
-  }
-  for (long long i = 0; i < n2; ++i) {
-    double nd = needed(&image[i], &models[i]);
-    rr[i] = 2.0 * nd + 8.881784197001252e-16 * fabs(y0[i]) + 1e-300;
-  }
-  for (int tries = 0; tries < VERIFY_TRIES; ++tries) {
+  int status;
+  for (int tries = 0; tries < tries_max; ++tries) {
     int ok = 1;
     for (long long i = 0; i < n2; ++i) {
       if (!isfinite(rr[i])) return S_FAIL;
@@ -1771,6 +1730,46 @@ static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const d
     for (long long i = 0; i < n2; ++i) rr[i] = mx(2.0 * need[i], rr[i]);
   }
   return S_FAIL;
+}
+
+static int tm_step(tm_tape *T, const double *y0, double h, double *ends, const double *guess,
+                   int warm_iterations, double *poly) {
+  long long n2 = 2 * T->n;
+  tm *models = T->models, *image = T->image;
+  double *rr = T->rr;
+  int status, iterations = guess ? warm_iterations : K + 2;
+  long long guessing = guess ? T->guess_warm : T->guess_cold;
+  double refined[n2 * NC], top[n2];
+  set_h(h);
+  if (guessing > 0 && warm_iterations > 0 && T->fw &&
+      fp_guess(T, y0, guess, (int)guessing, refined, top)) {
+    /* the float iterations' polynomial as the image, each remainder twice its next
+     * term's estimate (the last float rates' top coefficient h^(K+1) / (K+1)) and
+     * 2^-46 (1 + |y0|): one inclusion check; where it fails (a decision the float
+     * iterations took one way that the models leave open: a tie, a crossing; a
+     * remainder estimated short) the iterations without the guess */
+    for (long long i = 0; i < n2; ++i) {
+      tm_const(&image[i], y0[i], y0[i]);
+      for (int k = 1; k < NC; ++k) image[i].lo[k] = image[i].hi[k] = refined[i * NC + k];
+      rr[i] = 2.0 * fabs(top[i]) * hup[K + 1] / (K + 1) + 0x1p-50 * (1.0 + fabs(y0[i]));
+    }
+    if (verify(T, y0, 1, ends, poly) == S_OK) return S_OK;
+    kink_at = INFINITY;  /* the landing point as without the guess */
+  }
+  for (long long i = 0; i < n2; ++i) {
+    tm_const(&models[i], y0[i], y0[i]);
+    if (guess)
+      for (int k = 1; k < NC; ++k) models[i].lo[k] = models[i].hi[k] = guess[i * NC + k];
+  }
+  for (int it = 0; it < iterations; ++it) {
+    if ((status = rates(T, models)) != S_OK) return status;
+    picard(T, y0, T->rates, it == iterations - 1 ? image : models);
+  }
+  for (long long i = 0; i < n2; ++i) {
+    double nd = needed(&image[i], &models[i]);
+    rr[i] = 2.0 * nd + 8.881784197001252e-16 * fabs(y0[i]) + 1e-300;
+  }
+  return verify(T, y0, VERIFY_TRIES, ends, poly);
 }
 
 long long cdci_tm_evaluations(const tm_tape *T) { return T->evaluations; }
