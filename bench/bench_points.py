@@ -29,11 +29,11 @@ Session 5 (seed 5, 100 points each, 1 s; the railway 500 points, seed 2):
 railway; 1000 points each, seed 6: 0 misses, "used" 1.3e-1 on the
 vessel, 3.8e-2 on the single-track car, 1.5e-2 on the bicycle, 7.8e-2 on
 the trailer chain. The truth takes at most 0.13 of the half-width, which
-from a point box is nearly all margin: on the vessel's worst point (its first, v)
-it is 5.8e-13 off the midpoint, the margin 6.4e-12 (9 accepted steps), the
+from a point box is nearly all margin: on the vessel's worst point of
+seed 5 (its first, v) it is 5.8e-13 off the midpoint, the margin 6.4e-12 (9 accepted steps), the
 ends' drift 2e-15; a margin under a tenth of today's sum would have missed
 there, one step's tolerance (a ninth of it) would have held by 20 %. The
-single-track car's worst (point 86, vy): 7.9e-12 off, margin 4.0e-10 over
+single-track car's worst of seed 5 (point 86, vy): 7.9e-12 off, margin 4.0e-10 over
 67 steps.
 
 Run: ``nice python bench/bench_points.py [--models a,b] [--points N]
