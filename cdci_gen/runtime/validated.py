@@ -1270,7 +1270,8 @@ def validated_propagate(
     min_step = MIN_STEP_FRACTION * span
     error: CdciError | None = None
     widths = 0
-    pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi)
+    pending = None  # a verified step rejected for its width: (h, ratio, ratio / h, lo, hi,
+    # poly)
     guess = None  # the warm start of the next step (2n, order + 1), or None: cold
     resume = 0.0  # after a landing on a kink: the rest of the step that found it
     landing, landed = False, 0  # the step is a landing; landings in a row
@@ -1307,7 +1308,6 @@ def validated_propagate(
             if z is not None:
                 ends = [zc.at_end() for zc in z]
                 poly = np.array([0.5 * m.lo + 0.5 * m.hi for m in z])
-        taken = False
         if status != 0:
             guess = None
             stats.rejected += 1
@@ -1336,15 +1336,14 @@ def validated_propagate(
         if ratio > 1.0 and pending is not None and ratio / h >= 0.5 * pending[2]:
             # shortening did not narrow the result per second (a width of the first
             # order, from a decision left open): the longer step, as wide, is taken
-            h, ratio, lo, hi = pending[0], pending[1], pending[3], pending[4]
+            h, ratio, lo, hi, poly = pending[0], pending[1], pending[3], pending[4], pending[5]
             last = t + h >= t1 or t1 - (t + h) < min_step
             ratio = 0.9 ** (order + 1)  # hold the step
-            taken = True  # poly is the shorter step's: no warm start from it
             resume = 0.0
         elif ratio > 1.0 and widths < WIDTH_RETRIES and h > min_step:
             stats.rejected += 1
             widths += 1
-            pending = (h, ratio, ratio / h, lo, hi)
+            pending = (h, ratio, ratio / h, lo, hi, poly)
             # the first kink of the step, where one is found, is the next end (the step
             # then smooth, the next starting at a tie); else shorter by the width
             shrink = max(0.1, 0.9 * ratio ** (-1.0 / (order + 1)))
@@ -1358,7 +1357,7 @@ def validated_propagate(
         pending = None
         stats.accepted += 1
         t = t1 if last else t + h
-        guess = None if taken or WARM_ITERATIONS == 0 else _shift(poly, h)
+        guess = None if WARM_ITERATIONS == 0 else _shift(poly, h)
         y = np.concatenate([np.minimum(np.maximum(lo, dom_lo), dom_hi),
                             np.minimum(np.maximum(hi, dom_lo), dom_hi)])
         if not np.all(y[:n] <= y[n:]):

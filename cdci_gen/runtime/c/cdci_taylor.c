@@ -1283,6 +1283,14 @@ static void run(tm_tape *T, long long from, long long to, tm *flag_out, int main
       tm_point(r, op == T_SUB || op == T_LT || op == T_NE ? 0.0 : 1.0);
       continue;
     }
+    if ((op == T_LT || op == T_LE) &&
+        ((yy->pt && yy->lo[0] == INFINITY && tm_finite(x)) ||
+         (x->pt && x->lo[0] == -INFINITY && tm_finite(yy)))) {
+      /* a model of finite coefficients (finite at every tau) against an infinite
+       * point: true (the kernels' e < inf); the difference's range says so too */
+      tm_point(r, 1.0);
+      continue;
+    }
     if (op == T_ELSE) {
       tm res;
       tm_op(op, &res, x, yy, &T->sel[p[2]]);
@@ -1356,13 +1364,27 @@ static double needed(const tm *a, const tm *b) {
  * validated.py's _Guess is the same interpreter, operation for operation. */
 typedef struct { double c[NC]; } fp;
 
+/* set where a decision taken just after 0 is not the one at the step's end (the
+ * guess then straddles a kink: tm_step does not check it) */
+static _Thread_local int fp_switch;
+
 static void fp_const(fp *r, double v) { memset(r, 0, sizeof *r); r->c[0] = v; }
 
-/* the sign of x just after 0: of its first nonzero coefficient (0: all are) */
+static double fp_at(const fp *x, double tau) {
+  double v = x->c[K];
+  for (int k = K - 1; k >= 0; --k) v = v * tau + x->c[k];
+  return v;
+}
+
+/* the sign of x just after 0: of its first nonzero coefficient (0: all are); a
+ * sign at the step's end that differs sets fp_switch */
 static int fp_sign(const fp *x) {
-  for (int k = 0; k < NC; ++k)
-    if (x->c[k] != 0.0) return x->c[k] > 0 ? 1 : (x->c[k] < 0 ? -1 : 0);
-  return 0;
+  int s = 0;
+  for (int k = 0; k < NC && !s; ++k)
+    if (x->c[k] != 0.0) s = x->c[k] > 0 ? 1 : (x->c[k] < 0 ? -1 : 0);
+  double end = fp_at(x, step_h);
+  if ((end > 0 && s < 0) || (end < 0 && s > 0)) fp_switch = 1;
+  return s;
 }
 
 static int fp_cmp(const fp *a, const fp *b) {
@@ -1486,6 +1508,8 @@ static void fp_table_end(fp *r, const tm_table *t, const fp *p) {
     d.c[0] = 0.0;
     if (fp_sign(&d) < 0) k -= 1;
   }
+  double end = fp_at(p, step_h);
+  if (end < t->x[k] || end > t->x[k + 1]) fp_switch = 1;  /* it leaves the segment */
   double slope = (t->y[k + 1] - t->y[k]) / (t->x[k + 1] - t->x[k]);
   *r = *p;
   r->c[0] -= t->x[k];
@@ -1631,8 +1655,9 @@ static int fp_rates(tm_tape *T, const fp *y, fp *rates) {
 }
 
 /* The guess (2n x NC, its constant terms y0's): `iterations` float Picard iterations
- * from `start` (2n x NC; NULL: the constant y0). Returns 0 where it is not finite
- * (or an iteration fails): no guess then. */
+ * from `start` (2n x NC; NULL: the constant y0), set_h's step. Returns 0 where it is
+ * not finite, an iteration fails or the last one's decisions switch over the step
+ * (fp_switch): no guess then. */
 static int fp_guess(tm_tape *T, const double *y0, const double *start, int iterations,
                     double *guess, double *top) {
   long long n2 = 2 * T->n;
@@ -1643,9 +1668,11 @@ static int fp_guess(tm_tape *T, const double *y0, const double *start, int itera
       for (int k = 1; k < NC; ++k) g[i].c[k] = start[i * NC + k];
   }
   for (int it = 0; it < iterations; ++it) {
+    fp_switch = 0;
     if (!fp_rates(T, g, rt)) return 0;
     for (long long i = 0; i < n2; ++i) fp_integral(&g[i], &rt[i], y0[i]);
   }
+  if (fp_switch) return 0;  /* the last iteration's decisions switch over the step */
   for (long long i = 0; i < n2; ++i) {
     for (int k = 0; k < NC; ++k) {
       if (!isfinite(g[i].c[k])) return 0;
@@ -1832,7 +1859,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
   double span = t1 - t0, t = t0, h = span < 0.05 ? span : 0.05;
   double min_step = min_fraction * span;
   double ends[4 * n], z[n2], lo[n], hi[n], width[n2], p_lo[n], p_hi[n];
-  double p_h = 0, p_ratio = 0, p_rate = 0, guess[n2 * NC], poly[n2 * NC];
+  double p_h = 0, p_ratio = 0, p_rate = 0, guess[n2 * NC], poly[n2 * NC], p_poly[n2 * NC];
   int pending = 0, widths = 0, order = K, warm = 0;
   double resume = 0.0;  /* after a landing on a kink: the rest of the step that found it */
   int landing = 0, landed = 0;  /* the step is a landing; landings in a row */
@@ -1862,7 +1889,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       continue;
     }
     double ratio = -INFINITY;
-    int finite = 1, nan_ratio = 0, taken = 0;
+    int finite = 1, nan_ratio = 0;
     for (long long i = 0; i < n; ++i) {
       lo[i] = ends[2 * i];
       hi[i] = ends[2 * (n + i) + 1];
@@ -1890,7 +1917,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       memcpy(hi, p_hi, sizeof(double) * n);
       last = t + h >= t1 || t1 - (t + h) < min_step;
       ratio = pow(0.9, order + 1);
-      taken = 1;  /* poly is the shorter step's: no warm start from it */
+      memcpy(poly, p_poly, sizeof(double) * n2 * NC);  /* the longer step's polynomial */
       resume = 0.0;
     } else if (ratio > 1.0 && widths < width_retries && h > min_step) {
       rejected++;
@@ -1899,6 +1926,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
       p_h = h; p_ratio = ratio; p_rate = ratio / h;
       memcpy(p_lo, lo, sizeof(double) * n);
       memcpy(p_hi, hi, sizeof(double) * n);
+      memcpy(p_poly, poly, sizeof(double) * n2 * NC);
       double f = 0.9 * pow(ratio, -1.0 / (order + 1)), kink = T->kink;
       /* land on a kink; not a third time in a row (a kink that slides ahead) */
       if (kink > min_step && kink < h && landed < 2) {
@@ -1920,7 +1948,7 @@ int cdci_tm_propagate(tm_tape *T, double t0, double t1, double *y, double rtol, 
     pending = 0;
     accepted++;
     t = last ? t1 : t + h;
-    warm = !taken && warm_iterations > 0 && shift_poly(poly, h, guess, n2);
+    warm = warm_iterations > 0 && shift_poly(poly, h, guess, n2);
     const double *dl = T->dom_lo, *dh = T->dom_hi;
     for (long long i = 0; i < n; ++i) {
       /* np.minimum(np.maximum(v, lo), hi): NaN-free here */
