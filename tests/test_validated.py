@@ -452,6 +452,28 @@ def test_a_padded_point_expression_is_its_real_value_on_models(compiled):
         assert validated_tape.OPS.index("LT") not in code[:, 0]  # no `error < inf`
 
 
+def _kernel_rate(iv, th_lo, th_hi):
+    return iv.add(th_lo, th_hi, 1.0, 1.0)
+
+
+def test_the_c_tape_records_a_kernel_without_its_rounding_widenings():
+    """The float kernels widen each result for its rounding (down_exact: x (1 -+ 2**-50)
+    and a tiny, capped: products, a min, a select); on the C tape, whose values are real
+    results, ``[th, th] + 1`` is the ADD alone, and x(1) = th + 1 to a few ulps."""
+    if validated_tape.library() is None:
+        pytest.skip("no C compiler")
+    code, _, _ = validated_tape.record(_probe_module(_kernel_rate))
+    used = {validated_tape.OPS[k] for k in code[:, 0]}
+    assert "ADD" in used and not used & {"FMIN", "FMAX", "MUL", "SELECT", "ELSE"}
+    th = 0.44
+    box = (np.zeros(1), np.zeros(1), np.zeros(0), np.zeros(0), np.array([th]), np.array([th]))
+    domain = (np.array([-np.inf]), np.array([np.inf]))
+    for compiled in (False, True):
+        lo, hi, _ = v.validated_propagate(_probe_module(_kernel_rate), 0.0, 1.0, box, [], [],
+                                          domain, compiled=compiled)
+        assert lo[0] <= th + 1 <= hi[0] and hi[0] - lo[0] < 1e-13
+
+
 def _kink_module():
     """x' = 1, y' = max(x - 0.3, 0) from the origin: y's rate kinks at t = 0.3."""
     import types

@@ -293,6 +293,9 @@ class _CasadiBackend:
             import casadi
 
         self._ca = casadi
+        #: The recording's every value is the real result of its operation (the validated
+        #: mode's C tape, ``exact_reals``): no widening for floating-point rounding then.
+        self._exact = bool(getattr(casadi, "exact_reals", False))
         self.flags: list[Any] = []
         self.masks: list[Any] = []
         #: With ``short_circuit``: the recorded switches (see :meth:`switch`), else None.
@@ -336,16 +339,20 @@ class _CasadiBackend:
         return lo, hi
 
     def _down(self, x: Any, rel: float, capped: bool = True) -> Any:
+        if self._exact:
+            return x
         a = self._ca.fmin(x * (1.0 - rel), x * (1.0 + rel)) - _TINY
         # not fmin(a, huge): CasADi's fmin drops NaN, an undefined value must stay NaN
         return self._ca.if_else(a > _HUGE, _HUGE, a) if capped else a
 
     def _up(self, x: Any, rel: float, capped: bool = True) -> Any:
+        if self._exact:
+            return x
         a = self._ca.fmax(x * (1.0 - rel), x * (1.0 + rel)) + _TINY
         return self._ca.if_else(a < -_HUGE, -_HUGE, a) if capped else a
 
     def padded(self, value: Any, error: Any) -> Interval:
-        if getattr(self._ca, "exact_reals", False):
+        if self._exact:
             return value, value  # every value the real result (see IntervalOps.padded)
         finite = error < math.inf
         return (self.where(finite, value - error, -math.inf),

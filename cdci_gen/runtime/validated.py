@@ -38,8 +38,11 @@ Taylor models as the ``iv`` backend
       products and quotients; sums of several terms by the recursive
       summation bound ``n u sum |x|``, then one float further out); libm
       values come from :class:`NumpyOps` kernels (documented errors widened);
-      the kernels' own widenings (``down_exact`` ...) are kept, as a relative
-      ``2**-50`` / ``2**-49`` of the model's magnitude;
+      the kernels' own widenings (``down_exact`` ...) and the generator's
+      paddings (``iv.padded``), which cover the rounding of float
+      arithmetic, are the model itself: a model holds the real result of
+      each operation already (the C tape records neither: its recorder's
+      ``exact_reals``);
     - ``sin cos tan atan asin acos exp log sqrt`` and powers of a model ``g``:
       the Taylor expansion of order ``ORDER`` about a point ``a`` of its
       constant term, ``sum_{j<K} f^(j)(a)/j! (g - a)^j`` plus the Lagrange
@@ -1017,10 +1020,7 @@ class _TaylorBackend:
             x = np.float64(x)
             return (b.down_libm(x) if rel > 2.0**-50 else b.down_exact(x)) if downward else (
                 b.up_libm(x) if rel > 2.0**-50 else b.up_exact(x))
-        lo, hi = x.range()
-        size = max(abs(lo), abs(hi))
-        shift = float(_up(rel * size)) + _TINY if math.isfinite(size) else 0.0
-        return x - shift if downward else x + shift
+        return x  # a model holds the real result of the operation: nothing to cover
 
     def down_exact(self, x: Any) -> Any:
         return self._widen(x, 2.0**-50, True)
