@@ -551,3 +551,29 @@ def test_steps_after_the_first_start_from_the_last_polynomial(compiled, monkeypa
     assert cold.evaluations == (v.ORDER + 3) * 11
     assert warm.evaluations == v.ORDER + 3 + (iterations + 1) * 10
     assert np.allclose(hi - lo, hi_c - lo_c, rtol=1e-9, atol=0)
+
+
+def test_an_if_else_decided_over_the_step_skips_the_side_not_taken():
+    """The trailer chain's interval kernels (sin, cos, min/max of candidates) are
+    if-else chains decided over a step: after the first evaluation only the rows the
+    decisions need run (a SELECT deciding otherwise reruns the whole tape: 58% of the
+    rows on this box's three cold steps), and every step's ends are bit for bit those
+    of the whole tape."""
+    lib = validated_tape.library()
+    if lib is None:
+        pytest.skip("no C compiler")
+    pred = load_predictor(ROOT / "generated" / "trailer_chain.py", compile=False)
+    recorded = validated_tape.record(pred._module)
+    held = [np.array([4.9, 0.09]), np.array([5.1, 0.11]), np.array([2.7, 3.9, 3.9, 3.9]),
+            np.array([2.9, 4.1, 4.1, 4.1])]
+    y = np.array([0.28, 0.18, 0.08, -0.02, 0.32, 0.22, 0.12, 0.02])
+    runs = []
+    for whole in (False, True):
+        step = validated_tape.TaylorStepper(lib, recorded, pred._module, held, [], [], {},
+                                            pred.state_domain)
+        step._tape.planned = -1 if whole else 0
+        ends = [step.step(y, h)[1].copy() for h in (0.01, 0.003, 0.02)]
+        runs.append((ends, step._tape.executed / step.evaluations))
+    rows = step._tape.length - step._tape.prologue  # per evaluation, the prologue once
+    assert all(np.array_equal(a, b) for a, b in zip(runs[0][0], runs[1][0], strict=True))
+    assert runs[0][1] < 0.7 * rows < rows <= runs[1][1]

@@ -134,6 +134,11 @@ class _Tape(ctypes.Structure):
         ("guess_warm", ctypes.c_longlong),
         ("guesses", ctypes.c_longlong),
         ("fready", ctypes.c_longlong),
+        ("reads", ctypes.c_void_p),
+        ("live", ctypes.c_void_p),
+        ("dec", ctypes.c_void_p),
+        ("planned", ctypes.c_longlong),
+        ("executed", ctypes.c_longlong),
     ]
 
 
@@ -258,6 +263,30 @@ def hoist(code: np.ndarray, slots: int, kinds: tuple[str, ...]) -> tuple[np.ndar
     return np.ascontiguousarray(out_code), len(prologue), slots + len(own)
 
 
+def reads(code: np.ndarray, prologue: int) -> np.ndarray:
+    """Per row of ``code``, the rows whose values it reads: ``(L, 2)`` int32, -1 for
+    none or a row of the prologue (whose values every evaluation has). A SELECT's
+    first entry is its condition, its second the "then" side; an ELSE's first is its
+    SELECT, its second the "else" side (the library's dead-branch plan reads them)."""
+    const, inp, out = OPS.index("CONST"), OPS.index("INPUT"), OPS.index("OUTPUT")
+    rows = code.tolist()
+    writer: dict[int, int] = {}
+    result = np.full((len(rows), 2), -1, dtype=np.int32)
+    for k, (op, slot, a, b) in enumerate(rows):
+        if op in (const, inp):
+            used: tuple[int, ...] = ()
+        elif op in _UNARY or op == out or op == OPS.index("KEEP"):
+            used = (a,)
+        else:
+            used = (a, b)
+        for position, u in enumerate(used):
+            w = writer.get(u, -1)
+            result[k, position] = w if w >= prologue else -1
+        if op != out:
+            writer[slot] = k
+    return np.ascontiguousarray(result)
+
+
 class TaylorStepper:
     """One model's verified Taylor-model step in C, for a box's held inputs and tables.
 
@@ -332,6 +361,12 @@ class TaylorStepper:
         self._fsel = np.zeros(slots, dtype=np.intc)
         t.fw, t.fsel = ctypes.addressof(self._fw), self._fsel.ctypes.data
         t.guess_cold, t.guess_warm, t.guesses, t.fready = 0, 0, 0, 0
+        # the dead-branch plan (cdci_taylor.c, plan)
+        self._reads = reads(code, prologue)
+        self._live = np.zeros(code.shape[0], dtype=np.uint8)
+        self._dec = np.full(code.shape[0], 2, dtype=np.uint8)
+        t.reads, t.live, t.dec = (a.ctypes.data for a in (self._reads, self._live, self._dec))
+        t.planned, t.executed = 0, 0
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)

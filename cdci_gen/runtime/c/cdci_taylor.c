@@ -1137,6 +1137,12 @@ typedef struct {
   long long guess_warm;       /* ... of a warm start's (from the last step's polynomial) */
   long long guesses;          /* float evaluations of the tape (the guesses') */
   long long fready;           /* 0: the guess's prologue has not run for the bound box */
+  const int *reads;           /* (L, 2): the rows whose values each row reads (-1: none, or
+                                 a prologue row's), by the tape's order */
+  unsigned char *live;        /* (L): the rows the last evaluation's decisions need */
+  unsigned char *dec;         /* (L): each SELECT row's last decision (0 else, 1 then, 2 both) */
+  long long planned;          /* 1: live[] is a plan; 0: none yet; -1: never (every row runs) */
+  long long executed;         /* rows run, for the benchmarks */
 } tm_tape;
 
 /* -- value numbering -------------------------------------------------------------------
@@ -1195,7 +1201,30 @@ static long long value_number(tm_tape *T, vn_key k, int main_half) {
 
 enum { S_OK = 0, S_FAIL = 1, S_TABLE = 2 };
 
-static void run(tm_tape *T, long long from, long long to, tm *flag, int main_half);
+static int run(tm_tape *T, long long from, long long to, tm *flag, int main_half);
+
+/* Dead branches: an if-else decided over the step needs only its condition and the side
+ * taken. From the outputs backwards, the rows the last evaluation's decisions need
+ * (live[]); the next evaluation runs only those. Where one of its SELECTs decides
+ * otherwise than the plan (a side it skipped is needed), run() stops and the whole tape
+ * runs again: every value an evaluation uses is the one the whole tape computes. */
+static void plan(tm_tape *T) {
+  long long from = T->prologue, L = T->length;
+  if (!T->reads || T->planned < 0) return;
+  memset(T->live + from, 0, (size_t)(L - from));
+  for (long long k = L - 1; k >= from; --k) {
+    const int *p = T->code + 4 * k, *rd = T->reads + 2 * k;
+    int op = p[0];
+    if (op == T_OUTPUT) T->live[k] = 1;
+    if (!T->live[k]) continue;
+    int a = rd[0], b = rd[1];
+    if (op == T_SELECT && T->dec[k] == 0) b = -1;   /* the "then" side not taken */
+    if (op == T_ELSE && a >= 0 && T->dec[a] == 1) b = -1;  /* the "else" side not taken */
+    if (a >= from) T->live[a] = 1;
+    if (b >= from) T->live[b] = 1;
+  }
+  T->planned = 1;
+}
 
 static int rates(tm_tape *T, const tm *y) {
   long long n = T->n;
@@ -1232,7 +1261,14 @@ static int rates(tm_tape *T, const tm *y) {
     T->ready = 1;
   }
   T->gen++;
-  run(T, T->prologue, T->length, &flag, 1);
+  if (!run(T, T->prologue, T->length, &flag, 1)) {
+    /* a decision the plan had taken went otherwise: every row, then a new plan */
+    T->planned = 0;  /* (only a plan stops a run) */
+    T->gen++;
+    tm_point(&flag, 0.0);
+    run(T, T->prologue, T->length, &flag, 1);
+  }
+  plan(T);
   int c, pz;
   truth(&flag, &c, &pz);
   if (pz) return S_FAIL;
@@ -1241,13 +1277,18 @@ static int rates(tm_tape *T, const tm *y) {
   return S_OK;
 }
 
-/* code[from, to) on the work slots (main_half: the value numbers' half) */
-static void run(tm_tape *T, long long from, long long to, tm *flag_out, int main_half) {
+/* code[from, to) on the work slots (main_half: the value numbers' half; there, with a
+ * plan, only its live rows). Returns 0 where a SELECT decides otherwise than the plan
+ * took it (the evaluation is then incomplete), else 1. */
+static int run(tm_tape *T, long long from, long long to, tm *flag_out, int main_half) {
   long long n = T->n;
   tm flag = *flag_out;
+  int pruned = main_half && T->planned > 0 && T->reads;
   for (long long k = from; k < to; ++k) {
     const int *p = T->code + 4 * k;
     int op = p[0];
+    if (pruned && !T->live[k]) continue;
+    T->executed++;
     tm *r = &T->w[p[1]];
     if (op == T_KEEP) {
       /* a prologue value the evaluations read: into a slot of its own */
@@ -1303,6 +1344,8 @@ static void run(tm_tape *T, long long from, long long to, tm *flag_out, int main
       int s;
       tm res;
       tm_op(op, &res, x, yy, &s);
+      if (pruned && ((T->dec[k] == 0 && s != 0) || (T->dec[k] == 1 && s != 1))) return 0;
+      if (main_half && T->reads) T->dec[k] = (unsigned char)s;
       *r = res;
       r->vid = 0;
       T->sel[p[1]] = s;
@@ -1319,6 +1362,7 @@ static void run(tm_tape *T, long long from, long long to, tm *flag_out, int main
     }
   }
   *flag_out = flag;
+  return 1;
 }
 
 /* y0 + integral_0^tau of each rate model (degree K+1 folded into K) */
