@@ -215,14 +215,13 @@ static int keeps_sign(const tm *x, double t, int positive) {
   return positive ? a > 0 : a < 0;
 }
 
-/* d changes sign somewhere over the step: where it reaches beyond 2^-44 (1 + scale)
+/* d, whose range over the step is [rl, rh], changes sign somewhere over it: where it reaches beyond 2^-44 (1 + scale)
  * on either side of 0 (a kink that costs width, not rounding noise about a tie) and
  * starts off 0 (by that, by 2^-20 of its swing and by its width), the time up to which it provably keeps its sign
  * (bisection over [0, h], to 2^-40 of it), the earliest such time of the step kept */
-static void note_kink(const tm *d, double scale) {
+static void note_kink_in(const tm *d, double scale, double rl, double rh) {
   int positive;
-  double rl, rh, floor_ = 0x1p-44 * (1.0 + fabs(scale));
-  tm_range(d, &rl, &rh);
+  double floor_ = 0x1p-44 * (1.0 + fabs(scale));
   if (!(-rl > floor_ && rh > floor_)) return;
   /* a start within 2^-20 of the swing, or within its own width, is a tie too: there
    * the enclosure's edges, not d, cross first, and landings would not reach d's
@@ -239,6 +238,13 @@ static void note_kink(const tm *d, double scale) {
     if (keeps_sign(d, mid, positive)) lo = mid; else hi = mid;
   }
   if (lo > 0 && lo < kink_at) kink_at = lo;
+}
+
+/* note_kink_in with d's range over the step computed here */
+static void note_kink(const tm *d, double scale) {
+  double rl, rh;
+  tm_range(d, &rl, &rh);
+  note_kink_in(d, scale, rl, rh);
 }
 
 static void tm_at_end(const tm *x, double *lo, double *hi) {
@@ -421,7 +427,7 @@ static void tm_min(tm *r, const tm *a, const tm *b) {
   smooth.lo[0] = add_dn(smooth.lo[0], hi <= -lo ? -hi : lo);
   smooth.pt = 0;
   /* either way a kink where d starts off 0: the controller's landing point */
-  note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
+  note_kink_in(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])), lo, hi);
   *r = isfinite(smooth.lo[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
@@ -445,7 +451,7 @@ static void tm_max(tm *r, const tm *a, const tm *b) {
   smooth.hi[0] = add_up(smooth.hi[0], -lo <= hi ? -lo : hi);
   smooth.pt = 0;
   /* either way a kink where d starts off 0: the controller's landing point */
-  note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
+  note_kink_in(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])), lo, hi);
   *r = isfinite(smooth.hi[0]) && spread(&smooth) < spread(&out) ? smooth : out;
 }
 
@@ -664,7 +670,7 @@ static void tm_abs(tm *r, const tm *g) {
   tm_range(g, &lo, &hi);
   if (lo >= 0) { *r = *g; r->pt = 0; return; }
   if (hi <= 0) { tm_neg(r, g); r->pt = 0; return; }
-  note_kink(g, 0.0);
+  note_kink_in(g, 0.0, lo, hi);
   tm out;
   for (int k = 0; k < NC; ++k) {
     out.lo[k] = 0.0;
@@ -708,7 +714,7 @@ static void compare(tm *r, const tm *a, const tm *b, int kind) {
   tm_sub(&d, a, b);
   tm_range(&d, &lo, &hi);
   if (lo != lo || hi != hi) { tri(r, 0, 1); return; }
-  if (lo < 0 && hi > 0) note_kink(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])));
+  if (lo < 0 && hi > 0) note_kink_in(&d, mx(fabs(a->lo[0]), fabs(b->lo[0])), lo, hi);
   switch (kind) {
     case C_LT: tri(r, hi < 0, lo < 0); break;
     case C_LE: tri(r, hi <= 0, lo <= 0); break;
