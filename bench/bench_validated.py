@@ -25,9 +25,11 @@ Modes, side by side in one run:
 Columns: failures / boxes (point boxes among them), the widths as the
 median and largest excess over the reference's (``(ref_lo - lo) + (hi -
 ref_hi)`` over ``1 + |ref|``, the largest over components), the rate
-evaluations per simulated second (median), and the time per propagate as a
+evaluations per simulated second (median), the time per propagate as a
 ratio to the compiled default (median over boxes; CPU seconds: the default's the best of
-3 rounds' means of 20 calls, the validated mode's the best of 3 calls).
+3 rounds' means of 20 calls, the validated mode's the best of 3 calls, one call where
+that takes over 2 s), and the validated mode's accepted + rejected steps per simulated
+second (medians).
 
 Run: ``nice python bench/bench_validated.py [--boxes N] [--models a,b] [--seed S]
 [--validated-models a,b]`` (the validated mode on every model by default).
@@ -126,6 +128,16 @@ def cpu_per_call(fn, calls=20, repeat=3):
     return per_call(fn, calls, repeat, cpu=process_cpu)
 
 
+def best_timing(fn, repeat=3, long=2.0):
+    """``fn()``'s result and its best CPU seconds of ``repeat`` calls, of one call where
+    that takes over ``long`` seconds (the noise of a shared machine is then immaterial)."""
+    first = timed(fn, cpu=process_cpu)
+    if first.best_cpu > long:
+        return first.result, first.best_cpu
+    rest = timed(fn, repeat - 1, cpu=process_cpu)
+    return rest.result, min(first.best_cpu, rest.best_cpu)
+
+
 def draw(case, rng, count):
     """``count`` boxes (tuples of six (k,) arrays), every third a point box; spans (s)."""
     arrays = case.boxes(rng, count)
@@ -154,7 +166,8 @@ def run_model(name, count, rng, modes, validated_models):
     pred_py = load_predictor(predictor_file(name), compile=False)
     n = len(pred_c.states)
     boxes, spans = draw(case, rng, count)
-    rows = {m: {"fail": 0, "fail_points": 0, "excess": [], "evals": [], "cost": []} for m in modes}
+    rows = {m: {"fail": 0, "fail_points": 0, "excess": [], "evals": [], "cost": [], "steps": []}
+            for m in modes}
     used = points = 0
     for k, (box, span) in enumerate(zip(boxes, spans, strict=True)):
         rhs = reference_rhs(pred_py, tables, box)
@@ -164,18 +177,20 @@ def run_model(name, count, rng, modes, validated_models):
             lo, hi = pred_c.propagate(0.0, span, *box, tables)
             t_default = cpu_per_call(lambda b=box, s=span: pred_c.propagate(0.0, s, *b, tables))
             info, _ = pred_c._propagator().failure()
-            results["default"] = (np.concatenate([lo, hi]), info[2] / span, 1.0)
+            results["default"] = (np.concatenate([lo, hi]), info[2] / span, 1.0, None)
             if "before" in modes:
                 y, evals = before(pred_py, span, box, tables)
-                results["before"] = (y, evals / span, np.nan)
+                results["before"] = (y, evals / span, np.nan, None)
             if "validated" in modes and name in validated_models:
                 args = (pred_c._module, 0.0, span, box, pred_c._prepare_tables(tables),
                         pred_c._table_args, pred_c.state_domain)
-                validated_propagate(*args, compiled=True)  # the tape recorded, the library
-                timing = timed(lambda a=args: validated_propagate(*a, compiled=True), repeat=3)
-                (lo, hi, stats), t_val = timing.result, timing.best_cpu
+                # the tape recorded, the library built and the stepper made: a short span
+                validated_propagate(*args[:2], min(span, 1e-3), *args[3:], compiled=True)
+                (lo, hi, stats), t_val = best_timing(
+                    lambda a=args: validated_propagate(*a, compiled=True))
                 results["validated"] = (
-                    np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default
+                    np.concatenate([lo, hi]), stats.evaluations / span, t_val / t_default,
+                    (stats.accepted / span, stats.rejected / span),
                 )
         except CdciError as err:  # a box whose bounds diverge: no claim either way
             print(f"  {name} box {k}: skipped ({type(err).__name__}: {err})", flush=True)
@@ -191,7 +206,7 @@ def run_model(name, count, rng, modes, validated_models):
         dom_lo, dom_hi = (np.tile(d, 2) for d in pred_c.state_domain)
         r1, r2 = (np.minimum(np.maximum(r, dom_lo), dom_hi) for r in refs)
         disagree = np.abs(r1 - r2)
-        for mode, (y, evals, cost) in results.items():
+        for mode, (y, evals, cost, steps) in results.items():
             inside = np.concatenate([y[:n] - r1[:n], r1[n:] - y[n:]])
             failed = bool(np.any(inside > disagree))
             row = rows[mode]
@@ -200,6 +215,8 @@ def run_model(name, count, rng, modes, validated_models):
             row["excess"].append(excess(y, r1, n))
             row["evals"].append(evals)
             row["cost"].append(cost)
+            if steps is not None:
+                row["steps"].append(steps)
     return used, points, rows
 
 
@@ -215,7 +232,7 @@ def main() -> None:
     modes = args.modes.split(",")
     rng = np.random.default_rng(args.seed)
     print(f"{'model':18} {'mode':10} {'failures':>14} {'excess med':>11} {'excess max':>11} "
-          f"{'evals/s':>9} {'cost':>8}")
+          f"{'evals/s':>9} {'cost':>8} {'steps/s':>15}")
     for name in args.models.split(","):
         used, points, rows = run_model(
             name, args.boxes or BOXES[name], rng, modes, args.validated_models.split(",")
@@ -226,9 +243,13 @@ def main() -> None:
                 continue
             fails = f"{row['fail']}/{used} ({row['fail_points']}/{points} pt)"
             cost = np.nanmedian(row["cost"]) if np.isfinite(row["cost"]).any() else np.nan
+            steps = ""
+            if row["steps"]:
+                accepted, rejected = np.median(np.array(row["steps"]), axis=0)
+                steps = f"{accepted:7.0f}+{rejected:<7.0f}"
             print(f"{name:18} {mode:10} {fails:>14} {np.median(row['excess']):11.2e} "
                   f"{np.max(row['excess']):11.2e} {np.median(row['evals']):9.0f} "
-                  f"{cost:7.1f}x", flush=True)
+                  f"{cost:7.1f}x {steps:>15}", flush=True)
 
 
 if __name__ == "__main__":
