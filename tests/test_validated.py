@@ -557,8 +557,8 @@ def test_an_if_else_decided_over_the_step_skips_the_side_not_taken():
     """The trailer chain's interval kernels (sin, cos, min/max of candidates) are
     if-else chains decided over a step: after the first evaluation only the rows the
     decisions need run (a SELECT deciding otherwise reruns the whole tape: 58% of the
-    rows on this box's three cold steps), and every step's ends are bit for bit those
-    of the whole tape."""
+    rows on this box's three cold steps), the float guess's runs likewise on their own
+    decisions, and every step's ends are bit for bit those of the whole tapes."""
     lib = validated_tape.library()
     if lib is None:
         pytest.skip("no C compiler")
@@ -572,8 +572,11 @@ def test_an_if_else_decided_over_the_step_skips_the_side_not_taken():
         step = validated_tape.TaylorStepper(lib, recorded, pred._module, held, [], [], {},
                                             pred.state_domain)
         step._tape.planned = -1 if whole else 0
-        ends = [step.step(y, h)[1].copy() for h in (0.01, 0.003, 0.02)]
-        runs.append((ends, step._tape.executed / step.evaluations))
+        ends = [step.step(y, h, None, v.WARM_ITERATIONS, guessing)[1].copy()
+                for guessing in ((0, 0), v.GUESS_ITERATIONS) for h in (0.01, 0.003, 0.02)]
+        runs.append((ends, step._tape.executed / step.evaluations,
+                     step._tape.fexecuted / step._tape.guesses))
     rows = step._tape.length - step._tape.prologue  # per evaluation, the prologue once
     assert all(np.array_equal(a, b) for a, b in zip(runs[0][0], runs[1][0], strict=True))
     assert runs[0][1] < 0.7 * rows < rows <= runs[1][1]
+    assert runs[0][2] < 0.7 * rows < rows <= runs[1][2]

@@ -139,6 +139,10 @@ class _Tape(ctypes.Structure):
         ("dec", ctypes.c_void_p),
         ("planned", ctypes.c_longlong),
         ("executed", ctypes.c_longlong),
+        ("flive", ctypes.c_void_p),
+        ("fdec", ctypes.c_void_p),
+        ("fplanned", ctypes.c_longlong),
+        ("fexecuted", ctypes.c_longlong),
     ]
 
 
@@ -367,6 +371,10 @@ class TaylorStepper:
         self._dec = np.full(code.shape[0], 2, dtype=np.uint8)
         t.reads, t.live, t.dec = (a.ctypes.data for a in (self._reads, self._live, self._dec))
         t.planned, t.executed = 0, 0
+        self._flive = np.zeros(code.shape[0], dtype=np.uint8)
+        self._fdec = np.zeros(code.shape[0], dtype=np.uint8)
+        t.flive, t.fdec = self._flive.ctypes.data, self._fdec.ctypes.data
+        t.fplanned, t.fexecuted = 0, 0
         self._tape = t
         self._y = np.empty(2 * n)
         self._ends = np.empty(4 * n)

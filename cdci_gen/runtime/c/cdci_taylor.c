@@ -1149,6 +1149,9 @@ typedef struct {
   unsigned char *dec;         /* (L): each SELECT row's last decision (0 else, 1 then, 2 both) */
   long long planned;          /* 1: live[] is a plan; 0: none yet; -1: never (every row runs) */
   long long executed;         /* rows run, for the benchmarks */
+  unsigned char *flive, *fdec;  /* the guess's plan: its live rows and SELECT decisions */
+  long long fplanned;         /* the guess's plan: 1 one, 0 none (every row runs) */
+  long long fexecuted;        /* the guess's rows run, for the benchmarks */
 } tm_tape;
 
 /* -- value numbering -------------------------------------------------------------------
@@ -1214,21 +1217,25 @@ static int run(tm_tape *T, long long from, long long to, tm *flag, int main_half
  * (live[]); the next evaluation runs only those. Where one of its SELECTs decides
  * otherwise than the plan (a side it skipped is needed), run() stops and the whole tape
  * runs again: every value an evaluation uses is the one the whole tape computes. */
-static void plan(tm_tape *T) {
+static void plan_rows(const tm_tape *T, unsigned char *live, const unsigned char *dec) {
   long long from = T->prologue, L = T->length;
-  if (!T->reads || T->planned < 0) return;
-  memset(T->live + from, 0, (size_t)(L - from));
+  memset(live + from, 0, (size_t)(L - from));
   for (long long k = L - 1; k >= from; --k) {
     const int *p = T->code + 4 * k, *rd = T->reads + 2 * k;
     int op = p[0];
-    if (op == T_OUTPUT) T->live[k] = 1;
-    if (!T->live[k]) continue;
+    if (op == T_OUTPUT) live[k] = 1;
+    if (!live[k]) continue;
     int a = rd[0], b = rd[1];
-    if (op == T_SELECT && T->dec[k] == 0) b = -1;   /* the "then" side not taken */
-    if (op == T_ELSE && a >= 0 && T->dec[a] == 1) b = -1;  /* the "else" side not taken */
-    if (a >= from) T->live[a] = 1;
-    if (b >= from) T->live[b] = 1;
+    if (op == T_SELECT && dec[k] == 0) b = -1;   /* the "then" side not taken */
+    if (op == T_ELSE && a >= 0 && dec[a] == 1) b = -1;  /* the "else" side not taken */
+    if (a >= from) live[a] = 1;
+    if (b >= from) live[b] = 1;
   }
+}
+
+static void plan(tm_tape *T) {
+  if (!T->reads || T->planned < 0) return;
+  plan_rows(T, T->live, T->dec);
   T->planned = 1;
 }
 
@@ -1586,14 +1593,21 @@ static void fp_table_query(fp *out, const tm_table *t, const fp *plo, const fp *
 }
 
 /* code[from, to) on the guess's slots; rates (2n) written; 0 where an OUTPUT of the
- * undefined flag is true (the guess is then not taken) */
+ * undefined flag is true (the guess is then not taken). With rates (the rows after the
+ * prologue) and a plan (fplanned, the guess's own: its decisions are those of floats),
+ * only the plan's live rows; -1 where a SELECT decides otherwise than the plan took it
+ * (the run is then incomplete: the caller runs every row). */
 static int fp_run(tm_tape *T, long long from, long long to, const fp *e, const fp *tab, fp *rates) {
   long long n = T->n;
   fp *w = (fp *)T->fw;
   int *sel = T->fsel;
+  int main_rows = rates != NULL && T->reads && T->flive;
+  int pruned = main_rows && T->fplanned > 0;
   for (long long k = from; k < to; ++k) {
     const int *p = T->code + 4 * k;
     int op = p[0];
+    if (pruned && !T->flive[k]) continue;
+    T->fexecuted++;
     fp *r = &w[p[1]], res;
     const fp *x = &w[p[2]], *y = &w[p[3]];
     switch (op) {
@@ -1635,7 +1649,14 @@ static int fp_run(tm_tape *T, long long from, long long to, const fp *e, const f
       case T_AND: fp_const(&res, x->c[0] != 0.0 && y->c[0] != 0.0); break;
       case T_OR: fp_const(&res, x->c[0] != 0.0 || y->c[0] != 0.0); break;
       case T_IF_ELSE_ZERO: if (x->c[0] != 0.0) res = *y; else fp_const(&res, 0.0); break;
-      case T_SELECT: res = *y; sel[p[1]] = x->c[0] != 0.0; break;
+      case T_SELECT: {
+        unsigned char d = x->c[0] != 0.0;
+        if (pruned && T->fdec[k] != d) return -1;
+        if (main_rows) T->fdec[k] = d;
+        res = *y;
+        sel[p[1]] = d;
+        break;
+      }
       case T_ELSE: res = sel[p[2]] ? *x : *y; break;
       case T_FMIN: res = fp_cmp(x, y) <= 0 ? *x : *y; break;
       case T_FMAX: res = fp_cmp(x, y) >= 0 ? *x : *y; break;
@@ -1697,7 +1718,19 @@ static int fp_rates(tm_tape *T, const fp *y, fp *rates) {
     if (!fp_run(T, 0, T->prologue, e, tab, NULL)) return 0;
     T->fready = 1;
   }
-  if (!fp_run(T, T->prologue, T->length, e, tab, rates)) return 0;
+  int ran = fp_run(T, T->prologue, T->length, e, tab, rates);
+  if (ran < 0) {
+    T->fplanned = 0;  /* a decision the plan had taken went otherwise: every row */
+    ran = fp_run(T, T->prologue, T->length, e, tab, rates);
+  }
+  if (!ran) {
+    T->fplanned = 0;  /* stopped at the flag: its decisions are partly this run's */
+    return 0;
+  }
+  if (T->reads && T->flive && T->planned >= 0) {
+    plan_rows(T, T->flive, T->fdec);
+    T->fplanned = 1;
+  }
   for (long long i = 0; i < 2 * n; ++i)
     for (int j = 0; j < NC; ++j)
       if (!isfinite(rates[i].c[j])) return 0;
