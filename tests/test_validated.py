@@ -303,8 +303,8 @@ def test_the_c_step_is_the_numpy_step(box, monkeypatch):
 ])
 def test_the_c_steps_float_guess_saves_evaluations_not_width(box, span, monkeypatch):
     """The C step's guess (GUESS_ITERATIONS Picard iterations on float polynomials,
-    checked first): fewer evaluations on Taylor models (measured: 168 against 225,
-    85 against 170), the same steps, widths within 10% (the box's to 1e-12; the
+    checked first): fewer evaluations on Taylor models (measured: 131 against 225,
+    81 against 162), no more steps, widths within 10% (the box's to 3e-10; the
     point box's, ~1e-11 of rounding, 5% wider); a guess only, the inclusion check
     is the proof."""
     if validated_tape.library() is None:
@@ -315,7 +315,7 @@ def test_the_c_steps_float_guess_saves_evaluations_not_width(box, span, monkeypa
     lo, hi, guessed = v.validated_propagate(*args, compiled=True)
     monkeypatch.setattr(v, "GUESS_ITERATIONS", (0, 0))
     lo_p, hi_p, plain = v.validated_propagate(*args, compiled=True)
-    assert (guessed.accepted, guessed.rejected) == (plain.accepted, plain.rejected)
+    assert guessed.accepted + guessed.rejected <= plain.accepted + plain.rejected
     assert guessed.evaluations < 0.8 * plain.evaluations
     assert np.all(hi - lo <= 1.1 * (hi_p - lo_p))
 

@@ -152,7 +152,7 @@ WARM_ITERATIONS = 2
 #: the constant model and from the last step's polynomial, whose polynomial one
 #: inclusion check tries first (runtime/c/cdci_taylor.c, "the guess"; (0, 0): none,
 #: the numpy step's iterations).
-GUESS_ITERATIONS = (ORDER + 1, 2)
+GUESS_ITERATIONS = (ORDER, 3)
 MIN_STEP_FRACTION = 1e-12
 
 _NUM = NumpyOps()
