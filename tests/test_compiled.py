@@ -464,6 +464,38 @@ def test_the_inline_fmin_and_fmax_are_libms(tmp_path):
                     assert np.signbit(got) == np.signbit(want), (name, x, y)
 
 
+@needs_cc
+def test_the_inline_roundings_are_libms_nextafter(tmp_path):
+    # The driver's margins and outward rounding, and the validated mode's Taylor
+    # models, use c/cdci_round.h instead of libm's nextafter: the same floats,
+    # signed zeros, subnormals, the largest floats and the infinities included.
+    import ctypes
+    import ctypes.util
+
+    source = tmp_path / "round.c"
+    source.write_text(
+        cpath.c_source("cdci_round.h")
+        + "double my_up(double x) { return cdci_up(x); }\n"
+        "double my_dn(double x) { return cdci_dn(x); }\n"
+    )
+    cc = cpath.compiler()[0]
+    subprocess.run([cc, *cpath._CFLAGS, "-shared", "-o", str(tmp_path / "r.so"), str(source)],
+                   check=True)
+    mine, libm = ctypes.CDLL(str(tmp_path / "r.so")), ctypes.CDLL(ctypes.util.find_library("m"))
+    nextafter = libm.nextafter
+    nextafter.restype, nextafter.argtypes = ctypes.c_double, [ctypes.c_double, ctypes.c_double]
+    tiny, huge = 5e-324, np.finfo(float).max
+    values = [0.0, -0.0, tiny, -tiny, 2.2250738585072014e-308, -2.2250738585072014e-308,
+              1.0, -1.0, 1.5, -3.25e-5, 1e300, huge, -huge, np.inf, -np.inf, np.nan]
+    for name, direction in (("my_up", np.inf), ("my_dn", -np.inf)):
+        f = getattr(mine, name)
+        f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double]
+        for x in values:
+            got, want = f(x), nextafter(x, direction)
+            assert np.float64(got).tobytes() == np.float64(want).tobytes() or (
+                np.isnan(got) and np.isnan(want)), (name, x, got, want)
+
+
 # -- the C sources are package data -------------------------------------------
 
 
@@ -471,7 +503,7 @@ def test_every_c_file_of_the_package_is_a_source_of_a_build():
     # the predictors' build, and the validated mode's Taylor-model library
     folder = ROOT / "cdci_gen" / "runtime" / "c"
     on_disk = sorted(p.name for p in folder.iterdir() if p.suffix in (".c", ".h"))
-    assert on_disk == sorted([*cpath.C_FILES, validated_tape.SOURCE])
+    assert on_disk == sorted({*cpath.C_FILES, validated_tape.SOURCE, *validated_tape.HEADERS})
 
 
 def test_an_install_carries_the_c_sources_and_the_compiled_path_reads_them_there(tmp_path):

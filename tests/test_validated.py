@@ -358,7 +358,8 @@ def test_the_c_range_of_a_model_keeps_a_negative_term_that_underflows(tmp_path):
     cc = cpath.compiler()
     if cc is None:
         pytest.skip("no C compiler")
-    (tmp_path / validated_tape.SOURCE).write_text(cpath.c_source(validated_tape.SOURCE))
+    for name in (validated_tape.SOURCE, *validated_tape.HEADERS):
+        (tmp_path / name).write_text(cpath.c_source(name))
     (tmp_path / "probe.c").write_text(
         f'#include "{validated_tape.SOURCE}"\n#include <stdio.h>\n'
         "int main(void) {\n  tm x; double lo, hi;\n  set_h(1e-30);\n"

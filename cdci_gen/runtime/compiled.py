@@ -609,7 +609,7 @@ def _tape_cases() -> str:
 
 #: The C files of the build, package data in ``cdci_gen/runtime/c/``: compiled
 #: as they are, configured by the headers each build writes (:func:`defines`).
-C_FILES = ("cdci_driver.c", "cdci_fmin_fmax.h", "cdci_tape.h", "cdci_units.h")
+C_FILES = ("cdci_driver.c", "cdci_fmin_fmax.h", "cdci_round.h", "cdci_tape.h", "cdci_units.h")
 
 
 def c_source(name: str) -> str:

@@ -47,8 +47,10 @@ from cdci_gen.runtime.tape import Node, Recorder
 
 log = logging.getLogger(__name__)
 
-#: The library's source, package data (cdci_gen/runtime/c/).
+#: The library's source, package data (cdci_gen/runtime/c/), and the headers it
+#: includes (the inline roundings it shares with the propagate driver).
 SOURCE = "cdci_taylor.c"
+HEADERS = ("cdci_round.h",)
 _CFLAGS = ("-O2", "-fPIC", "-ffp-contract=off")
 #: The library's op codes, in the order of its ``enum`` (cdci_taylor.c).
 OPS = (
@@ -163,8 +165,9 @@ def _build() -> Any | None:
     if cc is None:
         return None
     source = cpath.c_source(SOURCE).encode()
+    headers = {name: cpath.c_source(name).encode() for name in HEADERS}
     key = hashlib.sha256()
-    for part in (source, " ".join(_CFLAGS).encode(), cc[1].encode()):
+    for part in (source, *headers.values(), " ".join(_CFLAGS).encode(), cc[1].encode()):
         key.update(hashlib.sha256(part).digest())
     directory = cpath.cache_dir()
     lib_path = directory / f"cdci-taylor-{key.hexdigest()[:32]}.so"
@@ -174,6 +177,8 @@ def _build() -> Any | None:
         with tempfile.TemporaryDirectory(dir=directory, prefix=f"tmp-build-{os.getpid()}-") as tmp:
             work = Path(tmp)
             (work / SOURCE).write_bytes(source)
+            for name, text in headers.items():
+                (work / name).write_bytes(text)
             command = [cc[0], *_CFLAGS, "-shared", "-o", "lib.so", SOURCE, "-lm"]
             cpath.run_compiler([[command]], work, cpath.build_timeout(),
                                "compiling the validated mode's Taylor models")

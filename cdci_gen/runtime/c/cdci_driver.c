@@ -12,6 +12,7 @@
    their table CDCI_DERIVED_FNS. */
 #include "cdci_build.h"
 #include "cdci_fmin_fmax.h"
+#include "cdci_round.h"
 #include <string.h>
 
 typedef long long int cdci_int;
@@ -370,7 +371,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
         for (r = 0; r < stages; ++r) size += fabs(B[r]) * fabs(k[r][i]);
         double tol = atol + rtol * fmax(fabs(y[i]), fabs(y_new[i]));
         double step = tol + ROUNDING * (fabs(y_new[i]) + stages * h * size);
-        margin[i] = nextafter(margin[i] + step, INFINITY);
+        margin[i] = cdci_up(margin[i] + step);
         y[i] = y_new[i]; f[i] = k[stages][i];
       }
       accepted += 1;
@@ -409,7 +410,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
         accepted += 1;
         t = h_jump >= t1 - t ? t1 : t + h_jump;
         for (i = 0; i < D; ++i) {
-          margin[i] = nextafter(margin[i] + err[i], INFINITY);
+          margin[i] = cdci_up(margin[i] + err[i]);
           y[i] = y_new[i];
         }
         if (t < t1) {
@@ -437,9 +438,9 @@ done:
     /* the result: widened by the error margin, rounded outward (integrate.outward),
        clipped to the domain */
     for (i = 0; i < N_X; ++i) {
-      double lo = margin[i] == 0.0 ? y[i] : nextafter(y[i] - margin[i], -INFINITY);
+      double lo = margin[i] == 0.0 ? y[i] : cdci_dn(y[i] - margin[i]);
       double hi = margin[N_X + i] == 0.0 ? y[N_X + i]
-                                         : nextafter(y[N_X + i] + margin[N_X + i], INFINITY);
+                                         : cdci_up(y[N_X + i] + margin[N_X + i]);
       res_y[i] = fmin(fmax(lo, c.dom_lo[i]), c.dom_hi[i]);
       res_y[N_X + i] = fmin(fmax(hi, c.dom_lo[i]), c.dom_hi[i]);
     }

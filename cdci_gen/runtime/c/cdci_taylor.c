@@ -35,6 +35,7 @@
 #include <math.h>
 #include <float.h>
 #include <string.h>
+#include "cdci_round.h"
 
 #ifndef K
 #define K 4
@@ -54,23 +55,10 @@ static const double REL_LIBM = 3.552713678800501e-15; /* 2^-48 */
 /* the step's h^j rounded up and down: per thread (ctypes releases the GIL) */
 static _Thread_local double hup[NP], hdn[NP];
 
-/* nextafter(x, -+inf), inline: the neighbouring float (NaN and the infinity
- * in the direction stay; 0 goes to the smallest subnormal) */
-static inline double dn(double x) {
-  union { double d; long long i; } u = {x};
-  if (x != x || x == -INFINITY) return x;
-  if (x == 0) return -4.9406564584124654e-324;
-  u.i += x > 0 ? -1 : 1;
-  return u.d;
-}
+/* nextafter(x, -+inf), inline (cdci_round.h, shared with the propagate driver) */
+static inline double dn(double x) { return cdci_dn(x); }
+static inline double up(double x) { return cdci_up(x); }
 
-static inline double up(double x) {
-  union { double d; long long i; } u = {x};
-  if (x != x || x == INFINITY) return x;
-  if (x == 0) return 4.9406564584124654e-324;
-  u.i += x > 0 ? 1 : -1;
-  return u.d;
-}
 /* x + y rounded down / up: the float sum itself where TwoSum shows it is on the
  * right side of the exact one (an exact sum is not widened), else one float out */
 static inline double add_dn(double x, double y) {
