@@ -123,3 +123,36 @@ def test_after_a_rejected_step_the_recovery_pair_takes_the_steps_for_fewer_evalu
     alone, recovered = runs["alone"][2], runs["recovery"][2]
     assert alone.rejected > 0
     assert recovered.evaluations < 0.8 * alone.evaluations
+
+
+def test_the_first_crossing_is_landed_on_from_the_start_sliver_to_the_end_sliver():
+    x = np.array([0.0, 1.0, 2.0])
+    # a breakpoint 1e-6 of the way in: not where the step starts, landed on
+    assert rk.first_crossing(x, 1.0 - 1e-6, 2.0 - 1e-6) == pytest.approx(1e-6)
+    assert 1e-6 < rk.LANDING
+    # within STARTED of the start: where the step starts; the next one is first
+    assert rk.first_crossing(x, 1.0 - 1e-12, 3.0) == pytest.approx(0.5, abs=1e-11)
+    # in the last LANDING sliver: the step ends on it
+    assert rk.first_crossing(x, 0.5, 1.0 + 1e-6) == 1.0
+    # backwards, and none crossed
+    assert rk.first_crossing(x, 1.5, 0.5) == pytest.approx(0.5)
+    assert rk.first_crossing(x, 0.2, 0.8) == 1.0
+
+
+def test_a_step_across_a_known_kink_lands_on_it_whatever_its_error():
+    # _kinks' z rate kinks where x crosses a multiple of pi/20; told where, the
+    # integrator lands on each: fewer evaluations than creeping up on it by the
+    # error control's cuts (those steps mostly fail it), and the margin holds
+    arches = math.floor(20.0 / math.pi)
+    exact = (arches * 2.0 + (1.0 - math.cos(20.0 - arches * math.pi))) / 20.0
+    kinks = np.arange(0, arches + 1) * math.pi / 20.0
+
+    def crossing(y, y_new):
+        return rk.first_crossing(kinks, float(y[0]), float(y_new[0]))
+
+    blind = rk.integrate(_kinks, 0.0, 1.0, np.zeros(2), tableau=rk.DORMAND_PRINCE_54)
+    landed = rk.integrate(_kinks, 0.0, 1.0, np.zeros(2), tableau=rk.DORMAND_PRINCE_54,
+                          crossing=crossing)
+    for y, margin, _ in (blind, landed):
+        assert abs(y[1] - exact) <= margin[1]
+    assert landed[2].evaluations < 0.9 * blind[2].evaluations  # 1898 against 2252

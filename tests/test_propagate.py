@@ -504,6 +504,9 @@ def test_the_kink_to_kink_reference_is_the_true_trajectory():
     rel=st.floats(-0.05, 0.05),
 )
 @example(x0=tuple(MISSED_BEFORE[0]), fj=MISSED_BEFORE[1], rel=MISSED_BEFORE[2])
+# a step that started 2e-6 m before a breakpoint (the landing before it short by a
+# sliver) with the kink left inside it: alpha 4.3e-12 above the truth (STARTED)
+@example(x0=(0.0, 10.0, 0.0), fj=135.0, rel=0.0)
 def test_a_railway_point_box_across_breakpoints_holds_its_true_trajectory(
     railway_c, x0, fj, rel
 ):

@@ -639,7 +639,7 @@ def integrator_header(tableau: rk.Tableau) -> str:
         "SAFETY": repr(rk.SAFETY), "MIN_FACTOR": repr(rk.MIN_FACTOR),
         "MAX_FACTOR": repr(rk.MAX_FACTOR), "FAIL_FACTOR": repr(rk.FAIL_FACTOR),
         "MIN_STEP_FRACTION": repr(rk.MIN_STEP_FRACTION), "ROUNDING": repr(rk.ROUNDING),
-        "LANDING": repr(rk.LANDING), "JUMP_FRACTION": repr(rk.JUMP_FRACTION),
+        "LANDING": repr(rk.LANDING), "STARTED": repr(rk.STARTED), "JUMP_FRACTION": repr(rk.JUMP_FRACTION),
         "MAX_JUMPS": repr(rk.MAX_JUMPS), "JUMP_TRIES": repr(rk.JUMP_TRIES),
         "COMBINED_ESTIMATE": int(tableau.E3 is not None), "STAGES": tableau.stages,
         "EXPONENT": repr(1.0 / (tableau.order + 1)),

@@ -100,15 +100,23 @@ What is and is not guaranteed (the default mode)
 Kinks located
     A table of a state's value (the railway's track) kinks the bound
     dynamics wherever either end of that state's interval crosses one of
-    its breakpoints. A step that passes the error control but moves an end
-    across a breakpoint (at a fraction in [LANDING, 1 - LANDING] of the way,
-    :func:`first_crossing`) is retried with its size times that fraction
-    (times 1 + LANDING / 2), until the breakpoint falls in its last
-    LANDING sliver; after the landing the controller resumes the step it
-    had. A point box on the paper's parameters crossing breakpoints of a
-    5-m track (tests/test_propagate.py): alpha was 5.6e-12 (2e-9 relative)
-    inside the true value at 1 s before; with the landing the computed
-    solution is 1.8e-13 from it, inside the 3e-12 margin.
+    its breakpoints. A step that moves an end across a breakpoint (at a
+    fraction in [STARTED, 1 - LANDING] of the way, :func:`first_crossing`),
+    whatever its error, is retried with its size times that fraction (times
+    1 + LANDING / 2), until the breakpoint falls in its last LANDING sliver;
+    after the landing the controller resumes the step it had (or, where the
+    crossing step failed the error control, the step the control proposes:
+    :func:`reject_factor`). A point box on the paper's parameters crossing
+    breakpoints of a 5-m track (tests/test_propagate.py): alpha was 5.6e-12
+    (2e-9 relative) inside the true value at 1 s before; with the landing
+    the computed solution is 1.8e-13 from it, inside the 3e-12 margin.
+    Landing whatever the error: a step across a breakpoint mostly fails the
+    error control (the kink), and the control's cuts, 0.2 to 0.9 of the
+    step each, crept up to it: on the railway study's 600-s log (100-m
+    track) 2512 of the 2788 steps the error control rejected crossed a
+    breakpoint; landed at once, its 1200 propagates take 42 150 evaluations
+    of the bounds instead of 63 030 (5294 accepted steps instead of 6905, so
+    less margin), bench/bench_observer.py.
 
 Jumps
     A model whose rates are discontinuous (CommonRoad's single-track car
@@ -462,9 +470,9 @@ def integrate(
         ``crossing(y, y_new) -> fraction``: where, as a fraction of the
         straight line from y to y_new, the first kink of rhs known in
         advance lies (a table breakpoint crossed: :func:`first_crossing`),
-        1.0 for none inside ``[LANDING, 1 - LANDING]``. A step that passes
-        the error control but crosses one is retried shorter, to end just
-        past the kink (see the module docstring, "Kinks located").
+        1.0 for none inside ``[LANDING, 1 - LANDING]``. A step that crosses
+        one, whatever its error, is retried shorter, to end just past the
+        kink (see the module docstring, "Kinks located").
     recovery : Tableau, optional
         The pair of the retries after a step the error control rejects and
         of the RECOVERY_STEPS accepted steps after it (:func:`recovery_for`;
@@ -543,12 +551,14 @@ def integrate(
         evaluations += stages
         err = local_error(tableau, h, k)
         norm = error_norm(err, y, y_new, rtol, atol)
-        if norm <= 1.0 and crossing is not None:
+        if crossing is not None:
             fraction = crossing(y, y_new)
             if fraction < 1.0:
-                # land just past the kink: a retry, counted as a rejected step
+                # land just past the kink, whatever the step's error: a retry, counted
+                # as a rejected step; the step to resume after it
                 rejected += 1
-                h_free = h if h_free is None else h_free
+                if h_free is None:
+                    h_free = h if norm <= 1.0 else h * reject_factor(norm, exponent)
                 h *= fraction * (1.0 + 0.5 * LANDING)
                 continue
         if norm <= 1.0:
@@ -575,7 +585,7 @@ def integrate(
         else:
             rejected += 1
             h_rejected = h
-            h *= max(MIN_FACTOR, SAFETY * norm ** -exponent)
+            h *= reject_factor(norm, exponent)
             after_reject = True
             if probing and tableau is main:
                 recovery_length = min(2 * recovery_length, RECOVERY_MAX)
@@ -602,6 +612,12 @@ def integrate(
     return y, margin, Stats(accepted, rejected, evaluations)
 
 
+def reject_factor(norm: float, exponent: float) -> float:
+    """What a step whose error norm is ``norm`` (> 1: rejected) is multiplied by:
+    ``SAFETY * norm ** -exponent``, at least MIN_FACTOR."""
+    return max(MIN_FACTOR, SAFETY * norm**-exponent)
+
+
 #: A kink inside a step's first or last LANDING fraction is left there (its
 #: error, of the order of the square of that sliver times the jump of the
 #: rate's slope, is negligible); one further inside makes the step retry to
@@ -610,13 +626,26 @@ def integrate(
 #: outside the margin: the slivers' error); at 2**-14 its computed solution is
 #: within +-5.6e-12 of the truth, inside the margin, for 1 % more evaluations.
 LANDING = 2.0**-14
+#: A kink inside a step's first STARTED fraction is where the step starts (the
+#: previous step ended on it, short by a sliver); one further inside, up to
+#: 1 - LANDING, is landed on. Not LANDING: a kink a fraction d into a step
+#: errs by about d times the step's whole change of the rate's slope, and
+#: the error estimate of the 5(4) pair sees 1/74 of it where the kink is at
+#: the start (its first stage alone before the kink: the weights' ratio
+#: E[0] / B[0]), so the sliver must be far below the tolerance's share. A
+#: railway point box on a 5-m track, 10 m/s, whose step started 2e-6 m
+#: before a breakpoint (d = 2.7e-5 of it, left there with the start sliver
+#: at LANDING) came out 7.8e-12 above its true alpha, 50 times that step's
+#: tolerance, its estimate 0.69 of it (tests/test_propagate.py); at 2**-30 a
+#: sliver's error is 6e-5 of that.
+STARTED = 2.0**-30
 
 
 def first_crossing(
     breakpoints: np.ndarray, a: float, a_new: float
 ) -> float:
     """The fraction of the way from a to a_new at which the first breakpoint
-    strictly between them lies, among those in ``[LANDING, 1 - LANDING]``
+    strictly between them lies, among those in ``[STARTED, 1 - LANDING]``
     (1.0 if none): ``(x - a) / (a_new - a)``, the C driver's formula.
     """
     if not a_new != a:  # equal, or a NaN (the step fails elsewhere)
@@ -632,7 +661,7 @@ def first_crossing(
         fraction = (float(x[k]) - a) / (a_new - a)
         if fraction > 1.0 - LANDING:
             return 1.0
-        if fraction >= LANDING:
+        if fraction >= STARTED:
             return fraction
         k += step
         inside = 0 <= k < x.size and (x[k] < a_new if step > 0 else x[k] > a_new)

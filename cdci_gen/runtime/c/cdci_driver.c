@@ -186,7 +186,7 @@ static int box_ok(const double* in) {
 }
 
 /* as integrate.first_crossing: the fraction of the way from a to a_new of the first
-   breakpoint strictly between them within [LANDING, 1 - LANDING], else 1 */
+   breakpoint strictly between them within [STARTED, 1 - LANDING], else 1 */
 static double first_crossing(const double* x, cdci_int n, double a, double a_new) {
   if (!(a_new != a)) return 1.0;
   int up = a_new > a;
@@ -194,7 +194,7 @@ static double first_crossing(const double* x, cdci_int n, double a, double a_new
   while (up ? (k < n && x[k] < a_new) : (k >= 0 && x[k] > a_new)) {
     double fraction = (x[k] - a) / (a_new - a);
     if (fraction > 1.0 - LANDING) return 1.0;
-    if (fraction >= LANDING) return fraction;
+    if (fraction >= STARTED) return fraction;
     k += up ? 1 : -1;
   }
   return 1.0;
@@ -248,6 +248,13 @@ static int jump_step(ctx_t* c, const double* y, const double* f, double h, doubl
     add[i] = h * fabs(g[i] - f[i]) + ROUNDING * (fabs(y_new[i]) + h * fabs(rate));
   }
   return 0;
+}
+
+/* as integrate.reject_factor: what a step the error control rejects (norm > 1) is
+   multiplied by */
+static double reject_factor(double norm, double exponent) {
+  double factor = SAFETY * pow(norm, -exponent);
+  return factor > MIN_FACTOR ? factor : MIN_FACTOR;
 }
 
 /* in: x_lo, x_hi, u_lo, u_hi, th_lo, th_hi, dom_lo, dom_hi
@@ -352,12 +359,13 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
-    if (norm <= 1.0 && N_TAB > 0) {
+    if (N_TAB > 0) {
       double fraction = crossing(&c, y, y_new);
       if (fraction < 1.0) {
-        /* land just past the kink: a retry, counted as a rejected step */
+        /* land just past the kink, whatever the step's error (integrate.integrate):
+           a retry, counted as a rejected step; the step to resume after it */
         rejected += 1;
-        if (!have_free) { h_free = h; have_free = 1; }
+        if (!have_free) { h_free = norm <= 1.0 ? h : h * reject_factor(norm, exponent); have_free = 1; }
         h *= fraction * (1.0 + 0.5 * LANDING);
         continue;
       }
@@ -394,8 +402,7 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
     } else {
       rejected += 1;
       h_rejected = h;
-      double factor = SAFETY * pow(norm, -exponent);
-      h *= factor > MIN_FACTOR ? factor : MIN_FACTOR;
+      h *= reject_factor(norm, exponent);
       after_reject = 1;
       if (probing && !low)
         recovery_length = 2 * recovery_length < RECOVERY_MAX ? 2 * recovery_length : RECOVERY_MAX;
