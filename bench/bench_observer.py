@@ -14,12 +14,46 @@ against the default run, side by side: the time of each (best of N, wall
 and CPU), their ratio (issue 21's target: at most 3) and the predictor's
 share of each.
 
-Run: ``.venv/bin/python bench/bench_observer.py [--repeat N] [--validated]``
+``--baseline CHECKOUT``: instead, the same run against another checkout's
+package (issue 22: no slower than the pre-engine observer, commit 28cc5ff,
+in a second worktree): this package draws the log once; for each of
+``--pairs`` pairs, a child process of each package (``PYTHONPATH`` the
+checkout, this interpreter) builds its observer from its own model file,
+generated predictor and compiled path on that log's readings and track,
+and times ``--repeat`` runs after a warm-up (thread CPU); it prints both
+and their ratio per pair. With ``--instructions`` each child runs under
+``valgrind --tool=callgrind`` twice, 0 and 2 runs after the warm-up, and a
+run's instructions are half the difference (the machine's load does not
+change them).
+
+Measured (issue 22, session 5; the log of seed 0, its 1200 propagates;
+callgrind by the same procedure in scripts, the baseline 28cc5ff in a
+second worktree, load 12; docs/architecture.md): 524.2 M instructions
+a run at 28cc5ff, 535.6 M at dd45869 (session 4's end), 506.0 M with the
+breakpoint landing before the error control and the inline roundings
+(this session; 0.965 of 28cc5ff): the compiled path 79.5 M at 28cc5ff, 90.7 M at
+dd45869, 61.5 M now (railway.so 55.9 / 60.2 / 40.7 M, libffi's region, the
+integrator's loop, 19.2 / 23.7 / 17.6 M, libm 4.5 / 6.8 / 3.2 M), Python
+354.1 / 352.3 / 353.1 M; 60 144, 63 030 and 42 150 evaluations of the
+bounds.
+
+Run: ``.venv/bin/python bench/bench_observer.py [--repeat N] [--validated]
+[--baseline CHECKOUT [--pairs N] [--instructions]]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import pickle
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.stats import norm
@@ -27,6 +61,7 @@ from scipy.stats import norm
 from _common import Stopwatch, railway_log, timed
 
 TARGET_SECONDS = 0.3
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def stopwatch_on(predictor, names) -> Stopwatch:
@@ -51,9 +86,21 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="runs of each (default 5)")
     parser.add_argument("--validated", action="store_true",
                         help="the validated mode's run against the default's")
+    parser.add_argument("--baseline", type=Path,
+                        help="a checkout whose observer runs the same log beside this one")
+    parser.add_argument("--pairs", type=int, default=6, help="child pairs with --baseline")
+    parser.add_argument("--instructions", action="store_true",
+                        help="with --baseline: callgrind's instruction counts instead of CPU")
+    parser.add_argument("--child", nargs=2, metavar=("CHECKOUT", "LOG"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child:
+        child(Path(args.child[0]), Path(args.child[1]), args.repeat)
+        return
     if args.validated:
         compare_validated(args.repeat)
+        return
+    if args.baseline:
+        compare_baseline(args.baseline.resolve(), args.pairs, args.repeat, args.instructions)
         return
 
     from cdci_gen.baselines.ekf import PAPER_SIGMA, EKFBaseline, compile_model
@@ -110,6 +157,83 @@ def main() -> None:
               f" ({1e3 * total / max(calls, 1):.3f} ms per call)")
     print(f"  observer (search, bookkeeping) {own:7.3f} s"
           f" ({1e3 * own / max(instants, 1):.3f} ms per instant)")
+
+
+def child(checkout: Path, log_file: Path, repeat: int) -> None:
+    """In a child process whose ``cdci_gen`` is ``checkout``'s: its observer on the
+    pickled log (readings and track), a warm-up and ``repeat`` timed runs; prints
+    one JSON line (the thread CPU of each run, s)."""
+    import time
+
+    import cdci_gen
+    from cdci_gen import load_predictor
+    from cdci_gen.model import load_model_file
+    from cdci_gen.observer import Observer, Reading
+    from cdci_gen.runtime.tables import Table
+
+    if not Path(cdci_gen.__file__).resolve().is_relative_to(checkout):
+        raise SystemExit(f"cdci_gen imported from {cdci_gen.__file__}, not {checkout}")
+    with open(log_file, "rb") as f:
+        rows, (x, r) = pickle.load(f)
+    scenario = load_model_file(str(checkout / "models" / "railway.py"))["scenario"]
+    predictor = load_predictor(checkout / "generated" / "railway.py")
+    tables = {"r": Table(x, r, name="r")}
+    readings = [Reading(*row) for row in rows]
+    Observer(predictor, scenario, tables=tables).run(readings)  # warm-up: compile, caches
+    cpu = []
+    for _ in range(repeat):
+        start = time.thread_time()
+        Observer(predictor, scenario, tables=tables).run(readings)
+        cpu.append(time.thread_time() - start)
+    print(json.dumps({"cpu": cpu}))
+
+
+def run_child(checkout: Path, log_file: Path, repeat: int, callgrind: bool = False) -> Any:
+    """:func:`child` in a process of this interpreter with ``checkout`` first on
+    ``PYTHONPATH``: its JSON, or with ``callgrind`` the instructions valgrind
+    counted in the whole process."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--child", str(checkout),
+               str(log_file), "--repeat", str(repeat)]
+    if callgrind:
+        command = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *command]
+    env = {**os.environ, "PYTHONPATH": str(checkout), "OPENBLAS_NUM_THREADS": "1"}
+    done = subprocess.run(command, env=env, cwd=checkout, capture_output=True, text=True,
+                          check=True)
+    if callgrind:
+        return int(re.search(r"Collected : (\d+)", done.stderr).group(1))
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compare_baseline(baseline: Path, pairs: int, repeat: int, instructions: bool) -> None:
+    """The 600-s railway run of this package and of ``baseline``'s, in child pairs."""
+    log = railway_log()
+    with tempfile.TemporaryDirectory(prefix="bench-observer-") as tmp:
+        log_file = Path(tmp) / "log.pkl"
+        with open(log_file, "wb") as f:
+            pickle.dump(([tuple(r) for r in log.readings], log.truth.track.table()), f)
+        sides = {"baseline": baseline, "this": ROOT}
+        if instructions:
+            per_run = {}
+            for name, checkout in sides.items():
+                counts = [run_child(checkout, log_file, r, callgrind=True) for r in (0, 2)]
+                per_run[name] = (counts[1] - counts[0]) / 2
+                print(f"{name:<9} {checkout}: {per_run[name] / 1e6:.1f} M instructions a run")
+            ratio = per_run["this"] / per_run["baseline"]
+            verdict = "met" if ratio <= 1.0 else "NOT met"
+            print(f"this / baseline: {ratio:.3f}; target at most 1: {verdict}")
+            return
+        ratios = []
+        print(f"{'pair':<6}{'baseline CPU (s)':>18}{'this CPU (s)':>14}{'ratio':>8}"
+              f"   (median of {repeat} runs each)")
+        for k in range(pairs):
+            cpu = {name: statistics.median(run_child(path, log_file, repeat)["cpu"])
+                   for name, path in sides.items()}
+            ratios.append(cpu["this"] / cpu["baseline"])
+            print(f"{k:<6}{cpu['baseline']:>18.4f}{cpu['this']:>14.4f}{ratios[-1]:>8.3f}")
+        ratio = statistics.median(ratios)
+        verdict = "met" if ratio <= 1.0 else "NOT met"
+        print(f"this / baseline, median of {pairs} pairs: {ratio:.3f} (spread "
+              f"{min(ratios):.3f}-{max(ratios):.3f}); target at most 1: {verdict}")
 
 
 def compare_validated(repeat: int) -> None:
