@@ -156,3 +156,34 @@ def test_a_step_across_a_known_kink_lands_on_it_whatever_its_error():
     for y, margin, _ in (blind, landed):
         assert abs(y[1] - exact) <= margin[1]
     assert landed[2].evaluations < 0.9 * blind[2].evaluations  # 1898 against 2252
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "54022fb lands on a breakpoint whatever the crossing step's error: the landed "
+    "step's kink, LANDING / 2 before its end, is checked only by an estimate that sees "
+    "0.13 of its error; z(0.05) is 3.3e-12 off, the margin 1.8e-12 (passes at fa4240c)"))
+def test_landing_on_kinks_of_one_sign_keeps_the_error_inside_the_margin():
+    # x' = 3, z' = r(x), r piecewise linear through 0.1 x^2 at every 0.01 (a convex
+    # table: every breakpoint's kink of one sign, so the errors the kinks leave add up);
+    # told the breakpoints, the integrator lands on each. A kink left a sliver s
+    # before a 5(4) step's end errs by about s * b6 * (slope jump) * h^2 and the
+    # pair's estimate sees 0.13 of it (0.014 of a kink s after its start): the
+    # landing must leave the margin, a tolerance per step, above the error
+    # (bench/bench_points.py measures the railway's truth against it)
+    v, gap = 3.0, 0.01
+    xs = np.arange(-gap, 0.5, gap)
+    ys = 0.1 * xs**2
+
+    def rhs(y):
+        return np.array([v, float(np.interp(y[0], xs, ys))])
+
+    def crossing(y, y_new):
+        return rk.first_crossing(xs, float(y[0]), float(y_new[0]))
+
+    for t1 in (0.05, 0.2):
+        y, margin, _ = rk.integrate(rhs, 0.0, t1, np.zeros(2), tableau=rk.DORMAND_PRINCE_54,
+                                    crossing=crossing)
+        ends = np.concatenate([[0.0], xs[(xs > 0) & (xs < v * t1)], [v * t1]])
+        values = np.interp(ends, xs, ys)
+        exact = float(np.sum((values[1:] + values[:-1]) / 2 * np.diff(ends))) / v
+        assert abs(y[1] - exact) <= margin[1]
