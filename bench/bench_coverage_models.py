@@ -91,7 +91,7 @@ def main() -> int:
                 # runs stopped by a condition (diverged) audit nothing after it
                 hit = report.met == (narrow == 1.0) and not stopped
                 missed += not hit
-                mode = "lockstep" if campaign.in_lockstep else "one by one"
+                mode = "lockstep" if campaign.lockstep else "one by one"
                 print(f"{name:<10}{law:<10}{narrow:>7g}  "
                       f"{'met' if report.met else 'overclaimed':<12}"
                       f"{f'{worst.name} {worst.misses}/{worst.expected:.1f}':<24}"

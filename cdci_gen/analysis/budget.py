@@ -113,9 +113,14 @@ def counted(a: sp.Basic, memo: dict) -> int:
     return found
 
 
+def _leads_negative(a: sp.Expr) -> bool:
+    """Whether a term's leading number is negative (``-3*pi``, ``-oo``; a negative
+    symbol's is 1): what ``count_ops`` asks of a product and of a sum's terms."""
+    return bool(a.as_coeff_Mul()[0].is_extended_negative)
+
+
 def _own_ops(a: sp.Basic) -> tuple[int, list]:
     """The operations ``count_ops`` charges to item ``a`` itself, and the items it pushes."""
-    from sympy.core.function import _coeff_isneg
     from sympy.core.operations import LatticeOp
     from sympy.simplify.radsimp import fraction
 
@@ -125,7 +130,7 @@ def _own_ops(a: sp.Basic) -> tuple[int, list]:
             own += (a.p < 0) + (a.q != 1)
             return own, pushed
     elif a.is_Mul:
-        if _coeff_isneg(a):
+        if _leads_negative(a):
             own += 1
             a = a.as_two_terms()[1] if a.args[0] is sp.S.NegativeOne else -a
         n, d = fraction(a)
@@ -140,7 +145,7 @@ def _own_ops(a: sp.Basic) -> tuple[int, list]:
         terms = list(a.args)
         negs = 0
         for i, term in enumerate(terms):
-            if _coeff_isneg(term):
+            if _leads_negative(term):
                 negs += 1
                 pushed.append(-term)
             else:

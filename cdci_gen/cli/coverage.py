@@ -182,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
             campaign, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler,
             significance=args.significance, progress=progress.update,
         )
-    mode = "lockstep" if campaign.in_lockstep else "one run at a time"
+    mode = "lockstep" if campaign.lockstep else "one run at a time"
     print(
         f"{campaign.model}: {campaign.runs} runs of {campaign.duration:g} s, {campaign.law} "
         f"errors at risk {campaign.risk:g}, {campaign.correction} rule, {mode}"

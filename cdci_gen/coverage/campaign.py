@@ -100,11 +100,6 @@ class Campaign:
     tables: tuple[tuple[str, str], ...] = ()
     validated: bool = False
 
-    @property
-    def in_lockstep(self) -> bool:
-        """True when the chunks run in lockstep (asked for: every scenario allows it)."""
-        return self.lockstep
-
     def chunks(self, jobs: int = 1) -> list[range]:
         """The run indices of each chunk, in order.
 
@@ -113,7 +108,7 @@ class Campaign:
         ``jobs`` workers all get work.
         """
         size = self.chunk or min(
-            LOCKSTEP_CHUNK if self.in_lockstep else LOOP_CHUNK, -(-self.runs // max(1, jobs))
+            LOCKSTEP_CHUNK if self.lockstep else LOOP_CHUNK, -(-self.runs // max(1, jobs))
         )
         return [range(a, min(a + size, self.runs)) for a in range(0, self.runs, size)]
 
@@ -168,7 +163,7 @@ def run_chunk(
     setup = campaign.setup()
     sample = setup.sample(campaign.seed, runs)
     tally = Tally(runs=len(runs))
-    if not campaign.in_lockstep:
+    if not campaign.lockstep:
         for column, run in enumerate(runs):
             _tally_result(tally, setup, sample, column, run, _run_alone(setup, sample, column),
                           -math.inf)
@@ -317,7 +312,7 @@ class CoverageReport:
             "objectives": self.objectives,
             "significance": self.significance,
             "executor": self.executor,
-            "lockstep": self.campaign.in_lockstep,
+            "lockstep": self.campaign.lockstep,
             "wall_time_s": self.wall_time,
             "runs_per_s": self.runs_per_second,
             "detached_runs": self.tally.detached,
