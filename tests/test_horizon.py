@@ -342,7 +342,8 @@ def test_several_compasses_keep_a_copy_of_the_angle_whatever_the_box(seed):
     the box (it is never void), boxes two periods wide (a finite-memory start) included.
     Choosing each reading's copy around the box alone splits correct readings between
     two copies when the box's mid-point is about half a period from the angle."""
-    from cdci_gen.observer.horizon import _VOID, _Quantity
+    from cdci_gen.algebra.wrapped import VOID
+    from cdci_gen.observer.horizon import _Quantity
 
     period = 2 * math.pi
     rng = np.random.default_rng(seed)
@@ -364,7 +365,7 @@ def test_several_compasses_keep_a_copy_of_the_angle_whatever_the_box(seed):
         quantity = _Quantity([], wrapped, units)
         for a in range(failed, units + 1):
             bound = quantity.level(0, a, *box)
-            assert bound is not _VOID, (angle, centre, half, box, a)
+            assert bound is not VOID, (angle, centre, half, box, a)
             assert _holds_a_copy(bound, box, angle, period), (angle, centre, half, box, a, bound)
 
 
@@ -375,7 +376,7 @@ def test_several_course_readings_keep_a_copy_of_the_course(seed):
     holds a copy of the true value for every run. Moving them all to the copies nearest
     the first reading splits correct ones between two copies when the first failed
     about half a period away."""
-    from cdci_gen.observer.horizon import _wrapped_level_bounds
+    from cdci_gen.algebra.wrapped import wrapped_level_bounds
 
     period = 2 * math.pi
     rng = np.random.default_rng(seed)
@@ -389,7 +390,7 @@ def test_several_course_readings_keep_a_copy_of_the_course(seed):
         half = rng.uniform(0.021, 0.05, (units, runs))
         centre = np.angle(np.exp(1j * (value + off)))
         plain = [(centre[u] - half[u], centre[u] + half[u]) for u in range(units)]
-        lo, hi = _wrapped_level_bounds(plain, period, units)
+        lo, hi = wrapped_level_bounds(plain, period, units)
         for r in range(runs):
             for a in range(int(failed[r]), units + 1):
                 if lo[a, r] == -math.inf and hi[a, r] == math.inf:
@@ -449,14 +450,15 @@ def test_a_deferred_horizon_is_computed_as_it_would_have_been_at_once(
         monkeypatch.setattr(runner, "propagate_rows", failing)
         return observer.run(readings), starts
 
-    stop_inputs = horizon.HorizonFusion._stop_inputs
+    materialize = horizon.HorizonFusion._materialize
     stopped = []
 
-    def spy(self, window, stop):
-        stopped.append(stop)
-        stop_inputs(self, window, stop)
+    def spy(self):
+        deferred = [window for window in self._windows if window.joins is not None]
+        materialize(self)
+        stopped.extend(window for window in deferred if window.dead)
 
-    monkeypatch.setattr(horizon.HorizonFusion, "_stop_inputs", spy)
+    monkeypatch.setattr(horizon.HorizonFusion, "_materialize", spy)
     deferred, replayed = run()
     assert stopped, "no horizon stopped in a replay: the test does not test it"
     start = horizon.HorizonFusion._start

@@ -17,9 +17,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cdci_gen import load_predictor
+from cdci_gen.algebra.wrapped import nearest_copies
 from cdci_gen.errors import ScenarioError
 from cdci_gen.observer import Observer, Reading, Scenario, Sensor
-from cdci_gen.observer.angles import nearest_copies
 from cdci_gen.observer.observer import nearest_representative
 
 TWO_PI = 2.0 * math.pi

@@ -285,15 +285,16 @@ def footprint(
     """
     n = len(risks)
     if kind == "union":  # fails only when every input does: the product
-        return tuple(range(n)), _product(fresh)
+        return tuple(range(n)), product_risk(fresh)
     if kind == "intersection":  # fails when any input does: the union bound
         return tuple(range(n)), min(1.0, math.fsum(fresh))
     failure = family_failure(risks, objective, kind)
     return tuple(essential_inputs(failure, n)), fresh_risk(failure, fresh)
 
 
-def _product(risks: Iterable[float]) -> float:
-    """Product of risks, a positive one that underflows kept as the smallest float."""
+def product_risk(risks: Sequence[float]) -> float:
+    """Risk that independent events all happen: the product, a positive one that
+    underflows kept as the smallest float."""
     out = 1.0
     for risk in risks:
         out *= risk

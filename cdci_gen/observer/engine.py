@@ -44,6 +44,7 @@ from cdci_gen.algebra.combination import (
 )
 from cdci_gen.algebra.interval import or_risk
 from cdci_gen.algebra.selection import consensus_choice_arrays
+from cdci_gen.algebra.wrapped import nearest_copies, nearest_representative
 from cdci_gen.errors import (
     BoundingError,
     ConfidenceError,
@@ -53,7 +54,6 @@ from cdci_gen.errors import (
     TableError,
 )
 from cdci_gen.logs import Reading
-from cdci_gen.observer.angles import nearest_copies, nearest_representative
 from cdci_gen.observer.bookkeeping import (
     LEANS_ON_PAST,
     PAST,
@@ -113,6 +113,11 @@ class HeldInput(NamedTuple):
 _NOT_HELD = HeldInput(None, None, 0.0, ())
 
 
+def box_tail(held: Sequence[HeldInput], theta: list[float]) -> list[Any]:
+    """The predictor's box after the states: the inputs (lower ends, upper ends), the parameters."""
+    return [h.lower for h in held] + [h.upper for h in held] + theta
+
+
 class Labels(NamedTuple):
     """The expressions of a batch's piece: run ``k``'s is ``names[codes[k]]``."""
 
@@ -140,10 +145,6 @@ class Piece:
     label: Any
     events: tuple[Event, ...]
     """Failure events whose union contains this piece's failure (see bookkeeping)."""
-
-    @property
-    def leans_on_past(self) -> bool:
-        return self.fresh >= LEANS_ON_PAST
 
 
 @lru_cache(maxsize=8192)
@@ -466,7 +467,7 @@ class ScalarBounds:
         """The target interval the model's inverse map gives; None: not invertible."""
         layout = self.engine.layout
         try:
-            lo, hi = layout.runner.derived(name, columns + layout.theta, y_lo, y_hi)
+            lo, hi = layout.runner.derived(name, columns, y_lo, y_hi)
         except BoundingError:
             return None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
@@ -691,10 +692,9 @@ class ArrayBounds:
 
     def invert(self, name: str, columns: list, y_lo, y_hi, target: int):
         layout = self.engine.layout
-        boxes = np.empty((self.ids.size, len(columns) + len(layout.theta)))
+        boxes = np.empty((self.ids.size, len(columns)))
         for j, column in enumerate(columns):
             boxes[:, j] = column
-        boxes[:, len(columns):] = layout.theta
         # one C call for the N boxes, each row the one run's derived call
         lo, hi, failed = layout.runner.derived_batch(name, boxes, y_lo, y_hi)
         failed |= ~(np.isfinite(lo) & np.isfinite(hi) & (lo <= hi))
@@ -855,10 +855,8 @@ class Engine:
         m = len(layout.inputs)
         self.held: list[HeldInput] = [_NOT_HELD] * m
         """Each input as held from its last row on."""
-        self.inputs: list[Any] = []
-        """The box's tail for the predictor: the inputs held (lower ends, upper ends),
-        then the parameters (kept with :attr:`held`)."""
-        self._hold()
+        self.inputs: list[Any] = box_tail(self.held, layout.theta)
+        """The box's tail for the predictor (:func:`box_tail`), kept with :attr:`held`."""
         self._inputs_held = False
         # The failure events of the input rows held and of the parameters,
         # risk > 0 (updated with the inputs).
@@ -978,19 +976,7 @@ class Engine:
                     return None
                 pieces.append(Piece(lo, hi, 0.0, 0.0, frozenset(), self.ops.name("domain"), ()))
                 continue
-            objective = layout.objective[state]
-            if len({r.channel for r in rows}) > 2 and any(r.channel in layout.periods
-                                                          for r in rows):
-                result = self._anchored(time, state, i, rows, objective)
-            else:
-                # a wrapped state's readings: each moved to its copy nearest the
-                # first (with two channels a failed first reading moves the other
-                # to a copy of its own angle: any union, and an intersection that
-                # needs both to hold, stay sound)
-                fresh = self._reading_pieces(rows, i, objective, rows[0])
-                if not fresh:  # every reading outside the domain, or without a usable copy
-                    return None
-                result = self._combine(time, state, fresh, objective)
+            result = self._measured(time, state, i, rows, layout.objective[state])
             if result is None:
                 return None
             lo, hi, _ = self.ops.clip(i, result.lower, result.upper)
@@ -1003,26 +989,35 @@ class Engine:
         notes = dict.fromkeys(range(len(pieces)), note)
         return Corrected(pieces, notes, {}, None, self._outside)
 
-    def _anchored(
+    def _measured(
         self, time: float, name: str, state: int | None, rows: list[Reading], objective: float
     ) -> Piece | None:
-        """Wrapped readings of three channels or more combined without a box to move
-        them next to (a restart; a derived quantity's readings, before the
-        inverse): each channel's first reading in turn the anchor. None after
-        a condition or when no reading is left.
+        """A quantity's readings combined without a box (a restart; a derived quantity's,
+        before the inverse). None after a condition or when no reading is left (each
+        outside the domain, or without a usable copy). ``state``: the state read (its
+        domain clips the readings), or None.
 
-        Moved next to a failed anchor, two correct readings may land on
-        different copies, and a rule's interval whose event holds (only the
-        anchor failed) miss the truth. Next to a correct anchor every correct
-        reading keeps the truth's copy (it meets the anchor there; when two
-        copies meet it the reading is dropped). So: when no anchor drops a
-        reading, the hull of each anchor's combination, at the largest of
-        their risks (the rule's, the same plan for each): the rule's event
-        needs a correct reading, so it holds the truth whenever that event
-        does; else the union of the readings as read (any copy holds the angle
-        when the reading does), at the union's risk (docs/observer.md, "Angles").
-        ``state``: the state read (its domain clips the readings), or None.
+        Wrapped readings of one or two channels are each moved to their copy
+        nearest the first (with two, a failed first reading moves the other
+        to a copy of its own angle: any union, and an intersection that needs
+        both to hold, stay sound). Of three channels or more, each channel's
+        first reading is in turn the anchor: moved next to a failed anchor,
+        two correct readings may land on different copies, and a rule's
+        interval whose event holds (only the anchor failed) miss the truth.
+        Next to a correct anchor every correct reading keeps the truth's copy
+        (it meets the anchor there; when two copies meet it the reading is
+        dropped). So: when no anchor drops a reading, the hull of each
+        anchor's combination, at the largest of their risks (the rule's, the
+        same plan for each): the rule's event needs a correct reading, so it
+        holds the truth whenever that event does; else the union of the
+        readings as read (any copy holds the angle when the reading does), at
+        the union's risk (docs/observer.md, "Angles").
         """
+        periods = self.layout.periods
+        if not (periods and any(r.channel in periods for r in rows)
+                and len({r.channel for r in rows}) > 2):
+            pieces = self._reading_pieces(rows, state, objective, rows[0])
+            return self._combine(time, name, pieces, objective) if pieces else None
         ops = self.ops
         plain = self._reading_pieces(rows, state, objective)  # as read: only the domain's drops
         if not plain:
@@ -1062,7 +1057,7 @@ class Engine:
             h if h.lower is None else HeldInput(h.lower[keep], h.upper[keep], h.risk, h.events)
             for h in self.held
         ]
-        self._hold()
+        self.inputs = box_tail(self.held, self.layout.theta)
         if self.horizon is not None:
             self.horizon.take(keep)
 
@@ -1134,7 +1129,7 @@ class Engine:
             predicted.append(Piece(a, b, risk, LEANS_ON_PAST, support, label, events))
         self.pieces = predicted
         if self.horizon is not None:
-            self.horizon.propagate(t0, t1, self.held, extra)
+            self.horizon.propagate(t0, t1, self.inputs, extra)
             keep = self.ops.settle(t1)
             if keep is not None and not keep.any():
                 return False
@@ -1169,13 +1164,8 @@ class Engine:
         self._risky_items = [
             event for h in self.held for event in h.events
         ] + layout.parameter_events
-        self._hold()
+        self.inputs = box_tail(self.held, layout.theta)
         return held
-
-    def _hold(self) -> None:
-        """:attr:`inputs` from :attr:`held` (every input held, once ``_check_inputs`` passed)."""
-        held = self.held
-        self.inputs = [h.lower for h in held] + [h.upper for h in held] + self.layout.theta
 
     # -- correction -------------------------------------------------------
 
@@ -1229,10 +1219,6 @@ class Engine:
                 piece if earlier is None else dependent_pair(ops, earlier, piece, objective)
             )
         return list(by_channel.values())
-
-    def _current_tags(self, support: frozenset[str]) -> frozenset[str]:
-        """The tags of the current instant's readings in a support (no prior, no past)."""
-        return support - self.layout.not_current
 
     def _combine(
         self, time: float, name: str, pieces: list[Piece], objective: float
@@ -1332,9 +1318,12 @@ class Engine:
             pieces[i] = result
         derived_pieces: dict[int, list[Piece]] = {}
         combined: dict[str, Piece] = {}
+        if by_derived or self.horizon is not None:  # the box's tail and the events it holds on
+            tail = box_tail(held, layout.theta)
+            extra = [event for h in held for event in h.events] + layout.parameter_events
         for name, rows in by_derived.items():
             target = layout.target[name]
-            piece = self._derived_piece(time, name, rows, pieces, held, combined)
+            piece = self._derived_piece(time, name, rows, pieces, tail, extra, combined)
             if self.condition is not None:
                 return None
             if piece is None:
@@ -1374,7 +1363,8 @@ class Engine:
             before = [take(p, keep) for p in before]
             reported = {name: take(p, keep) for name, p in reported.items()}
             if self.horizon is not None:
-                held = [h._replace(lower=h.lower[keep], upper=h.upper[keep]) for h in held]
+                tail = box_tail([h._replace(lower=h.lower[keep], upper=h.upper[keep])
+                                 for h in held], layout.theta)
                 by_state, by_derived = (
                     {key: [r._replace(lower=r.lower[keep], upper=r.upper[keep]) for r in rows]
                      for key, rows in group.items()}
@@ -1382,7 +1372,7 @@ class Engine:
                 )
         choices = None
         if self.horizon is not None:
-            choices = self.horizon.correct(time, by_state, by_derived, held, before,
+            choices = self.horizon.correct(time, by_state, by_derived, tail, extra, before,
                                            self.pieces)
         return Corrected(self.pieces, notes, reported, choices, self._outside)
 
@@ -1392,29 +1382,25 @@ class Engine:
         name: str,
         rows: list[Reading],
         pieces: list[Piece],
-        held: list[HeldInput],
+        tail: list[Any],
+        extra: list[Event],
         combined: dict[str, Piece],
     ) -> Piece | None:
         """The target-state interval implied by this instant's readings of a derived quantity.
 
-        The readings' combination is also stored in ``combined[name]``.
+        ``tail``: the box's inputs and parameters (:func:`box_tail`), ``extra``
+        their failure events. The readings' combination is also stored in
+        ``combined[name]``.
         """
         layout = self.layout
-        objective = layout.objective[name]
-        period = layout.derived_periods.get(name)
-        if period is not None and len({r.channel for r in rows}) > 2:
-            measured = self._anchored(time, name, None, rows, objective)
-        else:
-            # a wrapped quantity's readings: each moved to its copy nearest the first
-            readings = self._reading_pieces(rows, None, objective, rows[0] if period else None)
-            measured = self._combine(time, name, readings, objective)
+        measured = self._measured(time, name, None, rows, layout.objective[name])
         if measured is None:
             return None
         combined[name] = measured
         target = layout.target[name]
-        columns = [p.lower for p in pieces] + [p.upper for p in pieces]
-        columns += [h.lower for h in held] + [h.upper for h in held]
+        columns = [p.lower for p in pieces] + [p.upper for p in pieces] + tail
         bounds = self.ops.invert(name, columns, measured.lower, measured.upper, target)
+        period = layout.derived_periods.get(name)
         if bounds is not None and period is not None:
             # a turn of the target turns the reading once (Derived(period=)): the
             # target lies in a copy of the inverse's interval, the one nearest its prediction
@@ -1423,7 +1409,6 @@ class Engine:
             return None
         lo, hi = bounds
         used = [pieces[i] for i in layout.read_by[name]]
-        extra = [event for h in held for event in h.events] + layout.parameter_events
         parts = [measured, *used, *extra]  # pieces and events (risk > 0, leaning on the past)
         fresh = [p.fresh for p in (measured, *used)] + [LEANS_ON_PAST] * len(extra)
         supports = [p.support for p in parts]
@@ -1451,20 +1436,22 @@ class Engine:
         independent.
         """
         ops = self.ops
-        if piece.leans_on_past:
+        if piece.fresh >= LEANS_ON_PAST:  # it leans on the past
             return [dependent_pair(ops, placed[0], piece, objective), *placed[1:]]
         event = Event(("fresh", ops.key(piece.label), self.instant), piece.fresh, piece.support)
         item = Piece(
             piece.lower, piece.upper, piece.fresh, piece.fresh, piece.support, piece.label,
             (event,),
         )
-        tags = self._current_tags(item.support)
+        # the tags of the current instant's readings in a support (no prior, no past)
+        not_current = self.layout.not_current
+        tags = item.support - not_current
         kept = []
         first = None
         for k, other in enumerate(placed):
-            if tags & self._current_tags(other.support):
+            if tags & (other.support - not_current):
                 item = dependent_pair(ops, other, item, objective)
-                tags = self._current_tags(item.support)
+                tags = item.support - not_current
                 first = k if first is None else first
             else:
                 kept.append(other)

@@ -42,24 +42,19 @@ from typing import Any
 
 import numpy as np
 
-from cdci_gen.algebra.kofn import (
-    add_misses,
-    exceed_risk,
-    relaxed_level_arrays,
-    relaxed_levels,
+from cdci_gen.algebra.kofn import add_misses, exceed_risk, relaxed_level_arrays
+from cdci_gen.algebra.wrapped import (
+    VOID,
+    anchored_level,
+    copies_or_free,
+    nearest_representative,
+    wrapped_level_bounds,
 )
 from cdci_gen.errors import ScenarioError
-from cdci_gen.observer.angles import nearest_copies, nearest_representative
-from cdci_gen.observer.bookkeeping import Event, union_risk
+from cdci_gen.observer.bookkeeping import Event, product_risk, union_risk
 from cdci_gen.scenario import Horizon
 
 __all__ = ["HorizonChoice", "HorizonFusion"]
-
-_TINY = math.ulp(0.0)
-
-_VOID = "void"
-"""A constraint no hypothesis of its kind satisfies (the readings kept do not meet)."""
-
 
 @lru_cache(maxsize=4096)
 def _exceed_cached(
@@ -106,7 +101,8 @@ class _Window:
     """Instants with sensor readings it holds."""
     dead: bool = False
     inputs: dict = field(default_factory=dict)
-    """The distinct events of the inputs and parameters used over it, by key (only added to)."""
+    """The distinct events of the inputs and parameters used over its computed steps, by key
+    (only added to)."""
     inputs_risk: tuple[int, float] = (0, 0.0)
     """(how many events, their union's risk) when last computed."""
     miss_counts: list[float] = field(default_factory=list)
@@ -167,9 +163,8 @@ class HorizonFusion:
         self._next_start = -math.inf
         self._time = 0.0
         self._certain = _certain_start(layout)
-        self._thresholds = [layout.threshold.get(s) for s in layout.states]
         self._largest_threshold = max(
-            (t for t in self._thresholds if t is not None), default=math.inf
+            (t for t in layout.limits if t is not None), default=math.inf
         )
         self._derived_order = list(layout.target)
         self._targets = set(layout.target.values())
@@ -251,15 +246,16 @@ class HorizonFusion:
     def _columns(self, values: Sequence[Any]) -> np.ndarray:
         """Floats or arrays of the runs as columns of shape (runs, len(values))."""
         runs = self._lo.shape[0]
-        out = np.empty((runs, len(values)))
-        for j, value in enumerate(values):
-            out[:, j] = value
-        return out
+        return np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (runs,))
+                                for v in values])
 
     # -- prediction -------------------------------------------------------
 
-    def propagate(self, t0: float, t1: float, held: Sequence[Any], events: Sequence[Event]) -> None:
-        """Propagate every horizon's boxes from t0 to t1 (``held``: the inputs held).
+    def propagate(
+        self, t0: float, t1: float, inputs: Sequence[Any], events: Sequence[Event]
+    ) -> None:
+        """Propagate every horizon's boxes from t0 to t1 (``inputs``: the box's tail,
+        ``engine.box_tail``, and ``events`` the failure events it holds on).
 
         All live boxes go to the predictor in one batch, each distinct box
         once; a horizon with a box that fails to propagate (a bounding
@@ -270,11 +266,7 @@ class HorizonFusion:
         """
         if not self._windows:
             return
-        for window in self._windows:
-            if not window.dead:
-                for event in events:
-                    window.inputs[event.key] = event
-        inputs = self._columns(_inputs(held, self._layout.theta))
+        inputs = self._columns(inputs)
         due = False
         for window in self._windows:
             span = t1 - window.start_time if self._seconds else window.length + 1
@@ -285,22 +277,22 @@ class HorizonFusion:
             self._materialize()
         elif self._journal or any(w.joins is not None for w in self._windows):
             self._journal.append(("propagate", t0, t1, inputs, tuple(events)))
+        _add_inputs(self._windows, events)
         self._propagate_boxes(self._lo, self._hi, self._void, t0, t1, inputs, self._windows)
 
     def _propagate_boxes(
         self, lo: np.ndarray, hi: np.ndarray, void: np.ndarray, t0: float, t1: float,
         inputs: np.ndarray, windows: Sequence[_Window],
-    ) -> list[int]:
+    ) -> None:
         """Propagate the boxes ``lo, hi`` (runs, horizons, multisets, n) not ``void``, in place.
 
         A box that fails to propagate becomes void; in one run its horizon
-        (``windows[w]``) stops, all its boxes void. Returns the horizons
-        that stopped.
+        (``windows[w]``) stops, all its boxes void.
         """
         live = ~void
         count = np.count_nonzero(live)
         if not count:
-            return []
+            return
         n = self._n
         full = np.empty((count, 2 * n + inputs.shape[1]))
         full[:, :n] = lo[live]
@@ -322,24 +314,22 @@ class HorizonFusion:
         failed = ~np.isfinite(moved).all(axis=1)
         void[live] = (m_lo > m_hi).any(axis=1) | failed
         if not failed.any():
-            return []
+            return
         dead = np.zeros(live.shape, dtype=bool)
         dead[live] = failed
         dead = dead.any(axis=2)
         if self._ops.detach(dead.any(axis=1), "a horizon's box failed to propagate"):
-            return []
-        stopped = np.flatnonzero(dead.any(axis=0)).tolist()
-        for w in stopped:
+            return
+        for w in np.flatnonzero(dead.any(axis=0)).tolist():
             windows[w].dead = True
             void[:, w] = True
-        return stopped
 
     def _materialize(self) -> None:
         """Compute every deferred horizon's boxes: the journal replayed on them, all at once.
 
-        Each joins at the entry of its first instant, from its start box; a
-        horizon that stops in the replay keeps the input events of the
-        steps up to its stop only, as it would have computed at once.
+        Each joins at the entry of its first instant, from its start box, and
+        takes the input events of each step it goes through (up to its stop,
+        if it stops), as it would have computed at once.
         """
         rows = [k for k, w in enumerate(self._windows) if w.joins is not None]
         if not rows:
@@ -354,31 +344,22 @@ class HorizonFusion:
         for j, (kind, *entry) in enumerate(self._journal, start=base):
             while joined < len(windows) and windows[joined].joins <= j:
                 lo, hi, void = _appended(lo, hi, void, windows[joined])
+                windows[joined].joins = None
                 joined += 1
+            _add_inputs(windows[:joined], entry[-1])
             if kind == "propagate":
                 t0, t1, inputs, _ = entry
-                for w in self._propagate_boxes(lo, hi, void, t0, t1, inputs, windows[:joined]):
-                    self._stop_inputs(windows[w], j)
+                self._propagate_boxes(lo, hi, void, t0, t1, inputs, windows[:joined])
             elif not void.all():
                 quantities, inputs, _ = entry
                 lo, hi, void = self._fold(lo, hi, void, quantities, inputs)
         for window in windows[joined:]:
             lo, hi, void = _appended(lo, hi, void, window)
-        self._lo[:, rows], self._hi[:, rows], self._void[:, rows] = lo, hi, void
-        for window in windows:
             window.joins = None
+        self._lo[:, rows], self._hi[:, rows], self._void[:, rows] = lo, hi, void
         self._journal_base += len(self._journal)
         self._journal = []
         self._defer = False
-
-    def _stop_inputs(self, window: _Window, stop: int) -> None:
-        """A horizon stopped in a replay at entry ``stop``: its input events up to there only."""
-        window.inputs = {}
-        for _kind, *entry in self._journal[window.joins - self._journal_base : stop + 1
-                                           - self._journal_base]:
-            for event in entry[-1]:
-                window.inputs[event.key] = event
-        window.inputs_risk = (-1, 0.0)
 
     # -- correction -------------------------------------------------------
 
@@ -387,7 +368,8 @@ class HorizonFusion:
         time: float,
         by_state: Mapping[int, list],
         by_derived: Mapping[str, list],
-        held: list[Any],
+        inputs: list[Any],
+        events: list[Event],
         before: Sequence[Any],
         after: Sequence[Any],
     ) -> list[HorizonChoice | None]:
@@ -400,8 +382,10 @@ class HorizonFusion:
         by_state, by_derived
             The instant's readings of each directly measured state (index)
             and of each derived quantity (name).
-        held : list
-            Each input's :class:`~cdci_gen.observer.engine.HeldInput` at this instant.
+        inputs, events : list
+            The box's tail at this instant (the inputs' intervals there, then
+            the parameters: ``engine.box_tail``) and the failure events it
+            holds on.
         before, after : sequence of pieces
             The correction rule's pieces (``lower, upper, risk, fresh``)
             before and after its correction at this instant.
@@ -425,16 +409,13 @@ class HorizonFusion:
             self._time = time
             return [None] * self._n
         constraints, risks = self._constraints(by_state, by_derived)
-        extra = [event for h in held for event in h.events] + self._layout.parameter_events
-        inputs = self._columns(_inputs(held, self._layout.theta))
+        inputs = self._columns(inputs)
         for window in self._windows:
             window.length += 1
             add_misses(window.miss_counts, risks)
-            if not window.dead:
-                for event in extra:
-                    window.inputs[event.key] = event
+        _add_inputs(self._windows, events)
         if self._journal or any(w.joins is not None for w in self._windows):
-            self._journal.append(("fold", constraints, inputs, tuple(extra)))
+            self._journal.append(("fold", constraints, inputs, tuple(events)))
         if not self._void.all():
             self._lo, self._hi, self._void = self._fold(
                 self._lo, self._hi, self._void, constraints, inputs
@@ -492,7 +473,8 @@ class HorizonFusion:
         # hull_i fails only if before_i fails (past) and after_i fails (inside
         # an event of this instant's readings of probability fresh_i): independent
         risk = math.fsum(
-            _both(float(b.risk), float(a.fresh)) for b, a in zip(before, after, strict=True)
+            product_risk((float(b.risk), float(a.fresh)))
+            for b, a in zip(before, after, strict=True)
         )
         return _Window(lo, hi, min(1.0, risk), time, miss_counts=self._no_misses())
 
@@ -545,9 +527,9 @@ class HorizonFusion:
                     lo = np.maximum(lo, layout.domain_lo[state])
                     hi = np.minimum(hi, layout.domain_hi[state])
                 elif period is not None and plain and len(units) < 3:  # a wrapped derived
-                    lo, hi = _copies(lo, hi, period, *plain[0])  # reading: near the first
+                    lo, hi = copies_or_free(lo, hi, period, *plain[0])  # reading: near the first
                 plain.append((lo, hi))
-            hulls = (_wrapped_level_bounds(plain, period, self._faults)
+            hulls = (wrapped_level_bounds(plain, period, self._faults)
                      if period is not None and len(units) >= 3 else None)
             out[key] = _Quantity(plain, wrapped, self._faults, hulls)
         return out, tuple(risks)
@@ -685,7 +667,7 @@ class HorizonFusion:
             kept = ~failed & np.isfinite(a) & np.isfinite(b) & (a <= b)
         period = self._layout.derived_periods.get(name)
         if period is not None:
-            a, b = _copies(a, b, period, boxes[:, target], boxes[:, n + target])
+            a, b = copies_or_free(a, b, period, boxes[:, target], boxes[:, n + target])
             kept &= np.isfinite(a)
         d_lo.reshape(-1)[use[kept]] = a[kept]
         d_hi.reshape(-1)[use[kept]] = b[kept]
@@ -752,7 +734,7 @@ class HorizonFusion:
         own = None
         choices: list[HorizonChoice | None] = []
         for i, piece in enumerate(after):
-            threshold = self._thresholds[i]
+            threshold = self._layout.limits[i]
             if threshold is None:
                 choices.append(None)
                 continue
@@ -862,9 +844,7 @@ def _certain_start(layout: Any) -> tuple[np.ndarray, np.ndarray, dict[int, float
     bounds = getattr(layout.scenario, "bounds", None)
     if not bounds:
         return None
-    periods = {layout.index[s.state]: s.period for s in layout.scenario.sensors
-               if s.state is not None and s.period is not None}
-    periods.update({layout.target[d]: p for d, p in layout.derived_periods.items()})
+    periods = layout.angle_periods
     lo, hi, angles = [], [], {}
     for i, state in enumerate(layout.states):
         domain = (layout.domain_lo[i], layout.domain_hi[i])
@@ -883,22 +863,13 @@ def _certain_start(layout: Any) -> tuple[np.ndarray, np.ndarray, dict[int, float
     return np.array(lo), np.array(hi), angles
 
 
-def _copies(
-    lower: np.ndarray, upper: np.ndarray, period: float, around_lo: np.ndarray,
-    around_hi: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each wrapped interval's copy nearest ``around`` (:func:`nearest_copies`).
-
-    ``(-inf, inf)`` where no copy is usable (no constraint).
-    """
-    lo, hi, found = nearest_copies(lower, upper, period, around_lo, around_hi)
-    lo[~found], hi[~found] = -math.inf, math.inf
-    return lo, hi
-
-
-def _inputs(held: Sequence[Any], theta: list[float]) -> list[float]:
-    """``u_lo + u_hi + theta`` of the inputs held."""
-    return [h.lower for h in held] + [h.upper for h in held] + theta
+def _add_inputs(windows: Sequence[_Window], events: Sequence[Event]) -> None:
+    """A step's input and parameter events, to the horizons it computes (not deferred, not
+    stopped: a deferred one takes them when the journal is replayed)."""
+    for window in windows:
+        if window.joins is None and not window.dead:
+            for event in events:
+                window.inputs[event.key] = event
 
 
 def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -944,17 +915,8 @@ class _Quantity:
     def level(self, run: int, a: int, around_lo: float, around_hi: float) -> Any:
         """Run ``run``'s constraint with at most ``a`` units left out: (lo, hi), None or void.
 
-        Each wrapped unit's copy is chosen around the box (``around``). With
-        several, choosing every one around the box alone can split correct
-        units between two copies of the angle (a box at least a period wide
-        whose mid-point is about half a period from it), and the relaxed
-        intersection would then call a true hypothesis void. So each wrapped
-        unit in turn is the *anchor*: its copy is chosen around the box and
-        every other wrapped unit's around that copy (a correct anchor's copy
-        holds a copy of the angle in the box, and every correct unit then has
-        its copy holding the same one); the result is the hull over the
-        anchors (any anchor without a usable copy: the wrapped units
-        constrain nothing).
+        Each wrapped unit's copy is chosen around the box (``around``), then
+        :func:`~cdci_gen.algebra.wrapped.anchored_level` (each in turn the anchor).
         """
         plain = tuple((float(lo[run]), float(hi[run])) for lo, hi in self.plain)
         units = tuple((float(lo[run]), float(hi[run]), period) for lo, hi, period in self.wrapped)
@@ -962,7 +924,7 @@ class _Quantity:
                         for lo, hi, period in units)
         key = (plain, units, anchors, a)
         if key not in self._seen:  # boxes near each other choose the same copies
-            self._seen[key] = _anchored_level(plain, units, anchors, a)
+            self._seen[key] = anchored_level(plain, units, anchors, a)
         return self._seen[key]
 
     def bounds(
@@ -987,74 +949,11 @@ class _Quantity:
             around_hi.ravel()[rows].tolist(), strict=True,
         ):
             bound = self.level(run, a, box_lo, box_hi)
-            if bound is _VOID:
+            if bound is VOID:
                 flat_lo[r], flat_hi[r] = math.inf, -math.inf
             elif bound is not None:
                 flat_lo[r], flat_hi[r] = bound
         return lo, hi
-
-
-def _anchored_level(plain: tuple, wrapped: tuple, anchors: tuple, a: int) -> Any:
-    """:meth:`_Quantity.level` from the wrapped units' copies around the box (``anchors``)."""
-    free = (-math.inf, math.inf)
-    if len(wrapped) > 1 and None in anchors:  # an anchor without a copy: they say nothing
-        anchors = (None,) * len(wrapped)
-    if len(wrapped) == 1 or None in anchors:
-        intervals = [*plain, *(free if copy_ is None else copy_ for copy_ in anchors)]
-        return _level(intervals, a)
-    out: Any = _VOID
-    for j, anchor in enumerate(anchors):
-        intervals = list(plain)
-        for i, (lo, hi, period) in enumerate(wrapped):
-            copy_ = anchor if i == j else nearest_representative(lo, hi, period, *anchor)
-            intervals.append(free if copy_ is None else copy_)
-        bound = _level(intervals, a)
-        if bound is None:
-            return None
-        if bound is not _VOID:
-            out = bound if out is _VOID else (min(out[0], bound[0]), max(out[1], bound[1]))
-    return out
-
-
-def _wrapped_level_bounds(plain: list, period: float, faults: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`~cdci_gen.algebra.kofn.relaxed_level_arrays` of three or more wrapped readings.
-
-    (Of a quantity read modulo a period: a wrapped derived quantity.)
-
-    Moving every reading to its copy nearest the first one can split correct
-    readings between two copies when the first failed about half a period
-    away, and their relaxed intersection would then miss (or call void) a
-    true hypothesis. So each reading in turn is the anchor, the others moved
-    to their copies nearest it (a correct anchor: every correct reading on
-    the same copy of the value), and the result is the hull over the
-    anchors, each anchor's bounds moved to their copy nearest the first's
-    (any copy holds the value when one does; no usable copy: no constraint).
-    Two readings need none of this (a correct one is kept whole by the hull
-    of one left out).
-    """
-    out_lo = out_hi = None
-    for j, (a_lo, a_hi) in enumerate(plain):
-        aligned = [(lo, hi) if i == j else _copies(lo, hi, period, a_lo, a_hi)
-                   for i, (lo, hi) in enumerate(plain)]
-        lo, hi = relaxed_level_arrays(aligned, faults)
-        if out_lo is None:
-            out_lo, out_hi = lo, hi
-            continue
-        move = np.isfinite(lo) & np.isfinite(out_lo) & (lo <= hi) & (out_lo <= out_hi)
-        if move.any():
-            m_lo, m_hi = _copies(lo[move], hi[move], period, out_lo[move], out_hi[move])
-            lo, hi = lo.copy(), hi.copy()
-            lo[move], hi[move] = m_lo, m_hi
-        out_lo, out_hi = np.minimum(out_lo, lo), np.maximum(out_hi, hi)
-    return out_lo, out_hi
-
-
-def _both(first: float, second: float) -> float:
-    """``first * second`` (independent risks); a positive one underflowing: the smallest float."""
-    both = first * second
-    if both == 0.0 and first > 0.0 and second > 0.0:
-        return _TINY
-    return min(1.0, both)
 
 
 def _members_of(groups_now: tuple[int, ...], groups: list) -> list[tuple[int, ...]]:
@@ -1073,16 +972,3 @@ def _splits(combo: tuple[int, ...]) -> list[tuple[tuple[int, ...], tuple[int, ..
         rest = tuple(c for k, c in enumerate(combo) if not mask >> k & 1)
         out.add((now, rest))
     return sorted(out, key=lambda pair: (len(pair[0]), pair))
-
-
-def _level(intervals: list, a: int) -> Any:
-    """The hull of the points at least ``len(intervals) - a`` intervals cover (``lo <= hi``
-    ones); None (no constraint) when that is 0 or less, _VOID when no point is."""
-    k = len(intervals) - a
-    if k <= 0:
-        return None
-    usable = [(lo, hi) for lo, hi in intervals if lo <= hi]
-    if k > len(usable):
-        return _VOID
-    hull = relaxed_levels([u[0] for u in usable], [u[1] for u in usable])[k - 1]
-    return _VOID if hull is None else hull

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from cdci_gen.algebra import CI
+from cdci_gen.algebra.wrapped import nearest_representative
 from cdci_gen.errors import InputFileError
 from cdci_gen.logs import Reading, check_reading
-from cdci_gen.observer.angles import nearest_representative
 from cdci_gen.observer.engine import (
     PREDICTION,
     Condition,
