@@ -343,3 +343,15 @@ def test_an_initial_heading_a_period_wide_takes_the_first_course_reading(course_
     assert result.condition is None and result.times.tolist() == [0.5]
     lower, upper = result.lower[0, 0], result.upper[0, 0]
     assert lower <= truth <= upper and upper - lower < 0.2
+
+
+def test_a_course_reading_wider_than_a_period_says_nothing_and_is_noted(course_model):
+    """A wrapped derived reading spanning a whole period has no usable copy: it is left
+    out (the heading keeps its prediction, noted), not combined as an empty set."""
+    predictor, model = course_model
+    rows = [Reading(0.0, "w", RATE - 0.01, RATE + 0.01, 0.0),
+            Reading(0.5, "gnss", -4.0, -4.0 + 1.5 * TWO_PI, 1e-4)]
+    result = Observer(predictor, course_scenario(model)).run(rows)
+    assert result.condition is None and result.times.tolist() == [0.5]
+    assert result.expressions[0][0] == "pred [course not invertible]"
+    assert result.derived == [{}]
