@@ -32,6 +32,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache, reduce
+from operator import attrgetter
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -115,7 +116,10 @@ _NOT_HELD = HeldInput(None, None, 0.0, ())
 
 def box_tail(held: Sequence[HeldInput], theta: list[float]) -> list[Any]:
     """The predictor's box after the states: the inputs (lower ends, upper ends), the parameters."""
-    return [h.lower for h in held] + [h.upper for h in held] + theta
+    return [*map(_LOWER, held), *map(_UPPER, held), *theta]
+
+
+_LOWER, _UPPER = attrgetter("lower"), attrgetter("upper")
 
 
 class Labels(NamedTuple):
