@@ -24,7 +24,8 @@ from cdci_gen.observer.bookkeeping import (
     union_risk,
 )
 
-# The paper's railway (section 4.2.3; models/railway.py): predictor 1 - 3e-4, sensor 1 - 1e-4, objectives 1 - 1e-4 and 1 - 1e-5.
+# The paper's railway (section 4.2.3; models/railway.py): predictor 1 - 3e-4,
+# sensor 1 - 1e-4, objectives 1 - 1e-4 and 1 - 1e-5.
 PREDICTED_RISK = 3e-4
 SENSOR_RISK = 1e-4
 OBJECTIVE = 1 - 1e-4

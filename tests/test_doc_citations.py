@@ -60,7 +60,7 @@ def test_the_code_cites_documents():
 @pytest.mark.parametrize("document", sorted({c[2] for c in _citations()}))
 def test_every_cited_document_exists(document):
     citing = [f"{p.relative_to(ROOT)}:{n}" for p, n, d, _ in _citations() if d == document]
-    assert (DOCS / document).is_file(), f"docs/{document} is cited by {citing[:5]} but does not exist"
+    assert (DOCS / document).is_file(), f"docs/{document}, cited by {citing[:5]}, is missing"
 
 
 def test_every_cited_section_is_a_heading_of_its_document():

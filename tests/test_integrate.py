@@ -139,10 +139,10 @@ def test_the_first_crossing_is_landed_on_from_the_start_sliver_to_the_end_sliver
     assert rk.first_crossing(x, 0.2, 0.8) == 1.0
 
 
-def test_a_step_across_a_known_kink_lands_on_it_whatever_its_error():
+def test_a_step_across_a_known_kink_that_passes_the_error_control_lands_on_it():
     # _kinks' z rate kinks where x crosses a multiple of pi/20; told where, the
-    # integrator lands on each: fewer evaluations than creeping up on it by the
-    # error control's cuts (those steps mostly fail it), and the margin holds
+    # integrator lands on each step that passed the error control across one
+    # (a landed step's kink is then a sliver before its end), and the margin holds
     arches = math.floor(20.0 / math.pi)
     exact = (arches * 2.0 + (1.0 - math.cos(20.0 - arches * math.pi))) / 20.0
     kinks = np.arange(0, arches + 1) * math.pi / 20.0
@@ -155,13 +155,9 @@ def test_a_step_across_a_known_kink_lands_on_it_whatever_its_error():
                           crossing=crossing)
     for y, margin, _ in (blind, landed):
         assert abs(y[1] - exact) <= margin[1]
-    assert landed[2].evaluations < 0.9 * blind[2].evaluations  # 1898 against 2252
+    assert landed[2].rejected > blind[2].rejected  # the landings are retries
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "54022fb lands on a breakpoint whatever the crossing step's error: the landed "
-    "step's kink, LANDING / 2 before its end, is checked only by an estimate that sees "
-    "0.13 of its error; z(0.05) is 3.3e-12 off, the margin 1.8e-12 (passes at fa4240c)"))
 def test_landing_on_kinks_of_one_sign_keeps_the_error_inside_the_margin():
     # x' = 3, z' = r(x), r piecewise linear through 0.1 x^2 at every 0.01 (a convex
     # table: every breakpoint's kink of one sign, so the errors the kinks leave add up);

@@ -101,22 +101,23 @@ Kinks located
     A table of a state's value (the railway's track) kinks the bound
     dynamics wherever either end of that state's interval crosses one of
     its breakpoints. A step that moves an end across a breakpoint (at a
-    fraction in [STARTED, 1 - LANDING] of the way, :func:`first_crossing`),
-    whatever its error, is retried with its size times that fraction (times
-    1 + LANDING / 2), until the breakpoint falls in its last LANDING sliver;
-    after the landing the controller resumes the step it had (or, where the
-    crossing step failed the error control, the step the control proposes:
-    :func:`reject_factor`). A point box on the paper's parameters crossing
+    fraction in [STARTED, 1 - LANDING] of the way, :func:`first_crossing`)
+    and passes the error control is retried with its size times that
+    fraction (times 1 + LANDING / 2), until the breakpoint falls in its last
+    LANDING sliver; after the landing the controller resumes the step it
+    had. A point box on the paper's parameters crossing
     breakpoints of a 5-m track (tests/test_propagate.py): alpha was 5.6e-12
     (2e-9 relative) inside the true value at 1 s before; with the landing
     the computed solution is 1.8e-13 from it, inside the 3e-12 margin.
-    Landing whatever the error: a step across a breakpoint mostly fails the
-    error control (the kink), and the control's cuts, 0.2 to 0.9 of the
-    step each, crept up to it: on the railway study's 600-s log (100-m
-    track) 2512 of the 2788 steps the error control rejected crossed a
-    breakpoint; landed at once, its 1200 propagates take 42 150 evaluations
-    of the bounds instead of 63 030 (5294 accepted steps instead of 6905, so
-    less margin), bench/bench_observer.py.
+    Only a step that passed the error control is landed. Landing at once
+    a step that failed it (session 5: on the railway study's 600-s log 2512
+    of the 2788 rejected steps crossed a breakpoint, and landing them took
+    its 1200 propagates from 63 030 to 42 150 evaluations) leaves the kink
+    LANDING / 2 before the landed step's end, unchecked: that step's error
+    is linear in the sliver (about s * b6 * slope jump * h**2), and the
+    5(4) estimate sees 0.129 of it (8(5,3): 0.497). On a table whose kinks
+    share a sign the errors add up: 3.3e-12 against a 1.8e-12 margin
+    (tests/test_integrate.py, a convex table), so it was taken back.
 
 Jumps
     A model whose rates are discontinuous (CommonRoad's single-track car
@@ -470,9 +471,9 @@ def integrate(
         ``crossing(y, y_new) -> fraction``: where, as a fraction of the
         straight line from y to y_new, the first kink of rhs known in
         advance lies (a table breakpoint crossed: :func:`first_crossing`),
-        1.0 for none inside ``[LANDING, 1 - LANDING]``. A step that crosses
-        one, whatever its error, is retried shorter, to end just past the
-        kink (see the module docstring, "Kinks located").
+        1.0 for none inside ``[STARTED, 1 - LANDING]``. A step that passes
+        the error control but crosses one is retried shorter, to end just
+        past the kink (see the module docstring, "Kinks located").
     recovery : Tableau, optional
         The pair of the retries after a step the error control rejects and
         of the RECOVERY_STEPS accepted steps after it (:func:`recovery_for`;
@@ -551,14 +552,13 @@ def integrate(
         evaluations += stages
         err = local_error(tableau, h, k)
         norm = error_norm(err, y, y_new, rtol, atol)
-        if crossing is not None:
+        if norm <= 1.0 and crossing is not None:
             fraction = crossing(y, y_new)
             if fraction < 1.0:
-                # land just past the kink, whatever the step's error: a retry, counted
-                # as a rejected step; the step to resume after it
+                # a step that passed the error control lands just past the kink (the
+                # module docstring, "Kinks located"): a retry, counted as a rejected step
                 rejected += 1
-                if h_free is None:
-                    h_free = h if norm <= 1.0 else h * reject_factor(norm, exponent)
+                h_free = h if h_free is None else h_free
                 h *= fraction * (1.0 + 0.5 * LANDING)
                 continue
         if norm <= 1.0:
@@ -618,9 +618,10 @@ def reject_factor(norm: float, exponent: float) -> float:
     return max(MIN_FACTOR, SAFETY * norm**-exponent)
 
 
-#: A kink inside a step's first or last LANDING fraction is left there (its
-#: error, of the order of the square of that sliver times the jump of the
-#: rate's slope, is negligible); one further inside makes the step retry to
+#: A kink inside a step's last LANDING fraction is left there (its error,
+#: linear in that sliver: about sliver * b6 * slope jump * h**2, is checked
+#: by the step's error control, which the step passed); one further inside
+#: makes the step retry to
 #: end LANDING / 2 past it. At 2**-7 a railway point box crossing breakpoints
 #: of a 5-m track came out 4.2e-12 below its true alpha (2.5e-10 relative,
 #: outside the margin: the slivers' error); at 2**-14 its computed solution is

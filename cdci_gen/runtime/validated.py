@@ -527,10 +527,10 @@ def _keeps_sign(x: TM, t: float, positive: bool) -> bool:
 def _note_kink(d: TM, scale: float) -> None:
     """``d`` changes sign somewhere over the step: where it reaches beyond ``2**-44 (1 +
     |scale|)`` on either side of 0 (a kink that costs width, not rounding noise about a
-    tie) and starts off 0 (by that, by 2**-20 of its swing and by its width), the time up to which it provably keeps its sign
-    (bisection over [0, h], to 2**-40 of it) becomes the step's landing point if
-    earlier. A heuristic of the step controller only: where a step ends decides
-    nothing about its enclosure."""
+    tie) and starts off 0 (by that, by 2**-20 of its swing and by its width), the time up
+    to which it provably keeps its sign (bisection over [0, h], to 2**-40 of it) becomes
+    the step's landing point if earlier. A heuristic of the step controller only: where
+    a step ends decides nothing about its enclosure."""
     floor = 2.0**-44 * (1.0 + abs(float(scale)))
     r_lo, r_hi = d.range()
     if not (-r_lo > floor and r_hi > floor):
@@ -1114,7 +1114,7 @@ def _table_end(table: Any, p: TM) -> TM:
     """The table's value at the argument ``p``: linear in ``p`` on one segment, else
     the constant range over what ``p`` sweeps."""
     a, b = p.range()
-    x, y = table.x, table.y
+    x = table.x
     if not (a >= x[0] and b <= x[-1]):
         raise TableError(f"table '{table.name}' queried on [{a!r}, {b!r}] over a step")
     k = _segment(x, a)

@@ -251,7 +251,7 @@ def hoist(code: np.ndarray, slots: int, kinds: tuple[str, ...]) -> tuple[np.ndar
         if op != out:
             writer[slot] = k
     own: dict[int, int] = {}  # a prologue row the rest reads: its own slot
-    for k, row in enumerate(rows):
+    for k in range(len(rows)):
         if not held[k]:
             for w in reads[k]:
                 if held[w] and w not in own:

@@ -359,13 +359,13 @@ int cdci_propagate(double t0, double t1, const double* in, double* out, const cd
       err[i] = scale_e > 0.0 ? fabs(e5) * (fabs(e5) / scale_e) : 0.0;
     }
     double norm = err_norm(err, y, y_new, rtol, atol);
-    if (N_TAB > 0) {
+    if (norm <= 1.0 && N_TAB > 0) {
       double fraction = crossing(&c, y, y_new);
       if (fraction < 1.0) {
-        /* land just past the kink, whatever the step's error (integrate.integrate):
-           a retry, counted as a rejected step; the step to resume after it */
+        /* a step that passed the error control lands just past the kink
+           (integrate.integrate): a retry, counted as a rejected step */
         rejected += 1;
-        if (!have_free) { h_free = norm <= 1.0 ? h : h * reject_factor(norm, exponent); have_free = 1; }
+        if (!have_free) { h_free = h; have_free = 1; }
         h *= fraction * (1.0 + 0.5 * LANDING);
         continue;
       }
