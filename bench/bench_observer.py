@@ -35,7 +35,10 @@ breakpoint landing before the error control and the inline roundings
 dd45869, 61.5 M now (railway.so 55.9 / 60.2 / 40.7 M, libffi's region, the
 integrator's loop, 19.2 / 23.7 / 17.6 M, libm 4.5 / 6.8 / 3.2 M), Python
 354.1 / 352.3 / 353.1 M; 60 144, 63 030 and 42 150 evaluations of the
-bounds.
+bounds. That landing was taken back (b182e57, unsound on a convex table:
+docs/architecture.md); by this bench's ``--instructions``, load ~2,
+536.4 M a run against 522.8 M at 28cc5ff (1.026) after, 505.7 M against
+525.2 M (0.963) before.
 
 Run: ``.venv/bin/python bench/bench_observer.py [--repeat N] [--validated]
 [--baseline CHECKOUT [--pairs N] [--instructions]]``
